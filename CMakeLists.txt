@@ -1,0 +1,81 @@
+cmake_minimum_required(VERSION 3.25)
+project(irvol VERSION 0.1.0 LANGUAGES C CXX)
+
+# irvol: dynamic irradiance volumes in OpenCL. Dependencies come from Debian bookworm (scripts/setup.sh).
+option(IRVOL_BUILD_TESTS "Build the GoogleTest suite" ON)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+find_package(OpenCL REQUIRED)
+find_package(OpenCLHeadersCpp REQUIRED)
+find_package(glm REQUIRED)
+find_package(TinyGLTF REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+
+# Warnings as errors on our own code only (never on third-party headers, which are included as SYSTEM).
+add_library(irvol_warnings INTERFACE)
+target_compile_options(irvol_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion -Werror)
+
+# Kernel sources are real .cl files, embedded into the library at build time.
+set(IRVOL_KERNELS
+  kernels/grid.clh
+  kernels/diffuse.cl
+  kernels/reduce.cl
+  kernels/voxelize.cl
+  kernels/lookup.cl
+)
+set(IRVOL_EMBEDDED_KERNELS_CPP ${CMAKE_BINARY_DIR}/generated/embedded_kernels.cpp)
+list(TRANSFORM IRVOL_KERNELS PREPEND ${CMAKE_SOURCE_DIR}/ OUTPUT_VARIABLE IRVOL_KERNEL_PATHS)
+add_custom_command(
+  OUTPUT ${IRVOL_EMBEDDED_KERNELS_CPP}
+  COMMAND ${CMAKE_COMMAND} -DOUTPUT=${IRVOL_EMBEDDED_KERNELS_CPP} "-DINPUTS=${IRVOL_KERNEL_PATHS}"
+          -P ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
+  DEPENDS ${IRVOL_KERNEL_PATHS} ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
+  COMMENT "Embedding OpenCL kernels"
+  VERBATIM)
+
+add_library(irvol_core STATIC
+  host/src/cl/device.cpp
+  host/src/cl/kernel_source.cpp
+  host/src/scene/scene.cpp
+  host/src/scene/gltf.cpp
+  host/src/scene/builtin.cpp
+  host/src/grid/grid.cpp
+  host/src/voxelize/voxelize.cpp
+  host/src/sim/lights.cpp
+  host/src/sim/simulation.cpp
+  host/src/reference/reference.cpp
+  host/src/lookup/lookup.cpp
+  host/src/io/io.cpp
+  host/src/io/png.cpp
+  ${IRVOL_EMBEDDED_KERNELS_CPP}
+)
+target_include_directories(irvol_core PUBLIC host/include PRIVATE host/src)
+target_link_libraries(irvol_core
+  PUBLIC glm::glm
+  PRIVATE irvol_warnings OpenCL::OpenCL OpenCL::HeadersCpp TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json PkgConfig::STB)
+target_compile_definitions(irvol_core PUBLIC GLM_FORCE_XYZW_ONLY)
+# The voxelizer must give the same floats as the OpenCL kernel: no contraction into FMA.
+target_compile_options(irvol_core PRIVATE -ffp-contract=off)
+
+add_executable(irvol
+  host/cli/main.cpp
+  host/cli/cmd_devices.cpp
+  host/cli/cmd_simulate.cpp
+  host/cli/slices.cpp
+)
+target_include_directories(irvol PRIVATE host/cli)
+target_link_libraries(irvol PRIVATE irvol_core irvol_warnings CLI11::CLI11 nlohmann_json::nlohmann_json)
+
+if(IRVOL_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

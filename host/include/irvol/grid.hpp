@@ -1,0 +1,43 @@
+// The grid of METHOD.md section 1: cubic cells, x-fastest storage, gridToWorld matrix.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+
+#include <glm/mat4x4.hpp>
+#include <glm/vec3.hpp>
+
+#include "irvol/scene.hpp"
+
+namespace irvol {
+
+/// Dimensions and placement of a grid. Cell (i,j,k) covers grid-space [i,i+1)x[j,j+1)x[k,k+1).
+struct GridSpec {
+  glm::ivec3 dims{0};
+  glm::mat4 grid_to_world{1.0f};  ///< column-major (GLM); written row-major to grid.json
+  float cell_size = 0.0f;          ///< world units per cell edge (cells are cubic)
+
+  std::size_t cell_count() const {
+    return static_cast<std::size_t>(dims.x) * static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(dims.z);
+  }
+  /// index = i + nx * (j + ny * k)
+  std::size_t index(int i, int j, int k) const {
+    return static_cast<std::size_t>(i) +
+           static_cast<std::size_t>(dims.x) * (static_cast<std::size_t>(j) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(k));
+  }
+  bool inside(int i, int j, int k) const {
+    return i >= 0 && j >= 0 && k >= 0 && i < dims.x && j < dims.y && k < dims.z;
+  }
+  glm::vec3 world_to_grid(const glm::vec3& p) const;
+  glm::vec3 grid_to_world_point(const glm::vec3& g) const;
+};
+
+/// Fits a grid to `bounds` with `padding` empty cells on every side and `resolution` cells along the
+/// longest axis (padding included); the scene is centred in the grid. Throws UsageError on resolution < 3
+/// or empty/non-finite bounds.
+GridSpec fit_grid(const Bounds& bounds, int resolution, int padding = 1);
+
+/// Fits a grid of exactly `dims` cells (each >= 3) with cubic cells: the cell size is the smallest that fits
+/// the bounds plus padding on every axis; the scene is centred.
+GridSpec fit_grid_dims(const Bounds& bounds, const glm::ivec3& dims, int padding = 1);
+
+}  // namespace irvol

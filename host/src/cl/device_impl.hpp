@@ -1,0 +1,78 @@
+// Library-internal view of an opened device: the thin RAII layer over CLHPP.
+#pragma once
+#include <cstddef>
+#include <map>
+#include <mutex>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "cl/opencl.hpp"
+#include "irvol/device.hpp"
+#include "irvol/error.hpp"
+
+namespace irvol {
+
+/// "CL_INVALID_WORK_GROUP_SIZE" for -54, "CL error -9999" for codes it does not know.
+std::string cl_error_name(cl_int code);
+
+/// Turns a cl::Error into a DeviceError whose text names the call and the code, plus `context` if given.
+[[noreturn]] void rethrow_cl_error(const cl::Error& e, const std::string& context = {});
+
+/// Kernel source text for `name` (e.g. "diffuse.cl"): from $IRVOL_KERNEL_DIR/name when that variable is
+/// set, else the copy embedded at build time; local `#include "x.clh"` lines are expanded from the same place.
+std::string kernel_source(const std::string& name);
+
+struct Device::Impl {
+  cl::Platform platform;
+  cl::Device device;
+  cl::Context context;
+  cl::CommandQueue queue;  ///< in order, with profiling enabled
+  DeviceInfo info;
+
+  /// Builds (or returns from the cache) the program for `source_name` with `options` (-D defines).
+  /// Build failures throw DeviceError carrying the device's build log.
+  cl::Program program(const std::string& source_name, const std::string& options);
+
+  /// Throws UsageError when `bytes` cannot be one allocation, or `total_bytes` exceeds global memory;
+  /// `what` names the thing being allocated.
+  void check_allocation(const std::string& what, std::uint64_t bytes, std::uint64_t total_bytes) const;
+
+ private:
+  std::mutex mutex_;
+  std::map<std::tuple<std::string, std::string, std::size_t>, cl::Program> programs_;
+};
+
+/// A device buffer of `count` elements of T; RAII through cl::Buffer.
+template <class T>
+class DeviceBuffer {
+ public:
+  DeviceBuffer() = default;
+  DeviceBuffer(Device::Impl& dev, std::size_t count, cl_mem_flags flags = CL_MEM_READ_WRITE)
+      : count_(count), buffer_(dev.context, flags, bytes_for(count)) {}
+  std::size_t size() const { return count_; }
+  std::size_t bytes() const { return count_ * sizeof(T); }
+  const cl::Buffer& get() const { return buffer_; }
+  cl::Buffer& get() { return buffer_; }
+
+  void write(cl::CommandQueue& q, const std::vector<T>& data, std::size_t offset = 0) {
+    if (data.empty()) return;
+    q.enqueueWriteBuffer(buffer_, CL_TRUE, offset * sizeof(T), data.size() * sizeof(T), data.data());
+  }
+  std::vector<T> read(cl::CommandQueue& q) const {
+    std::vector<T> out(count_);
+    if (count_ != 0) q.enqueueReadBuffer(buffer_, CL_TRUE, 0, bytes(), out.data());
+    return out;
+  }
+  void fill(cl::CommandQueue& q, const T& value) {
+    if (count_ != 0) q.enqueueFillBuffer(buffer_, value, 0, bytes());
+  }
+
+ private:
+  // OpenCL refuses zero-sized buffers; keep one element so empty inputs stay valid.
+  static std::size_t bytes_for(std::size_t count) { return (count == 0 ? 1 : count) * sizeof(T); }
+  std::size_t count_ = 0;
+  cl::Buffer buffer_;
+};
+
+}  // namespace irvol

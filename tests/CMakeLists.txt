@@ -1,0 +1,32 @@
+find_package(GTest REQUIRED)
+
+# Shared data (the glTF validator corpus, real scenes) lives beside the repository; tests that need it say
+# why they skip when it is absent.
+get_filename_component(IRVOL_SHARED_DIR ${CMAKE_SOURCE_DIR}/../shared ABSOLUTE)
+
+# One CTest entry per test executable, each with its own PoCL kernel cache (a shared cache races).
+function(irvol_add_test name)
+  add_executable(${name} ${ARGN} test_support.cpp)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/host/src)
+  target_link_libraries(${name} PRIVATE irvol_core irvol_warnings GTest::gtest GTest::gtest_main
+                        OpenCL::OpenCL OpenCL::HeadersCpp)
+  target_compile_definitions(${name} PRIVATE
+    IRVOL_SHARED_DIR="${IRVOL_SHARED_DIR}"
+    IRVOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+    IRVOL_BINARY_DIR="${CMAKE_BINARY_DIR}")
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES
+    ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/${name}"
+    TIMEOUT 900)
+endfunction()
+
+irvol_add_test(scene_gltf_test scene_gltf_test.cpp)
+irvol_add_test(builtin_grid_test builtin_grid_test.cpp)
+irvol_add_test(voxelize_test voxelize_test.cpp)
+irvol_add_test(kernels_test kernels_test.cpp)
+irvol_add_test(properties_test properties_test.cpp)
+irvol_add_test(lookup_test lookup_test.cpp)
+irvol_add_test(io_test io_test.cpp)
+irvol_add_test(cli_test cli_test.cpp)
+target_compile_definitions(cli_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
+add_dependencies(cli_test irvol)
