@@ -1,0 +1,311 @@
+#include <algorithm>
+#include <cstdlib>
+#include <functional>
+#include <sstream>
+
+#include "cl/device_impl.hpp"
+
+namespace irvol {
+
+std::string cl_error_name(cl_int code) {
+  switch (code) {
+#define IRVOL_CL_CODE(c) \
+  case c:                \
+    return #c;
+    IRVOL_CL_CODE(CL_SUCCESS)
+    IRVOL_CL_CODE(CL_DEVICE_NOT_FOUND)
+    IRVOL_CL_CODE(CL_DEVICE_NOT_AVAILABLE)
+    IRVOL_CL_CODE(CL_COMPILER_NOT_AVAILABLE)
+    IRVOL_CL_CODE(CL_MEM_OBJECT_ALLOCATION_FAILURE)
+    IRVOL_CL_CODE(CL_OUT_OF_RESOURCES)
+    IRVOL_CL_CODE(CL_OUT_OF_HOST_MEMORY)
+    IRVOL_CL_CODE(CL_PROFILING_INFO_NOT_AVAILABLE)
+    IRVOL_CL_CODE(CL_MEM_COPY_OVERLAP)
+    IRVOL_CL_CODE(CL_IMAGE_FORMAT_MISMATCH)
+    IRVOL_CL_CODE(CL_IMAGE_FORMAT_NOT_SUPPORTED)
+    IRVOL_CL_CODE(CL_BUILD_PROGRAM_FAILURE)
+    IRVOL_CL_CODE(CL_MAP_FAILURE)
+    IRVOL_CL_CODE(CL_MISALIGNED_SUB_BUFFER_OFFSET)
+    IRVOL_CL_CODE(CL_EXEC_STATUS_ERROR_FOR_EVENTS_IN_WAIT_LIST)
+    IRVOL_CL_CODE(CL_COMPILE_PROGRAM_FAILURE)
+    IRVOL_CL_CODE(CL_LINKER_NOT_AVAILABLE)
+    IRVOL_CL_CODE(CL_LINK_PROGRAM_FAILURE)
+    IRVOL_CL_CODE(CL_DEVICE_PARTITION_FAILED)
+    IRVOL_CL_CODE(CL_KERNEL_ARG_INFO_NOT_AVAILABLE)
+    IRVOL_CL_CODE(CL_INVALID_VALUE)
+    IRVOL_CL_CODE(CL_INVALID_DEVICE_TYPE)
+    IRVOL_CL_CODE(CL_INVALID_PLATFORM)
+    IRVOL_CL_CODE(CL_INVALID_DEVICE)
+    IRVOL_CL_CODE(CL_INVALID_CONTEXT)
+    IRVOL_CL_CODE(CL_INVALID_QUEUE_PROPERTIES)
+    IRVOL_CL_CODE(CL_INVALID_COMMAND_QUEUE)
+    IRVOL_CL_CODE(CL_INVALID_HOST_PTR)
+    IRVOL_CL_CODE(CL_INVALID_MEM_OBJECT)
+    IRVOL_CL_CODE(CL_INVALID_IMAGE_FORMAT_DESCRIPTOR)
+    IRVOL_CL_CODE(CL_INVALID_IMAGE_SIZE)
+    IRVOL_CL_CODE(CL_INVALID_SAMPLER)
+    IRVOL_CL_CODE(CL_INVALID_BINARY)
+    IRVOL_CL_CODE(CL_INVALID_BUILD_OPTIONS)
+    IRVOL_CL_CODE(CL_INVALID_PROGRAM)
+    IRVOL_CL_CODE(CL_INVALID_PROGRAM_EXECUTABLE)
+    IRVOL_CL_CODE(CL_INVALID_KERNEL_NAME)
+    IRVOL_CL_CODE(CL_INVALID_KERNEL_DEFINITION)
+    IRVOL_CL_CODE(CL_INVALID_KERNEL)
+    IRVOL_CL_CODE(CL_INVALID_ARG_INDEX)
+    IRVOL_CL_CODE(CL_INVALID_ARG_VALUE)
+    IRVOL_CL_CODE(CL_INVALID_ARG_SIZE)
+    IRVOL_CL_CODE(CL_INVALID_KERNEL_ARGS)
+    IRVOL_CL_CODE(CL_INVALID_WORK_DIMENSION)
+    IRVOL_CL_CODE(CL_INVALID_WORK_GROUP_SIZE)
+    IRVOL_CL_CODE(CL_INVALID_WORK_ITEM_SIZE)
+    IRVOL_CL_CODE(CL_INVALID_GLOBAL_OFFSET)
+    IRVOL_CL_CODE(CL_INVALID_EVENT_WAIT_LIST)
+    IRVOL_CL_CODE(CL_INVALID_EVENT)
+    IRVOL_CL_CODE(CL_INVALID_OPERATION)
+    IRVOL_CL_CODE(CL_INVALID_GL_OBJECT)
+    IRVOL_CL_CODE(CL_INVALID_BUFFER_SIZE)
+    IRVOL_CL_CODE(CL_INVALID_MIP_LEVEL)
+    IRVOL_CL_CODE(CL_INVALID_GLOBAL_WORK_SIZE)
+    IRVOL_CL_CODE(CL_INVALID_PROPERTY)
+    IRVOL_CL_CODE(CL_INVALID_IMAGE_DESCRIPTOR)
+    IRVOL_CL_CODE(CL_INVALID_COMPILER_OPTIONS)
+    IRVOL_CL_CODE(CL_INVALID_LINKER_OPTIONS)
+    IRVOL_CL_CODE(CL_INVALID_DEVICE_PARTITION_COUNT)
+    IRVOL_CL_CODE(CL_INVALID_PIPE_SIZE)
+    IRVOL_CL_CODE(CL_INVALID_DEVICE_QUEUE)
+#undef IRVOL_CL_CODE
+    case -1001:
+      return "CL_PLATFORM_NOT_FOUND_KHR";
+    default:
+      return "CL error " + std::to_string(code);
+  }
+}
+
+void rethrow_cl_error(const cl::Error& e, const std::string& context) {
+  std::string text = std::string(e.what()) + ": " + cl_error_name(e.err());
+  if (!context.empty()) text += " (" + context + ")";
+  throw DeviceError(text);
+}
+
+namespace {
+
+std::string device_type_name(cl_device_type type) {
+  if (type & CL_DEVICE_TYPE_GPU) return "GPU";
+  if (type & CL_DEVICE_TYPE_CPU) return "CPU";
+  if (type & CL_DEVICE_TYPE_ACCELERATOR) return "accelerator";
+  if (type & CL_DEVICE_TYPE_CUSTOM) return "custom";
+  return "other";
+}
+
+bool has_extension(const std::string& extensions, const std::string& name) {
+  std::istringstream words(extensions);
+  std::string word;
+  while (words >> word) {
+    if (word == name) return true;
+  }
+  return false;
+}
+
+DeviceInfo describe(const cl::Platform& platform, const cl::Device& device, int platform_index, int device_index) {
+  DeviceInfo info;
+  info.platform_index = platform_index;
+  info.device_index = device_index;
+  info.platform_name = platform.getInfo<CL_PLATFORM_NAME>();
+  info.platform_version = platform.getInfo<CL_PLATFORM_VERSION>();
+  info.name = device.getInfo<CL_DEVICE_NAME>();
+  info.vendor = device.getInfo<CL_DEVICE_VENDOR>();
+  const cl_device_type type = device.getInfo<CL_DEVICE_TYPE>();
+  info.type = device_type_name(type);
+  info.is_gpu = (type & CL_DEVICE_TYPE_GPU) != 0;
+  info.device_version = device.getInfo<CL_DEVICE_VERSION>();
+  info.driver_version = device.getInfo<CL_DRIVER_VERSION>();
+  info.opencl_c_version = device.getInfo<CL_DEVICE_OPENCL_C_VERSION>();
+  info.compute_units = device.getInfo<CL_DEVICE_MAX_COMPUTE_UNITS>();
+  info.global_mem_bytes = device.getInfo<CL_DEVICE_GLOBAL_MEM_SIZE>();
+  info.max_alloc_bytes = device.getInfo<CL_DEVICE_MAX_MEM_ALLOC_SIZE>();
+  info.max_work_group_size = device.getInfo<CL_DEVICE_MAX_WORK_GROUP_SIZE>();
+  const std::string extensions = device.getInfo<CL_DEVICE_EXTENSIONS>();
+  info.gl_sharing = has_extension(extensions, "cl_khr_gl_sharing");
+  info.fp16 = has_extension(extensions, "cl_khr_fp16");
+  info.fp64 = has_extension(extensions, "cl_khr_fp64");
+  // OpenCL 2.x makes 3D image writes core; 3.0 makes them optional again, so only trust the extension there.
+  const bool images = device.getInfo<CL_DEVICE_IMAGE_SUPPORT>() != CL_FALSE;
+  const bool cl2x = info.device_version.rfind("OpenCL 2.", 0) == 0;
+  info.image3d_writes = images && (has_extension(extensions, "cl_khr_3d_image_writes") || cl2x);
+  return info;
+}
+
+std::vector<cl::Platform> platforms_or_throw() {
+  std::vector<cl::Platform> platforms;
+  try {
+    cl::Platform::get(&platforms);
+  } catch (const cl::Error& e) {
+    if (e.err() == -1001 /* CL_PLATFORM_NOT_FOUND_KHR */) {
+      throw DeviceError("no OpenCL platform is installed (clGetPlatformIDs: CL_PLATFORM_NOT_FOUND_KHR); "
+                        "install an ICD such as pocl-opencl-icd");
+    }
+    rethrow_cl_error(e);
+  }
+  if (platforms.empty()) {
+    throw DeviceError("no OpenCL platform is installed; install an ICD such as pocl-opencl-icd");
+  }
+  return platforms;
+}
+
+std::vector<cl::Device> devices_of(const cl::Platform& platform) {
+  std::vector<cl::Device> devices;
+  try {
+    platform.getDevices(CL_DEVICE_TYPE_ALL, &devices);
+  } catch (const cl::Error& e) {
+    if (e.err() != CL_DEVICE_NOT_FOUND) rethrow_cl_error(e);
+  }
+  return devices;
+}
+
+int parse_index(const std::string& text, const std::string& what) {
+  std::size_t used = 0;
+  int value = -1;
+  try {
+    value = std::stoi(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != text.size() || value < 0) {
+    throw UsageError(what + ": expected a non-negative integer, got '" + text + "'");
+  }
+  return value;
+}
+
+}  // namespace
+
+std::vector<DeviceInfo> list_devices() {
+  try {
+    std::vector<DeviceInfo> out;
+    const auto platforms = platforms_or_throw();
+    for (std::size_t p = 0; p < platforms.size(); ++p) {
+      const auto devices = devices_of(platforms[p]);
+      for (std::size_t d = 0; d < devices.size(); ++d) {
+        out.push_back(describe(platforms[p], devices[d], static_cast<int>(p), static_cast<int>(d)));
+      }
+    }
+    return out;
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "listing OpenCL devices");
+  }
+}
+
+DeviceSelection device_selection_from_env() {
+  DeviceSelection selection;
+  const char* value = std::getenv("IRVOL_DEVICE");
+  if (value == nullptr || *value == '\0') return selection;
+  const std::string text(value);
+  const auto dot = text.find('.');
+  selection.platform = parse_index(text.substr(0, dot), "IRVOL_DEVICE platform (expected P.D)");
+  if (dot != std::string::npos) selection.device = parse_index(text.substr(dot + 1), "IRVOL_DEVICE device (expected P.D)");
+  return selection;
+}
+
+Device Device::open(const DeviceSelection& selection) {
+  try {
+    const auto platforms = platforms_or_throw();
+    int platform_index = -1;
+    int device_index = -1;
+    if (selection.platform >= 0) {
+      if (selection.platform >= static_cast<int>(platforms.size())) {
+        throw UsageError("platform " + std::to_string(selection.platform) + " does not exist (there are " +
+                         std::to_string(platforms.size()) + "; see `irvol devices`)");
+      }
+      const auto devices = devices_of(platforms[static_cast<std::size_t>(selection.platform)]);
+      const int wanted = selection.device < 0 ? 0 : selection.device;
+      if (wanted >= static_cast<int>(devices.size())) {
+        throw UsageError("device " + std::to_string(wanted) + " of platform " + std::to_string(selection.platform) +
+                         " does not exist (it has " + std::to_string(devices.size()) + "; see `irvol devices`)");
+      }
+      platform_index = selection.platform;
+      device_index = wanted;
+    } else if (selection.device >= 0) {
+      throw UsageError("--device needs --platform (or IRVOL_DEVICE=P.D)");
+    } else {
+      // Default: the first GPU anywhere, else the first CPU, else the first device of any kind.
+      for (cl_device_type wanted : {cl_device_type(CL_DEVICE_TYPE_GPU), cl_device_type(CL_DEVICE_TYPE_CPU),
+                                    cl_device_type(CL_DEVICE_TYPE_ALL)}) {
+        for (std::size_t p = 0; p < platforms.size() && platform_index < 0; ++p) {
+          const auto devices = devices_of(platforms[p]);
+          for (std::size_t d = 0; d < devices.size(); ++d) {
+            if (devices[d].getInfo<CL_DEVICE_TYPE>() & wanted) {
+              platform_index = static_cast<int>(p);
+              device_index = static_cast<int>(d);
+              break;
+            }
+          }
+        }
+        if (platform_index >= 0) break;
+      }
+      if (platform_index < 0) throw DeviceError("the installed OpenCL platforms list no device");
+    }
+
+    auto impl = std::make_shared<Impl>();
+    impl->platform = platforms[static_cast<std::size_t>(platform_index)];
+    impl->device = devices_of(impl->platform)[static_cast<std::size_t>(device_index)];
+    impl->info = describe(impl->platform, impl->device, platform_index, device_index);
+    impl->context = cl::Context(impl->device);
+    impl->queue = cl::CommandQueue(impl->context, impl->device, CL_QUEUE_PROFILING_ENABLE);
+    return Device(std::move(impl));
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "opening an OpenCL device");
+  }
+}
+
+const DeviceInfo& Device::info() const { return impl_->info; }
+
+cl::Program Device::Impl::program(const std::string& source_name, const std::string& options) {
+  const std::string source = kernel_source(source_name);
+  // The context is per device, so the device is part of the key implicitly; the driver version is kept in
+  // the key so that a cache shared across sessions could never hand out a stale binary.
+  const auto key = std::make_tuple(info.driver_version + "|" + source_name, options, std::hash<std::string>{}(source));
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (auto it = programs_.find(key); it != programs_.end()) return it->second;
+  cl::Program program(context, source);
+  try {
+    program.build(std::vector<cl::Device>{device}, options.c_str());
+  } catch (const cl::BuildError& e) {
+    std::string text = "clBuildProgram: " + cl_error_name(e.err()) + " building " + source_name + " with options '" +
+                       options + "'";
+    for (const auto& [dev, log] : e.getBuildLog()) {
+      text += "\n--- build log for " + dev.getInfo<CL_DEVICE_NAME>() + " ---\n" + log;
+    }
+    throw DeviceError(text);
+  } catch (const cl::Error& e) {
+    std::string text = "clBuildProgram: " + cl_error_name(e.err()) + " building " + source_name;
+    try {
+      text += "\n--- build log ---\n" + program.getBuildInfo<CL_PROGRAM_BUILD_LOG>(device);
+    } catch (const cl::Error&) {
+    }
+    throw DeviceError(text);
+  }
+  programs_.emplace(key, program);
+  return program;
+}
+
+namespace {
+std::string mib(std::uint64_t bytes) {
+  std::ostringstream out;
+  out.setf(std::ios::fixed);
+  out.precision(1);
+  out << static_cast<double>(bytes) / (1024.0 * 1024.0) << " MiB";
+  return out.str();
+}
+}  // namespace
+
+void Device::Impl::check_allocation(const std::string& what, std::uint64_t bytes, std::uint64_t total_bytes) const {
+  if (bytes > info.max_alloc_bytes) {
+    throw UsageError(what + " needs one buffer of " + mib(bytes) + " but the device '" + info.name +
+                     "' allows at most " + mib(info.max_alloc_bytes) + " per allocation (CL_DEVICE_MAX_MEM_ALLOC_SIZE)");
+  }
+  if (total_bytes > info.global_mem_bytes) {
+    throw UsageError(what + " needs " + mib(total_bytes) + " of device memory but the device '" + info.name +
+                     "' has " + mib(info.global_mem_bytes) + " (CL_DEVICE_GLOBAL_MEM_SIZE)");
+  }
+}
+
+}  // namespace irvol
