@@ -54,7 +54,6 @@ add_library(irvol_core STATIC
   host/src/sim/lights.cpp
   host/src/sim/simulation.cpp
   host/src/reference/reference.cpp
-  host/src/lookup/lookup.cpp
   host/src/io/io.cpp
   host/src/io/png.cpp
   ${IRVOL_EMBEDDED_KERNELS_CPP}
@@ -72,6 +71,7 @@ add_executable(irvol
   host/cli/cmd_devices.cpp
   host/cli/cmd_simulate.cpp
   host/cli/slices.cpp
+
 )
 target_include_directories(irvol PRIVATE host/cli)
 target_link_libraries(irvol PRIVATE irvol_core irvol_warnings CLI11::CLI11 nlohmann_json::nlohmann_json)

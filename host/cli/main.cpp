@@ -1,1 +1,32 @@
-// placeholder: being written
+// irvol: the command line. Thin: parsing and printing here, everything else in the library.
+#include <iostream>
+
+#include "commands.hpp"
+#include "irvol/error.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"irvol: dynamic irradiance volumes (volumetric indirect illumination) in OpenCL"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "irvol 0.1.0");
+  std::function<int()> devices = irvol::cli::add_devices_command(app);
+  std::function<int()> simulate = irvol::cli::add_simulate_command(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    if (app.got_subcommand("devices")) return devices();
+    if (app.got_subcommand("simulate")) return simulate();
+  } catch (const irvol::Error& e) {
+    std::cerr << "irvol: error: " << e.what() << "\n";
+    return 1;
+  } catch (const std::bad_alloc&) {
+    std::cerr << "irvol: error: out of host memory\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "irvol: error: " << e.what() << "\n";
+    return 1;
+  }
+  return 2;
+}

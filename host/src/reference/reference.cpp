@@ -1,1 +1,269 @@
-// placeholder: being written
+#include "irvol/reference.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "irvol/error.hpp"
+
+namespace irvol {
+
+const std::array<glm::ivec3, 26>& neighbour_offsets() {
+  // Same order as NEIGHBOUR_OFFSETS in kernels/grid.clh.
+  static const std::array<glm::ivec3, 26> offsets = {{
+      {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1},
+      {0, -1, -1}, {-1, 0, -1}, {1, 0, -1}, {0, 1, -1},
+      {-1, -1, 0}, {1, -1, 0}, {-1, 1, 0}, {1, 1, 0},
+      {0, -1, 1}, {-1, 0, 1}, {1, 0, 1}, {0, 1, 1},
+      {-1, -1, -1}, {1, -1, -1}, {-1, 1, -1}, {1, 1, -1},
+      {-1, -1, 1}, {1, -1, 1}, {-1, 1, 1}, {1, 1, 1},
+  }};
+  return offsets;
+}
+
+namespace {
+constexpr std::uint8_t kFlagSolid = 0x80;
+constexpr std::uint8_t kFlagCountMask = 0x1f;
+
+bool inside(const glm::ivec3& dims, const glm::ivec3& c) {
+  return c.x >= 0 && c.y >= 0 && c.z >= 0 && c.x < dims.x && c.y < dims.y && c.z < dims.z;
+}
+std::size_t index_of(const glm::ivec3& dims, const glm::ivec3& c) {
+  return static_cast<std::size_t>(c.x) +
+         static_cast<std::size_t>(dims.x) * (static_cast<std::size_t>(c.y) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(c.z));
+}
+bool any_positive(const glm::vec3& v) { return v.x > 0.0f || v.y > 0.0f || v.z > 0.0f; }
+}  // namespace
+
+std::vector<std::uint8_t> cell_flags(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid, int neighbours) {
+  std::vector<std::uint8_t> flags(solid.size());
+  for (int k = 0; k < dims.z; ++k) {
+    for (int j = 0; j < dims.y; ++j) {
+      for (int i = 0; i < dims.x; ++i) {
+        const glm::ivec3 c(i, j, k);
+        int count = 0;
+        for (int n = 0; n < neighbours; ++n) {
+          const glm::ivec3 q = c + neighbour_offsets()[static_cast<std::size_t>(n)];
+          if (inside(dims, q) && !solid[index_of(dims, q)]) ++count;
+        }
+        const std::size_t ci = index_of(dims, c);
+        flags[ci] = static_cast<std::uint8_t>((solid[ci] ? kFlagSolid : 0) | count);
+      }
+    }
+  }
+  return flags;
+}
+
+float round_to_half(float x) {
+  if (std::isnan(x)) return x;
+  const float half_max = 65504.0f;
+  x = std::min(x, half_max);
+  x = std::max(x, -half_max);
+  // Below the smallest normal half (2^-14) halves are spaced 2^-24 apart; above, they keep 11 significant bits.
+  // Scaling by powers of two is exact, and nearbyint rounds to nearest even in the default rounding mode.
+  if (std::fabs(x) < std::ldexp(1.0f, -14)) return std::ldexp(std::nearbyint(std::ldexp(x, 24)), -24);
+  int exponent = 0;
+  std::frexp(x, &exponent);
+  return std::ldexp(std::nearbyint(std::ldexp(x, 11 - exponent)), exponent - 11);
+}
+
+void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
+                       const std::vector<glm::vec3>& a, std::vector<glm::vec3>& b) {
+  b.assign(a.size(), glm::vec3(0.0f));
+  const bool half = params.storage == Storage::Half;
+  for (int k = 0; k < dims.z; ++k) {
+    for (int j = 0; j < dims.y; ++j) {
+      for (int i = 0; i < dims.x; ++i) {
+        const glm::ivec3 c(i, j, k);
+        glm::vec3 sum(0.0f);
+        int lit = 0;
+        for (int n = 0; n < params.neighbours; ++n) {
+          const glm::ivec3 q = c + neighbour_offsets()[static_cast<std::size_t>(n)];
+          if (!inside(dims, q)) continue;  // cells outside the grid do not exist
+          const std::size_t qi = index_of(dims, q);
+          if (flags[qi] & kFlagSolid) continue;
+          sum.x = sum.x + a[qi].x;
+          sum.y = sum.y + a[qi].y;
+          sum.z = sum.z + a[qi].z;
+          if (any_positive(a[qi])) ++lit;
+        }
+        const std::size_t ci = index_of(dims, c);
+        const bool solid = (flags[ci] & kFlagSolid) != 0;
+        const int count = flags[ci] & kFlagCountMask;
+        float divisor = 0.0f;
+        float factor = 1.0f;
+        switch (params.kernel) {
+          case KernelKind::Blur:  // divides by the full neighbourhood size, whatever the borders
+            divisor = static_cast<float>(params.neighbours);
+            break;
+          case KernelKind::Contribution:
+            divisor = static_cast<float>(count);
+            factor = params.preservation;
+            break;
+          case KernelKind::Final:
+            divisor = static_cast<float>(solid ? lit : count);
+            factor = params.preservation;
+            break;
+        }
+        glm::vec3 result(0.0f);
+        if (divisor > 0.0f) {
+          result.x = sum.x / divisor;
+          result.y = sum.y / divisor;
+          result.z = sum.z / divisor;
+          if (params.kernel != KernelKind::Blur) {
+            result.x = result.x * factor;
+            result.y = result.y * factor;
+            result.z = result.z * factor;
+          }
+        }
+        if (half) result = glm::vec3(round_to_half(result.x), round_to_half(result.y), round_to_half(result.z));
+        b[ci] = result;
+      }
+    }
+  }
+}
+
+float reference_max_abs_diff(const std::vector<glm::vec3>& a, const std::vector<glm::vec3>& b) {
+  float m = 0.0f;
+  for (std::size_t c = 0; c < a.size(); ++c) {
+    for (int ch = 0; ch < 3; ++ch) {
+      const float d = std::fabs(b[c][ch] - a[c][ch]);
+      if (std::isnan(d)) return d;
+      m = std::max(m, d);
+    }
+  }
+  return m;
+}
+
+void world_to_grid_samples(const GridSpec& grid, const std::vector<glm::vec3>& points,
+                           const std::vector<glm::vec3>& normals, std::vector<glm::vec3>& grid_points,
+                           std::vector<glm::vec3>& grid_normals) {
+  grid_points.resize(points.size());
+  grid_normals.assign(points.size(), glm::vec3(0.0f));
+  const glm::vec3 origin = grid.world_to_grid(glm::vec3(0.0f));
+  for (std::size_t p = 0; p < points.size(); ++p) {
+    grid_points[p] = grid.world_to_grid(points[p]);
+    if (p < normals.size()) {
+      // Grid space is a uniform scaling and translation of world space, so directions keep their direction.
+      const glm::vec3 d = grid.world_to_grid(normals[p]) - origin;
+      const float length = std::sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+      if (length > 0.0f && std::isfinite(length)) grid_normals[p] = d / length;
+    }
+  }
+}
+
+std::vector<glm::vec3> reference_lookup(const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
+                                        const std::vector<glm::vec3>& light, const std::vector<glm::vec3>& grid_points,
+                                        const std::vector<glm::vec3>& grid_normals, const LookupOptions& options) {
+  std::vector<glm::vec3> out(grid_points.size());
+  for (std::size_t p = 0; p < grid_points.size(); ++p) {
+    glm::vec3 g = grid_points[p];
+    if (options.normal_aware) {
+      const glm::vec3 n = grid_normals[p];
+      g = glm::vec3(g.x + n.x * options.normal_offset_cells, g.y + n.y * options.normal_offset_cells,
+                    g.z + n.z * options.normal_offset_cells);
+    }
+    const glm::vec3 u = g - glm::vec3(0.5f);
+    const glm::vec3 base(std::floor(u.x), std::floor(u.y), std::floor(u.z));
+    const glm::vec3 t = u - base;
+    const glm::ivec3 lower(base);
+    glm::vec3 plain(0.0f), kept(0.0f);
+    float kept_weight = 0.0f;
+    for (int dz = 0; dz < 2; ++dz) {
+      for (int dy = 0; dy < 2; ++dy) {
+        for (int dx = 0; dx < 2; ++dx) {
+          const glm::ivec3 c(std::clamp(lower.x + dx, 0, dims.x - 1), std::clamp(lower.y + dy, 0, dims.y - 1),
+                             std::clamp(lower.z + dz, 0, dims.z - 1));
+          const float wx = dx ? t.x : 1.0f - t.x;
+          const float wy = dy ? t.y : 1.0f - t.y;
+          const float wz = dz ? t.z : 1.0f - t.z;
+          const float w = wx * wy * wz;
+          const std::size_t ci = index_of(dims, c);
+          const glm::vec3 v = light[ci];
+          plain = glm::vec3(plain.x + v.x * w, plain.y + v.y * w, plain.z + v.z * w);
+          if (options.normal_aware && !(flags[ci] & kFlagSolid) && any_positive(v)) {
+            kept = glm::vec3(kept.x + v.x * w, kept.y + v.y * w, kept.z + v.z * w);
+            kept_weight = kept_weight + w;
+          }
+        }
+      }
+    }
+    out[p] = (options.normal_aware && kept_weight > 0.0f)
+                 ? glm::vec3(kept.x / kept_weight, kept.y / kept_weight, kept.z / kept_weight)
+                 : plain;
+  }
+  return out;
+}
+
+ReferenceSimulation::ReferenceSimulation(const GridSpec& grid, std::vector<std::uint8_t> solid,
+                                         const SimulationParams& params)
+    : grid_(grid), solid_(std::move(solid)), params_(params) {
+  params_.validate();
+  if (solid_.size() != grid_.cell_count()) throw UsageError("solid mask size does not match the grid");
+  flags_ = cell_flags(grid_.dims, solid_, params_.neighbours);
+  reset();
+}
+
+void ReferenceSimulation::set_params(const SimulationParams& params) {
+  params.validate();
+  const bool to_half = params.storage == Storage::Half && params_.storage != Storage::Half;
+  params_ = params;
+  flags_ = cell_flags(grid_.dims, solid_, params_.neighbours);
+  if (to_half) {
+    for (glm::vec3& v : a_) v = glm::vec3(round_to_half(v.x), round_to_half(v.y), round_to_half(v.z));
+  }
+}
+
+void ReferenceSimulation::set_lights(const std::vector<PointLight>& lights) {
+  placements_ = place_lights(grid_, solid_, lights);
+  injection_ = injection_from(grid_, placements_);
+}
+
+void ReferenceSimulation::inject(std::vector<glm::vec3>& target) const {
+  const bool half = params_.storage == Storage::Half;
+  for (std::size_t n = 0; n < injection_.cells.size(); ++n) {
+    glm::vec3 color = injection_.colors[n];
+    if (half) color = glm::vec3(round_to_half(color.x), round_to_half(color.y), round_to_half(color.z));
+    target[static_cast<std::size_t>(injection_.cells[n])] = color;
+  }
+}
+
+void ReferenceSimulation::reset() {
+  a_.assign(grid_.cell_count(), glm::vec3(0.0f));
+  b_.assign(grid_.cell_count(), glm::vec3(0.0f));
+  inject(a_);
+  updates_ = 0;
+}
+
+void ReferenceSimulation::step(int updates) {
+  for (int u = 0; u < updates; ++u) step_measuring_change();
+}
+
+float ReferenceSimulation::step_measuring_change() {
+  reference_diffuse(params_, grid_.dims, flags_, a_, b_);
+  inject(b_);
+  const float change = reference_max_abs_diff(a_, b_);
+  std::swap(a_, b_);
+  ++updates_;
+  return change;
+}
+
+std::vector<float> ReferenceSimulation::light_flat() const {
+  std::vector<float> out;
+  out.reserve(a_.size() * 3);
+  for (const glm::vec3& v : a_) {
+    out.push_back(v.x);
+    out.push_back(v.y);
+    out.push_back(v.z);
+  }
+  return out;
+}
+
+std::vector<glm::vec3> ReferenceSimulation::lookup(const std::vector<glm::vec3>& points,
+                                                   const std::vector<glm::vec3>& normals,
+                                                   const LookupOptions& options) const {
+  std::vector<glm::vec3> gp, gn;
+  world_to_grid_samples(grid_, points, normals, gp, gn);
+  return reference_lookup(grid_.dims, flags_, a_, gp, gn, options);
+}
+
+}  // namespace irvol

@@ -1,1 +1,95 @@
-// placeholder: being written
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <sstream>
+
+#include "irvol/reference.hpp"
+#include "irvol/simulation.hpp"
+
+namespace irvol {
+
+namespace {
+std::string cell_text(const glm::ivec3& c) {
+  std::ostringstream out;
+  out << "(" << c.x << ", " << c.y << ", " << c.z << ")";
+  return out.str();
+}
+}  // namespace
+
+std::vector<LightPlacement> place_lights(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                         const std::vector<PointLight>& lights) {
+  std::vector<LightPlacement> placements;
+  for (std::size_t l = 0; l < lights.size(); ++l) {
+    LightPlacement p;
+    p.light = static_cast<int>(l);
+    p.position = lights[l].position;
+    p.color = lights[l].color;
+    const glm::vec3 g = grid.world_to_grid(p.position);
+    if (!std::isfinite(g.x) || !std::isfinite(g.y) || !std::isfinite(g.z)) {
+      p.note = "position is not finite; injects nothing";
+      placements.push_back(p);
+      continue;
+    }
+    // floor() of a float far outside the grid does not fit an int: test the range in float first.
+    const glm::vec3 fl = glm::floor(g);
+    if (fl.x < 0.0f || fl.y < 0.0f || fl.z < 0.0f || fl.x >= static_cast<float>(grid.dims.x) ||
+        fl.y >= static_cast<float>(grid.dims.y) || fl.z >= static_cast<float>(grid.dims.z)) {
+      p.note = "outside the grid; injects nothing";
+      placements.push_back(p);
+      continue;
+    }
+    const glm::ivec3 cell(static_cast<int>(fl.x), static_cast<int>(fl.y), static_cast<int>(fl.z));
+    if (!solid[grid.index(cell.x, cell.y, cell.z)]) {
+      p.cell = cell;
+      p.injected = true;
+      placements.push_back(p);
+      continue;
+    }
+    // The light's cell is solid: take the non-solid neighbour whose centre is nearest to the light.
+    bool found = false;
+    float best_distance = 0.0f;
+    std::size_t best_index = 0;
+    glm::ivec3 best_cell{-1};
+    for (const glm::ivec3& offset : neighbour_offsets()) {
+      const glm::ivec3 q = cell + offset;
+      if (!grid.inside(q.x, q.y, q.z)) continue;
+      const std::size_t qi = grid.index(q.x, q.y, q.z);
+      if (solid[qi]) continue;
+      const glm::vec3 d = glm::vec3(q) + glm::vec3(0.5f) - g;
+      const float distance = d.x * d.x + d.y * d.y + d.z * d.z;
+      if (!found || distance < best_distance || (distance == best_distance && qi < best_index)) {
+        found = true;
+        best_distance = distance;
+        best_index = qi;
+        best_cell = q;
+      }
+    }
+    if (found) {
+      p.cell = best_cell;
+      p.injected = true;
+      p.note = "cell " + cell_text(cell) + " is solid; injected into its nearest non-solid neighbour " + cell_text(best_cell);
+    } else {
+      p.note = "cell " + cell_text(cell) + " and all its neighbours are solid; injects nothing";
+    }
+    placements.push_back(p);
+  }
+  return placements;
+}
+
+Injection injection_from(const GridSpec& grid, const std::vector<LightPlacement>& placements) {
+  std::map<std::int32_t, glm::vec3> per_cell;
+  for (const LightPlacement& p : placements) {
+    if (!p.injected) continue;
+    const auto index = static_cast<std::int32_t>(grid.index(p.cell.x, p.cell.y, p.cell.z));
+    auto [it, inserted] = per_cell.emplace(index, glm::vec3(0.0f));
+    it->second += p.color;
+  }
+  Injection injection;
+  for (const auto& [cell, color] : per_cell) {
+    injection.cells.push_back(cell);
+    injection.colors.push_back(color);
+  }
+  return injection;
+}
+
+}  // namespace irvol

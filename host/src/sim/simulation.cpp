@@ -1,1 +1,444 @@
-// placeholder: being written
+#include "irvol/simulation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+
+#include "cl/device_impl.hpp"
+#include "irvol/error.hpp"
+#include "irvol/reference.hpp"
+
+namespace irvol {
+
+std::string to_string(KernelKind kind) {
+  switch (kind) {
+    case KernelKind::Blur:
+      return "blur";
+    case KernelKind::Contribution:
+      return "contribution";
+    case KernelKind::Final:
+      return "final";
+  }
+  return "unknown";
+}
+
+KernelKind parse_kernel(const std::string& name) {
+  if (name == "blur") return KernelKind::Blur;
+  if (name == "contribution") return KernelKind::Contribution;
+  if (name == "final") return KernelKind::Final;
+  throw UsageError("unknown kernel '" + name + "': expected blur, contribution or final");
+}
+
+std::string to_string(Storage storage) { return storage == Storage::Half ? "half" : "float"; }
+
+Storage parse_storage(const std::string& name) {
+  if (name == "float") return Storage::Float;
+  if (name == "half") return Storage::Half;
+  throw UsageError("unknown storage '" + name + "': expected float or half");
+}
+
+void SimulationParams::validate() const {
+  if (neighbours != 6 && neighbours != 18 && neighbours != 26) {
+    throw UsageError("neighbours " + std::to_string(neighbours) + ": expected 6, 18 or 26");
+  }
+  if (!(preservation > 0.0f && preservation <= 1.0f)) {
+    throw UsageError("preservation " + std::to_string(preservation) + ": expected a value in (0, 1]");
+  }
+}
+
+std::string SimulationParams::build_options() const {
+  std::string options;
+  switch (kernel) {
+    case KernelKind::Blur:
+      options = "-DKERNEL_BLUR";
+      break;
+    case KernelKind::Contribution:
+      options = "-DKERNEL_CONTRIBUTION";
+      break;
+    case KernelKind::Final:
+      options = "-DKERNEL_FINAL";
+      break;
+  }
+  options += " -DNEIGHBOURS=" + std::to_string(neighbours);
+  if (storage == Storage::Half) options += " -DSTORAGE_HALF";
+  return options;
+}
+
+namespace {
+std::size_t bytes_per_cell(Storage storage) { return storage == Storage::Half ? 4 * sizeof(std::uint16_t) : 4 * sizeof(float); }
+constexpr std::size_t kReduceGroup = 64;
+}  // namespace
+
+struct Simulation::State {
+  explicit State(Device d) : device(std::move(d)) {}
+  Device device;
+  GridSpec grid;
+  std::vector<std::uint8_t> solid;
+  SimulationParams params;
+  std::vector<LightPlacement> placements;
+  Injection injection;
+
+  cl::Buffer a, b;  // a: last written (read by the next update); b: written by the next update
+  DeviceBuffer<std::uint8_t> flags;
+  DeviceBuffer<std::int32_t> inject_cells;
+  DeviceBuffer<cl_float4> inject_colors;
+  DeviceBuffer<cl_uint> change;
+  cl::Kernel diffuse, inject, reduce;
+  int updates = 0;
+
+  Device::Impl& dev() const { return device.impl(); }
+  cl::CommandQueue& queue() const { return dev().queue; }
+  std::size_t cells() const { return grid.cell_count(); }
+  std::size_t light_bytes() const { return cells() * bytes_per_cell(params.storage); }
+
+  void build_kernels() {
+    const std::string options = params.build_options();
+    cl::Program diffuse_program = dev().program("diffuse.cl", options);
+    diffuse = cl::Kernel(diffuse_program, "diffuse");
+    inject = cl::Kernel(diffuse_program, "inject");
+    reduce = cl::Kernel(dev().program("reduce.cl", params.storage == Storage::Half ? "-DSTORAGE_HALF" : ""), "max_abs_diff");
+  }
+
+  void upload_flags() {
+    flags.write(queue(), cell_flags(grid.dims, solid, params.neighbours));
+  }
+
+  void upload_injection() {
+    if (injection.cells.empty()) return;
+    if (inject_cells.size() < injection.cells.size()) {
+      inject_cells = DeviceBuffer<std::int32_t>(dev(), injection.cells.size(), CL_MEM_READ_ONLY);
+      inject_colors = DeviceBuffer<cl_float4>(dev(), injection.cells.size(), CL_MEM_READ_ONLY);
+    }
+    std::vector<cl_float4> colors(injection.colors.size());
+    for (std::size_t n = 0; n < colors.size(); ++n) {
+      colors[n] = {{injection.colors[n].x, injection.colors[n].y, injection.colors[n].z, 0.0f}};
+    }
+    inject_cells.write(queue(), injection.cells);
+    inject_colors.write(queue(), colors);
+  }
+
+  void enqueue_inject(cl::Buffer& target) {
+    if (injection.cells.empty()) return;
+    inject.setArg(0, target);
+    inject.setArg(1, inject_cells.get());
+    inject.setArg(2, inject_colors.get());
+    inject.setArg(3, static_cast<cl_int>(injection.cells.size()));
+    queue().enqueueNDRangeKernel(inject, cl::NullRange, cl::NDRange(injection.cells.size()), cl::NullRange);
+  }
+
+  void enqueue_update() {
+    diffuse.setArg(0, a);
+    diffuse.setArg(1, b);
+    diffuse.setArg(2, flags.get());
+    diffuse.setArg(3, static_cast<cl_int>(grid.dims.x));
+    diffuse.setArg(4, static_cast<cl_int>(grid.dims.y));
+    diffuse.setArg(5, static_cast<cl_int>(grid.dims.z));
+    diffuse.setArg(6, params.preservation);
+    queue().enqueueNDRangeKernel(
+        diffuse, cl::NullRange,
+        cl::NDRange(static_cast<std::size_t>(grid.dims.x), static_cast<std::size_t>(grid.dims.y),
+                    static_cast<std::size_t>(grid.dims.z)),
+        cl::NullRange);
+    enqueue_inject(b);
+  }
+
+  float measure_change() {
+    const cl_uint zero = 0;
+    queue().enqueueWriteBuffer(change.get(), CL_FALSE, 0, sizeof(zero), &zero);
+    const std::size_t groups = std::clamp<std::size_t>((cells() + kReduceGroup - 1) / kReduceGroup, 1, 1024);
+    reduce.setArg(0, a);
+    reduce.setArg(1, b);
+    reduce.setArg(2, static_cast<cl_ulong>(cells()));
+    reduce.setArg(3, change.get());
+    reduce.setArg(4, cl::Local(kReduceGroup * sizeof(float)));
+    queue().enqueueNDRangeKernel(reduce, cl::NullRange, cl::NDRange(groups * kReduceGroup), cl::NDRange(kReduceGroup));
+    cl_uint bits = 0;
+    queue().enqueueReadBuffer(change.get(), CL_TRUE, 0, sizeof(bits), &bits);
+    float value = 0.0f;
+    std::memcpy(&value, &bits, sizeof(value));
+    return value;
+  }
+
+  void swap_buffers() { std::swap(a, b); }
+
+  void allocate_light() {
+    Simulation::check_fits(device, grid, params);
+    a = cl::Buffer(dev().context, CL_MEM_READ_WRITE, light_bytes());
+    b = cl::Buffer(dev().context, CL_MEM_READ_WRITE, light_bytes());
+  }
+
+  void reset() {
+    const std::uint8_t zero = 0;
+    queue().enqueueFillBuffer(a, zero, 0, light_bytes());
+    queue().enqueueFillBuffer(b, zero, 0, light_bytes());
+    enqueue_inject(a);
+    queue().finish();
+    updates = 0;
+  }
+
+  /// Light as float RGB triples, converting from half where needed.
+  std::vector<float> download() const {
+    std::vector<float> rgb(cells() * 3);
+    if (params.storage == Storage::Float) {
+      std::vector<float> raw(cells() * 4);
+      queue().enqueueReadBuffer(a, CL_TRUE, 0, light_bytes(), raw.data());
+      for (std::size_t c = 0; c < cells(); ++c) std::copy_n(&raw[c * 4], 3, &rgb[c * 3]);
+    } else {
+      std::vector<cl_half> raw(cells() * 4);
+      queue().enqueueReadBuffer(a, CL_TRUE, 0, light_bytes(), raw.data());
+      for (std::size_t c = 0; c < cells(); ++c) {
+        for (int ch = 0; ch < 3; ++ch) rgb[c * 3 + ch] = half_to_float(raw[c * 4 + ch]);
+      }
+    }
+    return rgb;
+  }
+
+  void upload(const std::vector<float>& rgb) {
+    if (params.storage == Storage::Float) {
+      std::vector<float> raw(cells() * 4, 0.0f);
+      for (std::size_t c = 0; c < cells(); ++c) std::copy_n(&rgb[c * 3], 3, &raw[c * 4]);
+      queue().enqueueWriteBuffer(a, CL_TRUE, 0, light_bytes(), raw.data());
+    } else {
+      std::vector<cl_half> raw(cells() * 4, 0);
+      for (std::size_t c = 0; c < cells(); ++c) {
+        for (int ch = 0; ch < 3; ++ch) raw[c * 4 + ch] = float_to_half(round_to_half(rgb[c * 3 + ch]));
+      }
+      queue().enqueueWriteBuffer(a, CL_TRUE, 0, light_bytes(), raw.data());
+    }
+  }
+
+  /// Exact for values that round_to_half() produced (every half is a float).
+  static cl_half float_to_half(float x) {
+    std::uint32_t bits = 0;
+    std::memcpy(&bits, &x, sizeof(bits));
+    const std::uint32_t sign = (bits >> 16) & 0x8000u;
+    const float magnitude = std::fabs(x);
+    if (std::isnan(x)) return static_cast<cl_half>(sign | 0x7e00u);
+    if (magnitude >= 65520.0f) return static_cast<cl_half>(sign | 0x7c00u);
+    if (magnitude < std::ldexp(1.0f, -14)) {
+      return static_cast<cl_half>(sign | static_cast<std::uint32_t>(std::nearbyint(std::ldexp(magnitude, 24))));
+    }
+    int exponent = 0;
+    const float mantissa = std::frexp(magnitude, &exponent);  // magnitude = mantissa * 2^exponent, mantissa in [0.5, 1)
+    const auto significand = static_cast<std::uint32_t>(std::nearbyint(std::ldexp(mantissa, 11)));  // 1024..2048
+    const std::uint32_t biased = static_cast<std::uint32_t>(exponent - 1 + 15);
+    return static_cast<cl_half>(sign | ((biased << 10) + (significand - 1024)));
+  }
+
+  static float half_to_float(cl_half h) {
+    const std::uint32_t sign = (h & 0x8000u) ? 1u : 0u;
+    const std::uint32_t exponent = (h >> 10) & 0x1fu;
+    const std::uint32_t fraction = h & 0x3ffu;
+    float value = 0.0f;
+    if (exponent == 0) {
+      value = std::ldexp(static_cast<float>(fraction), -24);
+    } else if (exponent == 31) {
+      value = fraction ? std::nanf("") : INFINITY;
+    } else {
+      value = std::ldexp(static_cast<float>(fraction + 1024), static_cast<int>(exponent) - 25);
+    }
+    return sign ? -value : value;
+  }
+};
+
+void Simulation::check_fits(const Device& device, const GridSpec& grid, const SimulationParams& params) {
+  // In double: a grid whose cell count overflows 64 bits must still be refused with a sensible message.
+  const double cells = static_cast<double>(grid.dims.x) * static_cast<double>(grid.dims.y) * static_cast<double>(grid.dims.z);
+  const double light = cells * static_cast<double>(bytes_per_cell(params.storage));
+  const double total = 2.0 * light + cells;
+  const double limit = 1.8e19;  // beyond uint64_t
+  device.impl().check_allocation("a " + std::to_string(grid.dims.x) + "x" + std::to_string(grid.dims.y) + "x" +
+                                     std::to_string(grid.dims.z) + " grid with " + to_string(params.storage) +
+                                     " storage (two light buffers and one flag byte per cell)",
+                                 light > limit ? UINT64_MAX : static_cast<std::uint64_t>(light),
+                                 total > limit ? UINT64_MAX : static_cast<std::uint64_t>(total));
+}
+
+Simulation::Simulation(Device device, const GridSpec& grid, std::vector<std::uint8_t> solid, const SimulationParams& params)
+    : state_(std::make_unique<State>(std::move(device))) {
+  params.validate();
+  if (solid.size() != grid.cell_count()) {
+    throw UsageError("solid mask has " + std::to_string(solid.size()) + " cells but the grid has " +
+                     std::to_string(grid.cell_count()));
+  }
+  if (grid.cell_count() == 0) throw UsageError("the grid has no cells");
+  State& s = *state_;
+  s.grid = grid;
+  s.solid = std::move(solid);
+  s.params = params;
+  try {
+    s.allocate_light();
+    s.flags = DeviceBuffer<std::uint8_t>(s.dev(), s.cells(), CL_MEM_READ_ONLY);
+    s.change = DeviceBuffer<cl_uint>(s.dev(), 1);
+    s.build_kernels();
+    s.upload_flags();
+    s.reset();
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "creating the simulation on " + s.dev().info.name);
+  }
+}
+
+Simulation::~Simulation() = default;
+Simulation::Simulation(Simulation&&) noexcept = default;
+Simulation& Simulation::operator=(Simulation&&) noexcept = default;
+
+void Simulation::set_params(const SimulationParams& params) {
+  params.validate();
+  State& s = *state_;
+  try {
+    const bool storage_changes = params.storage != s.params.storage;
+    const bool neighbours_change = params.neighbours != s.params.neighbours;
+    std::vector<float> light;
+    if (storage_changes) light = s.download();
+    s.params = params;
+    if (storage_changes) {
+      s.allocate_light();
+      s.upload(light);
+    }
+    s.build_kernels();
+    if (neighbours_change) s.upload_flags();
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "changing simulation parameters");
+  }
+}
+
+const SimulationParams& Simulation::params() const { return state_->params; }
+
+void Simulation::set_lights(const std::vector<PointLight>& lights) {
+  State& s = *state_;
+  s.placements = place_lights(s.grid, s.solid, lights);
+  s.injection = injection_from(s.grid, s.placements);
+  try {
+    s.upload_injection();
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "uploading lights");
+  }
+}
+
+const std::vector<LightPlacement>& Simulation::light_placements() const { return state_->placements; }
+
+void Simulation::reset() {
+  try {
+    state_->reset();
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "resetting the simulation");
+  }
+}
+
+void Simulation::step(int updates) {
+  State& s = *state_;
+  try {
+    for (int u = 0; u < updates; ++u) {
+      s.enqueue_update();
+      s.swap_buffers();
+      ++s.updates;
+    }
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "running an update");
+  }
+}
+
+float Simulation::step_measuring_change() {
+  State& s = *state_;
+  try {
+    s.enqueue_update();
+    const float change = s.measure_change();
+    s.swap_buffers();
+    ++s.updates;
+    return change;
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "running an update");
+  }
+}
+
+ConvergenceReport Simulation::run_until_converged(float tolerance, int max_updates) {
+  ConvergenceReport report;
+  while (report.updates < max_updates) {
+    report.last_change = step_measuring_change();
+    ++report.updates;
+    if (report.last_change < tolerance) {
+      report.converged = true;
+      break;
+    }
+  }
+  return report;
+}
+
+void Simulation::finish() {
+  try {
+    state_->queue().finish();
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "waiting for updates");
+  }
+}
+
+void Simulation::set_light(const std::vector<float>& rgb) {
+  if (rgb.size() != state_->cells() * 3) {
+    throw UsageError("set_light: expected " + std::to_string(state_->cells() * 3) + " floats, got " +
+                     std::to_string(rgb.size()));
+  }
+  try {
+    state_->upload(rgb);
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "uploading light");
+  }
+}
+
+std::vector<float> Simulation::download_light() const {
+  try {
+    return state_->download();
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "reading the light back");
+  }
+}
+
+std::vector<glm::vec3> Simulation::lookup(const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
+                                          const LookupOptions& options) const {
+  State& s = *state_;
+  if (points.empty()) return {};
+  std::vector<glm::vec3> grid_points, grid_normals;
+  world_to_grid_samples(s.grid, points, normals, grid_points, grid_normals);
+  try {
+    const std::string defines = std::string(s.params.storage == Storage::Half ? "-DSTORAGE_HALF" : "") +
+                                (options.normal_aware ? " -DNORMAL_AWARE" : "");
+    cl::Kernel kernel(s.dev().program("lookup.cl", defines), "lookup");
+    std::vector<cl_float4> p(points.size()), n(points.size());
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      p[i] = {{grid_points[i].x, grid_points[i].y, grid_points[i].z, 0.0f}};
+      n[i] = {{grid_normals[i].x, grid_normals[i].y, grid_normals[i].z, 0.0f}};
+    }
+    DeviceBuffer<cl_float4> points_buffer(s.dev(), p.size(), CL_MEM_READ_ONLY);
+    DeviceBuffer<cl_float4> normals_buffer(s.dev(), n.size(), CL_MEM_READ_ONLY);
+    DeviceBuffer<cl_float4> out(s.dev(), p.size(), CL_MEM_WRITE_ONLY);
+    points_buffer.write(s.queue(), p);
+    normals_buffer.write(s.queue(), n);
+    kernel.setArg(0, s.a);
+    kernel.setArg(1, s.flags.get());
+    kernel.setArg(2, static_cast<cl_int>(s.grid.dims.x));
+    kernel.setArg(3, static_cast<cl_int>(s.grid.dims.y));
+    kernel.setArg(4, static_cast<cl_int>(s.grid.dims.z));
+    kernel.setArg(5, points_buffer.get());
+    kernel.setArg(6, normals_buffer.get());
+    kernel.setArg(7, options.normal_offset_cells);
+    kernel.setArg(8, static_cast<cl_int>(p.size()));
+    kernel.setArg(9, out.get());
+    s.queue().enqueueNDRangeKernel(kernel, cl::NullRange, cl::NDRange(p.size()), cl::NullRange);
+    const std::vector<cl_float4> values = out.read(s.queue());
+    std::vector<glm::vec3> result(values.size());
+    for (std::size_t i = 0; i < values.size(); ++i) result[i] = glm::vec3(values[i].s[0], values[i].s[1], values[i].s[2]);
+    return result;
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "looking up irradiance");
+  }
+}
+
+int Simulation::updates_run() const { return state_->updates; }
+const GridSpec& Simulation::grid() const { return state_->grid; }
+const std::vector<std::uint8_t>& Simulation::solid() const { return state_->solid; }
+const DeviceInfo& Simulation::device_info() const { return state_->dev().info; }
+std::uint64_t Simulation::device_bytes() const {
+  return 2 * state_->light_bytes() + state_->cells();
+}
+
+}  // namespace irvol

@@ -1,1 +1,275 @@
-// placeholder: being written
+// Voxelization (METHOD.md section 2): every cell whose closed box overlaps a triangle becomes solid.
+//
+// The CPU reference and kernels/voxelize.cl run the same candidate loop and the same float operations in
+// the same order (no FMA contraction on either side), so their masks agree byte for byte. Any change to
+// the overlap test or the loop here must be made there too.
+#include "irvol/voxelize.hpp"
+
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "cl/device_impl.hpp"
+#include "irvol/device.hpp"
+#include "irvol/error.hpp"
+
+namespace irvol {
+namespace {
+
+static_assert(sizeof(glm::vec3) == 3 * sizeof(float), "triangles are uploaded as packed floats");
+
+float min3(float a, float b, float c) {
+  const float ab = a < b ? a : b;
+  return ab < c ? ab : c;
+}
+float max3(float a, float b, float c) {
+  const float ab = a > b ? a : b;
+  return ab > c ? ab : c;
+}
+
+/// True when the projections p0..p2 of the triangle onto an axis lie strictly beyond the box's projected
+/// radius r on one side. A zero axis gives p = r = 0 and never separates.
+bool separated(float p0, float p1, float p2, float r) { return min3(p0, p1, p2) > r || max3(p0, p1, p2) < -r; }
+
+/// A triangle with what the separating-axis test needs that does not depend on the box.
+struct PreparedTriangle {
+  glm::vec3 v[3];
+  glm::vec3 edge[3];  ///< v1 - v0, v2 - v1, v0 - v2, taken before translation (one rounding fewer)
+  glm::vec3 normal;   ///< edge0 x edge1; zero for degenerate triangles, whose plane axis then separates nothing
+};
+
+PreparedTriangle prepare(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c) {
+  PreparedTriangle t;
+  t.v[0] = a;
+  t.v[1] = b;
+  t.v[2] = c;
+  t.edge[0] = glm::vec3(b.x - a.x, b.y - a.y, b.z - a.z);
+  t.edge[1] = glm::vec3(c.x - b.x, c.y - b.y, c.z - b.z);
+  t.edge[2] = glm::vec3(a.x - c.x, a.y - c.y, a.z - c.z);
+  const glm::vec3& e0 = t.edge[0];
+  const glm::vec3& e1 = t.edge[1];
+  t.normal = glm::vec3(e0.y * e1.z - e0.z * e1.y, e0.z * e1.x - e0.x * e1.z, e0.x * e1.y - e0.y * e1.x);
+  return t;
+}
+
+/// Separating-axis test of a prepared triangle against the closed box centre +- half (Akenine-Moller 2001:
+/// the box's three face normals, the triangle's normal, and the nine products edge x box axis). Every axis
+/// projects all three vertices, so an axis computed inexactly (a nearly degenerate triangle's normal) can
+/// only fail to separate, never separate wrongly. Mirrored operation for operation in kernels/voxelize.cl.
+bool overlaps(const PreparedTriangle& t, const glm::vec3& centre, const glm::vec3& half) {
+  glm::vec3 w[3];
+  for (int i = 0; i < 3; ++i) {
+    w[i] = glm::vec3(t.v[i].x - centre.x, t.v[i].y - centre.y, t.v[i].z - centre.z);
+  }
+  // The box's face normals: the triangle's bounding box against the box.
+  if (separated(w[0].x, w[1].x, w[2].x, half.x)) return false;
+  if (separated(w[0].y, w[1].y, w[2].y, half.y)) return false;
+  if (separated(w[0].z, w[1].z, w[2].z, half.z)) return false;
+
+  // The triangle's normal: the plane against the box.
+  {
+    const glm::vec3& n = t.normal;
+    const float r = half.x * std::fabs(n.x) + half.y * std::fabs(n.y) + half.z * std::fabs(n.z);
+    float p[3];
+    for (int i = 0; i < 3; ++i) p[i] = n.x * w[i].x + n.y * w[i].y + n.z * w[i].z;
+    if (separated(p[0], p[1], p[2], r)) return false;
+  }
+
+  // Each edge crossed with each box axis: e x X = (0, e.z, -e.y), e x Y = (-e.z, 0, e.x), e x Z = (e.y, -e.x, 0).
+  for (const glm::vec3& e : t.edge) {
+    float p[3];
+    const float rx = half.y * std::fabs(e.z) + half.z * std::fabs(e.y);
+    for (int i = 0; i < 3; ++i) p[i] = e.z * w[i].y - e.y * w[i].z;
+    if (separated(p[0], p[1], p[2], rx)) return false;
+
+    const float ry = half.x * std::fabs(e.z) + half.z * std::fabs(e.x);
+    for (int i = 0; i < 3; ++i) p[i] = e.x * w[i].z - e.z * w[i].x;
+    if (separated(p[0], p[1], p[2], ry)) return false;
+
+    const float rz = half.x * std::fabs(e.y) + half.y * std::fabs(e.x);
+    for (int i = 0; i < 3; ++i) p[i] = e.y * w[i].x - e.x * w[i].y;
+    if (separated(p[0], p[1], p[2], rz)) return false;
+  }
+  return true;
+}
+
+/// The candidate cells of one axis, [first, last], for grid-space coordinates spanning [lo, hi] on a grid
+/// of n cells. Cell c is the closed interval [c, c+1], so a coordinate exactly on the plane x = i touches
+/// cells i-1 and i: the smallest cell touched is ceil(lo) - 1, the largest floor(hi). Computed in float and
+/// clamped before conversion, like the kernel. Returns false when the range is empty.
+bool candidate_range(float lo, float hi, int n, int& first, int& last) {
+  float first_f = std::ceil(lo) - 1.0f;
+  float last_f = std::floor(hi);
+  first_f = first_f > 0.0f ? first_f : 0.0f;
+  const float top = static_cast<float>(n - 1);
+  last_f = last_f < top ? last_f : top;
+  if (first_f > last_f) return false;
+  first = static_cast<int>(first_f);
+  last = static_cast<int>(last_f);
+  return true;
+}
+
+bool all_finite(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c) {
+  for (int axis = 0; axis < 3; ++axis) {
+    if (!std::isfinite(a[axis]) || !std::isfinite(b[axis]) || !std::isfinite(c[axis])) return false;
+  }
+  return true;
+}
+
+void check_dims(const glm::ivec3& dims, const char* what) {
+  if (dims.x <= 0 || dims.y <= 0 || dims.z <= 0) {
+    throw UsageError(std::string(what) + ": the grid size " + std::to_string(dims.x) + "x" + std::to_string(dims.y) +
+                     "x" + std::to_string(dims.z) + " has no cells");
+  }
+}
+
+/// Flood fill from the border with an explicit stack of cell indices of type Index (32-bit where the grid
+/// allows, to halve the stack's worst case). Returns 1 for every cell reached from outside.
+template <class Index>
+std::vector<std::uint8_t> reach_from_border(const std::vector<std::uint8_t>& solid, const glm::ivec3& dims) {
+  const auto nx = static_cast<std::size_t>(dims.x);
+  const auto ny = static_cast<std::size_t>(dims.y);
+  const auto nz = static_cast<std::size_t>(dims.z);
+  const std::size_t slice = nx * ny;
+  std::vector<std::uint8_t> outside(solid.size(), 0);
+  std::vector<Index> stack;
+  auto visit = [&](std::size_t index) {
+    if (solid[index] == 0 && outside[index] == 0) {
+      outside[index] = 1;
+      stack.push_back(static_cast<Index>(index));
+    }
+  };
+  for (std::size_t k = 0; k < nz; ++k) {
+    for (std::size_t j = 0; j < ny; ++j) {
+      const std::size_t row = nx * (j + ny * k);
+      if (k == 0 || k == nz - 1 || j == 0 || j == ny - 1) {
+        for (std::size_t i = 0; i < nx; ++i) visit(row + i);
+      } else {  // rows inside the grid touch the border only at their two ends
+        visit(row);
+        visit(row + nx - 1);
+      }
+    }
+  }
+  while (!stack.empty()) {
+    const std::size_t index = stack.back();
+    stack.pop_back();
+    const std::size_t i = index % nx;
+    const std::size_t j = (index / nx) % ny;
+    const std::size_t k = index / slice;
+    if (i > 0) visit(index - 1);
+    if (i + 1 < nx) visit(index + 1);
+    if (j > 0) visit(index - nx);
+    if (j + 1 < ny) visit(index + nx);
+    if (k > 0) visit(index - slice);
+    if (k + 1 < nz) visit(index + slice);
+  }
+  return outside;
+}
+
+}  // namespace
+
+bool triangle_box_overlap(const glm::vec3 triangle[3], const glm::vec3& box_centre, const glm::vec3& box_half) {
+  return overlaps(prepare(triangle[0], triangle[1], triangle[2]), box_centre, box_half);
+}
+
+std::vector<glm::vec3> grid_space_triangles(const Scene& scene, const GridSpec& grid) {
+  std::vector<glm::vec3> out;
+  out.reserve(scene.triangle_count() * 3);
+  for (std::size_t t = 0; t < scene.triangle_count(); ++t) {
+    for (int corner = 0; corner < 3; ++corner) {
+      out.push_back(grid.world_to_grid(scene.positions.at(scene.indices[3 * t + static_cast<std::size_t>(corner)])));
+    }
+  }
+  return out;
+}
+
+std::vector<std::uint8_t> voxelize_reference(const Scene& scene, const GridSpec& grid) {
+  check_dims(grid.dims, "voxelize");
+  std::vector<std::uint8_t> solid(grid.cell_count(), 0);
+  const std::vector<glm::vec3> triangles = grid_space_triangles(scene, grid);
+  const glm::vec3 half(0.5f);
+  for (std::size_t t = 0; t < triangles.size() / 3; ++t) {
+    const glm::vec3& a = triangles[3 * t];
+    const glm::vec3& b = triangles[3 * t + 1];
+    const glm::vec3& c = triangles[3 * t + 2];
+    // A non-finite vertex would make every comparison false, i.e. overlap everywhere: skip such triangles.
+    if (!all_finite(a, b, c)) continue;
+    int first[3] = {0, 0, 0};
+    int last[3] = {0, 0, 0};
+    bool any = true;
+    for (int axis = 0; axis < 3; ++axis) {
+      any = any && candidate_range(min3(a[axis], b[axis], c[axis]), max3(a[axis], b[axis], c[axis]),
+                                   grid.dims[axis], first[axis], last[axis]);
+    }
+    if (!any) continue;
+    const PreparedTriangle prepared = prepare(a, b, c);
+    for (int k = first[2]; k <= last[2]; ++k) {
+      for (int j = first[1]; j <= last[1]; ++j) {
+        for (int i = first[0]; i <= last[0]; ++i) {
+          const std::size_t index = grid.index(i, j, k);
+          if (solid[index] != 0) continue;
+          const glm::vec3 centre(static_cast<float>(i) + 0.5f, static_cast<float>(j) + 0.5f,
+                                 static_cast<float>(k) + 0.5f);
+          if (overlaps(prepared, centre, half)) solid[index] = 1;
+        }
+      }
+    }
+  }
+  return solid;
+}
+
+std::vector<std::uint8_t> voxelize_on_device(Device& device, const Scene& scene, const GridSpec& grid) {
+  check_dims(grid.dims, "voxelize");
+  const std::size_t cells = grid.cell_count();
+  const std::vector<glm::vec3> triangles = grid_space_triangles(scene, grid);
+  const std::size_t triangle_count = triangles.size() / 3;
+  if (triangle_count == 0) return std::vector<std::uint8_t>(cells, 0);
+
+  Device::Impl& impl = device.impl();
+  const std::uint64_t mask_bytes = cells;
+  const std::uint64_t triangle_bytes = static_cast<std::uint64_t>(triangles.size()) * sizeof(glm::vec3);
+  impl.check_allocation("the voxelizer's solid mask", mask_bytes, mask_bytes + triangle_bytes);
+  impl.check_allocation("the voxelizer's grid-space triangles", triangle_bytes, mask_bytes + triangle_bytes);
+  try {
+    DeviceBuffer<glm::vec3> triangle_buffer(impl, triangles.size(), CL_MEM_READ_ONLY);
+    DeviceBuffer<std::uint8_t> solid_buffer(impl, cells);
+    triangle_buffer.write(impl.queue, triangles);
+    solid_buffer.fill(impl.queue, 0);
+
+    cl::Program program = impl.program("voxelize.cl", "");
+    cl::Kernel kernel(program, "voxelize");
+    kernel.setArg(0, triangle_buffer.get());
+    kernel.setArg(1, static_cast<cl_ulong>(triangle_count));
+    kernel.setArg(2, static_cast<cl_int>(grid.dims.x));
+    kernel.setArg(3, static_cast<cl_int>(grid.dims.y));
+    kernel.setArg(4, static_cast<cl_int>(grid.dims.z));
+    kernel.setArg(5, solid_buffer.get());
+    // Exact global size, implementation-chosen work-group size: valid without non-uniform work-groups.
+    impl.queue.enqueueNDRangeKernel(kernel, cl::NullRange, cl::NDRange(triangle_count), cl::NullRange);
+    return solid_buffer.read(impl.queue);
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "while voxelizing " + std::to_string(triangle_count) + " triangles into a " +
+                            std::to_string(grid.dims.x) + "x" + std::to_string(grid.dims.y) + "x" +
+                            std::to_string(grid.dims.z) + " grid");
+  }
+}
+
+void fill_interior(std::vector<std::uint8_t>& solid, const glm::ivec3& dims) {
+  check_dims(dims, "fill_interior");
+  const std::size_t cells =
+      static_cast<std::size_t>(dims.x) * static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(dims.z);
+  if (solid.size() != cells) {
+    throw UsageError("fill_interior: the mask has " + std::to_string(solid.size()) + " cells, the grid " +
+                     std::to_string(cells));
+  }
+  const std::vector<std::uint8_t> outside = cells <= std::numeric_limits<std::uint32_t>::max()
+                                                ? reach_from_border<std::uint32_t>(solid, dims)
+                                                : reach_from_border<std::size_t>(solid, dims);
+  for (std::size_t index = 0; index < cells; ++index) {
+    if (solid[index] == 0 && outside[index] == 0) solid[index] = 1;
+  }
+}
+
+}  // namespace irvol

@@ -1,0 +1,19 @@
+// A quick look at a simulated volume without OpenGL: false-colour slices through the light grid.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "irvol/grid.hpp"
+#include "irvol/io.hpp"
+
+namespace irvol::cli {
+
+/// Three axis-aligned slices through `focus` (front XY, top XZ, side ZY), each in two rows: the light
+/// tone-mapped as RGB (top) and log10 luminance over four decades in false colour (bottom). Solid cells
+/// are blended with grey so the geometry shows.
+Image light_slices_image(const GridSpec& grid, const std::vector<float>& rgb, const std::vector<std::uint8_t>& solid,
+                         const glm::ivec3& focus);
+
+}  // namespace irvol::cli

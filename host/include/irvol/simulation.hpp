@@ -1,0 +1,131 @@
+// The dynamic irradiance volume on an OpenCL device (METHOD.md sections 2 to 4).
+#pragma once
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "irvol/device.hpp"
+#include "irvol/grid.hpp"
+#include "irvol/scene.hpp"
+
+namespace irvol {
+
+/// Which kernel of METHOD.md section 3 an update runs.
+enum class KernelKind { Blur, Contribution, Final };
+/// How light is stored per cell: float RGB (16 bytes, padded) or half RGB (8 bytes, padded).
+enum class Storage { Float, Half };
+
+/// "blur", "contribution", "final"; parse_kernel throws UsageError on other names.
+std::string to_string(KernelKind kind);
+KernelKind parse_kernel(const std::string& name);
+/// "float", "half"; parse_storage throws UsageError on other names.
+std::string to_string(Storage storage);
+Storage parse_storage(const std::string& name);
+
+/// Parameters of an update. `preservation` is f in (0, 1]; the blur kernel does not use it (METHOD.md 3.1).
+struct SimulationParams {
+  KernelKind kernel = KernelKind::Final;
+  int neighbours = 6;          ///< 6, 18 or 26
+  float preservation = 0.99f;  ///< 1 means none
+  Storage storage = Storage::Float;
+
+  /// Throws UsageError naming the bad value.
+  void validate() const;
+  /// The -D options that select this variant in kernels/diffuse.cl.
+  std::string build_options() const;
+};
+
+/// Where one light ended up (METHOD.md section 2).
+struct LightPlacement {
+  int light = -1;              ///< index into the light list given
+  glm::vec3 position{0.0f};    ///< world position
+  glm::vec3 color{0.0f};
+  glm::ivec3 cell{-1};         ///< cell actually injected; (-1,-1,-1) when nothing is injected
+  bool injected = false;
+  std::string note;            ///< why the light moved to a neighbour or injects nothing; empty otherwise
+};
+
+/// Places lights: the cell containing the position; a solid cell moves to the non-solid one of its 26
+/// neighbours whose centre is nearest (ties: lowest cell index); outside the grid, non-finite, or no such
+/// neighbour: nothing injected, with a note.
+std::vector<LightPlacement> place_lights(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                         const std::vector<PointLight>& lights);
+
+/// Held-source values per cell: each injected cell once, with the summed colour of its lights; sorted by cell.
+struct Injection {
+  std::vector<std::int32_t> cells;  ///< linear cell indices
+  std::vector<glm::vec3> colors;
+};
+Injection injection_from(const GridSpec& grid, const std::vector<LightPlacement>& placements);
+
+/// Result of run_until_converged().
+struct ConvergenceReport {
+  int updates = 0;          ///< updates run by this call
+  float last_change = 0.0f; ///< max |B - A| of the last update
+  bool converged = false;   ///< last_change < tolerance
+};
+
+/// Options of the irradiance lookup (METHOD.md section 6).
+struct LookupOptions {
+  bool normal_aware = false;  ///< offset along the normal and leave solid/unlit samples out
+  float normal_offset_cells = 0.5f;
+};
+
+/// Owns the device memory of one volume: two light buffers (double-buffered) and the per-cell flags. The grid
+/// stays resident; changing lights only uploads a small injection list.
+class Simulation {
+ public:
+  /// Throws UsageError, saying how much memory is needed and how much the device has, when a simulation of
+  /// `grid` with `params` cannot fit (CL_DEVICE_MAX_MEM_ALLOC_SIZE and CL_DEVICE_GLOBAL_MEM_SIZE).
+  static void check_fits(const Device& device, const GridSpec& grid, const SimulationParams& params);
+
+  /// Uploads the grid. Checks the memory it needs against the device before allocating (UsageError).
+  Simulation(Device device, const GridSpec& grid, std::vector<std::uint8_t> solid, const SimulationParams& params);
+  ~Simulation();
+  Simulation(Simulation&&) noexcept;
+  Simulation& operator=(Simulation&&) noexcept;
+
+  /// Switches kernel, neighbourhood, preservation or storage between updates; the light is kept (converted
+  /// when the storage changes).
+  void set_params(const SimulationParams& params);
+  const SimulationParams& params() const;
+
+  /// Replaces the lights; takes effect at the next update's injection. Does not touch the grid.
+  void set_lights(const std::vector<PointLight>& lights);
+  const std::vector<LightPlacement>& light_placements() const;
+
+  /// Zeroes both buffers and injects the current lights into the read buffer (METHOD.md section 2, "Start").
+  void reset();
+  /// Runs `updates` updates (kernel pass + injection each).
+  void step(int updates = 1);
+  /// Runs one update and returns max |B - A| over all cells and channels.
+  float step_measuring_change();
+  /// Runs updates until the change of one update falls below `tolerance`, at most `max_updates`.
+  ConvergenceReport run_until_converged(float tolerance, int max_updates);
+  /// Blocks until every queued update has finished.
+  void finish();
+
+  /// Replaces the current light (three floats per cell), e.g. to restore a saved volume or to test lookups.
+  void set_light(const std::vector<float>& rgb);
+  /// Light after the last update, three floats (RGB) per cell, x-fastest.
+  std::vector<float> download_light() const;
+  /// Irradiance at world points (normals may be empty unless normal_aware), computed on the device.
+  std::vector<glm::vec3> lookup(const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
+                                const LookupOptions& options) const;
+
+  int updates_run() const;
+  const GridSpec& grid() const;
+  const std::vector<std::uint8_t>& solid() const;
+  const DeviceInfo& device_info() const;
+  /// Device memory this simulation holds, in bytes.
+  std::uint64_t device_bytes() const;
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace irvol
