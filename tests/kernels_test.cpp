@@ -1,1 +1,207 @@
+// Every kernel variant on every OpenCL device against the plain C++ reference (METHOD.md sections 2 to 4).
+//
+// Tolerances: float storage 1e-5 and half storage 2e-3, relative to the largest light value. On a CPU device
+// (PoCL) the kernels and the reference perform the same float operations in the same order, so they agree
+// exactly; GPUs may divide with a few ulps of error (OpenCL allows 2.5 ulp), and with half storage such an
+// error can flip one rounding to the neighbouring half (2^-11 relative).
 #include <gtest/gtest.h>
+
+#include "irvol/error.hpp"
+#include "irvol/reference.hpp"
+#include "irvol/simulation.hpp"
+#include "test_scenes.hpp"
+#include "test_support.hpp"
+
+namespace irvol {
+namespace {
+
+double tolerance_for(Storage storage) { return storage == Storage::Half ? 2e-3 : 1e-5; }
+
+std::vector<SimulationParams> all_variants() {
+  std::vector<SimulationParams> variants;
+  for (KernelKind kernel : {KernelKind::Blur, KernelKind::Contribution, KernelKind::Final}) {
+    for (int neighbours : {6, 18, 26}) {
+      for (float preservation : {1.0f, 0.93f}) {
+        for (Storage storage : {Storage::Float, Storage::Half}) {
+          if (kernel == KernelKind::Blur && preservation != 1.0f) continue;  // blur has no f
+          SimulationParams p;
+          p.kernel = kernel;
+          p.neighbours = neighbours;
+          p.preservation = preservation;
+          p.storage = storage;
+          variants.push_back(p);
+        }
+      }
+    }
+  }
+  return variants;
+}
+
+std::string describe(const SimulationParams& p) {
+  return to_string(p.kernel) + "/" + std::to_string(p.neighbours) + "/f=" + std::to_string(p.preservation) + "/" +
+         to_string(p.storage);
+}
+
+TEST(Kernels, EveryVariantMatchesReferenceOnRandomMasks) {
+  const GridSpec grid = test::unit_grid({13, 11, 9});
+  const auto mask = test::random_mask(grid, 0.3, 7);
+  const auto lights = test::random_lights(grid, 11);
+  IRVOL_FOR_EACH_DEVICE(device) {
+    for (const SimulationParams& params : all_variants()) {
+      SCOPED_TRACE(device.info().name + " " + describe(params));
+      Simulation sim(device, grid, mask, params);
+      ReferenceSimulation ref(grid, mask, params);
+      sim.set_lights(lights);
+      ref.set_lights(lights);
+      sim.reset();
+      ref.reset();
+      // The first update's change is compared too (METHOD.md section 4).
+      const float sim_change = sim.step_measuring_change();
+      const float ref_change = ref.step_measuring_change();
+      EXPECT_NEAR(sim_change, ref_change, tolerance_for(params.storage) * std::max(1.0f, ref_change));
+      sim.step(59);
+      ref.step(59);
+      const auto got = sim.download_light();
+      const auto want = ref.light_flat();
+      ASSERT_EQ(got.size(), want.size());
+      EXPECT_LE(test::max_relative_difference(got, want), tolerance_for(params.storage));
+      float largest = 0.0f;
+      for (float v : want) largest = std::max(largest, v);
+      EXPECT_GT(largest, 0.0f) << "the test scene must receive light";
+    }
+  }
+}
+
+TEST(Kernels, MovingLightsMatchReference) {
+  const GridSpec grid = test::unit_grid({16, 8, 12});
+  const auto mask = test::random_mask(grid, 0.2, 3);
+  IRVOL_FOR_EACH_DEVICE(device) {
+    for (Storage storage : {Storage::Float, Storage::Half}) {
+      SimulationParams params;
+      params.kernel = KernelKind::Final;
+      params.neighbours = 18;
+      params.preservation = 0.97f;
+      params.storage = storage;
+      Simulation sim(device, grid, mask, params);
+      ReferenceSimulation ref(grid, mask, params);
+      std::vector<PointLight> lights = test::random_lights(grid, 5);
+      sim.set_lights(lights);
+      ref.set_lights(lights);
+      sim.reset();
+      ref.reset();
+      for (int move = 0; move < 6; ++move) {
+        for (PointLight& l : lights) l.position += glm::vec3(1.3f, -0.4f, 0.7f);
+        sim.set_lights(lights);
+        ref.set_lights(lights);
+        sim.step(7);
+        ref.step(7);
+      }
+      EXPECT_LE(test::max_relative_difference(sim.download_light(), ref.light_flat()), tolerance_for(storage))
+          << device.info().name << " " << to_string(storage);
+    }
+  }
+}
+
+TEST(Kernels, SwitchingParametersAtRunTimeMatchesReference) {
+  const GridSpec grid = test::unit_grid({10, 10, 10});
+  const auto mask = test::random_mask(grid, 0.25, 9);
+  const auto lights = test::random_lights(grid, 2);
+  IRVOL_FOR_EACH_DEVICE(device) {
+    SimulationParams params;
+    params.kernel = KernelKind::Contribution;
+    Simulation sim(device, grid, mask, params);
+    ReferenceSimulation ref(grid, mask, params);
+    sim.set_lights(lights);
+    ref.set_lights(lights);
+    sim.reset();
+    ref.reset();
+    sim.step(10);
+    ref.step(10);
+    params.kernel = KernelKind::Final;
+    params.neighbours = 26;
+    params.storage = Storage::Half;
+    sim.set_params(params);
+    ref.set_params(params);
+    sim.step(10);
+    ref.step(10);
+    params.kernel = KernelKind::Blur;
+    params.neighbours = 6;
+    params.storage = Storage::Float;
+    sim.set_params(params);
+    ref.set_params(params);
+    sim.step(10);
+    ref.step(10);
+    EXPECT_LE(test::max_relative_difference(sim.download_light(), ref.light_flat()), tolerance_for(Storage::Half));
+  }
+}
+
+TEST(Kernels, LightPlacementFollowsMethod) {
+  GridSpec grid = test::unit_grid({5, 5, 5});
+  std::vector<std::uint8_t> mask(grid.cell_count(), 0);
+  mask[grid.index(2, 2, 2)] = 1;
+  // A light in a solid cell, nearer to the +x face: it moves to (3,2,2).
+  PointLight in_solid = test::light_at_cell({2, 2, 2}, {1, 1, 1});
+  in_solid.position.x += 0.4f;
+  PointLight outside;
+  outside.position = glm::vec3(7.0f, 1.0f, 1.0f);
+  PointLight not_finite;
+  not_finite.position = glm::vec3(NAN, 1.0f, 1.0f);
+  const auto placements = place_lights(grid, mask, {in_solid, outside, not_finite, test::light_at_cell({0, 0, 0}, {1, 0, 0})});
+  ASSERT_EQ(placements.size(), 4u);
+  EXPECT_TRUE(placements[0].injected);
+  EXPECT_EQ(placements[0].cell, glm::ivec3(3, 2, 2));
+  EXPECT_NE(placements[0].note.find("solid"), std::string::npos);
+  EXPECT_FALSE(placements[1].injected);
+  EXPECT_NE(placements[1].note.find("outside"), std::string::npos);
+  EXPECT_FALSE(placements[2].injected);
+  EXPECT_TRUE(placements[3].injected);
+  EXPECT_EQ(placements[3].cell, glm::ivec3(0, 0, 0));
+  EXPECT_TRUE(placements[3].note.empty());
+
+  // Enclosed in solid on every side: nothing to inject into.
+  std::vector<std::uint8_t> all_solid(grid.cell_count(), 1);
+  const auto none = place_lights(grid, all_solid, {test::light_at_cell({2, 2, 2}, {1, 1, 1})});
+  EXPECT_FALSE(none[0].injected);
+}
+
+TEST(Kernels, InjectionSumsLightsSharingACell) {
+  GridSpec grid = test::unit_grid({4, 4, 4});
+  std::vector<std::uint8_t> mask(grid.cell_count(), 0);
+  const auto placements = place_lights(
+      grid, mask, {test::light_at_cell({1, 1, 1}, {1, 2, 3}), test::light_at_cell({1, 1, 1}, {0.5f, 0.5f, 0.5f}),
+                   test::light_at_cell({3, 0, 0}, {4, 0, 0})});
+  const Injection inj = injection_from(grid, placements);
+  ASSERT_EQ(inj.cells.size(), 2u);
+  EXPECT_EQ(inj.cells[0], 3);  // sorted by cell index: (3,0,0) first
+  EXPECT_EQ(inj.colors[0], glm::vec3(4, 0, 0));
+  EXPECT_EQ(inj.cells[1], static_cast<int>(grid.index(1, 1, 1)));
+  EXPECT_EQ(inj.colors[1], glm::vec3(1.5f, 2.5f, 3.5f));
+}
+
+TEST(Kernels, HalfRoundingIsNearestEven) {
+  EXPECT_EQ(round_to_half(1.0f), 1.0f);
+  EXPECT_EQ(round_to_half(1.0f + 1.0f / 4096.0f), 1.0f);                    // below half an ulp (2^-11)
+  EXPECT_EQ(round_to_half(1.0f + 1.0f / 2048.0f), 1.0f);                    // tie: to even
+  EXPECT_EQ(round_to_half(1.0f + 3.0f / 2048.0f), 1.0f + 2.0f / 1024.0f);   // tie: to even (up)
+  EXPECT_EQ(round_to_half(1e6f), 65504.0f);                                 // clamped, never infinite
+  EXPECT_EQ(round_to_half(std::ldexp(1.0f, -24)), std::ldexp(1.0f, -24));   // smallest subnormal
+  EXPECT_EQ(round_to_half(std::ldexp(1.0f, -26)), 0.0f);
+  EXPECT_EQ(round_to_half(0.1f), 0.0999755859375f);
+}
+
+TEST(Kernels, GridTooLargeForTheDeviceIsRefusedBeforeAllocating) {
+  IRVOL_FOR_EACH_DEVICE(device) {
+    GridSpec grid = test::unit_grid({16384, 16384, 16384});
+    try {
+      Simulation::check_fits(device, grid, SimulationParams{});
+      FAIL() << "a 16384^3 grid must not fit";
+    } catch (const UsageError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("MiB"), std::string::npos) << what;
+      EXPECT_NE(what.find(device.info().name), std::string::npos) << what;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace irvol

@@ -376,6 +376,7 @@ class SceneBuilder {
 
   /// Visits the default scene's node trees (or every root node when the file has no scenes).
   void build() {
+    check_asset_version();
     check_required_extensions();
     const bool has_scenes = !model_.scenes.empty() || model_.defaultScene != -1;
     if (has_scenes) {
@@ -415,6 +416,15 @@ class SceneBuilder {
 
   [[noreturn]] void fail(const std::string& where, const std::string& what) const {
     throw SceneError(label_ + ": " + where + ": " + what);
+  }
+
+  /// glTF 1.x (or a future 3.x) has a different structure; the same numbers would mean something else.
+  void check_asset_version() const {
+    const std::string& version = model_.asset.version;
+    if (version.compare(0, 2, "2.") != 0 || version.size() < 3 ||
+        !std::all_of(version.begin() + 2, version.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); })) {
+      fail("asset.version", "\"" + one_line(version, 40) + "\" is not a glTF 2.x version");
+    }
   }
 
   void check_required_extensions() const {
