@@ -1,1 +1,187 @@
+// The irvol command line, run as a user would: outputs a NumPy reader loads, results equal to the C++
+// reference, and clear refusals (non-zero exit, a message naming the value) for bad requests.
 #include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "irvol/reference.hpp"
+#include "irvol/voxelize.hpp"
+#include "test_support.hpp"
+
+namespace irvol {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct CommandResult {
+  int exit_code = -1;
+  std::string output;  // stdout and stderr together
+};
+
+CommandResult run(const std::string& arguments) {
+  const std::string command = "timeout 300 " + std::string(IRVOL_EXE) + " " + arguments + " 2>&1";
+  CommandResult result;
+  FILE* pipe = ::popen(command.c_str(), "r");
+  if (pipe == nullptr) return result;
+  std::array<char, 4096> buffer{};
+  std::size_t n = 0;
+  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
+  const int status = ::pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  return result;
+}
+
+fs::path fresh_dir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("irvol-cli-test-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  return dir;
+}
+
+/// Minimal .npy reader for float32 files (enough to check what irvol writes).
+std::vector<float> read_npy_float(const fs::path& path, std::string& header) {
+  std::ifstream in(path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (bytes.size() < 10) return {};
+  const std::size_t length = static_cast<unsigned char>(bytes[8]) | (static_cast<unsigned char>(bytes[9]) << 8);
+  header = bytes.substr(10, length);
+  std::vector<float> data((bytes.size() - 10 - length) / 4);
+  std::memcpy(data.data(), bytes.data() + 10 + length, data.size() * 4);
+  return data;
+}
+
+bool have_numpy() { return std::system("/usr/bin/python3 -c 'import numpy' >/dev/null 2>&1") == 0; }
+
+TEST(Cli, DevicesListsEachDeviceWithItsCapabilities) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  const CommandResult r = run("devices");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("device 0.0"), std::string::npos) << r.output;
+  for (const char* word : {"compute units", "global memory", "max allocation", "OpenCL C", "cl_khr_gl_sharing",
+                           "cl_khr_fp16", "3D image writes"}) {
+    EXPECT_NE(r.output.find(word), std::string::npos) << word;
+  }
+}
+
+TEST(Cli, SimulateBothBuiltinScenesWritesFilesNumpyLoads) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";
+  for (const std::string scene : {"cornell", "corridor"}) {
+    const fs::path dir = fresh_dir(scene);
+    const CommandResult r = run("simulate builtin:" + scene + " --resolution 24 --updates 40 --out " + dir.string() +
+                                " --png " + (dir / "slices.png").string());
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_NE(r.output.find("cell updates/s"), std::string::npos) << r.output;
+    const std::string check =
+        "/usr/bin/python3 -c \"import json, numpy; d='" + dir.string() +
+        "'; g=json.load(open(d+'/grid.json')); nx,ny,nz=g['dims']; L=numpy.load(d+'/light.npy'); "
+        "S=numpy.load(d+'/solid.npy'); "
+        "assert L.dtype==numpy.float32 and L.shape==(nz,ny,nx,3), L.shape; "
+        "assert S.dtype==numpy.uint8 and S.shape==(nz,ny,nx); assert S.sum()==g['solidCells']; "
+        "assert len(g['gridToWorld'])==4 and all(len(r)==4 for r in g['gridToWorld']); "
+        "assert g['updates']==40 and g['kernel']=='final'; "
+        "lit=[l for l in g['lights'] if l['injected']]; assert lit; i,j,k=lit[0]['cell']; "
+        "assert L[k,j,i].max()>0 and numpy.isfinite(L).all(); "
+        "assert g['timings']['cellUpdatesPerSecond']>0\"";
+    EXPECT_EQ(std::system(check.c_str()), 0) << "numpy could not load or check the output in " << dir;
+    std::ifstream png(dir / "slices.png", std::ios::binary);
+    char signature[8] = {};
+    png.read(signature, 8);
+    EXPECT_EQ(std::string(signature, 8), "\x89PNG\r\n\x1a\n");
+    fs::remove_all(dir);
+  }
+}
+
+TEST(Cli, SimulateEqualsTheReferenceForEachKernel) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  const Scene scene = builtin_scene("corridor");
+  const GridSpec grid = fit_grid(scene.bounds(), 20);
+  const auto solid = voxelize_reference(scene, grid);
+  struct Case {
+    std::string options;
+    SimulationParams params;
+  };
+  std::vector<Case> cases;
+  for (const auto& [name, kind] : {std::pair{"blur", KernelKind::Blur}, std::pair{"contribution", KernelKind::Contribution},
+                                   std::pair{"final", KernelKind::Final}}) {
+    SimulationParams p;
+    p.kernel = kind;
+    p.neighbours = kind == KernelKind::Blur ? 6 : 18;
+    p.preservation = kind == KernelKind::Blur ? 1.0f : 0.95f;
+    p.storage = kind == KernelKind::Final ? Storage::Half : Storage::Float;
+    cases.push_back({std::string("--kernel ") + name + " --neighbours " + std::to_string(p.neighbours) +
+                         " --preservation " + (kind == KernelKind::Blur ? "1" : "0.95") + " --storage " + to_string(p.storage),
+                     p});
+  }
+  for (const Case& c : cases) {
+    const fs::path dir = fresh_dir("ref");
+    const CommandResult r = run("simulate builtin:corridor --resolution 20 --updates 30 " + c.options + " --out " + dir.string());
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    std::string header;
+    const auto got = read_npy_float(dir / "light.npy", header);
+    ReferenceSimulation ref(grid, solid, c.params);
+    ref.set_lights(scene.lights);
+    ref.reset();
+    ref.step(30);
+    const auto want = ref.light_flat();
+    ASSERT_EQ(got.size(), want.size()) << header;
+    float largest = 0.0f;
+    double worst = 0.0;
+    for (std::size_t i = 0; i < got.size(); ++i) {
+      largest = std::max(largest, want[i]);
+      worst = std::max(worst, static_cast<double>(std::fabs(got[i] - want[i])));
+    }
+    EXPECT_GT(largest, 0.0f);
+    EXPECT_LE(worst, (c.params.storage == Storage::Half ? 2e-3 : 1e-5) * largest) << c.options;
+    fs::remove_all(dir);
+  }
+}
+
+TEST(Cli, BadRequestsFailWithAMessageAndTouchNothing) {
+  const fs::path dir = fresh_dir("bad");
+  fs::create_directories(dir);
+  {
+    std::ofstream keep(dir / "light.npy");
+    keep << "previous";
+  }
+  std::ofstream(dir / "plainfile") << "x";
+  const std::string out = " --out " + dir.string();
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"simulate --kernel sharpen" + out, "unknown kernel 'sharpen'"},
+      {"simulate --neighbours 7" + out, "neighbours 7"},
+      {"simulate --preservation 0" + out, "preservation"},
+      {"simulate --preservation 1.5" + out, "preservation"},
+      {"simulate --storage double" + out, "storage 'double'"},
+      {"simulate --grid 0,5,5" + out, "--grid"},
+      {"simulate --grid 5,5" + out, "--grid"},
+      {"simulate --resolution 2" + out, "--resolution"},
+      {"simulate --light 1,2,3" + out, "--light"},
+      {"simulate --light 1,2,3,nan,1,1" + out, "--light"},
+      {"simulate --light 1,2,3,-1,1,1" + out, "negative"},
+      {"simulate builtin:nope" + out, "nope"},
+      {"simulate /nonexistent/scene.gltf" + out, "/nonexistent/scene.gltf"},
+      {"simulate --updates -3" + out, "--updates"},
+      {"simulate --voxelizer gpu" + out, "--voxelizer"},
+      {"simulate --out " + (dir / "plainfile").string(), "not a directory"},
+      {"simulate --platform 99" + out, "platform 99"},
+      {"simulate --grid 16384,16384,16384" + out, "MiB"},
+  };
+  for (const auto& [arguments, expected] : cases) {
+    const CommandResult r = run(arguments);
+    EXPECT_NE(r.exit_code, 0) << arguments;
+    EXPECT_LT(r.exit_code, 128) << "crashed: " << arguments << "\n" << r.output;
+    EXPECT_NE(r.output.find(expected), std::string::npos) << arguments << "\n" << r.output;
+  }
+  std::ifstream kept(dir / "light.npy");
+  std::string content;
+  kept >> content;
+  EXPECT_EQ(content, "previous") << "a failed run must leave existing output untouched";
+  EXPECT_FALSE(fs::exists(dir / "grid.json"));
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace irvol

@@ -1,1 +1,955 @@
+// Tests of load_gltf: the Khronos validator corpus (never crash; refuse what breaks the geometry irvol reads),
+// the real Cornell box, and hand-made hostile files.
 #include <gtest/gtest.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <random>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "irvol/error.hpp"
+#include "irvol/scene.hpp"
+#include "test_support.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+// ---------------------------------------------------------------------------------------------------------------
+// Helpers
+
+/// A fresh directory under the system temporary directory, removed with everything in it at scope exit.
+class TempDir {
+ public:
+  TempDir() {
+    static std::atomic<int> counter{0};
+    std::random_device random;
+    path_ = fs::temp_directory_path() /
+            ("irvol_gltf_test_" + std::to_string(random()) + "_" + std::to_string(counter++));
+    fs::create_directories(path_);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+
+  const fs::path& path() const { return path_; }
+
+  /// Writes `bytes` to `name` inside the directory and returns the full path.
+  fs::path write(const std::string& name, const std::string& bytes) const {
+    const fs::path file = path_ / name;
+    fs::create_directories(file.parent_path());
+    std::ofstream out(file, std::ios::binary);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    return file;
+  }
+
+ private:
+  fs::path path_;
+};
+
+/// Little-endian binary data, built up field by field.
+struct Bytes {
+  std::string data;
+  template <typename T>
+  Bytes& add(T value) {
+    char raw[sizeof(T)];
+    std::memcpy(raw, &value, sizeof(T));
+    data.append(raw, sizeof(T));
+    return *this;
+  }
+  Bytes& pad4(char fill = '\0') {
+    while (data.size() % 4 != 0) data.push_back(fill);
+    return *this;
+  }
+};
+
+/// Three float positions then three uint16 indices (padded to 44 bytes): the buffer of triangle_json().
+std::string triangle_bin(const std::vector<float>& positions = {0, 0, 0, 1, 0, 0, 0, 1, 0},
+                         const std::vector<std::uint16_t>& indices = {0, 1, 2}) {
+  Bytes bytes;
+  for (float p : positions) bytes.add(p);
+  for (std::uint16_t i : indices) bytes.add(i);
+  bytes.pad4();
+  return bytes.data;
+}
+
+/// A valid one-triangle glTF: scene 0 holds node 0, which holds mesh 0 (POSITION accessor 0, indices 1).
+json triangle_json(const std::string& buffer_uri = "tri.bin") {
+  json gltf = {
+      {"asset", {{"version", "2.0"}}},
+      {"scene", 0},
+      {"scenes", json::array({{{"nodes", {0}}}})},
+      {"nodes", json::array({{{"mesh", 0}}})},
+      {"meshes", json::array({{{"primitives", json::array({{{"attributes", {{"POSITION", 0}}}, {"indices", 1}}})}}})},
+      {"accessors", json::array({{{"bufferView", 0}, {"componentType", 5126}, {"count", 3}, {"type", "VEC3"}},
+                                 {{"bufferView", 1}, {"componentType", 5123}, {"count", 3}, {"type", "SCALAR"}}})},
+      {"bufferViews", json::array({{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", 36}},
+                                   {{"buffer", 0}, {"byteOffset", 36}, {"byteLength", 6}}})},
+      {"buffers", json::array({{{"byteLength", 44}}})},
+  };
+  if (!buffer_uri.empty()) gltf["buffers"][0]["uri"] = buffer_uri;
+  return gltf;
+}
+
+/// Writes gltf as scene.gltf beside triangle_bin() as tri.bin and returns the .gltf path.
+fs::path write_triangle_scene(const TempDir& dir, const json& gltf, const std::string& bin = triangle_bin()) {
+  dir.write("tri.bin", bin);
+  return dir.write("scene.gltf", gltf.dump());
+}
+
+/// A GLB container holding `json_text` and, if non-empty, `bin` as the BIN chunk.
+std::string make_glb(std::string json_text, std::string bin) {
+  while (json_text.size() % 4 != 0) json_text.push_back(' ');
+  while (bin.size() % 4 != 0) bin.push_back('\0');
+  const std::uint32_t total =
+      static_cast<std::uint32_t>(12 + 8 + json_text.size() + (bin.empty() ? 0 : 8 + bin.size()));
+  Bytes glb;
+  glb.add(std::uint32_t{0x46546C67}).add(std::uint32_t{2}).add(total);
+  glb.add(static_cast<std::uint32_t>(json_text.size())).add(std::uint32_t{0x4E4F534A});
+  glb.data += json_text;
+  if (!bin.empty()) {
+    glb.add(static_cast<std::uint32_t>(bin.size())).add(std::uint32_t{0x004E4942});
+    glb.data += bin;
+  }
+  return glb.data;
+}
+
+std::string base64(const std::string& bytes) {
+  static const char* const alphabet = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  std::size_t i = 0;
+  for (; i + 2 < bytes.size(); i += 3) {
+    const std::uint32_t v = std::uint32_t{static_cast<unsigned char>(bytes[i])} << 16 |
+                            std::uint32_t{static_cast<unsigned char>(bytes[i + 1])} << 8 |
+                            std::uint32_t{static_cast<unsigned char>(bytes[i + 2])};
+    out += alphabet[v >> 18 & 63];
+    out += alphabet[v >> 12 & 63];
+    out += alphabet[v >> 6 & 63];
+    out += alphabet[v & 63];
+  }
+  if (i < bytes.size()) {
+    std::uint32_t v = std::uint32_t{static_cast<unsigned char>(bytes[i])} << 16;
+    if (i + 1 < bytes.size()) v |= std::uint32_t{static_cast<unsigned char>(bytes[i + 1])} << 8;
+    out += alphabet[v >> 18 & 63];
+    out += alphabet[v >> 12 & 63];
+    out += i + 1 < bytes.size() ? alphabet[v >> 6 & 63] : '=';
+    out += '=';
+  }
+  return out;
+}
+
+/// The SceneError message load_gltf throws for `path`; fails the test if it loads or throws anything else.
+std::string load_error(const fs::path& path) {
+  try {
+    irvol::load_gltf(path);
+  } catch (const irvol::SceneError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << path << ": threw a non-SceneError: " << e.what();
+    return {};
+  }
+  ADD_FAILURE() << path << ": loaded, but should have been refused";
+  return {};
+}
+
+bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+
+void expect_vec3_eq(const glm::vec3& actual, const glm::vec3& expected, float tolerance = 1e-5f) {
+  EXPECT_NEAR(actual.x, expected.x, tolerance);
+  EXPECT_NEAR(actual.y, expected.y, tolerance);
+  EXPECT_NEAR(actual.z, expected.z, tolerance);
+}
+
+/// Positions of triangle t's three corners.
+std::vector<glm::vec3> corners(const irvol::Scene& scene, std::size_t t) {
+  return {scene.positions.at(scene.indices.at(3 * t)), scene.positions.at(scene.indices.at(3 * t + 1)),
+          scene.positions.at(scene.indices.at(3 * t + 2))};
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// The validator corpus
+
+/// JSON pointers of what irvol reads from a glTF document, found independently of the loader: the default
+/// scene's node trees, their meshes' triangle primitives (POSITION, indices, material base colour), the
+/// accessors, bufferViews and buffers behind those, and the point lights the nodes use.
+struct ReadPointers {
+  std::set<std::string> exact;    ///< objects whose own-level errors matter ("/nodes/3")
+  std::set<std::string> subtree;  ///< properties read with everything below them ("/accessors/2")
+  std::uint64_t triangles = 0;    ///< triangle count irvol should produce for a valid file
+
+  bool covers(const std::string& pointer) const {
+    if (exact.count(pointer)) return true;
+    for (const std::string& prefix : subtree) {
+      if (pointer == prefix || (pointer.size() > prefix.size() && pointer.compare(0, prefix.size(), prefix) == 0 &&
+                                pointer[prefix.size()] == '/')) {
+        return true;
+      }
+    }
+    return false;
+  }
+};
+
+const json* member(const json& object, const char* key) {
+  if (!object.is_object()) return nullptr;
+  const auto it = object.find(key);
+  return it == object.end() ? nullptr : &*it;
+}
+
+/// element `index` of array `object[key]`, or null.
+const json* element(const json& object, const char* key, const json* index) {
+  const json* array = member(object, key);
+  if (!array || !array->is_array() || !index || !index->is_number_integer()) return nullptr;
+  const auto i = index->get<std::int64_t>();
+  if (i < 0 || static_cast<std::uint64_t>(i) >= array->size()) return nullptr;
+  return &(*array)[static_cast<std::size_t>(i)];
+}
+
+std::uint64_t accessor_count(const json& gltf, const json* index) {
+  const json* accessor = element(gltf, "accessors", index);
+  const json* count = accessor ? member(*accessor, "count") : nullptr;
+  return count && count->is_number_unsigned() ? count->get<std::uint64_t>() : 0;
+}
+
+ReadPointers pointers_read_by_irvol(const json& gltf) {
+  ReadPointers read;
+  read.exact.insert("/asset");
+  read.subtree.insert("/asset/version");
+  read.subtree.insert("/scene");
+
+  auto add_accessor = [&](const json* index) {
+    if (!index || !index->is_number_integer()) return;
+    read.subtree.insert("/accessors/" + index->dump());
+    const json* accessor = element(gltf, "accessors", index);
+    const json* view_index = accessor ? member(*accessor, "bufferView") : nullptr;
+    if (!view_index || !view_index->is_number_integer()) return;
+    read.subtree.insert("/bufferViews/" + view_index->dump());
+    const json* view = element(gltf, "bufferViews", view_index);
+    const json* buffer_index = view ? member(*view, "buffer") : nullptr;
+    if (buffer_index && buffer_index->is_number_integer()) read.subtree.insert("/buffers/" + buffer_index->dump());
+  };
+
+  std::set<std::int64_t> visited;
+  std::function<void(std::int64_t, int)> visit = [&](std::int64_t n, int depth) {
+    const json index_value = n;
+    const json* node = element(gltf, "nodes", &index_value);
+    if (!node || !visited.insert(n).second || depth > 1024) return;
+    const std::string at = "/nodes/" + std::to_string(n);
+    read.exact.insert(at);
+    for (const char* property : {"children", "mesh", "matrix", "translation", "rotation", "scale"}) {
+      read.subtree.insert(at + "/" + property);
+    }
+    read.subtree.insert(at + "/extensions/KHR_lights_punctual");
+
+    const json* mesh_index = member(*node, "mesh");
+    if (const json* mesh = element(gltf, "meshes", mesh_index)) {
+      const json* primitives = member(*mesh, "primitives");
+      for (std::size_t p = 0; primitives && primitives->is_array() && p < primitives->size(); ++p) {
+        const json& primitive = (*primitives)[p];
+        const json* mode = member(primitive, "mode");
+        const json* attributes = member(primitive, "attributes");
+        const json* position = attributes ? member(*attributes, "POSITION") : nullptr;
+        if ((mode && (!mode->is_number_integer() || mode->get<std::int64_t>() != 4)) || !position) continue;
+        const std::string prim = "/meshes/" + mesh_index->dump() + "/primitives/" + std::to_string(p);
+        read.exact.insert(prim);
+        for (const char* property : {"attributes/POSITION", "indices", "mode", "material"}) {
+          read.subtree.insert(prim + "/" + property);
+        }
+        add_accessor(position);
+        const json* indices = member(primitive, "indices");
+        add_accessor(indices);
+        read.triangles += (indices ? accessor_count(gltf, indices) : accessor_count(gltf, position)) / 3;
+        if (const json* material = member(primitive, "material"); material && material->is_number_integer()) {
+          read.subtree.insert("/materials/" + material->dump() + "/pbrMetallicRoughness/baseColorFactor");
+        }
+      }
+    }
+    const json* extensions = member(*node, "extensions");
+    const json* reference = extensions ? member(*extensions, "KHR_lights_punctual") : nullptr;
+    const json* light_index = reference ? member(*reference, "light") : nullptr;
+    const json* root_extensions = member(gltf, "extensions");
+    const json* lights_ext = root_extensions ? member(*root_extensions, "KHR_lights_punctual") : nullptr;
+    if (const json* light = lights_ext ? element(*lights_ext, "lights", light_index) : nullptr) {
+      const json* type = member(*light, "type");
+      if (type && *type == "point") read.subtree.insert("/extensions/KHR_lights_punctual/lights/" + light_index->dump());
+    }
+    if (const json* children = member(*node, "children"); children && children->is_array()) {
+      for (const json& child : *children) {
+        if (child.is_number_integer()) visit(child.get<std::int64_t>(), depth + 1);
+      }
+    }
+  };
+
+  const json* scenes = member(gltf, "scenes");
+  const json* scene_index = member(gltf, "scene");
+  if ((scenes && scenes->is_array() && !scenes->empty()) || scene_index) {
+    const json zero = 0;
+    const json* chosen = scene_index ? scene_index : &zero;
+    if (const json* scene = element(gltf, "scenes", chosen)) {
+      read.subtree.insert("/scenes/" + chosen->dump() + "/nodes");
+      if (const json* roots = member(*scene, "nodes"); roots && roots->is_array()) {
+        for (const json& root : *roots) {
+          if (root.is_number_integer()) visit(root.get<std::int64_t>(), 0);
+        }
+      }
+    }
+  } else if (const json* nodes = member(gltf, "nodes"); nodes && nodes->is_array()) {
+    std::set<std::int64_t> children;
+    for (const json& node : *nodes) {
+      const json* list = member(node, "children");
+      for (std::size_t k = 0; list && list->is_array() && k < list->size(); ++k) {
+        if ((*list)[k].is_number_integer()) children.insert((*list)[k].get<std::int64_t>());
+      }
+    }
+    for (std::size_t n = 0; n < nodes->size(); ++n) {
+      if (!children.count(static_cast<std::int64_t>(n))) visit(static_cast<std::int64_t>(n), 0);
+    }
+    // Nodes that only hang in a cycle are reached by nothing; irvol reports them.
+    for (std::size_t n = 0; n < nodes->size(); ++n) {
+      const std::string at = "/nodes/" + std::to_string(n);
+      if (!visited.count(static_cast<std::int64_t>(n))) read.exact.insert(at);
+    }
+  }
+  return read;
+}
+
+/// Validator error codes that do not concern what irvol reads even when their pointer is something it
+/// reads; every other error under a read pointer must make load_gltf refuse the file.
+const std::map<std::string, std::string>& codes_irvol_does_not_depend_on() {
+  static const std::map<std::string, std::string> codes = {
+      {"ACCESSOR_MIN_MISMATCH", "accessor min/max are never read"},
+      {"ACCESSOR_MAX_MISMATCH", "accessor min/max are never read"},
+      {"ACCESSOR_ELEMENT_OUT_OF_MIN_BOUND", "accessor min/max are never read"},
+      {"ACCESSOR_ELEMENT_OUT_OF_MAX_BOUND", "accessor min/max are never read"},
+      {"MESH_PRIMITIVE_POSITION_ACCESSOR_WITHOUT_BOUNDS", "accessor min/max are never read"},
+      {"ACCESSOR_OFFSET_ALIGNMENT", "elements are copied byte-wise, so alignment cannot cause a bad read"},
+      {"ACCESSOR_TOTAL_OFFSET_ALIGNMENT", "elements are copied byte-wise, so alignment cannot cause a bad read"},
+      {"MESH_PRIMITIVE_ACCESSOR_UNALIGNED", "elements are copied byte-wise, so alignment cannot cause a bad read"},
+      {"ACCESSOR_NORMALIZED_INVALID", "'normalized' has no meaning for the FLOAT positions irvol accepts"},
+      {"BUFFER_VIEW_TARGET_OVERRIDE", "bufferView.target is only a GPU binding hint"},
+      {"SCENE_NON_ROOT_NODE", "the node is still reached once, with a well-defined transform"},
+      {"NODE_MATRIX_TRS", "tinygltf drops translation/rotation/scale when a matrix is present; irvol uses the matrix"},
+      {"NODE_SKIN_WITH_NON_SKINNED_MESH", "skins are not read"},
+      {"MESH_PRIMITIVE_TOO_FEW_TEXCOORDS", "textures are not read"},
+  };
+  return codes;
+}
+
+/// Whole-file errors (no pointer) after which no glTF content can be read at all.
+const std::set<std::string>& unreadable_container_codes() {
+  static const std::set<std::string> codes = {
+      "INVALID_JSON",
+      "GLB_INVALID_MAGIC",
+      "GLB_INVALID_VERSION",
+      "GLB_LENGTH_TOO_SMALL",
+      "GLB_CHUNK_TOO_BIG",
+      "GLB_EMPTY_CHUNK",
+      "GLB_UNEXPECTED_END_OF_HEADER",
+      "GLB_UNEXPECTED_END_OF_CHUNK_HEADER",
+      "GLB_UNEXPECTED_END_OF_CHUNK_DATA",
+      "GLB_UNEXPECTED_FIRST_CHUNK",
+  };
+  return codes;
+}
+
+std::string read_all(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+/// The JSON document of a .gltf or .glb file, or null when it cannot be parsed.
+json parse_document(const fs::path& path) {
+  const std::string bytes = read_all(path);
+  std::string text = bytes;
+  if (bytes.size() >= 20 && bytes.compare(0, 4, "glTF") == 0) {
+    std::uint32_t length = 0;
+    std::memcpy(&length, bytes.data() + 12, 4);
+    if (20 + std::uint64_t{length} > bytes.size()) return nullptr;
+    text = bytes.substr(20, length);
+  }
+  return json::parse(text, nullptr, /*allow_exceptions=*/false);
+}
+
+TEST(GltfCorpus, EveryFileLoadsOrIsRefusedAndGeometryErrorsAreRefused) {
+  const fs::path corpus = fs::path(irvol::test::shared_dir()) / "data" / "gltf-validator";
+  if (!fs::is_directory(corpus)) GTEST_SKIP() << "validator corpus missing: " << corpus;
+
+  std::vector<fs::path> files;
+  for (const auto& entry : fs::recursive_directory_iterator(corpus)) {
+    const std::string extension = entry.path().extension().string();
+    if (entry.is_regular_file() && (extension == ".gltf" || extension == ".glb")) files.push_back(entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  ASSERT_GT(files.size(), 150u) << "the corpus looks incomplete";
+
+  int loaded = 0, refused = 0, must_refuse = 0, valid = 0, valid_with_triangles = 0, invalid_loaded = 0;
+  for (const fs::path& file : files) {
+    const fs::path report_path = file.string() + ".report.json";
+    ASSERT_TRUE(fs::exists(report_path)) << report_path;
+    const json report = json::parse(read_all(report_path));
+    const json& issues = report.at("issues");
+    const int error_count = issues.at("numErrors").get<int>();
+    const json document = parse_document(file);
+    const ReadPointers read = document.is_object() ? pointers_read_by_irvol(document) : ReadPointers{};
+
+    std::vector<std::string> reasons;  // why the rule demands a refusal
+    for (const json& message : issues.at("messages")) {
+      if (message.at("severity").get<int>() != 0) continue;
+      const std::string code = message.at("code").get<std::string>();
+      const std::string pointer = message.value("pointer", "");
+      if (pointer.empty() || pointer == "/") {
+        if (unreadable_container_codes().count(code)) reasons.push_back(code);
+      } else if (read.covers(pointer) && !codes_irvol_does_not_depend_on().count(code)) {
+        reasons.push_back(code + " at " + pointer);
+      }
+    }
+
+    std::string error;
+    std::size_t triangles = 0;
+    bool ok = false;
+    try {
+      triangles = irvol::load_gltf(file).triangle_count();
+      ok = true;
+    } catch (const irvol::SceneError& e) {
+      error = e.what();
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << file << ": threw a non-SceneError: " << e.what();
+      continue;
+    }
+    (ok ? loaded : refused) += 1;
+    if (!ok) {
+      EXPECT_TRUE(contains(error, file.string())) << "message does not name the file: " << error;
+    }
+    if (!reasons.empty()) {
+      ++must_refuse;
+      EXPECT_FALSE(ok) << file << " loaded, but its report has errors in what irvol reads: " << reasons.front();
+    }
+    if (error_count == 0) {
+      ++valid;
+      EXPECT_TRUE(ok) << file << " is valid but was refused: " << error;
+      if (ok) {
+        EXPECT_EQ(triangles, read.triangles) << file;
+      }
+      if (read.triangles > 0) ++valid_with_triangles;
+    } else if (ok) {
+      ++invalid_loaded;
+    }
+  }
+  std::cout << "[ corpus   ] " << files.size() << " files: " << loaded << " loaded, " << refused << " refused; "
+            << must_refuse << " had validator errors in what irvol reads (all refused: "
+            << (testing::Test::HasFailure() ? "NO" : "yes") << "); " << valid << " valid (" << valid_with_triangles
+            << " with triangles), " << invalid_loaded << " invalid ones loaded (their errors concern nothing irvol reads)\n";
+  testing::Test::RecordProperty("corpus_loaded", loaded);
+  testing::Test::RecordProperty("corpus_refused", refused);
+  testing::Test::RecordProperty("corpus_must_refuse", must_refuse);
+  // Sanity of the rule itself: the corpus does exercise it, and does contain loadable valid geometry.
+  EXPECT_GE(must_refuse, 20);
+  EXPECT_GE(valid_with_triangles, 5);
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// The real Cornell box
+
+TEST(GltfCornellBox, LoadsWithExactTrianglesBoundsAndMaterials) {
+  const fs::path file = fs::path(irvol::test::shared_dir()) / "data" / "scenes" / "bevy-cornell-box" / "CornellBox.glb";
+  if (!fs::exists(file)) GTEST_SKIP() << "scene missing: " << file;
+  const irvol::Scene scene = irvol::load_gltf(file);
+
+  // Counted from the file's own accessors: 6 + 36 + 36 + 18 + 6 + 6 indices.
+  EXPECT_EQ(scene.triangle_count(), 36u);
+  ASSERT_EQ(scene.triangle_material.size(), 36u);
+  EXPECT_TRUE(scene.lights.empty());
+
+  // The box in millimetres, turned 180 degrees about +Y: x and z run negative from the origin.
+  const irvol::Bounds bounds = scene.bounds();
+  expect_vec3_eq(bounds.lo, {-556.0f, 0.0f, -559.2f}, 0.01f);
+  expect_vec3_eq(bounds.hi, {0.0f, 548.8f, 0.0f}, 0.01f);
+
+  std::map<std::string, int> triangles_per_material;
+  for (std::uint32_t m : scene.triangle_material) triangles_per_material[scene.materials.at(m).name] += 1;
+  const std::map<std::string, int> expected = {{"Emitter_Light_temp", 2}, {"box.Material", 24},
+                                               {"cbox.Material.002", 6},  {"cbox.red.002", 2},
+                                               {"cbox.green.002", 2}};
+  EXPECT_EQ(triangles_per_material, expected);
+  for (const irvol::Material& material : scene.materials) {
+    if (material.name == "cbox.red.002") expect_vec3_eq(material.base_color, {0.5f, 0.0f, 0.0f});
+    if (material.name == "cbox.green.002") expect_vec3_eq(material.base_color, {0.0f, 0.5f, 0.0f});
+    if (material.name == "cbox.Material.002") expect_vec3_eq(material.base_color, {0.4f, 0.4f, 0.4f});
+  }
+  EXPECT_EQ(scene.materials.size(), 5u) << "every primitive has a material, so no default one is needed";
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Hand-made files
+
+TEST(GltfFiles, ValidTriangleLoadsWithDefaultMaterial) {
+  TempDir dir;
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, triangle_json()));
+  ASSERT_EQ(scene.triangle_count(), 1u);
+  const auto c = corners(scene, 0);
+  expect_vec3_eq(c[0], {0, 0, 0});
+  expect_vec3_eq(c[1], {1, 0, 0});
+  expect_vec3_eq(c[2], {0, 1, 0});
+  ASSERT_EQ(scene.materials.size(), 1u);
+  EXPECT_EQ(scene.materials[0].name, "default");
+  expect_vec3_eq(scene.materials[0].base_color, {1, 1, 1});
+  EXPECT_EQ(scene.triangle_material, std::vector<std::uint32_t>{0});
+  EXPECT_TRUE(scene.warnings.empty());
+}
+
+TEST(GltfFiles, DataUriBufferLoads) {
+  TempDir dir;
+  json gltf = triangle_json("data:application/octet-stream;base64," + base64(triangle_bin({2, 0, 0, 3, 0, 0, 2, 5, 0})));
+  const irvol::Scene scene = irvol::load_gltf(dir.write("embedded.gltf", gltf.dump()));
+  ASSERT_EQ(scene.triangle_count(), 1u);
+  const auto c = corners(scene, 0);
+  expect_vec3_eq(c[0], {2, 0, 0});
+  expect_vec3_eq(c[1], {3, 0, 0});
+  expect_vec3_eq(c[2], {2, 5, 0});
+}
+
+TEST(GltfFiles, GlbLoadsByExtensionOrMagicAndEveryTruncationIsRefused) {
+  TempDir dir;
+  const std::string glb = make_glb(triangle_json("").dump(), triangle_bin({0, 0, 0, 4, 0, 0, 0, 4, 0}));
+  for (const char* name : {"box.glb", "BOX.GLB", "misnamed.gltf"}) {
+    const irvol::Scene scene = irvol::load_gltf(dir.write(name, glb));
+    ASSERT_EQ(scene.triangle_count(), 1u) << name;
+    expect_vec3_eq(corners(scene, 0)[1], {4, 0, 0});
+  }
+  for (std::size_t length = 0; length < glb.size(); ++length) {
+    const fs::path file = dir.write("cut.glb", glb.substr(0, length));
+    const std::string error = load_error(file);
+    EXPECT_TRUE(contains(error, "cut.glb")) << "length " << length << ": " << error;
+  }
+}
+
+TEST(GltfFiles, GlbWhoseBinChunkHeaderOverrunsTheDeclaredLengthIsRefused) {
+  TempDir dir;
+  std::string glb = make_glb(triangle_json("").dump(), triangle_bin());
+  // Shrink the declared length by 8: tinygltf 2.7 alone would accept this and read 8 bytes past it.
+  std::uint32_t declared = 0;
+  std::memcpy(&declared, glb.data() + 8, 4);
+  declared -= 8;
+  std::memcpy(glb.data() + 8, &declared, 4);
+  glb.resize(declared);
+  EXPECT_TRUE(contains(load_error(dir.write("short.glb", glb)), "exceeds the declared length"));
+}
+
+TEST(GltfFiles, JsonThatIsNotGltfIsRefused) {
+  TempDir dir;
+  int n = 0;
+  for (const char* text : {"[]", "{\"foo\":1}", "", "{", "null", "42", "\"glTF\"", "{\"asset\":{\"version\":\"1.0\"}}"}) {
+    const std::string name = "notgltf" + std::to_string(n++) + ".gltf";
+    const std::string error = load_error(dir.write(name, text));
+    EXPECT_TRUE(contains(error, name)) << text << ": " << error;
+  }
+}
+
+TEST(GltfFiles, AccessorCountExceedingItsBufferViewIsRefused) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["accessors"][0]["count"] = 100000;
+  const std::string error = load_error(write_triangle_scene(dir, gltf));
+  EXPECT_TRUE(contains(error, "scene.gltf")) << error;
+  EXPECT_TRUE(contains(error, "accessors[0]")) << error;
+  EXPECT_TRUE(contains(error, "count 100000 x 12 bytes")) << error;
+  EXPECT_TRUE(contains(error, "bufferView 0 (36 bytes)")) << error;
+}
+
+TEST(GltfFiles, AccessorByteOffsetPastItsBufferViewIsRefused) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["accessors"][1]["byteOffset"] = 2;  // 2 + 3 x 2 = 8 > 6
+  const std::string error = load_error(write_triangle_scene(dir, gltf));
+  EXPECT_TRUE(contains(error, "accessors[1]")) << error;
+}
+
+TEST(GltfFiles, IndexOutOfRangeIsRefused) {
+  TempDir dir;
+  const std::string error = load_error(write_triangle_scene(dir, triangle_json(), triangle_bin({0, 0, 0, 1, 0, 0, 0, 1, 0}, {0, 1, 7})));
+  EXPECT_TRUE(contains(error, "meshes[0].primitives[0].indices")) << error;
+  EXPECT_TRUE(contains(error, "vertex 7")) << error;
+}
+
+TEST(GltfFiles, BufferViewPastBufferEndIsRefused) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["bufferViews"][1]["byteLength"] = 1000;
+  const std::string error = load_error(write_triangle_scene(dir, gltf));
+  EXPECT_TRUE(contains(error, "bufferViews[1]")) << error;
+  EXPECT_TRUE(contains(error, "exceeds buffer 0 (44 bytes)")) << error;
+}
+
+TEST(GltfFiles, HugeCountsAreRefusedWithoutOverflow) {
+  TempDir dir;
+  const std::uint64_t two_to_32 = std::uint64_t{1} << 32;
+  const std::uint64_t two_to_62 = std::uint64_t{1} << 62;
+  for (const std::uint64_t count : {two_to_32 - 1, two_to_32, two_to_32 + 3, two_to_62, ~std::uint64_t{0}}) {
+    for (const int accessor : {0, 1}) {
+      json gltf = triangle_json();
+      gltf["accessors"][accessor]["count"] = count;
+      const std::string error = load_error(write_triangle_scene(dir, gltf));
+      EXPECT_TRUE(contains(error, "accessors[" + std::to_string(accessor) + "]")) << count << ": " << error;
+    }
+  }
+  // 2^62 x 12 bytes does not fit in 64 bits: that must be noticed, not wrapped around.
+  json gltf = triangle_json();
+  gltf["accessors"][0]["count"] = two_to_62;
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "overflows")) << "2^62 positions";
+}
+
+TEST(GltfFiles, NonFinitePositionsAreRefused) {
+  TempDir dir;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float inf = std::numeric_limits<float>::infinity();
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, triangle_json(), triangle_bin({0, 0, 0, nan, 0, 0, 0, 1, 0}))),
+                       "element 1 is not finite"));
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, triangle_json(), triangle_bin({0, 0, 0, 1, 0, 0, 0, -inf, 0}))),
+                       "element 2 is not finite"));
+  // Finite in the file but beyond float range once scaled.
+  json gltf = triangle_json();
+  gltf["nodes"][0]["scale"] = {1e11, 1e11, 1e11};
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf, triangle_bin({0, 0, 0, 1e30f, 0, 0, 0, 1, 0}))),
+                       "not finite after the node transform"));
+}
+
+TEST(GltfFiles, AbsurdOrMalformedTransformsAreRefused) {
+  TempDir dir;
+  const std::vector<std::pair<std::string, json>> cases = {
+      {"translation", {1e300, 0, 0}}, {"translation", {1, 2}}, {"scale", {1, 1, 1e20}},
+      {"rotation", {0, 0, 0, 2}},     {"rotation", {0, 0, 0}}, {"matrix", json::array({1, 0, 0})},
+      {"matrix", {1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1}},
+  };
+  for (const auto& [property, value] : cases) {
+    json gltf = triangle_json();
+    gltf["nodes"][0][property] = value;
+    const std::string error = load_error(write_triangle_scene(dir, gltf));
+    EXPECT_TRUE(contains(error, "nodes[0]." + property)) << value << ": " << error;
+  }
+}
+
+TEST(GltfFiles, EscapingBufferUriIsRefused) {
+  TempDir dir;
+  const fs::path file = write_triangle_scene(dir, triangle_json("../../etc/passwd"));
+  const std::string error = load_error(file);
+  EXPECT_TRUE(contains(error, "buffers[0]")) << error;
+  EXPECT_TRUE(contains(error, "'../../etc/passwd'")) << error;
+  EXPECT_TRUE(contains(error, "outside the scene directory")) << error;
+
+  // A sibling directory's file is outside too, even though it exists.
+  TempDir other;
+  other.write("tri.bin", triangle_bin());
+  const std::string sibling = "../" + other.path().filename().string() + "/tri.bin";
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, triangle_json(sibling))), "outside the scene directory"));
+
+  // A symbolic link inside the directory that points outside it is refused as well.
+  std::error_code ec;
+  fs::create_symlink(other.path() / "tri.bin", dir.path() / "link.bin", ec);
+  if (!ec) {
+    EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, triangle_json("link.bin"))), "outside the scene directory"));
+  }
+}
+
+TEST(GltfFiles, BufferInSubdirectoryLoads) {
+  TempDir dir;
+  dir.write("data/tri.bin", triangle_bin());
+  const irvol::Scene scene = irvol::load_gltf(dir.write("scene.gltf", triangle_json("data/tri.bin").dump()));
+  EXPECT_EQ(scene.triangle_count(), 1u);
+}
+
+TEST(GltfFiles, MissingBufferFileIsRefusedNamingIndexAndUri) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["buffers"].push_back({{"uri", "missing.bin"}, {"byteLength", 4}});
+  const std::string error = load_error(write_triangle_scene(dir, gltf));
+  EXPECT_TRUE(contains(error, "buffers[1]")) << error;
+  EXPECT_TRUE(contains(error, "'missing.bin'")) << error;
+  EXPECT_TRUE(contains(error, "not found")) << error;
+}
+
+TEST(GltfFiles, NodeCyclesAreRefused) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["nodes"] = json::array({{{"mesh", 0}, {"children", {1}}}, {{"children", {0}}}});
+  std::string error = load_error(write_triangle_scene(dir, gltf));
+  EXPECT_TRUE(contains(error, "nodes[0]")) << error;
+  EXPECT_TRUE(contains(error, "cycle")) << error;
+
+  // Without scenes the roots are the nodes nobody lists as a child: here there are none.
+  gltf.erase("scene");
+  gltf.erase("scenes");
+  error = load_error(write_triangle_scene(dir, gltf));
+  EXPECT_TRUE(contains(error, "nodes[0]")) << error;
+  EXPECT_TRUE(contains(error, "cycle")) << error;
+
+  // A node with two parents is refused too (the spec forbids it, and it could blow up exponentially).
+  gltf["nodes"] = json::array({{{"children", {2}}}, {{"children", {2}}}, {{"mesh", 0}}});
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "nodes[2]: is reached twice"));
+}
+
+TEST(GltfFiles, DeepHierarchyIsRefusedAndDeepJsonIsRefused) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["nodes"] = json::array();
+  for (int i = 0; i < 1100; ++i) gltf["nodes"].push_back({{"children", {i + 1}}});
+  gltf["nodes"].push_back({{"mesh", 0}});
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "deeper than 1024"));
+
+  // tinygltf converts extras recursively: a JSON bomb must be refused before it gets there.
+  const std::string bomb = "{\"asset\":{\"version\":\"2.0\"},\"extras\":" + std::string(200000, '[') +
+                           std::string(200000, ']') + "}";
+  EXPECT_TRUE(contains(load_error(dir.write("bomb.gltf", bomb)), "nests deeper"));
+}
+
+TEST(GltfFiles, HierarchyTransformsComposeParentTimesChild) {
+  TempDir dir;
+  json gltf = triangle_json();
+  const double half_sqrt2 = std::sqrt(0.5);
+  // Parent moves by +5 z; the child turns 90 degrees about +z and then scales x by -2 (applied first).
+  gltf["nodes"] = json::array({{{"translation", {0, 0, 5}}, {"children", {1}}},
+                               {{"mesh", 0}, {"rotation", {0, 0, half_sqrt2, half_sqrt2}}, {"scale", {-2, 1, 1}}}});
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  ASSERT_EQ(scene.triangle_count(), 1u);
+  const auto c = corners(scene, 0);
+  expect_vec3_eq(c[0], {0, 0, 5});
+  expect_vec3_eq(c[1], {0, -2, 5});  // (1,0,0) -> scale (-2,0,0) -> rotate (0,-2,0) -> translate
+  expect_vec3_eq(c[2], {-1, 0, 5});  // (0,1,0) -> (0,1,0) -> (-1,0,0)
+}
+
+TEST(GltfFiles, NegativeScaleNodeLoads) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["nodes"][0]["translation"] = {10, 0, 0};
+  gltf["nodes"][0]["scale"] = {-2, 1, 1};
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  ASSERT_EQ(scene.triangle_count(), 1u);
+  const auto c = corners(scene, 0);
+  expect_vec3_eq(c[0], {10, 0, 0});
+  expect_vec3_eq(c[1], {8, 0, 0});
+  expect_vec3_eq(c[2], {10, 1, 0});
+}
+
+TEST(GltfFiles, NodeMatrixIsColumnMajor) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["nodes"][0]["matrix"] = {0, 1, 0, 0, -1, 0, 0, 0, 0, 0, 1, 0, 1, 2, 3, 1};  // turn 90 about z, move (1,2,3)
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  const auto c = corners(scene, 0);
+  expect_vec3_eq(c[0], {1, 2, 3});
+  expect_vec3_eq(c[1], {1, 3, 3});
+  expect_vec3_eq(c[2], {0, 2, 3});
+}
+
+TEST(GltfFiles, InstancedMeshAppearsOncePerNode) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["nodes"] = json::array({{{"mesh", 0}}, {{"mesh", 0}, {"translation", {0, 0, 7}}}});
+  gltf["scenes"][0]["nodes"] = {0, 1};
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  ASSERT_EQ(scene.triangle_count(), 2u);
+  expect_vec3_eq(corners(scene, 1)[1], {1, 0, 7});
+  const irvol::Bounds bounds = scene.bounds();
+  expect_vec3_eq(bounds.lo, {0, 0, 0});
+  expect_vec3_eq(bounds.hi, {1, 1, 7});
+}
+
+json with_lights(json gltf, const json& lights) {
+  gltf["extensionsUsed"] = {"KHR_lights_punctual"};
+  gltf["extensions"]["KHR_lights_punctual"]["lights"] = lights;
+  return gltf;
+}
+
+TEST(GltfFiles, PointLightTakesNodePositionAndColourTimesIntensity) {
+  TempDir dir;
+  json gltf = with_lights(triangle_json(), json::array({{{"type", "point"}, {"name", "bulb"}, {"color", {0.5, 1.0, 0.25}}, {"intensity", 4.0}},
+                                                        {{"type", "spot"}, {"spot", json::object()}},
+                                                        {{"type", "point"}}}));
+  gltf["nodes"].push_back({{"translation", {1, 2, 3}}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
+  gltf["nodes"].push_back({{"extensions", {{"KHR_lights_punctual", {{"light", 1}}}}}});
+  gltf["nodes"].push_back({{"translation", {0, 0, -1}}, {"extensions", {{"KHR_lights_punctual", {{"light", 2}}}}}});
+  gltf["nodes"][0]["children"] = {3};
+  gltf["nodes"][0]["translation"] = {10, 0, 0};
+  gltf["scenes"][0]["nodes"] = {0, 1, 2};
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  ASSERT_EQ(scene.lights.size(), 2u);
+  EXPECT_EQ(scene.lights[0].name, "bulb");
+  expect_vec3_eq(scene.lights[0].position, {1, 2, 3});
+  expect_vec3_eq(scene.lights[0].color, {2, 4, 1});
+  expect_vec3_eq(scene.lights[1].position, {10, 0, -1});  // child of node 0
+  expect_vec3_eq(scene.lights[1].color, {1, 1, 1});       // defaults: white, intensity 1
+  ASSERT_EQ(scene.warnings.size(), 1u);
+  EXPECT_TRUE(contains(scene.warnings[0], "nodes[2]")) << scene.warnings[0];
+  EXPECT_TRUE(contains(scene.warnings[0], "spot")) << scene.warnings[0];
+}
+
+TEST(GltfFiles, BadLightsAreRefused) {
+  TempDir dir;
+  for (const json& light : {json{{"type", "point"}, {"intensity", -1.0}}, json{{"type", "point"}, {"color", {1, -0.5, 1}}},
+                            json{{"type", "point"}, {"color", {1, 1}}}, json{{"type", "point"}, {"intensity", 12345.5}}}) {
+    json gltf = with_lights(triangle_json(), json::array({light}));
+    gltf["nodes"][0]["extensions"]["KHR_lights_punctual"]["light"] = 0;
+    // JSON has no infinity, but 1e999 parses as one.
+    std::string text = gltf.dump();
+    if (const auto at = text.find("12345.5"); at != std::string::npos) text.replace(at, 7, "1e999");
+    dir.write("tri.bin", triangle_bin());
+    const std::string error = load_error(dir.write("scene.gltf", text));
+    EXPECT_TRUE(contains(error, "extensions.KHR_lights_punctual.lights[0]")) << light << ": " << error;
+  }
+  json gltf = with_lights(triangle_json(), json::array({{{"type", "point"}}}));
+  gltf["nodes"][0]["extensions"]["KHR_lights_punctual"]["light"] = 1;
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "nodes[0].extensions.KHR_lights_punctual.light"));
+  gltf["nodes"][0]["extensions"]["KHR_lights_punctual"] = json::object();
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "nodes[0].extensions.KHR_lights_punctual"));
+}
+
+TEST(GltfFiles, NonTrianglePrimitiveIsSkippedWithWarning) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["meshes"][0]["primitives"].push_back({{"attributes", {{"POSITION", 0}}}, {"mode", 1}});
+  gltf["meshes"][0]["primitives"].push_back({{"attributes", {{"POSITION", 0}}}, {"mode", 5}});
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  EXPECT_EQ(scene.triangle_count(), 1u);
+  ASSERT_EQ(scene.warnings.size(), 2u);
+  EXPECT_TRUE(contains(scene.warnings[0], "meshes[0].primitives[1]")) << scene.warnings[0];
+  EXPECT_TRUE(contains(scene.warnings[0], "mode 1")) << scene.warnings[0];
+  EXPECT_TRUE(contains(scene.warnings[1], "meshes[0].primitives[2]")) << scene.warnings[1];
+  EXPECT_TRUE(contains(scene.warnings[1], "mode 5")) << scene.warnings[1];
+}
+
+TEST(GltfFiles, UnindexedPrimitivesUseVerticesInThrees) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["meshes"][0]["primitives"][0].erase("indices");
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  ASSERT_EQ(scene.triangle_count(), 1u);
+  EXPECT_EQ(scene.indices, (std::vector<std::uint32_t>{0, 1, 2}));
+
+  gltf["accessors"][0]["count"] = 2;
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "not a multiple of 3"));
+  gltf["accessors"][0]["count"] = 3;
+  gltf["meshes"][0]["primitives"][0]["indices"] = 1;
+  gltf["accessors"][1]["count"] = 2;
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "2 indices is not a multiple of 3"));
+}
+
+TEST(GltfFiles, WrongAccessorFormatsAreRefused) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["accessors"][0]["type"] = "VEC2";
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "must be VEC3 FLOAT"));
+  gltf = triangle_json();
+  gltf["accessors"][0]["componentType"] = 5123;
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "must be VEC3 FLOAT"));
+  gltf = triangle_json();
+  gltf["accessors"][1]["componentType"] = 5126;
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "must be SCALAR UNSIGNED"));
+  gltf = triangle_json();
+  gltf["bufferViews"][1]["byteStride"] = 4;
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "bufferViews[1].byteStride"));
+  gltf = triangle_json();
+  gltf["bufferViews"][0]["byteStride"] = 8;  // smaller than a VEC3 FLOAT
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "bufferViews[0].byteStride"));
+  gltf = triangle_json();
+  gltf["accessors"][0]["sparse"] = {{"count", 1},
+                                    {"indices", {{"bufferView", 1}, {"componentType", 5123}}},
+                                    {"values", {{"bufferView", 0}}}};
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "accessors[0]: sparse accessors are not supported"));
+}
+
+TEST(GltfFiles, StridedPositionsAreRead) {
+  TempDir dir;
+  json gltf = triangle_json();
+  // Positions 16 bytes apart, with a junk float between them; indices follow at byte 48.
+  Bytes bin;
+  for (float p : {0.f, 0.f, 0.f, -99.f, 6.f, 0.f, 0.f, -99.f, 0.f, 6.f, 0.f}) bin.add(p);
+  for (std::uint16_t i : {std::uint16_t{0}, std::uint16_t{1}, std::uint16_t{2}}) bin.add(i);
+  bin.pad4();
+  gltf["bufferViews"][0] = {{"buffer", 0}, {"byteLength", 44}, {"byteStride", 16}};
+  gltf["bufferViews"][1]["byteOffset"] = 44;
+  gltf["buffers"][0]["byteLength"] = bin.data.size();
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf, bin.data));
+  const auto c = corners(scene, 0);
+  expect_vec3_eq(c[1], {6, 0, 0});
+  expect_vec3_eq(c[2], {0, 6, 0});
+}
+
+TEST(GltfFiles, BadReferencesAreRefused) {
+  TempDir dir;
+  const std::vector<std::pair<std::function<void(json&)>, std::string>> cases = {
+      {[](json& g) { g["nodes"][0]["mesh"] = 3; }, "nodes[0].mesh"},
+      {[](json& g) { g["nodes"][0]["children"] = {9}; }, "nodes[0].children[0]"},
+      {[](json& g) { g["scenes"][0]["nodes"] = {4}; }, "scenes[0].nodes[0]"},
+      {[](json& g) { g["scene"] = 2; }, "scene: default scene 2"},
+      {[](json& g) { g["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = 7; }, "attributes.POSITION"},
+      {[](json& g) { g["meshes"][0]["primitives"][0]["material"] = 0; }, "primitives[0].material"},
+      {[](json& g) { g["accessors"][0]["bufferView"] = 5; }, "accessors[0].bufferView"},
+      {[](json& g) { g["bufferViews"][0]["buffer"] = 3; }, "bufferViews[0].buffer"},
+      {[](json& g) { g["extensionsRequired"] = {"KHR_draco_mesh_compression"}; }, "extensionsRequired[0]"},
+  };
+  for (const auto& [mutate, expected] : cases) {
+    json gltf = triangle_json();
+    mutate(gltf);
+    const std::string error = load_error(write_triangle_scene(dir, gltf));
+    EXPECT_TRUE(contains(error, "scene.gltf: ")) << error;
+    EXPECT_TRUE(contains(error, expected)) << expected << ": " << error;
+  }
+}
+
+TEST(GltfFiles, MaterialsGiveBaseColours) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["materials"] = json::array({{{"name", "unused"}}, {{"name", "paint"}, {"pbrMetallicRoughness", {{"baseColorFactor", {0.25, 0.5, 0.75, 1.0}}}}}});
+  gltf["meshes"][0]["primitives"][0]["material"] = 1;
+  gltf["meshes"][0]["primitives"].push_back({{"attributes", {{"POSITION", 0}}}});
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  ASSERT_EQ(scene.triangle_count(), 2u);
+  const irvol::Material& painted = scene.materials.at(scene.triangle_material[0]);
+  EXPECT_EQ(painted.name, "paint");
+  expect_vec3_eq(painted.base_color, {0.25f, 0.5f, 0.75f});
+  const irvol::Material& plain = scene.materials.at(scene.triangle_material[1]);
+  EXPECT_EQ(plain.name, "default");
+  expect_vec3_eq(plain.base_color, {1, 1, 1});
+
+  gltf["materials"][1]["pbrMetallicRoughness"]["baseColorFactor"] = {0.5, -1, 0.5, 1};
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "materials[1].pbrMetallicRoughness.baseColorFactor"));
+}
+
+TEST(GltfFiles, ImagesAreNeverDecoded) {
+  TempDir dir;
+  json gltf = triangle_json();
+  // Neither "image" is a PNG: a decoder would fail (tinygltf's default one makes that an error).
+  dir.write("garbage.png", "this is not a PNG");
+  gltf["images"] = json::array({{{"uri", "garbage.png"}},
+                                {{"uri", "data:image/png;base64," + base64("still not a PNG")}},
+                                {{"uri", "../outside.png"}}});
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  EXPECT_EQ(scene.triangle_count(), 1u);
+}
+
+TEST(GltfFiles, MissingFileIsRefused) {
+  TempDir dir;
+  const std::string error = load_error(dir.path() / "nowhere.gltf");
+  EXPECT_TRUE(contains(error, "nowhere.gltf")) << error;
+  EXPECT_TRUE(contains(load_error(dir.path()), dir.path().string())) << "a directory is not a scene";
+}
+
+}  // namespace

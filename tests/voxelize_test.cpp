@@ -6,7 +6,6 @@
 #include <cmath>
 #include <cstdint>
 #include <deque>
-#include <iostream>
 #include <random>
 #include <string>
 #include <vector>
@@ -231,7 +230,6 @@ TEST(TriangleBoxOverlap, AgreesWithAClippingOracleOnRandomTriangles) {
       (sat ? overlapping : separate) += 1;
     }
   }
-  std::cout << decided << " decided, " << overlapping << " overlapping, " << separate << " separate\n";
   // The oracle decides nearly every case, and both outcomes occur often.
   EXPECT_GT(decided, trials * 9 / 10);
   EXPECT_GT(overlapping, trials / 10);
@@ -495,6 +493,22 @@ TEST(VoxelizeOnDevice, MatchesReferenceOnBuiltinScenes) {
   }
 }
 
+/// Triangles whose centroid is a cell corner in exact arithmetic, so that for the cells on whose corner the
+/// plane rests the overlap decision is made by rounding alone: any difference in float operations between the
+/// CPU and the device (contraction into FMA, reordering) shows up here first.
+std::vector<Triangle> near_tie_triangles(const glm::ivec3& dims, int count, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<int> x(1, dims.x - 1), y(1, dims.y - 1), z(1, dims.z - 1);
+  std::uniform_real_distribution<float> offset(-2.5f, 2.5f);
+  std::vector<Triangle> out;
+  for (int n = 0; n < count; ++n) {
+    const glm::vec3 corner(static_cast<float>(x(rng)), static_cast<float>(y(rng)), static_cast<float>(z(rng)));
+    const glm::vec3 a(offset(rng), offset(rng), offset(rng)), b(offset(rng), offset(rng), offset(rng));
+    out.push_back({corner + a, corner + b, corner - a - b});
+  }
+  return out;
+}
+
 /// Triangles of every kind in a dims-sized grid: small and large oblique ones, axis-aligned ones on integer
 /// coordinates, degenerate ones (segments, points, collinear), some partly outside.
 std::vector<Triangle> random_triangles(const glm::ivec3& dims, unsigned seed) {
@@ -553,6 +567,12 @@ TEST(VoxelizeOnDevice, MatchesReferenceOnRandomTriangles) {
     EXPECT_GT(count_solid(reference), reference.size() / 4);
     EXPECT_LT(count_solid(reference), reference.size());
   }
+}
+
+TEST(VoxelizeOnDevice, MatchesReferenceWhereRoundingDecides) {
+  const glm::ivec3 dims(90, 90, 90);
+  const Scene scene = make_scene(near_tie_triangles(dims, 4000, 99));
+  IRVOL_FOR_EACH_DEVICE(device) { expect_device_matches(device, scene, identity_grid(dims), "near-tie triangles"); }
 }
 
 TEST(VoxelizeOnDevice, EmptySceneAndBadGrid) {
