@@ -83,10 +83,10 @@ struct SimulateOptions {
   bool fill_interior = false;
   std::string voxelizer = "device";
   std::string kernel = "final";
-  int neighbours = 6;
-  float preservation = 0.99f;
+  int neighbours = 26;
+  float preservation = 0.999f;
   std::string storage = "float";
-  int updates = 256;
+  int updates = 600;
   float converge = -1.0f;
   std::vector<std::string> lights;
   std::string out;

@@ -28,8 +28,8 @@ Storage parse_storage(const std::string& name);
 /// Parameters of an update. `preservation` is f in (0, 1]; the blur kernel does not use it (METHOD.md 3.1).
 struct SimulationParams {
   KernelKind kernel = KernelKind::Final;
-  int neighbours = 6;          ///< 6, 18 or 26
-  float preservation = 0.99f;  ///< 1 means none
+  int neighbours = 26;         ///< 6, 18 or 26
+  float preservation = 0.999f; ///< 1 means none
   Storage storage = Storage::Float;
 
   /// Throws UsageError naming the bad value.

@@ -317,6 +317,17 @@ tinygltf::Model parse_model(const fs::path& path, const std::string& label, Scen
       // tinygltf stores each buffer as soon as it is parsed and stops at the first that fails.
       const std::string where = index_path("buffers", model.buffers.size());
       const std::string uri = "URI '" + one_line(sandbox.last_uri, 200) + "'";
+      if (sandbox.last_uri.empty()) {
+        throw SceneError(label + ": " + where + ": has no uri (only a GLB's own BIN chunk may be referenced without one)");
+      }
+      if (sandbox.last_uri.compare(0, 5, "data:") == 0) {
+        throw SceneError(label + ": " + where + ": " + uri.substr(0, 60) +
+                         "... is a data URI tinygltf cannot decode (it supports base64 data URIs only)");
+      }
+      if (sandbox.last_uri.find("://") != std::string::npos) {
+        throw SceneError(label + ": " + where + ": " + uri + " is not a relative file path; irvol reads only files in " +
+                         sandbox.root.string());
+      }
       switch (sandbox.last_outcome) {
         case FileSandbox::Outcome::escapes:
           throw SceneError(label + ": " + where + ": " + uri + " refused: it resolves outside the scene directory " +
