@@ -27,15 +27,16 @@ Bounds make_bounds(const glm::vec3& lo, const glm::vec3& hi) {
   return b;
 }
 
-/// Everything a fitted grid must satisfy: padding cells free of the bounds (to within `overhang` cells),
-/// cubic cells, bounds centred, and world_to_grid inverse to grid_to_world_point.
-void expect_fits(const GridSpec& grid, const Bounds& bounds, int padding, float overhang) {
+/// Everything a fitted grid must satisfy: the bounds strictly clear of the padding cells (not even on their
+/// faces, which the voxelizer's closed cells would count), cubic cells, bounds centred, and world_to_grid
+/// inverse to grid_to_world_point.
+void expect_fits(const GridSpec& grid, const Bounds& bounds, int padding) {
   const glm::vec3 lo = grid.world_to_grid(bounds.lo);
   const glm::vec3 hi = grid.world_to_grid(bounds.hi);
   for (int a = 0; a < 3; ++a) {
     SCOPED_TRACE("axis " + std::to_string(a));
-    EXPECT_GE(lo[a], static_cast<float>(padding) - overhang);
-    EXPECT_LE(hi[a], static_cast<float>(grid.dims[a] - padding) + overhang);
+    EXPECT_GT(lo[a], static_cast<float>(padding));
+    EXPECT_LT(hi[a], static_cast<float>(grid.dims[a] - padding));
     // Centred: as much room below the bounds as above them.
     EXPECT_NEAR(lo[a], static_cast<float>(grid.dims[a]) - hi[a], 1e-3f);
     // Cubic: one cell is cell_size world units on every axis.
@@ -119,7 +120,9 @@ TEST(BuiltinScenes, CornellBoxMatchesThePublishedData) {
   // Open towards -z: no triangle lies in the plane z = 0 (the floor and walls only touch it with an edge).
   for (std::size_t t = 0; t < scene.triangle_count(); ++t) {
     int on_front = 0;
-    for (int c = 0; c < 3; ++c) on_front += scene.positions[scene.indices[3 * t + static_cast<std::size_t>(c)]].z == 0.0f;
+    for (int c = 0; c < 3; ++c) {
+      on_front += scene.positions[scene.indices[3 * t + static_cast<std::size_t>(c)]].z == 0.0f;
+    }
     EXPECT_LT(on_front, 3) << "triangle " << t;
   }
 }
@@ -151,13 +154,14 @@ TEST(FitGrid, CornellAtResolution64) {
   const GridSpec grid = fit_grid(bounds, 64, 1);
   // z (559.2) is longest: 62 inner cells of 559.2/62; x: ceil(556/9.019) = 62, y: ceil(548.8/9.019) = 61.
   EXPECT_EQ(grid.dims, glm::ivec3(64, 63, 64));
-  EXPECT_NEAR(grid.cell_size, 559.2f / 62.0f, 1e-5f);
-  EXPECT_GE(grid.cell_size, 559.2f / 62.0f);  // rounded up, never down: the cells cover the bounds
+  // The bare fit 559.2 / 62, made 4e-6 larger so the bounds stay off the padding.
+  EXPECT_NEAR(grid.cell_size, 559.2f / 62.0f * (1.0f + 4e-6f), 1e-6f);
+  EXPECT_GT(grid.cell_size, 559.2f / 62.0f);
   EXPECT_EQ(grid.cell_count(), 64u * 63u * 64u);
-  expect_fits(grid, bounds, 1, 1e-5f);
-  // The longest axis is filled exactly: its bounds lie on the padding faces.
-  EXPECT_NEAR(grid.world_to_grid(bounds.lo).z, 1.0f, 1e-5f);
-  EXPECT_NEAR(grid.world_to_grid(bounds.hi).z, 63.0f, 1e-5f);
+  expect_fits(grid, bounds, 1);
+  // The longest axis is filled up to that margin: its bounds lie just inside the padding faces.
+  EXPECT_NEAR(grid.world_to_grid(bounds.lo).z, 1.0f, 2e-4f);
+  EXPECT_NEAR(grid.world_to_grid(bounds.hi).z, 63.0f, 2e-4f);
   // The grid's centre is the bounds' centre.
   const glm::vec3 centre = grid.grid_to_world_point(glm::vec3(grid.dims) * 0.5f);
   EXPECT_NEAR(centre.x, 278.0f, 1e-3f);
@@ -186,7 +190,7 @@ TEST(FitGrid, EveryAxisCanBeTheLongest) {
         const int inner = static_cast<int>(std::ceil(extent[a] / (7.0f / static_cast<float>(40 - 2 * padding))));
         if (a != longest) { EXPECT_EQ(grid.dims[a], inner + 2 * padding) << "axis " << a; }
       }
-      expect_fits(grid, bounds, padding, 1e-4f);
+      expect_fits(grid, bounds, padding);
     }
   }
 }
@@ -196,17 +200,26 @@ TEST(FitGrid, WholeNumberOfCellsDoesNotGainACellFromRounding) {
   const Bounds bounds = make_bounds({0.1f, 0.2f, 0.3f}, {3.1f, 1.2f, 1.0f});
   const GridSpec grid = fit_grid(bounds, 32, 1);
   EXPECT_EQ(grid.dims, glm::ivec3(32, 12, 9));
-  expect_fits(grid, bounds, 1, 1e-4f);
+  expect_fits(grid, bounds, 1);
+  // Exactly 10 cells of 1 m in y and z, 20 in x: no extra cell, and still clear of the padding.
+  const Bounds whole = make_bounds({0.0f, 0.0f, 0.0f}, {20.0f, 10.0f, 10.0f});
+  const GridSpec whole_grid = fit_grid(whole, 22, 1);
+  EXPECT_EQ(whole_grid.dims, glm::ivec3(22, 12, 12));
+  expect_fits(whole_grid, whole, 1);
+  // Just over a whole number (by 1e-4 relative, far more than float noise) gains the cell it needs.
+  const Bounds over = make_bounds({0.0f, 0.0f, 0.0f}, {20.0f, 10.001f, 10.0f});
+  EXPECT_EQ(fit_grid(over, 22, 1).dims, glm::ivec3(22, 13, 12));
+  expect_fits(fit_grid(over, 22, 1), over, 1);
 }
 
 TEST(FitGrid, FlatAndThinBoundsGetOneInnerCell) {
   // A plane (zero extent in y) and a line (zero in y and z).
   const GridSpec plane = fit_grid(make_bounds({0.0f, 2.0f, 0.0f}, {4.0f, 2.0f, 2.0f}), 10, 1);
   EXPECT_EQ(plane.dims, glm::ivec3(10, 3, 6));
-  EXPECT_NEAR(plane.world_to_grid({0.0f, 2.0f, 0.0f}).y, 1.5f, 1e-6f);
+  EXPECT_NEAR(plane.world_to_grid({0.0f, 2.0f, 0.0f}).y, 1.5f, 1e-5f);
   const GridSpec line = fit_grid(make_bounds({0.0f, 0.0f, 0.0f}, {0.0f, 0.0f, 5.0f}), 7, 2);
   EXPECT_EQ(line.dims, glm::ivec3(5, 5, 7));
-  EXPECT_FLOAT_EQ(line.cell_size, 5.0f / 3.0f);
+  EXPECT_NEAR(line.cell_size, 5.0f / 3.0f, 1e-5f);
 }
 
 TEST(FitGrid, RejectsBadInput) {
@@ -233,17 +246,17 @@ TEST(FitGridDims, CubicCellsFitTheTightestAxis) {
   // 31 x 17 x 50 cells: y is tightest (548.8 / 15 = 36.59 mm per cell).
   const GridSpec grid = fit_grid_dims(bounds, {31, 17, 50}, 1);
   EXPECT_EQ(grid.dims, glm::ivec3(31, 17, 50));
-  EXPECT_NEAR(grid.cell_size, 548.8f / 15.0f, 1e-4f);
-  expect_fits(grid, bounds, 1, 1e-5f);
-  EXPECT_NEAR(grid.world_to_grid(bounds.lo).y, 1.0f, 1e-5f);
-  EXPECT_NEAR(grid.world_to_grid(bounds.hi).y, 16.0f, 1e-5f);
+  EXPECT_NEAR(grid.cell_size, 548.8f / 15.0f, 1e-3f);
+  expect_fits(grid, bounds, 1);
+  EXPECT_NEAR(grid.world_to_grid(bounds.lo).y, 1.0f, 1e-4f);
+  EXPECT_NEAR(grid.world_to_grid(bounds.hi).y, 16.0f, 1e-4f);
   // Other axes have room to spare, centred.
   EXPECT_GT(grid.world_to_grid(bounds.lo).x, 1.5f);
 
   // An axis of zero extent imposes nothing.
   const GridSpec plane = fit_grid_dims(make_bounds({0.0f, 0.0f, 0.0f}, {2.0f, 0.0f, 1.0f}), {6, 3, 6}, 1);
-  EXPECT_FLOAT_EQ(plane.cell_size, 0.5f);
-  EXPECT_NEAR(plane.world_to_grid({0.0f, 0.0f, 0.0f}).y, 1.5f, 1e-6f);
+  EXPECT_NEAR(plane.cell_size, 0.5f, 1e-5f);
+  EXPECT_NEAR(plane.world_to_grid({0.0f, 0.0f, 0.0f}).y, 1.5f, 1e-5f);
 }
 
 TEST(FitGridDims, RejectsBadInput) {

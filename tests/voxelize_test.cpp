@@ -8,6 +8,7 @@
 #include <deque>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "irvol/device.hpp"
@@ -157,7 +158,8 @@ TEST(TriangleBoxOverlap, OnlyAnEdgeAxisSeparates) {
 TEST(TriangleBoxOverlap, BigTriangleContainingTheBoxInItsPlane) {
   EXPECT_TRUE(overlaps_unit_cell({{{-100.0f, -100.0f, 0.5f}, {100.0f, -100.0f, 0.5f}, {0.0f, 100.0f, 0.5f}}}));
   EXPECT_TRUE(overlaps_unit_cell({{{-100.0f, -100.0f, 0.0f}, {100.0f, -100.0f, 0.0f}, {0.0f, 100.0f, 0.0f}}}));
-  EXPECT_FALSE(overlaps_unit_cell({{{-100.0f, -100.0f, -0.001f}, {100.0f, -100.0f, -0.001f}, {0.0f, 100.0f, -0.001f}}}));
+  EXPECT_FALSE(
+      overlaps_unit_cell({{{-100.0f, -100.0f, -0.001f}, {100.0f, -100.0f, -0.001f}, {0.0f, 100.0f, -0.001f}}}));
   // Tilted, vertices far outside, centroid at the cell's centre.
   EXPECT_TRUE(overlaps_unit_cell({{{-50.0f, -50.0f, -20.0f}, {50.0f, -50.0f, 10.0f}, {1.5f, 101.5f, 11.5f}}}));
   // Bounding box around the cell, plane beside it: with n = (-3300, -985, 11000), n.x is -5750 on the plane
@@ -246,7 +248,7 @@ Mask voxelize_brute_force(const std::vector<Triangle>& triangles, const glm::ive
   for (int k = 0; k < dims.z; ++k) {
     for (int j = 0; j < dims.y; ++j) {
       for (int i = 0; i < dims.x; ++i) {
-        const glm::vec3 centre(static_cast<float>(i) + 0.5f, static_cast<float>(j) + 0.5f, static_cast<float>(k) + 0.5f);
+        const glm::vec3 centre = glm::vec3(i, j, k) + 0.5f;
         for (const Triangle& t : triangles) {
           if (triangle_box_overlap(t.data(), centre, glm::vec3(0.5f))) mask[grid.index(i, j, k)] = 1;
         }
@@ -292,7 +294,9 @@ TEST(VoxelizeReference, MatchesBruteForceForSingleTriangles) {
   };
   std::mt19937 rng(7);
   std::uniform_real_distribution<float> x(-1.0f, 8.0f), y(-1.0f, 7.0f), z(-1.0f, 6.0f);
-  for (int n = 0; n < 40; ++n) cases.push_back({{{x(rng), y(rng), z(rng)}, {x(rng), y(rng), z(rng)}, {x(rng), y(rng), z(rng)}}});
+  for (int n = 0; n < 40; ++n) {
+    cases.push_back({{{x(rng), y(rng), z(rng)}, {x(rng), y(rng), z(rng)}, {x(rng), y(rng), z(rng)}}});
+  }
   for (std::size_t c = 0; c < cases.size(); ++c) {
     const Mask mask = voxelize_reference(make_scene({cases[c]}), identity_grid(dims));
     EXPECT_EQ(first_difference(mask, voxelize_brute_force({cases[c]}, dims)), -1) << "case " << c;
@@ -322,6 +326,7 @@ TEST(VoxelizeReference, TrianglesOutsideTheGridMarkNothing) {
   EXPECT_EQ(count_solid(mask), 0u);
   EXPECT_EQ(count_solid(voxelize_reference(make_scene({}), identity_grid({4, 4, 4}))), 0u);
   EXPECT_THROW(voxelize_reference(make_scene({}), identity_grid({0, 4, 4})), UsageError);
+  EXPECT_THROW(voxelize_reference(make_scene({}), identity_grid({(1 << 24) + 1, 1, 1})), UsageError);
 }
 
 TEST(VoxelizeReference, GridSpaceTrianglesAreTheVerticesThroughWorldToGrid) {
@@ -347,7 +352,8 @@ TEST(VoxelizeReference, CornellFloorIsSolidAndTheLightCellIsNot) {
   for (int k = 0; k < grid.dims.z; ++k) {
     for (int i = 0; i < grid.dims.x; ++i) {
       // Cells whose centre is over the floor quad (x up to 549.6 everywhere, z 0 .. 559.2).
-      const glm::vec3 w = grid.grid_to_world_point({static_cast<float>(i) + 0.5f, floor_g.y, static_cast<float>(k) + 0.5f});
+      const glm::vec3 w = grid.grid_to_world_point({static_cast<float>(i) + 0.5f, floor_g.y,
+                                                    static_cast<float>(k) + 0.5f});
       if (w.x < 0.0f || w.x > 549.6f || w.z < 0.0f || w.z > 559.2f) continue;
       EXPECT_EQ(mask[grid.index(i, floor_layer, k)], 1) << i << "," << k;
       ++floor_cells;
@@ -367,6 +373,34 @@ TEST(VoxelizeReference, CornellFloorIsSolidAndTheLightCellIsNot) {
   const glm::ivec3 inside_tall_block(glm::floor(grid.world_to_grid({368.5f, 165.0f, 351.5f})));
   EXPECT_EQ(mask[grid.index(inside_tall_block.x, inside_tall_block.y, inside_tall_block.z)], 0);
   EXPECT_EQ(filled[grid.index(inside_tall_block.x, inside_tall_block.y, inside_tall_block.z)], 1);
+}
+
+TEST(VoxelizeReference, BuiltinScenesLeaveThePaddingEmpty) {
+  for (const std::string& name : builtin_scene_names()) {
+    const Scene scene = builtin_scene(name);
+    std::vector<std::pair<GridSpec, int>> grids;  // with their padding
+    for (int resolution : {16, 20, 32, 63, 64, 100, 128}) grids.push_back({fit_grid(scene.bounds(), resolution, 1), 1});
+    grids.push_back({fit_grid_dims(scene.bounds(), {37, 29, 41}, 1), 1});
+    grids.push_back({fit_grid(scene.bounds(), 40, 3), 3});
+    for (const auto& [grid, padding] : grids) {
+      const Mask mask = voxelize_reference(scene, grid);
+      std::size_t in_padding = 0, solid = 0;
+      for (int k = 0; k < grid.dims.z; ++k) {
+        for (int j = 0; j < grid.dims.y; ++j) {
+          for (int i = 0; i < grid.dims.x; ++i) {
+            const glm::ivec3 c(i, j, k);
+            const bool pad = glm::any(glm::lessThan(c, glm::ivec3(padding))) ||
+                             glm::any(glm::greaterThanEqual(c, grid.dims - padding));
+            const bool is_solid = mask[grid.index(i, j, k)] != 0;
+            in_padding += pad && is_solid;
+            solid += is_solid;
+          }
+        }
+      }
+      EXPECT_EQ(in_padding, 0u) << name << " " << grid.dims.x << "x" << grid.dims.y << "x" << grid.dims.z;
+      EXPECT_GT(solid, 0u);
+    }
+  }
 }
 
 /// Cells of the 6-connected non-solid region containing `start` (breadth first).
@@ -410,7 +444,8 @@ TEST(VoxelizeReference, CorridorLightsShareOneAirSpaceButNoStraightLine) {
     for (std::size_t b = a + 1; b < cells.size(); ++b) {
       bool blocked = false;
       for (int s = 0; s <= 200; ++s) {
-        const glm::vec3 p = glm::mix(scene.lights[a].position, scene.lights[b].position, static_cast<float>(s) / 200.0f);
+        const float t = static_cast<float>(s) / 200.0f;
+        const glm::vec3 p = glm::mix(scene.lights[a].position, scene.lights[b].position, t);
         const glm::ivec3 c(glm::floor(grid.world_to_grid(p)));
         blocked = blocked || mask[grid.index(c.x, c.y, c.z)] != 0;
       }
@@ -449,6 +484,42 @@ TEST(FillInterior, ClosedBoxIsFilledOpenBoxIsNot) {
   fill_interior(open_filled, grid.dims);
   EXPECT_EQ(open_filled, open);
   EXPECT_EQ(open_filled[grid.index(4, 4, 4)], 0);
+}
+
+TEST(FillInterior, MatchesABreadthFirstSearchOnRandomMasks) {
+  std::mt19937 rng(4242);
+  for (const glm::ivec3& dims : {glm::ivec3(20, 17, 13), glm::ivec3(1, 9, 9), glm::ivec3(33, 2, 5)}) {
+    for (float density : {0.3f, 0.45f, 0.6f}) {
+      const GridSpec grid = identity_grid(dims);
+      std::bernoulli_distribution solid_cell(density);
+      Mask mask(grid.cell_count());
+      for (std::uint8_t& m : mask) m = solid_cell(rng) ? 1 : 0;
+      // Expected: every non-solid cell not reachable from a non-solid border cell becomes solid.
+      Mask outside(mask.size(), 0);
+      for (int k = 0; k < dims.z; ++k) {
+        for (int j = 0; j < dims.y; ++j) {
+          for (int i = 0; i < dims.x; ++i) {
+            const bool border = i == 0 || j == 0 || k == 0 || i == dims.x - 1 || j == dims.y - 1 || k == dims.z - 1;
+            const std::size_t index = grid.index(i, j, k);
+            if (!border || mask[index] != 0 || outside[index] != 0) continue;
+            const Mask reached = reachable_from(mask, grid, {i, j, k});
+            for (std::size_t c = 0; c < mask.size(); ++c) outside[c] = outside[c] | reached[c];
+          }
+        }
+      }
+      Mask expected = mask;
+      std::size_t enclosed = 0;
+      for (std::size_t c = 0; c < mask.size(); ++c) {
+        if (mask[c] == 0 && outside[c] == 0) {
+          expected[c] = 1;
+          ++enclosed;
+        }
+      }
+      fill_interior(mask, dims);
+      EXPECT_EQ(first_difference(mask, expected), -1) << dims.x << "x" << dims.y << "x" << dims.z << " " << density;
+      if (dims == glm::ivec3(20, 17, 13) && density == 0.45f) { EXPECT_GT(enclosed, 10u); }
+    }
+  }
 }
 
 TEST(FillInterior, BorderCellsAreOutsideAndSizesMustMatch) {
@@ -580,8 +651,8 @@ TEST(VoxelizeOnDevice, EmptySceneAndBadGrid) {
     const Mask mask = voxelize_on_device(device, make_scene({}), identity_grid({5, 4, 3}));
     EXPECT_EQ(mask, Mask(60, 0));
     EXPECT_THROW(voxelize_on_device(device, make_scene({}), identity_grid({5, 0, 3})), UsageError);
-    const Mask outside = voxelize_on_device(
-        device, make_scene({{{{-3.0f, 1.0f, 1.0f}, {-1.5f, 2.0f, 1.0f}, {-2.0f, 1.0f, 3.0f}}}}), identity_grid({4, 4, 4}));
+    const Scene outside_scene = make_scene({{{{-3.0f, 1.0f, 1.0f}, {-1.5f, 2.0f, 1.0f}, {-2.0f, 1.0f, 3.0f}}}});
+    const Mask outside = voxelize_on_device(device, outside_scene, identity_grid({4, 4, 4}));
     EXPECT_EQ(outside, Mask(64, 0));
   }
 }

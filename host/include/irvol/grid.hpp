@@ -32,12 +32,14 @@ struct GridSpec {
 };
 
 /// Fits a grid to `bounds` with `padding` empty cells on every side and `resolution` cells along the
-/// longest axis (padding included); the scene is centred in the grid. Throws UsageError on resolution < 3
-/// or empty/non-finite bounds.
+/// longest axis (padding included); the scene is centred in the grid. Cells are made a few ulps (4e-6
+/// relative) larger than the bare fit, so geometry lying exactly on the bounds never touches the padding
+/// (the voxelizer's boxes are closed). An axis of zero extent gets one inner cell. Throws UsageError on
+/// resolution < 2*padding+1, empty, non-finite or all-zero-extent bounds.
 GridSpec fit_grid(const Bounds& bounds, int resolution, int padding = 1);
 
-/// Fits a grid of exactly `dims` cells (each >= 3) with cubic cells: the cell size is the smallest that fits
-/// the bounds plus padding on every axis; the scene is centred.
+/// Fits a grid of exactly `dims` cells (each >= 2*padding+1) with cubic cells: the cell size is the smallest
+/// that fits the bounds plus padding on every axis (with the same margin as fit_grid); the scene is centred.
 GridSpec fit_grid_dims(const Bounds& bounds, const glm::ivec3& dims, int padding = 1);
 
 }  // namespace irvol

@@ -5,14 +5,19 @@
 //   origin and the cell size directly ((p - origin) / cell_size and origin + g * cell_size) whenever the
 //   matrix is of that form, so the two are exact inverses up to one rounding each; a matrix with rotation
 //   (built by hand) falls back to a general inverse in double precision.
-// - fit_grid: `resolution` cells along the longest axis, padding included; the other axes get
-//   ceil(extent / cell_size) inner cells, where a ratio within 1e-4 (relative) above a whole number rounds
-//   down, so float noise in the bounds does not add a cell. The price: bounds may overhang into a padding
-//   layer by at most 0.5e-4 * extent / cell_size cells per side on the non-longest axes.
-// - fit_grid_dims: the smallest cubic cell that fits every axis; axes of zero extent impose nothing. Bounds
-//   of zero extent on every axis (a single point) are refused, as in fit_grid: no cell size follows from them.
-// - Geometry lying exactly on the inner/padding boundary touches the padding layer; the voxelizer's closed
-//   boxes then mark it. Padding keeps the bounds out of the padding layer's interior, not off its face.
+// - Padding stays empty. The voxelizer's cells are closed boxes, so geometry lying exactly on the face
+//   between the inner cells and a padding layer would mark that layer. Every cell is therefore made
+//   kCellMargin (4e-6, relative) larger than the bare fit, which leaves the bounds about 2e-6 x (inner cells)
+//   cells clear of the padding on each side: many times the rounding of world_to_grid, for scenes whose
+//   coordinates are not far larger than their extent.
+// - fit_grid: `resolution` cells along the longest axis, padding included; cell_size = longest extent /
+//   (resolution - 2 padding), times (1 + kCellMargin). The other axes get max(1, ceil(extent / cell_size))
+//   inner cells. The margin is also what keeps a whole number of cells (up to float noise of a few ulps in
+//   the bounds) from gaining a cell, without ever letting the bounds overhang into the padding.
+// - fit_grid_dims: the smallest cubic cell that fits every axis, times (1 + kCellMargin); axes of zero
+//   extent impose nothing. Bounds of zero extent on every axis (a single point) are refused, as in fit_grid:
+//   no cell size follows from them.
+// - The float cell size is rounded up, never down, from the double computation.
 #include "irvol/grid.hpp"
 
 #include <algorithm>
@@ -30,8 +35,8 @@
 namespace irvol {
 namespace {
 
-/// Ratios this close (relative) above a whole number of cells round down instead of adding a cell.
-constexpr double kCellCountSlack = 1e-4;
+/// How much larger (relative) than the bare fit every cell is made, so the bounds stay off the padding.
+constexpr double kCellMargin = 4e-6;
 
 /// True when `m` is translate(origin) * scale(cell_size) exactly, the form fit_grid produces.
 bool is_axis_aligned(const glm::mat4& m, float cell_size) {
@@ -73,7 +78,9 @@ GridSpec centred_grid(const Bounds& bounds, const glm::ivec3& dims, double cell_
   }
   // Round the stored (float) cell size up, never down, so the cells still cover the bounds plus padding.
   float cell_size_f = static_cast<float>(cell_size);
-  if (static_cast<double>(cell_size_f) < cell_size) cell_size_f = std::nextafter(cell_size_f, std::numeric_limits<float>::infinity());
+  if (static_cast<double>(cell_size_f) < cell_size) {
+    cell_size_f = std::nextafter(cell_size_f, std::numeric_limits<float>::infinity());
+  }
   const double cell = static_cast<double>(cell_size_f);
   const glm::dvec3 centre = (glm::dvec3(bounds.lo) + glm::dvec3(bounds.hi)) * 0.5;
   const glm::dvec3 origin = centre - glm::dvec3(dims) * (0.5 * cell);
@@ -126,7 +133,7 @@ GridSpec fit_grid(const Bounds& bounds, int resolution, int padding) {
   for (int a = 1; a < 3; ++a) {
     if (extent[a] > extent[longest]) longest = a;
   }
-  const double cell_size = extent[longest] / static_cast<double>(inner_cells);
+  const double cell_size = extent[longest] / static_cast<double>(inner_cells) * (1.0 + kCellMargin);
   if (!(cell_size > 0.0)) {
     throw UsageError("fit_grid: the scene bounds " + describe(bounds.lo) + " .. " + describe(bounds.hi) +
                      " have zero extent on every axis");
@@ -135,7 +142,7 @@ GridSpec fit_grid(const Bounds& bounds, int resolution, int padding) {
   for (int a = 0; a < 3; ++a) {
     const double ratio = extent[a] / cell_size;
     // Never more than the longest axis, whatever rounding does to a tie.
-    const double inner = std::clamp(std::ceil(ratio * (1.0 - kCellCountSlack)), 1.0, static_cast<double>(inner_cells));
+    const double inner = std::clamp(std::ceil(ratio), 1.0, static_cast<double>(inner_cells));
     dims[a] = a == longest ? resolution : static_cast<int>(inner) + 2 * padding;
   }
   return centred_grid(bounds, dims, cell_size, "fit_grid");
@@ -156,6 +163,7 @@ GridSpec fit_grid_dims(const Bounds& bounds, const glm::ivec3& dims, int padding
   for (int a = 0; a < 3; ++a) {
     cell_size = std::max(cell_size, extent[a] / static_cast<double>(std::int64_t{dims[a]} - 2 * std::int64_t{padding}));
   }
+  cell_size *= 1.0 + kCellMargin;
   if (!(cell_size > 0.0)) {
     throw UsageError("fit_grid_dims: the scene bounds " + describe(bounds.lo) + " .. " + describe(bounds.hi) +
                      " have zero extent on every axis");

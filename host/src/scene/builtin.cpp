@@ -85,26 +85,36 @@ Scene cornell_box() {
   const std::uint32_t red = b.add_material("red", {0.570068f, 0.0430135f, 0.0443706f});
   const std::uint32_t green = b.add_material("green", {0.105421f, 0.37798f, 0.076425f});
 
-  // Room: floor, ceiling, back wall, green (left, x = 0) wall, red (right, x ~ 556) wall.
-  b.add_quad({552.8f, 0.0f, 0.0f}, {0.0f, 0.0f, 0.0f}, {0.0f, 0.0f, 559.2f}, {549.6f, 0.0f, 559.2f}, white);
-  b.add_quad({556.0f, 548.8f, 0.0f}, {556.0f, 548.8f, 559.2f}, {0.0f, 548.8f, 559.2f}, {0.0f, 548.8f, 0.0f}, white);
-  b.add_quad({549.6f, 0.0f, 559.2f}, {0.0f, 0.0f, 559.2f}, {0.0f, 548.8f, 559.2f}, {556.0f, 548.8f, 559.2f}, white);
-  b.add_quad({0.0f, 0.0f, 559.2f}, {0.0f, 0.0f, 0.0f}, {0.0f, 548.8f, 0.0f}, {0.0f, 548.8f, 559.2f}, green);
-  b.add_quad({552.8f, 0.0f, 0.0f}, {549.6f, 0.0f, 559.2f}, {556.0f, 548.8f, 559.2f}, {556.0f, 548.8f, 0.0f}, red);
-
-  // Short block (top at y = 165) and its four sides.
-  b.add_quad({130.0f, 165.0f, 65.0f}, {82.0f, 165.0f, 225.0f}, {240.0f, 165.0f, 272.0f}, {290.0f, 165.0f, 114.0f}, white);
-  b.add_quad({290.0f, 0.0f, 114.0f}, {290.0f, 165.0f, 114.0f}, {240.0f, 165.0f, 272.0f}, {240.0f, 0.0f, 272.0f}, white);
-  b.add_quad({130.0f, 0.0f, 65.0f}, {130.0f, 165.0f, 65.0f}, {290.0f, 165.0f, 114.0f}, {290.0f, 0.0f, 114.0f}, white);
-  b.add_quad({82.0f, 0.0f, 225.0f}, {82.0f, 165.0f, 225.0f}, {130.0f, 165.0f, 65.0f}, {130.0f, 0.0f, 65.0f}, white);
-  b.add_quad({240.0f, 0.0f, 272.0f}, {240.0f, 165.0f, 272.0f}, {82.0f, 165.0f, 225.0f}, {82.0f, 0.0f, 225.0f}, white);
-
-  // Tall block (top at y = 330) and its four sides.
-  b.add_quad({423.0f, 330.0f, 247.0f}, {265.0f, 330.0f, 296.0f}, {314.0f, 330.0f, 456.0f}, {472.0f, 330.0f, 406.0f}, white);
-  b.add_quad({423.0f, 0.0f, 247.0f}, {423.0f, 330.0f, 247.0f}, {472.0f, 330.0f, 406.0f}, {472.0f, 0.0f, 406.0f}, white);
-  b.add_quad({472.0f, 0.0f, 406.0f}, {472.0f, 330.0f, 406.0f}, {314.0f, 330.0f, 456.0f}, {314.0f, 0.0f, 456.0f}, white);
-  b.add_quad({314.0f, 0.0f, 456.0f}, {314.0f, 330.0f, 456.0f}, {265.0f, 330.0f, 296.0f}, {265.0f, 0.0f, 296.0f}, white);
-  b.add_quad({265.0f, 0.0f, 296.0f}, {265.0f, 330.0f, 296.0f}, {423.0f, 330.0f, 247.0f}, {423.0f, 0.0f, 247.0f}, white);
+  enum Surface { White, Red, Green };
+  struct Quad {
+    Surface surface;
+    float corners[4][3];  // (x, y, z) in order around the edge, as listed in the data file
+  };
+  static const Quad kQuads[] = {
+      // Room: floor, ceiling, back wall, green (x = 0) wall, red (x ~ 556) wall.
+      {White, {{552.8f, 0.0f, 0.0f}, {0.0f, 0.0f, 0.0f}, {0.0f, 0.0f, 559.2f}, {549.6f, 0.0f, 559.2f}}},
+      {White, {{556.0f, 548.8f, 0.0f}, {556.0f, 548.8f, 559.2f}, {0.0f, 548.8f, 559.2f}, {0.0f, 548.8f, 0.0f}}},
+      {White, {{549.6f, 0.0f, 559.2f}, {0.0f, 0.0f, 559.2f}, {0.0f, 548.8f, 559.2f}, {556.0f, 548.8f, 559.2f}}},
+      {Green, {{0.0f, 0.0f, 559.2f}, {0.0f, 0.0f, 0.0f}, {0.0f, 548.8f, 0.0f}, {0.0f, 548.8f, 559.2f}}},
+      {Red, {{552.8f, 0.0f, 0.0f}, {549.6f, 0.0f, 559.2f}, {556.0f, 548.8f, 559.2f}, {556.0f, 548.8f, 0.0f}}},
+      // Short block: top at y = 165, then its four sides.
+      {White, {{130.0f, 165.0f, 65.0f}, {82.0f, 165.0f, 225.0f}, {240.0f, 165.0f, 272.0f}, {290.0f, 165.0f, 114.0f}}},
+      {White, {{290.0f, 0.0f, 114.0f}, {290.0f, 165.0f, 114.0f}, {240.0f, 165.0f, 272.0f}, {240.0f, 0.0f, 272.0f}}},
+      {White, {{130.0f, 0.0f, 65.0f}, {130.0f, 165.0f, 65.0f}, {290.0f, 165.0f, 114.0f}, {290.0f, 0.0f, 114.0f}}},
+      {White, {{82.0f, 0.0f, 225.0f}, {82.0f, 165.0f, 225.0f}, {130.0f, 165.0f, 65.0f}, {130.0f, 0.0f, 65.0f}}},
+      {White, {{240.0f, 0.0f, 272.0f}, {240.0f, 165.0f, 272.0f}, {82.0f, 165.0f, 225.0f}, {82.0f, 0.0f, 225.0f}}},
+      // Tall block: top at y = 330, then its four sides.
+      {White, {{423.0f, 330.0f, 247.0f}, {265.0f, 330.0f, 296.0f}, {314.0f, 330.0f, 456.0f}, {472.0f, 330.0f, 406.0f}}},
+      {White, {{423.0f, 0.0f, 247.0f}, {423.0f, 330.0f, 247.0f}, {472.0f, 330.0f, 406.0f}, {472.0f, 0.0f, 406.0f}}},
+      {White, {{472.0f, 0.0f, 406.0f}, {472.0f, 330.0f, 406.0f}, {314.0f, 330.0f, 456.0f}, {314.0f, 0.0f, 456.0f}}},
+      {White, {{314.0f, 0.0f, 456.0f}, {314.0f, 330.0f, 456.0f}, {265.0f, 330.0f, 296.0f}, {265.0f, 0.0f, 296.0f}}},
+      {White, {{265.0f, 0.0f, 296.0f}, {265.0f, 330.0f, 296.0f}, {423.0f, 330.0f, 247.0f}, {423.0f, 0.0f, 247.0f}}},
+  };
+  const std::uint32_t materials[] = {white, red, green};
+  for (const Quad& q : kQuads) {
+    auto corner = [&q](int c) { return glm::vec3(q.corners[c][0], q.corners[c][1], q.corners[c][2]); };
+    b.add_quad(corner(0), corner(1), corner(2), corner(3), materials[q.surface]);
+  }
 
   // The light quad spans x 213..343, z 227..332 at y = 548.8: centre (278, 548.8, 279.5); 8.8 mm below it.
   b.add_light("ceiling light", {278.0f, 540.0f, 279.5f}, {18.387f, 10.9873f, 2.75357f});
@@ -114,13 +124,13 @@ Scene cornell_box() {
 /// A thesis-style test of light flowing around corners (thesis figures 3.1-3.3: three coloured lights in a
 /// maze, "the green light is able to flow around the corner"). Metres, y up; outer size 10 x 3 x 10.
 ///
-/// Seen from above (x to the right, z downwards), a serpentine corridor of three legs (2.9, 3.0 and 2.9 m wide), separated by
-/// two inner walls that each leave a 2.7 m gap at alternate ends:
+/// Seen from above (x to the right, z downwards), a serpentine corridor of three legs (2.9, 3.0 and 2.9 m
+/// wide), separated by two inner walls that each leave a 2.7 m gap at alternate ends:
 ///
 ///     z=0   +-------------------------------+
 ///           |  G                            |   leg A: z 0.3 .. 3.2, green light at its closed (left) end
 ///     z=3.2 |=======================        |   inner wall 1: x 0 .. 7
-///           |               R               |   leg B: z 3.5 .. 6.5, red light in the middle
+///           |               R               |   leg B: z 3.5 .. 6.5, red light near its middle
 ///     z=6.5 |         ======================|   inner wall 2: x 3 .. 10
 ///           |                            B  |   leg C: z 6.8 .. 9.7, blue light at its closed (right) end
 ///     z=10  +-------------------------------+
@@ -145,9 +155,11 @@ Scene corridor() {
   b.add_box({0.3f, 0.2f, 3.2f}, {7.0f, 2.8f, 3.5f}, inner);     // inner wall 1, open at x 7 .. 9.7
   b.add_box({3.0f, 0.2f, 6.5f}, {9.7f, 2.8f, 6.8f}, inner);     // inner wall 2, open at x 0.3 .. 3
 
-  b.add_light("green light", {1.5f, 1.5f, 1.75f}, {0.4f, 4.0f, 0.4f});
-  b.add_light("red light", {5.0f, 1.5f, 5.0f}, {4.0f, 0.4f, 0.4f});
-  b.add_light("blue light", {8.5f, 1.5f, 8.25f}, {0.4f, 0.4f, 4.0f});
+  // Lights at 1.4 m, and red off the footprint's centre (5, 5): the grid's centre planes are cell boundaries
+  // whenever a grid size is even, and a light exactly on one would sit in whichever cell rounding picks.
+  b.add_light("green light", {1.5f, 1.4f, 1.75f}, {0.4f, 4.0f, 0.4f});
+  b.add_light("red light", {5.4f, 1.4f, 4.9f}, {4.0f, 0.4f, 0.4f});
+  b.add_light("blue light", {8.5f, 1.4f, 8.25f}, {0.4f, 0.4f, 4.0f});
   return scene;
 }
 

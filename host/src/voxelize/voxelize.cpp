@@ -118,52 +118,71 @@ bool all_finite(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c) {
   return true;
 }
 
+/// Grid-space coordinates are floats: beyond 2^24 cells along an axis, cell indices (and the clamp in
+/// candidate_range) are no longer exact.
+constexpr int kMaxCellsPerAxis = 1 << 24;
+
 void check_dims(const glm::ivec3& dims, const char* what) {
+  const std::string size = std::to_string(dims.x) + "x" + std::to_string(dims.y) + "x" + std::to_string(dims.z);
   if (dims.x <= 0 || dims.y <= 0 || dims.z <= 0) {
-    throw UsageError(std::string(what) + ": the grid size " + std::to_string(dims.x) + "x" + std::to_string(dims.y) +
-                     "x" + std::to_string(dims.z) + " has no cells");
+    throw UsageError(std::string(what) + ": the grid size " + size + " has no cells");
+  }
+  if (dims.x > kMaxCellsPerAxis || dims.y > kMaxCellsPerAxis || dims.z > kMaxCellsPerAxis) {
+    throw UsageError(std::string(what) + ": the grid size " + size + " exceeds " + std::to_string(kMaxCellsPerAxis) +
+                     " cells along an axis");
   }
 }
 
-/// Flood fill from the border with an explicit stack of cell indices of type Index (32-bit where the grid
-/// allows, to halve the stack's worst case). Returns 1 for every cell reached from outside.
+/// Flood fill from the border, scanline by scanline: a popped seed grows into the whole run of fillable cells
+/// along x, which is marked, and the first cell of every fillable run beside it (rows j +- 1, k +- 1) becomes a
+/// seed. Each cell is marked once and each run seeded at most four times per neighbouring run, so the work is
+/// O(cells) with no recursion; the stack holds cell indices of type Index (32-bit where the grid allows).
+/// Returns 1 for every cell reached from outside the grid.
 template <class Index>
 std::vector<std::uint8_t> reach_from_border(const std::vector<std::uint8_t>& solid, const glm::ivec3& dims) {
   const auto nx = static_cast<std::size_t>(dims.x);
   const auto ny = static_cast<std::size_t>(dims.y);
   const auto nz = static_cast<std::size_t>(dims.z);
-  const std::size_t slice = nx * ny;
   std::vector<std::uint8_t> outside(solid.size(), 0);
+  auto fillable = [&](std::size_t index) { return solid[index] == 0 && outside[index] == 0; };
   std::vector<Index> stack;
-  auto visit = [&](std::size_t index) {
-    if (solid[index] == 0 && outside[index] == 0) {
-      outside[index] = 1;
-      stack.push_back(static_cast<Index>(index));
+  // Pushes the first cell of each fillable run within cells [row + first, row + last].
+  auto seed_runs = [&](std::size_t row, std::size_t first, std::size_t last) {
+    bool in_run = false;
+    for (std::size_t i = first; i <= last; ++i) {
+      const bool f = fillable(row + i);
+      if (f && !in_run) stack.push_back(static_cast<Index>(row + i));
+      in_run = f;
     }
   };
   for (std::size_t k = 0; k < nz; ++k) {
     for (std::size_t j = 0; j < ny; ++j) {
       const std::size_t row = nx * (j + ny * k);
       if (k == 0 || k == nz - 1 || j == 0 || j == ny - 1) {
-        for (std::size_t i = 0; i < nx; ++i) visit(row + i);
+        seed_runs(row, 0, nx - 1);
       } else {  // rows inside the grid touch the border only at their two ends
-        visit(row);
-        visit(row + nx - 1);
+        if (fillable(row)) stack.push_back(static_cast<Index>(row));
+        if (fillable(row + nx - 1)) stack.push_back(static_cast<Index>(row + nx - 1));
       }
     }
   }
   while (!stack.empty()) {
-    const std::size_t index = stack.back();
+    const std::size_t seed = stack.back();
     stack.pop_back();
-    const std::size_t i = index % nx;
-    const std::size_t j = (index / nx) % ny;
-    const std::size_t k = index / slice;
-    if (i > 0) visit(index - 1);
-    if (i + 1 < nx) visit(index + 1);
-    if (j > 0) visit(index - nx);
-    if (j + 1 < ny) visit(index + nx);
-    if (k > 0) visit(index - slice);
-    if (k + 1 < nz) visit(index + slice);
+    if (!fillable(seed)) continue;  // reached through another seed meanwhile
+    const std::size_t row_number = seed / nx;
+    const std::size_t row = row_number * nx;
+    std::size_t first = seed - row;
+    std::size_t last = first;
+    while (first > 0 && fillable(row + first - 1)) --first;
+    while (last + 1 < nx && fillable(row + last + 1)) ++last;
+    for (std::size_t i = first; i <= last; ++i) outside[row + i] = 1;
+    const std::size_t j = row_number % ny;
+    const std::size_t k = row_number / ny;
+    if (j > 0) seed_runs(row - nx, first, last);
+    if (j + 1 < ny) seed_runs(row + nx, first, last);
+    if (k > 0) seed_runs(row - nx * ny, first, last);
+    if (k + 1 < nz) seed_runs(row + nx * ny, first, last);
   }
   return outside;
 }
@@ -178,8 +197,13 @@ std::vector<glm::vec3> grid_space_triangles(const Scene& scene, const GridSpec& 
   std::vector<glm::vec3> out;
   out.reserve(scene.triangle_count() * 3);
   for (std::size_t t = 0; t < scene.triangle_count(); ++t) {
-    for (int corner = 0; corner < 3; ++corner) {
-      out.push_back(grid.world_to_grid(scene.positions.at(scene.indices[3 * t + static_cast<std::size_t>(corner)])));
+    for (std::size_t corner = 0; corner < 3; ++corner) {
+      const std::uint32_t index = scene.indices[3 * t + corner];
+      if (index >= scene.positions.size()) {
+        throw SceneError(scene.name + ": triangle " + std::to_string(t) + " uses vertex " + std::to_string(index) +
+                         " of " + std::to_string(scene.positions.size()));
+      }
+      out.push_back(grid.world_to_grid(scene.positions[index]));
     }
   }
   return out;
@@ -230,8 +254,11 @@ std::vector<std::uint8_t> voxelize_on_device(Device& device, const Scene& scene,
   Device::Impl& impl = device.impl();
   const std::uint64_t mask_bytes = cells;
   const std::uint64_t triangle_bytes = static_cast<std::uint64_t>(triangles.size()) * sizeof(glm::vec3);
-  impl.check_allocation("the voxelizer's solid mask", mask_bytes, mask_bytes + triangle_bytes);
-  impl.check_allocation("the voxelizer's grid-space triangles", triangle_bytes, mask_bytes + triangle_bytes);
+  const std::string size = std::to_string(grid.dims.x) + "x" + std::to_string(grid.dims.y) + "x" +
+                           std::to_string(grid.dims.z);
+  impl.check_allocation("voxelizing: the " + size + " solid mask", mask_bytes, mask_bytes + triangle_bytes);
+  impl.check_allocation("voxelizing: the " + std::to_string(triangle_count) + " grid-space triangles", triangle_bytes,
+                        mask_bytes + triangle_bytes);
   try {
     DeviceBuffer<glm::vec3> triangle_buffer(impl, triangles.size(), CL_MEM_READ_ONLY);
     DeviceBuffer<std::uint8_t> solid_buffer(impl, cells);
@@ -250,9 +277,7 @@ std::vector<std::uint8_t> voxelize_on_device(Device& device, const Scene& scene,
     impl.queue.enqueueNDRangeKernel(kernel, cl::NullRange, cl::NDRange(triangle_count), cl::NullRange);
     return solid_buffer.read(impl.queue);
   } catch (const cl::Error& e) {
-    rethrow_cl_error(e, "while voxelizing " + std::to_string(triangle_count) + " triangles into a " +
-                            std::to_string(grid.dims.x) + "x" + std::to_string(grid.dims.y) + "x" +
-                            std::to_string(grid.dims.z) + " grid");
+    rethrow_cl_error(e, "voxelizing " + std::to_string(triangle_count) + " triangles into a " + size + " grid");
   }
 }
 
