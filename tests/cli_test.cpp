@@ -22,8 +22,9 @@ struct CommandResult {
   std::string output;  // stdout and stderr together
 };
 
-CommandResult run(const std::string& arguments) {
-  const std::string command = "timeout 300 " + std::string(IRVOL_EXE) + " " + arguments + " 2>&1";
+/// Runs irvol with `arguments`, with `environment` (e.g. "IRVOL_DEVICE=0.0") added to its environment.
+CommandResult run(const std::string& arguments, const std::string& environment = "") {
+  const std::string command = "env " + environment + " timeout 300 " + std::string(IRVOL_EXE) + " " + arguments + " 2>&1";
   CommandResult result;
   FILE* pipe = ::popen(command.c_str(), "r");
   if (pipe == nullptr) return result;
@@ -180,6 +181,38 @@ TEST(Cli, BadRequestsFailWithAMessageAndTouchNothing) {
   kept >> content;
   EXPECT_EQ(content, "previous") << "a failed run must leave existing output untouched";
   EXPECT_FALSE(fs::exists(dir / "grid.json"));
+  fs::remove_all(dir);
+}
+
+TEST(Cli, DeviceSelectionFromTheEnvironment) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  const fs::path dir = fresh_dir("env");
+  const CommandResult ok = run("simulate --resolution 12 --updates 2 --out " + dir.string(), "IRVOL_DEVICE=0.0");
+  EXPECT_EQ(ok.exit_code, 0) << ok.output;
+  const CommandResult junk = run("simulate --resolution 12", "IRVOL_DEVICE=first");
+  EXPECT_NE(junk.exit_code, 0);
+  EXPECT_NE(junk.output.find("IRVOL_DEVICE"), std::string::npos) << junk.output;
+  const CommandResult missing = run("simulate --resolution 12", "IRVOL_DEVICE=0.99");
+  EXPECT_NE(missing.exit_code, 0);
+  EXPECT_NE(missing.output.find("device 99"), std::string::npos) << missing.output;
+  fs::remove_all(dir);
+}
+
+TEST(Cli, KernelBuildFailureShowsTheBuildLog) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  // IRVOL_KERNEL_DIR loads kernels from disk: a copy with a syntax error in diffuse.cl must fail to build.
+  const fs::path dir = fresh_dir("kernels");
+  fs::create_directories(dir);
+  for (const auto& entry : fs::directory_iterator(fs::path(IRVOL_SOURCE_DIR) / "kernels")) {
+    fs::copy_file(entry.path(), dir / entry.path().filename());
+  }
+  std::ofstream(dir / "diffuse.cl", std::ios::app) << "\n__kernel void broken( { this is not OpenCL C }\n";
+  const CommandResult r = run("simulate --resolution 12 --updates 1", "IRVOL_KERNEL_DIR=" + dir.string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_LT(r.exit_code, 128) << r.output;
+  EXPECT_NE(r.output.find("clBuildProgram"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("build log"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("diffuse.cl"), std::string::npos) << r.output;
   fs::remove_all(dir);
 }
 
