@@ -21,6 +21,7 @@ function(irvol_add_test name)
 endfunction()
 
 irvol_add_test(scene_gltf_test scene_gltf_test.cpp)
+target_link_libraries(scene_gltf_test PRIVATE nlohmann_json::nlohmann_json)
 irvol_add_test(builtin_grid_test builtin_grid_test.cpp)
 irvol_add_test(voxelize_test voxelize_test.cpp)
 irvol_add_test(kernels_test kernels_test.cpp)

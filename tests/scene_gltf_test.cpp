@@ -99,7 +99,8 @@ json triangle_json(const std::string& buffer_uri = "tri.bin") {
       {"scene", 0},
       {"scenes", json::array({{{"nodes", {0}}}})},
       {"nodes", json::array({{{"mesh", 0}}})},
-      {"meshes", json::array({{{"primitives", json::array({{{"attributes", {{"POSITION", 0}}}, {"indices", 1}}})}}})},
+      {"meshes",
+       json::array({{{"primitives", json::array({{{"attributes", {{"POSITION", 0}}}, {"indices", 1}}})}}})},
       {"accessors", json::array({{{"bufferView", 0}, {"componentType", 5126}, {"count", 3}, {"type", "VEC3"}},
                                  {{"bufferView", 1}, {"componentType", 5123}, {"count", 3}, {"type", "SCALAR"}}})},
       {"bufferViews", json::array({{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", 36}},
@@ -171,7 +172,9 @@ std::string load_error(const fs::path& path) {
   return {};
 }
 
-bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+bool contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
 
 void expect_vec3_eq(const glm::vec3& actual, const glm::vec3& expected, float tolerance = 1e-5f) {
   EXPECT_NEAR(actual.x, expected.x, tolerance);
@@ -192,9 +195,10 @@ std::vector<glm::vec3> corners(const irvol::Scene& scene, std::size_t t) {
 /// scene's node trees, their meshes' triangle primitives (POSITION, indices, material base colour), the
 /// accessors, bufferViews and buffers behind those, and the point lights the nodes use.
 struct ReadPointers {
-  std::set<std::string> exact;    ///< objects whose own-level errors matter ("/nodes/3")
-  std::set<std::string> subtree;  ///< properties read with everything below them ("/accessors/2")
-  std::uint64_t triangles = 0;    ///< triangle count irvol should produce for a valid file
+  std::set<std::string> exact;        ///< objects whose own-level errors matter ("/nodes/3")
+  std::set<std::string> subtree;      ///< properties read with everything below them ("/accessors/2")
+  std::uint64_t triangles = 0;        ///< triangle count irvol should produce for a valid file
+  bool geometry_data_absent = false;  ///< some read buffer of a .gltf has no uri, hence no data at all
 
   bool covers(const std::string& pointer) const {
     if (exact.count(pointer)) return true;
@@ -229,7 +233,7 @@ std::uint64_t accessor_count(const json& gltf, const json* index) {
   return count && count->is_number_unsigned() ? count->get<std::uint64_t>() : 0;
 }
 
-ReadPointers pointers_read_by_irvol(const json& gltf) {
+ReadPointers pointers_read_by_irvol(const json& gltf, bool is_glb) {
   ReadPointers read;
   read.exact.insert("/asset");
   read.subtree.insert("/asset/version");
@@ -244,7 +248,10 @@ ReadPointers pointers_read_by_irvol(const json& gltf) {
     read.subtree.insert("/bufferViews/" + view_index->dump());
     const json* view = element(gltf, "bufferViews", view_index);
     const json* buffer_index = view ? member(*view, "buffer") : nullptr;
-    if (buffer_index && buffer_index->is_number_integer()) read.subtree.insert("/buffers/" + buffer_index->dump());
+    if (!buffer_index || !buffer_index->is_number_integer()) return;
+    read.subtree.insert("/buffers/" + buffer_index->dump());
+    const json* buffer = element(gltf, "buffers", buffer_index);
+    if (buffer && !is_glb && !member(*buffer, "uri")) read.geometry_data_absent = true;
   };
 
   std::set<std::int64_t> visited;
@@ -289,7 +296,9 @@ ReadPointers pointers_read_by_irvol(const json& gltf) {
     const json* lights_ext = root_extensions ? member(*root_extensions, "KHR_lights_punctual") : nullptr;
     if (const json* light = lights_ext ? element(*lights_ext, "lights", light_index) : nullptr) {
       const json* type = member(*light, "type");
-      if (type && *type == "point") read.subtree.insert("/extensions/KHR_lights_punctual/lights/" + light_index->dump());
+      if (type && *type == "point") {
+        read.subtree.insert("/extensions/KHR_lights_punctual/lights/" + light_index->dump());
+      }
     }
     if (const json* children = member(*node, "children"); children && children->is_array()) {
       for (const json& child : *children) {
@@ -346,10 +355,15 @@ const std::map<std::string, std::string>& codes_irvol_does_not_depend_on() {
       {"ACCESSOR_NORMALIZED_INVALID", "'normalized' has no meaning for the FLOAT positions irvol accepts"},
       {"BUFFER_VIEW_TARGET_OVERRIDE", "bufferView.target is only a GPU binding hint"},
       {"SCENE_NON_ROOT_NODE", "the node is still reached once, with a well-defined transform"},
-      {"NODE_MATRIX_TRS", "tinygltf drops translation/rotation/scale when a matrix is present; irvol uses the matrix"},
+      {"NODE_MATRIX_TRS",
+       "tinygltf drops translation/rotation/scale when a matrix is present; irvol uses the matrix"},
       {"NODE_SKIN_WITH_NON_SKINNED_MESH", "skins are not read"},
       {"MESH_PRIMITIVE_TOO_FEW_TEXCOORDS", "textures are not read"},
       {"EMPTY_ENTITY", "an empty array (of children, scene nodes, ...) holds nothing to read"},
+      {"MESH_PRIMITIVES_UNEQUAL_TARGETS_COUNT", "morph targets are not read"},
+      // Index 255 (or 65535) is forbidden only because GPUs may treat it as primitive restart; irvol checks
+      // it against the vertex count like any other index, so the triangle is well-defined.
+      {"ACCESSOR_INDEX_PRIMITIVE_RESTART", "the index is still range-checked against the vertex count"},
   };
   return codes;
 }
@@ -398,16 +412,69 @@ bool starts_with_bom(const fs::path& path) {
   return bytes.size() >= json_start + 3 && bytes.compare(json_start, 3, "\xEF\xBB\xBF") == 0;
 }
 
-TEST(GltfCorpus, EveryFileLoadsOrIsRefusedAndGeometryErrorsAreRefused) {
-  const fs::path corpus = fs::path(irvol::test::shared_dir()) / "data" / "gltf-validator";
-  if (!fs::is_directory(corpus)) GTEST_SKIP() << "validator corpus missing: " << corpus;
-
+/// Every .gltf and .glb file of the corpus, sorted; empty when the corpus is missing.
+std::vector<fs::path> corpus_files(const fs::path& corpus) {
   std::vector<fs::path> files;
+  if (!fs::is_directory(corpus)) return files;
   for (const auto& entry : fs::recursive_directory_iterator(corpus)) {
     const std::string extension = entry.path().extension().string();
     if (entry.is_regular_file() && (extension == ".gltf" || extension == ".glb")) files.push_back(entry.path());
   }
   std::sort(files.begin(), files.end());
+  return files;
+}
+
+fs::path corpus_dir() {
+  return fs::path(irvol::test::shared_dir()) / "data" / "gltf-validator";
+}
+
+/// The validator errors that, by the rule, demand that irvol refuse `file`: errors under a pointer irvol
+/// reads (and for which `applies` holds) unless their code is one irvol does not depend on, and whole-file
+/// errors that leave nothing readable.
+std::vector<std::string> refusal_reasons(const json& issues, const ReadPointers& read, const fs::path& file,
+                                         const std::function<bool(const std::string&)>& applies) {
+  std::vector<std::string> reasons;
+  for (const json& message : issues.at("messages")) {
+    if (message.at("severity").get<int>() != 0) continue;
+    const std::string code = message.at("code").get<std::string>();
+    const std::string pointer = message.value("pointer", "");
+    if (!applies(pointer)) continue;
+    if (pointer.empty() || pointer == "/") {
+      // RFC 8259 lets parsers ignore a leading byte order mark, so such a file still reads unambiguously.
+      if (code == "INVALID_JSON" && starts_with_bom(file)) continue;
+      if (unreadable_container_codes().count(code)) reasons.push_back(code);
+    } else if (read.covers(pointer) && !codes_irvol_does_not_depend_on().count(code)) {
+      reasons.push_back(code + " at " + pointer);
+    }
+  }
+  return reasons;
+}
+
+struct LoadOutcome {
+  bool loaded = false;
+  bool threw_other = false;  ///< threw something other than SceneError (a defect)
+  std::string error;
+  std::size_t triangles = 0;
+};
+
+LoadOutcome try_load(const fs::path& file) {
+  LoadOutcome outcome;
+  try {
+    outcome.triangles = irvol::load_gltf(file).triangle_count();
+    outcome.loaded = true;
+  } catch (const irvol::SceneError& e) {
+    outcome.error = e.what();
+  } catch (const std::exception& e) {
+    outcome.threw_other = true;
+    outcome.error = e.what();
+  }
+  return outcome;
+}
+
+TEST(GltfCorpus, EveryFileLoadsOrIsRefusedAndGeometryErrorsAreRefused) {
+  const fs::path corpus = corpus_dir();
+  const std::vector<fs::path> files = corpus_files(corpus);
+  if (files.empty()) GTEST_SKIP() << "validator corpus missing: " << corpus;
   ASSERT_GT(files.size(), 150u) << "the corpus looks incomplete";
 
   int loaded = 0, refused = 0, must_refuse = 0, valid = 0, valid_with_triangles = 0, invalid_loaded = 0;
@@ -415,87 +482,158 @@ TEST(GltfCorpus, EveryFileLoadsOrIsRefusedAndGeometryErrorsAreRefused) {
   for (const fs::path& file : files) {
     const fs::path report_path = file.string() + ".report.json";
     ASSERT_TRUE(fs::exists(report_path)) << report_path;
-    const json report = json::parse(read_all(report_path));
-    const json& issues = report.at("issues");
-    const int error_count = issues.at("numErrors").get<int>();
+    const json issues = json::parse(read_all(report_path)).at("issues");
     const json document = parse_document(file);
-    const ReadPointers read = document.is_object() ? pointers_read_by_irvol(document) : ReadPointers{};
+    const ReadPointers read =
+        document.is_object() ? pointers_read_by_irvol(document, file.extension() == ".glb") : ReadPointers{};
+    const std::vector<std::string> reasons =
+        refusal_reasons(issues, read, file, [](const std::string&) { return true; });
 
-    std::vector<std::string> reasons;  // why the rule demands a refusal
-    for (const json& message : issues.at("messages")) {
-      if (message.at("severity").get<int>() != 0) continue;
-      const std::string code = message.at("code").get<std::string>();
-      const std::string pointer = message.value("pointer", "");
-      if (pointer.empty() || pointer == "/") {
-        // RFC 8259 lets parsers ignore a leading byte order mark, so such a file still reads unambiguously.
-        if (code == "INVALID_JSON" && starts_with_bom(file)) continue;
-        if (unreadable_container_codes().count(code)) reasons.push_back(code);
-      } else if (read.covers(pointer) && !codes_irvol_does_not_depend_on().count(code)) {
-        reasons.push_back(code + " at " + pointer);
-      }
-    }
-
-    std::string error;
-    std::size_t triangles = 0;
-    bool ok = false;
-    try {
-      triangles = irvol::load_gltf(file).triangle_count();
-      ok = true;
-    } catch (const irvol::SceneError& e) {
-      error = e.what();
-    } catch (const std::exception& e) {
-      ADD_FAILURE() << file << ": threw a non-SceneError: " << e.what();
+    const LoadOutcome outcome = try_load(file);
+    if (outcome.threw_other) {
+      ADD_FAILURE() << file << ": threw a non-SceneError: " << outcome.error;
       continue;
     }
-    (ok ? loaded : refused) += 1;
-    if (!ok) {
-      EXPECT_TRUE(contains(error, file.string())) << "message does not name the file: " << error;
+    (outcome.loaded ? loaded : refused) += 1;
+    if (!outcome.loaded) {
+      EXPECT_TRUE(contains(outcome.error, file.string())) << "message does not name the file: " << outcome.error;
     }
     if (!reasons.empty()) {
       ++must_refuse;
-      EXPECT_FALSE(ok) << file << " loaded, but its report has errors in what irvol reads: " << reasons.front();
+      EXPECT_FALSE(outcome.loaded) << file << " loaded, but its report has errors in what irvol reads: "
+                                   << reasons.front();
     }
-    if (error_count == 0) {
+    const std::string name = file.lexically_relative(corpus).string();
+    if (issues.at("numErrors").get<int>() == 0) {
       ++valid;
-      if (read.triangles > 0) {
+      // A .gltf buffer without uri has no data anywhere (the validator treats it as a placeholder), so
+      // geometry stored in one cannot be loaded by anyone: such files are not held to "must load".
+      if (read.triangles > 0 && !read.geometry_data_absent) {
         ++valid_with_triangles;
-        EXPECT_TRUE(ok) << file << " is valid, with triangles, but was refused: " << error;
+        EXPECT_TRUE(outcome.loaded) << file << " is valid, with triangles, but was refused: " << outcome.error;
       }
-      if (ok) {
-        EXPECT_EQ(triangles, read.triangles) << file;
+      if (outcome.loaded) {
+        EXPECT_EQ(outcome.triangles, read.triangles) << file;
       } else {
-        // tinygltf 2.7 itself refuses some valid files (a .gltf buffer without uri, a non-base64 data URI,
-        // an accessor type it does not know...); none of them has geometry in a scene.
-        valid_refused.push_back(file.lexically_relative(corpus).string() + ": " + error.substr(file.string().size()));
+        valid_refused.push_back(name + ": " + outcome.error.substr(file.string().size() + 2));
       }
-    } else if (ok) {
+    } else if (outcome.loaded) {
       ++invalid_loaded;
       const json& first = issues.at("messages").at(0);
-      invalid_loaded_codes.push_back(file.lexically_relative(corpus).string() + ": " + first.value("code", "") + " " +
-                                     first.value("pointer", ""));
+      invalid_loaded_codes.push_back(name + ": " + first.value("code", "") + " " + first.value("pointer", ""));
     }
   }
   std::cout << "[ corpus   ] " << files.size() << " files: " << loaded << " loaded, " << refused << " refused; "
-            << must_refuse << " had validator errors in what irvol reads (all refused: "
-            << (testing::Test::HasFailure() ? "NO" : "yes") << "); " << valid << " valid (" << valid_with_triangles
-            << " with triangles), " << invalid_loaded << " invalid ones loaded (their errors concern nothing irvol reads)\n";
-  for (const std::string& line : valid_refused) std::cout << "[ corpus   ] valid but refused by tinygltf: " << line << "\n";
+            << must_refuse << " have validator errors in what irvol reads and must be refused; " << valid
+            << " valid (" << valid_with_triangles << " with loadable triangles in the scene); " << invalid_loaded
+            << " invalid files loaded (their errors concern nothing irvol reads)\n";
+  for (const std::string& line : valid_refused) std::cout << "[ corpus   ] valid, but refused: " << line << "\n";
   if (std::getenv("IRVOL_CORPUS_VERBOSE")) {
-    for (const std::string& line : invalid_loaded_codes) std::cout << "[ corpus   ] invalid, loaded: " << line << "\n";
+    for (const std::string& line : invalid_loaded_codes)
+      std::cout << "[ corpus   ] invalid, loaded: " << line << "\n";
   }
   testing::Test::RecordProperty("corpus_loaded", loaded);
   testing::Test::RecordProperty("corpus_refused", refused);
   testing::Test::RecordProperty("corpus_must_refuse", must_refuse);
-  // Sanity of the rule itself: the corpus does exercise it, and does contain loadable valid geometry.
-  EXPECT_GE(must_refuse, 20);
-  EXPECT_GE(valid_with_triangles, 5);
+  // The rule itself must have teeth on this corpus, and the corpus must hold loadable valid geometry.
+  EXPECT_GE(must_refuse, 30);
+  EXPECT_GE(valid_with_triangles, 3);
+}
+
+/// Valid files that irvol refuses anyway once their meshes are in a scene, and why.
+const std::map<std::string, std::string>& valid_files_irvol_refuses() {
+  static const std::map<std::string, std::string> files = {
+      {"base/mesh/valid.gltf", "tinygltf 2.7 itself refuses an indices accessor without bufferView (all zeros)"},
+      {"base/mesh/primitive_incompatible_mode.gltf",
+       "4 unindexed TRIANGLES vertices: irvol refuses counts that are not a multiple of 3 by design; the "
+       "validator only warns (MESH_PRIMITIVE_INCOMPATIBLE_MODE)"},
+  };
+  return files;
+}
+
+// Most corpus meshes hang in no node, so the test above never reaches their (broken) data. Here every
+// mesh of every .gltf is placed in a fresh default scene, one node each, and the same rule applies to the
+// errors under /meshes, /accessors, /bufferViews, /buffers and /materials.
+TEST(GltfCorpus, EveryMeshPlacedInASceneObeysTheSameRule) {
+  const fs::path corpus = corpus_dir();
+  const std::vector<fs::path> files = corpus_files(corpus);
+  if (files.empty()) GTEST_SKIP() << "validator corpus missing: " << corpus;
+
+  auto concerns_meshes = [](const std::string& pointer) {
+    for (const char* prefix : {"/meshes/", "/accessors/", "/bufferViews/", "/buffers/", "/materials/"}) {
+      if (pointer.compare(0, std::strlen(prefix), prefix) == 0) return true;
+    }
+    return false;
+  };
+  int files_with_meshes = 0, loaded = 0, must_refuse = 0, valid_loaded = 0;
+  for (const fs::path& file : files) {
+    if (file.extension() != ".gltf") continue;
+    json document = parse_document(file);
+    const json* meshes = document.is_object() ? member(document, "meshes") : nullptr;
+    if (!meshes || !meshes->is_array() || meshes->empty()) continue;
+    ++files_with_meshes;
+
+    json& nodes = document["nodes"];
+    if (!nodes.is_array()) nodes = json::array();
+    json scene_nodes = json::array();
+    for (std::size_t m = 0; m < meshes->size(); ++m) {
+      scene_nodes.push_back(nodes.size());
+      nodes.push_back({{"mesh", m}});
+    }
+    json& scenes = document["scenes"];
+    if (!scenes.is_array()) scenes = json::array();
+    document["scene"] = scenes.size();
+    scenes.push_back({{"nodes", scene_nodes}});
+
+    // The copy needs the original's external buffers beside it.
+    TempDir dir;
+    for (const auto& sibling : fs::directory_iterator(file.parent_path())) {
+      if (sibling.path().extension() == ".bin") {
+        fs::copy_file(sibling.path(), dir.path() / sibling.path().filename());
+      }
+    }
+    const fs::path copy = dir.write(file.filename().string(), document.dump());
+
+    const json issues = json::parse(read_all(file.string() + ".report.json")).at("issues");
+    const ReadPointers read = pointers_read_by_irvol(document, false);
+    const std::vector<std::string> reasons = refusal_reasons(issues, read, file, concerns_meshes);
+    const LoadOutcome outcome = try_load(copy);
+    EXPECT_FALSE(outcome.threw_other) << file << ": threw a non-SceneError: " << outcome.error;
+    if (outcome.loaded) ++loaded;
+    if (std::getenv("IRVOL_CORPUS_VERBOSE")) {
+      std::cout << "[ corpus   ] in a scene: " << file.lexically_relative(corpus).string() << ": "
+                << (outcome.loaded ? "loaded" : outcome.error.substr(copy.string().size() + 2))
+                << (reasons.empty() ? "" : "  [must refuse: " + reasons.front() + "]") << "\n";
+    }
+    if (!reasons.empty()) {
+      ++must_refuse;
+      EXPECT_FALSE(outcome.loaded) << file << " with its meshes in a scene loaded, but its report has "
+                                   << reasons.front();
+    }
+    const auto exemption = valid_files_irvol_refuses().find(file.lexically_relative(corpus).generic_string());
+    if (issues.at("numErrors").get<int>() == 0 && read.triangles > 0 && !read.geometry_data_absent &&
+        exemption == valid_files_irvol_refuses().end()) {
+      EXPECT_TRUE(outcome.loaded) << file
+                                  << " is valid but with its meshes in a scene was refused: " << outcome.error;
+      if (outcome.loaded) {
+        ++valid_loaded;
+        EXPECT_EQ(outcome.triangles, read.triangles) << file;
+      }
+    }
+  }
+  std::cout << "[ corpus   ] meshes placed in a scene: " << files_with_meshes << " files, " << loaded
+            << " loaded, " << must_refuse << " must be refused; " << valid_loaded
+            << " valid ones loaded with the expected triangles\n";
+  EXPECT_GE(must_refuse, 7);
+  EXPECT_GE(valid_loaded, 6);
 }
 
 // ---------------------------------------------------------------------------------------------------------------
 // The real Cornell box
 
 TEST(GltfCornellBox, LoadsWithExactTrianglesBoundsAndMaterials) {
-  const fs::path file = fs::path(irvol::test::shared_dir()) / "data" / "scenes" / "bevy-cornell-box" / "CornellBox.glb";
+  const fs::path file =
+      fs::path(irvol::test::shared_dir()) / "data" / "scenes" / "bevy-cornell-box" / "CornellBox.glb";
   if (!fs::exists(file)) GTEST_SKIP() << "scene missing: " << file;
   const irvol::Scene scene = irvol::load_gltf(file);
 
@@ -511,8 +649,10 @@ TEST(GltfCornellBox, LoadsWithExactTrianglesBoundsAndMaterials) {
 
   std::map<std::string, int> triangles_per_material;
   for (std::uint32_t m : scene.triangle_material) triangles_per_material[scene.materials.at(m).name] += 1;
-  const std::map<std::string, int> expected = {{"Emitter_Light_temp", 2}, {"box.Material", 24},
-                                               {"cbox.Material.002", 6},  {"cbox.red.002", 2},
+  const std::map<std::string, int> expected = {{"Emitter_Light_temp", 2},
+                                               {"box.Material", 24},
+                                               {"cbox.Material.002", 6},
+                                               {"cbox.red.002", 2},
                                                {"cbox.green.002", 2}};
   EXPECT_EQ(triangles_per_material, expected);
   for (const irvol::Material& material : scene.materials) {
@@ -543,7 +683,8 @@ TEST(GltfFiles, ValidTriangleLoadsWithDefaultMaterial) {
 
 TEST(GltfFiles, DataUriBufferLoads) {
   TempDir dir;
-  json gltf = triangle_json("data:application/octet-stream;base64," + base64(triangle_bin({2, 0, 0, 3, 0, 0, 2, 5, 0})));
+  json gltf =
+      triangle_json("data:application/octet-stream;base64," + base64(triangle_bin({2, 0, 0, 3, 0, 0, 2, 5, 0})));
   const irvol::Scene scene = irvol::load_gltf(dir.write("embedded.gltf", gltf.dump()));
   ASSERT_EQ(scene.triangle_count(), 1u);
   const auto c = corners(scene, 0);
@@ -582,7 +723,8 @@ TEST(GltfFiles, GlbWhoseBinChunkHeaderOverrunsTheDeclaredLengthIsRefused) {
 TEST(GltfFiles, JsonThatIsNotGltfIsRefused) {
   TempDir dir;
   int n = 0;
-  for (const char* text : {"[]", "{\"foo\":1}", "", "{", "null", "42", "\"glTF\"", "{\"asset\":{\"version\":\"1.0\"}}"}) {
+  for (const char* text :
+       {"[]", "{\"foo\":1}", "", "{", "null", "42", "\"glTF\"", "{\"asset\":{\"version\":\"1.0\"}}"}) {
     const std::string name = "notgltf" + std::to_string(n++) + ".gltf";
     const std::string error = load_error(dir.write(name, text));
     EXPECT_TRUE(contains(error, name)) << text << ": " << error;
@@ -610,7 +752,8 @@ TEST(GltfFiles, AccessorByteOffsetPastItsBufferViewIsRefused) {
 
 TEST(GltfFiles, IndexOutOfRangeIsRefused) {
   TempDir dir;
-  const std::string error = load_error(write_triangle_scene(dir, triangle_json(), triangle_bin({0, 0, 0, 1, 0, 0, 0, 1, 0}, {0, 1, 7})));
+  const std::string error =
+      load_error(write_triangle_scene(dir, triangle_json(), triangle_bin({0, 0, 0, 1, 0, 0, 0, 1, 0}, {0, 1, 7})));
   EXPECT_TRUE(contains(error, "meshes[0].primitives[0].indices")) << error;
   EXPECT_TRUE(contains(error, "vertex 7")) << error;
 }
@@ -646,10 +789,12 @@ TEST(GltfFiles, NonFinitePositionsAreRefused) {
   TempDir dir;
   const float nan = std::numeric_limits<float>::quiet_NaN();
   const float inf = std::numeric_limits<float>::infinity();
-  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, triangle_json(), triangle_bin({0, 0, 0, nan, 0, 0, 0, 1, 0}))),
-                       "element 1 is not finite"));
-  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, triangle_json(), triangle_bin({0, 0, 0, 1, 0, 0, 0, -inf, 0}))),
-                       "element 2 is not finite"));
+  EXPECT_TRUE(
+      contains(load_error(write_triangle_scene(dir, triangle_json(), triangle_bin({0, 0, 0, nan, 0, 0, 0, 1, 0}))),
+               "element 1 is not finite"));
+  EXPECT_TRUE(contains(
+      load_error(write_triangle_scene(dir, triangle_json(), triangle_bin({0, 0, 0, 1, 0, 0, 0, -inf, 0}))),
+      "element 2 is not finite"));
   // Finite in the file but beyond float range once scaled.
   json gltf = triangle_json();
   gltf["nodes"][0]["scale"] = {1e11, 1e11, 1e11};
@@ -660,8 +805,12 @@ TEST(GltfFiles, NonFinitePositionsAreRefused) {
 TEST(GltfFiles, AbsurdOrMalformedTransformsAreRefused) {
   TempDir dir;
   const std::vector<std::pair<std::string, json>> cases = {
-      {"translation", {1e300, 0, 0}}, {"translation", {1, 2}}, {"scale", {1, 1, 1e20}},
-      {"rotation", {0, 0, 0, 2}},     {"rotation", {0, 0, 0}}, {"matrix", json::array({1, 0, 0})},
+      {"translation", {1e300, 0, 0}},
+      {"translation", {1, 2}},
+      {"scale", {1, 1, 1e20}},
+      {"rotation", {0, 0, 0, 2}},
+      {"rotation", {0, 0, 0}},
+      {"matrix", json::array({1, 0, 0})},
       {"matrix", {1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1}},
   };
   for (const auto& [property, value] : cases) {
@@ -680,17 +829,24 @@ TEST(GltfFiles, EscapingBufferUriIsRefused) {
   EXPECT_TRUE(contains(error, "'../../etc/passwd'")) << error;
   EXPECT_TRUE(contains(error, "outside the scene directory")) << error;
 
+  // Percent-encoding is decoded before the check, and an absolute path is taken relative to the directory.
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, triangle_json("..%2F..%2Fetc%2Fpasswd"))),
+                       "outside the scene directory"));
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, triangle_json("/etc/passwd"))), "buffers[0]"));
+
   // A sibling directory's file is outside too, even though it exists.
   TempDir other;
   other.write("tri.bin", triangle_bin());
   const std::string sibling = "../" + other.path().filename().string() + "/tri.bin";
-  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, triangle_json(sibling))), "outside the scene directory"));
+  EXPECT_TRUE(
+      contains(load_error(write_triangle_scene(dir, triangle_json(sibling))), "outside the scene directory"));
 
   // A symbolic link inside the directory that points outside it is refused as well.
   std::error_code ec;
   fs::create_symlink(other.path() / "tri.bin", dir.path() / "link.bin", ec);
   if (!ec) {
-    EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, triangle_json("link.bin"))), "outside the scene directory"));
+    EXPECT_TRUE(
+        contains(load_error(write_triangle_scene(dir, triangle_json("link.bin"))), "outside the scene directory"));
   }
 }
 
@@ -705,10 +861,16 @@ TEST(GltfFiles, MissingBufferFileIsRefusedNamingIndexAndUri) {
   TempDir dir;
   json gltf = triangle_json();
   gltf["buffers"].push_back({{"uri", "missing.bin"}, {"byteLength", 4}});
-  const std::string error = load_error(write_triangle_scene(dir, gltf));
+  std::string error = load_error(write_triangle_scene(dir, gltf));
   EXPECT_TRUE(contains(error, "buffers[1]")) << error;
   EXPECT_TRUE(contains(error, "'missing.bin'")) << error;
   EXPECT_TRUE(contains(error, "not found")) << error;
+
+  // A buffer file whose size differs from byteLength is named the same way.
+  gltf = triangle_json();
+  gltf["buffers"][0]["byteLength"] = 40;
+  error = load_error(write_triangle_scene(dir, gltf));
+  EXPECT_TRUE(contains(error, "buffers[0]: URI 'tri.bin'")) << error;
 }
 
 TEST(GltfFiles, NodeCyclesAreRefused) {
@@ -740,8 +902,8 @@ TEST(GltfFiles, DeepHierarchyIsRefusedAndDeepJsonIsRefused) {
   EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "deeper than 1024"));
 
   // tinygltf converts extras recursively: a JSON bomb must be refused before it gets there.
-  const std::string bomb = "{\"asset\":{\"version\":\"2.0\"},\"extras\":" + std::string(200000, '[') +
-                           std::string(200000, ']') + "}";
+  const std::string bomb =
+      "{\"asset\":{\"version\":\"2.0\"},\"extras\":" + std::string(200000, '[') + std::string(200000, ']') + "}";
   EXPECT_TRUE(contains(load_error(dir.write("bomb.gltf", bomb)), "nests deeper"));
 }
 
@@ -749,15 +911,31 @@ TEST(GltfFiles, HierarchyTransformsComposeParentTimesChild) {
   TempDir dir;
   json gltf = triangle_json();
   const double half_sqrt2 = std::sqrt(0.5);
-  // Parent moves by +5 z; the child turns 90 degrees about +z and then scales x by -2 (applied first).
-  gltf["nodes"] = json::array({{{"translation", {0, 0, 5}}, {"children", {1}}},
-                               {{"mesh", 0}, {"rotation", {0, 0, half_sqrt2, half_sqrt2}}, {"scale", {-2, 1, 1}}}});
+  // Parent moves by +5 x; the child scales x by -2, then turns 90 degrees about +z (scale applies first).
+  // The wrong order (child x parent) would move first and put (1,0,0) at (0,-12,0).
+  gltf["nodes"] =
+      json::array({{{"translation", {5, 0, 0}}, {"children", {1}}},
+                   {{"mesh", 0}, {"rotation", {0, 0, half_sqrt2, half_sqrt2}}, {"scale", {-2, 1, 1}}}});
   const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
   ASSERT_EQ(scene.triangle_count(), 1u);
   const auto c = corners(scene, 0);
-  expect_vec3_eq(c[0], {0, 0, 5});
-  expect_vec3_eq(c[1], {0, -2, 5});  // (1,0,0) -> scale (-2,0,0) -> rotate (0,-2,0) -> translate
-  expect_vec3_eq(c[2], {-1, 0, 5});  // (0,1,0) -> (0,1,0) -> (-1,0,0)
+  expect_vec3_eq(c[0], {5, 0, 0});
+  expect_vec3_eq(c[1], {5, -2, 0});  // (1,0,0) -> scale (-2,0,0) -> rotate (0,-2,0) -> translate
+  expect_vec3_eq(c[2], {4, 0, 0});   // (0,1,0) -> (0,1,0) -> (-1,0,0) -> translate
+}
+
+TEST(GltfFiles, NodeTrsAppliesScaleThenRotationThenTranslation) {
+  TempDir dir;
+  json gltf = triangle_json();
+  const double half_sqrt2 = std::sqrt(0.5);
+  gltf["nodes"][0]["translation"] = {10, 0, 0};
+  gltf["nodes"][0]["rotation"] = {0, 0, half_sqrt2, half_sqrt2};  // 90 degrees about +z, xyzw
+  gltf["nodes"][0]["scale"] = {2, 1, 1};
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  const auto c = corners(scene, 0);
+  expect_vec3_eq(c[0], {10, 0, 0});
+  expect_vec3_eq(c[1], {10, 2, 0});  // (1,0,0) -> (2,0,0) -> (0,2,0) -> (10,2,0)
+  expect_vec3_eq(c[2], {9, 0, 0});   // (0,1,0) -> (0,1,0) -> (-1,0,0) -> (9,0,0)
 }
 
 TEST(GltfFiles, NegativeScaleNodeLoads) {
@@ -805,12 +983,15 @@ json with_lights(json gltf, const json& lights) {
 
 TEST(GltfFiles, PointLightTakesNodePositionAndColourTimesIntensity) {
   TempDir dir;
-  json gltf = with_lights(triangle_json(), json::array({{{"type", "point"}, {"name", "bulb"}, {"color", {0.5, 1.0, 0.25}}, {"intensity", 4.0}},
-                                                        {{"type", "spot"}, {"spot", json::object()}},
-                                                        {{"type", "point"}}}));
+  json gltf = with_lights(
+      triangle_json(),
+      json::array({{{"type", "point"}, {"name", "bulb"}, {"color", {0.5, 1.0, 0.25}}, {"intensity", 4.0}},
+                   {{"type", "spot"}, {"spot", json::object()}},
+                   {{"type", "point"}}}));
   gltf["nodes"].push_back({{"translation", {1, 2, 3}}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
   gltf["nodes"].push_back({{"extensions", {{"KHR_lights_punctual", {{"light", 1}}}}}});
-  gltf["nodes"].push_back({{"translation", {0, 0, -1}}, {"extensions", {{"KHR_lights_punctual", {{"light", 2}}}}}});
+  gltf["nodes"].push_back(
+      {{"translation", {0, 0, -1}}, {"extensions", {{"KHR_lights_punctual", {{"light", 2}}}}}});
   gltf["nodes"][0]["children"] = {3};
   gltf["nodes"][0]["translation"] = {10, 0, 0};
   gltf["scenes"][0]["nodes"] = {0, 1, 2};
@@ -829,8 +1010,9 @@ TEST(GltfFiles, PointLightTakesNodePositionAndColourTimesIntensity) {
 
 TEST(GltfFiles, BadLightsAreRefused) {
   TempDir dir;
-  for (const json& light : {json{{"type", "point"}, {"intensity", -1.0}}, json{{"type", "point"}, {"color", {1, -0.5, 1}}},
-                            json{{"type", "point"}, {"color", {1, 1}}}, json{{"type", "point"}, {"intensity", 1e300}}}) {
+  for (const json& light :
+       {json{{"type", "point"}, {"intensity", -1.0}}, json{{"type", "point"}, {"color", {1, -0.5, 1}}},
+        json{{"type", "point"}, {"color", {1, 1}}}, json{{"type", "point"}, {"intensity", 1e300}}}) {
     json gltf = with_lights(triangle_json(), json::array({light}));
     gltf["nodes"][0]["extensions"]["KHR_lights_punctual"]["light"] = 0;
     const std::string error = load_error(write_triangle_scene(dir, gltf));
@@ -838,7 +1020,8 @@ TEST(GltfFiles, BadLightsAreRefused) {
   }
   json gltf = with_lights(triangle_json(), json::array({{{"type", "point"}}}));
   gltf["nodes"][0]["extensions"]["KHR_lights_punctual"]["light"] = 1;
-  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "nodes[0].extensions.KHR_lights_punctual.light"));
+  EXPECT_TRUE(
+      contains(load_error(write_triangle_scene(dir, gltf)), "nodes[0].extensions.KHR_lights_punctual.light"));
   gltf["nodes"][0]["extensions"]["KHR_lights_punctual"] = json::object();
   EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "nodes[0].extensions.KHR_lights_punctual"));
 }
@@ -891,10 +1074,10 @@ TEST(GltfFiles, WrongAccessorFormatsAreRefused) {
   gltf["bufferViews"][0]["byteStride"] = 8;  // smaller than a VEC3 FLOAT
   EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "bufferViews[0].byteStride"));
   gltf = triangle_json();
-  gltf["accessors"][0]["sparse"] = {{"count", 1},
-                                    {"indices", {{"bufferView", 1}, {"componentType", 5123}}},
-                                    {"values", {{"bufferView", 0}}}};
-  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "accessors[0]: sparse accessors are not supported"));
+  gltf["accessors"][0]["sparse"] = {
+      {"count", 1}, {"indices", {{"bufferView", 1}, {"componentType", 5123}}}, {"values", {{"bufferView", 0}}}};
+  EXPECT_TRUE(
+      contains(load_error(write_triangle_scene(dir, gltf)), "accessors[0]: sparse accessors are not supported"));
 }
 
 TEST(GltfFiles, StridedPositionsAreRead) {
@@ -939,7 +1122,9 @@ TEST(GltfFiles, BadReferencesAreRefused) {
 TEST(GltfFiles, MaterialsGiveBaseColours) {
   TempDir dir;
   json gltf = triangle_json();
-  gltf["materials"] = json::array({{{"name", "unused"}}, {{"name", "paint"}, {"pbrMetallicRoughness", {{"baseColorFactor", {0.25, 0.5, 0.75, 1.0}}}}}});
+  gltf["materials"] =
+      json::array({{{"name", "unused"}},
+                   {{"name", "paint"}, {"pbrMetallicRoughness", {{"baseColorFactor", {0.25, 0.5, 0.75, 1.0}}}}}});
   gltf["meshes"][0]["primitives"][0]["material"] = 1;
   gltf["meshes"][0]["primitives"].push_back({{"attributes", {{"POSITION", 0}}}});
   const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
@@ -952,7 +1137,8 @@ TEST(GltfFiles, MaterialsGiveBaseColours) {
   expect_vec3_eq(plain.base_color, {1, 1, 1});
 
   gltf["materials"][1]["pbrMetallicRoughness"]["baseColorFactor"] = {0.5, -1, 0.5, 1};
-  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "materials[1].pbrMetallicRoughness.baseColorFactor"));
+  EXPECT_TRUE(
+      contains(load_error(write_triangle_scene(dir, gltf)), "materials[1].pbrMetallicRoughness.baseColorFactor"));
 }
 
 TEST(GltfFiles, ImagesAreNeverDecoded) {
@@ -965,6 +1151,12 @@ TEST(GltfFiles, ImagesAreNeverDecoded) {
                                 {{"uri", "../outside.png"}}});
   const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
   EXPECT_EQ(scene.triangle_count(), 1u);
+
+  // tinygltf hands an image's bufferView to the image loader without checking it lies inside its buffer;
+  // irvol's loader never touches those bytes, so this still loads.
+  gltf["images"] = json::array({{{"bufferView", 2}, {"mimeType", "image/png"}}});
+  gltf["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", 1000000}, {"byteLength", 64}});
+  EXPECT_EQ(irvol::load_gltf(write_triangle_scene(dir, gltf)).triangle_count(), 1u);
 }
 
 TEST(GltfFiles, MissingFileIsRefused) {

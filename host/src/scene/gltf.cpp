@@ -152,7 +152,8 @@ bool sandbox_read_file(std::vector<unsigned char>* out, std::string* err, const 
   }
   std::ifstream stream(*resolved, std::ios::binary);
   out->resize(static_cast<std::size_t>(size));
-  if (!stream || (size > 0 && !stream.read(reinterpret_cast<char*>(out->data()), static_cast<std::streamsize>(size)))) {
+  if (!stream ||
+      (size > 0 && !stream.read(reinterpret_cast<char*>(out->data()), static_cast<std::streamsize>(size)))) {
     sandbox.last_outcome = FileSandbox::Outcome::unreadable;
     if (err) *err += "read failed";
     return false;
@@ -185,7 +186,8 @@ std::vector<unsigned char> read_scene_file(const fs::path& path, const std::stri
   }
   std::vector<unsigned char> bytes(static_cast<std::size_t>(size));
   std::ifstream stream(path, std::ios::binary);
-  if (!stream || (size > 0 && !stream.read(reinterpret_cast<char*>(bytes.data()), static_cast<std::streamsize>(size)))) {
+  if (!stream ||
+      (size > 0 && !stream.read(reinterpret_cast<char*>(bytes.data()), static_cast<std::streamsize>(size)))) {
     throw SceneError(label + ": cannot read glTF file");
   }
   return bytes;
@@ -318,27 +320,28 @@ tinygltf::Model parse_model(const fs::path& path, const std::string& label, Scen
       const std::string where = index_path("buffers", model.buffers.size());
       const std::string uri = "URI '" + one_line(sandbox.last_uri, 200) + "'";
       if (sandbox.last_uri.empty()) {
-        throw SceneError(label + ": " + where + ": has no uri (only a GLB's own BIN chunk may be referenced without one)");
+        throw SceneError(label + ": " + where +
+                         ": has no uri (only a GLB's own BIN chunk may be referenced without one)");
       }
       if (sandbox.last_uri.compare(0, 5, "data:") == 0) {
         throw SceneError(label + ": " + where + ": " + uri.substr(0, 60) +
                          "... is a data URI tinygltf cannot decode (it supports base64 data URIs only)");
       }
       if (sandbox.last_uri.find("://") != std::string::npos) {
-        throw SceneError(label + ": " + where + ": " + uri + " is not a relative file path; irvol reads only files in " +
-                         sandbox.root.string());
+        throw SceneError(label + ": " + where + ": " + uri +
+                         " is not a relative file path; irvol reads only files in " + sandbox.root.string());
       }
       switch (sandbox.last_outcome) {
         case FileSandbox::Outcome::escapes:
-          throw SceneError(label + ": " + where + ": " + uri + " refused: it resolves outside the scene directory " +
-                           sandbox.root.string());
+          throw SceneError(label + ": " + where + ": " + uri +
+                           " refused: it resolves outside the scene directory " + sandbox.root.string());
         case FileSandbox::Outcome::missing:
-          throw SceneError(label + ": " + where + ": " + uri + ": buffer file not found in " + sandbox.root.string());
+          throw SceneError(label + ": " + where + ": " + uri + ": buffer file not found in " +
+                           sandbox.root.string());
         case FileSandbox::Outcome::too_large:
           throw SceneError(label + ": " + where + ": " + uri + ": buffer file exceeds the " +
                            std::to_string(kMaxFileBytes) + "-byte limit");
-        default:
-          throw SceneError(label + ": " + where + ": " + uri + ": " + one_line(err));
+        default: throw SceneError(label + ": " + where + ": " + uri + ": " + one_line(err));
       }
     }
     throw SceneError(label + ": glTF parse error (tinygltf): " + (err.empty() ? "unknown error" : one_line(err)));
@@ -376,13 +379,18 @@ const char* mode_name(int mode) {
   }
 }
 
-bool is_finite_and_sane(double value) { return std::isfinite(value) && std::fabs(value) <= kMaxTransformEntry; }
+bool is_finite_and_sane(double value) {
+  return std::isfinite(value) && std::fabs(value) <= kMaxTransformEntry;
+}
 
 /// Flattens the default scene of a parsed model into a Scene, checking everything it reads.
 class SceneBuilder {
  public:
   SceneBuilder(std::string label, const tinygltf::Model& model, Scene& scene)
-      : label_(std::move(label)), model_(model), scene_(scene), node_state_(model.nodes.size(), NodeState::unvisited),
+      : label_(std::move(label)),
+        model_(model),
+        scene_(scene),
+        node_state_(model.nodes.size(), NodeState::unvisited),
         material_slots_(model.materials.size()) {}
 
   /// Visits the default scene's node trees (or every root node when the file has no scenes).
@@ -398,7 +406,8 @@ class SceneBuilder {
       }
       const std::vector<int>& roots = model_.scenes[static_cast<std::size_t>(scene_index)].nodes;
       for (std::size_t k = 0; k < roots.size(); ++k) {
-        const std::string where = index_path(index_path("scenes", static_cast<std::uint64_t>(scene_index)) + ".nodes", k);
+        const std::string where =
+            index_path(index_path("scenes", static_cast<std::uint64_t>(scene_index)) + ".nodes", k);
         visit_node(checked_node_index(roots[k], where), glm::dmat4(1.0), 0);
       }
     } else {
@@ -406,7 +415,9 @@ class SceneBuilder {
       std::vector<bool> is_child(model_.nodes.size(), false);
       for (const tinygltf::Node& node : model_.nodes) {
         for (int child : node.children) {
-          if (child >= 0 && static_cast<std::size_t>(child) < is_child.size()) is_child[static_cast<std::size_t>(child)] = true;
+          if (child >= 0 && static_cast<std::size_t>(child) < is_child.size()) {
+            is_child[static_cast<std::size_t>(child)] = true;
+          }
         }
       }
       for (std::size_t i = 0; i < model_.nodes.size(); ++i) {
@@ -433,7 +444,8 @@ class SceneBuilder {
   void check_asset_version() const {
     const std::string& version = model_.asset.version;
     if (version.compare(0, 2, "2.") != 0 || version.size() < 3 ||
-        !std::all_of(version.begin() + 2, version.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); })) {
+        !std::all_of(version.begin() + 2, version.end(),
+                     [](char c) { return std::isdigit(static_cast<unsigned char>(c)); })) {
       fail("asset.version", "\"" + one_line(version, 40) + "\" is not a glTF 2.x version");
     }
   }
@@ -464,8 +476,8 @@ class SceneBuilder {
     const std::string where = index_path("nodes", index);
     auto check_values = [&](const std::vector<double>& values, const char* property, std::size_t expected) {
       if (values.size() != expected) {
-        fail(where + "." + property, "has " + std::to_string(values.size()) + " elements, expected " +
-                                         std::to_string(expected));
+        fail(where + "." + property,
+             "has " + std::to_string(values.size()) + " elements, expected " + std::to_string(expected));
       }
       for (double value : values) {
         if (!is_finite_and_sane(value)) {
@@ -475,10 +487,15 @@ class SceneBuilder {
     };
     if (!node.matrix.empty()) {
       check_values(node.matrix, "matrix", 16);
-      const glm::dmat4 matrix = glm::make_mat4(node.matrix.data());  // both column-major
-      if (matrix[0][3] != 0.0 || matrix[1][3] != 0.0 || matrix[2][3] != 0.0 || matrix[3][3] != 1.0) {
+      glm::dmat4 matrix = glm::make_mat4(node.matrix.data());  // both column-major
+      // A projective last row has no meaning for a triangle soup; exporters' rounding noise is tolerated.
+      constexpr double kTolerance = 1e-6;
+      if (std::fabs(matrix[0][3]) > kTolerance || std::fabs(matrix[1][3]) > kTolerance ||
+          std::fabs(matrix[2][3]) > kTolerance || std::fabs(matrix[3][3] - 1.0) > kTolerance) {
         fail(where + ".matrix", "is not affine (its last row must be 0 0 0 1)");
       }
+      matrix[0][3] = matrix[1][3] = matrix[2][3] = 0.0;
+      matrix[3][3] = 1.0;
       return matrix;
     }
     glm::dmat4 transform(1.0);
@@ -515,7 +532,9 @@ class SceneBuilder {
       // glTF allows one parent per node; a node reached twice would also let a small file expand exponentially.
       fail(where, "is reached twice in the scene (a node may have only one parent and be listed once)");
     }
-    if (depth > kMaxNodeDepth) fail(where, "node hierarchy is deeper than " + std::to_string(kMaxNodeDepth) + " levels");
+    if (depth > kMaxNodeDepth) {
+      fail(where, "node hierarchy is deeper than " + std::to_string(kMaxNodeDepth) + " levels");
+    }
     node_state_[index] = NodeState::on_path;
 
     const tinygltf::Node& node = model_.nodes[index];
@@ -592,7 +611,8 @@ class SceneBuilder {
                               " must be SCALAR UNSIGNED_BYTE/SHORT/INT, got type " + std::to_string(indices.type) +
                               " componentType " + std::to_string(indices.componentType));
       }
-      const ElementRange index_range = element_range(static_cast<std::size_t>(primitive.indices), index_size, true);
+      const ElementRange index_range =
+          element_range(static_cast<std::size_t>(primitive.indices), index_size, true);
       if (index_range.count % 3 != 0) {
         fail(index_where, std::to_string(index_range.count) + " indices is not a multiple of 3");
       }
@@ -624,7 +644,9 @@ class SceneBuilder {
       }
       check_triangle_budget(vertex_count / 3, where);
       local_indices.resize(static_cast<std::size_t>(vertex_count));
-      for (std::uint64_t k = 0; k < vertex_count; ++k) local_indices[static_cast<std::size_t>(k)] = static_cast<std::uint32_t>(k);
+      for (std::uint64_t k = 0; k < vertex_count; ++k) {
+        local_indices[static_cast<std::size_t>(k)] = static_cast<std::uint32_t>(k);
+      }
     }
 
     const std::uint32_t material = material_slot(primitive.material, where);
@@ -632,7 +654,6 @@ class SceneBuilder {
       fail(where, "the scene would exceed " + std::to_string(kMaxSceneVertices) + " vertices");
     }
     const auto base = static_cast<std::uint32_t>(scene_.positions.size());
-    scene_.positions.reserve(scene_.positions.size() + static_cast<std::size_t>(vertex_count));
     for (std::uint64_t v = 0; v < vertex_count; ++v) {
       float xyz[3];
       position_range.copy(v, xyz, sizeof xyz);
@@ -647,7 +668,6 @@ class SceneBuilder {
       }
       scene_.positions.push_back(p);
     }
-    scene_.indices.reserve(scene_.indices.size() + local_indices.size());
     for (std::uint32_t local : local_indices) scene_.indices.push_back(base + local);
     scene_.triangle_material.insert(scene_.triangle_material.end(), local_indices.size() / 3, material);
   }
@@ -660,8 +680,8 @@ class SceneBuilder {
 
   const tinygltf::Accessor& checked_accessor(int index, const std::string& where) const {
     if (index < 0 || static_cast<std::size_t>(index) >= model_.accessors.size()) {
-      fail(where, "accessor " + std::to_string(index) + " does not exist (" + std::to_string(model_.accessors.size()) +
-                      " accessors)");
+      fail(where, "accessor " + std::to_string(index) + " does not exist (" +
+                      std::to_string(model_.accessors.size()) + " accessors)");
     }
     return model_.accessors[static_cast<std::size_t>(index)];
   }
@@ -702,9 +722,9 @@ class SceneBuilder {
     const std::uint64_t view_offset = view.byteOffset;
     const std::uint64_t view_length = view.byteLength;
     if (view_offset > buffer_size || view_length > buffer_size - view_offset) {
-      fail(view_where, "byteOffset " + std::to_string(view_offset) + " + byteLength " + std::to_string(view_length) +
-                           " exceeds buffer " + std::to_string(view.buffer) + " (" + std::to_string(buffer_size) +
-                           " bytes)");
+      fail(view_where, "byteOffset " + std::to_string(view_offset) + " + byteLength " +
+                           std::to_string(view_length) + " exceeds buffer " + std::to_string(view.buffer) + " (" +
+                           std::to_string(buffer_size) + " bytes)");
     }
     if (view.byteStride != 0) {
       const std::uint64_t stride = view.byteStride;
@@ -763,11 +783,11 @@ class SceneBuilder {
                "has " + std::to_string(factor.size()) + " elements, expected 4");
         }
         for (int c = 0; c < 3; ++c) {
-          if (!std::isfinite(factor[static_cast<std::size_t>(c)]) || factor[static_cast<std::size_t>(c)] < 0.0 ||
-              factor[static_cast<std::size_t>(c)] > 1e6) {
+          const double value = factor[static_cast<std::size_t>(c)];
+          if (!std::isfinite(value) || value < 0.0 || value > 1e6) {
             fail(where + ".pbrMetallicRoughness.baseColorFactor", "must be finite, non-negative and at most 1e6");
           }
-          color[c] = static_cast<float>(factor[static_cast<std::size_t>(c)]);
+          color[c] = static_cast<float>(value);
         }
       }
       slot = static_cast<std::uint32_t>(scene_.materials.size());
@@ -785,7 +805,8 @@ class SceneBuilder {
     const int light_index = reference.Get("light").GetNumberAsInt();
     if (light_index < 0 || static_cast<std::size_t>(light_index) >= model_.lights.size()) {
       fail(where + ".light", "light " + std::to_string(light_index) + " does not exist (" +
-                                 std::to_string(model_.lights.size()) + " lights in extensions.KHR_lights_punctual)");
+                                 std::to_string(model_.lights.size()) +
+                                 " lights in extensions.KHR_lights_punctual)");
     }
     const tinygltf::Light& light = model_.lights[static_cast<std::size_t>(light_index)];
     const std::string light_where =
@@ -809,14 +830,13 @@ class SceneBuilder {
       fail(light_where + ".intensity", "must be finite and non-negative");
     }
     PointLight point;
-    point.name = !light.name.empty() ? light.name : !model_.nodes[node_index].name.empty()
-                                                        ? model_.nodes[node_index].name
-                                                        : light_where;
-    point.position = glm::vec3(world[3]);
+    point.name = light.name;
+    if (point.name.empty()) point.name = model_.nodes[node_index].name;
+    if (point.name.empty()) point.name = light_where;
+    point.position = glm::vec3(world[3]);  // the node's origin; visit_node bounded the transform
     point.color = glm::vec3(color * light.intensity);
     for (int c = 0; c < 3; ++c) {
-      if (!std::isfinite(point.color[c])) fail(light_where, "colour x intensity overflows");
-      if (!std::isfinite(point.position[c])) fail(where, "light position is not finite");
+      if (!std::isfinite(point.color[c])) fail(light_where, "colour x intensity overflows single precision");
     }
     scene_.lights.push_back(point);
   }
