@@ -544,9 +544,6 @@ TEST(GltfCorpus, EveryFileLoadsOrIsRefusedAndGeometryErrorsAreRefused) {
 const std::map<std::string, std::string>& valid_files_irvol_refuses() {
   static const std::map<std::string, std::string> files = {
       {"base/mesh/valid.gltf", "tinygltf 2.7 itself refuses an indices accessor without bufferView (all zeros)"},
-      {"base/mesh/primitive_incompatible_mode.gltf",
-       "4 unindexed TRIANGLES vertices: irvol refuses counts that are not a multiple of 3 by design; the "
-       "validator only warns (MESH_PRIMITIVE_INCOMPATIBLE_MODE)"},
   };
   return files;
 }
@@ -1048,12 +1045,19 @@ TEST(GltfFiles, UnindexedPrimitivesUseVerticesInThrees) {
   ASSERT_EQ(scene.triangle_count(), 1u);
   EXPECT_EQ(scene.indices, (std::vector<std::uint32_t>{0, 1, 2}));
 
+  // A count that is not a multiple of 3 keeps its whole triangles and warns (the validator only warns too).
   gltf["accessors"][0]["count"] = 2;
-  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "not a multiple of 3"));
+  const irvol::Scene none = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  EXPECT_EQ(none.triangle_count(), 0u);
+  ASSERT_EQ(none.warnings.size(), 1u);
+  EXPECT_TRUE(contains(none.warnings[0], "2 vertices without indices is not a multiple of 3")) << none.warnings[0];
   gltf["accessors"][0]["count"] = 3;
   gltf["meshes"][0]["primitives"][0]["indices"] = 1;
   gltf["accessors"][1]["count"] = 2;
-  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "2 indices is not a multiple of 3"));
+  const irvol::Scene indexed = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  EXPECT_EQ(indexed.triangle_count(), 0u);
+  ASSERT_EQ(indexed.warnings.size(), 1u);
+  EXPECT_TRUE(contains(indexed.warnings[0], "2 indices is not a multiple of 3")) << indexed.warnings[0];
 }
 
 TEST(GltfFiles, WrongAccessorFormatsAreRefused) {

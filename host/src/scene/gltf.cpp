@@ -613,8 +613,10 @@ class SceneBuilder {
       }
       const ElementRange index_range =
           element_range(static_cast<std::size_t>(primitive.indices), index_size, true);
+      // The validator only warns about this (MESH_PRIMITIVE_INCOMPATIBLE_MODE): keep the whole triangles.
       if (index_range.count % 3 != 0) {
-        fail(index_where, std::to_string(index_range.count) + " indices is not a multiple of 3");
+        warn_once(index_where, std::to_string(index_range.count) + " indices is not a multiple of 3; the last " +
+                                   std::to_string(index_range.count % 3) + " are ignored");
       }
       check_triangle_budget(index_range.count / 3, where);
       local_indices.resize(static_cast<std::size_t>(index_range.count));
@@ -640,7 +642,8 @@ class SceneBuilder {
       }
     } else {
       if (vertex_count % 3 != 0) {
-        fail(position_where, std::to_string(vertex_count) + " vertices without indices is not a multiple of 3");
+        warn_once(position_where, std::to_string(vertex_count) + " vertices without indices is not a multiple of 3; the last " +
+                                      std::to_string(vertex_count % 3) + " are ignored");
       }
       check_triangle_budget(vertex_count / 3, where);
       local_indices.resize(static_cast<std::size_t>(vertex_count));
@@ -668,6 +671,7 @@ class SceneBuilder {
       }
       scene_.positions.push_back(p);
     }
+    local_indices.resize(local_indices.size() - local_indices.size() % 3);
     for (std::uint32_t local : local_indices) scene_.indices.push_back(base + local);
     scene_.triangle_material.insert(scene_.triangle_material.end(), local_indices.size() / 3, material);
   }
