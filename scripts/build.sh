@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Configures and builds irvol (Release, tests included) into build/. Used by the quick start and the tests.
+# Installs missing packages, then configures (Release) and builds irvol into build/ (or $IRVOL_BUILD_DIR).
+# Arguments are CMake targets to build (default: everything, tests included).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/setup.sh"
@@ -7,4 +8,6 @@ build="${IRVOL_BUILD_DIR:-$root/build}"
 if [ ! -f "$build/CMakeCache.txt" ]; then
   cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release >&2
 fi
-cmake --build "$build" -j "$(nproc)" >&2
+targets=()
+for t in "$@"; do targets+=(--target "$t"); done
+cmake --build "$build" -j "$(nproc)" "${targets[@]}" >&2
