@@ -70,6 +70,7 @@ add_executable(irvol
   host/cli/main.cpp
   host/cli/cmd_devices.cpp
   host/cli/cmd_simulate.cpp
+  host/cli/simulation_options.cpp
   host/cli/slices.cpp
 
 )
