@@ -32,6 +32,7 @@ set(IRVOL_KERNELS
   kernels/reduce.cl
   kernels/voxelize.cl
   kernels/lookup.cl
+  kernels/visibility.clh
 )
 set(IRVOL_EMBEDDED_KERNELS_CPP ${CMAKE_BINARY_DIR}/generated/embedded_kernels.cpp)
 list(TRANSFORM IRVOL_KERNELS PREPEND ${CMAKE_SOURCE_DIR}/ OUTPUT_VARIABLE IRVOL_KERNEL_PATHS)

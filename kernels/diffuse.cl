@@ -4,8 +4,13 @@
 //   -DKERNEL_BLUR | -DKERNEL_CONTRIBUTION | -DKERNEL_FINAL   which kernel of section 3
 //   -DNEIGHBOURS=6|18|26                                     faces, + edges, + corners ("diagonal sampling")
 //   -DSTORAGE_HALF                                           half instead of float light storage
+//   -DVISIBILITY                                             the cell visibility extension (section 5), fused:
+//                                                            nearest light, V and the light in one pass
 // Every update reads only buffer A and writes only buffer B (double buffering, section 1).
 #include "grid.clh"
+#ifdef VISIBILITY
+#include "visibility.clh"
+#endif
 
 #ifndef NEIGHBOURS
 #error "NEIGHBOURS must be defined (6, 18 or 26)"
@@ -22,8 +27,15 @@
 //                  B = S / lit(c) * f    if c is solid and lit(c) > 0, else 0,
 //                  lit(c) = neighbours counted in S with any channel > 0
 // Solid cells are computed too: they hold what surfaces look up (section 6).
+// With VISIBILITY, step 3 of section 5 follows: B(c) = B(c) * V'(c) where V'(c) < threshold.
 __kernel void diffuse(__global const light_t* a, __global light_t* b, __global const uchar* flags, int nx, int ny,
-                      int nz, float preservation) {
+                      int nz, float preservation
+#ifdef VISIBILITY
+                      ,
+                      __global const visibility_t* vis_a, __global visibility_t* vis_b, __global const int* near_a,
+                      __global int* near_b, __global const int4* light_cells, int light_count, float threshold
+#endif
+) {
   const int i = get_global_id(0);
   const int j = get_global_id(1);
   const int k = get_global_id(2);
@@ -59,6 +71,14 @@ __kernel void diffuse(__global const light_t* a, __global light_t* b, __global c
   const int divisor = (flag & FLAG_SOLID) ? lit : count;
   if (divisor > 0) result = sum / (float)divisor * preservation;
 #endif
+#ifdef VISIBILITY
+  const int3 cell = (int3)(i, j, k);
+  const int nearest = nearest_light(cell, nx, ny, nz, flags, near_a, light_cells, light_count);
+  const float visibility = cell_visibility(cell, (flag & FLAG_SOLID) != 0, nearest, nx, ny, nz, vis_a, light_cells);
+  near_b[c] = nearest;
+  store_visibility(vis_b, c, visibility);
+  if (visibility < threshold) result = result * visibility;
+#endif
   store_light(b, c, result);
 }
 
@@ -69,3 +89,26 @@ __kernel void inject(__global light_t* b, __global const int* cells, __global co
   if (n >= count) return;
   store_light(b, (size_t)cells[n], colors[n].xyz);
 }
+
+#ifdef VISIBILITY
+// With the extension, a light cell's nearest light is its lowest-index light (distance 0 wins, ties go to
+// the lower index) and its visibility 1 (section 5, steps 1 and 2). Not run at the start, where nearest
+// lights begin as none.
+__kernel void inject_visibility(__global visibility_t* vis_b, __global int* near_b, __global const int* cells,
+                                __global const int* cell_lights, int count) {
+  const int n = get_global_id(0);
+  if (n >= count) return;
+  near_b[cells[n]] = cell_lights[n];
+  store_visibility(vis_b, (size_t)cells[n], 1.0f);
+}
+#endif
+
+#ifdef VISIBILITY
+// Start of the extension (section 5): V = 0 in solid cells and 1 elsewhere; no nearest light anywhere.
+__kernel void init_visibility(__global const uchar* flags, __global visibility_t* vis, __global int* near, int cells) {
+  const int c = get_global_id(0);
+  if (c >= cells) return;
+  store_visibility(vis, (size_t)c, (flags[c] & FLAG_SOLID) ? 0.0f : 1.0f);
+  near[c] = NO_LIGHT;
+}
+#endif

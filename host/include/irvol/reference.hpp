@@ -21,9 +21,20 @@ std::vector<std::uint8_t> cell_flags(const glm::ivec3& dims, const std::vector<s
 /// The float value half storage keeps of x: clamped to 65504, rounded to nearest even half.
 float round_to_half(float x);
 
-/// One kernel pass: B from A (no injection). Light is one vec3 per cell.
+/// One kernel pass: B from A (no injection). Light is one vec3 per cell. With `visibility` (V' per cell, as
+/// computed, before any half rounding) the light of cells with V' < params.visibility_threshold is scaled by V'
+/// (METHOD.md section 5, step 3).
 void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
-                       const std::vector<glm::vec3>& a, std::vector<glm::vec3>& b);
+                       const std::vector<glm::vec3>& a, std::vector<glm::vec3>& b,
+                       const std::vector<float>* visibility = nullptr);
+
+/// METHOD.md section 5, steps 1 and 2, for every cell: near' and V' from A's near and V. `light_cells` as
+/// light_cells(). The lights injecting into a cell itself are not applied here: inject() does that (it is
+/// the same result, since distance 0 always wins). V' is returned unrounded.
+void reference_visibility(const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
+                          const std::vector<glm::ivec4>& light_cells, const std::vector<float>& visibility_a,
+                          const std::vector<std::int32_t>& nearest_a, std::vector<float>& visibility_b,
+                          std::vector<std::int32_t>& nearest_b);
 
 /// max |B - A| over all cells and channels (NaN if any difference is NaN).
 float reference_max_abs_diff(const std::vector<glm::vec3>& a, const std::vector<glm::vec3>& b);
@@ -54,16 +65,23 @@ class ReferenceSimulation {
                                 const LookupOptions& options) const;
   const std::vector<LightPlacement>& light_placements() const { return placements_; }
   int updates_run() const { return updates_; }
+  /// With the visibility extension: V and the nearest light per cell (-1 for none) after the last update.
+  const std::vector<float>& visibility() const { return vis_a_; }
+  const std::vector<std::int32_t>& nearest() const { return near_a_; }
 
  private:
-  void inject(std::vector<glm::vec3>& target) const;
+  void inject(std::vector<glm::vec3>& target, std::vector<float>& visibility, std::vector<std::int32_t>& nearest) const;
+  void reset_visibility();
   GridSpec grid_;
   std::vector<std::uint8_t> solid_;
   std::vector<std::uint8_t> flags_;
   SimulationParams params_;
   std::vector<LightPlacement> placements_;
   Injection injection_;
+  std::vector<glm::ivec4> light_cells_;
   std::vector<glm::vec3> a_, b_;
+  std::vector<float> vis_a_, vis_b_;
+  std::vector<std::int32_t> near_a_, near_b_;
   int updates_ = 0;
 };
 

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include <glm/vec3.hpp>
+#include <glm/vec4.hpp>
 
 #include "irvol/device.hpp"
 #include "irvol/grid.hpp"
@@ -31,6 +32,9 @@ struct SimulationParams {
   int neighbours = 26;         ///< 6, 18 or 26
   float preservation = 0.999f; ///< 1 means none
   Storage storage = Storage::Float;
+  /// The cell visibility extension (METHOD.md section 5): light is scaled by V where V < threshold.
+  bool visibility = false;
+  float visibility_threshold = 0.5f;  ///< in [0, 1]; 0 leaves the light unchanged, 1 scales all hidden light
 
   /// Throws UsageError naming the bad value.
   void validate() const;
@@ -56,10 +60,15 @@ std::vector<LightPlacement> place_lights(const GridSpec& grid, const std::vector
 
 /// Held-source values per cell: each injected cell once, with the summed colour of its lights; sorted by cell.
 struct Injection {
-  std::vector<std::int32_t> cells;  ///< linear cell indices
+  std::vector<std::int32_t> cells;   ///< linear cell indices
   std::vector<glm::vec3> colors;
+  std::vector<std::int32_t> lights;  ///< the lowest index of the lights in each cell (its nearest light)
 };
 Injection injection_from(const GridSpec& grid, const std::vector<LightPlacement>& placements);
+
+/// Q of METHOD.md section 5 per light: (i, j, k, 1) for the cell it injects into, (0, 0, 0, 0) when it injects
+/// nothing and takes no part.
+std::vector<glm::ivec4> light_cells(const std::vector<LightPlacement>& placements);
 
 /// Result of run_until_converged().
 struct ConvergenceReport {
@@ -112,6 +121,10 @@ class Simulation {
   void set_light(const std::vector<float>& rgb);
   /// Light after the last update, three floats (RGB) per cell, x-fastest.
   std::vector<float> download_light() const;
+  /// With the visibility extension: V per cell, and the nearest light's index per cell (-1 for none).
+  /// Throws UsageError when the extension is off.
+  std::vector<float> download_visibility() const;
+  std::vector<std::int32_t> download_nearest() const;
   /// Irradiance at world points (normals may be empty unless normal_aware), computed on the device.
   std::vector<glm::vec3> lookup(const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
                                 const LookupOptions& options) const;

@@ -67,7 +67,7 @@ float round_to_half(float x) {
 }
 
 void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
-                       const std::vector<glm::vec3>& a, std::vector<glm::vec3>& b) {
+                       const std::vector<glm::vec3>& a, std::vector<glm::vec3>& b, const std::vector<float>* visibility) {
   b.assign(a.size(), glm::vec3(0.0f));
   const bool half = params.storage == Storage::Half;
   for (int k = 0; k < dims.z; ++k) {
@@ -115,8 +115,69 @@ void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, c
             result.z = result.z * factor;
           }
         }
+        if (visibility != nullptr) {
+          const float v = (*visibility)[ci];
+          if (v < params.visibility_threshold) result = glm::vec3(result.x * v, result.y * v, result.z * v);
+        }
         if (half) result = glm::vec3(round_to_half(result.x), round_to_half(result.y), round_to_half(result.z));
         b[ci] = result;
+      }
+    }
+  }
+}
+
+void reference_visibility(const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
+                          const std::vector<glm::ivec4>& light_cells, const std::vector<float>& visibility_a,
+                          const std::vector<std::int32_t>& nearest_a, std::vector<float>& visibility_b,
+                          std::vector<std::int32_t>& nearest_b) {
+  visibility_b.assign(visibility_a.size(), 0.0f);
+  nearest_b.assign(nearest_a.size(), -1);
+  const auto light_count = static_cast<std::int32_t>(light_cells.size());
+  for (int k = 0; k < dims.z; ++k) {
+    for (int j = 0; j < dims.y; ++j) {
+      for (int i = 0; i < dims.x; ++i) {
+        const glm::ivec3 c(i, j, k);
+        const std::size_t ci = index_of(dims, c);
+        // Step 1: nearest light among near(c) and near(n) of the inside, non-solid face neighbours.
+        std::int32_t best = -1;
+        int best_distance = 0;
+        const auto consider = [&](std::int32_t l) {
+          if (l < 0 || l >= light_count || light_cells[static_cast<std::size_t>(l)].w == 0) return;
+          const glm::ivec3 d = c - glm::ivec3(light_cells[static_cast<std::size_t>(l)]);
+          const int distance = d.x * d.x + d.y * d.y + d.z * d.z;
+          if (best < 0 || distance < best_distance || (distance == best_distance && l < best)) {
+            best = l;
+            best_distance = distance;
+          }
+        };
+        consider(nearest_a[ci]);
+        for (int n = 0; n < 6; ++n) {
+          const glm::ivec3 q = c + neighbour_offsets()[static_cast<std::size_t>(n)];
+          if (inside(dims, q) && !(flags[index_of(dims, q)] & kFlagSolid)) consider(nearest_a[index_of(dims, q)]);
+        }
+        nearest_b[ci] = best;
+        // Step 2: visibility.
+        float v = 0.0f;
+        if (flags[ci] & kFlagSolid) {
+          v = 0.0f;
+        } else if (best < 0) {
+          v = visibility_a[ci];
+        } else {
+          const glm::ivec3 d = c - glm::ivec3(light_cells[static_cast<std::size_t>(best)]);
+          if (d == glm::ivec3(0)) {
+            v = 1.0f;
+          } else {
+            const auto s = static_cast<float>(std::abs(d.x) + std::abs(d.y) + std::abs(d.z));
+            for (int axis = 0; axis < 3; ++axis) {
+              if (d[axis] == 0) continue;
+              glm::ivec3 t = c;
+              t[axis] -= d[axis] > 0 ? 1 : -1;  // one step towards the light
+              const float towards = inside(dims, t) ? visibility_a[index_of(dims, t)] : 1.0f;
+              v = v + (static_cast<float>(std::abs(d[axis])) / s) * towards;
+            }
+          }
+        }
+        visibility_b[ci] = v;
       }
     }
   }
@@ -206,31 +267,57 @@ ReferenceSimulation::ReferenceSimulation(const GridSpec& grid, std::vector<std::
 void ReferenceSimulation::set_params(const SimulationParams& params) {
   params.validate();
   const bool to_half = params.storage == Storage::Half && params_.storage != Storage::Half;
+  const bool visibility_starts = params.visibility && !params_.visibility;
   params_ = params;
   flags_ = cell_flags(grid_.dims, solid_, params_.neighbours);
   if (to_half) {
     for (glm::vec3& v : a_) v = glm::vec3(round_to_half(v.x), round_to_half(v.y), round_to_half(v.z));
+    for (float& v : vis_a_) v = round_to_half(v);
   }
+  if (visibility_starts) reset_visibility();
 }
 
 void ReferenceSimulation::set_lights(const std::vector<PointLight>& lights) {
   placements_ = place_lights(grid_, solid_, lights);
   injection_ = injection_from(grid_, placements_);
+  light_cells_ = irvol::light_cells(placements_);
 }
 
-void ReferenceSimulation::inject(std::vector<glm::vec3>& target) const {
+void ReferenceSimulation::inject(std::vector<glm::vec3>& target, std::vector<float>& visibility,
+                                 std::vector<std::int32_t>& nearest) const {
   const bool half = params_.storage == Storage::Half;
   for (std::size_t n = 0; n < injection_.cells.size(); ++n) {
     glm::vec3 color = injection_.colors[n];
     if (half) color = glm::vec3(round_to_half(color.x), round_to_half(color.y), round_to_half(color.z));
-    target[static_cast<std::size_t>(injection_.cells[n])] = color;
+    const auto cell = static_cast<std::size_t>(injection_.cells[n]);
+    target[cell] = color;
+    if (params_.visibility) {
+      visibility[cell] = 1.0f;
+      nearest[cell] = injection_.lights[n];
+    }
   }
+}
+
+void ReferenceSimulation::reset_visibility() {
+  vis_a_.assign(grid_.cell_count(), 1.0f);
+  for (std::size_t c = 0; c < solid_.size(); ++c) {
+    if (solid_[c]) vis_a_[c] = 0.0f;
+  }
+  near_a_.assign(grid_.cell_count(), -1);
+  vis_b_ = vis_a_;
+  near_b_ = near_a_;
 }
 
 void ReferenceSimulation::reset() {
   a_.assign(grid_.cell_count(), glm::vec3(0.0f));
   b_.assign(grid_.cell_count(), glm::vec3(0.0f));
-  inject(a_);
+  reset_visibility();
+  // Only the light is injected at the start; nearest lights start as none (METHOD.md section 5).
+  for (std::size_t n = 0; n < injection_.cells.size(); ++n) {
+    glm::vec3 color = injection_.colors[n];
+    if (params_.storage == Storage::Half) color = glm::vec3(round_to_half(color.x), round_to_half(color.y), round_to_half(color.z));
+    a_[static_cast<std::size_t>(injection_.cells[n])] = color;
+  }
   updates_ = 0;
 }
 
@@ -239,10 +326,20 @@ void ReferenceSimulation::step(int updates) {
 }
 
 float ReferenceSimulation::step_measuring_change() {
-  reference_diffuse(params_, grid_.dims, flags_, a_, b_);
-  inject(b_);
+  if (params_.visibility) {
+    reference_visibility(grid_.dims, flags_, light_cells_, vis_a_, near_a_, vis_b_, near_b_);
+    reference_diffuse(params_, grid_.dims, flags_, a_, b_, &vis_b_);
+    if (params_.storage == Storage::Half) {
+      for (float& v : vis_b_) v = round_to_half(v);
+    }
+  } else {
+    reference_diffuse(params_, grid_.dims, flags_, a_, b_);
+  }
+  inject(b_, vis_b_, near_b_);
   const float change = reference_max_abs_diff(a_, b_);
   std::swap(a_, b_);
+  std::swap(vis_a_, vis_b_);
+  std::swap(near_a_, near_b_);
   ++updates_;
   return change;
 }

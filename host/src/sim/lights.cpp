@@ -77,19 +77,33 @@ std::vector<LightPlacement> place_lights(const GridSpec& grid, const std::vector
 }
 
 Injection injection_from(const GridSpec& grid, const std::vector<LightPlacement>& placements) {
-  std::map<std::int32_t, glm::vec3> per_cell;
+  struct CellLights {
+    glm::vec3 color{0.0f};
+    std::int32_t lowest_light = -1;
+  };
+  std::map<std::int32_t, CellLights> per_cell;
   for (const LightPlacement& p : placements) {
     if (!p.injected) continue;
     const auto index = static_cast<std::int32_t>(grid.index(p.cell.x, p.cell.y, p.cell.z));
-    auto [it, inserted] = per_cell.emplace(index, glm::vec3(0.0f));
-    it->second += p.color;
+    CellLights& cell = per_cell[index];
+    cell.color += p.color;
+    if (cell.lowest_light < 0 || p.light < cell.lowest_light) cell.lowest_light = p.light;
   }
   Injection injection;
-  for (const auto& [cell, color] : per_cell) {
+  for (const auto& [cell, lights] : per_cell) {
     injection.cells.push_back(cell);
-    injection.colors.push_back(color);
+    injection.colors.push_back(lights.color);
+    injection.lights.push_back(lights.lowest_light);
   }
   return injection;
+}
+
+std::vector<glm::ivec4> light_cells(const std::vector<LightPlacement>& placements) {
+  std::vector<glm::ivec4> cells;
+  for (const LightPlacement& p : placements) {
+    cells.push_back(p.injected ? glm::ivec4(p.cell, 1) : glm::ivec4(0));
+  }
+  return cells;
 }
 
 }  // namespace irvol

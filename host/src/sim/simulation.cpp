@@ -45,6 +45,9 @@ void SimulationParams::validate() const {
   if (!(preservation > 0.0f && preservation <= 1.0f)) {
     throw UsageError("preservation " + std::to_string(preservation) + ": expected a value in (0, 1]");
   }
+  if (!(visibility_threshold >= 0.0f && visibility_threshold <= 1.0f)) {
+    throw UsageError("visibility threshold " + std::to_string(visibility_threshold) + ": expected a value in [0, 1]");
+  }
 }
 
 std::string SimulationParams::build_options() const {
@@ -62,11 +65,13 @@ std::string SimulationParams::build_options() const {
   }
   options += " -DNEIGHBOURS=" + std::to_string(neighbours);
   if (storage == Storage::Half) options += " -DSTORAGE_HALF";
+  if (visibility) options += " -DVISIBILITY";
   return options;
 }
 
 namespace {
 std::size_t bytes_per_cell(Storage storage) { return storage == Storage::Half ? 4 * sizeof(std::uint16_t) : 4 * sizeof(float); }
+std::size_t visibility_bytes_per_cell(Storage storage) { return storage == Storage::Half ? sizeof(std::uint16_t) : sizeof(float); }
 constexpr std::size_t kReduceGroup = 64;
 }  // namespace
 
@@ -80,11 +85,16 @@ struct Simulation::State {
   Injection injection;
 
   cl::Buffer a, b;  // a: last written (read by the next update); b: written by the next update
+  // The visibility extension's V and nearest light, double-buffered with the light (only with visibility).
+  cl::Buffer vis_a, vis_b, near_a, near_b;
   DeviceBuffer<std::uint8_t> flags;
   DeviceBuffer<std::int32_t> inject_cells;
   DeviceBuffer<cl_float4> inject_colors;
+  DeviceBuffer<std::int32_t> inject_lights;
+  DeviceBuffer<cl_int4> light_cell_table;  // Q per light; read only at the indices cells hold
+  std::size_t light_count = 0;
   DeviceBuffer<cl_uint> change;
-  cl::Kernel diffuse, inject, reduce;
+  cl::Kernel diffuse, inject, reduce, init_visibility, inject_visibility;
   int updates = 0;
 
   Device::Impl& dev() const { return device.impl(); }
@@ -97,6 +107,10 @@ struct Simulation::State {
     cl::Program diffuse_program = dev().program("diffuse.cl", options);
     diffuse = cl::Kernel(diffuse_program, "diffuse");
     inject = cl::Kernel(diffuse_program, "inject");
+    if (params.visibility) {
+      init_visibility = cl::Kernel(diffuse_program, "init_visibility");
+      inject_visibility = cl::Kernel(diffuse_program, "inject_visibility");
+    }
     reduce = cl::Kernel(dev().program("reduce.cl", params.storage == Storage::Half ? "-DSTORAGE_HALF" : ""), "max_abs_diff");
   }
 
@@ -105,10 +119,21 @@ struct Simulation::State {
   }
 
   void upload_injection() {
+    const std::vector<glm::ivec4> cells_of_lights = light_cells(placements);
+    light_count = cells_of_lights.size();
+    if (light_cell_table.size() < cells_of_lights.size()) {
+      light_cell_table = DeviceBuffer<cl_int4>(dev(), cells_of_lights.size(), CL_MEM_READ_ONLY);
+    }
+    std::vector<cl_int4> table(cells_of_lights.size());
+    for (std::size_t l = 0; l < table.size(); ++l) {
+      table[l] = {{cells_of_lights[l].x, cells_of_lights[l].y, cells_of_lights[l].z, cells_of_lights[l].w}};
+    }
+    light_cell_table.write(queue(), table);
     if (injection.cells.empty()) return;
     if (inject_cells.size() < injection.cells.size()) {
       inject_cells = DeviceBuffer<std::int32_t>(dev(), injection.cells.size(), CL_MEM_READ_ONLY);
       inject_colors = DeviceBuffer<cl_float4>(dev(), injection.cells.size(), CL_MEM_READ_ONLY);
+      inject_lights = DeviceBuffer<std::int32_t>(dev(), injection.cells.size(), CL_MEM_READ_ONLY);
     }
     std::vector<cl_float4> colors(injection.colors.size());
     for (std::size_t n = 0; n < colors.size(); ++n) {
@@ -116,15 +141,28 @@ struct Simulation::State {
     }
     inject_cells.write(queue(), injection.cells);
     inject_colors.write(queue(), colors);
+    inject_lights.write(queue(), injection.lights);
   }
 
-  void enqueue_inject(cl::Buffer& target) {
+  /// Injects the lights into `target`; with visibility also their cells' nearest light and V (not at the
+  /// start, where nearest lights begin as none: pass null buffers).
+  void enqueue_inject(cl::Buffer& target, cl::Buffer* visibility, cl::Buffer* nearest) {
     if (injection.cells.empty()) return;
+    const cl::NDRange range(injection.cells.size());
+    const auto count = static_cast<cl_int>(injection.cells.size());
     inject.setArg(0, target);
     inject.setArg(1, inject_cells.get());
     inject.setArg(2, inject_colors.get());
-    inject.setArg(3, static_cast<cl_int>(injection.cells.size()));
-    queue().enqueueNDRangeKernel(inject, cl::NullRange, cl::NDRange(injection.cells.size()), cl::NullRange);
+    inject.setArg(3, count);
+    queue().enqueueNDRangeKernel(inject, cl::NullRange, range, cl::NullRange);
+    if (params.visibility && visibility != nullptr) {
+      inject_visibility.setArg(0, *visibility);
+      inject_visibility.setArg(1, *nearest);
+      inject_visibility.setArg(2, inject_cells.get());
+      inject_visibility.setArg(3, inject_lights.get());
+      inject_visibility.setArg(4, count);
+      queue().enqueueNDRangeKernel(inject_visibility, cl::NullRange, range, cl::NullRange);
+    }
   }
 
   void enqueue_update() {
@@ -135,12 +173,21 @@ struct Simulation::State {
     diffuse.setArg(4, static_cast<cl_int>(grid.dims.y));
     diffuse.setArg(5, static_cast<cl_int>(grid.dims.z));
     diffuse.setArg(6, params.preservation);
+    if (params.visibility) {
+      diffuse.setArg(7, vis_a);
+      diffuse.setArg(8, vis_b);
+      diffuse.setArg(9, near_a);
+      diffuse.setArg(10, near_b);
+      diffuse.setArg(11, light_cell_table.get());
+      diffuse.setArg(12, static_cast<cl_int>(light_count));
+      diffuse.setArg(13, params.visibility_threshold);
+    }
     queue().enqueueNDRangeKernel(
         diffuse, cl::NullRange,
         cl::NDRange(static_cast<std::size_t>(grid.dims.x), static_cast<std::size_t>(grid.dims.y),
                     static_cast<std::size_t>(grid.dims.z)),
         cl::NullRange);
-    enqueue_inject(b);
+    enqueue_inject(b, &vis_b, &near_b);
   }
 
   float measure_change() {
@@ -160,21 +207,77 @@ struct Simulation::State {
     return value;
   }
 
-  void swap_buffers() { std::swap(a, b); }
+  void swap_buffers() {
+    std::swap(a, b);
+    std::swap(vis_a, vis_b);
+    std::swap(near_a, near_b);
+  }
+
+  std::size_t vis_bytes() const { return cells() * visibility_bytes_per_cell(params.storage); }
 
   void allocate_light() {
     Simulation::check_fits(device, grid, params);
     a = cl::Buffer(dev().context, CL_MEM_READ_WRITE, light_bytes());
     b = cl::Buffer(dev().context, CL_MEM_READ_WRITE, light_bytes());
+    if (params.visibility) {
+      vis_a = cl::Buffer(dev().context, CL_MEM_READ_WRITE, vis_bytes());
+      vis_b = cl::Buffer(dev().context, CL_MEM_READ_WRITE, vis_bytes());
+      near_a = cl::Buffer(dev().context, CL_MEM_READ_WRITE, cells() * sizeof(cl_int));
+      near_b = cl::Buffer(dev().context, CL_MEM_READ_WRITE, cells() * sizeof(cl_int));
+    } else {
+      vis_a = vis_b = near_a = near_b = cl::Buffer();
+    }
+  }
+
+  void reset_visibility() {
+    if (!params.visibility) return;
+    for (cl::Buffer* vis : {&vis_a, &vis_b}) {
+      cl::Buffer& nearest = vis == &vis_a ? near_a : near_b;
+      init_visibility.setArg(0, flags.get());
+      init_visibility.setArg(1, *vis);
+      init_visibility.setArg(2, nearest);
+      init_visibility.setArg(3, static_cast<cl_int>(cells()));
+      queue().enqueueNDRangeKernel(init_visibility, cl::NullRange, cl::NDRange(cells()), cl::NullRange);
+    }
   }
 
   void reset() {
     const std::uint8_t zero = 0;
     queue().enqueueFillBuffer(a, zero, 0, light_bytes());
     queue().enqueueFillBuffer(b, zero, 0, light_bytes());
-    enqueue_inject(a);
+    reset_visibility();
+    enqueue_inject(a, nullptr, nullptr);
     queue().finish();
     updates = 0;
+  }
+
+  std::vector<float> download_visibility() const {
+    std::vector<float> v(cells());
+    if (params.storage == Storage::Float) {
+      queue().enqueueReadBuffer(vis_a, CL_TRUE, 0, vis_bytes(), v.data());
+    } else {
+      std::vector<cl_half> raw(cells());
+      queue().enqueueReadBuffer(vis_a, CL_TRUE, 0, vis_bytes(), raw.data());
+      for (std::size_t c = 0; c < cells(); ++c) v[c] = half_to_float(raw[c]);
+    }
+    return v;
+  }
+
+  std::vector<std::int32_t> download_nearest() const {
+    std::vector<std::int32_t> n(cells());
+    queue().enqueueReadBuffer(near_a, CL_TRUE, 0, cells() * sizeof(cl_int), n.data());
+    return n;
+  }
+
+  void upload_visibility(const std::vector<float>& v, const std::vector<std::int32_t>& n) {
+    if (params.storage == Storage::Float) {
+      queue().enqueueWriteBuffer(vis_a, CL_TRUE, 0, vis_bytes(), v.data());
+    } else {
+      std::vector<cl_half> raw(cells());
+      for (std::size_t c = 0; c < cells(); ++c) raw[c] = float_to_half(round_to_half(v[c]));
+      queue().enqueueWriteBuffer(vis_a, CL_TRUE, 0, vis_bytes(), raw.data());
+    }
+    queue().enqueueWriteBuffer(near_a, CL_TRUE, 0, cells() * sizeof(cl_int), n.data());
   }
 
   /// Light as float RGB triples, converting from half where needed.
@@ -246,11 +349,14 @@ void Simulation::check_fits(const Device& device, const GridSpec& grid, const Si
   // In double: a grid whose cell count overflows 64 bits must still be refused with a sensible message.
   const double cells = static_cast<double>(grid.dims.x) * static_cast<double>(grid.dims.y) * static_cast<double>(grid.dims.z);
   const double light = cells * static_cast<double>(bytes_per_cell(params.storage));
-  const double total = 2.0 * light + cells;
+  const double visibility =
+      params.visibility ? cells * static_cast<double>(visibility_bytes_per_cell(params.storage) + sizeof(std::int32_t)) : 0.0;
+  const double total = 2.0 * (light + visibility) + cells;
   const double limit = 1.8e19;  // beyond uint64_t
   device.impl().check_allocation("a " + std::to_string(grid.dims.x) + "x" + std::to_string(grid.dims.y) + "x" +
                                      std::to_string(grid.dims.z) + " grid with " + to_string(params.storage) +
-                                     " storage (two light buffers and one flag byte per cell)",
+                                     " storage (two light buffers" + (params.visibility ? std::string(", two visibility and two nearest-light buffers") : std::string()) +
+                                     " and one flag byte per cell)",
                                  light > limit ? UINT64_MAX : static_cast<std::uint64_t>(light),
                                  total > limit ? UINT64_MAX : static_cast<std::uint64_t>(total));
 }
@@ -287,17 +393,26 @@ void Simulation::set_params(const SimulationParams& params) {
   params.validate();
   State& s = *state_;
   try {
-    const bool storage_changes = params.storage != s.params.storage;
+    const bool reallocate = params.storage != s.params.storage || params.visibility != s.params.visibility;
     const bool neighbours_change = params.neighbours != s.params.neighbours;
-    std::vector<float> light;
-    if (storage_changes) light = s.download();
+    const bool keep_visibility = params.visibility && s.params.visibility;
+    std::vector<float> light, visibility;
+    std::vector<std::int32_t> nearest;
+    if (reallocate) light = s.download();
+    if (reallocate && keep_visibility) {
+      visibility = s.download_visibility();
+      nearest = s.download_nearest();
+    }
+    const bool visibility_starts = params.visibility && !s.params.visibility;
     s.params = params;
-    if (storage_changes) {
+    if (reallocate) {
       s.allocate_light();
       s.upload(light);
     }
     s.build_kernels();
     if (neighbours_change) s.upload_flags();
+    if (reallocate && keep_visibility) s.upload_visibility(visibility, nearest);
+    if (visibility_starts) s.reset_visibility();
   } catch (const cl::Error& e) {
     rethrow_cl_error(e, "changing simulation parameters");
   }
@@ -433,12 +548,32 @@ std::vector<glm::vec3> Simulation::lookup(const std::vector<glm::vec3>& points, 
   }
 }
 
+std::vector<float> Simulation::download_visibility() const {
+  if (!state_->params.visibility) throw UsageError("download_visibility: the visibility extension is off");
+  try {
+    return state_->download_visibility();
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "reading visibility back");
+  }
+}
+
+std::vector<std::int32_t> Simulation::download_nearest() const {
+  if (!state_->params.visibility) throw UsageError("download_nearest: the visibility extension is off");
+  try {
+    return state_->download_nearest();
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "reading nearest lights back");
+  }
+}
+
 int Simulation::updates_run() const { return state_->updates; }
 const GridSpec& Simulation::grid() const { return state_->grid; }
 const std::vector<std::uint8_t>& Simulation::solid() const { return state_->solid; }
 const DeviceInfo& Simulation::device_info() const { return state_->dev().info; }
 std::uint64_t Simulation::device_bytes() const {
-  return 2 * state_->light_bytes() + state_->cells();
+  const State& s = *state_;
+  const std::uint64_t visibility = s.params.visibility ? s.vis_bytes() + s.cells() * sizeof(cl_int) : 0;
+  return 2 * (s.light_bytes() + visibility) + s.cells();
 }
 
 }  // namespace irvol
