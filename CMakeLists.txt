@@ -67,18 +67,66 @@ target_compile_definitions(irvol_core PUBLIC GLM_FORCE_XYZW_ONLY)
 # The voxelizer must give the same floats as the OpenCL kernel: no contraction into FMA.
 target_compile_options(irvol_core PRIVATE -ffp-contract=off)
 
+# The renderer and viewer (viewer/): OpenGL through glvnd, EGL for headless rendering, GLFW and Dear ImGui for
+# the window. Shaders are real files under viewer/shaders/, embedded at build time.
+find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
+find_package(glfw3 3.3 REQUIRED)
+find_package(tinyexr REQUIRED)
+pkg_check_modules(IMGUI REQUIRED IMPORTED_TARGET imgui)
+set(IRVOL_SHADERS
+  viewer/shaders/scene.vert
+  viewer/shaders/scene.frag
+  viewer/shaders/shadow.vert
+  viewer/shaders/shadow.frag
+  viewer/shaders/fullscreen.vert
+  viewer/shaders/tonemap.frag
+  viewer/shaders/cubes.vert
+  viewer/shaders/cubes.frag
+  viewer/shaders/slice.vert
+  viewer/shaders/slice.frag
+)
+set(IRVOL_EMBEDDED_SHADERS_CPP ${CMAKE_BINARY_DIR}/generated/embedded_shaders.cpp)
+list(TRANSFORM IRVOL_SHADERS PREPEND ${CMAKE_SOURCE_DIR}/ OUTPUT_VARIABLE IRVOL_SHADER_PATHS)
+add_custom_command(
+  OUTPUT ${IRVOL_EMBEDDED_SHADERS_CPP}
+  COMMAND ${CMAKE_COMMAND} -DOUTPUT=${IRVOL_EMBEDDED_SHADERS_CPP} "-DINPUTS=${IRVOL_SHADER_PATHS}"
+          -P ${CMAKE_SOURCE_DIR}/viewer/embed_shaders.cmake
+  DEPENDS ${IRVOL_SHADER_PATHS} ${CMAKE_SOURCE_DIR}/viewer/embed_shaders.cmake
+  COMMENT "Embedding GLSL shaders"
+  VERBATIM)
+
+add_library(irvol_viewer STATIC
+  viewer/gl.cpp
+  viewer/headless_context.cpp
+  viewer/camera.cpp
+  viewer/renderer.cpp
+  viewer/exr.cpp
+  viewer/volume_upload.cpp
+  ${IRVOL_EMBEDDED_SHADERS_CPP}
+)
+target_include_directories(irvol_viewer PUBLIC viewer)
+target_link_libraries(irvol_viewer
+  PUBLIC irvol_core OpenGL::OpenGL OpenGL::EGL
+  PRIVATE irvol_warnings tinyexr::tinyexr)
+
 add_executable(irvol
   host/cli/main.cpp
   host/cli/cmd_devices.cpp
   host/cli/cmd_simulate.cpp
   host/cli/simulation_options.cpp
   host/cli/slices.cpp
-
+  host/cli/render_options.cpp
+  host/cli/cmd_render.cpp
+  host/cli/cmd_view.cpp
 )
 target_include_directories(irvol PRIVATE host/cli)
-target_link_libraries(irvol PRIVATE irvol_core irvol_warnings CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(irvol PRIVATE irvol_core irvol_viewer irvol_warnings CLI11::CLI11 nlohmann_json::nlohmann_json)
 
 if(IRVOL_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
+
+# Benchmarks (bench/): measured, never asserted in tests.
+add_executable(irvol-bench-visibility bench/visibility_pass.cpp)
+target_link_libraries(irvol-bench-visibility PRIVATE irvol_core irvol_warnings)

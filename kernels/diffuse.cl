@@ -6,6 +6,8 @@
 //   -DSTORAGE_HALF                                           half instead of float light storage
 //   -DVISIBILITY                                             the cell visibility extension (section 5), fused:
 //                                                            nearest light, V and the light in one pass
+//   -DVISIBILITY_TWO_PASS                                    with VISIBILITY: update_visibility first, then
+//                                                            diffuse reads the V' it wrote (same results)
 // Every update reads only buffer A and writes only buffer B (double buffering, section 1).
 #include "grid.clh"
 #ifdef VISIBILITY
@@ -72,11 +74,20 @@ __kernel void diffuse(__global const light_t* a, __global light_t* b, __global c
   if (divisor > 0) result = sum / (float)divisor * preservation;
 #endif
 #ifdef VISIBILITY
+#ifndef VISIBILITY_TWO_PASS
   const int3 cell = (int3)(i, j, k);
   const int nearest = nearest_light(cell, nx, ny, nz, flags, near_a, light_cells, light_count);
-  const float visibility = cell_visibility(cell, (flag & FLAG_SOLID) != 0, nearest, nx, ny, nz, vis_a, light_cells);
   near_b[c] = nearest;
-  store_visibility(vis_b, c, visibility);
+  store_visibility(vis_b, c, cell_visibility(cell, (flag & FLAG_SOLID) != 0, nearest, nx, ny, nz, vis_a, light_cells));
+#else
+  (void)vis_a;
+  (void)near_a;
+  (void)near_b;
+  (void)light_cells;
+  (void)light_count;
+#endif
+  // The light is scaled by the V' the cell stores (half-rounded with half storage), in both variants.
+  const float visibility = load_visibility(vis_b, c);
   if (visibility < threshold) result = result * visibility;
 #endif
   store_light(b, c, result);
@@ -89,6 +100,23 @@ __kernel void inject(__global light_t* b, __global const int* cells, __global co
   if (n >= count) return;
   store_light(b, (size_t)cells[n], colors[n].xyz);
 }
+
+#if defined(VISIBILITY) && defined(VISIBILITY_TWO_PASS)
+// Steps 1 and 2 of section 5 as their own pass, before diffuse in the same update.
+__kernel void update_visibility(__global const uchar* flags, int nx, int ny, int nz, __global const visibility_t* vis_a,
+                                __global visibility_t* vis_b, __global const int* near_a, __global int* near_b,
+                                __global const int4* light_cells, int light_count) {
+  const int i = get_global_id(0);
+  const int j = get_global_id(1);
+  const int k = get_global_id(2);
+  if (i >= nx || j >= ny || k >= nz) return;
+  const size_t c = cell_index(i, j, k, nx, ny);
+  const int3 cell = (int3)(i, j, k);
+  const int nearest = nearest_light(cell, nx, ny, nz, flags, near_a, light_cells, light_count);
+  near_b[c] = nearest;
+  store_visibility(vis_b, c, cell_visibility(cell, (flags[c] & FLAG_SOLID) != 0, nearest, nx, ny, nz, vis_a, light_cells));
+}
+#endif
 
 #ifdef VISIBILITY
 // With the extension, a light cell's nearest light is its lowest-index light (distance 0 wins, ties go to

@@ -96,6 +96,26 @@ TEST(Cli, SimulateBothBuiltinScenesWritesFilesNumpyLoads) {
   }
 }
 
+TEST(Cli, SimulateWithVisibilityWritesVisibilityAndNearest) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";
+  const fs::path dir = fresh_dir("visibility");
+  const CommandResult r = run("simulate builtin:corridor --resolution 24 --updates 60 --visibility --visibility-threshold 0.7 --out " +
+                              dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string check =
+      "/usr/bin/python3 -c \"import json, numpy; d='" + dir.string() +
+      "'; g=json.load(open(d+'/grid.json')); nx,ny,nz=g['dims']; V=numpy.load(d+'/visibility.npy'); "
+      "N=numpy.load(d+'/nearest.npy'); S=numpy.load(d+'/solid.npy'); "
+      "assert V.dtype==numpy.float32 and V.shape==(nz,ny,nx); assert N.dtype==numpy.int32 and N.shape==(nz,ny,nx); "
+      "assert g['visibility'] is True and abs(g['visibilityThreshold']-0.7)<1e-6; "
+      "assert (V[S==1]==0).all() and V.min()>=0 and V.max()<=1+1e-6 and (V<0.5).any(); "
+      "assert N.min()>=-1 and N.max()<len(g['lights']) and (N>=0).any(); "
+      "i,j,k=g['lights'][0]['cell']; assert N[k,j,i]==0 and V[k,j,i]==1\"";
+  EXPECT_EQ(std::system(check.c_str()), 0) << "numpy could not load or check the output in " << dir;
+  fs::remove_all(dir);
+}
+
 TEST(Cli, SimulateEqualsTheReferenceForEachKernel) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   const Scene scene = builtin_scene("corridor");
@@ -117,6 +137,10 @@ TEST(Cli, SimulateEqualsTheReferenceForEachKernel) {
                          " --preservation " + (kind == KernelKind::Blur ? "1" : "0.95") + " --storage " + to_string(p.storage),
                      p});
   }
+  SimulationParams visibility = cases.back().params;
+  visibility.visibility = true;
+  visibility.visibility_threshold = 0.6f;
+  cases.push_back({cases.back().options + " --visibility --visibility-threshold 0.6", visibility});
   for (const Case& c : cases) {
     const fs::path dir = fresh_dir("ref");
     const CommandResult r = run("simulate builtin:corridor --resolution 20 --updates 30 " + c.options + " --out " + dir.string());
@@ -166,6 +190,7 @@ TEST(Cli, BadRequestsFailWithAMessageAndTouchNothing) {
       {"simulate /nonexistent/scene.gltf" + out, "/nonexistent/scene.gltf"},
       {"simulate --updates -3" + out, "--updates"},
       {"simulate --voxelizer gpu" + out, "--voxelizer"},
+      {"simulate --visibility --visibility-threshold 1.5" + out, "--visibility-threshold"},
       {"simulate --out " + (dir / "plainfile").string(), "not a directory"},
       {"simulate --platform 99" + out, "platform 99"},
       {"simulate --grid 16384,16384,16384" + out, "MiB"},

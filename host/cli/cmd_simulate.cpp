@@ -50,6 +50,8 @@ nlohmann::json grid_json(const PreparedSimulation& prepared, const SimulationOpt
   j["preservation"] = params.preservation;
   j["preservationApplied"] = params.kernel != KernelKind::Blur;
   j["storage"] = to_string(params.storage);
+  j["visibility"] = params.visibility;
+  if (params.visibility) j["visibilityThreshold"] = params.visibility_threshold;
   j["updates"] = report.convergence.updates;
   if (o.converge > 0.0f) {
     j["convergence"] = {{"tolerance", o.converge}, {"maxUpdates", o.updates}, {"converged", report.convergence.converged},
@@ -99,6 +101,10 @@ int run_simulate(const SimulateOptions& options) {
     const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     write_file_atomic(dir / "light.npy", npy_bytes(light, {nz, ny, nx, 3}));
     write_file_atomic(dir / "solid.npy", npy_bytes(prepared.solid, {nz, ny, nx}));
+    if (prepared.simulation->params().visibility) {
+      write_file_atomic(dir / "visibility.npy", npy_bytes(prepared.simulation->download_visibility(), {nz, ny, nx}));
+      write_file_atomic(dir / "nearest.npy", npy_bytes(prepared.simulation->download_nearest(), {nz, ny, nx}));
+    }
     write_file_atomic(dir / "grid.json", grid_json(prepared, o, report, total).dump(2) + "\n");
   }
   if (!options.png.empty()) {
@@ -109,7 +115,9 @@ int run_simulate(const SimulateOptions& options) {
         break;
       }
     }
-    write_file_atomic(options.png, png_bytes(light_slices_image(grid, light, prepared.solid, focus)));
+    const std::vector<float> visibility =
+        prepared.simulation->params().visibility ? prepared.simulation->download_visibility() : std::vector<float>{};
+    write_file_atomic(options.png, png_bytes(light_slices_image(grid, light, prepared.solid, focus, visibility)));
   }
   std::cout << summary_line(prepared, o, report) << std::endl;
   return 0;

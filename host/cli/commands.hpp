@@ -20,5 +20,7 @@ struct DeviceOptions {
 /// Each returns the action to run when its subcommand is chosen; the action returns the exit code.
 std::function<int()> add_devices_command(CLI::App& app);
 std::function<int()> add_simulate_command(CLI::App& app);
+std::function<int()> add_render_command(CLI::App& app);
+std::function<int()> add_view_command(CLI::App& app);
 
 }  // namespace irvol::cli

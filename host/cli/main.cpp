@@ -10,6 +10,8 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "irvol 0.1.0");
   std::function<int()> devices = irvol::cli::add_devices_command(app);
   std::function<int()> simulate = irvol::cli::add_simulate_command(app);
+  std::function<int()> render = irvol::cli::add_render_command(app);
+  std::function<int()> view = irvol::cli::add_view_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -18,6 +20,8 @@ int main(int argc, char** argv) {
   try {
     if (app.got_subcommand("devices")) return devices();
     if (app.got_subcommand("simulate")) return simulate();
+    if (app.got_subcommand("render")) return render();
+    if (app.got_subcommand("view")) return view();
   } catch (const irvol::Error& e) {
     std::cerr << "irvol: error: " << e.what() << "\n";
     return 1;

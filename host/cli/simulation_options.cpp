@@ -86,6 +86,10 @@ void SimulationOptions::add_to(CLI::App& app) {
   app.add_option("--storage", storage, "float or half")->capture_default_str();
   app.add_option("--updates", updates, "updates to run (the maximum, with --converge)")->capture_default_str();
   app.add_option("--converge", converge, "stop once max |B - A| of an update falls below this tolerance");
+  app.add_flag("--visibility", visibility, "the cell visibility extension: less light behind occluders (METHOD.md 5)");
+  app.add_option("--visibility-threshold", visibility_threshold,
+                 "scale the light of cells whose visibility is below this, in [0, 1]")
+      ->capture_default_str();
   app.add_option("--light", lights, "x,y,z,r,g,b: a point light (replaces the scene's; repeatable)");
   device.add_to(app);
 }
@@ -96,6 +100,11 @@ SimulationParams SimulationOptions::params() const {
   p.neighbours = neighbours;
   p.preservation = preservation;
   p.storage = parse_storage(storage);
+  p.visibility = visibility;
+  p.visibility_threshold = visibility_threshold;
+  if (!(visibility_threshold >= 0.0f && visibility_threshold <= 1.0f)) {
+    throw UsageError("--visibility-threshold " + std::to_string(visibility_threshold) + ": expected a value in [0, 1]");
+  }
   p.validate();
   return p;
 }
@@ -175,6 +184,7 @@ std::string summary_line(const PreparedSimulation& prepared, const SimulationOpt
           << grid.dims.x << "x" << grid.dims.y << "x" << grid.dims.z << ", " << report.convergence.updates
           << " updates (" << to_string(params.kernel) << ", " << params.neighbours << " neighbours, f="
           << params.preservation << ", " << to_string(params.storage);
+  if (params.visibility) summary << ", visibility T=" << params.visibility_threshold;
   if (o.converge > 0.0f) {
     summary << (report.convergence.converged ? ", converged" : ", not converged") << " at change "
             << report.convergence.last_change;

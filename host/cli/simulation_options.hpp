@@ -25,6 +25,8 @@ struct SimulationOptions {
   std::string storage = "float";
   int updates = 600;
   float converge = -1.0f;  ///< -1: run exactly `updates`
+  bool visibility = false;
+  float visibility_threshold = 0.5f;
   std::vector<std::string> lights;
   DeviceOptions device;
 

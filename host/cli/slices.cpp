@@ -37,7 +37,8 @@ struct Panel {
 }  // namespace
 
 Image light_slices_image(const GridSpec& grid, const std::vector<float>& rgb, const std::vector<std::uint8_t>& solid,
-                         const glm::ivec3& focus) {
+                         const glm::ivec3& focus, const std::vector<float>& visibility) {
+  const int rows = visibility.empty() ? 2 : 3;
   const glm::ivec3 d = grid.dims;
   const int largest = std::max({d.x, d.y, d.z});
   const int scale = std::max(1, 256 / largest);
@@ -64,7 +65,7 @@ Image light_slices_image(const GridSpec& grid, const std::vector<float>& rgb, co
   for (const Panel& p : panels) width += d[p.axis_u] * scale + margin;
   int panel_height = 0;
   for (const Panel& p : panels) panel_height = std::max(panel_height, d[p.axis_v] * scale);
-  const int height = 2 * panel_height + 3 * margin;
+  const int height = rows * panel_height + (rows + 1) * margin;
 
   Image image;
   image.width = width;
@@ -75,7 +76,7 @@ Image light_slices_image(const GridSpec& grid, const std::vector<float>& rgb, co
   for (const Panel& p : panels) {
     const int nu = d[p.axis_u];
     const int nv = d[p.axis_v];
-    for (int row = 0; row < 2; ++row) {
+    for (int row = 0; row < rows; ++row) {
       const int y0 = margin + row * (panel_height + margin);
       for (int v = 0; v < nv; ++v) {
         for (int u = 0; u < nu; ++u) {
@@ -90,11 +91,13 @@ Image light_slices_image(const GridSpec& grid, const std::vector<float>& rgb, co
               const float x = value[ch] * exposure;
               colour[ch] = x / (1.0f + x);  // Reinhard
             }
-          } else {
+          } else if (row == 1) {
             const float l = luminance(value);
             colour = l > 0.0f ? false_colour((std::log10(l) - (log_top - 4.0f)) / 4.0f) : glm::vec3(0.0f);
+          } else {
+            colour = glm::vec3(std::clamp(visibility[ci], 0.0f, 1.0f));
           }
-          if (solid[ci]) colour = colour * 0.6f + glm::vec3(0.25f);
+          if (solid[ci]) colour = row == 2 ? glm::vec3(0.05f, 0.1f, 0.35f) : colour * 0.6f + glm::vec3(0.25f);
           for (int sy = 0; sy < scale; ++sy) {
             for (int sx = 0; sx < scale; ++sx) {
               const int px = x0 + u * scale + sx;

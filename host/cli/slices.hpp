@@ -11,9 +11,10 @@
 namespace irvol::cli {
 
 /// Three axis-aligned slices through `focus` (front XY, top XZ, side ZY), each in two rows: the light
-/// tone-mapped as RGB (top) and log10 luminance over four decades in false colour (bottom). Solid cells
-/// are blended with grey so the geometry shows.
+/// tone-mapped as RGB (top) and log10 luminance over four decades in false colour (middle), and, when
+/// `visibility` is given, the cell visibility V in grey (bottom: black 0, white 1). Solid cells are blended
+/// with grey in the light rows, and drawn dark blue in the visibility row, so the geometry shows.
 Image light_slices_image(const GridSpec& grid, const std::vector<float>& rgb, const std::vector<std::uint8_t>& solid,
-                         const glm::ivec3& focus);
+                         const glm::ivec3& focus, const std::vector<float>& visibility = {});
 
 }  // namespace irvol::cli

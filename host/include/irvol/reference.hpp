@@ -22,7 +22,7 @@ std::vector<std::uint8_t> cell_flags(const glm::ivec3& dims, const std::vector<s
 float round_to_half(float x);
 
 /// One kernel pass: B from A (no injection). Light is one vec3 per cell. With `visibility` (V' per cell, as
-/// computed, before any half rounding) the light of cells with V' < params.visibility_threshold is scaled by V'
+/// stored: half-rounded with half storage) the light of cells with V' < params.visibility_threshold is scaled by V'
 /// (METHOD.md section 5, step 3).
 void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
                        const std::vector<glm::vec3>& a, std::vector<glm::vec3>& b,

@@ -328,10 +328,11 @@ void ReferenceSimulation::step(int updates) {
 float ReferenceSimulation::step_measuring_change() {
   if (params_.visibility) {
     reference_visibility(grid_.dims, flags_, light_cells_, vis_a_, near_a_, vis_b_, near_b_);
-    reference_diffuse(params_, grid_.dims, flags_, a_, b_, &vis_b_);
+    // The light is scaled by the V' the cell stores: half-rounded with half storage.
     if (params_.storage == Storage::Half) {
       for (float& v : vis_b_) v = round_to_half(v);
     }
+    reference_diffuse(params_, grid_.dims, flags_, a_, b_, &vis_b_);
   } else {
     reference_diffuse(params_, grid_.dims, flags_, a_, b_);
   }

@@ -66,6 +66,7 @@ std::string SimulationParams::build_options() const {
   options += " -DNEIGHBOURS=" + std::to_string(neighbours);
   if (storage == Storage::Half) options += " -DSTORAGE_HALF";
   if (visibility) options += " -DVISIBILITY";
+  if (visibility && visibility_two_pass) options += " -DVISIBILITY_TWO_PASS";
   return options;
 }
 
@@ -94,7 +95,7 @@ struct Simulation::State {
   DeviceBuffer<cl_int4> light_cell_table;  // Q per light; read only at the indices cells hold
   std::size_t light_count = 0;
   DeviceBuffer<cl_uint> change;
-  cl::Kernel diffuse, inject, reduce, init_visibility, inject_visibility;
+  cl::Kernel diffuse, inject, reduce, init_visibility, inject_visibility, update_visibility;
   int updates = 0;
 
   Device::Impl& dev() const { return device.impl(); }
@@ -110,6 +111,7 @@ struct Simulation::State {
     if (params.visibility) {
       init_visibility = cl::Kernel(diffuse_program, "init_visibility");
       inject_visibility = cl::Kernel(diffuse_program, "inject_visibility");
+      if (params.visibility_two_pass) update_visibility = cl::Kernel(diffuse_program, "update_visibility");
     }
     reduce = cl::Kernel(dev().program("reduce.cl", params.storage == Storage::Half ? "-DSTORAGE_HALF" : ""), "max_abs_diff");
   }
@@ -166,6 +168,21 @@ struct Simulation::State {
   }
 
   void enqueue_update() {
+    const cl::NDRange range(static_cast<std::size_t>(grid.dims.x), static_cast<std::size_t>(grid.dims.y),
+                            static_cast<std::size_t>(grid.dims.z));
+    if (params.visibility && params.visibility_two_pass) {
+      update_visibility.setArg(0, flags.get());
+      update_visibility.setArg(1, static_cast<cl_int>(grid.dims.x));
+      update_visibility.setArg(2, static_cast<cl_int>(grid.dims.y));
+      update_visibility.setArg(3, static_cast<cl_int>(grid.dims.z));
+      update_visibility.setArg(4, vis_a);
+      update_visibility.setArg(5, vis_b);
+      update_visibility.setArg(6, near_a);
+      update_visibility.setArg(7, near_b);
+      update_visibility.setArg(8, light_cell_table.get());
+      update_visibility.setArg(9, static_cast<cl_int>(light_count));
+      queue().enqueueNDRangeKernel(update_visibility, cl::NullRange, range, cl::NullRange);
+    }
     diffuse.setArg(0, a);
     diffuse.setArg(1, b);
     diffuse.setArg(2, flags.get());
@@ -182,11 +199,7 @@ struct Simulation::State {
       diffuse.setArg(12, static_cast<cl_int>(light_count));
       diffuse.setArg(13, params.visibility_threshold);
     }
-    queue().enqueueNDRangeKernel(
-        diffuse, cl::NullRange,
-        cl::NDRange(static_cast<std::size_t>(grid.dims.x), static_cast<std::size_t>(grid.dims.y),
-                    static_cast<std::size_t>(grid.dims.z)),
-        cl::NullRange);
+    queue().enqueueNDRangeKernel(diffuse, cl::NullRange, range, cl::NullRange);
     enqueue_inject(b, &vis_b, &near_b);
   }
 

@@ -1,0 +1,82 @@
+// irvol render: simulate, then draw one image headlessly (EGL, no X server) and write it as PNG (and EXR).
+#include <chrono>
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+
+#include "commands.hpp"
+#include "headless_context.hpp"
+#include "irvol/error.hpp"
+#include "irvol/io.hpp"
+#include "render_options.hpp"
+#include "renderer.hpp"
+#include "simulation_options.hpp"
+#include "volume_upload.hpp"
+
+namespace irvol::cli {
+
+namespace {
+
+struct RenderCommandOptions {
+  SimulationOptions simulation;
+  RenderOptions render;
+  std::string out;
+  std::string hdr;
+};
+
+void ensure_parent_writable(const std::string& file) {
+  const std::filesystem::path parent = std::filesystem::path(file).parent_path();
+  if (!parent.empty()) ensure_writable_directory(parent);
+}
+
+int run_render(const RenderCommandOptions& options) {
+  options.simulation.validate();
+  options.render.validate();
+  if (options.out.empty()) throw UsageError("render: --out image.png is required");
+  ensure_parent_writable(options.out);
+  if (!options.hdr.empty()) ensure_parent_writable(options.hdr);
+
+  // The GL context first: a machine without OpenGL is refused before any simulation work.
+  viewer::HeadlessContext context;
+  viewer::Renderer renderer;
+
+  PreparedSimulation prepared = prepare_simulation(options.simulation);
+  const RunReport report = run_updates(prepared, options.simulation);
+
+  const auto started = std::chrono::steady_clock::now();
+  renderer.set_scene(prepared.scene, prepared.grid, prepared.solid);
+  renderer.set_lights(prepared.scene.lights);
+  viewer::HostCopyUpload().upload(*prepared.simulation, renderer);
+  const viewer::Camera camera = options.render.camera_for(prepared.scene);
+  renderer.render(camera, options.render.settings(), options.render.width, options.render.height);
+  const Image image = renderer.read_image();
+  const double render_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+
+  write_file_atomic(options.out, png_bytes(image));
+  if (!options.hdr.empty()) write_file_atomic(options.hdr, viewer::exr_bytes(renderer.read_hdr()));
+
+  std::cout << summary_line(prepared, options.simulation, report) << std::endl;
+  std::ostringstream line;
+  line << "irvol: rendered " << image.width << "x" << image.height << " (" << options.render.lighting
+       << (options.render.no_shadows ? ", no shadows" : "") << (options.render.normal_aware ? ", normal-aware" : "")
+       << ") in " << std::fixed << std::setprecision(1) << render_seconds * 1e3 << " ms with " << context.platform()
+       << ", OpenGL " << viewer::gl_description() << ": " << options.out
+       << (options.hdr.empty() ? "" : " and " + options.hdr);
+  std::cout << line.str() << std::endl;
+  return 0;
+}
+
+}  // namespace
+
+std::function<int()> add_render_command(CLI::App& app) {
+  auto options = std::make_shared<RenderCommandOptions>();
+  CLI::App* cmd = app.add_subcommand("render", "simulate a scene and render one image headlessly (EGL)");
+  options->simulation.add_to(*cmd);
+  options->render.add_to(*cmd);
+  cmd->add_option("--out", options->out, "the rendered image, PNG (required)");
+  cmd->add_option("--hdr", options->hdr, "also write the linear radiance as OpenEXR");
+  return [options] { return run_render(*options); };
+}
+
+}  // namespace irvol::cli
