@@ -8,6 +8,8 @@ packages=(
   ocl-icd-opencl-dev opencl-c-headers opencl-clhpp-headers pocl-opencl-icd clinfo
   libglm-dev libtinygltf-dev nlohmann-json3-dev libcli11-dev libstb-dev
   libgtest-dev python3 python3-numpy
+  libopengl-dev libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri libglx-mesa0
+  libglfw3-dev libimgui-dev libtinyexr-dev xvfb xauth
 )
 
 missing=()

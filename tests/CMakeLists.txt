@@ -32,3 +32,9 @@ irvol_add_test(io_test io_test.cpp)
 irvol_add_test(cli_test cli_test.cpp)
 target_compile_definitions(cli_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(cli_test irvol)
+
+# The renderer and viewer (viewer/): headless through EGL, the viewer under an Xvfb the test starts itself.
+irvol_add_test(render_test render_test.cpp image_compare.cpp)
+target_link_libraries(render_test PRIVATE irvol_viewer PkgConfig::STB tinyexr::tinyexr)
+target_compile_definitions(render_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
+add_dependencies(render_test irvol)

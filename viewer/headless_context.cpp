@@ -95,13 +95,18 @@ HeadlessContext::HeadlessContext() : state_(std::make_unique<State>()) {
       eglTerminate(display);
       continue;
     }
-    const EGLint config_attributes[] = {EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT, EGL_NONE};
+    // No surface is ever made, but EGL_SURFACE_TYPE defaults to windows, which surfaceless displays lack.
+    const EGLint config_attributes[] = {EGL_SURFACE_TYPE, EGL_PBUFFER_BIT, EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT, EGL_NONE};
     EGLConfig config = nullptr;
     EGLint configs = 0;
     if (eglChooseConfig(display, config_attributes, &config, 1, &configs) != EGL_TRUE || configs < 1) {
-      tried += name + ": no OpenGL config; ";
-      eglTerminate(display);
-      continue;
+      if (has_extension(eglQueryString(display, EGL_EXTENSIONS), "EGL_KHR_no_config_context")) {
+        config = EGL_NO_CONFIG_KHR;
+      } else {
+        tried += name + ": no OpenGL config; ";
+        eglTerminate(display);
+        continue;
+      }
     }
     EGLContext context = EGL_NO_CONTEXT;
     for (const auto& [want_major, want_minor] : {std::pair{4, 5}, std::pair{3, 3}}) {

@@ -23,6 +23,7 @@ uniform vec3 u_light_position[kMaxLights];
 uniform vec3 u_light_color[kMaxLights];
 uniform bool u_shadows;
 uniform float u_shadow_far;
+uniform float u_shadow_texel;  // 2 / cube face size: a texel's width per unit distance
 // GLSL 3.30 indexes sampler arrays by constant expressions only, hence one uniform per light.
 uniform samplerCube u_shadow0;
 uniform samplerCube u_shadow1;
@@ -103,10 +104,12 @@ void main() {
       if (cosine <= 0.0) continue;
       float visible = 1.0;
       if (u_shadows) {
-        // Offset the receiver along its normal and compare distances with a bias that grows at grazing angles.
-        float occluder = stored_distance(i, -to_light) * u_shadow_far;
-        float bias = u_shadow_far * (0.002 + 0.004 * (1.0 - cosine));
-        visible = d - bias > occluder ? 0.0 : 1.0;
+        // Normal-offset shadows: move the receiver along its normal by about two shadow-map texels at its
+        // distance (a texel spans 2 d / size there), which removes acne at grazing angles, plus a small bias.
+        vec3 receiver = v_world + n * (2.0 * u_shadow_texel * d);
+        vec3 from_light = receiver - u_light_position[i];
+        float occluder = stored_distance(i, from_light) * u_shadow_far;
+        visible = length(from_light) - 0.002 * u_shadow_far > occluder ? 0.0 : 1.0;
       }
       float falloff = min(1.0, (u_falloff_distance * u_falloff_distance) / (d * d));
       irradiance += u_light_color[i] * (cosine * falloff * visible);

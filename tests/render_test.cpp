@@ -1,0 +1,249 @@
+// The renderer, headless through EGL: `irvol render` against a golden image, colour bleeding where it should
+// be, a scene without light black but for the ambient term, and the host-copy path uploading exactly what
+// the kernel wrote.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+
+#include <glm/glm.hpp>
+#include <tinyexr.h>
+
+#include "camera.hpp"
+#include "headless_context.hpp"
+#include "image_compare.hpp"
+#include "irvol/reference.hpp"
+#include "irvol/voxelize.hpp"
+#include "renderer.hpp"
+#include "test_support.hpp"
+#include "volume_upload.hpp"
+
+namespace irvol {
+namespace {
+
+namespace fs = std::filesystem;
+
+/// Why no headless OpenGL context can be made here ("" when one can).
+const std::string& no_gl_reason() {
+  static const std::string reason = [] {
+    try {
+      viewer::HeadlessContext context;
+      viewer::Renderer renderer;
+      return std::string();
+    } catch (const std::exception& e) {
+      return std::string(e.what());
+    }
+  }();
+  return reason;
+}
+
+#define IRVOL_REQUIRE_GL_AND_CL()                                                                    \
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason(); \
+  if (!no_gl_reason().empty()) GTEST_SKIP() << "no headless OpenGL: " << no_gl_reason()
+
+// The golden image's render: small, few updates, so the suite stays quick on two cores.
+const std::string kCornellArguments = "builtin:cornell --resolution 32 --updates 400 --width 256 --height 256";
+const fs::path kGolden = fs::path(IRVOL_SOURCE_DIR) / "tests/golden/cornell_256.png";
+
+/// Pixel position of a world point in a `width` x `height` image of `camera` (row 0 at the top).
+glm::ivec2 project(const viewer::Camera& camera, const glm::vec3& world, int width, int height) {
+  const glm::vec4 clip = camera.view_projection(float(width) / float(height)) * glm::vec4(world, 1.0f);
+  const glm::vec2 ndc = glm::vec2(clip) / clip.w;
+  return {int((ndc.x * 0.5f + 0.5f) * float(width)), int((0.5f - ndc.y * 0.5f) * float(height))};
+}
+
+/// Mean RGB of a (2r+1)^2 window, clipped to the image.
+glm::dvec3 window_mean(const Image& image, glm::ivec2 centre, int r) {
+  glm::dvec3 sum(0.0);
+  int n = 0;
+  for (int y = std::max(0, centre.y - r); y <= std::min(image.height - 1, centre.y + r); ++y) {
+    for (int x = std::max(0, centre.x - r); x <= std::min(image.width - 1, centre.x + r); ++x) {
+      const std::size_t p = (std::size_t(y) * std::size_t(image.width) + std::size_t(x)) * 3;
+      sum += glm::dvec3(image.rgb[p], image.rgb[p + 1], image.rgb[p + 2]);
+      ++n;
+    }
+  }
+  return n > 0 ? sum / double(n) : sum;
+}
+
+TEST(Render, CornellBoxMatchesGoldenImage) {
+  IRVOL_REQUIRE_GL_AND_CL();
+  const fs::path dir = test::output_dir("golden");
+  const fs::path actual_path = dir / "cornell_actual.png";
+  const fs::path exr_path = dir / "cornell.exr";
+  fs::remove(actual_path);
+  const test::CommandResult r = test::run_command(std::string(IRVOL_EXE) + " render " + kCornellArguments + " --out " +
+                                                  actual_path.string() + " --hdr " + exr_path.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("cell updates/s"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("rendered 256x256"), std::string::npos) << r.output;
+  const Image actual = test::read_png(actual_path);
+  ASSERT_EQ(actual.width, 256) << "unreadable " << actual_path;
+
+  if (std::getenv("IRVOL_UPDATE_GOLDEN") != nullptr) {
+    write_file_atomic(kGolden, png_bytes(actual));
+    GTEST_SKIP() << "IRVOL_UPDATE_GOLDEN: wrote " << kGolden;
+  }
+  const Image golden = test::read_png(kGolden);
+  ASSERT_GT(golden.width, 0) << "missing golden image " << kGolden;
+  const test::ImageDifference d = test::compare_images(actual, golden, 24);
+  ASSERT_TRUE(d.same_size) << actual.width << "x" << actual.height << " vs golden " << golden.width << "x" << golden.height;
+  // llvmpipe versions and vector widths differ in the last bits of rasterization and filtering: allow a thin
+  // band of differing edge pixels and a small mean, nothing like a changed image.
+  const bool pass = d.mean_abs <= 1.5 && d.fraction_over <= 0.005;
+  if (!pass) {
+    write_file_atomic(dir / "cornell_diff.png", png_bytes(d.diff));
+    write_file_atomic(dir / "cornell_expected.png", png_bytes(golden));
+  }
+  EXPECT_TRUE(pass) << "mean |difference| " << d.mean_abs << " (bound 1.5), pixels over 24: " << d.fraction_over * 100
+                    << "% (bound 0.5%), largest " << d.max_abs << "; actual " << actual_path << ", difference "
+                    << dir / "cornell_diff.png";
+
+  // The EXR is linear radiance of the same size, finite and not all dark.
+  float* rgba = nullptr;
+  int width = 0, height = 0;
+  const char* error = nullptr;
+  ASSERT_EQ(LoadEXR(&rgba, &width, &height, exr_path.c_str(), &error), TINYEXR_SUCCESS) << (error ? error : "");
+  EXPECT_EQ(width, 256);
+  EXPECT_EQ(height, 256);
+  float brightest = 0.0f;
+  bool finite = true;
+  for (int p = 0; p < width * height * 4; ++p) {
+    finite = finite && std::isfinite(rgba[p]);
+    if (p % 4 != 3) brightest = std::max(brightest, rgba[p]);
+  }
+  std::free(rgba);
+  EXPECT_TRUE(finite);
+  EXPECT_GT(brightest, 0.1f);
+}
+
+TEST(Render, RedWallNeighbourhoodIsRedderThanTheGreenWalls) {
+  IRVOL_REQUIRE_GL_AND_CL();
+  const fs::path out = test::output_dir("bleed") / "cornell.png";
+  const test::CommandResult r =
+      test::run_command(std::string(IRVOL_EXE) + " render " + kCornellArguments + " --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const Image image = test::read_png(out);
+  ASSERT_EQ(image.width, 256);
+  const viewer::Camera camera = viewer::default_camera(builtin_scene("cornell"));
+  // The walls' centres (red at x = 552.8..556, green at x = 0) and the floor and back wall beside them.
+  const glm::dvec3 red = window_mean(image, project(camera, {540.0f, 274.0f, 300.0f}, 256, 256), 12);
+  const glm::dvec3 green = window_mean(image, project(camera, {15.0f, 274.0f, 300.0f}, 256, 256), 12);
+  const auto redness = [](const glm::dvec3& c) { return c.x / (c.x + c.y + c.z + 1e-9); };
+  const auto greenness = [](const glm::dvec3& c) { return c.y / (c.x + c.y + c.z + 1e-9); };
+  EXPECT_GT(redness(red), redness(green) + 0.15) << "red side " << red.x << "," << red.y << "," << red.z
+                                                 << "; green side " << green.x << "," << green.y << "," << green.z;
+  EXPECT_GT(greenness(green), greenness(red) + 0.15);
+}
+
+/// A scene with its light removed, rendered through the whole path (simulation, host copy, renderer): every
+/// pixel is the background or the ambient term times one of the materials' colours, tone-mapped.
+TEST(Render, SceneWithoutLightIsBlackButAmbient) {
+  IRVOL_REQUIRE_GL_AND_CL();
+  Scene scene = builtin_scene("cornell");
+  scene.lights.clear();
+  const GridSpec grid = fit_grid(scene.bounds(), 24);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  Simulation simulation(test::all_devices().front(), grid, solid, SimulationParams{});
+  simulation.set_lights(scene.lights);
+  simulation.reset();
+  simulation.step(50);
+
+  viewer::HeadlessContext context;
+  viewer::Renderer renderer;
+  renderer.set_scene(scene, grid, solid);
+  renderer.set_lights(scene.lights);
+  viewer::HostCopyUpload().upload(simulation, renderer);
+  viewer::RenderSettings settings;
+  renderer.render(viewer::default_camera(scene), settings, 96, 96);
+  const Image image = renderer.read_image();
+
+  // The tone map and encoding of tonemap.frag, on the host.
+  const auto display = [&](float linear) {
+    const float x = linear * settings.exposure;
+    const float mapped = std::clamp((x * (2.51f * x + 0.03f)) / (x * (2.43f * x + 0.59f) + 0.14f), 0.0f, 1.0f);
+    const float encoded = mapped <= 0.0031308f ? mapped * 12.92f : 1.055f * std::pow(mapped, 1.0f / 2.4f) - 0.055f;
+    return encoded * 255.0f;
+  };
+  std::vector<glm::vec3> expected = {glm::vec3(0.0f)};
+  for (const Material& m : scene.materials) {
+    expected.push_back({display(settings.ambient * m.base_color.x), display(settings.ambient * m.base_color.y),
+                        display(settings.ambient * m.base_color.z)});
+  }
+  std::size_t lit = 0, unexplained = 0;
+  for (std::size_t p = 0; p < image.rgb.size() / 3; ++p) {
+    const glm::vec3 c(image.rgb[3 * p], image.rgb[3 * p + 1], image.rgb[3 * p + 2]);
+    bool explained = false;
+    for (const glm::vec3& e : expected) {
+      const glm::vec3 d = glm::abs(c - e);
+      explained = explained || std::max({d.x, d.y, d.z}) <= 2.0f;
+    }
+    unexplained += explained ? 0 : 1;
+    lit += (c.x + c.y + c.z > 0.0f) ? 1 : 0;
+  }
+  EXPECT_EQ(unexplained, 0u) << "pixels that are neither background nor ambient";
+  EXPECT_GT(lit, image.rgb.size() / 3 / 4) << "the ambient term should show the box";
+}
+
+/// The host-copy path puts into the RGBA16F texture exactly what the kernel wrote: bit for bit with half
+/// storage, and rounded to half (as the texture stores it) with float storage.
+TEST(Render, HostCopyUploadsExactlyWhatTheKernelWrote) {
+  IRVOL_REQUIRE_GL_AND_CL();
+  const Scene scene = builtin_scene("cornell");
+  const GridSpec grid = fit_grid(scene.bounds(), 20);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  viewer::HeadlessContext context;
+  viewer::Renderer renderer;
+  renderer.set_scene(scene, grid, solid);
+  for (const Storage storage : {Storage::Half, Storage::Float}) {
+    SimulationParams params;
+    params.storage = storage;
+    Simulation simulation(test::all_devices().front(), grid, solid, params);
+    simulation.set_lights(scene.lights);
+    simulation.reset();
+    simulation.step(37);
+    const viewer::UploadTimings timings = viewer::HostCopyUpload().upload(simulation, renderer);
+    EXPECT_GE(timings.read_ms, 0.0);
+    const std::vector<float> written = simulation.download_light();
+
+    std::vector<float> texture(grid.cell_count() * 4, -1.0f);
+    glBindTexture(GL_TEXTURE_3D, renderer.light_texture());
+    glPixelStorei(GL_PACK_ALIGNMENT, 1);
+    glGetTexImage(GL_TEXTURE_3D, 0, GL_RGBA, GL_FLOAT, texture.data());
+    ASSERT_EQ(glGetError(), static_cast<GLenum>(GL_NO_ERROR));
+    std::size_t mismatches = 0, nonzero = 0;
+    for (std::size_t c = 0; c < grid.cell_count(); ++c) {
+      for (std::size_t ch = 0; ch < 3; ++ch) {
+        const float kernel = written[3 * c + ch];
+        const float expected = storage == Storage::Half ? kernel : round_to_half(kernel);
+        if (texture[4 * c + ch] != expected) ++mismatches;
+        if (kernel != 0.0f) ++nonzero;
+      }
+    }
+    EXPECT_EQ(mismatches, 0u) << to_string(storage) << " storage";
+    EXPECT_GT(nonzero, grid.cell_count()) << "the light should have spread";
+  }
+}
+
+TEST(Render, BadRequestsFailWithAMessage) {
+  const std::string exe = IRVOL_EXE;
+  const fs::path dir = test::output_dir("bad");
+  struct Case {
+    std::string arguments, message;
+  };
+  for (const Case& c : {Case{"render no-such-scene.glb --out " + (dir / "a.png").string(), "no-such-scene.glb"},
+                        Case{"render builtin:cornell", "--out"},
+                        Case{"render --camera 1,2,3 --out " + (dir / "a.png").string(), "--camera"},
+                        Case{"render --width 0 --out " + (dir / "a.png").string(), "--width"},
+                        Case{"render --lighting sun --out " + (dir / "a.png").string(), "--lighting"}}) {
+    const test::CommandResult r = test::run_command(exe + " " + c.arguments);
+    EXPECT_EQ(r.exit_code, 1) << c.arguments << "\n" << r.output;
+    EXPECT_NE(r.output.find(c.message), std::string::npos) << c.arguments << "\n" << r.output;
+    EXPECT_EQ(r.output.find("terminate"), std::string::npos) << r.output;
+  }
+  EXPECT_FALSE(fs::exists(dir / "a.png"));
+}
+
+}  // namespace
+}  // namespace irvol
