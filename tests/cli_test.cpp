@@ -223,6 +223,25 @@ TEST(Cli, DeviceSelectionFromTheEnvironment) {
   fs::remove_all(dir);
 }
 
+TEST(Cli, DeviceFailuresDuringARunNameTheCall) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  const fs::path dir = fresh_dir("fault");
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"IRVOL_INJECT_FAULT=alloc:0", "clCreateBuffer: CL_MEM_OBJECT_ALLOCATION_FAILURE"},
+      {"IRVOL_INJECT_FAULT=alloc:3", "clCreateBuffer: CL_MEM_OBJECT_ALLOCATION_FAILURE"},
+      {"IRVOL_INJECT_FAULT=enqueue:0", "clEnqueueNDRangeKernel: CL_OUT_OF_RESOURCES"},
+      {"IRVOL_INJECT_FAULT=enqueue:40:-5", "clEnqueueNDRangeKernel: CL_OUT_OF_RESOURCES (running an update)"},
+      {"IRVOL_INJECT_FAULT=enqueue:40:-4", "CL_MEM_OBJECT_ALLOCATION_FAILURE"},
+  };
+  for (const auto& [environment, expected] : cases) {
+    const CommandResult r = run("simulate --resolution 16 --updates 100 --visibility --out " + dir.string(), environment);
+    EXPECT_EQ(r.exit_code, 1) << environment << "\n" << r.output;
+    EXPECT_NE(r.output.find(expected), std::string::npos) << environment << "\n" << r.output;
+    EXPECT_FALSE(fs::exists(dir / "light.npy")) << "nothing may be written after a failure";
+  }
+  fs::remove_all(dir);
+}
+
 TEST(Cli, KernelBuildFailureShowsTheBuildLog) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   // IRVOL_KERNEL_DIR loads kernels from disk: a copy with a syntax error in diffuse.cl must fail to build.

@@ -250,6 +250,26 @@ Device Device::open(const DeviceSelection& selection) {
     impl->info = describe(impl->platform, impl->device, platform_index, device_index);
     impl->context = cl::Context(impl->device);
     impl->queue = cl::CommandQueue(impl->context, impl->device, CL_QUEUE_PROFILING_ENABLE);
+    if (const char* fault = std::getenv("IRVOL_INJECT_FAULT"); fault != nullptr && *fault != '\0') {
+      // "alloc:N[:CODE]" or "enqueue:N[:CODE]": for testing how failures are reported.
+      const std::string text(fault);
+      const auto first = text.find(':');
+      const std::string kind = text.substr(0, first);
+      if (first == std::string::npos || (kind != "alloc" && kind != "enqueue")) {
+        throw UsageError("IRVOL_INJECT_FAULT '" + text + "': expected alloc:N[:CODE] or enqueue:N[:CODE]");
+      }
+      const auto second = text.find(':', first + 1);
+      const int calls = parse_index(text.substr(first + 1, second == std::string::npos ? std::string::npos : second - first - 1),
+                                    "IRVOL_INJECT_FAULT count");
+      cl_int code = kind == "alloc" ? CL_MEM_OBJECT_ALLOCATION_FAILURE : CL_OUT_OF_RESOURCES;
+      if (second != std::string::npos) {
+        const std::string code_text = text.substr(second + 1);  // an OpenCL error code, e.g. -5
+        const bool negative = !code_text.empty() && code_text[0] == '-';
+        code = parse_index(negative ? code_text.substr(1) : code_text, "IRVOL_INJECT_FAULT code");
+        if (negative) code = -code;
+      }
+      impl->inject_fault(kind == "alloc" ? FaultPoint::allocation : FaultPoint::enqueue, calls, code);
+    }
     return Device(std::move(impl));
   } catch (const cl::Error& e) {
     rethrow_cl_error(e, "opening an OpenCL device");
@@ -285,6 +305,31 @@ cl::Program Device::Impl::program(const std::string& source_name, const std::str
   }
   programs_.emplace(key, program);
   return program;
+}
+
+void Device::Impl::inject_fault(FaultPoint point, int calls_before, cl_int code) {
+  Fault& f = faults_[static_cast<int>(point)];
+  f.armed = true;
+  f.calls_before = calls_before;
+  f.code = code;
+}
+
+void Device::Impl::maybe_fail(FaultPoint point, const char* call) {
+  Fault& f = faults_[static_cast<int>(point)];
+  if (!f.armed) return;
+  if (f.calls_before-- > 0) return;
+  f.armed = false;
+  throw cl::Error(f.code, call);
+}
+
+cl::Buffer Device::Impl::create_buffer(cl_mem_flags flags, std::size_t bytes) {
+  maybe_fail(FaultPoint::allocation, "clCreateBuffer");
+  return cl::Buffer(context, flags, bytes);
+}
+
+void Device::Impl::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local) {
+  maybe_fail(FaultPoint::enqueue, "clEnqueueNDRangeKernel");
+  queue.enqueueNDRangeKernel(kernel, cl::NullRange, global, local);
 }
 
 namespace {

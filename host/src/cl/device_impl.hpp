@@ -23,6 +23,10 @@ std::string cl_error_name(cl_int code);
 /// set, else the copy embedded at build time; local `#include "x.clh"` lines are expanded from the same place.
 std::string kernel_source(const std::string& name);
 
+/// The device calls a test can make fail as a real device would (CL_MEM_OBJECT_ALLOCATION_FAILURE,
+/// CL_OUT_OF_RESOURCES, ...), to check that every failure ends in a message naming the call.
+enum class FaultPoint { allocation, enqueue };
+
 struct Device::Impl {
   cl::Platform platform;
   cl::Device device;
@@ -38,7 +42,23 @@ struct Device::Impl {
   /// `what` names the thing being allocated.
   void check_allocation(const std::string& what, std::uint64_t bytes, std::uint64_t total_bytes) const;
 
+  /// clCreateBuffer in this context; every device buffer of the library is made here.
+  cl::Buffer create_buffer(cl_mem_flags flags, std::size_t bytes);
+  /// clEnqueueNDRangeKernel on the queue; every kernel launch of the library goes through here.
+  void enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local = cl::NullRange);
+
+  /// Makes the call at `point` fail with `code` after `calls_before` more successful ones. Also set from the
+  /// environment at Device::open: IRVOL_INJECT_FAULT=alloc:N[:CODE] or enqueue:N[:CODE] (CODE numeric).
+  void inject_fault(FaultPoint point, int calls_before, cl_int code);
+
  private:
+  void maybe_fail(FaultPoint point, const char* call);
+  struct Fault {
+    bool armed = false;
+    int calls_before = 0;
+    cl_int code = CL_SUCCESS;
+  };
+  Fault faults_[2];
   std::mutex mutex_;
   std::map<std::tuple<std::string, std::string, std::size_t>, cl::Program> programs_;
 };
@@ -49,7 +69,7 @@ class DeviceBuffer {
  public:
   DeviceBuffer() = default;
   DeviceBuffer(Device::Impl& dev, std::size_t count, cl_mem_flags flags = CL_MEM_READ_WRITE)
-      : count_(count), buffer_(dev.context, flags, bytes_for(count)) {}
+      : count_(count), buffer_(dev.create_buffer(flags, bytes_for(count))) {}
   std::size_t size() const { return count_; }
   std::size_t bytes() const { return count_ * sizeof(T); }
   const cl::Buffer& get() const { return buffer_; }

@@ -78,6 +78,16 @@ constexpr std::size_t kReduceGroup = 64;
 
 struct Simulation::State {
   explicit State(Device d) : device(std::move(d)) {}
+  // Commands may still be queued when an error unwinds the simulation: let them finish before the buffers
+  // they use are released (PoCL crashes at exit otherwise).
+  ~State() {
+    try {
+      device.impl().queue.finish();
+    } catch (const cl::Error&) {
+    }
+  }
+  State(const State&) = delete;
+  State& operator=(const State&) = delete;
   Device device;
   GridSpec grid;
   std::vector<std::uint8_t> solid;
@@ -156,14 +166,14 @@ struct Simulation::State {
     inject.setArg(1, inject_cells.get());
     inject.setArg(2, inject_colors.get());
     inject.setArg(3, count);
-    queue().enqueueNDRangeKernel(inject, cl::NullRange, range, cl::NullRange);
+    dev().enqueue(inject, range, cl::NullRange);
     if (params.visibility && visibility != nullptr) {
       inject_visibility.setArg(0, *visibility);
       inject_visibility.setArg(1, *nearest);
       inject_visibility.setArg(2, inject_cells.get());
       inject_visibility.setArg(3, inject_lights.get());
       inject_visibility.setArg(4, count);
-      queue().enqueueNDRangeKernel(inject_visibility, cl::NullRange, range, cl::NullRange);
+      dev().enqueue(inject_visibility, range, cl::NullRange);
     }
   }
 
@@ -181,7 +191,7 @@ struct Simulation::State {
       update_visibility.setArg(7, near_b);
       update_visibility.setArg(8, light_cell_table.get());
       update_visibility.setArg(9, static_cast<cl_int>(light_count));
-      queue().enqueueNDRangeKernel(update_visibility, cl::NullRange, range, cl::NullRange);
+      dev().enqueue(update_visibility, range, cl::NullRange);
     }
     diffuse.setArg(0, a);
     diffuse.setArg(1, b);
@@ -199,7 +209,7 @@ struct Simulation::State {
       diffuse.setArg(12, static_cast<cl_int>(light_count));
       diffuse.setArg(13, params.visibility_threshold);
     }
-    queue().enqueueNDRangeKernel(diffuse, cl::NullRange, range, cl::NullRange);
+    dev().enqueue(diffuse, range, cl::NullRange);
     enqueue_inject(b, &vis_b, &near_b);
   }
 
@@ -212,7 +222,7 @@ struct Simulation::State {
     reduce.setArg(2, static_cast<cl_ulong>(cells()));
     reduce.setArg(3, change.get());
     reduce.setArg(4, cl::Local(kReduceGroup * sizeof(float)));
-    queue().enqueueNDRangeKernel(reduce, cl::NullRange, cl::NDRange(groups * kReduceGroup), cl::NDRange(kReduceGroup));
+    dev().enqueue(reduce, cl::NDRange(groups * kReduceGroup), cl::NDRange(kReduceGroup));
     cl_uint bits = 0;
     queue().enqueueReadBuffer(change.get(), CL_TRUE, 0, sizeof(bits), &bits);
     float value = 0.0f;
@@ -230,13 +240,13 @@ struct Simulation::State {
 
   void allocate_light() {
     Simulation::check_fits(device, grid, params);
-    a = cl::Buffer(dev().context, CL_MEM_READ_WRITE, light_bytes());
-    b = cl::Buffer(dev().context, CL_MEM_READ_WRITE, light_bytes());
+    a = dev().create_buffer(CL_MEM_READ_WRITE, light_bytes());
+    b = dev().create_buffer(CL_MEM_READ_WRITE, light_bytes());
     if (params.visibility) {
-      vis_a = cl::Buffer(dev().context, CL_MEM_READ_WRITE, vis_bytes());
-      vis_b = cl::Buffer(dev().context, CL_MEM_READ_WRITE, vis_bytes());
-      near_a = cl::Buffer(dev().context, CL_MEM_READ_WRITE, cells() * sizeof(cl_int));
-      near_b = cl::Buffer(dev().context, CL_MEM_READ_WRITE, cells() * sizeof(cl_int));
+      vis_a = dev().create_buffer(CL_MEM_READ_WRITE, vis_bytes());
+      vis_b = dev().create_buffer(CL_MEM_READ_WRITE, vis_bytes());
+      near_a = dev().create_buffer(CL_MEM_READ_WRITE, cells() * sizeof(cl_int));
+      near_b = dev().create_buffer(CL_MEM_READ_WRITE, cells() * sizeof(cl_int));
     } else {
       vis_a = vis_b = near_a = near_b = cl::Buffer();
     }
@@ -250,7 +260,7 @@ struct Simulation::State {
       init_visibility.setArg(1, *vis);
       init_visibility.setArg(2, nearest);
       init_visibility.setArg(3, static_cast<cl_int>(cells()));
-      queue().enqueueNDRangeKernel(init_visibility, cl::NullRange, cl::NDRange(cells()), cl::NullRange);
+      dev().enqueue(init_visibility, cl::NDRange(cells()), cl::NullRange);
     }
   }
 
@@ -551,7 +561,7 @@ std::vector<glm::vec3> Simulation::lookup(const std::vector<glm::vec3>& points, 
     kernel.setArg(7, options.normal_offset_cells);
     kernel.setArg(8, static_cast<cl_int>(p.size()));
     kernel.setArg(9, out.get());
-    s.queue().enqueueNDRangeKernel(kernel, cl::NullRange, cl::NDRange(p.size()), cl::NullRange);
+    s.dev().enqueue(kernel, cl::NDRange(p.size()), cl::NullRange);
     const std::vector<cl_float4> values = out.read(s.queue());
     std::vector<glm::vec3> result(values.size());
     for (std::size_t i = 0; i < values.size(); ++i) result[i] = glm::vec3(values[i].s[0], values[i].s[1], values[i].s[2]);

@@ -274,7 +274,7 @@ std::vector<std::uint8_t> voxelize_on_device(Device& device, const Scene& scene,
     kernel.setArg(4, static_cast<cl_int>(grid.dims.z));
     kernel.setArg(5, solid_buffer.get());
     // Exact global size, implementation-chosen work-group size: valid without non-uniform work-groups.
-    impl.queue.enqueueNDRangeKernel(kernel, cl::NullRange, cl::NDRange(triangle_count), cl::NullRange);
+    impl.enqueue(kernel, cl::NDRange(triangle_count), cl::NullRange);
     return solid_buffer.read(impl.queue);
   } catch (const cl::Error& e) {
     rethrow_cl_error(e, "voxelizing " + std::to_string(triangle_count) + " triangles into a " + size + " grid");
