@@ -102,12 +102,13 @@ add_library(irvol_viewer STATIC
   viewer/renderer.cpp
   viewer/exr.cpp
   viewer/volume_upload.cpp
+  viewer/viewer_app.cpp
   ${IRVOL_EMBEDDED_SHADERS_CPP}
 )
 target_include_directories(irvol_viewer PUBLIC viewer)
 target_link_libraries(irvol_viewer
   PUBLIC irvol_core OpenGL::OpenGL OpenGL::EGL
-  PRIVATE irvol_warnings tinyexr::tinyexr)
+  PRIVATE irvol_warnings tinyexr::tinyexr glfw PkgConfig::IMGUI)
 
 add_executable(irvol
   host/cli/main.cpp

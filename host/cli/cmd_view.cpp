@@ -1,10 +1,104 @@
-// irvol view: placeholder until the viewer lands.
+// irvol view: the interactive viewer (GLFW window, Dear ImGui panel); with --frames N --screenshot FILE it
+// renders N frames, writes the last one and exits, for tests under Xvfb and for making figures.
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+
 #include "commands.hpp"
 #include "irvol/error.hpp"
+#include "irvol/io.hpp"
+#include "render_options.hpp"
+#include "simulation_options.hpp"
+#include "viewer_app.hpp"
 
 namespace irvol::cli {
-std::function<int()> add_view_command(CLI::App& app) {
-  app.add_subcommand("view", "interactive viewer (not yet)");
-  return []() -> int { throw UsageError("view: not implemented yet"); };
+
+namespace {
+
+struct ViewCommandOptions {
+  SimulationOptions simulation;
+  RenderOptions render;
+  int updates_per_frame = 1;
+  int frames = 0;
+  std::string screenshot;
+  bool screenshot_panel = false;
+};
+
+viewer::ViewerVolume volume_from(PreparedSimulation prepared) {
+  viewer::ViewerVolume volume;
+  volume.scene = std::move(prepared.scene);
+  volume.grid = prepared.grid;
+  volume.solid = std::move(prepared.solid);
+  volume.simulation = std::move(prepared.simulation);
+  return volume;
 }
+
+int run_view(const ViewCommandOptions& options) {
+  options.simulation.validate();
+  options.render.validate();
+  if (options.updates_per_frame < 0 || options.updates_per_frame > 64) {
+    throw UsageError("--updates-per-frame " + std::to_string(options.updates_per_frame) + ": expected 0 to 64");
+  }
+  if (options.frames < 0) throw UsageError("--frames " + std::to_string(options.frames) + ": expected 0 or more");
+  if (!options.screenshot.empty() && options.frames == 0) {
+    throw UsageError("--screenshot needs --frames N (in a session, the F12 key writes screenshots)");
+  }
+  if (!options.screenshot.empty()) {
+    const std::filesystem::path parent = std::filesystem::path(options.screenshot).parent_path();
+    if (!parent.empty()) ensure_writable_directory(parent);
+  }
+
+  // No display: refused before any simulation work.
+  viewer::require_display();
+  PreparedSimulation prepared = prepare_simulation(options.simulation);
+  const RunReport initial = run_updates(prepared, options.simulation);
+  std::cout << summary_line(prepared, options.simulation, initial) << std::endl;
+
+  viewer::ViewerConfig config;
+  config.width = options.render.width;
+  config.height = options.render.height;
+  config.updates_per_frame = options.updates_per_frame;
+  config.frames = options.frames;
+  config.screenshot = options.screenshot;
+  config.screenshot_panel = options.screenshot_panel;
+  config.resolution = options.simulation.resolution;
+  config.settings = options.render.settings();
+  config.camera = options.render.camera_for(prepared.scene);
+  const SimulationOptions base = options.simulation;
+  config.rebuild = [base](int resolution) {
+    SimulationOptions changed = base;
+    changed.resolution = resolution;
+    changed.grid.clear();
+    changed.lights.clear();  // the viewer sets its own lights on the new volume
+    return volume_from(prepare_simulation(changed));
+  };
+
+  const viewer::ViewerReport report = viewer::run_viewer(volume_from(std::move(prepared)), config);
+  std::ostringstream line;
+  line << std::fixed << std::setprecision(2) << "irvol: viewed " << report.frames << " frames at " << config.width << "x"
+       << config.height << ", " << options.updates_per_frame << " updates/frame: frame " << report.mean_frame_ms
+       << " ms (simulate " << report.mean_simulate_ms << ", read " << report.mean_read_ms << ", upload "
+       << report.mean_upload_ms << ", render " << report.mean_render_ms << ") via " << report.transfer_path
+       << ", OpenGL " << report.gl;
+  if (!options.screenshot.empty()) line << ": " << options.screenshot;
+  std::cout << line.str() << std::endl;
+  return 0;
+}
+
+}  // namespace
+
+std::function<int()> add_view_command(CLI::App& app) {
+  auto options = std::make_shared<ViewCommandOptions>();
+  CLI::App* cmd = app.add_subcommand("view", "interactive viewer: the simulation runs continuously in a window");
+  options->simulation.add_to(*cmd);
+  options->render.add_to(*cmd);
+  cmd->add_option("--updates-per-frame", options->updates_per_frame, "updates run each frame (0 to 64)")
+      ->capture_default_str();
+  cmd->add_option("--frames", options->frames, "render this many frames, then exit (scripted runs)");
+  cmd->add_option("--screenshot", options->screenshot, "with --frames: write the last frame to this PNG");
+  cmd->add_flag("--screenshot-panel", options->screenshot_panel, "screenshots show the whole window, panel included");
+  return [options] { return run_view(*options); };
+}
+
 }  // namespace irvol::cli

@@ -1,0 +1,73 @@
+// The viewer under an Xvfb it starts itself (xvfb-run -a picks a free display): a scripted run writes its
+// screenshot, which agrees with `irvol render` of the same view and the same number of updates; without a
+// display it refuses with a message.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+
+#include "image_compare.hpp"
+#include "test_support.hpp"
+
+namespace irvol {
+namespace {
+
+namespace fs = std::filesystem;
+
+bool have_xvfb_run() { return std::system("command -v xvfb-run >/dev/null 2>&1 && command -v Xvfb >/dev/null 2>&1") == 0; }
+
+TEST(Viewer, ScriptedFramesScreenshotAgreesWithRender) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  if (!have_xvfb_run()) GTEST_SKIP() << "xvfb-run / Xvfb not installed (scripts/setup.sh installs xvfb and xauth)";
+  const fs::path dir = test::output_dir("viewer");
+  const fs::path shot = dir / "view.png";
+  const fs::path rendered = dir / "render.png";
+  fs::remove(shot);
+  const std::string exe = IRVOL_EXE;
+  const std::string common = " builtin:cornell --resolution 32 --width 192 --height 192";
+  // 400 updates before the first frame and one per frame: after 30 frames the volume has had 430, as the render.
+  const test::CommandResult view =
+      test::run_command("xvfb-run -a -s '-screen 0 320x320x24 -nolisten tcp' " + exe + " view" + common +
+                        " --updates 400 --updates-per-frame 1 --frames 30 --screenshot " + shot.string());
+  if (view.exit_code != 0 && view.output.find("no OpenGL") != std::string::npos) {
+    GTEST_SKIP() << "Xvfb offers no OpenGL 3.3 core context: " << view.output;
+  }
+  ASSERT_EQ(view.exit_code, 0) << view.output;
+  EXPECT_NE(view.output.find("viewed 30 frames"), std::string::npos) << view.output;
+  EXPECT_NE(view.output.find("host copy"), std::string::npos) << view.output;
+  const test::CommandResult render =
+      test::run_command(exe + " render" + common + " --updates 430 --out " + rendered.string());
+  ASSERT_EQ(render.exit_code, 0) << render.output;
+
+  const Image a = test::read_png(shot);
+  const Image b = test::read_png(rendered);
+  ASSERT_EQ(a.width, 192) << "unreadable screenshot " << shot;
+  const test::ImageDifference d = test::compare_images(a, b, 24);
+  ASSERT_TRUE(d.same_size);
+  const bool pass = d.mean_abs <= 1.5 && d.fraction_over <= 0.005;
+  if (!pass) write_file_atomic(dir / "diff.png", png_bytes(d.diff));
+  EXPECT_TRUE(pass) << "viewer vs render: mean |difference| " << d.mean_abs << ", pixels over 24: "
+                    << d.fraction_over * 100 << "%, largest " << d.max_abs << "; see " << dir;
+}
+
+TEST(Viewer, WithoutADisplayFailsWithAMessage) {
+  const test::CommandResult r =
+      test::run_command("env -u DISPLAY -u WAYLAND_DISPLAY " + std::string(IRVOL_EXE) + " view --frames 1");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("no display"), std::string::npos) << r.output;
+}
+
+TEST(Viewer, BadOptionsFailWithAMessage) {
+  const std::string exe = IRVOL_EXE;
+  for (const auto& [arguments, message] :
+       {std::pair<std::string, std::string>{"view --screenshot x.png", "--frames"},
+        std::pair<std::string, std::string>{"view --updates-per-frame -1 --frames 1", "--updates-per-frame"},
+        std::pair<std::string, std::string>{"view missing.gltf --frames 1", "missing.gltf"}}) {
+    const test::CommandResult r = test::run_command("env DISPLAY=:0 " + exe + " " + arguments);
+    EXPECT_EQ(r.exit_code, 1) << arguments << "\n" << r.output;
+    EXPECT_TRUE(r.output.find(message) != std::string::npos || r.output.find("no display") != std::string::npos)
+        << arguments << "\n" << r.output;
+  }
+}
+
+}  // namespace
+}  // namespace irvol

@@ -1,0 +1,58 @@
+// The interactive viewer: a GLFW window, the simulation running continuously, the shared renderer, and a Dear
+// ImGui panel to change lights, kernel, grid and views at run time.
+#pragma once
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "camera.hpp"
+#include "irvol/simulation.hpp"
+#include "renderer.hpp"
+
+namespace irvol::viewer {
+
+/// A volume ready to show: the scene, its grid and solid mask, and the device-resident simulation.
+struct ViewerVolume {
+  Scene scene;
+  GridSpec grid;
+  std::vector<std::uint8_t> solid;
+  std::unique_ptr<Simulation> simulation;
+};
+
+/// What the viewer starts with and how it runs.
+struct ViewerConfig {
+  int width = 1024;
+  int height = 768;
+  int updates_per_frame = 1;   ///< the thesis ran up to 9
+  int frames = 0;              ///< scripted run: render this many frames, then exit (0: until the window closes)
+  std::string screenshot;      ///< scripted run: write the last frame here (PNG)
+  bool screenshot_panel = false;  ///< screenshots show the whole window, panel included, not just the render
+  int resolution = 64;         ///< shown in the panel, where it can be changed
+  RenderSettings settings;
+  Camera camera;
+  /// Makes a new volume of the same scene at another resolution (re-voxelizes); lights and parameters are
+  /// carried over by the viewer.
+  std::function<ViewerVolume(int resolution)> rebuild;
+};
+
+/// What a run measured, for the command line's summary.
+struct ViewerReport {
+  int frames = 0;
+  double mean_frame_ms = 0.0;
+  double mean_simulate_ms = 0.0;
+  double mean_read_ms = 0.0;
+  double mean_upload_ms = 0.0;
+  double mean_render_ms = 0.0;
+  std::string transfer_path;
+  std::string gl;
+};
+
+/// Throws GraphicsError with the reason when no window can be opened (no X display), before any other work.
+void require_display();
+
+/// Opens the window and runs until it is closed (or `config.frames` frames). Throws GraphicsError with the
+/// reason when there is no display or no OpenGL 3.3 context.
+ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config);
+
+}  // namespace irvol::viewer
