@@ -43,6 +43,11 @@ Camera default_camera(const Scene& scene, float fov_y_degrees) {
     camera.eye = {278.0f, 273.0f, -800.0f};
     camera.target = {278.0f, 273.0f, 0.0f};
     camera.fov_y_degrees = fov_y_degrees > 0.0f ? fov_y_degrees : kCornellFovDegrees;
+  } else if (scene.name == "builtin:corridor") {
+    // The corridor is closed on every side: stand in leg B, looking down it past the red light.
+    camera.eye = {9.4f, 2.2f, 4.0f};
+    camera.target = {2.0f, 1.0f, 5.6f};
+    camera.fov_y_degrees = fov_y_degrees > 0.0f ? fov_y_degrees : 70.0f;
   } else {
     const Bounds bounds = scene.bounds();
     const glm::vec3 centre = bounds.empty() ? glm::vec3(0.0f) : 0.5f * (bounds.lo + bounds.hi);

@@ -58,6 +58,7 @@ constexpr GLuint kLightUnit = 0;
 constexpr GLuint kSolidUnit = 1;
 constexpr GLuint kFirstShadowUnit = 2;
 constexpr GLuint kRadianceUnit = 10;
+constexpr GLuint kVisibilityUnit = 11;
 
 /// A unit cube (-1..1) as 36 vertices of position and face normal.
 std::vector<float> unit_cube() {
@@ -114,7 +115,7 @@ struct Renderer::State {
   VertexArray solid_vao, light_vao, slice_vao, empty_vao;
   GLsizei solid_count = 0, light_marker_count = 0;
 
-  Texture light_texture, solid_texture;
+  Texture light_texture, solid_texture, visibility_texture;
   std::array<Texture, kMaxDirectLights> shadow_maps;
   Framebuffer shadow_framebuffer;
   int shadow_size = 0;
@@ -336,6 +337,11 @@ void Renderer::set_scene(const Scene& scene, const GridSpec& grid, const std::ve
   set_texture_sampling(GL_TEXTURE_3D, GL_NEAREST);
   s.max_luminance = 0.0f;
 
+  s.visibility_texture = make_texture();
+  glBindTexture(GL_TEXTURE_3D, s.visibility_texture.get());
+  glTexImage3D(GL_TEXTURE_3D, 0, GL_R16F, grid.dims.x, grid.dims.y, grid.dims.z, 0, GL_RED, GL_FLOAT, zero.data());
+  set_texture_sampling(GL_TEXTURE_3D, GL_NEAREST);
+
   std::vector<float> cubes;
   const float half = 0.5f * grid.cell_size;
   for (int k = 0; k < grid.dims.z; ++k) {
@@ -390,6 +396,16 @@ void Renderer::upload_light(const std::vector<float>& rgb) {
   glBindTexture(GL_TEXTURE_3D, s.light_texture.get());
   glTexSubImage3D(GL_TEXTURE_3D, 0, 0, 0, 0, s.grid.dims.x, s.grid.dims.y, s.grid.dims.z, GL_RGB, GL_FLOAT, rgb.data());
   check_gl("uploading the light volume");
+}
+
+void Renderer::upload_visibility(const std::vector<float>& visibility) {
+  State& s = *state_;
+  if (visibility.size() != s.grid.cell_count()) throw UsageError("renderer: visibility does not match the grid");
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glBindTexture(GL_TEXTURE_3D, s.visibility_texture.get());
+  glTexSubImage3D(GL_TEXTURE_3D, 0, 0, 0, 0, s.grid.dims.x, s.grid.dims.y, s.grid.dims.z, GL_RED, GL_FLOAT,
+                  visibility.data());
+  check_gl("uploading visibility");
 }
 
 void Renderer::upload_light_rgba(const void* data, GLenum type) {
@@ -515,14 +531,17 @@ void Renderer::render(const Camera& camera, const RenderSettings& settings, int 
     glBindTexture(GL_TEXTURE_3D, s.light_texture.get());
     glActiveTexture(GL_TEXTURE0 + kSolidUnit);
     glBindTexture(GL_TEXTURE_3D, s.solid_texture.get());
+    glActiveTexture(GL_TEXTURE0 + kVisibilityUnit);
+    glBindTexture(GL_TEXTURE_3D, s.visibility_texture.get());
     glUniform1i(p.uniform("u_light"), kLightUnit);
     glUniform1i(p.uniform("u_solid"), kSolidUnit);
+    glUniform1i(p.uniform("u_visibility"), kVisibilityUnit);
     glUniformMatrix4fv(p.uniform("u_view_projection"), 1, GL_FALSE, glm::value_ptr(view_projection));
     glUniformMatrix4fv(p.uniform("u_grid_to_world"), 1, GL_FALSE, glm::value_ptr(s.grid.grid_to_world));
     glUniform3i(p.uniform("u_dims"), s.grid.dims.x, s.grid.dims.y, s.grid.dims.z);
     glUniform1i(p.uniform("u_axis"), axis);
     glUniform1f(p.uniform("u_plane"), static_cast<float>(layer) + 0.5f);
-    glUniform1i(p.uniform("u_content"), settings.slice_content == SliceContent::Solid ? 1 : 0);
+    glUniform1i(p.uniform("u_content"), static_cast<GLint>(settings.slice_content));
     glUniform1f(p.uniform("u_max_luminance"), s.max_luminance);
     glBindVertexArray(s.slice_vao.get());
     glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);

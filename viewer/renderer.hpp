@@ -18,7 +18,7 @@ namespace irvol::viewer {
 enum class LightingMode { Volume, Direct, DirectAndVolume };
 enum class ToneMap { Filmic, Reinhard, Clamp };
 /// What the debug slice shows.
-enum class SliceContent { Light, Solid };
+enum class SliceContent { Light, Solid, Visibility };
 
 /// "volume", "direct", "both"; the parse functions throw UsageError on other names.
 std::string to_string(LightingMode mode);
@@ -72,6 +72,8 @@ class Renderer {
   void upload_light(const std::vector<float>& rgb);
   /// The same from four values per cell already in the texture's layout: `type` GL_FLOAT or GL_HALF_FLOAT.
   void upload_light_rgba(const void* data, GLenum type);
+  /// V per cell of the visibility extension (Simulation::download_visibility()), for the visibility slice.
+  void upload_visibility(const std::vector<float>& visibility);
   /// The RGBA16F 3D texture holding the light (for tests and for an interop path that writes it directly).
   GLuint light_texture() const;
   const GridSpec& grid() const;

@@ -368,9 +368,9 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
         const int layers = volume.grid.dims[std::clamp(settings.slice_axis, 0, 2)];
         if (settings.slice_cell < 0) settings.slice_cell = layers / 2;
         ImGui::SliderInt("slice cell", &settings.slice_cell, 0, layers - 1);
-        const char* contents[] = {"light", "solid"};
+        const char* contents[] = {"light", "solid", "visibility"};
         int content = static_cast<int>(settings.slice_content);
-        if (ImGui::Combo("slice shows", &content, contents, 2)) settings.slice_content = static_cast<SliceContent>(content);
+        if (ImGui::Combo("slice shows", &content, contents, 3)) settings.slice_content = static_cast<SliceContent>(content);
         take_screenshot |= ImGui::Button("screenshot (F12)");
       }
       if (!message.empty()) ImGui::TextWrapped("%s", message.c_str());
@@ -411,6 +411,10 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
     volume.simulation->finish();
     const double sim = ms_since(stage);
     const UploadTimings transfer_timings = transfer.upload(*volume.simulation, renderer);
+    // V is read back only while a slice shows it (an extra copy per frame).
+    if (settings.show_slice && settings.slice_content == SliceContent::Visibility && params.visibility) {
+      renderer.upload_visibility(volume.simulation->download_visibility());
+    }
 
     int fb_width = 0, fb_height = 0;
     glfwGetFramebufferSize(session.window, &fb_width, &fb_height);

@@ -48,6 +48,7 @@ int run_render(const RenderCommandOptions& options) {
   renderer.set_scene(prepared.scene, prepared.grid, prepared.solid);
   renderer.set_lights(prepared.scene.lights);
   viewer::HostCopyUpload().upload(*prepared.simulation, renderer);
+  if (prepared.simulation->params().visibility) renderer.upload_visibility(prepared.simulation->download_visibility());
   const viewer::Camera camera = options.render.camera_for(prepared.scene);
   renderer.render(camera, options.render.settings(), options.render.width, options.render.height);
   const Image image = renderer.read_image();
@@ -56,13 +57,13 @@ int run_render(const RenderCommandOptions& options) {
   write_file_atomic(options.out, png_bytes(image));
   if (!options.hdr.empty()) write_file_atomic(options.hdr, viewer::exr_bytes(renderer.read_hdr()));
 
-  std::cout << summary_line(prepared, options.simulation, report) << std::endl;
+  // One line: the simulation's summary, then what was rendered where.
   std::ostringstream line;
-  line << "irvol: rendered " << image.width << "x" << image.height << " (" << options.render.lighting
-       << (options.render.no_shadows ? ", no shadows" : "") << (options.render.normal_aware ? ", normal-aware" : "")
-       << ") in " << std::fixed << std::setprecision(1) << render_seconds * 1e3 << " ms with " << context.platform()
-       << ", OpenGL " << viewer::gl_description() << ": " << options.out
-       << (options.hdr.empty() ? "" : " and " + options.hdr);
+  line << summary_line(prepared, options.simulation, report) << "; rendered " << image.width << "x" << image.height
+       << " (" << options.render.lighting << (options.render.no_shadows ? ", no shadows" : "")
+       << (options.render.normal_aware ? ", normal-aware" : "") << ") in " << std::fixed << std::setprecision(1)
+       << render_seconds * 1e3 << " ms, " << context.platform() << ", " << viewer::gl_description() << ": "
+       << options.out << (options.hdr.empty() ? "" : " and " + options.hdr);
   std::cout << line.str() << std::endl;
   return 0;
 }

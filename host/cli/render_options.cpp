@@ -60,7 +60,7 @@ void RenderOptions::add_to(CLI::App& app) {
   app.add_flag("--show-solid", show_solid, "debug view: solid cells as cubes instead of the meshes");
   app.add_flag("--show-lights", show_lights, "debug view: a small cube at each light");
   app.add_option("--slice", slice, "debug view: x|y|z[,CELL], an axis-aligned slice of cells in false colour");
-  app.add_option("--slice-content", slice_content, "what the slice shows: light or solid")->capture_default_str();
+  app.add_option("--slice-content", slice_content, "what the slice shows: light, solid or visibility (with --visibility)")->capture_default_str();
 }
 
 void RenderOptions::validate() const {
@@ -77,8 +77,8 @@ void RenderOptions::validate() const {
   if (!std::isfinite(normal_offset) || normal_offset < 0.0f || normal_offset > 4.0f) {
     throw UsageError("--normal-offset: expected 0 to 4 cells");
   }
-  if (slice_content != "light" && slice_content != "solid") {
-    throw UsageError("--slice-content '" + slice_content + "': expected light or solid");
+  if (slice_content != "light" && slice_content != "solid" && slice_content != "visibility") {
+    throw UsageError("--slice-content '" + slice_content + "': expected light, solid or visibility");
   }
   parse_slice(slice);
   settings();
@@ -102,7 +102,9 @@ viewer::RenderSettings RenderOptions::settings() const {
   s.show_slice = choice.axis >= 0;
   s.slice_axis = choice.axis >= 0 ? choice.axis : 2;
   s.slice_cell = choice.cell;
-  s.slice_content = slice_content == "solid" ? viewer::SliceContent::Solid : viewer::SliceContent::Light;
+  s.slice_content = slice_content == "solid"        ? viewer::SliceContent::Solid
+                    : slice_content == "visibility" ? viewer::SliceContent::Visibility
+                                                    : viewer::SliceContent::Light;
   return s;
 }
 
