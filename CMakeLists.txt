@@ -3,6 +3,21 @@ project(irvol VERSION 0.1.0 LANGUAGES C CXX)
 
 # irvol: dynamic irradiance volumes in OpenCL. Dependencies come from Debian bookworm (scripts/setup.sh).
 option(IRVOL_BUILD_TESTS "Build the GoogleTest suite" ON)
+# Robustness builds (CMakePresets.json, scripts/test.sh): IRVOL_SANITIZE builds everything here with
+# AddressSanitizer and UndefinedBehaviorSanitizer (UBSan halts on the first finding); IRVOL_FUZZ (clang only)
+# adds libFuzzer coverage and the fuzz/ targets. Both compile tinygltf from its header into irvol
+# (host/src/scene/tinygltf_impl.cpp) instead of linking Debian's uninstrumented libtinygltf.so, so that the
+# sanitizers and the fuzzer see into the JSON parsing and buffer decoding too.
+option(IRVOL_SANITIZE "Build with -fsanitize=address,undefined" OFF)
+option(IRVOL_FUZZ "Build the libFuzzer targets in fuzz/ (clang, with ASan and UBSan)" OFF)
+if(IRVOL_SANITIZE OR IRVOL_FUZZ)
+  set(IRVOL_SANITIZER_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  if(IRVOL_FUZZ)
+    list(APPEND IRVOL_SANITIZER_FLAGS -fsanitize=fuzzer-no-link)
+  endif()
+  add_compile_options(${IRVOL_SANITIZER_FLAGS})
+  add_link_options(${IRVOL_SANITIZER_FLAGS})
+endif()
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -20,6 +35,15 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+if(IRVOL_SANITIZE OR IRVOL_FUZZ)
+  # Third-party code: no warnings flags of ours. Debian's header with its default options (stb_image from libstb).
+  add_library(irvol_tinygltf STATIC host/src/scene/tinygltf_impl.cpp)
+  target_compile_options(irvol_tinygltf PRIVATE -w)
+  target_link_libraries(irvol_tinygltf PRIVATE nlohmann_json::nlohmann_json PkgConfig::STB)
+  set(IRVOL_TINYGLTF irvol_tinygltf)
+else()
+  set(IRVOL_TINYGLTF TinyGLTF::TinyGLTF)
+endif()
 
 # Warnings as errors on our own code only (never on third-party headers, which are included as SYSTEM).
 add_library(irvol_warnings INTERFACE)
@@ -33,6 +57,7 @@ set(IRVOL_KERNELS
   kernels/voxelize.cl
   kernels/lookup.cl
   kernels/visibility.clh
+  kernels/copy.cl
 )
 set(IRVOL_EMBEDDED_KERNELS_CPP ${CMAKE_BINARY_DIR}/generated/embedded_kernels.cpp)
 list(TRANSFORM IRVOL_KERNELS PREPEND ${CMAKE_SOURCE_DIR}/ OUTPUT_VARIABLE IRVOL_KERNEL_PATHS)
@@ -62,7 +87,7 @@ add_library(irvol_core STATIC
 target_include_directories(irvol_core PUBLIC host/include PRIVATE host/src)
 target_link_libraries(irvol_core
   PUBLIC glm::glm
-  PRIVATE irvol_warnings OpenCL::OpenCL OpenCL::HeadersCpp TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json PkgConfig::STB)
+  PRIVATE irvol_warnings OpenCL::OpenCL OpenCL::HeadersCpp ${IRVOL_TINYGLTF} nlohmann_json::nlohmann_json PkgConfig::STB)
 target_compile_definitions(irvol_core PUBLIC GLM_FORCE_XYZW_ONLY)
 # The voxelizer must give the same floats as the OpenCL kernel: no contraction into FMA.
 target_compile_options(irvol_core PRIVATE -ffp-contract=off)
@@ -127,7 +152,16 @@ if(IRVOL_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
+if(IRVOL_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 
 # Benchmarks (bench/): measured, never asserted in tests.
 add_executable(irvol-bench-visibility bench/visibility_pass.cpp)
 target_link_libraries(irvol-bench-visibility PRIVATE irvol_core irvol_warnings)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+add_executable(irvol-bench bench/irvol_bench.cpp bench/openmp_peer.cpp)
+target_include_directories(irvol-bench PRIVATE host/src bench)
+target_link_libraries(irvol-bench PRIVATE irvol_core irvol_warnings OpenCL::OpenCL OpenCL::HeadersCpp CLI11::CLI11
+                      nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
+target_compile_options(irvol-bench PRIVATE -O3 -march=native)

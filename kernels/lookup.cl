@@ -5,7 +5,7 @@
 // -DNORMAL_AWARE selects the thesis's further-work lookup: the sample moves `offset` cells along the normal,
 // and solid or unlit corner samples are left out of the interpolation (weights renormalised), so thin walls
 // are not lit from both sides and edges are not darkened; when every corner is left out the plain
-// interpolation is used.
+// interpolation is used. Light and flags are the simulation's padded buffers (grid.clh).
 #include "grid.clh"
 
 __kernel void lookup(__global const light_t* light, __global const uchar* flags, int nx, int ny, int nz,
@@ -38,7 +38,7 @@ __kernel void lookup(__global const light_t* light, __global const uchar* flags,
         const float wy = dy ? t.y : 1.0f - t.y;
         const float wz = dz ? t.z : 1.0f - t.z;
         const float w = wx * wy * wz;
-        const size_t ci = cell_index(c.x, c.y, c.z, nx, ny);
+        const size_t ci = padded_index(c.x, c.y, c.z, nx, ny);
         const float3 v = load_light(light, ci);
         plain += v * w;
 #ifdef NORMAL_AWARE

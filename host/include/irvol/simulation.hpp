@@ -132,6 +132,11 @@ class Simulation {
   std::vector<glm::vec3> lookup(const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
                                 const LookupOptions& options) const;
 
+  /// While on, the kernels of each update are timed by OpenCL profiling events.
+  void set_profiling(bool on);
+  /// Device seconds of the kernels run since profiling was switched on or last read (waits for them).
+  double profiled_seconds();
+
   int updates_run() const;
   const GridSpec& grid() const;
   const std::vector<std::uint8_t>& solid() const;

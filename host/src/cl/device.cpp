@@ -327,9 +327,10 @@ cl::Buffer Device::Impl::create_buffer(cl_mem_flags flags, std::size_t bytes) {
   return cl::Buffer(context, flags, bytes);
 }
 
-void Device::Impl::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local) {
+void Device::Impl::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local,
+                           cl::Event* event) {
   maybe_fail(FaultPoint::enqueue, "clEnqueueNDRangeKernel");
-  queue.enqueueNDRangeKernel(kernel, cl::NullRange, global, local);
+  queue.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, event);
 }
 
 namespace {

@@ -45,7 +45,9 @@ struct Device::Impl {
   /// clCreateBuffer in this context; every device buffer of the library is made here.
   cl::Buffer create_buffer(cl_mem_flags flags, std::size_t bytes);
   /// clEnqueueNDRangeKernel on the queue; every kernel launch of the library goes through here.
-  void enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local = cl::NullRange);
+  /// With `event`, the launch's event is returned for profiling.
+  void enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local = cl::NullRange,
+               cl::Event* event = nullptr);
 
   /// Makes the call at `point` fail with `code` after `calls_before` more successful ones. Also set from the
   /// environment at Device::open: IRVOL_INJECT_FAULT=alloc:N[:CODE] or enqueue:N[:CODE] (CODE numeric).

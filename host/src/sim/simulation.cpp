@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 
 #include "cl/device_impl.hpp"
@@ -74,6 +76,30 @@ namespace {
 std::size_t bytes_per_cell(Storage storage) { return storage == Storage::Half ? 4 * sizeof(std::uint16_t) : 4 * sizeof(float); }
 std::size_t visibility_bytes_per_cell(Storage storage) { return storage == Storage::Half ? sizeof(std::uint16_t) : sizeof(float); }
 constexpr std::size_t kReduceGroup = 64;
+constexpr std::uint8_t kFlagSolid = 0x80;  // as FLAG_SOLID and FLAG_HALO in kernels/grid.clh
+constexpr std::uint8_t kFlagHalo = 0x40;
+
+std::size_t padded_cell_count(const glm::ivec3& dims) {
+  return static_cast<std::size_t>(dims.x + 2) * static_cast<std::size_t>(dims.y + 2) * static_cast<std::size_t>(dims.z + 2);
+}
+
+/// The work-group of the update kernels: x-contiguous rows, which PoCL vectorizes across work-items and GPUs
+/// coalesce; the global range is rounded up to it. IRVOL_WORK_GROUP=X,Y overrides (for tuning).
+glm::ivec3 work_group_for(const glm::ivec3& dims, const DeviceInfo& info) {
+  static const glm::ivec3 from_environment = [] {
+    const char* text = std::getenv("IRVOL_WORK_GROUP");
+    glm::ivec3 g(0);
+    if (text != nullptr && std::sscanf(text, "%d,%d", &g.x, &g.y) == 2 && g.x > 0 && g.y > 0) {
+      g.z = 1;
+      return g;
+    }
+    return glm::ivec3(0);
+  }();
+  if (from_environment.x > 0) return from_environment;
+  if (info.is_gpu) return {32, 4, 1};
+  const int x = std::min(64, (dims.x + 15) / 16 * 16);
+  return {x, 1, 1};
+}
 }  // namespace
 
 struct Simulation::State {
@@ -99,25 +125,50 @@ struct Simulation::State {
   // The visibility extension's V and nearest light, double-buffered with the light (only with visibility).
   cl::Buffer vis_a, vis_b, near_a, near_b;
   DeviceBuffer<std::uint8_t> flags;
-  DeviceBuffer<std::int32_t> inject_cells;
+  DeviceBuffer<cl_long> inject_cells;  // padded indices
   DeviceBuffer<cl_float4> inject_colors;
   DeviceBuffer<std::int32_t> inject_lights;
   DeviceBuffer<cl_int4> light_cell_table;  // Q per light; read only at the indices cells hold
   std::size_t light_count = 0;
   DeviceBuffer<cl_uint> change;
-  cl::Kernel diffuse, inject, reduce, init_visibility, inject_visibility, update_visibility;
+  cl::Kernel diffuse, inject, clear_light, reduce, init_visibility, inject_visibility, update_visibility;
+  bool profiling = false;
+  std::vector<cl::Event> events;
+
+  /// Launches an update's kernel, keeping its event while profiling.
+  void launch(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local = cl::NullRange) {
+    if (!profiling) {
+      dev().enqueue(kernel, global, local);
+      return;
+    }
+    cl::Event event;
+    dev().enqueue(kernel, global, local, &event);
+    events.push_back(event);
+  }
   int updates = 0;
 
   Device::Impl& dev() const { return device.impl(); }
   cl::CommandQueue& queue() const { return dev().queue; }
   std::size_t cells() const { return grid.cell_count(); }
-  std::size_t light_bytes() const { return cells() * bytes_per_cell(params.storage); }
+  /// The stored grid has a one-cell halo (kernels/grid.clh): (nx+2)(ny+2)(nz+2) cells.
+  glm::ivec3 padded_dims() const { return grid.dims + glm::ivec3(2); }
+  std::size_t padded_cells() const { return padded_cell_count(grid.dims); }
+  std::size_t padded(std::size_t interior) const {
+    const auto nx = static_cast<std::size_t>(grid.dims.x);
+    const auto ny = static_cast<std::size_t>(grid.dims.y);
+    const std::size_t i = interior % nx;
+    const std::size_t j = (interior / nx) % ny;
+    const std::size_t k = interior / (nx * ny);
+    return (i + 1) + (nx + 2) * ((j + 1) + (ny + 2) * (k + 1));
+  }
+  std::size_t light_bytes() const { return padded_cells() * bytes_per_cell(params.storage); }
 
   void build_kernels() {
     const std::string options = params.build_options();
     cl::Program diffuse_program = dev().program("diffuse.cl", options);
     diffuse = cl::Kernel(diffuse_program, "diffuse");
     inject = cl::Kernel(diffuse_program, "inject");
+    clear_light = cl::Kernel(diffuse_program, "clear_light");
     if (params.visibility) {
       init_visibility = cl::Kernel(diffuse_program, "init_visibility");
       inject_visibility = cl::Kernel(diffuse_program, "inject_visibility");
@@ -126,8 +177,12 @@ struct Simulation::State {
     reduce = cl::Kernel(dev().program("reduce.cl", params.storage == Storage::Half ? "-DSTORAGE_HALF" : ""), "max_abs_diff");
   }
 
+  /// The interior's flags (count and solid bit, as the reference computes them) inside a solid halo.
   void upload_flags() {
-    flags.write(queue(), cell_flags(grid.dims, solid, params.neighbours));
+    const std::vector<std::uint8_t> interior = cell_flags(grid.dims, solid, params.neighbours);
+    std::vector<std::uint8_t> padded_flags(padded_cells(), kFlagSolid | kFlagHalo);
+    for (std::size_t c = 0; c < interior.size(); ++c) padded_flags[padded(c)] = interior[c];
+    flags.write(queue(), padded_flags);
   }
 
   void upload_injection() {
@@ -143,7 +198,7 @@ struct Simulation::State {
     light_cell_table.write(queue(), table);
     if (injection.cells.empty()) return;
     if (inject_cells.size() < injection.cells.size()) {
-      inject_cells = DeviceBuffer<std::int32_t>(dev(), injection.cells.size(), CL_MEM_READ_ONLY);
+      inject_cells = DeviceBuffer<cl_long>(dev(), injection.cells.size(), CL_MEM_READ_ONLY);
       inject_colors = DeviceBuffer<cl_float4>(dev(), injection.cells.size(), CL_MEM_READ_ONLY);
       inject_lights = DeviceBuffer<std::int32_t>(dev(), injection.cells.size(), CL_MEM_READ_ONLY);
     }
@@ -151,7 +206,11 @@ struct Simulation::State {
     for (std::size_t n = 0; n < colors.size(); ++n) {
       colors[n] = {{injection.colors[n].x, injection.colors[n].y, injection.colors[n].z, 0.0f}};
     }
-    inject_cells.write(queue(), injection.cells);
+    std::vector<cl_long> padded_cells_of_injection(injection.cells.size());
+    for (std::size_t n = 0; n < injection.cells.size(); ++n) {
+      padded_cells_of_injection[n] = static_cast<cl_long>(padded(static_cast<std::size_t>(injection.cells[n])));
+    }
+    inject_cells.write(queue(), padded_cells_of_injection);
     inject_colors.write(queue(), colors);
     inject_lights.write(queue(), injection.lights);
   }
@@ -166,20 +225,23 @@ struct Simulation::State {
     inject.setArg(1, inject_cells.get());
     inject.setArg(2, inject_colors.get());
     inject.setArg(3, count);
-    dev().enqueue(inject, range, cl::NullRange);
+    launch(inject, range, cl::NullRange);
     if (params.visibility && visibility != nullptr) {
       inject_visibility.setArg(0, *visibility);
       inject_visibility.setArg(1, *nearest);
       inject_visibility.setArg(2, inject_cells.get());
       inject_visibility.setArg(3, inject_lights.get());
       inject_visibility.setArg(4, count);
-      dev().enqueue(inject_visibility, range, cl::NullRange);
+      launch(inject_visibility, range, cl::NullRange);
     }
   }
 
   void enqueue_update() {
-    const cl::NDRange range(static_cast<std::size_t>(grid.dims.x), static_cast<std::size_t>(grid.dims.y),
+    const glm::ivec3 group = work_group_for(grid.dims, dev().info);
+    const auto round_up = [](int n, int m) { return static_cast<std::size_t>((n + m - 1) / m * m); };
+    const cl::NDRange range(round_up(grid.dims.x, group.x), round_up(grid.dims.y, group.y),
                             static_cast<std::size_t>(grid.dims.z));
+    const cl::NDRange local(static_cast<std::size_t>(group.x), static_cast<std::size_t>(group.y), 1);
     if (params.visibility && params.visibility_two_pass) {
       update_visibility.setArg(0, flags.get());
       update_visibility.setArg(1, static_cast<cl_int>(grid.dims.x));
@@ -191,7 +253,7 @@ struct Simulation::State {
       update_visibility.setArg(7, near_b);
       update_visibility.setArg(8, light_cell_table.get());
       update_visibility.setArg(9, static_cast<cl_int>(light_count));
-      dev().enqueue(update_visibility, range, cl::NullRange);
+      launch(update_visibility, range, local);
     }
     diffuse.setArg(0, a);
     diffuse.setArg(1, b);
@@ -209,17 +271,17 @@ struct Simulation::State {
       diffuse.setArg(12, static_cast<cl_int>(light_count));
       diffuse.setArg(13, params.visibility_threshold);
     }
-    dev().enqueue(diffuse, range, cl::NullRange);
+    launch(diffuse, range, local);
     enqueue_inject(b, &vis_b, &near_b);
   }
 
   float measure_change() {
     const cl_uint zero = 0;
     queue().enqueueWriteBuffer(change.get(), CL_FALSE, 0, sizeof(zero), &zero);
-    const std::size_t groups = std::clamp<std::size_t>((cells() + kReduceGroup - 1) / kReduceGroup, 1, 1024);
+    const std::size_t groups = std::clamp<std::size_t>((padded_cells() + kReduceGroup - 1) / kReduceGroup, 1, 1024);
     reduce.setArg(0, a);
     reduce.setArg(1, b);
-    reduce.setArg(2, static_cast<cl_ulong>(cells()));
+    reduce.setArg(2, static_cast<cl_ulong>(padded_cells()));
     reduce.setArg(3, change.get());
     reduce.setArg(4, cl::Local(kReduceGroup * sizeof(float)));
     dev().enqueue(reduce, cl::NDRange(groups * kReduceGroup), cl::NDRange(kReduceGroup));
@@ -236,7 +298,7 @@ struct Simulation::State {
     std::swap(near_a, near_b);
   }
 
-  std::size_t vis_bytes() const { return cells() * visibility_bytes_per_cell(params.storage); }
+  std::size_t vis_bytes() const { return padded_cells() * visibility_bytes_per_cell(params.storage); }
 
   void allocate_light() {
     Simulation::check_fits(device, grid, params);
@@ -245,8 +307,8 @@ struct Simulation::State {
     if (params.visibility) {
       vis_a = dev().create_buffer(CL_MEM_READ_WRITE, vis_bytes());
       vis_b = dev().create_buffer(CL_MEM_READ_WRITE, vis_bytes());
-      near_a = dev().create_buffer(CL_MEM_READ_WRITE, cells() * sizeof(cl_int));
-      near_b = dev().create_buffer(CL_MEM_READ_WRITE, cells() * sizeof(cl_int));
+      near_a = dev().create_buffer(CL_MEM_READ_WRITE, padded_cells() * sizeof(cl_int));
+      near_b = dev().create_buffer(CL_MEM_READ_WRITE, padded_cells() * sizeof(cl_int));
     } else {
       vis_a = vis_b = near_a = near_b = cl::Buffer();
     }
@@ -259,15 +321,23 @@ struct Simulation::State {
       init_visibility.setArg(0, flags.get());
       init_visibility.setArg(1, *vis);
       init_visibility.setArg(2, nearest);
-      init_visibility.setArg(3, static_cast<cl_int>(cells()));
-      dev().enqueue(init_visibility, cl::NDRange(cells()), cl::NullRange);
+      init_visibility.setArg(3, static_cast<cl_ulong>(padded_cells()));
+      dev().enqueue(init_visibility, cl::NDRange(padded_cells()), cl::NullRange);
+    }
+  }
+
+  /// Zero light in both buffers, with every cell's open mask (and the halo's zero).
+  void clear_buffers() {
+    for (cl::Buffer* buffer : {&a, &b}) {
+      clear_light.setArg(0, *buffer);
+      clear_light.setArg(1, flags.get());
+      clear_light.setArg(2, static_cast<cl_ulong>(padded_cells()));
+      dev().enqueue(clear_light, cl::NDRange(padded_cells()), cl::NullRange);
     }
   }
 
   void reset() {
-    const std::uint8_t zero = 0;
-    queue().enqueueFillBuffer(a, zero, 0, light_bytes());
-    queue().enqueueFillBuffer(b, zero, 0, light_bytes());
+    clear_buffers();
     reset_visibility();
     enqueue_inject(a, nullptr, nullptr);
     queue().finish();
@@ -277,58 +347,72 @@ struct Simulation::State {
   std::vector<float> download_visibility() const {
     std::vector<float> v(cells());
     if (params.storage == Storage::Float) {
-      queue().enqueueReadBuffer(vis_a, CL_TRUE, 0, vis_bytes(), v.data());
-    } else {
-      std::vector<cl_half> raw(cells());
+      std::vector<float> raw(padded_cells());
       queue().enqueueReadBuffer(vis_a, CL_TRUE, 0, vis_bytes(), raw.data());
-      for (std::size_t c = 0; c < cells(); ++c) v[c] = half_to_float(raw[c]);
+      for (std::size_t c = 0; c < cells(); ++c) v[c] = raw[padded(c)];
+    } else {
+      std::vector<cl_half> raw(padded_cells());
+      queue().enqueueReadBuffer(vis_a, CL_TRUE, 0, vis_bytes(), raw.data());
+      for (std::size_t c = 0; c < cells(); ++c) v[c] = half_to_float(raw[padded(c)]);
     }
     return v;
   }
 
   std::vector<std::int32_t> download_nearest() const {
+    std::vector<std::int32_t> raw(padded_cells());
+    queue().enqueueReadBuffer(near_a, CL_TRUE, 0, padded_cells() * sizeof(cl_int), raw.data());
     std::vector<std::int32_t> n(cells());
-    queue().enqueueReadBuffer(near_a, CL_TRUE, 0, cells() * sizeof(cl_int), n.data());
+    for (std::size_t c = 0; c < cells(); ++c) n[c] = raw[padded(c)];
     return n;
   }
 
+  /// Replaces the interior's V and nearest lights; the halo keeps V = 1 and no nearest light.
   void upload_visibility(const std::vector<float>& v, const std::vector<std::int32_t>& n) {
     if (params.storage == Storage::Float) {
-      queue().enqueueWriteBuffer(vis_a, CL_TRUE, 0, vis_bytes(), v.data());
+      std::vector<float> raw(padded_cells(), 1.0f);
+      for (std::size_t c = 0; c < cells(); ++c) raw[padded(c)] = v[c];
+      queue().enqueueWriteBuffer(vis_a, CL_TRUE, 0, vis_bytes(), raw.data());
     } else {
-      std::vector<cl_half> raw(cells());
-      for (std::size_t c = 0; c < cells(); ++c) raw[c] = float_to_half(round_to_half(v[c]));
+      std::vector<cl_half> raw(padded_cells(), float_to_half(1.0f));
+      for (std::size_t c = 0; c < cells(); ++c) raw[padded(c)] = float_to_half(round_to_half(v[c]));
       queue().enqueueWriteBuffer(vis_a, CL_TRUE, 0, vis_bytes(), raw.data());
     }
-    queue().enqueueWriteBuffer(near_a, CL_TRUE, 0, cells() * sizeof(cl_int), n.data());
+    std::vector<std::int32_t> raw(padded_cells(), -1);
+    for (std::size_t c = 0; c < cells(); ++c) raw[padded(c)] = n[c];
+    queue().enqueueWriteBuffer(near_a, CL_TRUE, 0, padded_cells() * sizeof(cl_int), raw.data());
   }
 
   /// Light as float RGB triples, converting from half where needed.
   std::vector<float> download() const {
     std::vector<float> rgb(cells() * 3);
     if (params.storage == Storage::Float) {
-      std::vector<float> raw(cells() * 4);
+      std::vector<float> raw(padded_cells() * 4);
       queue().enqueueReadBuffer(a, CL_TRUE, 0, light_bytes(), raw.data());
-      for (std::size_t c = 0; c < cells(); ++c) std::copy_n(&raw[c * 4], 3, &rgb[c * 3]);
+      for (std::size_t c = 0; c < cells(); ++c) std::copy_n(&raw[padded(c) * 4], 3, &rgb[c * 3]);
     } else {
-      std::vector<cl_half> raw(cells() * 4);
+      std::vector<cl_half> raw(padded_cells() * 4);
       queue().enqueueReadBuffer(a, CL_TRUE, 0, light_bytes(), raw.data());
       for (std::size_t c = 0; c < cells(); ++c) {
-        for (int ch = 0; ch < 3; ++ch) rgb[c * 3 + ch] = half_to_float(raw[c * 4 + ch]);
+        for (int ch = 0; ch < 3; ++ch) rgb[c * 3 + ch] = half_to_float(raw[padded(c) * 4 + ch]);
       }
     }
     return rgb;
   }
 
   void upload(const std::vector<float>& rgb) {
+    // The fourth value of each cell is its open mask (1 for non-solid); the halo stays zero.
     if (params.storage == Storage::Float) {
-      std::vector<float> raw(cells() * 4, 0.0f);
-      for (std::size_t c = 0; c < cells(); ++c) std::copy_n(&rgb[c * 3], 3, &raw[c * 4]);
+      std::vector<float> raw(padded_cells() * 4, 0.0f);
+      for (std::size_t c = 0; c < cells(); ++c) {
+        std::copy_n(&rgb[c * 3], 3, &raw[padded(c) * 4]);
+        raw[padded(c) * 4 + 3] = solid[c] ? 0.0f : 1.0f;
+      }
       queue().enqueueWriteBuffer(a, CL_TRUE, 0, light_bytes(), raw.data());
     } else {
-      std::vector<cl_half> raw(cells() * 4, 0);
+      std::vector<cl_half> raw(padded_cells() * 4, 0);
       for (std::size_t c = 0; c < cells(); ++c) {
-        for (int ch = 0; ch < 3; ++ch) raw[c * 4 + ch] = float_to_half(round_to_half(rgb[c * 3 + ch]));
+        raw[padded(c) * 4 + 3] = float_to_half(solid[c] ? 0.0f : 1.0f);
+        for (int ch = 0; ch < 3; ++ch) raw[padded(c) * 4 + ch] = float_to_half(round_to_half(rgb[c * 3 + ch]));
       }
       queue().enqueueWriteBuffer(a, CL_TRUE, 0, light_bytes(), raw.data());
     }
@@ -370,7 +454,9 @@ struct Simulation::State {
 
 void Simulation::check_fits(const Device& device, const GridSpec& grid, const SimulationParams& params) {
   // In double: a grid whose cell count overflows 64 bits must still be refused with a sensible message.
-  const double cells = static_cast<double>(grid.dims.x) * static_cast<double>(grid.dims.y) * static_cast<double>(grid.dims.z);
+  // The stored grid has a one-cell halo on every side.
+  const double cells = (static_cast<double>(grid.dims.x) + 2.0) * (static_cast<double>(grid.dims.y) + 2.0) *
+                       (static_cast<double>(grid.dims.z) + 2.0);
   const double light = cells * static_cast<double>(bytes_per_cell(params.storage));
   const double visibility =
       params.visibility ? cells * static_cast<double>(visibility_bytes_per_cell(params.storage) + sizeof(std::int32_t)) : 0.0;
@@ -398,7 +484,7 @@ Simulation::Simulation(Device device, const GridSpec& grid, std::vector<std::uin
   s.params = params;
   try {
     s.allocate_light();
-    s.flags = DeviceBuffer<std::uint8_t>(s.dev(), s.cells(), CL_MEM_READ_ONLY);
+    s.flags = DeviceBuffer<std::uint8_t>(s.dev(), s.padded_cells(), CL_MEM_READ_ONLY);
     s.change = DeviceBuffer<cl_uint>(s.dev(), 1);
     s.build_kernels();
     s.upload_flags();
@@ -426,16 +512,19 @@ void Simulation::set_params(const SimulationParams& params) {
       visibility = s.download_visibility();
       nearest = s.download_nearest();
     }
-    const bool visibility_starts = params.visibility && !s.params.visibility;
     s.params = params;
-    if (reallocate) {
-      s.allocate_light();
-      s.upload(light);
-    }
     s.build_kernels();
+    if (reallocate) {
+      // New buffers: their halo must be cleared (it is read, never written) before the light goes back in.
+      s.allocate_light();
+      s.clear_buffers();
+      s.upload(light);
+      if (s.params.visibility) {
+        s.reset_visibility();  // both buffers, halo included (V = 1 there)
+        if (keep_visibility) s.upload_visibility(visibility, nearest);
+      }
+    }
     if (neighbours_change) s.upload_flags();
-    if (reallocate && keep_visibility) s.upload_visibility(visibility, nearest);
-    if (visibility_starts) s.reset_visibility();
   } catch (const cl::Error& e) {
     rethrow_cl_error(e, "changing simulation parameters");
   }
@@ -589,14 +678,35 @@ std::vector<std::int32_t> Simulation::download_nearest() const {
   }
 }
 
+void Simulation::set_profiling(bool on) {
+  state_->profiling = on;
+  if (!on) state_->events.clear();
+}
+
+double Simulation::profiled_seconds() {
+  State& s = *state_;
+  try {
+    s.queue().finish();
+    double seconds = 0.0;
+    for (const cl::Event& e : s.events) {
+      seconds += 1e-9 * static_cast<double>(e.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
+                                            e.getProfilingInfo<CL_PROFILING_COMMAND_START>());
+    }
+    s.events.clear();
+    return seconds;
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "reading profiling events");
+  }
+}
+
 int Simulation::updates_run() const { return state_->updates; }
 const GridSpec& Simulation::grid() const { return state_->grid; }
 const std::vector<std::uint8_t>& Simulation::solid() const { return state_->solid; }
 const DeviceInfo& Simulation::device_info() const { return state_->dev().info; }
 std::uint64_t Simulation::device_bytes() const {
   const State& s = *state_;
-  const std::uint64_t visibility = s.params.visibility ? s.vis_bytes() + s.cells() * sizeof(cl_int) : 0;
-  return 2 * (s.light_bytes() + visibility) + s.cells();
+  const std::uint64_t visibility = s.params.visibility ? s.vis_bytes() + s.padded_cells() * sizeof(cl_int) : 0;
+  return 2 * (s.light_bytes() + visibility) + s.padded_cells();
 }
 
 }  // namespace irvol

@@ -1,0 +1,451 @@
+// irvol-bench: how fast the dynamic irradiance volume runs on an OpenCL device, against the device's own
+// bandwidth (a copy kernel over buffers the size of the light grid) and against CPU peers, in one run.
+// See README.md, "Performance", for what each figure means.
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "cl/device_impl.hpp"
+#include "irvol/error.hpp"
+#include "irvol/io.hpp"
+#include "irvol/reference.hpp"
+#include "irvol/simulation.hpp"
+#include "irvol/voxelize.hpp"
+#include "openmp_peer.hpp"
+
+namespace irvol::bench {
+namespace {
+
+using clock_type = std::chrono::steady_clock;
+
+double seconds_since(clock_type::time_point t) { return std::chrono::duration<double>(clock_type::now() - t).count(); }
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0.0 : v[v.size() / 2];
+}
+
+/// Progress on a terminal only: one line, rewritten.
+class Progress {
+ public:
+  explicit Progress(int total) : total_(total), terminal_(::isatty(STDERR_FILENO) != 0) {}
+  void step(const std::string& what) {
+    ++done_;
+    if (terminal_) std::fprintf(stderr, "\r\033[K[%d/%d] %s", done_, total_, what.c_str());
+  }
+  ~Progress() {
+    if (terminal_) std::fprintf(stderr, "\r\033[K");
+  }
+
+ private:
+  int total_;
+  int done_ = 0;
+  bool terminal_;
+};
+
+/// Bytes one cell update moves in the layout used: its light read and written once (neighbour reads are
+/// assumed to hit in cache), its flag byte, and with visibility its V and nearest-light index read and written.
+double bytes_per_cell_update(const SimulationParams& p) {
+  const double light = p.storage == Storage::Half ? 8.0 : 16.0;
+  double bytes = 2.0 * light + 1.0;
+  if (p.visibility) bytes += 2.0 * (p.storage == Storage::Half ? 2.0 : 4.0) + 2.0 * 4.0;
+  return bytes;
+}
+
+/// The built-in Cornell box voxelized into exactly `dims` cells.
+struct BenchScene {
+  GridSpec grid;
+  std::vector<std::uint8_t> solid;
+  std::vector<PointLight> lights;
+};
+
+BenchScene cornell_scene(const glm::ivec3& dims) {
+  BenchScene s;
+  const Scene scene = builtin_scene("cornell");
+  s.grid = fit_grid_dims(scene.bounds(), dims);
+  s.solid = voxelize_reference(scene, s.grid);
+  s.lights = scene.lights;
+  return s;
+}
+
+/// `count` lights at random non-solid cells of the scene (fixed seed), each of the same colour.
+std::vector<PointLight> random_lights(const BenchScene& s, int count) {
+  std::mt19937 rng(1234);
+  std::vector<PointLight> lights;
+  std::uniform_int_distribution<std::size_t> cell(0, s.grid.cell_count() - 1);
+  while (static_cast<int>(lights.size()) < count) {
+    const std::size_t c = cell(rng);
+    if (s.solid[c]) continue;
+    const int i = static_cast<int>(c % static_cast<std::size_t>(s.grid.dims.x));
+    const int j = static_cast<int>((c / static_cast<std::size_t>(s.grid.dims.x)) % static_cast<std::size_t>(s.grid.dims.y));
+    const int k = static_cast<int>(c / (static_cast<std::size_t>(s.grid.dims.x) * static_cast<std::size_t>(s.grid.dims.y)));
+    PointLight l;
+    l.position = s.grid.grid_to_world_point(glm::vec3(i, j, k) + glm::vec3(0.5f));
+    l.color = glm::vec3(1.0f);
+    lights.push_back(l);
+  }
+  return lights;
+}
+
+struct Timing {
+  double wall_seconds_per_update = 0.0;    ///< median over repetitions, wall clock around whole runs
+  double device_seconds_per_update = 0.0;  ///< median, from OpenCL profiling events of the kernels
+};
+
+/// Warm-up, then `repetitions` runs of `updates` updates; medians per update.
+Timing time_simulation(Simulation& sim, int updates, int repetitions) {
+  sim.step(std::max(1, updates / 2));
+  sim.finish();
+  std::vector<double> wall, device;
+  for (int r = 0; r < repetitions; ++r) {
+    sim.set_profiling(true);
+    const auto start = clock_type::now();
+    sim.step(updates);
+    sim.finish();
+    wall.push_back(seconds_since(start) / updates);
+    device.push_back(sim.profiled_seconds() / updates);
+    sim.set_profiling(false);
+  }
+  return {median(wall), median(device)};
+}
+
+/// Copy bandwidth in bytes per second over a float4 buffer of `cells` elements (read + write counted).
+double copy_bandwidth(Device& device, std::size_t cells, int repetitions) {
+  Device::Impl& dev = device.impl();
+  cl::Kernel kernel(dev.program("copy.cl", ""), "copy");
+  cl::Buffer in = dev.create_buffer(CL_MEM_READ_WRITE, cells * 16);
+  cl::Buffer out = dev.create_buffer(CL_MEM_READ_WRITE, cells * 16);
+  const std::uint8_t zero = 0;
+  dev.queue.enqueueFillBuffer(in, zero, 0, cells * 16);
+  kernel.setArg(0, in);
+  kernel.setArg(1, out);
+  kernel.setArg(2, static_cast<cl_ulong>(cells));
+  const std::size_t group = 64;
+  const cl::NDRange global((cells + group - 1) / group * group);
+  dev.enqueue(kernel, global, cl::NDRange(group));
+  dev.queue.finish();
+  std::vector<double> times;
+  for (int r = 0; r < repetitions; ++r) {
+    const auto start = clock_type::now();
+    dev.enqueue(kernel, global, cl::NDRange(group));
+    dev.queue.finish();
+    times.push_back(seconds_since(start));
+  }
+  return 2.0 * 16.0 * static_cast<double>(cells) / median(times);
+}
+
+/// A wavy height field of at least `triangles` triangles: a stand-in for a large scanned or modelled mesh.
+Scene generated_mesh(int triangles) {
+  const int n = static_cast<int>(std::ceil(std::sqrt(triangles / 2.0)));
+  Scene scene;
+  scene.name = "generated height field";
+  scene.materials.push_back({"default", glm::vec3(0.8f)});
+  for (int j = 0; j <= n; ++j) {
+    for (int i = 0; i <= n; ++i) {
+      const float x = static_cast<float>(i) / static_cast<float>(n);
+      const float z = static_cast<float>(j) / static_cast<float>(n);
+      scene.positions.emplace_back(x * 10.0f, 1.0f + 0.8f * std::sin(x * 17.0f) * std::cos(z * 13.0f), z * 10.0f);
+    }
+  }
+  for (int j = 0; j < n; ++j) {
+    for (int i = 0; i < n; ++i) {
+      const auto a = static_cast<std::uint32_t>(i + (n + 1) * j);
+      const auto b = a + 1;
+      const auto c = a + static_cast<std::uint32_t>(n + 1);
+      const auto d = c + 1;
+      scene.indices.insert(scene.indices.end(), {a, b, d, a, d, c});
+      scene.triangle_material.insert(scene.triangle_material.end(), {0, 0});
+    }
+  }
+  return scene;
+}
+
+struct Options {
+  int platform = -1;
+  int device = -1;
+  bool quick = false;
+  bool large = false;
+  std::string json;
+};
+
+nlohmann::json result_json(const SimulationParams& p, const glm::ivec3& dims, int lights, int updates, const Timing& t,
+                           double copy_bytes_per_second) {
+  const double cells = static_cast<double>(dims.x) * dims.y * dims.z;
+  const double rate = cells / t.wall_seconds_per_update;
+  const double bytes = bytes_per_cell_update(p);
+  return {{"kernel", to_string(p.kernel)},
+          {"neighbours", p.neighbours},
+          {"storage", to_string(p.storage)},
+          {"visibility", p.visibility},
+          {"grid", {dims.x, dims.y, dims.z}},
+          {"lights", lights},
+          {"updates", updates},
+          {"seconds", t.wall_seconds_per_update * updates},
+          {"seconds_per_update", t.wall_seconds_per_update},
+          {"device_seconds_per_update", t.device_seconds_per_update},
+          {"cell_updates_per_s", rate},
+          {"bytes_per_cell_update", bytes},
+          {"achieved_bytes_per_s", rate * bytes},
+          {"roofline_fraction", rate * bytes / copy_bytes_per_second}};
+}
+
+int run(const Options& o) {
+  Device device = Device::open(o.platform >= 0 || o.device >= 0 ? DeviceSelection{o.platform, o.device}
+                                                                : device_selection_from_env());
+  const DeviceInfo& info = device.info();
+  const int big = o.large ? 512 : 256;
+  const int repetitions = o.quick ? 3 : 5;
+
+  std::vector<int> sizes = o.quick ? std::vector<int>{64, 128, 256} : std::vector<int>{32, 64, 128, 256};
+  if (o.large) sizes.push_back(512);
+
+  // Which variants run at which sizes: everything at 64^3; the headline variant (contribution, 6, float/half)
+  // at every size; the full matrix at every size unless --quick.
+  struct Case {
+    SimulationParams params;
+    int size;
+  };
+  std::vector<Case> cases;
+  for (int size : sizes) {
+    for (KernelKind kernel : {KernelKind::Blur, KernelKind::Contribution, KernelKind::Final}) {
+      for (int neighbours : {6, 18, 26}) {
+        for (Storage storage : {Storage::Float, Storage::Half}) {
+          for (bool visibility : {false, true}) {
+            const bool headline = kernel == KernelKind::Contribution && neighbours == 6 && !visibility;
+            if (o.quick && size != 64 && !headline) continue;
+            if (o.quick && size == 64 && visibility && neighbours != 6) continue;
+            SimulationParams p;
+            p.kernel = kernel;
+            p.neighbours = neighbours;
+            p.preservation = kernel == KernelKind::Blur ? 1.0f : 0.99f;
+            p.storage = storage;
+            p.visibility = visibility;
+            cases.push_back({p, size});
+          }
+        }
+      }
+    }
+  }
+  const std::vector<int> light_counts = {1, 16, 256, 4096};
+  Progress progress(static_cast<int>(cases.size() + light_counts.size() + sizes.size() * 2 + 6));
+
+  progress.step("copy kernel");
+  const std::size_t copy_cells = static_cast<std::size_t>(big) * big * big;
+  device.impl().check_allocation("the copy kernel", copy_cells * 16, copy_cells * 32);
+  const double copy = copy_bandwidth(device, copy_cells, repetitions);
+
+  nlohmann::json results = nlohmann::json::array();
+  std::vector<BenchScene> scenes;
+  for (int size : sizes) scenes.push_back(cornell_scene(glm::ivec3(size)));
+  const auto scene_of = [&](int size) -> const BenchScene& {
+    return scenes[static_cast<std::size_t>(std::find(sizes.begin(), sizes.end(), size) - sizes.begin())];
+  };
+  const auto updates_for = [&](int size) { return size >= 256 ? (o.quick ? 3 : 5) : size >= 128 ? 10 : 40; };
+
+  std::printf("device: %s (%s, driver %s, %u compute units)\n", info.name.c_str(), info.platform_name.c_str(),
+              info.driver_version.c_str(), info.compute_units);
+  std::printf("copy bandwidth (%d^3 float4 buffers): %.2f GB/s\n\n", big, copy / 1e9);
+  std::printf("%-13s %3s %-5s %-3s %9s %12s %12s %9s %8s %9s\n", "kernel", "nb", "store", "vis", "grid", "ms/update",
+              "device ms", "Mcell/s", "B/cell", "roofline");
+  for (const Case& c : cases) {
+    progress.step(to_string(c.params.kernel) + " " + std::to_string(c.params.neighbours) + " " + to_string(c.params.storage) +
+                  (c.params.visibility ? " visibility " : " ") + std::to_string(c.size) + "^3");
+    const BenchScene& s = scene_of(c.size);
+    Simulation::check_fits(device, s.grid, c.params);
+    Simulation sim(device, s.grid, s.solid, c.params);
+    sim.set_lights(s.lights);
+    sim.reset();
+    const int updates = updates_for(c.size);
+    const Timing t = time_simulation(sim, updates, repetitions);
+    const nlohmann::json r = result_json(c.params, s.grid.dims, static_cast<int>(s.lights.size()), updates, t, copy);
+    results.push_back(r);
+    std::printf("%-13s %3d %-5s %-3s %6d^3 %12.3f %12.3f %9.1f %8.0f %9.3f\n", to_string(c.params.kernel).c_str(),
+                c.params.neighbours, to_string(c.params.storage).c_str(), c.params.visibility ? "yes" : "no", c.size,
+                t.wall_seconds_per_update * 1e3, t.device_seconds_per_update * 1e3,
+                r["cell_updates_per_s"].get<double>() / 1e6, r["bytes_per_cell_update"].get<double>(),
+                r["roofline_fraction"].get<double>());
+  }
+
+  // Light-count sweep: the same grid and kernel, 1 to 4096 lights.
+  const int sweep_size = 128;
+  nlohmann::json light_sweep = nlohmann::json::array();
+  std::printf("\nlight count (contribution, 6, float, %d^3):\n", sweep_size);
+  double one_light = 0.0;
+  for (int count : light_counts) {
+    progress.step(std::to_string(count) + " lights");
+    const BenchScene& s = scene_of(sweep_size);
+    SimulationParams p;
+    p.kernel = KernelKind::Contribution;
+    p.neighbours = 6;
+    Simulation sim(device, s.grid, s.solid, p);
+    sim.set_lights(random_lights(s, count));
+    sim.reset();
+    const Timing t = time_simulation(sim, updates_for(sweep_size), repetitions);
+    if (count == 1) one_light = t.wall_seconds_per_update;
+    nlohmann::json r = result_json(p, s.grid.dims, count, updates_for(sweep_size), t, copy);
+    r["cost_vs_one_light"] = t.wall_seconds_per_update / one_light;
+    light_sweep.push_back(r);
+    results.push_back(r);
+    std::printf("  %5d lights: %8.3f ms/update, %.3fx one light\n", count, t.wall_seconds_per_update * 1e3,
+                t.wall_seconds_per_update / one_light);
+  }
+
+  // The thesis's workloads: its CPU real-time limit and its 8800 GTX figure, 9 updates per frame.
+  nlohmann::json thesis = nlohmann::json::array();
+  std::printf("\nthesis workloads (9 updates per frame):\n");
+  for (const glm::ivec3 dims : {glm::ivec3(64, 32, 64), glm::ivec3(128, 64, 128)}) {
+    for (Storage storage : {Storage::Float, Storage::Half}) {
+      progress.step("thesis workload");
+      const BenchScene s = cornell_scene(dims);
+      SimulationParams p;
+      p.kernel = KernelKind::Contribution;
+      p.neighbours = 6;
+      p.storage = storage;
+      Simulation sim(device, s.grid, s.solid, p);
+      sim.set_lights(s.lights);
+      sim.reset();
+      sim.step(9);
+      sim.finish();
+      const int frames = o.quick ? 10 : 30;
+      std::vector<double> frame_times;
+      for (int f = 0; f < frames; ++f) {
+        const auto start = clock_type::now();
+        sim.step(9);
+        sim.finish();
+        frame_times.push_back(seconds_since(start));
+      }
+      const double frame = median(frame_times);
+      const double cells = static_cast<double>(dims.x) * dims.y * dims.z;
+      thesis.push_back({{"grid", {dims.x, dims.y, dims.z}}, {"storage", to_string(storage)}, {"kernel", "contribution"},
+                        {"neighbours", 6}, {"updates_per_frame", 9}, {"cell_updates_per_frame", cells * 9},
+                        {"frame_seconds", frame}, {"frames_per_second", 1.0 / frame}});
+      std::printf("  %dx%dx%d %-5s: %8.2f ms/frame, %7.1f frames/s (%.0f cell updates/frame)\n", dims.x, dims.y, dims.z,
+                  to_string(storage).c_str(), frame * 1e3, 1.0 / frame, cells * 9);
+    }
+  }
+
+  // Peers on the same machine, same grids: the plain C++ reference and the OpenMP implementation.
+  nlohmann::json references = nlohmann::json::array();
+  std::printf("\npeers (contribution, 6 neighbours, float):\n");
+  for (int size : sizes) {
+    const BenchScene& s = scene_of(size);
+    SimulationParams p;
+    p.kernel = KernelKind::Contribution;
+    p.neighbours = 6;
+    progress.step("C++ reference " + std::to_string(size) + "^3");
+    ReferenceSimulation ref(s.grid, s.solid, p);
+    ref.set_lights(s.lights);
+    ref.reset();
+    std::vector<double> ref_times;
+    const int ref_updates = size >= 256 ? 1 : size >= 128 ? 2 : 5;
+    for (int r = 0; r < (o.quick ? 1 : 3); ++r) {
+      const auto start = clock_type::now();
+      ref.step(ref_updates);
+      ref_times.push_back(seconds_since(start) / ref_updates);
+    }
+    progress.step("OpenMP peer " + std::to_string(size) + "^3");
+    OpenMpPeer peer(s.grid.dims, s.solid, p.preservation);
+    for (const LightPlacement& l : place_lights(s.grid, s.solid, s.lights)) {
+      if (l.injected) peer.set_source(l.cell, l.color);
+    }
+    peer.step();
+    std::vector<double> peer_times;
+    const int peer_updates = updates_for(size);
+    for (int r = 0; r < repetitions; ++r) {
+      const auto start = clock_type::now();
+      for (int u = 0; u < peer_updates; ++u) peer.step();
+      peer_times.push_back(seconds_since(start) / peer_updates);
+    }
+    double opencl = 0.0;
+    for (const auto& r : results) {
+      if (r["kernel"] == "contribution" && r["neighbours"] == 6 && r["storage"] == "float" && r["visibility"] == false &&
+          r["grid"][0] == size && r["lights"] == 1) {
+        opencl = r["seconds_per_update"].get<double>();
+        break;
+      }
+    }
+    const double cells = static_cast<double>(size) * size * size;
+    references.push_back({{"name", "plain C++ reference"}, {"grid", {size, size, size}}, {"threads", 1},
+                          {"seconds_per_update", median(ref_times)}, {"cell_updates_per_s", cells / median(ref_times)},
+                          {"opencl_speedup", median(ref_times) / opencl}});
+    references.push_back({{"name", "OpenMP C++"}, {"grid", {size, size, size}}, {"threads", peer.threads()},
+                          {"seconds_per_update", median(peer_times)}, {"cell_updates_per_s", cells / median(peer_times)},
+                          {"opencl_speedup", median(peer_times) / opencl}});
+    std::printf("  %3d^3: reference %9.3f ms, OpenMP (%d threads) %8.3f ms, OpenCL %8.3f ms: %.2fx the reference, "
+                "%.2fx OpenMP\n",
+                size, median(ref_times) * 1e3, peer.threads(), median(peer_times) * 1e3, opencl * 1e3,
+                median(ref_times) / opencl, median(peer_times) / opencl);
+  }
+
+  // Voxelization of a large generated mesh into 256^3, on the CPU and with OpenCL.
+  progress.step("voxelization");
+  const Scene mesh = generated_mesh(250000);
+  const GridSpec vox_grid = fit_grid(mesh.bounds(), 256);
+  auto start = clock_type::now();
+  const auto cpu = voxelize_reference(mesh, vox_grid);
+  const double cpu_seconds = seconds_since(start);
+  voxelize_on_device(device, mesh, vox_grid);  // warm-up: kernel build
+  start = clock_type::now();
+  const auto gpu = voxelize_on_device(device, mesh, vox_grid);
+  const double device_seconds = seconds_since(start);
+  const nlohmann::json voxelization = {{"triangles", mesh.triangle_count()},
+                                       {"grid", {vox_grid.dims.x, vox_grid.dims.y, vox_grid.dims.z}},
+                                       {"cpu_seconds", cpu_seconds},
+                                       {"opencl_seconds", device_seconds},
+                                       {"identical", cpu == gpu}};
+  std::printf("\nvoxelization of %zu triangles into %dx%dx%d: CPU %.3f s, OpenCL %.3f s (%s)\n", mesh.triangle_count(),
+              vox_grid.dims.x, vox_grid.dims.y, vox_grid.dims.z, cpu_seconds, device_seconds,
+              cpu == gpu ? "identical" : "DIFFERENT");
+
+  if (!o.json.empty()) {
+    const nlohmann::json out = {{"device", info.name},
+                                {"platform", info.platform_name},
+                                {"driver", info.driver_version},
+                                {"compute_units", info.compute_units},
+                                {"copy_bytes_per_s", copy},
+                                {"copy_gb_per_s", copy / 1e9},
+                                {"quick", o.quick},
+                                {"results", results},
+                                {"light_sweep", light_sweep},
+                                {"thesis_workloads", thesis},
+                                {"references", references},
+                                {"voxelization", voxelization}};
+    write_file_atomic(o.json, out.dump(2) + "\n");
+  }
+  return 0;
+}
+
+}  // namespace
+}  // namespace irvol::bench
+
+int main(int argc, char** argv) {
+  irvol::bench::Options o;
+  CLI::App app{"irvol-bench: dynamic irradiance volume throughput against the device's copy bandwidth and CPU peers"};
+  app.add_option("--platform", o.platform, "OpenCL platform index (see `irvol devices`)");
+  app.add_option("--device", o.device, "device index within the platform");
+  app.add_flag("--quick", o.quick, "a reduced sweep (about a minute on 2 CPU cores)");
+  app.add_flag("--large", o.large, "also 512^3");
+  app.add_option("--json", o.json, "write every figure to this JSON file");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    return irvol::bench::run(o);
+  } catch (const irvol::Error& e) {
+    std::fprintf(stderr, "irvol-bench: error: %s\n", e.what());
+    return 1;
+  }
+}

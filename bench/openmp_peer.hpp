@@ -1,0 +1,38 @@
+// What a user would write instead of OpenCL: the contribution/final kernels in plain C++, multithreaded with
+// OpenMP and written for speed (padded grid with a solid halo so the inner loop has no bounds tests, the
+// solid mask folded into the fourth float, x-contiguous loops the compiler vectorizes).
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+namespace irvol::bench {
+
+/// A grid stored with a one-cell halo: float4 per cell, w = 1 for non-solid cells and 0 for solid and halo.
+class OpenMpPeer {
+ public:
+  OpenMpPeer(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid, float preservation);
+  /// Sets a light cell (held source), interior coordinates.
+  void set_source(const glm::ivec3& cell, const glm::vec3& color);
+  /// One update of the contribution kernel (6 neighbours) followed by the injection of the sources.
+  void step();
+  /// Light of interior cell (i, j, k).
+  glm::vec3 light(int i, int j, int k) const;
+  int threads() const;
+
+ private:
+  std::size_t index(int i, int j, int k) const {
+    return static_cast<std::size_t>(i + 1) +
+           static_cast<std::size_t>(px_) * (static_cast<std::size_t>(j + 1) + static_cast<std::size_t>(py_) * static_cast<std::size_t>(k + 1));
+  }
+  glm::ivec3 dims_;
+  int px_, py_, pz_;
+  float preservation_;
+  std::vector<float> a_, b_;  // 4 floats per padded cell
+  std::vector<float> inverse_count_;
+  std::vector<std::size_t> source_cells_;
+  std::vector<glm::vec3> source_colors_;
+};
+
+}  // namespace irvol::bench
