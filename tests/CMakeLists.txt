@@ -42,3 +42,13 @@ irvol_add_test(viewer_test viewer_test.cpp image_compare.cpp)
 target_link_libraries(viewer_test PRIVATE PkgConfig::STB)
 target_compile_definitions(viewer_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(viewer_test irvol)
+
+# Robustness (issue 7): hostile files and requests against the irvol executable, scale, long runs, injected
+# device failures.
+irvol_add_test(robustness_test robustness_test.cpp)
+target_link_libraries(robustness_test PRIVATE nlohmann_json::nlohmann_json)
+target_compile_definitions(robustness_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
+add_dependencies(robustness_test irvol)
+if(IRVOL_SANITIZE)
+  target_compile_definitions(robustness_test PRIVATE IRVOL_SANITIZED)
+endif()

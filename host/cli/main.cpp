@@ -15,7 +15,11 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help and --version exit 0 as CLI11 prints them; every real parse error is one line and status 1, as
+    // for any other refusal (CLI11's own codes, 100 and up, would look like crashes to a caller).
+    if (e.get_exit_code() == 0) return app.exit(e);
+    std::cerr << "irvol: error: " << e.what() << " (irvol --help lists the options)\n";
+    return 1;
   }
   try {
     if (app.got_subcommand("devices")) return devices();

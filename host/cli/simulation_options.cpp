@@ -1,10 +1,13 @@
 #include "simulation_options.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <iomanip>
 #include <iostream>
 #include <sstream>
+
+#include <glm/geometric.hpp>
 
 #include "irvol/error.hpp"
 #include "irvol/voxelize.hpp"
@@ -65,6 +68,36 @@ PointLight parse_light(const std::string& text, std::size_t index) {
   light.position = glm::vec3(static_cast<float>(v[0]), static_cast<float>(v[1]), static_cast<float>(v[2]));
   light.color = glm::vec3(static_cast<float>(v[3]), static_cast<float>(v[4]), static_cast<float>(v[5]));
   return light;
+}
+
+/// Refuses a scene whose every triangle has zero area (points and segments): it has no surface to voxelize.
+void check_has_area(const Scene& scene) {
+  for (std::size_t t = 0; t < scene.triangle_count(); ++t) {
+    const glm::dvec3 a(scene.positions[scene.indices[3 * t]]);
+    const glm::dvec3 b(scene.positions[scene.indices[3 * t + 1]]);
+    const glm::dvec3 c(scene.positions[scene.indices[3 * t + 2]]);
+    const glm::dvec3 n = glm::cross(b - a, c - a);
+    if (n.x != 0.0 || n.y != 0.0 || n.z != 0.0) return;
+  }
+  throw SceneError(scene.name + ": all " + std::to_string(scene.triangle_count()) +
+                   " triangles have zero area (degenerate mesh): there is no surface to voxelize");
+}
+
+/// Half storage clamps every value to 65504 (kernels/grid.clh); says so once when a light cell starts above it.
+void note_half_clamping(const PreparedSimulation& prepared) {
+  constexpr float kHalfMax = 65504.0f;
+  const Injection injection = injection_from(prepared.grid, prepared.simulation->light_placements());
+  float brightest = 0.0f;
+  std::size_t over = 0;
+  for (const glm::vec3& c : injection.colors) {
+    const float m = std::max({c.x, c.y, c.z});
+    if (m > kHalfMax) ++over;
+    brightest = std::max(brightest, m);
+  }
+  if (over == 0) return;
+  std::cerr << "irvol: note: " << over << (over == 1 ? " light cell has" : " light cells have")
+            << " a colour channel above 65504 (the brightest " << brightest
+            << "), the largest half-precision value; --storage half clamps it to 65504 (--storage float keeps it)\n";
 }
 
 double seconds_since(std::chrono::steady_clock::time_point t) {
@@ -139,8 +172,14 @@ PreparedSimulation prepare_simulation(const SimulationOptions& o) {
     for (std::size_t l = 0; l < o.lights.size(); ++l) scene.lights.push_back(parse_light(o.lights[l], l));
   }
   if (scene.triangle_count() == 0) throw SceneError(scene.name + ": the scene has no triangles to voxelize");
+  check_has_area(scene);
 
-  prepared.grid = o.grid.empty() ? fit_grid(scene.bounds(), o.resolution) : fit_grid_dims(scene.bounds(), parse_grid(o.grid));
+  try {
+    prepared.grid =
+        o.grid.empty() ? fit_grid(scene.bounds(), o.resolution) : fit_grid_dims(scene.bounds(), parse_grid(o.grid));
+  } catch (const UsageError& e) {
+    throw SceneError(scene.name + ": cannot fit a grid to the scene: " + e.what());
+  }
   Device device = Device::open(o.device.selection());
   Simulation::check_fits(device, prepared.grid, params);
 
@@ -156,6 +195,7 @@ PreparedSimulation prepare_simulation(const SimulationOptions& o) {
   for (const LightPlacement& p : prepared.simulation->light_placements()) {
     if (!p.note.empty()) std::cerr << "irvol: light " << p.light << ": " << p.note << "\n";
   }
+  if (params.storage == Storage::Half) note_half_clamping(prepared);
   return prepared;
 }
 

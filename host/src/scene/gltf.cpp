@@ -47,6 +47,9 @@ constexpr std::uint64_t kMaxSceneTriangles = std::uint64_t{1} << 26;
 constexpr std::uint64_t kMaxZeroFilledCount = std::uint64_t{1} << 20;
 // Any transform entry beyond this is an exporter bug or an attack; float positions lose all precision there.
 constexpr double kMaxTransformEntry = 1e12;
+// World coordinates beyond this are refused: fitting a grid (extent, centre, corners with padding) and mapping
+// vertices into it must stay finite in single precision, and float's range ends at 3.4e38.
+constexpr double kMaxWorldCoordinate = 1e30;
 constexpr double kUnitQuaternionTolerance = 1e-3;
 // The glTF spec's bounds for bufferView.byteStride.
 constexpr std::uint64_t kMaxByteStride = 252;
@@ -668,6 +671,15 @@ class SceneBuilder {
       const glm::vec3 p(transformed);
       if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
         fail(position_where, "vertex " + std::to_string(v) + " is not finite after the node transform");
+      }
+      if (std::fabs(transformed.x) > kMaxWorldCoordinate || std::fabs(transformed.y) > kMaxWorldCoordinate ||
+          std::fabs(transformed.z) > kMaxWorldCoordinate) {
+        std::ostringstream at;
+        at.precision(9);
+        at << "(" << transformed.x << ", " << transformed.y << ", " << transformed.z << ")";
+        fail(position_where, "vertex " + std::to_string(v) + " lies at " + at.str() +
+                                 " in world space, beyond 1e30: single-precision grid arithmetic cannot hold "
+                                 "the scene's extent there");
       }
       scene_.positions.push_back(p);
     }
