@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs the Debian bookworm packages irvol needs to build, test and run.
+# Installs the Debian bookworm packages irvol needs to build, test and run (clang-14 and its compiler-rt
+# for the libFuzzer targets; GCC's ASan and UBSan runtimes come with g++).
 # Safe to run repeatedly: it only calls apt-get when something is missing.
 set -euo pipefail
 
@@ -10,6 +11,7 @@ packages=(
   libgtest-dev python3 python3-numpy
   libopengl-dev libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri libglx-mesa0
   libglfw3-dev libimgui-dev libtinyexr-dev xvfb xauth
+  clang-14 libclang-rt-14-dev
 )
 
 missing=()

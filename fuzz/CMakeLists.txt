@@ -1,0 +1,19 @@
+# libFuzzer targets, built with clang (IRVOL_FUZZ=ON; scripts/fuzz.sh builds them into build-fuzz/). The
+# libraries are compiled with -fsanitize=fuzzer-no-link,address,undefined (the top-level CMakeLists.txt); the
+# targets link libFuzzer's main with -fsanitize=fuzzer.
+if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "IRVOL_FUZZ needs clang (CC=clang-14 CXX=clang++-14), not ${CMAKE_CXX_COMPILER_ID}")
+endif()
+
+# The glTF/GLB loader, irvol's range checks, the grid fit, the CPU voxelizer, interior fill, light placement.
+add_executable(fuzz_gltf fuzz_gltf.cpp)
+target_link_libraries(fuzz_gltf PRIVATE irvol_core irvol_warnings)
+target_link_options(fuzz_gltf PRIVATE -fsanitize=fuzzer)
+
+# The command line's option values (host/cli/simulation_options.cpp and the device options).
+add_executable(fuzz_options fuzz_options.cpp
+  ${CMAKE_SOURCE_DIR}/host/cli/simulation_options.cpp
+  ${CMAKE_SOURCE_DIR}/host/cli/cmd_devices.cpp)
+target_include_directories(fuzz_options PRIVATE ${CMAKE_SOURCE_DIR}/host/cli)
+target_link_libraries(fuzz_options PRIVATE irvol_core irvol_warnings CLI11::CLI11)
+target_link_options(fuzz_options PRIVATE -fsanitize=fuzzer)
