@@ -33,28 +33,63 @@
 //
 // The grid is padded with a solid halo (grid.clh), and each cell's fourth value is its open mask, so the
 // neighbour loop is branch-free: S accumulates v.xyz * v.w. Adding v * 1 or v * 0 is exact, so the sums equal
-// the reference's, which skips solid neighbours. The global range may be rounded up in x and y to a multiple
-// of the work-group size (PoCL has no non-uniform work-groups); those work-items return at once.
-__kernel void diffuse(__global const light_t* a, __global light_t* b, __global const uchar* flags, int nx, int ny,
-                      int nz, float preservation
-#ifdef VISIBILITY
-                      ,
-                      __global const visibility_t* vis_a, __global visibility_t* vis_b, __global const int* near_a,
-                      __global int* near_b, __global const int4* light_cells, int light_count, float threshold
+// the reference's, which skips solid neighbours.
+//
+// Each work-item updates a run of RUN = 4 cells along x with 16-wide vectors (four cells of four values):
+// explicit SIMD that PoCL maps onto AVX-512 (its work-group vectorizer leaves vector-typed code alone), and
+// GPUs read as 64-byte rows. A run that would cross the row's end falls back to update_cell one cell at a
+// time. The global range may be rounded up in x and y to a multiple of the work-group size (PoCL has no
+// non-uniform work-groups); those work-items return at once.
+#ifndef RUN
+#define RUN 4
 #endif
-) {
-  const int i = get_global_id(0);
-  const int j = get_global_id(1);
-  const int k = get_global_id(2);
-  if (i >= nx || j >= ny || k >= nz) return;
-  const long3 stride = (long3)(1, nx + 2, (long)(nx + 2) * (ny + 2));
-  const size_t c = padded_index(i, j, k, nx, ny);
 
+#ifdef VISIBILITY
+#define VISIBILITY_PARAMS                                                                                   \
+  , __global const visibility_t *vis_a, __global visibility_t *vis_b, __global const int *near_a,           \
+      __global int *near_b, __global const int4 *light_cells, int light_count, float threshold
+#define VISIBILITY_ARGS , vis_a, vis_b, near_a, near_b, light_cells, light_count, threshold
+#else
+#define VISIBILITY_PARAMS
+#define VISIBILITY_ARGS
+#endif
+
+#ifdef VISIBILITY
+// Section 5, steps 1 and 2 for cell (i, j, k) at padded index c (unless update_visibility ran before), and
+// the factor its light is scaled by: V' where V' < threshold, else 1.
+inline float visibility_factor(int i, int j, int k, size_t c, long3 stride, bool solid, __global const uchar* flags
+                               VISIBILITY_PARAMS) {
+#ifndef VISIBILITY_TWO_PASS
+  const int3 cell = (int3)(i, j, k);
+  const int nearest = nearest_light(cell, c, stride, flags, near_a, light_cells, light_count);
+  near_b[c] = nearest;
+  store_visibility(vis_b, c, cell_visibility(cell, c, stride, solid, nearest, vis_a, light_cells));
+#else
+  (void)i;
+  (void)j;
+  (void)k;
+  (void)stride;
+  (void)solid;
+  (void)flags;
+  (void)vis_a;
+  (void)near_a;
+  (void)near_b;
+  (void)light_cells;
+  (void)light_count;
+#endif
+  // The light is scaled by the V' the cell stores (half-rounded with half storage), in both variants.
+  const float visibility = load_visibility(vis_b, c);
+  return visibility < threshold ? visibility : 1.0f;
+}
+#endif
+
+// One cell, one value at a time: the definition above, for runs that cross a row's end.
+inline void update_cell(__global const light_t* a, __global light_t* b, __global const uchar* flags, int i, int j,
+                        int k, long3 stride, size_t c, float preservation VISIBILITY_PARAMS) {
   float3 sum = (float3)(0.0f);
 #ifdef KERNEL_FINAL
   int lit = 0;
 #endif
-#pragma unroll
   for (int n = 0; n < NEIGHBOURS; ++n) {
     const int3 o = NEIGHBOUR_OFFSETS[n];
     const float4 v = load_cell(a, (size_t)((long)c + o.x * stride.x + o.y * stride.y + o.z * stride.z));
@@ -63,7 +98,6 @@ __kernel void diffuse(__global const light_t* a, __global light_t* b, __global c
     lit += (v.w > 0.0f && (v.x > 0.0f || v.y > 0.0f || v.z > 0.0f)) ? 1 : 0;
 #endif
   }
-
   const uchar flag = flags[c];
   const int count = flag & FLAG_COUNT_MASK;
   const bool solid = (flag & FLAG_SOLID) != 0;
@@ -79,23 +113,74 @@ __kernel void diffuse(__global const light_t* a, __global light_t* b, __global c
   if (divisor > 0) result = sum / (float)divisor * preservation;
 #endif
 #ifdef VISIBILITY
-#ifndef VISIBILITY_TWO_PASS
-  const int3 cell = (int3)(i, j, k);
-  const int nearest = nearest_light(cell, c, stride, flags, near_a, light_cells, light_count);
-  near_b[c] = nearest;
-  store_visibility(vis_b, c, cell_visibility(cell, c, stride, solid, nearest, vis_a, light_cells));
-#else
-  (void)vis_a;
-  (void)near_a;
-  (void)near_b;
-  (void)light_cells;
-  (void)light_count;
-#endif
-  // The light is scaled by the V' the cell stores (half-rounded with half storage), in both variants.
-  const float visibility = load_visibility(vis_b, c);
-  if (visibility < threshold) result = result * visibility;
+  result = result * visibility_factor(i, j, k, c, stride, solid, flags VISIBILITY_ARGS);
 #endif
   store_cell(b, c, result, solid ? 0.0f : 1.0f);
+}
+
+// Four consecutive cells (i0 .. i0+3) as 16 values, in the same operations and order as update_cell.
+inline void update_run(__global const light_t* a, __global light_t* b, __global const uchar* flags, int i0, int j,
+                       int k, long3 stride, size_t c0, float preservation VISIBILITY_PARAMS) {
+  float16 sum = (float16)(0.0f);
+#ifdef KERNEL_FINAL
+  int4 lit = (int4)(0);
+#endif
+#pragma unroll
+  for (int n = 0; n < NEIGHBOURS; ++n) {
+    const int3 o = NEIGHBOUR_OFFSETS[n];
+    const size_t q = (size_t)((long)c0 + o.x * stride.x + o.y * stride.y + o.z * stride.z);
+    const float16 v = load_run(a, q);
+    sum += v * v.s33337777bbbbffff;
+#ifdef KERNEL_FINAL
+    const int16 positive = isgreater(v, (float16)(0.0f));
+    const int4 any = (int4)(positive.s0 | positive.s1 | positive.s2, positive.s4 | positive.s5 | positive.s6,
+                            positive.s8 | positive.s9 | positive.sa, positive.sc | positive.sd | positive.se);
+    lit -= any & isgreater(v.s37bf, (float4)(0.0f));  // relational results are -1 for true
+#endif
+  }
+  const uchar4 flag = vload4(0, flags + c0);
+  const int4 count = convert_int4(flag & (uchar4)(FLAG_COUNT_MASK));
+  const int4 solid = convert_int4(flag & (uchar4)(FLAG_SOLID)) != (int4)(0);  // -1 where solid
+#if defined(KERNEL_BLUR)
+  (void)count;
+  (void)preservation;
+  float16 result = sum / (float16)((float)NEIGHBOURS);
+#else
+#if defined(KERNEL_CONTRIBUTION)
+  const float4 divisor = convert_float4(count);
+#else
+  const float4 divisor = convert_float4(select(count, lit, solid));
+#endif
+  const float16 divisor16 = divisor.s0000111122223333;
+  float16 result = sum / divisor16 * preservation;
+  result = select(result, (float16)(0.0f), isequal(divisor16, (float16)(0.0f)));
+#endif
+#ifdef VISIBILITY
+  float4 factor;
+  factor.s0 = visibility_factor(i0, j, k, c0, stride, solid.s0 != 0, flags VISIBILITY_ARGS);
+  factor.s1 = visibility_factor(i0 + 1, j, k, c0 + 1, stride, solid.s1 != 0, flags VISIBILITY_ARGS);
+  factor.s2 = visibility_factor(i0 + 2, j, k, c0 + 2, stride, solid.s2 != 0, flags VISIBILITY_ARGS);
+  factor.s3 = visibility_factor(i0 + 3, j, k, c0 + 3, stride, solid.s3 != 0, flags VISIBILITY_ARGS);
+  result = result * factor.s0000111122223333;  // a factor of 1 is exact
+#endif
+  const float4 open = select((float4)(1.0f), (float4)(0.0f), solid);
+  result.s37bf = open;
+  store_run(b, c0, result);
+}
+
+__kernel void diffuse(__global const light_t* a, __global light_t* b, __global const uchar* flags, int nx, int ny,
+                      int nz, float preservation VISIBILITY_PARAMS) {
+  const int i0 = get_global_id(0) * RUN;
+  const int j = get_global_id(1);
+  const int k = get_global_id(2);
+  if (i0 >= nx || j >= ny || k >= nz) return;
+  const long3 stride = (long3)(1, nx + 2, (long)(nx + 2) * (ny + 2));
+  const size_t c0 = padded_index(i0, j, k, nx, ny);
+  if (i0 + RUN <= nx) {
+    update_run(a, b, flags, i0, j, k, stride, c0, preservation VISIBILITY_ARGS);
+  } else {
+    for (int i = i0; i < nx; ++i) update_cell(a, b, flags, i, j, k, stride, c0 + (size_t)(i - i0), preservation VISIBILITY_ARGS);
+  }
 }
 
 // Held sources (section 2): after the kernel has written B, each light cell is set to the summed colour of

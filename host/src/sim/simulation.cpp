@@ -65,7 +65,7 @@ std::string SimulationParams::build_options() const {
       options = "-DKERNEL_FINAL";
       break;
   }
-  options += " -DNEIGHBOURS=" + std::to_string(neighbours);
+  options += " -DNEIGHBOURS=" + std::to_string(neighbours) + " -DRUN=4";
   if (storage == Storage::Half) options += " -DSTORAGE_HALF";
   if (visibility) options += " -DVISIBILITY";
   if (visibility && visibility_two_pass) options += " -DVISIBILITY_TWO_PASS";
@@ -76,6 +76,7 @@ namespace {
 std::size_t bytes_per_cell(Storage storage) { return storage == Storage::Half ? 4 * sizeof(std::uint16_t) : 4 * sizeof(float); }
 std::size_t visibility_bytes_per_cell(Storage storage) { return storage == Storage::Half ? sizeof(std::uint16_t) : sizeof(float); }
 constexpr std::size_t kReduceGroup = 64;
+constexpr int kCellsPerWorkItem = 4;  // RUN in kernels/diffuse.cl
 constexpr std::uint8_t kFlagSolid = 0x80;  // as FLAG_SOLID and FLAG_HALO in kernels/grid.clh
 constexpr std::uint8_t kFlagHalo = 0x40;
 
@@ -97,7 +98,7 @@ glm::ivec3 work_group_for(const glm::ivec3& dims, const DeviceInfo& info) {
   }();
   if (from_environment.x > 0) return from_environment;
   if (info.is_gpu) return {32, 4, 1};
-  const int x = std::min(64, (dims.x + 15) / 16 * 16);
+  const int x = std::min(64, (dims.x + 7) / 8 * 8);
   return {x, 1, 1};
 }
 }  // namespace
@@ -237,8 +238,12 @@ struct Simulation::State {
   }
 
   void enqueue_update() {
-    const glm::ivec3 group = work_group_for(grid.dims, dev().info);
+    // diffuse updates a run of kCellsPerWorkItem cells along x per work-item; update_visibility one cell.
+    const int runs = (grid.dims.x + kCellsPerWorkItem - 1) / kCellsPerWorkItem;
+    const glm::ivec3 group = work_group_for(glm::ivec3(runs, grid.dims.y, grid.dims.z), dev().info);
     const auto round_up = [](int n, int m) { return static_cast<std::size_t>((n + m - 1) / m * m); };
+    const cl::NDRange run_range(round_up(runs, group.x), round_up(grid.dims.y, group.y),
+                                static_cast<std::size_t>(grid.dims.z));
     const cl::NDRange range(round_up(grid.dims.x, group.x), round_up(grid.dims.y, group.y),
                             static_cast<std::size_t>(grid.dims.z));
     const cl::NDRange local(static_cast<std::size_t>(group.x), static_cast<std::size_t>(group.y), 1);
@@ -271,7 +276,7 @@ struct Simulation::State {
       diffuse.setArg(12, static_cast<cl_int>(light_count));
       diffuse.setArg(13, params.visibility_threshold);
     }
-    launch(diffuse, range, local);
+    launch(diffuse, run_range, local);
     enqueue_inject(b, &vis_b, &near_b);
   }
 
