@@ -220,20 +220,22 @@ struct Simulation::State {
   /// start, where nearest lights begin as none: pass null buffers).
   void enqueue_inject(cl::Buffer& target, cl::Buffer* visibility, cl::Buffer* nearest) {
     if (injection.cells.empty()) return;
-    const cl::NDRange range(injection.cells.size());
+    // Rounded up to whole work-groups of 64: left to itself PoCL may run thousands of one-item groups.
+    const std::size_t group = 64;
+    const cl::NDRange range((injection.cells.size() + group - 1) / group * group);
     const auto count = static_cast<cl_int>(injection.cells.size());
     inject.setArg(0, target);
     inject.setArg(1, inject_cells.get());
     inject.setArg(2, inject_colors.get());
     inject.setArg(3, count);
-    launch(inject, range, cl::NullRange);
+    launch(inject, range, cl::NDRange(group));
     if (params.visibility && visibility != nullptr) {
       inject_visibility.setArg(0, *visibility);
       inject_visibility.setArg(1, *nearest);
       inject_visibility.setArg(2, inject_cells.get());
       inject_visibility.setArg(3, inject_lights.get());
       inject_visibility.setArg(4, count);
-      launch(inject_visibility, range, cl::NullRange);
+      launch(inject_visibility, range, cl::NDRange(group));
     }
   }
 
