@@ -8,7 +8,7 @@ packages=(
   cmake g++ make pkg-config
   ocl-icd-opencl-dev opencl-c-headers opencl-clhpp-headers pocl-opencl-icd clinfo
   libglm-dev libtinygltf-dev nlohmann-json3-dev libcli11-dev libstb-dev
-  libgtest-dev python3 python3-numpy
+  libgtest-dev python3 python3-numpy python3-matplotlib
   libopengl-dev libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri libglx-mesa0
   libglfw3-dev libimgui-dev libtinyexr-dev xvfb xauth
   clang-14 libclang-rt-14-dev

@@ -17,23 +17,11 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct CommandResult {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr together
-};
+using test::CommandResult;
 
 /// Runs irvol with `arguments`, with `environment` (e.g. "IRVOL_DEVICE=0.0") added to its environment.
 CommandResult run(const std::string& arguments, const std::string& environment = "") {
-  const std::string command = "env " + environment + " timeout 300 " + std::string(IRVOL_EXE) + " " + arguments + " 2>&1";
-  CommandResult result;
-  FILE* pipe = ::popen(command.c_str(), "r");
-  if (pipe == nullptr) return result;
-  std::array<char, 4096> buffer{};
-  std::size_t n = 0;
-  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
-  const int status = ::pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  return result;
+  return test::run_command("env " + environment + " " + std::string(IRVOL_EXE) + " " + arguments);
 }
 
 fs::path fresh_dir(const std::string& name) {

@@ -1,20 +1,12 @@
 // Helpers for the render and viewer tests: running irvol, reading PNGs, comparing images by tolerance.
 #pragma once
+#include "test_support.hpp"
 #include <filesystem>
 #include <string>
 
 #include "irvol/io.hpp"
 
 namespace irvol::test {
-
-/// What a command printed (stdout and stderr) and its exit code.
-struct CommandResult {
-  int exit_code = -1;
-  std::string output;
-};
-
-/// Runs `command` through the shell (with a time limit), capturing stdout and stderr together.
-CommandResult run_command(const std::string& command, int timeout_seconds = 300);
 
 /// Decodes a PNG file to 8-bit RGB; an image of width 0 when it cannot be read.
 Image read_png(const std::filesystem::path& path);

@@ -47,25 +47,11 @@ constexpr int kCommandTimeoutSeconds = 30;
 constexpr int kCommandTimeoutSeconds = 10;
 #endif
 
-struct CommandResult {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr together
-  bool timed_out() const { return exit_code == 124 || exit_code == 137; }
-};
+using test::CommandResult;
 
-/// Runs irvol with `arguments` under `timeout`, with `environment` ("A=1 B=2") added to its environment.
+/// Runs irvol with `arguments` under a time limit, with `environment` ("A=1 B=2") added to its environment.
 CommandResult run(const std::string& arguments, const std::string& environment = "") {
-  const std::string command = "env " + environment + " timeout -k 5 " + std::to_string(kCommandTimeoutSeconds) + " " +
-                              std::string(IRVOL_EXE) + " " + arguments + " 2>&1";
-  CommandResult result;
-  FILE* pipe = ::popen(command.c_str(), "r");
-  if (pipe == nullptr) return result;
-  std::array<char, 4096> buffer{};
-  std::size_t n = 0;
-  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
-  const int status = ::pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  return result;
+  return test::run_command("env " + environment + " " + std::string(IRVOL_EXE) + " " + arguments, kCommandTimeoutSeconds);
 }
 
 /// Checks a refusal: finished in time, exit status 1 (not a crash, not a sanitizer's), every `expected` piece

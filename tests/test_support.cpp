@@ -1,5 +1,10 @@
 #include "test_support.hpp"
 
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+
 #include "irvol/error.hpp"
 
 namespace irvol::test {
@@ -27,5 +32,18 @@ Devices& devices() {
 std::vector<Device>& all_devices() { return devices().devices; }
 const std::string& no_device_reason() { return devices().reason; }
 std::string shared_dir() { return IRVOL_SHARED_DIR; }
+
+CommandResult run_command(const std::string& command, int timeout_seconds) {
+  const std::string line = "timeout -k 5 " + std::to_string(timeout_seconds) + " " + command + " 2>&1";
+  CommandResult result;
+  FILE* pipe = ::popen(line.c_str(), "r");
+  if (pipe == nullptr) return result;
+  std::array<char, 4096> buffer{};
+  std::size_t n = 0;
+  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
+  const int status = ::pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  return result;
+}
 
 }  // namespace irvol::test

@@ -16,6 +16,16 @@ const std::string& no_device_reason();
 /// ../shared relative to the source tree.
 std::string shared_dir();
 
+/// What a command printed (stdout and stderr together) and its exit code (128 + signal when killed).
+struct CommandResult {
+  int exit_code = -1;
+  std::string output;
+  bool timed_out() const { return exit_code == 124 || exit_code == 137; }
+};
+
+/// Runs `command` through the shell under `timeout` (killed 5 s after it), capturing stdout and stderr.
+CommandResult run_command(const std::string& command, int timeout_seconds = 300);
+
 }  // namespace irvol::test
 
 /// Runs the body once per device; skips with the reason when there is none.
