@@ -4,6 +4,8 @@
 // half storage; device failures injected through the device layer. The hostile files are generated here, at run
 // time, into a temporary directory.
 #include <gtest/gtest.h>
+
+#include <iostream>
 #include <unistd.h>
 
 #include <algorithm>
@@ -576,7 +578,13 @@ TEST(LongRun, TenThousandUpdatesOfHdrLightStayFiniteAndInRangeWithoutGrowingMemo
         EXPECT_EQ(sim.updates_run(), 10000);
         EXPECT_EQ(largest, limit) << "the brightest cell holds the source (clamped to 65504 in half storage)";
         const std::size_t growth = resident_bytes() > resident_after_first ? resident_bytes() - resident_after_first : 0;
+#if defined(__SANITIZE_ADDRESS__)
+        // AddressSanitizer keeps freed memory in its quarantine (256 MiB by default), so resident memory grows
+        // with every download here whatever irvol does; the normal build makes this check.
+        std::cout << "resident memory grew by " << growth << " bytes; not checked under AddressSanitizer\n";
+#else
         EXPECT_LT(growth, std::size_t{16} << 20) << "resident memory grew by " << growth << " bytes over 9,000 updates";
+#endif
       }
     }
   }
