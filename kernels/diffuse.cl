@@ -174,7 +174,7 @@ __kernel void diffuse(__global const light_t* a, __global light_t* b, __global c
   const int j = get_global_id(1);
   const int k = get_global_id(2);
   if (i0 >= nx || j >= ny || k >= nz) return;
-  const long3 stride = (long3)(1, nx + 2, (long)(nx + 2) * (ny + 2));
+  const long3 stride = padded_strides(nx, ny);
   const size_t c0 = padded_index(i0, j, k, nx, ny);
   if (i0 + RUN <= nx) {
     update_run(a, b, flags, i0, j, k, stride, c0, preservation VISIBILITY_ARGS);
@@ -208,7 +208,7 @@ __kernel void update_visibility(__global const uchar* flags, int nx, int ny, int
   const int j = get_global_id(1);
   const int k = get_global_id(2);
   if (i >= nx || j >= ny || k >= nz) return;
-  const long3 stride = (long3)(1, nx + 2, (long)(nx + 2) * (ny + 2));
+  const long3 stride = padded_strides(nx, ny);
   const size_t c = padded_index(i, j, k, nx, ny);
   const int3 cell = (int3)(i, j, k);
   const int nearest = nearest_light(cell, c, stride, flags, near_a, light_cells, light_count);

@@ -80,8 +80,12 @@ constexpr int kCellsPerWorkItem = 4;  // RUN in kernels/diffuse.cl
 constexpr std::uint8_t kFlagSolid = 0x80;  // as FLAG_SOLID and FLAG_HALO in kernels/grid.clh
 constexpr std::uint8_t kFlagHalo = 0x40;
 
+// As HALO_X and padded_pitch() in kernels/grid.clh: rows start on 64-byte boundaries for the 4-cell runs.
+constexpr std::size_t kHaloX = 4;
+std::size_t padded_pitch(int nx) { return (static_cast<std::size_t>(nx) + kHaloX + 1 + 3) / 4 * 4; }
+
 std::size_t padded_cell_count(const glm::ivec3& dims) {
-  return static_cast<std::size_t>(dims.x + 2) * static_cast<std::size_t>(dims.y + 2) * static_cast<std::size_t>(dims.z + 2);
+  return padded_pitch(dims.x) * static_cast<std::size_t>(dims.y + 2) * static_cast<std::size_t>(dims.z + 2);
 }
 
 /// The work-group of the update kernels: x-contiguous rows, which PoCL vectorizes across work-items and GPUs
@@ -152,7 +156,6 @@ struct Simulation::State {
   cl::CommandQueue& queue() const { return dev().queue; }
   std::size_t cells() const { return grid.cell_count(); }
   /// The stored grid has a one-cell halo (kernels/grid.clh): (nx+2)(ny+2)(nz+2) cells.
-  glm::ivec3 padded_dims() const { return grid.dims + glm::ivec3(2); }
   std::size_t padded_cells() const { return padded_cell_count(grid.dims); }
   std::size_t padded(std::size_t interior) const {
     const auto nx = static_cast<std::size_t>(grid.dims.x);
@@ -160,7 +163,7 @@ struct Simulation::State {
     const std::size_t i = interior % nx;
     const std::size_t j = (interior / nx) % ny;
     const std::size_t k = interior / (nx * ny);
-    return (i + 1) + (nx + 2) * ((j + 1) + (ny + 2) * (k + 1));
+    return (i + kHaloX) + padded_pitch(grid.dims.x) * ((j + 1) + (ny + 2) * (k + 1));
   }
   std::size_t light_bytes() const { return padded_cells() * bytes_per_cell(params.storage); }
 
@@ -462,7 +465,7 @@ struct Simulation::State {
 void Simulation::check_fits(const Device& device, const GridSpec& grid, const SimulationParams& params) {
   // In double: a grid whose cell count overflows 64 bits must still be refused with a sensible message.
   // The stored grid has a one-cell halo on every side.
-  const double cells = (static_cast<double>(grid.dims.x) + 2.0) * (static_cast<double>(grid.dims.y) + 2.0) *
+  const double cells = (static_cast<double>(grid.dims.x) + kHaloX + 4.0) * (static_cast<double>(grid.dims.y) + 2.0) *
                        (static_cast<double>(grid.dims.z) + 2.0);
   const double light = cells * static_cast<double>(bytes_per_cell(params.storage));
   const double visibility =
