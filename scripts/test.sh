@@ -9,7 +9,11 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/build.sh"
-(cd "${IRVOL_BUILD_DIR:-$root/build}" && ctest --output-on-failure "$@")
+build="${IRVOL_BUILD_DIR:-$root/build}"
+(cd "$build" && ctest --output-on-failure "$@")
+# Each step stops the script on a failure (set -e), so reaching the end means every count below passed.
+count_tests() { (cd "$1" && ctest -N "${@:2}" | sed -n 's/^Total Tests: //p'); }
+passed=$(count_tests "$build" "$@")
 
 if [ "${IRVOL_TEST_SANITIZE:-1}" != 0 ]; then
   asan="$root/build-asan"
@@ -23,8 +27,11 @@ if [ "${IRVOL_TEST_SANITIZE:-1}" != 0 ]; then
   # (The fuzz targets, which run no OpenCL, keep leak detection on.)
   (cd "$asan" && ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=0:abort_on_error=1}" \
      UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}" ctest --output-on-failure "$@")
+  passed=$((passed + $(count_tests "$asan" "$@")))
 fi
 
 if [ "${IRVOL_TEST_FUZZ:-1}" != 0 ]; then
   "$root/scripts/fuzz.sh" "${IRVOL_FUZZ_SECONDS:-5}"
+  passed=$((passed + 2))  # the two fuzz targets, each a bounded run without findings
 fi
+echo "test.sh: $passed passed, 0 failed"
