@@ -77,7 +77,7 @@ int main(int argc, char** argv) {
         double seconds[3] = {};
         for (int variant = 0; variant < 3; ++variant) {
           params.visibility = variant > 0;
-          params.visibility_two_pass = variant == 2;
+          params.visibility_two_pass = variant == 2;  // variant 1: fused
           irvol::Simulation sim(device, grid, solid, params);
           sim.set_lights(lights);
           sim.reset();

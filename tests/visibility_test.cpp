@@ -53,7 +53,8 @@ TEST(Visibility, EveryVariantMatchesReferenceOnRandomMasks) {
       for (int neighbours : {6, 26}) {
         for (Storage storage : {Storage::Float, Storage::Half}) {
           for (float threshold : {0.5f, 1.0f}) {
-            const SimulationParams params = visibility_params(kernel, neighbours, kernel == KernelKind::Blur ? 1.0f : 0.97f, storage, threshold);
+            SimulationParams params = visibility_params(kernel, neighbours, kernel == KernelKind::Blur ? 1.0f : 0.97f, storage, threshold);
+            params.visibility_two_pass = neighbours == 6;  // both variants against the reference
             Simulation sim(device, grid, mask, params);
             ReferenceSimulation ref(grid, mask, params);
             sim.set_lights(lights);
@@ -276,13 +277,14 @@ TEST(Visibility, SwitchingTheExtensionAtRunTimeMatchesReference) {
   }
 }
 
-TEST(Visibility, TwoPassVariantGivesTheSameResultsAsTheFusedKernel) {
+TEST(Visibility, FusedVariantGivesTheSameResultsAsTheTwoPassKernels) {
   const GridSpec grid = test::unit_grid({12, 10, 9});
   const auto mask = test::random_mask(grid, 0.25, 41);
   const auto lights = test::random_lights(grid, 19);
   IRVOL_FOR_EACH_DEVICE(device) {
     for (Storage storage : {Storage::Float, Storage::Half}) {
       SimulationParams fused = visibility_params(KernelKind::Final, 26, 0.97f, storage, 0.7f);
+      fused.visibility_two_pass = false;
       SimulationParams two_pass = fused;
       two_pass.visibility_two_pass = true;
       Simulation a(device, grid, mask, fused);

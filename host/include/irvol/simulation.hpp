@@ -35,9 +35,9 @@ struct SimulationParams {
   /// The cell visibility extension (METHOD.md section 5): light is scaled by V where V < threshold.
   bool visibility = false;
   float visibility_threshold = 0.5f;  ///< in [0, 1]; 0 leaves the light unchanged, 1 scales all hidden light
-  /// Run the extension as its own kernel before the diffusion kernel instead of fused into it (same results;
-  /// for measuring which is faster on a device).
-  bool visibility_two_pass = false;
+  /// Run the extension as its own kernel before the diffusion kernel (the default: on PoCL it measured 0.71x to
+  /// 0.83x the time of the fused kernel, irvol-bench-visibility) or, when false, fused into it. Same results.
+  bool visibility_two_pass = true;
 
   /// Throws UsageError naming the bad value.
   void validate() const;
