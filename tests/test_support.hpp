@@ -1,5 +1,6 @@
 // Helpers shared by the tests: every OpenCL device present, and paths to shared data.
 #pragma once
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -15,6 +16,22 @@ const std::string& no_device_reason();
 
 /// ../shared relative to the source tree.
 std::string shared_dir();
+
+/// A fresh directory under the system's temporary directory, removed with everything in it on destruction.
+class TempDir {
+ public:
+  /// `name` becomes part of the directory's name, which is unique per process and call.
+  explicit TempDir(const std::string& name = "test");
+  ~TempDir();
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const std::filesystem::path& path() const { return path_; }
+  /// Writes `bytes` to `name` inside the directory (creating subdirectories) and returns the full path.
+  std::filesystem::path write(const std::string& name, const std::string& bytes) const;
+
+ private:
+  std::filesystem::path path_;
+};
 
 /// What a command printed (stdout and stderr together) and its exit code (128 + signal when killed).
 struct CommandResult {
