@@ -49,18 +49,14 @@ TEST(Kernels, EveryVariantMatchesReferenceOnRandomMasks) {
   IRVOL_FOR_EACH_DEVICE(device) {
     for (const SimulationParams& params : all_variants()) {
       SCOPED_TRACE(device.info().name + " " + describe(params));
-      Simulation sim(device, grid, mask, params);
-      ReferenceSimulation ref(grid, mask, params);
-      sim.set_lights(lights);
-      ref.set_lights(lights);
-      sim.reset();
-      ref.reset();
+      test::Lockstep both(device, grid, mask, params, lights);
+      Simulation& sim = both.sim;
+      ReferenceSimulation& ref = both.ref;
       // The first update's change is compared too (METHOD.md section 4).
       const float sim_change = sim.step_measuring_change();
       const float ref_change = ref.step_measuring_change();
       EXPECT_NEAR(sim_change, ref_change, tolerance_for(params.storage) * std::max(1.0f, ref_change));
-      sim.step(59);
-      ref.step(59);
+      both.step(59);
       const auto got = sim.download_light();
       const auto want = ref.light_flat();
       ASSERT_EQ(got.size(), want.size());
@@ -82,19 +78,14 @@ TEST(Kernels, MovingLightsMatchReference) {
       params.neighbours = 18;
       params.preservation = 0.97f;
       params.storage = storage;
-      Simulation sim(device, grid, mask, params);
-      ReferenceSimulation ref(grid, mask, params);
       std::vector<PointLight> lights = test::random_lights(grid, 5);
-      sim.set_lights(lights);
-      ref.set_lights(lights);
-      sim.reset();
-      ref.reset();
+      test::Lockstep both(device, grid, mask, params, lights);
+      Simulation& sim = both.sim;
+      ReferenceSimulation& ref = both.ref;
       for (int move = 0; move < 6; ++move) {
         for (PointLight& l : lights) l.position += glm::vec3(1.3f, -0.4f, 0.7f);
-        sim.set_lights(lights);
-        ref.set_lights(lights);
-        sim.step(7);
-        ref.step(7);
+        both.set_lights(lights);
+        both.step(7);
       }
       EXPECT_LE(test::max_relative_difference(sim.download_light(), ref.light_flat()), tolerance_for(storage))
           << device.info().name << " " << to_string(storage);
@@ -109,28 +100,20 @@ TEST(Kernels, SwitchingParametersAtRunTimeMatchesReference) {
   IRVOL_FOR_EACH_DEVICE(device) {
     SimulationParams params;
     params.kernel = KernelKind::Contribution;
-    Simulation sim(device, grid, mask, params);
-    ReferenceSimulation ref(grid, mask, params);
-    sim.set_lights(lights);
-    ref.set_lights(lights);
-    sim.reset();
-    ref.reset();
-    sim.step(10);
-    ref.step(10);
+    test::Lockstep both(device, grid, mask, params, lights);
+    Simulation& sim = both.sim;
+    ReferenceSimulation& ref = both.ref;
+    both.step(10);
     params.kernel = KernelKind::Final;
     params.neighbours = 26;
     params.storage = Storage::Half;
-    sim.set_params(params);
-    ref.set_params(params);
-    sim.step(10);
-    ref.step(10);
+    both.set_params(params);
+    both.step(10);
     params.kernel = KernelKind::Blur;
     params.neighbours = 6;
     params.storage = Storage::Float;
-    sim.set_params(params);
-    ref.set_params(params);
-    sim.step(10);
-    ref.step(10);
+    both.set_params(params);
+    both.step(10);
     EXPECT_LE(test::max_relative_difference(sim.download_light(), ref.light_flat()), tolerance_for(Storage::Half));
   }
 }

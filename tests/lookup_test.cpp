@@ -104,14 +104,10 @@ TEST(Lookup, DeviceMatchesReferenceAtRandomPoints) {
     for (Storage storage : {Storage::Float, Storage::Half}) {
       SimulationParams params;
       params.storage = storage;
-      Simulation sim(device, grid, mask, params);
-      ReferenceSimulation ref(grid, mask, params);
-      sim.set_lights(lights);
-      ref.set_lights(lights);
-      sim.reset();
-      ref.reset();
-      sim.step(20);
-      ref.step(20);
+      test::Lockstep both(device, grid, mask, params, lights);
+      Simulation& sim = both.sim;
+      ReferenceSimulation& ref = both.ref;
+      both.step(20);
       for (bool normal_aware : {false, true}) {
         LookupOptions options;
         options.normal_aware = normal_aware;

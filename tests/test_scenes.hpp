@@ -7,7 +7,9 @@
 #include <glm/gtc/matrix_transform.hpp>
 
 #include "irvol/grid.hpp"
+#include "irvol/reference.hpp"
 #include "irvol/scene.hpp"
+#include "irvol/simulation.hpp"
 
 namespace irvol::test {
 
@@ -71,5 +73,31 @@ inline double max_relative_difference(const std::vector<float>& a, const std::ve
   }
   return worst / scale;
 }
+
+/// A device simulation and the C++ reference driven in lockstep: same grid, mask, parameters and lights,
+/// both started; the tests then compare their light.
+struct Lockstep {
+  Simulation sim;
+  ReferenceSimulation ref;
+  Lockstep(Device& device, const GridSpec& grid, const std::vector<std::uint8_t>& mask, const SimulationParams& params,
+           const std::vector<PointLight>& lights)
+      : sim(device, grid, mask, params), ref(grid, mask, params) {
+    set_lights(lights);
+    sim.reset();
+    ref.reset();
+  }
+  void set_lights(const std::vector<PointLight>& lights) {
+    sim.set_lights(lights);
+    ref.set_lights(lights);
+  }
+  void set_params(const SimulationParams& params) {
+    sim.set_params(params);
+    ref.set_params(params);
+  }
+  void step(int updates) {
+    sim.step(updates);
+    ref.step(updates);
+  }
+};
 
 }  // namespace irvol::test

@@ -55,14 +55,10 @@ TEST(Visibility, EveryVariantMatchesReferenceOnRandomMasks) {
           for (float threshold : {0.5f, 1.0f}) {
             SimulationParams params = visibility_params(kernel, neighbours, kernel == KernelKind::Blur ? 1.0f : 0.97f, storage, threshold);
             params.visibility_two_pass = neighbours == 6;  // both variants against the reference
-            Simulation sim(device, grid, mask, params);
-            ReferenceSimulation ref(grid, mask, params);
-            sim.set_lights(lights);
-            ref.set_lights(lights);
-            sim.reset();
-            ref.reset();
-            sim.step(50);
-            ref.step(50);
+            test::Lockstep both(device, grid, mask, params, lights);
+            Simulation& sim = both.sim;
+            ReferenceSimulation& ref = both.ref;
+            both.step(50);
             expect_same(sim, ref, storage,
                         device.info().name + " " + to_string(kernel) + "/" + std::to_string(neighbours) + "/" +
                             to_string(storage) + "/T=" + std::to_string(threshold));
@@ -79,20 +75,15 @@ TEST(Visibility, MovingLightsMatchReference) {
   IRVOL_FOR_EACH_DEVICE(device) {
     for (Storage storage : {Storage::Float, Storage::Half}) {
       const SimulationParams params = visibility_params(KernelKind::Final, 6, 0.98f, storage, 0.5f);
-      Simulation sim(device, grid, mask, params);
-      ReferenceSimulation ref(grid, mask, params);
       std::vector<PointLight> lights = test::random_lights(grid, 8);
-      sim.set_lights(lights);
-      ref.set_lights(lights);
-      sim.reset();
-      ref.reset();
+      test::Lockstep both(device, grid, mask, params, lights);
+      Simulation& sim = both.sim;
+      ReferenceSimulation& ref = both.ref;
       for (int move = 0; move < 6; ++move) {
         for (PointLight& l : lights) l.position += glm::vec3(1.1f, 0.6f, -0.8f);
         if (move == 3) lights.pop_back();  // a shorter light list leaves stale indices behind
-        sim.set_lights(lights);
-        ref.set_lights(lights);
-        sim.step(9);
-        ref.step(9);
+        both.set_lights(lights);
+        both.step(9);
       }
       expect_same(sim, ref, storage, device.info().name + " " + to_string(storage));
     }
@@ -106,14 +97,10 @@ TEST(Visibility, SeveralLightsInOneCellPickTheLowestIndex) {
                                           test::light_at_cell({5, 5, 5}, {0, 0, 1})};
   IRVOL_FOR_EACH_DEVICE(device) {
     const SimulationParams params = visibility_params(KernelKind::Contribution, 6, 0.9f, Storage::Float, 0.5f);
-    Simulation sim(device, grid, mask, params);
-    ReferenceSimulation ref(grid, mask, params);
-    sim.set_lights(lights);
-    ref.set_lights(lights);
-    sim.reset();
-    ref.reset();
-    sim.step(30);
-    ref.step(30);
+    test::Lockstep both(device, grid, mask, params, lights);
+    Simulation& sim = both.sim;
+    ReferenceSimulation& ref = both.ref;
+    both.step(30);
     const auto nearest = sim.download_nearest();
     EXPECT_EQ(nearest[grid.index(5, 5, 5)], 1);
     EXPECT_EQ(nearest[grid.index(6, 6, 6)], 1);
@@ -254,25 +241,17 @@ TEST(Visibility, SwitchingTheExtensionAtRunTimeMatchesReference) {
   IRVOL_FOR_EACH_DEVICE(device) {
     SimulationParams params = visibility_params(KernelKind::Final, 6, 0.97f, Storage::Float, 0.5f);
     params.visibility = false;
-    Simulation sim(device, grid, mask, params);
-    ReferenceSimulation ref(grid, mask, params);
-    sim.set_lights(lights);
-    ref.set_lights(lights);
-    sim.reset();
-    ref.reset();
-    sim.step(10);
-    ref.step(10);
+    test::Lockstep both(device, grid, mask, params, lights);
+    Simulation& sim = both.sim;
+    ReferenceSimulation& ref = both.ref;
+    both.step(10);
     params.visibility = true;
-    sim.set_params(params);
-    ref.set_params(params);
-    sim.step(10);
-    ref.step(10);
+    both.set_params(params);
+    both.step(10);
     params.storage = Storage::Half;
     params.visibility_threshold = 0.8f;
-    sim.set_params(params);
-    ref.set_params(params);
-    sim.step(10);
-    ref.step(10);
+    both.set_params(params);
+    both.step(10);
     expect_same(sim, ref, Storage::Half, device.info().name);
   }
 }
