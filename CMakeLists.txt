@@ -34,6 +34,8 @@ find_package(TinyGLTF REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PkgConfig REQUIRED)
+find_package(embree 3 REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 if(IRVOL_SANITIZE OR IRVOL_FUZZ)
   # Third-party code: no warnings flags of ours. Debian's header with its default options (stb_image from libstb).
@@ -82,12 +84,17 @@ add_library(irvol_core STATIC
   host/src/reference/reference.cpp
   host/src/io/io.cpp
   host/src/io/png.cpp
+  host/src/radiosity/raycaster.cpp
+  host/src/radiosity/radiosity.cpp
+  host/src/radiosity/compare.cpp
+  host/src/radiosity/picture.cpp
   ${IRVOL_EMBEDDED_KERNELS_CPP}
 )
 target_include_directories(irvol_core PUBLIC host/include PRIVATE host/src)
 target_link_libraries(irvol_core
   PUBLIC glm::glm
-  PRIVATE irvol_warnings OpenCL::OpenCL OpenCL::HeadersCpp ${IRVOL_TINYGLTF} nlohmann_json::nlohmann_json PkgConfig::STB)
+  PRIVATE irvol_warnings OpenCL::OpenCL OpenCL::HeadersCpp ${IRVOL_TINYGLTF} nlohmann_json::nlohmann_json PkgConfig::STB
+          embree OpenMP::OpenMP_CXX)
 target_compile_definitions(irvol_core PUBLIC GLM_FORCE_XYZW_ONLY)
 # The voxelizer must give the same floats as the OpenCL kernel: no contraction into FMA.
 target_compile_options(irvol_core PRIVATE -ffp-contract=off)
@@ -159,7 +166,6 @@ endif()
 # Benchmarks (bench/): measured, never asserted in tests.
 add_executable(irvol-bench-visibility bench/visibility_pass.cpp)
 target_link_libraries(irvol-bench-visibility PRIVATE irvol_core irvol_warnings)
-find_package(OpenMP REQUIRED COMPONENTS CXX)
 add_executable(irvol-bench bench/irvol_bench.cpp bench/openmp_peer.cpp)
 target_include_directories(irvol-bench PRIVATE host/src bench)
 target_link_libraries(irvol-bench PRIVATE irvol_core irvol_warnings OpenCL::OpenCL OpenCL::HeadersCpp CLI11::CLI11

@@ -11,6 +11,7 @@ packages=(
   libgtest-dev python3 python3-numpy python3-matplotlib
   libopengl-dev libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri libglx-mesa0
   libglfw3-dev libimgui-dev libtinyexr-dev xvfb xauth
+  libembree-dev
   clang-14 libclang-rt-14-dev
 )
 

@@ -1,0 +1,72 @@
+// Measuring the irradiance volume against the radiosity reference (METHOD.md section 8): the metrics of
+// `irvol compare`, and the pictures it draws by casting primary rays into the scene.
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "irvol/io.hpp"
+#include "irvol/radiosity.hpp"
+
+namespace irvol {
+
+/// How well a candidate irradiance (the volume's, in its own units) matches the reference (radiosity's).
+struct ComparisonMetrics {
+  /// The one global scale s minimising sum over patches of area * |s V - R|^2 (all channels).
+  double scale = 0.0;
+  /// sqrt(sum area |s V - R|^2 / sum area |R|^2), over every patch.
+  double relative_rmse = 0.0;
+  /// The same over the patches without direct light (mask), with the global scale s.
+  double relative_rmse_unlit = 0.0;
+  /// sum over unlit patches of area * (s V summed over channels) / the same of R: 1 is right, above 1 is light
+  /// reaching where only reflected light should. NaN when the unlit patches receive nothing in the reference.
+  double leak_ratio = 0.0;
+  /// Area-weighted Pearson correlation of the per-patch mean of the three channels (scale-free).
+  double correlation = 0.0;
+  std::size_t patches = 0;
+  std::size_t unlit_patches = 0;
+};
+
+/// Computes the metrics. `unlit` marks the patches without direct light; all vectors have one entry per
+/// patch. Throws UsageError when the sizes differ or there are no patches.
+ComparisonMetrics compare_irradiance(const std::vector<float>& areas, const std::vector<glm::vec3>& reference,
+                                     const std::vector<glm::vec3>& candidate, const std::vector<bool>& unlit);
+
+/// A pinhole camera for primary rays: eye, target, up, vertical field of view.
+struct PictureCamera {
+  glm::vec3 eye{0.0f};
+  glm::vec3 target{0.0f, 0.0f, 1.0f};
+  glm::vec3 up{0.0f, 1.0f, 0.0f};
+  float fov_y_degrees = 45.0f;
+};
+
+/// What each pixel's primary ray hits: the patch (-1 for none), the world point and the patch's normal.
+struct PrimaryHits {
+  int width = 0;
+  int height = 0;
+  std::vector<std::int64_t> patch;   ///< row 0 at the top
+  std::vector<glm::vec3> points;
+  std::vector<glm::vec3> normals;
+};
+
+/// One ray through each pixel centre. Throws UsageError for image sizes outside 1..16384.
+PrimaryHits cast_primary_rays(const RayCaster& caster, const std::vector<Patch>& patches, const PictureCamera& camera,
+                              int width, int height);
+
+/// Reflected light albedo * irradiance per pixel (black where nothing is hit), exposed so that the 95th
+/// percentile of the first image's luminance maps to 0.8 before a Reinhard tone map and sRGB encoding; the
+/// same exposure for every image so that they compare. Returns the images, in the order given.
+std::vector<Image> tone_mapped_pictures(const PrimaryHits& hits, const std::vector<Patch>& patches,
+                                        const std::vector<std::vector<glm::vec3>>& irradiance_per_pixel);
+
+/// An error map: log2 of the candidate's luminance over the reference's, -2 (blue, too dark) through 0
+/// (white) to +2 (red, too bright); black where nothing is hit or both are 0.
+Image error_picture(const PrimaryHits& hits, const std::vector<glm::vec3>& reference,
+                    const std::vector<glm::vec3>& candidate);
+
+/// Images of equal height side by side, separated by a few dark pixels.
+Image side_by_side(const std::vector<Image>& images);
+
+}  // namespace irvol

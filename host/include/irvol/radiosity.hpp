@@ -1,0 +1,145 @@
+// Progressive radiosity (shooting, Cohen et al. 1988) on patches of a scene's triangles, lit by its point
+// lights: the reference the irradiance volume is measured against (METHOD.md section 8, `irvol compare`).
+//
+// Estimators, chosen so that every integral that has a closed form uses it and rays only decide visibility:
+// - Direct light: a patch's mean irradiance from a point light of intensity I is the exact area integral of
+//   I cos(theta) / r^2 over the patch divided by its area, I * Omega / A, with Omega the solid angle the patch
+//   subtends at the light (Van Oosterom and Strackee's formula), times the fraction of the patch's sample
+//   points that a ray from the light reaches. For a patch small against r this is I cos(theta) / r^2.
+// - Form factors F(i -> j): the mean over the shooter's sample points x of the exact point-to-triangle form
+//   factor of j seen from x (Lambert's contour integral over j clipped to the half-space in front of x), times
+//   a visibility ray from x to a sample point of j. Unoccluded, the only error is the quadrature over x.
+// - Sample points: the centroids of the k x k sub-triangles of a patch (k = 2: 4 samples), deterministic.
+// Surfaces are one-sided, as glTF's front faces: the normal follows the counter-clockwise winding.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "irvol/scene.hpp"
+
+namespace irvol {
+
+/// One radiosity element: a triangle of the scene (or a piece of one), with its reflectance.
+struct Patch {
+  std::array<glm::vec3, 3> vertices;
+  glm::vec3 centre{0.0f};
+  glm::vec3 normal{0.0f};   ///< unit, from the counter-clockwise winding
+  float area = 0.0f;
+  glm::vec3 albedo{0.0f};   ///< diffuse reflectance, the material's base colour
+  std::uint32_t triangle = 0;  ///< the scene triangle it was cut from
+  std::uint32_t divisions = 1; ///< n: that triangle was cut into n x n patches
+};
+
+/// Splits every triangle into n x n similar pieces, n the smallest count that leaves no edge longer than
+/// `patch_size` (world units). Degenerate triangles (zero area) give no patches. Throws UsageError when
+/// `patch_size` is not positive and finite, or when the patches would exceed `max_patches` (naming the count).
+std::vector<Patch> make_patches(const Scene& scene, float patch_size, std::size_t max_patches = 2'000'000);
+
+/// Finds the patch holding a point of a scene triangle, given as barycentric (u, v) (RayCaster::Hit), in
+/// patches laid out by make_patches(): each triangle's n x n pieces are consecutive, row i (along v1 - v0)
+/// after row i - 1, and in each row the upright piece j then the inverted piece j.
+class PatchLocator {
+ public:
+  explicit PatchLocator(const std::vector<Patch>& patches);
+  /// -1 when the triangle has no patches (degenerate, or out of range).
+  std::int64_t find(std::int64_t triangle, float u, float v) const;
+
+ private:
+  std::vector<std::int64_t> first_;     // per triangle, -1 for none
+  std::vector<std::uint32_t> divisions_;
+};
+
+/// Ray queries against a scene's triangles (Embree 3). Thread-safe for queries once built.
+class RayCaster {
+ public:
+  /// Builds the acceleration structure of `scene`'s triangles. Throws Error when Embree fails.
+  explicit RayCaster(const Scene& scene);
+  ~RayCaster();
+  RayCaster(const RayCaster&) = delete;
+  RayCaster& operator=(const RayCaster&) = delete;
+
+  /// True when a triangle lies on the open segment from `from` to `to` (its ends excluded by `margin`,
+  /// a fraction of its length).
+  bool occluded(const glm::vec3& from, const glm::vec3& to, float margin = 1e-4f) const;
+  /// The nearest triangle along the ray, its distance and the hit's barycentric coordinates (the point is
+  /// (1 - u - v) v0 + u v1 + v v2); triangle -1 when nothing is hit.
+  struct Hit {
+    std::int64_t triangle = -1;
+    float distance = 0.0f;
+    float u = 0.0f;
+    float v = 0.0f;
+  };
+  Hit intersect(const glm::vec3& origin, const glm::vec3& direction) const;
+  /// Rays cast so far (both kinds), over all threads.
+  std::uint64_t rays() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// The k x k sample points of a patch (centroids of its similar sub-triangles), k >= 1.
+std::vector<glm::vec3> patch_sample_points(const Patch& patch, int k);
+
+/// The solid angle of triangle (a, b, c) seen from `point`, in steradians (0 when the point lies in its plane).
+double triangle_solid_angle(const glm::vec3& point, const glm::vec3& a, const glm::vec3& b, const glm::vec3& c);
+
+/// Form factor from a differential area at `point` with unit normal `normal` to the triangle, unoccluded:
+/// the part of the triangle behind the point's tangent plane is clipped away, and a triangle whose front
+/// (counter-clockwise) side faces away from the point gives 0.
+double point_to_triangle_form_factor(const glm::vec3& point, const glm::vec3& normal,
+                                     const std::array<glm::vec3, 3>& triangle);
+
+/// F(from -> to) by the estimator described at the top of this file, with k x k samples on each patch.
+/// Without `caster` nothing occludes.
+double estimate_form_factor(const Patch& from, const Patch& to, int k, const RayCaster* caster);
+
+/// Mean irradiance on `patch` from a point light of intensity `intensity` (per channel) at `position`,
+/// as described at the top of this file. Without `caster` nothing occludes.
+glm::vec3 direct_irradiance(const Patch& patch, const glm::vec3& position, const glm::vec3& intensity, int k,
+                            const RayCaster* caster);
+
+/// How far a solve has got, for progress displays.
+struct RadiosityProgress {
+  int shots = 0;
+  double unshot_fraction = 1.0;  ///< unshot power / emitted power
+  double seconds = 0.0;
+};
+
+/// Options of solve_radiosity().
+struct RadiosityOptions {
+  float patch_size = 0.0f;   ///< world units; 0: 1/24 of the scene's largest extent
+  double tolerance = 0.01;   ///< stop when the unshot power falls below this fraction of the emitted power
+  int max_shots = 100000;
+  int samples_per_side = 2;  ///< k: k x k sample points per patch
+  std::size_t max_patches = 2'000'000;
+  /// Called now and then from the solving thread (at most about ten times a second), and once at the end.
+  std::function<void(const RadiosityProgress&)> progress;
+};
+
+/// The solution: per patch, total irradiance and its direct part (RGB, the lights' intensity units / area).
+struct RadiositySolution {
+  std::vector<Patch> patches;
+  std::vector<glm::vec3> irradiance;
+  std::vector<glm::vec3> direct;
+  float patch_size = 0.0f;
+  int shots = 0;
+  bool converged = false;        ///< unshot fraction below the tolerance
+  double emitted_power = 0.0;    ///< sum over lights and channels of 4 pi I
+  double unshot_power = 0.0;     ///< what was left unshot (summed over channels)
+  double unshot_fraction = 0.0;
+  double seconds = 0.0;
+  std::uint64_t rays = 0;
+};
+
+/// Patches `scene`, shoots its point lights, then refines progressively until the tolerance or max_shots.
+/// Multithreaded (OpenMP) over the receiving patches. Throws UsageError on bad options or a scene without
+/// lights or triangles.
+RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& options);
+
+}  // namespace irvol

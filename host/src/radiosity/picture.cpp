@@ -1,0 +1,141 @@
+// Pictures for `irvol compare`: primary rays through Embree, so the radiosity solution and the volume are
+// drawn from exactly the same hit points, and an error map between them.
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include <glm/geometric.hpp>
+#include <glm/trigonometric.hpp>
+
+#include "irvol/compare.hpp"
+#include "irvol/error.hpp"
+
+namespace irvol {
+
+namespace {
+
+float luminance(const glm::vec3& c) { return 0.2126f * c.x + 0.7152f * c.y + 0.0722f * c.z; }
+
+std::uint8_t srgb_byte(float linear) {
+  const float c = std::clamp(linear, 0.0f, 1.0f);
+  const float s = c <= 0.0031308f ? 12.92f * c : 1.055f * std::pow(c, 1.0f / 2.4f) - 0.055f;
+  return static_cast<std::uint8_t>(std::lround(s * 255.0f));
+}
+
+Image blank(int width, int height) {
+  Image image;
+  image.width = width;
+  image.height = height;
+  image.rgb.assign(static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 3, 0);
+  return image;
+}
+
+}  // namespace
+
+PrimaryHits cast_primary_rays(const RayCaster& caster, const std::vector<Patch>& patches, const PictureCamera& camera,
+                              int width, int height) {
+  if (width < 1 || width > 16384 || height < 1 || height > 16384) {
+    throw UsageError("image size " + std::to_string(width) + "x" + std::to_string(height) + ": expected 1 to 16384");
+  }
+  const glm::vec3 forward = glm::normalize(camera.target - camera.eye);
+  const glm::vec3 right = glm::normalize(glm::cross(forward, camera.up));
+  const glm::vec3 up = glm::cross(right, forward);
+  const float tan_half = std::tan(glm::radians(camera.fov_y_degrees) * 0.5f);
+  const float aspect = static_cast<float>(width) / static_cast<float>(height);
+  const PatchLocator locator(patches);
+
+  PrimaryHits hits;
+  hits.width = width;
+  hits.height = height;
+  const std::size_t pixels = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
+  hits.patch.assign(pixels, -1);
+  hits.points.assign(pixels, glm::vec3(0.0f));
+  hits.normals.assign(pixels, glm::vec3(0.0f));
+#pragma omp parallel for schedule(dynamic, 4)
+  for (int y = 0; y < height; ++y) {
+    for (int x = 0; x < width; ++x) {
+      const float sx = (2.0f * (static_cast<float>(x) + 0.5f) / static_cast<float>(width) - 1.0f) * tan_half * aspect;
+      const float sy = (1.0f - 2.0f * (static_cast<float>(y) + 0.5f) / static_cast<float>(height)) * tan_half;
+      const glm::vec3 direction = glm::normalize(forward + right * sx + up * sy);
+      const RayCaster::Hit hit = caster.intersect(camera.eye, direction);
+      if (hit.triangle < 0) continue;
+      const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(width) + static_cast<std::size_t>(x);
+      const std::int64_t patch = locator.find(hit.triangle, hit.u, hit.v);
+      if (patch < 0) continue;
+      hits.patch[i] = patch;
+      hits.points[i] = camera.eye + direction * hit.distance;
+      hits.normals[i] = patches[static_cast<std::size_t>(patch)].normal;
+    }
+  }
+  return hits;
+}
+
+std::vector<Image> tone_mapped_pictures(const PrimaryHits& hits, const std::vector<Patch>& patches,
+                                        const std::vector<std::vector<glm::vec3>>& irradiance_per_pixel) {
+  std::vector<Image> images;
+  if (irradiance_per_pixel.empty()) return images;
+  const std::size_t pixels = hits.patch.size();
+  auto radiance = [&](std::size_t image, std::size_t i) {
+    if (hits.patch[i] < 0) return glm::vec3(0.0f);
+    return patches[static_cast<std::size_t>(hits.patch[i])].albedo * irradiance_per_pixel[image][i];
+  };
+  std::vector<float> lum;
+  for (std::size_t i = 0; i < pixels; ++i) {
+    if (hits.patch[i] >= 0) lum.push_back(luminance(radiance(0, i)));
+  }
+  float exposure = 1.0f;
+  if (!lum.empty()) {
+    const std::size_t at = std::min(lum.size() - 1, lum.size() * 95 / 100);
+    std::nth_element(lum.begin(), lum.begin() + static_cast<std::ptrdiff_t>(at), lum.end());
+    // Reinhard x / (1 + x) = 0.8 at x = 4.
+    if (lum[at] > 0.0f) exposure = 4.0f / lum[at];
+  }
+  for (std::size_t image = 0; image < irradiance_per_pixel.size(); ++image) {
+    Image out = blank(hits.width, hits.height);
+    for (std::size_t i = 0; i < pixels; ++i) {
+      const glm::vec3 c = radiance(image, i) * exposure;
+      for (int ch = 0; ch < 3; ++ch) out.rgb[3 * i + static_cast<std::size_t>(ch)] = srgb_byte(c[ch] / (1.0f + c[ch]));
+    }
+    images.push_back(std::move(out));
+  }
+  return images;
+}
+
+Image error_picture(const PrimaryHits& hits, const std::vector<glm::vec3>& reference,
+                    const std::vector<glm::vec3>& candidate) {
+  Image out = blank(hits.width, hits.height);
+  for (std::size_t i = 0; i < hits.patch.size(); ++i) {
+    if (hits.patch[i] < 0) continue;
+    const float r = luminance(reference[i]), v = luminance(candidate[i]);
+    if (!(r > 0.0f) && !(v > 0.0f)) continue;
+    const float ratio = r > 0.0f && v > 0.0f ? std::log2(v / r) : (v > 0.0f ? 2.0f : -2.0f);
+    const float t = std::clamp(ratio / 2.0f, -1.0f, 1.0f);
+    // Diverging blue - white - red.
+    const glm::vec3 colour = t >= 0.0f ? glm::mix(glm::vec3(1.0f), glm::vec3(0.8f, 0.05f, 0.05f), t)
+                                       : glm::mix(glm::vec3(1.0f), glm::vec3(0.05f, 0.2f, 0.85f), -t);
+    for (int ch = 0; ch < 3; ++ch) out.rgb[3 * i + static_cast<std::size_t>(ch)] = srgb_byte(colour[ch]);
+  }
+  return out;
+}
+
+Image side_by_side(const std::vector<Image>& images) {
+  constexpr int kGap = 4;
+  int width = 0, height = 0;
+  for (const Image& image : images) {
+    width += image.width + (width > 0 ? kGap : 0);
+    height = std::max(height, image.height);
+  }
+  Image out = blank(width, height);
+  int x0 = 0;
+  for (const Image& image : images) {
+    for (int y = 0; y < image.height; ++y) {
+      std::copy_n(image.rgb.begin() + static_cast<std::ptrdiff_t>(3 * static_cast<std::size_t>(y) * image.width),
+                  3 * image.width,
+                  out.rgb.begin() + static_cast<std::ptrdiff_t>(3 * (static_cast<std::size_t>(y) * width + x0)));
+    }
+    x0 += image.width + kGap;
+  }
+  return out;
+}
+
+}  // namespace irvol

@@ -1,0 +1,342 @@
+// Progressive radiosity: patches, the analytic point-to-triangle terms, and the shooting loop. The estimators
+// are described in irvol/radiosity.hpp.
+#include "irvol/radiosity.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <string>
+
+#include <glm/geometric.hpp>
+
+#include "irvol/error.hpp"
+
+namespace irvol {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+glm::dvec3 to_double(const glm::vec3& v) { return glm::dvec3(v); }
+
+double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+Patch make_patch(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, const glm::vec3& albedo,
+                 std::uint32_t triangle, std::uint32_t divisions) {
+  Patch p;
+  p.vertices = {a, b, c};
+  p.centre = (a + b + c) / 3.0f;
+  const glm::dvec3 cross = glm::cross(to_double(b) - to_double(a), to_double(c) - to_double(a));
+  const double length = glm::length(cross);
+  p.area = static_cast<float>(0.5 * length);
+  p.normal = length > 0.0 ? glm::vec3(cross / length) : glm::vec3(0.0f);
+  p.albedo = albedo;
+  p.triangle = triangle;
+  p.divisions = divisions;
+  return p;
+}
+
+/// Light still to be shot from a patch, summed over channels: unshot radiosity (exitance) times area.
+double unshot_power(const glm::dvec3& unshot_exitance, float area) {
+  return (unshot_exitance.x + unshot_exitance.y + unshot_exitance.z) * static_cast<double>(area);
+}
+
+/// Offsets a point off its surface along the normal so that its own triangle never blocks a ray from it.
+glm::vec3 lift(const glm::vec3& point, const glm::vec3& normal, float epsilon) { return point + normal * epsilon; }
+
+/// F(from -> to) from precomputed sample points (lifted off each surface).
+double form_factor_from_samples(const Patch& from, const std::vector<glm::vec3>& from_samples, const Patch& to,
+                                const std::vector<glm::vec3>& to_samples, const RayCaster* caster) {
+  double sum = 0.0;
+  const std::size_t n = from_samples.size();
+  for (std::size_t m = 0; m < n; ++m) {
+    const double f = point_to_triangle_form_factor(from_samples[m], from.normal, to.vertices);
+    if (f <= 0.0) continue;
+    if (caster && caster->occluded(from_samples[m], to_samples[m % to_samples.size()])) continue;
+    sum += f;
+  }
+  return sum / static_cast<double>(n);
+}
+
+glm::dvec3 direct_from_samples(const Patch& patch, const std::vector<glm::vec3>& samples, const glm::vec3& position,
+                               const glm::vec3& intensity, const RayCaster* caster) {
+  if (glm::dot(patch.normal, position - patch.centre) <= 0.0f || patch.area <= 0.0f) return glm::dvec3(0.0);
+  int visible = 0;
+  for (const glm::vec3& s : samples) {
+    if (!caster || !caster->occluded(position, s)) ++visible;
+  }
+  if (visible == 0) return glm::dvec3(0.0);
+  const double omega = triangle_solid_angle(position, patch.vertices[0], patch.vertices[1], patch.vertices[2]);
+  const double fraction = static_cast<double>(visible) / static_cast<double>(samples.size());
+  return to_double(intensity) * (omega / static_cast<double>(patch.area) * fraction);
+}
+
+/// Sample points lifted off the surface by `epsilon`.
+std::vector<glm::vec3> lifted_samples(const Patch& patch, int k, float epsilon) {
+  std::vector<glm::vec3> points = patch_sample_points(patch, k);
+  for (glm::vec3& p : points) p = lift(p, patch.normal, epsilon);
+  return points;
+}
+
+}  // namespace
+
+std::vector<Patch> make_patches(const Scene& scene, float patch_size, std::size_t max_patches) {
+  if (!(patch_size > 0.0f) || !std::isfinite(patch_size)) {
+    throw UsageError("--patch-size " + std::to_string(patch_size) + ": expected a positive length in world units");
+  }
+  const std::size_t triangles = scene.triangle_count();
+  std::vector<std::uint32_t> divisions(triangles, 0);
+  double total = 0.0;
+  for (std::size_t t = 0; t < triangles; ++t) {
+    const glm::dvec3 a = to_double(scene.positions[scene.indices[3 * t]]);
+    const glm::dvec3 b = to_double(scene.positions[scene.indices[3 * t + 1]]);
+    const glm::dvec3 c = to_double(scene.positions[scene.indices[3 * t + 2]]);
+    if (glm::length(glm::cross(b - a, c - a)) <= 0.0) continue;  // degenerate: no area to light
+    const double longest = std::max({glm::length(b - a), glm::length(c - b), glm::length(a - c)});
+    const double n = std::max(1.0, std::ceil(longest / static_cast<double>(patch_size)));
+    total += n * n;
+    if (total > static_cast<double>(max_patches)) {
+      throw UsageError("--patch-size " + std::to_string(patch_size) + " cuts " + scene.name + " into more than " +
+                       std::to_string(max_patches) + " patches; give a larger patch size");
+    }
+    divisions[t] = static_cast<std::uint32_t>(n);
+  }
+  std::vector<Patch> patches;
+  patches.reserve(static_cast<std::size_t>(total));
+  for (std::size_t t = 0; t < triangles; ++t) {
+    const std::uint32_t n = divisions[t];
+    if (n == 0) continue;
+    const glm::vec3 a = scene.positions[scene.indices[3 * t]];
+    const glm::vec3 e1 = scene.positions[scene.indices[3 * t + 1]] - a;
+    const glm::vec3 e2 = scene.positions[scene.indices[3 * t + 2]] - a;
+    const glm::vec3 albedo = scene.materials[scene.triangle_material[t]].base_color;
+    const float inv = 1.0f / static_cast<float>(n);
+    auto at = [&](std::uint32_t i, std::uint32_t j) {
+      return a + e1 * (static_cast<float>(i) * inv) + e2 * (static_cast<float>(j) * inv);
+    };
+    for (std::uint32_t i = 0; i < n; ++i) {
+      for (std::uint32_t j = 0; i + j < n; ++j) {
+        patches.push_back(make_patch(at(i, j), at(i + 1, j), at(i, j + 1), albedo, static_cast<std::uint32_t>(t), n));
+        if (i + j + 2 <= n) {
+          patches.push_back(
+              make_patch(at(i + 1, j), at(i + 1, j + 1), at(i, j + 1), albedo, static_cast<std::uint32_t>(t), n));
+        }
+      }
+    }
+  }
+  return patches;
+}
+
+PatchLocator::PatchLocator(const std::vector<Patch>& patches) {
+  for (std::size_t p = 0; p < patches.size(); ++p) {
+    const std::uint32_t t = patches[p].triangle;
+    if (t >= first_.size()) {
+      first_.resize(t + 1, -1);
+      divisions_.resize(t + 1, 0);
+    }
+    if (first_[t] < 0) {
+      first_[t] = static_cast<std::int64_t>(p);
+      divisions_[t] = patches[p].divisions;
+    }
+  }
+}
+
+std::int64_t PatchLocator::find(std::int64_t triangle, float u, float v) const {
+  if (triangle < 0 || triangle >= static_cast<std::int64_t>(first_.size()) || first_[triangle] < 0) return -1;
+  const auto n = static_cast<std::int64_t>(divisions_[triangle]);
+  const float su = std::clamp(u, 0.0f, 1.0f) * static_cast<float>(n);
+  const float sv = std::clamp(v, 0.0f, 1.0f) * static_cast<float>(n);
+  std::int64_t i = std::min(static_cast<std::int64_t>(su), n - 1);
+  std::int64_t j = std::min(static_cast<std::int64_t>(sv), n - 1 - i);
+  j = std::max<std::int64_t>(j, 0);
+  const bool inverted = i + j + 1 < n && (su - static_cast<float>(i)) + (sv - static_cast<float>(j)) > 1.0f;
+  return first_[triangle] + 2 * n * i - i * i + 2 * j + (inverted ? 1 : 0);
+}
+
+std::vector<glm::vec3> patch_sample_points(const Patch& patch, int k) {
+  if (k < 1) throw UsageError("samples per side " + std::to_string(k) + ": expected 1 or more");
+  const glm::vec3 a = patch.vertices[0];
+  const glm::vec3 e1 = patch.vertices[1] - a;
+  const glm::vec3 e2 = patch.vertices[2] - a;
+  const float inv = 1.0f / static_cast<float>(k);
+  std::vector<glm::vec3> points;
+  points.reserve(static_cast<std::size_t>(k) * static_cast<std::size_t>(k));
+  for (int i = 0; i < k; ++i) {
+    for (int j = 0; i + j < k; ++j) {
+      // Centroids of the upright sub-triangle (i, j) and, where there is one, the inverted one beside it.
+      points.push_back(a + e1 * ((static_cast<float>(i) + 1.0f / 3.0f) * inv) +
+                       e2 * ((static_cast<float>(j) + 1.0f / 3.0f) * inv));
+      if (i + j + 2 <= k) {
+        points.push_back(a + e1 * ((static_cast<float>(i) + 2.0f / 3.0f) * inv) +
+                         e2 * ((static_cast<float>(j) + 2.0f / 3.0f) * inv));
+      }
+    }
+  }
+  return points;
+}
+
+double triangle_solid_angle(const glm::vec3& point, const glm::vec3& a, const glm::vec3& b, const glm::vec3& c) {
+  const glm::dvec3 ra = to_double(a) - to_double(point);
+  const glm::dvec3 rb = to_double(b) - to_double(point);
+  const glm::dvec3 rc = to_double(c) - to_double(point);
+  const double la = glm::length(ra), lb = glm::length(rb), lc = glm::length(rc);
+  const double numerator = std::fabs(glm::dot(ra, glm::cross(rb, rc)));
+  const double denominator = la * lb * lc + glm::dot(ra, rb) * lc + glm::dot(ra, rc) * lb + glm::dot(rb, rc) * la;
+  return 2.0 * std::atan2(numerator, denominator);
+}
+
+double point_to_triangle_form_factor(const glm::vec3& point, const glm::vec3& normal,
+                                     const std::array<glm::vec3, 3>& triangle) {
+  const glm::dvec3 p = to_double(point);
+  const glm::dvec3 n = to_double(normal);
+  const glm::dvec3 t0 = to_double(triangle[0]) - p;
+  const glm::dvec3 t1 = to_double(triangle[1]) - p;
+  const glm::dvec3 t2 = to_double(triangle[2]) - p;
+  // The receiver's front side must face the point.
+  if (glm::dot(glm::cross(t1 - t0, t2 - t0), -t0) <= 0.0) return 0.0;
+
+  // Clip to the half-space in front of the point's tangent plane (Sutherland-Hodgman, one plane).
+  const glm::dvec3 corners[3] = {t0, t1, t2};
+  glm::dvec3 polygon[4];
+  int count = 0;
+  for (int e = 0; e < 3; ++e) {
+    const glm::dvec3& current = corners[e];
+    const glm::dvec3& next = corners[(e + 1) % 3];
+    const double dc = glm::dot(n, current);
+    const double dn = glm::dot(n, next);
+    if (dc >= 0.0) polygon[count++] = current;
+    if ((dc > 0.0 && dn < 0.0) || (dc < 0.0 && dn > 0.0)) {
+      polygon[count++] = current + (next - current) * (dc / (dc - dn));
+    }
+  }
+  if (count < 3) return 0.0;
+
+  // Lambert's contour integral: F = 1/(2 pi) * sum over edges of angle(a, b) * (n . unit(a x b)).
+  double sum = 0.0;
+  for (int e = 0; e < count; ++e) {
+    const glm::dvec3& a = polygon[e];
+    const glm::dvec3& b = polygon[(e + 1) % count];
+    const double la = glm::length(a), lb = glm::length(b);
+    if (la <= 0.0 || lb <= 0.0) continue;
+    const glm::dvec3 cross = glm::cross(a, b);
+    const double lcross = glm::length(cross);
+    if (lcross <= 1e-300) continue;
+    const double angle = std::atan2(lcross, glm::dot(a, b));
+    sum += angle * glm::dot(n, cross) / lcross;
+  }
+  return std::min(1.0, std::fabs(sum) / (2.0 * kPi));
+}
+
+double estimate_form_factor(const Patch& from, const Patch& to, int k, const RayCaster* caster) {
+  const float epsilon = 1e-5f * std::sqrt(std::max(from.area, to.area));
+  return form_factor_from_samples(from, lifted_samples(from, k, epsilon), to, lifted_samples(to, k, epsilon), caster);
+}
+
+glm::vec3 direct_irradiance(const Patch& patch, const glm::vec3& position, const glm::vec3& intensity, int k,
+                            const RayCaster* caster) {
+  const float epsilon = 1e-5f * std::sqrt(patch.area);
+  return glm::vec3(direct_from_samples(patch, lifted_samples(patch, k, epsilon), position, intensity, caster));
+}
+
+RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& options) {
+  const auto started = std::chrono::steady_clock::now();
+  if (scene.triangle_count() == 0) throw SceneError(scene.name + ": the scene has no triangles to light");
+  if (scene.lights.empty()) {
+    throw UsageError(scene.name + " has no point lights; radiosity needs one (--light x,y,z,r,g,b)");
+  }
+  if (!(options.tolerance > 0.0) || !(options.tolerance < 1.0)) {
+    throw UsageError("--tolerance " + std::to_string(options.tolerance) + ": expected a fraction in (0, 1)");
+  }
+  if (options.max_shots < 0) throw UsageError("--max-shots " + std::to_string(options.max_shots) + ": expected >= 0");
+  if (options.samples_per_side < 1 || options.samples_per_side > 16) {
+    throw UsageError("--samples " + std::to_string(options.samples_per_side) + ": expected 1 to 16 per side");
+  }
+  const Bounds bounds = scene.bounds();
+  const float extent = std::max({bounds.extent().x, bounds.extent().y, bounds.extent().z});
+  RadiositySolution solution;
+  solution.patch_size = options.patch_size > 0.0f ? options.patch_size : extent / 24.0f;
+  solution.patches = make_patches(scene, solution.patch_size, options.max_patches);
+  const std::vector<Patch>& patches = solution.patches;
+  const auto count = static_cast<std::int64_t>(patches.size());
+  if (count == 0) throw SceneError(scene.name + ": every triangle is degenerate; nothing to light");
+
+  const RayCaster caster(scene);
+  // Lift sample points off their surfaces by a distance far above float rounding at the scene's size.
+  const float epsilon = 1e-5f * std::max(extent, 1e-30f);
+  const int k = options.samples_per_side;
+  std::vector<std::vector<glm::vec3>> samples(patches.size());
+#pragma omp parallel for schedule(static)
+  for (std::int64_t p = 0; p < count; ++p) samples[p] = lifted_samples(patches[p], k, epsilon);
+
+  // Lights shoot first.
+  std::vector<glm::dvec3> irradiance(patches.size(), glm::dvec3(0.0));
+#pragma omp parallel for schedule(dynamic, 64)
+  for (std::int64_t p = 0; p < count; ++p) {
+    for (const PointLight& light : scene.lights) {
+      irradiance[p] += direct_from_samples(patches[p], samples[p], light.position, light.color, &caster);
+    }
+  }
+  solution.direct.resize(patches.size());
+  std::vector<glm::dvec3> unshot(patches.size());
+  for (std::size_t p = 0; p < patches.size(); ++p) {
+    solution.direct[p] = glm::vec3(irradiance[p]);
+    unshot[p] = irradiance[p] * to_double(patches[p].albedo);
+  }
+  for (const PointLight& light : scene.lights) {
+    solution.emitted_power += 4.0 * kPi * (static_cast<double>(light.color.x) + light.color.y + light.color.z);
+  }
+
+  // Progressive refinement: shoot from the patch with the most unshot power until little is left.
+  auto last_report = std::chrono::steady_clock::now();
+  std::vector<glm::dvec3> received(patches.size());
+  for (;;) {
+    double total = 0.0, best = -1.0;
+    std::int64_t shooter = -1;
+    for (std::int64_t p = 0; p < count; ++p) {
+      const double power = unshot_power(unshot[p], patches[p].area);
+      total += power;
+      if (power > best) {
+        best = power;
+        shooter = p;
+      }
+    }
+    solution.unshot_power = total;
+    solution.unshot_fraction = solution.emitted_power > 0.0 ? total / solution.emitted_power : 0.0;
+    solution.converged = solution.unshot_fraction < options.tolerance;
+    if (options.progress && seconds_since(last_report) > 0.1) {
+      options.progress({solution.shots, solution.unshot_fraction, seconds_since(started)});
+      last_report = std::chrono::steady_clock::now();
+    }
+    if (solution.converged || solution.shots >= options.max_shots || best <= 0.0) break;
+
+    const Patch& from = patches[shooter];
+    const glm::dvec3 exitance = unshot[shooter];
+    unshot[shooter] = glm::dvec3(0.0);
+    const double shooter_area = from.area;
+#pragma omp parallel for schedule(dynamic, 64)
+    for (std::int64_t j = 0; j < count; ++j) {
+      received[j] = glm::dvec3(0.0);
+      if (j == shooter) continue;
+      const double f = form_factor_from_samples(from, samples[shooter], patches[j], samples[j], &caster);
+      if (f <= 0.0) continue;
+      // Power leaving the shooter towards j, spread over j's area: Delta E_j = Delta B_i A_i F_ij / A_j.
+      received[j] = exitance * (shooter_area * f / static_cast<double>(patches[j].area));
+    }
+    for (std::int64_t j = 0; j < count; ++j) {
+      irradiance[j] += received[j];
+      unshot[j] += received[j] * to_double(patches[j].albedo);
+    }
+    ++solution.shots;
+  }
+
+  solution.irradiance.resize(patches.size());
+  for (std::size_t p = 0; p < patches.size(); ++p) solution.irradiance[p] = glm::vec3(irradiance[p]);
+  solution.seconds = seconds_since(started);
+  solution.rays = caster.rays();
+  if (options.progress) options.progress({solution.shots, solution.unshot_fraction, solution.seconds});
+  return solution;
+}
+
+}  // namespace irvol

@@ -1,0 +1,117 @@
+// The Embree 3 scene behind RayCaster: one triangle geometry holding every scene triangle.
+#include <atomic>
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include <embree3/rtcore.h>
+
+#include "irvol/error.hpp"
+#include "irvol/radiosity.hpp"
+
+namespace irvol {
+
+struct RayCaster::Impl {
+  RTCDevice device = nullptr;
+  RTCScene scene = nullptr;
+  mutable std::atomic<std::uint64_t> rays{0};
+
+  ~Impl() {
+    if (scene) rtcReleaseScene(scene);
+    if (device) rtcReleaseDevice(device);
+  }
+};
+
+namespace {
+
+[[noreturn]] void throw_embree(RTCDevice device, const char* call) {
+  const RTCError code = device ? rtcGetDeviceError(device) : RTC_ERROR_UNKNOWN;
+  throw Error(std::string("Embree: ") + call + " failed (RTCError " + std::to_string(static_cast<int>(code)) + ")");
+}
+
+}  // namespace
+
+RayCaster::RayCaster(const Scene& scene) : impl_(std::make_unique<Impl>()) {
+  impl_->device = rtcNewDevice(nullptr);
+  if (!impl_->device) throw_embree(nullptr, "rtcNewDevice");
+  impl_->scene = rtcNewScene(impl_->device);
+  if (!impl_->scene) throw_embree(impl_->device, "rtcNewScene");
+
+  RTCGeometry geometry = rtcNewGeometry(impl_->device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  if (!geometry) throw_embree(impl_->device, "rtcNewGeometry");
+  const std::size_t vertex_count = scene.positions.size();
+  const std::size_t triangle_count = scene.triangle_count();
+  // Embree's own buffers, which it pads for its vector loads.
+  auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                                               3 * sizeof(float), vertex_count));
+  auto* indices = static_cast<std::uint32_t*>(rtcSetNewGeometryBuffer(
+      geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(std::uint32_t), triangle_count));
+  if (!vertices || !indices) {
+    rtcReleaseGeometry(geometry);
+    throw_embree(impl_->device, "rtcSetNewGeometryBuffer");
+  }
+  for (std::size_t v = 0; v < vertex_count; ++v) {
+    vertices[3 * v + 0] = scene.positions[v].x;
+    vertices[3 * v + 1] = scene.positions[v].y;
+    vertices[3 * v + 2] = scene.positions[v].z;
+  }
+  for (std::size_t i = 0; i < 3 * triangle_count; ++i) indices[i] = scene.indices[i];
+  rtcCommitGeometry(geometry);
+  rtcAttachGeometry(impl_->scene, geometry);
+  rtcReleaseGeometry(geometry);
+  rtcCommitScene(impl_->scene);
+  if (rtcGetDeviceError(impl_->device) != RTC_ERROR_NONE) throw_embree(impl_->device, "rtcCommitScene");
+}
+
+RayCaster::~RayCaster() = default;
+
+bool RayCaster::occluded(const glm::vec3& from, const glm::vec3& to, float margin) const {
+  impl_->rays.fetch_add(1, std::memory_order_relaxed);
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  RTCRay ray{};
+  ray.org_x = from.x;
+  ray.org_y = from.y;
+  ray.org_z = from.z;
+  ray.dir_x = to.x - from.x;
+  ray.dir_y = to.y - from.y;
+  ray.dir_z = to.z - from.z;
+  ray.tnear = margin;
+  ray.tfar = 1.0f - margin;
+  ray.mask = 0xFFFFFFFFu;
+  ray.flags = 0;
+  rtcOccluded1(impl_->scene, &context, &ray);
+  return ray.tfar < 0.0f;  // Embree sets tfar to -inf on a hit
+}
+
+RayCaster::Hit RayCaster::intersect(const glm::vec3& origin, const glm::vec3& direction) const {
+  impl_->rays.fetch_add(1, std::memory_order_relaxed);
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  RTCRayHit query{};
+  query.ray.org_x = origin.x;
+  query.ray.org_y = origin.y;
+  query.ray.org_z = origin.z;
+  query.ray.dir_x = direction.x;
+  query.ray.dir_y = direction.y;
+  query.ray.dir_z = direction.z;
+  query.ray.tnear = 0.0f;
+  query.ray.tfar = std::numeric_limits<float>::infinity();
+  query.ray.mask = 0xFFFFFFFFu;
+  query.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  query.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(impl_->scene, &context, &query);
+  Hit hit;
+  if (query.hit.geomID != RTC_INVALID_GEOMETRY_ID) {
+    hit.triangle = query.hit.primID;
+    hit.u = query.hit.u;
+    hit.v = query.hit.v;
+    hit.distance = query.ray.tfar * std::sqrt(direction.x * direction.x + direction.y * direction.y +
+                                              direction.z * direction.z);
+  }
+  return hit;
+}
+
+std::uint64_t RayCaster::rays() const { return impl_->rays.load(std::memory_order_relaxed); }
+
+}  // namespace irvol
