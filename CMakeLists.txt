@@ -151,6 +151,9 @@ add_executable(irvol
   host/cli/render_options.cpp
   host/cli/cmd_render.cpp
   host/cli/cmd_view.cpp
+  host/cli/radiosity_options.cpp
+  host/cli/cmd_radiosity.cpp
+  host/cli/cmd_compare.cpp
 )
 target_include_directories(irvol PRIVATE host/cli)
 target_link_libraries(irvol PRIVATE irvol_core irvol_viewer irvol_warnings CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -33,6 +33,10 @@ irvol_add_test(radiosity_test radiosity_test.cpp)
 irvol_add_test(cli_test cli_test.cpp)
 target_compile_definitions(cli_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(cli_test irvol)
+irvol_add_test(radiosity_cli_test radiosity_cli_test.cpp)
+target_link_libraries(radiosity_cli_test PRIVATE nlohmann_json::nlohmann_json)
+target_compile_definitions(radiosity_cli_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
+add_dependencies(radiosity_cli_test irvol)
 
 # The renderer and viewer (viewer/): headless through EGL, the viewer under an Xvfb the test starts itself.
 irvol_add_test(render_test render_test.cpp image_compare.cpp)

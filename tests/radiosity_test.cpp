@@ -207,6 +207,7 @@ TEST(Radiosity, ClosedBoxBalancesEmittedAndAbsorbedPower) {
   EXPECT_NEAR(s.emitted_power, 3.0 * power, 1e-9 * power);
   glm::dvec3 received(0.0), direct(0.0);
   for (std::size_t p = 0; p < s.patches.size(); ++p) {
+    ASSERT_EQ(s.patches[p].exposed_area, s.patches[p].area);  // nothing is inside anything here
     received += glm::dvec3(s.irradiance[p]) * static_cast<double>(s.patches[p].area);
     direct += glm::dvec3(s.direct[p]) * static_cast<double>(s.patches[p].area);
   }

@@ -22,5 +22,7 @@ std::function<int()> add_devices_command(CLI::App& app);
 std::function<int()> add_simulate_command(CLI::App& app);
 std::function<int()> add_render_command(CLI::App& app);
 std::function<int()> add_view_command(CLI::App& app);
+std::function<int()> add_radiosity_command(CLI::App& app);
+std::function<int()> add_compare_command(CLI::App& app);
 
 }  // namespace irvol::cli

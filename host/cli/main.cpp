@@ -12,6 +12,8 @@ int main(int argc, char** argv) {
   std::function<int()> simulate = irvol::cli::add_simulate_command(app);
   std::function<int()> render = irvol::cli::add_render_command(app);
   std::function<int()> view = irvol::cli::add_view_command(app);
+  std::function<int()> radiosity = irvol::cli::add_radiosity_command(app);
+  std::function<int()> compare = irvol::cli::add_compare_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -26,6 +28,8 @@ int main(int argc, char** argv) {
     if (app.got_subcommand("simulate")) return simulate();
     if (app.got_subcommand("render")) return render();
     if (app.got_subcommand("view")) return view();
+    if (app.got_subcommand("radiosity")) return radiosity();
+    if (app.got_subcommand("compare")) return compare();
   } catch (const irvol::Error& e) {
     std::cerr << "irvol: error: " << e.what() << "\n";
     return 1;

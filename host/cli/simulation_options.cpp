@@ -161,16 +161,22 @@ void SimulationOptions::validate() const {
   }
 }
 
+Scene load_scene_with_lights(const std::string& spec, const std::vector<std::string>& lights) {
+  for (std::size_t l = 0; l < lights.size(); ++l) parse_light(lights[l], l);  // refuse bad text before loading
+  Scene scene = load_scene(spec);
+  for (const std::string& w : scene.warnings) std::cerr << "irvol: warning: " << scene.name << ": " << w << "\n";
+  if (!lights.empty()) {
+    scene.lights.clear();
+    for (std::size_t l = 0; l < lights.size(); ++l) scene.lights.push_back(parse_light(lights[l], l));
+  }
+  return scene;
+}
+
 PreparedSimulation prepare_simulation(const SimulationOptions& o) {
   const SimulationParams params = o.params();
   PreparedSimulation prepared;
-  prepared.scene = load_scene(o.scene);
+  prepared.scene = load_scene_with_lights(o.scene, o.lights);
   Scene& scene = prepared.scene;
-  for (const std::string& w : scene.warnings) std::cerr << "irvol: warning: " << scene.name << ": " << w << "\n";
-  if (!o.lights.empty()) {
-    scene.lights.clear();
-    for (std::size_t l = 0; l < o.lights.size(); ++l) scene.lights.push_back(parse_light(o.lights[l], l));
-  }
   if (scene.triangle_count() == 0) throw SceneError(scene.name + ": the scene has no triangles to voxelize");
   check_has_area(scene);
 

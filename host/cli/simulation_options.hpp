@@ -47,6 +47,10 @@ struct PreparedSimulation {
   double voxelize_seconds = 0.0;
 };
 
+/// Loads a scene ("builtin:NAME" or a glTF path), prints its warnings to stderr, and replaces its lights by
+/// `lights` ("x,y,z,r,g,b" each) when any are given; throws UsageError naming a bad light.
+Scene load_scene_with_lights(const std::string& spec, const std::vector<std::string>& lights);
+
 /// Loads, fits, voxelizes and uploads; prints scene warnings and light placement notes to stderr.
 PreparedSimulation prepare_simulation(const SimulationOptions& options);
 

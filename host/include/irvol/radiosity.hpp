@@ -10,6 +10,13 @@
 //   factor of j seen from x (Lambert's contour integral over j clipped to the half-space in front of x), times
 //   a visibility ray from x to a sample point of j. Unoccluded, the only error is the quadrature over x.
 // - Sample points: the centroids of the k x k sub-triangles of a patch (k = 2: 4 samples), deterministic.
+// - Buried samples: a sample whose rays (along the normal and four tilted ones) mostly meet the backs of
+//   triangles lies inside closed geometry (the floor under a wall). It is left out: the patch's exposed area
+//   is its area times the share of samples kept, and it receives and shoots through the kept samples only.
+//   Without this, the part of a patch under a wall absorbs light that it then cannot shoot: in the closed
+//   builtin:corridor absorbed plus unshot power came to 90.9 % of the emitted; with it, 96.8 % (measured).
+// - Partial visibility: one ray per sub-triangle of the receiver; where they disagree, each sub-triangle's
+//   exact form factor (or solid angle, for a light) counts only where its ray arrives.
 // Surfaces are one-sided, as glTF's front faces: the normal follows the counter-clockwise winding.
 #pragma once
 #include <array>
@@ -33,6 +40,10 @@ struct Patch {
   glm::vec3 albedo{0.0f};   ///< diffuse reflectance, the material's base colour
   std::uint32_t triangle = 0;  ///< the scene triangle it was cut from
   std::uint32_t divisions = 1; ///< n: that triangle was cut into n x n patches
+  /// The part of the patch outside closed geometry (a floor under a wall or a block is not a surface), and
+  /// its centre: estimated by solve_radiosity() from the sample points, `area` and `centre` before that.
+  float exposed_area = 0.0f;
+  glm::vec3 exposed_centre{0.0f};
 };
 
 /// Splits every triangle into n x n similar pieces, n the smallest count that leaves no edge longer than
@@ -109,11 +120,12 @@ struct RadiosityProgress {
   int shots = 0;
   double unshot_fraction = 1.0;  ///< unshot power / emitted power
   double seconds = 0.0;
+  bool finished = false;         ///< the last call
 };
 
 /// Options of solve_radiosity().
 struct RadiosityOptions {
-  float patch_size = 0.0f;   ///< world units; 0: 1/24 of the scene's largest extent
+  float patch_size = 0.0f;   ///< world units; 0: 1/12 of the scene's largest extent
   double tolerance = 0.01;   ///< stop when the unshot power falls below this fraction of the emitted power
   int max_shots = 100000;
   int samples_per_side = 2;  ///< k: k x k sample points per patch

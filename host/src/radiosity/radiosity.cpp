@@ -35,6 +35,8 @@ Patch make_patch(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, con
   p.albedo = albedo;
   p.triangle = triangle;
   p.divisions = divisions;
+  p.exposed_area = p.area;
+  p.exposed_centre = p.centre;
   return p;
 }
 
@@ -46,38 +48,130 @@ double unshot_power(const glm::dvec3& unshot_exitance, float area) {
 /// Offsets a point off its surface along the normal so that its own triangle never blocks a ray from it.
 glm::vec3 lift(const glm::vec3& point, const glm::vec3& normal, float epsilon) { return point + normal * epsilon; }
 
-/// F(from -> to) from precomputed sample points (lifted off each surface).
-double form_factor_from_samples(const Patch& from, const std::vector<glm::vec3>& from_samples, const Patch& to,
-                                const std::vector<glm::vec3>& to_samples, const RayCaster* caster) {
-  double sum = 0.0;
-  const std::size_t n = from_samples.size();
-  for (std::size_t m = 0; m < n; ++m) {
-    const double f = point_to_triangle_form_factor(from_samples[m], from.normal, to.vertices);
-    if (f <= 0.0) continue;
-    if (caster && caster->occluded(from_samples[m], to_samples[m % to_samples.size()])) continue;
-    sum += f;
+/// One of a patch's k x k similar sub-triangles: its corners, its centroid lifted off the surface (the
+/// sample point rays go to and from), and whether that point lies inside closed geometry.
+struct SubTriangle {
+  std::array<glm::vec3, 3> corners;
+  glm::vec3 sample{0.0f};
+  bool buried = false;
+};
+
+/// The sub-triangles in patch_sample_points() order.
+std::vector<SubTriangle> sub_triangles(const Patch& patch, int k, float epsilon) {
+  const glm::vec3 a = patch.vertices[0];
+  const glm::vec3 e1 = (patch.vertices[1] - a) / static_cast<float>(k);
+  const glm::vec3 e2 = (patch.vertices[2] - a) / static_cast<float>(k);
+  auto at = [&](int i, int j) { return a + e1 * static_cast<float>(i) + e2 * static_cast<float>(j); };
+  std::vector<SubTriangle> subs;
+  subs.reserve(static_cast<std::size_t>(k) * static_cast<std::size_t>(k));
+  auto push = [&](glm::vec3 p, glm::vec3 q, glm::vec3 r) {
+    SubTriangle sub;
+    sub.corners = {p, q, r};
+    sub.sample = lift((p + q + r) / 3.0f, patch.normal, epsilon);
+    subs.push_back(sub);
+  };
+  for (int i = 0; i < k; ++i) {
+    for (int j = 0; i + j < k; ++j) {
+      push(at(i, j), at(i + 1, j), at(i, j + 1));
+      if (i + j + 2 <= k) push(at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+    }
   }
-  return sum / static_cast<double>(n);
+  return subs;
 }
 
-glm::dvec3 direct_from_samples(const Patch& patch, const std::vector<glm::vec3>& samples, const glm::vec3& position,
+/// F(from -> to) by the estimator of irvol/radiosity.hpp: the mean over the shooter's exposed samples x of
+/// the exact form factor of `to` from x, times visibility. Visibility is one ray per sub-triangle q of `to`
+/// (from a shooter sample, in turn). When all agree the whole triangle's exact value is used; when some are
+/// blocked, each sub-triangle's exact value counts only where its ray arrives.
+double form_factor_from_samples(const Patch& from, const std::vector<SubTriangle>& from_subs, const Patch& to,
+                                const std::vector<SubTriangle>& to_subs, const RayCaster* caster) {
+  constexpr std::size_t kMaxSubs = 256;  // k <= 16
+  const glm::vec3* shooters[kMaxSubs];
+  double whole[kMaxSubs];
+  std::size_t count = 0;
+  double sum = 0.0;
+  for (const SubTriangle& sub : from_subs) {
+    if (sub.buried) continue;
+    shooters[count] = &sub.sample;
+    whole[count] = point_to_triangle_form_factor(sub.sample, from.normal, to.vertices);
+    sum += whole[count];
+    ++count;
+  }
+  if (count == 0 || sum <= 0.0) return 0.0;
+  if (!caster) return sum / static_cast<double>(count);
+
+  bool visible[kMaxSubs];
+  std::size_t seen = 0;
+  for (std::size_t q = 0; q < to_subs.size(); ++q) {
+    visible[q] = !to_subs[q].buried && !caster->occluded(*shooters[q % count], to_subs[q].sample);
+    seen += visible[q] ? 1 : 0;
+  }
+  if (seen == 0) return 0.0;
+  if (seen == to_subs.size()) return sum / static_cast<double>(count);
+  double partial = 0.0;
+  for (std::size_t m = 0; m < count; ++m) {
+    for (std::size_t q = 0; q < to_subs.size(); ++q) {
+      if (visible[q]) partial += point_to_triangle_form_factor(*shooters[m], from.normal, to_subs[q].corners);
+    }
+  }
+  return partial / static_cast<double>(count);
+}
+
+/// The exposed share of a patch's area: the share of its sub-triangles that are not buried.
+double exposed_share(const std::vector<SubTriangle>& subs) {
+  std::size_t kept = 0;
+  for (const SubTriangle& sub : subs) kept += sub.buried ? 0 : 1;
+  return static_cast<double>(kept) / static_cast<double>(subs.size());
+}
+
+/// Mean irradiance over the exposed part of a patch from a point light: I times the solid angle of what the
+/// light reaches (whole patch, or the sub-triangles whose rays arrive) over the exposed area.
+glm::dvec3 direct_from_samples(const Patch& patch, const std::vector<SubTriangle>& subs, const glm::vec3& position,
                                const glm::vec3& intensity, const RayCaster* caster) {
   if (glm::dot(patch.normal, position - patch.centre) <= 0.0f || patch.area <= 0.0f) return glm::dvec3(0.0);
-  int visible = 0;
-  for (const glm::vec3& s : samples) {
-    if (!caster || !caster->occluded(position, s)) ++visible;
+  const double exposed_area = static_cast<double>(patch.area) * exposed_share(subs);
+  if (exposed_area <= 0.0) return glm::dvec3(0.0);
+  std::size_t seen = 0;
+  std::vector<bool> visible(subs.size());
+  for (std::size_t q = 0; q < subs.size(); ++q) {
+    visible[q] = !subs[q].buried && (!caster || !caster->occluded(position, subs[q].sample));
+    seen += visible[q] ? 1 : 0;
   }
-  if (visible == 0) return glm::dvec3(0.0);
-  const double omega = triangle_solid_angle(position, patch.vertices[0], patch.vertices[1], patch.vertices[2]);
-  const double fraction = static_cast<double>(visible) / static_cast<double>(samples.size());
-  return to_double(intensity) * (omega / static_cast<double>(patch.area) * fraction);
+  if (seen == 0) return glm::dvec3(0.0);
+  double omega = 0.0;
+  if (seen == subs.size()) {
+    omega = triangle_solid_angle(position, patch.vertices[0], patch.vertices[1], patch.vertices[2]);
+  } else {
+    for (std::size_t q = 0; q < subs.size(); ++q) {
+      if (visible[q]) omega += triangle_solid_angle(position, subs[q].corners[0], subs[q].corners[1], subs[q].corners[2]);
+    }
+  }
+  return to_double(intensity) * (omega / exposed_area);
 }
 
-/// Sample points lifted off the surface by `epsilon`.
-std::vector<glm::vec3> lifted_samples(const Patch& patch, int k, float epsilon) {
-  std::vector<glm::vec3> points = patch_sample_points(patch, k);
-  for (glm::vec3& p : points) p = lift(p, patch.normal, epsilon);
-  return points;
+/// True when most of five rays from `sample` (along `normal`, and tilted 60 degrees from it towards four
+/// sides) first meet the back of a triangle: the sample lies inside closed geometry. One ray is not enough:
+/// where two closed meshes touch (a wall standing on a floor slab, under a ceiling slab) the ray along the
+/// normal meets two coincident faces at the same distance, the front of one and the back of the other, and
+/// either may be reported.
+bool buried(const Scene& scene, const RayCaster& caster, const glm::vec3& sample, const glm::vec3& normal) {
+  const glm::vec3 helper = std::fabs(normal.x) < 0.9f ? glm::vec3(1, 0, 0) : glm::vec3(0, 1, 0);
+  const glm::vec3 t1 = glm::normalize(glm::cross(normal, helper));
+  const glm::vec3 t2 = glm::cross(normal, t1);
+  const float c = 0.5f, s = 0.8660254f;  // cos and sin of 60 degrees
+  const glm::vec3 directions[5] = {normal, normal * c + t1 * s, normal * c - t1 * s, normal * c + t2 * s,
+                                   normal * c - t2 * s};
+  int back = 0;
+  for (const glm::vec3& d : directions) {
+    const RayCaster::Hit hit = caster.intersect(sample, d);
+    if (hit.triangle < 0) continue;
+    const auto t = static_cast<std::size_t>(hit.triangle);
+    const glm::vec3 a = scene.positions[scene.indices[3 * t]];
+    const glm::vec3 face =
+        glm::cross(scene.positions[scene.indices[3 * t + 1]] - a, scene.positions[scene.indices[3 * t + 2]] - a);
+    if (glm::dot(face, d) > 0.0f) ++back;
+  }
+  return back >= 3;
 }
 
 }  // namespace
@@ -230,14 +324,16 @@ double point_to_triangle_form_factor(const glm::vec3& point, const glm::vec3& no
 }
 
 double estimate_form_factor(const Patch& from, const Patch& to, int k, const RayCaster* caster) {
+  if (k < 1 || k > 16) throw UsageError("samples per side " + std::to_string(k) + ": expected 1 to 16");
   const float epsilon = 1e-5f * std::sqrt(std::max(from.area, to.area));
-  return form_factor_from_samples(from, lifted_samples(from, k, epsilon), to, lifted_samples(to, k, epsilon), caster);
+  return form_factor_from_samples(from, sub_triangles(from, k, epsilon), to, sub_triangles(to, k, epsilon), caster);
 }
 
 glm::vec3 direct_irradiance(const Patch& patch, const glm::vec3& position, const glm::vec3& intensity, int k,
                             const RayCaster* caster) {
+  if (k < 1 || k > 16) throw UsageError("samples per side " + std::to_string(k) + ": expected 1 to 16");
   const float epsilon = 1e-5f * std::sqrt(patch.area);
-  return glm::vec3(direct_from_samples(patch, lifted_samples(patch, k, epsilon), position, intensity, caster));
+  return glm::vec3(direct_from_samples(patch, sub_triangles(patch, k, epsilon), position, intensity, caster));
 }
 
 RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& options) {
@@ -256,7 +352,7 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
   const Bounds bounds = scene.bounds();
   const float extent = std::max({bounds.extent().x, bounds.extent().y, bounds.extent().z});
   RadiositySolution solution;
-  solution.patch_size = options.patch_size > 0.0f ? options.patch_size : extent / 24.0f;
+  solution.patch_size = options.patch_size > 0.0f ? options.patch_size : extent / 12.0f;
   solution.patches = make_patches(scene, solution.patch_size, options.max_patches);
   const std::vector<Patch>& patches = solution.patches;
   const auto count = static_cast<std::int64_t>(patches.size());
@@ -266,14 +362,29 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
   // Lift sample points off their surfaces by a distance far above float rounding at the scene's size.
   const float epsilon = 1e-5f * std::max(extent, 1e-30f);
   const int k = options.samples_per_side;
-  std::vector<std::vector<glm::vec3>> samples(patches.size());
-#pragma omp parallel for schedule(static)
-  for (std::int64_t p = 0; p < count; ++p) samples[p] = lifted_samples(patches[p], k, epsilon);
+  std::vector<std::vector<SubTriangle>> samples(patches.size());
+  std::vector<Patch>& mutable_patches = solution.patches;
+#pragma omp parallel for schedule(dynamic, 64)
+  for (std::int64_t p = 0; p < count; ++p) {
+    Patch& patch = mutable_patches[static_cast<std::size_t>(p)];
+    samples[p] = sub_triangles(patch, k, epsilon);
+    glm::vec3 centre(0.0f);
+    int kept = 0;
+    for (SubTriangle& sub : samples[p]) {
+      sub.buried = buried(scene, caster, sub.sample, patch.normal);
+      if (sub.buried) continue;
+      centre += sub.sample - patch.normal * epsilon;
+      ++kept;
+    }
+    patch.exposed_area = static_cast<float>(patch.area * exposed_share(samples[p]));
+    patch.exposed_centre = kept > 0 ? centre / static_cast<float>(kept) : patch.centre;
+  }
 
   // Lights shoot first.
   std::vector<glm::dvec3> irradiance(patches.size(), glm::dvec3(0.0));
 #pragma omp parallel for schedule(dynamic, 64)
   for (std::int64_t p = 0; p < count; ++p) {
+    if (patches[p].exposed_area <= 0.0f) continue;
     for (const PointLight& light : scene.lights) {
       irradiance[p] += direct_from_samples(patches[p], samples[p], light.position, light.color, &caster);
     }
@@ -295,7 +406,7 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
     double total = 0.0, best = -1.0;
     std::int64_t shooter = -1;
     for (std::int64_t p = 0; p < count; ++p) {
-      const double power = unshot_power(unshot[p], patches[p].area);
+      const double power = unshot_power(unshot[p], patches[p].exposed_area);
       total += power;
       if (power > best) {
         best = power;
@@ -306,7 +417,7 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
     solution.unshot_fraction = solution.emitted_power > 0.0 ? total / solution.emitted_power : 0.0;
     solution.converged = solution.unshot_fraction < options.tolerance;
     if (options.progress && seconds_since(last_report) > 0.1) {
-      options.progress({solution.shots, solution.unshot_fraction, seconds_since(started)});
+      options.progress({solution.shots, solution.unshot_fraction, seconds_since(started), false});
       last_report = std::chrono::steady_clock::now();
     }
     if (solution.converged || solution.shots >= options.max_shots || best <= 0.0) break;
@@ -314,15 +425,16 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
     const Patch& from = patches[shooter];
     const glm::dvec3 exitance = unshot[shooter];
     unshot[shooter] = glm::dvec3(0.0);
-    const double shooter_area = from.area;
+    const double shooter_area = from.exposed_area;
 #pragma omp parallel for schedule(dynamic, 64)
     for (std::int64_t j = 0; j < count; ++j) {
       received[j] = glm::dvec3(0.0);
-      if (j == shooter) continue;
+      if (j == shooter || patches[j].exposed_area <= 0.0f) continue;
       const double f = form_factor_from_samples(from, samples[shooter], patches[j], samples[j], &caster);
       if (f <= 0.0) continue;
-      // Power leaving the shooter towards j, spread over j's area: Delta E_j = Delta B_i A_i F_ij / A_j.
-      received[j] = exitance * (shooter_area * f / static_cast<double>(patches[j].area));
+      // Power leaving the shooter towards j, spread over j's exposed area: Delta E_j = Delta B_i A_i F_ij / A_j
+      // (f reaches buried sub-triangles of j never, so it is towards j's exposed part).
+      received[j] = exitance * (shooter_area * f / static_cast<double>(patches[j].exposed_area));
     }
     for (std::int64_t j = 0; j < count; ++j) {
       irradiance[j] += received[j];
@@ -335,7 +447,7 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
   for (std::size_t p = 0; p < patches.size(); ++p) solution.irradiance[p] = glm::vec3(irradiance[p]);
   solution.seconds = seconds_since(started);
   solution.rays = caster.rays();
-  if (options.progress) options.progress({solution.shots, solution.unshot_fraction, solution.seconds});
+  if (options.progress) options.progress({solution.shots, solution.unshot_fraction, solution.seconds, true});
   return solution;
 }
 

@@ -36,6 +36,9 @@ RayCaster::RayCaster(const Scene& scene) : impl_(std::make_unique<Impl>()) {
   if (!impl_->device) throw_embree(nullptr, "rtcNewDevice");
   impl_->scene = rtcNewScene(impl_->device);
   if (!impl_->scene) throw_embree(impl_->device, "rtcNewScene");
+  // Watertight: a ray through an edge shared by two triangles hits one of them, so light does not leak
+  // through the seams of closed meshes.
+  rtcSetSceneFlags(impl_->scene, RTC_SCENE_FLAG_ROBUST);
 
   RTCGeometry geometry = rtcNewGeometry(impl_->device, RTC_GEOMETRY_TYPE_TRIANGLE);
   if (!geometry) throw_embree(impl_->device, "rtcNewGeometry");

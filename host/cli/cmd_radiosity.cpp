@@ -1,0 +1,49 @@
+// irvol radiosity: the progressive radiosity reference on its own, written as patches.csv and radiosity.json.
+#include <iostream>
+
+#include "commands.hpp"
+#include "irvol/error.hpp"
+#include "irvol/io.hpp"
+#include "radiosity_options.hpp"
+#include "simulation_options.hpp"
+
+namespace irvol::cli {
+
+namespace {
+
+struct RadiosityCommandOptions {
+  std::string scene = "builtin:cornell";
+  std::vector<std::string> lights;
+  RadiosityCliOptions radiosity;
+  std::string out;
+};
+
+int run_radiosity(const RadiosityCommandOptions& o) {
+  o.radiosity.validate();
+  if (o.out.empty()) throw UsageError("radiosity: --out DIR is required");
+  ensure_writable_directory(o.out);
+  const Scene scene = load_scene_with_lights(o.scene, o.lights);
+  const RadiositySolution solution = solve_radiosity(scene, o.radiosity.options());
+  write_patches_csv(o.out, solution);
+  write_file_atomic(std::filesystem::path(o.out) / "radiosity.json",
+                    radiosity_json(scene, solution, o.radiosity).dump(2) + "\n");
+  std::cout << "irvol: " << scene.name << ": " << radiosity_summary(solution) << ": " << o.out << "/patches.csv"
+            << std::endl;
+  return 0;
+}
+
+}  // namespace
+
+std::function<int()> add_radiosity_command(CLI::App& app) {
+  auto options = std::make_shared<RadiosityCommandOptions>();
+  CLI::App* cmd =
+      app.add_subcommand("radiosity", "progressive radiosity (shooting) on the scene's patches, with its point lights");
+  cmd->add_option("scene", options->scene, "builtin:cornell, builtin:corridor or a .gltf/.glb file")
+      ->capture_default_str();
+  cmd->add_option("--light", options->lights, "x,y,z,r,g,b: a point light (replaces the scene's; repeatable)");
+  options->radiosity.add_to(*cmd);
+  cmd->add_option("--out", options->out, "directory for patches.csv and radiosity.json (required)");
+  return [options] { return run_radiosity(*options); };
+}
+
+}  // namespace irvol::cli

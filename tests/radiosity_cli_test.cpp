@@ -1,0 +1,177 @@
+// `irvol radiosity` and `irvol compare` run as a user would: patches.csv read back and checked independently
+// (energy balance, the point-light law), report.json and the pictures, and clear refusals.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "test_support.hpp"
+
+namespace irvol {
+namespace {
+
+namespace fs = std::filesystem;
+
+test::CommandResult run(const std::string& arguments) {
+  return test::run_command(std::string(IRVOL_EXE) + " " + arguments, 600);
+}
+
+fs::path fresh_dir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("irvol-radiosity-test-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  return dir;
+}
+
+nlohmann::json read_json(const fs::path& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+/// patches.csv as named columns of numbers; checks the header is the documented one.
+std::vector<std::vector<double>> read_patches(const fs::path& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line,
+            "id,cx,cy,cz,nx,ny,nz,area,albedo_r,albedo_g,albedo_b,irradiance_r,irradiance_g,irradiance_b,direct_r,"
+            "direct_g,direct_b");
+  std::vector<std::vector<double>> rows;
+  while (std::getline(in, line)) {
+    std::vector<double> row;
+    std::stringstream cells(line);
+    std::string cell;
+    while (std::getline(cells, cell, ',')) row.push_back(std::stod(cell));
+    EXPECT_EQ(row.size(), 17u) << line;
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+enum Column { Id, Cx, Cy, Cz, Nx, Ny, Nz, Area, AlbedoR, IrradianceR = 11, DirectR = 14 };
+
+TEST(RadiosityCli, ClosedCorridorBalancesEmittedAndAbsorbedPowerFromTheCsv) {
+  const fs::path dir = fresh_dir("corridor");
+  const test::CommandResult r = run("radiosity builtin:corridor --out " + dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("patches"), std::string::npos) << r.output;
+  const auto rows = read_patches(dir / "patches.csv");
+  const nlohmann::json info = read_json(dir / "radiosity.json");
+  ASSERT_EQ(rows.size(), info["patches"].get<std::size_t>());
+  ASSERT_TRUE(info["converged"].get<bool>());
+
+  double emitted = 0.0;
+  for (const auto& light : info["lights"]) {
+    for (int c = 0; c < 3; ++c) emitted += 4.0 * M_PI * light["intensity"][c].get<double>();
+  }
+  double absorbed = 0.0, direct = 0.0;
+  for (const auto& row : rows) {
+    for (int c = 0; c < 3; ++c) {
+      ASSERT_TRUE(std::isfinite(row[IrradianceR + c]) && row[IrradianceR + c] >= 0.0);
+      EXPECT_LE(row[DirectR + c], row[IrradianceR + c] * (1.0 + 1e-6));
+      absorbed += row[Area] * (1.0 - row[AlbedoR + c]) * row[IrradianceR + c];
+      direct += row[Area] * row[DirectR + c];
+    }
+  }
+  const double unshot = info["unshotPower"].get<double>();
+  EXPECT_NEAR(unshot / emitted, info["unshotFraction"].get<double>(), 1e-9);
+  // Every light's power lands on the walls of a closed scene. Measured at the default patch size: direct
+  // 99.97 % of the emitted, absorbed plus unshot 96.8 % (the rest is lost at shadow edges and where walls
+  // meet, sub-triangles straddling the line). Coarser patches lose more: at --patch-size 1.2, 98.9 % and 91.7 %.
+  EXPECT_NEAR(direct / emitted, 1.0, 0.002);
+  EXPECT_GT((absorbed + unshot) / emitted, 0.95);
+  EXPECT_LT((absorbed + unshot) / emitted, 1.005);
+  fs::remove_all(dir);
+}
+
+TEST(RadiosityCli, CeilingPatchesGetTheInverseSquareLawFromTheCornellLight) {
+  const fs::path dir = fresh_dir("cornell");
+  const test::CommandResult r = run("radiosity builtin:cornell --patch-size 60 --max-shots 0 --out " + dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto rows = read_patches(dir / "patches.csv");
+  const nlohmann::json info = read_json(dir / "radiosity.json");
+  EXPECT_EQ(info["shots"].get<int>(), 0);
+  const auto& light = info["lights"][0];
+  const double lx = light["position"][0], ly = light["position"][1], lz = light["position"][2];
+  const double intensity = light["intensity"][0];
+  int checked = 0;
+  for (const auto& row : rows) {
+    if (row[Ny] > -0.999) continue;  // the ceiling faces down; nothing stands between it and the light
+    const double dx = lx - row[Cx], dy = ly - row[Cy], dz = lz - row[Cz];
+    const double r2 = dx * dx + dy * dy + dz * dz;
+    if (std::sqrt(r2) < 150.0) continue;  // near the light the patch-mean differs from the centre value
+    const double expected = intensity * (-dy / std::sqrt(r2)) / r2;
+    EXPECT_NEAR(row[DirectR], expected, 0.05 * expected) << "patch " << row[Id];
+    // Without shots there is only direct light.
+    EXPECT_EQ(row[DirectR], row[IrradianceR]);
+    ++checked;
+  }
+  EXPECT_GT(checked, 20);
+  fs::remove_all(dir);
+}
+
+TEST(RadiosityCli, CompareWritesTheReportTableAndPictures) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  const fs::path dir = fresh_dir("compare");
+  const test::CommandResult r = run("compare builtin:cornell --resolution 24 --patch-size 120 --variants final,visibility "
+                                    "--width 64 --height 48 --out " + dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("rRMSE"), std::string::npos) << r.output;
+  const nlohmann::json report = read_json(dir / "report.json");
+  ASSERT_EQ(report["variants"].size(), 2u);
+  EXPECT_EQ(report["variants"][0]["name"], "final");
+  EXPECT_EQ(report["variants"][1]["visibility"], true);
+  for (const auto& variant : report["variants"]) {
+    for (const char* lookup : {"plain", "normalAware"}) {
+      const auto& m = variant["lookups"][lookup];
+      ASSERT_TRUE(m["relativeRmse"].is_number()) << variant["name"] << " " << lookup;
+      EXPECT_GT(m["scale"].get<double>(), 0.0);
+      EXPECT_GE(m["relativeRmse"].get<double>(), 0.0);
+      EXPECT_LE(std::fabs(m["correlation"].get<double>()), 1.0 + 1e-9);
+      EXPECT_GT(m["unlitPatches"].get<int>(), 0);  // the blocks' shadowed sides
+    }
+    for (const auto& picture : variant["pictures"]) EXPECT_TRUE(fs::exists(dir / picture.get<std::string>()));
+  }
+  EXPECT_TRUE(fs::exists(dir / "radiosity.png"));
+  EXPECT_TRUE(fs::exists(dir / "patches.csv"));
+  // The side-by-side picture: three 64-pixel panels and two 4-pixel gaps (PNG width at bytes 16..19).
+  std::ifstream png(dir / "compare-final.png", std::ios::binary);
+  unsigned char header[24] = {};
+  png.read(reinterpret_cast<char*>(header), 24);
+  const unsigned width = (header[16] << 24) | (header[17] << 16) | (header[18] << 8) | header[19];
+  const unsigned height = (header[20] << 24) | (header[21] << 16) | (header[22] << 8) | header[23];
+  EXPECT_EQ(width, 3u * 64u + 8u);
+  EXPECT_EQ(height, 48u);
+  fs::remove_all(dir);
+}
+
+TEST(RadiosityCli, BadRequestsFailWithAMessage) {
+  const fs::path dir = fresh_dir("bad");
+  struct Case {
+    std::string arguments;
+    std::string message;
+  };
+  const Case cases[] = {
+      {"radiosity --patch-size -1 --out " + dir.string(), "--patch-size"},
+      {"radiosity --tolerance 2 --out " + dir.string(), "--tolerance"},
+      {"radiosity --samples 0 --out " + dir.string(), "--samples"},
+      {"radiosity builtin:cornell", "--out"},
+      {"radiosity /nonexistent/scene.gltf --out " + dir.string(), "/nonexistent/scene.gltf"},
+      {"radiosity --light 1,2,3 --out " + dir.string(), "--light"},
+      {"radiosity --patch-size 0.01 --out " + dir.string(), "patches"},
+      {"compare --variants final,bogus --out " + dir.string(), "bogus"},
+      {"compare --variants final,final --out " + dir.string(), "twice"},
+      {"compare --width 2 --out " + dir.string(), "--width"},
+  };
+  for (const Case& c : cases) {
+    const test::CommandResult r = run(c.arguments);
+    EXPECT_EQ(r.exit_code, 1) << c.arguments << "\n" << r.output;
+    EXPECT_NE(r.output.find(c.message), std::string::npos) << c.arguments << "\n" << r.output;
+  }
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace irvol
