@@ -51,7 +51,7 @@ struct PrimaryHits {
   std::vector<glm::vec3> normals;
 };
 
-/// One ray through each pixel centre. Throws UsageError for image sizes outside 1..16384.
+/// One ray through each pixel centre, passing through the backs of one-sided surfaces. Throws UsageError for image sizes outside 1..16384.
 PrimaryHits cast_primary_rays(const RayCaster& caster, const std::vector<Patch>& patches, const PictureCamera& camera,
                               int width, int height);
 

@@ -57,14 +57,23 @@ PrimaryHits cast_primary_rays(const RayCaster& caster, const std::vector<Patch>&
       const float sx = (2.0f * (static_cast<float>(x) + 0.5f) / static_cast<float>(width) - 1.0f) * tan_half * aspect;
       const float sy = (1.0f - 2.0f * (static_cast<float>(y) + 0.5f) / static_cast<float>(height)) * tan_half;
       const glm::vec3 direction = glm::normalize(forward + right * sx + up * sy);
-      const RayCaster::Hit hit = caster.intersect(camera.eye, direction);
-      if (hit.triangle < 0) continue;
       const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(width) + static_cast<std::size_t>(x);
-      const std::int64_t patch = locator.find(hit.triangle, hit.u, hit.v);
-      if (patch < 0) continue;
-      hits.patch[i] = patch;
-      hits.points[i] = camera.eye + direction * hit.distance;
-      hits.normals[i] = patches[static_cast<std::size_t>(patch)].normal;
+      // Surfaces are one-sided: a ray meeting the back of one goes on through it, so a camera outside a
+      // closed room sees into it (and both pictures show only the sides the solution lights).
+      glm::vec3 origin = camera.eye;
+      for (int layer = 0; layer < 16; ++layer) {
+        const RayCaster::Hit hit = caster.intersect(origin, direction);
+        if (hit.triangle < 0) break;
+        const glm::vec3 point = origin + direction * hit.distance;
+        const std::int64_t patch = locator.find(hit.triangle, hit.u, hit.v);
+        if (patch >= 0 && glm::dot(patches[static_cast<std::size_t>(patch)].normal, direction) < 0.0f) {
+          hits.patch[i] = patch;
+          hits.points[i] = point;
+          hits.normals[i] = patches[static_cast<std::size_t>(patch)].normal;
+          break;
+        }
+        origin = point + direction * (1e-4f * std::max(hit.distance, 1e-3f));
+      }
     }
   }
   return hits;
