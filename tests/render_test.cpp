@@ -186,6 +186,112 @@ TEST(Render, SceneWithoutLightIsBlackButAmbient) {
   EXPECT_GT(lit, image.rgb.size() / 3 / 4) << "the ambient term should show the box";
 }
 
+/// The GLSL lookup of scene.frag against reference_lookup (the definition kernels/lookup.cl implements),
+/// plain and normal-aware: a white quad across a grid of random light (half-rounded, as the texture stores
+/// it) and random solid cells, rendered volume-only without ambient light, read back as linear HDR, and each
+/// pixel compared with the reference at the world point its ray meets the quad. Tolerance: 4e-3 of the largest
+/// value (the HDR target is half-float), for all but a few pixels where the normal-aware lookup switches
+/// corners, at a cell-centre plane, between the rasterizer's point and the host's.
+TEST(Render, GlslLookupEqualsTheReferenceLookup) {
+  if (!no_gl_reason().empty()) GTEST_SKIP() << "no headless OpenGL: " << no_gl_reason();
+  Scene scene;
+  scene.name = "lookup quad";
+  scene.materials.push_back({"white", glm::vec3(1.0f)});
+  const float z = 0.43f;
+  scene.positions = {{0.02f, 0.03f, z}, {0.97f, 0.03f, z}, {0.97f, 0.98f, z}, {0.02f, 0.98f, z}};
+  scene.indices = {0, 1, 2, 0, 2, 3};
+  scene.triangle_material = {0, 0};
+  Bounds bounds;
+  bounds.add(glm::vec3(0.0f));
+  bounds.add(glm::vec3(1.0f));
+  const GridSpec grid = fit_grid(bounds, 12);
+  const std::size_t cells = grid.cell_count();
+  std::vector<std::uint8_t> solid(cells, 0);
+  std::vector<float> light(cells * 3, 0.0f);
+  std::uint32_t state = 12345u;
+  auto next = [&state] {
+    state = state * 1664525u + 1013904223u;
+    return float(state >> 8) / float(1u << 24);
+  };
+  for (std::size_t c = 0; c < cells; ++c) {
+    solid[c] = next() < 0.25f ? 1 : 0;
+    const bool unlit = next() < 0.15f;
+    for (int ch = 0; ch < 3; ++ch) light[3 * c + ch] = unlit ? 0.0f : round_to_half(0.1f + 2.0f * next());
+  }
+  std::vector<glm::vec3> light_cells(cells);
+  float largest = 0.0f;
+  for (std::size_t c = 0; c < cells; ++c) {
+    light_cells[c] = {light[3 * c], light[3 * c + 1], light[3 * c + 2]};
+    largest = std::max({largest, light_cells[c].x, light_cells[c].y, light_cells[c].z});
+  }
+
+  viewer::HeadlessContext context;
+  viewer::Renderer renderer;
+  renderer.set_scene(scene, grid, solid);
+  renderer.set_lights({});
+  renderer.upload_light(light);
+  viewer::Camera camera;
+  camera.eye = {0.5f, 0.5f, -1.5f};
+  camera.target = {0.5f, 0.5f, z};
+  camera.fov_y_degrees = 30.0f;
+  camera.near_plane = 0.1f;
+  camera.far_plane = 10.0f;
+  const int size = 96;
+  const glm::mat4 inverse = glm::inverse(camera.view_projection(1.0f));
+  const std::vector<std::uint8_t> flags = cell_flags(grid.dims, solid, 6);
+
+  for (const bool normal_aware : {false, true}) {
+    viewer::RenderSettings settings;
+    settings.lighting = viewer::LightingMode::Volume;
+    settings.shadows = false;
+    settings.ambient = 0.0f;
+    settings.normal_aware = normal_aware;
+    renderer.render(camera, settings, size, size);
+    const viewer::HdrImage hdr = renderer.read_hdr();
+    ASSERT_EQ(hdr.width, size);
+
+    std::vector<glm::vec3> points, normals;
+    std::vector<std::size_t> pixels;
+    for (int y = 0; y < size; ++y) {
+      for (int x = 0; x < size; ++x) {
+        const glm::vec2 ndc((float(x) + 0.5f) / float(size) * 2.0f - 1.0f, 1.0f - (float(y) + 0.5f) / float(size) * 2.0f);
+        glm::vec4 near_point = inverse * glm::vec4(ndc, -1.0f, 1.0f), far_point = inverse * glm::vec4(ndc, 1.0f, 1.0f);
+        const glm::vec3 a = glm::vec3(near_point) / near_point.w, b = glm::vec3(far_point) / far_point.w;
+        const glm::vec3 p = a + (b - a) * ((z - a.z) / (b.z - a.z));
+        if (p.x < 0.03f || p.x > 0.96f || p.y < 0.04f || p.y > 0.97f) continue;  // off the quad or at its edge
+        points.push_back(p);
+        normals.push_back({0.0f, 0.0f, -1.0f});  // the side facing the camera, as the shader picks it
+        pixels.push_back(std::size_t(y) * std::size_t(size) + std::size_t(x));
+      }
+    }
+    ASSERT_GT(pixels.size(), std::size_t(size * size / 2));
+    std::vector<glm::vec3> grid_points, grid_normals;
+    world_to_grid_samples(grid, points, normals, grid_points, grid_normals);
+    LookupOptions options;
+    options.normal_aware = normal_aware;
+    options.normal_offset_cells = settings.normal_offset_cells;
+    const std::vector<glm::vec3> expected =
+        reference_lookup(grid.dims, flags, light_cells, grid_points, grid_normals, options);
+    std::size_t off = 0;
+    double worst = 0.0;
+    for (std::size_t i = 0; i < pixels.size(); ++i) {
+      for (int ch = 0; ch < 3; ++ch) {
+        const double d = std::fabs(double(hdr.rgb[3 * pixels[i] + std::size_t(ch)]) - double(expected[i][ch]));
+        if (d > 4e-3 * largest) {
+          ++off;
+          worst = std::max(worst, d);
+          break;
+        }
+      }
+    }
+    EXPECT_LE(off, pixels.size() / 200) << (normal_aware ? "normal-aware" : "plain") << ": " << off << " of "
+                                        << pixels.size() << " pixels differ, by up to " << worst;
+    if (!normal_aware) {
+      EXPECT_EQ(off, 0u) << "the plain lookup is continuous: no pixel should differ";
+    }
+  }
+}
+
 /// The host-copy path puts into the RGBA16F texture exactly what the kernel wrote: bit for bit with half
 /// storage, and rounded to half (as the texture stores it) with float storage.
 TEST(Render, HostCopyUploadsExactlyWhatTheKernelWrote) {
