@@ -119,25 +119,32 @@ inline void update_cell(__global const light_t* a, __global light_t* b, __global
 }
 
 // Four consecutive cells (i0 .. i0+3) as 16 values, in the same operations and order as update_cell.
-inline void update_run(__global const light_t* a, __global light_t* b, __global const uchar* flags, int i0, int j,
-                       int k, long3 stride, size_t c0, float preservation VISIBILITY_PARAMS) {
+// always_inline: PoCL otherwise calls it once per work-item, which measured 12 to 23 % slower.
+__attribute__((always_inline)) inline void update_run(__global const light_t* a, __global light_t* b,
+                                                     __global const uchar* flags, int i0, int j, int k, long3 stride,
+                                                     size_t c0, float preservation VISIBILITY_PARAMS) {
   float16 sum = (float16)(0.0f);
 #ifdef KERNEL_FINAL
-  int4 lit = (int4)(0);
+  // Bit n of a lane is set when neighbour n's masked value in that lane is positive: lane-wise operations
+  // only, one bit mask per channel; a neighbour is lit when any of its three channels has the bit. The masked
+  // value v * open is positive exactly when the neighbour is open and the channel positive, as update_cell
+  // tests. (Counting per neighbour instead needs shuffles across lanes: final/26 at 128^3 took 1.6x as long.)
+  int16 lit_bits = (int16)(0);
 #endif
 #pragma unroll
   for (int n = 0; n < NEIGHBOURS; ++n) {
     const int3 o = NEIGHBOUR_OFFSETS[n];
     const size_t q = (size_t)((long)c0 + o.x * stride.x + o.y * stride.y + o.z * stride.z);
     const float16 v = load_run(a, q);
-    sum += v * v.s33337777bbbbffff;
+    const float16 masked = v * v.s33337777bbbbffff;
+    sum += masked;
 #ifdef KERNEL_FINAL
-    const int16 positive = isgreater(v, (float16)(0.0f));
-    const int4 any = (int4)(positive.s0 | positive.s1 | positive.s2, positive.s4 | positive.s5 | positive.s6,
-                            positive.s8 | positive.s9 | positive.sa, positive.sc | positive.sd | positive.se);
-    lit -= any & isgreater(v.s37bf, (float4)(0.0f));  // relational results are -1 for true
+    lit_bits |= isgreater(masked, (float16)(0.0f)) & (int16)(1 << n);  // relational results are -1 for true
 #endif
   }
+#ifdef KERNEL_FINAL
+  const int4 lit = popcount(lit_bits.s048c | lit_bits.s159d | lit_bits.s26ae);
+#endif
   const uchar4 flag = vload4(0, flags + c0);
   const int4 count = convert_int4(flag & (uchar4)(FLAG_COUNT_MASK));
   const int4 solid = convert_int4(flag & (uchar4)(FLAG_SOLID)) != (int4)(0);  // -1 where solid

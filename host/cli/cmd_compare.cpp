@@ -141,7 +141,7 @@ int run_compare(const CompareOptions& o) {
 
   // The exposed patches (not wholly inside closed geometry), sampled at their exposed centres.
   std::vector<float> areas;
-  std::vector<glm::vec3> centres, normals, reference;
+  std::vector<glm::vec3> centres, normals, reference, indirect;
   std::vector<bool> unlit;
   for (std::size_t p = 0; p < radiosity.patches.size(); ++p) {
     const Patch& patch = radiosity.patches[p];
@@ -150,6 +150,7 @@ int run_compare(const CompareOptions& o) {
     centres.push_back(patch.exposed_centre);
     normals.push_back(patch.normal);
     reference.push_back(radiosity.irradiance[p]);
+    indirect.push_back(glm::max(radiosity.irradiance[p] - radiosity.direct[p], glm::vec3(0.0f)));
     const glm::vec3& d = radiosity.direct[p];
     unlit.push_back(d.x + d.y + d.z <= 0.0f);
   }
@@ -169,8 +170,8 @@ int run_compare(const CompareOptions& o) {
   nlohmann::json variant_reports = nlohmann::json::array();
   std::ostringstream table;
   table << std::left << std::setw(14) << "variant" << std::setw(14) << "lookup" << std::right << std::setw(9) << "rRMSE"
-        << std::setw(13) << "rRMSE unlit" << std::setw(8) << "leak" << std::setw(8) << "corr" << std::setw(9)
-        << "updates" << "\n";
+        << std::setw(13) << "rRMSE unlit" << std::setw(8) << "leak" << std::setw(8) << "corr" << std::setw(11)
+        << "ind rRMSE" << std::setw(10) << "ind corr" << std::setw(9) << "updates" << "\n";
   for (const Variant& variant : variants) {
     sim.set_params(variant.params);
     sim.reset();
@@ -192,12 +193,17 @@ int run_compare(const CompareOptions& o) {
       lookup.normal_aware = normal_aware;
       const std::vector<glm::vec3> volume = sim.lookup(centres, normal_aware ? normals : std::vector<glm::vec3>{}, lookup);
       const ComparisonMetrics m = compare_irradiance(areas, reference, volume, unlit);
+      // The volume as the indirect term only, as the renderer uses it beside shadow-mapped direct light.
+      const ComparisonMetrics as_indirect = compare_irradiance(areas, indirect, volume, unlit);
       const char* name = normal_aware ? "normal-aware" : "plain";
-      lookups[normal_aware ? "normalAware" : "plain"] = metrics_json(m);
+      nlohmann::json entry = metrics_json(m);
+      entry["againstIndirect"] = metrics_json(as_indirect);
+      lookups[normal_aware ? "normalAware" : "plain"] = entry;
       table << std::left << std::setw(14) << variant.name << std::setw(14) << name << std::right << std::setw(9)
             << fixed(m.relative_rmse, 3) << std::setw(13) << fixed(m.relative_rmse_unlit, 3) << std::setw(8)
-            << fixed(m.leak_ratio, 2) << std::setw(8) << fixed(m.correlation, 3) << std::setw(9) << run.updates
-            << "\n";
+            << fixed(m.leak_ratio, 2) << std::setw(8) << fixed(m.correlation, 3) << std::setw(11)
+            << fixed(as_indirect.relative_rmse, 3) << std::setw(10) << fixed(as_indirect.correlation, 3) << std::setw(9)
+            << run.updates << "\n";
       if (normal_aware) picture_metrics = m;
     }
 
@@ -255,7 +261,8 @@ int run_compare(const CompareOptions& o) {
       {"metrics",
        "scale: area-weighted least-squares fit of the volume to radiosity irradiance; relativeRmse: sqrt(sum A |sV-R|^2 "
        "/ sum A |R|^2); unlit: patches without direct light; leakRatio: sum over unlit of A*sV / A*R (1 is right); "
-       "correlation: area-weighted Pearson of the channel mean"},
+       "correlation: area-weighted Pearson of the channel mean; againstIndirect: the same with radiosity's indirect "
+       "irradiance (total - direct) as the reference, the volume taken as the indirect term beside exact direct light"},
       {"variants", variant_reports}};
   write_file_atomic(dir / "report.json", report.dump(2) + "\n");
   std::cout << table.str() << "irvol: " << scene.name << ": grid " << grid.dims.x << "x" << grid.dims.y << "x"
