@@ -92,10 +92,11 @@ inline void update_cell(__global const light_t* a, __global light_t* b, __global
 #endif
   for (int n = 0; n < NEIGHBOURS; ++n) {
     const int3 o = NEIGHBOUR_OFFSETS[n];
-    const float4 v = load_cell(a, (size_t)((long)c + o.x * stride.x + o.y * stride.y + o.z * stride.z));
-    sum += v.xyz * v.w;
+    const float3 v = fmax(load_cell(a, (size_t)((long)c + o.x * stride.x + o.y * stride.y + o.z * stride.z)).xyz,
+                          (float3)(0.0f));  // 0 for a solid neighbour (grid.clh)
+    sum += v;
 #ifdef KERNEL_FINAL
-    lit += (v.w > 0.0f && (v.x > 0.0f || v.y > 0.0f || v.z > 0.0f)) ? 1 : 0;
+    lit += (v.x > 0.0f || v.y > 0.0f || v.z > 0.0f) ? 1 : 0;
 #endif
   }
   const uchar flag = flags[c];
@@ -115,7 +116,7 @@ inline void update_cell(__global const light_t* a, __global light_t* b, __global
 #ifdef VISIBILITY
   result = result * visibility_factor(i, j, k, c, stride, solid, flags VISIBILITY_ARGS);
 #endif
-  store_cell(b, c, result, solid ? 0.0f : 1.0f);
+  store_cell(b, c, result, solid ? -1.0f : 1.0f);
 }
 
 // Four consecutive cells (i0 .. i0+3) as 16 values, in the same operations and order as update_cell.
@@ -125,10 +126,10 @@ __attribute__((always_inline)) inline void update_run(__global const light_t* a,
                                                      size_t c0, float preservation VISIBILITY_PARAMS) {
   float16 sum = (float16)(0.0f);
 #ifdef KERNEL_FINAL
-  // Bit n of a lane is set when neighbour n's masked value in that lane is positive: lane-wise operations
-  // only, one bit mask per channel; a neighbour is lit when any of its three channels has the bit. The masked
-  // value v * open is positive exactly when the neighbour is open and the channel positive, as update_cell
-  // tests. (Counting per neighbour instead needs shuffles across lanes: final/26 at 128^3 took 1.6x as long.)
+  // Bit n of a lane is set when neighbour n's value in that lane is positive: lane-wise operations only, one
+  // bit mask per channel; a neighbour is lit when any of its three channels has the bit. max(v, 0) is
+  // positive exactly when the neighbour is open and the channel positive, as update_cell tests. (Counting per
+  // neighbour instead needs shuffles across lanes: final/26 at 128^3 took 1.6x as long.)
   int16 lit_bits = (int16)(0);
 #endif
 #pragma unroll
@@ -136,7 +137,7 @@ __attribute__((always_inline)) inline void update_run(__global const light_t* a,
     const int3 o = NEIGHBOUR_OFFSETS[n];
     const size_t q = (size_t)((long)c0 + o.x * stride.x + o.y * stride.y + o.z * stride.z);
     const float16 v = load_run(a, q);
-    const float16 masked = v * v.s33337777bbbbffff;
+    const float16 masked = fmax(v, (float16)(0.0f));  // 0 for a solid neighbour (grid.clh)
     sum += masked;
 #ifdef KERNEL_FINAL
     lit_bits |= isgreater(masked, (float16)(0.0f)) & (int16)(1 << n);  // relational results are -1 for true
@@ -170,8 +171,9 @@ __attribute__((always_inline)) inline void update_run(__global const light_t* a,
   factor.s3 = visibility_factor(i0 + 3, j, k, c0 + 3, stride, solid.s3 != 0, flags VISIBILITY_ARGS);
   result = result * factor.s0000111122223333;  // a factor of 1 is exact
 #endif
-  const float4 open = select((float4)(1.0f), (float4)(0.0f), solid);
-  result.s37bf = open;
+  const float4 sign = select((float4)(1.0f), (float4)(-1.0f), solid);
+  result = result * sign.s0000111122223333;
+  result.s37bf = (float4)(0.0f);
   store_run(b, c0, result);
 }
 
@@ -199,11 +201,12 @@ __kernel void inject(__global light_t* b, __global const long* cells, __global c
   store_cell(b, (size_t)cells[n], colors[n].xyz, 1.0f);
 }
 
-// The start (section 2): zero light everywhere, with each cell's open mask; the halo included.
+// The start (section 2): zero light everywhere, the halo included.
 __kernel void clear_light(__global light_t* a, __global const uchar* flags, ulong cells) {
   const size_t c = get_global_id(0);
   if (c >= cells) return;
-  store_cell(a, c, (float3)(0.0f), (flags[c] & FLAG_SOLID) ? 0.0f : 1.0f);
+  (void)flags;
+  store_cell(a, c, (float3)(0.0f), 1.0f);
 }
 
 #if defined(VISIBILITY) && defined(VISIBILITY_TWO_PASS)

@@ -2,8 +2,10 @@
 // against the reference on every device (tolerance 1e-5 relative: the same float operations in the same order).
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
 
+#include "irvol/error.hpp"
 #include "irvol/reference.hpp"
 #include "irvol/simulation.hpp"
 #include "test_scenes.hpp"
@@ -127,11 +129,22 @@ TEST(Lookup, DeviceMatchesReferenceAtRandomPoints) {
 TEST(Lookup, SetLightRoundTripsThroughTheDevice) {
   const GridSpec grid = test::unit_grid({5, 4, 3});
   IRVOL_FOR_EACH_DEVICE(device) {
-    Simulation sim(device, grid, std::vector<std::uint8_t>(grid.cell_count(), 0), SimulationParams{});
-    std::vector<float> rgb(grid.cell_count() * 3);
-    for (std::size_t i = 0; i < rgb.size(); ++i) rgb[i] = 0.125f * static_cast<float>(i);
-    sim.set_light(rgb);
-    EXPECT_EQ(sim.download_light(), rgb);
+    // Every third cell solid: solid cells are stored with their light negated, which must not show.
+    std::vector<std::uint8_t> mask(grid.cell_count(), 0);
+    for (std::size_t c = 0; c < mask.size(); c += 3) mask[c] = 1;
+    for (const Storage storage : {Storage::Float, Storage::Half}) {
+      SimulationParams params;
+      params.storage = storage;
+      Simulation sim(device, grid, mask, params);
+      std::vector<float> rgb(grid.cell_count() * 3);
+      for (std::size_t i = 0; i < rgb.size(); ++i) rgb[i] = 0.125f * static_cast<float>(i);  // exact in half
+      sim.set_light(rgb);
+      EXPECT_EQ(sim.download_light(), rgb) << to_string(storage);
+      rgb[7] = -1.0f;
+      EXPECT_THROW(sim.set_light(rgb), UsageError);
+      rgb[7] = std::nanf("");
+      EXPECT_THROW(sim.set_light(rgb), UsageError);
+    }
   }
 }
 

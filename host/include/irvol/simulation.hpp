@@ -120,7 +120,8 @@ class Simulation {
   /// Blocks until every queued update has finished.
   void finish();
 
-  /// Replaces the current light (three floats per cell), e.g. to restore a saved volume or to test lookups.
+  /// Replaces the current light (three floats per cell, finite and not negative: UsageError otherwise), e.g.
+  /// to restore a saved volume or to test lookups.
   void set_light(const std::vector<float>& rgb);
   /// Light after the last update, three floats (RGB) per cell, x-fastest.
   std::vector<float> download_light() const;

@@ -336,7 +336,7 @@ struct Simulation::State {
     }
   }
 
-  /// Zero light in both buffers, with every cell's open mask (and the halo's zero).
+  /// Zero light in both buffers, the halo included.
   void clear_buffers() {
     for (cl::Buffer* buffer : {&a, &b}) {
       clear_light.setArg(0, *buffer);
@@ -398,31 +398,36 @@ struct Simulation::State {
     if (params.storage == Storage::Float) {
       std::vector<float> raw(padded_cells() * 4);
       queue().enqueueReadBuffer(a, CL_TRUE, 0, light_bytes(), raw.data());
-      for (std::size_t c = 0; c < cells(); ++c) std::copy_n(&raw[padded(c) * 4], 3, &rgb[c * 3]);
+      // Solid cells hold their light negated (kernels/grid.clh).
+      for (std::size_t c = 0; c < cells(); ++c) {
+        for (int ch = 0; ch < 3; ++ch) rgb[c * 3 + ch] = std::fabs(raw[padded(c) * 4 + ch]);
+      }
     } else {
       std::vector<cl_half> raw(padded_cells() * 4);
       queue().enqueueReadBuffer(a, CL_TRUE, 0, light_bytes(), raw.data());
       for (std::size_t c = 0; c < cells(); ++c) {
-        for (int ch = 0; ch < 3; ++ch) rgb[c * 3 + ch] = half_to_float(raw[padded(c) * 4 + ch]);
+        for (int ch = 0; ch < 3; ++ch) rgb[c * 3 + ch] = std::fabs(half_to_float(raw[padded(c) * 4 + ch]));
       }
     }
     return rgb;
   }
 
   void upload(const std::vector<float>& rgb) {
-    // The fourth value of each cell is its open mask (1 for non-solid); the halo stays zero.
+    // Solid cells hold their light negated, and the fourth value is 0 (kernels/grid.clh); the halo stays zero.
     if (params.storage == Storage::Float) {
       std::vector<float> raw(padded_cells() * 4, 0.0f);
       for (std::size_t c = 0; c < cells(); ++c) {
-        std::copy_n(&rgb[c * 3], 3, &raw[padded(c) * 4]);
-        raw[padded(c) * 4 + 3] = solid[c] ? 0.0f : 1.0f;
+        const float sign = solid[c] ? -1.0f : 1.0f;
+        for (int ch = 0; ch < 3; ++ch) raw[padded(c) * 4 + ch] = rgb[c * 3 + ch] * sign;
       }
       queue().enqueueWriteBuffer(a, CL_TRUE, 0, light_bytes(), raw.data());
     } else {
       std::vector<cl_half> raw(padded_cells() * 4, 0);
       for (std::size_t c = 0; c < cells(); ++c) {
-        raw[padded(c) * 4 + 3] = float_to_half(solid[c] ? 0.0f : 1.0f);
-        for (int ch = 0; ch < 3; ++ch) raw[padded(c) * 4 + ch] = float_to_half(round_to_half(rgb[c * 3 + ch]));
+        const float sign = solid[c] ? -1.0f : 1.0f;
+        for (int ch = 0; ch < 3; ++ch) {
+          raw[padded(c) * 4 + ch] = float_to_half(round_to_half(rgb[c * 3 + ch]) * sign);
+        }
       }
       queue().enqueueWriteBuffer(a, CL_TRUE, 0, light_bytes(), raw.data());
     }
@@ -614,6 +619,13 @@ void Simulation::set_light(const std::vector<float>& rgb) {
   if (rgb.size() != state_->cells() * 3) {
     throw UsageError("set_light: expected " + std::to_string(state_->cells() * 3) + " floats, got " +
                      std::to_string(rgb.size()));
+  }
+  // Light is never negative: the stored sign marks solid cells (kernels/grid.clh).
+  for (std::size_t i = 0; i < rgb.size(); ++i) {
+    if (!(rgb[i] >= 0.0f) || !std::isfinite(rgb[i])) {
+      throw UsageError("set_light: value " + std::to_string(rgb[i]) + " at cell " + std::to_string(i / 3) +
+                       ", channel " + std::to_string(i % 3) + ": light must be finite and not negative");
+    }
   }
   try {
     state_->upload(rgb);
