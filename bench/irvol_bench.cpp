@@ -11,6 +11,7 @@
 #include <iostream>
 #include <random>
 #include <string>
+#include <memory>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -277,29 +278,44 @@ int run(const Options& o) {
                 r["roofline_fraction"].get<double>());
   }
 
-  // Light-count sweep: the same grid and kernel, 1 to 4096 lights.
+  // Light-count sweep: the same grid and kernel, 1 to 4096 lights. The counts are timed in interleaved
+  // rounds, one run each per round, and the median round taken, so that a machine getting busier or quieter
+  // during the sweep does not show as a cost of more lights.
   const int sweep_size = 128;
   nlohmann::json light_sweep = nlohmann::json::array();
-  std::printf("\nlight count (contribution, 6, float, %d^3):\n", sweep_size);
-  double one_light = 0.0;
+  std::printf("\nlight count (contribution, 6, float, %d^3; median of %d interleaved rounds):\n", sweep_size,
+              2 * repetitions + 1);
+  SimulationParams sweep_params;
+  sweep_params.kernel = KernelKind::Contribution;
+  sweep_params.neighbours = 6;
+  std::vector<std::unique_ptr<Simulation>> sweep;
   for (int count : light_counts) {
     progress.step(std::to_string(count) + " lights");
     const BenchScene& s = scene_of(sweep_size);
-    SimulationParams p;
-    p.kernel = KernelKind::Contribution;
-    p.neighbours = 6;
-    Simulation sim(device, s.grid, s.solid, p);
-    sim.set_lights(random_lights(s, count));
-    sim.reset();
-    const Timing t = time_simulation(sim, updates_for(sweep_size), repetitions);
-    if (count == 1) one_light = t.wall_seconds_per_update;
-    nlohmann::json r = result_json(p, s.grid.dims, count, updates_for(sweep_size), t, copy);
+    sweep.push_back(std::make_unique<Simulation>(device, s.grid, s.solid, sweep_params));
+    sweep.back()->set_lights(random_lights(s, count));
+    sweep.back()->reset();
+  }
+  std::vector<std::vector<double>> sweep_wall(light_counts.size()), sweep_device(light_counts.size());
+  for (int round = 0; round < 2 * repetitions + 1; ++round) {
+    for (std::size_t i = 0; i < sweep.size(); ++i) {
+      const Timing t = time_simulation(*sweep[i], updates_for(sweep_size), 1);
+      sweep_wall[i].push_back(t.wall_seconds_per_update);
+      sweep_device[i].push_back(t.device_seconds_per_update);
+    }
+  }
+  const double one_light = median(sweep_wall[0]);
+  for (std::size_t i = 0; i < sweep.size(); ++i) {
+    const Timing t{median(sweep_wall[i]), median(sweep_device[i])};
+    nlohmann::json r = result_json(sweep_params, scene_of(sweep_size).grid.dims, light_counts[i],
+                                   updates_for(sweep_size), t, copy);
     r["cost_vs_one_light"] = t.wall_seconds_per_update / one_light;
     light_sweep.push_back(r);
     results.push_back(r);
-    std::printf("  %5d lights: %8.3f ms/update, %.3fx one light\n", count, t.wall_seconds_per_update * 1e3,
+    std::printf("  %5d lights: %8.3f ms/update, %.3fx one light\n", light_counts[i], t.wall_seconds_per_update * 1e3,
                 t.wall_seconds_per_update / one_light);
   }
+  sweep.clear();
 
   // The thesis's workloads: its CPU real-time limit and its 8800 GTX figure, 9 updates per frame.
   nlohmann::json thesis = nlohmann::json::array();

@@ -31,9 +31,9 @@
 // Solid cells are computed too: they hold what surfaces look up (section 6).
 // With VISIBILITY, step 3 of section 5 follows: B(c) = B(c) * V'(c) where V'(c) < threshold.
 //
-// The grid is padded with a solid halo (grid.clh), and each cell's fourth value is its open mask, so the
-// neighbour loop is branch-free: S accumulates v.xyz * v.w. Adding v * 1 or v * 0 is exact, so the sums equal
-// the reference's, which skips solid neighbours.
+// The grid is padded with a solid halo (grid.clh), and solid cells store their light negated, so the
+// neighbour loop is branch-free: S accumulates max(v, 0), a neighbour's light or 0. Adding 0 is exact, so the
+// sums equal the reference's, which skips solid neighbours.
 //
 // Each work-item updates a run of RUN = 4 cells along x with 16-wide vectors (four cells of four values):
 // explicit SIMD that PoCL maps onto AVX-512 (its work-group vectorizer leaves vector-typed code alone), and
