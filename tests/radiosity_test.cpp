@@ -3,6 +3,7 @@
 #include <cmath>
 #include <iostream>
 #include <numeric>
+#include <utility>
 
 #include <gtest/gtest.h>
 #include <glm/geometric.hpp>
@@ -224,6 +225,66 @@ TEST(Radiosity, ClosedBoxBalancesEmittedAndAbsorbedPower) {
   }
   EXPECT_GT(s.shots, 0);
   EXPECT_GT(s.rays, 0u);
+}
+
+TEST(Radiosity, BoxesInsideAClosedBoxKeepTheBalanceAndBuryWhatTheyCover) {
+  // A closed room with a block standing on its floor and a block floating: the floor under the standing block
+  // is inside closed geometry, so it is buried (no exposed area) and takes no part; the balance still holds.
+  const float rho = 0.8f;
+  Scene scene = with_material(glm::vec3(rho));
+  add_closed_box(scene, glm::vec3(0.0f), glm::vec3(1.0f));
+  const auto first_block = static_cast<std::uint32_t>(scene.triangle_count());
+  for (const auto& [lo, hi] : {std::pair<glm::vec3, glm::vec3>{{0.3f, 0.0f, 0.3f}, {0.6f, 0.5f, 0.6f}},
+                               std::pair<glm::vec3, glm::vec3>{{0.1f, 0.6f, 0.6f}, {0.3f, 0.8f, 0.9f}}}) {
+    // Outward-facing: wind each face away from the block's centre.
+    const glm::vec3 centre = (lo + hi) * 0.5f;
+    for (int axis = 0; axis < 3; ++axis) {
+      const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+      for (float side : {lo[axis], hi[axis]}) {
+        glm::vec3 c[4];
+        for (int k = 0; k < 4; ++k) {
+          c[k][axis] = side;
+          c[k][u] = (k == 1 || k == 2) ? hi[u] : lo[u];
+          c[k][v] = (k >= 2) ? hi[v] : lo[v];
+        }
+        add_quad_facing(scene, c[0], c[1], c[2], c[3], c[0] + (c[0] - centre));
+      }
+    }
+  }
+  scene.lights.push_back({"light", {0.8f, 0.8f, 0.2f}, glm::vec3(1.0f)});
+  RadiosityOptions options;
+  options.patch_size = 0.25f;
+  const RadiositySolution s = solve_radiosity(scene, options);
+  ASSERT_TRUE(s.converged);
+  double absorbed = 0.0, direct = 0.0;
+  int buried = 0, buried_floor = 0;
+  for (std::size_t p = 0; p < s.patches.size(); ++p) {
+    const Patch& patch = s.patches[p];
+    absorbed += (1.0 - rho) * patch.exposed_area * (s.irradiance[p].x + s.irradiance[p].y + s.irradiance[p].z);
+    direct += patch.exposed_area * (s.direct[p].x + s.direct[p].y + s.direct[p].z);
+    if (patch.exposed_area == 0.0f) {
+      ++buried;
+      EXPECT_EQ(s.irradiance[p], glm::vec3(0.0f));
+      // The floor under the standing block, and that block's bottom.
+      if (patch.centre.y < 1e-3f) {
+        ++buried_floor;
+        EXPECT_TRUE(patch.centre.x > 0.3f && patch.centre.x < 0.6f && patch.centre.z > 0.3f && patch.centre.z < 0.6f)
+            << patch.centre.x << ", " << patch.centre.z;
+      }
+    }
+    if (patch.triangle < first_block && patch.centre.y < 1e-3f &&
+        (patch.centre.x < 0.25f || patch.centre.x > 0.65f || patch.centre.z < 0.25f || patch.centre.z > 0.65f)) {
+      EXPECT_EQ(patch.exposed_area, patch.area) << "open floor counted as buried";
+    }
+  }
+  EXPECT_GT(buried_floor, 0);
+  EXPECT_EQ(buried, buried_floor);  // the standing block's bottom faces out of the room: exposed, never lit
+  std::cout << "boxes in a box: direct " << direct / s.emitted_power << ", absorbed + unshot "
+            << (absorbed + s.unshot_power) / s.emitted_power << " of the emitted\n";
+  // Measured: direct 0.9995, absorbed plus unshot 0.9939 of the emitted (the loss is at the block's shadow
+  // edges and contact lines, over many bounces with rho = 0.8). Asserted: 0.2 % and 1.5 %.
+  EXPECT_NEAR(direct / s.emitted_power, 1.0, 0.002);
+  EXPECT_NEAR((absorbed + s.unshot_power) / s.emitted_power, 1.0, 0.015);
 }
 
 TEST(Radiosity, RefusesBadOptionsAndScenes) {
