@@ -19,12 +19,6 @@ test::CommandResult run(const std::string& arguments) {
   return test::run_command(std::string(IRVOL_EXE) + " " + arguments, 600);
 }
 
-fs::path fresh_dir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("irvol-radiosity-test-" + name + "-" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  return dir;
-}
-
 nlohmann::json read_json(const fs::path& path) {
   std::ifstream in(path);
   return nlohmann::json::parse(in);
@@ -53,7 +47,8 @@ std::vector<std::vector<double>> read_patches(const fs::path& path) {
 enum Column { Id, Cx, Cy, Cz, Nx, Ny, Nz, Area, AlbedoR, IrradianceR = 11, DirectR = 14 };
 
 TEST(RadiosityCli, ClosedCorridorBalancesEmittedAndAbsorbedPowerFromTheCsv) {
-  const fs::path dir = fresh_dir("corridor");
+  const test::TempDir root("radiosity-corridor");
+  const fs::path dir = root.path() / "out";
   const test::CommandResult r = run("radiosity builtin:corridor --out " + dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("patches"), std::string::npos) << r.output;
@@ -83,11 +78,11 @@ TEST(RadiosityCli, ClosedCorridorBalancesEmittedAndAbsorbedPowerFromTheCsv) {
   EXPECT_NEAR(direct / emitted, 1.0, 0.002);
   EXPECT_GT((absorbed + unshot) / emitted, 0.95);
   EXPECT_LT((absorbed + unshot) / emitted, 1.005);
-  fs::remove_all(dir);
 }
 
 TEST(RadiosityCli, CeilingPatchesGetTheInverseSquareLawFromTheCornellLight) {
-  const fs::path dir = fresh_dir("cornell");
+  const test::TempDir root("radiosity-cornell");
+  const fs::path dir = root.path() / "out";
   const test::CommandResult r = run("radiosity builtin:cornell --patch-size 60 --max-shots 0 --out " + dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto rows = read_patches(dir / "patches.csv");
@@ -109,12 +104,12 @@ TEST(RadiosityCli, CeilingPatchesGetTheInverseSquareLawFromTheCornellLight) {
     ++checked;
   }
   EXPECT_GT(checked, 20);
-  fs::remove_all(dir);
 }
 
 TEST(RadiosityCli, CompareWritesTheReportTableAndPictures) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
-  const fs::path dir = fresh_dir("compare");
+  const test::TempDir root("radiosity-compare");
+  const fs::path dir = root.path() / "out";
   const test::CommandResult r = run("compare builtin:cornell --resolution 24 --patch-size 120 --variants final,visibility "
                                     "--width 64 --height 48 --out " + dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -144,11 +139,11 @@ TEST(RadiosityCli, CompareWritesTheReportTableAndPictures) {
   const unsigned height = (header[20] << 24) | (header[21] << 16) | (header[22] << 8) | header[23];
   EXPECT_EQ(width, 3u * 64u + 8u);
   EXPECT_EQ(height, 48u);
-  fs::remove_all(dir);
 }
 
 TEST(RadiosityCli, BadRequestsFailWithAMessage) {
-  const fs::path dir = fresh_dir("bad");
+  const test::TempDir root("radiosity-bad");
+  const fs::path dir = root.path() / "out";
   struct Case {
     std::string arguments;
     std::string message;
@@ -170,7 +165,6 @@ TEST(RadiosityCli, BadRequestsFailWithAMessage) {
     EXPECT_EQ(r.exit_code, 1) << c.arguments << "\n" << r.output;
     EXPECT_NE(r.output.find(c.message), std::string::npos) << c.arguments << "\n" << r.output;
   }
-  fs::remove_all(dir);
 }
 
 }  // namespace

@@ -3,7 +3,6 @@
 #include <cmath>
 #include <iostream>
 #include <numeric>
-#include <utility>
 
 #include <gtest/gtest.h>
 #include <glm/geometric.hpp>
@@ -31,8 +30,8 @@ void add_quad_facing(Scene& scene, glm::vec3 a, glm::vec3 b, glm::vec3 c, glm::v
   add_quad(scene, a, b, c, d);
 }
 
-/// The six walls of the box [lo, hi], facing inwards.
-void add_closed_box(Scene& scene, glm::vec3 lo, glm::vec3 hi) {
+/// The six faces of the box [lo, hi], facing inwards (a room) or outwards (a block).
+void add_box(Scene& scene, glm::vec3 lo, glm::vec3 hi, bool inwards) {
   const glm::vec3 centre = (lo + hi) * 0.5f;
   for (int axis = 0; axis < 3; ++axis) {
     const int u = (axis + 1) % 3, v = (axis + 2) % 3;
@@ -43,10 +42,14 @@ void add_closed_box(Scene& scene, glm::vec3 lo, glm::vec3 hi) {
         corners[k][u] = (k == 1 || k == 2) ? hi[u] : lo[u];
         corners[k][v] = (k >= 2) ? hi[v] : lo[v];
       }
-      add_quad_facing(scene, corners[0], corners[1], corners[2], corners[3], centre);
+      const glm::vec3 face_centre = (corners[0] + corners[2]) * 0.5f;
+      add_quad_facing(scene, corners[0], corners[1], corners[2], corners[3],
+                      inwards ? centre : 2.0f * face_centre - centre);
     }
   }
 }
+
+void add_closed_box(Scene& scene, glm::vec3 lo, glm::vec3 hi) { add_box(scene, lo, hi, true); }
 
 Scene with_material(glm::vec3 albedo) {
   Scene scene;
@@ -234,23 +237,8 @@ TEST(Radiosity, BoxesInsideAClosedBoxKeepTheBalanceAndBuryWhatTheyCover) {
   Scene scene = with_material(glm::vec3(rho));
   add_closed_box(scene, glm::vec3(0.0f), glm::vec3(1.0f));
   const auto first_block = static_cast<std::uint32_t>(scene.triangle_count());
-  for (const auto& [lo, hi] : {std::pair<glm::vec3, glm::vec3>{{0.3f, 0.0f, 0.3f}, {0.6f, 0.5f, 0.6f}},
-                               std::pair<glm::vec3, glm::vec3>{{0.1f, 0.6f, 0.6f}, {0.3f, 0.8f, 0.9f}}}) {
-    // Outward-facing: wind each face away from the block's centre.
-    const glm::vec3 centre = (lo + hi) * 0.5f;
-    for (int axis = 0; axis < 3; ++axis) {
-      const int u = (axis + 1) % 3, v = (axis + 2) % 3;
-      for (float side : {lo[axis], hi[axis]}) {
-        glm::vec3 c[4];
-        for (int k = 0; k < 4; ++k) {
-          c[k][axis] = side;
-          c[k][u] = (k == 1 || k == 2) ? hi[u] : lo[u];
-          c[k][v] = (k >= 2) ? hi[v] : lo[v];
-        }
-        add_quad_facing(scene, c[0], c[1], c[2], c[3], c[0] + (c[0] - centre));
-      }
-    }
-  }
+  add_box(scene, {0.3f, 0.0f, 0.3f}, {0.6f, 0.5f, 0.6f}, false);  // standing on the floor
+  add_box(scene, {0.1f, 0.6f, 0.6f}, {0.3f, 0.8f, 0.9f}, false);  // floating
   scene.lights.push_back({"light", {0.8f, 0.8f, 0.2f}, glm::vec3(1.0f)});
   RadiosityOptions options;
   options.patch_size = 0.25f;

@@ -1,7 +1,6 @@
 // irvol compare: the irradiance volume measured against progressive radiosity on the same scene and lights
 // (METHOD.md section 8): metrics per kernel variant and lookup, a table, report.json and pictures.
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <iomanip>
 #include <iostream>
@@ -175,16 +174,8 @@ int run_compare(const CompareOptions& o) {
   for (const Variant& variant : variants) {
     sim.set_params(variant.params);
     sim.reset();
-    const auto started = std::chrono::steady_clock::now();
-    ConvergenceReport run;
-    if (o.simulation.converge > 0.0f) {
-      run = sim.run_until_converged(o.simulation.converge, o.simulation.updates);
-    } else {
-      sim.step(o.simulation.updates);
-      run.updates = o.simulation.updates;
-    }
-    sim.finish();
-    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    const RunReport report = run_updates(prepared, o.simulation);
+    const ConvergenceReport& run = report.convergence;
 
     nlohmann::json lookups;
     ComparisonMetrics picture_metrics;
@@ -236,7 +227,7 @@ int run_compare(const CompareOptions& o) {
                         {"storage", to_string(p.storage)},
                         {"visibility", p.visibility},
                         {"updates", run.updates},
-                        {"seconds", seconds},
+                        {"seconds", report.seconds},
                         {"lookups", lookups},
                         {"pictures", {"compare-" + variant.name + ".png", "volume-" + variant.name + ".png",
                                       "error-" + variant.name + ".png"}}};

@@ -48,6 +48,24 @@ double unshot_power(const glm::dvec3& unshot_exitance, float area) {
 /// Offsets a point off its surface along the normal so that its own triangle never blocks a ray from it.
 glm::vec3 lift(const glm::vec3& point, const glm::vec3& normal, float epsilon) { return point + normal * epsilon; }
 
+/// Calls emit(p, q, r) for the n x n similar pieces of triangle (a, b, c), wound as it is, in the layout
+/// PatchLocator assumes: row i (along b - a) after row i - 1, and in each row the upright piece j, then the
+/// inverted piece beside it where there is one.
+template <typename Emit>
+void for_each_similar_piece(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, std::uint32_t n, Emit&& emit) {
+  const glm::vec3 e1 = b - a, e2 = c - a;
+  const float inv = 1.0f / static_cast<float>(n);
+  auto at = [&](std::uint32_t i, std::uint32_t j) {
+    return a + e1 * (static_cast<float>(i) * inv) + e2 * (static_cast<float>(j) * inv);
+  };
+  for (std::uint32_t i = 0; i < n; ++i) {
+    for (std::uint32_t j = 0; i + j < n; ++j) {
+      emit(at(i, j), at(i + 1, j), at(i, j + 1));
+      if (i + j + 2 <= n) emit(at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+    }
+  }
+}
+
 /// One of a patch's k x k similar sub-triangles: its corners, its centroid lifted off the surface (the
 /// sample point rays go to and from), and whether that point lies inside closed geometry.
 struct SubTriangle {
@@ -58,24 +76,15 @@ struct SubTriangle {
 
 /// The sub-triangles in patch_sample_points() order.
 std::vector<SubTriangle> sub_triangles(const Patch& patch, int k, float epsilon) {
-  const glm::vec3 a = patch.vertices[0];
-  const glm::vec3 e1 = (patch.vertices[1] - a) / static_cast<float>(k);
-  const glm::vec3 e2 = (patch.vertices[2] - a) / static_cast<float>(k);
-  auto at = [&](int i, int j) { return a + e1 * static_cast<float>(i) + e2 * static_cast<float>(j); };
   std::vector<SubTriangle> subs;
   subs.reserve(static_cast<std::size_t>(k) * static_cast<std::size_t>(k));
-  auto push = [&](glm::vec3 p, glm::vec3 q, glm::vec3 r) {
-    SubTriangle sub;
-    sub.corners = {p, q, r};
-    sub.sample = lift((p + q + r) / 3.0f, patch.normal, epsilon);
-    subs.push_back(sub);
-  };
-  for (int i = 0; i < k; ++i) {
-    for (int j = 0; i + j < k; ++j) {
-      push(at(i, j), at(i + 1, j), at(i, j + 1));
-      if (i + j + 2 <= k) push(at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
-    }
-  }
+  for_each_similar_piece(patch.vertices[0], patch.vertices[1], patch.vertices[2], static_cast<std::uint32_t>(k),
+                         [&](const glm::vec3& p, const glm::vec3& q, const glm::vec3& r) {
+                           SubTriangle sub;
+                           sub.corners = {p, q, r};
+                           sub.sample = lift((p + q + r) / 3.0f, patch.normal, epsilon);
+                           subs.push_back(sub);
+                         });
   return subs;
 }
 
@@ -202,23 +211,12 @@ std::vector<Patch> make_patches(const Scene& scene, float patch_size, std::size_
   for (std::size_t t = 0; t < triangles; ++t) {
     const std::uint32_t n = divisions[t];
     if (n == 0) continue;
-    const glm::vec3 a = scene.positions[scene.indices[3 * t]];
-    const glm::vec3 e1 = scene.positions[scene.indices[3 * t + 1]] - a;
-    const glm::vec3 e2 = scene.positions[scene.indices[3 * t + 2]] - a;
     const glm::vec3 albedo = scene.materials[scene.triangle_material[t]].base_color;
-    const float inv = 1.0f / static_cast<float>(n);
-    auto at = [&](std::uint32_t i, std::uint32_t j) {
-      return a + e1 * (static_cast<float>(i) * inv) + e2 * (static_cast<float>(j) * inv);
-    };
-    for (std::uint32_t i = 0; i < n; ++i) {
-      for (std::uint32_t j = 0; i + j < n; ++j) {
-        patches.push_back(make_patch(at(i, j), at(i + 1, j), at(i, j + 1), albedo, static_cast<std::uint32_t>(t), n));
-        if (i + j + 2 <= n) {
-          patches.push_back(
-              make_patch(at(i + 1, j), at(i + 1, j + 1), at(i, j + 1), albedo, static_cast<std::uint32_t>(t), n));
-        }
-      }
-    }
+    for_each_similar_piece(scene.positions[scene.indices[3 * t]], scene.positions[scene.indices[3 * t + 1]],
+                           scene.positions[scene.indices[3 * t + 2]], n,
+                           [&](const glm::vec3& p, const glm::vec3& q, const glm::vec3& r) {
+                             patches.push_back(make_patch(p, q, r, albedo, static_cast<std::uint32_t>(t), n));
+                           });
   }
   return patches;
 }
@@ -251,23 +249,8 @@ std::int64_t PatchLocator::find(std::int64_t triangle, float u, float v) const {
 
 std::vector<glm::vec3> patch_sample_points(const Patch& patch, int k) {
   if (k < 1) throw UsageError("samples per side " + std::to_string(k) + ": expected 1 or more");
-  const glm::vec3 a = patch.vertices[0];
-  const glm::vec3 e1 = patch.vertices[1] - a;
-  const glm::vec3 e2 = patch.vertices[2] - a;
-  const float inv = 1.0f / static_cast<float>(k);
   std::vector<glm::vec3> points;
-  points.reserve(static_cast<std::size_t>(k) * static_cast<std::size_t>(k));
-  for (int i = 0; i < k; ++i) {
-    for (int j = 0; i + j < k; ++j) {
-      // Centroids of the upright sub-triangle (i, j) and, where there is one, the inverted one beside it.
-      points.push_back(a + e1 * ((static_cast<float>(i) + 1.0f / 3.0f) * inv) +
-                       e2 * ((static_cast<float>(j) + 1.0f / 3.0f) * inv));
-      if (i + j + 2 <= k) {
-        points.push_back(a + e1 * ((static_cast<float>(i) + 2.0f / 3.0f) * inv) +
-                         e2 * ((static_cast<float>(j) + 2.0f / 3.0f) * inv));
-      }
-    }
-  }
+  for (const SubTriangle& sub : sub_triangles(patch, k, 0.0f)) points.push_back(sub.sample);
   return points;
 }
 
