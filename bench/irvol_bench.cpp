@@ -99,17 +99,66 @@ std::vector<PointLight> random_lights(const BenchScene& s, int count) {
   return lights;
 }
 
+/// The copy kernel over two float4 buffers of `cells` cells each: the device's achievable bandwidth. The
+/// machine's bandwidth drifts (other tenants, clocks), so the benchmark samples it next to every measured
+/// case instead of once at the start, and each roofline fraction divides by the copy samples taken with it.
+class CopyMeter {
+ public:
+  CopyMeter(Device& device, std::size_t cells) : dev_(device.impl()), cells_(cells) {
+    kernel_ = cl::Kernel(dev_.program("copy.cl", ""), "copy");
+    in_ = dev_.create_buffer(CL_MEM_READ_WRITE, cells * 16);
+    out_ = dev_.create_buffer(CL_MEM_READ_WRITE, cells * 16);
+    const std::uint8_t zero = 0;
+    dev_.queue.enqueueFillBuffer(in_, zero, 0, cells * 16);
+    dev_.queue.enqueueFillBuffer(out_, zero, 0, cells * 16);
+    const std::size_t runs = (cells + 3) / 4;
+    kernel_.setArg(0, in_);
+    kernel_.setArg(1, out_);
+    kernel_.setArg(2, static_cast<cl_ulong>(runs));
+    global_ = cl::NDRange((runs + kGroup - 1) / kGroup * kGroup);
+    run();  // warm-up: first touch of the pages, kernel compilation
+  }
+  /// One timed copy; returns bytes per second (read + write counted) and keeps the sample.
+  double sample() {
+    const auto start = clock_type::now();
+    run();
+    const double rate = 2.0 * 16.0 * static_cast<double>(cells_) / seconds_since(start);
+    all_.push_back(rate);
+    return rate;
+  }
+  /// Median of every sample taken so far.
+  double median_all() const { return median(all_); }
+  double min_all() const { return all_.empty() ? 0.0 : *std::min_element(all_.begin(), all_.end()); }
+  double max_all() const { return all_.empty() ? 0.0 : *std::max_element(all_.begin(), all_.end()); }
+  std::size_t samples() const { return all_.size(); }
+
+ private:
+  static constexpr std::size_t kGroup = 64;
+  void run() {
+    dev_.enqueue(kernel_, global_, cl::NDRange(kGroup));
+    dev_.queue.finish();
+  }
+  Device::Impl& dev_;
+  std::size_t cells_;
+  cl::Kernel kernel_;
+  cl::Buffer in_, out_;
+  cl::NDRange global_;
+  std::vector<double> all_;
+};
+
 struct Timing {
   double wall_seconds_per_update = 0.0;    ///< median over repetitions, wall clock around whole runs
   double device_seconds_per_update = 0.0;  ///< median, from OpenCL profiling events of the kernels
+  double copy_bytes_per_second = 0.0;      ///< median of the copy samples taken between the repetitions
 };
 
-/// Warm-up, then `repetitions` runs of `updates` updates; medians per update.
-Timing time_simulation(Simulation& sim, int updates, int repetitions) {
+/// Warm-up, then `repetitions` runs of `updates` updates, each right after one copy sample; medians.
+Timing time_simulation(Simulation& sim, int updates, int repetitions, CopyMeter& copy) {
   sim.step(std::max(1, updates / 2));
   sim.finish();
-  std::vector<double> wall, device;
+  std::vector<double> wall, device, copies;
   for (int r = 0; r < repetitions; ++r) {
+    copies.push_back(copy.sample());
     sim.set_profiling(true);
     const auto start = clock_type::now();
     sim.step(updates);
@@ -118,32 +167,7 @@ Timing time_simulation(Simulation& sim, int updates, int repetitions) {
     device.push_back(sim.profiled_seconds() / updates);
     sim.set_profiling(false);
   }
-  return {median(wall), median(device)};
-}
-
-/// Copy bandwidth in bytes per second over a float4 buffer of `cells` elements (read + write counted).
-double copy_bandwidth(Device& device, std::size_t cells, int repetitions) {
-  Device::Impl& dev = device.impl();
-  cl::Kernel kernel(dev.program("copy.cl", ""), "copy");
-  cl::Buffer in = dev.create_buffer(CL_MEM_READ_WRITE, cells * 16);
-  cl::Buffer out = dev.create_buffer(CL_MEM_READ_WRITE, cells * 16);
-  const std::uint8_t zero = 0;
-  dev.queue.enqueueFillBuffer(in, zero, 0, cells * 16);
-  kernel.setArg(0, in);
-  kernel.setArg(1, out);
-  kernel.setArg(2, static_cast<cl_ulong>(cells));
-  const std::size_t group = 64;
-  const cl::NDRange global((cells + group - 1) / group * group);
-  dev.enqueue(kernel, global, cl::NDRange(group));
-  dev.queue.finish();
-  std::vector<double> times;
-  for (int r = 0; r < repetitions; ++r) {
-    const auto start = clock_type::now();
-    dev.enqueue(kernel, global, cl::NDRange(group));
-    dev.queue.finish();
-    times.push_back(seconds_since(start));
-  }
-  return 2.0 * 16.0 * static_cast<double>(cells) / median(times);
+  return {median(wall), median(device), median(copies)};
 }
 
 /// A wavy height field of at least `triangles` triangles: a stand-in for a large scanned or modelled mesh.
@@ -180,8 +204,8 @@ struct Options {
   std::string json;
 };
 
-nlohmann::json result_json(const SimulationParams& p, const glm::ivec3& dims, int lights, int updates, const Timing& t,
-                           double copy_bytes_per_second) {
+nlohmann::json result_json(const SimulationParams& p, const glm::ivec3& dims, int lights, int updates, const Timing& t) {
+  const double copy_bytes_per_second = t.copy_bytes_per_second;
   const double cells = static_cast<double>(dims.x) * dims.y * dims.z;
   const double rate = cells / t.wall_seconds_per_update;
   const double bytes = bytes_per_cell_update(p);
@@ -198,6 +222,7 @@ nlohmann::json result_json(const SimulationParams& p, const glm::ivec3& dims, in
           {"cell_updates_per_s", rate},
           {"bytes_per_cell_update", bytes},
           {"achieved_bytes_per_s", rate * bytes},
+          {"copy_bytes_per_s", copy_bytes_per_second},
           {"roofline_fraction", rate * bytes / copy_bytes_per_second}};
 }
 
@@ -244,7 +269,8 @@ int run(const Options& o) {
   progress.step("copy kernel");
   const std::size_t copy_cells = static_cast<std::size_t>(big) * big * big;
   device.impl().check_allocation("the copy kernel", copy_cells * 16, copy_cells * 32);
-  const double copy = copy_bandwidth(device, copy_cells, repetitions);
+  CopyMeter copy(device, copy_cells);
+  for (int r = 0; r < repetitions; ++r) copy.sample();
 
   nlohmann::json results = nlohmann::json::array();
   std::vector<BenchScene> scenes;
@@ -256,9 +282,11 @@ int run(const Options& o) {
 
   std::printf("device: %s (%s, driver %s, %u compute units)\n", info.name.c_str(), info.platform_name.c_str(),
               info.driver_version.c_str(), info.compute_units);
-  std::printf("copy bandwidth (%d^3 float4 buffers): %.2f GB/s\n\n", big, copy / 1e9);
-  std::printf("%-13s %3s %-5s %-3s %9s %12s %12s %9s %8s %9s\n", "kernel", "nb", "store", "vis", "grid", "ms/update",
-              "device ms", "Mcell/s", "B/cell", "roofline");
+  std::printf("copy bandwidth (%d^3 float4 buffers): %.2f GB/s at the start; each row's roofline divides by the\n"
+              "copy runs interleaved with its own repetitions (the copy GB/s column)\n\n",
+              big, copy.median_all() / 1e9);
+  std::printf("%-13s %3s %-5s %-3s %9s %12s %12s %9s %8s %8s %9s\n", "kernel", "nb", "store", "vis", "grid", "ms/update",
+              "device ms", "Mcell/s", "B/cell", "copy GB/s", "roofline");
   for (const Case& c : cases) {
     progress.step(to_string(c.params.kernel) + " " + std::to_string(c.params.neighbours) + " " + to_string(c.params.storage) +
                   (c.params.visibility ? " visibility " : " ") + std::to_string(c.size) + "^3");
@@ -268,14 +296,14 @@ int run(const Options& o) {
     sim.set_lights(s.lights);
     sim.reset();
     const int updates = updates_for(c.size);
-    const Timing t = time_simulation(sim, updates, repetitions);
-    const nlohmann::json r = result_json(c.params, s.grid.dims, static_cast<int>(s.lights.size()), updates, t, copy);
+    const Timing t = time_simulation(sim, updates, repetitions, copy);
+    const nlohmann::json r = result_json(c.params, s.grid.dims, static_cast<int>(s.lights.size()), updates, t);
     results.push_back(r);
-    std::printf("%-13s %3d %-5s %-3s %6d^3 %12.3f %12.3f %9.1f %8.0f %9.3f\n", to_string(c.params.kernel).c_str(),
+    std::printf("%-13s %3d %-5s %-3s %6d^3 %12.3f %12.3f %9.1f %8.0f %9.2f %9.3f\n", to_string(c.params.kernel).c_str(),
                 c.params.neighbours, to_string(c.params.storage).c_str(), c.params.visibility ? "yes" : "no", c.size,
                 t.wall_seconds_per_update * 1e3, t.device_seconds_per_update * 1e3,
                 r["cell_updates_per_s"].get<double>() / 1e6, r["bytes_per_cell_update"].get<double>(),
-                r["roofline_fraction"].get<double>());
+                t.copy_bytes_per_second / 1e9, r["roofline_fraction"].get<double>());
   }
 
   // Light-count sweep: the same grid and kernel, 1 to 4096 lights. The counts are timed in interleaved
@@ -296,19 +324,21 @@ int run(const Options& o) {
     sweep.back()->set_lights(random_lights(s, count));
     sweep.back()->reset();
   }
-  std::vector<std::vector<double>> sweep_wall(light_counts.size()), sweep_device(light_counts.size());
+  std::vector<std::vector<double>> sweep_wall(light_counts.size()), sweep_device(light_counts.size()),
+      sweep_copy(light_counts.size());
   for (int round = 0; round < 2 * repetitions + 1; ++round) {
     for (std::size_t i = 0; i < sweep.size(); ++i) {
-      const Timing t = time_simulation(*sweep[i], updates_for(sweep_size), 1);
+      const Timing t = time_simulation(*sweep[i], updates_for(sweep_size), 1, copy);
       sweep_wall[i].push_back(t.wall_seconds_per_update);
       sweep_device[i].push_back(t.device_seconds_per_update);
+      sweep_copy[i].push_back(t.copy_bytes_per_second);
     }
   }
   const double one_light = median(sweep_wall[0]);
   for (std::size_t i = 0; i < sweep.size(); ++i) {
-    const Timing t{median(sweep_wall[i]), median(sweep_device[i])};
+    const Timing t{median(sweep_wall[i]), median(sweep_device[i]), median(sweep_copy[i])};
     nlohmann::json r = result_json(sweep_params, scene_of(sweep_size).grid.dims, light_counts[i],
-                                   updates_for(sweep_size), t, copy);
+                                   updates_for(sweep_size), t);
     r["cost_vs_one_light"] = t.wall_seconds_per_update / one_light;
     light_sweep.push_back(r);
     results.push_back(r);
@@ -424,13 +454,20 @@ int run(const Options& o) {
               vox_grid.dims.x, vox_grid.dims.y, vox_grid.dims.z, cpu_seconds, device_seconds,
               cpu == gpu ? "identical" : "DIFFERENT");
 
+  std::printf("\ncopy bandwidth over the whole run: median %.2f GB/s of %zu runs (%.2f to %.2f)\n",
+              copy.median_all() / 1e9, copy.samples(), copy.min_all() / 1e9, copy.max_all() / 1e9);
+
   if (!o.json.empty()) {
+    const double copy_median = copy.median_all();
     const nlohmann::json out = {{"device", info.name},
                                 {"platform", info.platform_name},
                                 {"driver", info.driver_version},
                                 {"compute_units", info.compute_units},
-                                {"copy_bytes_per_s", copy},
-                                {"copy_gb_per_s", copy / 1e9},
+                                {"copy_bytes_per_s", copy_median},
+                                {"copy_gb_per_s", copy_median / 1e9},
+                                {"copy_samples", copy.samples()},
+                                {"copy_gb_per_s_min", copy.min_all() / 1e9},
+                                {"copy_gb_per_s_max", copy.max_all() / 1e9},
                                 {"quick", o.quick},
                                 {"results", results},
                                 {"light_sweep", light_sweep},

@@ -8,6 +8,7 @@
 //                                                            nearest light, V and the light in one pass
 //   -DVISIBILITY_TWO_PASS                                    with VISIBILITY: update_visibility first, then
 //                                                            diffuse reads the V' it wrote (same results)
+//   -DPREFETCH_CELLS=N                                       software prefetch of the leading z plane (grid.clh)
 // Every update reads only buffer A and writes only buffer B (double buffering, section 1).
 #include "grid.clh"
 #ifdef VISIBILITY
@@ -27,6 +28,7 @@
 //   contribution:  B = S / count(c) * f,  0 where count(c) = 0       (f = 1 means no preservation)
 //   final:         B = S / count(c) * f  if c is not solid,
 //                  B = S / lit(c) * f    if c is solid and lit(c) > 0, else 0,
+//                  (both computed as S * (f / divisor), as the C++ reference does: one division per cell)
 //                  lit(c) = neighbours counted in S with any channel > 0
 // Solid cells are computed too: they hold what surfaces look up (section 6).
 // With VISIBILITY, step 3 of section 5 follows: B(c) = B(c) * V'(c) where V'(c) < threshold.
@@ -35,13 +37,18 @@
 // neighbour loop is branch-free: S accumulates max(v, 0), a neighbour's light or 0. Adding 0 is exact, so the
 // sums equal the reference's, which skips solid neighbours.
 //
-// Each work-item updates a run of RUN = 4 cells along x with 16-wide vectors (four cells of four values):
-// explicit SIMD that PoCL maps onto AVX-512 (its work-group vectorizer leaves vector-typed code alone), and
-// GPUs read as 64-byte rows. A run that would cross the row's end falls back to update_cell one cell at a
-// time. The global range may be rounded up in x and y to a multiple of the work-group size (PoCL has no
+// Each work-item updates RUN cells along x (the host sets 4 for float and 8 for half storage: 64 bytes of
+// light either way), four at a time with 16-wide vectors (four cells of four values): explicit SIMD that
+// PoCL maps onto AVX-512 (its work-group vectorizer leaves vector-typed code alone), and GPUs read as
+// 64-byte rows. Eight half cells per work-item share the address arithmetic, the prefetch and the loop
+// overhead between two runs. The cells of a work-item that would cross the row's end are updated four at a
+// time while whole runs fit, then one at a time by update_cell. The global range may be rounded up in x and y to a multiple of the work-group size (PoCL has no
 // non-uniform work-groups); those work-items return at once.
 #ifndef RUN
 #define RUN 4
+#endif
+#if RUN != 4 && RUN != 8
+#error "RUN must be 4 or 8 cells"
 #endif
 
 #ifdef VISIBILITY
@@ -108,10 +115,10 @@ inline void update_cell(__global const light_t* a, __global light_t* b, __global
   (void)preservation;
   result = sum / (float)NEIGHBOURS;
 #elif defined(KERNEL_CONTRIBUTION)
-  if (count > 0) result = sum / (float)count * preservation;
+  if (count > 0) result = sum * (preservation / (float)count);
 #else
   const int divisor = solid ? lit : count;
-  if (divisor > 0) result = sum / (float)divisor * preservation;
+  if (divisor > 0) result = sum * (preservation / (float)divisor);
 #endif
 #ifdef VISIBILITY
   result = result * visibility_factor(i, j, k, c, stride, solid, flags VISIBILITY_ARGS);
@@ -146,22 +153,28 @@ __attribute__((always_inline)) inline void update_run(__global const light_t* a,
 #ifdef KERNEL_FINAL
   const int4 lit = popcount(lit_bits.s048c | lit_bits.s159d | lit_bits.s26ae);
 #endif
-  const uchar4 flag = vload4(0, flags + c0);
-  const int4 count = convert_int4(flag & (uchar4)(FLAG_COUNT_MASK));
-  const int4 solid = convert_int4(flag & (uchar4)(FLAG_SOLID)) != (int4)(0);  // -1 where solid
+  // The four flag bytes as one aligned 32-bit load (c0 is a multiple of 4), split by shifts: vload4 and
+  // convert_int4 compiled to a chain of byte extracts and inserts on PoCL. Byte n is cell i0 + n on the
+  // little-endian devices OpenCL runs on.
+  const uint flag_word = *(__global const uint*)(flags + c0);
+  const uint4 flag = ((uint4)(flag_word) >> (uint4)(0, 8, 16, 24)) & (uint4)(0xff);
+  const int4 count = convert_int4(flag & (uint4)(FLAG_COUNT_MASK));
+  const int4 solid = (flag & (uint4)(FLAG_SOLID)) != (uint4)(0);  // -1 where solid
+  const float4 sign = select((float4)(1.0f), (float4)(-1.0f), solid);
 #if defined(KERNEL_BLUR)
   (void)count;
   (void)preservation;
-  float16 result = sum / (float16)((float)NEIGHBOURS);
+  float16 result = sum / (float16)((float)NEIGHBOURS) * sign.s0000111122223333;
 #else
 #if defined(KERNEL_CONTRIBUTION)
-  const float4 divisor = convert_float4(count);
+  const int4 divisor = count;
 #else
-  const float4 divisor = convert_float4(select(count, lit, solid));
+  const int4 divisor = select(count, lit, solid);
 #endif
-  const float16 divisor16 = divisor.s0000111122223333;
-  float16 result = sum / divisor16 * preservation;
-  result = select(result, (float16)(0.0f), isequal(divisor16, (float16)(0.0f)));
+  // One scale per cell, f / divisor (0 where the divisor is 0), four divisions instead of sixteen, with the
+  // sign folded in (exact). The C++ reference multiplies by the same f / divisor.
+  const float4 scale = select(preservation / convert_float4(divisor), (float4)(0.0f), divisor == (int4)(0)) * sign;
+  float16 result = sum * scale.s0000111122223333;
 #endif
 #ifdef VISIBILITY
   float4 factor;
@@ -171,9 +184,7 @@ __attribute__((always_inline)) inline void update_run(__global const light_t* a,
   factor.s3 = visibility_factor(i0 + 3, j, k, c0 + 3, stride, solid.s3 != 0, flags VISIBILITY_ARGS);
   result = result * factor.s0000111122223333;  // a factor of 1 is exact
 #endif
-  const float4 sign = select((float4)(1.0f), (float4)(-1.0f), solid);
-  result = result * sign.s0000111122223333;
-  result.s37bf = (float4)(0.0f);
+  // The fourth values stay 0 (or -0): every stored cell has 0 there and the scales are finite.
   store_run(b, c0, result);
 }
 
@@ -186,9 +197,16 @@ __kernel void diffuse(__global const light_t* a, __global light_t* b, __global c
   const long3 stride = padded_strides(nx, ny);
   const size_t c0 = padded_index(i0, j, k, nx, ny);
   if (i0 + RUN <= nx) {
-    update_run(a, b, flags, i0, j, k, stride, c0, preservation VISIBILITY_ARGS);
+#ifdef PREFETCH_CELLS
+    // One 64-byte line of the leading plane per work-item (RUN cells of float or of half storage).
+    prefetch_light(a, c0 + (size_t)stride.z, (size_t)stride.z * (size_t)(nz + 2) - 1);
+#endif
+#pragma unroll
+    for (int h = 0; h < RUN; h += 4) update_run(a, b, flags, i0 + h, j, k, stride, c0 + h, preservation VISIBILITY_ARGS);
   } else {
-    for (int i = i0; i < nx; ++i) update_cell(a, b, flags, i, j, k, stride, c0 + (size_t)(i - i0), preservation VISIBILITY_ARGS);
+    int i = i0;
+    for (; i + 4 <= nx; i += 4) update_run(a, b, flags, i, j, k, stride, c0 + (size_t)(i - i0), preservation VISIBILITY_ARGS);
+    for (; i < nx; ++i) update_cell(a, b, flags, i, j, k, stride, c0 + (size_t)(i - i0), preservation VISIBILITY_ARGS);
   }
 }
 

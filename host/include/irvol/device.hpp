@@ -24,7 +24,9 @@ struct DeviceInfo {
   std::uint64_t global_mem_bytes = 0;
   std::uint64_t max_alloc_bytes = 0;
   std::size_t max_work_group_size = 0;
+  std::uint64_t global_mem_cache_bytes = 0;  ///< CL_DEVICE_GLOBAL_MEM_CACHE_SIZE (0 where the driver reports none)
   bool is_gpu = false;
+  bool is_pocl = false;           ///< the Portable Computing Language platform (its kernels are compiled by clang)
   bool gl_sharing = false;        ///< cl_khr_gl_sharing
   bool fp16 = false;              ///< cl_khr_fp16
   bool fp64 = false;              ///< cl_khr_fp64

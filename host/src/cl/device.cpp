@@ -1,3 +1,5 @@
+#include <sys/mman.h>
+
 #include <algorithm>
 #include <cstdlib>
 #include <functional>
@@ -124,6 +126,8 @@ DeviceInfo describe(const cl::Platform& platform, const cl::Device& device, int 
   info.global_mem_bytes = device.getInfo<CL_DEVICE_GLOBAL_MEM_SIZE>();
   info.max_alloc_bytes = device.getInfo<CL_DEVICE_MAX_MEM_ALLOC_SIZE>();
   info.max_work_group_size = device.getInfo<CL_DEVICE_MAX_WORK_GROUP_SIZE>();
+  info.global_mem_cache_bytes = device.getInfo<CL_DEVICE_GLOBAL_MEM_CACHE_SIZE>();
+  info.is_pocl = info.platform_name == "Portable Computing Language";
   const std::string extensions = device.getInfo<CL_DEVICE_EXTENSIONS>();
   info.gl_sharing = has_extension(extensions, "cl_khr_gl_sharing");
   info.fp16 = has_extension(extensions, "cl_khr_fp16");
@@ -324,7 +328,35 @@ void Device::Impl::maybe_fail(FaultPoint point, const char* call) {
 
 cl::Buffer Device::Impl::create_buffer(cl_mem_flags flags, std::size_t bytes) {
   maybe_fail(FaultPoint::allocation, "clCreateBuffer");
+  if (use_huge_pages(bytes, flags)) {
+    // A CPU device's buffers are host memory: the light grids of 128^3 and more span hundreds of MiB, and
+    // with 4 KiB pages every row of a plane is a new page (TLB misses on each of the stencil's rows).
+    // Memory aligned to 2 MiB and marked MADV_HUGEPAGE gets transparent huge pages where the kernel allows
+    // them (madvise mode is Debian's default); the buffer uses it in place and frees it when released.
+    const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
+    void* memory = std::aligned_alloc(kHugePage, rounded);
+    if (memory != nullptr) {
+      ::madvise(memory, rounded, MADV_HUGEPAGE);  // advice only: without huge pages the memory works as is
+      try {
+        cl::Buffer buffer(context, flags | CL_MEM_USE_HOST_PTR, bytes, memory);
+        const cl_int status = clSetMemObjectDestructorCallback(
+            buffer(), [](cl_mem, void* host) { std::free(host); }, memory);
+        if (status != CL_SUCCESS) throw cl::Error(status, "clSetMemObjectDestructorCallback");
+        return buffer;
+      } catch (...) {
+        std::free(memory);  // the buffer, if made, is released first and never touches the memory again
+        throw;
+      }
+    }
+  }
   return cl::Buffer(context, flags, bytes);
+}
+
+bool Device::Impl::use_huge_pages(std::size_t bytes, cl_mem_flags flags) const {
+  if (info.is_gpu || info.type != "CPU" || bytes < kHugePage) return false;
+  if ((flags & (CL_MEM_USE_HOST_PTR | CL_MEM_ALLOC_HOST_PTR | CL_MEM_COPY_HOST_PTR)) != 0) return false;
+  const char* setting = std::getenv("IRVOL_HUGE_PAGES");
+  return setting == nullptr || std::string(setting) != "0";
 }
 
 void Device::Impl::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local,

@@ -42,8 +42,13 @@ struct Device::Impl {
   /// `what` names the thing being allocated.
   void check_allocation(const std::string& what, std::uint64_t bytes, std::uint64_t total_bytes) const;
 
-  /// clCreateBuffer in this context; every device buffer of the library is made here.
+  /// clCreateBuffer in this context; every device buffer of the library is made here. On CPU devices,
+  /// buffers of 2 MiB and more live in host memory advised for transparent huge pages (IRVOL_HUGE_PAGES=0
+  /// turns that off, for comparison).
   cl::Buffer create_buffer(cl_mem_flags flags, std::size_t bytes);
+  /// Whether create_buffer backs a buffer of `bytes` with huge-page host memory.
+  bool use_huge_pages(std::size_t bytes, cl_mem_flags flags) const;
+  static constexpr std::size_t kHugePage = std::size_t(2) << 20;
   /// clEnqueueNDRangeKernel on the queue; every kernel launch of the library goes through here.
   /// With `event`, the launch's event is returned for profiling.
   void enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local = cl::NullRange,

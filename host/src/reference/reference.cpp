@@ -106,13 +106,12 @@ void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, c
         }
         glm::vec3 result(0.0f);
         if (divisor > 0.0f) {
-          result.x = sum.x / divisor;
-          result.y = sum.y / divisor;
-          result.z = sum.z / divisor;
-          if (params.kernel != KernelKind::Blur) {
-            result.x = result.x * factor;
-            result.y = result.y * factor;
-            result.z = result.z * factor;
+          if (params.kernel == KernelKind::Blur) {
+            result = glm::vec3(sum.x / divisor, sum.y / divisor, sum.z / divisor);
+          } else {
+            // S / divisor * f as S * (f / divisor): one division per cell, the rounding the kernels use.
+            const float scale = factor / divisor;
+            result = glm::vec3(sum.x * scale, sum.y * scale, sum.z * scale);
           }
         }
         if (visibility != nullptr) {

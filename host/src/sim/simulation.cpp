@@ -52,6 +52,12 @@ void SimulationParams::validate() const {
   }
 }
 
+namespace {
+/// RUN in kernels/diffuse.cl: 64 bytes of light per work-item. Eight half cells instead of four measured
+/// 1.1x (half, 256^3, PoCL).
+int cells_per_work_item(Storage storage) { return storage == Storage::Half ? 8 : 4; }
+}  // namespace
+
 std::string SimulationParams::build_options() const {
   std::string options;
   switch (kernel) {
@@ -65,7 +71,7 @@ std::string SimulationParams::build_options() const {
       options = "-DKERNEL_FINAL";
       break;
   }
-  options += " -DNEIGHBOURS=" + std::to_string(neighbours) + " -DRUN=4";
+  options += " -DNEIGHBOURS=" + std::to_string(neighbours) + " -DRUN=" + std::to_string(cells_per_work_item(storage));
   if (storage == Storage::Half) options += " -DSTORAGE_HALF";
   if (visibility) options += " -DVISIBILITY";
   if (visibility && visibility_two_pass) options += " -DVISIBILITY_TWO_PASS";
@@ -76,7 +82,7 @@ namespace {
 std::size_t bytes_per_cell(Storage storage) { return storage == Storage::Half ? 4 * sizeof(std::uint16_t) : 4 * sizeof(float); }
 std::size_t visibility_bytes_per_cell(Storage storage) { return storage == Storage::Half ? sizeof(std::uint16_t) : sizeof(float); }
 constexpr std::size_t kReduceGroup = 64;
-constexpr int kCellsPerWorkItem = 4;  // RUN in kernels/diffuse.cl
+constexpr int kPrefetchCells = 4096;  // PREFETCH_CELLS: about 15 rows of 256 cells ahead, measured best of 1024-8192
 constexpr std::uint8_t kFlagSolid = 0x80;  // as FLAG_SOLID and FLAG_HALO in kernels/grid.clh
 constexpr std::uint8_t kFlagHalo = 0x40;
 
@@ -102,8 +108,10 @@ glm::ivec3 work_group_for(const glm::ivec3& dims, const DeviceInfo& info) {
   }();
   if (from_environment.x > 0) return from_environment;
   if (info.is_gpu) return {32, 4, 1};
+  // On a CPU one thread runs a whole work-group: 16 rows of it keep the stencil's y neighbours in that
+  // core's cache, where work-groups of one row alternated between cores (1.07x at 128^3, 1.2x at 256^3).
   const int x = std::min(64, (dims.x + 7) / 8 * 8);
-  return {x, 1, 1};
+  return {x, 16, 1};
 }
 }  // namespace
 
@@ -167,8 +175,18 @@ struct Simulation::State {
   }
   std::size_t light_bytes() const { return padded_cells() * bytes_per_cell(params.storage); }
 
+  /// Software prefetch (kernels/grid.clh) pays where the light does not fit in the cache, and only PoCL's
+  /// clang compiles __builtin_prefetch for a CPU. PoCL reports no cache size, so 32 MiB (a server L3) stands in.
+  bool prefetch_leading_plane() const {
+    const DeviceInfo& info = dev().info;
+    if (info.is_gpu || !info.is_pocl) return false;
+    const std::uint64_t cache = info.global_mem_cache_bytes > 0 ? info.global_mem_cache_bytes : (32u << 20);
+    return light_bytes() > cache;
+  }
+
   void build_kernels() {
-    const std::string options = params.build_options();
+    std::string options = params.build_options();
+    if (prefetch_leading_plane()) options += " -DPREFETCH_CELLS=" + std::to_string(kPrefetchCells);
     cl::Program diffuse_program = dev().program("diffuse.cl", options);
     diffuse = cl::Kernel(diffuse_program, "diffuse");
     inject = cl::Kernel(diffuse_program, "inject");
@@ -243,8 +261,9 @@ struct Simulation::State {
   }
 
   void enqueue_update() {
-    // diffuse updates a run of kCellsPerWorkItem cells along x per work-item; update_visibility one cell.
-    const int runs = (grid.dims.x + kCellsPerWorkItem - 1) / kCellsPerWorkItem;
+    // diffuse updates a run of cells along x per work-item (RUN); update_visibility one cell.
+    const int run = cells_per_work_item(params.storage);
+    const int runs = (grid.dims.x + run - 1) / run;
     const glm::ivec3 group = work_group_for(glm::ivec3(runs, grid.dims.y, grid.dims.z), dev().info);
     const auto round_up = [](int n, int m) { return static_cast<std::size_t>((n + m - 1) / m * m); };
     const cl::NDRange run_range(round_up(runs, group.x), round_up(grid.dims.y, group.y),
