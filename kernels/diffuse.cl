@@ -37,18 +37,17 @@
 // neighbour loop is branch-free: S accumulates max(v, 0), a neighbour's light or 0. Adding 0 is exact, so the
 // sums equal the reference's, which skips solid neighbours.
 //
-// Each work-item updates RUN cells along x (the host sets 4 for float and 8 for half storage: 64 bytes of
-// light either way), four at a time with 16-wide vectors (four cells of four values): explicit SIMD that
-// PoCL maps onto AVX-512 (its work-group vectorizer leaves vector-typed code alone), and GPUs read as
-// 64-byte rows. Eight half cells per work-item share the address arithmetic, the prefetch and the loop
-// overhead between two runs. The cells of a work-item that would cross the row's end are updated four at a
-// time while whole runs fit, then one at a time by update_cell. The global range may be rounded up in x and y to a multiple of the work-group size (PoCL has no
+// Each work-item updates a run of RUN = 4 cells along x with 16-wide vectors (four cells of four values):
+// explicit SIMD that PoCL maps onto AVX-512 (its work-group vectorizer leaves vector-typed code alone), and
+// GPUs read as 64-byte rows. A run that would cross the row's end falls back to update_cell one cell at a
+// time. (Eight half cells per work-item, two runs sharing the address arithmetic, measured 1.01-1.02x:
+// dropped.) The global range may be rounded up in x and y to a multiple of the work-group size (PoCL has no
 // non-uniform work-groups); those work-items return at once.
 #ifndef RUN
 #define RUN 4
 #endif
-#if RUN != 4 && RUN != 8
-#error "RUN must be 4 or 8 cells"
+#if RUN != 4
+#error "update_run updates RUN = 4 cells"
 #endif
 
 #ifdef VISIBILITY
@@ -198,15 +197,11 @@ __kernel void diffuse(__global const light_t* a, __global light_t* b, __global c
   const size_t c0 = padded_index(i0, j, k, nx, ny);
   if (i0 + RUN <= nx) {
 #ifdef PREFETCH_CELLS
-    // One 64-byte line of the leading plane per work-item (RUN cells of float or of half storage).
     prefetch_light(a, c0 + (size_t)stride.z, (size_t)stride.z * (size_t)(nz + 2) - 1);
 #endif
-#pragma unroll
-    for (int h = 0; h < RUN; h += 4) update_run(a, b, flags, i0 + h, j, k, stride, c0 + h, preservation VISIBILITY_ARGS);
+    update_run(a, b, flags, i0, j, k, stride, c0, preservation VISIBILITY_ARGS);
   } else {
-    int i = i0;
-    for (; i + 4 <= nx; i += 4) update_run(a, b, flags, i, j, k, stride, c0 + (size_t)(i - i0), preservation VISIBILITY_ARGS);
-    for (; i < nx; ++i) update_cell(a, b, flags, i, j, k, stride, c0 + (size_t)(i - i0), preservation VISIBILITY_ARGS);
+    for (int i = i0; i < nx; ++i) update_cell(a, b, flags, i, j, k, stride, c0 + (size_t)(i - i0), preservation VISIBILITY_ARGS);
   }
 }
 

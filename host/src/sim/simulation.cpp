@@ -53,9 +53,7 @@ void SimulationParams::validate() const {
 }
 
 namespace {
-/// RUN in kernels/diffuse.cl: 64 bytes of light per work-item. Eight half cells instead of four measured
-/// 1.1x (half, 256^3, PoCL).
-int cells_per_work_item(Storage storage) { return storage == Storage::Half ? 8 : 4; }
+constexpr int kCellsPerWorkItem = 4;  // RUN in kernels/diffuse.cl
 }  // namespace
 
 std::string SimulationParams::build_options() const {
@@ -71,7 +69,7 @@ std::string SimulationParams::build_options() const {
       options = "-DKERNEL_FINAL";
       break;
   }
-  options += " -DNEIGHBOURS=" + std::to_string(neighbours) + " -DRUN=" + std::to_string(cells_per_work_item(storage));
+  options += " -DNEIGHBOURS=" + std::to_string(neighbours) + " -DRUN=" + std::to_string(kCellsPerWorkItem);
   if (storage == Storage::Half) options += " -DSTORAGE_HALF";
   if (visibility) options += " -DVISIBILITY";
   if (visibility && visibility_two_pass) options += " -DVISIBILITY_TWO_PASS";
@@ -262,8 +260,7 @@ struct Simulation::State {
 
   void enqueue_update() {
     // diffuse updates a run of cells along x per work-item (RUN); update_visibility one cell.
-    const int run = cells_per_work_item(params.storage);
-    const int runs = (grid.dims.x + run - 1) / run;
+    const int runs = (grid.dims.x + kCellsPerWorkItem - 1) / kCellsPerWorkItem;
     const glm::ivec3 group = work_group_for(glm::ivec3(runs, grid.dims.y, grid.dims.z), dev().info);
     const auto round_up = [](int n, int m) { return static_cast<std::size_t>((n + m - 1) / m * m); };
     const cl::NDRange run_range(round_up(runs, group.x), round_up(grid.dims.y, group.y),
