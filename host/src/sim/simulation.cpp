@@ -80,7 +80,7 @@ namespace {
 std::size_t bytes_per_cell(Storage storage) { return storage == Storage::Half ? 4 * sizeof(std::uint16_t) : 4 * sizeof(float); }
 std::size_t visibility_bytes_per_cell(Storage storage) { return storage == Storage::Half ? sizeof(std::uint16_t) : sizeof(float); }
 constexpr std::size_t kReduceGroup = 64;
-constexpr int kPrefetchCells = 4096;  // PREFETCH_CELLS: about 15 rows of 256 cells ahead, measured best of 1024-8192
+constexpr int kPrefetchCells = 4096;  // PREFETCH_CELLS: about 15 rows of 256 cells ahead, the best of 1024-8192 at 256^3
 constexpr std::uint8_t kFlagSolid = 0x80;  // as FLAG_SOLID and FLAG_HALO in kernels/grid.clh
 constexpr std::uint8_t kFlagHalo = 0x40;
 
@@ -107,7 +107,7 @@ glm::ivec3 work_group_for(const glm::ivec3& dims, const DeviceInfo& info) {
   if (from_environment.x > 0) return from_environment;
   if (info.is_gpu) return {32, 4, 1};
   // On a CPU one thread runs a whole work-group: 16 rows of it keep the stencil's y neighbours in that
-  // core's cache, where work-groups of one row alternated between cores (1.07x at 128^3, 1.2x at 256^3).
+  // core's cache, where work-groups of one row alternated between cores (1.05x at 128^3, 1.17-1.20x at 256^3).
   const int x = std::min(64, (dims.x + 7) / 8 * 8);
   return {x, 16, 1};
 }
