@@ -6,6 +6,8 @@
 // error can flip one rounding to the neighbouring half (2^-11 relative).
 #include <gtest/gtest.h>
 
+#include <random>
+
 #include "irvol/error.hpp"
 #include "irvol/reference.hpp"
 #include "irvol/simulation.hpp"
@@ -64,6 +66,47 @@ TEST(Kernels, EveryVariantMatchesReferenceOnRandomMasks) {
       float largest = 0.0f;
       for (float v : want) largest = std::max(largest, v);
       EXPECT_GT(largest, 0.0f) << "the test scene must receive light";
+    }
+  }
+}
+
+// The paths only large grids take on a CPU device: light buffers in huge-page host memory (2 MiB and more)
+// and the leading-plane prefetch (light above 32 MiB: 130x128x128 float is 40 MiB), with a row length that is
+// not a multiple of the 4-cell run (130), so the per-cell tail runs as well. Thousands of lights light most of
+// the grid within the few updates a CPU reference can afford here. With IRVOL_HUGE_PAGES=0 the same run
+// must give the same light, bit for bit.
+TEST(Kernels, LargeGridsMatchReference) {
+  const GridSpec grid = test::unit_grid({130, 128, 128});
+  const auto mask = test::random_mask(grid, 0.2, 5);
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  std::vector<PointLight> lights(3000);
+  for (PointLight& l : lights) {
+    l.position = glm::vec3(u(rng) * 130.0f, u(rng) * 128.0f, u(rng) * 128.0f);
+    l.color = glm::vec3(u(rng) * 10.0f, u(rng), u(rng) * 1000.0f);
+  }
+  IRVOL_FOR_EACH_DEVICE(device) {
+    for (Storage storage : {Storage::Float, Storage::Half}) {
+      SimulationParams params;
+      params.kernel = KernelKind::Contribution;
+      params.neighbours = 6;
+      params.preservation = 0.95f;
+      params.storage = storage;
+      test::Lockstep both(device, grid, mask, params, lights);
+      both.step(6);
+      const auto got = both.sim.download_light();
+      EXPECT_LE(test::max_relative_difference(got, both.ref.light_flat()), tolerance_for(storage))
+          << device.info().name << " " << to_string(storage);
+      std::size_t lit = 0;
+      for (float v : got) lit += v > 0.0f ? 1 : 0;
+      EXPECT_GT(lit, got.size() / 4) << "most of the grid must receive light for the test to mean anything";
+
+      test::ScopedEnv plain_pages("IRVOL_HUGE_PAGES", "0");
+      Simulation small_pages(device, grid, mask, params);
+      small_pages.set_lights(lights);
+      small_pages.reset();
+      small_pages.step(6);
+      EXPECT_EQ(small_pages.download_light(), got) << "huge pages changed the result";
     }
   }
 }
