@@ -1,0 +1,95 @@
+#!/usr/bin/env python3
+"""Reads irvol-bench --json output and checks it against the performance goals of issue 6, one line per goal.
+
+Usage: bench/check.py bench.json [--roofline F]
+
+--roofline is the fraction of the copy bandwidth the contribution kernel (6 neighbours, float, the largest grid)
+must reach: 0.6 on the 2-core PoCL machine, 0.8 on an H100. Exits 1 when a goal is missed or a figure is
+missing, 0 when all are met. Speed is checked here, from a benchmark run, never in the tests.
+"""
+import argparse
+import json
+import sys
+
+RESULT_FIELDS = ("kernel", "neighbours", "storage", "visibility", "grid", "lights", "updates", "seconds",
+                 "cell_updates_per_s", "bytes_per_cell_update", "roofline_fraction")
+TOP_FIELDS = ("device", "driver", "compute_units", "copy_gb_per_s", "results", "references")
+
+
+def headline(results, storage, size):
+    """The main sweep's contribution/6 row without visibility at size^3 (not a light-count sweep row)."""
+    for r in results:
+        if (r["kernel"] == "contribution" and r["neighbours"] == 6 and r["storage"] == storage
+                and not r["visibility"] and r["grid"] == [size, size, size] and "cost_vs_one_light" not in r):
+            return r
+    return None
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("json")
+    parser.add_argument("--roofline", type=float, default=0.6)
+    args = parser.parse_args()
+    with open(args.json) as f:
+        data = json.load(f)
+
+    failures = 0
+
+    def report(ok, what, measured, goal):
+        nonlocal failures
+        failures += 0 if ok else 1
+        print(f"{'ok  ' if ok else 'MISS'} {what}: {measured} (goal: {goal})")
+
+    missing = [k for k in TOP_FIELDS if k not in data]
+    for i, r in enumerate(data.get("results", [])):
+        missing += [f"results[{i}].{k}" for k in RESULT_FIELDS if k not in r]
+    report(not missing, "every figure present", "missing " + ", ".join(missing[:8]) if missing else "yes", "all")
+    if missing:
+        return 1
+
+    results = data["results"]
+    sizes = sorted({r["grid"][0] for r in results if headline(results, "float", r["grid"][0]) is r})
+    largest = sizes[-1]
+    float_big = headline(results, "float", largest)
+    half_big = headline(results, "half", largest)
+    report(float_big["roofline_fraction"] >= args.roofline,
+           f"contribution/6/float {largest}^3 roofline fraction", f"{float_big['roofline_fraction']:.3f}",
+           f">= {args.roofline}")
+    if half_big is not None:
+        ratio = half_big["cell_updates_per_s"] / float_big["cell_updates_per_s"]
+        report(ratio > 1.0, f"half against float at {largest}^3", f"{ratio:.2f}x", "> 1x")
+
+    for name, goal in (("plain C++ reference", 3.0), ("OpenMP C++", 1.2)):
+        peers = [p for p in data["references"] if p["name"] == name and p["grid"][0] == largest]
+        if not peers:
+            report(False, f"against the {name} at {largest}^3", "missing", f">= {goal}x")
+            continue
+        speedup = peers[0]["opencl_speedup"]
+        report(speedup >= goal, f"against the {name} at {largest}^3", f"{speedup:.2f}x", f">= {goal}x")
+
+    thesis = [t for t in data.get("thesis_workloads", []) if t["grid"] == [128, 64, 128] and t["storage"] == "float"]
+    if thesis:
+        fps = thesis[0]["frames_per_second"]
+        report(fps >= 60, "thesis 128x64x128 x 9 updates (float)", f"{fps:.1f} frames/s", ">= 60")
+    else:
+        report(False, "thesis 128x64x128 x 9 updates (float)", "missing", ">= 60")
+
+    sweep = {r["lights"]: r["cost_vs_one_light"] for r in data.get("light_sweep", [])}
+    if 4096 in sweep:
+        report(sweep[4096] <= 1.05, "4096 lights against one", f"{sweep[4096]:.3f}x", "<= 1.05x")
+    else:
+        report(False, "4096 lights against one", "missing", "<= 1.05x")
+
+    rates = {s: headline(results, "float", s)["cell_updates_per_s"] for s in sizes if 64 <= s <= 256}
+    if len(rates) >= 2:
+        spread = max(rates.values()) / min(rates.values())
+        listed = ", ".join(f"{s}^3 {v / 1e6:.0f}" for s, v in sorted(rates.items()))
+        report(spread <= 1.2, "cost per cell, 64^3 to 256^3 (float)", f"{listed} M/s: spread {spread:.2f}x",
+               "<= 1.2x")
+
+    print(f"{failures} goal(s) missed" if failures else "all goals met")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
