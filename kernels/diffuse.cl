@@ -8,7 +8,7 @@
 //                                                            nearest light, V and the light in one pass
 //   -DVISIBILITY_TWO_PASS                                    with VISIBILITY: update_visibility first, then
 //                                                            diffuse reads the V' it wrote (same results)
-//   -DPREFETCH_CELLS=N                                       software prefetch of the leading z plane (grid.clh)
+//   -DPREFETCH_ROWS=N                                        software prefetch of the leading z plane (grid.clh)
 // Every update reads only buffer A and writes only buffer B (double buffering, section 1).
 #include "grid.clh"
 #ifdef VISIBILITY
@@ -196,8 +196,8 @@ __kernel void diffuse(__global const light_t* a, __global light_t* b, __global c
   const long3 stride = padded_strides(nx, ny);
   const size_t c0 = padded_index(i0, j, k, nx, ny);
   if (i0 + RUN <= nx) {
-#ifdef PREFETCH_CELLS
-    prefetch_light(a, c0 + (size_t)stride.z, (size_t)stride.z * (size_t)(nz + 2) - 1);
+#ifdef PREFETCH_ROWS
+    prefetch_light(a, c0 + (size_t)stride.z, (size_t)stride.y, (size_t)stride.z * (size_t)(nz + 2) - 1);
 #endif
     update_run(a, b, flags, i0, j, k, stride, c0, preservation VISIBILITY_ARGS);
   } else {

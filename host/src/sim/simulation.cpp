@@ -80,7 +80,7 @@ namespace {
 std::size_t bytes_per_cell(Storage storage) { return storage == Storage::Half ? 4 * sizeof(std::uint16_t) : 4 * sizeof(float); }
 std::size_t visibility_bytes_per_cell(Storage storage) { return storage == Storage::Half ? sizeof(std::uint16_t) : sizeof(float); }
 constexpr std::size_t kReduceGroup = 64;
-constexpr int kPrefetchCells = 4096;  // PREFETCH_CELLS: about 15 rows of 256 cells ahead, the best of 1024-8192 at 256^3
+constexpr int kPrefetchRows = 4;  // PREFETCH_ROWS: within the 16-row work-group; 2-8 rows and 1024-16384 cells measured
 constexpr std::uint8_t kFlagSolid = 0x80;  // as FLAG_SOLID and FLAG_HALO in kernels/grid.clh
 constexpr std::uint8_t kFlagHalo = 0x40;
 
@@ -184,7 +184,7 @@ struct Simulation::State {
 
   void build_kernels() {
     std::string options = params.build_options();
-    if (prefetch_leading_plane()) options += " -DPREFETCH_CELLS=" + std::to_string(kPrefetchCells);
+    if (prefetch_leading_plane()) options += " -DPREFETCH_ROWS=" + std::to_string(kPrefetchRows);
     cl::Program diffuse_program = dev().program("diffuse.cl", options);
     diffuse = cl::Kernel(diffuse_program, "diffuse");
     inject = cl::Kernel(diffuse_program, "inject");
