@@ -353,7 +353,7 @@ cl::Buffer Device::Impl::create_buffer(cl_mem_flags flags, std::size_t bytes) {
 }
 
 bool Device::Impl::use_huge_pages(std::size_t bytes, cl_mem_flags flags) const {
-  if (info.is_gpu || info.type != "CPU" || bytes < kHugePage) return false;
+  if (info.type != "CPU" || bytes < kHugePage) return false;
   if ((flags & (CL_MEM_USE_HOST_PTR | CL_MEM_ALLOC_HOST_PTR | CL_MEM_COPY_HOST_PTR)) != 0) return false;
   const char* setting = std::getenv("IRVOL_HUGE_PAGES");
   return setting == nullptr || std::string(setting) != "0";

@@ -52,10 +52,6 @@ void SimulationParams::validate() const {
   }
 }
 
-namespace {
-constexpr int kCellsPerWorkItem = 4;  // RUN in kernels/diffuse.cl
-}  // namespace
-
 std::string SimulationParams::build_options() const {
   std::string options;
   switch (kernel) {
@@ -69,7 +65,7 @@ std::string SimulationParams::build_options() const {
       options = "-DKERNEL_FINAL";
       break;
   }
-  options += " -DNEIGHBOURS=" + std::to_string(neighbours) + " -DRUN=" + std::to_string(kCellsPerWorkItem);
+  options += " -DNEIGHBOURS=" + std::to_string(neighbours) + " -DRUN=4";
   if (storage == Storage::Half) options += " -DSTORAGE_HALF";
   if (visibility) options += " -DVISIBILITY";
   if (visibility && visibility_two_pass) options += " -DVISIBILITY_TWO_PASS";
@@ -80,6 +76,7 @@ namespace {
 std::size_t bytes_per_cell(Storage storage) { return storage == Storage::Half ? 4 * sizeof(std::uint16_t) : 4 * sizeof(float); }
 std::size_t visibility_bytes_per_cell(Storage storage) { return storage == Storage::Half ? sizeof(std::uint16_t) : sizeof(float); }
 constexpr std::size_t kReduceGroup = 64;
+constexpr int kCellsPerWorkItem = 4;  // RUN in kernels/diffuse.cl
 constexpr int kPrefetchRows = 4;  // PREFETCH_ROWS: within the 16-row work-group; 2-8 rows and 1024-16384 cells measured
 constexpr std::uint8_t kFlagSolid = 0x80;  // as FLAG_SOLID and FLAG_HALO in kernels/grid.clh
 constexpr std::uint8_t kFlagHalo = 0x40;
@@ -259,7 +256,7 @@ struct Simulation::State {
   }
 
   void enqueue_update() {
-    // diffuse updates a run of cells along x per work-item (RUN); update_visibility one cell.
+    // diffuse updates a run of kCellsPerWorkItem cells along x per work-item; update_visibility one cell.
     const int runs = (grid.dims.x + kCellsPerWorkItem - 1) / kCellsPerWorkItem;
     const glm::ivec3 group = work_group_for(glm::ivec3(runs, grid.dims.y, grid.dims.z), dev().info);
     const auto round_up = [](int n, int m) { return static_cast<std::size_t>((n + m - 1) / m * m); };
