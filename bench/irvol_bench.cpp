@@ -204,7 +204,8 @@ struct Options {
   std::string json;
 };
 
-nlohmann::json result_json(const SimulationParams& p, const glm::ivec3& dims, int lights, int updates, const Timing& t) {
+nlohmann::json result_json(const SimulationParams& p, const glm::ivec3& dims, int lights, int updates, const Timing& t,
+                           int update_slabs) {
   const double copy_bytes_per_second = t.copy_bytes_per_second;
   const double cells = static_cast<double>(dims.x) * dims.y * dims.z;
   const double rate = cells / t.wall_seconds_per_update;
@@ -223,7 +224,8 @@ nlohmann::json result_json(const SimulationParams& p, const glm::ivec3& dims, in
           {"bytes_per_cell_update", bytes},
           {"achieved_bytes_per_s", rate * bytes},
           {"copy_bytes_per_s", copy_bytes_per_second},
-          {"roofline_fraction", rate * bytes / copy_bytes_per_second}};
+          {"roofline_fraction", rate * bytes / copy_bytes_per_second},
+          {"update_slabs", update_slabs}};
 }
 
 int run(const Options& o) {
@@ -285,8 +287,8 @@ int run(const Options& o) {
   std::printf("copy bandwidth (%d^3 float4 buffers): %.2f GB/s at the start; each row's roofline divides by the\n"
               "copy runs interleaved with its own repetitions (the copy GB/s column)\n\n",
               big, copy.median_all() / 1e9);
-  std::printf("%-13s %3s %-5s %-3s %9s %12s %12s %9s %8s %8s %9s\n", "kernel", "nb", "store", "vis", "grid", "ms/update",
-              "device ms", "Mcell/s", "B/cell", "copy GB/s", "roofline");
+  std::printf("%-13s %3s %-5s %-3s %9s %12s %12s %9s %8s %8s %9s %6s\n", "kernel", "nb", "store", "vis", "grid", "ms/update",
+              "device ms", "Mcell/s", "B/cell", "copy GB/s", "roofline", "slabs");
   for (const Case& c : cases) {
     progress.step(to_string(c.params.kernel) + " " + std::to_string(c.params.neighbours) + " " + to_string(c.params.storage) +
                   (c.params.visibility ? " visibility " : " ") + std::to_string(c.size) + "^3");
@@ -297,13 +299,14 @@ int run(const Options& o) {
     sim.reset();
     const int updates = updates_for(c.size);
     const Timing t = time_simulation(sim, updates, repetitions, copy);
-    const nlohmann::json r = result_json(c.params, s.grid.dims, static_cast<int>(s.lights.size()), updates, t);
+    const nlohmann::json r =
+        result_json(c.params, s.grid.dims, static_cast<int>(s.lights.size()), updates, t, sim.update_slabs());
     results.push_back(r);
-    std::printf("%-13s %3d %-5s %-3s %6d^3 %12.3f %12.3f %9.1f %8.0f %9.2f %9.3f\n", to_string(c.params.kernel).c_str(),
+    std::printf("%-13s %3d %-5s %-3s %6d^3 %12.3f %12.3f %9.1f %8.0f %9.2f %9.3f %6d\n", to_string(c.params.kernel).c_str(),
                 c.params.neighbours, to_string(c.params.storage).c_str(), c.params.visibility ? "yes" : "no", c.size,
                 t.wall_seconds_per_update * 1e3, t.device_seconds_per_update * 1e3,
                 r["cell_updates_per_s"].get<double>() / 1e6, r["bytes_per_cell_update"].get<double>(),
-                t.copy_bytes_per_second / 1e9, r["roofline_fraction"].get<double>());
+                t.copy_bytes_per_second / 1e9, r["roofline_fraction"].get<double>(), sim.update_slabs());
   }
 
   // Light-count sweep: the same grid and kernel, 1 to 4096 lights. The counts are timed in interleaved
@@ -338,7 +341,7 @@ int run(const Options& o) {
   for (std::size_t i = 0; i < sweep.size(); ++i) {
     const Timing t{median(sweep_wall[i]), median(sweep_device[i]), median(sweep_copy[i])};
     nlohmann::json r = result_json(sweep_params, scene_of(sweep_size).grid.dims, light_counts[i],
-                                   updates_for(sweep_size), t);
+                                   updates_for(sweep_size), t, sweep[i]->update_slabs());
     r["cost_vs_one_light"] = t.wall_seconds_per_update / one_light;
     light_sweep.push_back(r);
     results.push_back(r);

@@ -6,6 +6,8 @@
 // error can flip one rounding to the neighbouring half (2^-11 relative).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <iostream>
 #include <random>
 
 #include "irvol/error.hpp"
@@ -109,6 +111,68 @@ TEST(Kernels, LargeGridsMatchReference) {
       EXPECT_EQ(small_pages.download_light(), got) << "huge pages changed the result";
     }
   }
+}
+
+// Each core updating its own planes (CPU devices of several compute units: State::slabs() in
+// host/src/sim/simulation.cpp) must give the light of one launch over the whole grid, bit for bit: every
+// variant, and the visibility extension fused and in two passes. IRVOL_CORE_SLABS=force splits this small grid,
+// which is below the size where the split pays; 13 planes do not divide evenly between the cores.
+TEST(Kernels, PerCoreSlabsGiveTheWholeDeviceResult) {
+  const GridSpec grid = test::unit_grid({21, 10, 13});
+  const auto mask = test::random_mask(grid, 0.3, 9);
+  const auto lights = test::random_lights(grid, 7);
+  std::vector<SimulationParams> variants = all_variants();
+  for (bool two_pass : {true, false}) {
+    for (Storage storage : {Storage::Float, Storage::Half}) {
+      SimulationParams p;
+      p.kernel = KernelKind::Final;
+      p.neighbours = 26;
+      p.preservation = 0.95f;
+      p.storage = storage;
+      p.visibility = true;
+      p.visibility_two_pass = two_pass;
+      p.visibility_threshold = 0.6f;
+      variants.push_back(p);
+    }
+  }
+  int split_devices = 0;
+  IRVOL_FOR_EACH_DEVICE(listed) {
+    const DeviceSelection selection{listed.info().platform_index, listed.info().device_index};
+    const auto open_with = [&](const char* setting) {
+      test::ScopedEnv slabs("IRVOL_CORE_SLABS", setting);
+      return Device::open(selection);
+    };
+    Device split = open_with("force");
+    Device whole = open_with("0");
+    for (const SimulationParams& params : variants) {
+      SCOPED_TRACE(listed.info().name + " " + describe(params) + (params.visibility ? " visibility" : "") +
+                   (params.visibility && params.visibility_two_pass ? " two-pass" : ""));
+      Simulation by_core(split, grid, mask, params);
+      Simulation at_once(whole, grid, mask, params);
+      if (by_core.update_slabs() < 2) {
+        std::cout << "[ SKIPPED  ] " << listed.info().name << ": a " << listed.info().type << " device of "
+                  << listed.info().compute_units << " compute unit(s) has no per-core queues\n";
+        break;
+      }
+      ++split_devices;
+      ASSERT_EQ(at_once.update_slabs(), 1);
+      for (Simulation* sim : {&by_core, &at_once}) {
+        sim->set_lights(lights);
+        sim->reset();
+      }
+      EXPECT_EQ(by_core.step_measuring_change(), at_once.step_measuring_change());
+      by_core.step(23);
+      at_once.step(23);
+      const auto got = by_core.download_light();
+      EXPECT_EQ(got, at_once.download_light());
+      EXPECT_GT(*std::max_element(got.begin(), got.end()), 0.0f) << "the test scene must receive light";
+      if (params.visibility) {
+        EXPECT_EQ(by_core.download_visibility(), at_once.download_visibility());
+        EXPECT_EQ(by_core.download_nearest(), at_once.download_nearest());
+      }
+    }
+  }
+  if (split_devices == 0) GTEST_SKIP() << "no device splits an update between cores (no CPU device of 2+ compute units)";
 }
 
 TEST(Kernels, MovingLightsMatchReference) {

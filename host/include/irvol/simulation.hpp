@@ -139,6 +139,9 @@ class Simulation {
   double profiled_seconds();
 
   int updates_run() const;
+  /// How many launches, one per CPU core, an update is split into (planes in z, the same for each core every
+  /// update); 1 where the whole device runs an update as one launch.
+  int update_slabs() const;
   const GridSpec& grid() const;
   const std::vector<std::uint8_t>& solid() const;
   const DeviceInfo& device_info() const;

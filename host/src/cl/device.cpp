@@ -180,6 +180,27 @@ int parse_index(const std::string& text, const std::string& what) {
   return value;
 }
 
+/// One sub-device per compute unit of a CPU device, or none. A CPU runtime runs a work-group on whichever of
+/// its threads is free, so from one update to the next a core mostly reads planes that another core wrote:
+/// where the cores share no cache (this project's 2-core machine: 0.5 us for a cache line's round trip) the
+/// light crosses between caches every update. A sub-device of one compute unit runs on one thread (PoCL binds
+/// it to one worker), and a core that is given the same planes every update re-reads its own writes.
+std::vector<cl::Device> core_sub_devices(cl::Device& device, const DeviceInfo& info) {
+  if (info.type != "CPU" || info.compute_units < 2) return {};
+  if (const char* setting = std::getenv("IRVOL_CORE_SLABS"); setting != nullptr && std::string(setting) == "0") return {};
+  const auto partitions = device.getInfo<CL_DEVICE_PARTITION_PROPERTIES>();
+  if (std::find(partitions.begin(), partitions.end(), CL_DEVICE_PARTITION_EQUALLY) == partitions.end()) return {};
+  const cl_device_partition_property equally[] = {CL_DEVICE_PARTITION_EQUALLY, 1, 0};
+  std::vector<cl::Device> cores;
+  try {
+    device.createSubDevices(equally, &cores);
+  } catch (const cl::Error&) {
+    return {};  // a driver that cannot partition after all: the whole device does every update
+  }
+  if (cores.size() < 2) return {};
+  return cores;
+}
+
 }  // namespace
 
 std::vector<DeviceInfo> list_devices() {
@@ -252,8 +273,21 @@ Device Device::open(const DeviceSelection& selection) {
     impl->platform = platforms[static_cast<std::size_t>(platform_index)];
     impl->device = devices_of(impl->platform)[static_cast<std::size_t>(device_index)];
     impl->info = describe(impl->platform, impl->device, platform_index, device_index);
-    impl->context = cl::Context(impl->device);
+    impl->core_devices = core_sub_devices(impl->device, impl->info);
+    if (const char* setting = std::getenv("IRVOL_CORE_SLABS"); setting != nullptr) {
+      const std::string text(setting);
+      if (text != "0" && text != "1" && text != "force") {
+        throw UsageError("IRVOL_CORE_SLABS '" + text + "': expected 0 (off), 1 (where it pays, the default) or force");
+      }
+      impl->force_core_slabs = text == "force";
+    }
+    std::vector<cl::Device> context_devices{impl->device};
+    context_devices.insert(context_devices.end(), impl->core_devices.begin(), impl->core_devices.end());
+    impl->context = cl::Context(context_devices);
     impl->queue = cl::CommandQueue(impl->context, impl->device, CL_QUEUE_PROFILING_ENABLE);
+    for (const cl::Device& core : impl->core_devices) {
+      impl->core_queues.emplace_back(impl->context, core, CL_QUEUE_PROFILING_ENABLE);
+    }
     if (const char* fault = std::getenv("IRVOL_INJECT_FAULT"); fault != nullptr && *fault != '\0') {
       // "alloc:N[:CODE]" or "enqueue:N[:CODE]": for testing how failures are reported.
       const std::string text(fault);
@@ -290,12 +324,17 @@ cl::Program Device::Impl::program(const std::string& source_name, const std::str
   std::lock_guard<std::mutex> lock(mutex_);
   if (auto it = programs_.find(key); it != programs_.end()) return it->second;
   cl::Program program(context, source);
+  std::vector<cl::Device> targets{device};
+  targets.insert(targets.end(), core_devices.begin(), core_devices.end());
   try {
-    program.build(std::vector<cl::Device>{device}, options.c_str());
+    program.build(targets, options.c_str());
   } catch (const cl::BuildError& e) {
     std::string text = "clBuildProgram: " + cl_error_name(e.err()) + " building " + source_name + " with options '" +
                        options + "'";
+    std::vector<std::string> shown;  // the core sub-devices repeat the whole device's log: show each log once
     for (const auto& [dev, log] : e.getBuildLog()) {
+      if (std::find(shown.begin(), shown.end(), log) != shown.end()) continue;
+      shown.push_back(log);
       text += "\n--- build log for " + dev.getInfo<CL_DEVICE_NAME>() + " ---\n" + log;
     }
     throw DeviceError(text);
@@ -363,6 +402,13 @@ void Device::Impl::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, 
                            cl::Event* event) {
   maybe_fail(FaultPoint::enqueue, "clEnqueueNDRangeKernel");
   queue.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, event);
+}
+
+void Device::Impl::enqueue_on(cl::CommandQueue& target, const cl::Kernel& kernel, const cl::NDRange& offset,
+                              const cl::NDRange& global, const cl::NDRange& local, const std::vector<cl::Event>* wait,
+                              cl::Event* event) {
+  maybe_fail(FaultPoint::enqueue, "clEnqueueNDRangeKernel");
+  target.enqueueNDRangeKernel(kernel, offset, global, local, wait, event);
 }
 
 namespace {

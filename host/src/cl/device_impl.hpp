@@ -33,6 +33,13 @@ struct Device::Impl {
   cl::Context context;
   cl::CommandQueue queue;  ///< in order, with profiling enabled
   DeviceInfo info;
+  /// On a CPU device of several compute units: one sub-device of one compute unit per core, each with its own
+  /// in-order queue (profiling enabled), so that a core can be given the same part of every update
+  /// (Simulation's slabs). Empty on other devices, where the driver cannot partition, or with IRVOL_CORE_SLABS=0.
+  std::vector<cl::Device> core_devices;
+  std::vector<cl::CommandQueue> core_queues;
+  /// IRVOL_CORE_SLABS=force: split every update that has two planes per core, whatever its size (for tests).
+  bool force_core_slabs = false;
 
   /// Builds (or returns from the cache) the program for `source_name` with `options` (-D defines).
   /// Build failures throw DeviceError carrying the device's build log.
@@ -53,6 +60,9 @@ struct Device::Impl {
   /// With `event`, the launch's event is returned for profiling.
   void enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local = cl::NullRange,
                cl::Event* event = nullptr);
+  /// clEnqueueNDRangeKernel on `target` (one of core_queues) with a global offset, after the events in `wait`.
+  void enqueue_on(cl::CommandQueue& target, const cl::Kernel& kernel, const cl::NDRange& offset, const cl::NDRange& global,
+                  const cl::NDRange& local, const std::vector<cl::Event>* wait, cl::Event* event);
 
   /// Makes the call at `point` fail with `code` after `calls_before` more successful ones. Also set from the
   /// environment at Device::open: IRVOL_INJECT_FAULT=alloc:N[:CODE] or enqueue:N[:CODE] (CODE numeric).

@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <limits>
+#include <utility>
 
 #include "cl/device_impl.hpp"
 #include "irvol/error.hpp"
@@ -77,6 +79,7 @@ std::size_t bytes_per_cell(Storage storage) { return storage == Storage::Half ? 
 std::size_t visibility_bytes_per_cell(Storage storage) { return storage == Storage::Half ? sizeof(std::uint16_t) : sizeof(float); }
 constexpr std::size_t kReduceGroup = 64;
 constexpr int kCellsPerWorkItem = 4;  // RUN in kernels/diffuse.cl
+constexpr std::size_t kMinCellsPerSlab = 65536;  // see State::slabs()
 constexpr int kPrefetchRows = 4;  // PREFETCH_ROWS: within the 16-row work-group; 2-8 rows and 1024-16384 cells measured
 constexpr std::uint8_t kFlagSolid = 0x80;  // as FLAG_SOLID and FLAG_HALO in kernels/grid.clh
 constexpr std::uint8_t kFlagHalo = 0x40;
@@ -117,6 +120,7 @@ struct Simulation::State {
   ~State() {
     try {
       device.impl().queue.finish();
+      for (cl::CommandQueue& core : device.impl().core_queues) core.finish();
     } catch (const cl::Error&) {
     }
   }
@@ -141,17 +145,40 @@ struct Simulation::State {
   DeviceBuffer<cl_uint> change;
   cl::Kernel diffuse, inject, clear_light, reduce, init_visibility, inject_visibility, update_visibility;
   bool profiling = false;
-  std::vector<cl::Event> events;
+  /// While profiling, the events of the update's launches, grouped: the launches of one group ran side by
+  /// side (an update's slabs), so a group counts from its first start to its last end.
+  std::vector<std::vector<cl::Event>> events;
 
   /// Launches an update's kernel, keeping its event while profiling.
-  void launch(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local = cl::NullRange) {
-    if (!profiling) {
-      dev().enqueue(kernel, global, local);
-      return;
-    }
+  /// With `wait`, the launch waits for those events first (on other queues: the update's slabs).
+  void launch(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local = cl::NullRange,
+              const std::vector<cl::Event>* wait = nullptr) {
     cl::Event event;
-    dev().enqueue(kernel, global, local, &event);
-    events.push_back(event);
+    dev().enqueue_on(queue(), kernel, cl::NullRange, global, local, wait, profiling ? &event : nullptr);
+    if (profiling) events.push_back({event});
+  }
+
+  /// The planes [first, end) of each core's slab of an update, or none (empty: the whole device updates the
+  /// whole grid, its runtime handing work-groups to whichever core is free). Slabs are used when the device
+  /// has core queues, every core gets at least two planes and kMinCellsPerSlab cells, and each core's share of
+  /// the light fits in a cache. A core that keeps its planes re-reads its own writes from its own cache: on this
+  /// project's 2-core machine 1.25-1.4x at 64^3 and 1.06-1.09x at 128^3, but 0.8-1.0x at 256^3, where the
+  /// light streams from memory anyway and a fixed split cannot give a faster core more planes; below about
+  /// 2 x 65536 cells the extra commands of a split update (~20 us) cost more than they save (README,
+  /// "Performance").
+  std::vector<std::pair<int, int>> slabs() const {
+    const auto cores = static_cast<int>(dev().core_queues.size());
+    if (cores < 2 || grid.dims.z < 2 * cores) return {};
+    if (!dev().force_core_slabs) {
+      if (cells() < static_cast<std::size_t>(cores) * kMinCellsPerSlab) return {};
+      if (light_bytes() > static_cast<std::uint64_t>(cores) * cache_bytes()) return {};
+    }
+    std::vector<std::pair<int, int>> out;
+    for (int s = 0; s < cores; ++s) {
+      out.emplace_back(static_cast<int>(std::int64_t{grid.dims.z} * s / cores),
+                       static_cast<int>(std::int64_t{grid.dims.z} * (s + 1) / cores));
+    }
+    return out;
   }
   int updates = 0;
 
@@ -171,12 +198,16 @@ struct Simulation::State {
   std::size_t light_bytes() const { return padded_cells() * bytes_per_cell(params.storage); }
 
   /// Software prefetch (kernels/grid.clh) pays where the light does not fit in the cache, and only PoCL's
-  /// clang compiles __builtin_prefetch for a CPU. PoCL reports no cache size, so 32 MiB (a server L3) stands in.
+  /// clang compiles __builtin_prefetch for a CPU.
   bool prefetch_leading_plane() const {
     const DeviceInfo& info = dev().info;
     if (info.is_gpu || !info.is_pocl) return false;
-    const std::uint64_t cache = info.global_mem_cache_bytes > 0 ? info.global_mem_cache_bytes : (32u << 20);
-    return light_bytes() > cache;
+    return light_bytes() > cache_bytes();
+  }
+  /// The device's global memory cache, or 32 MiB (a server L3) where it reports none (PoCL).
+  std::uint64_t cache_bytes() const {
+    const DeviceInfo& info = dev().info;
+    return info.global_mem_cache_bytes > 0 ? info.global_mem_cache_bytes : (std::uint64_t{32} << 20);
   }
 
   void build_kernels() {
@@ -234,8 +265,14 @@ struct Simulation::State {
 
   /// Injects the lights into `target`; with visibility also their cells' nearest light and V (not at the
   /// start, where nearest lights begin as none: pass null buffers).
-  void enqueue_inject(cl::Buffer& target, cl::Buffer* visibility, cl::Buffer* nearest) {
-    if (injection.cells.empty()) return;
+  /// `wait`: the events the injection waits for (an update's slabs); a barrier stands in when nothing is
+  /// injected.
+  void enqueue_inject(cl::Buffer& target, cl::Buffer* visibility, cl::Buffer* nearest,
+                      const std::vector<cl::Event>* wait = nullptr) {
+    if (injection.cells.empty()) {
+      if (wait != nullptr) queue().enqueueBarrierWithWaitList(wait);
+      return;
+    }
     // Rounded up to whole work-groups of 64: left to itself PoCL may run thousands of one-item groups.
     const std::size_t group = 64;
     const cl::NDRange range((injection.cells.size() + group - 1) / group * group);
@@ -244,7 +281,7 @@ struct Simulation::State {
     inject.setArg(1, inject_cells.get());
     inject.setArg(2, inject_colors.get());
     inject.setArg(3, count);
-    launch(inject, range, cl::NDRange(group));
+    launch(inject, range, cl::NDRange(group), wait);
     if (params.visibility && visibility != nullptr) {
       inject_visibility.setArg(0, *visibility);
       inject_visibility.setArg(1, *nearest);
@@ -265,6 +302,7 @@ struct Simulation::State {
     const cl::NDRange range(round_up(grid.dims.x, group.x), round_up(grid.dims.y, group.y),
                             static_cast<std::size_t>(grid.dims.z));
     const cl::NDRange local(static_cast<std::size_t>(group.x), static_cast<std::size_t>(group.y), 1);
+    const std::vector<std::pair<int, int>> planes = slabs();
     if (params.visibility && params.visibility_two_pass) {
       update_visibility.setArg(0, flags.get());
       update_visibility.setArg(1, static_cast<cl_int>(grid.dims.x));
@@ -276,7 +314,7 @@ struct Simulation::State {
       update_visibility.setArg(7, near_b);
       update_visibility.setArg(8, light_cell_table.get());
       update_visibility.setArg(9, static_cast<cl_int>(light_count));
-      launch(update_visibility, range, local);
+      if (planes.empty()) launch(update_visibility, range, local);
     }
     diffuse.setArg(0, a);
     diffuse.setArg(1, b);
@@ -294,8 +332,45 @@ struct Simulation::State {
       diffuse.setArg(12, static_cast<cl_int>(light_count));
       diffuse.setArg(13, params.visibility_threshold);
     }
-    launch(diffuse, run_range, local);
-    enqueue_inject(b, &vis_b, &near_b);
+    if (planes.empty()) {
+      launch(diffuse, run_range, local);
+      enqueue_inject(b, &vis_b, &near_b);
+    } else {
+      const std::vector<cl::Event> slabs_done = enqueue_slabs(planes, run_range, range, local);
+      enqueue_inject(b, &vis_b, &near_b, &slabs_done);
+    }
+  }
+
+  /// The update as one launch per core, each core the same planes every update (core_sub_devices in
+  /// host/src/cl/device.cpp says why), after everything queued before on the device's queue; returns the
+  /// launches' events, which the next command on that queue must wait for. Every cell is computed as in one
+  /// launch, so the results are the same.
+  std::vector<cl::Event> enqueue_slabs(const std::vector<std::pair<int, int>>& planes, const cl::NDRange& run_range,
+                                       const cl::NDRange& range, const cl::NDRange& local) {
+    cl::Event ready;
+    queue().enqueueMarkerWithWaitList(nullptr, &ready);
+    const std::vector<cl::Event> after_ready{ready};
+    std::vector<cl::Event> done;
+    std::vector<cl::Event> profiled;
+    for (std::size_t s = 0; s < planes.size(); ++s) {
+      cl::CommandQueue& core = dev().core_queues[s];
+      const cl::NDRange offset(0, 0, static_cast<std::size_t>(planes[s].first));
+      const auto depth = static_cast<std::size_t>(planes[s].second - planes[s].first);
+      const std::vector<cl::Event>* wait = &after_ready;
+      if (params.visibility && params.visibility_two_pass) {
+        cl::Event event;
+        dev().enqueue_on(core, update_visibility, offset, cl::NDRange(range[0], range[1], depth), local, wait, &event);
+        profiled.push_back(event);
+        wait = nullptr;  // the core's queue is in order: diffuse follows update_visibility
+      }
+      cl::Event event;
+      dev().enqueue_on(core, diffuse, offset, cl::NDRange(run_range[0], run_range[1], depth), local, wait, &event);
+      done.push_back(event);
+      profiled.push_back(event);
+      core.flush();
+    }
+    if (profiling) events.push_back(profiled);
+    return done;
   }
 
   float measure_change() {
@@ -723,9 +798,14 @@ double Simulation::profiled_seconds() {
   try {
     s.queue().finish();
     double seconds = 0.0;
-    for (const cl::Event& e : s.events) {
-      seconds += 1e-9 * static_cast<double>(e.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
-                                            e.getProfilingInfo<CL_PROFILING_COMMAND_START>());
+    for (const std::vector<cl::Event>& group : s.events) {
+      cl_ulong first_start = std::numeric_limits<cl_ulong>::max();
+      cl_ulong last_end = 0;
+      for (const cl::Event& e : group) {
+        first_start = std::min(first_start, e.getProfilingInfo<CL_PROFILING_COMMAND_START>());
+        last_end = std::max(last_end, e.getProfilingInfo<CL_PROFILING_COMMAND_END>());
+      }
+      if (last_end > first_start) seconds += 1e-9 * static_cast<double>(last_end - first_start);
     }
     s.events.clear();
     return seconds;
@@ -735,6 +815,10 @@ double Simulation::profiled_seconds() {
 }
 
 int Simulation::updates_run() const { return state_->updates; }
+int Simulation::update_slabs() const {
+  const std::size_t slabs = state_->slabs().size();
+  return slabs == 0 ? 1 : static_cast<int>(slabs);
+}
 const GridSpec& Simulation::grid() const { return state_->grid; }
 const std::vector<std::uint8_t>& Simulation::solid() const { return state_->solid; }
 const DeviceInfo& Simulation::device_info() const { return state_->dev().info; }
