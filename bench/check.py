@@ -80,12 +80,17 @@ def main() -> int:
     else:
         report(False, "4096 lights against one", "missing", "<= 1.05x")
 
-    rates = {s: headline(results, "float", s)["cell_updates_per_s"] for s in sizes if 64 <= s <= 256}
+    # The interleaved size sweep where the JSON has one (its sizes are timed side by side), else the main sweep.
+    interleaved = {r["grid"][0]: r["cell_updates_per_s"] for r in data.get("size_sweep", []) if 64 <= r["grid"][0] <= 256}
+    rates = interleaved or {s: headline(results, "float", s)["cell_updates_per_s"] for s in sizes if 64 <= s <= 256}
     if len(rates) >= 2:
         spread = max(rates.values()) / min(rates.values())
         listed = ", ".join(f"{s}^3 {v / 1e6:.0f}" for s, v in sorted(rates.items()))
-        report(spread <= 1.2, "cost per cell, 64^3 to 256^3 (float)", f"{listed} M/s: spread {spread:.2f}x",
+        source = "interleaved size sweep" if interleaved else "main sweep"
+        report(spread <= 1.2, f"cost per cell, 64^3 to 256^3 (float, {source})", f"{listed} M/s: spread {spread:.2f}x",
                "<= 1.2x")
+    else:
+        report(False, "cost per cell, 64^3 to 256^3 (float)", "missing", "<= 1.2x")
 
     print(f"{failures} goal(s) missed" if failures else "all goals met")
     return 1 if failures else 0

@@ -266,7 +266,7 @@ int run(const Options& o) {
     }
   }
   const std::vector<int> light_counts = {1, 16, 256, 4096};
-  Progress progress(static_cast<int>(cases.size() + light_counts.size() + sizes.size() * 2 + 6));
+  Progress progress(static_cast<int>(cases.size() + light_counts.size() + sizes.size() * 3 + 6));
 
   progress.step("copy kernel");
   const std::size_t copy_cells = static_cast<std::size_t>(big) * big * big;
@@ -348,6 +348,47 @@ int run(const Options& o) {
     std::printf("  %5d lights: %8.3f ms/update, %.3fx one light\n", light_counts[i], t.wall_seconds_per_update * 1e3,
                 t.wall_seconds_per_update / one_light);
   }
+  sweep.clear();
+
+  // Cost per cell across grid sizes, timed like the light-count sweep in interleaved rounds: the sizes of
+  // the main sweep run minutes apart, and on a shared machine that alone moved their ratio by 20 %.
+  std::vector<int> sweep_sizes;
+  for (int size : sizes) {
+    if (size >= 64 && size <= 256) sweep_sizes.push_back(size);
+  }
+  nlohmann::json size_sweep = nlohmann::json::array();
+  std::printf("\ncost per cell (contribution, 6, float; median of %d interleaved rounds):\n", 2 * repetitions + 1);
+  for (int size : sweep_sizes) {
+    progress.step("cost per cell " + std::to_string(size) + "^3");
+    const BenchScene& s = scene_of(size);
+    sweep.push_back(std::make_unique<Simulation>(device, s.grid, s.solid, sweep_params));
+    sweep.back()->set_lights(s.lights);
+    sweep.back()->reset();
+  }
+  std::vector<std::vector<double>> size_wall(sweep_sizes.size()), size_device(sweep_sizes.size()),
+      size_copy(sweep_sizes.size());
+  for (int round = 0; round < 2 * repetitions + 1; ++round) {
+    for (std::size_t i = 0; i < sweep.size(); ++i) {
+      const Timing t = time_simulation(*sweep[i], updates_for(sweep_sizes[i]), 1, copy);
+      size_wall[i].push_back(t.wall_seconds_per_update);
+      size_device[i].push_back(t.device_seconds_per_update);
+      size_copy[i].push_back(t.copy_bytes_per_second);
+    }
+  }
+  double fastest = 0.0, slowest = 0.0;
+  for (std::size_t i = 0; i < sweep.size(); ++i) {
+    const Timing t{median(size_wall[i]), median(size_device[i]), median(size_copy[i])};
+    const glm::ivec3 dims = scene_of(sweep_sizes[i]).grid.dims;
+    nlohmann::json r = result_json(sweep_params, dims, static_cast<int>(scene_of(sweep_sizes[i]).lights.size()),
+                                   updates_for(sweep_sizes[i]), t, sweep[i]->update_slabs());
+    const double rate = r["cell_updates_per_s"].get<double>();
+    fastest = std::max(fastest, rate);
+    slowest = slowest == 0.0 ? rate : std::min(slowest, rate);
+    size_sweep.push_back(r);
+    std::printf("  %4d^3: %8.3f ms/update, %7.1f M cell updates/s, %.3f ns per cell update, %d slab(s)\n", sweep_sizes[i],
+                t.wall_seconds_per_update * 1e3, rate / 1e6, 1e9 / rate, sweep[i]->update_slabs());
+  }
+  if (slowest > 0.0) std::printf("  spread (fastest / slowest): %.2fx\n", fastest / slowest);
   sweep.clear();
 
   // The thesis's workloads: its CPU real-time limit and its 8800 GTX figure, 9 updates per frame.
@@ -474,6 +515,7 @@ int run(const Options& o) {
                                 {"quick", o.quick},
                                 {"results", results},
                                 {"light_sweep", light_sweep},
+                                {"size_sweep", size_sweep},
                                 {"thesis_workloads", thesis},
                                 {"references", references},
                                 {"voxelization", voxelization}};
