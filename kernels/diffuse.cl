@@ -9,6 +9,7 @@
 //   -DVISIBILITY_TWO_PASS                                    with VISIBILITY: update_visibility first, then
 //                                                            diffuse reads the V' it wrote (same results)
 //   -DPREFETCH_ROWS=N                                        software prefetch of the leading z plane (grid.clh)
+//   -DCLANG_FLOAT16                                          half runs through clang's _Float16 vectors (grid.clh)
 // Every update reads only buffer A and writes only buffer B (double buffering, section 1).
 #include "grid.clh"
 #ifdef VISIBILITY

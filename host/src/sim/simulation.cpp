@@ -213,6 +213,8 @@ struct Simulation::State {
   void build_kernels() {
     std::string options = params.build_options();
     if (prefetch_leading_plane()) options += " -DPREFETCH_ROWS=" + std::to_string(kPrefetchRows);
+    // PoCL compiles with clang, which knows _Float16 vectors: 16-wide half conversions (kernels/grid.clh).
+    if (params.storage == Storage::Half && dev().info.is_pocl && !dev().info.is_gpu) options += " -DCLANG_FLOAT16";
     cl::Program diffuse_program = dev().program("diffuse.cl", options);
     diffuse = cl::Kernel(diffuse_program, "diffuse");
     inject = cl::Kernel(diffuse_program, "inject");
