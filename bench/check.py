@@ -55,9 +55,14 @@ def main() -> int:
     report(float_big["roofline_fraction"] >= args.roofline,
            f"contribution/6/float {largest}^3 roofline fraction", f"{float_big['roofline_fraction']:.3f}",
            f">= {args.roofline}")
-    if half_big is not None:
+    # Half against float from the interleaved size sweep where the JSON has it (both timed side by side).
+    swept = {(r["grid"][0], r["storage"]): r["cell_updates_per_s"] for r in data.get("size_sweep", [])}
+    if (largest, "float") in swept and (largest, "half") in swept:
+        ratio = swept[(largest, "half")] / swept[(largest, "float")]
+        report(ratio > 1.0, f"half against float at {largest}^3 (interleaved size sweep)", f"{ratio:.2f}x", "> 1x")
+    elif half_big is not None:
         ratio = half_big["cell_updates_per_s"] / float_big["cell_updates_per_s"]
-        report(ratio > 1.0, f"half against float at {largest}^3", f"{ratio:.2f}x", "> 1x")
+        report(ratio > 1.0, f"half against float at {largest}^3 (main sweep)", f"{ratio:.2f}x", "> 1x")
 
     for name, goal in (("plain C++ reference", 3.0), ("OpenMP C++", 1.2)):
         peers = [p for p in data["references"] if p["name"] == name and p["grid"][0] == largest]
@@ -81,7 +86,8 @@ def main() -> int:
         report(False, "4096 lights against one", "missing", "<= 1.05x")
 
     # The interleaved size sweep where the JSON has one (its sizes are timed side by side), else the main sweep.
-    interleaved = {r["grid"][0]: r["cell_updates_per_s"] for r in data.get("size_sweep", []) if 64 <= r["grid"][0] <= 256}
+    interleaved = {r["grid"][0]: r["cell_updates_per_s"] for r in data.get("size_sweep", [])
+                   if 64 <= r["grid"][0] <= 256 and r["storage"] == "float"}
     rates = interleaved or {s: headline(results, "float", s)["cell_updates_per_s"] for s in sizes if 64 <= s <= 256}
     if len(rates) >= 2:
         spread = max(rates.values()) / min(rates.values())

@@ -266,7 +266,7 @@ int run(const Options& o) {
     }
   }
   const std::vector<int> light_counts = {1, 16, 256, 4096};
-  Progress progress(static_cast<int>(cases.size() + light_counts.size() + sizes.size() * 3 + 6));
+  Progress progress(static_cast<int>(cases.size() + light_counts.size() + sizes.size() * 4 + 6));
 
   progress.step("copy kernel");
   const std::size_t copy_cells = static_cast<std::size_t>(big) * big * big;
@@ -350,26 +350,35 @@ int run(const Options& o) {
   }
   sweep.clear();
 
-  // Cost per cell across grid sizes, timed like the light-count sweep in interleaved rounds: the sizes of
-  // the main sweep run minutes apart, and on a shared machine that alone moved their ratio by 20 %.
-  std::vector<int> sweep_sizes;
+  // Cost per cell across grid sizes, float and half, timed like the light-count sweep in interleaved rounds:
+  // the main sweep's rows run seconds to minutes apart, and on a shared machine that alone moved their ratios
+  // by 20 %.
+  struct SweepCase {
+    int size;
+    Storage storage;
+  };
+  std::vector<SweepCase> size_cases;
   for (int size : sizes) {
-    if (size >= 64 && size <= 256) sweep_sizes.push_back(size);
+    if (size < 64 || size > 256) continue;
+    for (Storage storage : {Storage::Float, Storage::Half}) size_cases.push_back({size, storage});
   }
   nlohmann::json size_sweep = nlohmann::json::array();
-  std::printf("\ncost per cell (contribution, 6, float; median of %d interleaved rounds):\n", 2 * repetitions + 1);
-  for (int size : sweep_sizes) {
-    progress.step("cost per cell " + std::to_string(size) + "^3");
-    const BenchScene& s = scene_of(size);
-    sweep.push_back(std::make_unique<Simulation>(device, s.grid, s.solid, sweep_params));
+  std::printf("\ncost per cell (contribution, 6; median of %d interleaved rounds):\n", 2 * repetitions + 1);
+  for (const SweepCase& c : size_cases) {
+    progress.step("cost per cell " + std::to_string(c.size) + "^3 " + to_string(c.storage));
+    const BenchScene& s = scene_of(c.size);
+    SimulationParams p = sweep_params;
+    p.storage = c.storage;
+    Simulation::check_fits(device, s.grid, p);
+    sweep.push_back(std::make_unique<Simulation>(device, s.grid, s.solid, p));
     sweep.back()->set_lights(s.lights);
     sweep.back()->reset();
   }
-  std::vector<std::vector<double>> size_wall(sweep_sizes.size()), size_device(sweep_sizes.size()),
-      size_copy(sweep_sizes.size());
+  std::vector<std::vector<double>> size_wall(size_cases.size()), size_device(size_cases.size()),
+      size_copy(size_cases.size());
   for (int round = 0; round < 2 * repetitions + 1; ++round) {
     for (std::size_t i = 0; i < sweep.size(); ++i) {
-      const Timing t = time_simulation(*sweep[i], updates_for(sweep_sizes[i]), 1, copy);
+      const Timing t = time_simulation(*sweep[i], updates_for(size_cases[i].size), 1, copy);
       size_wall[i].push_back(t.wall_seconds_per_update);
       size_device[i].push_back(t.device_seconds_per_update);
       size_copy[i].push_back(t.copy_bytes_per_second);
@@ -378,17 +387,22 @@ int run(const Options& o) {
   double fastest = 0.0, slowest = 0.0;
   for (std::size_t i = 0; i < sweep.size(); ++i) {
     const Timing t{median(size_wall[i]), median(size_device[i]), median(size_copy[i])};
-    const glm::ivec3 dims = scene_of(sweep_sizes[i]).grid.dims;
-    nlohmann::json r = result_json(sweep_params, dims, static_cast<int>(scene_of(sweep_sizes[i]).lights.size()),
-                                   updates_for(sweep_sizes[i]), t, sweep[i]->update_slabs());
+    const BenchScene& s = scene_of(size_cases[i].size);
+    SimulationParams p = sweep_params;
+    p.storage = size_cases[i].storage;
+    nlohmann::json r = result_json(p, s.grid.dims, static_cast<int>(s.lights.size()), updates_for(size_cases[i].size), t,
+                                   sweep[i]->update_slabs());
     const double rate = r["cell_updates_per_s"].get<double>();
-    fastest = std::max(fastest, rate);
-    slowest = slowest == 0.0 ? rate : std::min(slowest, rate);
+    if (p.storage == Storage::Float) {
+      fastest = std::max(fastest, rate);
+      slowest = slowest == 0.0 ? rate : std::min(slowest, rate);
+    }
     size_sweep.push_back(r);
-    std::printf("  %4d^3: %8.3f ms/update, %7.1f M cell updates/s, %.3f ns per cell update, %d slab(s)\n", sweep_sizes[i],
-                t.wall_seconds_per_update * 1e3, rate / 1e6, 1e9 / rate, sweep[i]->update_slabs());
+    std::printf("  %4d^3 %-5s: %8.3f ms/update, %7.1f M cell updates/s, %.3f ns per cell update, %d slab(s)\n",
+                size_cases[i].size, to_string(p.storage).c_str(), t.wall_seconds_per_update * 1e3, rate / 1e6, 1e9 / rate,
+                sweep[i]->update_slabs());
   }
-  if (slowest > 0.0) std::printf("  spread (fastest / slowest): %.2fx\n", fastest / slowest);
+  if (slowest > 0.0) std::printf("  float spread (fastest / slowest): %.2fx\n", fastest / slowest);
   sweep.clear();
 
   // The thesis's workloads: its CPU real-time limit and its 8800 GTX figure, 9 updates per frame.

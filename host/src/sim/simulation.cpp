@@ -150,11 +150,9 @@ struct Simulation::State {
   std::vector<std::vector<cl::Event>> events;
 
   /// Launches an update's kernel, keeping its event while profiling.
-  /// With `wait`, the launch waits for those events first (on other queues: the update's slabs).
-  void launch(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local = cl::NullRange,
-              const std::vector<cl::Event>* wait = nullptr) {
+  void launch(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local = cl::NullRange) {
     cl::Event event;
-    dev().enqueue_on(queue(), kernel, cl::NullRange, global, local, wait, profiling ? &event : nullptr);
+    dev().enqueue(kernel, global, local, profiling ? &event : nullptr);
     if (profiling) events.push_back({event});
   }
 
@@ -267,31 +265,54 @@ struct Simulation::State {
 
   /// Injects the lights into `target`; with visibility also their cells' nearest light and V (not at the
   /// start, where nearest lights begin as none: pass null buffers).
-  /// `wait`: the events the injection waits for (an update's slabs); a barrier stands in when nothing is
-  /// injected.
-  void enqueue_inject(cl::Buffer& target, cl::Buffer* visibility, cl::Buffer* nearest,
-                      const std::vector<cl::Event>* wait = nullptr) {
-    if (injection.cells.empty()) {
-      if (wait != nullptr) queue().enqueueBarrierWithWaitList(wait);
-      return;
-    }
+  void enqueue_inject(cl::Buffer& target, cl::Buffer* visibility, cl::Buffer* nearest) {
+    if (injection.cells.empty()) return;
+    enqueue_inject_cells(queue(), 0, injection.cells.size(), target, visibility, nearest, nullptr);
+  }
+
+  /// Injects the cells [first, end) of the injection (work-item n injects cell n) on `on`: the device's
+  /// queue (first = 0; launch() keeps the events) or a core's queue, whose events go to `core_events`.
+  void enqueue_inject_cells(cl::CommandQueue& on, std::size_t first, std::size_t end, cl::Buffer& target,
+                            cl::Buffer* visibility, cl::Buffer* nearest, std::vector<cl::Event>* core_events) {
     // Rounded up to whole work-groups of 64: left to itself PoCL may run thousands of one-item groups.
     const std::size_t group = 64;
-    const cl::NDRange range((injection.cells.size() + group - 1) / group * group);
-    const auto count = static_cast<cl_int>(injection.cells.size());
+    const cl::NDRange offset(first);
+    const cl::NDRange range((end - first + group - 1) / group * group);
+    const auto count = static_cast<cl_int>(end);  // the kernels skip work-items from `end` on
+    const auto run = [&](const cl::Kernel& kernel) {
+      if (core_events == nullptr) {
+        launch(kernel, range, cl::NDRange(group));
+        return;
+      }
+      cl::Event event;
+      dev().enqueue_on(on, kernel, offset, range, cl::NDRange(group), nullptr, &event);
+      core_events->push_back(event);
+    };
     inject.setArg(0, target);
     inject.setArg(1, inject_cells.get());
     inject.setArg(2, inject_colors.get());
     inject.setArg(3, count);
-    launch(inject, range, cl::NDRange(group), wait);
+    run(inject);
     if (params.visibility && visibility != nullptr) {
       inject_visibility.setArg(0, *visibility);
       inject_visibility.setArg(1, *nearest);
       inject_visibility.setArg(2, inject_cells.get());
       inject_visibility.setArg(3, inject_lights.get());
       inject_visibility.setArg(4, count);
-      launch(inject_visibility, range, cl::NDRange(group));
+      run(inject_visibility);
     }
+  }
+
+  /// The range of injection cells in the planes [z0, z1): injection_from() lists cells in ascending index
+  /// order, and a cell's linear index grows with its plane.
+  std::pair<std::size_t, std::size_t> injection_cells_in(int z0, int z1) const {
+    const std::int64_t plane = std::int64_t{grid.dims.x} * grid.dims.y;
+    const auto& cells_of = injection.cells;
+    const auto first = std::lower_bound(cells_of.begin(), cells_of.end(), plane * z0,
+                                        [](std::int32_t cell, std::int64_t bound) { return cell < bound; });
+    const auto end = std::lower_bound(first, cells_of.end(), plane * z1,
+                                      [](std::int32_t cell, std::int64_t bound) { return cell < bound; });
+    return {static_cast<std::size_t>(first - cells_of.begin()), static_cast<std::size_t>(end - cells_of.begin())};
   }
 
   void enqueue_update() {
@@ -339,14 +360,14 @@ struct Simulation::State {
       enqueue_inject(b, &vis_b, &near_b);
     } else {
       const std::vector<cl::Event> slabs_done = enqueue_slabs(planes, run_range, range, local);
-      enqueue_inject(b, &vis_b, &near_b, &slabs_done);
+      queue().enqueueBarrierWithWaitList(&slabs_done);
     }
   }
 
   /// The update as one launch per core, each core the same planes every update (core_sub_devices in
-  /// host/src/cl/device.cpp says why), after everything queued before on the device's queue; returns the
-  /// launches' events, which the next command on that queue must wait for. Every cell is computed as in one
-  /// launch, so the results are the same.
+  /// host/src/cl/device.cpp says why) and then the injection into those planes, after everything queued
+  /// before on the device's queue; returns each core's last event, which the next command on that queue must
+  /// wait for. Every cell is computed as in one launch, so the results are the same.
   std::vector<cl::Event> enqueue_slabs(const std::vector<std::pair<int, int>>& planes, const cl::NDRange& run_range,
                                        const cl::NDRange& range, const cl::NDRange& local) {
     cl::Event ready;
@@ -367,8 +388,14 @@ struct Simulation::State {
       }
       cl::Event event;
       dev().enqueue_on(core, diffuse, offset, cl::NDRange(run_range[0], run_range[1], depth), local, wait, &event);
-      done.push_back(event);
       profiled.push_back(event);
+      // The core injects the lights of its own planes, which are in its cache: injected from the device's
+      // queue, 4096 lights cost 1.04-1.07x one light at 128^3, their cells crossing between the cores' caches.
+      const auto [first, end] = injection_cells_in(planes[s].first, planes[s].second);
+      std::vector<cl::Event> injected;
+      if (end > first) enqueue_inject_cells(core, first, end, b, &vis_b, &near_b, &injected);
+      profiled.insert(profiled.end(), injected.begin(), injected.end());
+      done.push_back(injected.empty() ? event : injected.back());
       core.flush();
     }
     if (profiling) events.push_back(profiled);
