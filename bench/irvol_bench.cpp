@@ -459,8 +459,37 @@ int run(const Options& o) {
       ref_times.push_back(seconds_since(start) / ref_updates);
     }
     progress.step("OpenMP peer " + std::to_string(size) + "^3");
+    const std::vector<LightPlacement> placements = place_lights(s.grid, s.solid, s.lights);
+    // The peer must compute what the reference computes: it starts from zero light and injects at the end of
+    // each step, so its update n + 1 is the reference's update n (which starts from the injected lights).
+    OpenMpPeer check(s.grid.dims, s.solid, p.preservation);
+    for (const LightPlacement& l : placements) {
+      if (l.injected) check.set_source(l.cell, l.color);
+    }
+    for (int u = 0; u <= ref.updates_run(); ++u) check.step();
+    const std::vector<float> want = ref.light_flat();
+    float largest = 0.0f, difference = 0.0f;
+    for (int k = 0; k < s.grid.dims.z; ++k) {
+      for (int j = 0; j < s.grid.dims.y; ++j) {
+        for (int i = 0; i < s.grid.dims.x; ++i) {
+          const std::size_t c = 3 * (static_cast<std::size_t>(i) +
+                                     static_cast<std::size_t>(s.grid.dims.x) *
+                                         (static_cast<std::size_t>(j) + static_cast<std::size_t>(s.grid.dims.y) * static_cast<std::size_t>(k)));
+          const glm::vec3 got = check.light(i, j, k);
+          for (int ch = 0; ch < 3; ++ch) {
+            largest = std::max(largest, std::abs(want[c + static_cast<std::size_t>(ch)]));
+            difference = std::max(difference, std::abs(got[ch] - want[c + static_cast<std::size_t>(ch)]));
+          }
+        }
+      }
+    }
+    const float peer_error = largest > 0.0f ? difference / largest : difference;
+    if (peer_error > 1e-5f) {
+      std::fprintf(stderr, "irvol-bench: the OpenMP peer differs from the C++ reference at %d^3 by %g of the largest "
+                           "value (tolerance 1e-5): its timings compare against wrong work\n", size, peer_error);
+    }
     OpenMpPeer peer(s.grid.dims, s.solid, p.preservation);
-    for (const LightPlacement& l : place_lights(s.grid, s.solid, s.lights)) {
+    for (const LightPlacement& l : placements) {
       if (l.injected) peer.set_source(l.cell, l.color);
     }
     peer.step();
@@ -485,11 +514,12 @@ int run(const Options& o) {
                           {"opencl_speedup", median(ref_times) / opencl}});
     references.push_back({{"name", "OpenMP C++"}, {"grid", {size, size, size}}, {"threads", peer.threads()},
                           {"seconds_per_update", median(peer_times)}, {"cell_updates_per_s", cells / median(peer_times)},
-                          {"opencl_speedup", median(peer_times) / opencl}});
+                          {"opencl_speedup", median(peer_times) / opencl},
+                          {"max_relative_difference_to_reference", peer_error}});
     std::printf("  %3d^3: reference %9.3f ms, OpenMP (%d threads) %8.3f ms, OpenCL %8.3f ms: %.2fx the reference, "
-                "%.2fx OpenMP\n",
+                "%.2fx OpenMP (the peer's light within %.1g of the reference's)\n",
                 size, median(ref_times) * 1e3, peer.threads(), median(peer_times) * 1e3, opencl * 1e3,
-                median(ref_times) / opencl, median(peer_times) / opencl);
+                median(ref_times) / opencl, median(peer_times) / opencl, static_cast<double>(peer_error));
   }
 
   // Voxelization of a large generated mesh into 256^3, on the CPU and with OpenCL.

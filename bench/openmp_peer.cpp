@@ -2,6 +2,8 @@
 
 #include <omp.h>
 
+#include <cmath>
+
 namespace irvol::bench {
 
 OpenMpPeer::OpenMpPeer(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid, float preservation)
@@ -9,16 +11,17 @@ OpenMpPeer::OpenMpPeer(const glm::ivec3& dims, const std::vector<std::uint8_t>& 
   const std::size_t padded = static_cast<std::size_t>(px_) * static_cast<std::size_t>(py_) * static_cast<std::size_t>(pz_);
   a_.assign(padded * 4, 0.0f);
   b_.assign(padded * 4, 0.0f);
-  inverse_count_.assign(padded, 0.0f);
+  std::vector<std::uint8_t> open(padded, 0);  // the halo is solid
   for (int k = 0; k < dims.z; ++k)
     for (int j = 0; j < dims.y; ++j)
       for (int i = 0; i < dims.x; ++i) {
         const std::size_t src = static_cast<std::size_t>(i) + static_cast<std::size_t>(dims.x) * (static_cast<std::size_t>(j) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(k));
-        const float open = solid[src] ? 0.0f : 1.0f;
-        a_[index(i, j, k) * 4 + 3] = open;
-        b_[index(i, j, k) * 4 + 3] = open;
+        open[index(i, j, k)] = solid[src] ? 0 : 1;
       }
-  // 1 / count(c) once per voxelization, so the update multiplies instead of dividing.
+  // f / count(c) once per voxelization, negated for solid cells (their light is stored negated, so that a
+  // neighbour's share is max(v, 0)), one value per float of the cell: the update is then one flat loop over
+  // a row's floats that the compiler vectorizes without shuffles. The fourth float of every cell stays 0.
+  scale_.assign(padded * 4, 0.0f);
   for (int k = 0; k < dims.z; ++k)
     for (int j = 0; j < dims.y; ++j)
       for (int i = 0; i < dims.x; ++i) {
@@ -26,9 +29,10 @@ OpenMpPeer::OpenMpPeer(const glm::ivec3& dims, const std::vector<std::uint8_t>& 
         const std::size_t offsets[6] = {c - 1, c + 1, c - static_cast<std::size_t>(px_), c + static_cast<std::size_t>(px_),
                                         c - static_cast<std::size_t>(px_) * static_cast<std::size_t>(py_),
                                         c + static_cast<std::size_t>(px_) * static_cast<std::size_t>(py_)};
-        float count = 0.0f;
-        for (std::size_t n : offsets) count += a_[n * 4 + 3];
-        inverse_count_[c] = count > 0.0f ? preservation_ / count : 0.0f;
+        int count = 0;
+        for (std::size_t n : offsets) count += open[n];
+        const float scale = count > 0 ? preservation_ / static_cast<float>(count) : 0.0f;
+        for (int ch = 0; ch < 3; ++ch) scale_[c * 4 + static_cast<std::size_t>(ch)] = open[c] ? scale : -scale;
       }
 }
 
@@ -37,27 +41,31 @@ void OpenMpPeer::set_source(const glm::ivec3& cell, const glm::vec3& color) {
   source_colors_.push_back(color);
 }
 
+namespace {
+// max(v, 0) by value: std::max's reference to a temporary 0 kept GCC from vectorizing the loop.
+inline float positive(float v) { return v > 0.0f ? v : 0.0f; }
+}  // namespace
+
 void OpenMpPeer::step() {
   const std::ptrdiff_t sx = 4;
   const std::ptrdiff_t sy = static_cast<std::ptrdiff_t>(px_) * 4;
   const std::ptrdiff_t sz = static_cast<std::ptrdiff_t>(px_) * static_cast<std::ptrdiff_t>(py_) * 4;
   const float* a = a_.data();
   float* b = b_.data();
-  const float* inverse = inverse_count_.data();
-  const int nx = dims_.x;
+  const float* scale = scale_.data();
+  const int floats = dims_.x * 4;
 #pragma omp parallel for collapse(2) schedule(static)
   for (int k = 0; k < dims_.z; ++k) {
     for (int j = 0; j < dims_.y; ++j) {
-      const std::size_t row = index(0, j, k);
-      for (int i = 0; i < nx; ++i) {
-        const std::size_t c = row + static_cast<std::size_t>(i);
-        const float* p = a + c * 4;
-        const float scale = inverse[c];
-        for (int ch = 0; ch < 3; ++ch) {
-          const float s = p[-sx + ch] * p[-sx + 3] + p[sx + ch] * p[sx + 3] + p[-sy + ch] * p[-sy + 3] +
-                          p[sy + ch] * p[sy + 3] + p[-sz + ch] * p[-sz + 3] + p[sz + ch] * p[sz + 3];
-          b[c * 4 + ch] = s * scale;
-        }
+      const std::size_t row = index(0, j, k) * 4;
+      const float* p = a + row;
+      float* q = b + row;
+      const float* s = scale + row;
+#pragma omp simd
+      for (int x = 0; x < floats; ++x) {
+        const float sum = positive(p[x - sx]) + positive(p[x + sx]) + positive(p[x - sy]) + positive(p[x + sy]) +
+                          positive(p[x - sz]) + positive(p[x + sz]);
+        q[x] = sum * s[x];
       }
     }
   }
@@ -71,7 +79,7 @@ void OpenMpPeer::step() {
 
 glm::vec3 OpenMpPeer::light(int i, int j, int k) const {
   const std::size_t c = index(i, j, k) * 4;
-  return {a_[c], a_[c + 1], a_[c + 2]};
+  return {std::abs(a_[c]), std::abs(a_[c + 1]), std::abs(a_[c + 2])};
 }
 
 int OpenMpPeer::threads() const { return omp_get_max_threads(); }

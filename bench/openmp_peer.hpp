@@ -1,6 +1,8 @@
-// What a user would write instead of OpenCL: the contribution/final kernels in plain C++, multithreaded with
-// OpenMP and written for speed (padded grid with a solid halo so the inner loop has no bounds tests, the
-// solid mask folded into the fourth float, x-contiguous loops the compiler vectorizes).
+// What a user would write instead of OpenCL: the contribution kernel in plain C++, multithreaded with OpenMP
+// and written for speed: a padded grid with a solid halo (no bounds tests), solid cells' light stored negated so
+// that a neighbour's share is max(v, 0) (the kernels' trick), f / count(c) precomputed per float, and each row
+// one flat loop over its floats that the compiler vectorizes (AVX-512 with -march=native). The static schedule
+// gives each thread the same rows every update. Same results as the C++ reference, bit for bit.
 #pragma once
 #include <cstdint>
 #include <vector>
@@ -9,7 +11,7 @@
 
 namespace irvol::bench {
 
-/// A grid stored with a one-cell halo: float4 per cell, w = 1 for non-solid cells and 0 for solid and halo.
+/// A grid stored with a one-cell halo: four floats per cell (RGB and 0), negated in solid cells.
 class OpenMpPeer {
  public:
   OpenMpPeer(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid, float preservation);
@@ -30,7 +32,7 @@ class OpenMpPeer {
   int px_, py_, pz_;
   float preservation_;
   std::vector<float> a_, b_;  // 4 floats per padded cell
-  std::vector<float> inverse_count_;
+  std::vector<float> scale_;  // per float: f / count(c), negated in solid cells, 0 in the fourth
   std::vector<std::size_t> source_cells_;
   std::vector<glm::vec3> source_colors_;
 };

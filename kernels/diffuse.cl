@@ -188,11 +188,14 @@ __attribute__((always_inline)) inline void update_run(__global const light_t* a,
   store_run(b, c0, result);
 }
 
+// first_plane: the first plane of this launch (a core's slab of the update; 0 for the whole grid). An argument
+// rather than a global offset: PoCL specializes kernels launched without an offset, and the offset variant of
+// final/26 took 1.16x as long.
 __kernel void diffuse(__global const light_t* a, __global light_t* b, __global const uchar* flags, int nx, int ny,
-                      int nz, float preservation VISIBILITY_PARAMS) {
+                      int nz, int first_plane, float preservation VISIBILITY_PARAMS) {
   const int i0 = get_global_id(0) * RUN;
   const int j = get_global_id(1);
-  const int k = get_global_id(2);
+  const int k = first_plane + (int)get_global_id(2);
   if (i0 >= nx || j >= ny || k >= nz) return;
   const long3 stride = padded_strides(nx, ny);
   const size_t c0 = padded_index(i0, j, k, nx, ny);
@@ -209,8 +212,10 @@ __kernel void diffuse(__global const light_t* a, __global light_t* b, __global c
 // Held sources (section 2): after the kernel has written B, each light cell is set to the summed colour of
 // the lights inside it. The host aggregates lights per cell, so each work-item owns one distinct cell.
 // Cells are padded indices; light cells are never solid.
-__kernel void inject(__global light_t* b, __global const long* cells, __global const float4* colors, int count) {
-  const int n = get_global_id(0);
+// Work-item n injects cell first + n (a core's share of the cells, or all of them from 0), up to count.
+__kernel void inject(__global light_t* b, __global const long* cells, __global const float4* colors, int first,
+                     int count) {
+  const int n = first + (int)get_global_id(0);
   if (n >= count) return;
   store_cell(b, (size_t)cells[n], colors[n].xyz, 1.0f);
 }
@@ -225,12 +230,13 @@ __kernel void clear_light(__global light_t* a, __global const uchar* flags, ulon
 
 #if defined(VISIBILITY) && defined(VISIBILITY_TWO_PASS)
 // Steps 1 and 2 of section 5 as their own pass, before diffuse in the same update.
-__kernel void update_visibility(__global const uchar* flags, int nx, int ny, int nz, __global const visibility_t* vis_a,
-                                __global visibility_t* vis_b, __global const int* near_a, __global int* near_b,
-                                __global const int4* light_cells, int light_count) {
+__kernel void update_visibility(__global const uchar* flags, int nx, int ny, int nz, int first_plane,
+                                __global const visibility_t* vis_a, __global visibility_t* vis_b,
+                                __global const int* near_a, __global int* near_b, __global const int4* light_cells,
+                                int light_count) {
   const int i = get_global_id(0);
   const int j = get_global_id(1);
-  const int k = get_global_id(2);
+  const int k = first_plane + (int)get_global_id(2);
   if (i >= nx || j >= ny || k >= nz) return;
   const long3 stride = padded_strides(nx, ny);
   const size_t c = padded_index(i, j, k, nx, ny);
@@ -246,8 +252,8 @@ __kernel void update_visibility(__global const uchar* flags, int nx, int ny, int
 // the lower index) and its visibility 1 (section 5, steps 1 and 2). Not run at the start, where nearest
 // lights begin as none.
 __kernel void inject_visibility(__global visibility_t* vis_b, __global int* near_b, __global const long* cells,
-                                __global const int* cell_lights, int count) {
-  const int n = get_global_id(0);
+                                __global const int* cell_lights, int first, int count) {
+  const int n = first + (int)get_global_id(0);
   if (n >= count) return;
   near_b[cells[n]] = cell_lights[n];
   store_visibility(vis_b, (size_t)cells[n], 1.0f);

@@ -404,11 +404,10 @@ void Device::Impl::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, 
   queue.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, event);
 }
 
-void Device::Impl::enqueue_on(cl::CommandQueue& target, const cl::Kernel& kernel, const cl::NDRange& offset,
-                              const cl::NDRange& global, const cl::NDRange& local, const std::vector<cl::Event>* wait,
-                              cl::Event* event) {
+void Device::Impl::enqueue_on(cl::CommandQueue& target, const cl::Kernel& kernel, const cl::NDRange& global,
+                              const cl::NDRange& local, const std::vector<cl::Event>* wait, cl::Event* event) {
   maybe_fail(FaultPoint::enqueue, "clEnqueueNDRangeKernel");
-  target.enqueueNDRangeKernel(kernel, offset, global, local, wait, event);
+  target.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, wait, event);
 }
 
 namespace {

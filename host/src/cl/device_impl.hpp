@@ -60,8 +60,9 @@ struct Device::Impl {
   /// With `event`, the launch's event is returned for profiling.
   void enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local = cl::NullRange,
                cl::Event* event = nullptr);
-  /// clEnqueueNDRangeKernel on `target` (one of core_queues) with a global offset, after the events in `wait`.
-  void enqueue_on(cl::CommandQueue& target, const cl::Kernel& kernel, const cl::NDRange& offset, const cl::NDRange& global,
+  /// clEnqueueNDRangeKernel on `target` (one of core_queues) after the events in `wait`. No global offset:
+  /// PoCL specializes kernels launched without one (kernels/diffuse.cl's first_plane says why that matters).
+  void enqueue_on(cl::CommandQueue& target, const cl::Kernel& kernel, const cl::NDRange& global,
                   const cl::NDRange& local, const std::vector<cl::Event>* wait, cl::Event* event);
 
   /// Makes the call at `point` fail with `code` after `calls_before` more successful ones. Also set from the

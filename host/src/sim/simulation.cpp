@@ -211,8 +211,16 @@ struct Simulation::State {
   void build_kernels() {
     std::string options = params.build_options();
     if (prefetch_leading_plane()) options += " -DPREFETCH_ROWS=" + std::to_string(kPrefetchRows);
-    // PoCL compiles with clang, which knows _Float16 vectors: 16-wide half conversions (kernels/grid.clh).
-    if (params.storage == Storage::Half && dev().info.is_pocl && !dev().info.is_gpu) options += " -DCLANG_FLOAT16";
+    // Light below 2^-126 (float denormals) is zero for every purpose; computing with it was not free: the
+    // leading edge of the light, where values underflow, cost 1.07x at 128^3 with one light on PoCL. Half
+    // storage is unaffected (its small values are normal floats once converted).
+    options += " -cl-denorms-are-zero";
+    // PoCL compiles with clang, which knows _Float16 vectors: 16-wide half conversions (kernels/grid.clh). Not
+    // for the final kernel: LLVM narrows its comparisons of converted halves to half comparisons, which x86
+    // without AVX512-FP16 runs one element at a time (final/6 took 12x as long, final/18 21x).
+    if (params.storage == Storage::Half && params.kernel != KernelKind::Final && dev().info.is_pocl && !dev().info.is_gpu) {
+      options += " -DCLANG_FLOAT16";
+    }
     cl::Program diffuse_program = dev().program("diffuse.cl", options);
     diffuse = cl::Kernel(diffuse_program, "diffuse");
     inject = cl::Kernel(diffuse_program, "inject");
@@ -270,13 +278,12 @@ struct Simulation::State {
     enqueue_inject_cells(queue(), 0, injection.cells.size(), target, visibility, nearest, nullptr);
   }
 
-  /// Injects the cells [first, end) of the injection (work-item n injects cell n) on `on`: the device's
-  /// queue (first = 0; launch() keeps the events) or a core's queue, whose events go to `core_events`.
+  /// Injects the cells [first, end) of the injection on `on`: the device's queue (launch() keeps the events)
+  /// or a core's queue, whose events go to `core_events`.
   void enqueue_inject_cells(cl::CommandQueue& on, std::size_t first, std::size_t end, cl::Buffer& target,
                             cl::Buffer* visibility, cl::Buffer* nearest, std::vector<cl::Event>* core_events) {
     // Rounded up to whole work-groups of 64: left to itself PoCL may run thousands of one-item groups.
     const std::size_t group = 64;
-    const cl::NDRange offset(first);
     const cl::NDRange range((end - first + group - 1) / group * group);
     const auto count = static_cast<cl_int>(end);  // the kernels skip work-items from `end` on
     const auto run = [&](const cl::Kernel& kernel) {
@@ -285,20 +292,22 @@ struct Simulation::State {
         return;
       }
       cl::Event event;
-      dev().enqueue_on(on, kernel, offset, range, cl::NDRange(group), nullptr, &event);
+      dev().enqueue_on(on, kernel, range, cl::NDRange(group), nullptr, &event);
       core_events->push_back(event);
     };
     inject.setArg(0, target);
     inject.setArg(1, inject_cells.get());
     inject.setArg(2, inject_colors.get());
-    inject.setArg(3, count);
+    inject.setArg(3, static_cast<cl_int>(first));
+    inject.setArg(4, count);
     run(inject);
     if (params.visibility && visibility != nullptr) {
       inject_visibility.setArg(0, *visibility);
       inject_visibility.setArg(1, *nearest);
       inject_visibility.setArg(2, inject_cells.get());
       inject_visibility.setArg(3, inject_lights.get());
-      inject_visibility.setArg(4, count);
+      inject_visibility.setArg(4, static_cast<cl_int>(first));
+      inject_visibility.setArg(5, count);
       run(inject_visibility);
     }
   }
@@ -331,12 +340,13 @@ struct Simulation::State {
       update_visibility.setArg(1, static_cast<cl_int>(grid.dims.x));
       update_visibility.setArg(2, static_cast<cl_int>(grid.dims.y));
       update_visibility.setArg(3, static_cast<cl_int>(grid.dims.z));
-      update_visibility.setArg(4, vis_a);
-      update_visibility.setArg(5, vis_b);
-      update_visibility.setArg(6, near_a);
-      update_visibility.setArg(7, near_b);
-      update_visibility.setArg(8, light_cell_table.get());
-      update_visibility.setArg(9, static_cast<cl_int>(light_count));
+      update_visibility.setArg(4, cl_int{0});  // first_plane; each slab sets its own
+      update_visibility.setArg(5, vis_a);
+      update_visibility.setArg(6, vis_b);
+      update_visibility.setArg(7, near_a);
+      update_visibility.setArg(8, near_b);
+      update_visibility.setArg(9, light_cell_table.get());
+      update_visibility.setArg(10, static_cast<cl_int>(light_count));
       if (planes.empty()) launch(update_visibility, range, local);
     }
     diffuse.setArg(0, a);
@@ -345,15 +355,16 @@ struct Simulation::State {
     diffuse.setArg(3, static_cast<cl_int>(grid.dims.x));
     diffuse.setArg(4, static_cast<cl_int>(grid.dims.y));
     diffuse.setArg(5, static_cast<cl_int>(grid.dims.z));
-    diffuse.setArg(6, params.preservation);
+    diffuse.setArg(6, cl_int{0});  // first_plane; each slab sets its own
+    diffuse.setArg(7, params.preservation);
     if (params.visibility) {
-      diffuse.setArg(7, vis_a);
-      diffuse.setArg(8, vis_b);
-      diffuse.setArg(9, near_a);
-      diffuse.setArg(10, near_b);
-      diffuse.setArg(11, light_cell_table.get());
-      diffuse.setArg(12, static_cast<cl_int>(light_count));
-      diffuse.setArg(13, params.visibility_threshold);
+      diffuse.setArg(8, vis_a);
+      diffuse.setArg(9, vis_b);
+      diffuse.setArg(10, near_a);
+      diffuse.setArg(11, near_b);
+      diffuse.setArg(12, light_cell_table.get());
+      diffuse.setArg(13, static_cast<cl_int>(light_count));
+      diffuse.setArg(14, params.visibility_threshold);
     }
     if (planes.empty()) {
       launch(diffuse, run_range, local);
@@ -377,17 +388,19 @@ struct Simulation::State {
     std::vector<cl::Event> profiled;
     for (std::size_t s = 0; s < planes.size(); ++s) {
       cl::CommandQueue& core = dev().core_queues[s];
-      const cl::NDRange offset(0, 0, static_cast<std::size_t>(planes[s].first));
+      const auto first_plane = static_cast<cl_int>(planes[s].first);
       const auto depth = static_cast<std::size_t>(planes[s].second - planes[s].first);
       const std::vector<cl::Event>* wait = &after_ready;
       if (params.visibility && params.visibility_two_pass) {
         cl::Event event;
-        dev().enqueue_on(core, update_visibility, offset, cl::NDRange(range[0], range[1], depth), local, wait, &event);
+        update_visibility.setArg(4, first_plane);
+        dev().enqueue_on(core, update_visibility, cl::NDRange(range[0], range[1], depth), local, wait, &event);
         profiled.push_back(event);
         wait = nullptr;  // the core's queue is in order: diffuse follows update_visibility
       }
       cl::Event event;
-      dev().enqueue_on(core, diffuse, offset, cl::NDRange(run_range[0], run_range[1], depth), local, wait, &event);
+      diffuse.setArg(6, first_plane);
+      dev().enqueue_on(core, diffuse, cl::NDRange(run_range[0], run_range[1], depth), local, wait, &event);
       profiled.push_back(event);
       // The core injects the lights of its own planes, which are in its cache: injected from the device's
       // queue, 4096 lights cost 1.04-1.07x one light at 128^3, their cells crossing between the cores' caches.
