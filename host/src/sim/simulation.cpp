@@ -157,17 +157,21 @@ struct Simulation::State {
   }
 
   /// The planes [first, end) of each core's slab of an update, or none (empty: the whole device updates the
-  /// whole grid, its runtime handing work-groups to whichever core is free). Slabs are used when the device
-  /// has core queues, every core gets at least two planes and kMinCellsPerSlab cells, and each core's share of
-  /// the light fits in a cache. A core that keeps its planes re-reads its own writes from its own cache: on this
-  /// project's 2-core machine 1.25-1.4x at 64^3 and 1.06-1.09x at 128^3, but 0.8-1.0x at 256^3, where the
-  /// light streams from memory anyway and a fixed split cannot give a faster core more planes; below about
-  /// 2 x 65536 cells the extra commands of a split update (~20 us) cost more than they save (README,
-  /// "Performance").
+  /// whole grid, its runtime handing work-groups to whichever core is free). A core that keeps its planes
+  /// re-reads its own writes from its own cache, but PoCL 3.1 often runs the two cores' launches one after the
+  /// other (README, "Performance"), so slabs trade parallel work for cache locality. That pays only where an
+  /// update is bound by moving light between caches: float storage, 6 neighbours, blur or contribution
+  /// (1.2-1.7x at 64^3 and 1.1-1.3x at 128^3 in most runs on this project's 2-core machine), and only while each
+  /// core's share of the light fits in a cache (0.8-0.9x at 256^3) and an update has at least kMinCellsPerSlab
+  /// cells per core (the split's extra commands cost ~20 us). Half storage, 18 and 26 neighbours and the final
+  /// kernel, bound by instructions, measured 0.8-1.0x. IRVOL_CORE_SLABS=force splits every update (tests).
   std::vector<std::pair<int, int>> slabs() const {
     const auto cores = static_cast<int>(dev().core_queues.size());
     if (cores < 2 || grid.dims.z < 2 * cores) return {};
     if (!dev().force_core_slabs) {
+      const bool cache_bound = params.storage == Storage::Float && params.neighbours == 6 &&
+                               params.kernel != KernelKind::Final;
+      if (!cache_bound) return {};
       if (cells() < static_cast<std::size_t>(cores) * kMinCellsPerSlab) return {};
       if (light_bytes() > static_cast<std::uint64_t>(cores) * cache_bytes()) return {};
     }
