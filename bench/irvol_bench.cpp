@@ -493,28 +493,28 @@ int run(const Options& o) {
       if (l.injected) peer.set_source(l.cell, l.color);
     }
     peer.step();
-    std::vector<double> peer_times;
+    // OpenCL is timed again here, in rounds alternating with the peer (the same kernel, grid and lights as the
+    // reference): the main sweep's figure for it was taken minutes before, and this machine drifts by more
+    // than the ratio's margin in minutes.
+    Simulation sim(device, s.grid, s.solid, p);
+    sim.set_lights(s.lights);
+    sim.reset();
+    std::vector<double> peer_times, opencl_times;
     const int peer_updates = updates_for(size);
-    for (int r = 0; r < repetitions; ++r) {
+    for (int r = 0; r < 2 * repetitions + 1; ++r) {
+      opencl_times.push_back(time_simulation(sim, peer_updates, 1, copy).wall_seconds_per_update);
       const auto start = clock_type::now();
       for (int u = 0; u < peer_updates; ++u) peer.step();
       peer_times.push_back(seconds_since(start) / peer_updates);
     }
-    double opencl = 0.0;
-    for (const auto& r : results) {
-      if (r["kernel"] == "contribution" && r["neighbours"] == 6 && r["storage"] == "float" && r["visibility"] == false &&
-          r["grid"][0] == size && r["lights"] == 1) {
-        opencl = r["seconds_per_update"].get<double>();
-        break;
-      }
-    }
+    const double opencl = median(opencl_times);
     const double cells = static_cast<double>(size) * size * size;
     references.push_back({{"name", "plain C++ reference"}, {"grid", {size, size, size}}, {"threads", 1},
                           {"seconds_per_update", median(ref_times)}, {"cell_updates_per_s", cells / median(ref_times)},
-                          {"opencl_speedup", median(ref_times) / opencl}});
+                          {"opencl_seconds_per_update", opencl}, {"opencl_speedup", median(ref_times) / opencl}});
     references.push_back({{"name", "OpenMP C++"}, {"grid", {size, size, size}}, {"threads", peer.threads()},
                           {"seconds_per_update", median(peer_times)}, {"cell_updates_per_s", cells / median(peer_times)},
-                          {"opencl_speedup", median(peer_times) / opencl},
+                          {"opencl_seconds_per_update", opencl}, {"opencl_speedup", median(peer_times) / opencl},
                           {"max_relative_difference_to_reference", peer_error}});
     std::printf("  %3d^3: reference %9.3f ms, OpenMP (%d threads) %8.3f ms, OpenCL %8.3f ms: %.2fx the reference, "
                 "%.2fx OpenMP (the peer's light within %.1g of the reference's)\n",

@@ -2,7 +2,7 @@
 //
 // Tolerances: float storage 1e-5 and half storage 2e-3, relative to the largest light value. On a CPU device
 // (PoCL) the kernels and the reference perform the same float operations in the same order, so they agree
-// exactly; GPUs may divide with a few ulps of error (OpenCL allows 2.5 ulp), and with half storage such an
+// exactly, except that the kernels flush light below 2^-126 to zero (-cl-denorms-are-zero); GPUs may divide with a few ulps of error (OpenCL allows 2.5 ulp), and with half storage such an
 // error can flip one rounding to the neighbouring half (2^-11 relative).
 #include <gtest/gtest.h>
 
@@ -73,8 +73,9 @@ TEST(Kernels, EveryVariantMatchesReferenceOnRandomMasks) {
 }
 
 // The paths only large grids take on a CPU device: light buffers in huge-page host memory (2 MiB and more)
-// and the leading-plane prefetch (light above 32 MiB: 130x128x128 float is 40 MiB), with a row length that is
-// not a multiple of the 4-cell run (130), so the per-cell tail runs as well. Thousands of lights light most of
+// and the leading-plane prefetch (light above 32 MiB: 130x128x128 float is 40 MiB), float split into per-core
+// slabs on a CPU of several compute units, with a row length that is not a multiple of the 4-cell run (130),
+// so the per-cell tail runs as well. Thousands of lights light most of
 // the grid within the few updates a CPU reference can afford here. With IRVOL_HUGE_PAGES=0 the same run
 // must give the same light, bit for bit.
 TEST(Kernels, LargeGridsMatchReference) {
