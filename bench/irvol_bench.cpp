@@ -234,6 +234,9 @@ int run(const Options& o) {
   const DeviceInfo& info = device.info();
   const int big = o.large ? 512 : 256;
   const int repetitions = o.quick ? 3 : 5;
+  // The ratio sweeps (light counts, sizes, OpenCL against the peer) take the median of more rounds: their
+  // goals have margins of 5 to 20 %, and one round of 10 updates at 128^3 lasts 15 ms on this machine.
+  const int ratio_rounds = 4 * repetitions + 1;
 
   std::vector<int> sizes = o.quick ? std::vector<int>{64, 128, 256} : std::vector<int>{32, 64, 128, 256};
   if (o.large) sizes.push_back(512);
@@ -315,7 +318,7 @@ int run(const Options& o) {
   const int sweep_size = 128;
   nlohmann::json light_sweep = nlohmann::json::array();
   std::printf("\nlight count (contribution, 6, float, %d^3; median of %d interleaved rounds):\n", sweep_size,
-              2 * repetitions + 1);
+              ratio_rounds);
   SimulationParams sweep_params;
   sweep_params.kernel = KernelKind::Contribution;
   sweep_params.neighbours = 6;
@@ -329,7 +332,7 @@ int run(const Options& o) {
   }
   std::vector<std::vector<double>> sweep_wall(light_counts.size()), sweep_device(light_counts.size()),
       sweep_copy(light_counts.size());
-  for (int round = 0; round < 2 * repetitions + 1; ++round) {
+  for (int round = 0; round < ratio_rounds; ++round) {
     for (std::size_t i = 0; i < sweep.size(); ++i) {
       const Timing t = time_simulation(*sweep[i], updates_for(sweep_size), 1, copy);
       sweep_wall[i].push_back(t.wall_seconds_per_update);
@@ -363,7 +366,7 @@ int run(const Options& o) {
     for (Storage storage : {Storage::Float, Storage::Half}) size_cases.push_back({size, storage});
   }
   nlohmann::json size_sweep = nlohmann::json::array();
-  std::printf("\ncost per cell (contribution, 6; median of %d interleaved rounds):\n", 2 * repetitions + 1);
+  std::printf("\ncost per cell (contribution, 6; median of %d interleaved rounds):\n", ratio_rounds);
   for (const SweepCase& c : size_cases) {
     progress.step("cost per cell " + std::to_string(c.size) + "^3 " + to_string(c.storage));
     const BenchScene& s = scene_of(c.size);
@@ -376,7 +379,7 @@ int run(const Options& o) {
   }
   std::vector<std::vector<double>> size_wall(size_cases.size()), size_device(size_cases.size()),
       size_copy(size_cases.size());
-  for (int round = 0; round < 2 * repetitions + 1; ++round) {
+  for (int round = 0; round < ratio_rounds; ++round) {
     for (std::size_t i = 0; i < sweep.size(); ++i) {
       const Timing t = time_simulation(*sweep[i], updates_for(size_cases[i].size), 1, copy);
       size_wall[i].push_back(t.wall_seconds_per_update);
@@ -501,7 +504,7 @@ int run(const Options& o) {
     sim.reset();
     std::vector<double> peer_times, opencl_times;
     const int peer_updates = updates_for(size);
-    for (int r = 0; r < 2 * repetitions + 1; ++r) {
+    for (int r = 0; r < ratio_rounds; ++r) {
       opencl_times.push_back(time_simulation(sim, peer_updates, 1, copy).wall_seconds_per_update);
       const auto start = clock_type::now();
       for (int u = 0; u < peer_updates; ++u) peer.step();

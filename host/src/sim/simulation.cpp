@@ -406,8 +406,8 @@ struct Simulation::State {
       diffuse.setArg(6, first_plane);
       dev().enqueue_on(core, diffuse, cl::NDRange(run_range[0], run_range[1], depth), local, wait, &event);
       profiled.push_back(event);
-      // The core injects the lights of its own planes, which are in its cache: injected from the device's
-      // queue, 4096 lights cost 1.04-1.07x one light at 128^3, their cells crossing between the cores' caches.
+      // The core injects the lights of its own planes, cells it has just written and holds in its cache; the
+      // device's queue then has one command less per update.
       const auto [first, end] = injection_cells_in(planes[s].first, planes[s].second);
       std::vector<cl::Event> injected;
       if (end > first) enqueue_inject_cells(core, first, end, b, &vis_b, &near_b, &injected);
