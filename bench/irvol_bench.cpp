@@ -170,6 +170,24 @@ Timing time_simulation(Simulation& sim, int updates, int repetitions, CopyMeter&
   return {median(wall), median(device), median(copies)};
 }
 
+/// `rounds` rounds of one timed run of each simulation (`updates[i]` updates for simulation i), so that a machine
+/// getting busier or quieter shows in all of them alike; each simulation's medians.
+std::vector<Timing> time_interleaved(const std::vector<std::unique_ptr<Simulation>>& sims, const std::vector<int>& updates,
+                                     int rounds, CopyMeter& copy) {
+  std::vector<std::vector<double>> wall(sims.size()), device(sims.size()), copies(sims.size());
+  for (int round = 0; round < rounds; ++round) {
+    for (std::size_t i = 0; i < sims.size(); ++i) {
+      const Timing t = time_simulation(*sims[i], updates[i], 1, copy);
+      wall[i].push_back(t.wall_seconds_per_update);
+      device[i].push_back(t.device_seconds_per_update);
+      copies[i].push_back(t.copy_bytes_per_second);
+    }
+  }
+  std::vector<Timing> out;
+  for (std::size_t i = 0; i < sims.size(); ++i) out.push_back({median(wall[i]), median(device[i]), median(copies[i])});
+  return out;
+}
+
 /// A wavy height field of at least `triangles` triangles: a stand-in for a large scanned or modelled mesh.
 Scene generated_mesh(int triangles) {
   const int n = static_cast<int>(std::ceil(std::sqrt(triangles / 2.0)));
@@ -330,19 +348,11 @@ int run(const Options& o) {
     sweep.back()->set_lights(random_lights(s, count));
     sweep.back()->reset();
   }
-  std::vector<std::vector<double>> sweep_wall(light_counts.size()), sweep_device(light_counts.size()),
-      sweep_copy(light_counts.size());
-  for (int round = 0; round < ratio_rounds; ++round) {
-    for (std::size_t i = 0; i < sweep.size(); ++i) {
-      const Timing t = time_simulation(*sweep[i], updates_for(sweep_size), 1, copy);
-      sweep_wall[i].push_back(t.wall_seconds_per_update);
-      sweep_device[i].push_back(t.device_seconds_per_update);
-      sweep_copy[i].push_back(t.copy_bytes_per_second);
-    }
-  }
-  const double one_light = median(sweep_wall[0]);
+  const std::vector<Timing> light_timings =
+      time_interleaved(sweep, std::vector<int>(sweep.size(), updates_for(sweep_size)), ratio_rounds, copy);
+  const double one_light = light_timings[0].wall_seconds_per_update;
   for (std::size_t i = 0; i < sweep.size(); ++i) {
-    const Timing t{median(sweep_wall[i]), median(sweep_device[i]), median(sweep_copy[i])};
+    const Timing& t = light_timings[i];
     nlohmann::json r = result_json(sweep_params, scene_of(sweep_size).grid.dims, light_counts[i],
                                    updates_for(sweep_size), t, sweep[i]->update_slabs());
     r["cost_vs_one_light"] = t.wall_seconds_per_update / one_light;
@@ -377,23 +387,16 @@ int run(const Options& o) {
     sweep.back()->set_lights(s.lights);
     sweep.back()->reset();
   }
-  std::vector<std::vector<double>> size_wall(size_cases.size()), size_device(size_cases.size()),
-      size_copy(size_cases.size());
-  for (int round = 0; round < ratio_rounds; ++round) {
-    for (std::size_t i = 0; i < sweep.size(); ++i) {
-      const Timing t = time_simulation(*sweep[i], updates_for(size_cases[i].size), 1, copy);
-      size_wall[i].push_back(t.wall_seconds_per_update);
-      size_device[i].push_back(t.device_seconds_per_update);
-      size_copy[i].push_back(t.copy_bytes_per_second);
-    }
-  }
+  std::vector<int> size_updates;
+  for (const SweepCase& c : size_cases) size_updates.push_back(updates_for(c.size));
+  const std::vector<Timing> size_timings = time_interleaved(sweep, size_updates, ratio_rounds, copy);
   double fastest = 0.0, slowest = 0.0;
   for (std::size_t i = 0; i < sweep.size(); ++i) {
-    const Timing t{median(size_wall[i]), median(size_device[i]), median(size_copy[i])};
+    const Timing& t = size_timings[i];
     const BenchScene& s = scene_of(size_cases[i].size);
     SimulationParams p = sweep_params;
     p.storage = size_cases[i].storage;
-    nlohmann::json r = result_json(p, s.grid.dims, static_cast<int>(s.lights.size()), updates_for(size_cases[i].size), t,
+    nlohmann::json r = result_json(p, s.grid.dims, static_cast<int>(s.lights.size()), size_updates[i], t,
                                    sweep[i]->update_slabs());
     const double rate = r["cell_updates_per_s"].get<double>();
     if (p.storage == Storage::Float) {

@@ -187,7 +187,6 @@ int parse_index(const std::string& text, const std::string& what) {
 /// it to one worker), and a core that is given the same planes every update re-reads its own writes.
 std::vector<cl::Device> core_sub_devices(cl::Device& device, const DeviceInfo& info) {
   if (info.type != "CPU" || info.compute_units < 2) return {};
-  if (const char* setting = std::getenv("IRVOL_CORE_SLABS"); setting != nullptr && std::string(setting) == "0") return {};
   const auto partitions = device.getInfo<CL_DEVICE_PARTITION_PROPERTIES>();
   if (std::find(partitions.begin(), partitions.end(), CL_DEVICE_PARTITION_EQUALLY) == partitions.end()) return {};
   const cl_device_partition_property equally[] = {CL_DEVICE_PARTITION_EQUALLY, 1, 0};
@@ -273,14 +272,13 @@ Device Device::open(const DeviceSelection& selection) {
     impl->platform = platforms[static_cast<std::size_t>(platform_index)];
     impl->device = devices_of(impl->platform)[static_cast<std::size_t>(device_index)];
     impl->info = describe(impl->platform, impl->device, platform_index, device_index);
-    impl->core_devices = core_sub_devices(impl->device, impl->info);
-    if (const char* setting = std::getenv("IRVOL_CORE_SLABS"); setting != nullptr) {
-      const std::string text(setting);
-      if (text != "0" && text != "1" && text != "force") {
-        throw UsageError("IRVOL_CORE_SLABS '" + text + "': expected 0 (off), 1 (where it pays, the default) or force");
-      }
-      impl->force_core_slabs = text == "force";
+    const char* slab_setting = std::getenv("IRVOL_CORE_SLABS");
+    const std::string slabs = slab_setting == nullptr ? "1" : slab_setting;
+    if (slabs != "0" && slabs != "1" && slabs != "force") {
+      throw UsageError("IRVOL_CORE_SLABS '" + slabs + "': expected 0 (off), 1 (where it pays, the default) or force");
     }
+    if (slabs != "0") impl->core_devices = core_sub_devices(impl->device, impl->info);
+    impl->force_core_slabs = slabs == "force";
     std::vector<cl::Device> context_devices{impl->device};
     context_devices.insert(context_devices.end(), impl->core_devices.begin(), impl->core_devices.end());
     impl->context = cl::Context(context_devices);

@@ -279,24 +279,24 @@ struct Simulation::State {
   /// start, where nearest lights begin as none: pass null buffers).
   void enqueue_inject(cl::Buffer& target, cl::Buffer* visibility, cl::Buffer* nearest) {
     if (injection.cells.empty()) return;
-    enqueue_inject_cells(queue(), 0, injection.cells.size(), target, visibility, nearest, nullptr);
+    enqueue_inject_cells(nullptr, 0, injection.cells.size(), target, visibility, nearest, nullptr);
   }
 
-  /// Injects the cells [first, end) of the injection on `on`: the device's queue (launch() keeps the events)
-  /// or a core's queue, whose events go to `core_events`.
-  void enqueue_inject_cells(cl::CommandQueue& on, std::size_t first, std::size_t end, cl::Buffer& target,
+  /// Injects the cells [first, end) of the injection on `core` (one of the core queues; its events go to
+  /// `core_events`), or with `core` null on the device's queue (launch() keeps the events).
+  void enqueue_inject_cells(cl::CommandQueue* core, std::size_t first, std::size_t end, cl::Buffer& target,
                             cl::Buffer* visibility, cl::Buffer* nearest, std::vector<cl::Event>* core_events) {
     // Rounded up to whole work-groups of 64: left to itself PoCL may run thousands of one-item groups.
     const std::size_t group = 64;
     const cl::NDRange range((end - first + group - 1) / group * group);
     const auto count = static_cast<cl_int>(end);  // the kernels skip work-items from `end` on
     const auto run = [&](const cl::Kernel& kernel) {
-      if (core_events == nullptr) {
+      if (core == nullptr) {
         launch(kernel, range, cl::NDRange(group));
         return;
       }
       cl::Event event;
-      dev().enqueue_on(on, kernel, range, cl::NDRange(group), nullptr, &event);
+      dev().enqueue_on(*core, kernel, range, cl::NDRange(group), nullptr, &event);
       core_events->push_back(event);
     };
     inject.setArg(0, target);
@@ -410,7 +410,7 @@ struct Simulation::State {
       // device's queue then has one command less per update.
       const auto [first, end] = injection_cells_in(planes[s].first, planes[s].second);
       std::vector<cl::Event> injected;
-      if (end > first) enqueue_inject_cells(core, first, end, b, &vis_b, &near_b, &injected);
+      if (end > first) enqueue_inject_cells(&core, first, end, b, &vis_b, &near_b, &injected);
       profiled.insert(profiled.end(), injected.begin(), injected.end());
       done.push_back(injected.empty() ? event : injected.back());
       core.flush();
