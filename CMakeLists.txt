@@ -2,7 +2,21 @@ cmake_minimum_required(VERSION 3.25)
 project(irvol VERSION 0.1.0 LANGUAGES C CXX)
 
 # irvol: dynamic irradiance volumes in OpenCL. Dependencies come from Debian bookworm (scripts/setup.sh).
-option(IRVOL_BUILD_TESTS "Build the GoogleTest suite" ON)
+#
+# Targets (docs/architecture.md):
+#   irvol::core         the simulator as a library: devices, scenes, grids, voxelization, the volume (OpenCL,
+#                       tinygltf; no GL, no Embree)
+#   irvol::reference    plain C++ versions of every kernel, for tests and the benchmark only
+#   irvol::radiosity    the radiosity reference and `irvol compare`'s metrics and pictures (Embree, OpenMP)
+#   irvol::render       the OpenGL renderer and the viewer (EGL, GLFW, Dear ImGui)
+#   irvol::environment  the executables' environment variables, turned into the library's options
+#   irvol, irvol-bench  the command line and the benchmark
+include(CMakeDependentOption)
+option(IRVOL_BUILD_RADIOSITY "Build the radiosity reference (needs Embree)" ON)
+option(IRVOL_BUILD_RENDER "Build the renderer and viewer (needs OpenGL, EGL, GLFW, Dear ImGui)" ON)
+cmake_dependent_option(IRVOL_BUILD_CLI "Build the irvol command line" ON "IRVOL_BUILD_RADIOSITY;IRVOL_BUILD_RENDER" OFF)
+option(IRVOL_BUILD_BENCH "Build the benchmarks (bench/)" ON)
+cmake_dependent_option(IRVOL_BUILD_TESTS "Build the GoogleTest suite" ON "IRVOL_BUILD_CLI" OFF)
 # Robustness builds (CMakePresets.json, scripts/test.sh): IRVOL_SANITIZE builds everything here with
 # AddressSanitizer and UndefinedBehaviorSanitizer (UBSan halts on the first finding); IRVOL_FUZZ (clang only)
 # adds libFuzzer coverage and the fuzz/ targets. Both compile tinygltf from its header into irvol
@@ -32,11 +46,14 @@ find_package(OpenCLHeadersCpp REQUIRED)
 find_package(glm REQUIRED)
 find_package(TinyGLTF REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
-find_package(CLI11 REQUIRED)
 find_package(PkgConfig REQUIRED)
-find_package(embree 3 REQUIRED)
-find_package(OpenMP REQUIRED COMPONENTS CXX)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+if(IRVOL_BUILD_CLI OR IRVOL_BUILD_BENCH)
+  find_package(CLI11 REQUIRED)
+endif()
+if(IRVOL_BUILD_RADIOSITY OR IRVOL_BUILD_BENCH)
+  find_package(OpenMP REQUIRED COMPONENTS CXX)
+endif()
 if(IRVOL_SANITIZE OR IRVOL_FUZZ)
   # Third-party code: no warnings flags of ours. Debian's header with its default options (stb_image from libstb).
   add_library(irvol_tinygltf STATIC host/src/scene/tinygltf_impl.cpp)
@@ -74,89 +91,132 @@ add_custom_command(
 add_library(irvol_core STATIC
   host/src/cl/device.cpp
   host/src/cl/kernel_source.cpp
+  host/src/cl/copy_bandwidth.cpp
   host/src/scene/scene.cpp
   host/src/scene/gltf.cpp
   host/src/scene/builtin.cpp
   host/src/grid/grid.cpp
   host/src/voxelize/voxelize.cpp
+  host/src/sim/layout.cpp
   host/src/sim/lights.cpp
+  host/src/sim/update_variant.cpp
   host/src/sim/simulation.cpp
-  host/src/reference/reference.cpp
   host/src/io/io.cpp
   host/src/io/png.cpp
-  host/src/radiosity/raycaster.cpp
-  host/src/radiosity/radiosity.cpp
-  host/src/radiosity/compare.cpp
-  host/src/radiosity/picture.cpp
+  host/src/io/grid_file.cpp
   ${IRVOL_EMBEDDED_KERNELS_CPP}
 )
+add_library(irvol::core ALIAS irvol_core)
 target_include_directories(irvol_core PUBLIC host/include PRIVATE host/src)
 target_link_libraries(irvol_core
   PUBLIC glm::glm
-  PRIVATE irvol_warnings OpenCL::OpenCL OpenCL::HeadersCpp ${IRVOL_TINYGLTF} nlohmann_json::nlohmann_json PkgConfig::STB
-          embree OpenMP::OpenMP_CXX)
+  PRIVATE irvol_warnings OpenCL::OpenCL OpenCL::HeadersCpp ${IRVOL_TINYGLTF} nlohmann_json::nlohmann_json PkgConfig::STB)
 target_compile_definitions(irvol_core PUBLIC GLM_FORCE_XYZW_ONLY)
 # The voxelizer must give the same floats as the OpenCL kernel: no contraction into FMA.
 target_compile_options(irvol_core PRIVATE -ffp-contract=off)
 
-# The renderer and viewer (viewer/): OpenGL through glvnd, EGL for headless rendering, GLFW and Dear ImGui for
-# the window. Shaders are real files under viewer/shaders/, embedded at build time.
-find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
-find_package(glfw3 3.3 REQUIRED)
-find_package(tinyexr REQUIRED)
-pkg_check_modules(IMGUI REQUIRED IMPORTED_TARGET imgui)
-set(IRVOL_SHADERS
-  viewer/shaders/scene.vert
-  viewer/shaders/scene.frag
-  viewer/shaders/shadow.vert
-  viewer/shaders/shadow.frag
-  viewer/shaders/fullscreen.vert
-  viewer/shaders/tonemap.frag
-  viewer/shaders/cubes.vert
-  viewer/shaders/cubes.frag
-  viewer/shaders/slice.vert
-  viewer/shaders/slice.frag
-)
-set(IRVOL_EMBEDDED_SHADERS_CPP ${CMAKE_BINARY_DIR}/generated/embedded_shaders.cpp)
-list(TRANSFORM IRVOL_SHADERS PREPEND ${CMAKE_SOURCE_DIR}/ OUTPUT_VARIABLE IRVOL_SHADER_PATHS)
-add_custom_command(
-  OUTPUT ${IRVOL_EMBEDDED_SHADERS_CPP}
-  COMMAND ${CMAKE_COMMAND} -DOUTPUT=${IRVOL_EMBEDDED_SHADERS_CPP} "-DINPUTS=${IRVOL_SHADER_PATHS}"
-          -P ${CMAKE_SOURCE_DIR}/viewer/embed_shaders.cmake
-  DEPENDS ${IRVOL_SHADER_PATHS} ${CMAKE_SOURCE_DIR}/viewer/embed_shaders.cmake
-  COMMENT "Embedding GLSL shaders"
-  VERBATIM)
+# The library's internals (the OpenCL device layer, host/src) for white-box tests and the benchmark, which
+# reach device internals (fault injection, per-core queues); nothing that ships links it.
+add_library(irvol_core_internals INTERFACE)
+add_library(irvol::core_internals ALIAS irvol_core_internals)
+target_include_directories(irvol_core_internals INTERFACE host/src)
+target_link_libraries(irvol_core_internals INTERFACE irvol_core OpenCL::OpenCL OpenCL::HeadersCpp)
 
-add_library(irvol_viewer STATIC
-  viewer/gl.cpp
-  viewer/headless_context.cpp
-  viewer/camera.cpp
-  viewer/renderer.cpp
-  viewer/exr.cpp
-  viewer/volume_upload.cpp
-  viewer/viewer_app.cpp
-  ${IRVOL_EMBEDDED_SHADERS_CPP}
-)
-target_include_directories(irvol_viewer PUBLIC viewer)
-target_link_libraries(irvol_viewer
-  PUBLIC irvol_core OpenGL::OpenGL OpenGL::EGL
-  PRIVATE irvol_warnings tinyexr::tinyexr glfw PkgConfig::IMGUI)
+# The plain C++ reference of every kernel: what tests and the benchmark compare the kernels against.
+add_library(irvol_reference STATIC host/src/reference/reference.cpp)
+add_library(irvol::reference ALIAS irvol_reference)
+target_link_libraries(irvol_reference PUBLIC irvol_core PRIVATE irvol_warnings)
+# The same summation and rounding as the kernels: no contraction into FMA.
+target_compile_options(irvol_reference PRIVATE -ffp-contract=off)
 
-add_executable(irvol
-  host/cli/main.cpp
-  host/cli/cmd_devices.cpp
-  host/cli/cmd_simulate.cpp
-  host/cli/simulation_options.cpp
-  host/cli/slices.cpp
-  host/cli/render_options.cpp
-  host/cli/cmd_render.cpp
-  host/cli/cmd_view.cpp
-  host/cli/radiosity_options.cpp
-  host/cli/cmd_radiosity.cpp
-  host/cli/cmd_compare.cpp
-)
-target_include_directories(irvol PRIVATE host/cli)
-target_link_libraries(irvol PRIVATE irvol_core irvol_viewer irvol_warnings CLI11::CLI11 nlohmann_json::nlohmann_json)
+# The executables' environment variables, turned into the library's options (the library reads none).
+add_library(irvol_environment STATIC host/env/environment.cpp)
+add_library(irvol::environment ALIAS irvol_environment)
+target_include_directories(irvol_environment PUBLIC host/env)
+target_link_libraries(irvol_environment PUBLIC irvol_core PRIVATE irvol_warnings)
+
+if(IRVOL_BUILD_RADIOSITY)
+  find_package(embree 3 REQUIRED)
+  add_library(irvol_radiosity STATIC
+    host/src/radiosity/raycaster.cpp
+    host/src/radiosity/radiosity.cpp
+    host/src/radiosity/compare.cpp
+    host/src/radiosity/picture.cpp
+    host/src/radiosity/radiosity_file.cpp
+  )
+  add_library(irvol::radiosity ALIAS irvol_radiosity)
+  target_link_libraries(irvol_radiosity PUBLIC irvol_core PRIVATE irvol_warnings embree OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)
+  target_compile_options(irvol_radiosity PRIVATE -ffp-contract=off)
+endif()
+
+if(IRVOL_BUILD_RENDER)
+  # The renderer and viewer (viewer/): OpenGL through glvnd, EGL for headless rendering, GLFW and Dear ImGui for
+  # the window. Shaders are real files under viewer/shaders/, embedded at build time.
+  find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
+  find_package(glfw3 3.3 REQUIRED)
+  find_package(tinyexr REQUIRED)
+  pkg_check_modules(IMGUI REQUIRED IMPORTED_TARGET imgui)
+  set(IRVOL_SHADERS
+    viewer/shaders/scene.vert
+    viewer/shaders/scene.frag
+    viewer/shaders/shadow.vert
+    viewer/shaders/shadow.frag
+    viewer/shaders/fullscreen.vert
+    viewer/shaders/tonemap.frag
+    viewer/shaders/cubes.vert
+    viewer/shaders/cubes.frag
+    viewer/shaders/slice.vert
+    viewer/shaders/slice.frag
+  )
+  set(IRVOL_EMBEDDED_SHADERS_CPP ${CMAKE_BINARY_DIR}/generated/embedded_shaders.cpp)
+  list(TRANSFORM IRVOL_SHADERS PREPEND ${CMAKE_SOURCE_DIR}/ OUTPUT_VARIABLE IRVOL_SHADER_PATHS)
+  add_custom_command(
+    OUTPUT ${IRVOL_EMBEDDED_SHADERS_CPP}
+    COMMAND ${CMAKE_COMMAND} -DOUTPUT=${IRVOL_EMBEDDED_SHADERS_CPP} "-DINPUTS=${IRVOL_SHADER_PATHS}"
+            -P ${CMAKE_SOURCE_DIR}/viewer/embed_shaders.cmake
+    DEPENDS ${IRVOL_SHADER_PATHS} ${CMAKE_SOURCE_DIR}/viewer/embed_shaders.cmake
+    COMMENT "Embedding GLSL shaders"
+    VERBATIM)
+
+  add_library(irvol_render STATIC
+    viewer/gl.cpp
+    viewer/headless_context.cpp
+    viewer/camera.cpp
+    viewer/renderer.cpp
+    viewer/exr.cpp
+    viewer/volume_upload.cpp
+    viewer/viewer_app.cpp
+    ${IRVOL_EMBEDDED_SHADERS_CPP}
+  )
+  add_library(irvol::render ALIAS irvol_render)
+  target_include_directories(irvol_render PUBLIC viewer)
+  target_link_libraries(irvol_render
+    PUBLIC irvol_core OpenGL::OpenGL OpenGL::EGL
+    PRIVATE irvol_warnings tinyexr::tinyexr glfw PkgConfig::IMGUI)
+endif()
+
+if(IRVOL_BUILD_CLI)
+  # The subcommands and their options as a library, so that the fuzz target parses options as irvol does.
+  add_library(irvol_cli STATIC
+    host/cli/cmd_devices.cpp
+    host/cli/cmd_simulate.cpp
+    host/cli/simulation_options.cpp
+    host/cli/slices.cpp
+    host/cli/render_options.cpp
+    host/cli/cmd_render.cpp
+    host/cli/cmd_view.cpp
+    host/cli/radiosity_options.cpp
+    host/cli/cmd_radiosity.cpp
+    host/cli/cmd_compare.cpp
+    host/cli/typed_options.cpp
+  )
+  target_include_directories(irvol_cli PUBLIC host/cli)
+  target_link_libraries(irvol_cli
+    PUBLIC irvol_core irvol_render irvol_radiosity irvol_environment CLI11::CLI11
+    PRIVATE irvol_warnings nlohmann_json::nlohmann_json)
+  add_executable(irvol host/cli/main.cpp)
+  target_link_libraries(irvol PRIVATE irvol_cli irvol_warnings)
+endif()
 
 if(IRVOL_BUILD_TESTS)
   enable_testing()
@@ -167,10 +227,12 @@ if(IRVOL_FUZZ)
 endif()
 
 # Benchmarks (bench/): measured, never asserted in tests.
-add_executable(irvol-bench-visibility bench/visibility_pass.cpp)
-target_link_libraries(irvol-bench-visibility PRIVATE irvol_core irvol_warnings)
-add_executable(irvol-bench bench/irvol_bench.cpp bench/openmp_peer.cpp)
-target_include_directories(irvol-bench PRIVATE host/src bench)
-target_link_libraries(irvol-bench PRIVATE irvol_core irvol_warnings OpenCL::OpenCL OpenCL::HeadersCpp CLI11::CLI11
-                      nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
-target_compile_options(irvol-bench PRIVATE -O3 -march=native)
+if(IRVOL_BUILD_BENCH)
+  add_executable(irvol-bench-visibility bench/visibility_pass.cpp)
+  target_link_libraries(irvol-bench-visibility PRIVATE irvol_core irvol_environment irvol_warnings)
+  add_executable(irvol-bench bench/irvol_bench.cpp bench/openmp_peer.cpp)
+  target_include_directories(irvol-bench PRIVATE bench)
+  target_link_libraries(irvol-bench PRIVATE irvol_core irvol_reference irvol_environment irvol_warnings CLI11::CLI11
+                        nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
+  target_compile_options(irvol-bench PRIVATE -O3 -march=native)
+endif()

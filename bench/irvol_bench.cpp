@@ -17,7 +17,8 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
-#include "cl/device_impl.hpp"
+#include "environment.hpp"
+#include "irvol/copy_bandwidth.hpp"
 #include "irvol/error.hpp"
 #include "irvol/io.hpp"
 #include "irvol/reference.hpp"
@@ -58,9 +59,9 @@ class Progress {
 /// Bytes one cell update moves in the layout used: its light read and written once (neighbour reads are
 /// assumed to hit in cache), its flag byte, and with visibility its V and nearest-light index read and written.
 double bytes_per_cell_update(const SimulationParams& p) {
-  const double light = p.storage == Storage::Half ? 8.0 : 16.0;
-  double bytes = 2.0 * light + 1.0;
-  if (p.visibility) bytes += 2.0 * (p.storage == Storage::Half ? 2.0 : 4.0) + 2.0 * 4.0;
+  const StorageFormat format = StorageFormat::of(p.storage);
+  double bytes = 2.0 * static_cast<double>(format.light_bytes_per_cell) + 1.0;
+  if (p.visibility) bytes += 2.0 * static_cast<double>(format.visibility_bytes_per_cell) + 2.0 * 4.0;
   return bytes;
 }
 
@@ -104,25 +105,12 @@ std::vector<PointLight> random_lights(const BenchScene& s, int count) {
 /// case instead of once at the start, and each roofline fraction divides by the copy samples taken with it.
 class CopyMeter {
  public:
-  CopyMeter(Device& device, std::size_t cells) : dev_(device.impl()), cells_(cells) {
-    kernel_ = cl::Kernel(dev_.program("copy.cl", ""), "copy");
-    in_ = dev_.create_buffer(CL_MEM_READ_WRITE, cells * 16);
-    out_ = dev_.create_buffer(CL_MEM_READ_WRITE, cells * 16);
-    const std::uint8_t zero = 0;
-    dev_.queue.enqueueFillBuffer(in_, zero, 0, cells * 16);
-    dev_.queue.enqueueFillBuffer(out_, zero, 0, cells * 16);
-    const std::size_t runs = (cells + 3) / 4;
-    kernel_.setArg(0, in_);
-    kernel_.setArg(1, out_);
-    kernel_.setArg(2, static_cast<cl_ulong>(runs));
-    global_ = cl::NDRange((runs + kGroup - 1) / kGroup * kGroup);
-    run();  // warm-up: first touch of the pages, kernel compilation
-  }
+  CopyMeter(const Device& device, std::size_t cells) : copy_(device, cells) {}
   /// One timed copy; returns bytes per second (read + write counted) and keeps the sample.
   double sample() {
     const auto start = clock_type::now();
-    run();
-    const double rate = 2.0 * 16.0 * static_cast<double>(cells_) / seconds_since(start);
+    copy_.run();
+    const double rate = copy_.bytes_moved() / seconds_since(start);
     all_.push_back(rate);
     return rate;
   }
@@ -133,16 +121,7 @@ class CopyMeter {
   std::size_t samples() const { return all_.size(); }
 
  private:
-  static constexpr std::size_t kGroup = 64;
-  void run() {
-    dev_.enqueue(kernel_, global_, cl::NDRange(kGroup));
-    dev_.queue.finish();
-  }
-  Device::Impl& dev_;
-  std::size_t cells_;
-  cl::Kernel kernel_;
-  cl::Buffer in_, out_;
-  cl::NDRange global_;
+  DeviceCopy copy_;
   std::vector<double> all_;
 };
 
@@ -248,7 +227,8 @@ nlohmann::json result_json(const SimulationParams& p, const glm::ivec3& dims, in
 
 int run(const Options& o) {
   Device device = Device::open(o.platform >= 0 || o.device >= 0 ? DeviceSelection{o.platform, o.device}
-                                                                : device_selection_from_env());
+                                                                : env::device_selection(),
+                               env::device_options());
   const DeviceInfo& info = device.info();
   const int big = o.large ? 512 : 256;
   const int repetitions = o.quick ? 3 : 5;
@@ -291,7 +271,6 @@ int run(const Options& o) {
 
   progress.step("copy kernel");
   const std::size_t copy_cells = static_cast<std::size_t>(big) * big * big;
-  device.impl().check_allocation("the copy kernel", copy_cells * 16, copy_cells * 32);
   CopyMeter copy(device, copy_cells);
   for (int r = 0; r < repetitions; ++r) copy.sample();
 
@@ -320,14 +299,16 @@ int run(const Options& o) {
     sim.reset();
     const int updates = updates_for(c.size);
     const Timing t = time_simulation(sim, updates, repetitions, copy);
-    const nlohmann::json r =
+    nlohmann::json r =
         result_json(c.params, s.grid.dims, static_cast<int>(s.lights.size()), updates, t, sim.update_slabs());
+    r["variant"] = sim.variant_description();
     results.push_back(r);
     std::printf("%-13s %3d %-5s %-3s %6d^3 %12.3f %12.3f %9.1f %8.0f %9.2f %9.3f %6d\n", to_string(c.params.kernel).c_str(),
                 c.params.neighbours, to_string(c.params.storage).c_str(), c.params.visibility ? "yes" : "no", c.size,
                 t.wall_seconds_per_update * 1e3, t.device_seconds_per_update * 1e3,
                 r["cell_updates_per_s"].get<double>() / 1e6, r["bytes_per_cell_update"].get<double>(),
                 t.copy_bytes_per_second / 1e9, r["roofline_fraction"].get<double>(), sim.update_slabs());
+    std::printf("    %s\n", sim.variant_description().c_str());
   }
 
   // Light-count sweep: the same grid and kernel, 1 to 4096 lights. The counts are timed in interleaved

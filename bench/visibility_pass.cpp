@@ -1,5 +1,5 @@
-// Measures the cell visibility extension fused into the diffusion kernel against the same work as two kernels
-// back to back (issue 3 asks which is faster), with the plain diffusion as the baseline, in one run.
+// Measures what the cell visibility extension costs: updates with it (the visibility pass, then the diffusion
+// scaled by V') against the plain diffusion, in one run.
 // Usage: irvol-bench-visibility [--platform P --device D] [N ...]  (grid sizes, default 64 128)
 #include <algorithm>
 #include <chrono>
@@ -11,6 +11,7 @@
 
 #include <glm/gtc/matrix_transform.hpp>
 
+#include "environment.hpp"
 #include "irvol/error.hpp"
 #include "irvol/simulation.hpp"
 
@@ -35,7 +36,7 @@ double seconds_per_update(irvol::Simulation& sim, int updates, int repetitions) 
 
 int main(int argc, char** argv) {
   try {
-    irvol::DeviceSelection selection = irvol::device_selection_from_env();
+    irvol::DeviceSelection selection = irvol::env::device_selection();
     std::vector<int> sizes;
     for (int i = 1; i < argc; ++i) {
       if (std::strcmp(argv[i], "--platform") == 0 && i + 1 < argc) {
@@ -47,10 +48,9 @@ int main(int argc, char** argv) {
       }
     }
     if (sizes.empty()) sizes = {64, 128};
-    irvol::Device device = irvol::Device::open(selection);
+    irvol::Device device = irvol::Device::open(selection, irvol::env::device_options());
     std::printf("device: %s (%s)\n", device.info().name.c_str(), device.info().driver_version.c_str());
-    std::printf("%6s %8s %14s %14s %14s %10s %10s\n", "grid", "storage", "plain ms", "fused ms", "two-pass ms",
-                "fused/pl", "2pass/fus");
+    std::printf("%6s %8s %14s %16s %10s\n", "grid", "storage", "plain ms", "visibility ms", "vis/plain");
     for (int n : sizes) {
       irvol::GridSpec grid;
       grid.dims = glm::ivec3(n);
@@ -74,17 +74,16 @@ int main(int argc, char** argv) {
         params.kernel = irvol::KernelKind::Final;
         params.neighbours = 6;
         params.storage = storage;
-        double seconds[3] = {};
-        for (int variant = 0; variant < 3; ++variant) {
-          params.visibility = variant > 0;
-          params.visibility_two_pass = variant == 2;  // variant 1: fused
+        double seconds[2] = {};
+        for (int variant = 0; variant < 2; ++variant) {
+          params.visibility = variant == 1;
           irvol::Simulation sim(device, grid, solid, params);
           sim.set_lights(lights);
           sim.reset();
           seconds[variant] = seconds_per_update(sim, n >= 128 ? 10 : 40, 5);
         }
-        std::printf("%4d^3 %8s %14.3f %14.3f %14.3f %10.2f %10.2f\n", n, irvol::to_string(storage).c_str(),
-                    seconds[0] * 1e3, seconds[1] * 1e3, seconds[2] * 1e3, seconds[1] / seconds[0], seconds[2] / seconds[1]);
+        std::printf("%4d^3 %8s %14.3f %16.3f %10.2f\n", n, irvol::to_string(storage).c_str(), seconds[0] * 1e3,
+                    seconds[1] * 1e3, seconds[1] / seconds[0]);
       }
     }
     return 0;

@@ -10,10 +10,7 @@ add_executable(fuzz_gltf fuzz_gltf.cpp)
 target_link_libraries(fuzz_gltf PRIVATE irvol_core irvol_warnings)
 target_link_options(fuzz_gltf PRIVATE -fsanitize=fuzzer)
 
-# The command line's option values (host/cli/simulation_options.cpp and the device options).
-add_executable(fuzz_options fuzz_options.cpp
-  ${CMAKE_SOURCE_DIR}/host/cli/simulation_options.cpp
-  ${CMAKE_SOURCE_DIR}/host/cli/cmd_devices.cpp)
-target_include_directories(fuzz_options PRIVATE ${CMAKE_SOURCE_DIR}/host/cli)
-target_link_libraries(fuzz_options PRIVATE irvol_core irvol_warnings CLI11::CLI11)
+# The command line's option values (the simulation and device options of irvol_cli).
+add_executable(fuzz_options fuzz_options.cpp)
+target_link_libraries(fuzz_options PRIVATE irvol_cli irvol_warnings)
 target_link_options(fuzz_options PRIVATE -fsanitize=fuzzer)

@@ -1,7 +1,8 @@
 // libFuzzer target: the command line's option parsing and value checks of `irvol simulate` (grid sizes, light
 // specs, kernel, neighbourhood, preservation, storage, tolerances, device selection). The input is split at
 // newlines into arguments after "simulate"; the first line, if it starts with "IRVOL_DEVICE=", sets that
-// variable. Every input must parse and validate, or be refused with CLI11's ParseError or irvol's UsageError.
+// variable. Every value is checked when parsed: an input must parse into valid values, or be refused with
+// CLI11's ParseError.
 #include <cstdint>
 #include <cstdlib>
 #include <iostream>
@@ -10,12 +11,13 @@
 #include <vector>
 
 #include <CLI/CLI.hpp>
+#include <glm/vector_relational.hpp>
 
 #include "irvol/error.hpp"
 #include "simulation_options.hpp"
 
 extern "C" int LLVMFuzzerInitialize(int*, char***) {
-  std::cerr.setstate(std::ios::failbit);  // validate() prints notes; thousands per second would drown the log
+  std::cerr.setstate(std::ios::failbit);  // note_ignored() prints notes; thousands per second would drown the log
   return 0;
 }
 
@@ -46,13 +48,17 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   } catch (const CLI::ParseError&) {
     return 0;
   }
-  try {
-    options.validate();
-    const irvol::SimulationParams params = options.params();
-    if (params.neighbours != 6 && params.neighbours != 18 && params.neighbours != 26) __builtin_trap();
-    if (!(params.preservation > 0.0f && params.preservation <= 1.0f)) __builtin_trap();
-  } catch (const irvol::UsageError&) {
+  options.note_ignored();
+  const irvol::SimulationParams& params = options.params;
+  params.validate();  // throws (an uncaught exception: a finding) if parsing let a bad value through
+  if (params.neighbours != 6 && params.neighbours != 18 && params.neighbours != 26) __builtin_trap();
+  if (!(params.preservation > 0.0f && params.preservation <= 1.0f)) __builtin_trap();
+  if (options.resolution < 3 || options.resolution > 16384) __builtin_trap();
+  if (options.grid && (glm::any(glm::lessThan(*options.grid, glm::ivec3(3))) ||
+                       glm::any(glm::greaterThan(*options.grid, glm::ivec3(16384))))) {
+    __builtin_trap();
   }
+  if (options.updates < 0) __builtin_trap();
   if (!device.empty()) {
     ::setenv("IRVOL_DEVICE", device.c_str(), 1);
     try {

@@ -4,10 +4,9 @@
 //   -DKERNEL_BLUR | -DKERNEL_CONTRIBUTION | -DKERNEL_FINAL   which kernel of section 3
 //   -DNEIGHBOURS=6|18|26                                     faces, + edges, + corners ("diagonal sampling")
 //   -DSTORAGE_HALF                                           half instead of float light storage
-//   -DVISIBILITY                                             the cell visibility extension (section 5), fused:
-//                                                            nearest light, V and the light in one pass
-//   -DVISIBILITY_TWO_PASS                                    with VISIBILITY: update_visibility first, then
-//                                                            diffuse reads the V' it wrote (same results)
+//   -DVISIBILITY                                             the cell visibility extension (section 5):
+//                                                            update_visibility first, then diffuse reads the
+//                                                            V' it wrote
 //   -DPREFETCH_ROWS=N                                        software prefetch of the leading z plane (grid.clh)
 //   -DCLANG_FLOAT16                                          half runs through clang's _Float16 vectors (grid.clh)
 // Every update reads only buffer A and writes only buffer B (double buffering, section 1).
@@ -38,61 +37,36 @@
 // neighbour loop is branch-free: S accumulates max(v, 0), a neighbour's light or 0. Adding 0 is exact, so the
 // sums equal the reference's, which skips solid neighbours.
 //
-// Each work-item updates a run of RUN = 4 cells along x with 16-wide vectors (four cells of four values):
-// explicit SIMD that PoCL maps onto AVX-512 (its work-group vectorizer leaves vector-typed code alone), and
-// GPUs read as 64-byte rows. A run that would cross the row's end falls back to update_cell one cell at a
-// time. (Eight half cells per work-item, two runs sharing the address arithmetic, measured 1.01-1.02x:
-// dropped.) The global range may be rounded up in x and y to a multiple of the work-group size (PoCL has no
-// non-uniform work-groups); those work-items return at once.
-#ifndef RUN
-#define RUN 4
-#endif
-#if RUN != 4
-#error "update_run updates RUN = 4 cells"
+// Each work-item updates a run of CELLS_PER_RUN = 4 cells along x with 16-wide vectors (four cells of four
+// values): explicit SIMD that PoCL maps onto AVX-512 (its work-group vectorizer leaves vector-typed code
+// alone), and GPUs read as 64-byte rows. A run that would cross the row's end falls back to update_cell one
+// cell at a time. The global range may be rounded up in x and y to a multiple of the work-group size (PoCL has
+// no non-uniform work-groups); those work-items return at once.
+#if CELLS_PER_RUN != 4
+#error "update_run updates runs of 4 cells: the layout's CELLS_PER_RUN must be 4"
 #endif
 
 #ifdef VISIBILITY
-#define VISIBILITY_PARAMS                                                                                   \
-  , __global const visibility_t *vis_a, __global visibility_t *vis_b, __global const int *near_a,           \
-      __global int *near_b, __global const int4 *light_cells, int light_count, float threshold
-#define VISIBILITY_ARGS , vis_a, vis_b, near_a, near_b, light_cells, light_count, threshold
+// update_visibility (below) has written V' of this update into vis_b before diffuse runs.
+#define VISIBILITY_PARAMS , __global const visibility_t *vis_b, float threshold
+#define VISIBILITY_ARGS , vis_b, threshold
 #else
 #define VISIBILITY_PARAMS
 #define VISIBILITY_ARGS
 #endif
 
 #ifdef VISIBILITY
-// Section 5, steps 1 and 2 for cell (i, j, k) at padded index c (unless update_visibility ran before), and
-// the factor its light is scaled by: V' where V' < threshold, else 1.
-inline float visibility_factor(int i, int j, int k, size_t c, long3 stride, bool solid, __global const uchar* flags
-                               VISIBILITY_PARAMS) {
-#ifndef VISIBILITY_TWO_PASS
-  const int3 cell = (int3)(i, j, k);
-  const int nearest = nearest_light(cell, c, stride, flags, near_a, light_cells, light_count);
-  near_b[c] = nearest;
-  store_visibility(vis_b, c, cell_visibility(cell, c, stride, solid, nearest, vis_a, light_cells));
-#else
-  (void)i;
-  (void)j;
-  (void)k;
-  (void)stride;
-  (void)solid;
-  (void)flags;
-  (void)vis_a;
-  (void)near_a;
-  (void)near_b;
-  (void)light_cells;
-  (void)light_count;
-#endif
-  // The light is scaled by the V' the cell stores (half-rounded with half storage), in both variants.
+// Section 5, step 3: the factor the light of the cell at padded index c is scaled by, V' where V' < threshold,
+// else 1; V' as the cell stores it (half-rounded with half storage).
+inline float visibility_factor(size_t c VISIBILITY_PARAMS) {
   const float visibility = load_visibility(vis_b, c);
   return visibility < threshold ? visibility : 1.0f;
 }
 #endif
 
 // One cell, one value at a time: the definition above, for runs that cross a row's end.
-inline void update_cell(__global const light_t* a, __global light_t* b, __global const uchar* flags, int i, int j,
-                        int k, long3 stride, size_t c, float preservation VISIBILITY_PARAMS) {
+inline void update_cell(__global const light_t* a, __global light_t* b, __global const uchar* flags, long3 stride,
+                        size_t c, float preservation VISIBILITY_PARAMS) {
   float3 sum = (float3)(0.0f);
 #ifdef KERNEL_FINAL
   int lit = 0;
@@ -121,16 +95,16 @@ inline void update_cell(__global const light_t* a, __global light_t* b, __global
   if (divisor > 0) result = sum * (preservation / (float)divisor);
 #endif
 #ifdef VISIBILITY
-  result = result * visibility_factor(i, j, k, c, stride, solid, flags VISIBILITY_ARGS);
+  result = result * visibility_factor(c VISIBILITY_ARGS);
 #endif
   store_cell(b, c, result, solid ? -1.0f : 1.0f);
 }
 
-// Four consecutive cells (i0 .. i0+3) as 16 values, in the same operations and order as update_cell.
-// always_inline: PoCL otherwise calls it once per work-item, which measured 12 to 23 % slower.
+// Four consecutive cells (c0 .. c0+3) as 16 values, in the same operations and order as update_cell.
+// always_inline: PoCL otherwise calls it once per work-item, which measured slower (docs/performance.md).
 __attribute__((always_inline)) inline void update_run(__global const light_t* a, __global light_t* b,
-                                                     __global const uchar* flags, int i0, int j, int k, long3 stride,
-                                                     size_t c0, float preservation VISIBILITY_PARAMS) {
+                                                     __global const uchar* flags, long3 stride, size_t c0,
+                                                     float preservation VISIBILITY_PARAMS) {
   float16 sum = (float16)(0.0f);
 #ifdef KERNEL_FINAL
   // Bit n of a lane is set when neighbour n's value in that lane is positive: lane-wise operations only, one
@@ -178,10 +152,10 @@ __attribute__((always_inline)) inline void update_run(__global const light_t* a,
 #endif
 #ifdef VISIBILITY
   float4 factor;
-  factor.s0 = visibility_factor(i0, j, k, c0, stride, solid.s0 != 0, flags VISIBILITY_ARGS);
-  factor.s1 = visibility_factor(i0 + 1, j, k, c0 + 1, stride, solid.s1 != 0, flags VISIBILITY_ARGS);
-  factor.s2 = visibility_factor(i0 + 2, j, k, c0 + 2, stride, solid.s2 != 0, flags VISIBILITY_ARGS);
-  factor.s3 = visibility_factor(i0 + 3, j, k, c0 + 3, stride, solid.s3 != 0, flags VISIBILITY_ARGS);
+  factor.s0 = visibility_factor(c0 VISIBILITY_ARGS);
+  factor.s1 = visibility_factor(c0 + 1 VISIBILITY_ARGS);
+  factor.s2 = visibility_factor(c0 + 2 VISIBILITY_ARGS);
+  factor.s3 = visibility_factor(c0 + 3 VISIBILITY_ARGS);
   result = result * factor.s0000111122223333;  // a factor of 1 is exact
 #endif
   // The fourth values stay 0 (or -0): every stored cell has 0 there and the scales are finite.
@@ -192,20 +166,20 @@ __attribute__((always_inline)) inline void update_run(__global const light_t* a,
 // rather than a global offset: PoCL specializes kernels launched without an offset, and the offset variant of
 // final/26 took 1.16x as long.
 __kernel void diffuse(__global const light_t* a, __global light_t* b, __global const uchar* flags, int nx, int ny,
-                      int nz, int first_plane, float preservation VISIBILITY_PARAMS) {
-  const int i0 = get_global_id(0) * RUN;
+                      int nz, int pitch, long plane, int first_plane, float preservation VISIBILITY_PARAMS) {
+  const int i0 = get_global_id(0) * CELLS_PER_RUN;
   const int j = get_global_id(1);
   const int k = first_plane + (int)get_global_id(2);
   if (i0 >= nx || j >= ny || k >= nz) return;
-  const long3 stride = padded_strides(nx, ny);
-  const size_t c0 = padded_index(i0, j, k, nx, ny);
-  if (i0 + RUN <= nx) {
+  const long3 stride = padded_strides(pitch, plane);
+  const size_t c0 = padded_index(i0, j, k, pitch, plane);
+  if (i0 + CELLS_PER_RUN <= nx) {
 #ifdef PREFETCH_ROWS
-    prefetch_light(a, c0 + (size_t)stride.z, (size_t)stride.y, (size_t)stride.z * (size_t)(nz + 2) - 1);
+    prefetch_light(a, c0 + (size_t)plane, (size_t)pitch, (size_t)plane * (size_t)(nz + 2 * HALO) - 1);
 #endif
-    update_run(a, b, flags, i0, j, k, stride, c0, preservation VISIBILITY_ARGS);
+    update_run(a, b, flags, stride, c0, preservation VISIBILITY_ARGS);
   } else {
-    for (int i = i0; i < nx; ++i) update_cell(a, b, flags, i, j, k, stride, c0 + (size_t)(i - i0), preservation VISIBILITY_ARGS);
+    for (int i = i0; i < nx; ++i) update_cell(a, b, flags, stride, c0 + (size_t)(i - i0), preservation VISIBILITY_ARGS);
   }
 }
 
@@ -221,16 +195,16 @@ __kernel void inject(__global light_t* b, __global const long* cells, __global c
 }
 
 // The start (section 2): zero light everywhere, the halo included.
-__kernel void clear_light(__global light_t* a, __global const uchar* flags, ulong cells) {
+__kernel void clear_light(__global light_t* a, ulong cells) {
   const size_t c = get_global_id(0);
   if (c >= cells) return;
-  (void)flags;
   store_cell(a, c, (float3)(0.0f), 1.0f);
 }
 
-#if defined(VISIBILITY) && defined(VISIBILITY_TWO_PASS)
-// Steps 1 and 2 of section 5 as their own pass, before diffuse in the same update.
-__kernel void update_visibility(__global const uchar* flags, int nx, int ny, int nz, int first_plane,
+#ifdef VISIBILITY
+// Steps 1 and 2 of section 5, a pass of its own before diffuse in the same update.
+__kernel void update_visibility(__global const uchar* flags, int nx, int ny, int nz, int pitch, long plane,
+                                int first_plane,
                                 __global const visibility_t* vis_a, __global visibility_t* vis_b,
                                 __global const int* near_a, __global int* near_b, __global const int4* light_cells,
                                 int light_count) {
@@ -238,8 +212,8 @@ __kernel void update_visibility(__global const uchar* flags, int nx, int ny, int
   const int j = get_global_id(1);
   const int k = first_plane + (int)get_global_id(2);
   if (i >= nx || j >= ny || k >= nz) return;
-  const long3 stride = padded_strides(nx, ny);
-  const size_t c = padded_index(i, j, k, nx, ny);
+  const long3 stride = padded_strides(pitch, plane);
+  const size_t c = padded_index(i, j, k, pitch, plane);
   const int3 cell = (int3)(i, j, k);
   const int nearest = nearest_light(cell, c, stride, flags, near_a, light_cells, light_count);
   near_b[c] = nearest;
@@ -262,7 +236,7 @@ __kernel void inject_visibility(__global visibility_t* vis_b, __global int* near
 
 #ifdef VISIBILITY
 // Start of the extension (section 5): V = 0 in solid cells and 1 elsewhere; no nearest light anywhere. Halo
-// cells hold 1 for good: METHOD.md counts a neighbour outside the grid as visible.
+// cells hold 1 for good: a neighbour outside the grid counts as visible (docs/method.md section 5).
 __kernel void init_visibility(__global const uchar* flags, __global visibility_t* vis, __global int* near, ulong cells) {
   const size_t c = get_global_id(0);
   if (c >= cells) return;

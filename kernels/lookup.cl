@@ -9,7 +9,7 @@
 #include "grid.clh"
 
 __kernel void lookup(__global const light_t* light, __global const uchar* flags, int nx, int ny, int nz,
-                     __global const float4* points, __global const float4* normals, float offset, int count,
+                     int pitch, long plane, __global const float4* points, __global const float4* normals, float offset, int count,
                      __global float4* out) {
   const int p = get_global_id(0);
   if (p >= count) return;
@@ -38,7 +38,7 @@ __kernel void lookup(__global const light_t* light, __global const uchar* flags,
         const float wy = dy ? t.y : 1.0f - t.y;
         const float wz = dz ? t.z : 1.0f - t.z;
         const float w = wx * wy * wz;
-        const size_t ci = padded_index(c.x, c.y, c.z, nx, ny);
+        const size_t ci = padded_index(c.x, c.y, c.z, pitch, plane);
         const float3 v = load_light(light, ci);
         plain += v * w;
 #ifdef NORMAL_AWARE

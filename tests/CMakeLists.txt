@@ -7,9 +7,9 @@ get_filename_component(IRVOL_SHARED_DIR ${CMAKE_SOURCE_DIR}/../shared ABSOLUTE)
 # One CTest entry per test executable, each with its own PoCL kernel cache (a shared cache races).
 function(irvol_add_test name)
   add_executable(${name} ${ARGN} test_support.cpp)
-  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/host/src)
-  target_link_libraries(${name} PRIVATE irvol_core irvol_warnings GTest::gtest GTest::gtest_main
-                        OpenCL::OpenCL OpenCL::HeadersCpp)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(${name} PRIVATE irvol_core irvol_core_internals irvol_reference irvol_radiosity irvol_warnings
+                        GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
     IRVOL_SHARED_DIR="${IRVOL_SHARED_DIR}"
     IRVOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
@@ -40,7 +40,7 @@ add_dependencies(radiosity_cli_test irvol)
 
 # The renderer and viewer (viewer/): headless through EGL, the viewer under an Xvfb the test starts itself.
 irvol_add_test(render_test render_test.cpp image_compare.cpp)
-target_link_libraries(render_test PRIVATE irvol_viewer PkgConfig::STB tinyexr::tinyexr)
+target_link_libraries(render_test PRIVATE irvol_render PkgConfig::STB tinyexr::tinyexr)
 target_compile_definitions(render_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(render_test irvol)
 irvol_add_test(viewer_test viewer_test.cpp image_compare.cpp)
@@ -48,7 +48,7 @@ target_link_libraries(viewer_test PRIVATE PkgConfig::STB)
 target_compile_definitions(viewer_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(viewer_test irvol)
 
-# Robustness (issue 7): hostile files and requests against the irvol executable, scale, long runs, injected
+# Robustness: hostile files and requests against the irvol executable, scale, long runs, injected
 # device failures.
 irvol_add_test(robustness_test robustness_test.cpp)
 target_link_libraries(robustness_test PRIVATE nlohmann_json::nlohmann_json)

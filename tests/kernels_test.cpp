@@ -104,8 +104,11 @@ TEST(Kernels, LargeGridsMatchReference) {
       for (float v : got) lit += v > 0.0f ? 1 : 0;
       EXPECT_GT(lit, got.size() / 4) << "most of the grid must receive light for the test to mean anything";
 
-      test::ScopedEnv plain_pages("IRVOL_HUGE_PAGES", "0");
-      Simulation small_pages(device, grid, mask, params);
+      DeviceOptions no_huge_pages;
+      no_huge_pages.huge_pages = false;
+      const Device plain_pages =
+          Device::open({device.info().platform_index, device.info().device_index}, no_huge_pages);
+      Simulation small_pages(plain_pages, grid, mask, params);
       small_pages.set_lights(lights);
       small_pages.reset();
       small_pages.step(6);
@@ -114,40 +117,37 @@ TEST(Kernels, LargeGridsMatchReference) {
   }
 }
 
-// Each core updating its own planes (CPU devices of several compute units: State::slabs() in
-// host/src/sim/simulation.cpp) must give the light of one launch over the whole grid, bit for bit: every
-// variant, and the visibility extension fused and in two passes. IRVOL_CORE_SLABS=force splits this small grid,
+// Each core updating its own planes (CPU devices of several compute units: slabs_for() in
+// host/src/sim/update_variant.cpp) must give the light of one launch over the whole grid, bit for bit: every
+// variant, and the visibility extension. CoreSlabs::Force splits this small grid,
 // which is below the size where the split pays; 13 planes do not divide evenly between the cores.
 TEST(Kernels, PerCoreSlabsGiveTheWholeDeviceResult) {
   const GridSpec grid = test::unit_grid({21, 10, 13});
   const auto mask = test::random_mask(grid, 0.3, 9);
   const auto lights = test::random_lights(grid, 7);
   std::vector<SimulationParams> variants = all_variants();
-  for (bool two_pass : {true, false}) {
-    for (Storage storage : {Storage::Float, Storage::Half}) {
-      SimulationParams p;
-      p.kernel = KernelKind::Final;
-      p.neighbours = 26;
-      p.preservation = 0.95f;
-      p.storage = storage;
-      p.visibility = true;
-      p.visibility_two_pass = two_pass;
-      p.visibility_threshold = 0.6f;
-      variants.push_back(p);
-    }
+  for (Storage storage : {Storage::Float, Storage::Half}) {
+    SimulationParams p;
+    p.kernel = KernelKind::Final;
+    p.neighbours = 26;
+    p.preservation = 0.95f;
+    p.storage = storage;
+    p.visibility = true;
+    p.visibility_threshold = 0.6f;
+    variants.push_back(p);
   }
   int split_devices = 0;
   IRVOL_FOR_EACH_DEVICE(listed) {
     const DeviceSelection selection{listed.info().platform_index, listed.info().device_index};
-    const auto open_with = [&](const char* setting) {
-      test::ScopedEnv slabs("IRVOL_CORE_SLABS", setting);
-      return Device::open(selection);
+    const auto open_with = [&](CoreSlabs slabs) {
+      DeviceOptions options;
+      options.core_slabs = slabs;
+      return Device::open(selection, options);
     };
-    Device split = open_with("force");
-    Device whole = open_with("0");
+    Device split = open_with(CoreSlabs::Force);
+    Device whole = open_with(CoreSlabs::Off);
     for (const SimulationParams& params : variants) {
-      SCOPED_TRACE(listed.info().name + " " + describe(params) + (params.visibility ? " visibility" : "") +
-                   (params.visibility && params.visibility_two_pass ? " two-pass" : ""));
+      SCOPED_TRACE(listed.info().name + " " + describe(params) + (params.visibility ? " visibility" : ""));
       Simulation by_core(split, grid, mask, params);
       Simulation at_once(whole, grid, mask, params);
       if (by_core.update_slabs() < 2) {

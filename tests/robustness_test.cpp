@@ -1,4 +1,4 @@
-// Robustness (issue 7): hostile files and impossible requests run against `irvol simulate` and `irvol render` as
+// Robustness: hostile files and impossible requests run against `irvol simulate` and `irvol render` as
 // a user would (a clear one-line message, exit status 1, within seconds, earlier output untouched, no file read
 // outside the scene's folder); the same scene at 1e-6 and 1e6 units; 10,000 updates of HDR light in float and
 // half storage; device failures injected through the device layer. The hostile files are generated here, at run
@@ -595,6 +595,12 @@ Device reopen(const Device& shared) {
   return Device::open({shared.info().platform_index, shared.info().device_index});
 }
 
+/// Makes the device's call at `point` fail with `code` after `calls_before` successful ones (as
+/// DeviceOptions::fault does from the start), or with Point::None never.
+void arm_fault(Device& device, FaultInjection::Point point, int calls_before, cl_int code) {
+  device.impl().inject_fault(FaultInjection{point, calls_before, code});
+}
+
 template <class F>
 std::string device_error_of(F&& f) {
   try {
@@ -625,7 +631,7 @@ TEST(DeviceFailure, EveryInjectedFailureEndsInADeviceErrorNamingTheCall) {
     int failed = 0;
     for (int before = 0; before < 64; ++before) {
       SCOPED_TRACE("allocation " + std::to_string(before));
-      device.impl().inject_fault(FaultPoint::allocation, before, CL_MEM_OBJECT_ALLOCATION_FAILURE);
+      arm_fault(device, FaultInjection::Point::Allocation, before, CL_MEM_OBJECT_ALLOCATION_FAILURE);
       const std::string message = device_error_of([&] {
         Simulation sim(device, grid, solid, params);
         sim.set_lights(scene.lights);
@@ -634,7 +640,7 @@ TEST(DeviceFailure, EveryInjectedFailureEndsInADeviceErrorNamingTheCall) {
         sim.run_until_converged(1e-3f, 5);
         sim.download_visibility();
       });
-      device.impl().inject_fault(FaultPoint::allocation, std::numeric_limits<int>::max(), CL_SUCCESS);
+      arm_fault(device, FaultInjection::Point::None, 0, CL_SUCCESS);
       if (message == "no error") break;
       ++failed;
       EXPECT_NE(message.find(alloc), std::string::npos) << message;
@@ -648,7 +654,7 @@ TEST(DeviceFailure, EveryInjectedFailureEndsInADeviceErrorNamingTheCall) {
       SCOPED_TRACE("enqueue " + std::to_string(before));
       Simulation sim(device, grid, solid, params);
       sim.set_lights(scene.lights);
-      device.impl().inject_fault(FaultPoint::enqueue, before, code);
+      arm_fault(device, FaultInjection::Point::Enqueue, before, code);
       const std::string message = device_error_of([&] {
         sim.reset();
         sim.step(20);
@@ -664,20 +670,21 @@ TEST(DeviceFailure, EveryInjectedFailureEndsInADeviceErrorNamingTheCall) {
       Simulation sim(device, grid, solid, params);
       sim.set_lights(scene.lights);
       sim.reset();
-      device.impl().inject_fault(FaultPoint::enqueue, 1, CL_OUT_OF_RESOURCES);
+      arm_fault(device, FaultInjection::Point::Enqueue, 1, CL_OUT_OF_RESOURCES);
       const std::string converge = device_error_of([&] { sim.run_until_converged(1e-6f, 100); });
       EXPECT_NE(converge.find(launch), std::string::npos) << converge;
-      device.impl().inject_fault(FaultPoint::enqueue, 0, CL_OUT_OF_RESOURCES);
+      arm_fault(device, FaultInjection::Point::Enqueue, 0, CL_OUT_OF_RESOURCES);
       const std::string lookup = device_error_of([&] { sim.lookup({glm::vec3(0.0f)}, {}, LookupOptions{}); });
       EXPECT_NE(lookup.find(launch), std::string::npos) << lookup;
-      device.impl().inject_fault(FaultPoint::allocation, 0, CL_MEM_OBJECT_ALLOCATION_FAILURE);
+      arm_fault(device, FaultInjection::Point::Allocation, 0, CL_MEM_OBJECT_ALLOCATION_FAILURE);
       const std::string lookup_alloc = device_error_of([&] { sim.lookup({glm::vec3(0.0f)}, {}, LookupOptions{}); });
       EXPECT_NE(lookup_alloc.find(alloc), std::string::npos) << lookup_alloc;
     }
-    for (const FaultPoint point : {FaultPoint::allocation, FaultPoint::enqueue}) {
-      device.impl().inject_fault(point, 0, point == FaultPoint::allocation ? CL_MEM_OBJECT_ALLOCATION_FAILURE : CL_OUT_OF_RESOURCES);
+    for (const FaultInjection::Point point : {FaultInjection::Point::Allocation, FaultInjection::Point::Enqueue}) {
+      const bool allocation = point == FaultInjection::Point::Allocation;
+      arm_fault(device, point, 0, allocation ? CL_MEM_OBJECT_ALLOCATION_FAILURE : CL_OUT_OF_RESOURCES);
       const std::string message = device_error_of([&] { voxelize_on_device(device, scene, grid); });
-      EXPECT_NE(message.find(point == FaultPoint::allocation ? alloc : launch), std::string::npos) << message;
+      EXPECT_NE(message.find(allocation ? alloc : launch), std::string::npos) << message;
     }
     EXPECT_EQ(voxelize_on_device(device, scene, grid), solid) << "the device works again after the failures";
   }

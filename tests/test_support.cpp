@@ -72,20 +72,4 @@ CommandResult run_command(const std::string& command, int timeout_seconds) {
   return result;
 }
 
-ScopedEnv::ScopedEnv(const std::string& name, const std::string& value) : name_(name) {
-  if (const char* old = std::getenv(name.c_str()); old != nullptr) {
-    had_value_ = true;
-    old_value_ = old;
-  }
-  ::setenv(name.c_str(), value.c_str(), 1);
-}
-
-ScopedEnv::~ScopedEnv() {
-  if (had_value_) {
-    ::setenv(name_.c_str(), old_value_.c_str(), 1);
-  } else {
-    ::unsetenv(name_.c_str());
-  }
-}
-
 }  // namespace irvol::test

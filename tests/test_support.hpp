@@ -43,20 +43,6 @@ struct CommandResult {
 /// Runs `command` through the shell under `timeout` (killed 5 s after it), capturing stdout and stderr.
 CommandResult run_command(const std::string& command, int timeout_seconds = 300);
 
-/// Sets an environment variable for its lifetime, then restores the previous value (or unsets it).
-class ScopedEnv {
- public:
-  ScopedEnv(const std::string& name, const std::string& value);
-  ~ScopedEnv();
-  ScopedEnv(const ScopedEnv&) = delete;
-  ScopedEnv& operator=(const ScopedEnv&) = delete;
-
- private:
-  std::string name_;
-  bool had_value_ = false;
-  std::string old_value_;
-};
-
 }  // namespace irvol::test
 
 /// Runs the body once per device; skips with the reason when there is none.

@@ -54,7 +54,6 @@ TEST(Visibility, EveryVariantMatchesReferenceOnRandomMasks) {
         for (Storage storage : {Storage::Float, Storage::Half}) {
           for (float threshold : {0.5f, 1.0f}) {
             SimulationParams params = visibility_params(kernel, neighbours, kernel == KernelKind::Blur ? 1.0f : 0.97f, storage, threshold);
-            params.visibility_two_pass = neighbours == 6;  // both variants against the reference
             test::Lockstep both(device, grid, mask, params, lights);
             Simulation& sim = both.sim;
             ReferenceSimulation& ref = both.ref;
@@ -253,36 +252,6 @@ TEST(Visibility, SwitchingTheExtensionAtRunTimeMatchesReference) {
     both.set_params(params);
     both.step(10);
     expect_same(sim, ref, Storage::Half, device.info().name);
-  }
-}
-
-TEST(Visibility, FusedVariantGivesTheSameResultsAsTheTwoPassKernels) {
-  const GridSpec grid = test::unit_grid({12, 10, 9});
-  const auto mask = test::random_mask(grid, 0.25, 41);
-  const auto lights = test::random_lights(grid, 19);
-  IRVOL_FOR_EACH_DEVICE(device) {
-    for (Storage storage : {Storage::Float, Storage::Half}) {
-      SimulationParams fused = visibility_params(KernelKind::Final, 26, 0.97f, storage, 0.7f);
-      fused.visibility_two_pass = false;
-      SimulationParams two_pass = fused;
-      two_pass.visibility_two_pass = true;
-      Simulation a(device, grid, mask, fused);
-      Simulation b(device, grid, mask, two_pass);
-      ReferenceSimulation ref(grid, mask, fused);
-      a.set_lights(lights);
-      b.set_lights(lights);
-      ref.set_lights(lights);
-      a.reset();
-      b.reset();
-      ref.reset();
-      a.step(40);
-      b.step(40);
-      ref.step(40);
-      EXPECT_EQ(a.download_light(), b.download_light());
-      EXPECT_EQ(a.download_visibility(), b.download_visibility());
-      EXPECT_EQ(a.download_nearest(), b.download_nearest());
-      expect_same(b, ref, storage, device.info().name + " two-pass " + to_string(storage));
-    }
   }
 }
 

@@ -1,5 +1,5 @@
 // irvol compare: the irradiance volume measured against progressive radiosity on the same scene and lights
-// (METHOD.md section 8): metrics per kernel variant and lookup, a table, report.json and pictures.
+// (docs/method.md section 8): metrics per kernel variant and lookup, a table, report.json and pictures.
 #include <algorithm>
 #include <cmath>
 #include <iomanip>
@@ -13,17 +13,58 @@
 #include "irvol/compare.hpp"
 #include "irvol/error.hpp"
 #include "irvol/io.hpp"
+#include "irvol/radiosity_file.hpp"
 #include "radiosity_options.hpp"
+#include "render_options.hpp"
 #include "simulation_options.hpp"
+#include "typed_options.hpp"
 
 namespace irvol::cli {
 
 namespace {
 
+/// One kernel configuration of docs/method.md sections 3 and 5, or the one the simulation options give.
+enum class VariantKind { Blur, Contribution, Preservation, Diagonal, Final, Visibility, Given };
+
+const std::vector<std::pair<std::string, VariantKind>> kVariantNames = {
+    {"blur", VariantKind::Blur},         {"contribution", VariantKind::Contribution},
+    {"preservation", VariantKind::Preservation}, {"diagonal", VariantKind::Diagonal},
+    {"final", VariantKind::Final},       {"visibility", VariantKind::Visibility},
+    {"given", VariantKind::Given},
+};
+
+/// --variants: "all" (every variant but given, in table order), or a comma list of names, each once.
+std::vector<VariantKind> parse_variants(const std::string& text) {
+  std::vector<VariantKind> variants;
+  if (text == "all") {
+    for (const auto& [name, kind] : kVariantNames) {
+      if (kind != VariantKind::Given) variants.push_back(kind);
+    }
+    return variants;
+  }
+  std::stringstream list(text);
+  std::string name;
+  while (std::getline(list, name, ',')) {
+    const auto known = std::find_if(kVariantNames.begin(), kVariantNames.end(),
+                                    [&name](const auto& entry) { return entry.first == name; });
+    if (known == kVariantNames.end()) {
+      throw UsageError("--variants: unknown variant '" + name +
+                       "'; expected all, given, or a comma list of blur, contribution, preservation, diagonal, "
+                       "final, visibility");
+    }
+    if (std::find(variants.begin(), variants.end(), known->second) != variants.end()) {
+      throw UsageError("--variants: '" + name + "' is listed twice");
+    }
+    variants.push_back(known->second);
+  }
+  if (variants.empty()) throw UsageError("--variants: empty list");
+  return variants;
+}
+
 struct CompareOptions {
   SimulationOptions simulation;
   RadiosityCliOptions radiosity;
-  std::string variants = "all";
+  std::vector<VariantKind> variants = parse_variants("all");
   std::string out;
   int width = 384;
   int height = 384;
@@ -31,64 +72,51 @@ struct CompareOptions {
   float fov = 0.0f;
 };
 
-/// One kernel configuration of METHOD.md sections 3 and 5.
+/// A variant to run: its name, what it is in words, and its parameters.
 struct Variant {
   std::string name;
   std::string description;
   SimulationParams params;
 };
 
-const char* const kVariantNames[] = {"blur", "contribution", "preservation", "diagonal", "final", "visibility"};
-
-Variant make_variant(const std::string& name, const SimulationParams& given) {
-  Variant v{name, "", given};
+Variant make_variant(VariantKind kind, const SimulationParams& given) {
+  Variant v{"", "", given};
+  for (const auto& [name, k] : kVariantNames) {
+    if (k == kind) v.name = name;
+  }
   SimulationParams& p = v.params;
   p.visibility = false;
-  if (name == "blur") {
-    p.kernel = KernelKind::Blur, p.neighbours = 6, p.preservation = 1.0f;
-    v.description = "standard blur, 6 neighbours (3.1)";
-  } else if (name == "contribution") {
-    p.kernel = KernelKind::Contribution, p.neighbours = 6, p.preservation = 1.0f;
-    v.description = "contribution, 6 neighbours, f = 1 (3.2)";
-  } else if (name == "preservation") {
-    p.kernel = KernelKind::Contribution, p.neighbours = 6;
-    v.description = "contribution, 6 neighbours, preservation (3.3)";
-  } else if (name == "diagonal") {
-    p.kernel = KernelKind::Contribution, p.neighbours = 26;
-    v.description = "contribution, 26 neighbours, preservation (3.4)";
-  } else if (name == "final") {
-    p.kernel = KernelKind::Final, p.neighbours = 26;
-    v.description = "final contribution, 26 neighbours (3.5)";
-  } else if (name == "visibility") {
-    p.kernel = KernelKind::Final, p.neighbours = 26, p.visibility = true;
-    v.description = "final, 26 neighbours, cell visibility (5)";
-  } else if (name == "given") {
-    p = given;
-    v.description = "the --kernel/--neighbours/--preservation/--visibility options";
-  } else {
-    throw UsageError("--variants: unknown variant '" + name +
-                     "'; expected all, given, or a comma list of blur, contribution, preservation, diagonal, final, "
-                     "visibility");
+  switch (kind) {
+    case VariantKind::Blur:
+      p.kernel = KernelKind::Blur, p.neighbours = 6, p.preservation = 1.0f;
+      v.description = "standard blur, 6 neighbours (3.1)";
+      break;
+    case VariantKind::Contribution:
+      p.kernel = KernelKind::Contribution, p.neighbours = 6, p.preservation = 1.0f;
+      v.description = "contribution, 6 neighbours, f = 1 (3.2)";
+      break;
+    case VariantKind::Preservation:
+      p.kernel = KernelKind::Contribution, p.neighbours = 6;
+      v.description = "contribution, 6 neighbours, preservation (3.3)";
+      break;
+    case VariantKind::Diagonal:
+      p.kernel = KernelKind::Contribution, p.neighbours = 26;
+      v.description = "contribution, 26 neighbours, preservation (3.4)";
+      break;
+    case VariantKind::Final:
+      p.kernel = KernelKind::Final, p.neighbours = 26;
+      v.description = "final contribution, 26 neighbours (3.5)";
+      break;
+    case VariantKind::Visibility:
+      p.kernel = KernelKind::Final, p.neighbours = 26, p.visibility = true;
+      v.description = "final, 26 neighbours, cell visibility (5)";
+      break;
+    case VariantKind::Given:
+      p = given;
+      v.description = "the --kernel/--neighbours/--preservation/--visibility options";
+      break;
   }
   return v;
-}
-
-std::vector<Variant> parse_variants(const std::string& text, const SimulationParams& given) {
-  std::vector<Variant> variants;
-  if (text == "all") {
-    for (const char* name : kVariantNames) variants.push_back(make_variant(name, given));
-    return variants;
-  }
-  std::stringstream list(text);
-  std::string name;
-  while (std::getline(list, name, ',')) {
-    for (const Variant& v : variants) {
-      if (v.name == name) throw UsageError("--variants: '" + name + "' is listed twice");
-    }
-    variants.push_back(make_variant(name, given));
-  }
-  if (variants.empty()) throw UsageError("--variants: empty list");
-  return variants;
 }
 
 nlohmann::json metrics_json(const ComparisonMetrics& m) {
@@ -109,21 +137,11 @@ std::string fixed(double x, int digits) {
   return s.str();
 }
 
-void validate(const CompareOptions& o) {
-  o.simulation.validate();
-  o.radiosity.validate();
-  parse_variants(o.variants, o.simulation.params());
-  if (o.out.empty()) throw UsageError("compare: --out DIR is required");
-  if (o.width < 16 || o.width > 8192 || o.height < 16 || o.height > 8192) {
-    throw UsageError("--width/--height " + std::to_string(o.width) + "x" + std::to_string(o.height) +
-                     ": expected 16 to 8192");
-  }
-  if (!(o.fov >= 0.0f && o.fov < 179.0f)) throw UsageError("--fov " + std::to_string(o.fov) + ": expected 0 to 179");
-}
-
 int run_compare(const CompareOptions& o) {
-  validate(o);
-  const std::vector<Variant> variants = parse_variants(o.variants, o.simulation.params());
+  o.simulation.note_ignored();
+  if (o.out.empty()) throw UsageError("compare: --out DIR is required");
+  std::vector<Variant> variants;
+  for (VariantKind kind : o.variants) variants.push_back(make_variant(kind, o.simulation.params));
   const std::filesystem::path dir(o.out);
   ensure_writable_directory(dir);
 
@@ -135,8 +153,9 @@ int run_compare(const CompareOptions& o) {
 
   const RadiositySolution radiosity = solve_radiosity(scene, o.radiosity.options());
   std::cerr << "irvol: " << radiosity_summary(radiosity) << "\n";
-  write_patches_csv(dir, radiosity);
-  write_file_atomic(dir / "radiosity.json", radiosity_json(scene, radiosity, o.radiosity).dump(2) + "\n");
+  const std::string radiosity_file = radiosity_json(scene, radiosity, o.radiosity.solver);
+  write_file_atomic(dir / "patches.csv", patches_csv(radiosity));
+  write_file_atomic(dir / "radiosity.json", radiosity_file);
 
   // The exposed patches (not wholly inside closed geometry), sampled at their exposed centres.
   std::vector<float> areas;
@@ -247,7 +266,7 @@ int run_compare(const CompareOptions& o) {
       {"grid", {grid.dims.x, grid.dims.y, grid.dims.z}},
       {"convergeTolerance", o.simulation.converge},
       {"maxUpdates", o.simulation.updates},
-      {"radiosity", radiosity_json(scene, radiosity, o.radiosity)},
+      {"radiosity", nlohmann::json::parse(radiosity_file)},
       {"unlitPatches", std::count(unlit.begin(), unlit.end(), true)},
       {"metrics",
        "scale: area-weighted least-squares fit of the volume to radiosity irradiance; relativeRmse: sqrt(sum A |sV-R|^2 "
@@ -273,14 +292,17 @@ std::function<int()> add_compare_command(CLI::App& app) {
       "compare", "measure the irradiance volume against progressive radiosity on the same scene and lights");
   options->simulation.add_to(*cmd);
   options->radiosity.add_to(*cmd);
-  cmd->add_option("--variants", options->variants,
-                  "all, given, or a comma list of blur, contribution, preservation, diagonal, final, visibility")
-      ->capture_default_str();
+  add_converted<std::vector<VariantKind>>(
+      *cmd, "--variants", options->variants,
+      "all, given, or a comma list of blur, contribution, preservation, diagonal, final, visibility", parse_variants,
+      "TEXT")
+      ->default_str("all");
   cmd->add_option("--out", options->out, "directory for report.json, patches.csv and the pictures (required)");
-  cmd->add_option("--width", options->width, "picture width")->capture_default_str();
-  cmd->add_option("--height", options->height, "picture height")->capture_default_str();
-  cmd->add_option("--camera", options->camera, "ex,ey,ez,tx,ty,tz: the pictures' camera (default: the scene's)");
-  cmd->add_option("--fov", options->fov, "vertical field of view in degrees (0: the default)");
+  add_int(*cmd, "--width", options->width, "picture width", 16, 8192, "16 to 8192 pixels")->capture_default_str();
+  add_int(*cmd, "--height", options->height, "picture height", 16, 8192, "16 to 8192 pixels")->capture_default_str();
+  add_camera_option(*cmd, options->camera, "ex,ey,ez,tx,ty,tz: the pictures' camera (default: the scene's)");
+  add_float(*cmd, "--fov", options->fov, "vertical field of view in degrees (0: the default)",
+            [](float f) { return f >= 0.0f && f < 179.0f; }, "0 to 179");
   return [options] { return run_compare(*options); };
 }
 

@@ -2,19 +2,22 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "environment.hpp"
 #include "irvol/error.hpp"
 
 namespace irvol::cli {
 
-void DeviceOptions::add_to(CLI::App& app) {
+void DeviceFlags::add_to(CLI::App& app) {
   app.add_option("--platform", platform, "OpenCL platform index (see `irvol devices`)")->check(CLI::NonNegativeNumber);
   app.add_option("--device", device, "device index within the platform")->check(CLI::NonNegativeNumber);
 }
 
-DeviceSelection DeviceOptions::selection() const {
+DeviceSelection DeviceFlags::selection() const {
   if (platform >= 0 || device >= 0) return {platform, device};
-  return device_selection_from_env();
+  return env::device_selection();
 }
+
+Device DeviceFlags::open() const { return Device::open(selection(), env::device_options()); }
 
 namespace {
 std::string mib(std::uint64_t bytes) {

@@ -4,6 +4,7 @@
 #include "commands.hpp"
 #include "irvol/error.hpp"
 #include "irvol/io.hpp"
+#include "irvol/radiosity_file.hpp"
 #include "radiosity_options.hpp"
 #include "simulation_options.hpp"
 
@@ -13,20 +14,19 @@ namespace {
 
 struct RadiosityCommandOptions {
   std::string scene = "builtin:cornell";
-  std::vector<std::string> lights;
+  std::vector<PointLight> lights;
   RadiosityCliOptions radiosity;
   std::string out;
 };
 
 int run_radiosity(const RadiosityCommandOptions& o) {
-  o.radiosity.validate();
   if (o.out.empty()) throw UsageError("radiosity: --out DIR is required");
   ensure_writable_directory(o.out);
   const Scene scene = load_scene_with_lights(o.scene, o.lights);
   const RadiositySolution solution = solve_radiosity(scene, o.radiosity.options());
-  write_patches_csv(o.out, solution);
-  write_file_atomic(std::filesystem::path(o.out) / "radiosity.json",
-                    radiosity_json(scene, solution, o.radiosity).dump(2) + "\n");
+  const std::filesystem::path dir(o.out);
+  write_file_atomic(dir / "patches.csv", patches_csv(solution));
+  write_file_atomic(dir / "radiosity.json", radiosity_json(scene, solution, o.radiosity.solver));
   std::cout << "irvol: " << scene.name << ": " << radiosity_summary(solution) << ": " << o.out << "/patches.csv"
             << std::endl;
   return 0;
@@ -40,7 +40,7 @@ std::function<int()> add_radiosity_command(CLI::App& app) {
       app.add_subcommand("radiosity", "progressive radiosity (shooting) on the scene's patches, with its point lights");
   cmd->add_option("scene", options->scene, "builtin:cornell, builtin:corridor or a .gltf/.glb file")
       ->capture_default_str();
-  cmd->add_option("--light", options->lights, "x,y,z,r,g,b: a point light (replaces the scene's; repeatable)");
+  add_light_option(*cmd, options->lights);
   options->radiosity.add_to(*cmd);
   cmd->add_option("--out", options->out, "directory for patches.csv and radiosity.json (required)");
   return [options] { return run_radiosity(*options); };

@@ -1,6 +1,5 @@
 // irvol render: simulate, then draw one image headlessly (EGL, no X server) and write it as PNG (and EXR).
 #include <chrono>
-#include <filesystem>
 #include <iomanip>
 #include <iostream>
 #include <sstream>
@@ -25,14 +24,8 @@ struct RenderCommandOptions {
   std::string hdr;
 };
 
-void ensure_parent_writable(const std::string& file) {
-  const std::filesystem::path parent = std::filesystem::path(file).parent_path();
-  if (!parent.empty()) ensure_writable_directory(parent);
-}
-
 int run_render(const RenderCommandOptions& options) {
-  options.simulation.validate();
-  options.render.validate();
+  options.simulation.note_ignored();
   if (options.out.empty()) throw UsageError("render: --out image.png is required");
   ensure_parent_writable(options.out);
   if (!options.hdr.empty()) ensure_parent_writable(options.hdr);
@@ -50,7 +43,7 @@ int run_render(const RenderCommandOptions& options) {
   viewer::HostCopyUpload().upload(*prepared.simulation, renderer);
   if (prepared.simulation->params().visibility) renderer.upload_visibility(prepared.simulation->download_visibility());
   const viewer::Camera camera = options.render.camera_for(prepared.scene);
-  renderer.render(camera, options.render.settings(), options.render.width, options.render.height);
+  renderer.render(camera, options.render.settings, options.render.width, options.render.height);
   const Image image = renderer.read_image();
   const double render_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
 
@@ -58,10 +51,11 @@ int run_render(const RenderCommandOptions& options) {
   if (!options.hdr.empty()) write_file_atomic(options.hdr, viewer::exr_bytes(renderer.read_hdr()));
 
   // One line: the simulation's summary, then what was rendered where.
+  const viewer::RenderSettings& settings = options.render.settings;
   std::ostringstream line;
   line << summary_line(prepared, options.simulation, report) << "; rendered " << image.width << "x" << image.height
-       << " (" << options.render.lighting << (options.render.no_shadows ? ", no shadows" : "")
-       << (options.render.normal_aware ? ", normal-aware" : "") << ") in " << std::fixed << std::setprecision(1)
+       << " (" << viewer::to_string(settings.lighting) << (settings.shadows ? "" : ", no shadows")
+       << (settings.normal_aware ? ", normal-aware" : "") << ") in " << std::fixed << std::setprecision(1)
        << render_seconds * 1e3 << " ms, " << context.platform() << ", " << viewer::gl_description() << ": "
        << options.out << (options.hdr.empty() ? "" : " and " + options.hdr);
   std::cout << line.str() << std::endl;

@@ -1,15 +1,15 @@
 // irvol view: the interactive viewer (GLFW window, Dear ImGui panel); with --frames N --screenshot FILE it
 // renders N frames, writes the last one and exits, for tests under Xvfb and for making figures.
-#include <filesystem>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <sstream>
 
 #include "commands.hpp"
 #include "irvol/error.hpp"
-#include "irvol/io.hpp"
 #include "render_options.hpp"
 #include "simulation_options.hpp"
+#include "typed_options.hpp"
 #include "viewer_app.hpp"
 
 namespace irvol::cli {
@@ -35,19 +35,11 @@ viewer::ViewerVolume volume_from(PreparedSimulation prepared) {
 }
 
 int run_view(const ViewCommandOptions& options) {
-  options.simulation.validate();
-  options.render.validate();
-  if (options.updates_per_frame < 0 || options.updates_per_frame > 64) {
-    throw UsageError("--updates-per-frame " + std::to_string(options.updates_per_frame) + ": expected 0 to 64");
-  }
-  if (options.frames < 0) throw UsageError("--frames " + std::to_string(options.frames) + ": expected 0 or more");
+  options.simulation.note_ignored();
   if (!options.screenshot.empty() && options.frames == 0) {
     throw UsageError("--screenshot needs --frames N (in a session, the F12 key writes screenshots)");
   }
-  if (!options.screenshot.empty()) {
-    const std::filesystem::path parent = std::filesystem::path(options.screenshot).parent_path();
-    if (!parent.empty()) ensure_writable_directory(parent);
-  }
+  if (!options.screenshot.empty()) ensure_parent_writable(options.screenshot);
 
   // No display: refused before any simulation work.
   viewer::require_display();
@@ -63,13 +55,13 @@ int run_view(const ViewCommandOptions& options) {
   config.screenshot = options.screenshot;
   config.screenshot_panel = options.screenshot_panel;
   config.resolution = options.simulation.resolution;
-  config.settings = options.render.settings();
+  config.settings = options.render.settings;
   config.camera = options.render.camera_for(prepared.scene);
   const SimulationOptions base = options.simulation;
   config.rebuild = [base](int resolution) {
     SimulationOptions changed = base;
     changed.resolution = resolution;
-    changed.grid.clear();
+    changed.grid.reset();
     changed.lights.clear();  // the viewer sets its own lights on the new volume
     return volume_from(prepare_simulation(changed));
   };
@@ -93,9 +85,11 @@ std::function<int()> add_view_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("view", "interactive viewer: the simulation runs continuously in a window");
   options->simulation.add_to(*cmd);
   options->render.add_to(*cmd);
-  cmd->add_option("--updates-per-frame", options->updates_per_frame, "updates run each frame (0 to 64)")
+  add_int(*cmd, "--updates-per-frame", options->updates_per_frame, "updates run each frame (0 to 64)", 0, 64,
+          "0 to 64")
       ->capture_default_str();
-  cmd->add_option("--frames", options->frames, "render this many frames, then exit (scripted runs)");
+  add_int(*cmd, "--frames", options->frames, "render this many frames, then exit (scripted runs)", 0,
+          std::numeric_limits<int>::max(), "0 or more (at most 2147483647)");
   cmd->add_option("--screenshot", options->screenshot, "with --frames: write the last frame to this PNG");
   cmd->add_flag("--screenshot-panel", options->screenshot_panel, "screenshots show the whole window, panel included");
   return [options] { return run_view(*options); };

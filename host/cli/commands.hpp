@@ -9,12 +9,14 @@
 namespace irvol::cli {
 
 /// --platform / --device, shared by every subcommand that opens a device (IRVOL_DEVICE=P.D otherwise).
-struct DeviceOptions {
+struct DeviceFlags {
   int platform = -1;
   int device = -1;
   void add_to(CLI::App& app);
   /// The selection from the options, falling back to IRVOL_DEVICE.
   DeviceSelection selection() const;
+  /// Opens the selected device with the options of the environment (host/env/environment.hpp).
+  Device open() const;
 };
 
 /// Each returns the action to run when its subcommand is chosen; the action returns the exit code.

@@ -4,19 +4,16 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <sstream>
 
-#include "irvol/error.hpp"
-#include "irvol/io.hpp"
+#include "typed_options.hpp"
 
 namespace irvol::cli {
 
 namespace {
-
-nlohmann::json vec_json(const glm::vec3& v) { return {v.x, v.y, v.z}; }
 
 /// One carriage-returned line on a terminal: progress is log(unshot) against log(tolerance), since the
 /// unshot power falls roughly geometrically.
@@ -36,90 +33,28 @@ void draw_progress(const RadiosityProgress& p, double tolerance, bool done) {
 }  // namespace
 
 void RadiosityCliOptions::add_to(CLI::App& app) {
-  app.add_option("--patch-size", patch_size,
-                 "longest patch edge in world units (default: 1/12 of the scene's largest extent)");
-  app.add_option("--tolerance", tolerance, "stop when the unshot power is below this fraction of the emitted power")
+  add_float(app, "--patch-size", solver.patch_size,
+            "longest patch edge in world units (default: 1/12 of the scene's largest extent)",
+            [](float x) { return std::isfinite(x) && x >= 0.0f; }, "a positive length in world units");
+  add_double(app, "--tolerance", solver.tolerance,
+             "stop when the unshot power is below this fraction of the emitted power",
+             [](double x) { return x > 0.0 && x < 1.0; }, "a fraction in (0, 1)")
       ->capture_default_str();
-  app.add_option("--max-shots", max_shots, "stop after this many shots")->capture_default_str();
-  app.add_option("--samples", samples, "k: k x k sample points per patch for visibility and form factors")
+  add_int(app, "--max-shots", solver.max_shots, "stop after this many shots", 0, std::numeric_limits<int>::max(),
+          "0 or more (at most 2147483647)")
       ->capture_default_str();
-}
-
-void RadiosityCliOptions::validate() const {
-  if (!(patch_size >= 0.0f) || !std::isfinite(patch_size)) {
-    throw UsageError("--patch-size " + std::to_string(patch_size) + ": expected a positive length in world units");
-  }
-  if (!(tolerance > 0.0 && tolerance < 1.0)) {
-    throw UsageError("--tolerance " + std::to_string(tolerance) + ": expected a fraction in (0, 1)");
-  }
-  if (max_shots < 0) throw UsageError("--max-shots " + std::to_string(max_shots) + ": expected 0 or more");
-  if (samples < 1 || samples > 16) throw UsageError("--samples " + std::to_string(samples) + ": expected 1 to 16");
+  add_int(app, "--samples", solver.samples_per_side, "k: k x k sample points per patch for visibility and form factors",
+          1, 16, "1 to 16")
+      ->capture_default_str();
 }
 
 RadiosityOptions RadiosityCliOptions::options() const {
-  RadiosityOptions o;
-  o.patch_size = patch_size;
-  o.tolerance = tolerance;
-  o.max_shots = max_shots;
-  o.samples_per_side = samples;
+  RadiosityOptions o = solver;
   if (isatty(STDERR_FILENO)) {
-    const double t = tolerance;
+    const double t = solver.tolerance;
     o.progress = [t](const RadiosityProgress& p) { draw_progress(p, t, p.finished); };
   }
   return o;
-}
-
-nlohmann::json write_patches_csv(const std::filesystem::path& dir, const RadiositySolution& s) {
-  std::ostringstream csv;
-  csv << "id,cx,cy,cz,nx,ny,nz,area,albedo_r,albedo_g,albedo_b,irradiance_r,irradiance_g,irradiance_b,direct_r,"
-         "direct_g,direct_b\n";
-  csv << std::setprecision(9);
-  std::size_t rows = 0;
-  for (std::size_t p = 0; p < s.patches.size(); ++p) {
-    const Patch& patch = s.patches[p];
-    if (patch.exposed_area <= 0.0f) continue;  // wholly inside closed geometry: not a surface
-    ++rows;
-    csv << p;
-    for (const glm::vec3& v : {patch.exposed_centre, patch.normal}) csv << ',' << v.x << ',' << v.y << ',' << v.z;
-    csv << ',' << patch.exposed_area;
-    for (const glm::vec3& v : {patch.albedo, s.irradiance[p], s.direct[p]}) csv << ',' << v.x << ',' << v.y << ',' << v.z;
-    csv << '\n';
-  }
-  write_file_atomic(dir / "patches.csv", csv.str());
-  return {{"file", "patches.csv"}, {"rows", rows}};
-}
-
-nlohmann::json radiosity_json(const Scene& scene, const RadiositySolution& s, const RadiosityCliOptions& o) {
-  nlohmann::json lights = nlohmann::json::array();
-  for (const PointLight& l : scene.lights) {
-    lights.push_back({{"name", l.name}, {"position", vec_json(l.position)}, {"intensity", vec_json(l.color)}});
-  }
-  return {
-      {"format", "irvol-radiosity-1"},
-      {"scene", scene.name},
-      {"triangles", scene.triangle_count()},
-      {"patches", std::count_if(s.patches.begin(), s.patches.end(),
-                                [](const Patch& p) { return p.exposed_area > 0.0f; })},
-      {"buriedPatches", std::count_if(s.patches.begin(), s.patches.end(),
-                                      [](const Patch& p) { return p.exposed_area <= 0.0f; })},
-      {"patchSize", s.patch_size},
-      {"samplesPerPatch", o.samples * o.samples},
-      {"tolerance", o.tolerance},
-      {"maxShots", o.max_shots},
-      {"shots", s.shots},
-      {"converged", s.converged},
-      {"emittedPower", s.emitted_power},
-      {"unshotPower", s.unshot_power},
-      {"unshotFraction", s.unshot_fraction},
-      {"seconds", s.seconds},
-      {"rays", s.rays},
-      {"lights", lights},
-      {"units", "irradiance in the lights' intensity units per squared world unit; power summed over RGB"},
-      {"estimator",
-       "direct: I * solid angle / area times the visible fraction of the patch's samples; form factors: mean over "
-       "the shooter's samples of the exact point-to-triangle form factor (clipped to the tangent plane) times one "
-       "visibility ray to a sample of the receiver; samples: centroids of k x k sub-triangles"},
-  };
 }
 
 std::string radiosity_summary(const RadiositySolution& s) {

@@ -9,33 +9,25 @@
 
 namespace irvol::cli {
 
-/// Camera and render settings as given on the command line.
+/// Camera and render settings, each typed and checked when parsed.
 struct RenderOptions {
-  std::string camera;       ///< "ex,ey,ez,tx,ty,tz"; empty: the scene's default framing
-  float fov = 0.0f;         ///< vertical, degrees; 0: the default (the Cornell box's published 39.3077)
-  int width = 512;
+  /// "ex,ey,ez,tx,ty,tz" (checked when parsed); empty: the scene's default framing. Kept as text because the
+  /// viewer builds a camera from eye and target only through viewer::camera_from_text.
+  std::string camera;
+  float fov = 0.0f;         ///< vertical, degrees, in (0, 180); 0: the default (the Cornell box's published 39.3077)
+  int width = 512;          ///< 1 to 16384 pixels
   int height = 512;
-  std::string lighting = "both";
-  bool no_shadows = false;
-  bool normal_aware = false;
-  float normal_offset = 0.5f;
-  std::string tone_map = "filmic";
-  float exposure = viewer::RenderSettings{}.exposure;
-  float ambient = viewer::RenderSettings{}.ambient;
-  float falloff = viewer::RenderSettings{}.falloff_fraction;
-  bool show_solid = false;
-  bool show_lights = false;
-  std::string slice;        ///< "x|y|z[,CELL]"
-  std::string slice_content = "light";
+  /// --lighting, --no-shadows, --normal-aware, --normal-offset, --tone-map, --exposure, --ambient, --falloff,
+  /// --show-solid, --show-lights, --slice and --slice-content.
+  viewer::RenderSettings settings;
 
   /// Registers the options on a subcommand.
   void add_to(CLI::App& app);
-  /// Throws UsageError naming a bad value.
-  void validate() const;
-  /// The renderer's settings.
-  viewer::RenderSettings settings() const;
   /// The camera: --camera and --fov, else the scene's default framing.
   viewer::Camera camera_for(const Scene& scene) const;
 };
+
+/// Adds --camera ("ex,ey,ez,tx,ty,tz", checked when parsed) into `camera`.
+CLI::Option* add_camera_option(CLI::App& app, std::string& camera, const std::string& help);
 
 }  // namespace irvol::cli

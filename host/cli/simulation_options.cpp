@@ -3,14 +3,16 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <sstream>
 
-#include <glm/geometric.hpp>
-
 #include "irvol/error.hpp"
+#include "irvol/io.hpp"
 #include "irvol/voxelize.hpp"
+#include "typed_options.hpp"
 
 namespace irvol::cli {
 
@@ -70,19 +72,6 @@ PointLight parse_light(const std::string& text, std::size_t index) {
   return light;
 }
 
-/// Refuses a scene whose every triangle has zero area (points and segments): it has no surface to voxelize.
-void check_has_area(const Scene& scene) {
-  for (std::size_t t = 0; t < scene.triangle_count(); ++t) {
-    const glm::dvec3 a(scene.positions[scene.indices[3 * t]]);
-    const glm::dvec3 b(scene.positions[scene.indices[3 * t + 1]]);
-    const glm::dvec3 c(scene.positions[scene.indices[3 * t + 2]]);
-    const glm::dvec3 n = glm::cross(b - a, c - a);
-    if (n.x != 0.0 || n.y != 0.0 || n.z != 0.0) return;
-  }
-  throw SceneError(scene.name + ": all " + std::to_string(scene.triangle_count()) +
-                   " triangles have zero area (degenerate mesh): there is no surface to voxelize");
-}
-
 /// Half storage clamps every value to 65504 (kernels/grid.clh); says so once when a light cell starts above it.
 void note_half_clamping(const PreparedSimulation& prepared) {
   constexpr float kHalfMax = 65504.0f;
@@ -106,92 +95,93 @@ double seconds_since(std::chrono::steady_clock::time_point t) {
 
 }  // namespace
 
+std::string to_string(Voxelizer voxelizer) { return voxelizer == Voxelizer::Cpu ? "cpu" : "device"; }
+
+void add_light_option(CLI::App& app, std::vector<PointLight>& lights) {
+  add_converted_list<PointLight>(app, "--light", lights, "x,y,z,r,g,b: a point light (replaces the scene's; repeatable)",
+                                 parse_light, "X,Y,Z,R,G,B");
+}
+
 void SimulationOptions::add_to(CLI::App& app) {
   app.add_option("scene", scene, "glTF file (.gltf/.glb) or builtin:cornell / builtin:corridor")->capture_default_str();
-  app.add_option("--resolution", resolution, "cells along the longest axis, padding included")->capture_default_str();
-  app.add_option("--grid", grid, "exact grid size NX,NY,NZ (instead of --resolution)");
+  add_int(app, "--resolution", resolution, "cells along the longest axis, padding included", 3, kMaxCellsPerAxis,
+          "3 to 16384 cells")
+      ->capture_default_str();
+  add_converted<std::optional<glm::ivec3>>(
+      app, "--grid", grid, "exact grid size NX,NY,NZ (instead of --resolution)",
+      [](const std::string& text) { return std::optional<glm::ivec3>(parse_grid(text)); }, "NX,NY,NZ");
   app.add_flag("--fill-interior", fill_interior, "mark the inside of closed models solid");
-  app.add_option("--voxelizer", voxelizer, "device (OpenCL) or cpu")->capture_default_str();
-  app.add_option("--kernel", kernel, "blur, contribution or final (METHOD.md section 3)")->capture_default_str();
-  app.add_option("--neighbours", neighbours, "6, 18 or 26 (18 and 26: diagonal sampling)")->capture_default_str();
-  app.add_option("--preservation", preservation, "light preservation factor f in (0, 1]; 1 means none")
+  add_enum(app, "--voxelizer", voxelizer, "device (OpenCL) or cpu", names_of({Voxelizer::Device, Voxelizer::Cpu}),
+           "voxelizer");
+  add_enum(app, "--kernel", params.kernel, "blur, contribution or final (docs/method.md section 3)",
+           names_of({KernelKind::Blur, KernelKind::Contribution, KernelKind::Final}), "kernel");
+  add_converted<int>(
+      app, "--neighbours", params.neighbours, "6, 18 or 26 (18 and 26: diagonal sampling)",
+      [](const std::string& text) {
+        int n = 0;
+        if (!CLI::detail::lexical_cast(text, n) || (n != 6 && n != 18 && n != 26)) {
+          throw UsageError("--neighbours " + text + ": expected 6, 18 or 26");
+        }
+        return n;
+      },
+      "INT")
       ->capture_default_str();
-  app.add_option("--storage", storage, "float or half")->capture_default_str();
-  app.add_option("--updates", updates, "updates to run (the maximum, with --converge)")->capture_default_str();
-  app.add_option("--converge", converge, "stop once max |B - A| of an update falls below this tolerance");
-  app.add_flag("--visibility", visibility, "the cell visibility extension: less light behind occluders (METHOD.md 5)");
-  app.add_option("--visibility-threshold", visibility_threshold,
-                 "scale the light of cells whose visibility is below this, in [0, 1]")
+  add_float(app, "--preservation", params.preservation, "light preservation factor f in (0, 1]; 1 means none",
+            [](float f) { return f > 0.0f && f <= 1.0f; }, "a value in (0, 1]")
       ->capture_default_str();
-  app.add_option("--light", lights, "x,y,z,r,g,b: a point light (replaces the scene's; repeatable)");
+  add_enum(app, "--storage", params.storage, "float or half", names_of({Storage::Float, Storage::Half}), "storage");
+  add_int(app, "--updates", updates, "updates to run (the maximum, with --converge)", 0,
+          std::numeric_limits<int>::max(), "0 or more (at most 2147483647)")
+      ->capture_default_str();
+  add_float(app, "--converge", converge, "stop once max |B - A| of an update falls below this tolerance",
+            [](float t) { return t == -1.0f || (t > 0.0f && std::isfinite(t)); }, "a positive tolerance");
+  app.add_flag("--visibility", params.visibility,
+               "the cell visibility extension: less light behind occluders (docs/method.md section 5)");
+  add_float(app, "--visibility-threshold", params.visibility_threshold,
+            "scale the light of cells whose visibility is below this, in [0, 1]",
+            [](float t) { return t >= 0.0f && t <= 1.0f; }, "a value in [0, 1]")
+      ->capture_default_str();
+  add_light_option(app, lights);
   device.add_to(app);
 }
 
-SimulationParams SimulationOptions::params() const {
-  SimulationParams p;
-  p.kernel = parse_kernel(kernel);
-  p.neighbours = neighbours;
-  p.preservation = preservation;
-  p.storage = parse_storage(storage);
-  p.visibility = visibility;
-  p.visibility_threshold = visibility_threshold;
-  if (!(visibility_threshold >= 0.0f && visibility_threshold <= 1.0f)) {
-    throw UsageError("--visibility-threshold " + std::to_string(visibility_threshold) + ": expected a value in [0, 1]");
-  }
-  p.validate();
-  return p;
-}
-
-void SimulationOptions::validate() const {
-  const SimulationParams p = params();
-  if (updates < 0) throw UsageError("--updates " + std::to_string(updates) + ": expected 0 or more");
-  if (converge == 0.0f || (converge < 0.0f && converge != -1.0f) || !std::isfinite(converge)) {
-    throw UsageError("--converge " + std::to_string(converge) + ": expected a positive tolerance");
-  }
-  if (voxelizer != "device" && voxelizer != "cpu") {
-    throw UsageError("--voxelizer '" + voxelizer + "': expected device or cpu");
-  }
-  if (resolution < 3 || resolution > kMaxCellsPerAxis) {
-    throw UsageError("--resolution " + std::to_string(resolution) + ": expected 3 to 16384 cells");
-  }
-  if (!grid.empty()) parse_grid(grid);
-  for (std::size_t l = 0; l < lights.size(); ++l) parse_light(lights[l], l);
-  if (p.kernel == KernelKind::Blur && p.preservation != 1.0f) {
-    std::cerr << "irvol: note: the blur kernel has no preservation factor (METHOD.md 3.1); --preservation is ignored\n";
+void SimulationOptions::note_ignored() const {
+  if (params.kernel == KernelKind::Blur && params.preservation != 1.0f) {
+    std::cerr << "irvol: note: the blur kernel has no preservation factor (docs/method.md 3.1); --preservation is "
+                 "ignored\n";
   }
 }
 
-Scene load_scene_with_lights(const std::string& spec, const std::vector<std::string>& lights) {
-  for (std::size_t l = 0; l < lights.size(); ++l) parse_light(lights[l], l);  // refuse bad text before loading
+Scene load_scene_with_lights(const std::string& spec, const std::vector<PointLight>& lights) {
   Scene scene = load_scene(spec);
   for (const std::string& w : scene.warnings) std::cerr << "irvol: warning: " << scene.name << ": " << w << "\n";
-  if (!lights.empty()) {
-    scene.lights.clear();
-    for (std::size_t l = 0; l < lights.size(); ++l) scene.lights.push_back(parse_light(lights[l], l));
-  }
+  if (!lights.empty()) scene.lights = lights;
   return scene;
 }
 
+void ensure_parent_writable(const std::string& file) {
+  const std::filesystem::path parent = std::filesystem::path(file).parent_path();
+  if (!parent.empty()) ensure_writable_directory(parent);
+}
+
 PreparedSimulation prepare_simulation(const SimulationOptions& o) {
-  const SimulationParams params = o.params();
+  const SimulationParams& params = o.params;
   PreparedSimulation prepared;
   prepared.scene = load_scene_with_lights(o.scene, o.lights);
   Scene& scene = prepared.scene;
-  if (scene.triangle_count() == 0) throw SceneError(scene.name + ": the scene has no triangles to voxelize");
-  check_has_area(scene);
+  check_has_surface(scene);
 
   try {
-    prepared.grid =
-        o.grid.empty() ? fit_grid(scene.bounds(), o.resolution) : fit_grid_dims(scene.bounds(), parse_grid(o.grid));
+    prepared.grid = o.grid ? fit_grid_dims(scene.bounds(), *o.grid) : fit_grid(scene.bounds(), o.resolution);
   } catch (const UsageError& e) {
     throw SceneError(scene.name + ": cannot fit a grid to the scene: " + e.what());
   }
-  Device device = Device::open(o.device.selection());
+  Device device = o.device.open();
   Simulation::check_fits(device, prepared.grid, params);
 
   const auto voxelize_started = std::chrono::steady_clock::now();
-  prepared.solid = o.voxelizer == "device" ? voxelize_on_device(device, scene, prepared.grid)
-                                           : voxelize_reference(scene, prepared.grid);
+  prepared.solid = o.voxelizer == Voxelizer::Device ? voxelize_on_device(device, scene, prepared.grid)
+                                                    : voxelize_reference(scene, prepared.grid);
   if (o.fill_interior) fill_interior(prepared.solid, prepared.grid.dims);
   prepared.voxelize_seconds = seconds_since(voxelize_started);
 

@@ -1,41 +1,42 @@
-// The options every simulating subcommand shares (simulate now; render and view later), and the steps they
-// all take: load the scene, fit the grid, voxelize, create the simulation, run the updates.
+// The options every simulating subcommand shares (simulate, render, view, compare), and the steps they all
+// take: load the scene, fit the grid, voxelize, create the simulation, run the updates.
 #pragma once
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include <CLI/CLI.hpp>
+#include <glm/vec3.hpp>
 
 #include "commands.hpp"
 #include "irvol/simulation.hpp"
 
 namespace irvol::cli {
 
-/// Scene, grid, voxelizer, kernel and run options, with their command-line defaults.
+/// Which voxelizer makes the solid mask: voxelize_on_device (OpenCL) or voxelize_reference (the CPU).
+enum class Voxelizer { Device, Cpu };
+/// "device", "cpu" (the --voxelizer names, and what grid.json records).
+std::string to_string(Voxelizer voxelizer);
+
+/// Scene, grid, voxelizer, kernel and run options, with their command-line defaults; each is typed and checked
+/// when parsed (a bad value is a parse error naming the option and what it expects).
 struct SimulationOptions {
   std::string scene = "builtin:cornell";
-  int resolution = 64;
-  std::string grid;
+  int resolution = 64;                ///< 3 to 16384; ignored when `grid` is set
+  std::optional<glm::ivec3> grid;     ///< --grid NX,NY,NZ: the exact size, 3 to 16384 each
   bool fill_interior = false;
-  std::string voxelizer = "device";
-  std::string kernel = "final";
-  int neighbours = 26;
-  float preservation = 0.999f;
-  std::string storage = "float";
-  int updates = 600;
-  float converge = -1.0f;  ///< -1: run exactly `updates`
-  bool visibility = false;
-  float visibility_threshold = 0.5f;
-  std::vector<std::string> lights;
-  DeviceOptions device;
+  Voxelizer voxelizer = Voxelizer::Device;
+  SimulationParams params;            ///< --kernel, --neighbours, --preservation, --storage, --visibility[-threshold]
+  int updates = 600;                  ///< 0 or more; the maximum, with --converge
+  float converge = -1.0f;             ///< a positive tolerance, or -1: run exactly `updates`
+  std::vector<PointLight> lights;     ///< --light x,y,z,r,g,b (named "light 0", "light 1", ...): replace the scene's
+  DeviceFlags device;
 
   /// Registers the options (and the SCENE positional) on a subcommand.
   void add_to(CLI::App& app);
-  /// The kernel parameters; throws UsageError naming a bad value.
-  SimulationParams params() const;
-  /// Throws UsageError on any bad value, before anything is loaded or allocated.
-  void validate() const;
+  /// Says on stderr which given options the others make meaningless (--preservation with the blur kernel).
+  void note_ignored() const;
 };
 
 /// A simulation ready to run: the scene, its grid and solid mask, and the device-resident volume.
@@ -48,8 +49,14 @@ struct PreparedSimulation {
 };
 
 /// Loads a scene ("builtin:NAME" or a glTF path), prints its warnings to stderr, and replaces its lights by
-/// `lights` ("x,y,z,r,g,b" each) when any are given; throws UsageError naming a bad light.
-Scene load_scene_with_lights(const std::string& spec, const std::vector<std::string>& lights);
+/// `lights` when any are given.
+Scene load_scene_with_lights(const std::string& spec, const std::vector<PointLight>& lights);
+
+/// Adds --light (repeatable): each "x,y,z,r,g,b" parsed into a PointLight named "light N", N from 0 in order.
+void add_light_option(CLI::App& app, std::vector<PointLight>& lights);
+
+/// Refuses, before any work, an output file whose directory cannot be created or written (IoError).
+void ensure_parent_writable(const std::string& file);
 
 /// Loads, fits, voxelizes and uploads; prints scene warnings and light placement notes to stderr.
 PreparedSimulation prepare_simulation(const SimulationOptions& options);

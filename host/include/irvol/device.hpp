@@ -39,11 +39,41 @@ struct DeviceSelection {
   int device = -1;
 };
 
+/// Whether an update is split into one slab of planes per core of a CPU device (Simulation's slabs).
+enum class CoreSlabs {
+  Off,    ///< the whole device runs every update
+  Auto,   ///< where it pays (the variant's policy decides)
+  Force,  ///< every update with two planes per core, whatever its size (for tests)
+};
+
+/// A device call that a test can make fail as a real device would, to check that every failure ends in a
+/// message naming the call.
+struct FaultInjection {
+  enum class Point { None, Allocation, Enqueue };
+  Point point = Point::None;
+  int calls_before = 0;  ///< successful calls before the failing one
+  int code = 0;          ///< the OpenCL error code it fails with (CL_MEM_OBJECT_ALLOCATION_FAILURE, ...)
+};
+
+/// How an opened device runs irvol's work; everything the library would otherwise guess or read from the
+/// environment. The executables fill it from their environment (host/env/environment.hpp).
+struct DeviceOptions {
+  CoreSlabs core_slabs = CoreSlabs::Auto;
+  /// On CPU devices, buffers of 2 MiB and more in host memory advised for transparent huge pages.
+  bool huge_pages = true;
+  /// The work-group (x, y) of the update kernels; 0 chooses per device.
+  int work_group_x = 0;
+  int work_group_y = 0;
+  /// A folder to read kernel sources from instead of the copies embedded at build time; empty for those.
+  std::string kernel_dir;
+  FaultInjection fault;
+
+  /// Throws UsageError naming a bad value.
+  void validate() const;
+};
+
 /// Every device of every platform. Throws DeviceError when no OpenCL platform is installed.
 std::vector<DeviceInfo> list_devices();
-
-/// Reads IRVOL_DEVICE=P.D (or P) from the environment; returns defaults when unset. Throws UsageError on junk.
-DeviceSelection device_selection_from_env();
 
 /// An opened device: context, in-order queue and a program cache keyed by device, driver, options and
 /// source hash. Cheap to copy (shared state).
@@ -52,8 +82,9 @@ class Device {
   struct Impl;
   /// Opens the selected device; the default is the first GPU of any platform, else the first CPU device,
   /// else the first device. A selection given only by platform takes that platform's first device.
-  static Device open(const DeviceSelection& selection = {});
+  static Device open(const DeviceSelection& selection = {}, const DeviceOptions& options = {});
   const DeviceInfo& info() const;
+  const DeviceOptions& options() const;
   Impl& impl() const { return *impl_; }
 
  private:

@@ -2,6 +2,7 @@
 #pragma once
 #include <cstddef>
 #include <cstdint>
+#include <vector>
 
 #include <glm/mat4x4.hpp>
 #include <glm/vec3.hpp>
@@ -41,5 +42,11 @@ GridSpec fit_grid(const Bounds& bounds, int resolution, int padding = 1);
 /// Fits a grid of exactly `dims` cells (each >= 2*padding+1) with cubic cells: the cell size is the smallest
 /// that fits the bounds plus padding on every axis (with the same margin as fit_grid); the scene is centred.
 GridSpec fit_grid_dims(const Bounds& bounds, const glm::ivec3& dims, int padding = 1);
+
+/// Grid-space points and unit grid-space normals (zero where none) for lookups of world points; the device
+/// lookup and the reference take the same floats from here.
+void world_to_grid_samples(const GridSpec& grid, const std::vector<glm::vec3>& points,
+                           const std::vector<glm::vec3>& normals, std::vector<glm::vec3>& grid_points,
+                           std::vector<glm::vec3>& grid_normals);
 
 }  // namespace irvol

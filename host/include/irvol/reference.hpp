@@ -8,18 +8,13 @@
 #include <glm/vec3.hpp>
 
 #include "irvol/grid.hpp"
+#include "irvol/layout.hpp"
 #include "irvol/simulation.hpp"
 
 namespace irvol {
 
-/// The 26 neighbour offsets in the kernels' order: 6 faces, 12 edges, 8 corners.
-const std::array<glm::ivec3, 26>& neighbour_offsets();
 
-/// Per-cell flag byte as the kernels read it: bit 7 solid, bits 0..4 count(c) for `neighbours`.
-std::vector<std::uint8_t> cell_flags(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid, int neighbours);
 
-/// The float value half storage keeps of x: clamped to 65504, rounded to nearest even half.
-float round_to_half(float x);
 
 /// One kernel pass: B from A (no injection). Light is one vec3 per cell. With `visibility` (V' per cell, as
 /// stored: half-rounded with half storage) the light of cells with V' < params.visibility_threshold is scaled by V'
@@ -44,10 +39,6 @@ std::vector<glm::vec3> reference_lookup(const glm::ivec3& dims, const std::vecto
                                         const std::vector<glm::vec3>& light, const std::vector<glm::vec3>& grid_points,
                                         const std::vector<glm::vec3>& grid_normals, const LookupOptions& options);
 
-/// Grid-space points and unit grid-space normals (zero where none) for lookups of world points.
-void world_to_grid_samples(const GridSpec& grid, const std::vector<glm::vec3>& points,
-                           const std::vector<glm::vec3>& normals, std::vector<glm::vec3>& grid_points,
-                           std::vector<glm::vec3>& grid_normals);
 
 /// The whole simulation on the CPU, with the same interface as Simulation where it matters.
 class ReferenceSimulation {

@@ -59,4 +59,9 @@ Scene builtin_scene(const std::string& name);
 /// Loads "builtin:NAME" or a glTF path.
 Scene load_scene(const std::string& spec);
 
+/// Throws SceneError naming the scene when it has no surface to voxelize: no triangles at all ("the scene has
+/// no triangles to voxelize"), or only triangles of zero area, points and segments ("all N triangles have zero
+/// area (degenerate mesh)"). Returns normally as soon as one triangle has an area.
+void check_has_surface(const Scene& scene);
+
 }  // namespace irvol

@@ -10,21 +10,17 @@
 
 #include "irvol/device.hpp"
 #include "irvol/grid.hpp"
+#include "irvol/layout.hpp"
 #include "irvol/scene.hpp"
 
 namespace irvol {
 
-/// Which kernel of METHOD.md section 3 an update runs.
+/// Which kernel of docs/method.md section 3 an update runs.
 enum class KernelKind { Blur, Contribution, Final };
-/// How light is stored per cell: float RGB (16 bytes, padded) or half RGB (8 bytes, padded).
-enum class Storage { Float, Half };
 
 /// "blur", "contribution", "final"; parse_kernel throws UsageError on other names.
 std::string to_string(KernelKind kind);
 KernelKind parse_kernel(const std::string& name);
-/// "float", "half"; parse_storage throws UsageError on other names.
-std::string to_string(Storage storage);
-Storage parse_storage(const std::string& name);
 
 /// Parameters of an update. `preservation` is f in (0, 1]; the blur kernel does not use it (METHOD.md 3.1).
 struct SimulationParams {
@@ -35,14 +31,9 @@ struct SimulationParams {
   /// The cell visibility extension (METHOD.md section 5): light is scaled by V where V < threshold.
   bool visibility = false;
   float visibility_threshold = 0.5f;  ///< in [0, 1]; 0 leaves the light unchanged, 1 scales all hidden light
-  /// Run the extension as its own kernel before the diffusion kernel (the default: on PoCL it measured 0.71x to
-  /// 0.83x the time of the fused kernel, irvol-bench-visibility) or, when false, fused into it. Same results.
-  bool visibility_two_pass = true;
 
   /// Throws UsageError naming the bad value.
   void validate() const;
-  /// The -D options that select this variant in kernels/diffuse.cl.
-  std::string build_options() const;
 };
 
 /// Where one light ended up (METHOD.md section 2).
@@ -142,6 +133,9 @@ class Simulation {
   /// How many launches, one per CPU core, an update is split into (planes in z, the same for each core every
   /// update); 1 where the whole device runs an update as one launch.
   int update_slabs() const;
+  /// The kernel variant and device policy this simulation runs, in words: kernel, neighbours, storage, the
+  /// work-group, the kernels' -D options and the per-device choices (prefetch, slabs, half conversions).
+  std::string variant_description() const;
   const GridSpec& grid() const;
   const std::vector<std::uint8_t>& solid() const;
   const DeviceInfo& device_info() const;

@@ -166,20 +166,6 @@ std::vector<cl::Device> devices_of(const cl::Platform& platform) {
   return devices;
 }
 
-int parse_index(const std::string& text, const std::string& what) {
-  std::size_t used = 0;
-  int value = -1;
-  try {
-    value = std::stoi(text, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != text.size() || value < 0) {
-    throw UsageError(what + ": expected a non-negative integer, got '" + text + "'");
-  }
-  return value;
-}
-
 /// One sub-device per compute unit of a CPU device, or none. A CPU runtime runs a work-group on whichever of
 /// its threads is free, so from one update to the next a core mostly reads planes that another core wrote:
 /// where the cores share no cache (this project's 2-core machine: 0.5 us for a cache line's round trip) the
@@ -218,18 +204,18 @@ std::vector<DeviceInfo> list_devices() {
   }
 }
 
-DeviceSelection device_selection_from_env() {
-  DeviceSelection selection;
-  const char* value = std::getenv("IRVOL_DEVICE");
-  if (value == nullptr || *value == '\0') return selection;
-  const std::string text(value);
-  const auto dot = text.find('.');
-  selection.platform = parse_index(text.substr(0, dot), "IRVOL_DEVICE platform (expected P.D)");
-  if (dot != std::string::npos) selection.device = parse_index(text.substr(dot + 1), "IRVOL_DEVICE device (expected P.D)");
-  return selection;
+void DeviceOptions::validate() const {
+  if (work_group_x < 0 || work_group_y < 0 || (work_group_x == 0) != (work_group_y == 0)) {
+    throw UsageError("work group " + std::to_string(work_group_x) + "," + std::to_string(work_group_y) +
+                     ": expected two positive sizes, or 0,0 to choose per device");
+  }
+  if (fault.calls_before < 0) {
+    throw UsageError("fault injection after " + std::to_string(fault.calls_before) + " calls: expected 0 or more");
+  }
 }
 
-Device Device::open(const DeviceSelection& selection) {
+Device Device::open(const DeviceSelection& selection, const DeviceOptions& options) {
+  options.validate();
   try {
     const auto platforms = platforms_or_throw();
     int platform_index = -1;
@@ -272,13 +258,8 @@ Device Device::open(const DeviceSelection& selection) {
     impl->platform = platforms[static_cast<std::size_t>(platform_index)];
     impl->device = devices_of(impl->platform)[static_cast<std::size_t>(device_index)];
     impl->info = describe(impl->platform, impl->device, platform_index, device_index);
-    const char* slab_setting = std::getenv("IRVOL_CORE_SLABS");
-    const std::string slabs = slab_setting == nullptr ? "1" : slab_setting;
-    if (slabs != "0" && slabs != "1" && slabs != "force") {
-      throw UsageError("IRVOL_CORE_SLABS '" + slabs + "': expected 0 (off), 1 (where it pays, the default) or force");
-    }
-    if (slabs != "0") impl->core_devices = core_sub_devices(impl->device, impl->info);
-    impl->force_core_slabs = slabs == "force";
+    impl->options = options;
+    if (options.core_slabs != CoreSlabs::Off) impl->core_devices = core_sub_devices(impl->device, impl->info);
     std::vector<cl::Device> context_devices{impl->device};
     context_devices.insert(context_devices.end(), impl->core_devices.begin(), impl->core_devices.end());
     impl->context = cl::Context(context_devices);
@@ -286,26 +267,7 @@ Device Device::open(const DeviceSelection& selection) {
     for (const cl::Device& core : impl->core_devices) {
       impl->core_queues.emplace_back(impl->context, core, CL_QUEUE_PROFILING_ENABLE);
     }
-    if (const char* fault = std::getenv("IRVOL_INJECT_FAULT"); fault != nullptr && *fault != '\0') {
-      // "alloc:N[:CODE]" or "enqueue:N[:CODE]": for testing how failures are reported.
-      const std::string text(fault);
-      const auto first = text.find(':');
-      const std::string kind = text.substr(0, first);
-      if (first == std::string::npos || (kind != "alloc" && kind != "enqueue")) {
-        throw UsageError("IRVOL_INJECT_FAULT '" + text + "': expected alloc:N[:CODE] or enqueue:N[:CODE]");
-      }
-      const auto second = text.find(':', first + 1);
-      const int calls = parse_index(text.substr(first + 1, second == std::string::npos ? std::string::npos : second - first - 1),
-                                    "IRVOL_INJECT_FAULT count");
-      cl_int code = kind == "alloc" ? CL_MEM_OBJECT_ALLOCATION_FAILURE : CL_OUT_OF_RESOURCES;
-      if (second != std::string::npos) {
-        const std::string code_text = text.substr(second + 1);  // an OpenCL error code, e.g. -5
-        const bool negative = !code_text.empty() && code_text[0] == '-';
-        code = parse_index(negative ? code_text.substr(1) : code_text, "IRVOL_INJECT_FAULT code");
-        if (negative) code = -code;
-      }
-      impl->inject_fault(kind == "alloc" ? FaultPoint::allocation : FaultPoint::enqueue, calls, code);
-    }
+    impl->inject_fault(options.fault);
     return Device(std::move(impl));
   } catch (const cl::Error& e) {
     rethrow_cl_error(e, "opening an OpenCL device");
@@ -313,22 +275,23 @@ Device Device::open(const DeviceSelection& selection) {
 }
 
 const DeviceInfo& Device::info() const { return impl_->info; }
+const DeviceOptions& Device::options() const { return impl_->options; }
 
-cl::Program Device::Impl::program(const std::string& source_name, const std::string& options) {
-  const std::string source = kernel_source(source_name);
+cl::Program Device::Impl::program(const std::string& source_name, const std::string& build_options) {
+  const std::string source = kernel_source(source_name, options.kernel_dir);
   // The context is per device, so the device is part of the key implicitly; the driver version is kept in
   // the key so that a cache shared across sessions could never hand out a stale binary.
-  const auto key = std::make_tuple(info.driver_version + "|" + source_name, options, std::hash<std::string>{}(source));
+  const auto key = std::make_tuple(info.driver_version + "|" + source_name, build_options, std::hash<std::string>{}(source));
   std::lock_guard<std::mutex> lock(mutex_);
   if (auto it = programs_.find(key); it != programs_.end()) return it->second;
   cl::Program program(context, source);
   std::vector<cl::Device> targets{device};
   targets.insert(targets.end(), core_devices.begin(), core_devices.end());
   try {
-    program.build(targets, options.c_str());
+    program.build(targets, build_options.c_str());
   } catch (const cl::BuildError& e) {
     std::string text = "clBuildProgram: " + cl_error_name(e.err()) + " building " + source_name + " with options '" +
-                       options + "'";
+                       build_options + "'";
     std::vector<std::string> shown;  // the core sub-devices repeat the whole device's log: show each log once
     for (const auto& [dev, log] : e.getBuildLog()) {
       if (std::find(shown.begin(), shown.end(), log) != shown.end()) continue;
@@ -348,23 +311,17 @@ cl::Program Device::Impl::program(const std::string& source_name, const std::str
   return program;
 }
 
-void Device::Impl::inject_fault(FaultPoint point, int calls_before, cl_int code) {
-  Fault& f = faults_[static_cast<int>(point)];
-  f.armed = true;
-  f.calls_before = calls_before;
-  f.code = code;
-}
+void Device::Impl::inject_fault(const FaultInjection& fault) { fault_ = fault; }
 
-void Device::Impl::maybe_fail(FaultPoint point, const char* call) {
-  Fault& f = faults_[static_cast<int>(point)];
-  if (!f.armed) return;
-  if (f.calls_before-- > 0) return;
-  f.armed = false;
-  throw cl::Error(f.code, call);
+void Device::Impl::maybe_fail(FaultInjection::Point point, const char* call) {
+  if (fault_.point != point) return;
+  if (fault_.calls_before-- > 0) return;
+  fault_.point = FaultInjection::Point::None;
+  throw cl::Error(fault_.code, call);
 }
 
 cl::Buffer Device::Impl::create_buffer(cl_mem_flags flags, std::size_t bytes) {
-  maybe_fail(FaultPoint::allocation, "clCreateBuffer");
+  maybe_fail(FaultInjection::Point::Allocation, "clCreateBuffer");
   if (use_huge_pages(bytes, flags)) {
     // A CPU device's buffers are host memory: the light grids of 128^3 and more span hundreds of MiB, and
     // with 4 KiB pages every row of a plane is a new page (TLB misses on each of the stencil's rows).
@@ -392,19 +349,18 @@ cl::Buffer Device::Impl::create_buffer(cl_mem_flags flags, std::size_t bytes) {
 bool Device::Impl::use_huge_pages(std::size_t bytes, cl_mem_flags flags) const {
   if (info.type != "CPU" || bytes < kHugePage) return false;
   if ((flags & (CL_MEM_USE_HOST_PTR | CL_MEM_ALLOC_HOST_PTR | CL_MEM_COPY_HOST_PTR)) != 0) return false;
-  const char* setting = std::getenv("IRVOL_HUGE_PAGES");
-  return setting == nullptr || std::string(setting) != "0";
+  return options.huge_pages;
 }
 
 void Device::Impl::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local,
                            cl::Event* event) {
-  maybe_fail(FaultPoint::enqueue, "clEnqueueNDRangeKernel");
+  maybe_fail(FaultInjection::Point::Enqueue, "clEnqueueNDRangeKernel");
   queue.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, event);
 }
 
 void Device::Impl::enqueue_on(cl::CommandQueue& target, const cl::Kernel& kernel, const cl::NDRange& global,
                               const cl::NDRange& local, const std::vector<cl::Event>* wait, cl::Event* event) {
-  maybe_fail(FaultPoint::enqueue, "clEnqueueNDRangeKernel");
+  maybe_fail(FaultInjection::Point::Enqueue, "clEnqueueNDRangeKernel");
   target.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, wait, event);
 }
 

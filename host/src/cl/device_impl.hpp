@@ -19,13 +19,19 @@ std::string cl_error_name(cl_int code);
 /// Turns a cl::Error into a DeviceError whose text names the call and the code, plus `context` if given.
 [[noreturn]] void rethrow_cl_error(const cl::Error& e, const std::string& context = {});
 
-/// Kernel source text for `name` (e.g. "diffuse.cl"): from $IRVOL_KERNEL_DIR/name when that variable is
-/// set, else the copy embedded at build time; local `#include "x.clh"` lines are expanded from the same place.
-std::string kernel_source(const std::string& name);
+/// Runs `body`, turning a cl::Error it throws into a DeviceError naming the call, the code and `context`.
+template <class Body>
+auto with_device_errors(const char* context, Body&& body) -> decltype(body()) {
+  try {
+    return body();
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, context);
+  }
+}
 
-/// The device calls a test can make fail as a real device would (CL_MEM_OBJECT_ALLOCATION_FAILURE,
-/// CL_OUT_OF_RESOURCES, ...), to check that every failure ends in a message naming the call.
-enum class FaultPoint { allocation, enqueue };
+/// Kernel source text for `name` (e.g. "diffuse.cl"): from `kernel_dir`/name when `kernel_dir` is not empty,
+/// else the copy embedded at build time; local `#include "x.clh"` lines are expanded from the same place.
+std::string kernel_source(const std::string& name, const std::string& kernel_dir = {});
 
 struct Device::Impl {
   cl::Platform platform;
@@ -33,25 +39,24 @@ struct Device::Impl {
   cl::Context context;
   cl::CommandQueue queue;  ///< in order, with profiling enabled
   DeviceInfo info;
+  DeviceOptions options;
   /// On a CPU device of several compute units: one sub-device of one compute unit per core, each with its own
   /// in-order queue (profiling enabled), so that a core can be given the same part of every update
-  /// (Simulation's slabs). Empty on other devices, where the driver cannot partition, or with IRVOL_CORE_SLABS=0.
+  /// (Simulation's slabs). Empty on other devices, where the driver cannot partition, or with CoreSlabs::Off.
   std::vector<cl::Device> core_devices;
   std::vector<cl::CommandQueue> core_queues;
-  /// IRVOL_CORE_SLABS=force: split every update that has two planes per core, whatever its size (for tests).
-  bool force_core_slabs = false;
 
   /// Builds (or returns from the cache) the program for `source_name` with `options` (-D defines).
   /// Build failures throw DeviceError carrying the device's build log.
-  cl::Program program(const std::string& source_name, const std::string& options);
+  cl::Program program(const std::string& source_name, const std::string& build_options);
 
   /// Throws UsageError when `bytes` cannot be one allocation, or `total_bytes` exceeds global memory;
   /// `what` names the thing being allocated.
   void check_allocation(const std::string& what, std::uint64_t bytes, std::uint64_t total_bytes) const;
 
   /// clCreateBuffer in this context; every device buffer of the library is made here. On CPU devices,
-  /// buffers of 2 MiB and more live in host memory advised for transparent huge pages (IRVOL_HUGE_PAGES=0
-  /// turns that off, for comparison).
+  /// buffers of 2 MiB and more live in host memory advised for transparent huge pages (unless
+  /// options.huge_pages is off, for comparison).
   cl::Buffer create_buffer(cl_mem_flags flags, std::size_t bytes);
   /// Whether create_buffer backs a buffer of `bytes` with huge-page host memory.
   bool use_huge_pages(std::size_t bytes, cl_mem_flags flags) const;
@@ -65,18 +70,13 @@ struct Device::Impl {
   void enqueue_on(cl::CommandQueue& target, const cl::Kernel& kernel, const cl::NDRange& global,
                   const cl::NDRange& local, const std::vector<cl::Event>* wait, cl::Event* event);
 
-  /// Makes the call at `point` fail with `code` after `calls_before` more successful ones. Also set from the
-  /// environment at Device::open: IRVOL_INJECT_FAULT=alloc:N[:CODE] or enqueue:N[:CODE] (CODE numeric).
-  void inject_fault(FaultPoint point, int calls_before, cl_int code);
+  /// Makes the call at `fault.point` fail with `fault.code` after `fault.calls_before` more successful ones
+  /// (DeviceOptions::fault arms it at Device::open).
+  void inject_fault(const FaultInjection& fault);
 
  private:
-  void maybe_fail(FaultPoint point, const char* call);
-  struct Fault {
-    bool armed = false;
-    int calls_before = 0;
-    cl_int code = CL_SUCCESS;
-  };
-  Fault faults_[2];
+  void maybe_fail(FaultInjection::Point point, const char* call);
+  FaultInjection fault_;
   std::mutex mutex_;
   std::map<std::tuple<std::string, std::string, std::size_t>, cl::Program> programs_;
 };

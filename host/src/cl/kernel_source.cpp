@@ -1,4 +1,3 @@
-#include <cstdlib>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -18,12 +17,12 @@ extern const KernelFile kernel_files[];
 
 namespace {
 
-/// Raw text of one kernel file, from IRVOL_KERNEL_DIR when set (for iterating on kernels without a rebuild).
-std::string raw_kernel_file(const std::string& name) {
-  if (const char* dir = std::getenv("IRVOL_KERNEL_DIR"); dir != nullptr && *dir != '\0') {
-    const std::string path = std::string(dir) + "/" + name;
+/// Raw text of one kernel file, from `kernel_dir` when it is set (for iterating on kernels without a rebuild).
+std::string raw_kernel_file(const std::string& name, const std::string& kernel_dir) {
+  if (!kernel_dir.empty()) {
+    const std::string path = kernel_dir + "/" + name;
     std::ifstream in(path, std::ios::binary);
-    if (!in) throw DeviceError("IRVOL_KERNEL_DIR is set but " + path + " cannot be read");
+    if (!in) throw DeviceError("the kernel folder is set to " + kernel_dir + " but " + path + " cannot be read");
     std::ostringstream text;
     text << in.rdbuf();
     return text.str();
@@ -36,9 +35,9 @@ std::string raw_kernel_file(const std::string& name) {
 
 /// Expands `#include "x.clh"` from the same source as the including file, so embedded and on-disk
 /// kernels behave alike and no -I path is needed at build time.
-std::string expand_includes(const std::string& name, std::set<std::string>& seen) {
+std::string expand_includes(const std::string& name, const std::string& kernel_dir, std::set<std::string>& seen) {
   if (!seen.insert(name).second) return {};  // include each header once
-  std::istringstream in(raw_kernel_file(name));
+  std::istringstream in(raw_kernel_file(name, kernel_dir));
   std::ostringstream out;
   std::string line;
   int line_number = 0;
@@ -49,7 +48,7 @@ std::string expand_includes(const std::string& name, std::set<std::string>& seen
       const auto open = line.find('"', first);
       const auto close = open == std::string::npos ? open : line.find('"', open + 1);
       if (open != std::string::npos && close != std::string::npos) {
-        out << expand_includes(line.substr(open + 1, close - open - 1), seen);
+        out << expand_includes(line.substr(open + 1, close - open - 1), kernel_dir, seen);
         out << "#line " << (line_number + 1) << "\n";
         continue;
       }
@@ -61,9 +60,9 @@ std::string expand_includes(const std::string& name, std::set<std::string>& seen
 
 }  // namespace
 
-std::string kernel_source(const std::string& name) {
+std::string kernel_source(const std::string& name, const std::string& kernel_dir) {
   std::set<std::string> seen;
-  return expand_includes(name, seen);
+  return expand_includes(name, kernel_dir, seen);
 }
 
 }  // namespace irvol

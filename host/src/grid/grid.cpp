@@ -171,4 +171,21 @@ GridSpec fit_grid_dims(const Bounds& bounds, const glm::ivec3& dims, int padding
   return centred_grid(bounds, dims, cell_size, "fit_grid_dims");
 }
 
+void world_to_grid_samples(const GridSpec& grid, const std::vector<glm::vec3>& points,
+                           const std::vector<glm::vec3>& normals, std::vector<glm::vec3>& grid_points,
+                           std::vector<glm::vec3>& grid_normals) {
+  grid_points.resize(points.size());
+  grid_normals.assign(points.size(), glm::vec3(0.0f));
+  const glm::vec3 origin = grid.world_to_grid(glm::vec3(0.0f));
+  for (std::size_t p = 0; p < points.size(); ++p) {
+    grid_points[p] = grid.world_to_grid(points[p]);
+    if (p < normals.size()) {
+      // Grid space is a uniform scaling and translation of world space, so directions keep their direction.
+      const glm::vec3 d = grid.world_to_grid(normals[p]) - origin;
+      const float length = std::sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+      if (length > 0.0f && std::isfinite(length)) grid_normals[p] = d / length;
+    }
+  }
+}
+
 }  // namespace irvol

@@ -7,22 +7,9 @@
 
 namespace irvol {
 
-const std::array<glm::ivec3, 26>& neighbour_offsets() {
-  // Same order as NEIGHBOUR_OFFSETS in kernels/grid.clh.
-  static const std::array<glm::ivec3, 26> offsets = {{
-      {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1},
-      {0, -1, -1}, {-1, 0, -1}, {1, 0, -1}, {0, 1, -1},
-      {-1, -1, 0}, {1, -1, 0}, {-1, 1, 0}, {1, 1, 0},
-      {0, -1, 1}, {-1, 0, 1}, {1, 0, 1}, {0, 1, 1},
-      {-1, -1, -1}, {1, -1, -1}, {-1, 1, -1}, {1, 1, -1},
-      {-1, -1, 1}, {1, -1, 1}, {-1, 1, 1}, {1, 1, 1},
-  }};
-  return offsets;
-}
-
 namespace {
-constexpr std::uint8_t kFlagSolid = 0x80;
-constexpr std::uint8_t kFlagCountMask = 0x1f;
+constexpr std::uint8_t kFlagSolid = CellFlags::solid;
+constexpr std::uint8_t kFlagCountMask = CellFlags::count_mask;
 
 bool inside(const glm::ivec3& dims, const glm::ivec3& c) {
   return c.x >= 0 && c.y >= 0 && c.z >= 0 && c.x < dims.x && c.y < dims.y && c.z < dims.z;
@@ -33,38 +20,6 @@ std::size_t index_of(const glm::ivec3& dims, const glm::ivec3& c) {
 }
 bool any_positive(const glm::vec3& v) { return v.x > 0.0f || v.y > 0.0f || v.z > 0.0f; }
 }  // namespace
-
-std::vector<std::uint8_t> cell_flags(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid, int neighbours) {
-  std::vector<std::uint8_t> flags(solid.size());
-  for (int k = 0; k < dims.z; ++k) {
-    for (int j = 0; j < dims.y; ++j) {
-      for (int i = 0; i < dims.x; ++i) {
-        const glm::ivec3 c(i, j, k);
-        int count = 0;
-        for (int n = 0; n < neighbours; ++n) {
-          const glm::ivec3 q = c + neighbour_offsets()[static_cast<std::size_t>(n)];
-          if (inside(dims, q) && !solid[index_of(dims, q)]) ++count;
-        }
-        const std::size_t ci = index_of(dims, c);
-        flags[ci] = static_cast<std::uint8_t>((solid[ci] ? kFlagSolid : 0) | count);
-      }
-    }
-  }
-  return flags;
-}
-
-float round_to_half(float x) {
-  if (std::isnan(x)) return x;
-  const float half_max = 65504.0f;
-  x = std::min(x, half_max);
-  x = std::max(x, -half_max);
-  // Below the smallest normal half (2^-14) halves are spaced 2^-24 apart; above, they keep 11 significant bits.
-  // Scaling by powers of two is exact, and nearbyint rounds to nearest even in the default rounding mode.
-  if (std::fabs(x) < std::ldexp(1.0f, -14)) return std::ldexp(std::nearbyint(std::ldexp(x, 24)), -24);
-  int exponent = 0;
-  std::frexp(x, &exponent);
-  return std::ldexp(std::nearbyint(std::ldexp(x, 11 - exponent)), exponent - 11);
-}
 
 void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
                        const std::vector<glm::vec3>& a, std::vector<glm::vec3>& b, const std::vector<float>* visibility) {
@@ -192,23 +147,6 @@ float reference_max_abs_diff(const std::vector<glm::vec3>& a, const std::vector<
     }
   }
   return m;
-}
-
-void world_to_grid_samples(const GridSpec& grid, const std::vector<glm::vec3>& points,
-                           const std::vector<glm::vec3>& normals, std::vector<glm::vec3>& grid_points,
-                           std::vector<glm::vec3>& grid_normals) {
-  grid_points.resize(points.size());
-  grid_normals.assign(points.size(), glm::vec3(0.0f));
-  const glm::vec3 origin = grid.world_to_grid(glm::vec3(0.0f));
-  for (std::size_t p = 0; p < points.size(); ++p) {
-    grid_points[p] = grid.world_to_grid(points[p]);
-    if (p < normals.size()) {
-      // Grid space is a uniform scaling and translation of world space, so directions keep their direction.
-      const glm::vec3 d = grid.world_to_grid(normals[p]) - origin;
-      const float length = std::sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
-      if (length > 0.0f && std::isfinite(length)) grid_normals[p] = d / length;
-    }
-  }
 }
 
 std::vector<glm::vec3> reference_lookup(const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,

@@ -3,7 +3,7 @@
 #include <map>
 #include <sstream>
 
-#include "irvol/reference.hpp"
+#include "irvol/layout.hpp"
 #include "irvol/simulation.hpp"
 
 namespace irvol {

@@ -1,0 +1,92 @@
+#include "irvol/grid_file.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include "irvol/error.hpp"
+#include "irvol/io.hpp"
+
+namespace irvol {
+
+namespace {
+
+nlohmann::json vec_json(const glm::vec3& v) { return {v.x, v.y, v.z}; }
+nlohmann::json ivec_json(const glm::ivec3& v) { return {v.x, v.y, v.z}; }
+
+}  // namespace
+
+std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& run) {
+  const SimulationParams& params = sim.params();
+  const GridSpec& grid = sim.grid();
+  std::size_t solid_cells = 0;
+  for (std::uint8_t s : sim.solid()) solid_cells += s;
+  nlohmann::json j;
+  j["format"] = "irvol-grid-1";
+  j["scene"] = scene.name;
+  j["triangles"] = scene.triangle_count();
+  j["dims"] = ivec_json(grid.dims);
+  nlohmann::json rows = nlohmann::json::array();
+  for (int r = 0; r < 4; ++r) {
+    rows.push_back({grid.grid_to_world[0][r], grid.grid_to_world[1][r], grid.grid_to_world[2][r], grid.grid_to_world[3][r]});
+  }
+  j["gridToWorld"] = rows;
+  j["cellSize"] = grid.cell_size;
+  j["solidCells"] = solid_cells;
+  j["fillInterior"] = run.fill_interior;
+  j["voxelizer"] = run.voxelizer;
+  j["kernel"] = to_string(params.kernel);
+  j["neighbours"] = params.neighbours;
+  j["preservation"] = params.preservation;
+  j["preservationApplied"] = params.kernel != KernelKind::Blur;
+  j["storage"] = to_string(params.storage);
+  j["visibility"] = params.visibility;
+  if (params.visibility) j["visibilityThreshold"] = params.visibility_threshold;
+  j["updates"] = run.convergence.updates;
+  if (run.tolerance > 0.0f) {
+    j["convergence"] = {{"tolerance", run.tolerance}, {"maxUpdates", run.max_updates},
+                        {"converged", run.convergence.converged}, {"lastChange", run.convergence.last_change}};
+  }
+  nlohmann::json lights = nlohmann::json::array();
+  for (const LightPlacement& p : sim.light_placements()) {
+    if (p.light < 0 || static_cast<std::size_t>(p.light) >= scene.lights.size()) {
+      throw UsageError("grid.json: the simulation places light " + std::to_string(p.light) + " but " + scene.name +
+                       " has " + std::to_string(scene.lights.size()) + " lights");
+    }
+    nlohmann::json l = {{"index", p.light}, {"name", scene.lights[static_cast<std::size_t>(p.light)].name},
+                        {"position", vec_json(p.position)}, {"color", vec_json(p.color)}, {"injected", p.injected}};
+    l["cell"] = p.injected ? ivec_json(p.cell) : nlohmann::json(nullptr);
+    if (!p.note.empty()) l["note"] = p.note;
+    lights.push_back(l);
+  }
+  j["lights"] = lights;
+  const DeviceInfo& info = sim.device_info();
+  j["device"] = {{"name", info.name}, {"platform", info.platform_name}, {"type", info.type},
+                 {"driver", info.driver_version},
+                 {"index", std::to_string(info.platform_index) + "." + std::to_string(info.device_index)}};
+  j["timings"] = {{"totalSeconds", run.total_seconds},
+                  {"voxelizeSeconds", run.voxelize_seconds},
+                  {"simulateSeconds", run.simulate_seconds},
+                  {"cellUpdatesPerSecond", run.cell_updates_per_second}};
+  return j.dump(2) + "\n";
+}
+
+void write_grid_files(const std::filesystem::path& dir, const Scene& scene, const Simulation& sim,
+                      const std::vector<float>& light, const GridRun& run) {
+  const GridSpec& grid = sim.grid();
+  const auto nx = static_cast<std::size_t>(grid.dims.x);
+  const auto ny = static_cast<std::size_t>(grid.dims.y);
+  const auto nz = static_cast<std::size_t>(grid.dims.z);
+  if (light.size() != nx * ny * nz * 3) {
+    throw UsageError("light.npy: " + std::to_string(light.size()) + " values for a grid of " +
+                     std::to_string(nx * ny * nz) + " cells (three per cell expected)");
+  }
+  // grid.json last: a reader that finds it finds the arrays it describes.
+  write_file_atomic(dir / "light.npy", npy_bytes(light, {nz, ny, nx, 3}));
+  write_file_atomic(dir / "solid.npy", npy_bytes(sim.solid(), {nz, ny, nx}));
+  if (sim.params().visibility) {
+    write_file_atomic(dir / "visibility.npy", npy_bytes(sim.download_visibility(), {nz, ny, nx}));
+    write_file_atomic(dir / "nearest.npy", npy_bytes(sim.download_nearest(), {nz, ny, nx}));
+  }
+  write_file_atomic(dir / "grid.json", grid_json(scene, sim, run));
+}
+
+}  // namespace irvol
