@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Reads irvol-bench --json output and checks it against the performance goals of issue 6, one line per goal.
+"""Reads irvol-bench --json output and checks it against irvol's performance goals (docs/performance.md), one line per goal.
 
 Usage: bench/check.py bench.json [--roofline F]
 

@@ -1,6 +1,6 @@
 // irvol-bench: how fast the dynamic irradiance volume runs on an OpenCL device, against the device's own
 // bandwidth (a copy kernel over buffers the size of the light grid) and against CPU peers, in one run.
-// See README.md, "Performance", for what each figure means.
+// See docs/performance.md for what each figure means.
 #include <unistd.h>
 
 #include <algorithm>

@@ -1,4 +1,4 @@
-// The diffusion kernels of METHOD.md section 3, and light injection (section 2).
+// The diffusion kernels of docs/method.md section 3, and light injection (section 2).
 //
 // Variants are chosen at build time:
 //   -DKERNEL_BLUR | -DKERNEL_CONTRIBUTION | -DKERNEL_FINAL   which kernel of section 3

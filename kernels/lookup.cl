@@ -1,4 +1,4 @@
-// Irradiance lookup of METHOD.md section 6: trilinear interpolation of cell-centre light values.
+// Irradiance lookup of docs/method.md section 6: trilinear interpolation of cell-centre light values.
 //
 // Points arrive in grid space (the host applies the inverse of gridToWorld, so this kernel and the C++
 // reference see the same floats); normals arrive as unit grid-space directions, or zero for none.

@@ -1,4 +1,4 @@
-// Convergence measure of METHOD.md section 4: max |B - A| over all cells and channels.
+// Convergence measure of docs/method.md section 4: max |B - A| over all cells and channels.
 #include "grid.clh"
 
 // Each work-group reduces a strided share of the cells in local memory, then folds its maximum into

@@ -1,4 +1,4 @@
-// Voxelization (METHOD.md section 2): one work-item per grid-space triangle marks every cell whose closed
+// Voxelization (docs/method.md section 2): one work-item per grid-space triangle marks every cell whose closed
 // box overlaps it. This is host/src/voxelize/voxelize.cpp operation for operation (same candidate loop, same
 // float operations in the same order), so the two masks agree byte for byte: change both or neither.
 //

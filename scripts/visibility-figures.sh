@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Writes the README's visibility pictures: slices of the light (and of V) with and without the cell
+# Writes the visibility pictures of docs/accuracy.md: slices of the light (and of V) with and without the cell
 # visibility extension, on the built-in corridor and Cornell box. Output: docs/visibility-*.png
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

@@ -41,7 +41,7 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-// The bound for a refusal is 10 s. Under AddressSanitizer the program runs a few times slower, and
+// A refusal must come within 10 s. Under AddressSanitizer the program runs a few times slower, and
 // PoCL's LLVM, inside the same process, is instrumented-malloc heavy: the sanitizer build allows 30 s.
 #ifdef IRVOL_SANITIZED
 constexpr int kCommandTimeoutSeconds = 30;

@@ -408,20 +408,6 @@ void Renderer::upload_visibility(const std::vector<float>& visibility) {
   check_gl("uploading visibility");
 }
 
-void Renderer::upload_light_rgba(const void* data, GLenum type) {
-  State& s = *state_;
-  if (type != GL_FLOAT && type != GL_HALF_FLOAT) throw UsageError("renderer: light must be GL_FLOAT or GL_HALF_FLOAT");
-  if (type == GL_FLOAT) {
-    const auto* v = static_cast<const float*>(data);
-    float peak = 0.0f;
-    for (std::size_t c = 0; c < s.grid.cell_count(); ++c) peak = std::max(peak, luminance(v[4 * c], v[4 * c + 1], v[4 * c + 2]));
-    s.max_luminance = peak;
-  }
-  glBindTexture(GL_TEXTURE_3D, s.light_texture.get());
-  glTexSubImage3D(GL_TEXTURE_3D, 0, 0, 0, 0, s.grid.dims.x, s.grid.dims.y, s.grid.dims.z, GL_RGBA, type, data);
-  check_gl("uploading the light volume");
-}
-
 GLuint Renderer::light_texture() const { return state_->light_texture.get(); }
 const GridSpec& Renderer::grid() const { return state_->grid; }
 GLuint Renderer::result_framebuffer() const { return state_->result_framebuffer.get(); }

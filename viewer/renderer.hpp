@@ -31,7 +31,7 @@ ToneMap parse_tone_map(const std::string& name);
 struct RenderSettings {
   LightingMode lighting = LightingMode::DirectAndVolume;
   bool shadows = true;
-  bool normal_aware = false;        ///< METHOD.md section 6's normal-aware lookup (kernels/lookup.cl)
+  bool normal_aware = false;        ///< docs/method.md section 6's normal-aware lookup (kernels/lookup.cl)
   float normal_offset_cells = 0.5f;
   ToneMap tone_map = ToneMap::Filmic;
   float exposure = 1.5f;
@@ -70,8 +70,6 @@ class Renderer {
   void set_lights(const std::vector<PointLight>& lights);
   /// The host-copy path: three floats per cell (Simulation::download_light()) into the RGBA16F volume texture.
   void upload_light(const std::vector<float>& rgb);
-  /// The same from four values per cell already in the texture's layout: `type` GL_FLOAT or GL_HALF_FLOAT.
-  void upload_light_rgba(const void* data, GLenum type);
   /// V per cell of the visibility extension (Simulation::download_visibility()), for the visibility slice.
   void upload_visibility(const std::vector<float>& visibility);
   /// The RGBA16F 3D texture holding the light (for tests and for an interop path that writes it directly).

@@ -1,4 +1,4 @@
-// Measuring the irradiance volume against the radiosity reference (METHOD.md section 8): the metrics of
+// Measuring the irradiance volume against the radiosity reference (docs/method.md section 8): the metrics of
 // `irvol compare`, and the pictures it draws by casting primary rays into the scene.
 #pragma once
 #include <cstdint>

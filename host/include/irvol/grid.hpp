@@ -1,4 +1,4 @@
-// The grid of METHOD.md section 1: cubic cells, x-fastest storage, gridToWorld matrix.
+// The grid of docs/method.md section 1: cubic cells, x-fastest storage, gridToWorld matrix.
 #pragma once
 #include <cstddef>
 #include <cstdint>

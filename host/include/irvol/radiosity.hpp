@@ -1,5 +1,5 @@
 // Progressive radiosity (shooting, Cohen et al. 1988) on patches of a scene's triangles, lit by its point
-// lights: the reference the irradiance volume is measured against (METHOD.md section 8, `irvol compare`).
+// lights: the reference the irradiance volume is measured against (docs/method.md section 8, `irvol compare`).
 //
 // Estimators, chosen so that every integral that has a closed form uses it and rays only decide visibility:
 // - Direct light: a patch's mean irradiance from a point light of intensity I is the exact area integral of
@@ -93,9 +93,6 @@ class RayCaster {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
-
-/// The k x k sample points of a patch (centroids of its similar sub-triangles), k >= 1.
-std::vector<glm::vec3> patch_sample_points(const Patch& patch, int k);
 
 /// The solid angle of triangle (a, b, c) seen from `point`, in steradians (0 when the point lies in its plane).
 double triangle_solid_angle(const glm::vec3& point, const glm::vec3& a, const glm::vec3& b, const glm::vec3& c);

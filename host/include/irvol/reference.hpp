@@ -1,5 +1,5 @@
 // Plain C++ versions of every kernel, written for clarity, not speed: what tests and benchmarks compare
-// the OpenCL kernels against. They follow METHOD.md to the letter, in the same summation order as the kernels.
+// the OpenCL kernels against. They follow docs/method.md to the letter, in the same summation order as the kernels.
 #pragma once
 #include <array>
 #include <cstdint>
@@ -18,12 +18,12 @@ namespace irvol {
 
 /// One kernel pass: B from A (no injection). Light is one vec3 per cell. With `visibility` (V' per cell, as
 /// stored: half-rounded with half storage) the light of cells with V' < params.visibility_threshold is scaled by V'
-/// (METHOD.md section 5, step 3).
+/// (docs/method.md section 5, step 3).
 void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
                        const std::vector<glm::vec3>& a, std::vector<glm::vec3>& b,
                        const std::vector<float>* visibility = nullptr);
 
-/// METHOD.md section 5, steps 1 and 2, for every cell: near' and V' from A's near and V. `light_cells` as
+/// docs/method.md section 5, steps 1 and 2, for every cell: near' and V' from A's near and V. `light_cells` as
 /// light_cells(). The lights injecting into a cell itself are not applied here: inject() does that (it is
 /// the same result, since distance 0 always wins). V' is returned unrounded.
 void reference_visibility(const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,

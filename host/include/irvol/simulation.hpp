@@ -1,4 +1,4 @@
-// The dynamic irradiance volume on an OpenCL device (METHOD.md sections 2 to 4).
+// The dynamic irradiance volume on an OpenCL device (docs/method.md sections 2 to 4).
 #pragma once
 #include <cstdint>
 #include <memory>
@@ -22,13 +22,13 @@ enum class KernelKind { Blur, Contribution, Final };
 std::string to_string(KernelKind kind);
 KernelKind parse_kernel(const std::string& name);
 
-/// Parameters of an update. `preservation` is f in (0, 1]; the blur kernel does not use it (METHOD.md 3.1).
+/// Parameters of an update. `preservation` is f in (0, 1]; the blur kernel does not use it (docs/method.md section 3, step 1).
 struct SimulationParams {
   KernelKind kernel = KernelKind::Final;
   int neighbours = 26;         ///< 6, 18 or 26
   float preservation = 0.999f; ///< 1 means none
   Storage storage = Storage::Float;
-  /// The cell visibility extension (METHOD.md section 5): light is scaled by V where V < threshold.
+  /// The cell visibility extension (docs/method.md section 5): light is scaled by V where V < threshold.
   bool visibility = false;
   float visibility_threshold = 0.5f;  ///< in [0, 1]; 0 leaves the light unchanged, 1 scales all hidden light
 
@@ -36,7 +36,7 @@ struct SimulationParams {
   void validate() const;
 };
 
-/// Where one light ended up (METHOD.md section 2).
+/// Where one light ended up (docs/method.md section 2).
 struct LightPlacement {
   int light = -1;              ///< index into the light list given
   glm::vec3 position{0.0f};    ///< world position
@@ -60,7 +60,7 @@ struct Injection {
 };
 Injection injection_from(const GridSpec& grid, const std::vector<LightPlacement>& placements);
 
-/// Q of METHOD.md section 5 per light: (i, j, k, 1) for the cell it injects into, (0, 0, 0, 0) when it injects
+/// Q of docs/method.md section 5 per light: (i, j, k, 1) for the cell it injects into, (0, 0, 0, 0) when it injects
 /// nothing and takes no part.
 std::vector<glm::ivec4> light_cells(const std::vector<LightPlacement>& placements);
 
@@ -71,7 +71,7 @@ struct ConvergenceReport {
   bool converged = false;   ///< last_change < tolerance
 };
 
-/// Options of the irradiance lookup (METHOD.md section 6).
+/// Options of the irradiance lookup (docs/method.md section 6).
 struct LookupOptions {
   bool normal_aware = false;  ///< offset along the normal and leave solid/unlit samples out
   float normal_offset_cells = 0.5f;
@@ -100,7 +100,7 @@ class Simulation {
   void set_lights(const std::vector<PointLight>& lights);
   const std::vector<LightPlacement>& light_placements() const;
 
-  /// Zeroes both buffers and injects the current lights into the read buffer (METHOD.md section 2, "Start").
+  /// Zeroes both buffers and injects the current lights into the read buffer (docs/method.md section 2, "Start").
   void reset();
   /// Runs `updates` updates (kernel pass + injection each).
   void step(int updates = 1);
@@ -139,8 +139,6 @@ class Simulation {
   const GridSpec& grid() const;
   const std::vector<std::uint8_t>& solid() const;
   const DeviceInfo& device_info() const;
-  /// Device memory this simulation holds, in bytes.
-  std::uint64_t device_bytes() const;
 
  private:
   struct State;

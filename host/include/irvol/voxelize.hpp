@@ -1,4 +1,4 @@
-// Voxelization (METHOD.md section 2): cells whose box overlaps a triangle become solid.
+// Voxelization (docs/method.md section 2): cells whose box overlaps a triangle become solid.
 #pragma once
 #include <cstdint>
 #include <vector>

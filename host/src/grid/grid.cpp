@@ -1,4 +1,4 @@
-// Grid placement (METHOD.md section 1): cubic cells, padding on every side, the scene centred.
+// Grid placement (docs/method.md section 1): cubic cells, padding on every side, the scene centred.
 //
 // Conventions chosen here:
 // - gridToWorld = translate(origin) * scale(cell_size). world_to_grid and grid_to_world_point use the

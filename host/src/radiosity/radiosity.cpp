@@ -74,7 +74,7 @@ struct SubTriangle {
   bool buried = false;
 };
 
-/// The sub-triangles in patch_sample_points() order.
+/// The k x k similar sub-triangles of a patch, each with its sample point (its centroid).
 std::vector<SubTriangle> sub_triangles(const Patch& patch, int k, float epsilon) {
   std::vector<SubTriangle> subs;
   subs.reserve(static_cast<std::size_t>(k) * static_cast<std::size_t>(k));
@@ -245,13 +245,6 @@ std::int64_t PatchLocator::find(std::int64_t triangle, float u, float v) const {
   j = std::max<std::int64_t>(j, 0);
   const bool inverted = i + j + 1 < n && (su - static_cast<float>(i)) + (sv - static_cast<float>(j)) > 1.0f;
   return first_[triangle] + 2 * n * i - i * i + 2 * j + (inverted ? 1 : 0);
-}
-
-std::vector<glm::vec3> patch_sample_points(const Patch& patch, int k) {
-  if (k < 1) throw UsageError("samples per side " + std::to_string(k) + ": expected 1 or more");
-  std::vector<glm::vec3> points;
-  for (const SubTriangle& sub : sub_triangles(patch, k, 0.0f)) points.push_back(sub.sample);
-  return points;
 }
 
 double triangle_solid_angle(const glm::vec3& point, const glm::vec3& a, const glm::vec3& b, const glm::vec3& c) {

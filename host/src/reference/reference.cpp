@@ -19,12 +19,16 @@ std::size_t index_of(const glm::ivec3& dims, const glm::ivec3& c) {
          static_cast<std::size_t>(dims.x) * (static_cast<std::size_t>(c.y) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(c.z));
 }
 bool any_positive(const glm::vec3& v) { return v.x > 0.0f || v.y > 0.0f || v.z > 0.0f; }
+/// The light a cell of `format` keeps of v.
+glm::vec3 stored(const StorageFormat& format, const glm::vec3& v) {
+  return {format.round(v.x), format.round(v.y), format.round(v.z)};
+}
 }  // namespace
 
 void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
                        const std::vector<glm::vec3>& a, std::vector<glm::vec3>& b, const std::vector<float>* visibility) {
   b.assign(a.size(), glm::vec3(0.0f));
-  const bool half = params.storage == Storage::Half;
+  const StorageFormat format = StorageFormat::of(params.storage);
   for (int k = 0; k < dims.z; ++k) {
     for (int j = 0; j < dims.y; ++j) {
       for (int i = 0; i < dims.x; ++i) {
@@ -73,8 +77,7 @@ void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, c
           const float v = (*visibility)[ci];
           if (v < params.visibility_threshold) result = glm::vec3(result.x * v, result.y * v, result.z * v);
         }
-        if (half) result = glm::vec3(round_to_half(result.x), round_to_half(result.y), round_to_half(result.z));
-        b[ci] = result;
+        b[ci] = stored(format, result);
       }
     }
   }
@@ -203,14 +206,13 @@ ReferenceSimulation::ReferenceSimulation(const GridSpec& grid, std::vector<std::
 
 void ReferenceSimulation::set_params(const SimulationParams& params) {
   params.validate();
-  const bool to_half = params.storage == Storage::Half && params_.storage != Storage::Half;
   const bool visibility_starts = params.visibility && !params_.visibility;
   params_ = params;
   flags_ = cell_flags(grid_.dims, solid_, params_.neighbours);
-  if (to_half) {
-    for (glm::vec3& v : a_) v = glm::vec3(round_to_half(v.x), round_to_half(v.y), round_to_half(v.z));
-    for (float& v : vis_a_) v = round_to_half(v);
-  }
+  // What the new storage keeps of the light and V (rounding is idempotent, and the identity for float).
+  const StorageFormat format = StorageFormat::of(params_.storage);
+  for (glm::vec3& v : a_) v = stored(format, v);
+  for (float& v : vis_a_) v = format.round(v);
   if (visibility_starts) reset_visibility();
 }
 
@@ -222,10 +224,9 @@ void ReferenceSimulation::set_lights(const std::vector<PointLight>& lights) {
 
 void ReferenceSimulation::inject(std::vector<glm::vec3>& target, std::vector<float>& visibility,
                                  std::vector<std::int32_t>& nearest) const {
-  const bool half = params_.storage == Storage::Half;
+  const StorageFormat format = StorageFormat::of(params_.storage);
   for (std::size_t n = 0; n < injection_.cells.size(); ++n) {
-    glm::vec3 color = injection_.colors[n];
-    if (half) color = glm::vec3(round_to_half(color.x), round_to_half(color.y), round_to_half(color.z));
+    const glm::vec3 color = stored(format, injection_.colors[n]);
     const auto cell = static_cast<std::size_t>(injection_.cells[n]);
     target[cell] = color;
     if (params_.visibility) {
@@ -249,11 +250,9 @@ void ReferenceSimulation::reset() {
   a_.assign(grid_.cell_count(), glm::vec3(0.0f));
   b_.assign(grid_.cell_count(), glm::vec3(0.0f));
   reset_visibility();
-  // Only the light is injected at the start; nearest lights start as none (METHOD.md section 5).
+  // Only the light is injected at the start; nearest lights start as none (docs/method.md section 5).
   for (std::size_t n = 0; n < injection_.cells.size(); ++n) {
-    glm::vec3 color = injection_.colors[n];
-    if (params_.storage == Storage::Half) color = glm::vec3(round_to_half(color.x), round_to_half(color.y), round_to_half(color.z));
-    a_[static_cast<std::size_t>(injection_.cells[n])] = color;
+    a_[static_cast<std::size_t>(injection_.cells[n])] = stored(StorageFormat::of(params_.storage), injection_.colors[n]);
   }
   updates_ = 0;
 }
@@ -266,9 +265,8 @@ float ReferenceSimulation::step_measuring_change() {
   if (params_.visibility) {
     reference_visibility(grid_.dims, flags_, light_cells_, vis_a_, near_a_, vis_b_, near_b_);
     // The light is scaled by the V' the cell stores: half-rounded with half storage.
-    if (params_.storage == Storage::Half) {
-      for (float& v : vis_b_) v = round_to_half(v);
-    }
+    const StorageFormat format = StorageFormat::of(params_.storage);
+    for (float& v : vis_b_) v = format.round(v);
     reference_diffuse(params_, grid_.dims, flags_, a_, b_, &vis_b_);
   } else {
     reference_diffuse(params_, grid_.dims, flags_, a_, b_);

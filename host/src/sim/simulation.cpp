@@ -657,8 +657,5 @@ std::string Simulation::variant_description() const {
 const GridSpec& Simulation::grid() const { return state_->grid; }
 const std::vector<std::uint8_t>& Simulation::solid() const { return state_->solid; }
 const DeviceInfo& Simulation::device_info() const { return state_->dev().info; }
-std::uint64_t Simulation::device_bytes() const {
-  return static_cast<std::uint64_t>(memory_needs(state_->grid.dims, state_->params).total);
-}
 
 }  // namespace irvol

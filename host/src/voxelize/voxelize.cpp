@@ -1,4 +1,4 @@
-// Voxelization (METHOD.md section 2): every cell whose closed box overlaps a triangle becomes solid.
+// Voxelization (docs/method.md section 2): every cell whose closed box overlaps a triangle becomes solid.
 //
 // The CPU reference and kernels/voxelize.cl run the same candidate loop and the same float operations in
 // the same order (no FMA contraction on either side), so their masks agree byte for byte. Any change to
