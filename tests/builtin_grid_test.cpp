@@ -1,4 +1,4 @@
-// Built-in scenes and grid fitting (METHOD.md section 1).
+// Built-in scenes and grid fitting (docs/method.md section 1).
 #include <gtest/gtest.h>
 
 #include <algorithm>

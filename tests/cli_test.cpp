@@ -248,5 +248,46 @@ TEST(Cli, KernelBuildFailureShowsTheBuildLog) {
   fs::remove_all(dir);
 }
 
+TEST(Cli, OptionValuesAreCheckedWhenParsedNamingOptionValueAndExpectation) {
+  // Refused while parsing, before any device, scene or output is touched: exit status 1, one message naming
+  // the option, the value given and what it expects (enumerations list their names, numbers their range).
+  const fs::path dir = fresh_dir("parse");
+  const std::string out = " --out " + dir.string();
+  const std::string png = " --out " + (dir / "image.png").string();
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"simulate --kernel 0" + out, "--kernel: unknown kernel '0': expected blur, contribution or final"},
+      {"simulate --storage HALF" + out, "--storage: unknown storage 'HALF': expected float or half"},
+      {"simulate --voxelizer gpu" + out, "--voxelizer: unknown voxelizer 'gpu': expected device or cpu"},
+      {"simulate --resolution 99999999999" + out, "--resolution 99999999999: expected 3 to 16384 cells"},
+      {"simulate --neighbours x" + out, "--neighbours x: expected 6, 18 or 26"},
+      {"simulate --preservation abc" + out, "--preservation abc: expected a value in (0, 1]"},
+      {"simulate --updates 99999999999" + out, "--updates 99999999999: expected 0 or more"},
+      {"simulate --converge 0" + out, "--converge 0: expected a positive tolerance"},
+      {"simulate --light 0,0,0,1,1,1 --light 1,2" + out, "--light '1,2': expected x,y,z,r,g,b"},
+      {"render --lighting sun" + png, "--lighting: unknown lighting 'sun': expected volume, direct or both"},
+      {"render --tone-map x" + png, "--tone-map: unknown tone map 'x': expected filmic, reinhard or clamp"},
+      {"render --slice-content foo" + png, "unknown slice content 'foo': expected light, solid or visibility"},
+      {"render --width abc" + png, "--width abc: expected 1 to 16384 pixels"},
+      {"render --slice w" + png, "--slice 'w': expected x, y or z"},
+      {"compare --camera 1,2" + out, "--camera '1,2': expected six numbers ex,ey,ez,tx,ty,tz"},
+      {"compare --variants final,bogus" + out, "--variants: unknown variant 'bogus'"},
+      {"radiosity --max-shots -1" + out, "--max-shots -1: expected 0 or more"},
+      {"view --updates-per-frame 65 --frames 1", "--updates-per-frame 65: expected 0 to 64"},
+  };
+  for (const auto& [arguments, expected] : cases) {
+    const CommandResult r = run(arguments);
+    EXPECT_EQ(r.exit_code, 1) << arguments << "\n" << r.output;
+    EXPECT_NE(r.output.find("irvol: error: "), std::string::npos) << arguments << "\n" << r.output;
+    EXPECT_NE(r.output.find(expected), std::string::npos) << arguments << "\n" << r.output;
+    EXPECT_EQ(r.output.find("irvol: light"), std::string::npos) << "refused only after some work: " << arguments;
+  }
+  EXPECT_FALSE(fs::exists(dir)) << "a refused option must not create the output directory";
+  // --help lists an enumeration's names.
+  const CommandResult help = run("simulate --help");
+  EXPECT_EQ(help.exit_code, 0) << help.output;
+  EXPECT_NE(help.output.find("{blur,contribution,final}"), std::string::npos) << help.output;
+  EXPECT_NE(help.output.find("{float,half}"), std::string::npos) << help.output;
+}
+
 }  // namespace
 }  // namespace irvol

@@ -1,4 +1,4 @@
-// Every kernel variant on every OpenCL device against the plain C++ reference (METHOD.md sections 2 to 4).
+// Every kernel variant on every OpenCL device against the plain C++ reference (docs/method.md sections 2 to 4).
 //
 // Tolerances: float storage 1e-5 and half storage 2e-3, relative to the largest light value. On a CPU device
 // (PoCL) the kernels and the reference perform the same float operations in the same order, so they agree
@@ -56,7 +56,7 @@ TEST(Kernels, EveryVariantMatchesReferenceOnRandomMasks) {
       test::Lockstep both(device, grid, mask, params, lights);
       Simulation& sim = both.sim;
       ReferenceSimulation& ref = both.ref;
-      // The first update's change is compared too (METHOD.md section 4).
+      // The first update's change is compared too (docs/method.md section 4).
       const float sim_change = sim.step_measuring_change();
       const float ref_change = ref.step_measuring_change();
       EXPECT_NEAR(sim_change, ref_change, tolerance_for(params.storage) * std::max(1.0f, ref_change));

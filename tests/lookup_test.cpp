@@ -1,4 +1,4 @@
-// Irradiance lookup (METHOD.md section 6): analytic answers for the C++ reference, and the OpenCL kernel
+// Irradiance lookup (docs/method.md section 6): analytic answers for the C++ reference, and the OpenCL kernel
 // against the reference on every device (tolerance 1e-5 relative: the same float operations in the same order).
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-// Properties METHOD.md states (sections 3 and 9), checked on every OpenCL device and on the C++ reference.
+// Properties docs/method.md states (sections 3 and 9), checked on every OpenCL device and on the C++ reference.
 #include <gtest/gtest.h>
 
 #include <algorithm>

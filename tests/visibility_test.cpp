@@ -1,4 +1,4 @@
-// The cell visibility extension (METHOD.md section 5) on every OpenCL device: kernels against the C++
+// The cell visibility extension (docs/method.md section 5) on every OpenCL device: kernels against the C++
 // reference (light, V and nearest light), analytic cases, moving lights and the documented limitation.
 //
 // Tolerances as in kernels_test: V and light 1e-5 (float) / 2e-3 (half) relative to the largest value; the
@@ -206,7 +206,7 @@ TEST(Visibility, NearestLightsAndShadowsFollowAMovingLight) {
 }
 
 TEST(Visibility, HiddenNearestLightDarkensACellAFartherLightCouldSee) {
-  // The documented limitation (METHOD.md section 5, thesis 4.3): only the nearest light decides visibility.
+  // The documented limitation (docs/method.md section 5, thesis 4.3): only the nearest light decides visibility.
   // Light 0 sits close behind a plate from cell X; light 1 is farther from X but in plain view. X is dark.
   const GridSpec grid = test::unit_grid({20, 9, 9});
   std::vector<std::uint8_t> mask(grid.cell_count(), 0);

@@ -1,4 +1,4 @@
-// Voxelization (METHOD.md section 2): the overlap test, the CPU reference, the device kernel, the flood fill.
+// Voxelization (docs/method.md section 2): the overlap test, the CPU reference, the device kernel, the flood fill.
 #include <gtest/gtest.h>
 
 #include <algorithm>

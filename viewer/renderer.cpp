@@ -26,13 +26,6 @@ std::string to_string(LightingMode mode) {
   return "both";
 }
 
-LightingMode parse_lighting_mode(const std::string& name) {
-  if (name == "volume") return LightingMode::Volume;
-  if (name == "direct") return LightingMode::Direct;
-  if (name == "both") return LightingMode::DirectAndVolume;
-  throw UsageError("--lighting '" + name + "': expected volume, direct or both");
-}
-
 std::string to_string(ToneMap tone_map) {
   switch (tone_map) {
     case ToneMap::Filmic:
@@ -43,13 +36,6 @@ std::string to_string(ToneMap tone_map) {
       return "clamp";
   }
   return "filmic";
-}
-
-ToneMap parse_tone_map(const std::string& name) {
-  if (name == "filmic") return ToneMap::Filmic;
-  if (name == "reinhard") return ToneMap::Reinhard;
-  if (name == "clamp") return ToneMap::Clamp;
-  throw UsageError("--tone-map '" + name + "': expected filmic, reinhard or clamp");
 }
 
 namespace {

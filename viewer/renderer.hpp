@@ -20,12 +20,10 @@ enum class ToneMap { Filmic, Reinhard, Clamp };
 /// What the debug slice shows.
 enum class SliceContent { Light, Solid, Visibility };
 
-/// "volume", "direct", "both"; the parse functions throw UsageError on other names.
+/// "volume", "direct", "both".
 std::string to_string(LightingMode mode);
-LightingMode parse_lighting_mode(const std::string& name);
 /// "filmic", "reinhard", "clamp".
 std::string to_string(ToneMap tone_map);
-ToneMap parse_tone_map(const std::string& name);
 
 /// Everything that changes how a frame looks; all of it can change between frames.
 struct RenderSettings {

@@ -27,9 +27,12 @@ namespace {
 enum class VariantKind { Blur, Contribution, Preservation, Diagonal, Final, Visibility, Given };
 
 const std::vector<std::pair<std::string, VariantKind>> kVariantNames = {
-    {"blur", VariantKind::Blur},         {"contribution", VariantKind::Contribution},
-    {"preservation", VariantKind::Preservation}, {"diagonal", VariantKind::Diagonal},
-    {"final", VariantKind::Final},       {"visibility", VariantKind::Visibility},
+    {"blur", VariantKind::Blur},
+    {"contribution", VariantKind::Contribution},
+    {"preservation", VariantKind::Preservation},
+    {"diagonal", VariantKind::Diagonal},
+    {"final", VariantKind::Final},
+    {"visibility", VariantKind::Visibility},
     {"given", VariantKind::Given},
 };
 
@@ -189,7 +192,8 @@ int run_compare(const CompareOptions& o) {
   std::ostringstream table;
   table << std::left << std::setw(14) << "variant" << std::setw(14) << "lookup" << std::right << std::setw(9) << "rRMSE"
         << std::setw(13) << "rRMSE unlit" << std::setw(8) << "leak" << std::setw(8) << "corr" << std::setw(11)
-        << "ind rRMSE" << std::setw(10) << "ind corr" << std::setw(9) << "updates" << "\n";
+        << "ind rRMSE" << std::setw(10) << "ind corr" << std::setw(9) << "updates"
+        << "\n";
   for (const Variant& variant : variants) {
     sim.set_params(variant.params);
     sim.reset();
@@ -201,7 +205,8 @@ int run_compare(const CompareOptions& o) {
     for (const bool normal_aware : {false, true}) {
       LookupOptions lookup;
       lookup.normal_aware = normal_aware;
-      const std::vector<glm::vec3> volume = sim.lookup(centres, normal_aware ? normals : std::vector<glm::vec3>{}, lookup);
+      const std::vector<glm::vec3> volume =
+          sim.lookup(centres, normal_aware ? normals : std::vector<glm::vec3>{}, lookup);
       const ComparisonMetrics m = compare_irradiance(areas, reference, volume, unlit);
       // The volume as the indirect term only, as the renderer uses it beside shadow-mapped direct light.
       const ComparisonMetrics as_indirect = compare_irradiance(areas, indirect, volume, unlit);
@@ -231,25 +236,28 @@ int run_compare(const CompareOptions& o) {
     for (std::size_t i = 0, k = 0; i < hits.patch.size(); ++i) {
       if (hits.patch[i] >= 0) volume_pixels[i] = looked_up[k++] * static_cast<float>(picture_metrics.scale);
     }
-    const std::vector<Image> pictures = tone_mapped_pictures(hits, radiosity.patches, {reference_pixels, volume_pixels});
+    const std::vector<Image> pictures =
+        tone_mapped_pictures(hits, radiosity.patches, {reference_pixels, volume_pixels});
     const Image error = error_picture(hits, reference_pixels, volume_pixels);
     write_file_atomic(dir / ("volume-" + variant.name + ".png"), png_bytes(pictures[1]));
     write_file_atomic(dir / ("error-" + variant.name + ".png"), png_bytes(error));
-    write_file_atomic(dir / ("compare-" + variant.name + ".png"), png_bytes(side_by_side({pictures[0], pictures[1], error})));
+    write_file_atomic(dir / ("compare-" + variant.name + ".png"),
+                      png_bytes(side_by_side({pictures[0], pictures[1], error})));
 
     const SimulationParams& p = variant.params;
-    nlohmann::json v = {{"name", variant.name},
-                        {"description", variant.description},
-                        {"kernel", to_string(p.kernel)},
-                        {"neighbours", p.neighbours},
-                        {"preservation", p.preservation},
-                        {"storage", to_string(p.storage)},
-                        {"visibility", p.visibility},
-                        {"updates", run.updates},
-                        {"seconds", report.seconds},
-                        {"lookups", lookups},
-                        {"pictures", {"compare-" + variant.name + ".png", "volume-" + variant.name + ".png",
-                                      "error-" + variant.name + ".png"}}};
+    nlohmann::json v = {
+        {"name", variant.name},
+        {"description", variant.description},
+        {"kernel", to_string(p.kernel)},
+        {"neighbours", p.neighbours},
+        {"preservation", p.preservation},
+        {"storage", to_string(p.storage)},
+        {"visibility", p.visibility},
+        {"updates", run.updates},
+        {"seconds", report.seconds},
+        {"lookups", lookups},
+        {"pictures",
+         {"compare-" + variant.name + ".png", "volume-" + variant.name + ".png", "error-" + variant.name + ".png"}}};
     if (p.visibility) v["visibilityThreshold"] = p.visibility_threshold;
     if (o.simulation.converge > 0.0f) {
       v["converged"] = run.converged;
@@ -269,7 +277,8 @@ int run_compare(const CompareOptions& o) {
       {"radiosity", nlohmann::json::parse(radiosity_file)},
       {"unlitPatches", std::count(unlit.begin(), unlit.end(), true)},
       {"metrics",
-       "scale: area-weighted least-squares fit of the volume to radiosity irradiance; relativeRmse: sqrt(sum A |sV-R|^2 "
+       "scale: area-weighted least-squares fit of the volume to radiosity irradiance; relativeRmse: sqrt(sum A "
+       "|sV-R|^2 "
        "/ sum A |R|^2); unlit: patches without direct light; leakRatio: sum over unlit of A*sV / A*R (1 is right); "
        "correlation: area-weighted Pearson of the channel mean; againstIndirect: the same with radiosity's indirect "
        "irradiance (total - direct) as the reference, the volume taken as the indirect term beside exact direct light"},
@@ -301,8 +310,9 @@ std::function<int()> add_compare_command(CLI::App& app) {
   add_int(*cmd, "--width", options->width, "picture width", 16, 8192, "16 to 8192 pixels")->capture_default_str();
   add_int(*cmd, "--height", options->height, "picture height", 16, 8192, "16 to 8192 pixels")->capture_default_str();
   add_camera_option(*cmd, options->camera, "ex,ey,ez,tx,ty,tz: the pictures' camera (default: the scene's)");
-  add_float(*cmd, "--fov", options->fov, "vertical field of view in degrees (0: the default)",
-            [](float f) { return f >= 0.0f && f < 179.0f; }, "0 to 179");
+  add_float(
+      *cmd, "--fov", options->fov, "vertical field of view in degrees (0: the default)",
+      [](float f) { return f >= 0.0f && f < 179.0f; }, "0 to 179");
   return [options] { return run_compare(*options); };
 }
 

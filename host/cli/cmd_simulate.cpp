@@ -63,7 +63,8 @@ int run_simulate(const SimulateOptions& options) {
 
 std::function<int()> add_simulate_command(CLI::App& app) {
   auto options = std::make_shared<SimulateOptions>();
-  CLI::App* cmd = app.add_subcommand("simulate", "voxelize a scene, diffuse its lights through the grid, write the volume");
+  CLI::App* cmd =
+      app.add_subcommand("simulate", "voxelize a scene, diffuse its lights through the grid, write the volume");
   options->simulation.add_to(*cmd);
   cmd->add_option("--out", options->out, "directory for light.npy, solid.npy and grid.json");
   cmd->add_option("--png", options->png, "write false-colour slices of the light to this PNG");

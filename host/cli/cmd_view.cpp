@@ -68,8 +68,8 @@ int run_view(const ViewCommandOptions& options) {
 
   const viewer::ViewerReport report = viewer::run_viewer(volume_from(std::move(prepared)), config);
   std::ostringstream line;
-  line << std::fixed << std::setprecision(2) << "irvol: viewed " << report.frames << " frames at " << config.width << "x"
-       << config.height << ", " << options.updates_per_frame << " updates/frame: frame " << report.mean_frame_ms
+  line << std::fixed << std::setprecision(2) << "irvol: viewed " << report.frames << " frames at " << config.width
+       << "x" << config.height << ", " << options.updates_per_frame << " updates/frame: frame " << report.mean_frame_ms
        << " ms (simulate " << report.mean_simulate_ms << ", read " << report.mean_read_ms << ", upload "
        << report.mean_upload_ms << ", render " << report.mean_render_ms << ") via " << report.transfer_path
        << ", OpenGL " << report.gl;
@@ -85,8 +85,7 @@ std::function<int()> add_view_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("view", "interactive viewer: the simulation runs continuously in a window");
   options->simulation.add_to(*cmd);
   options->render.add_to(*cmd);
-  add_int(*cmd, "--updates-per-frame", options->updates_per_frame, "updates run each frame (0 to 64)", 0, 64,
-          "0 to 64")
+  add_int(*cmd, "--updates-per-frame", options->updates_per_frame, "updates run each frame (0 to 64)", 0, 64, "0 to 64")
       ->capture_default_str();
   add_int(*cmd, "--frames", options->frames, "render this many frames, then exit (scripted runs)", 0,
           std::numeric_limits<int>::max(), "0 or more (at most 2147483647)");

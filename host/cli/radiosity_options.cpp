@@ -33,12 +33,13 @@ void draw_progress(const RadiosityProgress& p, double tolerance, bool done) {
 }  // namespace
 
 void RadiosityCliOptions::add_to(CLI::App& app) {
-  add_float(app, "--patch-size", solver.patch_size,
-            "longest patch edge in world units (default: 1/12 of the scene's largest extent)",
-            [](float x) { return std::isfinite(x) && x >= 0.0f; }, "a positive length in world units");
-  add_double(app, "--tolerance", solver.tolerance,
-             "stop when the unshot power is below this fraction of the emitted power",
-             [](double x) { return x > 0.0 && x < 1.0; }, "a fraction in (0, 1)")
+  add_float(
+      app, "--patch-size", solver.patch_size,
+      "longest patch edge in world units (default: 1/12 of the scene's largest extent)",
+      [](float x) { return std::isfinite(x) && x >= 0.0f; }, "a positive length in world units");
+  add_double(
+      app, "--tolerance", solver.tolerance, "stop when the unshot power is below this fraction of the emitted power",
+      [](double x) { return x > 0.0 && x < 1.0; }, "a fraction in (0, 1)")
       ->capture_default_str();
   add_int(app, "--max-shots", solver.max_shots, "stop after this many shots", 0, std::numeric_limits<int>::max(),
           "0 or more (at most 2147483647)")

@@ -20,10 +20,14 @@ struct SliceChoice {
 SliceChoice parse_slice(const std::string& text) {
   SliceChoice choice;
   const std::string axis = text.substr(0, text.find(','));
-  if (axis == "x") choice.axis = 0;
-  else if (axis == "y") choice.axis = 1;
-  else if (axis == "z") choice.axis = 2;
-  else throw UsageError("--slice '" + text + "': expected x, y or z, optionally followed by ,CELL");
+  if (axis == "x")
+    choice.axis = 0;
+  else if (axis == "y")
+    choice.axis = 1;
+  else if (axis == "z")
+    choice.axis = 2;
+  else
+    throw UsageError("--slice '" + text + "': expected x, y or z, optionally followed by ,CELL");
   if (text.find(',') != std::string::npos) {
     const std::string cell = text.substr(text.find(',') + 1);
     std::size_t used = 0;
@@ -59,25 +63,30 @@ CLI::Option* add_camera_option(CLI::App& app, std::string& camera, const std::st
 void RenderOptions::add_to(CLI::App& app) {
   viewer::RenderSettings& s = settings;
   add_camera_option(app, camera, "ex,ey,ez,tx,ty,tz: eye and target (default: the scene's framing)");
-  add_float(app, "--fov", fov, "vertical field of view in degrees (default 39.3077 for the Cornell box, else 45)",
-            [](float f) { return f == 0.0f || (f > 0.0f && f < 180.0f); }, "degrees between 0 and 180");
+  add_float(
+      app, "--fov", fov, "vertical field of view in degrees (default 39.3077 for the Cornell box, else 45)",
+      [](float f) { return f == 0.0f || (f > 0.0f && f < 180.0f); }, "degrees between 0 and 180");
   add_int(app, "--width", width, "image width in pixels", 1, kMaxImageSide, "1 to 16384 pixels")->capture_default_str();
   add_int(app, "--height", height, "image height in pixels", 1, kMaxImageSide, "1 to 16384 pixels")
       ->capture_default_str();
-  add_enum(app, "--lighting", s.lighting, "volume (indirect only), direct (shadow-mapped only) or both",
-           names_of({viewer::LightingMode::Volume, viewer::LightingMode::Direct, viewer::LightingMode::DirectAndVolume}),
-           "lighting");
-  app.add_flag_callback("--no-shadows", [&s] { s.shadows = false; }, "direct light without shadow maps");
+  add_enum(
+      app, "--lighting", s.lighting, "volume (indirect only), direct (shadow-mapped only) or both",
+      names_of({viewer::LightingMode::Volume, viewer::LightingMode::Direct, viewer::LightingMode::DirectAndVolume}),
+      "lighting");
+  app.add_flag_callback(
+      "--no-shadows", [&s] { s.shadows = false; }, "direct light without shadow maps");
   app.add_flag("--normal-aware", s.normal_aware, "normal-aware lookup (docs/method.md section 6)");
-  add_float(app, "--normal-offset", s.normal_offset_cells, "normal-aware lookup: offset along the normal, in cells",
-            [](float x) { return x >= 0.0f && x <= 4.0f; }, "0 to 4 cells")
+  add_float(
+      app, "--normal-offset", s.normal_offset_cells, "normal-aware lookup: offset along the normal, in cells",
+      [](float x) { return x >= 0.0f && x <= 4.0f; }, "0 to 4 cells")
       ->capture_default_str();
   add_enum(app, "--tone-map", s.tone_map, "filmic, reinhard or clamp",
            names_of({viewer::ToneMap::Filmic, viewer::ToneMap::Reinhard, viewer::ToneMap::Clamp}), "tone map");
   add_float(app, "--exposure", s.exposure, "multiplies the radiance before tone mapping", positive, "a positive number")
       ->capture_default_str();
-  add_float(app, "--ambient", s.ambient, "irradiance added everywhere, times the base colour",
-            [](float x) { return std::isfinite(x) && x >= 0.0f; }, "0 or more")
+  add_float(
+      app, "--ambient", s.ambient, "irradiance added everywhere, times the base colour",
+      [](float x) { return std::isfinite(x) && x >= 0.0f; }, "0 or more")
       ->capture_default_str();
   add_float(app, "--falloff", s.falloff_fraction,
             "direct light is full within this fraction of the scene's diagonal, inverse-square beyond", positive,
@@ -95,7 +104,8 @@ void RenderOptions::add_to(CLI::App& app) {
         s.slice_cell = choice.cell;
       },
       "X|Y|Z[,CELL]");
-  add_enum(app, "--slice-content", s.slice_content, "what the slice shows: light, solid or visibility (with --visibility)",
+  add_enum(app, "--slice-content", s.slice_content,
+           "what the slice shows: light, solid or visibility (with --visibility)",
            {{"light", viewer::SliceContent::Light},
             {"solid", viewer::SliceContent::Solid},
             {"visibility", viewer::SliceContent::Visibility}},

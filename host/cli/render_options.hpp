@@ -14,8 +14,8 @@ struct RenderOptions {
   /// "ex,ey,ez,tx,ty,tz" (checked when parsed); empty: the scene's default framing. Kept as text because the
   /// viewer builds a camera from eye and target only through viewer::camera_from_text.
   std::string camera;
-  float fov = 0.0f;         ///< vertical, degrees, in (0, 180); 0: the default (the Cornell box's published 39.3077)
-  int width = 512;          ///< 1 to 16384 pixels
+  float fov = 0.0f;  ///< vertical, degrees, in (0, 180); 0: the default (the Cornell box's published 39.3077)
+  int width = 512;   ///< 1 to 16384 pixels
   int height = 512;
   /// --lighting, --no-shadows, --normal-aware, --normal-offset, --tone-map, --exposure, --ambient, --falloff,
   /// --show-solid, --show-lights, --slice and --slice-content.

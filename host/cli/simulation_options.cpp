@@ -50,8 +50,8 @@ glm::ivec3 parse_grid(const std::string& text) {
   const auto v = parse_numbers(text, 3, "--grid", "NX,NY,NZ (whole numbers from 3 to 16384)");
   glm::ivec3 dims;
   for (int a = 0; a < 3; ++a) {
-    if (v[static_cast<std::size_t>(a)] != std::floor(v[static_cast<std::size_t>(a)]) || v[static_cast<std::size_t>(a)] < 3 ||
-        v[static_cast<std::size_t>(a)] > kMaxCellsPerAxis) {
+    if (v[static_cast<std::size_t>(a)] != std::floor(v[static_cast<std::size_t>(a)]) ||
+        v[static_cast<std::size_t>(a)] < 3 || v[static_cast<std::size_t>(a)] > kMaxCellsPerAxis) {
       throw UsageError("--grid '" + text + "': each size must be a whole number from 3 to 16384");
     }
     dims[a] = static_cast<int>(v[static_cast<std::size_t>(a)]);
@@ -72,21 +72,22 @@ PointLight parse_light(const std::string& text, std::size_t index) {
   return light;
 }
 
-/// Half storage clamps every value to 65504 (kernels/grid.clh); says so once when a light cell starts above it.
+/// Half storage clamps every value to its largest value, 65504; says so once when a light cell starts above it.
 void note_half_clamping(const PreparedSimulation& prepared) {
-  constexpr float kHalfMax = 65504.0f;
+  const float largest = StorageFormat::of(Storage::Half).largest_value;
   const Injection injection = injection_from(prepared.grid, prepared.simulation->light_placements());
   float brightest = 0.0f;
   std::size_t over = 0;
   for (const glm::vec3& c : injection.colors) {
     const float m = std::max({c.x, c.y, c.z});
-    if (m > kHalfMax) ++over;
+    if (m > largest) ++over;
     brightest = std::max(brightest, m);
   }
   if (over == 0) return;
   std::cerr << "irvol: note: " << over << (over == 1 ? " light cell has" : " light cells have")
-            << " a colour channel above 65504 (the brightest " << brightest
-            << "), the largest half-precision value; --storage half clamps it to 65504 (--storage float keeps it)\n";
+            << " a colour channel above " << largest << " (the brightest " << brightest
+            << "), the largest half-precision value; --storage half clamps it to " << largest
+            << " (--storage float keeps it)\n";
 }
 
 double seconds_since(std::chrono::steady_clock::time_point t) {
@@ -98,8 +99,9 @@ double seconds_since(std::chrono::steady_clock::time_point t) {
 std::string to_string(Voxelizer voxelizer) { return voxelizer == Voxelizer::Cpu ? "cpu" : "device"; }
 
 void add_light_option(CLI::App& app, std::vector<PointLight>& lights) {
-  add_converted_list<PointLight>(app, "--light", lights, "x,y,z,r,g,b: a point light (replaces the scene's; repeatable)",
-                                 parse_light, "X,Y,Z,R,G,B");
+  add_converted_list<PointLight>(app, "--light", lights,
+                                 "x,y,z,r,g,b: a point light (replaces the scene's; repeatable)", parse_light,
+                                 "X,Y,Z,R,G,B");
 }
 
 void SimulationOptions::add_to(CLI::App& app) {
@@ -126,20 +128,23 @@ void SimulationOptions::add_to(CLI::App& app) {
       },
       "INT")
       ->capture_default_str();
-  add_float(app, "--preservation", params.preservation, "light preservation factor f in (0, 1]; 1 means none",
-            [](float f) { return f > 0.0f && f <= 1.0f; }, "a value in (0, 1]")
+  add_float(
+      app, "--preservation", params.preservation, "light preservation factor f in (0, 1]; 1 means none",
+      [](float f) { return f > 0.0f && f <= 1.0f; }, "a value in (0, 1]")
       ->capture_default_str();
   add_enum(app, "--storage", params.storage, "float or half", names_of({Storage::Float, Storage::Half}), "storage");
   add_int(app, "--updates", updates, "updates to run (the maximum, with --converge)", 0,
           std::numeric_limits<int>::max(), "0 or more (at most 2147483647)")
       ->capture_default_str();
-  add_float(app, "--converge", converge, "stop once max |B - A| of an update falls below this tolerance",
-            [](float t) { return t == -1.0f || (t > 0.0f && std::isfinite(t)); }, "a positive tolerance");
+  add_float(
+      app, "--converge", converge, "stop once max |B - A| of an update falls below this tolerance",
+      [](float t) { return t == -1.0f || (t > 0.0f && std::isfinite(t)); }, "a positive tolerance");
   app.add_flag("--visibility", params.visibility,
                "the cell visibility extension: less light behind occluders (docs/method.md section 5)");
-  add_float(app, "--visibility-threshold", params.visibility_threshold,
-            "scale the light of cells whose visibility is below this, in [0, 1]",
-            [](float t) { return t >= 0.0f && t <= 1.0f; }, "a value in [0, 1]")
+  add_float(
+      app, "--visibility-threshold", params.visibility_threshold,
+      "scale the light of cells whose visibility is below this, in [0, 1]",
+      [](float t) { return t >= 0.0f && t <= 1.0f; }, "a value in [0, 1]")
       ->capture_default_str();
   add_light_option(app, lights);
   device.add_to(app);
@@ -147,7 +152,7 @@ void SimulationOptions::add_to(CLI::App& app) {
 
 void SimulationOptions::note_ignored() const {
   if (params.kernel == KernelKind::Blur && params.preservation != 1.0f) {
-    std::cerr << "irvol: note: the blur kernel has no preservation factor (docs/method.md 3.1); --preservation is "
+    std::cerr << "irvol: note: the blur kernel has no preservation factor (docs/method.md section 3, step 1); --preservation is "
                  "ignored\n";
   }
 }
@@ -218,8 +223,8 @@ std::string summary_line(const PreparedSimulation& prepared, const SimulationOpt
   std::ostringstream summary;
   summary << "irvol: " << prepared.scene.name << " on " << prepared.simulation->device_info().name << ": grid "
           << grid.dims.x << "x" << grid.dims.y << "x" << grid.dims.z << ", " << report.convergence.updates
-          << " updates (" << to_string(params.kernel) << ", " << params.neighbours << " neighbours, f="
-          << params.preservation << ", " << to_string(params.storage);
+          << " updates (" << to_string(params.kernel) << ", " << params.neighbours
+          << " neighbours, f=" << params.preservation << ", " << to_string(params.storage);
   if (params.visibility) summary << ", visibility T=" << params.visibility_threshold;
   if (o.converge > 0.0f) {
     summary << (report.convergence.converged ? ", converged" : ", not converged") << " at change "

@@ -23,14 +23,14 @@ std::string to_string(Voxelizer voxelizer);
 /// when parsed (a bad value is a parse error naming the option and what it expects).
 struct SimulationOptions {
   std::string scene = "builtin:cornell";
-  int resolution = 64;                ///< 3 to 16384; ignored when `grid` is set
-  std::optional<glm::ivec3> grid;     ///< --grid NX,NY,NZ: the exact size, 3 to 16384 each
+  int resolution = 64;             ///< 3 to 16384; ignored when `grid` is set
+  std::optional<glm::ivec3> grid;  ///< --grid NX,NY,NZ: the exact size, 3 to 16384 each
   bool fill_interior = false;
   Voxelizer voxelizer = Voxelizer::Device;
-  SimulationParams params;            ///< --kernel, --neighbours, --preservation, --storage, --visibility[-threshold]
-  int updates = 600;                  ///< 0 or more; the maximum, with --converge
-  float converge = -1.0f;             ///< a positive tolerance, or -1: run exactly `updates`
-  std::vector<PointLight> lights;     ///< --light x,y,z,r,g,b (named "light 0", "light 1", ...): replace the scene's
+  SimulationParams params;         ///< --kernel, --neighbours, --preservation, --storage, --visibility[-threshold]
+  int updates = 600;               ///< 0 or more; the maximum, with --converge
+  float converge = -1.0f;          ///< a positive tolerance, or -1: run exactly `updates`
+  std::vector<PointLight> lights;  ///< --light x,y,z,r,g,b (named "light 0", "light 1", ...): replace the scene's
   DeviceFlags device;
 
   /// Registers the options (and the SCENE positional) on a subcommand.

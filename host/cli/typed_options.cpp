@@ -35,7 +35,8 @@ CLI::Option* add_parsed(CLI::App& app, const std::string& name, const std::strin
 
 CLI::Option* add_int(CLI::App& app, const std::string& name, int& target, const std::string& help, int lo, int hi,
                      const std::string& expected) {
-  return add_checked<int>(app, name, target, help, [lo, hi](int v) { return v >= lo && v <= hi; }, expected, "INT");
+  return add_checked<int>(
+      app, name, target, help, [lo, hi](int v) { return v >= lo && v <= hi; }, expected, "INT");
 }
 
 CLI::Option* add_float(CLI::App& app, const std::string& name, float& target, const std::string& help,

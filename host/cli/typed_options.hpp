@@ -46,8 +46,8 @@ CLI::Option* add_converted(CLI::App& app, const std::string& name, T& target, co
 /// Adds NAME, repeatable: each text given is converted when parsed by convert(text, index), index counting
 /// from 0 in the order given, and `target` holds the values in that order.
 template <class T>
-CLI::Option* add_converted_list(CLI::App& app, const std::string& name, std::vector<T>& target,
-                                const std::string& help, std::function<T(const std::string&, std::size_t)> convert,
+CLI::Option* add_converted_list(CLI::App& app, const std::string& name, std::vector<T>& target, const std::string& help,
+                                std::function<T(const std::string&, std::size_t)> convert,
                                 const std::string& type_name) {
   auto callback = [&target, convert](const CLI::results_t& results) {
     std::vector<T> values;
@@ -114,8 +114,10 @@ CLI::Option* add_enum(CLI::App& app, const std::string& name, E& target, const s
   for (const auto& n : names) {
     if (n.second == target) default_name = n.first;
   }
-  return app.add_option(name, target, help)->type_name("TEXT")->transform(named_values(names, what))->default_str(
-      default_name);
+  return app.add_option(name, target, help)
+      ->type_name("TEXT")
+      ->transform(named_values(names, what))
+      ->default_str(default_name);
 }
 
 }  // namespace irvol::cli

@@ -19,7 +19,7 @@ struct GridRun {
   int max_updates = 0;               ///< with a tolerance: the most updates allowed
   double total_seconds = 0.0;        ///< the whole run up to the writing of the files
   double voxelize_seconds = 0.0;
-  double simulate_seconds = 0.0;     ///< the updates, device queue drained
+  double simulate_seconds = 0.0;  ///< the updates, device queue drained
   double cell_updates_per_second = 0.0;
 };
 

@@ -16,9 +16,8 @@ namespace irvol {
 /// How light is stored per cell: float RGB (16 bytes, padded) or half RGB (8 bytes, padded).
 enum class Storage { Float, Half };
 
-/// "float", "half"; parse_storage throws UsageError on other names.
+/// "float", "half".
 std::string to_string(Storage storage);
-Storage parse_storage(const std::string& name);
 
 /// The float value half storage keeps of x: clamped to +-65504, rounded to nearest even half.
 float round_to_half(float x);

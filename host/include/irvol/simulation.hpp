@@ -18,9 +18,8 @@ namespace irvol {
 /// Which kernel of docs/method.md section 3 an update runs.
 enum class KernelKind { Blur, Contribution, Final };
 
-/// "blur", "contribution", "final"; parse_kernel throws UsageError on other names.
+/// "blur", "contribution", "final".
 std::string to_string(KernelKind kind);
-KernelKind parse_kernel(const std::string& name);
 
 /// Parameters of an update. `preservation` is f in (0, 1]; the blur kernel does not use it (docs/method.md section 3, step 1).
 struct SimulationParams {

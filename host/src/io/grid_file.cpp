@@ -26,7 +26,8 @@ std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& 
   j["dims"] = ivec_json(grid.dims);
   nlohmann::json rows = nlohmann::json::array();
   for (int r = 0; r < 4; ++r) {
-    rows.push_back({grid.grid_to_world[0][r], grid.grid_to_world[1][r], grid.grid_to_world[2][r], grid.grid_to_world[3][r]});
+    rows.push_back(
+        {grid.grid_to_world[0][r], grid.grid_to_world[1][r], grid.grid_to_world[2][r], grid.grid_to_world[3][r]});
   }
   j["gridToWorld"] = rows;
   j["cellSize"] = grid.cell_size;
@@ -42,8 +43,10 @@ std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& 
   if (params.visibility) j["visibilityThreshold"] = params.visibility_threshold;
   j["updates"] = run.convergence.updates;
   if (run.tolerance > 0.0f) {
-    j["convergence"] = {{"tolerance", run.tolerance}, {"maxUpdates", run.max_updates},
-                        {"converged", run.convergence.converged}, {"lastChange", run.convergence.last_change}};
+    j["convergence"] = {{"tolerance", run.tolerance},
+                        {"maxUpdates", run.max_updates},
+                        {"converged", run.convergence.converged},
+                        {"lastChange", run.convergence.last_change}};
   }
   nlohmann::json lights = nlohmann::json::array();
   for (const LightPlacement& p : sim.light_placements()) {
@@ -51,15 +54,20 @@ std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& 
       throw UsageError("grid.json: the simulation places light " + std::to_string(p.light) + " but " + scene.name +
                        " has " + std::to_string(scene.lights.size()) + " lights");
     }
-    nlohmann::json l = {{"index", p.light}, {"name", scene.lights[static_cast<std::size_t>(p.light)].name},
-                        {"position", vec_json(p.position)}, {"color", vec_json(p.color)}, {"injected", p.injected}};
+    nlohmann::json l = {{"index", p.light},
+                        {"name", scene.lights[static_cast<std::size_t>(p.light)].name},
+                        {"position", vec_json(p.position)},
+                        {"color", vec_json(p.color)},
+                        {"injected", p.injected}};
     l["cell"] = p.injected ? ivec_json(p.cell) : nlohmann::json(nullptr);
     if (!p.note.empty()) l["note"] = p.note;
     lights.push_back(l);
   }
   j["lights"] = lights;
   const DeviceInfo& info = sim.device_info();
-  j["device"] = {{"name", info.name}, {"platform", info.platform_name}, {"type", info.type},
+  j["device"] = {{"name", info.name},
+                 {"platform", info.platform_name},
+                 {"type", info.type},
                  {"driver", info.driver_version},
                  {"index", std::to_string(info.platform_index) + "." + std::to_string(info.device_index)}};
   j["timings"] = {{"totalSeconds", run.total_seconds},

@@ -28,7 +28,8 @@ std::string patches_csv(const RadiositySolution& s) {
     csv << p;
     for (const glm::vec3& v : {patch.exposed_centre, patch.normal}) csv << ',' << v.x << ',' << v.y << ',' << v.z;
     csv << ',' << patch.exposed_area;
-    for (const glm::vec3& v : {patch.albedo, s.irradiance[p], s.direct[p]}) csv << ',' << v.x << ',' << v.y << ',' << v.z;
+    for (const glm::vec3& v : {patch.albedo, s.irradiance[p], s.direct[p]})
+      csv << ',' << v.x << ',' << v.y << ',' << v.z;
     csv << '\n';
   }
   return csv.str();

@@ -11,12 +11,6 @@ namespace irvol {
 
 std::string to_string(Storage storage) { return storage == Storage::Half ? "half" : "float"; }
 
-Storage parse_storage(const std::string& name) {
-  if (name == "float") return Storage::Float;
-  if (name == "half") return Storage::Half;
-  throw UsageError("unknown storage '" + name + "': expected float or half");
-}
-
 float round_to_half(float x) {
   if (std::isnan(x)) return x;
   const float half_max = 65504.0f;

@@ -26,13 +26,6 @@ std::string to_string(KernelKind kind) {
   return "unknown";
 }
 
-KernelKind parse_kernel(const std::string& name) {
-  if (name == "blur") return KernelKind::Blur;
-  if (name == "contribution") return KernelKind::Contribution;
-  if (name == "final") return KernelKind::Final;
-  throw UsageError("unknown kernel '" + name + "': expected blur, contribution or final");
-}
-
 void SimulationParams::validate() const {
   if (neighbours != 6 && neighbours != 18 && neighbours != 26) {
     throw UsageError("neighbours " + std::to_string(neighbours) + ": expected 6, 18 or 26");
