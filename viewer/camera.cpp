@@ -61,31 +61,12 @@ Camera default_camera(const Scene& scene, float fov_y_degrees) {
   return camera;
 }
 
-Camera camera_from_text(const std::string& text, const Scene& scene, float fov_y_degrees) {
-  std::vector<float> values;
-  std::stringstream in(text);
-  std::string item;
-  while (std::getline(in, item, ',')) {
-    std::size_t used = 0;
-    float v = 0.0f;
-    try {
-      v = std::stof(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (item.empty() || used != item.size() || !std::isfinite(v)) {
-      throw UsageError("--camera '" + text + "': '" + item + "' is not a finite number; expected ex,ey,ez,tx,ty,tz");
-    }
-    values.push_back(v);
-  }
-  if (values.size() != 6 || text.back() == ',') {
-    throw UsageError("--camera '" + text + "': expected six numbers ex,ey,ez,tx,ty,tz (eye and target)");
-  }
+Camera camera_looking_at(const EyeAndTarget& placement, const Scene& scene, float fov_y_degrees) {
   Camera camera = default_camera(scene, fov_y_degrees);
-  camera.eye = {values[0], values[1], values[2]};
-  camera.target = {values[3], values[4], values[5]};
+  camera.eye = placement.eye;
+  camera.target = placement.target;
   const glm::vec3 direction = camera.target - camera.eye;
-  if (glm::length(direction) <= 0.0f) throw UsageError("--camera '" + text + "': eye and target are the same point");
+  if (glm::length(direction) <= 0.0f) throw UsageError("the camera's eye and target are the same point");
   const glm::vec3 forward = glm::normalize(direction);
   camera.up = std::fabs(forward.y) > 0.999f ? glm::vec3(0.0f, 0.0f, 1.0f) : glm::vec3(0.0f, 1.0f, 0.0f);
   fit_clip_planes(camera, scene);

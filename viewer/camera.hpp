@@ -29,8 +29,14 @@ struct Camera {
 /// bounding sphere in the field of view. Clip planes follow the scene's size.
 Camera default_camera(const Scene& scene, float fov_y_degrees = 0.0f);
 
-/// Moves the camera's eye and target to "ex,ey,ez,tx,ty,tz" (throws UsageError on anything else) and picks an
-/// up vector not parallel to the view direction; the clip planes are refitted to `scene`.
-Camera camera_from_text(const std::string& text, const Scene& scene, float fov_y_degrees);
+/// Where a camera stands and what it looks at.
+struct EyeAndTarget {
+  glm::vec3 eye{0.0f};
+  glm::vec3 target{0.0f, 0.0f, 1.0f};
+};
+
+/// The default camera of `scene` moved to `placement`, with an up vector not parallel to the view direction and
+/// the clip planes refitted to the scene. Throws UsageError when eye and target are the same point.
+Camera camera_looking_at(const EyeAndTarget& placement, const Scene& scene, float fov_y_degrees);
 
 }  // namespace irvol::viewer

@@ -71,7 +71,7 @@ struct CompareOptions {
   std::string out;
   int width = 384;
   int height = 384;
-  std::string camera;
+  std::optional<viewer::EyeAndTarget> camera;
   float fov = 0.0f;
 };
 
@@ -152,7 +152,7 @@ int run_compare(const CompareOptions& o) {
   const Scene& scene = prepared.scene;
   if (scene.lights.empty()) throw UsageError(scene.name + " has no point lights to compare (--light x,y,z,r,g,b)");
   const viewer::Camera view =
-      o.camera.empty() ? viewer::default_camera(scene, o.fov) : viewer::camera_from_text(o.camera, scene, o.fov);
+      o.camera ? viewer::camera_looking_at(*o.camera, scene, o.fov) : viewer::default_camera(scene, o.fov);
 
   const RadiositySolution radiosity = solve_radiosity(scene, o.radiosity.options());
   std::cerr << "irvol: " << radiosity_summary(radiosity) << "\n";

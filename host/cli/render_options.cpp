@@ -1,6 +1,8 @@
 #include "render_options.hpp"
 
 #include <cmath>
+#include <sstream>
+#include <vector>
 
 #include "irvol/error.hpp"
 #include "typed_options.hpp"
@@ -49,13 +51,36 @@ bool positive(float x) { return std::isfinite(x) && x > 0.0f; }
 
 }  // namespace
 
-CLI::Option* add_camera_option(CLI::App& app, std::string& camera, const std::string& help) {
-  return add_converted<std::string>(
-      app, "--camera", camera, help,
-      [](const std::string& text) {
-        // The numbers and their count; the scene only sets the clip planes, the field of view nothing checked.
-        viewer::camera_from_text(text, Scene{}, 0.0f);
-        return text;
+CLI::Option* add_camera_option(CLI::App& app, std::optional<viewer::EyeAndTarget>& camera, const std::string& help) {
+  return add_parsed(
+      app, "--camera", help,
+      [&camera](const std::string& text) {
+        std::vector<float> values;
+        std::stringstream in(text);
+        std::string item;
+        while (std::getline(in, item, ',')) {
+          std::size_t used = 0;
+          float v = 0.0f;
+          try {
+            v = std::stof(item, &used);
+          } catch (const std::exception&) {
+            used = 0;
+          }
+          if (item.empty() || used != item.size() || !std::isfinite(v)) {
+            throw UsageError("--camera '" + text + "': '" + item + "' is not a finite number; expected ex,ey,ez,tx,ty,tz");
+          }
+          values.push_back(v);
+        }
+        if (values.size() != 6 || text.back() == ',') {
+          throw UsageError("--camera '" + text + "': expected six numbers ex,ey,ez,tx,ty,tz (eye and target)");
+        }
+        viewer::EyeAndTarget placement;
+        placement.eye = {values[0], values[1], values[2]};
+        placement.target = {values[3], values[4], values[5]};
+        if (placement.eye == placement.target) {
+          throw UsageError("--camera '" + text + "': eye and target are the same point");
+        }
+        camera = placement;
       },
       "EX,EY,EZ,TX,TY,TZ");
 }
@@ -113,7 +138,7 @@ void RenderOptions::add_to(CLI::App& app) {
 }
 
 viewer::Camera RenderOptions::camera_for(const Scene& scene) const {
-  return camera.empty() ? viewer::default_camera(scene, fov) : viewer::camera_from_text(camera, scene, fov);
+  return camera ? viewer::camera_looking_at(*camera, scene, fov) : viewer::default_camera(scene, fov);
 }
 
 }  // namespace irvol::cli

@@ -1,5 +1,6 @@
 // The options `irvol render` and `irvol view` share: camera, image size, lighting, tone map, debug views.
 #pragma once
+#include <optional>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -11,9 +12,8 @@ namespace irvol::cli {
 
 /// Camera and render settings, each typed and checked when parsed.
 struct RenderOptions {
-  /// "ex,ey,ez,tx,ty,tz" (checked when parsed); empty: the scene's default framing. Kept as text because the
-  /// viewer builds a camera from eye and target only through viewer::camera_from_text.
-  std::string camera;
+  /// --camera ex,ey,ez,tx,ty,tz; none: the scene's default framing.
+  std::optional<viewer::EyeAndTarget> camera;
   float fov = 0.0f;  ///< vertical, degrees, in (0, 180); 0: the default (the Cornell box's published 39.3077)
   int width = 512;   ///< 1 to 16384 pixels
   int height = 512;
@@ -28,6 +28,6 @@ struct RenderOptions {
 };
 
 /// Adds --camera ("ex,ey,ez,tx,ty,tz", checked when parsed) into `camera`.
-CLI::Option* add_camera_option(CLI::App& app, std::string& camera, const std::string& help);
+CLI::Option* add_camera_option(CLI::App& app, std::optional<viewer::EyeAndTarget>& camera, const std::string& help);
 
 }  // namespace irvol::cli
