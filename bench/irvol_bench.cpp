@@ -233,7 +233,7 @@ int run(const Options& o) {
   const int big = o.large ? 512 : 256;
   const int repetitions = o.quick ? 3 : 5;
   // The ratio sweeps (light counts, sizes, OpenCL against the peer) take the median of more rounds: their
-  // goals have margins of 5 to 20 %, and one round of 10 updates at 128^3 lasts 15 ms on this machine.
+  // goals have margins of 5 to 20 %, and one round lasts milliseconds.
   const int ratio_rounds = 4 * repetitions + 1;
 
   std::vector<int> sizes = o.quick ? std::vector<int>{64, 128, 256} : std::vector<int>{32, 64, 128, 256};
@@ -345,8 +345,7 @@ int run(const Options& o) {
   sweep.clear();
 
   // Cost per cell across grid sizes, float and half, timed like the light-count sweep in interleaved rounds:
-  // the main sweep's rows run seconds to minutes apart, and on a shared machine that alone moved their ratios
-  // by 20 %.
+  // the main sweep's rows run seconds to minutes apart, and a shared machine's speed drifts in that time.
   struct SweepCase {
     int size;
     Storage storage;

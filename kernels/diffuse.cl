@@ -110,7 +110,7 @@ __attribute__((always_inline)) inline void update_run(__global const light_t* a,
   // Bit n of a lane is set when neighbour n's value in that lane is positive: lane-wise operations only, one
   // bit mask per channel; a neighbour is lit when any of its three channels has the bit. max(v, 0) is
   // positive exactly when the neighbour is open and the channel positive, as update_cell tests. (Counting per
-  // neighbour instead needs shuffles across lanes: final/26 at 128^3 took 1.6x as long.)
+  // neighbour instead needs shuffles across lanes, which are slow.)
   int16 lit_bits = (int16)(0);
 #endif
 #pragma unroll
@@ -163,8 +163,8 @@ __attribute__((always_inline)) inline void update_run(__global const light_t* a,
 }
 
 // first_plane: the first plane of this launch (a core's slab of the update; 0 for the whole grid). An argument
-// rather than a global offset: PoCL specializes kernels launched without an offset, and the offset variant of
-// final/26 took 1.16x as long.
+// rather than a global offset: PoCL specializes kernels launched without an offset, and the slowest slab sets
+// the update's time.
 __kernel void diffuse(__global const light_t* a, __global light_t* b, __global const uchar* flags, int nx, int ny,
                       int nz, int pitch, long plane, int first_plane, float preservation VISIBILITY_PARAMS) {
   const int i0 = get_global_id(0) * CELLS_PER_RUN;

@@ -13,8 +13,8 @@
 // - Buried samples: a sample whose rays (along the normal and four tilted ones) mostly meet the backs of
 //   triangles lies inside closed geometry (the floor under a wall). It is left out: the patch's exposed area
 //   is its area times the share of samples kept, and it receives and shoots through the kept samples only.
-//   Without this, the part of a patch under a wall absorbs light that it then cannot shoot: in the closed
-//   builtin:corridor absorbed plus unshot power came to 90.9 % of the emitted; with it, 96.8 % (measured).
+//   Without this, the part of a patch under a wall absorbs light that it then cannot shoot, and a closed
+//   scene no longer balances the power it emits (docs/accuracy.md).
 // - Partial visibility: one ray per sub-triangle of the receiver; where they disagree, each sub-triangle's
 //   exact form factor (or solid angle, for a light) counts only where its ray arrives.
 // Surfaces are one-sided, as glTF's front faces: the normal follows the counter-clockwise winding.

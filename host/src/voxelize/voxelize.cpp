@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "cl/device_impl.hpp"
+#include "cl/typed_kernel.hpp"
 #include "irvol/device.hpp"
 #include "irvol/error.hpp"
 
@@ -259,26 +260,23 @@ std::vector<std::uint8_t> voxelize_on_device(Device& device, const Scene& scene,
   impl.check_allocation("voxelizing: the " + size + " solid mask", mask_bytes, mask_bytes + triangle_bytes);
   impl.check_allocation("voxelizing: the " + std::to_string(triangle_count) + " grid-space triangles", triangle_bytes,
                         mask_bytes + triangle_bytes);
-  try {
+  const std::string context =
+      "voxelizing " + std::to_string(triangle_count) + " triangles into a " + size + " grid";
+  return with_device_errors(context.c_str(), [&] {
     DeviceBuffer<glm::vec3> triangle_buffer(impl, triangles.size(), CL_MEM_READ_ONLY);
     DeviceBuffer<std::uint8_t> solid_buffer(impl, cells);
     triangle_buffer.write(impl.queue, triangles);
     solid_buffer.fill(impl.queue, 0);
 
     cl::Program program = impl.program("voxelize.cl", "");
-    cl::Kernel kernel(program, "voxelize");
-    kernel.setArg(0, triangle_buffer.get());
-    kernel.setArg(1, static_cast<cl_ulong>(triangle_count));
-    kernel.setArg(2, static_cast<cl_int>(grid.dims.x));
-    kernel.setArg(3, static_cast<cl_int>(grid.dims.y));
-    kernel.setArg(4, static_cast<cl_int>(grid.dims.z));
-    kernel.setArg(5, solid_buffer.get());
+    // The arguments of kernels/voxelize.cl's voxelize, in order.
+    TypedKernel<cl::Buffer, cl_ulong, cl_int, cl_int, cl_int, cl::Buffer> kernel(program, "voxelize");
+    kernel.bind(triangle_buffer.get(), static_cast<cl_ulong>(triangle_count), grid.dims.x, grid.dims.y, grid.dims.z,
+                solid_buffer.get());
     // Exact global size, implementation-chosen work-group size: valid without non-uniform work-groups.
-    impl.enqueue(kernel, cl::NDRange(triangle_count), cl::NullRange);
+    impl.enqueue(kernel.get(), cl::NDRange(triangle_count), cl::NullRange);
     return solid_buffer.read(impl.queue);
-  } catch (const cl::Error& e) {
-    rethrow_cl_error(e, "voxelizing " + std::to_string(triangle_count) + " triangles into a " + size + " grid");
-  }
+  });
 }
 
 void fill_interior(std::vector<std::uint8_t>& solid, const glm::ivec3& dims) {
