@@ -9,9 +9,9 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <random>
 #include <string>
-#include <memory>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -90,8 +90,10 @@ std::vector<PointLight> random_lights(const BenchScene& s, int count) {
     const std::size_t c = cell(rng);
     if (s.solid[c]) continue;
     const int i = static_cast<int>(c % static_cast<std::size_t>(s.grid.dims.x));
-    const int j = static_cast<int>((c / static_cast<std::size_t>(s.grid.dims.x)) % static_cast<std::size_t>(s.grid.dims.y));
-    const int k = static_cast<int>(c / (static_cast<std::size_t>(s.grid.dims.x) * static_cast<std::size_t>(s.grid.dims.y)));
+    const int j =
+        static_cast<int>((c / static_cast<std::size_t>(s.grid.dims.x)) % static_cast<std::size_t>(s.grid.dims.y));
+    const int k =
+        static_cast<int>(c / (static_cast<std::size_t>(s.grid.dims.x) * static_cast<std::size_t>(s.grid.dims.y)));
     PointLight l;
     l.position = s.grid.grid_to_world_point(glm::vec3(i, j, k) + glm::vec3(0.5f));
     l.color = glm::vec3(1.0f);
@@ -151,8 +153,8 @@ Timing time_simulation(Simulation& sim, int updates, int repetitions, CopyMeter&
 
 /// `rounds` rounds of one timed run of each simulation (`updates[i]` updates for simulation i), so that a machine
 /// getting busier or quieter shows in all of them alike; each simulation's medians.
-std::vector<Timing> time_interleaved(const std::vector<std::unique_ptr<Simulation>>& sims, const std::vector<int>& updates,
-                                     int rounds, CopyMeter& copy) {
+std::vector<Timing> time_interleaved(const std::vector<std::unique_ptr<Simulation>>& sims,
+                                     const std::vector<int>& updates, int rounds, CopyMeter& copy) {
   std::vector<std::vector<double>> wall(sims.size()), device(sims.size()), copies(sims.size());
   for (int round = 0; round < rounds; ++round) {
     for (std::size_t i = 0; i < sims.size(); ++i) {
@@ -226,9 +228,9 @@ nlohmann::json result_json(const SimulationParams& p, const glm::ivec3& dims, in
 }
 
 int run(const Options& o) {
-  Device device = Device::open(o.platform >= 0 || o.device >= 0 ? DeviceSelection{o.platform, o.device}
-                                                                : env::device_selection(),
-                               env::device_options());
+  Device device =
+      Device::open(o.platform >= 0 || o.device >= 0 ? DeviceSelection{o.platform, o.device} : env::device_selection(),
+                   env::device_options());
   const DeviceInfo& info = device.info();
   const int big = o.large ? 512 : 256;
   const int repetitions = o.quick ? 3 : 5;
@@ -284,14 +286,16 @@ int run(const Options& o) {
 
   std::printf("device: %s (%s, driver %s, %u compute units)\n", info.name.c_str(), info.platform_name.c_str(),
               info.driver_version.c_str(), info.compute_units);
-  std::printf("copy bandwidth (%d^3 float4 buffers): %.2f GB/s at the start; each row's roofline divides by the\n"
-              "copy runs interleaved with its own repetitions (the copy GB/s column)\n\n",
-              big, copy.median_all() / 1e9);
-  std::printf("%-13s %3s %-5s %-3s %9s %12s %12s %9s %8s %8s %9s %6s\n", "kernel", "nb", "store", "vis", "grid", "ms/update",
-              "device ms", "Mcell/s", "B/cell", "copy GB/s", "roofline", "slabs");
+  std::printf(
+      "copy bandwidth (%d^3 float4 buffers): %.2f GB/s at the start; each row's roofline divides by the\n"
+      "copy runs interleaved with its own repetitions (the copy GB/s column)\n\n",
+      big, copy.median_all() / 1e9);
+  std::printf("%-13s %3s %-5s %-3s %9s %12s %12s %9s %8s %8s %9s %6s\n", "kernel", "nb", "store", "vis", "grid",
+              "ms/update", "device ms", "Mcell/s", "B/cell", "copy GB/s", "roofline", "slabs");
   for (const Case& c : cases) {
-    progress.step(to_string(c.params.kernel) + " " + std::to_string(c.params.neighbours) + " " + to_string(c.params.storage) +
-                  (c.params.visibility ? " visibility " : " ") + std::to_string(c.size) + "^3");
+    progress.step(to_string(c.params.kernel) + " " + std::to_string(c.params.neighbours) + " " +
+                  to_string(c.params.storage) + (c.params.visibility ? " visibility " : " ") + std::to_string(c.size) +
+                  "^3");
     const BenchScene& s = scene_of(c.size);
     Simulation::check_fits(device, s.grid, c.params);
     Simulation sim(device, s.grid, s.solid, c.params);
@@ -303,11 +307,12 @@ int run(const Options& o) {
         result_json(c.params, s.grid.dims, static_cast<int>(s.lights.size()), updates, t, sim.update_slabs());
     r["variant"] = sim.variant_description();
     results.push_back(r);
-    std::printf("%-13s %3d %-5s %-3s %6d^3 %12.3f %12.3f %9.1f %8.0f %9.2f %9.3f %6d\n", to_string(c.params.kernel).c_str(),
-                c.params.neighbours, to_string(c.params.storage).c_str(), c.params.visibility ? "yes" : "no", c.size,
-                t.wall_seconds_per_update * 1e3, t.device_seconds_per_update * 1e3,
-                r["cell_updates_per_s"].get<double>() / 1e6, r["bytes_per_cell_update"].get<double>(),
-                t.copy_bytes_per_second / 1e9, r["roofline_fraction"].get<double>(), sim.update_slabs());
+    std::printf("%-13s %3d %-5s %-3s %6d^3 %12.3f %12.3f %9.1f %8.0f %9.2f %9.3f %6d\n",
+                to_string(c.params.kernel).c_str(), c.params.neighbours, to_string(c.params.storage).c_str(),
+                c.params.visibility ? "yes" : "no", c.size, t.wall_seconds_per_update * 1e3,
+                t.device_seconds_per_update * 1e3, r["cell_updates_per_s"].get<double>() / 1e6,
+                r["bytes_per_cell_update"].get<double>(), t.copy_bytes_per_second / 1e9,
+                r["roofline_fraction"].get<double>(), sim.update_slabs());
     std::printf("    %s\n", sim.variant_description().c_str());
   }
 
@@ -376,8 +381,8 @@ int run(const Options& o) {
     const BenchScene& s = scene_of(size_cases[i].size);
     SimulationParams p = sweep_params;
     p.storage = size_cases[i].storage;
-    nlohmann::json r = result_json(p, s.grid.dims, static_cast<int>(s.lights.size()), size_updates[i], t,
-                                   sweep[i]->update_slabs());
+    nlohmann::json r =
+        result_json(p, s.grid.dims, static_cast<int>(s.lights.size()), size_updates[i], t, sweep[i]->update_slabs());
     const double rate = r["cell_updates_per_s"].get<double>();
     if (p.storage == Storage::Float) {
       fastest = std::max(fastest, rate);
@@ -385,8 +390,8 @@ int run(const Options& o) {
     }
     size_sweep.push_back(r);
     std::printf("  %4d^3 %-5s: %8.3f ms/update, %7.1f M cell updates/s, %.3f ns per cell update, %d slab(s)\n",
-                size_cases[i].size, to_string(p.storage).c_str(), t.wall_seconds_per_update * 1e3, rate / 1e6, 1e9 / rate,
-                sweep[i]->update_slabs());
+                size_cases[i].size, to_string(p.storage).c_str(), t.wall_seconds_per_update * 1e3, rate / 1e6,
+                1e9 / rate, sweep[i]->update_slabs());
   }
   if (slowest > 0.0) std::printf("  float spread (fastest / slowest): %.2fx\n", fastest / slowest);
   sweep.clear();
@@ -417,9 +422,14 @@ int run(const Options& o) {
       }
       const double frame = median(frame_times);
       const double cells = static_cast<double>(dims.x) * dims.y * dims.z;
-      thesis.push_back({{"grid", {dims.x, dims.y, dims.z}}, {"storage", to_string(storage)}, {"kernel", "contribution"},
-                        {"neighbours", 6}, {"updates_per_frame", 9}, {"cell_updates_per_frame", cells * 9},
-                        {"frame_seconds", frame}, {"frames_per_second", 1.0 / frame}});
+      thesis.push_back({{"grid", {dims.x, dims.y, dims.z}},
+                        {"storage", to_string(storage)},
+                        {"kernel", "contribution"},
+                        {"neighbours", 6},
+                        {"updates_per_frame", 9},
+                        {"cell_updates_per_frame", cells * 9},
+                        {"frame_seconds", frame},
+                        {"frames_per_second", 1.0 / frame}});
       std::printf("  %dx%dx%d %-5s: %8.2f ms/frame, %7.1f frames/s (%.0f cell updates/frame)\n", dims.x, dims.y, dims.z,
                   to_string(storage).c_str(), frame * 1e3, 1.0 / frame, cells * 9);
     }
@@ -460,7 +470,8 @@ int run(const Options& o) {
         for (int i = 0; i < s.grid.dims.x; ++i) {
           const std::size_t c = 3 * (static_cast<std::size_t>(i) +
                                      static_cast<std::size_t>(s.grid.dims.x) *
-                                         (static_cast<std::size_t>(j) + static_cast<std::size_t>(s.grid.dims.y) * static_cast<std::size_t>(k)));
+                                         (static_cast<std::size_t>(j) +
+                                          static_cast<std::size_t>(s.grid.dims.y) * static_cast<std::size_t>(k)));
           const glm::vec3 got = check.light(i, j, k);
           for (int ch = 0; ch < 3; ++ch) {
             largest = std::max(largest, std::abs(want[c + static_cast<std::size_t>(ch)]));
@@ -471,8 +482,10 @@ int run(const Options& o) {
     }
     const float peer_error = largest > 0.0f ? difference / largest : difference;
     if (peer_error > 1e-5f) {
-      std::fprintf(stderr, "irvol-bench: the OpenMP peer differs from the C++ reference at %d^3 by %g of the largest "
-                           "value (tolerance 1e-5): its timings compare against wrong work\n", size, peer_error);
+      std::fprintf(stderr,
+                   "irvol-bench: the OpenMP peer differs from the C++ reference at %d^3 by %g of the largest "
+                   "value (tolerance 1e-5): its timings compare against wrong work\n",
+                   size, peer_error);
     }
     OpenMpPeer peer(s.grid.dims, s.solid, p.preservation);
     for (const LightPlacement& l : placements) {
@@ -495,17 +508,26 @@ int run(const Options& o) {
     }
     const double opencl = median(opencl_times);
     const double cells = static_cast<double>(size) * size * size;
-    references.push_back({{"name", "plain C++ reference"}, {"grid", {size, size, size}}, {"threads", 1},
-                          {"seconds_per_update", median(ref_times)}, {"cell_updates_per_s", cells / median(ref_times)},
-                          {"opencl_seconds_per_update", opencl}, {"opencl_speedup", median(ref_times) / opencl}});
-    references.push_back({{"name", "OpenMP C++"}, {"grid", {size, size, size}}, {"threads", peer.threads()},
-                          {"seconds_per_update", median(peer_times)}, {"cell_updates_per_s", cells / median(peer_times)},
-                          {"opencl_seconds_per_update", opencl}, {"opencl_speedup", median(peer_times) / opencl},
+    references.push_back({{"name", "plain C++ reference"},
+                          {"grid", {size, size, size}},
+                          {"threads", 1},
+                          {"seconds_per_update", median(ref_times)},
+                          {"cell_updates_per_s", cells / median(ref_times)},
+                          {"opencl_seconds_per_update", opencl},
+                          {"opencl_speedup", median(ref_times) / opencl}});
+    references.push_back({{"name", "OpenMP C++"},
+                          {"grid", {size, size, size}},
+                          {"threads", peer.threads()},
+                          {"seconds_per_update", median(peer_times)},
+                          {"cell_updates_per_s", cells / median(peer_times)},
+                          {"opencl_seconds_per_update", opencl},
+                          {"opencl_speedup", median(peer_times) / opencl},
                           {"max_relative_difference_to_reference", peer_error}});
-    std::printf("  %3d^3: reference %9.3f ms, OpenMP (%d threads) %8.3f ms, OpenCL %8.3f ms: %.2fx the reference, "
-                "%.2fx OpenMP (the peer's light within %.1g of the reference's)\n",
-                size, median(ref_times) * 1e3, peer.threads(), median(peer_times) * 1e3, opencl * 1e3,
-                median(ref_times) / opencl, median(peer_times) / opencl, static_cast<double>(peer_error));
+    std::printf(
+        "  %3d^3: reference %9.3f ms, OpenMP (%d threads) %8.3f ms, OpenCL %8.3f ms: %.2fx the reference, "
+        "%.2fx OpenMP (the peer's light within %.1g of the reference's)\n",
+        size, median(ref_times) * 1e3, peer.threads(), median(peer_times) * 1e3, opencl * 1e3,
+        median(ref_times) / opencl, median(peer_times) / opencl, static_cast<double>(peer_error));
   }
 
   // Voxelization of a large generated mesh into 256^3, on the CPU and with OpenCL.

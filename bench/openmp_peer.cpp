@@ -8,14 +8,18 @@ namespace irvol::bench {
 
 OpenMpPeer::OpenMpPeer(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid, float preservation)
     : dims_(dims), px_(dims.x + 2), py_(dims.y + 2), pz_(dims.z + 2), preservation_(preservation) {
-  const std::size_t padded = static_cast<std::size_t>(px_) * static_cast<std::size_t>(py_) * static_cast<std::size_t>(pz_);
+  const std::size_t padded =
+      static_cast<std::size_t>(px_) * static_cast<std::size_t>(py_) * static_cast<std::size_t>(pz_);
   a_.assign(padded * 4, 0.0f);
   b_.assign(padded * 4, 0.0f);
   std::vector<std::uint8_t> open(padded, 0);  // the halo is solid
   for (int k = 0; k < dims.z; ++k)
     for (int j = 0; j < dims.y; ++j)
       for (int i = 0; i < dims.x; ++i) {
-        const std::size_t src = static_cast<std::size_t>(i) + static_cast<std::size_t>(dims.x) * (static_cast<std::size_t>(j) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(k));
+        const std::size_t src =
+            static_cast<std::size_t>(i) +
+            static_cast<std::size_t>(dims.x) *
+                (static_cast<std::size_t>(j) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(k));
         open[index(i, j, k)] = solid[src] ? 0 : 1;
       }
   // f / count(c) once per voxelization, negated for solid cells (their light is stored negated, so that a
@@ -26,7 +30,10 @@ OpenMpPeer::OpenMpPeer(const glm::ivec3& dims, const std::vector<std::uint8_t>& 
     for (int j = 0; j < dims.y; ++j)
       for (int i = 0; i < dims.x; ++i) {
         const std::size_t c = index(i, j, k);
-        const std::size_t offsets[6] = {c - 1, c + 1, c - static_cast<std::size_t>(px_), c + static_cast<std::size_t>(px_),
+        const std::size_t offsets[6] = {c - 1,
+                                        c + 1,
+                                        c - static_cast<std::size_t>(px_),
+                                        c + static_cast<std::size_t>(px_),
                                         c - static_cast<std::size_t>(px_) * static_cast<std::size_t>(py_),
                                         c + static_cast<std::size_t>(px_) * static_cast<std::size_t>(py_)};
         int count = 0;

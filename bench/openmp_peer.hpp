@@ -26,7 +26,8 @@ class OpenMpPeer {
  private:
   std::size_t index(int i, int j, int k) const {
     return static_cast<std::size_t>(i + 1) +
-           static_cast<std::size_t>(px_) * (static_cast<std::size_t>(j + 1) + static_cast<std::size_t>(py_) * static_cast<std::size_t>(k + 1));
+           static_cast<std::size_t>(px_) *
+               (static_cast<std::size_t>(j + 1) + static_cast<std::size_t>(py_) * static_cast<std::size_t>(k + 1));
   }
   glm::ivec3 dims_;
   int px_, py_, pz_;

@@ -58,7 +58,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     for (int a = 0; a < 3; ++a) check(std::isfinite(p[a]) && std::fabs(p[a]) <= 1e30f);
   }
   for (const irvol::PointLight& light : scene.lights) {
-    for (int a = 0; a < 3; ++a) check(std::isfinite(light.position[a]) && std::isfinite(light.color[a]) && light.color[a] >= 0.0f);
+    for (int a = 0; a < 3; ++a)
+      check(std::isfinite(light.position[a]) && std::isfinite(light.color[a]) && light.color[a] >= 0.0f);
   }
   if (scene.triangle_count() == 0) return 0;
   irvol::GridSpec grid;
@@ -76,7 +77,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const std::vector<irvol::LightPlacement> placements = irvol::place_lights(grid, solid, scene.lights);
   check(placements.size() == scene.lights.size());
   for (const irvol::LightPlacement& p : placements) {
-    if (p.injected) check(grid.inside(p.cell.x, p.cell.y, p.cell.z) && !solid[grid.index(p.cell.x, p.cell.y, p.cell.z)]);
+    if (p.injected)
+      check(grid.inside(p.cell.x, p.cell.y, p.cell.z) && !solid[grid.index(p.cell.x, p.cell.y, p.cell.z)]);
   }
   return 0;
 }

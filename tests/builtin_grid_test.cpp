@@ -108,8 +108,12 @@ TEST(BuiltinScenes, CornellBoxMatchesThePublishedData) {
     const std::string& material = scene.materials[scene.triangle_material[t]].name;
     for (int c = 0; c < 3; ++c) {
       const glm::vec3 p = scene.positions[scene.indices[3 * t + static_cast<std::size_t>(c)]];
-      if (material == "red") { EXPECT_GE(p.x, 549.6f); }
-      if (material == "green") { EXPECT_EQ(p.x, 0.0f); }
+      if (material == "red") {
+        EXPECT_GE(p.x, 549.6f);
+      }
+      if (material == "green") {
+        EXPECT_EQ(p.x, 0.0f);
+      }
     }
     red += material == "red";
     green += material == "green";
@@ -170,7 +174,9 @@ TEST(FitGrid, CornellAtResolution64) {
   // gridToWorld is translate(origin) * scale(cell_size).
   for (int column = 0; column < 3; ++column) {
     for (int row = 0; row < 4; ++row) {
-      if (row != column) { EXPECT_EQ(grid.grid_to_world[column][row], 0.0f) << column << "," << row; }
+      if (row != column) {
+        EXPECT_EQ(grid.grid_to_world[column][row], 0.0f) << column << "," << row;
+      }
     }
   }
   EXPECT_EQ(grid.grid_to_world[3][3], 1.0f);
@@ -188,7 +194,9 @@ TEST(FitGrid, EveryAxisCanBeTheLongest) {
       EXPECT_EQ(grid.dims[longest], 40);
       for (int a = 0; a < 3; ++a) {
         const int inner = static_cast<int>(std::ceil(extent[a] / (7.0f / static_cast<float>(40 - 2 * padding))));
-        if (a != longest) { EXPECT_EQ(grid.dims[a], inner + 2 * padding) << "axis " << a; }
+        if (a != longest) {
+          EXPECT_EQ(grid.dims[a], inner + 2 * padding) << "axis " << a;
+        }
       }
       expect_fits(grid, bounds, padding);
     }
@@ -286,8 +294,8 @@ TEST(GridSpec, WorldAndGridPointsRoundTrip) {
   GridSpec rotated;
   rotated.dims = {4, 4, 4};
   rotated.cell_size = 2.0f;
-  rotated.grid_to_world = glm::mat4(glm::vec4(0, 0, -2, 0), glm::vec4(0, 2, 0, 0), glm::vec4(2, 0, 0, 0),
-                                    glm::vec4(10, 20, 30, 1));
+  rotated.grid_to_world =
+      glm::mat4(glm::vec4(0, 0, -2, 0), glm::vec4(0, 2, 0, 0), glm::vec4(2, 0, 0, 0), glm::vec4(10, 20, 30, 1));
   const glm::vec3 w = rotated.grid_to_world_point({1.0f, 2.0f, 3.0f});
   expect_vec3_eq(w, {16.0f, 24.0f, 28.0f});
   const glm::vec3 back = rotated.world_to_grid(w);

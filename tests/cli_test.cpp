@@ -64,17 +64,16 @@ TEST(Cli, SimulateBothBuiltinScenesWritesFilesNumpyLoads) {
                                 " --png " + (dir / "slices.png").string());
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_NE(r.output.find("cell updates/s"), std::string::npos) << r.output;
-    const std::string check =
-        "/usr/bin/python3 -c \"import json, numpy; d='" + dir.string() +
-        "'; g=json.load(open(d+'/grid.json')); nx,ny,nz=g['dims']; L=numpy.load(d+'/light.npy'); "
-        "S=numpy.load(d+'/solid.npy'); "
-        "assert L.dtype==numpy.float32 and L.shape==(nz,ny,nx,3), L.shape; "
-        "assert S.dtype==numpy.uint8 and S.shape==(nz,ny,nx); assert S.sum()==g['solidCells']; "
-        "assert len(g['gridToWorld'])==4 and all(len(r)==4 for r in g['gridToWorld']); "
-        "assert g['updates']==40 and g['kernel']=='final'; "
-        "lit=[l for l in g['lights'] if l['injected']]; assert lit; i,j,k=lit[0]['cell']; "
-        "assert L[k,j,i].max()>0 and numpy.isfinite(L).all(); "
-        "assert g['timings']['cellUpdatesPerSecond']>0\"";
+    const std::string check = "/usr/bin/python3 -c \"import json, numpy; d='" + dir.string() +
+                              "'; g=json.load(open(d+'/grid.json')); nx,ny,nz=g['dims']; L=numpy.load(d+'/light.npy'); "
+                              "S=numpy.load(d+'/solid.npy'); "
+                              "assert L.dtype==numpy.float32 and L.shape==(nz,ny,nx,3), L.shape; "
+                              "assert S.dtype==numpy.uint8 and S.shape==(nz,ny,nx); assert S.sum()==g['solidCells']; "
+                              "assert len(g['gridToWorld'])==4 and all(len(r)==4 for r in g['gridToWorld']); "
+                              "assert g['updates']==40 and g['kernel']=='final'; "
+                              "lit=[l for l in g['lights'] if l['injected']]; assert lit; i,j,k=lit[0]['cell']; "
+                              "assert L[k,j,i].max()>0 and numpy.isfinite(L).all(); "
+                              "assert g['timings']['cellUpdatesPerSecond']>0\"";
     EXPECT_EQ(std::system(check.c_str()), 0) << "numpy could not load or check the output in " << dir;
     std::ifstream png(dir / "slices.png", std::ios::binary);
     char signature[8] = {};
@@ -88,8 +87,9 @@ TEST(Cli, SimulateWithVisibilityWritesVisibilityAndNearest) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";
   const fs::path dir = fresh_dir("visibility");
-  const CommandResult r = run("simulate builtin:corridor --resolution 24 --updates 60 --visibility --visibility-threshold 0.7 --out " +
-                              dir.string());
+  const CommandResult r =
+      run("simulate builtin:corridor --resolution 24 --updates 60 --visibility --visibility-threshold 0.7 --out " +
+          dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const std::string check =
       "/usr/bin/python3 -c \"import json, numpy; d='" + dir.string() +
@@ -114,15 +114,17 @@ TEST(Cli, SimulateEqualsTheReferenceForEachKernel) {
     SimulationParams params;
   };
   std::vector<Case> cases;
-  for (const auto& [name, kind] : {std::pair{"blur", KernelKind::Blur}, std::pair{"contribution", KernelKind::Contribution},
-                                   std::pair{"final", KernelKind::Final}}) {
+  for (const auto& [name, kind] :
+       {std::pair{"blur", KernelKind::Blur}, std::pair{"contribution", KernelKind::Contribution},
+        std::pair{"final", KernelKind::Final}}) {
     SimulationParams p;
     p.kernel = kind;
     p.neighbours = kind == KernelKind::Blur ? 6 : 18;
     p.preservation = kind == KernelKind::Blur ? 1.0f : 0.95f;
     p.storage = kind == KernelKind::Final ? Storage::Half : Storage::Float;
     cases.push_back({std::string("--kernel ") + name + " --neighbours " + std::to_string(p.neighbours) +
-                         " --preservation " + (kind == KernelKind::Blur ? "1" : "0.95") + " --storage " + to_string(p.storage),
+                         " --preservation " + (kind == KernelKind::Blur ? "1" : "0.95") + " --storage " +
+                         to_string(p.storage),
                      p});
   }
   SimulationParams visibility = cases.back().params;
@@ -131,7 +133,8 @@ TEST(Cli, SimulateEqualsTheReferenceForEachKernel) {
   cases.push_back({cases.back().options + " --visibility --visibility-threshold 0.6", visibility});
   for (const Case& c : cases) {
     const fs::path dir = fresh_dir("ref");
-    const CommandResult r = run("simulate builtin:corridor --resolution 20 --updates 30 " + c.options + " --out " + dir.string());
+    const CommandResult r =
+        run("simulate builtin:corridor --resolution 20 --updates 30 " + c.options + " --out " + dir.string());
     ASSERT_EQ(r.exit_code, 0) << r.output;
     std::string header;
     const auto got = read_npy_float(dir / "light.npy", header);
@@ -222,7 +225,8 @@ TEST(Cli, DeviceFailuresDuringARunNameTheCall) {
       {"IRVOL_INJECT_FAULT=enqueue:40:-4", "CL_MEM_OBJECT_ALLOCATION_FAILURE"},
   };
   for (const auto& [environment, expected] : cases) {
-    const CommandResult r = run("simulate --resolution 16 --updates 100 --visibility --out " + dir.string(), environment);
+    const CommandResult r =
+        run("simulate --resolution 16 --updates 100 --visibility --out " + dir.string(), environment);
     EXPECT_EQ(r.exit_code, 1) << environment << "\n" << r.output;
     EXPECT_NE(r.output.find(expected), std::string::npos) << environment << "\n" << r.output;
     EXPECT_FALSE(fs::exists(dir / "light.npy")) << "nothing may be written after a failure";

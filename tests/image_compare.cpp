@@ -18,8 +18,8 @@ Image read_png(const std::filesystem::path& path) {
   Image image;
   if (bytes.empty()) return image;
   int width = 0, height = 0, channels = 0;
-  unsigned char* pixels = stbi_load_from_memory(reinterpret_cast<const stbi_uc*>(bytes.data()), static_cast<int>(bytes.size()),
-                                                &width, &height, &channels, 3);
+  unsigned char* pixels = stbi_load_from_memory(reinterpret_cast<const stbi_uc*>(bytes.data()),
+                                                static_cast<int>(bytes.size()), &width, &height, &channels, 3);
   if (pixels == nullptr) return image;
   image.width = width;
   image.height = height;

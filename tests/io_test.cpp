@@ -54,9 +54,7 @@ TEST(Npy, OneDimensionalShapeHasTrailingComma) {
   EXPECT_NE(u8.find("'descr': '|u1'"), std::string::npos);
 }
 
-TEST(Npy, ShapeMismatchIsAnError) {
-  EXPECT_THROW(npy_bytes(std::vector<float>{1.0f, 2.0f}, {3}), IoError);
-}
+TEST(Npy, ShapeMismatchIsAnError) { EXPECT_THROW(npy_bytes(std::vector<float>{1.0f, 2.0f}, {3}), IoError); }
 
 TEST(Png, EncodesWithSignatureAndRejectsBadSizes) {
   Image image;

@@ -2,8 +2,9 @@
 //
 // Tolerances: float storage 1e-5 and half storage 2e-3, relative to the largest light value. On a CPU device
 // (PoCL) the kernels and the reference perform the same float operations in the same order, so they agree
-// exactly, except that the kernels flush light below 2^-126 to zero (-cl-denorms-are-zero); GPUs may divide with a few ulps of error (OpenCL allows 2.5 ulp), and with half storage such an
-// error can flip one rounding to the neighbouring half (2^-11 relative).
+// exactly, except that the kernels flush light below 2^-126 to zero (-cl-denorms-are-zero); GPUs may divide with a few
+// ulps of error (OpenCL allows 2.5 ulp), and with half storage such an error can flip one rounding to the neighbouring
+// half (2^-11 relative).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -173,7 +174,8 @@ TEST(Kernels, PerCoreSlabsGiveTheWholeDeviceResult) {
       }
     }
   }
-  if (split_devices == 0) GTEST_SKIP() << "no device splits an update between cores (no CPU device of 2+ compute units)";
+  if (split_devices == 0)
+    GTEST_SKIP() << "no device splits an update between cores (no CPU device of 2+ compute units)";
 }
 
 TEST(Kernels, MovingLightsMatchReference) {
@@ -237,7 +239,8 @@ TEST(Kernels, LightPlacementFollowsMethod) {
   outside.position = glm::vec3(7.0f, 1.0f, 1.0f);
   PointLight not_finite;
   not_finite.position = glm::vec3(NAN, 1.0f, 1.0f);
-  const auto placements = place_lights(grid, mask, {in_solid, outside, not_finite, test::light_at_cell({0, 0, 0}, {1, 0, 0})});
+  const auto placements =
+      place_lights(grid, mask, {in_solid, outside, not_finite, test::light_at_cell({0, 0, 0}, {1, 0, 0})});
   ASSERT_EQ(placements.size(), 4u);
   EXPECT_TRUE(placements[0].injected);
   EXPECT_EQ(placements[0].cell, glm::ivec3(3, 2, 2));
@@ -258,9 +261,10 @@ TEST(Kernels, LightPlacementFollowsMethod) {
 TEST(Kernels, InjectionSumsLightsSharingACell) {
   GridSpec grid = test::unit_grid({4, 4, 4});
   std::vector<std::uint8_t> mask(grid.cell_count(), 0);
-  const auto placements = place_lights(
-      grid, mask, {test::light_at_cell({1, 1, 1}, {1, 2, 3}), test::light_at_cell({1, 1, 1}, {0.5f, 0.5f, 0.5f}),
-                   test::light_at_cell({3, 0, 0}, {4, 0, 0})});
+  const auto placements =
+      place_lights(grid, mask,
+                   {test::light_at_cell({1, 1, 1}, {1, 2, 3}), test::light_at_cell({1, 1, 1}, {0.5f, 0.5f, 0.5f}),
+                    test::light_at_cell({3, 0, 0}, {4, 0, 0})});
   const Injection inj = injection_from(grid, placements);
   ASSERT_EQ(inj.cells.size(), 2u);
   EXPECT_EQ(inj.cells[0], 3);  // sorted by cell index: (3,0,0) first
@@ -271,11 +275,11 @@ TEST(Kernels, InjectionSumsLightsSharingACell) {
 
 TEST(Kernels, HalfRoundingIsNearestEven) {
   EXPECT_EQ(round_to_half(1.0f), 1.0f);
-  EXPECT_EQ(round_to_half(1.0f + 1.0f / 4096.0f), 1.0f);                    // below half an ulp (2^-11)
-  EXPECT_EQ(round_to_half(1.0f + 1.0f / 2048.0f), 1.0f);                    // tie: to even
-  EXPECT_EQ(round_to_half(1.0f + 3.0f / 2048.0f), 1.0f + 2.0f / 1024.0f);   // tie: to even (up)
-  EXPECT_EQ(round_to_half(1e6f), 65504.0f);                                 // clamped, never infinite
-  EXPECT_EQ(round_to_half(std::ldexp(1.0f, -24)), std::ldexp(1.0f, -24));   // smallest subnormal
+  EXPECT_EQ(round_to_half(1.0f + 1.0f / 4096.0f), 1.0f);                   // below half an ulp (2^-11)
+  EXPECT_EQ(round_to_half(1.0f + 1.0f / 2048.0f), 1.0f);                   // tie: to even
+  EXPECT_EQ(round_to_half(1.0f + 3.0f / 2048.0f), 1.0f + 2.0f / 1024.0f);  // tie: to even (up)
+  EXPECT_EQ(round_to_half(1e6f), 65504.0f);                                // clamped, never infinite
+  EXPECT_EQ(round_to_half(std::ldexp(1.0f, -24)), std::ldexp(1.0f, -24));  // smallest subnormal
   EXPECT_EQ(round_to_half(std::ldexp(1.0f, -26)), 0.0f);
   EXPECT_EQ(round_to_half(0.1f), 0.0999755859375f);
 }

@@ -62,8 +62,8 @@ TEST(Lookup, NormalAwareLookupDoesNotLightAThinWallFromBothSides) {
   LookupOptions aware;
   aware.normal_aware = true;
   const auto smart = reference_lookup(grid.dims, flags, light, points, normals, aware);
-  EXPECT_GT(plain[0].x, 0.4f);   // the plain lookup bleeds light through the wall
-  EXPECT_EQ(smart[0].x, 0.0f);   // the normal-aware one does not
+  EXPECT_GT(plain[0].x, 0.4f);  // the plain lookup bleeds light through the wall
+  EXPECT_EQ(smart[0].x, 0.0f);  // the normal-aware one does not
   EXPECT_NEAR(smart[1].x, 1.0f, 1e-6f);
 }
 
@@ -90,7 +90,8 @@ TEST(Lookup, DeviceMatchesReferenceAtRandomPoints) {
   GridSpec grid = test::unit_grid({9, 7, 8});
   // A scaled, shifted grid, so that world-to-grid conversion is exercised.
   grid.cell_size = 0.25f;
-  grid.grid_to_world = glm::translate(glm::mat4(1.0f), glm::vec3(-1.0f, 2.0f, 0.5f)) * glm::scale(glm::mat4(1.0f), glm::vec3(0.25f));
+  grid.grid_to_world =
+      glm::translate(glm::mat4(1.0f), glm::vec3(-1.0f, 2.0f, 0.5f)) * glm::scale(glm::mat4(1.0f), glm::vec3(0.25f));
   const auto mask = test::random_mask(grid, 0.3, 17);
   std::vector<PointLight> lights = {test::light_at_cell({4, 3, 4}, {5, 2, 1})};
   lights[0].position = grid.grid_to_world_point(lights[0].position);

@@ -43,7 +43,8 @@ std::vector<std::uint8_t> closed_room(const GridSpec& grid) {
 TEST(Properties, StandardBlurNeverExceedsTheBrightestSource) {
   const GridSpec grid = test::unit_grid({12, 12, 12});
   const auto mask = test::random_mask(grid, 0.2, 21);
-  const std::vector<PointLight> lights = {test::light_at_cell({3, 3, 3}, {5, 1, 2}), test::light_at_cell({8, 8, 8}, {1, 7, 2})};
+  const std::vector<PointLight> lights = {test::light_at_cell({3, 3, 3}, {5, 1, 2}),
+                                          test::light_at_cell({8, 8, 8}, {1, 7, 2})};
   IRVOL_FOR_EACH_DEVICE(device) {
     for (int neighbours : {6, 18, 26}) {
       const auto light = run(device, grid, mask, lights, make_params(KernelKind::Blur, neighbours, 1.0f), 200);

@@ -110,8 +110,10 @@ TEST(RadiosityCli, CompareWritesTheReportTableAndPictures) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   const test::TempDir root("radiosity-compare");
   const fs::path dir = root.path() / "out";
-  const test::CommandResult r = run("compare builtin:cornell --resolution 24 --patch-size 120 --variants final,visibility "
-                                    "--width 64 --height 48 --out " + dir.string());
+  const test::CommandResult r =
+      run("compare builtin:cornell --resolution 24 --patch-size 120 --variants final,visibility "
+          "--width 64 --height 48 --out " +
+          dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("rRMSE"), std::string::npos) << r.output;
   const nlohmann::json report = read_json(dir / "report.json");

@@ -7,8 +7,8 @@
 #include <cmath>
 #include <fstream>
 
-#include <glm/glm.hpp>
 #include <tinyexr.h>
+#include <glm/glm.hpp>
 
 #include "camera.hpp"
 #include "headless_context.hpp"
@@ -88,7 +88,8 @@ TEST(Render, CornellBoxMatchesGoldenImage) {
   const Image golden = test::read_png(kGolden);
   ASSERT_GT(golden.width, 0) << "missing golden image " << kGolden;
   const test::ImageDifference d = test::compare_images(actual, golden, 24);
-  ASSERT_TRUE(d.same_size) << actual.width << "x" << actual.height << " vs golden " << golden.width << "x" << golden.height;
+  ASSERT_TRUE(d.same_size) << actual.width << "x" << actual.height << " vs golden " << golden.width << "x"
+                           << golden.height;
   // llvmpipe versions and vector widths differ in the last bits of rasterization and filtering: allow a thin
   // band of differing edge pixels and a small mean, nothing like a changed image.
   const bool pass = d.mean_abs <= 1.5 && d.fraction_over <= 0.005;
@@ -254,7 +255,8 @@ TEST(Render, GlslLookupEqualsTheReferenceLookup) {
     std::vector<std::size_t> pixels;
     for (int y = 0; y < size; ++y) {
       for (int x = 0; x < size; ++x) {
-        const glm::vec2 ndc((float(x) + 0.5f) / float(size) * 2.0f - 1.0f, 1.0f - (float(y) + 0.5f) / float(size) * 2.0f);
+        const glm::vec2 ndc((float(x) + 0.5f) / float(size) * 2.0f - 1.0f,
+                            1.0f - (float(y) + 0.5f) / float(size) * 2.0f);
         glm::vec4 near_point = inverse * glm::vec4(ndc, -1.0f, 1.0f), far_point = inverse * glm::vec4(ndc, 1.0f, 1.0f);
         const glm::vec3 a = glm::vec3(near_point) / near_point.w, b = glm::vec3(far_point) / far_point.w;
         const glm::vec3 p = a + (b - a) * ((z - a.z) / (b.z - a.z));

@@ -5,8 +5,8 @@
 // time, into a temporary directory.
 #include <gtest/gtest.h>
 
-#include <iostream>
 #include <unistd.h>
+#include <iostream>
 
 #include <algorithm>
 #include <array>
@@ -53,7 +53,8 @@ using test::CommandResult;
 
 /// Runs irvol with `arguments` under a time limit, with `environment` ("A=1 B=2") added to its environment.
 CommandResult run(const std::string& arguments, const std::string& environment = "") {
-  return test::run_command("env " + environment + " " + std::string(IRVOL_EXE) + " " + arguments, kCommandTimeoutSeconds);
+  return test::run_command("env " + environment + " " + std::string(IRVOL_EXE) + " " + arguments,
+                           kCommandTimeoutSeconds);
 }
 
 /// Checks a refusal: finished in time, exit status 1 (not a crash, not a sanitizer's), every `expected` piece
@@ -145,7 +146,8 @@ std::string glb(std::string json_text, std::string bin) {
 json with_light(json gltf, const json& light) {
   gltf["extensionsUsed"] = {"KHR_lights_punctual"};
   gltf["extensions"] = {{"KHR_lights_punctual", {{"lights", json::array({light})}}}};
-  gltf["nodes"].push_back({{"translation", {0.25, 0.25, 0.1}}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
+  gltf["nodes"].push_back(
+      {{"translation", {0.25, 0.25, 0.1}}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
   gltf["scenes"][0]["nodes"].push_back(1);
   return gltf;
 }
@@ -194,8 +196,8 @@ std::vector<HostileCase> write_hostile_scenes(const fs::path& root) {
   cases.push_back({"notgltf.gltf", {"\"asset\" object not found"}});
   write(scene_dir / "emptyfile.gltf", "");
   cases.push_back({"emptyfile.gltf", {"glTF parse error"}});
-  write(scene_dir / "deepjson.gltf", R"({"asset": {"version": "2.0"}, "extras": )" + std::string(5000, '[') +
-                                         std::string(5000, ']') + "}");
+  write(scene_dir / "deepjson.gltf",
+        R"({"asset": {"version": "2.0"}, "extras": )" + std::string(5000, '[') + std::string(5000, ']') + "}");
   cases.push_back({"deepjson.gltf", {"JSON nests deeper than 128 levels"}});
   fs::create_directories(scene_dir / "folder.gltf");
   cases.push_back({"folder.gltf", {"cannot open glTF file: not a regular file"}});
@@ -204,7 +206,8 @@ std::vector<HostileCase> write_hostile_scenes(const fs::path& root) {
   json g = triangle_json();
   g["accessors"][0]["count"] = 100;
   scene("count.gltf", g);
-  cases.push_back({"count.gltf", {"accessors[0]: count 100 x 12 bytes (byteOffset 0) exceeds bufferView 0 (36 bytes)"}});
+  cases.push_back(
+      {"count.gltf", {"accessors[0]: count 100 x 12 bytes (byteOffset 0) exceeds bufferView 0 (36 bytes)"}});
   g = triangle_json();
   g["accessors"][1]["count"] = 4294967299ULL;  // does not fit 32 bits
   scene("count32.gltf", g);
@@ -223,8 +226,9 @@ std::vector<HostileCase> write_hostile_scenes(const fs::path& root) {
   cases.push_back({"view.gltf", {"bufferViews[0]: byteOffset 0 + byteLength 1000 exceeds buffer 0 (44 bytes)"}});
   write(scene_dir / "index.bin", triangle_bin({0, 0, 0, 1, 0, 0, 0, 1, 0}, {0, 1, 7}));
   scene("index.gltf", triangle_json("index.bin"));
-  cases.push_back({"index.gltf",
-                   {"meshes[0].primitives[0].indices: accessors[1] element 2 is vertex 7, but POSITION has 3 vertices"}});
+  cases.push_back(
+      {"index.gltf",
+       {"meshes[0].primitives[0].indices: accessors[1] element 2 is vertex 7, but POSITION has 3 vertices"}});
   g = triangle_json();
   g["accessors"][0]["bufferView"] = 9;
   scene("noview.gltf", g);
@@ -277,7 +281,8 @@ std::vector<HostileCase> write_hostile_scenes(const fs::path& root) {
   scene("scale.gltf", g);
   cases.push_back({"scale.gltf", {"nodes[0].scale: has a non-finite or absurd value"}});
   g = triangle_json();
-  g["nodes"] = json::array({{{"scale", {1e8, 1e8, 1e8}}, {"children", {1}}}, {{"scale", {1e8, 1e8, 1e8}}, {"mesh", 0}}});
+  g["nodes"] =
+      json::array({{{"scale", {1e8, 1e8, 1e8}}, {"children", {1}}}, {{"scale", {1e8, 1e8, 1e8}}, {"mesh", 0}}});
   scene("scale_product.gltf", g);
   cases.push_back({"scale_product.gltf", {"nodes[1]: world transform is non-finite or absurd"}});
   scene("hot_light.gltf", with_light(triangle_json(), {{"type", "point"}, {"intensity", 1e300}}));
@@ -299,7 +304,8 @@ std::vector<HostileCase> write_hostile_scenes(const fs::path& root) {
   g = triangle_json();
   g["meshes"][0]["primitives"][0]["mode"] = 0;
   scene("points_only.gltf", g);
-  cases.push_back({"points_only.gltf", {"mode 0 (POINTS) is not a triangle list; skipped", "no triangles to voxelize"}});
+  cases.push_back(
+      {"points_only.gltf", {"mode 0 (POINTS) is not a triangle list; skipped", "no triangles to voxelize"}});
   g = triangle_json();
   g["asset"]["version"] = "1.0";
   scene("version1.gltf", g);
@@ -329,7 +335,8 @@ TEST(HostileInput, EveryHostileFileIsRefusedByNameLeavingOutputIntact) {
   const auto before = snapshot(out);
   std::string why;
   const bool render = render_works(root.path(), why);
-  if (!render) std::cout << "[ NOTE ] irvol render does not work here, hostile files tried with simulate only:\n" << why;
+  if (!render)
+    std::cout << "[ NOTE ] irvol render does not work here, hostile files tried with simulate only:\n" << why;
   for (const HostileCase& c : cases) {
     const std::string file = (root.path() / "scenes" / c.file).string();
     std::vector<std::string> expected = c.expected;
@@ -338,8 +345,9 @@ TEST(HostileInput, EveryHostileFileIsRefusedByNameLeavingOutputIntact) {
                                        " --png " + (out / "slices.png").string());
     expect_refusal(simulate, "simulate " + c.file, expected);
     if (render) {
-      const CommandResult rendered = run("render " + file + " --resolution 16 --updates 5 --width 32 --height 32 --out " +
-                                         (out / "image.png").string());
+      const CommandResult rendered =
+          run("render " + file + " --resolution 16 --updates 5 --width 32 --height 32 --out " +
+              (out / "image.png").string());
       expect_refusal(rendered, "render " + c.file, expected);
     }
     EXPECT_EQ(snapshot(out), before) << c.file << ": a refused run must leave earlier output (and no temporary) behind";
@@ -360,7 +368,9 @@ TEST(HostileInput, ImpossibleRequestsAreRefusedBeforeAnyWork) {
     bool needs_device = false;
   };
   const std::vector<Request> requests = {
-      {"--grid 4096,4096,4096" + to, {"a 4096x4096x4096 grid with float storage", "needs", "MiB but the device", "allows at most"}, true},
+      {"--grid 4096,4096,4096" + to,
+       {"a 4096x4096x4096 grid with float storage", "needs", "MiB but the device", "allows at most"},
+       true},
       {"--resolution 16384" + to, {"grid with float storage", "needs one buffer of", "MiB but the device"}, true},
       {"--grid 2048,2048,1024 --storage half" + to, {"grid with half storage", "needs"}, true},
       {"--resolution 0" + to, {"--resolution 0: expected 3 to 16384 cells"}},
@@ -397,7 +407,8 @@ TEST(HostileInput, ImpossibleRequestsAreRefusedBeforeAnyWork) {
   if (render_works(root.path(), why)) {
     for (const Request& q : {requests[0], requests[3], requests[10], requests[15]}) {
       if (q.needs_device && !have_device) continue;
-      const std::string arguments = q.arguments.substr(0, q.arguments.find(" --out")) + " --out " + (out / "image.png").string();
+      const std::string arguments =
+          q.arguments.substr(0, q.arguments.find(" --out")) + " --out " + (out / "image.png").string();
       expect_refusal(run("render " + arguments), "render " + arguments, q.expected);
     }
   }
@@ -414,7 +425,8 @@ TEST(HostileInput, MissingOpenClPlatformIsNamed) {
   const std::string env = "OCL_ICD_VENDORS=" + root.path().string() + " OCL_ICD_FILENAMES=";
   const std::vector<std::string> expected = {"no OpenCL platform is installed", "clGetPlatformIDs",
                                              "install an ICD such as pocl-opencl-icd"};
-  expect_refusal(run("simulate --resolution 8 --updates 1 --out " + out.string(), env), "simulate without ICD", expected);
+  expect_refusal(run("simulate --resolution 8 --updates 1 --out " + out.string(), env), "simulate without ICD",
+                 expected);
   expect_refusal(run("devices", env), "devices without ICD", expected);
   EXPECT_EQ(read_file(out / "light.npy"), "previous light");
 }
@@ -431,7 +443,8 @@ TEST(HostileInput, KernelBuildFailureShowsTheLogAndLeavesOutputIntact) {
   const fs::path out = root.path() / "out";
   fs::create_directories(out);
   std::ofstream(out / "light.npy") << "previous light";
-  const CommandResult r = run("simulate --resolution 8 --updates 1 --out " + out.string(), "IRVOL_KERNEL_DIR=" + kernels.string());
+  const CommandResult r =
+      run("simulate --resolution 8 --updates 1 --out " + out.string(), "IRVOL_KERNEL_DIR=" + kernels.string());
   expect_refusal(r, "simulate with a broken voxelize.cl", {"clBuildProgram", "voxelize.cl", "build log", "'y'"});
   EXPECT_EQ(read_file(out / "light.npy"), "previous light");
   EXPECT_FALSE(fs::exists(out / "grid.json"));
@@ -491,8 +504,10 @@ TEST(Scale, CoordinatesBeyondFloatArithmeticAreRefusedByTheLoader) {
       load_gltf(file);
       ADD_FAILURE() << big << " was accepted";
     } catch (const SceneError& e) {
-      EXPECT_NE(std::string(e.what()).find(file.string() + ": meshes[0].primitives[0].attributes.POSITION: vertex 1 lies at"),
-                std::string::npos) << e.what();
+      EXPECT_NE(
+          std::string(e.what()).find(file.string() + ": meshes[0].primitives[0].attributes.POSITION: vertex 1 lies at"),
+          std::string::npos)
+          << e.what();
       EXPECT_NE(std::string(e.what()).find("beyond 1e30"), std::string::npos) << e.what();
     }
   }
@@ -550,7 +565,8 @@ TEST(LongRun, TenThousandUpdatesOfHdrLightStayFiniteAndInRangeWithoutGrowingMemo
         }
         EXPECT_EQ(sim.updates_run(), 10000);
         EXPECT_EQ(largest, limit) << "the brightest cell holds the source (clamped to 65504 in half storage)";
-        const std::size_t growth = resident_bytes() > resident_after_first ? resident_bytes() - resident_after_first : 0;
+        const std::size_t growth =
+            resident_bytes() > resident_after_first ? resident_bytes() - resident_after_first : 0;
 #if defined(__SANITIZE_ADDRESS__)
         // AddressSanitizer keeps freed memory in its quarantine (256 MiB by default), so resident memory grows
         // with every download here whatever irvol does; the normal build makes this check.
@@ -570,11 +586,13 @@ TEST(LongRun, HalfStorageSaysOnceThatItClampsBrightLights) {
   const CommandResult half = run("simulate --resolution 16 --updates 10000 --preservation 1 --storage half" + lights +
                                  " --out " + root.path().string());
   ASSERT_EQ(half.exit_code, 0) << half.output;
-  const std::string note = "2 light cells have a colour channel above 65504 (the brightest 1e+06), the largest "
-                           "half-precision value; --storage half clamps it to 65504";
+  const std::string note =
+      "2 light cells have a colour channel above 65504 (the brightest 1e+06), the largest "
+      "half-precision value; --storage half clamps it to 65504";
   const std::size_t first = half.output.find(note);
   EXPECT_NE(first, std::string::npos) << half.output;
-  EXPECT_EQ(half.output.find("65504", first + note.size()), std::string::npos) << "said more than once:\n" << half.output;
+  EXPECT_EQ(half.output.find("65504", first + note.size()), std::string::npos) << "said more than once:\n"
+                                                                               << half.output;
   const std::string light = read_file(root.path() / "light.npy");
   ASSERT_GT(light.size(), 128u);
   const std::size_t header = 10 + (static_cast<unsigned char>(light[8]) | static_cast<unsigned char>(light[9]) << 8);
@@ -591,9 +609,7 @@ TEST(LongRun, HalfStorageSaysOnceThatItClampsBrightLights) {
 // Device failures, injected through the device layer
 
 /// A device of its own (its own fault counters), the same one as `shared`.
-Device reopen(const Device& shared) {
-  return Device::open({shared.info().platform_index, shared.info().device_index});
-}
+Device reopen(const Device& shared) { return Device::open({shared.info().platform_index, shared.info().device_index}); }
 
 /// Makes the device's call at `point` fail with `code` after `calls_before` successful ones (as
 /// DeviceOptions::fault does from the start), or with Point::None never.
@@ -646,11 +662,11 @@ TEST(DeviceFailure, EveryInjectedFailureEndsInADeviceErrorNamingTheCall) {
       EXPECT_NE(message.find(alloc), std::string::npos) << message;
     }
     EXPECT_GE(failed, 3) << "a simulation with visibility allocates at least two light buffers and the flags";
-    for (const auto& [before, code, expected] :
-         std::vector<std::tuple<int, cl_int, std::string>>{{0, CL_OUT_OF_RESOURCES, launch + " (resetting the simulation)"},
-                                                           {5, CL_OUT_OF_RESOURCES, launch + " (running an update)"},
-                                                           {7, CL_OUT_OF_HOST_MEMORY, "CL_OUT_OF_HOST_MEMORY"},
-                                                           {9, CL_INVALID_WORK_GROUP_SIZE, "CL_INVALID_WORK_GROUP_SIZE"}}) {
+    for (const auto& [before, code, expected] : std::vector<std::tuple<int, cl_int, std::string>>{
+             {0, CL_OUT_OF_RESOURCES, launch + " (resetting the simulation)"},
+             {5, CL_OUT_OF_RESOURCES, launch + " (running an update)"},
+             {7, CL_OUT_OF_HOST_MEMORY, "CL_OUT_OF_HOST_MEMORY"},
+             {9, CL_INVALID_WORK_GROUP_SIZE, "CL_INVALID_WORK_GROUP_SIZE"}}) {
       SCOPED_TRACE("enqueue " + std::to_string(before));
       Simulation sim(device, grid, solid, params);
       sim.set_lights(scene.lights);

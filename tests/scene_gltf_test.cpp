@@ -69,8 +69,7 @@ json triangle_json(const std::string& buffer_uri = "tri.bin") {
       {"scene", 0},
       {"scenes", json::array({{{"nodes", {0}}}})},
       {"nodes", json::array({{{"mesh", 0}}})},
-      {"meshes",
-       json::array({{{"primitives", json::array({{{"attributes", {{"POSITION", 0}}}, {"indices", 1}}})}}})},
+      {"meshes", json::array({{{"primitives", json::array({{{"attributes", {{"POSITION", 0}}}, {"indices", 1}}})}}})},
       {"accessors", json::array({{{"bufferView", 0}, {"componentType", 5126}, {"count", 3}, {"type", "VEC3"}},
                                  {{"bufferView", 1}, {"componentType", 5123}, {"count", 3}, {"type", "SCALAR"}}})},
       {"bufferViews", json::array({{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", 36}},
@@ -142,9 +141,7 @@ std::string load_error(const fs::path& path) {
   return {};
 }
 
-bool contains(const std::string& text, const std::string& part) {
-  return text.find(part) != std::string::npos;
-}
+bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
 
 void expect_vec3_eq(const glm::vec3& actual, const glm::vec3& expected, float tolerance = 1e-5f) {
   EXPECT_NEAR(actual.x, expected.x, tolerance);
@@ -325,8 +322,7 @@ const std::map<std::string, std::string>& codes_irvol_does_not_depend_on() {
       {"ACCESSOR_NORMALIZED_INVALID", "'normalized' has no meaning for the FLOAT positions irvol accepts"},
       {"BUFFER_VIEW_TARGET_OVERRIDE", "bufferView.target is only a GPU binding hint"},
       {"SCENE_NON_ROOT_NODE", "the node is still reached once, with a well-defined transform"},
-      {"NODE_MATRIX_TRS",
-       "tinygltf drops translation/rotation/scale when a matrix is present; irvol uses the matrix"},
+      {"NODE_MATRIX_TRS", "tinygltf drops translation/rotation/scale when a matrix is present; irvol uses the matrix"},
       {"NODE_SKIN_WITH_NON_SKINNED_MESH", "skins are not read"},
       {"MESH_PRIMITIVE_TOO_FEW_TEXCOORDS", "textures are not read"},
       {"EMPTY_ENTITY", "an empty array (of children, scene nodes, ...) holds nothing to read"},
@@ -394,9 +390,7 @@ std::vector<fs::path> corpus_files(const fs::path& corpus) {
   return files;
 }
 
-fs::path corpus_dir() {
-  return fs::path(irvol::test::shared_dir()) / "data" / "gltf-validator";
-}
+fs::path corpus_dir() { return fs::path(irvol::test::shared_dir()) / "data" / "gltf-validator"; }
 
 /// The validator errors that, by the rule, demand that irvol refuse `file`: errors under a pointer irvol
 /// reads (and for which `applies` holds) unless their code is one irvol does not depend on, and whole-file
@@ -470,8 +464,8 @@ TEST(GltfCorpus, EveryFileLoadsOrIsRefusedAndGeometryErrorsAreRefused) {
     }
     if (!reasons.empty()) {
       ++must_refuse;
-      EXPECT_FALSE(outcome.loaded) << file << " loaded, but its report has errors in what irvol reads: "
-                                   << reasons.front();
+      EXPECT_FALSE(outcome.loaded) << file
+                                   << " loaded, but its report has errors in what irvol reads: " << reasons.front();
     }
     const std::string name = file.lexically_relative(corpus).string();
     if (issues.at("numErrors").get<int>() == 0) {
@@ -494,13 +488,12 @@ TEST(GltfCorpus, EveryFileLoadsOrIsRefusedAndGeometryErrorsAreRefused) {
     }
   }
   std::cout << "[ corpus   ] " << files.size() << " files: " << loaded << " loaded, " << refused << " refused; "
-            << must_refuse << " have validator errors in what irvol reads and must be refused; " << valid
-            << " valid (" << valid_with_triangles << " with loadable triangles in the scene); " << invalid_loaded
+            << must_refuse << " have validator errors in what irvol reads and must be refused; " << valid << " valid ("
+            << valid_with_triangles << " with loadable triangles in the scene); " << invalid_loaded
             << " invalid files loaded (their errors concern nothing irvol reads)\n";
   for (const std::string& line : valid_refused) std::cout << "[ corpus   ] valid, but refused: " << line << "\n";
   if (std::getenv("IRVOL_CORPUS_VERBOSE")) {
-    for (const std::string& line : invalid_loaded_codes)
-      std::cout << "[ corpus   ] invalid, loaded: " << line << "\n";
+    for (const std::string& line : invalid_loaded_codes) std::cout << "[ corpus   ] invalid, loaded: " << line << "\n";
   }
   testing::Test::RecordProperty("corpus_loaded", loaded);
   testing::Test::RecordProperty("corpus_refused", refused);
@@ -580,16 +573,15 @@ TEST(GltfCorpus, EveryMeshPlacedInASceneObeysTheSameRule) {
     const auto exemption = valid_files_irvol_refuses().find(file.lexically_relative(corpus).generic_string());
     if (issues.at("numErrors").get<int>() == 0 && read.triangles > 0 && !read.geometry_data_absent &&
         exemption == valid_files_irvol_refuses().end()) {
-      EXPECT_TRUE(outcome.loaded) << file
-                                  << " is valid but with its meshes in a scene was refused: " << outcome.error;
+      EXPECT_TRUE(outcome.loaded) << file << " is valid but with its meshes in a scene was refused: " << outcome.error;
       if (outcome.loaded) {
         ++valid_loaded;
         EXPECT_EQ(outcome.triangles, read.triangles) << file;
       }
     }
   }
-  std::cout << "[ corpus   ] meshes placed in a scene: " << files_with_meshes << " files, " << loaded
-            << " loaded, " << must_refuse << " must be refused; " << valid_loaded
+  std::cout << "[ corpus   ] meshes placed in a scene: " << files_with_meshes << " files, " << loaded << " loaded, "
+            << must_refuse << " must be refused; " << valid_loaded
             << " valid ones loaded with the expected triangles\n";
   EXPECT_GE(must_refuse, 7);
   EXPECT_GE(valid_loaded, 6);
@@ -599,8 +591,7 @@ TEST(GltfCorpus, EveryMeshPlacedInASceneObeysTheSameRule) {
 // The real Cornell box
 
 TEST(GltfCornellBox, LoadsWithExactTrianglesBoundsAndMaterials) {
-  const fs::path file =
-      fs::path(irvol::test::shared_dir()) / "data" / "scenes" / "bevy-cornell-box" / "CornellBox.glb";
+  const fs::path file = fs::path(irvol::test::shared_dir()) / "data" / "scenes" / "bevy-cornell-box" / "CornellBox.glb";
   if (!fs::exists(file)) GTEST_SKIP() << "scene missing: " << file;
   const irvol::Scene scene = irvol::load_gltf(file);
 
@@ -759,9 +750,9 @@ TEST(GltfFiles, NonFinitePositionsAreRefused) {
   EXPECT_TRUE(
       contains(load_error(write_triangle_scene(dir, triangle_json(), triangle_bin({0, 0, 0, nan, 0, 0, 0, 1, 0}))),
                "element 1 is not finite"));
-  EXPECT_TRUE(contains(
-      load_error(write_triangle_scene(dir, triangle_json(), triangle_bin({0, 0, 0, 1, 0, 0, 0, -inf, 0}))),
-      "element 2 is not finite"));
+  EXPECT_TRUE(
+      contains(load_error(write_triangle_scene(dir, triangle_json(), triangle_bin({0, 0, 0, 1, 0, 0, 0, -inf, 0}))),
+               "element 2 is not finite"));
   // Finite in the file but beyond float range once scaled.
   json gltf = triangle_json();
   gltf["nodes"][0]["scale"] = {1e11, 1e11, 1e11};
@@ -805,8 +796,7 @@ TEST(GltfFiles, EscapingBufferUriIsRefused) {
   TempDir other;
   other.write("tri.bin", triangle_bin());
   const std::string sibling = "../" + other.path().filename().string() + "/tri.bin";
-  EXPECT_TRUE(
-      contains(load_error(write_triangle_scene(dir, triangle_json(sibling))), "outside the scene directory"));
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, triangle_json(sibling))), "outside the scene directory"));
 
   // A symbolic link inside the directory that points outside it is refused as well.
   std::error_code ec;
@@ -880,9 +870,8 @@ TEST(GltfFiles, HierarchyTransformsComposeParentTimesChild) {
   const double half_sqrt2 = std::sqrt(0.5);
   // Parent moves by +5 x; the child scales x by -2, then turns 90 degrees about +z (scale applies first).
   // The wrong order (child x parent) would move first and put (1,0,0) at (0,-12,0).
-  gltf["nodes"] =
-      json::array({{{"translation", {5, 0, 0}}, {"children", {1}}},
-                   {{"mesh", 0}, {"rotation", {0, 0, half_sqrt2, half_sqrt2}}, {"scale", {-2, 1, 1}}}});
+  gltf["nodes"] = json::array({{{"translation", {5, 0, 0}}, {"children", {1}}},
+                               {{"mesh", 0}, {"rotation", {0, 0, half_sqrt2, half_sqrt2}}, {"scale", {-2, 1, 1}}}});
   const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
   ASSERT_EQ(scene.triangle_count(), 1u);
   const auto c = corners(scene, 0);
@@ -950,15 +939,14 @@ json with_lights(json gltf, const json& lights) {
 
 TEST(GltfFiles, PointLightTakesNodePositionAndColourTimesIntensity) {
   TempDir dir;
-  json gltf = with_lights(
-      triangle_json(),
-      json::array({{{"type", "point"}, {"name", "bulb"}, {"color", {0.5, 1.0, 0.25}}, {"intensity", 4.0}},
-                   {{"type", "spot"}, {"spot", json::object()}},
-                   {{"type", "point"}}}));
+  json gltf =
+      with_lights(triangle_json(),
+                  json::array({{{"type", "point"}, {"name", "bulb"}, {"color", {0.5, 1.0, 0.25}}, {"intensity", 4.0}},
+                               {{"type", "spot"}, {"spot", json::object()}},
+                               {{"type", "point"}}}));
   gltf["nodes"].push_back({{"translation", {1, 2, 3}}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
   gltf["nodes"].push_back({{"extensions", {{"KHR_lights_punctual", {{"light", 1}}}}}});
-  gltf["nodes"].push_back(
-      {{"translation", {0, 0, -1}}, {"extensions", {{"KHR_lights_punctual", {{"light", 2}}}}}});
+  gltf["nodes"].push_back({{"translation", {0, 0, -1}}, {"extensions", {{"KHR_lights_punctual", {{"light", 2}}}}}});
   gltf["nodes"][0]["children"] = {3};
   gltf["nodes"][0]["translation"] = {10, 0, 0};
   gltf["scenes"][0]["nodes"] = {0, 1, 2};
@@ -987,8 +975,7 @@ TEST(GltfFiles, BadLightsAreRefused) {
   }
   json gltf = with_lights(triangle_json(), json::array({{{"type", "point"}}}));
   gltf["nodes"][0]["extensions"]["KHR_lights_punctual"]["light"] = 1;
-  EXPECT_TRUE(
-      contains(load_error(write_triangle_scene(dir, gltf)), "nodes[0].extensions.KHR_lights_punctual.light"));
+  EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "nodes[0].extensions.KHR_lights_punctual.light"));
   gltf["nodes"][0]["extensions"]["KHR_lights_punctual"] = json::object();
   EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "nodes[0].extensions.KHR_lights_punctual"));
 }

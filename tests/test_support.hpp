@@ -46,7 +46,6 @@ CommandResult run_command(const std::string& command, int timeout_seconds = 300)
 }  // namespace irvol::test
 
 /// Runs the body once per device; skips with the reason when there is none.
-#define IRVOL_FOR_EACH_DEVICE(dev)                                                        \
-  if (::irvol::test::all_devices().empty())                                              \
-    GTEST_SKIP() << "no OpenCL device: " << ::irvol::test::no_device_reason();           \
+#define IRVOL_FOR_EACH_DEVICE(dev)                                                                                     \
+  if (::irvol::test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << ::irvol::test::no_device_reason(); \
   for (::irvol::Device & dev : ::irvol::test::all_devices())

@@ -13,7 +13,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-bool have_xvfb_run() { return std::system("command -v xvfb-run >/dev/null 2>&1 && command -v Xvfb >/dev/null 2>&1") == 0; }
+bool have_xvfb_run() {
+  return std::system("command -v xvfb-run >/dev/null 2>&1 && command -v Xvfb >/dev/null 2>&1") == 0;
+}
 
 TEST(Viewer, ScriptedFramesScreenshotAgreesWithRender) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
@@ -45,8 +47,8 @@ TEST(Viewer, ScriptedFramesScreenshotAgreesWithRender) {
   ASSERT_TRUE(d.same_size);
   const bool pass = d.mean_abs <= 1.5 && d.fraction_over <= 0.005;
   if (!pass) write_file_atomic(dir / "diff.png", png_bytes(d.diff));
-  EXPECT_TRUE(pass) << "viewer vs render: mean |difference| " << d.mean_abs << ", pixels over 24: "
-                    << d.fraction_over * 100 << "%, largest " << d.max_abs << "; see " << dir;
+  EXPECT_TRUE(pass) << "viewer vs render: mean |difference| " << d.mean_abs
+                    << ", pixels over 24: " << d.fraction_over * 100 << "%, largest " << d.max_abs << "; see " << dir;
 }
 
 TEST(Viewer, WithoutADisplayFailsWithAMessage) {
@@ -65,7 +67,8 @@ TEST(Viewer, BadOptionsFailWithAMessage) {
     const test::CommandResult r = test::run_command("env DISPLAY=:0 " + exe + " " + arguments);
     EXPECT_EQ(r.exit_code, 1) << arguments << "\n" << r.output;
     EXPECT_TRUE(r.output.find(message) != std::string::npos || r.output.find("no display") != std::string::npos)
-        << arguments << "\n" << r.output;
+        << arguments << "\n"
+        << r.output;
   }
 }
 

@@ -22,7 +22,8 @@ double max_difference(const std::vector<float>& a, const std::vector<float>& b) 
   return worst;
 }
 
-SimulationParams visibility_params(KernelKind kernel, int neighbours, float preservation, Storage storage, float threshold) {
+SimulationParams visibility_params(KernelKind kernel, int neighbours, float preservation, Storage storage,
+                                   float threshold) {
   SimulationParams p;
   p.kernel = kernel;
   p.neighbours = neighbours;
@@ -53,7 +54,8 @@ TEST(Visibility, EveryVariantMatchesReferenceOnRandomMasks) {
       for (int neighbours : {6, 26}) {
         for (Storage storage : {Storage::Float, Storage::Half}) {
           for (float threshold : {0.5f, 1.0f}) {
-            SimulationParams params = visibility_params(kernel, neighbours, kernel == KernelKind::Blur ? 1.0f : 0.97f, storage, threshold);
+            SimulationParams params =
+                visibility_params(kernel, neighbours, kernel == KernelKind::Blur ? 1.0f : 0.97f, storage, threshold);
             test::Lockstep both(device, grid, mask, params, lights);
             Simulation& sim = both.sim;
             ReferenceSimulation& ref = both.ref;
@@ -92,7 +94,8 @@ TEST(Visibility, MovingLightsMatchReference) {
 TEST(Visibility, SeveralLightsInOneCellPickTheLowestIndex) {
   const GridSpec grid = test::unit_grid({8, 8, 8});
   std::vector<std::uint8_t> mask(grid.cell_count(), 0);
-  const std::vector<PointLight> lights = {test::light_at_cell({1, 1, 1}, {1, 0, 0}), test::light_at_cell({5, 5, 5}, {0, 1, 0}),
+  const std::vector<PointLight> lights = {test::light_at_cell({1, 1, 1}, {1, 0, 0}),
+                                          test::light_at_cell({5, 5, 5}, {0, 1, 0}),
                                           test::light_at_cell({5, 5, 5}, {0, 0, 1})};
   IRVOL_FOR_EACH_DEVICE(device) {
     const SimulationParams params = visibility_params(KernelKind::Contribution, 6, 0.9f, Storage::Float, 0.5f);
@@ -154,7 +157,8 @@ TEST(Visibility, ThresholdZeroLeavesTheLightUnchanged) {
   PlateScene scene;
   IRVOL_FOR_EACH_DEVICE(device) {
     for (KernelKind kernel : {KernelKind::Blur, KernelKind::Contribution, KernelKind::Final}) {
-      SimulationParams without = visibility_params(kernel, 18, kernel == KernelKind::Blur ? 1.0f : 0.98f, Storage::Float, 0.0f);
+      SimulationParams without =
+          visibility_params(kernel, 18, kernel == KernelKind::Blur ? 1.0f : 0.98f, Storage::Float, 0.0f);
       without.visibility = false;
       const SimulationParams with = visibility_params(kernel, 18, without.preservation, Storage::Float, 0.0f);
       Simulation a(device, scene.grid, scene.mask, without);
@@ -166,7 +170,8 @@ TEST(Visibility, ThresholdZeroLeavesTheLightUnchanged) {
       }
       EXPECT_EQ(a.download_light(), b.download_light()) << to_string(kernel);
       // And with the default threshold the extension does darken the cells behind the plate.
-      Simulation c(device, scene.grid, scene.mask, visibility_params(kernel, 18, without.preservation, Storage::Float, 0.5f));
+      Simulation c(device, scene.grid, scene.mask,
+                   visibility_params(kernel, 18, without.preservation, Storage::Float, 0.5f));
       c.set_lights(scene.lights);
       c.reset();
       c.step(40);
@@ -212,7 +217,8 @@ TEST(Visibility, HiddenNearestLightDarkensACellAFartherLightCouldSee) {
   std::vector<std::uint8_t> mask(grid.cell_count(), 0);
   for (int k = 1; k <= 7; ++k)
     for (int j = 1; j <= 7; ++j) mask[grid.index(8, j, k)] = 1;
-  const std::vector<PointLight> lights = {test::light_at_cell({6, 4, 4}, {5, 5, 5}), test::light_at_cell({19, 4, 4}, {5, 5, 5})};
+  const std::vector<PointLight> lights = {test::light_at_cell({6, 4, 4}, {5, 5, 5}),
+                                          test::light_at_cell({19, 4, 4}, {5, 5, 5})};
   const std::size_t x = grid.index(11, 4, 4);  // 5 cells from light 0 (behind the plate), 8 from light 1 (clear)
   IRVOL_FOR_EACH_DEVICE(device) {
     Simulation sim(device, grid, mask, visibility_params(KernelKind::Final, 6, 0.99f, Storage::Float, 0.5f));

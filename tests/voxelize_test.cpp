@@ -56,9 +56,7 @@ GridSpec identity_grid(const glm::ivec3& dims) {
 
 /// The triangles of the closed box [lo, hi] (two per face); without the +z face when `open_top_z`.
 std::vector<Triangle> box_triangles(const glm::vec3& lo, const glm::vec3& hi, bool open_top_z = false) {
-  auto corner = [&](int c) {
-    return glm::vec3((c & 1) ? hi.x : lo.x, (c & 2) ? hi.y : lo.y, (c & 4) ? hi.z : lo.z);
-  };
+  auto corner = [&](int c) { return glm::vec3((c & 1) ? hi.x : lo.x, (c & 2) ? hi.y : lo.y, (c & 4) ? hi.z : lo.z); };
   const int faces[6][4] = {{0, 4, 6, 2}, {1, 3, 7, 5}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 2, 3, 1}, {4, 5, 7, 6}};
   std::vector<Triangle> out;
   for (int f = 0; f < 6; ++f) {
@@ -200,8 +198,8 @@ TEST(TriangleBoxOverlap, GeneralBoxes) {
   const Triangle above{{{9.0f, -4.49f, 2.5f}, {20.0f, -4.49f, 2.5f}, {9.0f, -4.49f, 30.0f}}};
   EXPECT_FALSE(triangle_box_overlap(above.data(), centre, half));
   // Corner (12, -4.5, 4) on the plane x + y + z = 11.5 spanned by this triangle (centroid at the corner).
-  const Triangle corner_plane{{{12.0f + 3.0f, -4.5f, 4.0f - 3.0f}, {12.0f - 3.0f, -4.5f + 3.0f, 4.0f},
-                               {12.0f, -4.5f - 3.0f, 4.0f + 3.0f}}};
+  const Triangle corner_plane{
+      {{12.0f + 3.0f, -4.5f, 4.0f - 3.0f}, {12.0f - 3.0f, -4.5f + 3.0f, 4.0f}, {12.0f, -4.5f - 3.0f, 4.0f + 3.0f}}};
   EXPECT_TRUE(triangle_box_overlap(corner_plane.data(), centre, half));
 }
 
@@ -216,17 +214,31 @@ TEST(TriangleBoxOverlap, AgreesWithAClippingOracleOnRandomTriangles) {
     Triangle t;
     for (glm::vec3& v : t) v = {coordinate(rng), coordinate(rng), coordinate(rng)};
     switch (trial % 5) {
-      case 1: t[2] = t[1]; break;                                            // segment
-      case 2: t[2] = t[0] + (t[1] - t[0]) * unit(rng); break;                // collinear
-      case 3: t[1] = t[0]; t[2] = t[0]; break;                               // point
-      case 4: for (glm::vec3& v : t) v = glm::round(v * 2.0f) * 0.5f; break; // on half-cell planes
-      default: break;
+      case 1:
+        t[2] = t[1];
+        break;  // segment
+      case 2:
+        t[2] = t[0] + (t[1] - t[0]) * unit(rng);
+        break;  // collinear
+      case 3:
+        t[1] = t[0];
+        t[2] = t[0];
+        break;  // point
+      case 4:
+        for (glm::vec3& v : t) v = glm::round(v * 2.0f) * 0.5f;
+        break;  // on half-cell planes
+      default:
+        break;
     }
     const bool sat = overlaps_unit_cell(t);
     const bool surely_in = clip_oracle(t, kUnitCentre, kUnitHalf, -margin);
     const bool maybe_in = clip_oracle(t, kUnitCentre, kUnitHalf, margin);
-    if (surely_in) { EXPECT_TRUE(sat) << "trial " << trial; }
-    if (!maybe_in) { EXPECT_FALSE(sat) << "trial " << trial; }
+    if (surely_in) {
+      EXPECT_TRUE(sat) << "trial " << trial;
+    }
+    if (!maybe_in) {
+      EXPECT_FALSE(sat) << "trial " << trial;
+    }
     if (surely_in == maybe_in) {
       ++decided;
       (sat ? overlapping : separate) += 1;
@@ -310,7 +322,9 @@ TEST(VoxelizeReference, MatchesBruteForceForSingleTriangles) {
     const int layer = c == 3 ? 0 : dims.x - 1;
     EXPECT_GT(count_solid(on_face), 10u);
     for (std::size_t index = 0; index < on_face.size(); ++index) {
-      if (on_face[index] != 0) { EXPECT_EQ(static_cast<int>(index % 7), layer) << "case " << c; }
+      if (on_face[index] != 0) {
+        EXPECT_EQ(static_cast<int>(index % 7), layer) << "case " << c;
+      }
     }
   }
 }
@@ -352,8 +366,8 @@ TEST(VoxelizeReference, CornellFloorIsSolidAndTheLightCellIsNot) {
   for (int k = 0; k < grid.dims.z; ++k) {
     for (int i = 0; i < grid.dims.x; ++i) {
       // Cells whose centre is over the floor quad (x up to 549.6 everywhere, z 0 .. 559.2).
-      const glm::vec3 w = grid.grid_to_world_point({static_cast<float>(i) + 0.5f, floor_g.y,
-                                                    static_cast<float>(k) + 0.5f});
+      const glm::vec3 w =
+          grid.grid_to_world_point({static_cast<float>(i) + 0.5f, floor_g.y, static_cast<float>(k) + 0.5f});
       if (w.x < 0.0f || w.x > 549.6f || w.z < 0.0f || w.z > 559.2f) continue;
       EXPECT_EQ(mask[grid.index(i, floor_layer, k)], 1) << i << "," << k;
       ++floor_cells;
@@ -517,7 +531,9 @@ TEST(FillInterior, MatchesABreadthFirstSearchOnRandomMasks) {
       }
       fill_interior(mask, dims);
       EXPECT_EQ(first_difference(mask, expected), -1) << dims.x << "x" << dims.y << "x" << dims.z << " " << density;
-      if (dims == glm::ivec3(20, 17, 13) && density == 0.45f) { EXPECT_GT(enclosed, 10u); }
+      if (dims == glm::ivec3(20, 17, 13) && density == 0.45f) {
+        EXPECT_GT(enclosed, 10u);
+      }
     }
   }
 }
@@ -612,9 +628,15 @@ std::vector<Triangle> random_triangles(const glm::ivec3& dims, unsigned seed) {
     const glm::vec3 p = n % 2 ? lattice(anywhere()) : anywhere();
     const glm::vec3 q = n % 2 ? lattice(near(p, 6.0f)) : near(p, 6.0f);
     switch (n % 3) {
-      case 0: out.push_back({p, p, p}); break;
-      case 1: out.push_back({p, q, q}); break;
-      default: out.push_back({p, q, p + (q - p) * 0.5f}); break;
+      case 0:
+        out.push_back({p, p, p});
+        break;
+      case 1:
+        out.push_back({p, q, q});
+        break;
+      default:
+        out.push_back({p, q, p + (q - p) * 0.5f});
+        break;
     }
   }
   out.push_back({{{INFINITY, 1.0f, 1.0f}, {2.0f, 1.0f, 1.0f}, {1.0f, 3.0f, 1.0f}}});  // skipped by both

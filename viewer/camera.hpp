@@ -25,8 +25,8 @@ struct Camera {
 };
 
 /// The Cornell box's published camera (position (278, 273, -800), looking along +z, 39.3077 degrees) for
-/// builtin:cornell; inside leg B for the closed builtin:corridor; for any other scene a three-quarter view from above the +z side that fits the scene's
-/// bounding sphere in the field of view. Clip planes follow the scene's size.
+/// builtin:cornell; inside leg B for the closed builtin:corridor; for any other scene a three-quarter view from above
+/// the +z side that fits the scene's bounding sphere in the field of view. Clip planes follow the scene's size.
 Camera default_camera(const Scene& scene, float fov_y_degrees = 0.0f);
 
 /// Where a camera stands and what it looks at.

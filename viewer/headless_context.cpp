@@ -96,7 +96,8 @@ HeadlessContext::HeadlessContext() : state_(std::make_unique<State>()) {
       continue;
     }
     // No surface is ever made, but EGL_SURFACE_TYPE defaults to windows, which surfaceless displays lack.
-    const EGLint config_attributes[] = {EGL_SURFACE_TYPE, EGL_PBUFFER_BIT, EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT, EGL_NONE};
+    const EGLint config_attributes[] = {EGL_SURFACE_TYPE, EGL_PBUFFER_BIT, EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT,
+                                        EGL_NONE};
     EGLConfig config = nullptr;
     EGLint configs = 0;
     if (eglChooseConfig(display, config_attributes, &config, 1, &configs) != EGL_TRUE || configs < 1) {
@@ -110,8 +111,12 @@ HeadlessContext::HeadlessContext() : state_(std::make_unique<State>()) {
     }
     EGLContext context = EGL_NO_CONTEXT;
     for (const auto& [want_major, want_minor] : {std::pair{4, 5}, std::pair{3, 3}}) {
-      const EGLint context_attributes[] = {EGL_CONTEXT_MAJOR_VERSION, want_major, EGL_CONTEXT_MINOR_VERSION, want_minor,
-                                           EGL_CONTEXT_OPENGL_PROFILE_MASK, EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT,
+      const EGLint context_attributes[] = {EGL_CONTEXT_MAJOR_VERSION,
+                                           want_major,
+                                           EGL_CONTEXT_MINOR_VERSION,
+                                           want_minor,
+                                           EGL_CONTEXT_OPENGL_PROFILE_MASK,
+                                           EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT,
                                            EGL_NONE};
       context = eglCreateContext(display, config, EGL_NO_CONTEXT, context_attributes);
       if (context != EGL_NO_CONTEXT) break;

@@ -55,7 +55,7 @@ std::vector<float> unit_cube() {
       n[axis] = side;
       const int a = (axis + 1) % 3, b = (axis + 2) % 3;
       const std::array<glm::vec2, 6> corners = {glm::vec2(-1, -1), glm::vec2(1, -1), glm::vec2(1, 1),
-                                                glm::vec2(-1, -1), glm::vec2(1, 1), glm::vec2(-1, 1)};
+                                                glm::vec2(-1, -1), glm::vec2(1, 1),  glm::vec2(-1, 1)};
       for (const glm::vec2& c : corners) {
         glm::vec3 p = n;
         p[a] = c.x;
@@ -216,8 +216,8 @@ struct Renderer::State {
       const glm::vec3 position = lights[static_cast<std::size_t>(i)].position;
       glUniform3fv(shadow_program.uniform("u_light_position"), 1, glm::value_ptr(position));
       for (int f = 0; f < 6; ++f) {
-        glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, static_cast<GLenum>(GL_TEXTURE_CUBE_MAP_POSITIVE_X + f),
-                               map.get(), 0);
+        glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT,
+                               static_cast<GLenum>(GL_TEXTURE_CUBE_MAP_POSITIVE_X + f), map.get(), 0);
         if (f == 0) check_framebuffer("shadow map");
         glClear(GL_DEPTH_BUFFER_BIT);
         const auto& [direction, up] = faces[static_cast<std::size_t>(f)];
@@ -292,14 +292,16 @@ void Renderer::set_scene(const Scene& scene, const GridSpec& grid, const std::ve
     n = length > 0.0f && std::isfinite(length) ? n / length : glm::vec3(0.0f, 1.0f, 0.0f);
     const std::size_t m = t < scene.triangle_material.size() ? scene.triangle_material[t] : 0;
     const glm::vec3 color = m < scene.materials.size() ? scene.materials[m].base_color : glm::vec3(0.8f);
-    for (const glm::vec3& p : {a, b, c}) vertices.insert(vertices.end(), {p.x, p.y, p.z, n.x, n.y, n.z, color.x, color.y, color.z});
+    for (const glm::vec3& p : {a, b, c})
+      vertices.insert(vertices.end(), {p.x, p.y, p.z, n.x, n.y, n.z, color.x, color.y, color.z});
   }
   s.mesh_vertices = static_cast<GLsizei>(vertices.size() / 9);
   s.mesh_buffer = make_buffer();
   s.mesh_vao = make_vertex_array();
   glBindVertexArray(s.mesh_vao.get());
   glBindBuffer(GL_ARRAY_BUFFER, s.mesh_buffer.get());
-  glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(vertices.size() * sizeof(float)), vertices.data(), GL_STATIC_DRAW);
+  glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(vertices.size() * sizeof(float)), vertices.data(),
+               GL_STATIC_DRAW);
   for (GLuint attribute = 0; attribute < 3; ++attribute) {
     glEnableVertexAttribArray(attribute);
     glVertexAttribPointer(attribute, 3, GL_FLOAT, GL_FALSE, 9 * sizeof(float),
@@ -376,7 +378,8 @@ void Renderer::upload_light(const std::vector<float>& rgb) {
                      std::to_string(s.grid.cell_count() * 3));
   }
   float peak = 0.0f;
-  for (std::size_t c = 0; c < s.grid.cell_count(); ++c) peak = std::max(peak, luminance(rgb[3 * c], rgb[3 * c + 1], rgb[3 * c + 2]));
+  for (std::size_t c = 0; c < s.grid.cell_count(); ++c)
+    peak = std::max(peak, luminance(rgb[3 * c], rgb[3 * c + 1], rgb[3 * c + 2]));
   s.max_luminance = peak;
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
   glBindTexture(GL_TEXTURE_3D, s.light_texture.get());

@@ -29,20 +29,20 @@ std::string to_string(ToneMap tone_map);
 struct RenderSettings {
   LightingMode lighting = LightingMode::DirectAndVolume;
   bool shadows = true;
-  bool normal_aware = false;        ///< docs/method.md section 6's normal-aware lookup (kernels/lookup.cl)
+  bool normal_aware = false;  ///< docs/method.md section 6's normal-aware lookup (kernels/lookup.cl)
   float normal_offset_cells = 0.5f;
   ToneMap tone_map = ToneMap::Filmic;
   float exposure = 1.5f;
-  float ambient = 0.02f;            ///< irradiance added everywhere (times the base colour)
+  float ambient = 0.02f;  ///< irradiance added everywhere (times the base colour)
   /// Direct light is the light's colour times the cosine within this fraction of the scene's diagonal, and
   /// falls off with the inverse square beyond it.
   float falloff_fraction = 0.1f;
   int shadow_map_size = 512;
-  bool show_solid_cells = false;    ///< draw solid cells as cubes instead of the meshes
-  bool show_lights = false;         ///< a small cube at each light, in its colour
+  bool show_solid_cells = false;  ///< draw solid cells as cubes instead of the meshes
+  bool show_lights = false;       ///< a small cube at each light, in its colour
   bool show_slice = false;
-  int slice_axis = 2;               ///< the slice's normal: 0 x, 1 y, 2 z
-  int slice_cell = -1;              ///< which layer of cells; -1: the middle one
+  int slice_axis = 2;   ///< the slice's normal: 0 x, 1 y, 2 z
+  int slice_cell = -1;  ///< which layer of cells; -1: the middle one
   SliceContent slice_content = SliceContent::Light;
 };
 

@@ -7,9 +7,9 @@
 
 #define GLFW_INCLUDE_NONE
 #include <GLFW/glfw3.h>
-#include <imgui.h>
 #include <backends/imgui_impl_glfw.h>
 #include <backends/imgui_impl_opengl3.h>
+#include <imgui.h>
 
 #include <glm/geometric.hpp>
 #include <glm/gtc/constants.hpp>
@@ -150,7 +150,8 @@ Image read_window(int width, int height) {
   const std::size_t stride = static_cast<std::size_t>(width) * 3;
   image.rgb.resize(rows.size());
   for (int y = 0; y < height; ++y) {
-    std::copy_n(&rows[static_cast<std::size_t>(height - 1 - y) * stride], stride, &image.rgb[static_cast<std::size_t>(y) * stride]);
+    std::copy_n(&rows[static_cast<std::size_t>(height - 1 - y) * stride], stride,
+                &image.rgb[static_cast<std::size_t>(y) * stride]);
   }
   return image;
 }
@@ -252,7 +253,8 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
       ImGui::Text("grid %dx%dx%d, %d updates run", volume.grid.dims.x, volume.grid.dims.y, volume.grid.dims.z,
                   volume.simulation->updates_run());
       const double cells = static_cast<double>(volume.grid.cell_count());
-      ImGui::Text("frame %.1f ms, simulation %.1f ms (%d updates)", frame_ms.value, simulate_ms.value, updates_per_frame);
+      ImGui::Text("frame %.1f ms, simulation %.1f ms (%d updates)", frame_ms.value, simulate_ms.value,
+                  updates_per_frame);
       ImGui::Text("cell updates/s %.3g",
                   simulate_ms.value > 0.0 ? cells * updates_per_frame / (simulate_ms.value * 1e-3) : 0.0);
       ImGui::Text("transfer: %s", report.transfer_path.c_str());
@@ -370,7 +372,8 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
         ImGui::SliderInt("slice cell", &settings.slice_cell, 0, layers - 1);
         const char* contents[] = {"light", "solid", "visibility"};
         int content = static_cast<int>(settings.slice_content);
-        if (ImGui::Combo("slice shows", &content, contents, 3)) settings.slice_content = static_cast<SliceContent>(content);
+        if (ImGui::Combo("slice shows", &content, contents, 3))
+          settings.slice_content = static_cast<SliceContent>(content);
         take_screenshot |= ImGui::Button("screenshot (F12)");
       }
       if (!message.empty()) ImGui::TextWrapped("%s", message.c_str());
@@ -388,7 +391,8 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
     if (disco) {
       for (std::size_t i = 0; i < lights.size(); ++i) {
         const float intensity = std::max({base_colors[i].x, base_colors[i].y, base_colors[i].z});
-        lights[i].color = intensity * hue_color(time * 0.3f + static_cast<float>(i) / static_cast<float>(lights.size()));
+        lights[i].color =
+            intensity * hue_color(time * 0.3f + static_cast<float>(i) / static_cast<float>(lights.size()));
       }
       lights_changed = true;
     }
@@ -440,8 +444,8 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
           last ? config.screenshot : "irvol-screenshot-" + std::to_string(screenshot_count) + ".png";
       if (!path.empty()) {
         try {
-          write_file_atomic(path, png_bytes(config.screenshot_panel ? read_window(fb_width, fb_height)
-                                                                    : renderer.read_image()));
+          write_file_atomic(
+              path, png_bytes(config.screenshot_panel ? read_window(fb_width, fb_height) : renderer.read_image()));
           message = "wrote " + path;
           if (!scripted) std::cerr << "irvol: screenshot " << path << "\n";
         } catch (const Error& e) {

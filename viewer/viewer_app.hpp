@@ -24,11 +24,11 @@ struct ViewerVolume {
 struct ViewerConfig {
   int width = 1024;
   int height = 768;
-  int updates_per_frame = 1;   ///< the thesis ran up to 9
-  int frames = 0;              ///< scripted run: render this many frames, then exit (0: until the window closes)
-  std::string screenshot;      ///< scripted run: write the last frame here (PNG)
+  int updates_per_frame = 1;      ///< the thesis ran up to 9
+  int frames = 0;                 ///< scripted run: render this many frames, then exit (0: until the window closes)
+  std::string screenshot;         ///< scripted run: write the last frame here (PNG)
   bool screenshot_panel = false;  ///< screenshots show the whole window, panel included, not just the render
-  int resolution = 64;         ///< shown in the panel, where it can be changed
+  int resolution = 64;            ///< shown in the panel, where it can be changed
   RenderSettings settings;
   Camera camera;
   /// Makes a new volume of the same scene at another resolution (re-voxelizes); lights and parameters are

@@ -67,7 +67,8 @@ CLI::Option* add_camera_option(CLI::App& app, std::optional<viewer::EyeAndTarget
             used = 0;
           }
           if (item.empty() || used != item.size() || !std::isfinite(v)) {
-            throw UsageError("--camera '" + text + "': '" + item + "' is not a finite number; expected ex,ey,ez,tx,ty,tz");
+            throw UsageError("--camera '" + text + "': '" + item +
+                             "' is not a finite number; expected ex,ey,ez,tx,ty,tz");
           }
           values.push_back(v);
         }

@@ -152,7 +152,8 @@ void SimulationOptions::add_to(CLI::App& app) {
 
 void SimulationOptions::note_ignored() const {
   if (params.kernel == KernelKind::Blur && params.preservation != 1.0f) {
-    std::cerr << "irvol: note: the blur kernel has no preservation factor (docs/method.md section 3, step 1); --preservation is "
+    std::cerr << "irvol: note: the blur kernel has no preservation factor (docs/method.md section 3, step 1); "
+                 "--preservation is "
                  "ignored\n";
   }
 }

@@ -18,11 +18,8 @@ std::uint8_t to_byte(float linear) {
 
 /// A black-purple-red-yellow-white ramp, t in [0, 1]; linear RGB.
 glm::vec3 false_colour(float t) {
-  static const std::array<glm::vec3, 5> stops = {{{0.0f, 0.0f, 0.0f},
-                                                  {0.25f, 0.0f, 0.45f},
-                                                  {0.85f, 0.1f, 0.1f},
-                                                  {1.0f, 0.75f, 0.0f},
-                                                  {1.0f, 1.0f, 1.0f}}};
+  static const std::array<glm::vec3, 5> stops = {
+      {{0.0f, 0.0f, 0.0f}, {0.25f, 0.0f, 0.45f}, {0.85f, 0.1f, 0.1f}, {1.0f, 0.75f, 0.0f}, {1.0f, 1.0f, 1.0f}}};
   t = std::clamp(t, 0.0f, 1.0f) * static_cast<float>(stops.size() - 1);
   const auto lower = std::min(static_cast<std::size_t>(t), stops.size() - 2);
   const float f = t - static_cast<float>(lower);
@@ -103,7 +100,8 @@ Image light_slices_image(const GridSpec& grid, const std::vector<float>& rgb, co
               const int px = x0 + u * scale + sx;
               const int py = y0 + (nv - 1 - v) * scale + sy;  // v grows upwards
               std::uint8_t* out = &image.rgb[(static_cast<std::size_t>(py) * static_cast<std::size_t>(width) +
-                                              static_cast<std::size_t>(px)) * 3];
+                                              static_cast<std::size_t>(px)) *
+                                             3];
               for (int ch = 0; ch < 3; ++ch) out[ch] = to_byte(colour[ch]);
             }
           }

@@ -37,7 +37,8 @@ DeviceSelection device_selection() {
   if (text.empty()) return selection;
   const auto dot = text.find('.');
   selection.platform = parse_index(text.substr(0, dot), "IRVOL_DEVICE platform (expected P.D)");
-  if (dot != std::string::npos) selection.device = parse_index(text.substr(dot + 1), "IRVOL_DEVICE device (expected P.D)");
+  if (dot != std::string::npos)
+    selection.device = parse_index(text.substr(dot + 1), "IRVOL_DEVICE device (expected P.D)");
   return selection;
 }
 

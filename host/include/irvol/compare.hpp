@@ -46,12 +46,13 @@ struct PictureCamera {
 struct PrimaryHits {
   int width = 0;
   int height = 0;
-  std::vector<std::int64_t> patch;   ///< row 0 at the top
+  std::vector<std::int64_t> patch;  ///< row 0 at the top
   std::vector<glm::vec3> points;
   std::vector<glm::vec3> normals;
 };
 
-/// One ray through each pixel centre, passing through the backs of one-sided surfaces. Throws UsageError for image sizes outside 1..16384.
+/// One ray through each pixel centre, passing through the backs of one-sided surfaces. Throws UsageError for image
+/// sizes outside 1..16384.
 PrimaryHits cast_primary_rays(const RayCaster& caster, const std::vector<Patch>& patches, const PictureCamera& camera,
                               int width, int height);
 

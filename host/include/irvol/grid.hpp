@@ -15,7 +15,7 @@ namespace irvol {
 struct GridSpec {
   glm::ivec3 dims{0};
   glm::mat4 grid_to_world{1.0f};  ///< column-major (GLM); written row-major to grid.json
-  float cell_size = 0.0f;          ///< world units per cell edge (cells are cubic)
+  float cell_size = 0.0f;         ///< world units per cell edge (cells are cubic)
 
   std::size_t cell_count() const {
     return static_cast<std::size_t>(dims.x) * static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(dims.z);
@@ -23,7 +23,8 @@ struct GridSpec {
   /// index = i + nx * (j + ny * k)
   std::size_t index(int i, int j, int k) const {
     return static_cast<std::size_t>(i) +
-           static_cast<std::size_t>(dims.x) * (static_cast<std::size_t>(j) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(k));
+           static_cast<std::size_t>(dims.x) *
+               (static_cast<std::size_t>(j) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(k));
   }
   bool inside(int i, int j, int k) const {
     return i >= 0 && j >= 0 && k >= 0 && i < dims.x && j < dims.y && k < dims.z;

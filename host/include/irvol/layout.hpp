@@ -67,8 +67,8 @@ std::vector<std::uint8_t> cell_flags(const glm::ivec3& dims, const std::vector<s
 class GridLayout {
  public:
   static constexpr int halo_x = 4;
-  static constexpr int halo = 1;          ///< in y and z, and at the right end of a row at least
-  static constexpr int cells_per_run = 4; ///< cells one work-item of the diffusion kernel updates
+  static constexpr int halo = 1;           ///< in y and z, and at the right end of a row at least
+  static constexpr int cells_per_run = 4;  ///< cells one work-item of the diffusion kernel updates
 
   GridLayout() = default;
   explicit GridLayout(const glm::ivec3& dims);

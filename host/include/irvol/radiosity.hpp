@@ -35,11 +35,11 @@ namespace irvol {
 struct Patch {
   std::array<glm::vec3, 3> vertices;
   glm::vec3 centre{0.0f};
-  glm::vec3 normal{0.0f};   ///< unit, from the counter-clockwise winding
+  glm::vec3 normal{0.0f};  ///< unit, from the counter-clockwise winding
   float area = 0.0f;
-  glm::vec3 albedo{0.0f};   ///< diffuse reflectance, the material's base colour
-  std::uint32_t triangle = 0;  ///< the scene triangle it was cut from
-  std::uint32_t divisions = 1; ///< n: that triangle was cut into n x n patches
+  glm::vec3 albedo{0.0f};       ///< diffuse reflectance, the material's base colour
+  std::uint32_t triangle = 0;   ///< the scene triangle it was cut from
+  std::uint32_t divisions = 1;  ///< n: that triangle was cut into n x n patches
   /// The part of the patch outside closed geometry (a floor under a wall or a block is not a surface), and
   /// its centre: estimated by solve_radiosity() from the sample points, `area` and `centre` before that.
   float exposed_area = 0.0f;
@@ -61,7 +61,7 @@ class PatchLocator {
   std::int64_t find(std::int64_t triangle, float u, float v) const;
 
  private:
-  std::vector<std::int64_t> first_;     // per triangle, -1 for none
+  std::vector<std::int64_t> first_;  // per triangle, -1 for none
   std::vector<std::uint32_t> divisions_;
 };
 
@@ -117,13 +117,13 @@ struct RadiosityProgress {
   int shots = 0;
   double unshot_fraction = 1.0;  ///< unshot power / emitted power
   double seconds = 0.0;
-  bool finished = false;         ///< the last call
+  bool finished = false;  ///< the last call
 };
 
 /// Options of solve_radiosity().
 struct RadiosityOptions {
-  float patch_size = 0.0f;   ///< world units; 0: 1/12 of the scene's largest extent
-  double tolerance = 0.01;   ///< stop when the unshot power falls below this fraction of the emitted power
+  float patch_size = 0.0f;  ///< world units; 0: 1/12 of the scene's largest extent
+  double tolerance = 0.01;  ///< stop when the unshot power falls below this fraction of the emitted power
   int max_shots = 100000;
   int samples_per_side = 2;  ///< k: k x k sample points per patch
   std::size_t max_patches = 2'000'000;
@@ -138,9 +138,9 @@ struct RadiositySolution {
   std::vector<glm::vec3> direct;
   float patch_size = 0.0f;
   int shots = 0;
-  bool converged = false;        ///< unshot fraction below the tolerance
-  double emitted_power = 0.0;    ///< sum over lights and channels of 4 pi I
-  double unshot_power = 0.0;     ///< what was left unshot (summed over channels)
+  bool converged = false;      ///< unshot fraction below the tolerance
+  double emitted_power = 0.0;  ///< sum over lights and channels of 4 pi I
+  double unshot_power = 0.0;   ///< what was left unshot (summed over channels)
   double unshot_fraction = 0.0;
   double seconds = 0.0;
   std::uint64_t rays = 0;

@@ -13,9 +13,6 @@
 
 namespace irvol {
 
-
-
-
 /// One kernel pass: B from A (no injection). Light is one vec3 per cell. With `visibility` (V' per cell, as
 /// stored: half-rounded with half storage) the light of cells with V' < params.visibility_threshold is scaled by V'
 /// (docs/method.md section 5, step 3).
@@ -38,7 +35,6 @@ float reference_max_abs_diff(const std::vector<glm::vec3>& a, const std::vector<
 std::vector<glm::vec3> reference_lookup(const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
                                         const std::vector<glm::vec3>& light, const std::vector<glm::vec3>& grid_points,
                                         const std::vector<glm::vec3>& grid_normals, const LookupOptions& options);
-
 
 /// The whole simulation on the CPU, with the same interface as Simulation where it matters.
 class ReferenceSimulation {

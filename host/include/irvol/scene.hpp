@@ -33,13 +33,13 @@ struct PointLight {
 
 /// A scene flattened to world space: every triangle of every node, transforms applied.
 struct Scene {
-  std::string name;                         ///< file path or "builtin:NAME"
-  std::vector<glm::vec3> positions;         ///< world-space vertex positions
-  std::vector<std::uint32_t> indices;       ///< three per triangle, into positions
+  std::string name;                              ///< file path or "builtin:NAME"
+  std::vector<glm::vec3> positions;              ///< world-space vertex positions
+  std::vector<std::uint32_t> indices;            ///< three per triangle, into positions
   std::vector<std::uint32_t> triangle_material;  ///< one per triangle, into materials
-  std::vector<Material> materials;          ///< never empty once loaded (a default white one)
+  std::vector<Material> materials;               ///< never empty once loaded (a default white one)
   std::vector<PointLight> lights;
-  std::vector<std::string> warnings;        ///< things skipped while loading (non-triangle primitives, ...)
+  std::vector<std::string> warnings;  ///< things skipped while loading (non-triangle primitives, ...)
 
   std::size_t triangle_count() const { return indices.size() / 3; }
   /// Bounds of the vertices that triangles actually use.

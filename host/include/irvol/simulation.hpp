@@ -21,11 +21,12 @@ enum class KernelKind { Blur, Contribution, Final };
 /// "blur", "contribution", "final".
 std::string to_string(KernelKind kind);
 
-/// Parameters of an update. `preservation` is f in (0, 1]; the blur kernel does not use it (docs/method.md section 3, step 1).
+/// Parameters of an update. `preservation` is f in (0, 1]; the blur kernel does not use it (docs/method.md section 3,
+/// step 1).
 struct SimulationParams {
   KernelKind kernel = KernelKind::Final;
-  int neighbours = 26;         ///< 6, 18 or 26
-  float preservation = 0.999f; ///< 1 means none
+  int neighbours = 26;          ///< 6, 18 or 26
+  float preservation = 0.999f;  ///< 1 means none
   Storage storage = Storage::Float;
   /// The cell visibility extension (docs/method.md section 5): light is scaled by V where V < threshold.
   bool visibility = false;
@@ -37,12 +38,12 @@ struct SimulationParams {
 
 /// Where one light ended up (docs/method.md section 2).
 struct LightPlacement {
-  int light = -1;              ///< index into the light list given
-  glm::vec3 position{0.0f};    ///< world position
+  int light = -1;            ///< index into the light list given
+  glm::vec3 position{0.0f};  ///< world position
   glm::vec3 color{0.0f};
-  glm::ivec3 cell{-1};         ///< cell actually injected; (-1,-1,-1) when nothing is injected
+  glm::ivec3 cell{-1};  ///< cell actually injected; (-1,-1,-1) when nothing is injected
   bool injected = false;
-  std::string note;            ///< why the light moved to a neighbour or injects nothing; empty otherwise
+  std::string note;  ///< why the light moved to a neighbour or injects nothing; empty otherwise
 };
 
 /// Places lights: the cell containing the position; a solid cell moves to the non-solid one of its 26
@@ -53,7 +54,7 @@ std::vector<LightPlacement> place_lights(const GridSpec& grid, const std::vector
 
 /// Held-source values per cell: each injected cell once, with the summed colour of its lights; sorted by cell.
 struct Injection {
-  std::vector<std::int32_t> cells;   ///< linear cell indices
+  std::vector<std::int32_t> cells;  ///< linear cell indices
   std::vector<glm::vec3> colors;
   std::vector<std::int32_t> lights;  ///< the lowest index of the lights in each cell (its nearest light)
 };
@@ -65,9 +66,9 @@ std::vector<glm::ivec4> light_cells(const std::vector<LightPlacement>& placement
 
 /// Result of run_until_converged().
 struct ConvergenceReport {
-  int updates = 0;          ///< updates run by this call
-  float last_change = 0.0f; ///< max |B - A| of the last update
-  bool converged = false;   ///< last_change < tolerance
+  int updates = 0;           ///< updates run by this call
+  float last_change = 0.0f;  ///< max |B - A| of the last update
+  bool converged = false;    ///< last_change < tolerance
 };
 
 /// Options of the irradiance lookup (docs/method.md section 6).

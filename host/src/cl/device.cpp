@@ -145,8 +145,9 @@ std::vector<cl::Platform> platforms_or_throw() {
     cl::Platform::get(&platforms);
   } catch (const cl::Error& e) {
     if (e.err() == -1001 /* CL_PLATFORM_NOT_FOUND_KHR */) {
-      throw DeviceError("no OpenCL platform is installed (clGetPlatformIDs: CL_PLATFORM_NOT_FOUND_KHR); "
-                        "install an ICD such as pocl-opencl-icd");
+      throw DeviceError(
+          "no OpenCL platform is installed (clGetPlatformIDs: CL_PLATFORM_NOT_FOUND_KHR); "
+          "install an ICD such as pocl-opencl-icd");
     }
     rethrow_cl_error(e);
   }
@@ -281,7 +282,8 @@ cl::Program Device::Impl::program(const std::string& source_name, const std::str
   const std::string source = kernel_source(source_name, options.kernel_dir);
   // The context is per device, so the device is part of the key implicitly; the driver version is kept in
   // the key so that a cache shared across sessions could never hand out a stale binary.
-  const auto key = std::make_tuple(info.driver_version + "|" + source_name, build_options, std::hash<std::string>{}(source));
+  const auto key =
+      std::make_tuple(info.driver_version + "|" + source_name, build_options, std::hash<std::string>{}(source));
   std::lock_guard<std::mutex> lock(mutex_);
   if (auto it = programs_.find(key); it != programs_.end()) return it->second;
   cl::Program program(context, source);
@@ -377,11 +379,12 @@ std::string mib(std::uint64_t bytes) {
 void Device::Impl::check_allocation(const std::string& what, std::uint64_t bytes, std::uint64_t total_bytes) const {
   if (bytes > info.max_alloc_bytes) {
     throw UsageError(what + " needs one buffer of " + mib(bytes) + " but the device '" + info.name +
-                     "' allows at most " + mib(info.max_alloc_bytes) + " per allocation (CL_DEVICE_MAX_MEM_ALLOC_SIZE)");
+                     "' allows at most " + mib(info.max_alloc_bytes) +
+                     " per allocation (CL_DEVICE_MAX_MEM_ALLOC_SIZE)");
   }
   if (total_bytes > info.global_mem_bytes) {
-    throw UsageError(what + " needs " + mib(total_bytes) + " of device memory but the device '" + info.name +
-                     "' has " + mib(info.global_mem_bytes) + " (CL_DEVICE_GLOBAL_MEM_SIZE)");
+    throw UsageError(what + " needs " + mib(total_bytes) + " of device memory but the device '" + info.name + "' has " +
+                     mib(info.global_mem_bytes) + " (CL_DEVICE_GLOBAL_MEM_SIZE)");
   }
 }
 

@@ -27,8 +27,8 @@
 #include <sstream>
 #include <string>
 
-#include <glm/mat4x4.hpp>
 #include <glm/gtc/matrix_transform.hpp>
+#include <glm/mat4x4.hpp>
 
 #include "irvol/error.hpp"
 
@@ -72,8 +72,8 @@ GridSpec centred_grid(const Bounds& bounds, const glm::ivec3& dims, double cell_
   if (!(cell_size > 0.0) || !std::isfinite(cell_size) || static_cast<float>(cell_size) <= 0.0f ||
       !std::isfinite(static_cast<float>(cell_size))) {
     std::ostringstream out;
-    out << what << ": the cell size " << cell_size << " is zero or not finite (bounds " << describe(bounds.lo)
-        << " .. " << describe(bounds.hi) << ")";
+    out << what << ": the cell size " << cell_size << " is zero or not finite (bounds " << describe(bounds.lo) << " .. "
+        << describe(bounds.hi) << ")";
     throw UsageError(out.str());
   }
   // Round the stored (float) cell size up, never down, so the cells still cover the bounds plus padding.
@@ -88,8 +88,8 @@ GridSpec centred_grid(const Bounds& bounds, const glm::ivec3& dims, double cell_
   const glm::vec3 origin_f(origin);
   for (int a = 0; a < 3; ++a) {
     if (!std::isfinite(origin_f[a]) || !std::isfinite(static_cast<float>(far_corner[a]))) {
-      throw UsageError(std::string(what) + ": the grid's corners " + describe(origin) + " .. " +
-                       describe(far_corner) + " do not fit in single precision");
+      throw UsageError(std::string(what) + ": the grid's corners " + describe(origin) + " .. " + describe(far_corner) +
+                       " do not fit in single precision");
     }
   }
   GridSpec grid;

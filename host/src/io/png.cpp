@@ -19,7 +19,8 @@ std::string png_bytes(const Image& image) {
                   " does not match its " + std::to_string(image.rgb.size()) + " bytes");
   }
   std::string out;
-  if (stbi_write_png_to_func(append_bytes, &out, image.width, image.height, 3, image.rgb.data(), image.width * 3) == 0) {
+  if (stbi_write_png_to_func(append_bytes, &out, image.width, image.height, 3, image.rgb.data(), image.width * 3) ==
+      0) {
     throw IoError("png: stb_image_write failed to encode the image");
   }
   return out;

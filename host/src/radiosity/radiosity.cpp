@@ -152,7 +152,8 @@ glm::dvec3 direct_from_samples(const Patch& patch, const std::vector<SubTriangle
     omega = triangle_solid_angle(position, patch.vertices[0], patch.vertices[1], patch.vertices[2]);
   } else {
     for (std::size_t q = 0; q < subs.size(); ++q) {
-      if (visible[q]) omega += triangle_solid_angle(position, subs[q].corners[0], subs[q].corners[1], subs[q].corners[2]);
+      if (visible[q])
+        omega += triangle_solid_angle(position, subs[q].corners[0], subs[q].corners[1], subs[q].corners[2]);
     }
   }
   return to_double(intensity) * (omega / exposed_area);

@@ -45,8 +45,8 @@ RayCaster::RayCaster(const Scene& scene) : impl_(std::make_unique<Impl>()) {
   const std::size_t vertex_count = scene.positions.size();
   const std::size_t triangle_count = scene.triangle_count();
   // Embree's own buffers, which it pads for its vector loads.
-  auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                                                               3 * sizeof(float), vertex_count));
+  auto* vertices = static_cast<float*>(
+      rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), vertex_count));
   auto* indices = static_cast<std::uint32_t*>(rtcSetNewGeometryBuffer(
       geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(std::uint32_t), triangle_count));
   if (!vertices || !indices) {
@@ -109,8 +109,8 @@ RayCaster::Hit RayCaster::intersect(const glm::vec3& origin, const glm::vec3& di
     hit.triangle = query.hit.primID;
     hit.u = query.hit.u;
     hit.v = query.hit.v;
-    hit.distance = query.ray.tfar * std::sqrt(direction.x * direction.x + direction.y * direction.y +
-                                              direction.z * direction.z);
+    hit.distance =
+        query.ray.tfar * std::sqrt(direction.x * direction.x + direction.y * direction.y + direction.z * direction.z);
   }
   return hit;
 }

@@ -16,7 +16,8 @@ bool inside(const glm::ivec3& dims, const glm::ivec3& c) {
 }
 std::size_t index_of(const glm::ivec3& dims, const glm::ivec3& c) {
   return static_cast<std::size_t>(c.x) +
-         static_cast<std::size_t>(dims.x) * (static_cast<std::size_t>(c.y) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(c.z));
+         static_cast<std::size_t>(dims.x) *
+             (static_cast<std::size_t>(c.y) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(c.z));
 }
 bool any_positive(const glm::vec3& v) { return v.x > 0.0f || v.y > 0.0f || v.z > 0.0f; }
 /// The light a cell of `format` keeps of v.
@@ -26,7 +27,8 @@ glm::vec3 stored(const StorageFormat& format, const glm::vec3& v) {
 }  // namespace
 
 void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
-                       const std::vector<glm::vec3>& a, std::vector<glm::vec3>& b, const std::vector<float>* visibility) {
+                       const std::vector<glm::vec3>& a, std::vector<glm::vec3>& b,
+                       const std::vector<float>* visibility) {
   b.assign(a.size(), glm::vec3(0.0f));
   const StorageFormat format = StorageFormat::of(params.storage);
   for (int k = 0; k < dims.z; ++k) {
@@ -252,7 +254,8 @@ void ReferenceSimulation::reset() {
   reset_visibility();
   // Only the light is injected at the start; nearest lights start as none (docs/method.md section 5).
   for (std::size_t n = 0; n < injection_.cells.size(); ++n) {
-    a_[static_cast<std::size_t>(injection_.cells[n])] = stored(StorageFormat::of(params_.storage), injection_.colors[n]);
+    a_[static_cast<std::size_t>(injection_.cells[n])] =
+        stored(StorageFormat::of(params_.storage), injection_.colors[n]);
   }
   updates_ = 0;
 }

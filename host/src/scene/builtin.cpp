@@ -146,14 +146,14 @@ Scene corridor() {
   const std::uint32_t grey = b.add_material("grey floor", {0.5f, 0.5f, 0.5f});
   const std::uint32_t inner = b.add_material("ochre wall", {0.8f, 0.6f, 0.3f});
 
-  b.add_box({0.0f, 0.0f, 0.0f}, {10.0f, 0.2f, 10.0f}, grey);   // floor slab
-  b.add_box({0.0f, 2.8f, 0.0f}, {10.0f, 3.0f, 10.0f}, wall);    // ceiling slab
-  b.add_box({0.0f, 0.2f, 0.0f}, {10.0f, 2.8f, 0.3f}, wall);     // outer wall, z = 0 side
-  b.add_box({0.0f, 0.2f, 9.7f}, {10.0f, 2.8f, 10.0f}, wall);    // outer wall, z = 10 side
-  b.add_box({0.0f, 0.2f, 0.3f}, {0.3f, 2.8f, 9.7f}, wall);      // outer wall, x = 0 side
-  b.add_box({9.7f, 0.2f, 0.3f}, {10.0f, 2.8f, 9.7f}, wall);     // outer wall, x = 10 side
-  b.add_box({0.3f, 0.2f, 3.2f}, {7.0f, 2.8f, 3.5f}, inner);     // inner wall 1, open at x 7 .. 9.7
-  b.add_box({3.0f, 0.2f, 6.5f}, {9.7f, 2.8f, 6.8f}, inner);     // inner wall 2, open at x 0.3 .. 3
+  b.add_box({0.0f, 0.0f, 0.0f}, {10.0f, 0.2f, 10.0f}, grey);  // floor slab
+  b.add_box({0.0f, 2.8f, 0.0f}, {10.0f, 3.0f, 10.0f}, wall);  // ceiling slab
+  b.add_box({0.0f, 0.2f, 0.0f}, {10.0f, 2.8f, 0.3f}, wall);   // outer wall, z = 0 side
+  b.add_box({0.0f, 0.2f, 9.7f}, {10.0f, 2.8f, 10.0f}, wall);  // outer wall, z = 10 side
+  b.add_box({0.0f, 0.2f, 0.3f}, {0.3f, 2.8f, 9.7f}, wall);    // outer wall, x = 0 side
+  b.add_box({9.7f, 0.2f, 0.3f}, {10.0f, 2.8f, 9.7f}, wall);   // outer wall, x = 10 side
+  b.add_box({0.3f, 0.2f, 3.2f}, {7.0f, 2.8f, 3.5f}, inner);   // inner wall 1, open at x 7 .. 9.7
+  b.add_box({3.0f, 0.2f, 6.5f}, {9.7f, 2.8f, 6.8f}, inner);   // inner wall 2, open at x 0.3 .. 3
 
   // Lights at 1.4 m, and red off the footprint's centre (5, 5): the grid's centre planes are cell boundaries
   // whenever a grid size is even, and a light exactly on one would sit in whichever cell rounding picks.

@@ -155,8 +155,7 @@ bool sandbox_read_file(std::vector<unsigned char>* out, std::string* err, const 
   }
   std::ifstream stream(*resolved, std::ios::binary);
   out->resize(static_cast<std::size_t>(size));
-  if (!stream ||
-      (size > 0 && !stream.read(reinterpret_cast<char*>(out->data()), static_cast<std::streamsize>(size)))) {
+  if (!stream || (size > 0 && !stream.read(reinterpret_cast<char*>(out->data()), static_cast<std::streamsize>(size)))) {
     sandbox.last_outcome = FileSandbox::Outcome::unreadable;
     if (err) *err += "read failed";
     return false;
@@ -170,8 +169,7 @@ bool sandbox_refuse_write(std::string* err, const std::string&, const std::vecto
 }
 
 /// Accepts every image without decoding it: irvol uses no textures, and image decoders are attack surface.
-bool ignore_image(tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*, int,
-                  void*) {
+bool ignore_image(tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*, int, void*) {
   return true;
 }
 
@@ -209,8 +207,7 @@ std::pair<std::uint64_t, std::uint64_t> check_glb_container(const std::vector<un
   if (version != 2) fail("version " + std::to_string(version) + " is not supported (expected 2)");
   const std::uint64_t length = read_u32_le(&bytes[8]);
   if (length > size) {
-    fail("truncated: header declares " + std::to_string(length) + " bytes but the file has " +
-         std::to_string(size));
+    fail("truncated: header declares " + std::to_string(length) + " bytes but the file has " + std::to_string(size));
   }
   if (length < 20) fail("length " + std::to_string(length) + " leaves no room for the JSON chunk header");
   const std::uint64_t json_length = read_u32_le(&bytes[12]);
@@ -278,8 +275,8 @@ void append_lines(std::vector<std::string>& out, const std::string& prefix, cons
 /// Runs tinygltf on the file's bytes with the sandboxed file system and the no-op image loader.
 tinygltf::Model parse_model(const fs::path& path, const std::string& label, Scene& scene) {
   const std::vector<unsigned char> bytes = read_scene_file(path, label);
-  const bool is_glb = to_lower(path.extension().string()) == ".glb" ||
-                      (bytes.size() >= 4 && read_u32_le(bytes.data()) == kGlbMagic);
+  const bool is_glb =
+      to_lower(path.extension().string()) == ".glb" || (bytes.size() >= 4 && read_u32_le(bytes.data()) == kGlbMagic);
   if (is_glb) {
     const auto [json_offset, json_length] = check_glb_container(bytes, label);
     check_json_depth(bytes.data() + json_offset, json_length, label);
@@ -308,8 +305,8 @@ tinygltf::Model parse_model(const fs::path& path, const std::string& label, Scen
   try {
     const auto size = static_cast<unsigned int>(bytes.size());
     parsed = is_glb ? loader.LoadBinaryFromMemory(&model, &err, &warn, bytes.data(), size, base_dir)
-                    : loader.LoadASCIIFromString(&model, &err, &warn, reinterpret_cast<const char*>(bytes.data()),
-                                                 size, base_dir);
+                    : loader.LoadASCIIFromString(&model, &err, &warn, reinterpret_cast<const char*>(bytes.data()), size,
+                                                 base_dir);
   } catch (const std::bad_alloc&) {
     throw SceneError(label + ": out of memory while parsing");
   } catch (const std::exception& e) {
@@ -336,15 +333,15 @@ tinygltf::Model parse_model(const fs::path& path, const std::string& label, Scen
       }
       switch (sandbox.last_outcome) {
         case FileSandbox::Outcome::escapes:
-          throw SceneError(label + ": " + where + ": " + uri +
-                           " refused: it resolves outside the scene directory " + sandbox.root.string());
-        case FileSandbox::Outcome::missing:
-          throw SceneError(label + ": " + where + ": " + uri + ": buffer file not found in " +
+          throw SceneError(label + ": " + where + ": " + uri + " refused: it resolves outside the scene directory " +
                            sandbox.root.string());
+        case FileSandbox::Outcome::missing:
+          throw SceneError(label + ": " + where + ": " + uri + ": buffer file not found in " + sandbox.root.string());
         case FileSandbox::Outcome::too_large:
           throw SceneError(label + ": " + where + ": " + uri + ": buffer file exceeds the " +
                            std::to_string(kMaxFileBytes) + "-byte limit");
-        default: throw SceneError(label + ": " + where + ": " + uri + ": " + one_line(err));
+        default:
+          throw SceneError(label + ": " + where + ": " + uri + ": " + one_line(err));
       }
     }
     throw SceneError(label + ": glTF parse error (tinygltf): " + (err.empty() ? "unknown error" : one_line(err)));
@@ -372,19 +369,24 @@ struct ElementRange {
 
 const char* mode_name(int mode) {
   switch (mode) {
-    case TINYGLTF_MODE_POINTS: return "POINTS";
-    case TINYGLTF_MODE_LINE: return "LINES";
-    case TINYGLTF_MODE_LINE_LOOP: return "LINE_LOOP";
-    case TINYGLTF_MODE_LINE_STRIP: return "LINE_STRIP";
-    case TINYGLTF_MODE_TRIANGLE_STRIP: return "TRIANGLE_STRIP";
-    case TINYGLTF_MODE_TRIANGLE_FAN: return "TRIANGLE_FAN";
-    default: return "unknown";
+    case TINYGLTF_MODE_POINTS:
+      return "POINTS";
+    case TINYGLTF_MODE_LINE:
+      return "LINES";
+    case TINYGLTF_MODE_LINE_LOOP:
+      return "LINE_LOOP";
+    case TINYGLTF_MODE_LINE_STRIP:
+      return "LINE_STRIP";
+    case TINYGLTF_MODE_TRIANGLE_STRIP:
+      return "TRIANGLE_STRIP";
+    case TINYGLTF_MODE_TRIANGLE_FAN:
+      return "TRIANGLE_FAN";
+    default:
+      return "unknown";
   }
 }
 
-bool is_finite_and_sane(double value) {
-  return std::isfinite(value) && std::fabs(value) <= kMaxTransformEntry;
-}
+bool is_finite_and_sane(double value) { return std::isfinite(value) && std::fabs(value) <= kMaxTransformEntry; }
 
 /// Flattens the default scene of a parsed model into a Scene, checking everything it reads.
 class SceneBuilder {
@@ -467,8 +469,8 @@ class SceneBuilder {
 
   std::size_t checked_node_index(int index, const std::string& where) const {
     if (index < 0 || static_cast<std::size_t>(index) >= model_.nodes.size()) {
-      fail(where, "node " + std::to_string(index) + " does not exist (" + std::to_string(model_.nodes.size()) +
-                      " nodes)");
+      fail(where,
+           "node " + std::to_string(index) + " does not exist (" + std::to_string(model_.nodes.size()) + " nodes)");
     }
     return static_cast<std::size_t>(index);
   }
@@ -590,9 +592,8 @@ class SceneBuilder {
     const tinygltf::Accessor& positions = checked_accessor(position_accessor, position_where);
     if (positions.type != TINYGLTF_TYPE_VEC3 || positions.componentType != TINYGLTF_COMPONENT_TYPE_FLOAT) {
       fail(position_where, index_path("accessors", static_cast<std::uint64_t>(position_accessor)) +
-                               " must be VEC3 FLOAT (componentType 5126), got type " +
-                               std::to_string(positions.type) + " componentType " +
-                               std::to_string(positions.componentType));
+                               " must be VEC3 FLOAT (componentType 5126), got type " + std::to_string(positions.type) +
+                               " componentType " + std::to_string(positions.componentType));
     }
     const ElementRange position_range =
         element_range(static_cast<std::size_t>(position_accessor), 3 * sizeof(float), false);
@@ -604,18 +605,24 @@ class SceneBuilder {
       const tinygltf::Accessor& indices = checked_accessor(primitive.indices, index_where);
       std::uint64_t index_size = 0;
       switch (indices.componentType) {
-        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: index_size = 1; break;
-        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: index_size = 2; break;
-        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: index_size = 4; break;
-        default: break;
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE:
+          index_size = 1;
+          break;
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT:
+          index_size = 2;
+          break;
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT:
+          index_size = 4;
+          break;
+        default:
+          break;
       }
       if (indices.type != TINYGLTF_TYPE_SCALAR || index_size == 0) {
         fail(index_where, index_path("accessors", static_cast<std::uint64_t>(primitive.indices)) +
                               " must be SCALAR UNSIGNED_BYTE/SHORT/INT, got type " + std::to_string(indices.type) +
                               " componentType " + std::to_string(indices.componentType));
       }
-      const ElementRange index_range =
-          element_range(static_cast<std::size_t>(primitive.indices), index_size, true);
+      const ElementRange index_range = element_range(static_cast<std::size_t>(primitive.indices), index_size, true);
       // The validator only warns about this (MESH_PRIMITIVE_INCOMPATIBLE_MODE): keep the whole triangles.
       if (index_range.count % 3 != 0) {
         warn_once(index_where, std::to_string(index_range.count) + " indices is not a multiple of 3; the last " +
@@ -645,7 +652,8 @@ class SceneBuilder {
       }
     } else {
       if (vertex_count % 3 != 0) {
-        warn_once(position_where, std::to_string(vertex_count) + " vertices without indices is not a multiple of 3; the last " +
+        warn_once(position_where, std::to_string(vertex_count) +
+                                      " vertices without indices is not a multiple of 3; the last " +
                                       std::to_string(vertex_count % 3) + " are ignored");
       }
       check_triangle_budget(vertex_count / 3, where);
@@ -696,8 +704,8 @@ class SceneBuilder {
 
   const tinygltf::Accessor& checked_accessor(int index, const std::string& where) const {
     if (index < 0 || static_cast<std::size_t>(index) >= model_.accessors.size()) {
-      fail(where, "accessor " + std::to_string(index) + " does not exist (" +
-                      std::to_string(model_.accessors.size()) + " accessors)");
+      fail(where, "accessor " + std::to_string(index) + " does not exist (" + std::to_string(model_.accessors.size()) +
+                      " accessors)");
     }
     return model_.accessors[static_cast<std::size_t>(index)];
   }
@@ -738,9 +746,9 @@ class SceneBuilder {
     const std::uint64_t view_offset = view.byteOffset;
     const std::uint64_t view_length = view.byteLength;
     if (view_offset > buffer_size || view_length > buffer_size - view_offset) {
-      fail(view_where, "byteOffset " + std::to_string(view_offset) + " + byteLength " +
-                           std::to_string(view_length) + " exceeds buffer " + std::to_string(view.buffer) + " (" +
-                           std::to_string(buffer_size) + " bytes)");
+      fail(view_where, "byteOffset " + std::to_string(view_offset) + " + byteLength " + std::to_string(view_length) +
+                           " exceeds buffer " + std::to_string(view.buffer) + " (" + std::to_string(buffer_size) +
+                           " bytes)");
     }
     if (view.byteStride != 0) {
       const std::uint64_t stride = view.byteStride;
@@ -821,8 +829,7 @@ class SceneBuilder {
     const int light_index = reference.Get("light").GetNumberAsInt();
     if (light_index < 0 || static_cast<std::size_t>(light_index) >= model_.lights.size()) {
       fail(where + ".light", "light " + std::to_string(light_index) + " does not exist (" +
-                                 std::to_string(model_.lights.size()) +
-                                 " lights in extensions.KHR_lights_punctual)");
+                                 std::to_string(model_.lights.size()) + " lights in extensions.KHR_lights_punctual)");
     }
     const tinygltf::Light& light = model_.lights[static_cast<std::size_t>(light_index)];
     const std::string light_where =

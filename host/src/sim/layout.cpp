@@ -121,12 +121,9 @@ float StorageFormat::decode_visibility(const void* value) const {
 
 const std::array<glm::ivec3, 26>& neighbour_offsets() {
   static const std::array<glm::ivec3, 26> offsets = {{
-      {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1},
-      {0, -1, -1}, {-1, 0, -1}, {1, 0, -1}, {0, 1, -1},
-      {-1, -1, 0}, {1, -1, 0}, {-1, 1, 0}, {1, 1, 0},
-      {0, -1, 1}, {-1, 0, 1}, {1, 0, 1}, {0, 1, 1},
-      {-1, -1, -1}, {1, -1, -1}, {-1, 1, -1}, {1, 1, -1},
-      {-1, -1, 1}, {1, -1, 1}, {-1, 1, 1}, {1, 1, 1},
+      {-1, 0, 0},   {1, 0, 0},   {0, -1, 0},  {0, 1, 0},  {0, 0, -1},  {0, 0, 1},  {0, -1, -1}, {-1, 0, -1}, {1, 0, -1},
+      {0, 1, -1},   {-1, -1, 0}, {1, -1, 0},  {-1, 1, 0}, {1, 1, 0},   {0, -1, 1}, {-1, 0, 1},  {1, 0, 1},   {0, 1, 1},
+      {-1, -1, -1}, {1, -1, -1}, {-1, 1, -1}, {1, 1, -1}, {-1, -1, 1}, {1, -1, 1}, {-1, 1, 1},  {1, 1, 1},
   }};
   return offsets;
 }
@@ -134,7 +131,8 @@ const std::array<glm::ivec3, 26>& neighbour_offsets() {
 std::vector<std::uint8_t> cell_flags(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid, int neighbours) {
   const auto index_of = [&](int i, int j, int k) {
     return static_cast<std::size_t>(i) +
-           static_cast<std::size_t>(dims.x) * (static_cast<std::size_t>(j) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(k));
+           static_cast<std::size_t>(dims.x) *
+               (static_cast<std::size_t>(j) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(k));
   };
   std::vector<std::uint8_t> flags(solid.size());
   for (int k = 0; k < dims.z; ++k) {
@@ -162,9 +160,7 @@ std::size_t pitch_for(int nx) {
 }  // namespace
 
 GridLayout::GridLayout(const glm::ivec3& dims)
-    : dims_(dims),
-      pitch_(pitch_for(dims.x)),
-      plane_(pitch_ * (static_cast<std::size_t>(dims.y) + 2 * halo)) {}
+    : dims_(dims), pitch_(pitch_for(dims.x)), plane_(pitch_ * (static_cast<std::size_t>(dims.y) + 2 * halo)) {}
 
 std::size_t GridLayout::interior_cells() const {
   return static_cast<std::size_t>(dims_.x) * static_cast<std::size_t>(dims_.y) * static_cast<std::size_t>(dims_.z);

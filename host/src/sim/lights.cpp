@@ -67,7 +67,8 @@ std::vector<LightPlacement> place_lights(const GridSpec& grid, const std::vector
     if (found) {
       p.cell = best_cell;
       p.injected = true;
-      p.note = "cell " + cell_text(cell) + " is solid; injected into its nearest non-solid neighbour " + cell_text(best_cell);
+      p.note = "cell " + cell_text(cell) + " is solid; injected into its nearest non-solid neighbour " +
+               cell_text(best_cell);
     } else {
       p.note = "cell " + cell_text(cell) + " and all its neighbours are solid; injects nothing";
     }

@@ -47,10 +47,10 @@ constexpr std::size_t kInjectGroup = 64;
 std::size_t round_up(std::size_t n, std::size_t multiple) { return (n + multiple - 1) / multiple * multiple; }
 
 // The kernels' argument lists, in the order of their parameters in kernels/diffuse.cl, reduce.cl, lookup.cl.
-using DiffuseKernel = TypedKernel<cl::Buffer, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl_int, cl_long,
-                                  cl_int, cl_float>;
-using DiffuseVisibilityKernel = TypedKernel<cl::Buffer, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl_int,
-                                            cl_long, cl_int, cl_float, cl::Buffer, cl_float>;
+using DiffuseKernel =
+    TypedKernel<cl::Buffer, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl_int, cl_long, cl_int, cl_float>;
+using DiffuseVisibilityKernel = TypedKernel<cl::Buffer, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl_int, cl_long,
+                                            cl_int, cl_float, cl::Buffer, cl_float>;
 using UpdateVisibilityKernel = TypedKernel<cl::Buffer, cl_int, cl_int, cl_int, cl_int, cl_long, cl_int, cl::Buffer,
                                            cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl_int>;
 using InjectKernel = TypedKernel<cl::Buffer, cl::Buffer, cl::Buffer, cl_int, cl_int>;
@@ -184,7 +184,8 @@ struct Simulation::State {
     }
     std::vector<cl_long> padded_cells_of_injection(injection.cells.size());
     for (std::size_t n = 0; n < injection.cells.size(); ++n) {
-      padded_cells_of_injection[n] = static_cast<cl_long>(layout.padded_index(static_cast<std::size_t>(injection.cells[n])));
+      padded_cells_of_injection[n] =
+          static_cast<cl_long>(layout.padded_index(static_cast<std::size_t>(injection.cells[n])));
     }
     inject_cells.write(queue(), padded_cells_of_injection);
     inject_colors.write(queue(), colors);
@@ -401,7 +402,8 @@ struct Simulation::State {
   /// Replaces the interior's V and nearest lights; the halo keeps V = 1 and no nearest light.
   void upload_visibility(const std::vector<float>& v, const std::vector<std::int32_t>& n) {
     std::vector<unsigned char> raw(vis_bytes());
-    for (std::size_t c = 0; c < padded_cells(); ++c) format.encode_visibility(1.0f, raw.data() + c * format.visibility_bytes_per_cell);
+    for (std::size_t c = 0; c < padded_cells(); ++c)
+      format.encode_visibility(1.0f, raw.data() + c * format.visibility_bytes_per_cell);
     for (std::size_t c = 0; c < cells(); ++c) {
       format.encode_visibility(v[c], raw.data() + layout.padded_index(c) * format.visibility_bytes_per_cell);
     }
@@ -436,15 +438,17 @@ void Simulation::check_fits(const Device& device, const GridSpec& grid, const Si
   // In double: a grid whose cell count overflows 64 bits must still be refused with a sensible message.
   const MemoryNeeds needs = memory_needs(grid.dims, params);
   const double limit = 1.8e19;  // beyond uint64_t
-  device.impl().check_allocation("a " + std::to_string(grid.dims.x) + "x" + std::to_string(grid.dims.y) + "x" +
-                                     std::to_string(grid.dims.z) + " grid with " + to_string(params.storage) +
-                                     " storage (two light buffers" + (params.visibility ? std::string(", two visibility and two nearest-light buffers") : std::string()) +
-                                     " and one flag byte per cell)",
-                                 needs.light > limit ? UINT64_MAX : static_cast<std::uint64_t>(needs.light),
-                                 needs.total > limit ? UINT64_MAX : static_cast<std::uint64_t>(needs.total));
+  device.impl().check_allocation(
+      "a " + std::to_string(grid.dims.x) + "x" + std::to_string(grid.dims.y) + "x" + std::to_string(grid.dims.z) +
+          " grid with " + to_string(params.storage) + " storage (two light buffers" +
+          (params.visibility ? std::string(", two visibility and two nearest-light buffers") : std::string()) +
+          " and one flag byte per cell)",
+      needs.light > limit ? UINT64_MAX : static_cast<std::uint64_t>(needs.light),
+      needs.total > limit ? UINT64_MAX : static_cast<std::uint64_t>(needs.total));
 }
 
-Simulation::Simulation(Device device, const GridSpec& grid, std::vector<std::uint8_t> solid, const SimulationParams& params)
+Simulation::Simulation(Device device, const GridSpec& grid, std::vector<std::uint8_t> solid,
+                       const SimulationParams& params)
     : state_(std::make_unique<State>(std::move(device))) {
   params.validate();
   if (solid.size() != grid.cell_count()) {
@@ -600,7 +604,8 @@ std::vector<glm::vec3> Simulation::lookup(const std::vector<glm::vec3>& points, 
     s.dev().enqueue(kernel.get(), cl::NDRange(p.size()), cl::NullRange);
     const std::vector<cl_float4> values = out.read(s.queue());
     std::vector<glm::vec3> result(values.size());
-    for (std::size_t i = 0; i < values.size(); ++i) result[i] = glm::vec3(values[i].s[0], values[i].s[1], values[i].s[2]);
+    for (std::size_t i = 0; i < values.size(); ++i)
+      result[i] = glm::vec3(values[i].s[0], values[i].s[1], values[i].s[2]);
     return result;
   });
 }
@@ -644,9 +649,7 @@ int Simulation::update_slabs() const {
   const std::size_t slabs = state_->variant.slabs.size();
   return slabs == 0 ? 1 : static_cast<int>(slabs);
 }
-std::string Simulation::variant_description() const {
-  return state_->variant.description(state_->params);
-}
+std::string Simulation::variant_description() const { return state_->variant.description(state_->params); }
 const GridSpec& Simulation::grid() const { return state_->grid; }
 const std::vector<std::uint8_t>& Simulation::solid() const { return state_->solid; }
 const DeviceInfo& Simulation::device_info() const { return state_->dev().info; }

@@ -108,7 +108,8 @@ std::string UpdateVariant::description(const SimulationParams& params) const {
   if (params.visibility) out << ", visibility";
   out << ", work-group " << work_group.x << "x" << work_group.y << " (runs of " << GridLayout::cells_per_run
       << " cells)";
-  out << ", " << (prefetch_rows > 0 ? "prefetch " + std::to_string(prefetch_rows) + " rows" : std::string("no prefetch"));
+  out << ", "
+      << (prefetch_rows > 0 ? "prefetch " + std::to_string(prefetch_rows) + " rows" : std::string("no prefetch"));
   if (clang_float16) out << ", clang _Float16 conversions";
   out << ", " << (slabs.empty() ? std::string("whole-device updates") : std::to_string(slabs.size()) + " core slabs");
   out << "; options " << variant_options;

@@ -225,8 +225,8 @@ std::vector<std::uint8_t> voxelize_reference(const Scene& scene, const GridSpec&
     int last[3] = {0, 0, 0};
     bool any = true;
     for (int axis = 0; axis < 3; ++axis) {
-      any = any && candidate_range(min3(a[axis], b[axis], c[axis]), max3(a[axis], b[axis], c[axis]),
-                                   grid.dims[axis], first[axis], last[axis]);
+      any = any && candidate_range(min3(a[axis], b[axis], c[axis]), max3(a[axis], b[axis], c[axis]), grid.dims[axis],
+                                   first[axis], last[axis]);
     }
     if (!any) continue;
     const PreparedTriangle prepared = prepare(a, b, c);
@@ -255,13 +255,12 @@ std::vector<std::uint8_t> voxelize_on_device(Device& device, const Scene& scene,
   Device::Impl& impl = device.impl();
   const std::uint64_t mask_bytes = cells;
   const std::uint64_t triangle_bytes = static_cast<std::uint64_t>(triangles.size()) * sizeof(glm::vec3);
-  const std::string size = std::to_string(grid.dims.x) + "x" + std::to_string(grid.dims.y) + "x" +
-                           std::to_string(grid.dims.z);
+  const std::string size =
+      std::to_string(grid.dims.x) + "x" + std::to_string(grid.dims.y) + "x" + std::to_string(grid.dims.z);
   impl.check_allocation("voxelizing: the " + size + " solid mask", mask_bytes, mask_bytes + triangle_bytes);
   impl.check_allocation("voxelizing: the " + std::to_string(triangle_count) + " grid-space triangles", triangle_bytes,
                         mask_bytes + triangle_bytes);
-  const std::string context =
-      "voxelizing " + std::to_string(triangle_count) + " triangles into a " + size + " grid";
+  const std::string context = "voxelizing " + std::to_string(triangle_count) + " triangles into a " + size + " grid";
   return with_device_errors(context.c_str(), [&] {
     DeviceBuffer<glm::vec3> triangle_buffer(impl, triangles.size(), CL_MEM_READ_ONLY);
     DeviceBuffer<std::uint8_t> solid_buffer(impl, cells);
