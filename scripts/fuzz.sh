@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets (fuzz/) with clang-14, ASan and UBSan into build-fuzz/ and runs each for SECONDS
 # (default 5) from its seed corpus:
-#   fuzz_gltf     every .gltf/.glb of ../shared/data/gltf-validator/ and ../shared/data/scenes/ (skipped, and said,
-#                 when ../shared is absent) plus fuzz/corpus/gltf/
+#   fuzz_gltf     fuzz/corpus/gltf/ (small scenes of the repository's own, written by fuzz/corpus/make_gltf_seeds.py)
+#                 plus every .gltf/.glb of ../shared/data/gltf-validator/ and ../shared/data/scenes/ where ../shared
+#                 is present (said, and left out, when it is absent)
 #   fuzz_options  fuzz/corpus/options/ (one argument per line after `irvol simulate`)
 # New inputs libFuzzer finds are kept in build-fuzz/corpus/TARGET/ for the next run; a crash, leak, timeout or
 # sanitizer report is written to build-fuzz/findings/TARGET/ and fails the script. Each run ends with libFuzzer's
 # final statistics (executions, coverage).
-# Usage: scripts/fuzz.sh [SECONDS] [TARGET...]
+# Usage: scripts/fuzz.sh [SECONDS] [TARGET...]   (IRVOL_FUZZ_BUILD_DIR builds elsewhere than build-fuzz/)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/setup.sh"
@@ -15,9 +16,9 @@ seconds="${1:-5}"
 shift || true
 targets=("$@")
 [ ${#targets[@]} -eq 0 ] && targets=(fuzz_gltf fuzz_options)
-build="$root/build-fuzz"
+build="${IRVOL_FUZZ_BUILD_DIR:-$root/build-fuzz}"
 if [ ! -f "$build/CMakeCache.txt" ]; then
-  (cd "$root" && cmake --preset fuzz >&2)
+  (cd "$root" && cmake --preset fuzz -B "$build" >&2)
 fi
 cmake --build "$build" -j "$(nproc)" --target "${targets[@]}" >&2
 
@@ -35,8 +36,10 @@ if [ -d "$shared" ]; then
 else
   echo "irvol fuzz: $shared is absent; fuzz_gltf starts from fuzz/corpus/gltf only" >&2
 fi
-cp "$root"/fuzz/corpus/gltf/* "$seeds/fuzz_gltf/" 2>/dev/null || true
+cp "$root"/fuzz/corpus/gltf/*.gltf "$root"/fuzz/corpus/gltf/*.glb "$seeds/fuzz_gltf/"
 cp "$root"/fuzz/corpus/options/* "$seeds/fuzz_options/"
+echo "irvol fuzz: $(ls "$root"/fuzz/corpus/gltf | wc -l) glTF and $(ls "$root"/fuzz/corpus/options | wc -l) options seeds" \
+  "from fuzz/corpus/" >&2
 
 # LeakSanitizer stays on here: the fuzz targets run no OpenCL.
 export ASAN_OPTIONS="${ASAN_OPTIONS:-abort_on_error=1:detect_leaks=1}"

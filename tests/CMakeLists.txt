@@ -1,23 +1,32 @@
 find_package(GTest REQUIRED)
+include(GoogleTest)
 
-# Shared data (the glTF validator corpus, real scenes) lives beside the repository; tests that need it say
-# why they skip when it is absent.
-get_filename_component(IRVOL_SHARED_DIR ${CMAKE_SOURCE_DIR}/../shared ABSOLUTE)
+# Shared data (the glTF validator corpus, real scenes) lives beside the repository; the tests that need it skip,
+# and say why, when it is absent (-DIRVOL_SHARED_DIR=/nonexistent shows which those are).
+set(IRVOL_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH "Shared test data (gltf-validator corpus, scenes)")
+get_filename_component(IRVOL_SHARED_DIR_ABSOLUTE "${IRVOL_SHARED_DIR}" ABSOLUTE)
 
-# One CTest entry per test executable, each with its own PoCL kernel cache (a shared cache races).
+# One CTest entry per GoogleTest case (gtest_discover_tests), named EXECUTABLE.Suite.Case, so that CTest reports
+# a GTEST_SKIP as skipped and lists it by name. The cases of one executable share its PoCL kernel cache and run
+# one at a time (RESOURCE_LOCK, also under ctest -j): a cache shared between processes at once races.
+# Discovery runs each executable with --gtest_list_tests after it is built; DISCOVERY_TIMEOUT leaves room for the
+# sanitizer build's slower start.
 function(irvol_add_test name)
   add_executable(${name} ${ARGN} test_support.cpp)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE irvol_core irvol_core_internals irvol_reference irvol_radiosity irvol_warnings
                         GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
-    IRVOL_SHARED_DIR="${IRVOL_SHARED_DIR}"
+    IRVOL_SHARED_DIR="${IRVOL_SHARED_DIR_ABSOLUTE}"
     IRVOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
     IRVOL_BINARY_DIR="${CMAKE_BINARY_DIR}")
-  add_test(NAME ${name} COMMAND ${name})
-  set_tests_properties(${name} PROPERTIES
-    ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/${name}"
-    TIMEOUT 900)
+  gtest_discover_tests(${name}
+    TEST_PREFIX "${name}."
+    DISCOVERY_TIMEOUT 120
+    PROPERTIES
+      ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/${name}"
+      RESOURCE_LOCK "pocl-cache-${name}"
+      TIMEOUT 900)
 endfunction()
 
 irvol_add_test(scene_gltf_test scene_gltf_test.cpp)
