@@ -55,29 +55,14 @@ CLI::Option* add_camera_option(CLI::App& app, std::optional<viewer::EyeAndTarget
   return add_parsed(
       app, "--camera", help,
       [&camera](const std::string& text) {
-        std::vector<float> values;
-        std::stringstream in(text);
-        std::string item;
-        while (std::getline(in, item, ',')) {
-          std::size_t used = 0;
-          float v = 0.0f;
-          try {
-            v = std::stof(item, &used);
-          } catch (const std::exception&) {
-            used = 0;
-          }
-          if (item.empty() || used != item.size() || !std::isfinite(v)) {
-            throw UsageError("--camera '" + text + "': '" + item +
-                             "' is not a finite number; expected ex,ey,ez,tx,ty,tz");
-          }
-          values.push_back(v);
-        }
-        if (values.size() != 6 || text.back() == ',') {
-          throw UsageError("--camera '" + text + "': expected six numbers ex,ey,ez,tx,ty,tz (eye and target)");
+        const std::vector<double> v =
+            parse_numbers(text, 6, "--camera", "six numbers ex,ey,ez,tx,ty,tz (eye and target)");
+        for (double x : v) {
+          if (std::fabs(x) > 3.0e38) throw UsageError("--camera '" + text + "': value out of float range");
         }
         viewer::EyeAndTarget placement;
-        placement.eye = {values[0], values[1], values[2]};
-        placement.target = {values[3], values[4], values[5]};
+        placement.eye = glm::vec3(glm::dvec3(v[0], v[1], v[2]));
+        placement.target = glm::vec3(glm::dvec3(v[3], v[4], v[5]));
         if (placement.eye == placement.target) {
           throw UsageError("--camera '" + text + "': eye and target are the same point");
         }

@@ -18,32 +18,6 @@ namespace irvol::cli {
 
 namespace {
 
-/// Splits "a,b,c" into exactly `count` finite numbers; throws UsageError naming the option otherwise.
-std::vector<double> parse_numbers(const std::string& text, std::size_t count, const std::string& option,
-                                  const std::string& expected) {
-  std::vector<double> values;
-  std::stringstream in(text);
-  std::string item;
-  while (std::getline(in, item, ',')) {
-    std::size_t used = 0;
-    double v = 0.0;
-    try {
-      v = std::stod(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    while (used < item.size() && std::isspace(static_cast<unsigned char>(item[used]))) ++used;
-    if (item.empty() || used != item.size() || !std::isfinite(v)) {
-      throw UsageError(option + " '" + text + "': '" + item + "' is not a finite number; expected " + expected);
-    }
-    values.push_back(v);
-  }
-  if (values.size() != count || (!text.empty() && text.back() == ',')) {
-    throw UsageError(option + " '" + text + "': expected " + expected);
-  }
-  return values;
-}
-
 constexpr int kMaxCellsPerAxis = 16384;
 
 glm::ivec3 parse_grid(const std::string& text) {

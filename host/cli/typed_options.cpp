@@ -1,5 +1,11 @@
 #include "typed_options.hpp"
 
+#include <cctype>
+#include <cmath>
+#include <sstream>
+#include <string>
+#include <vector>
+
 namespace irvol::cli {
 
 namespace {
@@ -56,6 +62,31 @@ std::string or_list(const std::vector<std::string>& words) {
     list += words[i];
   }
   return list;
+}
+
+std::vector<double> parse_numbers(const std::string& text, std::size_t count, const std::string& option,
+                                  const std::string& expected) {
+  std::vector<double> values;
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    std::size_t used = 0;
+    double v = 0.0;
+    try {
+      v = std::stod(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    while (used < item.size() && std::isspace(static_cast<unsigned char>(item[used]))) ++used;
+    if (item.empty() || used != item.size() || !std::isfinite(v)) {
+      throw UsageError(option + " '" + text + "': '" + item + "' is not a finite number; expected " + expected);
+    }
+    values.push_back(v);
+  }
+  if (values.size() != count || (!text.empty() && text.back() == ',')) {
+    throw UsageError(option + " '" + text + "': expected " + expected);
+  }
+  return values;
 }
 
 }  // namespace irvol::cli

@@ -76,6 +76,11 @@ CLI::Option* add_float(CLI::App& app, const std::string& name, float& target, co
 CLI::Option* add_double(CLI::App& app, const std::string& name, double& target, const std::string& help,
                         std::function<bool(double)> accept, const std::string& expected);
 
+/// Splits "a,b,c" into exactly `count` finite numbers; throws UsageError naming the option, the text and
+/// `expected` otherwise.
+std::vector<double> parse_numbers(const std::string& text, std::size_t count, const std::string& option,
+                                  const std::string& expected);
+
 /// "a", "a or b", "a, b or c".
 std::string or_list(const std::vector<std::string>& words);
 
