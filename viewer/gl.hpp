@@ -18,8 +18,8 @@ class GraphicsError : public Error {
   using Error::Error;
 };
 
-/// Text of an embedded shader file (viewer/shaders/NAME), or of $IRVOL_SHADER_DIR/NAME when that is set.
-std::string shader_source(const std::string& name);
+/// Text of an embedded shader file (viewer/shaders/NAME), or of `shader_dir`/NAME when `shader_dir` is set.
+std::string shader_source(const std::string& name, const std::string& shader_dir = {});
 
 /// Throws GraphicsError naming `what` when glGetError() reports an error.
 void check_gl(const char* what);
@@ -77,7 +77,8 @@ Renderbuffer make_renderbuffer();
 class Program {
  public:
   Program() = default;
-  Program(const std::string& vertex_file, const std::string& fragment_file);
+  /// Compiles and links the two shader files (shader_source(), from `shader_dir` when it is set).
+  Program(const std::string& vertex_file, const std::string& fragment_file, const std::string& shader_dir = {});
   GLuint get() const { return program_.get(); }
   void use() const;
   /// Location of a uniform; -1 (ignored by glUniform*) when the compiler removed it.

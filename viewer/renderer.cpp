@@ -233,7 +233,7 @@ struct Renderer::State {
   }
 };
 
-Renderer::Renderer() : state_(std::make_unique<State>()) {
+Renderer::Renderer(const std::string& shader_dir) : state_(std::make_unique<State>()) {
   GLint major = 0, minor = 0;
   glGetIntegerv(GL_MAJOR_VERSION, &major);
   glGetIntegerv(GL_MINOR_VERSION, &minor);
@@ -242,11 +242,11 @@ Renderer::Renderer() : state_(std::make_unique<State>()) {
                         " context; the renderer needs 3.3 core at least (" + gl_description() + ")");
   }
   State& s = *state_;
-  s.scene_program = Program("scene.vert", "scene.frag");
-  s.shadow_program = Program("shadow.vert", "shadow.frag");
-  s.tonemap_program = Program("fullscreen.vert", "tonemap.frag");
-  s.cubes_program = Program("cubes.vert", "cubes.frag");
-  s.slice_program = Program("slice.vert", "slice.frag");
+  s.scene_program = Program("scene.vert", "scene.frag", shader_dir);
+  s.shadow_program = Program("shadow.vert", "shadow.frag", shader_dir);
+  s.tonemap_program = Program("fullscreen.vert", "tonemap.frag", shader_dir);
+  s.cubes_program = Program("cubes.vert", "cubes.frag", shader_dir);
+  s.slice_program = Program("slice.vert", "slice.frag", shader_dir);
 
   s.cube_buffer = make_buffer();
   const std::vector<float> cube = unit_cube();

@@ -57,7 +57,8 @@ struct HdrImage {
 /// half-float HDR target and an 8-bit sRGB-encoded result, read back by read_image() or blitted to a window.
 class Renderer {
  public:
-  Renderer();
+  /// `shader_dir`: read the GLSL sources from this folder instead of the copies embedded at build time.
+  explicit Renderer(const std::string& shader_dir = {});
   ~Renderer();
   Renderer(const Renderer&) = delete;
   Renderer& operator=(const Renderer&) = delete;

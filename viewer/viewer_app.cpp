@@ -173,7 +173,7 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
   WindowSession session(config.width, config.height, !scripted);
   glfwSwapInterval(scripted ? 0 : 1);
 
-  Renderer renderer;
+  Renderer renderer(config.shader_dir);
   renderer.set_scene(volume.scene, volume.grid, volume.solid);
   std::vector<PointLight> lights = volume.scene.lights;
   std::vector<glm::vec3> base_colors;

@@ -31,6 +31,7 @@ struct ViewerConfig {
   int resolution = 64;            ///< shown in the panel, where it can be changed
   RenderSettings settings;
   Camera camera;
+  std::string shader_dir;  ///< GLSL sources from this folder instead of the embedded copies (empty: embedded)
   /// Makes a new volume of the same scene at another resolution (re-voxelizes); lights and parameters are
   /// carried over by the viewer.
   std::function<ViewerVolume(int resolution)> rebuild;

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "commands.hpp"
+#include "environment.hpp"
 #include "headless_context.hpp"
 #include "irvol/error.hpp"
 #include "irvol/io.hpp"
@@ -32,7 +33,7 @@ int run_render(const RenderCommandOptions& options) {
 
   // The GL context first: a machine without OpenGL is refused before any simulation work.
   viewer::HeadlessContext context;
-  viewer::Renderer renderer;
+  viewer::Renderer renderer(env::shader_dir());
 
   PreparedSimulation prepared = prepare_simulation(options.simulation);
   const RunReport report = run_updates(prepared, options.simulation);

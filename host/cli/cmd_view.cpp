@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "commands.hpp"
+#include "environment.hpp"
 #include "irvol/error.hpp"
 #include "render_options.hpp"
 #include "simulation_options.hpp"
@@ -56,6 +57,7 @@ int run_view(const ViewCommandOptions& options) {
   config.screenshot_panel = options.screenshot_panel;
   config.resolution = options.simulation.resolution;
   config.settings = options.render.settings;
+  config.shader_dir = env::shader_dir();
   config.camera = options.render.camera_for(prepared.scene);
   const SimulationOptions base = options.simulation;
   config.rebuild = [base](int resolution) {

@@ -42,6 +42,8 @@ DeviceSelection device_selection() {
   return selection;
 }
 
+std::string shader_dir() { return variable("IRVOL_SHADER_DIR"); }
+
 DeviceOptions device_options() {
   DeviceOptions options;
   if (const char* slabs = std::getenv("IRVOL_CORE_SLABS"); slabs != nullptr) {

@@ -5,6 +5,7 @@
 //   IRVOL_HUGE_PAGES=0                 no transparent huge pages for CPU device buffers
 //   IRVOL_WORK_GROUP=X,Y               the update kernels' work-group
 //   IRVOL_KERNEL_DIR=DIR               kernel sources from DIR instead of the embedded copies
+//   IRVOL_SHADER_DIR=DIR               the renderer's GLSL sources from DIR instead of the embedded copies
 //   IRVOL_INJECT_FAULT=alloc:N[:CODE]  the N+1-th buffer allocation (or enqueue:N[:CODE], kernel launch)
 //                                      fails with OpenCL error CODE, for testing failure reports
 #pragma once
@@ -15,7 +16,10 @@ namespace irvol::env {
 /// IRVOL_DEVICE=P.D (or P); defaults when unset. Throws UsageError naming the variable on junk.
 DeviceSelection device_selection();
 
-/// Every other variable above; defaults for those unset. Throws UsageError naming the variable on junk.
+/// The device variables above; defaults for those unset. Throws UsageError naming the variable on junk.
 DeviceOptions device_options();
+
+/// IRVOL_SHADER_DIR, or empty.
+std::string shader_dir();
 
 }  // namespace irvol::env
