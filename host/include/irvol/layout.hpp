@@ -34,8 +34,9 @@ struct StorageFormat {
   static StorageFormat of(Storage storage);
   /// "" or "-DSTORAGE_HALF": the storage variant of every kernel.
   std::string device_defines() const;
-  /// The float value this format keeps of x (identity for float, round_to_half for half).
-  float round(float x) const;
+  /// The float value this format keeps of x (identity for float, round_to_half for half). Inline: the
+  /// reference calls it for every value it stores.
+  float round(float x) const { return storage == Storage::Half ? round_to_half(x) : x; }
 
   /// Writes one cell (light_bytes_per_cell bytes at `cell`): rgb * sign (sign 1 open, -1 solid), 0 fourth.
   void encode_light(const float* rgb, float sign, void* cell) const;
@@ -46,8 +47,16 @@ struct StorageFormat {
 };
 
 /// The 26 neighbour offsets in the order every kernel and the reference sum them (rounding depends on the
-/// order): 6 faces, 12 edges, 8 corners. A neighbourhood of 6, 18 or 26 takes a prefix.
-const std::array<glm::ivec3, 26>& neighbour_offsets();
+/// order): 6 faces, 12 edges, 8 corners. A neighbourhood of 6, 18 or 26 takes a prefix. Inline, so that the
+/// reference's neighbour loops see constant offsets.
+inline const std::array<glm::ivec3, 26>& neighbour_offsets() {
+  static const std::array<glm::ivec3, 26> offsets = {{
+      {-1, 0, 0},   {1, 0, 0},   {0, -1, 0},  {0, 1, 0},  {0, 0, -1},  {0, 0, 1},  {0, -1, -1}, {-1, 0, -1}, {1, 0, -1},
+      {0, 1, -1},   {-1, -1, 0}, {1, -1, 0},  {-1, 1, 0}, {1, 1, 0},   {0, -1, 1}, {-1, 0, 1},  {1, 0, 1},   {0, 1, 1},
+      {-1, -1, -1}, {1, -1, -1}, {-1, 1, -1}, {1, 1, -1}, {-1, -1, 1}, {1, -1, 1}, {-1, 1, 1},  {1, 1, 1},
+  }};
+  return offsets;
+}
 
 /// Bits of the per-cell flag byte the kernels read.
 struct CellFlags {

@@ -29,8 +29,9 @@ glm::vec3 stored(const StorageFormat& format, const glm::vec3& v) {
 void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
                        const std::vector<glm::vec3>& a, std::vector<glm::vec3>& b,
                        const std::vector<float>* visibility) {
+  const std::array<glm::ivec3, 26>& offsets = neighbour_offsets();
   b.assign(a.size(), glm::vec3(0.0f));
-  const StorageFormat format = StorageFormat::of(params.storage);
+  const bool half = params.storage == Storage::Half;
   for (int k = 0; k < dims.z; ++k) {
     for (int j = 0; j < dims.y; ++j) {
       for (int i = 0; i < dims.x; ++i) {
@@ -38,7 +39,7 @@ void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, c
         glm::vec3 sum(0.0f);
         int lit = 0;
         for (int n = 0; n < params.neighbours; ++n) {
-          const glm::ivec3 q = c + neighbour_offsets()[static_cast<std::size_t>(n)];
+          const glm::ivec3 q = c + offsets[static_cast<std::size_t>(n)];
           if (!inside(dims, q)) continue;  // cells outside the grid do not exist
           const std::size_t qi = index_of(dims, q);
           if (flags[qi] & kFlagSolid) continue;
@@ -79,7 +80,9 @@ void reference_diffuse(const SimulationParams& params, const glm::ivec3& dims, c
           const float v = (*visibility)[ci];
           if (v < params.visibility_threshold) result = glm::vec3(result.x * v, result.y * v, result.z * v);
         }
-        b[ci] = stored(format, result);
+        // Half storage keeps the half nearest to each value; float storage the value itself.
+        if (half) result = glm::vec3(round_to_half(result.x), round_to_half(result.y), round_to_half(result.z));
+        b[ci] = result;
       }
     }
   }
@@ -89,6 +92,7 @@ void reference_visibility(const glm::ivec3& dims, const std::vector<std::uint8_t
                           const std::vector<glm::ivec4>& light_cells, const std::vector<float>& visibility_a,
                           const std::vector<std::int32_t>& nearest_a, std::vector<float>& visibility_b,
                           std::vector<std::int32_t>& nearest_b) {
+  const std::array<glm::ivec3, 26>& offsets = neighbour_offsets();
   visibility_b.assign(visibility_a.size(), 0.0f);
   nearest_b.assign(nearest_a.size(), -1);
   const auto light_count = static_cast<std::int32_t>(light_cells.size());
@@ -111,7 +115,7 @@ void reference_visibility(const glm::ivec3& dims, const std::vector<std::uint8_t
         };
         consider(nearest_a[ci]);
         for (int n = 0; n < 6; ++n) {
-          const glm::ivec3 q = c + neighbour_offsets()[static_cast<std::size_t>(n)];
+          const glm::ivec3 q = c + offsets[static_cast<std::size_t>(n)];
           if (inside(dims, q) && !(flags[index_of(dims, q)] & kFlagSolid)) consider(nearest_a[index_of(dims, q)]);
         }
         nearest_b[ci] = best;

@@ -74,8 +74,6 @@ StorageFormat StorageFormat::of(Storage storage) {
 
 std::string StorageFormat::device_defines() const { return storage == Storage::Half ? "-DSTORAGE_HALF" : ""; }
 
-float StorageFormat::round(float x) const { return storage == Storage::Half ? round_to_half(x) : x; }
-
 void StorageFormat::encode_light(const float* rgb, float sign, void* cell) const {
   if (storage == Storage::Half) {
     std::uint16_t values[4] = {0, 0, 0, 0};
@@ -119,16 +117,8 @@ float StorageFormat::decode_visibility(const void* value) const {
   return v;
 }
 
-const std::array<glm::ivec3, 26>& neighbour_offsets() {
-  static const std::array<glm::ivec3, 26> offsets = {{
-      {-1, 0, 0},   {1, 0, 0},   {0, -1, 0},  {0, 1, 0},  {0, 0, -1},  {0, 0, 1},  {0, -1, -1}, {-1, 0, -1}, {1, 0, -1},
-      {0, 1, -1},   {-1, -1, 0}, {1, -1, 0},  {-1, 1, 0}, {1, 1, 0},   {0, -1, 1}, {-1, 0, 1},  {1, 0, 1},   {0, 1, 1},
-      {-1, -1, -1}, {1, -1, -1}, {-1, 1, -1}, {1, 1, -1}, {-1, -1, 1}, {1, -1, 1}, {-1, 1, 1},  {1, 1, 1},
-  }};
-  return offsets;
-}
-
 std::vector<std::uint8_t> cell_flags(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid, int neighbours) {
+  const std::array<glm::ivec3, 26>& offsets = neighbour_offsets();
   const auto index_of = [&](int i, int j, int k) {
     return static_cast<std::size_t>(i) +
            static_cast<std::size_t>(dims.x) *
@@ -140,7 +130,7 @@ std::vector<std::uint8_t> cell_flags(const glm::ivec3& dims, const std::vector<s
       for (int i = 0; i < dims.x; ++i) {
         int count = 0;
         for (int n = 0; n < neighbours; ++n) {
-          const glm::ivec3 q = glm::ivec3(i, j, k) + neighbour_offsets()[static_cast<std::size_t>(n)];
+          const glm::ivec3 q = glm::ivec3(i, j, k) + offsets[static_cast<std::size_t>(n)];
           const bool inside = q.x >= 0 && q.y >= 0 && q.z >= 0 && q.x < dims.x && q.y < dims.y && q.z < dims.z;
           if (inside && !solid[index_of(q.x, q.y, q.z)]) ++count;
         }
