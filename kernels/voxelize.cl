@@ -71,13 +71,18 @@ static bool candidate_range(float lo, float hi, int n, int* first, int* last) {
   return true;
 }
 
-// triangles: 9 floats per triangle (three grid-space vertices). solid: one byte per cell, x-fastest; several
-// work-items may write 1 to the same byte, which is the only value ever written.
-__kernel void voxelize(__global const float* triangles, ulong triangle_count, int nx, int ny, int nz,
-                       __global uchar* solid) {
-  const size_t t = get_global_id(0);
-  if (t >= triangle_count) return;
-  __global const float* f = triangles + 9 * t;
+// triangles: 9 floats per triangle (three grid-space vertices). pieces: (triangle, piece) pairs; a work-item
+// tests the candidate cells [piece * CANDIDATES_PER_ITEM, (piece + 1) * CANDIDATES_PER_ITEM) of its triangle's
+// candidate box, counted x fastest. The bound on each work-item's loop is not only load balance: Mesa's llvmpipe
+// ends a work-item's loops after 65535 iterations in all (docs/devices.md), and one triangle of a wall spans
+// far more cells than that. solid: one byte per cell, x-fastest; several work-items may write 1 to the same
+// byte, which is the only value ever written.
+__kernel void voxelize(__global const float* triangles, __global const uint2* pieces, ulong piece_count, int nx,
+                       int ny, int nz, __global uchar* solid) {
+  const size_t p = get_global_id(0);
+  if (p >= piece_count) return;
+  const uint2 piece = pieces[p];
+  __global const float* f = triangles + 9 * (size_t)piece.x;
   float3 v[3];
   for (int i = 0; i < 3; ++i) v[i] = (float3)(f[3 * i], f[3 * i + 1], f[3 * i + 2]);
   for (int i = 0; i < 3; ++i) {
@@ -97,13 +102,24 @@ __kernel void voxelize(__global const float* triangles, ulong triangle_count, in
   const float3 n = (float3)(e[0].y * e[1].z - e[0].z * e[1].y, e[0].z * e[1].x - e[0].x * e[1].z,
                             e[0].x * e[1].y - e[0].y * e[1].x);
 
-  for (int k = first_z; k <= last_z; ++k) {
-    for (int j = first_y; j <= last_y; ++j) {
-      for (int i = first_x; i <= last_x; ++i) {
-        const size_t index = (size_t)i + (size_t)nx * ((size_t)j + (size_t)ny * (size_t)k);
-        if (solid[index] != 0) continue;
-        const float3 centre = (float3)((float)i + 0.5f, (float)j + 0.5f, (float)k + 0.5f);
-        if (overlaps(v, e, n, centre, 0.5f)) solid[index] = 1;
+  // The piece's first candidate, then x fastest with carries into y and z.
+  const ulong first = (ulong)piece.y * CANDIDATES_PER_ITEM;
+  const ulong count_x = (ulong)(last_x - first_x + 1);
+  const ulong row = first / count_x;
+  int i = first_x + (int)(first % count_x);
+  int j = first_y + (int)(row % (ulong)(last_y - first_y + 1));
+  int k = first_z + (int)(row / (ulong)(last_y - first_y + 1));
+  for (int step = 0; step < CANDIDATES_PER_ITEM && k <= last_z; ++step) {
+    const size_t index = (size_t)i + (size_t)nx * ((size_t)j + (size_t)ny * (size_t)k);
+    if (solid[index] == 0) {
+      const float3 centre = (float3)((float)i + 0.5f, (float)j + 0.5f, (float)k + 0.5f);
+      if (overlaps(v, e, n, centre, 0.5f)) solid[index] = 1;
+    }
+    if (++i > last_x) {
+      i = first_x;
+      if (++j > last_y) {
+        j = first_y;
+        ++k;
       }
     }
   }

@@ -568,8 +568,11 @@ void expect_device_matches(Device& device, const Scene& scene, const GridSpec& g
   EXPECT_EQ(count_solid(on_device), count_solid(reference));
 }
 
-TEST(VoxelizeOnDevice, MatchesReferenceOnBuiltinScenes) {
-  IRVOL_FOR_EACH_DEVICE(device) {
+IRVOL_DEVICE_TEST_SUITE(VoxelizeOnDevice);
+
+TEST_P(VoxelizeOnDevice, MatchesReferenceOnBuiltinScenes) {
+  {
+    Device& device = device_under_test();
     for (const std::string& name : builtin_scene_names()) {
       const Scene scene = builtin_scene(name);
       const GridSpec grid64 = fit_grid(scene.bounds(), 64, 1);
@@ -643,7 +646,7 @@ std::vector<Triangle> random_triangles(const glm::ivec3& dims, unsigned seed) {
   return out;
 }
 
-TEST(VoxelizeOnDevice, MatchesReferenceOnRandomTriangles) {
+TEST_P(VoxelizeOnDevice, MatchesReferenceOnRandomTriangles) {
   const glm::ivec3 dims(23, 17, 29);
   const std::vector<Triangle> triangles = random_triangles(dims, 12345);
   ASSERT_GT(triangles.size(), 2500u);
@@ -653,7 +656,8 @@ TEST(VoxelizeOnDevice, MatchesReferenceOnRandomTriangles) {
   grid_box.add(glm::vec3(0.0f));
   grid_box.add(glm::vec3(dims));
   const GridSpec fitted = fit_grid(grid_box, 40, 1);
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     expect_device_matches(device, scene, identity_grid(dims), "random triangles");
     expect_device_matches(device, scene, fitted, "random triangles, fitted grid");
     const Mask reference = voxelize_reference(scene, identity_grid(dims));
@@ -662,14 +666,33 @@ TEST(VoxelizeOnDevice, MatchesReferenceOnRandomTriangles) {
   }
 }
 
-TEST(VoxelizeOnDevice, MatchesReferenceWhereRoundingDecides) {
+TEST_P(VoxelizeOnDevice, MatchesReferenceWhereRoundingDecides) {
   const glm::ivec3 dims(90, 90, 90);
   const Scene scene = make_scene(near_tie_triangles(dims, 4000, 99));
-  IRVOL_FOR_EACH_DEVICE(device) { expect_device_matches(device, scene, identity_grid(dims), "near-tie triangles"); }
+  {
+    Device& device = device_under_test();
+    expect_device_matches(device, scene, identity_grid(dims), "near-tie triangles");
+  }
 }
 
-TEST(VoxelizeOnDevice, EmptySceneAndBadGrid) {
-  IRVOL_FOR_EACH_DEVICE(device) {
+// A triangle whose candidate box holds far more cells than one work-item may loop over on some devices
+// (llvmpipe ends a work-item's loops after 65535 iterations: docs/devices.md), and a scene of such triangles
+// at resolution 256, where every wall triangle spans about 64 000 candidate cells.
+TEST_P(VoxelizeOnDevice, TrianglesSpanningHundredsOfThousandsOfCellsAreWhole) {
+  Device& device = device_under_test();
+  const glm::ivec3 dims(300, 290, 7);
+  const Scene slanted = make_scene({{{{0.5f, 0.5f, 0.5f}, {299.5f, 3.0f, 6.5f}, {2.0f, 289.5f, 6.0f}}},
+                                    {{{299.5f, 289.5f, 0.2f}, {299.5f, 3.0f, 6.5f}, {2.0f, 289.5f, 6.0f}}}});
+  const Mask reference = voxelize_reference(slanted, identity_grid(dims));
+  EXPECT_GT(count_solid(reference), 80000u);  // each triangle has 609 000 candidate cells
+  expect_device_matches(device, slanted, identity_grid(dims), "two triangles across a 300x290x7 grid");
+  const Scene cornell = builtin_scene("cornell");
+  expect_device_matches(device, cornell, fit_grid(cornell.bounds(), 256, 1), "cornell at resolution 256");
+}
+
+TEST_P(VoxelizeOnDevice, EmptySceneAndBadGrid) {
+  {
+    Device& device = device_under_test();
     const Mask mask = voxelize_on_device(device, make_scene({}), identity_grid({5, 4, 3}));
     EXPECT_EQ(mask, Mask(60, 0));
     EXPECT_THROW(voxelize_on_device(device, make_scene({}), identity_grid({5, 0, 3})), UsageError);

@@ -245,35 +245,88 @@ std::vector<std::uint8_t> voxelize_reference(const Scene& scene, const GridSpec&
   return solid;
 }
 
+namespace {
+/// The device voxelizer's work is split so that no work-item tests more than this many candidate cells.
+constexpr std::uint64_t kVoxelizeCandidatesPerItem = 1024;
+
+/// How many pieces of kVoxelizeCandidatesPerItem candidates each triangle's candidate box has, from the same
+/// candidate ranges as the kernel: 0 for triangles with a non-finite vertex or no candidate cell.
+std::vector<std::uint64_t> voxelize_piece_counts(const std::vector<glm::vec3>& triangles, const glm::ivec3& dims) {
+  std::vector<std::uint64_t> counts(triangles.size() / 3, 0);
+  for (std::size_t t = 0; t < counts.size(); ++t) {
+    const glm::vec3& a = triangles[3 * t];
+    const glm::vec3& b = triangles[3 * t + 1];
+    const glm::vec3& c = triangles[3 * t + 2];
+    if (!all_finite(a, b, c)) continue;
+    std::uint64_t candidates = 1;
+    bool any = true;
+    for (int axis = 0; axis < 3 && any; ++axis) {
+      int first = 0;
+      int last = 0;
+      any = candidate_range(min3(a[axis], b[axis], c[axis]), max3(a[axis], b[axis], c[axis]), dims[axis], first, last);
+      candidates *= static_cast<std::uint64_t>(last - first + 1);
+    }
+    if (any) counts[t] = (candidates + kVoxelizeCandidatesPerItem - 1) / kVoxelizeCandidatesPerItem;
+  }
+  return counts;
+}
+
+/// (triangle, piece) for every piece of every triangle, in triangle order.
+std::vector<cl_uint2> voxelize_pieces(const std::vector<std::uint64_t>& counts, std::uint64_t total) {
+  std::vector<cl_uint2> pieces;
+  pieces.reserve(static_cast<std::size_t>(total));
+  for (std::size_t t = 0; t < counts.size(); ++t) {
+    for (std::uint64_t piece = 0; piece < counts[t]; ++piece) {
+      pieces.push_back({{static_cast<cl_uint>(t), static_cast<cl_uint>(piece)}});
+    }
+  }
+  return pieces;
+}
+}  // namespace
+
 std::vector<std::uint8_t> voxelize_on_device(Device& device, const Scene& scene, const GridSpec& grid) {
   check_dims(grid.dims, "voxelize");
   const std::size_t cells = grid.cell_count();
   const std::vector<glm::vec3> triangles = grid_space_triangles(scene, grid);
   const std::size_t triangle_count = triangles.size() / 3;
-  if (triangle_count == 0) return std::vector<std::uint8_t>(cells, 0);
+  if (triangle_count > std::numeric_limits<cl_uint>::max()) {
+    throw UsageError("voxelize: " + std::to_string(triangle_count) + " triangles exceed the device voxelizer's " +
+                     std::to_string(std::numeric_limits<cl_uint>::max()));
+  }
+  const std::vector<std::uint64_t> piece_counts = voxelize_piece_counts(triangles, grid.dims);
+  std::uint64_t piece_total = 0;
+  for (const std::uint64_t count : piece_counts) piece_total += count;
+  if (piece_total == 0) return std::vector<std::uint8_t>(cells, 0);
 
   Device::Impl& impl = device.impl();
   const std::uint64_t mask_bytes = cells;
   const std::uint64_t triangle_bytes = static_cast<std::uint64_t>(triangles.size()) * sizeof(glm::vec3);
+  const std::uint64_t piece_bytes = piece_total * sizeof(cl_uint2);
+  const std::uint64_t total_bytes = mask_bytes + triangle_bytes + piece_bytes;
   const std::string size =
       std::to_string(grid.dims.x) + "x" + std::to_string(grid.dims.y) + "x" + std::to_string(grid.dims.z);
-  impl.check_allocation("voxelizing: the " + size + " solid mask", mask_bytes, mask_bytes + triangle_bytes);
+  impl.check_allocation("voxelizing: the " + size + " solid mask", mask_bytes, total_bytes);
   impl.check_allocation("voxelizing: the " + std::to_string(triangle_count) + " grid-space triangles", triangle_bytes,
-                        mask_bytes + triangle_bytes);
+                        total_bytes);
+  impl.check_allocation("voxelizing: the " + std::to_string(piece_total) + " pieces of work", piece_bytes, total_bytes);
+  const std::vector<cl_uint2> pieces = voxelize_pieces(piece_counts, piece_total);
   const std::string context = "voxelizing " + std::to_string(triangle_count) + " triangles into a " + size + " grid";
   return with_device_errors(context.c_str(), [&] {
     DeviceBuffer<glm::vec3> triangle_buffer(impl, triangles.size(), CL_MEM_READ_ONLY);
+    DeviceBuffer<cl_uint2> piece_buffer(impl, pieces.size(), CL_MEM_READ_ONLY);
     DeviceBuffer<std::uint8_t> solid_buffer(impl, cells);
     triangle_buffer.write(impl.queue, triangles);
+    piece_buffer.write(impl.queue, pieces);
     solid_buffer.fill(impl.queue, 0);
 
-    cl::Program program = impl.program("voxelize.cl", "");
+    cl::Program program =
+        impl.program("voxelize.cl", "-DCANDIDATES_PER_ITEM=" + std::to_string(kVoxelizeCandidatesPerItem));
     // The arguments of kernels/voxelize.cl's voxelize, in order.
-    TypedKernel<cl::Buffer, cl_ulong, cl_int, cl_int, cl_int, cl::Buffer> kernel(program, "voxelize");
-    kernel.bind(triangle_buffer.get(), static_cast<cl_ulong>(triangle_count), grid.dims.x, grid.dims.y, grid.dims.z,
-                solid_buffer.get());
+    TypedKernel<cl::Buffer, cl::Buffer, cl_ulong, cl_int, cl_int, cl_int, cl::Buffer> kernel(program, "voxelize");
+    kernel.bind(triangle_buffer.get(), piece_buffer.get(), static_cast<cl_ulong>(pieces.size()), grid.dims.x,
+                grid.dims.y, grid.dims.z, solid_buffer.get());
     // Exact global size, implementation-chosen work-group size: valid without non-uniform work-groups.
-    impl.enqueue(kernel.get(), cl::NDRange(triangle_count), cl::NullRange);
+    impl.enqueue(kernel.get(), cl::NDRange(pieces.size()), cl::NullRange);
     return solid_buffer.read(impl.queue);
   });
 }
