@@ -77,6 +77,7 @@ set(IRVOL_KERNELS
   kernels/lookup.cl
   kernels/visibility.clh
   kernels/copy.cl
+  kernels/interop.cl
 )
 set(IRVOL_EMBEDDED_KERNELS_CPP ${CMAKE_BINARY_DIR}/generated/embedded_kernels.cpp)
 list(TRANSFORM IRVOL_KERNELS PREPEND ${CMAKE_SOURCE_DIR}/ OUTPUT_VARIABLE IRVOL_KERNEL_PATHS)
@@ -92,6 +93,7 @@ add_library(irvol_core STATIC
   host/src/cl/device.cpp
   host/src/cl/kernel_source.cpp
   host/src/cl/copy_bandwidth.cpp
+  host/src/cl/gl_sharing.cpp
   host/src/scene/scene.cpp
   host/src/scene/gltf.cpp
   host/src/scene/builtin.cpp
@@ -185,6 +187,7 @@ if(IRVOL_BUILD_RENDER)
     viewer/renderer.cpp
     viewer/exr.cpp
     viewer/volume_upload.cpp
+    viewer/gl_context_handles.cpp
     viewer/viewer_app.cpp
     ${IRVOL_EMBEDDED_SHADERS_CPP}
   )
@@ -193,6 +196,11 @@ if(IRVOL_BUILD_RENDER)
   target_link_libraries(irvol_render
     PUBLIC irvol_core OpenGL::OpenGL OpenGL::EGL
     PRIVATE irvol_warnings tinyexr::tinyexr glfw PkgConfig::IMGUI)
+  # GLX's current context, for CL/GL sharing with GLFW's window (viewer/gl_context_handles.cpp); EGL's otherwise.
+  if(TARGET OpenGL::GLX)
+    target_link_libraries(irvol_render PRIVATE OpenGL::GLX)
+    target_compile_definitions(irvol_render PRIVATE IRVOL_HAVE_GLX)
+  endif()
 endif()
 
 if(IRVOL_BUILD_CLI)
@@ -235,4 +243,16 @@ if(IRVOL_BUILD_BENCH)
   target_link_libraries(irvol-bench PRIVATE irvol_core irvol_reference irvol_environment irvol_warnings CLI11::CLI11
                         nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
   target_compile_options(irvol-bench PRIVATE -O3 -march=native)
+  # The smoke test: `irvol-bench --smoke --devices all` on tiny grids runs on every device (rusticl's llvmpipe
+  # included) and writes a section per device with positive figures; it asserts no speed.
+  if(IRVOL_BUILD_TESTS)
+    add_test(NAME irvol_bench_smoke
+             COMMAND ${CMAKE_COMMAND} -DBENCH=$<TARGET_FILE:irvol-bench>
+                     -DOUT=${CMAKE_BINARY_DIR}/bench-smoke/bench.json -P ${CMAKE_SOURCE_DIR}/bench/smoke_test.cmake)
+    set_tests_properties(irvol_bench_smoke PROPERTIES
+      ENVIRONMENT "RUSTICL_ENABLE=swrast;POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/irvol_bench_smoke"
+      RESOURCE_LOCK "pocl-cache-irvol_bench_smoke"
+      SKIP_REGULAR_EXPRESSION "irvol-bench smoke test skipped"
+      TIMEOUT 300)
+  endif()
 endif()

@@ -6,6 +6,9 @@ Usage: bench/check.py bench.json [--roofline F]
 --roofline is the fraction of the copy bandwidth the contribution kernel (6 neighbours, float, the largest grid)
 must reach: 0.6 on the 2-core PoCL machine, 0.8 on an H100. Exits 1 when a goal is missed or a figure is
 missing, 0 when all are met. Speed is checked here, from a benchmark run, never in the tests.
+
+A file from `irvol-bench --devices ...` holds one section per device (`devices`); each is checked against the
+same goals, under a line naming the device, and a device whose run failed counts as a missed goal.
 """
 import argparse
 import json
@@ -25,14 +28,8 @@ def headline(results, storage, size):
     return None
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("json")
-    parser.add_argument("--roofline", type=float, default=0.6)
-    args = parser.parse_args()
-    with open(args.json) as f:
-        data = json.load(f)
-
+def check(data, roofline):
+    """Prints each goal for one device's figures (a single-device file, or one section); returns the misses."""
     failures = 0
 
     def report(ok, what, measured, goal):
@@ -45,16 +42,16 @@ def main() -> int:
         missing += [f"results[{i}].{k}" for k in RESULT_FIELDS if k not in r]
     report(not missing, "every figure present", "missing " + ", ".join(missing[:8]) if missing else "yes", "all")
     if missing:
-        return 1
+        return failures
 
     results = data["results"]
     sizes = sorted({r["grid"][0] for r in results if headline(results, "float", r["grid"][0]) is r})
     largest = sizes[-1]
     float_big = headline(results, "float", largest)
     half_big = headline(results, "half", largest)
-    report(float_big["roofline_fraction"] >= args.roofline,
+    report(float_big["roofline_fraction"] >= roofline,
            f"contribution/6/float {largest}^3 roofline fraction", f"{float_big['roofline_fraction']:.3f}",
-           f">= {args.roofline}")
+           f">= {roofline}")
     # Half against float from the interleaved size sweep where the JSON has it (both timed side by side).
     swept = {(r["grid"][0], r["storage"]): r["cell_updates_per_s"] for r in data.get("size_sweep", [])}
     if (largest, "float") in swept and (largest, "half") in swept:
@@ -98,8 +95,42 @@ def main() -> int:
     else:
         report(False, "cost per cell, 64^3 to 256^3 (float)", "missing", "<= 1.2x")
 
-    print(f"{failures} goal(s) missed" if failures else "all goals met")
-    return 1 if failures else 0
+    return failures
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("json")
+    parser.add_argument("--roofline", type=float, default=0.6)
+    args = parser.parse_args()
+    with open(args.json) as f:
+        data = json.load(f)
+
+    if "devices" not in data:
+        failures = check(data, args.roofline)
+        print(f"{failures} goal(s) missed" if failures else "all goals met")
+        return 1 if failures else 0
+
+    total = 0
+    for i, section in enumerate(data["devices"]):
+        if i:
+            print()
+        name = f"device {section.get('selection', i)}: {section.get('device', '?')} ({section.get('platform', '?')})"
+        print(name)
+        if "error" in section:
+            print(f"MISS the run: failed: {section['error']}")
+            failures = 1
+        else:
+            failures = check(section, args.roofline)
+        print(f"{failures} goal(s) missed" if failures else "all goals met")
+        total += failures
+    if not data["devices"]:
+        print("MISS no device sections")
+        total = 1
+    if len(data["devices"]) > 1:
+        print(f"\n{total} goal(s) missed over {len(data['devices'])} devices" if total
+              else f"\nall goals met on all {len(data['devices'])} devices")
+    return 1 if total else 0
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -41,10 +42,11 @@ double median(std::vector<double> v) {
 /// Progress on a terminal only: one line, rewritten.
 class Progress {
  public:
-  explicit Progress(int total) : total_(total), terminal_(::isatty(STDERR_FILENO) != 0) {}
+  Progress(int total, std::string prefix)
+      : total_(total), prefix_(std::move(prefix)), terminal_(::isatty(STDERR_FILENO) != 0) {}
   void step(const std::string& what) {
     ++done_;
-    if (terminal_) std::fprintf(stderr, "\r\033[K[%d/%d] %s", done_, total_, what.c_str());
+    if (terminal_) std::fprintf(stderr, "\r\033[K%s[%d/%d] %s", prefix_.c_str(), done_, total_, what.c_str());
   }
   ~Progress() {
     if (terminal_) std::fprintf(stderr, "\r\033[K");
@@ -52,6 +54,7 @@ class Progress {
 
  private:
   int total_;
+  std::string prefix_;
   int done_ = 0;
   bool terminal_;
 };
@@ -121,6 +124,7 @@ class CopyMeter {
   double min_all() const { return all_.empty() ? 0.0 : *std::min_element(all_.begin(), all_.end()); }
   double max_all() const { return all_.empty() ? 0.0 : *std::max_element(all_.begin(), all_.end()); }
   std::size_t samples() const { return all_.size(); }
+  const std::string& method() const { return copy_.method(); }
 
  private:
   DeviceCopy copy_;
@@ -198,8 +202,11 @@ Scene generated_mesh(int triangles) {
 struct Options {
   int platform = -1;
   int device = -1;
+  std::string devices;  ///< --devices: "all" or P.D,P.D,...; empty for one device
+  bool list_devices = false;
   bool quick = false;
   bool large = false;
+  bool smoke = false;
   std::string json;
 };
 
@@ -227,19 +234,41 @@ nlohmann::json result_json(const SimulationParams& p, const glm::ivec3& dims, in
           {"update_slabs", update_slabs}};
 }
 
-int run(const Options& o) {
-  Device device =
-      Device::open(o.platform >= 0 || o.device >= 0 ? DeviceSelection{o.platform, o.device} : env::device_selection(),
-                   env::device_options());
+std::string device_label(const DeviceInfo& info) {
+  return std::to_string(info.platform_index) + "." + std::to_string(info.device_index);
+}
+
+/// The device's identity, as every section of the JSON starts.
+nlohmann::json device_json(const DeviceInfo& info) {
+  return {{"selection", device_label(info)},
+          {"platform_index", info.platform_index},
+          {"device_index", info.device_index},
+          {"device", info.name},
+          {"type", info.type},
+          {"platform", info.platform_name},
+          {"platform_version", info.platform_version},
+          {"device_version", info.device_version},
+          {"driver", info.driver_version},
+          {"compute_units", info.compute_units}};
+}
+
+/// The whole benchmark on one device: prints its tables and returns its figures (the single-device JSON).
+/// `prefix` starts the progress line (the device, when several run in one process).
+nlohmann::json run_device(const Options& o, const DeviceSelection& selection, const std::string& prefix) {
+  Device device = Device::open(selection, env::device_options());
   const DeviceInfo& info = device.info();
-  const int big = o.large ? 512 : 256;
-  const int repetitions = o.quick ? 3 : 5;
+  // --smoke: tiny grids and the headline variant only, so that a run checks that every step works on a device
+  // in seconds; its figures say nothing about speed.
+  const int big = o.smoke ? 32 : o.large ? 512 : 256;
+  const int repetitions = o.smoke ? 1 : o.quick ? 3 : 5;
   // The ratio sweeps (light counts, sizes, OpenCL against the peer) take the median of more rounds: their
   // goals have margins of 5 to 20 %, and one round lasts milliseconds.
-  const int ratio_rounds = 4 * repetitions + 1;
+  const int ratio_rounds = o.smoke ? 3 : 4 * repetitions + 1;
 
-  std::vector<int> sizes = o.quick ? std::vector<int>{64, 128, 256} : std::vector<int>{32, 64, 128, 256};
-  if (o.large) sizes.push_back(512);
+  std::vector<int> sizes = o.smoke   ? std::vector<int>{16}
+                           : o.quick ? std::vector<int>{64, 128, 256}
+                                     : std::vector<int>{32, 64, 128, 256};
+  if (o.large && !o.smoke) sizes.push_back(512);
 
   // Which variants run at which sizes: everything at 64^3; the headline variant (contribution, 6, float/half)
   // at every size; the full matrix at every size unless --quick.
@@ -256,6 +285,7 @@ int run(const Options& o) {
             const bool headline = kernel == KernelKind::Contribution && neighbours == 6 && !visibility;
             if (o.quick && size != 64 && !headline) continue;
             if (o.quick && size == 64 && visibility && neighbours != 6) continue;
+            if (o.smoke && !headline) continue;
             SimulationParams p;
             p.kernel = kernel;
             p.neighbours = neighbours;
@@ -269,7 +299,7 @@ int run(const Options& o) {
     }
   }
   const std::vector<int> light_counts = {1, 16, 256, 4096};
-  Progress progress(static_cast<int>(cases.size() + light_counts.size() + sizes.size() * 4 + 6));
+  Progress progress(static_cast<int>(cases.size() + light_counts.size() + sizes.size() * 4 + 6), prefix);
 
   progress.step("copy kernel");
   const std::size_t copy_cells = static_cast<std::size_t>(big) * big * big;
@@ -287,9 +317,9 @@ int run(const Options& o) {
   std::printf("device: %s (%s, driver %s, %u compute units)\n", info.name.c_str(), info.platform_name.c_str(),
               info.driver_version.c_str(), info.compute_units);
   std::printf(
-      "copy bandwidth (%d^3 float4 buffers): %.2f GB/s at the start; each row's roofline divides by the\n"
-      "copy runs interleaved with its own repetitions (the copy GB/s column)\n\n",
-      big, copy.median_all() / 1e9);
+      "copy bandwidth (%d^3 float4 buffers, the fastest way: %s): %.2f GB/s at the start; each row's\n"
+      "roofline divides by the copy runs interleaved with its own repetitions (the copy GB/s column)\n\n",
+      big, copy.method().c_str(), copy.median_all() / 1e9);
   std::printf("%-13s %3s %-5s %-3s %9s %12s %12s %9s %8s %8s %9s %6s\n", "kernel", "nb", "store", "vis", "grid",
               "ms/update", "device ms", "Mcell/s", "B/cell", "copy GB/s", "roofline", "slabs");
   for (const Case& c : cases) {
@@ -319,7 +349,7 @@ int run(const Options& o) {
   // Light-count sweep: the same grid and kernel, 1 to 4096 lights. The counts are timed in interleaved
   // rounds, one run each per round, and the median round taken, so that a machine getting busier or quieter
   // during the sweep does not show as a cost of more lights.
-  const int sweep_size = 128;
+  const int sweep_size = o.smoke ? sizes.front() : 128;
   nlohmann::json light_sweep = nlohmann::json::array();
   std::printf("\nlight count (contribution, 6, float, %d^3; median of %d interleaved rounds):\n", sweep_size,
               ratio_rounds);
@@ -357,7 +387,7 @@ int run(const Options& o) {
   };
   std::vector<SweepCase> size_cases;
   for (int size : sizes) {
-    if (size < 64 || size > 256) continue;
+    if (!o.smoke && (size < 64 || size > 256)) continue;
     for (Storage storage : {Storage::Float, Storage::Half}) size_cases.push_back({size, storage});
   }
   nlohmann::json size_sweep = nlohmann::json::array();
@@ -399,7 +429,10 @@ int run(const Options& o) {
   // The thesis's workloads: its CPU real-time limit and its 8800 GTX figure, 9 updates per frame.
   nlohmann::json thesis = nlohmann::json::array();
   std::printf("\nthesis workloads (9 updates per frame):\n");
-  for (const glm::ivec3 dims : {glm::ivec3(64, 32, 64), glm::ivec3(128, 64, 128)}) {
+  const std::vector<glm::ivec3> thesis_grids =
+      o.smoke ? std::vector<glm::ivec3>{glm::ivec3(16, 8, 16)}
+              : std::vector<glm::ivec3>{glm::ivec3(64, 32, 64), glm::ivec3(128, 64, 128)};
+  for (const glm::ivec3& dims : thesis_grids) {
     for (Storage storage : {Storage::Float, Storage::Half}) {
       progress.step("thesis workload");
       const BenchScene s = cornell_scene(dims);
@@ -412,7 +445,7 @@ int run(const Options& o) {
       sim.reset();
       sim.step(9);
       sim.finish();
-      const int frames = o.quick ? 10 : 30;
+      const int frames = o.smoke ? 2 : o.quick ? 10 : 30;
       std::vector<double> frame_times;
       for (int f = 0; f < frames; ++f) {
         const auto start = clock_type::now();
@@ -530,10 +563,10 @@ int run(const Options& o) {
         median(ref_times) / opencl, median(peer_times) / opencl, static_cast<double>(peer_error));
   }
 
-  // Voxelization of a large generated mesh into 256^3, on the CPU and with OpenCL.
+  // Voxelization of a large generated mesh into 256^3 (--smoke: a small one into 32^3), on the CPU and with OpenCL.
   progress.step("voxelization");
-  const Scene mesh = generated_mesh(250000);
-  const GridSpec vox_grid = fit_grid(mesh.bounds(), 256);
+  const Scene mesh = generated_mesh(o.smoke ? 2000 : 250000);
+  const GridSpec vox_grid = fit_grid(mesh.bounds(), o.smoke ? 32 : 256);
   auto start = clock_type::now();
   const auto cpu = voxelize_reference(mesh, vox_grid);
   const double cpu_seconds = seconds_since(start);
@@ -553,27 +586,231 @@ int run(const Options& o) {
   std::printf("\ncopy bandwidth over the whole run: median %.2f GB/s of %zu runs (%.2f to %.2f)\n",
               copy.median_all() / 1e9, copy.samples(), copy.min_all() / 1e9, copy.max_all() / 1e9);
 
+  const double copy_median = copy.median_all();
+  nlohmann::json out = device_json(info);
+  out.update({{"copy_bytes_per_s", copy_median},
+              {"copy_gb_per_s", copy_median / 1e9},
+              {"copy_samples", copy.samples()},
+              {"copy_method", copy.method()},
+              {"copy_gb_per_s_min", copy.min_all() / 1e9},
+              {"copy_gb_per_s_max", copy.max_all() / 1e9},
+              {"quick", o.quick},
+              {"smoke", o.smoke},
+              {"results", results},
+              {"light_sweep", light_sweep},
+              {"size_sweep", size_sweep},
+              {"thesis_workloads", thesis},
+              {"references", references},
+              {"voxelization", voxelization}});
+  return out;
+}
+
+/// A non-empty run of decimal digits as an index; -1 for anything else.
+int parse_index(const std::string& text) {
+  if (text.empty() || text.size() > 6 ||
+      !std::all_of(text.begin(), text.end(), [](char c) { return c >= '0' && c <= '9'; }))
+    return -1;
+  return std::stoi(text);
+}
+
+/// The devices `--devices` names, in its order: "all" (every device of every platform, as `irvol devices`
+/// numbers them) or a comma-separated list of P.D, each present and named once.
+std::vector<DeviceInfo> parse_devices(const std::string& text) {
+  const std::vector<DeviceInfo> present = list_devices();
+  if (text == "all") {
+    if (present.empty()) throw DeviceError("--devices all: no OpenCL device is present");
+    return present;
+  }
+  std::vector<DeviceInfo> out;
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t comma = text.find(',', start);
+    const std::string item = text.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+    const std::size_t dot = item.find('.');
+    const int platform = dot == std::string::npos ? -1 : parse_index(item.substr(0, dot));
+    const int index = dot == std::string::npos ? -1 : parse_index(item.substr(dot + 1));
+    if (platform < 0 || index < 0) {
+      throw UsageError("--devices '" + text +
+                       "': expected all or a comma-separated list of P.D (as `irvol devices` "
+                       "numbers them), got '" +
+                       item + "'");
+    }
+    const auto found = std::find_if(present.begin(), present.end(), [&](const DeviceInfo& d) {
+      return d.platform_index == platform && d.device_index == index;
+    });
+    if (found == present.end()) {
+      std::string listed;
+      for (const DeviceInfo& d : present) listed += (listed.empty() ? "" : ", ") + device_label(d);
+      throw UsageError("--devices: there is no device " + item + " (present: " + (listed.empty() ? "none" : listed) +
+                       ")");
+    }
+    if (std::any_of(out.begin(), out.end(), [&](const DeviceInfo& d) { return device_label(d) == item; })) {
+      throw UsageError("--devices: device " + item + " is listed twice");
+    }
+    out.push_back(*found);
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return out;
+}
+
+/// A main-sweep row's case: kernel/neighbours/storage[+vis] and grid.
+std::string case_name(const nlohmann::json& r) {
+  const auto& g = r["grid"];
+  const int x = g[0].get<int>(), y = g[1].get<int>(), z = g[2].get<int>();
+  const std::string grid = x == y && y == z ? std::to_string(x) + "^3"
+                                            : std::to_string(x) + "x" + std::to_string(y) + "x" + std::to_string(z);
+  return r["kernel"].get<std::string>() + "/" + std::to_string(r["neighbours"].get<int>()) + "/" +
+         r["storage"].get<std::string>() + (r["visibility"].get<bool>() ? "+vis" : "") + " " + grid;
+}
+
+std::string format(const char* f, double v) {
+  char text[64];
+  std::snprintf(text, sizeof text, f, v);
+  return text;
+}
+
+/// The devices side by side: one row per case of the main sweep (in the order the first device that has it
+/// ran it), per device its rate, time per update, speed against the first listed device and roofline fraction
+/// against its own copy runs. `sections` are run_device's results, or {selection, error} for a device that
+/// failed. Returns {devices, cases, markdown}.
+nlohmann::json compare_devices(const nlohmann::json& sections) {
+  std::vector<std::string> order;
+  // Per case, per section: the row, or null.
+  std::vector<std::vector<const nlohmann::json*>> rows;
+  for (std::size_t d = 0; d < sections.size(); ++d) {
+    if (!sections[d].contains("results")) continue;
+    for (const nlohmann::json& r : sections[d]["results"]) {
+      if (r.contains("cost_vs_one_light")) continue;  // the light-count sweep, not a case of the main sweep
+      const std::string name = case_name(r);
+      auto at = std::find(order.begin(), order.end(), name);
+      if (at == order.end()) {
+        order.push_back(name);
+        rows.emplace_back(sections.size(), nullptr);
+        at = order.end() - 1;
+      }
+      rows[static_cast<std::size_t>(at - order.begin())][d] = &r;
+    }
+  }
+
+  nlohmann::json devices = nlohmann::json::array();
+  std::string md;
+  for (const nlohmann::json& s : sections) {
+    const std::string label = s["selection"].get<std::string>();
+    nlohmann::json d = {{"selection", label},
+                        {"device", s.value("device", "")},
+                        {"platform", s.value("platform", "")},
+                        {"driver", s.value("driver", "")}};
+    md += "- " + label + ": " + s.value("device", std::string("?")) + " (" + s.value("platform", std::string("?")) +
+          ", driver " + s.value("driver", std::string("?"));
+    if (s.contains("error")) {
+      d["error"] = s["error"];
+      md += "): failed: " + s["error"].get<std::string>() + "\n";
+    } else {
+      d["copy_gb_per_s"] = s["copy_gb_per_s"];
+      md += "), copy " + format("%.1f", s["copy_gb_per_s"].get<double>()) + " GB/s (median of " +
+            std::to_string(s["copy_samples"].get<std::size_t>()) + " runs)\n";
+    }
+    devices.push_back(d);
+  }
+  const std::string first = sections.empty() ? "" : sections[0]["selection"].get<std::string>();
+  md += "\n| case |";
+  std::string rule = "|---|";
+  for (std::size_t d = 0; d < sections.size(); ++d) {
+    const std::string label = sections[d]["selection"].get<std::string>();
+    md += " " + label + " Mcell/s | " + label + " ms |" + (d > 0 ? " " + label + " vs " + first + " |" : "") + " " +
+          label + " roofline |";
+    rule += d > 0 ? "---:|---:|---:|---:|" : "---:|---:|---:|";
+  }
+  md += "\n" + rule + "\n";
+
+  nlohmann::json cases = nlohmann::json::array();
+  for (std::size_t c = 0; c < order.size(); ++c) {
+    // Every case has a row on at least one device: the one it was found on.
+    const nlohmann::json& any =
+        **std::find_if(rows[c].begin(), rows[c].end(), [](const nlohmann::json* r) { return r != nullptr; });
+    nlohmann::json row = {
+        {"case", order[c]},          {"kernel", any["kernel"]},         {"neighbours", any["neighbours"]},
+        {"storage", any["storage"]}, {"visibility", any["visibility"]}, {"grid", any["grid"]}};
+    nlohmann::json per_device = nlohmann::json::array();
+    md += "| " + order[c] + " |";
+    const nlohmann::json* base = rows[c][0];
+    for (std::size_t d = 0; d < sections.size(); ++d) {
+      const nlohmann::json* r = rows[c][d];
+      if (r == nullptr) {
+        per_device.push_back(nullptr);
+        md += d > 0 ? " - | - | - | - |" : " - | - | - |";
+        continue;
+      }
+      const double rate = (*r)["cell_updates_per_s"].get<double>();
+      nlohmann::json e = {{"selection", sections[d]["selection"]},
+                          {"cell_updates_per_s", rate},
+                          {"seconds_per_update", (*r)["seconds_per_update"]},
+                          {"roofline_fraction", (*r)["roofline_fraction"]},
+                          {"copy_bytes_per_s", (*r)["copy_bytes_per_s"]},
+                          {"ratio_to_first", nullptr}};
+      if (base != nullptr) e["ratio_to_first"] = rate / (*base)["cell_updates_per_s"].get<double>();
+      md += " " + format("%.1f", rate / 1e6) + " | " + format("%.3f", (*r)["seconds_per_update"].get<double>() * 1e3) +
+            " |";
+      if (d > 0) md += base != nullptr ? " " + format("%.3gx", e["ratio_to_first"].get<double>()) + " |" : " - |";
+      md += " " + format("%.3f", (*r)["roofline_fraction"].get<double>()) + " |";
+      per_device.push_back(e);
+    }
+    md += "\n";
+    row["devices"] = per_device;
+    cases.push_back(row);
+  }
+  return {{"devices", devices}, {"cases", cases}, {"markdown", md}};
+}
+
+int run(const Options& o) {
+  if (o.list_devices) {
+    for (const DeviceInfo& d : list_devices()) {
+      std::printf("%s %s (%s, driver %s)\n", device_label(d).c_str(), d.name.c_str(), d.platform_name.c_str(),
+                  d.driver_version.c_str());
+    }
+    return 0;
+  }
+  if (o.devices.empty()) {
+    const nlohmann::json out = run_device(
+        o, o.platform >= 0 || o.device >= 0 ? DeviceSelection{o.platform, o.device} : env::device_selection(), "");
+    if (!o.json.empty()) write_file_atomic(o.json, out.dump(2) + "\n");
+    return 0;
+  }
+
+  // Several devices, one after the other: a device that fails gets a section with its error and the others
+  // still run; the exit status says whether every one ran.
+  const std::vector<DeviceInfo> devices = parse_devices(o.devices);
+  nlohmann::json sections = nlohmann::json::array();
+  bool failed = false;
+  for (std::size_t i = 0; i < devices.size(); ++i) {
+    const DeviceInfo& d = devices[i];
+    const std::string label = device_label(d);
+    std::printf("%s=== device %s (%zu of %zu): %s ===\n", i > 0 ? "\n" : "", label.c_str(), i + 1, devices.size(),
+                d.name.c_str());
+    std::fflush(stdout);
+    try {
+      sections.push_back(run_device(o, {d.platform_index, d.device_index}, label + " "));
+    } catch (const Error& e) {
+      std::fprintf(stderr, "irvol-bench: device %s: error: %s\n", label.c_str(), e.what());
+      nlohmann::json s = device_json(d);
+      s["error"] = e.what();
+      sections.push_back(s);
+      failed = true;
+    }
+    std::fflush(stdout);
+  }
+  const nlohmann::json comparison = compare_devices(sections);
+  std::printf(
+      "\ndevices side by side (M cell updates/s, ms per update, speed against %s, roofline fraction against "
+      "each device's own copy bandwidth):\n\n%s",
+      sections[0]["selection"].get<std::string>().c_str(), comparison["markdown"].get<std::string>().c_str());
   if (!o.json.empty()) {
-    const double copy_median = copy.median_all();
-    const nlohmann::json out = {{"device", info.name},
-                                {"platform", info.platform_name},
-                                {"driver", info.driver_version},
-                                {"compute_units", info.compute_units},
-                                {"copy_bytes_per_s", copy_median},
-                                {"copy_gb_per_s", copy_median / 1e9},
-                                {"copy_samples", copy.samples()},
-                                {"copy_gb_per_s_min", copy.min_all() / 1e9},
-                                {"copy_gb_per_s_max", copy.max_all() / 1e9},
-                                {"quick", o.quick},
-                                {"results", results},
-                                {"light_sweep", light_sweep},
-                                {"size_sweep", size_sweep},
-                                {"thesis_workloads", thesis},
-                                {"references", references},
-                                {"voxelization", voxelization}};
+    const nlohmann::json out = {
+        {"devices", sections}, {"quick", o.quick}, {"smoke", o.smoke}, {"comparison", comparison}};
     write_file_atomic(o.json, out.dump(2) + "\n");
   }
-  return 0;
+  return failed ? 1 : 0;
 }
 
 }  // namespace
@@ -582,10 +819,21 @@ int run(const Options& o) {
 int main(int argc, char** argv) {
   irvol::bench::Options o;
   CLI::App app{"irvol-bench: dynamic irradiance volume throughput against the device's copy bandwidth and CPU peers"};
-  app.add_option("--platform", o.platform, "OpenCL platform index (see `irvol devices`)");
-  app.add_option("--device", o.device, "device index within the platform");
+  CLI::Option* platform = app.add_option("--platform", o.platform, "OpenCL platform index (see `irvol devices`)")
+                              ->check(CLI::NonNegativeNumber);
+  CLI::Option* device =
+      app.add_option("--device", o.device, "device index within the platform")->check(CLI::NonNegativeNumber);
+  app.add_option("--devices", o.devices,
+                 "run on each of these devices in turn and compare them: all, or P.D,P.D,... as `irvol devices` "
+                 "numbers them")
+      ->excludes(platform)
+      ->excludes(device);
+  app.add_flag("--list-devices", o.list_devices, "print the devices --devices all would run (P.D and name), and exit");
   app.add_flag("--quick", o.quick, "a reduced sweep (about a minute on 2 CPU cores)");
   app.add_flag("--large", o.large, "also 512^3");
+  app.add_flag("--smoke", o.smoke,
+               "tiny grids and the headline variant only: checks in seconds that the benchmark runs (its figures "
+               "say nothing about speed)");
   app.add_option("--json", o.json, "write every figure to this JSON file");
   try {
     app.parse(argc, argv);

@@ -9,6 +9,9 @@
 //                                                            V' it wrote
 //   -DPREFETCH_ROWS=N                                        software prefetch of the leading z plane (grid.clh)
 //   -DCLANG_FLOAT16                                          half runs through clang's _Float16 vectors (grid.clh)
+//   -DCELLS_PER_ITEM=4|1                                     a run of 4 cells per work-item, or one cell
+//   -DLIGHT_IMAGE                                            (one cell per work-item) diffuse reads A through a
+//                                                            1D image over its buffer (read_imagef)
 // Every update reads only buffer A and writes only buffer B (double buffering, section 1).
 #include "grid.clh"
 #ifdef VISIBILITY
@@ -37,13 +40,34 @@
 // neighbour loop is branch-free: S accumulates max(v, 0), a neighbour's light or 0. Adding 0 is exact, so the
 // sums equal the reference's, which skips solid neighbours.
 //
-// Each work-item updates a run of CELLS_PER_RUN = 4 cells along x with 16-wide vectors (four cells of four
-// values): explicit SIMD that PoCL maps onto AVX-512 (its work-group vectorizer leaves vector-typed code
-// alone), and GPUs read as 64-byte rows. A run that would cross the row's end falls back to update_cell one
-// cell at a time. The global range may be rounded up in x and y to a multiple of the work-group size (PoCL has
-// no non-uniform work-groups); those work-items return at once.
+// With CELLS_PER_ITEM=4 each work-item updates a run of CELLS_PER_RUN = 4 cells along x with 16-wide vectors
+// (four cells of four values): explicit SIMD that PoCL maps onto AVX-512 (its work-group vectorizer leaves
+// vector-typed code alone). A run that would cross the row's end falls back to update_cell one cell at a time.
+// With CELLS_PER_ITEM=1 each work-item updates one cell (update_cell), so that neighbouring work-items read
+// neighbouring cells: the shape for compilers that vectorize across work-items (GPUs, Mesa's llvmpipe), where
+// a work-item's 16-wide vectors would be split into scalars and its loads would stride by 64 bytes.
+// The global range may be rounded up in x and y to a multiple of the work-group size (PoCL has no non-uniform
+// work-groups); those work-items return at once.
 #if CELLS_PER_RUN != 4
 #error "update_run updates runs of 4 cells: the layout's CELLS_PER_RUN must be 4"
+#endif
+#if !defined(CELLS_PER_ITEM) || (CELLS_PER_ITEM != 4 && CELLS_PER_ITEM != 1)
+#error "CELLS_PER_ITEM must be defined (4 or 1)"
+#endif
+
+// The light diffuse reads, A: the buffer, or with LIGHT_IMAGE an image of four float (or half) channels over the
+// same buffer, which read_imagef returns as the floats load_cell gives. For llvmpipe, whose buffer loads at
+// addresses that differ between work-items run one scalar load per work-item and channel, while its texture
+// fetches gather (docs/devices.md).
+#ifdef LIGHT_IMAGE
+#if CELLS_PER_ITEM != 1
+#error "LIGHT_IMAGE reads one cell per work-item: CELLS_PER_ITEM must be 1"
+#endif
+#define LIGHT_SOURCE __read_only image1d_buffer_t
+#define LOAD_SOURCE(a, index) read_imagef(a, (int)(index))
+#else
+#define LIGHT_SOURCE __global const light_t*
+#define LOAD_SOURCE(a, index) load_cell(a, index)
 #endif
 
 #ifdef VISIBILITY
@@ -65,15 +89,16 @@ inline float visibility_factor(size_t c VISIBILITY_PARAMS) {
 #endif
 
 // One cell, one value at a time: the definition above, for runs that cross a row's end.
-inline void update_cell(__global const light_t* a, __global light_t* b, __global const uchar* flags, long3 stride,
-                        size_t c, float preservation VISIBILITY_PARAMS) {
+inline void update_cell(LIGHT_SOURCE a, __global light_t* b, __global const uchar* flags, long3 stride, size_t c,
+                        float preservation VISIBILITY_PARAMS) {
   float3 sum = (float3)(0.0f);
 #ifdef KERNEL_FINAL
   int lit = 0;
 #endif
+#pragma unroll
   for (int n = 0; n < NEIGHBOURS; ++n) {
     const int3 o = NEIGHBOUR_OFFSETS[n];
-    const float3 v = fmax(load_cell(a, (size_t)((long)c + o.x * stride.x + o.y * stride.y + o.z * stride.z)).xyz,
+    const float3 v = fmax(LOAD_SOURCE(a, (size_t)((long)c + o.x * stride.x + o.y * stride.y + o.z * stride.z)).xyz,
                           (float3)(0.0f));  // 0 for a solid neighbour (grid.clh)
     sum += v;
 #ifdef KERNEL_FINAL
@@ -100,6 +125,7 @@ inline void update_cell(__global const light_t* a, __global light_t* b, __global
   store_cell(b, c, result, solid ? -1.0f : 1.0f);
 }
 
+#if CELLS_PER_ITEM == 4
 // Four consecutive cells (c0 .. c0+3) as 16 values, in the same operations and order as update_cell.
 // always_inline: PoCL otherwise calls it once per work-item, which measured slower (docs/performance.md).
 __attribute__((always_inline)) inline void update_run(__global const light_t* a, __global light_t* b,
@@ -161,18 +187,22 @@ __attribute__((always_inline)) inline void update_run(__global const light_t* a,
   // The fourth values stay 0 (or -0): every stored cell has 0 there and the scales are finite.
   store_run(b, c0, result);
 }
+#endif
 
 // first_plane: the first plane of this launch (a core's slab of the update; 0 for the whole grid). An argument
 // rather than a global offset: PoCL specializes kernels launched without an offset, and the slowest slab sets
 // the update's time.
-__kernel void diffuse(__global const light_t* a, __global light_t* b, __global const uchar* flags, int nx, int ny,
-                      int nz, int pitch, long plane, int first_plane, float preservation VISIBILITY_PARAMS) {
-  const int i0 = get_global_id(0) * CELLS_PER_RUN;
+__kernel void diffuse(LIGHT_SOURCE a, __global light_t* b, __global const uchar* flags, int nx, int ny, int nz,
+                      int pitch, long plane, int first_plane, float preservation VISIBILITY_PARAMS) {
+  const int i0 = get_global_id(0) * CELLS_PER_ITEM;
   const int j = get_global_id(1);
   const int k = first_plane + (int)get_global_id(2);
   if (i0 >= nx || j >= ny || k >= nz) return;
   const long3 stride = padded_strides(pitch, plane);
   const size_t c0 = padded_index(i0, j, k, pitch, plane);
+#if CELLS_PER_ITEM == 1
+  update_cell(a, b, flags, stride, c0, preservation VISIBILITY_ARGS);
+#else
   if (i0 + CELLS_PER_RUN <= nx) {
 #ifdef PREFETCH_ROWS
     prefetch_light(a, c0 + (size_t)plane, (size_t)pitch, (size_t)plane * (size_t)(nz + 2 * HALO) - 1);
@@ -181,6 +211,7 @@ __kernel void diffuse(__global const light_t* a, __global light_t* b, __global c
   } else {
     for (int i = i0; i < nx; ++i) update_cell(a, b, flags, stride, c0 + (size_t)(i - i0), preservation VISIBILITY_ARGS);
   }
+#endif
 }
 
 // Held sources (section 2): after the kernel has written B, each light cell is set to the summed colour of

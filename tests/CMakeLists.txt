@@ -6,11 +6,15 @@ include(GoogleTest)
 set(IRVOL_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH "Shared test data (gltf-validator corpus, scenes)")
 get_filename_component(IRVOL_SHARED_DIR_ABSOLUTE "${IRVOL_SHARED_DIR}" ABSOLUTE)
 
+# The device tests run on every OpenCL device present, each device a test case of its own. Mesa's rusticl lists
+# its CPU device (llvmpipe) only with RUSTICL_ENABLE=swrast, which the tests set unless the caller set it.
+option(IRVOL_TEST_RUSTICL "Run the device tests on Mesa's rusticl (llvmpipe) too, where it is installed" ON)
+
 # One CTest entry per GoogleTest case (gtest_discover_tests), named EXECUTABLE.Suite.Case, so that CTest reports
 # a GTEST_SKIP as skipped and lists it by name. The cases of one executable share its PoCL kernel cache and run
 # one at a time (RESOURCE_LOCK, also under ctest -j): a cache shared between processes at once races.
-# Discovery runs each executable with --gtest_list_tests after it is built; DISCOVERY_TIMEOUT leaves room for the
-# sanitizer build's slower start.
+# Discovery runs each executable with --gtest_list_tests when CTest starts (PRE_TEST), so the device cases are
+# those of the machine that runs the tests; DISCOVERY_TIMEOUT leaves room for the sanitizer build's slower start.
 function(irvol_add_test name)
   add_executable(${name} ${ARGN} test_support.cpp)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -19,10 +23,12 @@ function(irvol_add_test name)
   target_compile_definitions(${name} PRIVATE
     IRVOL_SHARED_DIR="${IRVOL_SHARED_DIR_ABSOLUTE}"
     IRVOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
-    IRVOL_BINARY_DIR="${CMAKE_BINARY_DIR}")
+    IRVOL_BINARY_DIR="${CMAKE_BINARY_DIR}"
+    $<$<BOOL:${IRVOL_TEST_RUSTICL}>:IRVOL_TEST_ENABLE_RUSTICL>)
   gtest_discover_tests(${name}
     TEST_PREFIX "${name}."
     DISCOVERY_TIMEOUT 120
+    DISCOVERY_MODE PRE_TEST
     PROPERTIES
       ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/${name}"
       RESOURCE_LOCK "pocl-cache-${name}"
@@ -66,3 +72,8 @@ add_dependencies(robustness_test irvol)
 if(IRVOL_SANITIZE)
   target_compile_definitions(robustness_test PRIVATE IRVOL_SANITIZED)
 endif()
+
+# CL/GL interop (cl_khr_gl_sharing): the path's choice, its copy kernel on every device, and the interop upload
+# against the host copy on every device that shares the headless EGL context (skipped, saying why, without one).
+irvol_add_test(interop_test interop_test.cpp)
+target_link_libraries(interop_test PRIVATE irvol_render)

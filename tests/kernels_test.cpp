@@ -47,11 +47,14 @@ std::string describe(const SimulationParams& p) {
          to_string(p.storage);
 }
 
-TEST(Kernels, EveryVariantMatchesReferenceOnRandomMasks) {
+IRVOL_DEVICE_TEST_SUITE(Kernels);
+
+TEST_P(Kernels, EveryVariantMatchesReferenceOnRandomMasks) {
   const GridSpec grid = test::unit_grid({13, 11, 9});
   const auto mask = test::random_mask(grid, 0.3, 7);
   const auto lights = test::random_lights(grid, 11);
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (const SimulationParams& params : all_variants()) {
       SCOPED_TRACE(device.info().name + " " + describe(params));
       test::Lockstep both(device, grid, mask, params, lights);
@@ -73,13 +76,69 @@ TEST(Kernels, EveryVariantMatchesReferenceOnRandomMasks) {
   }
 }
 
+// Both shapes of the diffusion kernel, and both ways of reading the light with one cell per work-item, equal the
+// reference on every device, whichever the device would choose itself (UpdateVariant): every kernel, the face
+// and full neighbourhoods, both storages, with and without preservation, and the visibility extension. A row
+// of 13 cells is not a multiple of the 4-cell run, so runs end in single cells too.
+TEST_P(Kernels, EveryShapeMatchesReference) {
+  const GridSpec grid = test::unit_grid({13, 11, 9});
+  const auto mask = test::random_mask(grid, 0.3, 5);
+  const auto lights = test::random_lights(grid, 3);
+  std::vector<SimulationParams> variants;
+  for (const SimulationParams& p : all_variants()) {
+    if (p.neighbours != 18) variants.push_back(p);
+  }
+  for (Storage storage : {Storage::Float, Storage::Half}) {
+    SimulationParams p;
+    p.kernel = KernelKind::Final;
+    p.neighbours = 26;
+    p.preservation = 0.95f;
+    p.storage = storage;
+    p.visibility = true;
+    p.visibility_threshold = 0.6f;
+    variants.push_back(p);
+  }
+  const Device& listed = device_under_test();
+  const DeviceSelection selection{listed.info().platform_index, listed.info().device_index};
+  struct Shape {
+    UpdateShape shape;
+    LightReads reads;
+    const char* expected;  // in the variant's description
+  };
+  for (const Shape& shape : {Shape{UpdateShape::Runs, LightReads::Auto, "(runs of 4 cells)"},
+                             Shape{UpdateShape::Cells, LightReads::Buffer, "(one cell per work-item)"},
+                             Shape{UpdateShape::Cells, LightReads::Image, "light read through images"}}) {
+    DeviceOptions options;
+    options.update_shape = shape.shape;
+    options.light_reads = shape.reads;
+    Device device = Device::open(selection, options);
+    if (shape.reads == LightReads::Image && !device.info().image_support) {
+      std::cout << "[   NOTE   ] " << device.info().name << " has no images: light reads through images not tested\n";
+      continue;
+    }
+    for (const SimulationParams& params : variants) {
+      SCOPED_TRACE(to_string(shape.shape) + "/" + to_string(shape.reads) + " " + describe(params) +
+                   (params.visibility ? " visibility" : ""));
+      test::Lockstep both(device, grid, mask, params, lights);
+      EXPECT_NE(both.sim.variant_description().find(shape.expected), std::string::npos)
+          << both.sim.variant_description();
+      both.step(37);
+      const auto got = both.sim.download_light();
+      const auto want = both.ref.light_flat();
+      ASSERT_EQ(got.size(), want.size());
+      EXPECT_LE(test::max_relative_difference(got, want), tolerance_for(params.storage));
+      EXPECT_GT(*std::max_element(want.begin(), want.end()), 0.0f) << "the test scene must receive light";
+    }
+  }
+}
+
 // The paths only large grids take on a CPU device: light buffers in huge-page host memory (2 MiB and more)
 // and the leading-plane prefetch (light above 32 MiB: 130x128x128 float is 40 MiB), float split into per-core
 // slabs on a CPU of several compute units, with a row length that is not a multiple of the 4-cell run (130),
 // so the per-cell tail runs as well. Thousands of lights light most of
 // the grid within the few updates a CPU reference can afford here. With IRVOL_HUGE_PAGES=0 the same run
 // must give the same light, bit for bit.
-TEST(Kernels, LargeGridsMatchReference) {
+TEST_P(Kernels, LargeGridsMatchReference) {
   const GridSpec grid = test::unit_grid({130, 128, 128});
   const auto mask = test::random_mask(grid, 0.2, 5);
   std::mt19937 rng(17);
@@ -89,7 +148,8 @@ TEST(Kernels, LargeGridsMatchReference) {
     l.position = glm::vec3(u(rng) * 130.0f, u(rng) * 128.0f, u(rng) * 128.0f);
     l.color = glm::vec3(u(rng) * 10.0f, u(rng), u(rng) * 1000.0f);
   }
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (Storage storage : {Storage::Float, Storage::Half}) {
       SimulationParams params;
       params.kernel = KernelKind::Contribution;
@@ -122,7 +182,7 @@ TEST(Kernels, LargeGridsMatchReference) {
 // host/src/sim/update_variant.cpp) must give the light of one launch over the whole grid, bit for bit: every
 // variant, and the visibility extension. CoreSlabs::Force splits this small grid,
 // which is below the size where the split pays; 13 planes do not divide evenly between the cores.
-TEST(Kernels, PerCoreSlabsGiveTheWholeDeviceResult) {
+TEST_P(Kernels, PerCoreSlabsGiveTheWholeDeviceResult) {
   const GridSpec grid = test::unit_grid({21, 10, 13});
   const auto mask = test::random_mask(grid, 0.3, 9);
   const auto lights = test::random_lights(grid, 7);
@@ -137,8 +197,8 @@ TEST(Kernels, PerCoreSlabsGiveTheWholeDeviceResult) {
     p.visibility_threshold = 0.6f;
     variants.push_back(p);
   }
-  int split_devices = 0;
-  IRVOL_FOR_EACH_DEVICE(listed) {
+  {
+    Device& listed = device_under_test();
     const DeviceSelection selection{listed.info().platform_index, listed.info().device_index};
     const auto open_with = [&](CoreSlabs slabs) {
       DeviceOptions options;
@@ -152,11 +212,9 @@ TEST(Kernels, PerCoreSlabsGiveTheWholeDeviceResult) {
       Simulation by_core(split, grid, mask, params);
       Simulation at_once(whole, grid, mask, params);
       if (by_core.update_slabs() < 2) {
-        std::cout << "[ SKIPPED  ] " << listed.info().name << ": a " << listed.info().type << " device of "
-                  << listed.info().compute_units << " compute unit(s) has no per-core queues\n";
-        break;
+        GTEST_SKIP() << "this device does not split an update between cores: a " << listed.info().type << " device of "
+                     << listed.info().compute_units << " compute unit(s) without per-core queues (sub-devices)";
       }
-      ++split_devices;
       ASSERT_EQ(at_once.update_slabs(), 1);
       for (Simulation* sim : {&by_core, &at_once}) {
         sim->set_lights(lights);
@@ -174,14 +232,13 @@ TEST(Kernels, PerCoreSlabsGiveTheWholeDeviceResult) {
       }
     }
   }
-  if (split_devices == 0)
-    GTEST_SKIP() << "no device splits an update between cores (no CPU device of 2+ compute units)";
 }
 
-TEST(Kernels, MovingLightsMatchReference) {
+TEST_P(Kernels, MovingLightsMatchReference) {
   const GridSpec grid = test::unit_grid({16, 8, 12});
   const auto mask = test::random_mask(grid, 0.2, 3);
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (Storage storage : {Storage::Float, Storage::Half}) {
       SimulationParams params;
       params.kernel = KernelKind::Final;
@@ -203,11 +260,12 @@ TEST(Kernels, MovingLightsMatchReference) {
   }
 }
 
-TEST(Kernels, SwitchingParametersAtRunTimeMatchesReference) {
+TEST_P(Kernels, SwitchingParametersAtRunTimeMatchesReference) {
   const GridSpec grid = test::unit_grid({10, 10, 10});
   const auto mask = test::random_mask(grid, 0.25, 9);
   const auto lights = test::random_lights(grid, 2);
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     SimulationParams params;
     params.kernel = KernelKind::Contribution;
     test::Lockstep both(device, grid, mask, params, lights);
@@ -228,7 +286,7 @@ TEST(Kernels, SwitchingParametersAtRunTimeMatchesReference) {
   }
 }
 
-TEST(Kernels, LightPlacementFollowsMethod) {
+TEST(ReferenceKernels, LightPlacementFollowsMethod) {
   GridSpec grid = test::unit_grid({5, 5, 5});
   std::vector<std::uint8_t> mask(grid.cell_count(), 0);
   mask[grid.index(2, 2, 2)] = 1;
@@ -258,7 +316,7 @@ TEST(Kernels, LightPlacementFollowsMethod) {
   EXPECT_FALSE(none[0].injected);
 }
 
-TEST(Kernels, InjectionSumsLightsSharingACell) {
+TEST(ReferenceKernels, InjectionSumsLightsSharingACell) {
   GridSpec grid = test::unit_grid({4, 4, 4});
   std::vector<std::uint8_t> mask(grid.cell_count(), 0);
   const auto placements =
@@ -273,7 +331,7 @@ TEST(Kernels, InjectionSumsLightsSharingACell) {
   EXPECT_EQ(inj.colors[1], glm::vec3(1.5f, 2.5f, 3.5f));
 }
 
-TEST(Kernels, HalfRoundingIsNearestEven) {
+TEST(ReferenceKernels, HalfRoundingIsNearestEven) {
   EXPECT_EQ(round_to_half(1.0f), 1.0f);
   EXPECT_EQ(round_to_half(1.0f + 1.0f / 4096.0f), 1.0f);                   // below half an ulp (2^-11)
   EXPECT_EQ(round_to_half(1.0f + 1.0f / 2048.0f), 1.0f);                   // tie: to even
@@ -284,8 +342,9 @@ TEST(Kernels, HalfRoundingIsNearestEven) {
   EXPECT_EQ(round_to_half(0.1f), 0.0999755859375f);
 }
 
-TEST(Kernels, GridTooLargeForTheDeviceIsRefusedBeforeAllocating) {
-  IRVOL_FOR_EACH_DEVICE(device) {
+TEST_P(Kernels, GridTooLargeForTheDeviceIsRefusedBeforeAllocating) {
+  {
+    Device& device = device_under_test();
     GridSpec grid = test::unit_grid({16384, 16384, 16384});
     try {
       Simulation::check_fits(device, grid, SimulationParams{});

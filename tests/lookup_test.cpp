@@ -26,7 +26,7 @@ std::vector<glm::vec3> affine_field(const GridSpec& g) {
   return light;
 }
 
-TEST(Lookup, TrilinearReproducesAnAffineFieldExactly) {
+TEST(ReferenceLookup, TrilinearReproducesAnAffineFieldExactly) {
   const GridSpec grid = test::unit_grid({6, 5, 4});
   const auto field = affine_field(grid);
   const auto flags = cell_flags(grid.dims, std::vector<std::uint8_t>(grid.cell_count(), 0), 6);
@@ -43,7 +43,7 @@ TEST(Lookup, TrilinearReproducesAnAffineFieldExactly) {
   EXPECT_NEAR(edge[0].x, 2.0f, 1e-5f);
 }
 
-TEST(Lookup, NormalAwareLookupDoesNotLightAThinWallFromBothSides) {
+TEST(ReferenceLookup, NormalAwareLookupDoesNotLightAThinWallFromBothSides) {
   // A solid wall at x = 5; only the left side (x < 5) is lit.
   const GridSpec grid = test::unit_grid({10, 4, 4});
   std::vector<std::uint8_t> solid(grid.cell_count(), 0);
@@ -67,7 +67,7 @@ TEST(Lookup, NormalAwareLookupDoesNotLightAThinWallFromBothSides) {
   EXPECT_NEAR(smart[1].x, 1.0f, 1e-6f);
 }
 
-TEST(Lookup, NormalAwareLookupLeavesUnlitSamplesOut) {
+TEST(ReferenceLookup, NormalAwareLookupLeavesUnlitSamplesOut) {
   // Half the samples of the interpolation are dark and not solid: plain averaging darkens, the aware lookup
   // keeps the lit value (no dark edges).
   const GridSpec grid = test::unit_grid({4, 4, 4});
@@ -86,7 +86,9 @@ TEST(Lookup, NormalAwareLookupLeavesUnlitSamplesOut) {
   EXPECT_NEAR(plain[0].x, 1.0f, 1e-6f);
 }
 
-TEST(Lookup, DeviceMatchesReferenceAtRandomPoints) {
+IRVOL_DEVICE_TEST_SUITE(Lookup);
+
+TEST_P(Lookup, DeviceMatchesReferenceAtRandomPoints) {
   GridSpec grid = test::unit_grid({9, 7, 8});
   // A scaled, shifted grid, so that world-to-grid conversion is exercised.
   grid.cell_size = 0.25f;
@@ -103,7 +105,8 @@ TEST(Lookup, DeviceMatchesReferenceAtRandomPoints) {
     points.push_back(grid.grid_to_world_point(glm::vec3(u(rng) * 9.0f, u(rng) * 7.0f, u(rng) * 8.0f)));
     normals.push_back(glm::vec3(n(rng), n(rng), n(rng)));
   }
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (Storage storage : {Storage::Float, Storage::Half}) {
       SimulationParams params;
       params.storage = storage;
@@ -127,9 +130,10 @@ TEST(Lookup, DeviceMatchesReferenceAtRandomPoints) {
   }
 }
 
-TEST(Lookup, SetLightRoundTripsThroughTheDevice) {
+TEST_P(Lookup, SetLightRoundTripsThroughTheDevice) {
   const GridSpec grid = test::unit_grid({5, 4, 3});
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     // Every third cell solid: solid cells are stored with their light negated, which must not show.
     std::vector<std::uint8_t> mask(grid.cell_count(), 0);
     for (std::size_t c = 0; c < mask.size(); c += 3) mask[c] = 1;

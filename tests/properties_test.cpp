@@ -40,12 +40,15 @@ std::vector<std::uint8_t> closed_room(const GridSpec& grid) {
   return mask;
 }
 
-TEST(Properties, StandardBlurNeverExceedsTheBrightestSource) {
+IRVOL_DEVICE_TEST_SUITE(Properties);
+
+TEST_P(Properties, StandardBlurNeverExceedsTheBrightestSource) {
   const GridSpec grid = test::unit_grid({12, 12, 12});
   const auto mask = test::random_mask(grid, 0.2, 21);
   const std::vector<PointLight> lights = {test::light_at_cell({3, 3, 3}, {5, 1, 2}),
                                           test::light_at_cell({8, 8, 8}, {1, 7, 2})};
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (int neighbours : {6, 18, 26}) {
       const auto light = run(device, grid, mask, lights, make_params(KernelKind::Blur, neighbours, 1.0f), 200);
       for (std::size_t c = 0; c < light.size() / 3; ++c) {
@@ -59,12 +62,13 @@ TEST(Properties, StandardBlurNeverExceedsTheBrightestSource) {
   }
 }
 
-TEST(Properties, ContributionWithoutPreservationTendsToTheSourceInAClosedRoom) {
+TEST_P(Properties, ContributionWithoutPreservationTendsToTheSourceInAClosedRoom) {
   const GridSpec grid = test::unit_grid({9, 8, 7});
   const auto mask = closed_room(grid);
   const glm::vec3 source(2.0f, 1.0f, 0.5f);
   const std::vector<PointLight> lights = {test::light_at_cell({2, 3, 3}, source)};
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (KernelKind kernel : {KernelKind::Contribution, KernelKind::Final}) {
       Simulation sim(device, grid, mask, make_params(kernel, 6, 1.0f));
       sim.set_lights(lights);
@@ -81,11 +85,12 @@ TEST(Properties, ContributionWithoutPreservationTendsToTheSourceInAClosedRoom) {
   }
 }
 
-TEST(Properties, PreservationLowersEveryValue) {
+TEST_P(Properties, PreservationLowersEveryValue) {
   const GridSpec grid = test::unit_grid({10, 10, 10});
   const auto mask = test::random_mask(grid, 0.15, 4);
   const std::vector<PointLight> lights = {test::light_at_cell({4, 4, 4}, {3, 3, 3})};
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (KernelKind kernel : {KernelKind::Contribution, KernelKind::Final}) {
       const auto full = run(device, grid, mask, lights, make_params(kernel, 6, 1.0f), 80);
       const auto preserved = run(device, grid, mask, lights, make_params(kernel, 6, 0.9f), 80);
@@ -107,7 +112,7 @@ TEST(Properties, PreservationLowersEveryValue) {
   }
 }
 
-TEST(Properties, DiagonalSamplingLightsCellsThatFaceNeighboursCannotReach) {
+TEST_P(Properties, DiagonalSamplingLightsCellsThatFaceNeighboursCannotReach) {
   // Two open pockets in solid rock meet only along an edge ((2,2,1)-(3,3,1)): a concave corner the
   // 6-neighbourhood cannot cross; 18 and 26 neighbours can (thesis fig. 3.18).
   const GridSpec grid = test::unit_grid({7, 7, 3});
@@ -117,7 +122,8 @@ TEST(Properties, DiagonalSamplingLightsCellsThatFaceNeighboursCannotReach) {
   for (int j = 3; j <= 5; ++j)
     for (int i = 3; i <= 5; ++i) mask[grid.index(i, j, 1)] = 0;
   const std::vector<PointLight> lights = {test::light_at_cell({1, 1, 1}, {1, 1, 1})};
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (KernelKind kernel : {KernelKind::Contribution, KernelKind::Final}) {
       const auto six = run(device, grid, mask, lights, make_params(kernel, 6, 0.95f), 50);
       EXPECT_EQ(six[grid.index(4, 4, 1) * 3], 0.0f);
@@ -130,7 +136,7 @@ TEST(Properties, DiagonalSamplingLightsCellsThatFaceNeighboursCannotReach) {
   }
 }
 
-TEST(Properties, SealedRoomReceivesNoLightFromOutside) {
+TEST_P(Properties, SealedRoomReceivesNoLightFromOutside) {
   const GridSpec grid = test::unit_grid({12, 9, 9});
   std::vector<std::uint8_t> mask(grid.cell_count(), 0);
   // A sealed 5x5x5 room (walls included) at x = 6..10; the light is outside it at x = 2.
@@ -139,7 +145,8 @@ TEST(Properties, SealedRoomReceivesNoLightFromOutside) {
       for (int i = 6; i <= 10; ++i)
         if (i == 6 || i == 10 || j == 2 || j == 6 || k == 2 || k == 6) mask[grid.index(i, j, k)] = 1;
   const std::vector<PointLight> lights = {test::light_at_cell({2, 4, 4}, {10, 10, 10})};
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (KernelKind kernel : {KernelKind::Blur, KernelKind::Contribution, KernelKind::Final}) {
       for (int neighbours : {6, 18, 26}) {
         const auto light = run(device, grid, mask, lights, make_params(kernel, neighbours, 1.0f), 150);
@@ -154,7 +161,7 @@ TEST(Properties, SealedRoomReceivesNoLightFromOutside) {
   }
 }
 
-TEST(Properties, SymmetricSceneGivesSymmetricLight) {
+TEST_P(Properties, SymmetricSceneGivesSymmetricLight) {
   // Mirror-symmetric in x about the centre cell, with the light on the mirror plane.
   const GridSpec grid = test::unit_grid({11, 9, 7});
   auto mask = test::random_mask(grid, 0.2, 8);
@@ -163,7 +170,8 @@ TEST(Properties, SymmetricSceneGivesSymmetricLight) {
       for (int i = 0; i < grid.dims.x; ++i) mask[grid.index(grid.dims.x - 1 - i, j, k)] = mask[grid.index(i, j, k)];
   mask[grid.index(5, 4, 3)] = 0;
   const std::vector<PointLight> lights = {test::light_at_cell({5, 4, 3}, {4, 2, 1})};
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (KernelKind kernel : {KernelKind::Blur, KernelKind::Contribution, KernelKind::Final}) {
       for (int neighbours : {6, 26}) {
         const auto light = run(device, grid, mask, lights, make_params(kernel, neighbours, 0.98f), 60);
@@ -180,7 +188,7 @@ TEST(Properties, SymmetricSceneGivesSymmetricLight) {
   }
 }
 
-TEST(Properties, CostIsFreeOfLightCountByConstruction) {
+TEST_P(Properties, CostIsFreeOfLightCountByConstruction) {
   // The diffusion kernel's signature holds no light list: lights only enter through the per-cell injection,
   // so a thousand lights in one cell cost and give the same as one light of their summed colour.
   const GridSpec grid = test::unit_grid({8, 8, 8});
@@ -188,7 +196,8 @@ TEST(Properties, CostIsFreeOfLightCountByConstruction) {
   std::vector<PointLight> many(1000, test::light_at_cell({4, 4, 4}, {0.5f, 0.25f, 0.125f}));
   const std::vector<PointLight> one = {test::light_at_cell({4, 4, 4}, {500.0f, 250.0f, 125.0f})};
   EXPECT_EQ(injection_from(grid, place_lights(grid, mask, many)).cells.size(), 1u);
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     const auto params = make_params(KernelKind::Final, 26, 0.95f);
     EXPECT_EQ(run(device, grid, mask, many, params, 40), run(device, grid, mask, one, params, 40));
   }
@@ -197,11 +206,12 @@ TEST(Properties, CostIsFreeOfLightCountByConstruction) {
   EXPECT_EQ(ref.light_placements().size(), 1000u);
 }
 
-TEST(Properties, ConvergenceReportsTheUpdatesItTook) {
+TEST_P(Properties, ConvergenceReportsTheUpdatesItTook) {
   const GridSpec grid = test::unit_grid({8, 8, 8});
   const auto mask = closed_room(grid);
   const std::vector<PointLight> lights = {test::light_at_cell({3, 3, 3}, {1, 1, 1})};
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     Simulation sim(device, grid, mask, make_params(KernelKind::Contribution, 6, 0.9f));
     sim.set_lights(lights);
     sim.reset();

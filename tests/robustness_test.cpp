@@ -529,8 +529,11 @@ std::size_t resident_bytes() {
   return resident * static_cast<std::size_t>(::sysconf(_SC_PAGESIZE));
 }
 
-TEST(LongRun, TenThousandUpdatesOfHdrLightStayFiniteAndInRangeWithoutGrowingMemory) {
-  IRVOL_FOR_EACH_DEVICE(device) {
+IRVOL_DEVICE_TEST_SUITE(LongRun);
+
+TEST_P(LongRun, TenThousandUpdatesOfHdrLightStayFiniteAndInRangeWithoutGrowingMemory) {
+  {
+    Device& device = device_under_test();
     const Scene scene = builtin_scene("corridor");
     const GridSpec grid = fit_grid(scene.bounds(), 20);
     const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
@@ -579,7 +582,7 @@ TEST(LongRun, TenThousandUpdatesOfHdrLightStayFiniteAndInRangeWithoutGrowingMemo
   }
 }
 
-TEST(LongRun, HalfStorageSaysOnceThatItClampsBrightLights) {
+TEST(LongRunCli, HalfStorageSaysOnceThatItClampsBrightLights) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   TempDir root("half");
   const std::string lights = " --light 0,250,0,1e6,1e6,1e6 --light 100,250,100,7e4,1,1 --light -100,250,0,10,10,10";
@@ -629,8 +632,11 @@ std::string device_error_of(F&& f) {
   return "no error";
 }
 
-TEST(DeviceFailure, EveryInjectedFailureEndsInADeviceErrorNamingTheCall) {
-  IRVOL_FOR_EACH_DEVICE(shared) {
+IRVOL_DEVICE_TEST_SUITE(DeviceFailure);
+
+TEST_P(DeviceFailure, EveryInjectedFailureEndsInADeviceErrorNamingTheCall) {
+  {
+    Device& shared = device_under_test();
     Device device = reopen(shared);
     const Scene scene = builtin_scene("corridor");
     const GridSpec grid = fit_grid(scene.bounds(), 16);

@@ -1,6 +1,10 @@
 // Helpers shared by the tests: every OpenCL device present, and paths to shared data.
 #pragma once
+#include <gtest/gtest.h>
+
 #include <filesystem>
+#include <memory>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -13,6 +17,33 @@ std::vector<Device>& all_devices();
 
 /// Why all_devices() is empty (the error text), or "" when devices exist.
 const std::string& no_device_reason();
+
+/// One OpenCL device as a test case: its index in all_devices() and the name CTest lists it by,
+/// "PLATFORM_TYPEn" (e.g. "pocl_cpu0", "rusticl_cpu0", "nvidia_gpu0": platform, device type, index within the
+/// platform). Without any device, the one case "no_device" (index -1) skips, saying why.
+struct DeviceCase {
+  int index = -1;
+  std::string name = "no_device";
+};
+
+/// GoogleTest prints a case by its name.
+inline void PrintTo(const DeviceCase& c, std::ostream* out) { *out << c.name; }
+
+/// Every device present as a test case, in the order of all_devices(), or the one no_device case.
+std::vector<DeviceCase> device_cases();
+
+/// The test fixture of a suite that runs once per device: TEST_P(Suite, Case) { Device& d = device_under_test(); }
+/// after IRVOL_DEVICE_TEST_SUITE(Suite). Every failure message names the device (a scoped trace).
+class DeviceTest : public ::testing::TestWithParam<DeviceCase> {
+ protected:
+  void SetUp() override;
+  Device& device_under_test() const;
+
+ private:
+  std::unique_ptr<::testing::ScopedTrace> trace_;
+};
+
+std::string device_case_name(const ::testing::TestParamInfo<DeviceCase>& info);
 
 /// ../shared relative to the source tree.
 std::string shared_dir();
@@ -45,7 +76,8 @@ CommandResult run_command(const std::string& command, int timeout_seconds = 300)
 
 }  // namespace irvol::test
 
-/// Runs the body once per device; skips with the reason when there is none.
-#define IRVOL_FOR_EACH_DEVICE(dev)                                                                                     \
-  if (::irvol::test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << ::irvol::test::no_device_reason(); \
-  for (::irvol::Device & dev : ::irvol::test::all_devices())
+/// Declares the fixture of a suite whose cases run once per device (DeviceTest) and instantiates it for every
+/// device: CTest lists "EXECUTABLE.Suite.Case/pocl_cpu0", "EXECUTABLE.Suite.Case/rusticl_cpu0", ...
+#define IRVOL_DEVICE_TEST_SUITE(Suite)               \
+  class Suite : public ::irvol::test::DeviceTest {}; \
+  INSTANTIATE_TEST_SUITE_P(, Suite, ::testing::ValuesIn(::irvol::test::device_cases()), ::irvol::test::device_case_name)

@@ -42,14 +42,17 @@ void expect_same(Simulation& sim, const ReferenceSimulation& ref, Storage storag
   EXPECT_EQ(sim.download_nearest(), ref.nearest());
 }
 
-TEST(Visibility, EveryVariantMatchesReferenceOnRandomMasks) {
+IRVOL_DEVICE_TEST_SUITE(Visibility);
+
+TEST_P(Visibility, EveryVariantMatchesReferenceOnRandomMasks) {
   const GridSpec grid = test::unit_grid({14, 9, 11});
   const auto mask = test::random_mask(grid, 0.25, 31);
   auto lights = test::random_lights(grid, 13);
   // Two lights at the same distance from many cells, so that ties in distance are exercised.
   lights.push_back(test::light_at_cell({4, 4, 5}, {1, 0, 0}));
   lights.push_back(test::light_at_cell({8, 4, 5}, {0, 1, 0}));
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (KernelKind kernel : {KernelKind::Blur, KernelKind::Contribution, KernelKind::Final}) {
       for (int neighbours : {6, 26}) {
         for (Storage storage : {Storage::Float, Storage::Half}) {
@@ -70,10 +73,11 @@ TEST(Visibility, EveryVariantMatchesReferenceOnRandomMasks) {
   }
 }
 
-TEST(Visibility, MovingLightsMatchReference) {
+TEST_P(Visibility, MovingLightsMatchReference) {
   const GridSpec grid = test::unit_grid({16, 10, 12});
   const auto mask = test::random_mask(grid, 0.2, 4);
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (Storage storage : {Storage::Float, Storage::Half}) {
       const SimulationParams params = visibility_params(KernelKind::Final, 6, 0.98f, storage, 0.5f);
       std::vector<PointLight> lights = test::random_lights(grid, 8);
@@ -91,13 +95,14 @@ TEST(Visibility, MovingLightsMatchReference) {
   }
 }
 
-TEST(Visibility, SeveralLightsInOneCellPickTheLowestIndex) {
+TEST_P(Visibility, SeveralLightsInOneCellPickTheLowestIndex) {
   const GridSpec grid = test::unit_grid({8, 8, 8});
   std::vector<std::uint8_t> mask(grid.cell_count(), 0);
   const std::vector<PointLight> lights = {test::light_at_cell({1, 1, 1}, {1, 0, 0}),
                                           test::light_at_cell({5, 5, 5}, {0, 1, 0}),
                                           test::light_at_cell({5, 5, 5}, {0, 0, 1})};
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     const SimulationParams params = visibility_params(KernelKind::Contribution, 6, 0.9f, Storage::Float, 0.5f);
     test::Lockstep both(device, grid, mask, params, lights);
     Simulation& sim = both.sim;
@@ -122,10 +127,11 @@ struct PlateScene {
   }
 };
 
-TEST(Visibility, CellsStraightBehindAPlateAreHiddenAndClearPathsStayVisible) {
+TEST_P(Visibility, CellsStraightBehindAPlateAreHiddenAndClearPathsStayVisible) {
   PlateScene scene;
   const GridSpec& grid = scene.grid;
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     Simulation sim(device, grid, scene.mask, visibility_params(KernelKind::Final, 6, 0.99f, Storage::Float, 0.5f));
     sim.set_lights(scene.lights);
     sim.reset();
@@ -153,9 +159,10 @@ TEST(Visibility, CellsStraightBehindAPlateAreHiddenAndClearPathsStayVisible) {
   }
 }
 
-TEST(Visibility, ThresholdZeroLeavesTheLightUnchanged) {
+TEST_P(Visibility, ThresholdZeroLeavesTheLightUnchanged) {
   PlateScene scene;
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     for (KernelKind kernel : {KernelKind::Blur, KernelKind::Contribution, KernelKind::Final}) {
       SimulationParams without =
           visibility_params(kernel, 18, kernel == KernelKind::Blur ? 1.0f : 0.98f, Storage::Float, 0.0f);
@@ -181,7 +188,7 @@ TEST(Visibility, ThresholdZeroLeavesTheLightUnchanged) {
   }
 }
 
-TEST(Visibility, NearestLightsAndShadowsFollowAMovingLight) {
+TEST_P(Visibility, NearestLightsAndShadowsFollowAMovingLight) {
   // After a move, a simulation reaches the same nearest lights and V as one started with the light there,
   // within a bounded number of updates: the nearest-light front and V both move one cell per update, so
   // twice the grid's L1 diameter is enough.
@@ -189,7 +196,8 @@ TEST(Visibility, NearestLightsAndShadowsFollowAMovingLight) {
   const GridSpec& grid = scene.grid;
   const int bound = 2 * (grid.dims.x + grid.dims.y + grid.dims.z);
   std::vector<PointLight> moved = {test::light_at_cell({13, 3, 9}, {10, 10, 10})};
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     const SimulationParams params = visibility_params(KernelKind::Final, 6, 0.98f, Storage::Float, 0.5f);
     Simulation sim(device, grid, scene.mask, params);
     sim.set_lights(scene.lights);
@@ -210,7 +218,7 @@ TEST(Visibility, NearestLightsAndShadowsFollowAMovingLight) {
   }
 }
 
-TEST(Visibility, HiddenNearestLightDarkensACellAFartherLightCouldSee) {
+TEST_P(Visibility, HiddenNearestLightDarkensACellAFartherLightCouldSee) {
   // The documented limitation (docs/method.md section 5, thesis 4.3): only the nearest light decides visibility.
   // Light 0 sits close behind a plate from cell X; light 1 is farther from X but in plain view. X is dark.
   const GridSpec grid = test::unit_grid({20, 9, 9});
@@ -220,7 +228,8 @@ TEST(Visibility, HiddenNearestLightDarkensACellAFartherLightCouldSee) {
   const std::vector<PointLight> lights = {test::light_at_cell({6, 4, 4}, {5, 5, 5}),
                                           test::light_at_cell({19, 4, 4}, {5, 5, 5})};
   const std::size_t x = grid.index(11, 4, 4);  // 5 cells from light 0 (behind the plate), 8 from light 1 (clear)
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     Simulation sim(device, grid, mask, visibility_params(KernelKind::Final, 6, 0.99f, Storage::Float, 0.5f));
     sim.set_lights(lights);
     sim.reset();
@@ -239,11 +248,12 @@ TEST(Visibility, HiddenNearestLightDarkensACellAFartherLightCouldSee) {
   }
 }
 
-TEST(Visibility, SwitchingTheExtensionAtRunTimeMatchesReference) {
+TEST_P(Visibility, SwitchingTheExtensionAtRunTimeMatchesReference) {
   const GridSpec grid = test::unit_grid({10, 10, 10});
   const auto mask = test::random_mask(grid, 0.2, 12);
   const auto lights = test::random_lights(grid, 6);
-  IRVOL_FOR_EACH_DEVICE(device) {
+  {
+    Device& device = device_under_test();
     SimulationParams params = visibility_params(KernelKind::Final, 6, 0.97f, Storage::Float, 0.5f);
     params.visibility = false;
     test::Lockstep both(device, grid, mask, params, lights);
@@ -261,7 +271,7 @@ TEST(Visibility, SwitchingTheExtensionAtRunTimeMatchesReference) {
   }
 }
 
-TEST(Visibility, ThresholdOutsideZeroToOneIsRefused) {
+TEST(VisibilityParams, ThresholdOutsideZeroToOneIsRefused) {
   SimulationParams p;
   p.visibility = true;
   p.visibility_threshold = 1.5f;

@@ -387,6 +387,19 @@ void Renderer::upload_light(const std::vector<float>& rgb) {
   check_gl("uploading the light volume");
 }
 
+void Renderer::upload_light_from_buffer(GLuint pixel_buffer, GLenum type, float peak_luminance) {
+  State& s = *state_;
+  if (type != GL_HALF_FLOAT && type != GL_FLOAT) throw UsageError("renderer: light texels must be half or float");
+  s.max_luminance = peak_luminance;
+  glBindBuffer(GL_PIXEL_UNPACK_BUFFER, pixel_buffer);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glBindTexture(GL_TEXTURE_3D, s.light_texture.get());
+  // With a pixel-unpack buffer bound, the last argument is an offset into it.
+  glTexSubImage3D(GL_TEXTURE_3D, 0, 0, 0, 0, s.grid.dims.x, s.grid.dims.y, s.grid.dims.z, GL_RGBA, type, nullptr);
+  glBindBuffer(GL_PIXEL_UNPACK_BUFFER, 0);
+  check_gl("uploading the light volume from a pixel buffer");
+}
+
 void Renderer::upload_visibility(const std::vector<float>& visibility) {
   State& s = *state_;
   if (visibility.size() != s.grid.cell_count()) throw UsageError("renderer: visibility does not match the grid");

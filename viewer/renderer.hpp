@@ -69,6 +69,10 @@ class Renderer {
   void set_lights(const std::vector<PointLight>& lights);
   /// The host-copy path: three floats per cell (Simulation::download_light()) into the RGBA16F volume texture.
   void upload_light(const std::vector<float>& rgb);
+  /// The interop path: the light from `pixel_buffer`, an OpenGL buffer of RGBA texels of `type` (GL_HALF_FLOAT or
+  /// GL_FLOAT) per cell, x fastest (Simulation::copy_light_to), into the volume texture on the device.
+  /// `peak_luminance` scales the light slice, as upload_light() scales it by the light it is given.
+  void upload_light_from_buffer(GLuint pixel_buffer, GLenum type, float peak_luminance);
   /// V per cell of the visibility extension (Simulation::download_visibility()), for the visibility slice.
   void upload_visibility(const std::vector<float>& visibility);
   /// The RGBA16F 3D texture holding the light (for tests and for an interop path that writes it directly).

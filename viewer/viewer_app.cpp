@@ -179,7 +179,9 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
   std::vector<glm::vec3> base_colors;
   for (const PointLight& l : lights) base_colors.push_back(l.color);
   renderer.set_lights(lights);
-  HostCopyUpload transfer;
+  // Chosen once for the window's context: with interop, the simulation moves to the device opened shared with it.
+  VolumeUpload transfer(volume.simulation->device_info(), config.device_options, config.force_host_copy);
+  volume.simulation = transfer.adopt(std::move(volume.simulation), lights);
   const DeviceInfo device = volume.simulation->device_info();
 
   RenderSettings& settings = config.settings;
@@ -199,7 +201,8 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
   int screenshot_count = 0;
 
   ViewerReport report;
-  report.transfer_path = HostCopyUpload::description();
+  report.transfer_path = transfer.description();
+  report.transfer_reason = transfer.choice().reason;
   report.gl = gl_description();
   Smoothed frame_ms, simulate_ms, read_ms, upload_ms, render_ms;
   double total_frame = 0, total_simulate = 0, total_read = 0, total_upload = 0, total_render = 0;
@@ -259,9 +262,7 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
                   simulate_ms.value > 0.0 ? cells * updates_per_frame / (simulate_ms.value * 1e-3) : 0.0);
       ImGui::Text("transfer: %s", report.transfer_path.c_str());
       ImGui::Text("  read %.2f ms, upload %.2f ms, render %.1f ms", read_ms.value, upload_ms.value, render_ms.value);
-      ImGui::TextWrapped("CL/GL interop: %s", device.gl_sharing ? "the device has cl_khr_gl_sharing, but the "
-                                                                  "interop path is not built yet"
-                                                                : "unavailable (no cl_khr_gl_sharing)");
+      ImGui::TextWrapped("%s, because %s", to_string(transfer.choice().path).c_str(), report.transfer_reason.c_str());
       if (ImGui::CollapsingHeader("Simulation", ImGuiTreeNodeFlags_DefaultOpen)) {
         ImGui::Checkbox("pause", &paused);
         ImGui::SameLine();
@@ -295,6 +296,9 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
             rebuilt.simulation->set_params(params);
             rebuilt.simulation->set_lights(lights);
             rebuilt.simulation->reset();
+            rebuilt.simulation = transfer.adopt(std::move(rebuilt.simulation), lights);
+            report.transfer_path = transfer.description();
+            report.transfer_reason = transfer.choice().reason;
             volume = std::move(rebuilt);
             renderer.set_scene(volume.scene, volume.grid, volume.solid);
             renderer.set_lights(lights);

@@ -32,6 +32,11 @@ struct ViewerConfig {
   RenderSettings settings;
   Camera camera;
   std::string shader_dir;  ///< GLSL sources from this folder instead of the embedded copies (empty: embedded)
+  /// The light reaches the texture by the host copy even where the device could share the window's OpenGL
+  /// context (VolumeUpload's override).
+  bool force_host_copy = false;
+  /// The options the interop path opens the device with, shared with the window's context (the executable's).
+  DeviceOptions device_options;
   /// Makes a new volume of the same scene at another resolution (re-voxelizes); lights and parameters are
   /// carried over by the viewer.
   std::function<ViewerVolume(int resolution)> rebuild;
@@ -45,7 +50,8 @@ struct ViewerReport {
   double mean_read_ms = 0.0;
   double mean_upload_ms = 0.0;
   double mean_render_ms = 0.0;
-  std::string transfer_path;
+  std::string transfer_path;    ///< the upload's description
+  std::string transfer_reason;  ///< why that path runs (UploadChoice::reason)
   std::string gl;
 };
 

@@ -12,6 +12,7 @@
 #include "render_options.hpp"
 #include "renderer.hpp"
 #include "simulation_options.hpp"
+#include "typed_options.hpp"
 #include "volume_upload.hpp"
 
 namespace irvol::cli {
@@ -23,6 +24,7 @@ struct RenderCommandOptions {
   RenderOptions render;
   std::string out;
   std::string hdr;
+  int time_uploads = 0;
 };
 
 int run_render(const RenderCommandOptions& options) {
@@ -41,12 +43,19 @@ int run_render(const RenderCommandOptions& options) {
   const auto started = std::chrono::steady_clock::now();
   renderer.set_scene(prepared.scene, prepared.grid, prepared.solid);
   renderer.set_lights(prepared.scene.lights);
-  viewer::HostCopyUpload().upload(*prepared.simulation, renderer);
+  viewer::VolumeUpload upload(prepared.simulation->device_info(), env::device_options(), options.render.host_copy);
+  prepared.simulation = upload.adopt(std::move(prepared.simulation), prepared.scene.lights);
+  upload.upload(*prepared.simulation, renderer);
   if (prepared.simulation->params().visibility) renderer.upload_visibility(prepared.simulation->download_visibility());
   const viewer::Camera camera = options.render.camera_for(prepared.scene);
   renderer.render(camera, options.render.settings, options.render.width, options.render.height);
   const Image image = renderer.read_image();
   const double render_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  // After the image: the timed uploads leave the same light in the texture, but must not count in the render.
+  const std::string upload_timings =
+      options.time_uploads > 0
+          ? viewer::to_string(viewer::time_uploads(upload, *prepared.simulation, renderer, options.time_uploads))
+          : std::string();
 
   write_file_atomic(options.out, png_bytes(image));
   if (!options.hdr.empty()) write_file_atomic(options.hdr, viewer::exr_bytes(renderer.read_hdr()));
@@ -57,9 +66,11 @@ int run_render(const RenderCommandOptions& options) {
   line << summary_line(prepared, options.simulation, report) << "; rendered " << image.width << "x" << image.height
        << " (" << viewer::to_string(settings.lighting) << (settings.shadows ? "" : ", no shadows")
        << (settings.normal_aware ? ", normal-aware" : "") << ") in " << std::fixed << std::setprecision(1)
-       << render_seconds * 1e3 << " ms, " << context.platform() << ", " << viewer::gl_description() << ": "
+       << render_seconds * 1e3 << " ms, light by " << viewer::to_string(upload.choice().path) << " ("
+       << upload.choice().reason << "), " << context.platform() << ", " << viewer::gl_description() << ": "
        << options.out << (options.hdr.empty() ? "" : " and " + options.hdr);
   std::cout << line.str() << std::endl;
+  if (!upload_timings.empty()) std::cout << "irvol: " << upload_timings << std::endl;
   return 0;
 }
 
@@ -72,6 +83,9 @@ std::function<int()> add_render_command(CLI::App& app) {
   options->render.add_to(*cmd);
   cmd->add_option("--out", options->out, "the rendered image, PNG (required)");
   cmd->add_option("--hdr", options->hdr, "also write the linear radiance as OpenEXR");
+  add_int(*cmd, "--time-uploads", options->time_uploads,
+          "after the render, time N uploads of the light by the host copy and by CL/GL interop where it runs", 0,
+          100000, "0 to 100000");
   return [options] { return run_render(*options); };
 }
 

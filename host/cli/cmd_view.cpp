@@ -58,6 +58,8 @@ int run_view(const ViewCommandOptions& options) {
   config.resolution = options.simulation.resolution;
   config.settings = options.render.settings;
   config.shader_dir = env::shader_dir();
+  config.force_host_copy = options.render.host_copy;
+  config.device_options = env::device_options();
   config.camera = options.render.camera_for(prepared.scene);
   const SimulationOptions base = options.simulation;
   config.rebuild = [base](int resolution) {
@@ -73,8 +75,8 @@ int run_view(const ViewCommandOptions& options) {
   line << std::fixed << std::setprecision(2) << "irvol: viewed " << report.frames << " frames at " << config.width
        << "x" << config.height << ", " << options.updates_per_frame << " updates/frame: frame " << report.mean_frame_ms
        << " ms (simulate " << report.mean_simulate_ms << ", read " << report.mean_read_ms << ", upload "
-       << report.mean_upload_ms << ", render " << report.mean_render_ms << ") via " << report.transfer_path
-       << ", OpenGL " << report.gl;
+       << report.mean_upload_ms << ", render " << report.mean_render_ms << ") via " << report.transfer_path << " ("
+       << report.transfer_reason << "), OpenGL " << report.gl;
   if (!options.screenshot.empty()) line << ": " << options.screenshot;
   std::cout << line.str() << std::endl;
   return 0;

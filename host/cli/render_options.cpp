@@ -103,6 +103,8 @@ void RenderOptions::add_to(CLI::App& app) {
             "direct light is full within this fraction of the scene's diagonal, inverse-square beyond", positive,
             "a positive fraction")
       ->capture_default_str();
+  app.add_flag("--host-copy", host_copy,
+               "the light reaches OpenGL by the host copy even where CL/GL interop (cl_khr_gl_sharing) could run");
   app.add_flag("--show-solid", s.show_solid_cells, "debug view: solid cells as cubes instead of the meshes");
   app.add_flag("--show-lights", s.show_lights, "debug view: a small cube at each light");
   add_parsed(

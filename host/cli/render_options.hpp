@@ -20,6 +20,8 @@ struct RenderOptions {
   /// --lighting, --no-shadows, --normal-aware, --normal-offset, --tone-map, --exposure, --ambient, --falloff,
   /// --show-solid, --show-lights, --slice and --slice-content.
   viewer::RenderSettings settings;
+  /// --host-copy: the light reaches the texture by the host copy even where CL/GL interop could run.
+  bool host_copy = false;
 
   /// Registers the options on a subcommand.
   void add_to(CLI::App& app);

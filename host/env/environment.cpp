@@ -68,6 +68,29 @@ DeviceOptions device_options() {
       throw UsageError("IRVOL_WORK_GROUP '" + group + "': expected two positive sizes X,Y");
     }
   }
+  if (const std::string shape = variable("IRVOL_UPDATE_SHAPE"); !shape.empty()) {
+    if (shape == "auto") {
+      options.update_shape = UpdateShape::Auto;
+    } else if (shape == "runs") {
+      options.update_shape = UpdateShape::Runs;
+    } else if (shape == "cells") {
+      options.update_shape = UpdateShape::Cells;
+    } else {
+      throw UsageError("IRVOL_UPDATE_SHAPE '" + shape +
+                       "': expected auto (per device, the default), runs (4 cells per work-item) or cells (one)");
+    }
+  }
+  if (const std::string reads = variable("IRVOL_LIGHT_READS"); !reads.empty()) {
+    if (reads == "auto") {
+      options.light_reads = LightReads::Auto;
+    } else if (reads == "buffer") {
+      options.light_reads = LightReads::Buffer;
+    } else if (reads == "image") {
+      options.light_reads = LightReads::Image;
+    } else {
+      throw UsageError("IRVOL_LIGHT_READS '" + reads + "': expected auto (per device, the default), buffer or image");
+    }
+  }
   options.kernel_dir = variable("IRVOL_KERNEL_DIR");
   if (const std::string fault = variable("IRVOL_INJECT_FAULT"); !fault.empty()) {
     // "alloc:N[:CODE]" or "enqueue:N[:CODE]", CODE an OpenCL error code such as -5.

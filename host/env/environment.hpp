@@ -4,6 +4,8 @@
 //   IRVOL_CORE_SLABS=0|1|force         per-core slabs off, where they pay (default), on every update
 //   IRVOL_HUGE_PAGES=0                 no transparent huge pages for CPU device buffers
 //   IRVOL_WORK_GROUP=X,Y               the update kernels' work-group
+//   IRVOL_UPDATE_SHAPE=auto|runs|cells  the diffusion kernel's cells per work-item
+//   IRVOL_LIGHT_READS=auto|buffer|image  how one-cell work-items read the light (buffer loads or images)
 //   IRVOL_KERNEL_DIR=DIR               kernel sources from DIR instead of the embedded copies
 //   IRVOL_SHADER_DIR=DIR               the renderer's GLSL sources from DIR instead of the embedded copies
 //   IRVOL_INJECT_FAULT=alloc:N[:CODE]  the N+1-th buffer allocation (or enqueue:N[:CODE], kernel launch)

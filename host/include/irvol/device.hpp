@@ -25,8 +25,14 @@ struct DeviceInfo {
   std::uint64_t max_alloc_bytes = 0;
   std::size_t max_work_group_size = 0;
   std::uint64_t global_mem_cache_bytes = 0;  ///< CL_DEVICE_GLOBAL_MEM_CACHE_SIZE (0 where the driver reports none)
+  /// CL_DEVICE_PREFERRED_VECTOR_WIDTH_FLOAT: 1 where the compiler vectorizes across work-items (GPUs, Mesa's
+  /// llvmpipe), the SIMD width where explicit vector types are what it vectorizes (PoCL on a CPU: 16 with AVX-512).
+  unsigned preferred_float_vector_width = 1;
+  bool image_support = false;                 ///< CL_DEVICE_IMAGE_SUPPORT
+  std::uint64_t image_max_buffer_texels = 0;  ///< CL_DEVICE_IMAGE_MAX_BUFFER_SIZE (0 without images)
   bool is_gpu = false;
   bool is_pocl = false;         ///< the Portable Computing Language platform (its kernels are compiled by clang)
+  bool is_llvmpipe = false;     ///< Mesa's llvmpipe (rusticl's CPU device): its compiler vectorizes across work-items
   bool gl_sharing = false;      ///< cl_khr_gl_sharing
   bool fp16 = false;            ///< cl_khr_fp16
   bool fp64 = false;            ///< cl_khr_fp64
@@ -46,6 +52,27 @@ enum class CoreSlabs {
   Force,  ///< every update with two planes per core, whatever its size (for tests)
 };
 
+/// How many cells one work-item of the diffusion kernel updates (kernels/diffuse.cl).
+enum class UpdateShape {
+  Auto,   ///< from the device's traits: runs where its preferred float vector width is 4 or more, else cells
+  Runs,   ///< runs of 4 cells along x as 16-wide vectors (for compilers that vectorize explicit vector types)
+  Cells,  ///< one cell per work-item, a row of a work-group's cells side by side in memory (for compilers that
+          ///< vectorize across work-items, and coalescing GPUs)
+};
+
+/// "auto", "runs", "cells".
+std::string to_string(UpdateShape shape);
+
+/// How the diffusion kernel reads the light, with one cell per work-item (UpdateShape::Cells).
+enum class LightReads {
+  Auto,    ///< through images on llvmpipe (where they fit), from the buffer elsewhere
+  Buffer,  ///< loads from the light buffer
+  Image,   ///< read_imagef from a 1D image over the light buffer (UsageError where the device cannot)
+};
+
+/// "auto", "buffer", "image".
+std::string to_string(LightReads reads);
+
 /// A device call that a test can make fail as a real device would, to check that every failure ends in a
 /// message naming the call.
 struct FaultInjection {
@@ -59,11 +86,15 @@ struct FaultInjection {
 /// environment. The executables fill it from their environment (host/env/environment.hpp).
 struct DeviceOptions {
   CoreSlabs core_slabs = CoreSlabs::Auto;
-  /// On CPU devices, buffers of 2 MiB and more in host memory advised for transparent huge pages.
+  /// On PoCL's CPU devices, buffers of 2 MiB and more in host memory advised for transparent huge pages.
   bool huge_pages = true;
   /// The work-group (x, y) of the update kernels; 0 chooses per device.
   int work_group_x = 0;
   int work_group_y = 0;
+  /// The diffusion kernel's shape; Auto chooses per device.
+  UpdateShape update_shape = UpdateShape::Auto;
+  /// How the diffusion kernel reads the light with one cell per work-item; Auto chooses per device.
+  LightReads light_reads = LightReads::Auto;
   /// A folder to read kernel sources from instead of the copies embedded at build time; empty for those.
   std::string kernel_dir;
   FaultInjection fault;

@@ -9,6 +9,7 @@
 #include <glm/vec4.hpp>
 
 #include "irvol/device.hpp"
+#include "irvol/gl_sharing.hpp"
 #include "irvol/grid.hpp"
 #include "irvol/layout.hpp"
 #include "irvol/scene.hpp"
@@ -120,6 +121,13 @@ class Simulation {
   /// Throws UsageError when the extension is off.
   std::vector<float> download_visibility() const;
   std::vector<std::int32_t> download_nearest() const;
+  /// CL/GL interop (docs/interop.md): writes the light of download_light() into `target`, a buffer of the OpenGL
+  /// context this simulation's device shares (open_device_shared_with_gl), as `texels` per cell, unpadded, x
+  /// fastest, alpha 1: what glTexSubImage3D(GL_TEXTURE_3D, ..., GL_RGBA, GL_HALF_FLOAT or GL_FLOAT) reads from a
+  /// bound pixel-unpack buffer. Acquires the buffer, runs the copy kernel, releases it and waits for all three:
+  /// OpenGL must have finished with the buffer before the call (glFinish) and may use it when the call returns.
+  /// UsageError when `target` belongs to another context or holds fewer bytes than the grid needs.
+  void copy_light_to(SharedGlBuffer& target, LightTexels texels) const;
   /// Irradiance at world points (normals may be empty unless normal_aware), computed on the device.
   std::vector<glm::vec3> lookup(const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
                                 const LookupOptions& options) const;

@@ -127,13 +127,17 @@ DeviceInfo describe(const cl::Platform& platform, const cl::Device& device, int 
   info.max_alloc_bytes = device.getInfo<CL_DEVICE_MAX_MEM_ALLOC_SIZE>();
   info.max_work_group_size = device.getInfo<CL_DEVICE_MAX_WORK_GROUP_SIZE>();
   info.global_mem_cache_bytes = device.getInfo<CL_DEVICE_GLOBAL_MEM_CACHE_SIZE>();
+  info.preferred_float_vector_width = device.getInfo<CL_DEVICE_PREFERRED_VECTOR_WIDTH_FLOAT>();
   info.is_pocl = info.platform_name == "Portable Computing Language";
+  info.is_llvmpipe = info.platform_name == "rusticl" && info.name.rfind("llvmpipe", 0) == 0;
   const std::string extensions = device.getInfo<CL_DEVICE_EXTENSIONS>();
   info.gl_sharing = has_extension(extensions, "cl_khr_gl_sharing");
   info.fp16 = has_extension(extensions, "cl_khr_fp16");
   info.fp64 = has_extension(extensions, "cl_khr_fp64");
   // OpenCL 2.x makes 3D image writes core; 3.0 makes them optional again, so only trust the extension there.
   const bool images = device.getInfo<CL_DEVICE_IMAGE_SUPPORT>() != CL_FALSE;
+  info.image_support = images;
+  info.image_max_buffer_texels = images ? device.getInfo<CL_DEVICE_IMAGE_MAX_BUFFER_SIZE>() : 0;
   const bool cl2x = info.device_version.rfind("OpenCL 2.", 0) == 0;
   info.image3d_writes = images && (has_extension(extensions, "cl_khr_3d_image_writes") || cl2x);
   return info;
@@ -203,6 +207,30 @@ std::vector<DeviceInfo> list_devices() {
   } catch (const cl::Error& e) {
     rethrow_cl_error(e, "listing OpenCL devices");
   }
+}
+
+std::string to_string(UpdateShape shape) {
+  switch (shape) {
+    case UpdateShape::Auto:
+      return "auto";
+    case UpdateShape::Runs:
+      return "runs";
+    case UpdateShape::Cells:
+      return "cells";
+  }
+  return "unknown";
+}
+
+std::string to_string(LightReads reads) {
+  switch (reads) {
+    case LightReads::Auto:
+      return "auto";
+    case LightReads::Buffer:
+      return "buffer";
+    case LightReads::Image:
+      return "image";
+  }
+  return "unknown";
 }
 
 void DeviceOptions::validate() const {
@@ -349,7 +377,9 @@ cl::Buffer Device::Impl::create_buffer(cl_mem_flags flags, std::size_t bytes) {
 }
 
 bool Device::Impl::use_huge_pages(std::size_t bytes, cl_mem_flags flags) const {
-  if (info.type != "CPU" || bytes < kHugePage) return false;
+  // PoCL's CPU devices only: rusticl refuses images over a buffer in host memory (CL_INVALID_OPERATION), and
+  // the light is read through such images on llvmpipe.
+  if (info.type != "CPU" || !info.is_pocl || bytes < kHugePage) return false;
   if ((flags & (CL_MEM_USE_HOST_PTR | CL_MEM_ALLOC_HOST_PTR | CL_MEM_COPY_HOST_PTR)) != 0) return false;
   return options.huge_pages;
 }

@@ -8,6 +8,7 @@
 #include <utility>
 
 #include "cl/device_impl.hpp"
+#include "cl/gl_sharing_impl.hpp"
 #include "cl/typed_kernel.hpp"
 #include "irvol/error.hpp"
 #include "sim/update_variant.hpp"
@@ -41,15 +42,18 @@ void SimulationParams::validate() const {
 namespace {
 
 constexpr std::size_t kReduceGroup = 64;
+constexpr std::size_t kReduceCellsPerItem = 1024;
 /// Work-groups of the injection kernels: left to itself PoCL may run thousands of one-item groups.
 constexpr std::size_t kInjectGroup = 64;
 
 std::size_t round_up(std::size_t n, std::size_t multiple) { return (n + multiple - 1) / multiple * multiple; }
 
 // The kernels' argument lists, in the order of their parameters in kernels/diffuse.cl, reduce.cl, lookup.cl.
+// diffuse's first argument, the light it reads, is the buffer or, with UpdateVariant::light_images, an image
+// over it.
 using DiffuseKernel =
-    TypedKernel<cl::Buffer, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl_int, cl_long, cl_int, cl_float>;
-using DiffuseVisibilityKernel = TypedKernel<cl::Buffer, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl_int, cl_long,
+    TypedKernel<cl::Memory, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl_int, cl_long, cl_int, cl_float>;
+using DiffuseVisibilityKernel = TypedKernel<cl::Memory, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl_int, cl_long,
                                             cl_int, cl_float, cl::Buffer, cl_float>;
 using UpdateVisibilityKernel = TypedKernel<cl::Buffer, cl_int, cl_int, cl_int, cl_int, cl_long, cl_int, cl::Buffer,
                                            cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl_int>;
@@ -104,6 +108,9 @@ struct Simulation::State {
   Injection injection;
 
   cl::Buffer a, b;  // a: last written (read by the next update); b: written by the next update
+  // With variant.light_images, the images over the light buffers diffuse has read through, by buffer. An image
+  // keeps its buffer alive, so a cached handle is never that of a freed and reallocated buffer.
+  std::vector<std::pair<cl::Buffer, cl::Image1DBuffer>> light_images;
   // The visibility extension's V and nearest light, double-buffered with the light (only with visibility).
   cl::Buffer vis_a, vis_b, near_a, near_b;
   DeviceBuffer<std::uint8_t> flags;
@@ -235,6 +242,22 @@ struct Simulation::State {
     return {static_cast<std::size_t>(first - cells_of.begin()), static_cast<std::size_t>(end - cells_of.begin())};
   }
 
+  /// What diffuse reads the light of `buffer` through: the buffer itself or, with variant.light_images, an
+  /// image of the storage format's four channels over it, made once per buffer (and dropped with it).
+  cl::Memory light_source(const cl::Buffer& buffer) {
+    if (!variant.light_images) return buffer;
+    light_images.erase(std::remove_if(light_images.begin(), light_images.end(),
+                                      [&](const auto& entry) { return entry.first() != a() && entry.first() != b(); }),
+                       light_images.end());
+    for (const auto& [light, image] : light_images) {
+      if (light() == buffer()) return image;
+    }
+    const cl::ImageFormat channels(CL_RGBA, params.storage == Storage::Half ? CL_HALF_FLOAT : CL_FLOAT);
+    light_images.emplace_back(buffer,
+                              cl::Image1DBuffer(dev().context, CL_MEM_READ_ONLY, channels, padded_cells(), buffer));
+    return light_images.back().second;
+  }
+
   /// Binds the update kernels' arguments for the launch that starts at plane `first_plane`.
   void bind_update(cl_int first_plane) {
     const auto nx = static_cast<cl_int>(grid.dims.x);
@@ -247,18 +270,19 @@ struct Simulation::State {
       update_visibility.bind(flags.get(), nx, ny, nz, pitch, plane, first_plane, vis_a, vis_b, near_a, near_b,
                              light_cell_table.get(), lights);
     }
+    const cl::Memory source = light_source(a);
     if (params.visibility) {
-      diffuse_visibility.bind(a, b, flags.get(), nx, ny, nz, pitch, plane, first_plane, params.preservation, vis_b,
+      diffuse_visibility.bind(source, b, flags.get(), nx, ny, nz, pitch, plane, first_plane, params.preservation, vis_b,
                               params.visibility_threshold);
     } else {
-      diffuse.bind(a, b, flags.get(), nx, ny, nz, pitch, plane, first_plane, params.preservation);
+      diffuse.bind(source, b, flags.get(), nx, ny, nz, pitch, plane, first_plane, params.preservation);
     }
   }
   const cl::Kernel& diffuse_kernel() const { return params.visibility ? diffuse_visibility.get() : diffuse.get(); }
 
   void enqueue_update() {
-    // diffuse updates a run of GridLayout::cells_per_run cells along x per work-item; update_visibility one cell.
-    const int runs = (grid.dims.x + GridLayout::cells_per_run - 1) / GridLayout::cells_per_run;
+    // diffuse updates variant.cells_per_item cells along x per work-item; update_visibility one cell.
+    const int runs = (grid.dims.x + variant.cells_per_item - 1) / variant.cells_per_item;
     const glm::ivec3& group = variant.work_group;
     const auto gx = static_cast<std::size_t>(group.x);
     const auto gy = static_cast<std::size_t>(group.y);
@@ -321,7 +345,12 @@ struct Simulation::State {
   float measure_change() {
     const cl_uint zero = 0;
     queue().enqueueWriteBuffer(change.get(), CL_FALSE, 0, sizeof(zero), &zero);
-    const std::size_t groups = std::clamp<std::size_t>((padded_cells() + kReduceGroup - 1) / kReduceGroup, 1, 1024);
+    // Up to 1024 groups, more where a work-item would otherwise reduce over kReduceCellsPerItem cells: llvmpipe
+    // ends a work-item's loops after 65535 iterations (docs/devices.md).
+    const std::size_t cells = padded_cells();
+    const std::size_t most_groups = std::max<std::size_t>(
+        1024, (cells + kReduceGroup * kReduceCellsPerItem - 1) / (kReduceGroup * kReduceCellsPerItem));
+    const std::size_t groups = std::clamp<std::size_t>((cells + kReduceGroup - 1) / kReduceGroup, 1, most_groups);
     reduce.bind(a, b, static_cast<cl_ulong>(padded_cells()), change.get(), cl::Local(kReduceGroup * sizeof(float)));
     dev().enqueue(reduce.get(), cl::NDRange(groups * kReduceGroup), cl::NDRange(kReduceGroup));
     cl_uint bits = 0;
@@ -641,6 +670,43 @@ double Simulation::profiled_seconds() {
     }
     s.events.clear();
     return seconds;
+  });
+}
+
+void Simulation::copy_light_to(SharedGlBuffer& target, LightTexels texels) const {
+  // The argument list of kernels/interop.cl's light_to_rgba16f and light_to_rgba32f.
+  using LightToTexelsKernel = TypedKernel<cl::Buffer, cl_int, cl_int, cl_int, cl_int, cl_long, cl::Buffer>;
+  State& s = *state_;
+  SharedGlBuffer::Impl& t = target.impl();
+  if (&t.device.impl() != &s.dev()) {
+    throw UsageError("copy_light_to: OpenGL buffer " + std::to_string(t.name) +
+                     " was shared with another OpenCL context than this simulation's");
+  }
+  const std::size_t needed = s.cells() * bytes_per_texel(texels);
+  if (t.bytes < needed) {
+    throw UsageError("copy_light_to: OpenGL buffer " + std::to_string(t.name) + " holds " + std::to_string(t.bytes) +
+                     " bytes, the grid needs " + std::to_string(needed));
+  }
+  with_device_errors("copying the light into an OpenGL buffer", [&] {
+    if (t.program_options != s.variant.storage_options || !t.program()) {
+      t.program = s.dev().program("interop.cl", s.variant.storage_options);
+      t.program_options = s.variant.storage_options;
+    }
+    LightToTexelsKernel kernel(t.program, texels == LightTexels::Rgba16F ? "light_to_rgba16f" : "light_to_rgba32f");
+    kernel.bind(s.a, s.grid.dims.x, s.grid.dims.y, s.grid.dims.z, static_cast<cl_int>(s.layout.pitch()),
+                static_cast<cl_long>(s.layout.plane()), t.buffer);
+    const std::vector<cl::Memory> objects{t.buffer};
+    s.queue().enqueueAcquireGLObjects(&objects);
+    try {
+      s.dev().enqueue(kernel.get(),
+                      cl::NDRange(static_cast<std::size_t>(s.grid.dims.x), static_cast<std::size_t>(s.grid.dims.y),
+                                  static_cast<std::size_t>(s.grid.dims.z)));
+    } catch (const cl::Error&) {
+      s.queue().enqueueReleaseGLObjects(&objects);  // OpenGL gets the buffer back even when the copy fails
+      throw;
+    }
+    s.queue().enqueueReleaseGLObjects(&objects);
+    s.queue().finish();
   });
 }
 

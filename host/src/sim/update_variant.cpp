@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <sstream>
 
+#include "irvol/error.hpp"
+
 namespace irvol {
 
 namespace {
@@ -29,12 +31,28 @@ std::string kernel_define(KernelKind kind) {
   return {};
 }
 
+/// Runs of 4 cells where the compiler vectorizes explicit vector types (a preferred float vector width of 4 or
+/// more: PoCL on a CPU), one cell per work-item where it vectorizes across work-items (width 1: GPUs, llvmpipe).
+int cells_per_item_for(const DeviceInfo& info, const DeviceOptions& options) {
+  switch (options.update_shape) {
+    case UpdateShape::Runs:
+      return GridLayout::cells_per_run;
+    case UpdateShape::Cells:
+      return 1;
+    case UpdateShape::Auto:
+      break;
+  }
+  return info.preferred_float_vector_width >= 4 ? GridLayout::cells_per_run : 1;
+}
+
 /// x-contiguous rows, which PoCL vectorizes across work-items and GPUs coalesce. On a CPU one thread runs a
-/// whole work-group: 16 rows of it keep the stencil's y neighbours in that core's cache.
-glm::ivec3 work_group_for(int runs, const DeviceInfo& info, const DeviceOptions& options) {
+/// whole work-group: 16 rows of it keep the stencil's y neighbours in that core's cache. One cell per work-item:
+/// 64 cells of a row side by side (two 32-wide GPU warps or llvmpipe's vectors), 4 rows.
+glm::ivec3 work_group_for(int items, int cells_per_item, const DeviceInfo& info, const DeviceOptions& options) {
   if (options.work_group_x > 0) return {options.work_group_x, options.work_group_y, 1};
+  if (cells_per_item == 1) return {std::min(64, (items + 7) / 8 * 8), 4, 1};
   if (info.is_gpu) return {32, 4, 1};
-  return {std::min(64, (runs + 7) / 8 * 8), 16, 1};
+  return {std::min(64, (items + 7) / 8 * 8), 16, 1};
 }
 
 /// Per-core slabs (Device::Impl::core_queues): a core that keeps its planes re-reads its own writes from its
@@ -63,6 +81,39 @@ std::vector<std::pair<int, int>> slabs_for(const SimulationParams& params, const
   return planes;
 }
 
+/// Whether `device` can read `layout`'s light of `storage` through a 1D image over its buffer: images, room for
+/// every padded cell, and the RGBA float or half format.
+bool can_read_light_as_image(const GridLayout& layout, Storage storage, const Device::Impl& device) {
+  const DeviceInfo& info = device.info;
+  if (!info.image_support || layout.padded_cells() > info.image_max_buffer_texels) return false;
+  std::vector<cl::ImageFormat> formats;
+  device.context.getSupportedImageFormats(CL_MEM_READ_ONLY, CL_MEM_OBJECT_IMAGE1D_BUFFER, &formats);
+  const cl_channel_type type = storage == Storage::Half ? CL_HALF_FLOAT : CL_FLOAT;
+  return std::any_of(formats.begin(), formats.end(), [&](const cl::ImageFormat& f) {
+    return f.image_channel_order == CL_RGBA && f.image_channel_data_type == type;
+  });
+}
+
+/// Reads through images with one cell per work-item on llvmpipe, whose buffer loads at addresses that differ
+/// between work-items are one scalar load per work-item and channel, while its texture fetches gather.
+bool light_images_for(int cells_per_item, const GridLayout& layout, Storage storage, const Device::Impl& device) {
+  if (cells_per_item != 1) return false;
+  switch (device.options.light_reads) {
+    case LightReads::Buffer:
+      return false;
+    case LightReads::Image:
+      if (!can_read_light_as_image(layout, storage, device)) {
+        throw UsageError("light reads through images: " + device.info.name + " cannot hold a " +
+                         std::to_string(layout.padded_cells()) + "-texel RGBA " + to_string(storage) +
+                         " image over a buffer");
+      }
+      return true;
+    case LightReads::Auto:
+      break;
+  }
+  return device.info.is_llvmpipe && can_read_light_as_image(layout, storage, device);
+}
+
 }  // namespace
 
 UpdateVariant choose_update_variant(const SimulationParams& params, const GridLayout& layout,
@@ -73,12 +124,17 @@ UpdateVariant choose_update_variant(const SimulationParams& params, const GridLa
   v.storage_options = GridLayout::device_defines();
   if (!format.device_defines().empty()) v.storage_options += " " + format.device_defines();
 
-  std::string options = kernel_define(params.kernel) + " -DNEIGHBOURS=" + std::to_string(params.neighbours);
+  v.cells_per_item = cells_per_item_for(info, device.options);
+  std::string options = kernel_define(params.kernel) + " -DNEIGHBOURS=" + std::to_string(params.neighbours) +
+                        " -DCELLS_PER_ITEM=" + std::to_string(v.cells_per_item);
   if (!format.device_defines().empty()) options += " " + format.device_defines();
   if (params.visibility) options += " -DVISIBILITY";
+  v.light_images = light_images_for(v.cells_per_item, layout, params.storage, device);
+  if (v.light_images) options += " -DLIGHT_IMAGE";
   // Software prefetch pays where the light does not fit in the cache, and only PoCL's clang compiles
   // __builtin_prefetch for a CPU.
-  if (!info.is_gpu && info.is_pocl && layout.buffer_bytes(format.light_bytes_per_cell) > cache_bytes(info)) {
+  if (!info.is_gpu && info.is_pocl && v.cells_per_item == GridLayout::cells_per_run &&
+      layout.buffer_bytes(format.light_bytes_per_cell) > cache_bytes(info)) {
     v.prefetch_rows = kPrefetchRows;
     options += " -DPREFETCH_ROWS=" + std::to_string(v.prefetch_rows);
   }
@@ -96,8 +152,8 @@ UpdateVariant choose_update_variant(const SimulationParams& params, const GridLa
   v.variant_options = options;
   v.diffuse_options = GridLayout::device_defines() + " " + options;
 
-  const int runs = (layout.dims().x + GridLayout::cells_per_run - 1) / GridLayout::cells_per_run;
-  v.work_group = work_group_for(runs, info, device.options);
+  const int items = (layout.dims().x + v.cells_per_item - 1) / v.cells_per_item;
+  v.work_group = work_group_for(items, v.cells_per_item, info, device.options);
   v.slabs = slabs_for(params, layout, device);
   return v;
 }
@@ -106,11 +162,13 @@ std::string UpdateVariant::description(const SimulationParams& params) const {
   std::ostringstream out;
   out << to_string(params.kernel) << "/" << params.neighbours << " " << to_string(params.storage);
   if (params.visibility) out << ", visibility";
-  out << ", work-group " << work_group.x << "x" << work_group.y << " (runs of " << GridLayout::cells_per_run
-      << " cells)";
+  out << ", work-group " << work_group.x << "x" << work_group.y
+      << (cells_per_item == 1 ? std::string(" (one cell per work-item)")
+                              : " (runs of " + std::to_string(cells_per_item) + " cells)");
   out << ", "
       << (prefetch_rows > 0 ? "prefetch " + std::to_string(prefetch_rows) + " rows" : std::string("no prefetch"));
   if (clang_float16) out << ", clang _Float16 conversions";
+  if (light_images) out << ", light read through images";
   out << ", " << (slabs.empty() ? std::string("whole-device updates") : std::to_string(slabs.size()) + " core slabs");
   out << "; options " << variant_options;
   return out.str();

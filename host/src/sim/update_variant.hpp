@@ -23,10 +23,16 @@ struct UpdateVariant {
   std::string diffuse_options;
   /// Build options of kernels/reduce.cl and kernels/lookup.cl (layout and storage only).
   std::string storage_options;
-  /// The update kernels' work-group, x in runs of GridLayout::cells_per_run cells.
+  /// Cells of a row that one work-item of the diffusion kernel updates: GridLayout::cells_per_run (a run, 16-wide
+  /// vectors) or 1.
+  int cells_per_item = GridLayout::cells_per_run;
+  /// The update kernels' work-group, x in work-items of cells_per_item cells.
   glm::ivec3 work_group{1};
   /// Rows ahead that the diffusion kernel prefetches the leading plane; 0 for none.
   int prefetch_rows = 0;
+  /// diffuse reads the light through an image over the light buffer (-DLIGHT_IMAGE), with one cell per
+  /// work-item: where the device's texture path gathers and its buffer loads do not (Mesa's llvmpipe).
+  bool light_images = false;
   bool clang_float16 = false;
   /// The planes [first, end) of each core's slab of an update; empty where the whole device runs it.
   std::vector<std::pair<int, int>> slabs;
