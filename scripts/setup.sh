@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
-# Installs the Debian bookworm packages irvol needs to build, test and run (clang-14 and its compiler-rt
-# for the libFuzzer targets; GCC's ASan and UBSan runtimes come with g++).
+# Installs the Debian bookworm packages irvol needs to build, test and run: two OpenCL implementations (PoCL, and
+# Mesa's rusticl, whose CPU device llvmpipe shows with RUSTICL_ENABLE=swrast), clang-14 and its compiler-rt
+# for the libFuzzer targets (GCC's ASan and UBSan runtimes come with g++).
 # Safe to run repeatedly: it only calls apt-get when something is missing.
 set -euo pipefail
 
 packages=(
   cmake g++ make pkg-config
-  ocl-icd-opencl-dev opencl-c-headers opencl-clhpp-headers pocl-opencl-icd clinfo
+  ocl-icd-opencl-dev opencl-c-headers opencl-clhpp-headers pocl-opencl-icd mesa-opencl-icd clinfo
   libglm-dev libtinygltf-dev nlohmann-json3-dev libcli11-dev libstb-dev
   libgtest-dev python3 python3-numpy python3-matplotlib
   libopengl-dev libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri libglx-mesa0

@@ -10,7 +10,8 @@ get_filename_component(IRVOL_SHARED_DIR_ABSOLUTE "${IRVOL_SHARED_DIR}" ABSOLUTE)
 # its CPU device (llvmpipe) only with RUSTICL_ENABLE=swrast, which the tests set unless the caller set it.
 option(IRVOL_TEST_RUSTICL "Run the device tests on Mesa's rusticl (llvmpipe) too, where it is installed" ON)
 
-# One CTest entry per GoogleTest case (gtest_discover_tests), named EXECUTABLE.Suite.Case, so that CTest reports
+# One CTest entry per GoogleTest case (gtest_discover_tests), named EXECUTABLE.Suite.Case (device cases
+# EXECUTABLE.Suite.Case/DEVICE: the names are already readable, hence NO_PRETTY_VALUES), so that CTest reports
 # a GTEST_SKIP as skipped and lists it by name. The cases of one executable share its PoCL kernel cache and run
 # one at a time (RESOURCE_LOCK, also under ctest -j): a cache shared between processes at once races.
 # Discovery runs each executable with --gtest_list_tests when CTest starts (PRE_TEST), so the device cases are
@@ -29,6 +30,7 @@ function(irvol_add_test name)
     TEST_PREFIX "${name}."
     DISCOVERY_TIMEOUT 120
     DISCOVERY_MODE PRE_TEST
+    NO_PRETTY_VALUES
     PROPERTIES
       ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/${name}"
       RESOURCE_LOCK "pocl-cache-${name}"

@@ -1,3 +1,5 @@
+#include <algorithm>
+#include <cstdlib>
 #include <iomanip>
 #include <iostream>
 
@@ -26,6 +28,15 @@ std::string mib(std::uint64_t bytes) {
   return out.str();
 }
 const char* yes_no(bool b) { return b ? "yes" : "no"; }
+
+/// The diffusion kernel's shape on the device, as IRVOL_UPDATE_SHAPE and IRVOL_LIGHT_READS leave it.
+std::string shape_of(const DeviceInfo& d) {
+  const DeviceOptions options = env::device_options();
+  const std::string width = " (preferred float vector width " + std::to_string(d.preferred_float_vector_width) + ")";
+  if (chosen_update_shape(d, options) == UpdateShape::Runs) return "runs of 4 cells per work-item" + width;
+  return std::string("one cell per work-item") +
+         (prefers_light_images(d, options) ? ", light read through images" : "") + width;
+}
 }  // namespace
 
 std::function<int()> add_devices_command(CLI::App& app) {
@@ -44,9 +55,15 @@ std::function<int()> add_devices_command(CLI::App& app) {
                 << mib(d.global_mem_bytes) << ", max allocation " << mib(d.max_alloc_bytes) << "\n"
                 << "    " << d.device_version << ", " << d.opencl_c_version << ", driver " << d.driver_version << "\n"
                 << "    cl_khr_gl_sharing " << yes_no(d.gl_sharing) << ", cl_khr_fp16 " << yes_no(d.fp16)
-                << ", 3D image writes " << yes_no(d.image3d_writes) << "\n";
+                << ", 3D image writes " << yes_no(d.image3d_writes) << "\n"
+                << "    diffusion kernel: " << shape_of(d) << "\n";
     }
     if (devices.empty()) std::cout << "no OpenCL devices\n";
+    if (std::none_of(devices.begin(), devices.end(),
+                     [](const DeviceInfo& d) { return d.platform_name == "rusticl"; }) &&
+        std::getenv("RUSTICL_ENABLE") == nullptr) {
+      std::cout << "(Mesa's rusticl, where installed, lists its CPU device llvmpipe only with RUSTICL_ENABLE=swrast)\n";
+    }
     return 0;
   };
 }

@@ -103,6 +103,14 @@ struct DeviceOptions {
   void validate() const;
 };
 
+/// The shape the diffusion kernel takes on a device: options.update_shape, or where that is Auto, runs where the
+/// device's preferred float vector width is 4 or more and cells elsewhere (docs/devices.md).
+UpdateShape chosen_update_shape(const DeviceInfo& info, const DeviceOptions& options);
+
+/// Whether one-cell work-items read the light through images where the grid fits one (LightReads::Auto: on
+/// llvmpipe).
+bool prefers_light_images(const DeviceInfo& info, const DeviceOptions& options);
+
 /// Every device of every platform. Throws DeviceError when no OpenCL platform is installed.
 std::vector<DeviceInfo> list_devices();
 

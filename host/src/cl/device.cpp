@@ -233,6 +233,17 @@ std::string to_string(LightReads reads) {
   return "unknown";
 }
 
+UpdateShape chosen_update_shape(const DeviceInfo& info, const DeviceOptions& options) {
+  if (options.update_shape != UpdateShape::Auto) return options.update_shape;
+  return info.preferred_float_vector_width >= 4 ? UpdateShape::Runs : UpdateShape::Cells;
+}
+
+bool prefers_light_images(const DeviceInfo& info, const DeviceOptions& options) {
+  if (chosen_update_shape(info, options) != UpdateShape::Cells) return false;
+  if (options.light_reads != LightReads::Auto) return options.light_reads == LightReads::Image;
+  return info.is_llvmpipe && info.image_support;
+}
+
 void DeviceOptions::validate() const {
   if (work_group_x < 0 || work_group_y < 0 || (work_group_x == 0) != (work_group_y == 0)) {
     throw UsageError("work group " + std::to_string(work_group_x) + "," + std::to_string(work_group_y) +

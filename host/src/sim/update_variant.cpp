@@ -34,15 +34,7 @@ std::string kernel_define(KernelKind kind) {
 /// Runs of 4 cells where the compiler vectorizes explicit vector types (a preferred float vector width of 4 or
 /// more: PoCL on a CPU), one cell per work-item where it vectorizes across work-items (width 1: GPUs, llvmpipe).
 int cells_per_item_for(const DeviceInfo& info, const DeviceOptions& options) {
-  switch (options.update_shape) {
-    case UpdateShape::Runs:
-      return GridLayout::cells_per_run;
-    case UpdateShape::Cells:
-      return 1;
-    case UpdateShape::Auto:
-      break;
-  }
-  return info.preferred_float_vector_width >= 4 ? GridLayout::cells_per_run : 1;
+  return chosen_update_shape(info, options) == UpdateShape::Runs ? GridLayout::cells_per_run : 1;
 }
 
 /// x-contiguous rows, which PoCL vectorizes across work-items and GPUs coalesce. On a CPU one thread runs a
@@ -111,7 +103,7 @@ bool light_images_for(int cells_per_item, const GridLayout& layout, Storage stor
     case LightReads::Auto:
       break;
   }
-  return device.info.is_llvmpipe && can_read_light_as_image(layout, storage, device);
+  return prefers_light_images(device.info, device.options) && can_read_light_as_image(layout, storage, device);
 }
 
 }  // namespace
