@@ -88,23 +88,32 @@ inline float visibility_factor(size_t c VISIBILITY_PARAMS) {
 }
 #endif
 
-// One cell, one value at a time: the definition above, for runs that cross a row's end.
+// One cell, one value at a time: the definition above, for runs that cross a row's end, and every cell with one
+// cell per work-item. The neighbours are written out from the layout's list (NEIGHBOUR_EACH), offsets as
+// literals, in the table's order: llvmpipe computed a loop over the __constant table (unrolled or not) per
+// work-item, 64-bit multiplies and table loads for every neighbour (docs/performance.md).
+// Neighbour n at offset (dx, dy, dz), when it is within NEIGHBOURS: adds max(v, 0), 0 for a solid neighbour
+// (grid.clh), to sum and, for the final kernel, counts it in lit when any channel is positive.
+#ifdef KERNEL_FINAL
+#define COUNT_LIT(v) lit += ((v).x > 0.0f || (v).y > 0.0f || (v).z > 0.0f) ? 1 : 0;
+#else
+#define COUNT_LIT(v)
+#endif
+#define ADD_NEIGHBOUR(n, dx, dy, dz)                                                                        \
+  if ((n) < NEIGHBOURS) {                                                                                   \
+    const float3 v =                                                                                        \
+        fmax(LOAD_SOURCE(a, (size_t)((long)c + (dx) + (dy) * stride.y + (dz) * stride.z)).xyz, (float3)(0.0f)); \
+    sum += v;                                                                                               \
+    COUNT_LIT(v)                                                                                            \
+  }
+
 inline void update_cell(LIGHT_SOURCE a, __global light_t* b, __global const uchar* flags, long3 stride, size_t c,
                         float preservation VISIBILITY_PARAMS) {
   float3 sum = (float3)(0.0f);
 #ifdef KERNEL_FINAL
   int lit = 0;
 #endif
-#pragma unroll
-  for (int n = 0; n < NEIGHBOURS; ++n) {
-    const int3 o = NEIGHBOUR_OFFSETS[n];
-    const float3 v = fmax(LOAD_SOURCE(a, (size_t)((long)c + o.x * stride.x + o.y * stride.y + o.z * stride.z)).xyz,
-                          (float3)(0.0f));  // 0 for a solid neighbour (grid.clh)
-    sum += v;
-#ifdef KERNEL_FINAL
-    lit += (v.x > 0.0f || v.y > 0.0f || v.z > 0.0f) ? 1 : 0;
-#endif
-  }
+  NEIGHBOUR_EACH(ADD_NEIGHBOUR)
   const uchar flag = flags[c];
   const int count = flag & FLAG_COUNT_MASK;
   const bool solid = (flag & FLAG_SOLID) != 0;

@@ -183,6 +183,13 @@ std::string GridLayout::device_defines() {
     const glm::ivec3& o = neighbour_offsets()[n];
     out << (n ? "," : "") << "(int3)(" << o.x << "," << o.y << "," << o.z << ")";
   }
+  // The same neighbourhood as a list of macro applications, F(n,x,y,z) for each neighbour n in order, so that a
+  // kernel can write code per neighbour with its offsets as literals (update_cell in kernels/diffuse.cl).
+  out << " -DNEIGHBOUR_EACH(F)=";
+  for (std::size_t n = 0; n < neighbour_offsets().size(); ++n) {
+    const glm::ivec3& o = neighbour_offsets()[n];
+    out << "F(" << n << "," << o.x << "," << o.y << "," << o.z << ")";
+  }
   return out.str();
 }
 
