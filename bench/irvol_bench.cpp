@@ -379,6 +379,56 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
   }
   sweep.clear();
 
+  // The diffusion kernel's shapes (docs/devices.md) on this device, whichever it would choose: runs of 4 cells,
+  // one cell per work-item reading the light buffer, and one cell reading through an image where the device
+  // has images; contribution/6 at the largest size, float and half, each timed as the main sweep's rows.
+  nlohmann::json shape_sweep = nlohmann::json::array();
+  {
+    const BenchScene& s = scene_of(sizes.back());
+    std::printf("\nkernel shape (contribution, 6, %d^3; %s chooses %s):\n", sizes.back(), info.name.c_str(),
+                to_string(chosen_update_shape(info, device.options())).c_str());
+    struct Shape {
+      UpdateShape shape;
+      LightReads reads;
+    };
+    for (const Shape& shape :
+         {Shape{UpdateShape::Runs, LightReads::Auto}, Shape{UpdateShape::Cells, LightReads::Buffer},
+          Shape{UpdateShape::Cells, LightReads::Image}}) {
+      if (shape.reads == LightReads::Image && !info.image_support) continue;
+      DeviceOptions options = device.options();
+      options.update_shape = shape.shape;
+      options.light_reads = shape.reads;
+      Device shaped = Device::open(selection, options);
+      for (Storage storage : {Storage::Float, Storage::Half}) {
+        SimulationParams p;
+        p.kernel = KernelKind::Contribution;
+        p.neighbours = 6;
+        p.preservation = 0.99f;
+        p.storage = storage;
+        const std::string name =
+            to_string(shape.shape) + (shape.shape == UpdateShape::Cells
+                                          ? (shape.reads == LightReads::Image ? ", image reads" : ", buffer reads")
+                                          : std::string());
+        try {
+          Simulation sim(shaped, s.grid, s.solid, p);
+          sim.set_lights(s.lights);
+          sim.reset();
+          const Timing t = time_simulation(sim, updates_for(sizes.back()), repetitions, copy);
+          nlohmann::json r = result_json(p, s.grid.dims, static_cast<int>(s.lights.size()), updates_for(sizes.back()),
+                                         t, sim.update_slabs());
+          r["shape"] = name;
+          r["variant"] = sim.variant_description();
+          shape_sweep.push_back(r);
+          std::printf("  %-22s %-5s %9.3f ms/update %9.1f Mcell/s  roofline %.3f\n", name.c_str(),
+                      to_string(storage).c_str(), t.wall_seconds_per_update * 1e3,
+                      r["cell_updates_per_s"].get<double>() / 1e6, r["roofline_fraction"].get<double>());
+        } catch (const Error& e) {
+          std::printf("  %-22s %-5s not run: %s\n", name.c_str(), to_string(storage).c_str(), e.what());
+        }
+      }
+    }
+  }
+
   // Cost per cell across grid sizes, float and half, timed like the light-count sweep in interleaved rounds:
   // the main sweep's rows run seconds to minutes apart, and a shared machine's speed drifts in that time.
   struct SweepCase {
@@ -598,6 +648,7 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
               {"smoke", o.smoke},
               {"results", results},
               {"light_sweep", light_sweep},
+              {"shape_sweep", shape_sweep},
               {"size_sweep", size_sweep},
               {"thesis_workloads", thesis},
               {"references", references},
