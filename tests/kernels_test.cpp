@@ -42,6 +42,22 @@ std::vector<SimulationParams> all_variants() {
   return variants;
 }
 
+/// The final kernel on the full neighbourhood with the visibility extension, float and half.
+std::vector<SimulationParams> visibility_variants() {
+  std::vector<SimulationParams> variants;
+  for (Storage storage : {Storage::Float, Storage::Half}) {
+    SimulationParams p;
+    p.kernel = KernelKind::Final;
+    p.neighbours = 26;
+    p.preservation = 0.95f;
+    p.storage = storage;
+    p.visibility = true;
+    p.visibility_threshold = 0.6f;
+    variants.push_back(p);
+  }
+  return variants;
+}
+
 std::string describe(const SimulationParams& p) {
   return to_string(p.kernel) + "/" + std::to_string(p.neighbours) + "/f=" + std::to_string(p.preservation) + "/" +
          to_string(p.storage);
@@ -88,16 +104,7 @@ TEST_P(Kernels, EveryShapeMatchesReference) {
   for (const SimulationParams& p : all_variants()) {
     if (p.neighbours != 18) variants.push_back(p);
   }
-  for (Storage storage : {Storage::Float, Storage::Half}) {
-    SimulationParams p;
-    p.kernel = KernelKind::Final;
-    p.neighbours = 26;
-    p.preservation = 0.95f;
-    p.storage = storage;
-    p.visibility = true;
-    p.visibility_threshold = 0.6f;
-    variants.push_back(p);
-  }
+  for (const SimulationParams& p : visibility_variants()) variants.push_back(p);
   const Device& listed = device_under_test();
   const DeviceSelection selection{listed.info().platform_index, listed.info().device_index};
   struct Shape {
@@ -187,16 +194,7 @@ TEST_P(Kernels, PerCoreSlabsGiveTheWholeDeviceResult) {
   const auto mask = test::random_mask(grid, 0.3, 9);
   const auto lights = test::random_lights(grid, 7);
   std::vector<SimulationParams> variants = all_variants();
-  for (Storage storage : {Storage::Float, Storage::Half}) {
-    SimulationParams p;
-    p.kernel = KernelKind::Final;
-    p.neighbours = 26;
-    p.preservation = 0.95f;
-    p.storage = storage;
-    p.visibility = true;
-    p.visibility_threshold = 0.6f;
-    variants.push_back(p);
-  }
+  for (const SimulationParams& p : visibility_variants()) variants.push_back(p);
   {
     Device& listed = device_under_test();
     const DeviceSelection selection{listed.info().platform_index, listed.info().device_index};

@@ -29,9 +29,8 @@ std::string mib(std::uint64_t bytes) {
 }
 const char* yes_no(bool b) { return b ? "yes" : "no"; }
 
-/// The diffusion kernel's shape on the device, as IRVOL_UPDATE_SHAPE and IRVOL_LIGHT_READS leave it.
-std::string shape_of(const DeviceInfo& d) {
-  const DeviceOptions options = env::device_options();
+/// The diffusion kernel's shape on the device under `options` (IRVOL_UPDATE_SHAPE, IRVOL_LIGHT_READS).
+std::string shape_of(const DeviceInfo& d, const DeviceOptions& options) {
   const std::string width = " (preferred float vector width " + std::to_string(d.preferred_float_vector_width) + ")";
   if (chosen_update_shape(d, options) == UpdateShape::Runs) return "runs of 4 cells per work-item" + width;
   return std::string("one cell per work-item") +
@@ -43,6 +42,7 @@ std::function<int()> add_devices_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("devices", "list OpenCL platforms and devices");
   (void)cmd;
   return [] {
+    const DeviceOptions options = env::device_options();  // a bad IRVOL_* value fails before any output
     const std::vector<DeviceInfo> devices = list_devices();
     int last_platform = -1;
     for (const DeviceInfo& d : devices) {
@@ -56,7 +56,7 @@ std::function<int()> add_devices_command(CLI::App& app) {
                 << "    " << d.device_version << ", " << d.opencl_c_version << ", driver " << d.driver_version << "\n"
                 << "    cl_khr_gl_sharing " << yes_no(d.gl_sharing) << ", cl_khr_fp16 " << yes_no(d.fp16)
                 << ", 3D image writes " << yes_no(d.image3d_writes) << "\n"
-                << "    diffusion kernel: " << shape_of(d) << "\n";
+                << "    diffusion kernel: " << shape_of(d, options) << "\n";
     }
     if (devices.empty()) std::cout << "no OpenCL devices\n";
     if (std::none_of(devices.begin(), devices.end(),

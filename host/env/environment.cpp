@@ -2,6 +2,8 @@
 
 #include <cstdlib>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "irvol/error.hpp"
 
@@ -27,6 +29,18 @@ int parse_index(const std::string& text, const std::string& what) {
     throw UsageError(what + ": expected a non-negative integer, got '" + text + "'");
   }
   return value;
+}
+
+/// The value the variable `name` names among `values`, `fallback` when unset or empty; UsageError naming the
+/// variable, its value and `expected` otherwise.
+template <class T>
+T choice(const char* name, T fallback, const std::vector<std::pair<std::string, T>>& values, const char* expected) {
+  const std::string text = variable(name);
+  if (text.empty()) return fallback;
+  for (const auto& [word, value] : values) {
+    if (word == text) return value;
+  }
+  throw UsageError(std::string(name) + " '" + text + "': expected " + expected);
 }
 
 }  // namespace
@@ -68,29 +82,14 @@ DeviceOptions device_options() {
       throw UsageError("IRVOL_WORK_GROUP '" + group + "': expected two positive sizes X,Y");
     }
   }
-  if (const std::string shape = variable("IRVOL_UPDATE_SHAPE"); !shape.empty()) {
-    if (shape == "auto") {
-      options.update_shape = UpdateShape::Auto;
-    } else if (shape == "runs") {
-      options.update_shape = UpdateShape::Runs;
-    } else if (shape == "cells") {
-      options.update_shape = UpdateShape::Cells;
-    } else {
-      throw UsageError("IRVOL_UPDATE_SHAPE '" + shape +
-                       "': expected auto (per device, the default), runs (4 cells per work-item) or cells (one)");
-    }
-  }
-  if (const std::string reads = variable("IRVOL_LIGHT_READS"); !reads.empty()) {
-    if (reads == "auto") {
-      options.light_reads = LightReads::Auto;
-    } else if (reads == "buffer") {
-      options.light_reads = LightReads::Buffer;
-    } else if (reads == "image") {
-      options.light_reads = LightReads::Image;
-    } else {
-      throw UsageError("IRVOL_LIGHT_READS '" + reads + "': expected auto (per device, the default), buffer or image");
-    }
-  }
+  options.update_shape =
+      choice<UpdateShape>("IRVOL_UPDATE_SHAPE", options.update_shape,
+                          {{"auto", UpdateShape::Auto}, {"runs", UpdateShape::Runs}, {"cells", UpdateShape::Cells}},
+                          "auto (per device, the default), runs (4 cells per work-item) or cells (one)");
+  options.light_reads =
+      choice<LightReads>("IRVOL_LIGHT_READS", options.light_reads,
+                         {{"auto", LightReads::Auto}, {"buffer", LightReads::Buffer}, {"image", LightReads::Image}},
+                         "auto (per device, the default), buffer or image");
   options.kernel_dir = variable("IRVOL_KERNEL_DIR");
   if (const std::string fault = variable("IRVOL_INJECT_FAULT"); !fault.empty()) {
     // "alloc:N[:CODE]" or "enqueue:N[:CODE]", CODE an OpenCL error code such as -5.
