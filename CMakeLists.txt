@@ -242,7 +242,10 @@ if(IRVOL_BUILD_BENCH)
   target_include_directories(irvol-bench PRIVATE bench)
   target_link_libraries(irvol-bench PRIVATE irvol_core irvol_reference irvol_environment irvol_warnings CLI11::CLI11
                         nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
-  target_compile_options(irvol-bench PRIVATE -O3 -march=native)
+  # The OpenMP peer is compiled for this machine's processor; IRVOL_BENCH_ARCH=x86-64-v2 (say) builds a
+  # benchmark that runs on other x86-64 machines (scripts/device-check.sh --prepare).
+  set(IRVOL_BENCH_ARCH "native" CACHE STRING "-march of irvol-bench (the OpenMP peer)")
+  target_compile_options(irvol-bench PRIVATE -O3 -march=${IRVOL_BENCH_ARCH})
   # The smoke test: `irvol-bench --smoke --devices all` on tiny grids runs on every device (rusticl's llvmpipe
   # included) and writes a section per device with positive figures; it asserts no speed.
   if(IRVOL_BUILD_TESTS)
