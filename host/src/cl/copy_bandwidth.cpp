@@ -18,15 +18,6 @@ constexpr std::size_t kCellsPerRun = 4;  // kernels/copy.cl's copy copies one fl
 
 std::size_t round_up(std::size_t n, std::size_t multiple) { return (n + multiple - 1) / multiple * multiple; }
 
-/// Whether `device` can read `cells` float4 cells through a 1D image over a buffer.
-bool can_copy_through_image(const Device::Impl& device, std::size_t cells) {
-  if (!device.info.image_support || cells > device.info.image_max_buffer_texels) return false;
-  std::vector<cl::ImageFormat> formats;
-  device.context.getSupportedImageFormats(CL_MEM_READ_ONLY, CL_MEM_OBJECT_IMAGE1D_BUFFER, &formats);
-  return std::any_of(formats.begin(), formats.end(), [](const cl::ImageFormat& f) {
-    return f.image_channel_order == CL_RGBA && f.image_channel_data_type == CL_FLOAT;
-  });
-}
 }  // namespace
 
 struct DeviceCopy::Buffers {
@@ -61,7 +52,7 @@ DeviceCopy::DeviceCopy(const Device& device, std::size_t cells)
     TypedKernel<cl::Buffer, cl::Buffer, cl_ulong> by_cells(program, "copy_cells");
     by_cells.bind(b.in, b.out, static_cast<cl_ulong>(cells));
     b.ways.push_back({"one cell per work-item", by_cells.get(), cl::NDRange(round_up(cells, kGroup))});
-    if (can_copy_through_image(dev, cells)) {
+    if (dev.can_view_buffer_as_image(CL_FLOAT, cells)) {
       b.in_image = cl::Image1DBuffer(dev.context, CL_MEM_READ_ONLY, cl::ImageFormat(CL_RGBA, CL_FLOAT), cells, b.in);
       TypedKernel<cl::Image1DBuffer, cl::Buffer, cl_ulong> through_image(program, "copy_image");
       through_image.bind(b.in_image, b.out, static_cast<cl_ulong>(cells));

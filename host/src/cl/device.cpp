@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <functional>
 #include <sstream>
+#include <vector>
 
 #include "cl/device_impl.hpp"
 
@@ -385,6 +386,15 @@ cl::Buffer Device::Impl::create_buffer(cl_mem_flags flags, std::size_t bytes) {
     }
   }
   return cl::Buffer(context, flags, bytes);
+}
+
+bool Device::Impl::can_view_buffer_as_image(cl_channel_type channel_type, std::size_t texels) const {
+  if (!info.image_support || texels > info.image_max_buffer_texels) return false;
+  std::vector<cl::ImageFormat> formats;
+  context.getSupportedImageFormats(CL_MEM_READ_ONLY, CL_MEM_OBJECT_IMAGE1D_BUFFER, &formats);
+  return std::any_of(formats.begin(), formats.end(), [&](const cl::ImageFormat& f) {
+    return f.image_channel_order == CL_RGBA && f.image_channel_data_type == channel_type;
+  });
 }
 
 bool Device::Impl::use_huge_pages(std::size_t bytes, cl_mem_flags flags) const {

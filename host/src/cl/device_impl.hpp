@@ -60,6 +60,9 @@ struct Device::Impl {
   cl::Buffer create_buffer(cl_mem_flags flags, std::size_t bytes);
   /// Whether create_buffer backs a buffer of `bytes` with huge-page host memory.
   bool use_huge_pages(std::size_t bytes, cl_mem_flags flags) const;
+  /// Whether a read-only 1D image of `texels` RGBA texels of `channel_type` can be made over a buffer: images,
+  /// CL_DEVICE_IMAGE_MAX_BUFFER_SIZE and the format's support.
+  bool can_view_buffer_as_image(cl_channel_type channel_type, std::size_t texels) const;
   static constexpr std::size_t kHugePage = std::size_t(2) << 20;
   /// clEnqueueNDRangeKernel on the queue; every kernel launch of the library goes through here.
   /// With `event`, the launch's event is returned for profiling.

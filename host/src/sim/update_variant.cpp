@@ -73,17 +73,9 @@ std::vector<std::pair<int, int>> slabs_for(const SimulationParams& params, const
   return planes;
 }
 
-/// Whether `device` can read `layout`'s light of `storage` through a 1D image over its buffer: images, room for
-/// every padded cell, and the RGBA float or half format.
+/// Whether `device` can read `layout`'s light of `storage` through a 1D image over its buffer.
 bool can_read_light_as_image(const GridLayout& layout, Storage storage, const Device::Impl& device) {
-  const DeviceInfo& info = device.info;
-  if (!info.image_support || layout.padded_cells() > info.image_max_buffer_texels) return false;
-  std::vector<cl::ImageFormat> formats;
-  device.context.getSupportedImageFormats(CL_MEM_READ_ONLY, CL_MEM_OBJECT_IMAGE1D_BUFFER, &formats);
-  const cl_channel_type type = storage == Storage::Half ? CL_HALF_FLOAT : CL_FLOAT;
-  return std::any_of(formats.begin(), formats.end(), [&](const cl::ImageFormat& f) {
-    return f.image_channel_order == CL_RGBA && f.image_channel_data_type == type;
-  });
+  return device.can_view_buffer_as_image(storage == Storage::Half ? CL_HALF_FLOAT : CL_FLOAT, layout.padded_cells());
 }
 
 /// Reads through images with one cell per work-item on llvmpipe, whose buffer loads at addresses that differ
