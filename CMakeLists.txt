@@ -78,6 +78,7 @@ set(IRVOL_KERNELS
   kernels/visibility.clh
   kernels/copy.cl
   kernels/interop.cl
+  kernels/direct.cl
 )
 set(IRVOL_EMBEDDED_KERNELS_CPP ${CMAKE_BINARY_DIR}/generated/embedded_kernels.cpp)
 list(TRANSFORM IRVOL_KERNELS PREPEND ${CMAKE_SOURCE_DIR}/ OUTPUT_VARIABLE IRVOL_KERNEL_PATHS)
@@ -103,9 +104,12 @@ add_library(irvol_core STATIC
   host/src/sim/lights.cpp
   host/src/sim/update_variant.cpp
   host/src/sim/simulation.cpp
+  host/src/surfaces/surface_sources.cpp
   host/src/io/io.cpp
   host/src/io/png.cpp
   host/src/io/grid_file.cpp
+  host/src/surfaces/surfaces.cpp
+  host/src/surfaces/direct_light.cpp
   ${IRVOL_EMBEDDED_KERNELS_CPP}
 )
 add_library(irvol::core ALIAS irvol_core)

@@ -24,6 +24,7 @@
 #include "irvol/io.hpp"
 #include "irvol/reference.hpp"
 #include "irvol/simulation.hpp"
+#include "irvol/surfaces.hpp"
 #include "irvol/voxelize.hpp"
 #include "openmp_peer.hpp"
 
@@ -72,7 +73,7 @@ double bytes_per_cell_update(const SimulationParams& p) {
 struct BenchScene {
   GridSpec grid;
   std::vector<std::uint8_t> solid;
-  std::vector<PointLight> lights;
+  std::vector<Light> lights;
 };
 
 BenchScene cornell_scene(const glm::ivec3& dims) {
@@ -85,9 +86,9 @@ BenchScene cornell_scene(const glm::ivec3& dims) {
 }
 
 /// `count` lights at random non-solid cells of the scene (fixed seed), each of the same colour.
-std::vector<PointLight> random_lights(const BenchScene& s, int count) {
+std::vector<Light> random_lights(const BenchScene& s, int count) {
   std::mt19937 rng(1234);
-  std::vector<PointLight> lights;
+  std::vector<Light> lights;
   std::uniform_int_distribution<std::size_t> cell(0, s.grid.cell_count() - 1);
   while (static_cast<int>(lights.size()) < count) {
     const std::size_t c = cell(rng);
@@ -97,7 +98,7 @@ std::vector<PointLight> random_lights(const BenchScene& s, int count) {
         static_cast<int>((c / static_cast<std::size_t>(s.grid.dims.x)) % static_cast<std::size_t>(s.grid.dims.y));
     const int k =
         static_cast<int>(c / (static_cast<std::size_t>(s.grid.dims.x) * static_cast<std::size_t>(s.grid.dims.y)));
-    PointLight l;
+    Light l;
     l.position = s.grid.grid_to_world_point(glm::vec3(i, j, k) + glm::vec3(0.5f));
     l.color = glm::vec3(1.0f);
     lights.push_back(l);
@@ -633,6 +634,40 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
               vox_grid.dims.x, vox_grid.dims.y, vox_grid.dims.z, cpu_seconds, device_seconds,
               cpu == gpu ? "identical" : "DIFFERENT");
 
+  // Direct light at surface cells (docs/method.md section 10): DirectLight::compute on the Cornell box with its
+  // emitter lights (direct_lights). --quick: 64^3 only, one timed run; --smoke: 16^3. 128^3 runs once: it takes
+  // about a minute on 2 CPU cores.
+  nlohmann::json direct_light = nlohmann::json::array();
+  std::printf("\ndirect light at surface cells (Cornell box, its emitter lights):\n");
+  for (int size : o.smoke ? std::vector<int>{16} : o.quick ? std::vector<int>{64} : std::vector<int>{64, 128}) {
+    progress.step("direct light " + std::to_string(size) + "^3");
+    const Scene cornell = builtin_scene("cornell");
+    const GridSpec grid = fit_grid(cornell.bounds(), size, 1);
+    const std::vector<std::uint8_t> solid = voxelize_reference(cornell, grid);
+    const SurfaceCells surfaces = find_surface_cells(cornell, grid, solid);
+    const std::vector<Light> lights = direct_lights(cornell, grid);
+    DirectLight direct(device, grid, solid, surfaces);
+    direct.compute({lights.front()});  // warm-up: the first launch compiles on some devices
+    std::vector<double> wall, kernel_seconds;
+    for (int r = 0; r < (o.quick || o.smoke || size >= 128 ? 1 : 3); ++r) {
+      const auto t0 = clock_type::now();
+      direct.compute(lights);
+      wall.push_back(seconds_since(t0));
+      kernel_seconds.push_back(direct.last_kernel_seconds());
+    }
+    const double seconds = median(wall);
+    const double pairs = static_cast<double>(lights.size()) * static_cast<double>(surfaces.size());
+    direct_light.push_back({{"grid", {grid.dims.x, grid.dims.y, grid.dims.z}},
+                            {"surface_cells", surfaces.size()},
+                            {"lights", lights.size()},
+                            {"seconds", seconds},
+                            {"device_seconds", median(kernel_seconds)},
+                            {"ns_per_light_cell", seconds * 1e9 / pairs}});
+    std::printf("  %dx%dx%d: %zu surface cells, %zu lights: %.3f s (device %.3f s), %.1f ns per light x cell\n",
+                grid.dims.x, grid.dims.y, grid.dims.z, surfaces.size(), lights.size(), seconds, median(kernel_seconds),
+                seconds * 1e9 / pairs);
+  }
+
   std::printf("\ncopy bandwidth over the whole run: median %.2f GB/s of %zu runs (%.2f to %.2f)\n",
               copy.median_all() / 1e9, copy.samples(), copy.min_all() / 1e9, copy.max_all() / 1e9);
 
@@ -652,7 +687,8 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
               {"size_sweep", size_sweep},
               {"thesis_workloads", thesis},
               {"references", references},
-              {"voxelization", voxelization}});
+              {"voxelization", voxelization},
+              {"direct_light", direct_light}});
   return out;
 }
 

@@ -60,9 +60,9 @@ int main(int argc, char** argv) {
       for (int k = 0; k < n; ++k)
         for (int j = 0; j < n; ++j)
           if (!(j > n / 3 && j < n / 2 && k > n / 3 && k < n / 2)) solid[grid.index(n / 2, j, k)] = 1;
-      std::vector<irvol::PointLight> lights;
+      std::vector<irvol::Light> lights;
       for (int l = 0; l < 16; ++l) {
-        irvol::PointLight light;
+        irvol::Light light;
         const auto size = static_cast<float>(n);
         light.position = glm::vec3(1.5f + static_cast<float>(l % 4) * size / 10.0f,
                                    2.5f + static_cast<float>(l / 4) * size / 5.0f, size / 2.0f);

@@ -57,7 +57,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   for (const glm::vec3& p : scene.positions) {
     for (int a = 0; a < 3; ++a) check(std::isfinite(p[a]) && std::fabs(p[a]) <= 1e30f);
   }
-  for (const irvol::PointLight& light : scene.lights) {
+  for (const irvol::Light& light : scene.lights) {
     for (int a = 0; a < 3; ++a)
       check(std::isfinite(light.position[a]) && std::isfinite(light.color[a]) && light.color[a] >= 0.0f);
   }

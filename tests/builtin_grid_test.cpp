@@ -7,6 +7,8 @@
 #include <string>
 #include <tuple>
 
+#include <glm/geometric.hpp>
+
 #include "irvol/error.hpp"
 #include "irvol/grid.hpp"
 #include "irvol/scene.hpp"
@@ -80,26 +82,51 @@ TEST(BuiltinScenes, UnknownNameThrowsUsageErrorListingValidNames) {
 
 TEST(BuiltinScenes, CornellBoxMatchesThePublishedData) {
   const Scene scene = builtin_scene("cornell");
-  // 5 room quads + 5 per block (top and four sides), two triangles each.
-  EXPECT_EQ(scene.triangle_count(), 30u);
+  // 8 room quads (the ceiling as four around the light), 5 per block (top and four sides) and the light quad,
+  // two triangles each.
+  EXPECT_EQ(scene.triangle_count(), 38u);
   const Bounds b = scene.bounds();
   expect_vec3_eq(b.lo, {0.0f, 0.0f, 0.0f});
   expect_vec3_eq(b.hi, {556.0f, 548.8f, 559.2f});
 
-  ASSERT_EQ(scene.materials.size(), 3u);
+  ASSERT_EQ(scene.materials.size(), 4u);
   std::set<std::string> names;
   for (const Material& m : scene.materials) names.insert(m.name);
-  EXPECT_EQ(names, (std::set<std::string>{"white", "red", "green"}));
+  EXPECT_EQ(names, (std::set<std::string>{"white", "red", "green", "light"}));
   for (const Material& m : scene.materials) {
     if (m.name == "white") expect_vec3_eq(m.base_color, {0.885809f, 0.698859f, 0.666422f});
     if (m.name == "red") expect_vec3_eq(m.base_color, {0.570068f, 0.0430135f, 0.0443706f});
     if (m.name == "green") expect_vec3_eq(m.base_color, {0.105421f, 0.37798f, 0.076425f});
   }
 
-  ASSERT_EQ(scene.lights.size(), 1u);
-  EXPECT_EQ(scene.lights[0].name, "ceiling light");
-  expect_vec3_eq(scene.lights[0].position, {278.0f, 540.0f, 279.5f});
-  expect_vec3_eq(scene.lights[0].color, {18.387f, 10.9873f, 2.75357f});
+  // The light is the published quad, emitting the emission RGB downwards; no punctual light.
+  EXPECT_TRUE(scene.lights.empty());
+  double light_area = 0.0, ceiling_area = 0.0;
+  for (std::size_t t = 0; t < scene.triangle_count(); ++t) {
+    const Material& m = scene.materials[scene.triangle_material[t]];
+    const glm::vec3 a = scene.positions[scene.indices[3 * t]], b1 = scene.positions[scene.indices[3 * t + 1]],
+                    c = scene.positions[scene.indices[3 * t + 2]];
+    const glm::vec3 n = glm::cross(b1 - a, c - a);
+    const bool ceiling = a.y == 548.8f && b1.y == 548.8f && c.y == 548.8f;
+    if (m.name == "light") {
+      expect_vec3_eq(m.emission, {18.387f, 10.9873f, 2.75357f});
+      expect_vec3_eq(m.base_color, glm::vec3(0.78f));
+      EXPECT_TRUE(ceiling);
+      EXPECT_LT(n.y, 0.0f) << "the light faces down";
+      for (const glm::vec3& p : {a, b1, c}) {
+        EXPECT_TRUE(p.x >= 213.0f && p.x <= 343.0f && p.z >= 227.0f && p.z <= 332.0f);
+      }
+      light_area += 0.5 * glm::length(n);
+    } else {
+      expect_vec3_eq(m.emission, glm::vec3(0.0f));
+      if (ceiling) {
+        EXPECT_LT(n.y, 0.0f) << "the ceiling faces down";
+        ceiling_area += 0.5 * glm::length(n);
+      }
+    }
+  }
+  EXPECT_NEAR(light_area, 130.0 * 105.0, 1e-2);
+  EXPECT_NEAR(ceiling_area + light_area, 556.0 * 559.2, 1.0);
 
   // Wall colours: every vertex of a red triangle lies on the red wall (x >= 549.6), of a green one on x = 0;
   // each coloured wall is one quad.
@@ -140,7 +167,7 @@ TEST(BuiltinScenes, CorridorHasThreeDistinctColouredLightsInside) {
   expect_vec3_eq(b.hi, {10.0f, 3.0f, 10.0f});
   ASSERT_EQ(scene.lights.size(), 3u);
   std::set<std::tuple<float, float, float>> colours;
-  for (const PointLight& light : scene.lights) {
+  for (const Light& light : scene.lights) {
     for (int a = 0; a < 3; ++a) {
       EXPECT_GT(light.position[a], b.lo[a]) << light.name;
       EXPECT_LT(light.position[a], b.hi[a]) << light.name;

@@ -3,10 +3,13 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <sstream>
+
+#include <nlohmann/json.hpp>
 
 #include "irvol/reference.hpp"
 #include "irvol/voxelize.hpp"
@@ -252,6 +255,40 @@ TEST(Cli, KernelBuildFailureShowsTheBuildLog) {
   fs::remove_all(dir);
 }
 
+TEST(Cli, LightOptionTakesPointSpotAndDirectionalLights) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  const fs::path dir = fresh_dir("light-forms");
+  const CommandResult r =
+      run("simulate builtin:cornell --resolution 12 --updates 1 --light point:278,300,279,5,5,5,range=400 "
+          "--light spot:278,500,279,0,-2,0,10,10,10,20,45 --light directional:0,-1,0,1,2,3 --light 150,400,450,1,1,1 "
+          "--out " +
+          dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream in(dir / "grid.json");
+  const nlohmann::json grid = nlohmann::json::parse(in);
+  const nlohmann::json& lights = grid.at("lights");
+  ASSERT_EQ(lights.size(), 4u) << grid.dump(2);
+  EXPECT_EQ(lights[0].at("type"), "point");
+  EXPECT_FLOAT_EQ(lights[0].at("range").get<float>(), 400.0f);
+  EXPECT_FALSE(lights[0].contains("direction"));
+  EXPECT_EQ(lights[1].at("type"), "spot");
+  EXPECT_EQ(lights[1].at("direction"), nlohmann::json({0.0, -1.0, 0.0}));
+  EXPECT_NEAR(lights[1].at("innerConeAngle").get<double>(), 20.0 * M_PI / 180.0, 1e-6);
+  EXPECT_NEAR(lights[1].at("outerConeAngle").get<double>(), M_PI / 4.0, 1e-6);
+  EXPECT_FALSE(lights[1].contains("range"));
+  EXPECT_TRUE(lights[1].at("injected").get<bool>());
+  EXPECT_NE(lights[1].at("note").get<std::string>().find("do not model its cone"), std::string::npos);
+  EXPECT_EQ(lights[2].at("type"), "directional");
+  EXPECT_EQ(lights[2].at("direction"), nlohmann::json({0.0, -1.0, 0.0}));
+  EXPECT_EQ(lights[2].at("color"), nlohmann::json({1.0, 2.0, 3.0}));
+  EXPECT_FALSE(lights[2].at("injected").get<bool>());
+  EXPECT_NE(lights[2].at("note").get<std::string>().find("directional light has no position"), std::string::npos);
+  EXPECT_EQ(lights[3].at("type"), "point");
+  EXPECT_EQ(lights[3].value("note", "").find("model"), std::string::npos) << "a point light loses nothing";
+  EXPECT_NE(r.output.find("irvol: light 2: directional light has no position"), std::string::npos) << r.output;
+  fs::remove_all(dir);
+}
+
 TEST(Cli, OptionValuesAreCheckedWhenParsedNamingOptionValueAndExpectation) {
   // Refused while parsing, before any device, scene or output is touched: exit status 1, one message naming
   // the option, the value given and what it expects (enumerations list their names, numbers their range).
@@ -268,6 +305,16 @@ TEST(Cli, OptionValuesAreCheckedWhenParsedNamingOptionValueAndExpectation) {
       {"simulate --updates 99999999999" + out, "--updates 99999999999: expected 0 or more"},
       {"simulate --converge 0" + out, "--converge 0: expected a positive tolerance"},
       {"simulate --light 0,0,0,1,1,1 --light 1,2" + out, "--light '1,2': expected x,y,z,r,g,b"},
+      {"simulate --light spot:0,0,0,0,-1,0,1,1,1,10" + out,
+       "--light 'spot:0,0,0,0,-1,0,1,1,1,10': expected spot:x,y,z,dx,dy,dz,r,g,b,inner,outer"},
+      {"simulate --light spot:0,0,0,0,-1,0,1,1,1,0,91" + out,
+       "--light 'spot:0,0,0,0,-1,0,1,1,1,0,91': cone angles must satisfy 0 <= inner < outer <= 90 (degrees)"},
+      {"simulate --light directional:0,0,0,1,1,1" + out,
+       "--light 'directional:0,0,0,1,1,1': the direction must not be zero"},
+      {"simulate --light directional:0,-1,0,1,1,1,range=3" + out, "a directional light has no range"},
+      {"simulate --light sun:0,-1,0,1,1,1" + out, "--light 'sun:0,-1,0,1,1,1': unknown light type 'sun'"},
+      {"simulate --light point:0,0,0,1,1,1,range=x" + out, "range 'x': 'x' is not a finite number"},
+      {"simulate --light point:0,0,0,1,1,1,range=0" + out, "range=0 must be positive"},
       {"render --lighting sun" + png, "--lighting: unknown lighting 'sun': expected volume, direct or both"},
       {"render --tone-map x" + png, "--tone-map: unknown tone map 'x': expected filmic, reinhard or clamp"},
       {"render --slice-content foo" + png, "unknown slice content 'foo': expected light, solid or visibility"},

@@ -150,8 +150,8 @@ TEST_P(Kernels, LargeGridsMatchReference) {
   const auto mask = test::random_mask(grid, 0.2, 5);
   std::mt19937 rng(17);
   std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  std::vector<PointLight> lights(3000);
-  for (PointLight& l : lights) {
+  std::vector<Light> lights(3000);
+  for (Light& l : lights) {
     l.position = glm::vec3(u(rng) * 130.0f, u(rng) * 128.0f, u(rng) * 128.0f);
     l.color = glm::vec3(u(rng) * 10.0f, u(rng), u(rng) * 1000.0f);
   }
@@ -243,12 +243,12 @@ TEST_P(Kernels, MovingLightsMatchReference) {
       params.neighbours = 18;
       params.preservation = 0.97f;
       params.storage = storage;
-      std::vector<PointLight> lights = test::random_lights(grid, 5);
+      std::vector<Light> lights = test::random_lights(grid, 5);
       test::Lockstep both(device, grid, mask, params, lights);
       Simulation& sim = both.sim;
       ReferenceSimulation& ref = both.ref;
       for (int move = 0; move < 6; ++move) {
-        for (PointLight& l : lights) l.position += glm::vec3(1.3f, -0.4f, 0.7f);
+        for (Light& l : lights) l.position += glm::vec3(1.3f, -0.4f, 0.7f);
         both.set_lights(lights);
         both.step(7);
       }
@@ -289,11 +289,11 @@ TEST(ReferenceKernels, LightPlacementFollowsMethod) {
   std::vector<std::uint8_t> mask(grid.cell_count(), 0);
   mask[grid.index(2, 2, 2)] = 1;
   // A light in a solid cell, nearer to the +x face: it moves to (3,2,2).
-  PointLight in_solid = test::light_at_cell({2, 2, 2}, {1, 1, 1});
+  Light in_solid = test::light_at_cell({2, 2, 2}, {1, 1, 1});
   in_solid.position.x += 0.4f;
-  PointLight outside;
+  Light outside;
   outside.position = glm::vec3(7.0f, 1.0f, 1.0f);
-  PointLight not_finite;
+  Light not_finite;
   not_finite.position = glm::vec3(NAN, 1.0f, 1.0f);
   const auto placements =
       place_lights(grid, mask, {in_solid, outside, not_finite, test::light_at_cell({0, 0, 0}, {1, 0, 0})});
@@ -312,6 +312,30 @@ TEST(ReferenceKernels, LightPlacementFollowsMethod) {
   std::vector<std::uint8_t> all_solid(grid.cell_count(), 1);
   const auto none = place_lights(grid, all_solid, {test::light_at_cell({2, 2, 2}, {1, 1, 1})});
   EXPECT_FALSE(none[0].injected);
+}
+
+TEST(ReferenceKernels, HeldSourcesHoldSpotsLikePointsAndNoDirectionalLight) {
+  GridSpec grid = test::unit_grid({5, 5, 5});
+  std::vector<std::uint8_t> mask(grid.cell_count(), 0);
+  mask[grid.index(2, 2, 2)] = 1;
+  Light spot = test::light_at_cell({1, 1, 1}, {1, 1, 1});
+  spot.type = LightType::Spot;
+  Light solid_spot = test::light_at_cell({2, 2, 2}, {1, 1, 1});
+  solid_spot.type = LightType::Spot;
+  Light sun = test::light_at_cell({3, 3, 3}, {1, 1, 1});
+  sun.type = LightType::Directional;
+  const auto placements = place_lights(grid, mask, {spot, solid_spot, sun});
+  ASSERT_EQ(placements.size(), 3u);
+  EXPECT_TRUE(placements[0].injected);
+  EXPECT_EQ(placements[0].cell, glm::ivec3(1, 1, 1));
+  EXPECT_EQ(placements[0].note, "spot light held like a point light: held sources do not model its cone");
+  EXPECT_TRUE(placements[1].injected);
+  EXPECT_NE(placements[1].note.find("is solid; injected into"), std::string::npos) << placements[1].note;
+  EXPECT_NE(placements[1].note.find("; spot light held like a point light"), std::string::npos) << placements[1].note;
+  EXPECT_FALSE(placements[2].injected);
+  EXPECT_EQ(placements[2].note,
+            "directional light has no position; held sources cannot model it (use --sources surfaces)");
+  EXPECT_EQ(injection_from(grid, placements).cells.size(), 2u);
 }
 
 TEST(ReferenceKernels, InjectionSumsLightsSharingACell) {

@@ -95,7 +95,7 @@ TEST_P(Lookup, DeviceMatchesReferenceAtRandomPoints) {
   grid.grid_to_world =
       glm::translate(glm::mat4(1.0f), glm::vec3(-1.0f, 2.0f, 0.5f)) * glm::scale(glm::mat4(1.0f), glm::vec3(0.25f));
   const auto mask = test::random_mask(grid, 0.3, 17);
-  std::vector<PointLight> lights = {test::light_at_cell({4, 3, 4}, {5, 2, 1})};
+  std::vector<Light> lights = {test::light_at_cell({4, 3, 4}, {5, 2, 1})};
   lights[0].position = grid.grid_to_world_point(lights[0].position);
   std::mt19937 rng(3);
   std::uniform_real_distribution<float> u(-0.2f, 1.2f);

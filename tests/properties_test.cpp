@@ -21,7 +21,7 @@ SimulationParams make_params(KernelKind kernel, int neighbours, float preservati
 
 /// Runs `updates` updates on `device` and returns the light (three floats per cell).
 std::vector<float> run(Device& device, const GridSpec& grid, const std::vector<std::uint8_t>& mask,
-                       const std::vector<PointLight>& lights, const SimulationParams& params, int updates) {
+                       const std::vector<Light>& lights, const SimulationParams& params, int updates) {
   Simulation sim(device, grid, mask, params);
   sim.set_lights(lights);
   sim.reset();
@@ -45,7 +45,7 @@ IRVOL_DEVICE_TEST_SUITE(Properties);
 TEST_P(Properties, StandardBlurNeverExceedsTheBrightestSource) {
   const GridSpec grid = test::unit_grid({12, 12, 12});
   const auto mask = test::random_mask(grid, 0.2, 21);
-  const std::vector<PointLight> lights = {test::light_at_cell({3, 3, 3}, {5, 1, 2}),
+  const std::vector<Light> lights = {test::light_at_cell({3, 3, 3}, {5, 1, 2}),
                                           test::light_at_cell({8, 8, 8}, {1, 7, 2})};
   {
     Device& device = device_under_test();
@@ -66,7 +66,7 @@ TEST_P(Properties, ContributionWithoutPreservationTendsToTheSourceInAClosedRoom)
   const GridSpec grid = test::unit_grid({9, 8, 7});
   const auto mask = closed_room(grid);
   const glm::vec3 source(2.0f, 1.0f, 0.5f);
-  const std::vector<PointLight> lights = {test::light_at_cell({2, 3, 3}, source)};
+  const std::vector<Light> lights = {test::light_at_cell({2, 3, 3}, source)};
   {
     Device& device = device_under_test();
     for (KernelKind kernel : {KernelKind::Contribution, KernelKind::Final}) {
@@ -88,7 +88,7 @@ TEST_P(Properties, ContributionWithoutPreservationTendsToTheSourceInAClosedRoom)
 TEST_P(Properties, PreservationLowersEveryValue) {
   const GridSpec grid = test::unit_grid({10, 10, 10});
   const auto mask = test::random_mask(grid, 0.15, 4);
-  const std::vector<PointLight> lights = {test::light_at_cell({4, 4, 4}, {3, 3, 3})};
+  const std::vector<Light> lights = {test::light_at_cell({4, 4, 4}, {3, 3, 3})};
   {
     Device& device = device_under_test();
     for (KernelKind kernel : {KernelKind::Contribution, KernelKind::Final}) {
@@ -121,7 +121,7 @@ TEST_P(Properties, DiagonalSamplingLightsCellsThatFaceNeighboursCannotReach) {
     for (int i = 1; i <= 2; ++i) mask[grid.index(i, j, 1)] = 0;
   for (int j = 3; j <= 5; ++j)
     for (int i = 3; i <= 5; ++i) mask[grid.index(i, j, 1)] = 0;
-  const std::vector<PointLight> lights = {test::light_at_cell({1, 1, 1}, {1, 1, 1})};
+  const std::vector<Light> lights = {test::light_at_cell({1, 1, 1}, {1, 1, 1})};
   {
     Device& device = device_under_test();
     for (KernelKind kernel : {KernelKind::Contribution, KernelKind::Final}) {
@@ -144,7 +144,7 @@ TEST_P(Properties, SealedRoomReceivesNoLightFromOutside) {
     for (int j = 2; j <= 6; ++j)
       for (int i = 6; i <= 10; ++i)
         if (i == 6 || i == 10 || j == 2 || j == 6 || k == 2 || k == 6) mask[grid.index(i, j, k)] = 1;
-  const std::vector<PointLight> lights = {test::light_at_cell({2, 4, 4}, {10, 10, 10})};
+  const std::vector<Light> lights = {test::light_at_cell({2, 4, 4}, {10, 10, 10})};
   {
     Device& device = device_under_test();
     for (KernelKind kernel : {KernelKind::Blur, KernelKind::Contribution, KernelKind::Final}) {
@@ -169,7 +169,7 @@ TEST_P(Properties, SymmetricSceneGivesSymmetricLight) {
     for (int j = 0; j < grid.dims.y; ++j)
       for (int i = 0; i < grid.dims.x; ++i) mask[grid.index(grid.dims.x - 1 - i, j, k)] = mask[grid.index(i, j, k)];
   mask[grid.index(5, 4, 3)] = 0;
-  const std::vector<PointLight> lights = {test::light_at_cell({5, 4, 3}, {4, 2, 1})};
+  const std::vector<Light> lights = {test::light_at_cell({5, 4, 3}, {4, 2, 1})};
   {
     Device& device = device_under_test();
     for (KernelKind kernel : {KernelKind::Blur, KernelKind::Contribution, KernelKind::Final}) {
@@ -193,8 +193,8 @@ TEST_P(Properties, CostIsFreeOfLightCountByConstruction) {
   // so a thousand lights in one cell cost and give the same as one light of their summed colour.
   const GridSpec grid = test::unit_grid({8, 8, 8});
   const auto mask = test::random_mask(grid, 0.1, 5);
-  std::vector<PointLight> many(1000, test::light_at_cell({4, 4, 4}, {0.5f, 0.25f, 0.125f}));
-  const std::vector<PointLight> one = {test::light_at_cell({4, 4, 4}, {500.0f, 250.0f, 125.0f})};
+  std::vector<Light> many(1000, test::light_at_cell({4, 4, 4}, {0.5f, 0.25f, 0.125f}));
+  const std::vector<Light> one = {test::light_at_cell({4, 4, 4}, {500.0f, 250.0f, 125.0f})};
   EXPECT_EQ(injection_from(grid, place_lights(grid, mask, many)).cells.size(), 1u);
   {
     Device& device = device_under_test();
@@ -209,7 +209,7 @@ TEST_P(Properties, CostIsFreeOfLightCountByConstruction) {
 TEST_P(Properties, ConvergenceReportsTheUpdatesItTook) {
   const GridSpec grid = test::unit_grid({8, 8, 8});
   const auto mask = closed_room(grid);
-  const std::vector<PointLight> lights = {test::light_at_cell({3, 3, 3}, {1, 1, 1})};
+  const std::vector<Light> lights = {test::light_at_cell({3, 3, 3}, {1, 1, 1})};
   {
     Device& device = device_under_test();
     Simulation sim(device, grid, mask, make_params(KernelKind::Contribution, 6, 0.9f));

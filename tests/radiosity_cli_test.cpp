@@ -31,20 +31,20 @@ std::vector<std::vector<double>> read_patches(const fs::path& path) {
   std::getline(in, line);
   EXPECT_EQ(line,
             "id,cx,cy,cz,nx,ny,nz,area,albedo_r,albedo_g,albedo_b,irradiance_r,irradiance_g,irradiance_b,direct_r,"
-            "direct_g,direct_b");
+            "direct_g,direct_b,emitted_r,emitted_g,emitted_b");
   std::vector<std::vector<double>> rows;
   while (std::getline(in, line)) {
     std::vector<double> row;
     std::stringstream cells(line);
     std::string cell;
     while (std::getline(cells, cell, ',')) row.push_back(std::stod(cell));
-    EXPECT_EQ(row.size(), 17u) << line;
+    EXPECT_EQ(row.size(), 20u) << line;
     rows.push_back(row);
   }
   return rows;
 }
 
-enum Column { Id, Cx, Cy, Cz, Nx, Ny, Nz, Area, AlbedoR, IrradianceR = 11, DirectR = 14 };
+enum Column { Id, Cx, Cy, Cz, Nx, Ny, Nz, Area, AlbedoR, IrradianceR = 11, DirectR = 14, EmittedR = 17 };
 
 TEST(RadiosityCli, ClosedCorridorBalancesEmittedAndAbsorbedPowerFromTheCsv) {
   const test::TempDir root("radiosity-corridor");
@@ -80,10 +80,14 @@ TEST(RadiosityCli, ClosedCorridorBalancesEmittedAndAbsorbedPowerFromTheCsv) {
   EXPECT_LT((absorbed + unshot) / emitted, 1.005);
 }
 
-TEST(RadiosityCli, CeilingPatchesGetTheInverseSquareLawFromTheCornellLight) {
+// The point light that stood in for the Cornell box's emissive quad (8.8 mm under its centre), given with
+// --light: the quad is coplanar with the ceiling, so the ceiling's direct light is the point light's alone.
+TEST(RadiosityCli, CeilingPatchesGetTheInverseSquareLawFromAPointLight) {
   const test::TempDir root("radiosity-cornell");
   const fs::path dir = root.path() / "out";
-  const test::CommandResult r = run("radiosity builtin:cornell --patch-size 60 --max-shots 0 --out " + dir.string());
+  const test::CommandResult r = run(
+      "radiosity builtin:cornell --light 278,540,279.5,18.387,10.9873,2.75357 --patch-size 60 --max-shots 0 --out " +
+      dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto rows = read_patches(dir / "patches.csv");
   const nlohmann::json info = read_json(dir / "radiosity.json");
@@ -104,6 +108,36 @@ TEST(RadiosityCli, CeilingPatchesGetTheInverseSquareLawFromTheCornellLight) {
     ++checked;
   }
   EXPECT_GT(checked, 20);
+}
+
+// The Cornell box's own light, its emissive quad: the emitted power read back from patches.csv (emitted
+// exitance times area) is radiosity.json's, pi L times 130 x 105 mm; the floor gets direct light.
+TEST(RadiosityCli, CornellEmitterPowerIsReadBackFromTheCsv) {
+  const test::TempDir root("radiosity-cornell-emitter");
+  const fs::path dir = root.path() / "out";
+  const test::CommandResult r = run("radiosity builtin:cornell --patch-size 100 --max-shots 0 --out " + dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto rows = read_patches(dir / "patches.csv");
+  const nlohmann::json info = read_json(dir / "radiosity.json");
+  EXPECT_TRUE(info["lights"].empty());
+  EXPECT_GT(info["emitterShots"].get<int>(), 0);
+  double emitted = 0.0, emitter_area = 0.0, floor_direct = 0.0;
+  int emitters = 0;
+  for (const auto& row : rows) {
+    if (row[EmittedR] > 0.0) {
+      ++emitters;
+      emitter_area += row[Area];
+      EXPECT_NEAR(row[Ny], -1.0, 1e-6);  // facing down
+    }
+    for (int c = 0; c < 3; ++c) emitted += row[Area] * row[EmittedR + c];
+    if (row[Ny] > 0.999 && row[Cy] < 1.0) floor_direct += row[Area] * row[DirectR];
+  }
+  EXPECT_EQ(emitters, info["emissivePatches"].get<int>());
+  EXPECT_NEAR(emitter_area, 130.0 * 105.0, 1e-3 * 130.0 * 105.0);
+  const double expected = M_PI * (18.387 + 10.9873 + 2.75357) * 130.0 * 105.0;
+  EXPECT_NEAR(emitted, expected, 1e-5 * expected);
+  EXPECT_NEAR(info["emittedPower"].get<double>(), expected, 1e-5 * expected);
+  EXPECT_GT(floor_direct, 0.0);
 }
 
 TEST(RadiosityCli, CompareWritesTheReportTableAndPictures) {

@@ -1,5 +1,7 @@
-// Radiosity reference: analytic form factors (Howell's catalogue), the point-light term, energy balance in a
-// closed box, shadowing, the patch layout, and the comparison metrics.
+// Radiosity reference: analytic form factors (Howell's catalogue), the point, spot and directional light terms,
+// emissive surfaces, double-sided surfaces, energy balance in closed boxes, shadowing, the patch layout, and
+// the comparison metrics.
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 #include <numeric>
@@ -25,9 +27,10 @@ void add_quad(Scene& scene, glm::vec3 a, glm::vec3 b, glm::vec3 c, glm::vec3 d, 
 }
 
 /// The same, wound so that its normal faces `towards`.
-void add_quad_facing(Scene& scene, glm::vec3 a, glm::vec3 b, glm::vec3 c, glm::vec3 d, glm::vec3 towards) {
+void add_quad_facing(Scene& scene, glm::vec3 a, glm::vec3 b, glm::vec3 c, glm::vec3 d, glm::vec3 towards,
+                     std::uint32_t material = 0) {
   if (glm::dot(glm::cross(b - a, c - a), towards - a) < 0.0f) std::swap(b, d);
-  add_quad(scene, a, b, c, d);
+  add_quad(scene, a, b, c, d, material);
 }
 
 /// The six faces of the box [lo, hi], facing inwards (a room) or outwards (a block).
@@ -280,6 +283,12 @@ TEST(Radiosity, RefusesBadOptionsAndScenes) {
   add_quad(scene, {0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0});
   RadiosityOptions options;
   EXPECT_THROW(solve_radiosity(scene, options), UsageError);  // no lights
+  Scene emissive = scene;                                     // no punctual light, but an emitting surface: it solves
+  emissive.materials[0].emission = glm::vec3(1.0f);
+  add_quad_facing(emissive, {0, 0, 1}, {1, 0, 1}, {1, 1, 1}, {0, 1, 1}, {0.5f, 0.5f, 0});
+  RadiosityOptions quick;
+  quick.patch_size = 0.5f;
+  EXPECT_GT(solve_radiosity(emissive, quick).emitted_power, 0.0);
   scene.lights.push_back({"l", {0.5f, 0.5f, 1.0f}, glm::vec3(1.0f)});
   options.tolerance = 0.0;
   EXPECT_THROW(solve_radiosity(scene, options), UsageError);
@@ -321,6 +330,324 @@ TEST(Patches, CoverTheTrianglesWithShortEdgesAndAreFoundByLocation) {
                                 glm::length(glm::cross(p.vertices[2] - point, p.vertices[0] - point)) +
                                 glm::length(glm::cross(p.vertices[0] - point, p.vertices[1] - point)));
       EXPECT_NEAR(sub, p.area, 1e-3f * p.area) << "u " << u << " v " << v;
+    }
+  }
+}
+
+/// The smallest and largest angle between `axis` and the directions from `origin` to a patch's corners and
+/// centre (for a patch small against its distance, the range of angles it spans).
+std::pair<float, float> angle_range(const Patch& p, const glm::vec3& origin, const glm::vec3& axis) {
+  float lo = 10.0f, hi = -1.0f;
+  for (const glm::vec3& x : {p.vertices[0], p.vertices[1], p.vertices[2], p.centre}) {
+    const float a = std::acos(std::clamp(glm::dot(glm::normalize(x - origin), axis), -1.0f, 1.0f));
+    lo = std::min(lo, a);
+    hi = std::max(hi, a);
+  }
+  return {lo, hi};
+}
+
+// A spot light 2 above a plate, pointing straight down, inner cone 20 degrees, outer 35. Patches wholly inside
+// the inner cone get I cos / r^2 (the point-light law, exact up to the patch mean against its centre: measured
+// under 0.1 %, asserted 0.5 %), wholly outside the outer cone exactly 0, in between the falloff t^2 at the
+// centre (sampled per sub-triangle: measured at most 0.4 % of I cos / r^2, asserted 2 %). The plate catches the
+// whole cone, so its power is light_power()'s (measured 0.02 % off, asserted 0.5 %).
+TEST(DirectLight, SpotConeEdgesOnAPlate) {
+  Scene scene = with_material(glm::vec3(0.5f));
+  add_quad_facing(scene, {-3, -3, 0}, {3, -3, 0}, {3, 3, 0}, {-3, 3, 0}, {0, 0, 1});
+  Light spot;
+  spot.type = LightType::Spot;
+  spot.position = {0.1f, -0.05f, 2.0f};
+  spot.direction = {0, 0, -1};
+  spot.color = {3.0f, 2.0f, 1.0f};
+  spot.inner_cone = 20.0f * static_cast<float>(kPi) / 180.0f;
+  spot.outer_cone = 35.0f * static_cast<float>(kPi) / 180.0f;
+  const std::vector<Patch> patches = make_patches(scene, 0.1f);
+  const float cos_inner = std::cos(spot.inner_cone), cos_outer = std::cos(spot.outer_cone);
+  int inside = 0, outside = 0, between = 0;
+  double power = 0.0, worst_inside = 0.0, worst_between = 0.0;
+  for (const Patch& p : patches) {
+    const glm::vec3 e = direct_irradiance(p, spot, 2, nullptr);
+    power += p.area * (e.x + e.y + e.z);
+    const auto [lo, hi] = angle_range(p, spot.position, spot.direction);
+    const glm::vec3 d = spot.position - p.centre;
+    const float r = glm::length(d);
+    const float law = d.z / (r * r * r);  // cos / r^2 at the centre
+    if (hi < spot.inner_cone) {
+      ++inside;
+      worst_inside = std::max(worst_inside, std::fabs(e.x / (spot.color.x * law) - 1.0));
+      for (int c = 0; c < 3; ++c) EXPECT_NEAR(e[c], spot.color[c] * law, 0.005f * spot.color[c] * law);
+    } else if (lo > spot.outer_cone) {
+      ++outside;
+      EXPECT_EQ(e, glm::vec3(0.0f));
+    } else if (lo > spot.inner_cone && hi < spot.outer_cone) {
+      ++between;
+      const float t = (d.z / r - cos_outer) / (cos_inner - cos_outer);
+      worst_between = std::max(worst_between,
+                               static_cast<double>(std::fabs(e.x - spot.color.x * law * t * t) / (spot.color.x * law)));
+      for (int c = 0; c < 3; ++c) EXPECT_NEAR(e[c], spot.color[c] * law * t * t, 0.02f * spot.color[c] * law);
+    }
+  }
+  const double expected = light_power(spot, scene.bounds());
+  std::cout << "spot: worst inside " << worst_inside << ", worst between " << worst_between << " of I cos / r^2; "
+            << "power on the plate " << power / expected << " of the cone's\n";
+  EXPECT_GT(inside, 100);
+  EXPECT_GT(outside, 100);
+  EXPECT_GT(between, 100);
+  // The cone's flux: 2 pi I (1 - cos inner + (cos inner - cos outer) / 3).
+  EXPECT_NEAR(expected, 2.0 * kPi * 6.0 * (1.0 - cos_inner + (cos_inner - cos_outer) / 3.0), 1e-5 * expected);
+  EXPECT_NEAR(power, expected, 0.005 * expected);
+}
+
+// A directional light shining down at atan(1/2) from the vertical onto a plate, a slab 1 to 1.2 above it:
+// the shadow spans x in [0, 1.1] (|z| < 0.5) as geometry says. Patches wholly inside it get exactly 0, those
+// wholly outside E cos exactly (float rounding), those the edge crosses something in between.
+TEST(DirectLight, DirectionalShadowOfASlabOnAPlate) {
+  Scene scene = with_material(glm::vec3(0.5f));
+  add_quad_facing(scene, {-2, 0, -2}, {2, 0, -2}, {2, 0, 2}, {-2, 0, 2}, {0, 1, 0});
+  add_box(scene, {-0.5f, 1.0f, -0.5f}, {0.5f, 1.2f, 0.5f}, false);
+  Light sun;
+  sun.type = LightType::Directional;
+  sun.direction = glm::normalize(glm::vec3(1, -2, 0));
+  sun.color = {2.0f, 1.0f, 0.5f};
+  const RayCaster caster(scene);
+  const std::vector<Patch> patches = make_patches(scene, 0.1f);
+  const float cosine = 2.0f / std::sqrt(5.0f);
+  int shadowed = 0, lit = 0, edge = 0;
+  for (const Patch& p : patches) {
+    if (p.triangle >= 2) continue;  // the plate only
+    const glm::vec3 e = direct_irradiance(p, sun, 2, &caster);
+    float x_lo = 10.0f, x_hi = -10.0f, z_lo = 10.0f, z_hi = -10.0f;
+    for (const glm::vec3& v : p.vertices) {
+      x_lo = std::min(x_lo, v.x), x_hi = std::max(x_hi, v.x), z_lo = std::min(z_lo, v.z), z_hi = std::max(z_hi, v.z);
+    }
+    if (x_lo > 0.0f && x_hi < 1.1f && z_lo > -0.5f && z_hi < 0.5f) {
+      ++shadowed;
+      EXPECT_EQ(e, glm::vec3(0.0f)) << p.centre.x << ", " << p.centre.z;
+    } else if (x_hi < 0.0f || x_lo > 1.1f || z_hi < -0.5f || z_lo > 0.5f) {
+      ++lit;
+      for (int c = 0; c < 3; ++c) EXPECT_NEAR(e[c], sun.color[c] * cosine, 1e-5f * sun.color[c]);
+    } else {
+      ++edge;
+      EXPECT_LE(e.x, sun.color.x * cosine * (1.0f + 1e-5f));
+    }
+  }
+  EXPECT_GT(shadowed, 100);
+  EXPECT_GT(lit, 1000);
+  EXPECT_GT(edge, 20);
+  // The slab's top faces the light; its side facing away gets nothing.
+  for (const Patch& p : patches) {
+    if (p.triangle < 2) continue;
+    const glm::vec3 e = direct_irradiance(p, sun, 2, &caster);
+    if (p.normal.y > 0.999f) {
+      EXPECT_NEAR(e.x, sun.color.x * cosine, 1e-5f);
+    }
+    if (p.normal.x > 0.999f) {
+      EXPECT_EQ(e, glm::vec3(0.0f));
+    }
+  }
+  // Its flux into the scene's box: E times the box's area across the direction.
+  const glm::vec3 extent = scene.bounds().extent();
+  const double across = extent.x * extent.z * (2.0 / std::sqrt(5.0)) + extent.y * extent.z * (1.0 / std::sqrt(5.0));
+  EXPECT_NEAR(light_power(sun, scene.bounds()), 3.5 * across, 1e-5 * 3.5 * across);
+}
+
+/// Form factor from a differential area facing a parallel rectangle [0, a] x [0, b] at distance c, the area
+/// under the corner (Howell B-3).
+double corner_form_factor(double a, double b, double c) {
+  const double x = a / c, y = b / c;
+  const double sx = std::sqrt(1.0 + x * x), sy = std::sqrt(1.0 + y * y);
+  return (x / sx * std::atan(y / sx) + y / sy * std::atan(x / sy)) / (2.0 * kPi);
+}
+
+// An emissive 1 x 1 panel facing a parallel plate 1 below it: the plate's direct irradiance is the panel's
+// first shot, pi L F(dA -> panel), F from Howell's differential-area-to-rectangle factor (four corner
+// rectangles around the point). Measured at the patch nearest the centre: 0.1 % off; asserted 2 %. Emitted
+// power is pi L A; the panel does not irradiate itself.
+TEST(Emission, PanelOverAParallelPlateGivesTheAnalyticFormFactor) {
+  Scene scene = with_material(glm::vec3(0.5f));
+  const glm::vec3 radiance(1.0f, 0.5f, 0.25f);
+  scene.materials.push_back({"panel", glm::vec3(0.0f), radiance});
+  add_quad_facing(scene, {-1.5f, -1.5f, 0}, {1.5f, -1.5f, 0}, {1.5f, 1.5f, 0}, {-1.5f, 1.5f, 0}, {0, 0, 1});
+  add_quad_facing(scene, {-0.5f, -0.5f, 1}, {0.5f, -0.5f, 1}, {0.5f, 0.5f, 1}, {-0.5f, 0.5f, 1}, {0, 0, 0}, 1);
+  RadiosityOptions options;
+  options.patch_size = 0.2f;
+  options.max_shots = 0;
+  const RadiositySolution s = solve_radiosity(scene, options);
+  EXPECT_EQ(s.shots, 0);
+  EXPECT_GT(s.emitter_shots, 0);
+  const double sum = radiance.x + radiance.y + radiance.z;
+  EXPECT_NEAR(s.emitted_power, kPi * sum, 1e-5 * kPi * sum);
+  std::size_t centre = 0;
+  double nearest = 1e30, landed = 0.0;
+  for (std::size_t p = 0; p < s.patches.size(); ++p) {
+    const Patch& patch = s.patches[p];
+    if (patch.triangle >= 2) {
+      EXPECT_EQ(s.direct[p], glm::vec3(0.0f));  // coplanar with itself, facing away from the plate
+      continue;
+    }
+    landed += patch.area * (s.direct[p].x + s.direct[p].y + s.direct[p].z);
+    EXPECT_EQ(s.irradiance[p], s.direct[p]);  // no shots: direct light only
+    const double d = glm::length(patch.centre);
+    if (d < nearest) nearest = d, centre = p;
+  }
+  const glm::dvec3 x(s.patches[centre].centre);
+  const double f = corner_form_factor(0.5 - x.x, 0.5 - x.y, 1.0) + corner_form_factor(0.5 + x.x, 0.5 - x.y, 1.0) +
+                   corner_form_factor(0.5 - x.x, 0.5 + x.y, 1.0) + corner_form_factor(0.5 + x.x, 0.5 + x.y, 1.0);
+  std::cout << "panel over plate: " << s.direct[centre].x << " at the centre patch, analytic " << kPi * f
+            << "; the plate catches " << landed / s.emitted_power << " of the emitted power\n";
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(s.direct[centre][c], kPi * radiance[c] * f, 0.02 * kPi * radiance[c] * f);
+  // The plate (3 x 3, 1 below a 1 x 1 panel) catches most of it: Howell C-11 for parallel squares of different
+  // sizes gives 0.6 to 0.7; only what leaves past its edges is lost.
+  EXPECT_GT(landed / s.emitted_power, 0.5);
+  EXPECT_LT(landed / s.emitted_power, 1.0);
+}
+
+// A closed box of uniform albedo rho, a point light inside: each bounce returns rho of the last (every form
+// factor row sums to 1 inside a closed convex box), so the area-weighted mean irradiance is the direct mean over
+// 1 - rho. Measured with tolerance 1e-3: 0.1 % off; asserted 0.5 %.
+TEST(Radiosity, ClosedBoxMeanIrradianceIsTheGeometricSeries) {
+  const float rho = 0.6f;
+  Scene scene = with_material(glm::vec3(rho));
+  add_closed_box(scene, glm::vec3(0.0f), glm::vec3(1.0f, 0.8f, 1.2f));
+  scene.lights.push_back({"light", {0.7f, 0.3f, 0.4f}, glm::vec3(1.0f, 2.0f, 0.5f)});
+  RadiosityOptions options;
+  options.patch_size = 0.35f;
+  options.tolerance = 1e-3;
+  const RadiositySolution s = solve_radiosity(scene, options);
+  ASSERT_TRUE(s.converged);
+  glm::dvec3 total(0.0), direct(0.0);
+  double area = 0.0;
+  for (std::size_t p = 0; p < s.patches.size(); ++p) {
+    const double a = s.patches[p].exposed_area;
+    area += a;
+    total += glm::dvec3(s.irradiance[p]) * a;
+    direct += glm::dvec3(s.direct[p]) * a;
+  }
+  for (int c = 0; c < 3; ++c) {
+    const double expected = direct[c] / area / (1.0 - rho);
+    std::cout << "closed box channel " << c << ": mean " << total[c] / area << ", direct / (1 - rho) " << expected
+              << "\n";
+    EXPECT_NEAR(total[c] / area, expected, 0.005 * expected);
+  }
+}
+
+// A plate lit from below: one-sided (facing up) it gets nothing; double-sided its back patches get the
+// point-light law and its front ones nothing. The layout: each triangle's n x n front patches, then its n x n
+// back ones, found by PatchLocator.
+TEST(DoubleSided, PlateLitFromBelowGetsLightOnlyWhenDoubleSided) {
+  for (const bool two : {false, true}) {
+    Scene scene = with_material(glm::vec3(0.5f));
+    scene.materials[0].double_sided = two;
+    add_quad_facing(scene, {-0.5f, -0.5f, 0}, {0.5f, -0.5f, 0}, {0.5f, 0.5f, 0}, {-0.5f, 0.5f, 0}, {0, 0, 1});
+    const std::vector<Patch> patches = make_patches(scene, 0.4f);  // 4 x 4 per triangle
+    const std::size_t per_side = 2 * 4 * 4;
+    ASSERT_EQ(patches.size(), two ? 2 * per_side : per_side);
+    const glm::vec3 light(0.1f, 0.2f, -2.0f), intensity(1.0f, 2.0f, 3.0f);
+    int lit = 0;
+    for (const Patch& p : patches) {
+      const glm::vec3 e = direct_irradiance(p, light, intensity, 2, nullptr);
+      if (!p.back) {
+        EXPECT_EQ(e, glm::vec3(0.0f));
+        EXPECT_NEAR(p.normal.z, 1.0f, 1e-6f);
+        continue;
+      }
+      EXPECT_NEAR(p.normal.z, -1.0f, 1e-6f);
+      const glm::vec3 d = light - p.centre;
+      const float law = -d.z / std::pow(glm::length(d), 3.0f);
+      EXPECT_NEAR(e.y, 2.0f * law, 0.005f * 2.0f * law);  // the patch mean against its centre: measured 0.26 %
+      ++lit;
+    }
+    EXPECT_EQ(lit, two ? static_cast<int>(per_side) : 0);
+    const PatchLocator locator(patches);
+    for (std::int64_t t = 0; t < 2; ++t) {
+      const std::int64_t front = locator.find(t, 0.3f, 0.2f), back = locator.find(t, 0.3f, 0.2f, true);
+      ASSERT_GE(front, 0);
+      EXPECT_FALSE(patches[static_cast<std::size_t>(front)].back);
+      if (!two) {
+        EXPECT_EQ(back, -1);
+        continue;
+      }
+      ASSERT_GE(back, 0);
+      const Patch& b = patches[static_cast<std::size_t>(back)];
+      EXPECT_TRUE(b.back);
+      EXPECT_EQ(b.triangle, static_cast<std::uint32_t>(t));
+      EXPECT_EQ(back, front + 16);  // n x n after its front
+      EXPECT_NEAR(glm::length(b.centre - patches[static_cast<std::size_t>(front)].centre), 0.0f, 1e-6f);
+    }
+  }
+}
+
+// The buried-sample test sees the back of a one-sided plate lying just above a floor, so the floor under it is
+// inside closed geometry; a double-sided plate has no back, and the floor under it stays a surface.
+TEST(DoubleSided, NothingIsBuriedUnderADoubleSidedPlate) {
+  for (const bool two : {false, true}) {
+    Scene scene = with_material(glm::vec3(0.5f));
+    scene.materials.push_back({"plate", glm::vec3(0.5f), glm::vec3(0.0f), two});
+    add_quad_facing(scene, {-1, -1, 0}, {1, -1, 0}, {1, 1, 0}, {-1, 1, 0}, {0, 0, 1});
+    add_quad_facing(scene, {-0.8f, -0.8f, 0.05f}, {0.8f, -0.8f, 0.05f}, {0.8f, 0.8f, 0.05f}, {-0.8f, 0.8f, 0.05f},
+                    {0, 0, 1}, 1);
+    scene.lights.push_back({"above", {0.0f, 0.0f, 2.0f}, glm::vec3(1.0f)});
+    RadiosityOptions options;
+    options.patch_size = 0.25f;
+    options.max_shots = 0;
+    const RadiositySolution s = solve_radiosity(scene, options);
+    int under = 0;
+    for (const Patch& p : s.patches) {
+      if (p.triangle >= 2) {
+        EXPECT_EQ(p.exposed_area, p.area);  // the plate itself, both sides
+        continue;
+      }
+      bool inside = true;
+      for (const glm::vec3& v : p.vertices) inside = inside && std::fabs(v.x) < 0.7f && std::fabs(v.y) < 0.7f;
+      if (!inside) continue;
+      ++under;
+      if (two) {
+        EXPECT_EQ(p.exposed_area, p.area);
+      } else {
+        EXPECT_EQ(p.exposed_area, 0.0f);
+      }
+    }
+    EXPECT_GT(under, 4);
+  }
+}
+
+// The built-in Cornell box: its only light is the emissive quad in the ceiling. Emitted power is pi L times the
+// quad's 130 x 105 mm. Closed by a front wall, the quad's first shot lands wholly on the walls, and the power
+// balances (absorbed plus unshot is the emitted power): measured direct 99.85 %, balance 99.6 %, asserted 0.5 %
+// and 2 %. Open, the rest leaves through the front: measured direct 81 %, absorbed plus unshot 69 %.
+TEST(Radiosity, CornellBoxLitByItsEmissiveQuadBalances) {
+  for (const bool closed : {true, false}) {
+    Scene scene = builtin_scene("cornell");
+    ASSERT_TRUE(scene.lights.empty());
+    if (closed) {
+      add_quad_facing(scene, {0, 0, 0}, {556, 0, 0}, {556, 548.8f, 0}, {0, 548.8f, 0}, {278, 274, 300}, 0);
+    }
+    RadiosityOptions options;
+    options.patch_size = 100.0f;
+    options.tolerance = 0.05;  // the balance counts what is unshot; a tighter tolerance only takes longer
+    const RadiositySolution s = solve_radiosity(scene, options);
+    ASSERT_TRUE(s.converged);
+    const glm::vec3 radiance(18.387f, 10.9873f, 2.75357f);
+    const double emitted = kPi * (radiance.x + radiance.y + radiance.z) * 130.0 * 105.0;
+    EXPECT_NEAR(s.emitted_power, emitted, 1e-4 * emitted);
+    double absorbed = 0.0, direct = 0.0;
+    for (std::size_t p = 0; p < s.patches.size(); ++p) {
+      const Patch& patch = s.patches[p];
+      for (int c = 0; c < 3; ++c) {
+        absorbed += patch.exposed_area * (1.0 - patch.albedo[c]) * s.irradiance[p][c];
+        direct += patch.exposed_area * s.direct[p][c];
+        EXPECT_LE(s.direct[p][c], s.irradiance[p][c] * (1.0f + 1e-6f));
+      }
+    }
+    std::cout << "Cornell box (" << (closed ? "closed" : "open") << "): " << s.emitter_shots << " emitter shots, "
+              << s.shots << " shots; direct " << direct / emitted << ", absorbed + unshot "
+              << (absorbed + s.unshot_power) / emitted << " of the emitted\n";
+    if (closed) {
+      EXPECT_NEAR(direct / emitted, 1.0, 0.005);
+      EXPECT_NEAR((absorbed + s.unshot_power) / emitted, 1.0, 0.02);
+    } else {
+      EXPECT_LT(direct / emitted, 1.0);
+      EXPECT_GT((absorbed + s.unshot_power) / emitted, 0.5);
     }
   }
 }

@@ -1,6 +1,7 @@
 // The renderer, headless through EGL: `irvol render` against a golden image, colour bleeding where it should
-// be, a scene without light black but for the ambient term, and the host-copy path uploading exactly what
-// the kernel wrote.
+// be, a scene without light black but for the ambient term, the direct term of every kind of light against
+// incident_light() (a spot's cone, a directional light's shadow, an emissive panel and its emitter proxies), and
+// the host-copy path uploading exactly what the kernel wrote.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -42,7 +43,9 @@ const std::string& no_gl_reason() {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason(); \
   if (!no_gl_reason().empty()) GTEST_SKIP() << "no headless OpenGL: " << no_gl_reason()
 
-// The golden image's render: small, few updates, so the suite stays quick on two cores.
+// The golden image's render: small, few updates, so the suite stays quick on two cores. To regenerate it after a
+// deliberate change of the picture: IRVOL_UPDATE_GOLDEN=1 render_test
+// --gtest_filter=Render.CornellBoxMatchesGoldenImage (then look at it).
 const std::string kCornellArguments = "builtin:cornell --resolution 32 --updates 400 --width 256 --height 256";
 const fs::path kGolden = fs::path(IRVOL_SOURCE_DIR) / "tests/golden/cornell_256.png";
 
@@ -138,12 +141,14 @@ TEST(Render, RedWallNeighbourhoodIsRedderThanTheGreenWalls) {
   EXPECT_GT(greenness(green), greenness(red) + 0.15);
 }
 
-/// A scene with its light removed, rendered through the whole path (simulation, host copy, renderer): every
-/// pixel is the background or the ambient term times one of the materials' colours, tone-mapped.
+/// A scene with its light removed (punctual lights and emission), rendered through the whole path (simulation,
+/// host copy, renderer): every pixel is the background or the ambient term times one of the materials' colours,
+/// tone-mapped.
 TEST(Render, SceneWithoutLightIsBlackButAmbient) {
   IRVOL_REQUIRE_GL_AND_CL();
   Scene scene = builtin_scene("cornell");
   scene.lights.clear();
+  for (Material& m : scene.materials) m.emission = glm::vec3(0.0f);
   const GridSpec grid = fit_grid(scene.bounds(), 24);
   const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
   Simulation simulation(test::all_devices().front(), grid, solid, SimulationParams{});
@@ -294,6 +299,322 @@ TEST(Render, GlslLookupEqualsTheReferenceLookup) {
   }
 }
 
+/// Appends the quad a, b, c, d (counter-clockwise seen from its front) of material `material`.
+void add_quad(Scene& scene, const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, const glm::vec3& d,
+              std::uint32_t material) {
+  const auto first = static_cast<std::uint32_t>(scene.positions.size());
+  scene.positions.insert(scene.positions.end(), {a, b, c, d});
+  scene.indices.insert(scene.indices.end(), {first, first + 1, first + 2, first, first + 2, first + 3});
+  scene.triangle_material.insert(scene.triangle_material.end(), {material, material});
+}
+
+/// A 2 x 2 white (0.8) floor at y = 0 facing up, material 0.
+Scene floor_scene() {
+  Scene scene;
+  scene.name = "floor";
+  scene.materials.push_back({"floor", glm::vec3(0.8f)});
+  add_quad(scene, {-1, 0, -1}, {-1, 0, 1}, {1, 0, 1}, {1, 0, -1}, 0);
+  return scene;
+}
+
+/// Looking straight down at the floor from 3 above.
+viewer::Camera top_camera() {
+  viewer::Camera camera;
+  camera.eye = {0.0f, 3.0f, 0.0f};
+  camera.target = {0.0f, 0.0f, 0.0f};
+  camera.up = {0.0f, 0.0f, -1.0f};
+  camera.fov_y_degrees = 45.0f;
+  camera.near_plane = 0.1f;
+  camera.far_plane = 10.0f;
+  return camera;
+}
+
+/// Where the ray through the centre of pixel (x, y) meets the plane at height `y_plane`.
+glm::vec3 pixel_on_plane(const viewer::Camera& camera, int x, int y, int size, float y_plane) {
+  const glm::mat4 inverse = glm::inverse(camera.view_projection(1.0f));
+  const glm::vec2 ndc((float(x) + 0.5f) / float(size) * 2.0f - 1.0f, 1.0f - (float(y) + 0.5f) / float(size) * 2.0f);
+  const glm::vec4 near_point = inverse * glm::vec4(ndc, -1.0f, 1.0f), far_point = inverse * glm::vec4(ndc, 1.0f, 1.0f);
+  const glm::vec3 a = glm::vec3(near_point) / near_point.w, b = glm::vec3(far_point) / far_point.w;
+  return a + (b - a) * ((y_plane - a.y) / (b.y - a.y));
+}
+
+glm::vec3 hdr_pixel(const viewer::HdrImage& image, int x, int y) {
+  const std::size_t p = (std::size_t(y) * std::size_t(image.width) + std::size_t(x)) * 3;
+  return {image.rgb[p], image.rgb[p + 1], image.rgb[p + 2]};
+}
+
+/// The direct light of `lights` (irradiance, no shadows) on a surface at `point` with unit normal `normal`: the
+/// definition, incident_light().
+glm::vec3 direct_irradiance(const std::vector<Light>& lights, const glm::vec3& point, const glm::vec3& normal) {
+  glm::vec3 sum(0.0f);
+  for (const Light& light : lights) {
+    const IncidentLight in = incident_light(light, point);
+    sum += in.irradiance * std::max(0.0f, glm::dot(normal, in.to_light));
+  }
+  return sum;
+}
+
+/// `scene` lit by `lights` only (direct, no ambient, shadows on), as linear HDR, `size` pixels square; the
+/// displayed image goes to test-output/direct/NAME.png, to look at.
+viewer::HdrImage render_direct(viewer::Renderer& renderer, const Scene& scene, const std::vector<Light>& lights,
+                               const viewer::Camera& camera, int size, const std::string& name) {
+  const GridSpec grid = fit_grid(scene.bounds(), 8);
+  renderer.set_scene(scene, grid, std::vector<std::uint8_t>(grid.cell_count(), 0));
+  renderer.set_lights(lights);
+  viewer::RenderSettings settings;
+  settings.lighting = viewer::LightingMode::Direct;
+  settings.ambient = 0.0f;
+  renderer.render(camera, settings, size, size);
+  write_file_atomic(test::output_dir("direct") / (name + ".png"), png_bytes(renderer.read_image()));
+  return renderer.read_hdr();
+}
+
+/// The direct term of a spot light and of a point light with a range equals incident_light() times the cosine
+/// and the base colour on an open floor, pixel by pixel (tolerance: the half-float target's rounding): the spot's
+/// cone is lit inside, falls off between the cones, and is black outside; the range ends the point light.
+TEST(Render, DirectLightFollowsTheDefinitionOfIncidentLight) {
+  if (!no_gl_reason().empty()) GTEST_SKIP() << "no headless OpenGL: " << no_gl_reason();
+  const Scene scene = floor_scene();
+  Light spot;
+  spot.name = "spot";
+  spot.type = LightType::Spot;
+  spot.position = {0.1f, 1.0f, -0.05f};
+  spot.direction = glm::normalize(glm::vec3(0.2f, -1.0f, 0.1f));
+  spot.color = {3.0f, 2.0f, 1.0f};
+  spot.inner_cone = glm::radians(15.0f);
+  spot.outer_cone = glm::radians(25.0f);
+  Light ranged;
+  ranged.name = "point with a range";
+  ranged.position = {-0.2f, 0.6f, 0.1f};
+  ranged.color = {1.0f, 1.5f, 2.0f};
+  ranged.range = 1.2f;
+
+  viewer::HeadlessContext context;
+  viewer::Renderer renderer;
+  const viewer::Camera camera = top_camera();
+  const int size = 128;
+  for (const Light& light : {spot, ranged}) {
+    const viewer::HdrImage hdr =
+        render_direct(renderer, scene, {light}, camera, size, light.type == LightType::Spot ? "spot" : "ranged");
+    ASSERT_EQ(hdr.width, size);
+    std::size_t compared = 0, off = 0, lit = 0, dark = 0;
+    double worst = 0.0;
+    float peak = 0.0f;
+    for (int y = 0; y < size; ++y) {
+      for (int x = 0; x < size; ++x) {
+        const glm::vec3 p = pixel_on_plane(camera, x, y, size, 0.0f);
+        if (std::fabs(p.x) > 0.97f || std::fabs(p.z) > 0.97f) continue;
+        const glm::vec3 expected = 0.8f * direct_irradiance({light}, p, {0.0f, 1.0f, 0.0f});
+        const glm::vec3 actual = hdr_pixel(hdr, x, y);
+        peak = std::max({peak, expected.x, expected.y, expected.z});
+        const float d = std::max(
+            {std::fabs(actual.x - expected.x), std::fabs(actual.y - expected.y), std::fabs(actual.z - expected.z)});
+        ++compared;
+        if (d > 2e-3f * std::max({expected.x, expected.y, expected.z}) + 1e-4f) {
+          ++off;
+          worst = std::max(worst, double(d));
+        }
+        if (light.type == LightType::Spot) {
+          const float angle = std::acos(glm::dot(glm::normalize(p - light.position), light.direction));
+          if (angle < light.inner_cone - 0.02f) lit += actual.y > 0.5f * expected.y && expected.y > 0.0f ? 1 : 0;
+          if (angle > light.outer_cone + 0.02f) dark += actual == glm::vec3(0.0f) ? 1 : 0;
+        }
+      }
+    }
+    EXPECT_GT(compared, std::size_t(size * size / 2)) << light.name;
+    EXPECT_GT(peak, 0.5f) << light.name;
+    // A pixel's centre and the rasterizer's sample differ by rounding only; where the spot's falloff is steep
+    // that is a little light: a thin ring of pixels may differ.
+    EXPECT_LE(off, compared / 200) << light.name << ": " << off << " of " << compared << " pixels differ, by up to "
+                                   << worst;
+    if (light.type == LightType::Spot) {
+      EXPECT_GT(lit, std::size_t(100)) << "inside the inner cone";
+      EXPECT_GT(dark, compared / 2) << "outside the outer cone";
+    }
+  }
+}
+
+/// A directional light shining slantwise past a square plate above the floor: the plate's shadow on the floor is
+/// black (shadowed by the orthographic map), the floor beside it and the plate's top get E cos(angle) x 0.8.
+TEST(Render, DirectionalLightCastsAShadow) {
+  if (!no_gl_reason().empty()) GTEST_SKIP() << "no headless OpenGL: " << no_gl_reason();
+  Scene scene = floor_scene();
+  const float h = 0.5f, r = 0.2f;
+  add_quad(scene, {-r, h, -r}, {-r, h, r}, {r, h, r}, {r, h, -r}, 0);
+  Light sun;
+  sun.name = "sun";
+  sun.type = LightType::Directional;
+  sun.direction = glm::normalize(glm::vec3(0.6f, -1.0f, 0.0f));
+  sun.color = glm::vec3(1.5f);
+  const float lit_value = 0.8f * 1.5f * -sun.direction.y;
+
+  viewer::HeadlessContext context;
+  viewer::Renderer renderer;
+  const viewer::Camera camera = top_camera();
+  const int size = 128;
+  const viewer::HdrImage hdr = render_direct(renderer, scene, {sun}, camera, size, "directional");
+  ASSERT_EQ(hdr.width, size);
+  std::size_t shadowed = 0, shadowed_dark = 0, open = 0, open_right = 0, plate = 0, plate_right = 0;
+  for (int y = 0; y < size; ++y) {
+    for (int x = 0; x < size; ++x) {
+      const glm::vec3 actual = hdr_pixel(hdr, x, y);
+      const bool right = std::fabs(actual.x - lit_value) <= 3e-3f * lit_value;
+      const glm::vec3 on_plate = pixel_on_plane(camera, x, y, size, h);
+      const float plate_margin = std::max(std::fabs(on_plate.x), std::fabs(on_plate.z)) - r;
+      if (plate_margin < -0.02f) {
+        ++plate;
+        plate_right += right ? 1 : 0;
+        continue;
+      }
+      if (plate_margin < 0.02f) continue;  // the plate's edge
+      const glm::vec3 p = pixel_on_plane(camera, x, y, size, 0.0f);
+      if (std::fabs(p.x) > 0.97f || std::fabs(p.z) > 0.97f) continue;
+      // Where the ray from p towards the sun crosses the plate's height.
+      const glm::vec3 q = p - sun.direction * (h / -sun.direction.y);
+      const float margin = std::max(std::fabs(q.x), std::fabs(q.z)) - r;
+      if (margin < -0.03f) {
+        ++shadowed;
+        shadowed_dark += actual == glm::vec3(0.0f) ? 1 : 0;
+      } else if (margin > 0.03f) {
+        ++open;
+        open_right += right ? 1 : 0;
+      }
+    }
+  }
+  EXPECT_GT(shadowed, std::size_t(100));
+  EXPECT_EQ(shadowed_dark, shadowed) << "the plate's shadow on the floor";
+  EXPECT_GT(open, std::size_t(size * size / 3));
+  EXPECT_EQ(open_right, open) << "the floor in the sun: " << lit_value;
+  EXPECT_GT(plate, std::size_t(200));
+  EXPECT_EQ(plate_right, plate) << "the plate's top";
+}
+
+/// The emissive surfaces as proxies: a small panel one emitter, a wide one 2 x 2, a double-sided one on both sides;
+/// their intensities add up to emission x area per side, and each sits just off the surface along its normal.
+TEST(Render, EmissiveSurfacesBecomeEmitterProxies) {
+  const Scene cornell = builtin_scene("cornell");
+  const std::vector<Light> proxies = viewer::emitter_proxies(cornell);
+  ASSERT_EQ(proxies.size(), 4u) << "the Cornell box's light, 130 x 105 mm, is wider than a tenth of the diagonal";
+  glm::dvec3 total(0.0);
+  for (const Light& l : proxies) {
+    EXPECT_EQ(l.type, LightType::Emitter);
+    EXPECT_EQ(l.direction, glm::vec3(0.0f, -1.0f, 0.0f));
+    EXPECT_LT(l.position.y, 548.8f);
+    EXPECT_GT(l.position.y, 546.0f);
+    EXPECT_GT(l.position.x, 213.0f);
+    EXPECT_LT(l.position.x, 343.0f);
+    EXPECT_GT(l.position.z, 227.0f);
+    EXPECT_LT(l.position.z, 332.0f);
+    total += glm::dvec3(l.color);
+  }
+  const glm::dvec3 expected = glm::dvec3(18.387, 10.9873, 2.75357) * (130.0 * 105.0);
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(total[c], expected[c], 1e-4 * expected[c]);
+
+  Scene small = floor_scene();
+  small.materials.push_back({"panel", glm::vec3(0.5f), glm::vec3(2.0f, 1.0f, 0.5f), true});
+  add_quad(small, {-0.1f, 0.8f, -0.1f}, {0.1f, 0.8f, -0.1f}, {0.1f, 0.8f, 0.1f}, {-0.1f, 0.8f, 0.1f}, 1);
+  const std::vector<Light> two = viewer::emitter_proxies(small);
+  ASSERT_EQ(two.size(), 2u) << "one small double-sided panel: one proxy per side";
+  EXPECT_EQ(two[0].direction, glm::vec3(0.0f, -1.0f, 0.0f));
+  EXPECT_EQ(two[1].direction, glm::vec3(0.0f, 1.0f, 0.0f));
+  for (const Light& l : two) EXPECT_NEAR(l.color.x, 2.0f * 0.04f, 1e-6f);
+  EXPECT_TRUE(viewer::emitter_proxies(floor_scene()).empty());
+}
+
+/// An emissive panel over the floor: seen from below its front shows its emission exactly; seen from above, its
+/// back shows nothing when one-sided and the emission when double-sided; the floor under it is lit by its proxies
+/// as incident_light() defines, not shadowed by the panel itself, and within a few per cent of the exact
+/// irradiance of the panel (emitter_lights() cut fine).
+TEST(Render, EmissivePanelShowsItsEmissionAndLightsTheFloor) {
+  if (!no_gl_reason().empty()) GTEST_SKIP() << "no headless OpenGL: " << no_gl_reason();
+  const glm::vec3 emission(2.0f, 1.0f, 0.5f);
+  const float h = 0.8f, r = 0.3f;
+  viewer::HeadlessContext context;
+  viewer::Renderer renderer;
+  const int size = 96;
+  for (const bool double_sided : {false, true}) {
+    Scene scene = floor_scene();
+    scene.materials.push_back({"panel", glm::vec3(0.5f), emission, double_sided});
+    add_quad(scene, {-r, h, -r}, {r, h, -r}, {r, h, r}, {-r, h, r}, 1);  // facing down
+    const std::string what = double_sided ? "double-sided" : "one-sided";
+
+    viewer::Camera below;
+    below.eye = {0.0f, 0.05f, 1.2f};
+    below.target = {0.0f, h, 0.0f};
+    below.fov_y_degrees = 30.0f;
+    below.near_plane = 0.01f;
+    below.far_plane = 10.0f;
+    const viewer::HdrImage front = render_direct(renderer, scene, {}, below, size, what + "_below");
+    const glm::vec3 centre = hdr_pixel(front, size / 2, size / 2);
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(centre[c], emission[c], 2e-3f * emission[c]) << what << ", front";
+
+    const viewer::Camera camera = top_camera();
+    const viewer::HdrImage hdr = render_direct(renderer, scene, {}, camera, size, what + "_above");
+    const glm::vec3 back = hdr_pixel(hdr, size / 2, size / 2);
+    const glm::vec3 expected_back = double_sided ? emission : glm::vec3(0.0f);
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(back[c], expected_back[c], 2e-3f * emission[c]) << what << ", back";
+
+    // The floor beside the panel (seen past it from above): the proxies' light as defined, and near the exact.
+    const std::vector<Light>& proxies = renderer.direct_lights();
+    EXPECT_EQ(proxies.size(), double_sided ? 8u : 4u) << what;
+    const std::vector<Light> exact = emitter_lights(scene, 0.02f);
+    std::size_t compared = 0, off = 0;
+    for (int y = 0; y < size; ++y) {
+      for (int x = 0; x < size; ++x) {
+        const glm::vec3 on_panel = pixel_on_plane(camera, x, y, size, h);
+        if (std::max(std::fabs(on_panel.x), std::fabs(on_panel.z)) < r + 0.02f) continue;
+        const glm::vec3 p = pixel_on_plane(camera, x, y, size, 0.0f);
+        if (std::max(std::fabs(p.x), std::fabs(p.z)) > 0.6f) continue;
+        const glm::vec3 expected = 0.8f * direct_irradiance(proxies, p, {0.0f, 1.0f, 0.0f});
+        const glm::vec3 actual = hdr_pixel(hdr, x, y);
+        ++compared;
+        off += glm::length(actual - expected) > 3e-3f * glm::length(expected) ? 1 : 0;
+        const glm::vec3 truth = 0.8f * direct_irradiance(exact, p, {0.0f, 1.0f, 0.0f});
+        EXPECT_NEAR(actual.x, truth.x, 0.1f * truth.x) << what << " at " << p.x << "," << p.z;
+      }
+    }
+    EXPECT_GT(compared, std::size_t(500)) << what;
+    EXPECT_LE(off, compared / 200) << what << ": " << off << " of " << compared << " floor pixels differ";
+  }
+}
+
+/// More lights than the direct term draws: the brightest kMaxDirectLights, in their order, and one warning.
+TEST(Render, TooManyLightsKeepsTheBrightestAndWarnsOnce) {
+  if (!no_gl_reason().empty()) GTEST_SKIP() << "no headless OpenGL: " << no_gl_reason();
+  const Scene scene = floor_scene();
+  std::vector<Light> lights;
+  for (int i = 0; i < viewer::Renderer::kMaxDirectLights + 3; ++i) {
+    Light l;
+    l.name = "light " + std::to_string(i);
+    l.position = {0.1f * float(i) - 0.5f, 1.0f, 0.0f};
+    l.color = glm::vec3(float((i * 7) % 11 + 1));  // all different
+    lights.push_back(l);
+  }
+  std::vector<float> brightness;
+  for (const Light& l : lights) brightness.push_back(l.color.x);
+  std::sort(brightness.begin(), brightness.end());
+  const float cut = brightness[3];  // the 3 dimmest are left out
+
+  viewer::HeadlessContext context;
+  viewer::Renderer renderer;
+  const GridSpec grid = fit_grid(scene.bounds(), 8);
+  renderer.set_scene(scene, grid, std::vector<std::uint8_t>(grid.cell_count(), 0));
+  testing::internal::CaptureStderr();
+  renderer.set_lights(lights);
+  renderer.set_lights(lights);
+  const std::string warnings = testing::internal::GetCapturedStderr();
+  const std::vector<Light>& kept = renderer.direct_lights();
+  ASSERT_EQ(kept.size(), std::size_t(viewer::Renderer::kMaxDirectLights));
+  std::size_t next = 0;
+  for (const Light& l : lights) {
+    if (l.color.x < cut) continue;
+    ASSERT_LT(next, kept.size());
+    EXPECT_EQ(kept[next++].name, l.name);
+  }
+  EXPECT_NE(warnings.find("11 lights"), std::string::npos) << warnings;
+  EXPECT_EQ(warnings.find("warning"), warnings.rfind("warning")) << "once: " << warnings;
+}
+
 /// The host-copy path puts into the RGBA16F texture exactly what the kernel wrote: bit for bit with half
 /// storage, and rounded to half (as the texture stores it) with float storage.
 TEST(Render, HostCopyUploadsExactlyWhatTheKernelWrote) {
@@ -304,11 +625,15 @@ TEST(Render, HostCopyUploadsExactlyWhatTheKernelWrote) {
   viewer::HeadlessContext context;
   viewer::Renderer renderer;
   renderer.set_scene(scene, grid, solid);
+  // The point light that stood in for the box's emissive quad (builtin.cpp): any held light will do here.
+  Light light;
+  light.position = {278.0f, 540.0f, 279.5f};
+  light.color = {18.387f, 10.9873f, 2.75357f};
   for (const Storage storage : {Storage::Half, Storage::Float}) {
     SimulationParams params;
     params.storage = storage;
     Simulation simulation(test::all_devices().front(), grid, solid, params);
-    simulation.set_lights(scene.lights);
+    simulation.set_lights({light});
     simulation.reset();
     simulation.step(37);
     const viewer::UploadTimings timings = viewer::HostCopyUpload().upload(simulation, renderer);

@@ -291,6 +291,44 @@ std::vector<HostileCase> write_hostile_scenes(const fs::path& root) {
   cases.push_back({"negative_light.gltf", {"lights[0].intensity: must be finite and non-negative"}});
   scene("big_color.gltf", with_light(triangle_json(), {{"type", "point"}, {"color", {1e39, 1, 1}}}));
   cases.push_back({"big_color.gltf", {"lights[0]"}});
+  scene("spherical_light.gltf", with_light(triangle_json(), {{"type", "spherical"}}));
+  cases.push_back({"spherical_light.gltf", {"lights[0].type: \"spherical\" is not a light type irvol knows"}});
+  scene("no_range.gltf", with_light(triangle_json(), {{"type", "point"}, {"range", 0}}));
+  cases.push_back({"no_range.gltf", {"lights[0].range: must be positive and finite"}});
+  scene("closed_cone.gltf",
+        with_light(triangle_json(), {{"type", "spot"}, {"spot", {{"innerConeAngle", 0.5}, {"outerConeAngle", 0.5}}}}));
+  cases.push_back({"closed_cone.gltf", {"lights[0].spot.outerConeAngle: is 0.5; it must be greater than"}});
+  scene("wide_cone.gltf", with_light(triangle_json(), {{"type", "spot"}, {"spot", {{"outerConeAngle", 2}}}}));
+  cases.push_back({"wide_cone.gltf", {"lights[0].spot.outerConeAngle", "at most pi/2"}});
+  scene("inner_cone.gltf", with_light(triangle_json(), {{"type", "spot"}, {"spot", {{"innerConeAngle", -0.1}}}}));
+  cases.push_back({"inner_cone.gltf", {"lights[0].spot.innerConeAngle: must be finite and at least 0"}});
+  g = with_light(triangle_json(), {{"type", "spot"}, {"spot", json::object()}});
+  g["nodes"][1]["scale"] = {1, 1, 0};
+  scene("flat_spot.gltf", g);
+  cases.push_back({"flat_spot.gltf", {"nodes[1]: the transform collapses the -Z axis, the spot light's direction"}});
+  scene("far_range.gltf", with_light(triangle_json(), {{"type", "point"}, {"range", "far"}}));
+  cases.push_back({"far_range.gltf", {"lights[0].range: must be a number"}});
+  g = triangle_json();
+  g["materials"] = json::array({{{"emissiveFactor", {-1, 0, 0}}}});
+  g["meshes"][0]["primitives"][0]["material"] = 0;
+  scene("negative_emission.gltf", g);
+  cases.push_back(
+      {"negative_emission.gltf", {"materials[0].emissiveFactor: must be three finite numbers from 0 to 1"}});
+  g["materials"] = json::array({{{"emissiveFactor", {1, 1, 1}},
+                                 {"extensions", {{"KHR_materials_emissive_strength", {{"emissiveStrength", -5}}}}}}});
+  scene("negative_strength.gltf", g);
+  cases.push_back({"negative_strength.gltf",
+                   {"materials[0].extensions.KHR_materials_emissive_strength.emissiveStrength: must be finite and "
+                    "non-negative"}});
+  g["materials"][0]["emissiveFactor"] = {0, 2, 0};
+  scene("bright_factor.gltf", g);
+  cases.push_back({"bright_factor.gltf", {"materials[0].emissiveFactor: must be three finite numbers from 0 to 1"}});
+  g["materials"] =
+      json::array({{{"emissiveFactor", {1, 1, 1}},
+                    {"extensions", {{"KHR_materials_emissive_strength", {{"emissiveStrength", 1e300}}}}}}});
+  scene("hot_emission.gltf", g);
+  cases.push_back(
+      {"hot_emission.gltf", {"materials[0]: emissiveFactor x emissiveStrength overflows single precision"}});
 
   // Geometry that is not there.
   write(scene_dir / "degenerate.bin", triangle_bin({0, 0, 0, 1, 1, 1, 2, 2, 2}));
@@ -391,6 +429,13 @@ TEST(HostileInput, ImpossibleRequestsAreRefusedBeforeAnyWork) {
       {"--light 0,0,0,1e39,1,1" + to, {"--light '0,0,0,1e39,1,1': value out of float range"}},
       {"--light 0,0,0,nan,1,1" + to, {"--light '0,0,0,nan,1,1': 'nan' is not a finite number"}},
       {"--light 0,0,0,1,1" + to, {"--light '0,0,0,1,1': expected x,y,z,r,g,b"}},
+      {"--light spot:0,0,0,0,0,0,1,1,1,10,20" + to,
+       {"--light 'spot:0,0,0,0,0,0,1,1,1,10,20': the direction must not be zero"}},
+      {"--light spot:0,0,0,0,-1,0,1,1,1,30,20" + to,
+       {"--light 'spot:0,0,0,0,-1,0,1,1,1,30,20': cone angles must satisfy 0 <= inner < outer <= 90"}},
+      {"--light directional:0,-1,0,1,1,-1" + to, {"colour must not be negative"}},
+      {"--light cone:0,0,0,1,1,1" + to, {"--light 'cone:0,0,0,1,1,1': unknown light type 'cone'"}},
+      {"--light 0,0,0,1,1,1,range=-1" + to, {"range=-1 must be positive"}},
       {"--converge -1e-3" + to, {"--converge"}},
       {"--no-such-option" + to, {"--no-such-option"}},
       {"--out " + (root.path() / "plainfile" / "sub").string(), {(root.path() / "plainfile").string()}},
@@ -455,7 +500,7 @@ TEST(HostileInput, KernelBuildFailureShowsTheLogAndLeavesOutputIntact) {
 
 Scene scaled(Scene scene, float s) {
   for (glm::vec3& p : scene.positions) p *= s;
-  for (PointLight& l : scene.lights) l.position *= s;
+  for (Light& l : scene.lights) l.position *= s;
   return scene;
 }
 
@@ -537,7 +582,7 @@ TEST_P(LongRun, TenThousandUpdatesOfHdrLightStayFiniteAndInRangeWithoutGrowingMe
     const Scene scene = builtin_scene("corridor");
     const GridSpec grid = fit_grid(scene.bounds(), 20);
     const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
-    std::vector<PointLight> lights = scene.lights;
+    std::vector<Light> lights = scene.lights;
     lights[0].color = glm::vec3(1e6f, 1e6f, 1e6f);
     lights[1].color = glm::vec3(1e6f, 0.0f, 1e-3f);
     lights[2].color = glm::vec3(3e5f, 7e4f, 1.0f);

@@ -159,8 +159,8 @@ std::vector<glm::vec3> corners(const irvol::Scene& scene, std::size_t t) {
 // The validator corpus
 
 /// JSON pointers of what irvol reads from a glTF document, found independently of the loader: the default
-/// scene's node trees, their meshes' triangle primitives (POSITION, indices, material base colour), the
-/// accessors, bufferViews and buffers behind those, and the point lights the nodes use.
+/// scene's node trees, their meshes' triangle primitives (POSITION, indices, material base colour, emission and
+/// doubleSided), the accessors, bufferViews and buffers behind those, and the lights the nodes use.
 struct ReadPointers {
   std::set<std::string> exact;        ///< objects whose own-level errors matter ("/nodes/3")
   std::set<std::string> subtree;      ///< properties read with everything below them ("/accessors/2")
@@ -252,7 +252,11 @@ ReadPointers pointers_read_by_irvol(const json& gltf, bool is_glb) {
         add_accessor(indices);
         read.triangles += (indices ? accessor_count(gltf, indices) : accessor_count(gltf, position)) / 3;
         if (const json* material = member(primitive, "material"); material && material->is_number_integer()) {
-          read.subtree.insert("/materials/" + material->dump() + "/pbrMetallicRoughness/baseColorFactor");
+          const std::string at_material = "/materials/" + material->dump();
+          for (const char* property : {"/pbrMetallicRoughness/baseColorFactor", "/emissiveFactor", "/doubleSided",
+                                       "/extensions/KHR_materials_emissive_strength"}) {
+            read.subtree.insert(at_material + property);
+          }
         }
       }
     }
@@ -261,11 +265,8 @@ ReadPointers pointers_read_by_irvol(const json& gltf, bool is_glb) {
     const json* light_index = reference ? member(*reference, "light") : nullptr;
     const json* root_extensions = member(gltf, "extensions");
     const json* lights_ext = root_extensions ? member(*root_extensions, "KHR_lights_punctual") : nullptr;
-    if (const json* light = lights_ext ? element(*lights_ext, "lights", light_index) : nullptr) {
-      const json* type = member(*light, "type");
-      if (type && *type == "point") {
-        read.subtree.insert("/extensions/KHR_lights_punctual/lights/" + light_index->dump());
-      }
+    if (lights_ext && element(*lights_ext, "lights", light_index)) {
+      read.subtree.insert("/extensions/KHR_lights_punctual/lights/" + light_index->dump());
     }
     if (const json* children = member(*node, "children"); children && children->is_array()) {
       for (const json& child : *children) {
@@ -619,6 +620,11 @@ TEST(GltfCornellBox, LoadsWithExactTrianglesBoundsAndMaterials) {
     if (material.name == "cbox.Material.002") expect_vec3_eq(material.base_color, {0.4f, 0.4f, 0.4f});
   }
   EXPECT_EQ(scene.materials.size(), 5u) << "every primitive has a material, so no default one is needed";
+  for (const irvol::Material& material : scene.materials) {
+    EXPECT_TRUE(material.double_sided) << material.name;
+    // emissiveFactor 1 times KHR_materials_emissive_strength 100; nothing else emits.
+    expect_vec3_eq(material.emission, glm::vec3(material.name == "Emitter_Light_temp" ? 100.0f : 0.0f));
+  }
 }
 
 // ---------------------------------------------------------------------------------------------------------------
@@ -951,33 +957,240 @@ TEST(GltfFiles, PointLightTakesNodePositionAndColourTimesIntensity) {
   gltf["nodes"][0]["translation"] = {10, 0, 0};
   gltf["scenes"][0]["nodes"] = {0, 1, 2};
   const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
-  // Depth-first order: node 0's child (node 3, light 2) comes before node 1 (light 0).
-  ASSERT_EQ(scene.lights.size(), 2u);
+  // Depth-first order: node 0's child (node 3, light 2) comes before node 1 (light 0), then node 2 (light 1).
+  ASSERT_EQ(scene.lights.size(), 3u);
+  EXPECT_EQ(scene.lights[0].type, irvol::LightType::Point);
   expect_vec3_eq(scene.lights[0].position, {10, 0, -1});  // node 3 is translated from node 0
   expect_vec3_eq(scene.lights[0].color, {1, 1, 1});       // defaults: white, intensity 1
+  EXPECT_EQ(scene.lights[0].range, 0.0f);                 // absent: unlimited
   EXPECT_EQ(scene.lights[1].name, "bulb");
   expect_vec3_eq(scene.lights[1].position, {1, 2, 3});
   expect_vec3_eq(scene.lights[1].color, {2, 4, 1});
-  ASSERT_EQ(scene.warnings.size(), 1u);
-  EXPECT_TRUE(contains(scene.warnings[0], "nodes[2]")) << scene.warnings[0];
-  EXPECT_TRUE(contains(scene.warnings[0], "spot")) << scene.warnings[0];
+  // A spot with the spec's defaults: cone 0 to pi/4, along the node's -Z.
+  EXPECT_EQ(scene.lights[2].type, irvol::LightType::Spot);
+  EXPECT_FLOAT_EQ(scene.lights[2].inner_cone, 0.0f);
+  EXPECT_FLOAT_EQ(scene.lights[2].outer_cone, 0.78539816f);
+  expect_vec3_eq(scene.lights[2].direction, {0, 0, -1});
+  EXPECT_TRUE(scene.warnings.empty()) << scene.warnings.front();
+}
+
+TEST(GltfFiles, SpotAndDirectionalLightsShineAlongTheNodesMinusZWithConeAndRange) {
+  TempDir dir;
+  json gltf = with_lights(
+      triangle_json(), json::array({{{"type", "spot"},
+                                     {"color", {1, 0.5, 0.25}},
+                                     {"intensity", 8},
+                                     {"range", 10},
+                                     {"spot", {{"innerConeAngle", 0.2}, {"outerConeAngle", 1.0}}}},
+                                    {{"type", "directional"}, {"intensity", 3}, {"range", 5}},
+                                    // pi/2 as an exporter writes it in single precision, a little above pi/2 in double
+                                    {{"type", "spot"}, {"spot", {{"outerConeAngle", 1.5707963705062866}}}}}));
+  // A quarter turn about +x takes -Z to +Y; a non-uniform scale changes the axis's length, not its direction.
+  gltf["nodes"].push_back({{"translation", {0.5, 0.5, 2}},
+                           {"rotation", {0.7071067811865476, 0, 0, 0.7071067811865476}},
+                           {"scale", {1, 1, 3}},
+                           {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
+  gltf["nodes"].push_back({{"matrix", {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 2, 0, 7, 7, 7, 1}},
+                           {"extensions", {{"KHR_lights_punctual", {{"light", 1}}}}}});
+  gltf["nodes"].push_back({{"extensions", {{"KHR_lights_punctual", {{"light", 2}}}}}});
+  gltf["scenes"][0]["nodes"] = {0, 1, 2, 3};
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  ASSERT_EQ(scene.lights.size(), 3u);
+  const irvol::Light& spot = scene.lights[0];
+  EXPECT_EQ(spot.type, irvol::LightType::Spot);
+  expect_vec3_eq(spot.position, {0.5, 0.5, 2});
+  expect_vec3_eq(spot.direction, {0, 1, 0});
+  expect_vec3_eq(spot.color, {8, 4, 2});
+  EXPECT_FLOAT_EQ(spot.range, 10.0f);
+  EXPECT_FLOAT_EQ(spot.inner_cone, 0.2f);
+  EXPECT_FLOAT_EQ(spot.outer_cone, 1.0f);
+  const irvol::Light& sun = scene.lights[1];
+  EXPECT_EQ(sun.type, irvol::LightType::Directional);
+  expect_vec3_eq(sun.direction, {0, 0, -1});
+  expect_vec3_eq(sun.color, {3, 3, 3});
+  EXPECT_EQ(sun.range, 0.0f) << "a directional light has no range";
+  EXPECT_FLOAT_EQ(scene.lights[2].outer_cone, 1.5707963f);
 }
 
 TEST(GltfFiles, BadLightsAreRefused) {
   TempDir dir;
-  for (const json& light :
-       {json{{"type", "point"}, {"intensity", -1.0}}, json{{"type", "point"}, {"color", {1, -0.5, 1}}},
-        json{{"type", "point"}, {"color", {1, 1}}}, json{{"type", "point"}, {"intensity", 1e300}}}) {
+  const std::vector<std::pair<json, std::string>> cases = {
+      {{{"type", "point"}, {"intensity", -1.0}}, "lights[0].intensity"},
+      {{{"type", "point"}, {"intensity", "bright"}}, "lights[0].intensity: must be a number"},
+      {{{"type", "point"}, {"color", {1, -0.5, 1}}}, "lights[0].color"},
+      {{{"type", "point"}, {"color", {1, 1}}}, "lights[0].color"},
+      {{{"type", "point"}, {"intensity", 1e300}}, "lights[0]: colour x intensity overflows"},
+      {{{"type", "spherical"}}, "lights[0].type: \"spherical\" is not a light type"},
+      {{{"type", "point"}, {"range", 0}}, "lights[0].range: must be positive"},
+      {{{"type", "spot"}, {"range", -2}, {"spot", json::object()}}, "lights[0].range"},
+      {{{"type", "point"}, {"range", "far"}}, "lights[0].range: must be a number"},
+      {{{"type", "point"}, {"range", 1e300}}, "lights[0].range"},
+      {{{"type", "spot"}, {"spot", {{"innerConeAngle", 0.5}, {"outerConeAngle", 0.5}}}},
+       "lights[0].spot.outerConeAngle: is 0.5; it must be greater than innerConeAngle (0.5)"},
+      {{{"type", "spot"}, {"spot", {{"innerConeAngle", 0.9}}}}, "lights[0].spot.outerConeAngle"},
+      {{{"type", "spot"}, {"spot", {{"outerConeAngle", 1.6}}}}, "lights[0].spot.outerConeAngle"},
+      {{{"type", "spot"}, {"spot", {{"innerConeAngle", -0.1}}}}, "lights[0].spot.innerConeAngle"},
+      {{{"type", "spot"}, {"spot", {{"outerConeAngle", "wide"}}}}, "lights[0].spot.outerConeAngle: must be a number"},
+  };
+  for (const auto& [light, expected] : cases) {
     json gltf = with_lights(triangle_json(), json::array({light}));
     gltf["nodes"][0]["extensions"]["KHR_lights_punctual"]["light"] = 0;
-    const std::string error = load_error(write_triangle_scene(dir, gltf));
-    EXPECT_TRUE(contains(error, "extensions.KHR_lights_punctual.lights[0]")) << light << ": " << error;
+    const fs::path file = write_triangle_scene(dir, gltf);
+    const std::string error = load_error(file);
+    EXPECT_TRUE(contains(error, file.string() + ": extensions.KHR_lights_punctual." + expected))
+        << light << ": " << error;
   }
-  json gltf = with_lights(triangle_json(), json::array({{{"type", "point"}}}));
+  // JSON has no NaN; a number beyond double's range, the nearest a file gets to an infinite one, is refused
+  // (today by the JSON parser already, "number overflow").
+  json gltf = with_lights(triangle_json(), json::array({{{"type", "point"}, {"range", 12345}}}));
+  gltf["nodes"][0]["extensions"]["KHR_lights_punctual"]["light"] = 0;
+  std::string text = gltf.dump();
+  text.replace(text.find("12345"), 5, "1e400");
+  dir.write("tri.bin", triangle_bin());
+  const std::string huge = load_error(dir.write("huge.gltf", text));
+  EXPECT_TRUE(contains(huge, "huge.gltf: ")) << huge;
+
+  gltf = with_lights(triangle_json(), json::array({{{"type", "point"}}}));
   gltf["nodes"][0]["extensions"]["KHR_lights_punctual"]["light"] = 1;
   EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "nodes[0].extensions.KHR_lights_punctual.light"));
   gltf["nodes"][0]["extensions"]["KHR_lights_punctual"] = json::object();
   EXPECT_TRUE(contains(load_error(write_triangle_scene(dir, gltf)), "nodes[0].extensions.KHR_lights_punctual"));
+
+  // A transform that collapses -Z leaves a spot or directional light without a direction; a point needs none.
+  for (const char* type : {"spot", "directional"}) {
+    json light = {{"type", type}};
+    if (std::string(type) == "spot") light["spot"] = json::object();
+    gltf = with_lights(triangle_json(), json::array({light}));
+    gltf["nodes"].push_back({{"scale", {1, 1, 0}}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
+    gltf["scenes"][0]["nodes"].push_back(1);
+    const std::string error = load_error(write_triangle_scene(dir, gltf));
+    EXPECT_TRUE(contains(error, "nodes[1]: the transform collapses the -Z axis")) << error;
+  }
+  gltf = with_lights(triangle_json(), json::array({{{"type", "point"}}}));
+  gltf["nodes"].push_back({{"scale", {1, 1, 0}}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
+  gltf["scenes"][0]["nodes"].push_back(1);
+  EXPECT_EQ(irvol::load_gltf(write_triangle_scene(dir, gltf)).lights.size(), 1u);
+}
+
+TEST(GltfFiles, SceneWhoseLightsFaceOnlyBackFacesIsWarnedAbout) {
+  TempDir dir;
+  // The triangle's counter-clockwise side faces +z.
+  auto warnings_with = [&](const json& light, const json& translation, bool double_sided) {
+    json gltf = with_lights(triangle_json(), json::array({light}));
+    gltf["nodes"].push_back({{"translation", translation}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
+    gltf["scenes"][0]["nodes"].push_back(1);
+    if (double_sided) {
+      gltf["materials"] = json::array({{{"doubleSided", true}}});
+      gltf["meshes"][0]["primitives"][0]["material"] = 0;
+    }
+    return irvol::load_gltf(write_triangle_scene(dir, gltf)).warnings;
+  };
+  const json point = {{"type", "point"}};
+  const std::vector<std::string> behind = warnings_with(point, {0.2, 0.2, -1}, false);
+  ASSERT_EQ(behind.size(), 1u);
+  EXPECT_EQ(behind[0],
+            "no surface faces any light: every triangle's front (counter-clockwise) side faces away from the one "
+            "light; the model may be wound the other way (set doubleSided, or flip the winding)");
+  EXPECT_TRUE(warnings_with(point, {0.2, 0.2, 1}, false).empty());
+  EXPECT_TRUE(warnings_with(point, {0.2, 0.2, -1}, true).empty()) << "a double-sided triangle faces both ways";
+  EXPECT_TRUE(warnings_with(point, {0.2, 0.2, 0}, false).size() == 1u) << "a light in the plane faces no side";
+  // A directional light at the node's default -Z shines down onto the +z side, wherever the node is.
+  EXPECT_TRUE(warnings_with({{"type", "directional"}}, {0, 0, -5}, false).empty());
+  // A quarter turn about +x points -Z along +y: parallel to the triangle, facing nothing.
+  json sideways = with_lights(triangle_json(), json::array({{{"type", "directional"}}}));
+  sideways["nodes"].push_back({{"rotation", {0.7071067811865476, 0, 0, 0.7071067811865476}},
+                               {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
+  sideways["scenes"][0]["nodes"].push_back(1);
+  EXPECT_EQ(irvol::load_gltf(write_triangle_scene(dir, sideways)).warnings.size(), 1u);
+  // Turned over (half a turn about +x), it shines up onto the back: two lights, neither reaching the front.
+  json under = with_lights(triangle_json(), json::array({{{"type", "directional"}}, {{"type", "point"}}}));
+  under["nodes"].push_back({{"rotation", {1, 0, 0, 0}}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
+  under["nodes"].push_back({{"translation", {0, 0, -3}}, {"extensions", {{"KHR_lights_punctual", {{"light", 1}}}}}});
+  under["scenes"][0]["nodes"] = {0, 1, 2};
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, under));
+  ASSERT_EQ(scene.warnings.size(), 1u);
+  EXPECT_TRUE(contains(scene.warnings[0], "faces away from all 2 lights")) << scene.warnings[0];
+}
+
+TEST(GltfFiles, LightsFacingReportCountsEmissiveSurfacesAndSkipsScenesWithoutLights) {
+  irvol::Scene scene;
+  scene.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+  scene.indices = {0, 1, 2};
+  scene.triangle_material = {0};
+  scene.materials = {irvol::Material{}};
+  EXPECT_EQ(irvol::lights_facing_report(scene), "") << "no lights: nothing to face";
+  irvol::Light light;
+  light.position = {0, 0, -1};
+  scene.lights = {light};
+  EXPECT_NE(irvol::lights_facing_report(scene), "");
+  scene.materials[0].emission = glm::vec3(1.0f);
+  EXPECT_EQ(irvol::lights_facing_report(scene), "") << "an emissive surface faces its own light";
+  scene.materials[0].emission = glm::vec3(0.0f);
+  scene.positions = {{0, 0, 0}, {1, 0, 0}, {2, 0, 0}};
+  EXPECT_EQ(irvol::lights_facing_report(scene), "") << "zero-area triangles are check_has_surface's to report";
+}
+
+TEST(GltfFiles, MaterialsGiveEmissionAndDoubleSidedness) {
+  TempDir dir;
+  json gltf = triangle_json();
+  gltf["materials"] =
+      json::array({{{"name", "lamp"},
+                    {"emissiveFactor", {1, 0.5, 0}},
+                    {"doubleSided", true},
+                    {"extensions", {{"KHR_materials_emissive_strength", {{"emissiveStrength", 4}}}}}},
+                   {{"name", "glow"}, {"emissiveFactor", {0.25, 0.25, 0.25}}, {"emissiveTexture", {{"index", 0}}}},
+                   {{"name", "painted"}, {"emissiveTexture", {{"index", 0}}}}});
+  gltf["textures"] = json::array({{{"source", 0}}});
+  gltf["images"] = json::array({{{"uri", "not-an-image.png"}}});
+  gltf["meshes"][0]["primitives"][0]["material"] = 0;
+  gltf["meshes"][0]["primitives"].push_back({{"attributes", {{"POSITION", 0}}}, {"material", 1}});
+  gltf["meshes"][0]["primitives"].push_back({{"attributes", {{"POSITION", 0}}}, {"material", 2}});
+  gltf["meshes"][0]["primitives"].push_back({{"attributes", {{"POSITION", 0}}}});
+  const irvol::Scene scene = irvol::load_gltf(write_triangle_scene(dir, gltf));
+  ASSERT_EQ(scene.triangle_count(), 4u);
+  const irvol::Material& lamp = scene.materials.at(scene.triangle_material[0]);
+  expect_vec3_eq(lamp.emission, {4, 2, 0});
+  EXPECT_TRUE(lamp.double_sided);
+  const irvol::Material& glow = scene.materials.at(scene.triangle_material[1]);
+  expect_vec3_eq(glow.emission, {0.25, 0.25, 0.25});  // the texture is not decoded: the factor alone
+  EXPECT_FALSE(glow.double_sided);
+  expect_vec3_eq(scene.materials.at(scene.triangle_material[2]).emission, {0, 0, 0});  // the spec's default factor
+  const irvol::Material& plain = scene.materials.at(scene.triangle_material[3]);
+  expect_vec3_eq(plain.emission, {0, 0, 0});
+  EXPECT_FALSE(plain.double_sided);
+  std::vector<std::string> texture_warnings;  // besides tinygltf's about the image file it does not find
+  for (const std::string& w : scene.warnings) {
+    if (contains(w, "emissiveTexture")) texture_warnings.push_back(w);
+  }
+  ASSERT_EQ(texture_warnings.size(), 1u) << "one warning for every emissive texture";
+  EXPECT_TRUE(contains(texture_warnings[0], "materials[1].emissiveTexture: textures are not decoded"))
+      << texture_warnings[0];
+}
+
+TEST(GltfFiles, BadEmissionIsRefused) {
+  TempDir dir;
+  const std::vector<std::pair<json, std::string>> cases = {
+      {{{"emissiveFactor", {-0.1, 0, 0}}}, "materials[0].emissiveFactor: must be three finite numbers from 0 to 1"},
+      {{{"emissiveFactor", {0, 2, 0}}}, "materials[0].emissiveFactor"},
+      {{{"emissiveFactor", {1, 1}}}, "emissiveFactor"},  // tinygltf's own refusal
+      {{{"emissiveFactor", {1, 1, 1}},
+        {"extensions", {{"KHR_materials_emissive_strength", {{"emissiveStrength", -1}}}}}},
+       "materials[0].extensions.KHR_materials_emissive_strength.emissiveStrength: must be finite and non-negative"},
+      {{{"extensions", {{"KHR_materials_emissive_strength", {{"emissiveStrength", "very"}}}}}},
+       "materials[0].extensions.KHR_materials_emissive_strength.emissiveStrength: must be a number"},
+      {{{"emissiveFactor", {1, 1, 1}},
+        {"extensions", {{"KHR_materials_emissive_strength", {{"emissiveStrength", 1e300}}}}}},
+       "materials[0]: emissiveFactor x emissiveStrength overflows single precision"},
+  };
+  for (const auto& [material, expected] : cases) {
+    json gltf = triangle_json();
+    gltf["materials"] = json::array({material});
+    gltf["meshes"][0]["primitives"][0]["material"] = 0;
+    const fs::path file = write_triangle_scene(dir, gltf);
+    const std::string error = load_error(file);
+    EXPECT_TRUE(contains(error, expected)) << material << ": " << error;
+    EXPECT_TRUE(contains(error, file.string())) << error;
+  }
 }
 
 TEST(GltfFiles, NonTrianglePrimitiveIsSkippedWithWarning) {

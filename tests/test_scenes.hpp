@@ -32,20 +32,20 @@ inline std::vector<std::uint8_t> random_mask(const GridSpec& g, double p, unsign
 }
 
 /// A light at the centre of cell c (unit grid).
-inline PointLight light_at_cell(const glm::ivec3& c, const glm::vec3& color) {
-  PointLight l;
+inline Light light_at_cell(const glm::ivec3& c, const glm::vec3& color) {
+  Light l;
   l.position = glm::vec3(c) + glm::vec3(0.5f);
   l.color = color;
   return l;
 }
 
 /// Random lights: some anywhere (solid cells included), one at the border, two sharing a cell, one outside.
-inline std::vector<PointLight> random_lights(const GridSpec& g, unsigned seed) {
+inline std::vector<Light> random_lights(const GridSpec& g, unsigned seed) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  std::vector<PointLight> lights;
+  std::vector<Light> lights;
   for (int n = 0; n < 5; ++n) {
-    PointLight l;
+    Light l;
     l.position = glm::vec3(u(rng) * static_cast<float>(g.dims.x), u(rng) * static_cast<float>(g.dims.y),
                            u(rng) * static_cast<float>(g.dims.z));
     l.color = glm::vec3(u(rng) * 8.0f, u(rng) * 4.0f, u(rng) * 100.0f);
@@ -54,7 +54,7 @@ inline std::vector<PointLight> random_lights(const GridSpec& g, unsigned seed) {
   lights.push_back(light_at_cell({0, g.dims.y / 2, g.dims.z - 1}, {3.0f, 0.0f, 1.0f}));
   lights.push_back(light_at_cell({2, 2, 2}, {1.0f, 1.0f, 0.0f}));
   lights.push_back(light_at_cell({2, 2, 2}, {0.5f, 2.0f, 0.25f}));
-  PointLight outside;
+  Light outside;
   outside.position = glm::vec3(-3.0f, 1.0f, 1.0f);
   outside.color = glm::vec3(50.0f);
   lights.push_back(outside);
@@ -80,13 +80,13 @@ struct Lockstep {
   Simulation sim;
   ReferenceSimulation ref;
   Lockstep(Device& device, const GridSpec& grid, const std::vector<std::uint8_t>& mask, const SimulationParams& params,
-           const std::vector<PointLight>& lights)
+           const std::vector<Light>& lights)
       : sim(device, grid, mask, params), ref(grid, mask, params) {
     set_lights(lights);
     sim.reset();
     ref.reset();
   }
-  void set_lights(const std::vector<PointLight>& lights) {
+  void set_lights(const std::vector<Light>& lights) {
     sim.set_lights(lights);
     ref.set_lights(lights);
   }

@@ -80,12 +80,12 @@ TEST_P(Visibility, MovingLightsMatchReference) {
     Device& device = device_under_test();
     for (Storage storage : {Storage::Float, Storage::Half}) {
       const SimulationParams params = visibility_params(KernelKind::Final, 6, 0.98f, storage, 0.5f);
-      std::vector<PointLight> lights = test::random_lights(grid, 8);
+      std::vector<Light> lights = test::random_lights(grid, 8);
       test::Lockstep both(device, grid, mask, params, lights);
       Simulation& sim = both.sim;
       ReferenceSimulation& ref = both.ref;
       for (int move = 0; move < 6; ++move) {
-        for (PointLight& l : lights) l.position += glm::vec3(1.1f, 0.6f, -0.8f);
+        for (Light& l : lights) l.position += glm::vec3(1.1f, 0.6f, -0.8f);
         if (move == 3) lights.pop_back();  // a shorter light list leaves stale indices behind
         both.set_lights(lights);
         both.step(9);
@@ -98,7 +98,7 @@ TEST_P(Visibility, MovingLightsMatchReference) {
 TEST_P(Visibility, SeveralLightsInOneCellPickTheLowestIndex) {
   const GridSpec grid = test::unit_grid({8, 8, 8});
   std::vector<std::uint8_t> mask(grid.cell_count(), 0);
-  const std::vector<PointLight> lights = {test::light_at_cell({1, 1, 1}, {1, 0, 0}),
+  const std::vector<Light> lights = {test::light_at_cell({1, 1, 1}, {1, 0, 0}),
                                           test::light_at_cell({5, 5, 5}, {0, 1, 0}),
                                           test::light_at_cell({5, 5, 5}, {0, 0, 1})};
   {
@@ -120,7 +120,7 @@ TEST_P(Visibility, SeveralLightsInOneCellPickTheLowestIndex) {
 struct PlateScene {
   GridSpec grid = test::unit_grid({16, 17, 17});
   std::vector<std::uint8_t> mask;
-  std::vector<PointLight> lights = {test::light_at_cell({2, 8, 8}, {10, 10, 10})};
+  std::vector<Light> lights = {test::light_at_cell({2, 8, 8}, {10, 10, 10})};
   PlateScene() : mask(grid.cell_count(), 0) {
     for (int k = 4; k <= 12; ++k)
       for (int j = 4; j <= 12; ++j) mask[grid.index(5, j, k)] = 1;
@@ -195,7 +195,7 @@ TEST_P(Visibility, NearestLightsAndShadowsFollowAMovingLight) {
   PlateScene scene;
   const GridSpec& grid = scene.grid;
   const int bound = 2 * (grid.dims.x + grid.dims.y + grid.dims.z);
-  std::vector<PointLight> moved = {test::light_at_cell({13, 3, 9}, {10, 10, 10})};
+  std::vector<Light> moved = {test::light_at_cell({13, 3, 9}, {10, 10, 10})};
   {
     Device& device = device_under_test();
     const SimulationParams params = visibility_params(KernelKind::Final, 6, 0.98f, Storage::Float, 0.5f);
@@ -225,7 +225,7 @@ TEST_P(Visibility, HiddenNearestLightDarkensACellAFartherLightCouldSee) {
   std::vector<std::uint8_t> mask(grid.cell_count(), 0);
   for (int k = 1; k <= 7; ++k)
     for (int j = 1; j <= 7; ++j) mask[grid.index(8, j, k)] = 1;
-  const std::vector<PointLight> lights = {test::light_at_cell({6, 4, 4}, {5, 5, 5}),
+  const std::vector<Light> lights = {test::light_at_cell({6, 4, 4}, {5, 5, 5}),
                                           test::light_at_cell({19, 4, 4}, {5, 5, 5})};
   const std::size_t x = grid.index(11, 4, 4);  // 5 cells from light 0 (behind the plate), 8 from light 1 (clear)
   {

@@ -374,7 +374,8 @@ TEST(VoxelizeReference, CornellFloorIsSolidAndTheLightCellIsNot) {
     }
   }
   EXPECT_GT(floor_cells, 60 * 60);
-  const glm::ivec3 light_cell(glm::floor(grid.world_to_grid(scene.lights[0].position)));
+  // The old stand-in point light's place, 8.8 mm under the light quad, is open.
+  const glm::ivec3 light_cell(glm::floor(grid.world_to_grid({278.0f, 540.0f, 279.5f})));
   ASSERT_TRUE(grid.inside(light_cell.x, light_cell.y, light_cell.z));
   EXPECT_EQ(mask[grid.index(light_cell.x, light_cell.y, light_cell.z)], 0);
   // The box is open towards -z, so its air reaches the border and the flood fill leaves it alone; the blocks
@@ -443,7 +444,7 @@ TEST(VoxelizeReference, CorridorLightsShareOneAirSpaceButNoStraightLine) {
   const GridSpec grid = fit_grid(scene.bounds(), 64, 1);
   const Mask mask = voxelize_reference(scene, grid);
   std::vector<glm::ivec3> cells;
-  for (const PointLight& light : scene.lights) {
+  for (const Light& light : scene.lights) {
     const glm::ivec3 c(glm::floor(grid.world_to_grid(light.position)));
     ASSERT_TRUE(grid.inside(c.x, c.y, c.z)) << light.name;
     EXPECT_EQ(mask[grid.index(c.x, c.y, c.z)], 0) << light.name;

@@ -4,6 +4,8 @@
 #include <array>
 #include <cmath>
 #include <cstring>
+#include <iostream>
+#include <numeric>
 
 #include <glm/geometric.hpp>
 #include <glm/gtc/matrix_transform.hpp>
@@ -45,6 +47,7 @@ constexpr GLuint kSolidUnit = 1;
 constexpr GLuint kFirstShadowUnit = 2;
 constexpr GLuint kRadianceUnit = 10;
 constexpr GLuint kVisibilityUnit = 11;
+constexpr GLuint kOrthoShadowUnit = 12;  // under GL 3.3's 16 units, with the 8 cube maps
 
 /// A unit cube (-1..1) as 36 vertices of position and face normal.
 std::vector<float> unit_cube() {
@@ -87,8 +90,138 @@ void check_framebuffer(const char* what) {
 }
 
 float luminance(float r, float g, float b) { return 0.2126f * r + 0.7152f * g + 0.0722f * b; }
+float luminance(const glm::vec3& c) { return luminance(c.x, c.y, c.z); }
+
+bool is_positional(const Light& light) { return light.type != LightType::Directional; }
+
+/// Which lights to keep past the limit: the luminance of what each delivers at the scene's scale (a positional
+/// light's intensity over the scene's radius squared, a directional light's irradiance), cones and shadows left
+/// out.
+float brightness(const Light& light, float scene_radius) {
+  const float y = luminance(light.color);
+  return is_positional(light) ? y / (scene_radius * scene_radius) : y;
+}
+
+/// The shadow maps depend on these only (a change of colour or cone keeps them).
+bool same_shadow_caster(const Light& a, const Light& b) {
+  return a.type == b.type && (is_positional(a) ? a.position == b.position : a.direction == b.direction);
+}
+
+/// A directional light's orthographic projection, fitted to `bounds` across and along `direction`.
+glm::mat4 fitted_orthographic(const glm::vec3& direction, const Bounds& bounds) {
+  const glm::vec3 centre = 0.5f * (bounds.lo + bounds.hi);
+  const float radius = std::max(0.5f * glm::length(bounds.extent()), 1e-6f);
+  const glm::vec3 up = std::fabs(direction.y) < 0.99f ? glm::vec3(0, 1, 0) : glm::vec3(1, 0, 0);
+  const glm::mat4 view = glm::lookAt(centre - direction * (2.0f * radius), centre, up);
+  glm::vec3 lo(1e30f), hi(-1e30f);
+  for (int corner = 0; corner < 8; ++corner) {
+    const glm::vec3 p((corner & 1) ? bounds.hi.x : bounds.lo.x, (corner & 2) ? bounds.hi.y : bounds.lo.y,
+                      (corner & 4) ? bounds.hi.z : bounds.lo.z);
+    const glm::vec3 v = glm::vec3(view * glm::vec4(p, 1.0f));
+    lo = glm::min(lo, v);
+    hi = glm::max(hi, v);
+  }
+  // A margin, so that surfaces on the bounds are inside the map and its depth range.
+  const float pad = 0.01f * radius;
+  return glm::ortho(lo.x - pad, hi.x + pad, lo.y - pad, hi.y + pad, -hi.z - pad, -lo.z + pad) * view;
+}
 
 }  // namespace
+
+std::vector<Light> emitter_proxies(const Scene& scene) {
+  const Bounds bounds = scene.bounds();
+  const float diagonal = glm::length(bounds.extent());
+  if (!(diagonal > 0.0f) || !std::isfinite(diagonal)) return {};
+  struct Group {
+    std::uint32_t material = 0;
+    glm::vec3 normal{0.0f}, u{0.0f}, v{0.0f};
+    float offset = 0.0f;  // dot(normal, p) of the plane
+    glm::vec2 lo{1e30f}, hi{-1e30f};
+    std::vector<std::size_t> triangles;
+  };
+  std::vector<Group> groups;
+  const auto corner = [&scene](std::size_t t, int c) { return scene.positions[scene.indices[3 * t + std::size_t(c)]]; };
+  for (std::size_t t = 0; t < scene.triangle_count(); ++t) {
+    const std::uint32_t m = scene.triangle_material[t];
+    if (m >= scene.materials.size()) continue;
+    const glm::vec3& e = scene.materials[m].emission;
+    if (!(e.x > 0.0f || e.y > 0.0f || e.z > 0.0f)) continue;
+    const glm::vec3 a = corner(t, 0), b = corner(t, 1), c = corner(t, 2);
+    const glm::vec3 cross = glm::cross(b - a, c - a);
+    const float twice_area = glm::length(cross);
+    if (!(twice_area > 0.0f) || !std::isfinite(twice_area)) continue;
+    const glm::vec3 n = cross / twice_area;
+    Group* group = nullptr;
+    for (Group& g : groups) {
+      if (g.material == m && glm::dot(g.normal, n) > 0.9999f &&
+          std::fabs(glm::dot(g.normal, a) - g.offset) <= 1e-4f * diagonal) {
+        group = &g;
+        break;
+      }
+    }
+    if (group == nullptr) {
+      Group g;
+      g.material = m;
+      g.normal = n;
+      g.offset = glm::dot(n, a);
+      g.u = glm::normalize(b - a);
+      g.v = glm::cross(n, g.u);
+      groups.push_back(g);
+      group = &groups.back();
+    }
+    for (const glm::vec3& p : {a, b, c}) {
+      const glm::vec2 uv(glm::dot(p, group->u), glm::dot(p, group->v));
+      group->lo = glm::min(group->lo, uv);
+      group->hi = glm::max(group->hi, uv);
+    }
+    group->triangles.push_back(t);
+  }
+
+  std::vector<Light> proxies;
+  for (const Group& g : groups) {
+    const glm::vec2 size = g.hi - g.lo;
+    const int split = std::max(size.x, size.y) > 0.1f * diagonal ? 2 : 1;
+    std::array<double, 4> area{};
+    std::array<glm::dvec3, 4> moment{};
+    for (const std::size_t t : g.triangles) {
+      const glm::vec3 a = corner(t, 0), b = corner(t, 1), c = corner(t, 2);
+      // Cut into n x n similar pieces (as emitter_lights does) fine enough to share the area out by quarter.
+      const float longest = std::max({glm::length(b - a), glm::length(c - b), glm::length(a - c)});
+      const int n = split == 1 ? 1 : std::clamp(int(std::ceil(longest / (std::max(size.x, size.y) / 16.0f))), 1, 16);
+      const float piece = 0.5f * glm::length(glm::cross(b - a, c - a)) / float(n * n);
+      const glm::vec3 du = (b - a) / float(n), dv = (c - a) / float(n);
+      const auto add = [&](const glm::vec3& centroid) {
+        const glm::vec2 uv(glm::dot(centroid, g.u), glm::dot(centroid, g.v));
+        const glm::vec2 f = (uv - g.lo) / glm::max(size, glm::vec2(1e-30f)) * float(split);
+        const int q = std::clamp(int(f.x), 0, split - 1) + split * std::clamp(int(f.y), 0, split - 1);
+        area[std::size_t(q)] += double(piece);
+        moment[std::size_t(q)] += glm::dvec3(centroid) * double(piece);
+      };
+      for (int i = 0; i < n; ++i) {
+        for (int j = 0; i + j < n; ++j) {
+          add(a + du * (float(i) + 1.0f / 3.0f) + dv * (float(j) + 1.0f / 3.0f));
+          if (i + j + 1 < n) add(a + du * (float(i) + 2.0f / 3.0f) + dv * (float(j) + 2.0f / 3.0f));
+        }
+      }
+    }
+    const Material& material = scene.materials[g.material];
+    for (std::size_t q = 0; q < 4; ++q) {
+      if (!(area[q] > 0.0)) continue;
+      const glm::vec3 centroid(moment[q] / area[q]);
+      for (const float side : {1.0f, -1.0f}) {
+        if (side < 0.0f && !material.double_sided) break;
+        Light l;
+        l.name = material.name + " emitter";
+        l.type = LightType::Emitter;
+        l.direction = side * g.normal;
+        l.position = centroid + l.direction * (0.002f * diagonal);
+        l.color = material.emission * float(area[q]);
+        proxies.push_back(l);
+      }
+    }
+  }
+  return proxies;
+}
 
 struct Renderer::State {
   Program scene_program, shadow_program, tonemap_program, cubes_program, slice_program;
@@ -102,7 +235,12 @@ struct Renderer::State {
   GLsizei solid_count = 0, light_marker_count = 0;
 
   Texture light_texture, solid_texture, visibility_texture;
-  std::array<Texture, kMaxDirectLights> shadow_maps;
+  std::array<Texture, kMaxDirectLights> shadow_maps;  // cube maps of the positional lights, by slot
+  Texture ortho_maps;                                 // a 2D array: the directional lights' maps, one layer each
+  int ortho_layers = 0, ortho_size = 0;
+  std::array<glm::mat4, kMaxDirectLights> ortho_matrices{};  // by slot
+  std::array<int, kMaxDirectLights> ortho_layer{};           // by slot
+  float ortho_texel = 0.0f;
   Framebuffer shadow_framebuffer;
   int shadow_size = 0;
   bool shadows_dirty = true;
@@ -116,7 +254,11 @@ struct Renderer::State {
   glm::mat4 world_to_grid{1.0f};
   glm::vec3 scene_centre{0.0f};
   float scene_radius = 1.0f;
-  std::vector<PointLight> lights;
+  Bounds scene_bounds;
+  std::vector<Light> punctual;  // set_lights()
+  std::vector<Light> emitters;  // emitter_proxies() of the scene
+  std::vector<Light> lights;    // what the direct term draws: both, at most kMaxDirectLights
+  bool warned_light_limit = false;
   float max_luminance = 0.0f;
   bool has_scene = false;
 
@@ -173,10 +315,54 @@ struct Renderer::State {
 
   float shadow_far() const {
     float far = 0.0f;
-    for (std::size_t i = 0; i < lights.size() && i < kMaxDirectLights; ++i) {
-      far = std::max(far, glm::length(lights[i].position - scene_centre) + scene_radius);
+    for (const Light& light : lights) {
+      if (is_positional(light)) far = std::max(far, glm::length(light.position - scene_centre) + scene_radius);
     }
     return std::max(far, 1e-6f) * 1.01f;
+  }
+
+  /// The direct term's lights from `punctual` and `emitters`, and the markers.
+  void select_lights() {
+    std::vector<Light> all = punctual;
+    all.insert(all.end(), emitters.begin(), emitters.end());
+    if (all.size() > std::size_t(kMaxDirectLights)) {
+      if (!warned_light_limit) {
+        std::cerr << "irvol: warning: renderer: " << all.size() << " lights (" << punctual.size() << " and "
+                  << emitters.size() << " emitter proxies), more than the direct term's " << kMaxDirectLights
+                  << ": it draws the " << kMaxDirectLights << " brightest" << std::endl;
+        warned_light_limit = true;
+      }
+      std::vector<std::size_t> order(all.size());
+      std::iota(order.begin(), order.end(), std::size_t(0));
+      std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+        return brightness(all[a], scene_radius) > brightness(all[b], scene_radius);
+      });
+      order.resize(kMaxDirectLights);
+      std::sort(order.begin(), order.end());  // the lights' own order among those kept
+      std::vector<Light> kept;
+      for (std::size_t i : order) kept.push_back(all[i]);
+      all = std::move(kept);
+    }
+    bool moved = all.size() != lights.size();
+    for (std::size_t i = 0; !moved && i < all.size(); ++i) moved = !same_shadow_caster(all[i], lights[i]);
+    lights = std::move(all);
+    if (moved) shadows_dirty = true;
+
+    // Markers at the lights; a directional light's outside the scene, up its light.
+    std::vector<float> markers;
+    const float half = 0.01f * scene_radius;
+    for (const Light& light : lights) {
+      const float peak = std::max({light.color.x, light.color.y, light.color.z, 1e-6f});
+      const glm::vec3 c = light.color / peak;
+      const glm::vec3 p =
+          is_positional(light) ? light.position : scene_centre - light.direction * (1.2f * scene_radius);
+      markers.insert(markers.end(), {p.x, p.y, p.z, half, c.x, c.y, c.z});
+    }
+    light_marker_count = static_cast<GLsizei>(markers.size() / 7);
+    glBindBuffer(GL_ARRAY_BUFFER, light_instances.get());
+    glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(std::max<std::size_t>(markers.size(), 1) * sizeof(float)),
+                 markers.empty() ? nullptr : markers.data(), GL_DYNAMIC_DRAW);
+    glBindBuffer(GL_ARRAY_BUFFER, 0);
   }
 
   void render_shadow_maps(int size) {
@@ -184,7 +370,7 @@ struct Renderer::State {
       for (Texture& t : shadow_maps) t.reset();
       shadow_size = size;
     }
-    const int count = static_cast<int>(std::min<std::size_t>(lights.size(), kMaxDirectLights));
+    const int count = static_cast<int>(lights.size());
     const float far = shadow_far();
     const glm::mat4 projection = glm::perspective(glm::radians(90.0f), 1.0f, far * 1e-4f, far);
     // The cube-map face order and orientation of the GL specification's table 8.19.
@@ -201,8 +387,14 @@ struct Renderer::State {
     glDepthMask(GL_TRUE);
     shadow_program.use();
     glUniform1f(shadow_program.uniform("u_shadow_far"), far);
+    glUniform1i(shadow_program.uniform("u_orthographic"), 0);
     glBindVertexArray(mesh_vao.get());
+    int directional = 0;
     for (int i = 0; i < count; ++i) {
+      if (!is_positional(lights[static_cast<std::size_t>(i)])) {
+        ortho_layer[static_cast<std::size_t>(i)] = directional++;
+        continue;
+      }
       Texture& map = shadow_maps[static_cast<std::size_t>(i)];
       if (map.get() == 0) {
         map = make_texture();
@@ -226,10 +418,45 @@ struct Renderer::State {
         glDrawArrays(GL_TRIANGLES, 0, mesh_vertices);
       }
     }
+    if (directional > 0) render_orthographic_maps(std::min(2 * size, 4096), directional);
     glBindVertexArray(0);
     glBindFramebuffer(GL_FRAMEBUFFER, 0);
     shadows_dirty = false;
     check_gl("rendering shadow maps");
+  }
+
+  /// The directional lights' maps (`layers` of them, `size` square), with the shadow framebuffer and the mesh
+  /// bound: depth along each light through an orthographic projection fitted to the scene's bounds.
+  void render_orthographic_maps(int size, int layers) {
+    if (ortho_maps.get() == 0 || layers != ortho_layers || size != ortho_size) {
+      ortho_maps = make_texture();
+      glBindTexture(GL_TEXTURE_2D_ARRAY, ortho_maps.get());
+      glTexImage3D(GL_TEXTURE_2D_ARRAY, 0, GL_DEPTH_COMPONENT32F, size, size, layers, 0, GL_DEPTH_COMPONENT, GL_FLOAT,
+                   nullptr);
+      set_texture_sampling(GL_TEXTURE_2D_ARRAY, GL_NEAREST);
+      ortho_layers = layers;
+      ortho_size = size;
+    }
+    glViewport(0, 0, size, size);
+    glUniform1i(shadow_program.uniform("u_orthographic"), 1);
+    float widest = 0.0f;
+    for (std::size_t i = 0; i < lights.size(); ++i) {
+      if (is_positional(lights[i])) continue;
+      const float length = glm::length(lights[i].direction);
+      const glm::vec3 direction = length > 0.0f ? lights[i].direction / length : glm::vec3(0, -1, 0);
+      ortho_matrices[i] = fitted_orthographic(direction, scene_bounds);
+      // The map's width across the light: 2 / the x scale of the orthographic matrix's rows.
+      const glm::vec3 across(ortho_matrices[i][0][0], ortho_matrices[i][1][0], ortho_matrices[i][2][0]);
+      const glm::vec3 up(ortho_matrices[i][0][1], ortho_matrices[i][1][1], ortho_matrices[i][2][1]);
+      widest = std::max({widest, 2.0f / glm::length(across), 2.0f / glm::length(up)});
+      glFramebufferTextureLayer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, ortho_maps.get(), 0, ortho_layer[i]);
+      check_framebuffer("directional shadow map");
+      glClear(GL_DEPTH_BUFFER_BIT);
+      glUniformMatrix4fv(shadow_program.uniform("u_face_view_projection"), 1, GL_FALSE,
+                         glm::value_ptr(ortho_matrices[i]));
+      glDrawArrays(GL_TRIANGLES, 0, mesh_vertices);
+    }
+    ortho_texel = widest / static_cast<float>(size);
   }
 };
 
@@ -279,10 +506,13 @@ void Renderer::set_scene(const Scene& scene, const GridSpec& grid, const std::ve
   const Bounds bounds = scene.bounds();
   s.scene_centre = bounds.empty() ? glm::vec3(0.0f) : 0.5f * (bounds.lo + bounds.hi);
   s.scene_radius = bounds.empty() ? 1.0f : std::max(0.5f * glm::length(bounds.extent()), 1e-6f);
+  s.scene_bounds = bounds;
 
-  // Flat-shaded, unindexed: each triangle's normal and material colour on its three vertices.
+  // Flat-shaded, unindexed: each triangle's normal and its material's colour, emission and double-sidedness on
+  // its three vertices.
+  constexpr std::size_t kFloats = 13;
   std::vector<float> vertices;
-  vertices.reserve(scene.triangle_count() * 27);
+  vertices.reserve(scene.triangle_count() * 3 * kFloats);
   for (std::size_t t = 0; t < scene.triangle_count(); ++t) {
     const glm::vec3 a = scene.positions[scene.indices[3 * t]];
     const glm::vec3 b = scene.positions[scene.indices[3 * t + 1]];
@@ -291,20 +521,27 @@ void Renderer::set_scene(const Scene& scene, const GridSpec& grid, const std::ve
     const float length = glm::length(n);
     n = length > 0.0f && std::isfinite(length) ? n / length : glm::vec3(0.0f, 1.0f, 0.0f);
     const std::size_t m = t < scene.triangle_material.size() ? scene.triangle_material[t] : 0;
-    const glm::vec3 color = m < scene.materials.size() ? scene.materials[m].base_color : glm::vec3(0.8f);
-    for (const glm::vec3& p : {a, b, c})
-      vertices.insert(vertices.end(), {p.x, p.y, p.z, n.x, n.y, n.z, color.x, color.y, color.z});
+    Material material;
+    material.base_color = glm::vec3(0.8f);
+    if (m < scene.materials.size()) material = scene.materials[m];
+    const glm::vec3& color = material.base_color;
+    const glm::vec3& e = material.emission;
+    const float double_sided = material.double_sided ? 1.0f : 0.0f;
+    for (const glm::vec3& p : {a, b, c}) {
+      vertices.insert(vertices.end(),
+                      {p.x, p.y, p.z, n.x, n.y, n.z, color.x, color.y, color.z, e.x, e.y, e.z, double_sided});
+    }
   }
-  s.mesh_vertices = static_cast<GLsizei>(vertices.size() / 9);
+  s.mesh_vertices = static_cast<GLsizei>(vertices.size() / kFloats);
   s.mesh_buffer = make_buffer();
   s.mesh_vao = make_vertex_array();
   glBindVertexArray(s.mesh_vao.get());
   glBindBuffer(GL_ARRAY_BUFFER, s.mesh_buffer.get());
   glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(vertices.size() * sizeof(float)), vertices.data(),
                GL_STATIC_DRAW);
-  for (GLuint attribute = 0; attribute < 3; ++attribute) {
+  for (GLuint attribute = 0; attribute < 5; ++attribute) {
     glEnableVertexAttribArray(attribute);
-    glVertexAttribPointer(attribute, 3, GL_FLOAT, GL_FALSE, 9 * sizeof(float),
+    glVertexAttribPointer(attribute, attribute < 4 ? 3 : 1, GL_FLOAT, GL_FALSE, kFloats * sizeof(float),
                           reinterpret_cast<void*>(static_cast<std::size_t>(attribute) * 3 * sizeof(float)));
   }
   glBindVertexArray(0);
@@ -346,30 +583,20 @@ void Renderer::set_scene(const Scene& scene, const GridSpec& grid, const std::ve
   glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(std::max<std::size_t>(cubes.size(), 1) * sizeof(float)),
                cubes.empty() ? nullptr : cubes.data(), GL_STATIC_DRAW);
   glBindBuffer(GL_ARRAY_BUFFER, 0);
+  s.emitters = emitter_proxies(scene);
   s.has_scene = true;
   s.shadows_dirty = true;
+  s.select_lights();
   check_gl("uploading the scene");
 }
 
-void Renderer::set_lights(const std::vector<PointLight>& lights) {
+void Renderer::set_lights(const std::vector<Light>& lights) {
   State& s = *state_;
-  bool moved = lights.size() != s.lights.size();
-  for (std::size_t i = 0; !moved && i < lights.size(); ++i) moved = lights[i].position != s.lights[i].position;
-  s.lights = lights;
-  if (moved) s.shadows_dirty = true;
-  std::vector<float> markers;
-  const float half = 0.01f * s.scene_radius;
-  for (const PointLight& light : lights) {
-    const float peak = std::max({light.color.x, light.color.y, light.color.z, 1e-6f});
-    const glm::vec3 c = light.color / peak;
-    markers.insert(markers.end(), {light.position.x, light.position.y, light.position.z, half, c.x, c.y, c.z});
-  }
-  s.light_marker_count = static_cast<GLsizei>(markers.size() / 7);
-  glBindBuffer(GL_ARRAY_BUFFER, s.light_instances.get());
-  glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(std::max<std::size_t>(markers.size(), 1) * sizeof(float)),
-               markers.empty() ? nullptr : markers.data(), GL_DYNAMIC_DRAW);
-  glBindBuffer(GL_ARRAY_BUFFER, 0);
+  s.punctual = lights;
+  s.select_lights();
 }
+
+const std::vector<Light>& Renderer::direct_lights() const { return state_->lights; }
 
 void Renderer::upload_light(const std::vector<float>& rgb) {
   State& s = *state_;
@@ -422,7 +649,7 @@ void Renderer::render(const Camera& camera, const RenderSettings& settings, int 
   if (width < 1 || height < 1) throw UsageError("renderer: image size must be positive");
   const bool use_direct = settings.lighting != LightingMode::Volume;
   const bool use_volume = settings.lighting != LightingMode::Direct;
-  const int light_count = static_cast<int>(std::min<std::size_t>(s.lights.size(), kMaxDirectLights));
+  const int light_count = static_cast<int>(s.lights.size());
   const bool shadows = use_direct && settings.shadows && light_count > 0;
   const int shadow_size = std::clamp(settings.shadow_map_size, 16, 4096);
   if (shadows && (s.shadows_dirty || shadow_size != s.shadow_size)) s.render_shadow_maps(shadow_size);
@@ -452,6 +679,9 @@ void Renderer::render(const Camera& camera, const RenderSettings& settings, int 
       const std::string name = "u_shadow" + std::to_string(i);
       glUniform1i(p.uniform(name.c_str()), static_cast<GLint>(kFirstShadowUnit) + i);
     }
+    glActiveTexture(GL_TEXTURE0 + kOrthoShadowUnit);
+    glBindTexture(GL_TEXTURE_2D_ARRAY, s.ortho_maps.get());
+    glUniform1i(p.uniform("u_shadow_ortho"), kOrthoShadowUnit);
     glUniform1i(p.uniform("u_light"), kLightUnit);
     glUniform1i(p.uniform("u_solid"), kSolidUnit);
     glUniformMatrix4fv(p.uniform("u_view_projection"), 1, GL_FALSE, glm::value_ptr(view_projection));
@@ -463,20 +693,43 @@ void Renderer::render(const Camera& camera, const RenderSettings& settings, int 
     glUniform1i(p.uniform("u_normal_aware"), settings.normal_aware);
     glUniform1f(p.uniform("u_normal_offset"), settings.normal_offset_cells);
     glUniform1f(p.uniform("u_ambient"), settings.ambient);
-    glUniform1f(p.uniform("u_falloff_distance"), std::max(settings.falloff_fraction, 0.0f) * 2.0f * s.scene_radius);
     glUniform1i(p.uniform("u_light_count"), light_count);
-    std::array<float, 3 * kMaxDirectLights> positions{}, colors{};
-    for (int i = 0; i < light_count; ++i) {
-      for (int c = 0; c < 3; ++c) {
-        positions[static_cast<std::size_t>(3 * i + c)] = s.lights[static_cast<std::size_t>(i)].position[c];
-        colors[static_cast<std::size_t>(3 * i + c)] = s.lights[static_cast<std::size_t>(i)].color[c];
+    constexpr std::size_t kMax = kMaxDirectLights;
+    std::array<GLint, kMax> types{}, layers{};
+    std::array<float, 3 * kMax> positions{}, colors{}, directions{};
+    std::array<float, kMax> ranges{};
+    std::array<float, 2 * kMax> cones{};
+    for (std::size_t i = 0; i < s.lights.size(); ++i) {
+      const Light& light = s.lights[i];
+      types[i] = static_cast<GLint>(light.type);
+      layers[i] = s.ortho_layer[i];
+      const float length = glm::length(light.direction);
+      const glm::vec3 direction = length > 0.0f ? light.direction / length : glm::vec3(0.0f);
+      for (std::size_t c = 0; c < 3; ++c) {
+        positions[3 * i + c] = light.position[static_cast<int>(c)];
+        colors[3 * i + c] = light.color[static_cast<int>(c)];
+        directions[3 * i + c] = direction[static_cast<int>(c)];
       }
+      ranges[i] = light.range;
+      cones[2 * i] = std::cos(light.outer_cone);
+      cones[2 * i + 1] = std::cos(light.inner_cone);
     }
+    static_assert(static_cast<int>(LightType::Point) == 0 && static_cast<int>(LightType::Spot) == 1 &&
+                      static_cast<int>(LightType::Directional) == 2 && static_cast<int>(LightType::Emitter) == 3,
+                  "scene.frag's kPoint, kSpot, kDirectional, kEmitter");
+    glUniform1iv(p.uniform("u_light_type"), kMaxDirectLights, types.data());
     glUniform3fv(p.uniform("u_light_position"), kMaxDirectLights, positions.data());
     glUniform3fv(p.uniform("u_light_color"), kMaxDirectLights, colors.data());
+    glUniform3fv(p.uniform("u_light_direction"), kMaxDirectLights, directions.data());
+    glUniform1fv(p.uniform("u_light_range"), kMaxDirectLights, ranges.data());
+    glUniform2fv(p.uniform("u_light_cone"), kMaxDirectLights, cones.data());
+    glUniformMatrix4fv(p.uniform("u_light_shadow_matrix"), kMaxDirectLights, GL_FALSE,
+                       glm::value_ptr(s.ortho_matrices[0]));
+    glUniform1iv(p.uniform("u_light_shadow_layer"), kMaxDirectLights, layers.data());
     glUniform1i(p.uniform("u_shadows"), shadows);
     glUniform1f(p.uniform("u_shadow_far"), s.shadow_far());
     glUniform1f(p.uniform("u_shadow_texel"), 2.0f / static_cast<float>(std::max(s.shadow_size, 1)));
+    glUniform1f(p.uniform("u_ortho_texel"), s.ortho_texel);
     glBindVertexArray(s.mesh_vao.get());
     glDrawArrays(GL_TRIANGLES, 0, s.mesh_vertices);
   }

@@ -1,5 +1,6 @@
-// The one renderer behind `irvol render` and `irvol view`: the scene's meshes lit by the volume's light
-// (indirect) and by shadow-mapped point lights (direct), tone-mapped to sRGB, with debug views.
+// The one renderer behind `irvol render` and `irvol view`: the scene's meshes, their emission, lit by the volume's
+// light (indirect) and by shadow-mapped lights (direct: point, spot, directional, and the emissive surfaces as
+// emitter proxies), tone-mapped to sRGB, with debug views.
 #pragma once
 #include <cstdint>
 #include <memory>
@@ -14,7 +15,8 @@
 
 namespace irvol::viewer {
 
-/// Which light reaches the surfaces: the volume's (indirect) light, the point lights' direct light, or both.
+/// Which light reaches the surfaces: the volume's (indirect) light, the lights' direct light, or both. Emissive
+/// surfaces show their emission in every mode.
 enum class LightingMode { Volume, Direct, DirectAndVolume };
 enum class ToneMap { Filmic, Reinhard, Clamp };
 /// What the debug slice shows.
@@ -34,9 +36,7 @@ struct RenderSettings {
   ToneMap tone_map = ToneMap::Filmic;
   float exposure = 1.5f;
   float ambient = 0.02f;  ///< irradiance added everywhere (times the base colour)
-  /// Direct light is the light's colour times the cosine within this fraction of the scene's diagonal, and
-  /// falls off with the inverse square beyond it.
-  float falloff_fraction = 0.1f;
+  /// Cube-face side of point, spot and emitter lights' shadow maps; directional lights' maps are twice as wide.
   int shadow_map_size = 512;
   bool show_solid_cells = false;  ///< draw solid cells as cubes instead of the meshes
   bool show_lights = false;       ///< a small cube at each light, in its colour
@@ -63,10 +63,16 @@ class Renderer {
   Renderer(const Renderer&) = delete;
   Renderer& operator=(const Renderer&) = delete;
 
-  /// Uploads the meshes, the solid mask and an empty light volume for `grid`.
+  /// Uploads the meshes, the solid mask and an empty light volume for `grid`; the scene's emissive surfaces
+  /// become emitter proxies (emitter_proxies()) beside the lights of set_lights().
   void set_scene(const Scene& scene, const GridSpec& grid, const std::vector<std::uint8_t>& solid);
-  /// The point lights of the direct term and the markers; the first 8 are drawn with direct light.
-  void set_lights(const std::vector<PointLight>& lights);
+  /// The punctual lights of the direct term and the markers (the scene's, or --light's). With the emitter
+  /// proxies, the direct term draws kMaxDirectLights of them at most: where there are more, the brightest
+  /// (luminance of the colour, positional lights' intensity over the scene's radius squared), with one warning
+  /// on stderr per renderer.
+  void set_lights(const std::vector<Light>& lights);
+  /// The lights the direct term draws: those of set_lights() and the emitter proxies, at most kMaxDirectLights.
+  const std::vector<Light>& direct_lights() const;
   /// The host-copy path: three floats per cell (Simulation::download_light()) into the RGBA16F volume texture.
   void upload_light(const std::vector<float>& rgb);
   /// The interop path: the light from `pixel_buffer`, an OpenGL buffer of RGBA texels of `type` (GL_HALF_FLOAT or
@@ -97,6 +103,13 @@ class Renderer {
   struct State;
   std::unique_ptr<State> state_;
 };
+
+/// The emissive surfaces of `scene` as a few emitter lights for the direct term: its emissive triangles grouped by
+/// material and plane, each group one emitter per emitting side, or 2 x 2 (by area, empty quarters dropped) where
+/// the group is wider than a tenth of the scene's diagonal; each at the centroid of its part, moved 0.002 of the
+/// diagonal off the surface along its normal so that the surface's own shadow map does not hide it, with
+/// intensity emission x its part's area along the normal. Their intensities add up to emission x area per side.
+std::vector<Light> emitter_proxies(const Scene& scene);
 
 /// OpenEXR bytes (half-float RGB, zip compression) of an HDR image, via tinyexr; throws IoError on failure.
 std::string exr_bytes(const HdrImage& image);

@@ -175,9 +175,9 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
 
   Renderer renderer(config.shader_dir);
   renderer.set_scene(volume.scene, volume.grid, volume.solid);
-  std::vector<PointLight> lights = volume.scene.lights;
+  std::vector<Light> lights = volume.scene.lights;
   std::vector<glm::vec3> base_colors;
-  for (const PointLight& l : lights) base_colors.push_back(l.color);
+  for (const Light& l : lights) base_colors.push_back(l.color);
   renderer.set_lights(lights);
   // Chosen once for the window's context: with interop, the simulation moves to the device opened shared with it.
   VolumeUpload transfer(volume.simulation->device_info(), config.device_options, config.force_host_copy);
@@ -310,7 +310,7 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
       }
       if (ImGui::CollapsingHeader("Lights", ImGuiTreeNodeFlags_DefaultOpen)) {
         if (ImGui::Button("add light")) {
-          PointLight light;
+          Light light;
           light.name = "light " + std::to_string(lights.size());
           light.position = selected >= 0 ? lights[static_cast<std::size_t>(selected)].position : scene_centre;
           light.color = selected >= 0 ? base_colors[static_cast<std::size_t>(selected)] : glm::vec3(10.0f);
@@ -333,7 +333,7 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
           }
         }
         if (selected >= 0) {
-          PointLight& light = lights[static_cast<std::size_t>(selected)];
+          Light& light = lights[static_cast<std::size_t>(selected)];
           if (ImGui::DragFloat3("position", &light.position.x, scene_radius * 0.005f)) {
             roam_anchor = light.position;
             lights_changed = true;

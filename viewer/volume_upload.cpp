@@ -136,7 +136,7 @@ std::string VolumeUpload::description() const {
 }
 
 std::unique_ptr<Simulation> VolumeUpload::adopt(std::unique_ptr<Simulation> simulation,
-                                                const std::vector<PointLight>& lights) {
+                                                const std::vector<Light>& lights) {
   if (!interop_ || !simulation) return simulation;
   try {
     auto moved =

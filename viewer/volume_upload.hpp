@@ -100,7 +100,7 @@ class VolumeUpload {
   /// With interop: a simulation on the shared device in place of `simulation`, with its grid, solid mask,
   /// parameters, `lights` and light (visibility starts again, as after reset()); `simulation` itself with the
   /// host copy, or when the shared device cannot hold it (the choice then falls back, saying why).
-  std::unique_ptr<Simulation> adopt(std::unique_ptr<Simulation> simulation, const std::vector<PointLight>& lights);
+  std::unique_ptr<Simulation> adopt(std::unique_ptr<Simulation> simulation, const std::vector<Light>& lights);
   /// The light of `simulation` (adopted, with interop) into `renderer`'s texture by the chosen path.
   UploadTimings upload(const Simulation& simulation, Renderer& renderer);
 

@@ -24,7 +24,7 @@ namespace irvol::cli {
 namespace {
 
 /// One kernel configuration of docs/method.md sections 3 and 5, or the one the simulation options give.
-enum class VariantKind { Blur, Contribution, Preservation, Diagonal, Final, Visibility, Given };
+enum class VariantKind { Blur, Contribution, Preservation, Diagonal, Final, Visibility, Surfaces, Given };
 
 const std::vector<std::pair<std::string, VariantKind>> kVariantNames = {
     {"blur", VariantKind::Blur},
@@ -33,6 +33,7 @@ const std::vector<std::pair<std::string, VariantKind>> kVariantNames = {
     {"diagonal", VariantKind::Diagonal},
     {"final", VariantKind::Final},
     {"visibility", VariantKind::Visibility},
+    {"surfaces", VariantKind::Surfaces},
     {"given", VariantKind::Given},
 };
 
@@ -53,7 +54,7 @@ std::vector<VariantKind> parse_variants(const std::string& text) {
     if (known == kVariantNames.end()) {
       throw UsageError("--variants: unknown variant '" + name +
                        "'; expected all, given, or a comma list of blur, contribution, preservation, diagonal, "
-                       "final, visibility");
+                       "final, visibility, surfaces");
     }
     if (std::find(variants.begin(), variants.end(), known->second) != variants.end()) {
       throw UsageError("--variants: '" + name + "' is listed twice");
@@ -75,15 +76,16 @@ struct CompareOptions {
   float fov = 0.0f;
 };
 
-/// A variant to run: its name, what it is in words, and its parameters.
+/// A variant to run: its name, what it is in words, its parameters and source model.
 struct Variant {
   std::string name;
   std::string description;
   SimulationParams params;
+  SourceModel sources = SourceModel::Lights;
 };
 
-Variant make_variant(VariantKind kind, const SimulationParams& given) {
-  Variant v{"", "", given};
+Variant make_variant(VariantKind kind, const SimulationParams& given, SourceModel given_sources) {
+  Variant v{"", "", given, SourceModel::Lights};
   for (const auto& [name, k] : kVariantNames) {
     if (k == kind) v.name = name;
   }
@@ -114,9 +116,15 @@ Variant make_variant(VariantKind kind, const SimulationParams& given) {
       p.kernel = KernelKind::Final, p.neighbours = 26, p.visibility = true;
       v.description = "final, 26 neighbours, cell visibility (5)";
       break;
+    case VariantKind::Surfaces:
+      p.kernel = KernelKind::Final, p.neighbours = 26;
+      v.sources = SourceModel::Surfaces;
+      v.description = "final, 26 neighbours, the surfaces' reflected light as sources (indirect only)";
+      break;
     case VariantKind::Given:
       p = given;
-      v.description = "the --kernel/--neighbours/--preservation/--visibility options";
+      v.sources = given_sources;
+      v.description = "the --kernel/--neighbours/--preservation/--visibility/--sources options";
       break;
   }
   return v;
@@ -129,6 +137,7 @@ nlohmann::json metrics_json(const ComparisonMetrics& m) {
           {"relativeRmseUnlit", number(m.relative_rmse_unlit)},
           {"leakRatio", number(m.leak_ratio)},
           {"correlation", number(m.correlation)},
+          {"chromaError", number(m.chroma_error)},
           {"patches", m.patches},
           {"unlitPatches", m.unlit_patches}};
 }
@@ -144,13 +153,19 @@ int run_compare(const CompareOptions& o) {
   o.simulation.note_ignored();
   if (o.out.empty()) throw UsageError("compare: --out DIR is required");
   std::vector<Variant> variants;
-  for (VariantKind kind : o.variants) variants.push_back(make_variant(kind, o.simulation.params));
+  for (VariantKind kind : o.variants) {
+    variants.push_back(make_variant(kind, o.simulation.params, o.simulation.sources));
+  }
   const std::filesystem::path dir(o.out);
   ensure_writable_directory(dir);
 
-  PreparedSimulation prepared = prepare_simulation(o.simulation);
+  // The surface cells are made whatever the variants: their direct light and first bounce are measured too.
+  SimulationOptions prepare_options = o.simulation;
+  prepare_options.sources = SourceModel::Surfaces;
+  prepare_options.params.visibility = false;
+  PreparedSimulation prepared = prepare_simulation(prepare_options);
   const Scene& scene = prepared.scene;
-  if (scene.lights.empty()) throw UsageError(scene.name + " has no point lights to compare (--light x,y,z,r,g,b)");
+  SurfaceSources& surfaces = *prepared.surfaces;
   const viewer::Camera view =
       o.camera ? viewer::camera_looking_at(*o.camera, scene, o.fov) : viewer::default_camera(scene, o.fov);
 
@@ -162,11 +177,15 @@ int run_compare(const CompareOptions& o) {
 
   // The exposed patches (not wholly inside closed geometry), sampled at their exposed centres.
   std::vector<float> areas;
-  std::vector<glm::vec3> centres, normals, reference, indirect;
+  std::vector<glm::vec3> centres, normals, reference, indirect, reference_direct;
   std::vector<bool> unlit;
+  double radiosity_first_bounce = 0.0;
   for (std::size_t p = 0; p < radiosity.patches.size(); ++p) {
     const Patch& patch = radiosity.patches[p];
     if (patch.exposed_area <= 0.0f) continue;
+    const glm::dvec3 reflected = glm::dvec3(patch.albedo) * glm::dvec3(radiosity.direct[p]);
+    radiosity_first_bounce += (reflected.x + reflected.y + reflected.z) * patch.exposed_area;
+    reference_direct.push_back(radiosity.direct[p]);
     areas.push_back(patch.exposed_area);
     centres.push_back(patch.exposed_centre);
     normals.push_back(patch.normal);
@@ -174,6 +193,45 @@ int run_compare(const CompareOptions& o) {
     indirect.push_back(glm::max(radiosity.irradiance[p] - radiosity.direct[p], glm::vec3(0.0f)));
     const glm::vec3& d = radiosity.direct[p];
     unlit.push_back(d.x + d.y + d.z <= 0.0f);
+  }
+
+  // The direct light at the surface cells, each patch read at the surface cell its exposed centre lies in or
+  // next to, against radiosity's direct column; and the power reflected on the first bounce.
+  const std::vector<std::int64_t> patch_cells =
+      surface_cell_of_points(prepared.grid, surfaces.cells(), centres, normals);
+  std::vector<float> direct_areas;
+  std::vector<glm::vec3> direct_reference, direct_volume;
+  std::vector<bool> direct_mask;
+  std::size_t patches_without_cell = 0;
+  for (std::size_t p = 0; p < centres.size(); ++p) {
+    if (patch_cells[p] < 0) {
+      ++patches_without_cell;
+      continue;
+    }
+    direct_areas.push_back(areas[p]);
+    direct_reference.push_back(reference_direct[p]);
+    direct_volume.push_back(surfaces.direct()[static_cast<std::size_t>(patch_cells[p])]);
+    direct_mask.push_back(false);
+  }
+  const ComparisonMetrics direct_metrics =
+      compare_irradiance(direct_areas, direct_reference, direct_volume, direct_mask);
+  double direct_volume_sum = 0.0, direct_reference_sum = 0.0;
+  for (std::size_t p = 0; p < direct_areas.size(); ++p) {
+    direct_volume_sum += direct_areas[p] * (direct_volume[p].x + direct_volume[p].y + direct_volume[p].z);
+    direct_reference_sum += direct_areas[p] * (direct_reference[p].x + direct_reference[p].y + direct_reference[p].z);
+  }
+  const double direct_mean_ratio = direct_reference_sum > 0.0 ? direct_volume_sum / direct_reference_sum : 0.0;
+  const double first_bounce = surfaces.first_bounce_power();
+  std::cerr << "irvol: direct light at " << surfaces.cells().size() << " surface cells from " << prepared.lights.size()
+            << " lights in " << std::fixed << std::setprecision(3) << surfaces.direct_seconds()
+            << " s: against radiosity's direct, correlation " << direct_metrics.correlation << ", mean ratio "
+            << direct_mean_ratio << "; first-bounce power " << std::scientific << std::setprecision(4)
+            << first_bounce << " against " << radiosity_first_bounce << " (ratio " << std::fixed
+            << std::setprecision(4) << (radiosity_first_bounce > 0.0 ? first_bounce / radiosity_first_bounce : 0.0)
+            << ")\n";
+  if (patches_without_cell > 0) {
+    std::cerr << "irvol: note: " << patches_without_cell
+              << " patches have no surface cell in or next to their cell; left out of directAtSurfaces\n";
   }
 
   // Pictures: both solutions at the same primary hits.
@@ -192,12 +250,21 @@ int run_compare(const CompareOptions& o) {
   std::ostringstream table;
   table << std::left << std::setw(14) << "variant" << std::setw(14) << "lookup" << std::right << std::setw(9) << "rRMSE"
         << std::setw(13) << "rRMSE unlit" << std::setw(8) << "leak" << std::setw(8) << "corr" << std::setw(11)
-        << "ind rRMSE" << std::setw(10) << "ind corr" << std::setw(9) << "updates"
+        << "ind rRMSE" << std::setw(10) << "ind corr" << std::setw(11) << "ind chroma" << std::setw(10)
+        << "ind scale" << std::setw(9) << "updates"
         << "\n";
   for (const Variant& variant : variants) {
     sim.set_params(variant.params);
+    SimulationOptions run_options = o.simulation;
+    run_options.sources = variant.sources;
+    if (variant.sources == SourceModel::Surfaces) {
+      surfaces.set_lights(prepared.lights);
+      surfaces.hold_in(sim);
+    } else {
+      sim.set_lights(prepared.lights);
+    }
     sim.reset();
-    const RunReport report = run_updates(prepared, o.simulation);
+    const RunReport report = run_updates(prepared, run_options);
     const ConvergenceReport& run = report.convergence;
 
     nlohmann::json lookups;
@@ -217,8 +284,9 @@ int run_compare(const CompareOptions& o) {
       table << std::left << std::setw(14) << variant.name << std::setw(14) << name << std::right << std::setw(9)
             << fixed(m.relative_rmse, 3) << std::setw(13) << fixed(m.relative_rmse_unlit, 3) << std::setw(8)
             << fixed(m.leak_ratio, 2) << std::setw(8) << fixed(m.correlation, 3) << std::setw(11)
-            << fixed(as_indirect.relative_rmse, 3) << std::setw(10) << fixed(as_indirect.correlation, 3) << std::setw(9)
-            << run.updates << "\n";
+            << fixed(as_indirect.relative_rmse, 3) << std::setw(10) << fixed(as_indirect.correlation, 3)
+            << std::setw(11) << fixed(as_indirect.chroma_error, 3) << std::setw(10) << fixed(as_indirect.scale, 3)
+            << std::setw(9) << run.updates << "\n";
       if (normal_aware) picture_metrics = m;
     }
 
@@ -233,8 +301,14 @@ int run_compare(const CompareOptions& o) {
     }
     const std::vector<glm::vec3> looked_up = sim.lookup(points, pixel_normals, lookup);
     std::vector<glm::vec3> volume_pixels(hits.patch.size(), glm::vec3(0.0f));
+    // The surfaces model holds indirect light in calibrated units: its picture is radiosity's direct light plus the
+    // volume, unscaled. The lights model has no unit of its own: its picture is the volume times its fitted scale.
+    const bool indirect_only = variant.sources == SourceModel::Surfaces;
     for (std::size_t i = 0, k = 0; i < hits.patch.size(); ++i) {
-      if (hits.patch[i] >= 0) volume_pixels[i] = looked_up[k++] * static_cast<float>(picture_metrics.scale);
+      if (hits.patch[i] < 0) continue;
+      const auto patch = static_cast<std::size_t>(hits.patch[i]);
+      volume_pixels[i] = indirect_only ? radiosity.direct[patch] + looked_up[k++]
+                                       : looked_up[k++] * static_cast<float>(picture_metrics.scale);
     }
     const std::vector<Image> pictures =
         tone_mapped_pictures(hits, radiosity.patches, {reference_pixels, volume_pixels});
@@ -253,12 +327,19 @@ int run_compare(const CompareOptions& o) {
         {"preservation", p.preservation},
         {"storage", to_string(p.storage)},
         {"visibility", p.visibility},
+        {"sources", to_string(variant.sources)},
         {"updates", run.updates},
         {"seconds", report.seconds},
         {"lookups", lookups},
         {"pictures",
          {"compare-" + variant.name + ".png", "volume-" + variant.name + ".png", "error-" + variant.name + ".png"}}};
     if (p.visibility) v["visibilityThreshold"] = p.visibility_threshold;
+    if (variant.sources == SourceModel::Surfaces) {
+      v["bounces"] = o.simulation.bounce.bounces;
+      v["gathers"] = report.bounces.gathers;
+      v["bouncesConverged"] = report.bounces.converged;
+      v["reflectedPowerPerGather"] = report.bounces.reflected_power;
+    }
     if (o.simulation.converge > 0.0f) {
       v["converged"] = run.converged;
       v["lastChange"] = run.last_change;
@@ -276,11 +357,26 @@ int run_compare(const CompareOptions& o) {
       {"maxUpdates", o.simulation.updates},
       {"radiosity", nlohmann::json::parse(radiosity_file)},
       {"unlitPatches", std::count(unlit.begin(), unlit.end(), true)},
+      {"surfaceCells", surfaces.cells().size()},
+      {"directLights", prepared.lights.size()},
+      {"directSeconds", surfaces.direct_seconds()},
+      {"directAtSurfaces",
+       {{"correlation", direct_metrics.correlation},
+        {"meanRatio", direct_mean_ratio},
+        {"scale", direct_metrics.scale},
+        {"relativeRmse", direct_metrics.relative_rmse},
+        {"patches", direct_areas.size()},
+        {"patchesWithoutSurfaceCell", patches_without_cell}}},
+      {"firstBouncePower",
+       {{"volume", first_bounce},
+        {"radiosity", radiosity_first_bounce},
+        {"ratio", radiosity_first_bounce > 0.0 ? first_bounce / radiosity_first_bounce : 0.0}}},
       {"metrics",
        "scale: area-weighted least-squares fit of the volume to radiosity irradiance; relativeRmse: sqrt(sum A "
        "|sV-R|^2 "
        "/ sum A |R|^2); unlit: patches without direct light; leakRatio: sum over unlit of A*sV / A*R (1 is right); "
-       "correlation: area-weighted Pearson of the channel mean; againstIndirect: the same with radiosity's indirect "
+       "correlation: area-weighted Pearson of the channel mean; chromaError: area-weighted mean of (|dr| + |dg|) / 2 of "
+       "the chromaticities over patches above 10 % of the mean irradiance; againstIndirect: the same with radiosity's indirect "
        "irradiance (total - direct) as the reference, the volume taken as the indirect term beside exact direct light"},
       {"variants", variant_reports}};
   write_file_atomic(dir / "report.json", report.dump(2) + "\n");
@@ -303,7 +399,8 @@ std::function<int()> add_compare_command(CLI::App& app) {
   options->radiosity.add_to(*cmd);
   add_converted<std::vector<VariantKind>>(
       *cmd, "--variants", options->variants,
-      "all, given, or a comma list of blur, contribution, preservation, diagonal, final, visibility", parse_variants,
+      "all, given, or a comma list of blur, contribution, preservation, diagonal, final, visibility, surfaces",
+      parse_variants,
       "TEXT")
       ->default_str("all");
   cmd->add_option("--out", options->out, "directory for report.json, patches.csv and the pictures (required)");

@@ -14,7 +14,7 @@ namespace {
 
 struct RadiosityCommandOptions {
   std::string scene = "builtin:cornell";
-  std::vector<PointLight> lights;
+  std::vector<Light> lights;
   RadiosityCliOptions radiosity;
   std::string out;
 };
@@ -36,8 +36,8 @@ int run_radiosity(const RadiosityCommandOptions& o) {
 
 std::function<int()> add_radiosity_command(CLI::App& app) {
   auto options = std::make_shared<RadiosityCommandOptions>();
-  CLI::App* cmd =
-      app.add_subcommand("radiosity", "progressive radiosity (shooting) on the scene's patches, with its point lights");
+  CLI::App* cmd = app.add_subcommand(
+      "radiosity", "progressive radiosity (shooting) on the scene's patches, with its lights and emissive surfaces");
   cmd->add_option("scene", options->scene, "builtin:cornell, builtin:corridor or a .gltf/.glb file")
       ->capture_default_str();
   add_light_option(*cmd, options->lights);

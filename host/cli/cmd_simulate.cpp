@@ -41,6 +41,11 @@ int run_simulate(const SimulateOptions& options) {
     run.voxelize_seconds = prepared.voxelize_seconds;
     run.simulate_seconds = report.seconds;
     run.cell_updates_per_second = report.cell_updates_per_second;
+    run.lights = prepared.lights;
+    run.sources = o.sources;
+    run.bounces = o.bounce.bounces;
+    run.gathers = report.bounces.gathers;
+    run.surfaces = prepared.surfaces.get();
     write_grid_files(options.out, prepared.scene, *prepared.simulation, light, run);
   }
   if (!options.png.empty()) {

@@ -99,10 +99,6 @@ void RenderOptions::add_to(CLI::App& app) {
       app, "--ambient", s.ambient, "irradiance added everywhere, times the base colour",
       [](float x) { return std::isfinite(x) && x >= 0.0f; }, "0 or more")
       ->capture_default_str();
-  add_float(app, "--falloff", s.falloff_fraction,
-            "direct light is full within this fraction of the scene's diagonal, inverse-square beyond", positive,
-            "a positive fraction")
-      ->capture_default_str();
   app.add_flag("--host-copy", host_copy,
                "the light reaches OpenGL by the host copy even where CL/GL interop (cl_khr_gl_sharing) could run");
   app.add_flag("--show-solid", s.show_solid_cells, "debug view: solid cells as cubes instead of the meshes");

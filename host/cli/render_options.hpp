@@ -17,7 +17,7 @@ struct RenderOptions {
   float fov = 0.0f;  ///< vertical, degrees, in (0, 180); 0: the default (the Cornell box's published 39.3077)
   int width = 512;   ///< 1 to 16384 pixels
   int height = 512;
-  /// --lighting, --no-shadows, --normal-aware, --normal-offset, --tone-map, --exposure, --ambient, --falloff,
+  /// --lighting, --no-shadows, --normal-aware, --normal-offset, --tone-map, --exposure, --ambient,
   /// --show-solid, --show-lights, --slice and --slice-content.
   viewer::RenderSettings settings;
   /// --host-copy: the light reaches the texture by the host copy even where CL/GL interop could run.

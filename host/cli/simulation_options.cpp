@@ -33,16 +33,81 @@ glm::ivec3 parse_grid(const std::string& text) {
   return dims;
 }
 
-PointLight parse_light(const std::string& text, std::size_t index) {
-  const auto v = parse_numbers(text, 6, "--light", "x,y,z,r,g,b (world position, colour times intensity)");
-  for (std::size_t c = 0; c < 6; ++c) {
-    if (std::fabs(v[c]) > 3.0e38) throw UsageError("--light '" + text + "': value out of float range");
+/// One --light value: "[point:]x,y,z,r,g,b", "spot:x,y,z,dx,dy,dz,r,g,b,inner,outer" (cone angles in degrees) or
+/// "directional:dx,dy,dz,r,g,b"; point and spot lights may end in ",range=R". Refuses, naming the whole value,
+/// what a glTF file may not hold either: negative colours, a zero direction, cones outside 0 <= inner < outer <= 90.
+Light parse_light(const std::string& text, std::size_t index) {
+  auto refuse = [&text](const std::string& why) { throw UsageError("--light '" + text + "': " + why); };
+  std::string body = text;
+  std::string kind = "point";
+  if (const std::size_t colon = body.find(':'); colon != std::string::npos) {
+    kind = body.substr(0, colon);
+    body = body.substr(colon + 1);
+    if (kind != "point" && kind != "spot" && kind != "directional") {
+      refuse("unknown light type '" + kind + "'; expected point:, spot: or directional: (or x,y,z,r,g,b alone)");
+    }
   }
-  if (v[3] < 0 || v[4] < 0 || v[5] < 0) throw UsageError("--light '" + text + "': colour must not be negative");
-  PointLight light;
+  float range = 0.0f;
+  if (const std::size_t at = body.rfind(",range="); at != std::string::npos) {
+    if (kind == "directional") refuse("a directional light has no range");
+    const std::string value = body.substr(at + 7);
+    const double r = parse_numbers(value, 1, "--light '" + text + "': range", "a positive number")[0];
+    if (!(r > 0.0) || r > 3.0e38) refuse("range=" + value + " must be positive and within float range");
+    range = static_cast<float>(r);
+    body = body.substr(0, at);
+  }
+  const std::string expected =
+      kind == "spot"          ? "spot:x,y,z,dx,dy,dz,r,g,b,inner,outer (world position, direction, colour times "
+                                "intensity, cone angles in degrees)"
+      : kind == "directional" ? "directional:dx,dy,dz,r,g,b (direction the light travels, colour times illuminance)"
+                              : "x,y,z,r,g,b (world position, colour times intensity)";
+  const std::size_t count = kind == "spot" ? 11 : 6;
+  std::vector<double> v;
+  try {
+    v = parse_numbers(body, count, "--light", expected);
+  } catch (const UsageError& e) {
+    // parse_numbers names only the numbers; name the whole value as given.
+    const std::string message = e.what();
+    const std::string quoted = "--light '" + body + "'";
+    throw UsageError(message.compare(0, quoted.size(), quoted) == 0
+                         ? "--light '" + text + "'" + message.substr(quoted.size())
+                         : message);
+  }
+  for (double value : v) {
+    if (std::fabs(value) > 3.0e38) refuse("value out of float range");
+  }
+  Light light;
   light.name = "light " + std::to_string(index);
-  light.position = glm::vec3(static_cast<float>(v[0]), static_cast<float>(v[1]), static_cast<float>(v[2]));
-  light.color = glm::vec3(static_cast<float>(v[3]), static_cast<float>(v[4]), static_cast<float>(v[5]));
+  light.range = range;
+  std::size_t next = 0;
+  auto take3 = [&v, &next]() {
+    const glm::dvec3 x(v[next], v[next + 1], v[next + 2]);
+    next += 3;
+    return x;
+  };
+  if (kind != "directional") light.position = glm::vec3(take3());
+  if (kind != "point") {
+    const glm::dvec3 direction = take3();
+    const double length = std::sqrt(direction.x * direction.x + direction.y * direction.y + direction.z * direction.z);
+    if (!(length > 0.0) || !std::isfinite(length)) refuse("the direction must not be zero");
+    light.direction = glm::vec3(direction / length);
+  }
+  const glm::dvec3 color = take3();
+  if (color.x < 0 || color.y < 0 || color.z < 0) refuse("colour must not be negative");
+  light.color = glm::vec3(color);
+  if (kind == "spot") {
+    const double inner = v[next];
+    const double outer = v[next + 1];
+    if (!(inner >= 0.0 && inner < outer && outer <= 90.0)) {
+      refuse("cone angles must satisfy 0 <= inner < outer <= 90 (degrees)");
+    }
+    light.type = LightType::Spot;
+    constexpr double kRadiansPerDegree = 3.14159265358979323846 / 180.0;
+    light.inner_cone = static_cast<float>(inner * kRadiansPerDegree);
+    light.outer_cone = static_cast<float>(outer * kRadiansPerDegree);
+  } else if (kind == "directional") {
+    light.type = LightType::Directional;
+  }
   return light;
 }
 
@@ -72,10 +137,12 @@ double seconds_since(std::chrono::steady_clock::time_point t) {
 
 std::string to_string(Voxelizer voxelizer) { return voxelizer == Voxelizer::Cpu ? "cpu" : "device"; }
 
-void add_light_option(CLI::App& app, std::vector<PointLight>& lights) {
-  add_converted_list<PointLight>(app, "--light", lights,
-                                 "x,y,z,r,g,b: a point light (replaces the scene's; repeatable)", parse_light,
-                                 "X,Y,Z,R,G,B");
+void add_light_option(CLI::App& app, std::vector<Light>& lights) {
+  add_converted_list<Light>(app, "--light", lights,
+                            "a light, replacing the scene's (repeatable): [point:]x,y,z,r,g,b, "
+                            "spot:x,y,z,dx,dy,dz,r,g,b,inner,outer (cone angles in degrees) or "
+                            "directional:dx,dy,dz,r,g,b; point and spot lights may end in ,range=R",
+                            parse_light, "[TYPE:]VALUES");
 }
 
 void SimulationOptions::add_to(CLI::App& app) {
@@ -121,6 +188,15 @@ void SimulationOptions::add_to(CLI::App& app) {
       [](float t) { return t >= 0.0f && t <= 1.0f; }, "a value in [0, 1]")
       ->capture_default_str();
   add_light_option(app, lights);
+  add_enum(app, "--sources", sources,
+           "what the volume holds: lights (the lights in their cells, the thesis's model) or surfaces (the light "
+           "the surfaces reflect: indirect light only)",
+           names_of({SourceModel::Lights, SourceModel::Surfaces}), "source model");
+  add_int(app, "--bounces", bounce.bounces,
+          "with --sources surfaces: reflections carried, each on a settled volume (--updates and --converge per "
+          "bounce); 0: all, by feedback every 16 updates (--updates in all)",
+          0, 1000, "0 to 1000")
+      ->capture_default_str();
   device.add_to(app);
 }
 
@@ -132,10 +208,23 @@ void SimulationOptions::note_ignored() const {
   }
 }
 
-Scene load_scene_with_lights(const std::string& spec, const std::vector<PointLight>& lights) {
+Scene load_scene_with_lights(const std::string& spec, const std::vector<Light>& lights) {
   Scene scene = load_scene(spec);
-  for (const std::string& w : scene.warnings) std::cerr << "irvol: warning: " << scene.name << ": " << w << "\n";
-  if (!lights.empty()) scene.lights = lights;
+  // The scene's own facing warning is about its own lights: with --light it is made again for those.
+  const std::string facing = lights_facing_report(scene);
+  for (const std::string& w : scene.warnings) {
+    if (!lights.empty() && w == facing) continue;
+    std::cerr << "irvol: warning: " << scene.name << ": " << w << "\n";
+  }
+  if (!lights.empty()) {
+    scene.lights = lights;
+    if (has_emissive_surfaces(scene)) {
+      std::cerr << "irvol: note: --light replaces the scene's lights: its emissive surfaces emit nothing\n";
+      for (Material& m : scene.materials) m.emission = glm::vec3(0.0f);
+    }
+    const std::string given_facing = lights_facing_report(scene);
+    if (!given_facing.empty()) std::cerr << "irvol: warning: " << scene.name << ": " << given_facing << "\n";
+  }
   return scene;
 }
 
@@ -166,10 +255,42 @@ PreparedSimulation prepare_simulation(const SimulationOptions& o) {
   prepared.voxelize_seconds = seconds_since(voxelize_started);
 
   prepared.simulation = std::make_unique<Simulation>(device, prepared.grid, prepared.solid, params);
-  prepared.simulation->set_lights(scene.lights);
+  prepared.lights = direct_lights(scene, prepared.grid);
+  if (prepared.lights.empty()) {
+    throw SceneError(scene.name + ": the scene has no light: no punctual light and no emissive surface (--light "
+                                  "adds one)");
+  }
+  if (o.sources == SourceModel::Surfaces) {
+    if (params.visibility) {
+      throw UsageError("--visibility tracks the nearest light of held light cells: it needs --sources lights");
+    }
+    prepared.surfaces = std::make_unique<SurfaceSources>(device, scene, prepared.grid, prepared.solid);
+    prepared.surfaces->set_lights(prepared.lights);
+    if (prepared.surfaces->cells().size() == 0) {
+      throw SceneError(scene.name + ": no surface cell: no solid cell of the grid faces open space");
+    }
+    if (prepared.surfaces->first_bounce_power() <= 0.0) {
+      std::cerr << "irvol: warning: " << scene.name << ": no surface cell receives direct light from the "
+                << prepared.lights.size() << " lights: the volume stays dark\n";
+    }
+    prepared.surfaces->hold_in(*prepared.simulation);
+  } else {
+    prepared.simulation->set_lights(prepared.lights);
+  }
   prepared.simulation->reset();
+  std::size_t notes = 0;
   for (const LightPlacement& p : prepared.simulation->light_placements()) {
-    if (!p.note.empty()) std::cerr << "irvol: light " << p.light << ": " << p.note << "\n";
+    if (p.note.empty()) continue;
+    // Emitter pieces sit on their surface, in solid cells: their notes would be one per piece.
+    if (prepared.lights[static_cast<std::size_t>(p.light)].type == LightType::Emitter) {
+      ++notes;
+      continue;
+    }
+    std::cerr << "irvol: light " << p.light << ": " << p.note << "\n";
+  }
+  if (notes > 0) {
+    std::cerr << "irvol: note: " << notes << " of the emissive surfaces' " << prepared.lights.size() - scene.lights.size()
+              << " pieces lie in solid cells and are held in a neighbouring open cell (or nowhere)\n";
   }
   if (params.storage == Storage::Half) note_half_clamping(prepared);
   return prepared;
@@ -179,7 +300,11 @@ RunReport run_updates(PreparedSimulation& prepared, const SimulationOptions& o) 
   Simulation& sim = *prepared.simulation;
   RunReport report;
   const auto started = std::chrono::steady_clock::now();
-  if (o.converge > 0.0f) {
+  if (o.sources == SourceModel::Surfaces && prepared.surfaces) {
+    report.bounces = run_bounces(sim, *prepared.surfaces, o.bounce, o.converge > 0.0f ? o.converge : 0.0f, o.updates);
+    report.convergence = report.bounces.last;
+    report.convergence.updates = report.bounces.updates;
+  } else if (o.converge > 0.0f) {
     report.convergence = sim.run_until_converged(o.converge, o.updates);
   } else {
     sim.step(o.updates);
@@ -201,6 +326,15 @@ std::string summary_line(const PreparedSimulation& prepared, const SimulationOpt
           << " updates (" << to_string(params.kernel) << ", " << params.neighbours
           << " neighbours, f=" << params.preservation << ", " << to_string(params.storage);
   if (params.visibility) summary << ", visibility T=" << params.visibility_threshold;
+  if (o.sources == SourceModel::Surfaces && prepared.surfaces) {
+    summary << ", sources surfaces: " << prepared.surfaces->cells().size() << " surface cells, ";
+    if (o.bounce.bounces > 0) {
+      summary << report.bounces.bounces << (report.bounces.bounces == 1 ? " bounce" : " bounces");
+    } else {
+      summary << "all bounces (" << report.bounces.gathers << " gathers"
+              << (report.bounces.converged ? ", settled)" : ", not settled)");
+    }
+  }
   if (o.converge > 0.0f) {
     summary << (report.convergence.converged ? ", converged" : ", not converged") << " at change "
             << report.convergence.last_change;

@@ -11,6 +11,7 @@
 
 #include "commands.hpp"
 #include "irvol/simulation.hpp"
+#include "irvol/surface_sources.hpp"
 
 namespace irvol::cli {
 
@@ -30,7 +31,9 @@ struct SimulationOptions {
   SimulationParams params;         ///< --kernel, --neighbours, --preservation, --storage, --visibility[-threshold]
   int updates = 600;               ///< 0 or more; the maximum, with --converge
   float converge = -1.0f;          ///< a positive tolerance, or -1: run exactly `updates`
-  std::vector<PointLight> lights;  ///< --light x,y,z,r,g,b (named "light 0", "light 1", ...): replace the scene's
+  std::vector<Light> lights;  ///< --light [TYPE:]VALUES (named "light 0", "light 1", ...): replace the scene's
+  SourceModel sources = SourceModel::Lights;  ///< --sources lights|surfaces
+  BounceOptions bounce;                       ///< --bounces N (0: until the reflected power settles)
   DeviceFlags device;
 
   /// Registers the options (and the SCENE positional) on a subcommand.
@@ -46,14 +49,22 @@ struct PreparedSimulation {
   std::vector<std::uint8_t> solid;
   std::unique_ptr<Simulation> simulation;
   double voxelize_seconds = 0.0;
+  /// The lights the sources came from: the scene's punctual lights, then its emissive surfaces' pieces
+  /// (direct_lights()); the light placements and grid.json index into it.
+  std::vector<Light> lights;
+  /// With --sources surfaces: the surface cells, their direct light and radiosity.
+  std::unique_ptr<SurfaceSources> surfaces;
 };
 
 /// Loads a scene ("builtin:NAME" or a glTF path), prints its warnings to stderr, and replaces its lights by
-/// `lights` when any are given.
-Scene load_scene_with_lights(const std::string& spec, const std::vector<PointLight>& lights);
+/// `lights` when any are given: then its emissive surfaces emit nothing either (said on stderr), so that the
+/// lights given are the only light.
+Scene load_scene_with_lights(const std::string& spec, const std::vector<Light>& lights);
 
-/// Adds --light (repeatable): each "x,y,z,r,g,b" parsed into a PointLight named "light N", N from 0 in order.
-void add_light_option(CLI::App& app, std::vector<PointLight>& lights);
+/// Adds --light (repeatable): each "[point:]x,y,z,r,g,b", "spot:x,y,z,dx,dy,dz,r,g,b,inner,outer" (degrees) or
+/// "directional:dx,dy,dz,r,g,b", point and spot optionally ending in ",range=R", parsed into a Light named
+/// "light N", N from 0 in order.
+void add_light_option(CLI::App& app, std::vector<Light>& lights);
 
 /// Refuses, before any work, an output file whose directory cannot be created or written (IoError).
 void ensure_parent_writable(const std::string& file);
@@ -63,7 +74,8 @@ PreparedSimulation prepare_simulation(const SimulationOptions& options);
 
 /// What running the updates did.
 struct RunReport {
-  ConvergenceReport convergence;  ///< updates run (and convergence, with --converge)
+  ConvergenceReport convergence;  ///< updates run, over all bounces (and the last one's convergence, with --converge)
+  BounceReport bounces;           ///< with surfaces: the bounces run
   double seconds = 0.0;           ///< wall clock around the updates, device queue drained
   double cell_updates_per_second = 0.0;
 };

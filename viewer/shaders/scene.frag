@@ -1,9 +1,11 @@
-// Linear HDR radiance of a diffuse surface: base colour times (indirect light from the volume + shadowed
-// direct light of the point lights + an ambient term).
+// Linear HDR radiance of a diffuse surface: its emission plus base colour times (indirect light from the volume
+// + shadowed direct light of the lights + an ambient term).
 #version 330 core
 in vec3 v_world;
 in vec3 v_normal;
 in vec3 v_base_color;
+in vec3 v_emission;
+in float v_double_sided;
 
 uniform sampler3D u_light;  // the volume's light, texel (i, j, k) = cell (i, j, k)
 uniform sampler3D u_solid;  // 1 where the cell is solid
@@ -15,16 +17,29 @@ uniform bool u_use_direct;
 uniform bool u_normal_aware;
 uniform float u_normal_offset;  // cells
 uniform float u_ambient;
-uniform float u_falloff_distance;  // world units within which direct light is the light's full colour
 
+// The lights, as irvol::Light: colour is intensity (point, spot, emitter) or irradiance (directional).
 const int kMaxLights = 8;
+const int kPoint = 0;
+const int kSpot = 1;
+const int kDirectional = 2;
+const int kEmitter = 3;
 uniform int u_light_count;
+uniform int u_light_type[kMaxLights];
 uniform vec3 u_light_position[kMaxLights];
 uniform vec3 u_light_color[kMaxLights];
+uniform vec3 u_light_direction[kMaxLights];  // unit: where a spot or directional light shines; an emitter's normal
+uniform float u_light_range[kMaxLights];     // 0: unlimited
+uniform vec2 u_light_cone[kMaxLights];       // spot: cos(outer cone), cos(inner cone)
+uniform mat4 u_light_shadow_matrix[kMaxLights];  // directional: world to its orthographic map's clip space
+uniform int u_light_shadow_layer[kMaxLights];    // directional: its layer of u_shadow_ortho
 uniform bool u_shadows;
 uniform float u_shadow_far;
-uniform float u_shadow_texel;  // 2 / cube face size: a texel's width per unit distance
-// GLSL 3.30 indexes sampler arrays by constant expressions only, hence one uniform per light.
+uniform float u_shadow_texel;        // 2 / cube face size: a texel's width per unit distance
+uniform float u_ortho_texel;         // world size of a texel of the directional lights' maps
+uniform sampler2DArray u_shadow_ortho;  // directional lights: depth along the light, one layer each
+// GLSL 3.30 indexes sampler arrays by constant expressions only, hence one uniform per light: the cube maps of
+// point, spot and emitter lights (distance to the light over u_shadow_far).
 uniform samplerCube u_shadow0;
 uniform samplerCube u_shadow1;
 uniform samplerCube u_shadow2;
@@ -81,10 +96,63 @@ float stored_distance(int i, vec3 direction) {
   return texture(u_shadow7, direction).r;
 }
 
+// incident_light() of host/src/scene/scene.cpp, the definition of what light i delivers at p: the irradiance on a
+// surface facing the light, and the unit direction and distance to it (directional: infinitely far).
+vec3 incident_light(int i, vec3 p, out vec3 to_light, out float distance) {
+  if (u_light_type[i] == kDirectional) {
+    to_light = -u_light_direction[i];
+    distance = 1e30;
+    return u_light_color[i];
+  }
+  vec3 d = u_light_position[i] - p;
+  float distance2 = dot(d, d);
+  to_light = vec3(0.0);
+  distance = 0.0;
+  if (!(distance2 > 0.0)) return vec3(0.0);
+  distance = sqrt(distance2);
+  to_light = d / distance;
+  float factor = 1.0 / distance2;
+  float axis_cos = -dot(u_light_direction[i], to_light);
+  if (u_light_type[i] == kSpot) {
+    float cos_outer = u_light_cone[i].x;
+    float cos_inner = u_light_cone[i].y;
+    float t = clamp((axis_cos - cos_outer) / max(1e-3, cos_inner - cos_outer), 0.0, 1.0);
+    factor *= t * t;
+  } else if (u_light_type[i] == kEmitter) {
+    factor *= max(0.0, axis_cos);
+  }
+  if (u_light_range[i] > 0.0) {
+    float q = distance / u_light_range[i];
+    factor *= clamp(1.0 - q * q * q * q, 0.0, 1.0);
+  }
+  return u_light_color[i] * factor;
+}
+
+// 1 where light i reaches p (normal n) by its shadow map, 0 where something is in between. Normal-offset shadows:
+// the receiver moves along its normal by about two shadow-map texels (a cube texel spans 2 d / size at distance
+// d), which removes acne at grazing angles, plus a small bias.
+float visibility(int i, vec3 p, vec3 n, float distance) {
+  if (u_light_type[i] == kDirectional) {
+    vec4 clip = u_light_shadow_matrix[i] * vec4(p + n * (2.0 * u_ortho_texel), 1.0);
+    vec3 map = clip.xyz / clip.w * 0.5 + 0.5;
+    // Outside the map is outside the scene's bounds: nothing there casts a shadow.
+    if (any(lessThan(map.xy, vec2(0.0))) || any(greaterThan(map.xy, vec2(1.0)))) return 1.0;
+    float occluder = texture(u_shadow_ortho, vec3(map.xy, float(u_light_shadow_layer[i]))).r;
+    return map.z - 0.002 > occluder ? 0.0 : 1.0;
+  }
+  vec3 from_light = p + n * (2.0 * u_shadow_texel * distance) - u_light_position[i];
+  float occluder = stored_distance(i, from_light) * u_shadow_far;
+  return length(from_light) - 0.002 * u_shadow_far > occluder ? 0.0 : 1.0;
+}
+
 void main() {
   vec3 n = normalize(v_normal);
-  // Walls are single-sided quads: shade the side the camera sees.
-  if (dot(n, u_eye - v_world) < 0.0) n = -n;
+  // The front is the side of the counter-clockwise winding. Both sides of a double-sided surface reflect and
+  // emit; a one-sided one emits from its front only. Either is shaded on the side the camera sees (a one-sided
+  // wall seen from behind as before: scene files do not always wind walls towards the viewer).
+  bool front = dot(n, u_eye - v_world) >= 0.0;
+  if (!front) n = -n;
+  vec3 emission = (front || v_double_sided > 0.5) ? v_emission : vec3(0.0);
 
   vec3 irradiance = vec3(u_ambient);
   if (u_use_volume) {
@@ -95,25 +163,17 @@ void main() {
     irradiance += volume_light(g, grid_normal);
   }
   if (u_use_direct) {
+    // The visible side's irradiance: incident_light's irradiance times max(0, cos) on that side (an opaque
+    // double-sided surface shows only the light that reaches the side seen).
     for (int i = 0; i < u_light_count; ++i) {
-      vec3 to_light = u_light_position[i] - v_world;
-      float d = length(to_light);
-      if (d <= 0.0) continue;
-      vec3 l = to_light / d;
-      float cosine = max(dot(n, l), 0.0);
-      if (cosine <= 0.0) continue;
-      float visible = 1.0;
-      if (u_shadows) {
-        // Normal-offset shadows: move the receiver along its normal by about two shadow-map texels at its
-        // distance (a texel spans 2 d / size there), which removes acne at grazing angles, plus a small bias.
-        vec3 receiver = v_world + n * (2.0 * u_shadow_texel * d);
-        vec3 from_light = receiver - u_light_position[i];
-        float occluder = stored_distance(i, from_light) * u_shadow_far;
-        visible = length(from_light) - 0.002 * u_shadow_far > occluder ? 0.0 : 1.0;
-      }
-      float falloff = min(1.0, (u_falloff_distance * u_falloff_distance) / (d * d));
-      irradiance += u_light_color[i] * (cosine * falloff * visible);
+      vec3 to_light;
+      float distance;
+      vec3 e = incident_light(i, v_world, to_light, distance);
+      float cosine = max(dot(n, to_light), 0.0);
+      if (cosine <= 0.0 || !(max(e.r, max(e.g, e.b)) > 0.0)) continue;
+      float visible = u_shadows ? visibility(i, v_world, n, distance) : 1.0;
+      irradiance += e * (cosine * visible);
     }
   }
-  o_radiance = vec4(v_base_color * irradiance, 1.0);
+  o_radiance = vec4(emission + v_base_color * irradiance, 1.0);
 }

@@ -1,4 +1,4 @@
-// One face of a point light's cube shadow map.
+// One face of a light's cube shadow map, or a directional light's orthographic map.
 #version 330 core
 layout(location = 0) in vec3 a_position;
 uniform mat4 u_face_view_projection;

@@ -25,6 +25,10 @@ struct ComparisonMetrics {
   double leak_ratio = 0.0;
   /// Area-weighted Pearson correlation of the per-patch mean of the three channels (scale-free).
   double correlation = 0.0;
+  /// Area-weighted mean over the patches whose reference irradiance (channel sum) exceeds 10 % of its area-weighted
+  /// mean, of (|dr| + |dg|) / 2, the differences of the chromaticities r / (r + g + b) and g / (r + g + b) of
+  /// candidate and reference (scale-free; a black candidate counts as grey, 1/3 and 1/3). NaN without such patches.
+  double chroma_error = 0.0;
   std::size_t patches = 0;
   std::size_t unlit_patches = 0;
 };
@@ -51,12 +55,13 @@ struct PrimaryHits {
   std::vector<glm::vec3> normals;
 };
 
-/// One ray through each pixel centre, passing through the backs of one-sided surfaces. Throws UsageError for image
+/// One ray through each pixel centre, passing through the backs of one-sided surfaces (a double-sided one stops it,
+/// on the patch of the side it meets). Throws UsageError for image
 /// sizes outside 1..16384.
 PrimaryHits cast_primary_rays(const RayCaster& caster, const std::vector<Patch>& patches, const PictureCamera& camera,
                               int width, int height);
 
-/// Reflected light albedo * irradiance per pixel (black where nothing is hit), exposed so that the 95th
+/// Exitance albedo * irradiance + Patch::emitted per pixel (black where nothing is hit), exposed so that the 95th
 /// percentile of the first image's luminance maps to 0.8 before a Reinhard tone map and sRGB encoding; the
 /// same exposure for every image so that they compare. Returns the images, in the order given.
 std::vector<Image> tone_mapped_pictures(const PrimaryHits& hits, const std::vector<Patch>& patches,

@@ -7,6 +7,7 @@
 
 #include "irvol/scene.hpp"
 #include "irvol/simulation.hpp"
+#include "irvol/surface_sources.hpp"
 
 namespace irvol {
 
@@ -21,6 +22,14 @@ struct GridRun {
   double voxelize_seconds = 0.0;
   double simulate_seconds = 0.0;  ///< the updates, device queue drained
   double cell_updates_per_second = 0.0;
+  /// The lights the volume's sources came from, in the simulation's order (the scene's punctual lights, then its
+  /// emitter pieces: direct_lights()); empty: the scene's lights.
+  std::vector<Light> lights;
+  SourceModel sources = SourceModel::Lights;
+  int bounces = 0;  ///< with surfaces: --bounces (0: all, by continuous feedback)
+  int gathers = 0;  ///< with surfaces: the feedbacks from the volume to the surface cells run
+  /// With surfaces: its cells, written as albedo.npy, direct.npy and normal.npy.
+  const SurfaceSources* surfaces = nullptr;
 };
 
 /// The text of grid.json (format "irvol-grid-1": JSON indented by two spaces, ending in a newline) for
@@ -34,7 +43,9 @@ std::string grid_json(const Scene& scene, const Simulation& simulation, const Gr
 /// Writes the grid files into the existing directory `dir`, in this order: light.npy (float32, shape
 /// (nz, ny, nx, 3): `light`, as simulation.download_light() returned it), solid.npy (uint8, (nz, ny, nx): the
 /// simulation's solid mask), with the visibility extension on visibility.npy (float32, V per cell) and
-/// nearest.npy (int32, the nearest light's index or -1) downloaded from the simulation, and last grid.json
+/// nearest.npy (int32, the nearest light's index or -1) downloaded from the simulation, with surface sources
+/// albedo.npy, direct.npy and normal.npy (float32, (nz, ny, nx, 3): per surface cell its albedo, direct
+/// irradiance and outward normal, 0 elsewhere), and last grid.json
 /// (grid_json). Each file is written atomically (write_file_atomic): throws IoError naming the file that
 /// cannot be written, DeviceError when a download fails, UsageError when `light` has the wrong size.
 void write_grid_files(const std::filesystem::path& dir, const Scene& scene, const Simulation& simulation,

@@ -1,23 +1,36 @@
-// Progressive radiosity (shooting, Cohen et al. 1988) on patches of a scene's triangles, lit by its point
-// lights: the reference the irradiance volume is measured against (docs/method.md section 8, `irvol compare`).
+// Progressive radiosity (shooting, Cohen et al. 1988) on patches of a scene's triangles, lit by its punctual
+// lights and emissive surfaces: the reference the irradiance volume is measured against (docs/method.md
+// section 8, `irvol compare`).
 //
 // Estimators, chosen so that every integral that has a closed form uses it and rays only decide visibility:
-// - Direct light: a patch's mean irradiance from a point light of intensity I is the exact area integral of
-//   I cos(theta) / r^2 over the patch divided by its area, I * Omega / A, with Omega the solid angle the patch
-//   subtends at the light (Van Oosterom and Strackee's formula), times the fraction of the patch's sample
-//   points that a ray from the light reaches. For a patch small against r this is I cos(theta) / r^2.
+// - Point light: a patch's mean irradiance from intensity I is the exact area integral of I cos(theta) / r^2
+//   over the patch divided by its area, I * Omega / A, with Omega the solid angle the patch subtends at the
+//   light (Van Oosterom and Strackee's formula), counted for the sub-triangles a ray from the light reaches.
+//   For a patch small against r this is I cos(theta) / r^2.
+// - Spot light, or any light with a range: the same sum over the reached sub-triangles q of I * Omega_q, each
+//   times the light's cone falloff and range window at q's sample point (incident_light() times d^2): cos / r^2
+//   stays exact, the cone and window are constant per sub-triangle, so a cone edge is resolved to a
+//   sub-triangle.
+// - Directional light of irradiance E: E * max(0, cos) per patch (exact: it is uniform), times the share of the
+//   exposed sub-triangles whose ray towards the light leaves the scene's bounds unblocked.
+// - Emissive surfaces: a patch of an emissive material leaves with exitance pi * emission besides what it
+//   reflects. Each emitting patch shoots that once, before the progressive loop, and what it gives the other
+//   patches counts as their direct irradiance, as a punctual light's does (`direct` = punctual + first shot of
+//   the emitters). The patch's own emission is not irradiance it receives.
 // - Form factors F(i -> j): the mean over the shooter's sample points x of the exact point-to-triangle form
 //   factor of j seen from x (Lambert's contour integral over j clipped to the half-space in front of x), times
 //   a visibility ray from x to a sample point of j. Unoccluded, the only error is the quadrature over x.
 // - Sample points: the centroids of the k x k sub-triangles of a patch (k = 2: 4 samples), deterministic.
 // - Buried samples: a sample whose rays (along the normal and four tilted ones) mostly meet the backs of
-//   triangles lies inside closed geometry (the floor under a wall). It is left out: the patch's exposed area
-//   is its area times the share of samples kept, and it receives and shoots through the kept samples only.
-//   Without this, the part of a patch under a wall absorbs light that it then cannot shoot, and a closed
-//   scene no longer balances the power it emits (docs/accuracy.md).
+//   one-sided triangles lies inside closed geometry (the floor under a wall). It is left out: the patch's
+//   exposed area is its area times the share of samples kept, and it receives and shoots through the kept
+//   samples only. Without this, the part of a patch under a wall absorbs light that it then cannot shoot, and
+//   a closed scene no longer balances the power it emits (docs/accuracy.md). A double-sided triangle has no
+//   back, so it never buries anything.
 // - Partial visibility: one ray per sub-triangle of the receiver; where they disagree, each sub-triangle's
 //   exact form factor (or solid angle, for a light) counts only where its ray arrives.
-// Surfaces are one-sided, as glTF's front faces: the normal follows the counter-clockwise winding.
+// Surfaces are one-sided, as glTF's front faces: the normal follows the counter-clockwise winding. A triangle of
+// a double-sided material gives two patches per piece, the second with the reversed winding (its back side).
 #pragma once
 #include <array>
 #include <cstdint>
@@ -38,8 +51,10 @@ struct Patch {
   glm::vec3 normal{0.0f};  ///< unit, from the counter-clockwise winding
   float area = 0.0f;
   glm::vec3 albedo{0.0f};       ///< diffuse reflectance, the material's base colour
+  glm::vec3 emitted{0.0f};      ///< emitted exitance, pi times the material's emission (0 for non-emitters)
   std::uint32_t triangle = 0;   ///< the scene triangle it was cut from
-  std::uint32_t divisions = 1;  ///< n: that triangle was cut into n x n patches
+  std::uint32_t divisions = 1;  ///< n: that triangle was cut into n x n patches (per side)
+  bool back = false;            ///< the back side of a double-sided triangle: reversed winding, flipped normal
   /// The part of the patch outside closed geometry (a floor under a wall or a block is not a surface), and
   /// its centre: estimated by solve_radiosity() from the sample points, `area` and `centre` before that.
   float exposed_area = 0.0f;
@@ -47,28 +62,33 @@ struct Patch {
 };
 
 /// Splits every triangle into n x n similar pieces, n the smallest count that leaves no edge longer than
-/// `patch_size` (world units). Degenerate triangles (zero area) give no patches. Throws UsageError when
-/// `patch_size` is not positive and finite, or when the patches would exceed `max_patches` (naming the count).
+/// `patch_size` (world units); a double-sided triangle gives each piece twice, facing both ways. Degenerate
+/// triangles (zero area) give no patches. Throws UsageError when `patch_size` is not positive and finite, or when
+/// the patches would exceed `max_patches` (naming the count).
 std::vector<Patch> make_patches(const Scene& scene, float patch_size, std::size_t max_patches = 2'000'000);
 
 /// Finds the patch holding a point of a scene triangle, given as barycentric (u, v) (RayCaster::Hit), in
 /// patches laid out by make_patches(): each triangle's n x n pieces are consecutive, row i (along v1 - v0)
-/// after row i - 1, and in each row the upright piece j then the inverted piece j.
+/// after row i - 1, and in each row the upright piece j then the inverted piece j; a double-sided triangle's
+/// n x n back patches follow in the same order (piece m's back is patch first + n^2 + m).
 class PatchLocator {
  public:
   explicit PatchLocator(const std::vector<Patch>& patches);
-  /// -1 when the triangle has no patches (degenerate, or out of range).
-  std::int64_t find(std::int64_t triangle, float u, float v) const;
+  /// The front patch, or with `back` the back one; -1 when the triangle has no patches (degenerate, or out of
+  /// range), or has no back side (one-sided) and `back` is asked for.
+  std::int64_t find(std::int64_t triangle, float u, float v, bool back = false) const;
 
  private:
   std::vector<std::int64_t> first_;  // per triangle, -1 for none
   std::vector<std::uint32_t> divisions_;
+  std::vector<bool> two_sided_;
 };
 
 /// Ray queries against a scene's triangles (Embree 3). Thread-safe for queries once built.
 class RayCaster {
  public:
-  /// Builds the acceleration structure of `scene`'s triangles. Throws Error when Embree fails.
+  /// Builds the acceleration structure of `scene`'s triangles (every triangle blocks rays from both sides).
+  /// Throws Error when Embree fails.
   explicit RayCaster(const Scene& scene);
   ~RayCaster();
   RayCaster(const RayCaster&) = delete;
@@ -88,6 +108,8 @@ class RayCaster {
   Hit intersect(const glm::vec3& origin, const glm::vec3& direction) const;
   /// Rays cast so far (both kinds), over all threads.
   std::uint64_t rays() const;
+  /// The scene's bounds: a segment from inside them longer than their diagonal leaves them.
+  const Bounds& bounds() const;
 
  private:
   struct Impl;
@@ -107,10 +129,18 @@ double point_to_triangle_form_factor(const glm::vec3& point, const glm::vec3& no
 /// Without `caster` nothing occludes.
 double estimate_form_factor(const Patch& from, const Patch& to, int k, const RayCaster* caster);
 
-/// Mean irradiance on `patch` from a point light of intensity `intensity` (per channel) at `position`,
-/// as described at the top of this file. Without `caster` nothing occludes.
+/// Mean irradiance on `patch` from a punctual light (any type), as described at the top of this file.
+/// Without `caster` nothing occludes.
+glm::vec3 direct_irradiance(const Patch& patch, const Light& light, int k, const RayCaster* caster);
+/// The same for a point light of intensity `intensity` (per channel) at `position`.
 glm::vec3 direct_irradiance(const Patch& patch, const glm::vec3& position, const glm::vec3& intensity, int k,
                             const RayCaster* caster);
+
+/// The power a light emits, summed over channels, as solve_radiosity() counts it: point 4 pi I; spot
+/// 2 pi I * integral over cos from cos(outer) to 1 of the falloff (closed form); emitter pi I; directional E
+/// times the area of `bounds` projected across its direction (its flux into the scene's box). A range window
+/// is not counted: the light it cuts off is never emitted.
+double light_power(const Light& light, const Bounds& bounds);
 
 /// How far a solve has got, for progress displays.
 struct RadiosityProgress {
@@ -131,24 +161,30 @@ struct RadiosityOptions {
   std::function<void(const RadiosityProgress&)> progress;
 };
 
-/// The solution: per patch, total irradiance and its direct part (RGB, the lights' intensity units / area).
+/// The solution: per patch, total received irradiance and its direct part (RGB, the lights' intensity units /
+/// area; an emitter's own emission is in Patch::emitted, not here). A patch leaves with exitance
+/// albedo * irradiance + emitted.
 struct RadiositySolution {
   std::vector<Patch> patches;
   std::vector<glm::vec3> irradiance;
   std::vector<glm::vec3> direct;
   float patch_size = 0.0f;
-  int shots = 0;
-  bool converged = false;      ///< unshot fraction below the tolerance
-  double emitted_power = 0.0;  ///< sum over lights and channels of 4 pi I
-  double unshot_power = 0.0;   ///< what was left unshot (summed over channels)
+  int shots = 0;           ///< progressive shots (max_shots counts these)
+  int emitter_shots = 0;   ///< the emitting patches' first shots of their emission, part of direct light
+  bool converged = false;  ///< unshot fraction below the tolerance
+  /// Summed over channels: light_power() of every punctual light plus, over the emitting patches, emitted
+  /// exitance times exposed area.
+  double emitted_power = 0.0;
+  double unshot_power = 0.0;  ///< what was left unshot (summed over channels)
   double unshot_fraction = 0.0;
   double seconds = 0.0;
   std::uint64_t rays = 0;
 };
 
-/// Patches `scene`, shoots its point lights, then refines progressively until the tolerance or max_shots.
-/// Multithreaded (OpenMP) over the receiving patches. Throws UsageError on bad options or a scene without
-/// lights or triangles.
+/// Patches `scene`, shoots its punctual lights and the emission of its emissive patches, then refines
+/// progressively until the tolerance or max_shots. Multithreaded (OpenMP) over the receiving patches. Throws
+/// UsageError on bad options or a scene with neither punctual lights nor emissive surfaces, SceneError on one
+/// without triangles.
 RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& options);
 
 }  // namespace irvol

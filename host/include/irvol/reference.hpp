@@ -41,7 +41,7 @@ class ReferenceSimulation {
  public:
   ReferenceSimulation(const GridSpec& grid, std::vector<std::uint8_t> solid, const SimulationParams& params);
   void set_params(const SimulationParams& params);
-  void set_lights(const std::vector<PointLight>& lights);
+  void set_lights(const std::vector<Light>& lights);
   void reset();
   void step(int updates = 1);
   float step_measuring_change();

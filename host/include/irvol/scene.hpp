@@ -1,4 +1,4 @@
-// Scenes: world-space triangle soups with diffuse materials and point lights.
+// Scenes: world-space triangle soups with diffuse (optionally emissive) materials and punctual lights.
 #pragma once
 #include <cstdint>
 #include <filesystem>
@@ -22,14 +22,57 @@ struct Bounds {
 struct Material {
   std::string name;
   glm::vec3 base_color{1.0f};
+  /// Emitted radiance, linear RGB (glTF emissiveFactor times KHR_materials_emissive_strength); the surface emits
+  /// it as a Lambertian emitter from its front side (both sides when double-sided), an exitance of pi times it.
+  glm::vec3 emission{0.0f};
+  /// glTF doubleSided: the surface faces both ways (reflects and emits on both sides); otherwise only towards
+  /// the normal of its counter-clockwise winding.
+  bool double_sided = false;
 };
 
-/// A point light: world position and HDR colour (colour already multiplied by intensity).
-struct PointLight {
-  std::string name;
-  glm::vec3 position{0.0f};
-  glm::vec3 color{1.0f};
+/// The kinds of KHR_lights_punctual, plus the samples that stand in for emissive surfaces in direct light.
+enum class LightType {
+  Point,        ///< intensity in all directions
+  Spot,         ///< a point light masked to a cone around `direction` (KHR_lights_punctual's falloff)
+  Directional,  ///< parallel light travelling along `direction`; `color` is the irradiance at normal incidence
+  Emitter,      ///< a piece of an emissive surface: intensity color * max(0, cos) around `direction` (its normal)
 };
+
+/// "point", "spot", "directional", "emitter".
+std::string to_string(LightType type);
+
+/// A light: HDR colour already multiplied by its intensity (candela for point, spot and emitter lights: the
+/// intensity along the axis; lux for directional lights).
+struct Light {
+  std::string name;
+  glm::vec3 position{0.0f};  ///< world position (not used by directional lights)
+  glm::vec3 color{1.0f};
+  LightType type = LightType::Point;
+  glm::vec3 direction{0.0f, 0.0f, -1.0f};  ///< unit: where a spot or directional light shines; an emitter's normal
+  float range = 0.0f;                      ///< glTF range: 0 is unlimited, else the light ends smoothly there
+  float inner_cone = 0.0f;                 ///< spot: radians, 0 <= inner < outer <= pi/2
+  float outer_cone = 0.7853981633974483f;  ///< spot: radians (glTF's default pi/4)
+};
+
+/// What one light delivers at a world point: the unit direction from the point towards the light, the distance
+/// to it (infinite for directional lights), and the irradiance on a surface facing the light (normal along
+/// `to_light`). The irradiance on a surface with unit normal n is `irradiance * max(0, dot(n, to_light))`
+/// (|dot| for a double-sided one), times the light's visibility.
+struct IncidentLight {
+  glm::vec3 to_light{0.0f};
+  float distance = 0.0f;
+  glm::vec3 irradiance{0.0f};
+};
+
+/// The definition every consumer (radiosity, the device's direct light, the renderer's shaders) follows:
+/// - point: I / d^2;
+/// - spot: I / d^2 times KHR_lights_punctual's cone falloff, t^2 with
+///   t = clamp((cos(angle to axis) - cos outer) / max(1e-3, cos inner - cos outer), 0, 1);
+/// - directional: E along -direction, from infinitely far;
+/// - emitter: I max(0, cos(angle to its normal)) / d^2;
+/// - with a range r > 0 (not directional), times the spec's smooth window clamp(1 - (d / r)^4, 0, 1).
+/// A point at the light's position (d = 0) receives nothing.
+IncidentLight incident_light(const Light& light, const glm::vec3& point);
 
 /// A scene flattened to world space: every triangle of every node, transforms applied.
 struct Scene {
@@ -38,13 +81,30 @@ struct Scene {
   std::vector<std::uint32_t> indices;            ///< three per triangle, into positions
   std::vector<std::uint32_t> triangle_material;  ///< one per triangle, into materials
   std::vector<Material> materials;               ///< never empty once loaded (a default white one)
-  std::vector<PointLight> lights;
+  std::vector<Light> lights;  ///< punctual lights (never of type Emitter: emissive materials emit instead)
   std::vector<std::string> warnings;  ///< things skipped while loading (non-triangle primitives, ...)
 
   std::size_t triangle_count() const { return indices.size() / 3; }
   /// Bounds of the vertices that triangles actually use.
   Bounds bounds() const;
 };
+
+/// True when some material emits and some triangle uses it.
+bool has_emissive_surfaces(const Scene& scene);
+
+/// A warning for a scene whose lights can light no surface's lit side, or empty. A triangle faces a point or
+/// spot light when the light's position lies strictly in front of the triangle's plane, a directional light when
+/// dot(normal, -direction) > 0; only the front (counter-clockwise) side counts, both sides for a double-sided
+/// material. Empty too when the scene has no lights, no triangle with an area, or an emissive surface (that
+/// surface faces its own light). Exporters that flip the winding produce such scenes, which then stay dark.
+std::string lights_facing_report(const Scene& scene);
+
+/// The emissive triangles as emitter lights for direct lighting: each emitting face of each emissive triangle is
+/// cut into n x n similar pieces, n the smallest count that leaves no edge longer than `spacing` (world units,
+/// > 0), at most `max_per_triangle` pieces per side; each piece is an Emitter at its centroid with intensity
+/// emission * piece area along its normal (a double-sided triangle gives one per side). Together they give the
+/// exact irradiance of the surface in the limit of small pieces.
+std::vector<Light> emitter_lights(const Scene& scene, float spacing, int max_per_triangle = 64);
 
 /// Loads a .gltf (external or data-URI buffers) or .glb file. Checks every range itself and never decodes
 /// images; throws SceneError naming the file and JSON path on anything invalid.

@@ -44,14 +44,15 @@ struct LightPlacement {
   glm::vec3 color{0.0f};
   glm::ivec3 cell{-1};  ///< cell actually injected; (-1,-1,-1) when nothing is injected
   bool injected = false;
-  std::string note;  ///< why the light moved to a neighbour or injects nothing; empty otherwise
+  std::string note;  ///< why it moved or injects nothing, and what holding it loses (spot, emitter); else empty
 };
 
 /// Places lights: the cell containing the position; a solid cell moves to the non-solid one of its 26
 /// neighbours whose centre is nearest (ties: lowest cell index); outside the grid, non-finite, or no such
-/// neighbour: nothing injected, with a note.
+/// neighbour: nothing injected, with a note. Spot and emitter lights are held like point lights (a note says their
+/// cone or lobe is lost); directional lights, having no position, inject nothing (with a note).
 std::vector<LightPlacement> place_lights(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
-                                         const std::vector<PointLight>& lights);
+                                         const std::vector<Light>& lights);
 
 /// Held-source values per cell: each injected cell once, with the summed colour of its lights; sorted by cell.
 struct Injection {
@@ -98,8 +99,13 @@ class Simulation {
   const SimulationParams& params() const;
 
   /// Replaces the lights; takes effect at the next update's injection. Does not touch the grid.
-  void set_lights(const std::vector<PointLight>& lights);
+  void set_lights(const std::vector<Light>& lights);
   const std::vector<LightPlacement>& light_placements() const;
+  /// Replaces the held sources by `held` (cells ascending, as injection_from gives them; lights may be -1): the
+  /// surfaces model holds open cells at the reflected light (irvol/surface_sources.hpp). Clears the light
+  /// placements. Takes effect at the next update's injection; UsageError on a cell outside the grid, out of order,
+  /// or a colour that is negative or not finite.
+  void set_held_cells(const Injection& held);
 
   /// Zeroes both buffers and injects the current lights into the read buffer (docs/method.md section 2, "Start").
   void reset();

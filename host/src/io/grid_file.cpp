@@ -12,6 +12,17 @@ namespace {
 nlohmann::json vec_json(const glm::vec3& v) { return {v.x, v.y, v.z}; }
 nlohmann::json ivec_json(const glm::ivec3& v) { return {v.x, v.y, v.z}; }
 
+/// What a light's type needs beyond position and colour: a direction (spot, directional, emitter), the cone
+/// (spot, radians) and a range (when limited; directional lights have none).
+void add_light_shape(nlohmann::json& j, const Light& light) {
+  if (light.type != LightType::Point) j["direction"] = vec_json(light.direction);
+  if (light.type == LightType::Spot) {
+    j["innerConeAngle"] = light.inner_cone;
+    j["outerConeAngle"] = light.outer_cone;
+  }
+  if (light.range > 0.0f && light.type != LightType::Directional) j["range"] = light.range;
+}
+
 }  // namespace
 
 std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& run) {
@@ -41,6 +52,12 @@ std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& 
   j["storage"] = to_string(params.storage);
   j["visibility"] = params.visibility;
   if (params.visibility) j["visibilityThreshold"] = params.visibility_threshold;
+  j["sources"] = to_string(run.sources);
+  if (run.sources == SourceModel::Surfaces) {
+    j["bounces"] = run.bounces;
+    j["gathers"] = run.gathers;
+    if (run.surfaces) j["surfaceCells"] = run.surfaces->cells().size();
+  }
   j["updates"] = run.convergence.updates;
   if (run.tolerance > 0.0f) {
     j["convergence"] = {{"tolerance", run.tolerance},
@@ -48,17 +65,21 @@ std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& 
                         {"converged", run.convergence.converged},
                         {"lastChange", run.convergence.last_change}};
   }
+  const std::vector<Light>& given = run.lights.empty() ? scene.lights : run.lights;
   nlohmann::json lights = nlohmann::json::array();
   for (const LightPlacement& p : sim.light_placements()) {
-    if (p.light < 0 || static_cast<std::size_t>(p.light) >= scene.lights.size()) {
+    if (p.light < 0 || static_cast<std::size_t>(p.light) >= given.size()) {
       throw UsageError("grid.json: the simulation places light " + std::to_string(p.light) + " but " + scene.name +
-                       " has " + std::to_string(scene.lights.size()) + " lights");
+                       " has " + std::to_string(given.size()) + " lights");
     }
+    const Light& light = given[static_cast<std::size_t>(p.light)];
     nlohmann::json l = {{"index", p.light},
-                        {"name", scene.lights[static_cast<std::size_t>(p.light)].name},
+                        {"name", light.name},
+                        {"type", to_string(light.type)},
                         {"position", vec_json(p.position)},
                         {"color", vec_json(p.color)},
                         {"injected", p.injected}};
+    add_light_shape(l, light);
     l["cell"] = p.injected ? ivec_json(p.cell) : nlohmann::json(nullptr);
     if (!p.note.empty()) l["note"] = p.note;
     lights.push_back(l);
@@ -93,6 +114,22 @@ void write_grid_files(const std::filesystem::path& dir, const Scene& scene, cons
   if (sim.params().visibility) {
     write_file_atomic(dir / "visibility.npy", npy_bytes(sim.download_visibility(), {nz, ny, nx}));
     write_file_atomic(dir / "nearest.npy", npy_bytes(sim.download_nearest(), {nz, ny, nx}));
+  }
+  if (run.surfaces) {
+    const SurfaceCells& cells = run.surfaces->cells();
+    auto per_cell = [&](const std::vector<glm::vec3>& values) {
+      std::vector<float> out(nx * ny * nz * 3, 0.0f);
+      for (std::size_t s = 0; s < cells.size(); ++s) {
+        const auto c = static_cast<std::size_t>(cells.cells[s]);
+        out[3 * c] = values[s].x;
+        out[3 * c + 1] = values[s].y;
+        out[3 * c + 2] = values[s].z;
+      }
+      return npy_bytes(out, {nz, ny, nx, 3});
+    };
+    write_file_atomic(dir / "albedo.npy", per_cell(cells.albedo));
+    write_file_atomic(dir / "direct.npy", per_cell(run.surfaces->direct()));
+    write_file_atomic(dir / "normal.npy", per_cell(cells.normal));
   }
   write_file_atomic(dir / "grid.json", grid_json(scene, sim, run));
 }

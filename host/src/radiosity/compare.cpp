@@ -6,6 +6,7 @@
 #include <string>
 
 #include <glm/geometric.hpp>
+#include <glm/vec2.hpp>
 
 #include "irvol/error.hpp"
 
@@ -72,6 +73,22 @@ ComparisonMetrics compare_irradiance(const std::vector<float>& areas, const std:
     var_r += areas[p] * r * r;
   }
   m.correlation = var_v > 0.0 && var_r > 0.0 ? cov / std::sqrt(var_v * var_r) : nan;
+
+  // mean_r is the area-weighted mean of the channel mean: the threshold is 10 % of the mean channel sum.
+  const double bright = 0.1 * 3.0 * mean_r;
+  auto chroma = [](const glm::dvec3& c) {
+    const double total = sum3(c);
+    return total > 0.0 ? glm::dvec2(c.x / total, c.y / total) : glm::dvec2(1.0 / 3.0, 1.0 / 3.0);
+  };
+  double chroma_sum = 0.0, chroma_area = 0.0;
+  for (std::size_t p = 0; p < n; ++p) {
+    const glm::dvec3 r(reference[p]);
+    if (!(sum3(r) > bright)) continue;
+    const glm::dvec2 d = chroma(glm::dvec3(candidate[p])) - chroma(r);
+    chroma_sum += areas[p] * 0.5 * (std::abs(d.x) + std::abs(d.y));
+    chroma_area += areas[p];
+  }
+  m.chroma_error = chroma_area > 0.0 ? chroma_sum / chroma_area : nan;
   return m;
 }
 

@@ -59,13 +59,17 @@ PrimaryHits cast_primary_rays(const RayCaster& caster, const std::vector<Patch>&
       const glm::vec3 direction = glm::normalize(forward + right * sx + up * sy);
       const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(width) + static_cast<std::size_t>(x);
       // Surfaces are one-sided: a ray meeting the back of one goes on through it, so a camera outside a
-      // closed room sees into it (and both pictures show only the sides the solution lights).
+      // closed room sees into it (and both pictures show only the sides the solution lights). A double-sided
+      // triangle has no back: the ray stops at the patch of the side it meets.
       glm::vec3 origin = camera.eye;
       for (int layer = 0; layer < 16; ++layer) {
         const RayCaster::Hit hit = caster.intersect(origin, direction);
         if (hit.triangle < 0) break;
         const glm::vec3 point = origin + direction * hit.distance;
-        const std::int64_t patch = locator.find(hit.triangle, hit.u, hit.v);
+        std::int64_t patch = locator.find(hit.triangle, hit.u, hit.v);
+        if (patch >= 0 && glm::dot(patches[static_cast<std::size_t>(patch)].normal, direction) >= 0.0f) {
+          patch = locator.find(hit.triangle, hit.u, hit.v, true);  // -1 for a one-sided triangle
+        }
         if (patch >= 0 && glm::dot(patches[static_cast<std::size_t>(patch)].normal, direction) < 0.0f) {
           hits.patch[i] = patch;
           hits.points[i] = point;
@@ -84,9 +88,11 @@ std::vector<Image> tone_mapped_pictures(const PrimaryHits& hits, const std::vect
   std::vector<Image> images;
   if (irradiance_per_pixel.empty()) return images;
   const std::size_t pixels = hits.patch.size();
+  // Exitance, pi times radiance: reflected albedo * E plus what the surface emits (the same in every image).
   auto radiance = [&](std::size_t image, std::size_t i) {
     if (hits.patch[i] < 0) return glm::vec3(0.0f);
-    return patches[static_cast<std::size_t>(hits.patch[i])].albedo * irradiance_per_pixel[image][i];
+    const Patch& patch = patches[static_cast<std::size_t>(hits.patch[i])];
+    return patch.albedo * irradiance_per_pixel[image][i] + patch.emitted;
   };
   std::vector<float> lum;
   for (std::size_t i = 0; i < pixels; ++i) {

@@ -23,8 +23,8 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
-Patch make_patch(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, const glm::vec3& albedo,
-                 std::uint32_t triangle, std::uint32_t divisions) {
+Patch make_patch(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, const Material& material,
+                 std::uint32_t triangle, std::uint32_t divisions, bool back) {
   Patch p;
   p.vertices = {a, b, c};
   p.centre = (a + b + c) / 3.0f;
@@ -32,9 +32,11 @@ Patch make_patch(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, con
   const double length = glm::length(cross);
   p.area = static_cast<float>(0.5 * length);
   p.normal = length > 0.0 ? glm::vec3(cross / length) : glm::vec3(0.0f);
-  p.albedo = albedo;
+  p.albedo = material.base_color;
+  p.emitted = material.emission * static_cast<float>(kPi);
   p.triangle = triangle;
   p.divisions = divisions;
+  p.back = back;
   p.exposed_area = p.area;
   p.exposed_centre = p.centre;
   return p;
@@ -133,34 +135,74 @@ double exposed_share(const std::vector<SubTriangle>& subs) {
   return static_cast<double>(kept) / static_cast<double>(subs.size());
 }
 
-/// Mean irradiance over the exposed part of a patch from a point light: I times the solid angle of what the
-/// light reaches (whole patch, or the sub-triangles whose rays arrive) over the exposed area.
-glm::dvec3 direct_from_samples(const Patch& patch, const std::vector<SubTriangle>& subs, const glm::vec3& position,
-                               const glm::vec3& intensity, const RayCaster* caster) {
-  if (glm::dot(patch.normal, position - patch.centre) <= 0.0f || patch.area <= 0.0f) return glm::dvec3(0.0);
+/// A light's cone falloff and range window at a point, without the inverse square: incident_light() of the
+/// light with unit colour, times d^2. Exactly 1 for a point light without range.
+float light_shape(const Light& light, const glm::vec3& point) {
+  Light unit = light;
+  unit.color = glm::vec3(1.0f);
+  const IncidentLight in = incident_light(unit, point);
+  return in.irradiance.x * in.distance * in.distance;
+}
+
+/// Mean irradiance over the exposed part of a patch from a punctual light (the estimators of
+/// irvol/radiosity.hpp). Positional lights: I times the solid angle of what the light reaches (the whole patch,
+/// or the sub-triangles whose rays arrive, each weighted by the light's shape there) over the exposed area.
+/// Directional: E cos times the share of exposed sub-triangles that see the sky.
+glm::dvec3 direct_from_samples(const Patch& patch, const std::vector<SubTriangle>& subs, const Light& light,
+                               const RayCaster* caster) {
+  if (patch.area <= 0.0f) return glm::dvec3(0.0);
   const double exposed_area = static_cast<double>(patch.area) * exposed_share(subs);
   if (exposed_area <= 0.0) return glm::dvec3(0.0);
+  constexpr std::size_t kMaxSubs = 256;  // k <= 16
+  bool visible[kMaxSubs];
   std::size_t seen = 0;
-  std::vector<bool> visible(subs.size());
+
+  if (light.type == LightType::Directional) {
+    const glm::vec3 to_light = -light.direction;
+    const double cosine = glm::dot(patch.normal, to_light);
+    if (!(cosine > 0.0)) return glm::dvec3(0.0);
+    std::size_t kept = 0;
+    for (std::size_t q = 0; q < subs.size(); ++q) {
+      if (subs[q].buried) continue;
+      ++kept;
+      if (caster) {
+        // Long enough to leave the scene's box from anywhere inside it.
+        const Bounds& b = caster->bounds();
+        const float length = glm::length(subs[q].sample - (b.lo + b.hi) * 0.5f) + glm::length(b.extent()) + 1.0f;
+        if (caster->occluded(subs[q].sample, subs[q].sample + to_light * length, 1e-5f)) continue;
+      }
+      ++seen;
+    }
+    return to_double(light.color) * (cosine * static_cast<double>(seen) / static_cast<double>(kept));
+  }
+
+  if (glm::dot(patch.normal, light.position - patch.centre) <= 0.0f) return glm::dvec3(0.0);
+  const bool uniform = light.type == LightType::Point && !(light.range > 0.0f);
+  float shape[kMaxSubs];
   for (std::size_t q = 0; q < subs.size(); ++q) {
-    visible[q] = !subs[q].buried && (!caster || !caster->occluded(position, subs[q].sample));
+    shape[q] = uniform ? 1.0f : light_shape(light, subs[q].sample);
+    // No ray where the light gives nothing anyway (outside a spot's cone, beyond the range).
+    visible[q] = !subs[q].buried && shape[q] > 0.0f && (!caster || !caster->occluded(light.position, subs[q].sample));
     seen += visible[q] ? 1 : 0;
   }
   if (seen == 0) return glm::dvec3(0.0);
   double omega = 0.0;
-  if (seen == subs.size()) {
-    omega = triangle_solid_angle(position, patch.vertices[0], patch.vertices[1], patch.vertices[2]);
+  if (uniform && seen == subs.size()) {
+    omega = triangle_solid_angle(light.position, patch.vertices[0], patch.vertices[1], patch.vertices[2]);
   } else {
     for (std::size_t q = 0; q < subs.size(); ++q) {
-      if (visible[q])
-        omega += triangle_solid_angle(position, subs[q].corners[0], subs[q].corners[1], subs[q].corners[2]);
+      if (visible[q]) {
+        omega +=
+            shape[q] * triangle_solid_angle(light.position, subs[q].corners[0], subs[q].corners[1], subs[q].corners[2]);
+      }
     }
   }
-  return to_double(intensity) * (omega / exposed_area);
+  return to_double(light.color) * (omega / exposed_area);
 }
 
 /// True when most of five rays from `sample` (along `normal`, and tilted 60 degrees from it towards four
-/// sides) first meet the back of a triangle: the sample lies inside closed geometry. One ray is not enough:
+/// sides) first meet the back of a one-sided triangle: the sample lies inside closed geometry (a double-sided
+/// triangle has no back, so it closes nothing). One ray is not enough:
 /// where two closed meshes touch (a wall standing on a floor slab, under a ceiling slab) the ray along the
 /// normal meets two coincident faces at the same distance, the front of one and the back of the other, and
 /// either may be reported.
@@ -176,6 +218,7 @@ bool buried(const Scene& scene, const RayCaster& caster, const glm::vec3& sample
     const RayCaster::Hit hit = caster.intersect(sample, d);
     if (hit.triangle < 0) continue;
     const auto t = static_cast<std::size_t>(hit.triangle);
+    if (scene.materials[scene.triangle_material[t]].double_sided) continue;
     const glm::vec3 a = scene.positions[scene.indices[3 * t]];
     const glm::vec3 face =
         glm::cross(scene.positions[scene.indices[3 * t + 1]] - a, scene.positions[scene.indices[3 * t + 2]] - a);
@@ -200,7 +243,7 @@ std::vector<Patch> make_patches(const Scene& scene, float patch_size, std::size_
     if (glm::length(glm::cross(b - a, c - a)) <= 0.0) continue;  // degenerate: no area to light
     const double longest = std::max({glm::length(b - a), glm::length(c - b), glm::length(a - c)});
     const double n = std::max(1.0, std::ceil(longest / static_cast<double>(patch_size)));
-    total += n * n;
+    total += n * n * (scene.materials[scene.triangle_material[t]].double_sided ? 2.0 : 1.0);
     if (total > static_cast<double>(max_patches)) {
       throw UsageError("--patch-size " + std::to_string(patch_size) + " cuts " + scene.name + " into more than " +
                        std::to_string(max_patches) + " patches; give a larger patch size");
@@ -212,12 +255,19 @@ std::vector<Patch> make_patches(const Scene& scene, float patch_size, std::size_
   for (std::size_t t = 0; t < triangles; ++t) {
     const std::uint32_t n = divisions[t];
     if (n == 0) continue;
-    const glm::vec3 albedo = scene.materials[scene.triangle_material[t]].base_color;
-    for_each_similar_piece(scene.positions[scene.indices[3 * t]], scene.positions[scene.indices[3 * t + 1]],
-                           scene.positions[scene.indices[3 * t + 2]], n,
-                           [&](const glm::vec3& p, const glm::vec3& q, const glm::vec3& r) {
-                             patches.push_back(make_patch(p, q, r, albedo, static_cast<std::uint32_t>(t), n));
-                           });
+    const Material& material = scene.materials[scene.triangle_material[t]];
+    const auto triangle = static_cast<std::uint32_t>(t);
+    const glm::vec3& a = scene.positions[scene.indices[3 * t]];
+    const glm::vec3& b = scene.positions[scene.indices[3 * t + 1]];
+    const glm::vec3& c = scene.positions[scene.indices[3 * t + 2]];
+    for_each_similar_piece(a, b, c, n, [&](const glm::vec3& p, const glm::vec3& q, const glm::vec3& r) {
+      patches.push_back(make_patch(p, q, r, material, triangle, n, false));
+    });
+    if (!material.double_sided) continue;
+    // The back side: the same pieces in the same order, wound the other way.
+    for_each_similar_piece(a, b, c, n, [&](const glm::vec3& p, const glm::vec3& q, const glm::vec3& r) {
+      patches.push_back(make_patch(p, r, q, material, triangle, n, true));
+    });
   }
   return patches;
 }
@@ -228,16 +278,19 @@ PatchLocator::PatchLocator(const std::vector<Patch>& patches) {
     if (t >= first_.size()) {
       first_.resize(t + 1, -1);
       divisions_.resize(t + 1, 0);
+      two_sided_.resize(t + 1, false);
     }
     if (first_[t] < 0) {
       first_[t] = static_cast<std::int64_t>(p);
       divisions_[t] = patches[p].divisions;
     }
+    if (patches[p].back) two_sided_[t] = true;
   }
 }
 
-std::int64_t PatchLocator::find(std::int64_t triangle, float u, float v) const {
+std::int64_t PatchLocator::find(std::int64_t triangle, float u, float v, bool back) const {
   if (triangle < 0 || triangle >= static_cast<std::int64_t>(first_.size()) || first_[triangle] < 0) return -1;
+  if (back && !two_sided_[static_cast<std::size_t>(triangle)]) return -1;
   const auto n = static_cast<std::int64_t>(divisions_[triangle]);
   const float su = std::clamp(u, 0.0f, 1.0f) * static_cast<float>(n);
   const float sv = std::clamp(v, 0.0f, 1.0f) * static_cast<float>(n);
@@ -245,7 +298,7 @@ std::int64_t PatchLocator::find(std::int64_t triangle, float u, float v) const {
   std::int64_t j = std::min(static_cast<std::int64_t>(sv), n - 1 - i);
   j = std::max<std::int64_t>(j, 0);
   const bool inverted = i + j + 1 < n && (su - static_cast<float>(i)) + (sv - static_cast<float>(j)) > 1.0f;
-  return first_[triangle] + 2 * n * i - i * i + 2 * j + (inverted ? 1 : 0);
+  return first_[triangle] + (back ? n * n : 0) + 2 * n * i - i * i + 2 * j + (inverted ? 1 : 0);
 }
 
 double triangle_solid_angle(const glm::vec3& point, const glm::vec3& a, const glm::vec3& b, const glm::vec3& c) {
@@ -306,18 +359,50 @@ double estimate_form_factor(const Patch& from, const Patch& to, int k, const Ray
   return form_factor_from_samples(from, sub_triangles(from, k, epsilon), to, sub_triangles(to, k, epsilon), caster);
 }
 
-glm::vec3 direct_irradiance(const Patch& patch, const glm::vec3& position, const glm::vec3& intensity, int k,
-                            const RayCaster* caster) {
+glm::vec3 direct_irradiance(const Patch& patch, const Light& light, int k, const RayCaster* caster) {
   if (k < 1 || k > 16) throw UsageError("samples per side " + std::to_string(k) + ": expected 1 to 16");
   const float epsilon = 1e-5f * std::sqrt(patch.area);
-  return glm::vec3(direct_from_samples(patch, sub_triangles(patch, k, epsilon), position, intensity, caster));
+  return glm::vec3(direct_from_samples(patch, sub_triangles(patch, k, epsilon), light, caster));
+}
+
+glm::vec3 direct_irradiance(const Patch& patch, const glm::vec3& position, const glm::vec3& intensity, int k,
+                            const RayCaster* caster) {
+  Light light;
+  light.position = position;
+  light.color = intensity;
+  return direct_irradiance(patch, light, k, caster);
+}
+
+double light_power(const Light& light, const Bounds& bounds) {
+  const double sum = static_cast<double>(light.color.x) + light.color.y + light.color.z;
+  switch (light.type) {
+    case LightType::Point:
+      return 4.0 * kPi * sum;
+    case LightType::Spot: {
+      // 2 pi I times the integral over mu = cos(angle to the axis) of t(mu)^2, t rising linearly from 0 at
+      // cos(outer) to 1 over D (incident_light's falloff; D at least 1e-3), then 1 up to mu = 1.
+      const double cos_outer = std::cos(light.outer_cone);
+      const double ramp = std::max(1e-3, static_cast<double>(std::cos(light.inner_cone)) - cos_outer);
+      const double integral = cos_outer + ramp <= 1.0 ? 1.0 - cos_outer - ramp + ramp / 3.0
+                                                      : std::pow(1.0 - cos_outer, 3.0) / (3.0 * ramp * ramp);
+      return 2.0 * kPi * sum * integral;
+    }
+    case LightType::Directional: {
+      const glm::dvec3 e(bounds.extent());
+      const glm::dvec3 d = glm::abs(glm::dvec3(light.direction));
+      return sum * (e.y * e.z * d.x + e.z * e.x * d.y + e.x * e.y * d.z);
+    }
+    case LightType::Emitter:
+      return kPi * sum;
+  }
+  return 0.0;
 }
 
 RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& options) {
   const auto started = std::chrono::steady_clock::now();
   if (scene.triangle_count() == 0) throw SceneError(scene.name + ": the scene has no triangles to light");
-  if (scene.lights.empty()) {
-    throw UsageError(scene.name + " has no point lights; radiosity needs one (--light x,y,z,r,g,b)");
+  if (scene.lights.empty() && !has_emissive_surfaces(scene)) {
+    throw UsageError(scene.name + " has no lights and no emissive surfaces; radiosity needs one (--light x,y,z,r,g,b)");
   }
   if (!(options.tolerance > 0.0) || !(options.tolerance < 1.0)) {
     throw UsageError("--tolerance " + std::to_string(options.tolerance) + ": expected a fraction in (0, 1)");
@@ -357,14 +442,60 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
     patch.exposed_centre = kept > 0 ? centre / static_cast<float>(kept) : patch.centre;
   }
 
-  // Lights shoot first.
+  // Punctual lights first.
   std::vector<glm::dvec3> irradiance(patches.size(), glm::dvec3(0.0));
 #pragma omp parallel for schedule(dynamic, 64)
   for (std::int64_t p = 0; p < count; ++p) {
     if (patches[p].exposed_area <= 0.0f) continue;
-    for (const PointLight& light : scene.lights) {
-      irradiance[p] += direct_from_samples(patches[p], samples[p], light.position, light.color, &caster);
+    for (const Light& light : scene.lights) {
+      irradiance[p] += direct_from_samples(patches[p], samples[p], light, &caster);
     }
+  }
+  for (const Light& light : scene.lights) solution.emitted_power += light_power(light, bounds);
+  std::vector<std::int64_t> emitters;
+  for (std::int64_t p = 0; p < count; ++p) {
+    const Patch& patch = patches[p];
+    if (patch.exposed_area <= 0.0f || !(patch.emitted.x > 0.0f || patch.emitted.y > 0.0f || patch.emitted.z > 0.0f))
+      continue;
+    emitters.push_back(p);
+    solution.emitted_power += unshot_power(to_double(patch.emitted), patch.exposed_area);
+  }
+
+  // Shoots exitance `exitance` from patch `shooter` into `received` (irradiance per receiver).
+  std::vector<glm::dvec3> received(patches.size());
+  auto shoot = [&](std::int64_t shooter, const glm::dvec3& exitance) {
+    const Patch& from = patches[shooter];
+    const double shooter_area = from.exposed_area;
+#pragma omp parallel for schedule(dynamic, 64)
+    for (std::int64_t j = 0; j < count; ++j) {
+      received[j] = glm::dvec3(0.0);
+      if (j == shooter || patches[j].exposed_area <= 0.0f) continue;
+      const double f = form_factor_from_samples(from, samples[shooter], patches[j], samples[j], &caster);
+      if (f <= 0.0) continue;
+      // Power leaving the shooter towards j, spread over j's exposed area: Delta E_j = Delta B_i A_i F_ij / A_j
+      // (f reaches buried sub-triangles of j never, so it is towards j's exposed part).
+      received[j] = exitance * (shooter_area * f / static_cast<double>(patches[j].exposed_area));
+    }
+  };
+
+  auto last_report = std::chrono::steady_clock::now();
+  auto report = [&](double fraction) {
+    if (options.progress && seconds_since(last_report) > 0.1) {
+      options.progress({solution.shots, fraction, seconds_since(started), false});
+      last_report = std::chrono::steady_clock::now();
+    }
+  };
+
+  // Emitting patches shoot their emission once: direct light, like the punctual lights'. What they reflect
+  // (from the lights, or from each other) goes the progressive way.
+  double emission_left = 0.0;
+  for (std::int64_t e : emitters) emission_left += unshot_power(to_double(patches[e].emitted), patches[e].exposed_area);
+  for (std::int64_t e : emitters) {
+    shoot(e, to_double(patches[e].emitted));
+    for (std::int64_t j = 0; j < count; ++j) irradiance[j] += received[j];
+    ++solution.emitter_shots;
+    emission_left -= unshot_power(to_double(patches[e].emitted), patches[e].exposed_area);
+    if (solution.emitted_power > 0.0) report(std::max(0.0, emission_left) / solution.emitted_power);
   }
   solution.direct.resize(patches.size());
   std::vector<glm::dvec3> unshot(patches.size());
@@ -372,13 +503,8 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
     solution.direct[p] = glm::vec3(irradiance[p]);
     unshot[p] = irradiance[p] * to_double(patches[p].albedo);
   }
-  for (const PointLight& light : scene.lights) {
-    solution.emitted_power += 4.0 * kPi * (static_cast<double>(light.color.x) + light.color.y + light.color.z);
-  }
 
   // Progressive refinement: shoot from the patch with the most unshot power until little is left.
-  auto last_report = std::chrono::steady_clock::now();
-  std::vector<glm::dvec3> received(patches.size());
   for (;;) {
     double total = 0.0, best = -1.0;
     std::int64_t shooter = -1;
@@ -393,26 +519,12 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
     solution.unshot_power = total;
     solution.unshot_fraction = solution.emitted_power > 0.0 ? total / solution.emitted_power : 0.0;
     solution.converged = solution.unshot_fraction < options.tolerance;
-    if (options.progress && seconds_since(last_report) > 0.1) {
-      options.progress({solution.shots, solution.unshot_fraction, seconds_since(started), false});
-      last_report = std::chrono::steady_clock::now();
-    }
+    report(solution.unshot_fraction);
     if (solution.converged || solution.shots >= options.max_shots || best <= 0.0) break;
 
-    const Patch& from = patches[shooter];
     const glm::dvec3 exitance = unshot[shooter];
     unshot[shooter] = glm::dvec3(0.0);
-    const double shooter_area = from.exposed_area;
-#pragma omp parallel for schedule(dynamic, 64)
-    for (std::int64_t j = 0; j < count; ++j) {
-      received[j] = glm::dvec3(0.0);
-      if (j == shooter || patches[j].exposed_area <= 0.0f) continue;
-      const double f = form_factor_from_samples(from, samples[shooter], patches[j], samples[j], &caster);
-      if (f <= 0.0) continue;
-      // Power leaving the shooter towards j, spread over j's exposed area: Delta E_j = Delta B_i A_i F_ij / A_j
-      // (f reaches buried sub-triangles of j never, so it is towards j's exposed part).
-      received[j] = exitance * (shooter_area * f / static_cast<double>(patches[j].exposed_area));
-    }
+    shoot(shooter, exitance);
     for (std::int64_t j = 0; j < count; ++j) {
       irradiance[j] += received[j];
       unshot[j] += received[j] * to_double(patches[j].albedo);

@@ -15,6 +15,7 @@ struct RayCaster::Impl {
   RTCDevice device = nullptr;
   RTCScene scene = nullptr;
   mutable std::atomic<std::uint64_t> rays{0};
+  Bounds bounds;
 
   ~Impl() {
     if (scene) rtcReleaseScene(scene);
@@ -32,6 +33,7 @@ namespace {
 }  // namespace
 
 RayCaster::RayCaster(const Scene& scene) : impl_(std::make_unique<Impl>()) {
+  impl_->bounds = scene.bounds();
   impl_->device = rtcNewDevice(nullptr);
   if (!impl_->device) throw_embree(nullptr, "rtcNewDevice");
   impl_->scene = rtcNewScene(impl_->device);
@@ -116,5 +118,7 @@ RayCaster::Hit RayCaster::intersect(const glm::vec3& origin, const glm::vec3& di
 }
 
 std::uint64_t RayCaster::rays() const { return impl_->rays.load(std::memory_order_relaxed); }
+
+const Bounds& RayCaster::bounds() const { return impl_->bounds; }
 
 }  // namespace irvol

@@ -222,7 +222,7 @@ void ReferenceSimulation::set_params(const SimulationParams& params) {
   if (visibility_starts) reset_visibility();
 }
 
-void ReferenceSimulation::set_lights(const std::vector<PointLight>& lights) {
+void ReferenceSimulation::set_lights(const std::vector<Light>& lights) {
   placements_ = place_lights(grid_, solid_, lights);
   injection_ = injection_from(grid_, placements_);
   light_cells_ = irvol::light_cells(placements_);

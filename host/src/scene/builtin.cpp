@@ -16,8 +16,9 @@ class SceneBuilder {
  public:
   explicit SceneBuilder(Scene& scene) : scene_(scene) {}
 
-  std::uint32_t add_material(const std::string& name, const glm::vec3& base_color) {
-    scene_.materials.push_back({name, base_color});
+  std::uint32_t add_material(const std::string& name, const glm::vec3& base_color,
+                             const glm::vec3& emission = glm::vec3(0.0f)) {
+    scene_.materials.push_back({name, base_color, emission, false});
     return static_cast<std::uint32_t>(scene_.materials.size() - 1);
   }
 
@@ -72,11 +73,15 @@ class SceneBuilder {
 };
 
 /// The real Cornell box (Cornell University Program of Computer Graphics, "Cornell Box Data"), as recorded
-/// in ../shared/data/cornell-box.md: millimetres, open towards -z. 15 quads (floor, ceiling, back wall, green
-/// wall, red wall, and the top and four sides of each block; the blocks have no bottom face), so 30
-/// triangles. Reflectances are the Mitsuba RGB stand-ins of the measured spectra. The area light quad is left
-/// out: it is coplanar with the ceiling, and a point light just below its centre, coloured with the Mitsuba
-/// emission RGB, stands in for it (the data file's suggestion for point-light methods).
+/// in ../shared/data/cornell-box.md: millimetres, open towards -z. 19 quads (floor, ceiling as four quads
+/// around the light, back wall, green wall, red wall, the top and four sides of each block (the blocks have no
+/// bottom face), and the light), so 38 triangles. Reflectances are the Mitsuba RGB stand-ins of the measured spectra.
+/// The light is the published 130 x 105 mm quad, emitting the Mitsuba emission RGB as radiance downwards (an emissive
+/// surface with the measured reflectance 0.78); it is coplanar with the ceiling, so the ceiling is four quads
+/// around it and nothing overlaps. The scene has no punctual light. The point light that stood in for the quad
+/// before, 8.8 mm under its centre with the emission RGB as its intensity, is
+/// `--light 278,540,279.5,18.387,10.9873,2.75357`; one as bright as the quad straight below it (emission x area,
+/// 13650 mm^2) is `--light 278,540,279.5,250983,149977,37586`.
 Scene cornell_box() {
   Scene scene;
   scene.name = "builtin:cornell";
@@ -84,8 +89,9 @@ Scene cornell_box() {
   const std::uint32_t white = b.add_material("white", {0.885809f, 0.698859f, 0.666422f});
   const std::uint32_t red = b.add_material("red", {0.570068f, 0.0430135f, 0.0443706f});
   const std::uint32_t green = b.add_material("green", {0.105421f, 0.37798f, 0.076425f});
+  const std::uint32_t light = b.add_material("light", glm::vec3(0.78f), {18.387f, 10.9873f, 2.75357f});
 
-  enum Surface { White, Red, Green };
+  enum Surface { White, Red, Green, Light };
   struct Quad {
     Surface surface;
     float corners[4][3];  // (x, y, z) in order around the edge, as listed in the data file
@@ -93,7 +99,14 @@ Scene cornell_box() {
   static const Quad kQuads[] = {
       // Room: floor, ceiling, back wall, green (x = 0) wall, red (x ~ 556) wall.
       {White, {{552.8f, 0.0f, 0.0f}, {0.0f, 0.0f, 0.0f}, {0.0f, 0.0f, 559.2f}, {549.6f, 0.0f, 559.2f}}},
-      {White, {{556.0f, 548.8f, 0.0f}, {556.0f, 548.8f, 559.2f}, {0.0f, 548.8f, 559.2f}, {0.0f, 548.8f, 0.0f}}},
+      // The ceiling around the light's hole (x 213 .. 343, z 227 .. 332), wound as the published ceiling quad
+      // (556, 548.8, 0) (556, 548.8, 559.2) (0, 548.8, 559.2) (0, 548.8, 0), facing down.
+      {White, {{556.0f, 548.8f, 0.0f}, {556.0f, 548.8f, 227.0f}, {0.0f, 548.8f, 227.0f}, {0.0f, 548.8f, 0.0f}}},
+      {White, {{556.0f, 548.8f, 332.0f}, {556.0f, 548.8f, 559.2f}, {0.0f, 548.8f, 559.2f}, {0.0f, 548.8f, 332.0f}}},
+      {White, {{213.0f, 548.8f, 227.0f}, {213.0f, 548.8f, 332.0f}, {0.0f, 548.8f, 332.0f}, {0.0f, 548.8f, 227.0f}}},
+      {White, {{556.0f, 548.8f, 227.0f}, {556.0f, 548.8f, 332.0f}, {343.0f, 548.8f, 332.0f}, {343.0f, 548.8f, 227.0f}}},
+      // The light quad, as published.
+      {Light, {{343.0f, 548.8f, 227.0f}, {343.0f, 548.8f, 332.0f}, {213.0f, 548.8f, 332.0f}, {213.0f, 548.8f, 227.0f}}},
       {White, {{549.6f, 0.0f, 559.2f}, {0.0f, 0.0f, 559.2f}, {0.0f, 548.8f, 559.2f}, {556.0f, 548.8f, 559.2f}}},
       {Green, {{0.0f, 0.0f, 559.2f}, {0.0f, 0.0f, 0.0f}, {0.0f, 548.8f, 0.0f}, {0.0f, 548.8f, 559.2f}}},
       {Red, {{552.8f, 0.0f, 0.0f}, {549.6f, 0.0f, 559.2f}, {556.0f, 548.8f, 559.2f}, {556.0f, 548.8f, 0.0f}}},
@@ -110,14 +123,12 @@ Scene cornell_box() {
       {White, {{314.0f, 0.0f, 456.0f}, {314.0f, 330.0f, 456.0f}, {265.0f, 330.0f, 296.0f}, {265.0f, 0.0f, 296.0f}}},
       {White, {{265.0f, 0.0f, 296.0f}, {265.0f, 330.0f, 296.0f}, {423.0f, 330.0f, 247.0f}, {423.0f, 0.0f, 247.0f}}},
   };
-  const std::uint32_t materials[] = {white, red, green};
+  const std::uint32_t materials[] = {white, red, green, light};
   for (const Quad& q : kQuads) {
     auto corner = [&q](int c) { return glm::vec3(q.corners[c][0], q.corners[c][1], q.corners[c][2]); };
     b.add_quad(corner(0), corner(1), corner(2), corner(3), materials[q.surface]);
   }
 
-  // The light quad spans x 213..343, z 227..332 at y = 548.8: centre (278, 548.8, 279.5); 8.8 mm below it.
-  b.add_light("ceiling light", {278.0f, 540.0f, 279.5f}, {18.387f, 10.9873f, 2.75357f});
   return scene;
 }
 

@@ -814,13 +814,56 @@ class SceneBuilder {
           color[c] = static_cast<float>(value);
         }
       }
+      Material material;
+      material.name = source.name.empty() ? where : source.name;
+      material.base_color = color;
+      material.emission = emission(source, where);
+      material.double_sided = source.doubleSided;
       slot = static_cast<std::uint32_t>(scene_.materials.size());
-      scene_.materials.push_back(Material{source.name.empty() ? where : source.name, color});
+      scene_.materials.push_back(material);
     }
     return *slot;
   }
 
-  /// Adds the KHR_lights_punctual light node i refers to, at the node's origin.
+  /// glTF material m's emitted radiance: emissiveFactor (each in [0, 1], the spec's range) times
+  /// KHR_materials_emissive_strength's emissiveStrength (finite, >= 0; absent: 1).
+  glm::vec3 emission(const tinygltf::Material& source, const std::string& where) {
+    const std::vector<double>& factor = source.emissiveFactor;
+    // tinygltf refuses any other length itself and fills in the default [0, 0, 0] when absent.
+    if (factor.size() != 3) {
+      fail(where + ".emissiveFactor", "has " + std::to_string(factor.size()) + " elements, expected 3");
+    }
+    for (double value : factor) {
+      if (!std::isfinite(value) || value < 0.0 || value > 1.0) {
+        fail(where + ".emissiveFactor", "must be three finite numbers from 0 to 1");
+      }
+    }
+    double strength = 1.0;
+    const auto extension = source.extensions.find("KHR_materials_emissive_strength");
+    if (extension != source.extensions.end() && extension->second.Has("emissiveStrength")) {
+      const std::string strength_where = where + ".extensions.KHR_materials_emissive_strength.emissiveStrength";
+      const tinygltf::Value& value = extension->second.Get("emissiveStrength");
+      if (!value.IsNumber()) fail(strength_where, "must be a number");
+      strength = value.GetNumberAsDouble();
+      if (!std::isfinite(strength) || strength < 0.0) fail(strength_where, "must be finite and non-negative");
+    }
+    const glm::vec3 emission(glm::dvec3(factor[0], factor[1], factor[2]) * strength);
+    for (int c = 0; c < 3; ++c) {
+      if (!std::isfinite(emission[c])) {
+        fail(where, "emissiveFactor x emissiveStrength overflows single precision");
+      }
+    }
+    // Images are never decoded (attack surface, and irvol has no texture coordinates): the factor stands alone.
+    if (source.emissiveTexture.index >= 0 && !warned_emissive_texture_) {
+      warned_emissive_texture_ = true;
+      warn_once(where + ".emissiveTexture",
+                "textures are not decoded; emission is emissiveFactor x emissiveStrength alone, as if the texture "
+                "were white (this and any other material's emissiveTexture)");
+    }
+    return emission;
+  }
+
+  /// Adds the KHR_lights_punctual light node i refers to: at the node's origin, shining along the node's -Z axis.
   void add_light(std::size_t node_index, const tinygltf::Value& reference, const glm::dmat4& world) {
     const std::string where = index_path("nodes", node_index) + ".extensions.KHR_lights_punctual";
     if (!reference.IsObject() || !reference.Has("light") || !reference.Get("light").IsInt()) {
@@ -834,10 +877,20 @@ class SceneBuilder {
     const tinygltf::Light& light = model_.lights[static_cast<std::size_t>(light_index)];
     const std::string light_where =
         index_path("extensions.KHR_lights_punctual.lights", static_cast<std::uint64_t>(light_index));
-    if (light.type != "point") {
-      warn_once(where, light_where + " is a \"" + one_line(light.type, 40) +
-                           "\" light; only point lights are simulated, skipped");
-      return;
+    // The same light as JSON: tinygltf silently keeps its defaults for a property of the wrong type, and
+    // cannot tell an explicit "range": 0 from an absent one.
+    const tinygltf::Value& raw = raw_light(static_cast<std::size_t>(light_index));
+    Light out;
+    if (light.type == "point") {
+      out.type = LightType::Point;
+    } else if (light.type == "spot") {
+      out.type = LightType::Spot;
+    } else if (light.type == "directional") {
+      out.type = LightType::Directional;
+    } else {
+      // A light whose meaning irvol does not know would light the scene wrongly, or not at all.
+      fail(light_where + ".type",
+           "\"" + one_line(light.type, 40) + "\" is not a light type irvol knows (point, spot or directional)");
     }
     glm::dvec3 color(1.0);
     if (!light.color.empty()) {
@@ -849,19 +902,81 @@ class SceneBuilder {
     for (int c = 0; c < 3; ++c) {
       if (!std::isfinite(color[c]) || color[c] < 0.0) fail(light_where + ".color", "must be finite and non-negative");
     }
+    check_number_if_present(raw, "intensity", light_where + ".intensity");
     if (!std::isfinite(light.intensity) || light.intensity < 0.0) {
       fail(light_where + ".intensity", "must be finite and non-negative");
     }
-    PointLight point;
-    point.name = light.name;
-    if (point.name.empty()) point.name = model_.nodes[node_index].name;
-    if (point.name.empty()) point.name = light_where;
-    point.position = glm::vec3(world[3]);  // the node's origin; visit_node bounded the transform
-    point.color = glm::vec3(color * light.intensity);
+    out.name = light.name;
+    if (out.name.empty()) out.name = model_.nodes[node_index].name;
+    if (out.name.empty()) out.name = light_where;
+    out.position = glm::vec3(world[3]);  // the node's origin; visit_node bounded the transform
+    out.color = glm::vec3(color * light.intensity);
     for (int c = 0; c < 3; ++c) {
-      if (!std::isfinite(point.color[c])) fail(light_where, "colour x intensity overflows single precision");
+      if (!std::isfinite(out.color[c])) fail(light_where, "colour x intensity overflows single precision");
     }
-    scene_.lights.push_back(point);
+    // The spec gives directional lights no range ("infinitely far"); the validator only notes one as unused.
+    if (out.type != LightType::Directional && (raw.Has("range") || light.range != 0.0)) {
+      check_number_if_present(raw, "range", light_where + ".range");
+      const auto range = static_cast<float>(light.range);
+      if (!(light.range > 0.0) || !(range > 0.0f) || !std::isfinite(range)) {
+        fail(light_where + ".range", "must be positive and finite (leave it out for an unlimited range)");
+      }
+      out.range = range;
+    }
+    if (out.type == LightType::Spot) {
+      const std::string spot_where = light_where + ".spot";
+      const tinygltf::Value& spot = raw.Has("spot") ? raw.Get("spot") : empty_object();
+      check_number_if_present(spot, "innerConeAngle", spot_where + ".innerConeAngle");
+      check_number_if_present(spot, "outerConeAngle", spot_where + ".outerConeAngle");
+      const double inner = light.spot.innerConeAngle;
+      double outer = light.spot.outerConeAngle;
+      // Exporters writing pi/2 in single precision overshoot it by 4e-8; that much is taken as pi/2.
+      constexpr double kHalfPi = 1.5707963267948966;
+      if (outer > kHalfPi && outer <= kHalfPi + 1e-6) outer = kHalfPi;
+      if (!std::isfinite(inner) || inner < 0.0) {
+        fail(spot_where + ".innerConeAngle", "must be finite and at least 0");
+      }
+      if (!std::isfinite(outer) || outer <= inner || outer > kHalfPi) {
+        std::ostringstream angles;
+        angles.precision(9);
+        angles << "is " << outer << "; it must be greater than innerConeAngle (" << inner
+               << ") and at most pi/2 (the spec's 0 <= inner < outer <= pi/2)";
+        fail(spot_where + ".outerConeAngle", angles.str());
+      }
+      out.inner_cone = static_cast<float>(inner);
+      out.outer_cone = static_cast<float>(outer);
+    }
+    if (out.type != LightType::Point) {
+      // glTF lights shine along their node's local -Z axis; a transform that collapses it leaves no direction.
+      const glm::dvec3 axis(world * glm::dvec4(0.0, 0.0, -1.0, 0.0));
+      const double length = glm::length(axis);
+      if (!(length > 0.0) || !std::isfinite(length)) {
+        fail(index_path("nodes", node_index),
+             "the transform collapses the -Z axis, the " + to_string(out.type) + " light's direction, to zero");
+      }
+      out.direction = glm::vec3(axis / length);
+    }
+    scene_.lights.push_back(out);
+  }
+
+  static const tinygltf::Value& empty_object() {
+    static const tinygltf::Value empty{tinygltf::Value::Object{}};
+    return empty;
+  }
+
+  /// extensions.KHR_lights_punctual.lights[i] as JSON (an empty object when tinygltf kept none).
+  const tinygltf::Value& raw_light(std::size_t i) const {
+    const auto extension = model_.extensions.find("KHR_lights_punctual");
+    if (extension == model_.extensions.end() || !extension->second.Has("lights")) return empty_object();
+    const tinygltf::Value& lights = extension->second.Get("lights");
+    if (!lights.IsArray() || i >= lights.ArrayLen()) return empty_object();
+    const tinygltf::Value& light = lights.Get(static_cast<int>(i));
+    return light.IsObject() ? light : empty_object();
+  }
+
+  /// Refuses object[key] when present and not a number (tinygltf would keep its default instead).
+  void check_number_if_present(const tinygltf::Value& object, const std::string& key, const std::string& where) const {
+    if (object.IsObject() && object.Has(key) && !object.Get(key).IsNumber()) fail(where, "must be a number");
   }
 
   void warn_once(const std::string& where, const std::string& what) {
@@ -876,6 +991,7 @@ class SceneBuilder {
   std::vector<std::optional<std::uint32_t>> material_slots_;
   std::optional<std::uint32_t> default_slot_;
   std::set<std::string> warned_;
+  bool warned_emissive_texture_ = false;
 };
 
 }  // namespace
@@ -887,6 +1003,8 @@ Scene load_gltf(const std::filesystem::path& path) {
   try {
     const tinygltf::Model model = parse_model(path, label, scene);
     SceneBuilder(label, model, scene).build();
+    const std::string facing = lights_facing_report(scene);
+    if (!facing.empty()) scene.warnings.push_back(facing);
   } catch (const SceneError&) {
     throw;
   } catch (const std::bad_alloc&) {

@@ -1,5 +1,9 @@
 #include "irvol/scene.hpp"
 
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
 #include <glm/common.hpp>
 #include <glm/geometric.hpp>
 
@@ -35,6 +39,139 @@ void check_has_surface(const Scene& scene) {
   }
   throw SceneError(scene.name + ": all " + std::to_string(scene.triangle_count()) +
                    " triangles have zero area (degenerate mesh): there is no surface to voxelize");
+}
+
+}  // namespace irvol
+
+namespace irvol {
+
+std::string to_string(LightType type) {
+  switch (type) {
+    case LightType::Point:
+      return "point";
+    case LightType::Spot:
+      return "spot";
+    case LightType::Directional:
+      return "directional";
+    case LightType::Emitter:
+      return "emitter";
+  }
+  return "unknown";
+}
+
+IncidentLight incident_light(const Light& light, const glm::vec3& point) {
+  IncidentLight in;
+  if (light.type == LightType::Directional) {
+    in.to_light = -light.direction;
+    in.distance = std::numeric_limits<float>::infinity();
+    in.irradiance = light.color;
+    return in;
+  }
+  const glm::vec3 d = light.position - point;
+  const float distance2 = glm::dot(d, d);
+  if (!(distance2 > 0.0f)) return in;
+  in.distance = std::sqrt(distance2);
+  in.to_light = d / in.distance;
+  float factor = 1.0f / distance2;
+  // cosine of the angle between the light's axis and the direction from the light to the point
+  const float axis_cos = -glm::dot(light.direction, in.to_light);
+  if (light.type == LightType::Spot) {
+    const float cos_outer = std::cos(light.outer_cone);
+    const float cos_inner = std::cos(light.inner_cone);
+    const float t = std::clamp((axis_cos - cos_outer) / std::max(1e-3f, cos_inner - cos_outer), 0.0f, 1.0f);
+    factor *= t * t;
+  } else if (light.type == LightType::Emitter) {
+    factor *= std::max(0.0f, axis_cos);
+  }
+  if (light.range > 0.0f) {
+    const float q = in.distance / light.range;
+    factor *= std::clamp(1.0f - q * q * q * q, 0.0f, 1.0f);
+  }
+  in.irradiance = light.color * factor;
+  return in;
+}
+
+bool has_emissive_surfaces(const Scene& scene) {
+  for (std::uint32_t m : scene.triangle_material) {
+    if (m < scene.materials.size()) {
+      const glm::vec3& e = scene.materials[m].emission;
+      if (e.x > 0.0f || e.y > 0.0f || e.z > 0.0f) return true;
+    }
+  }
+  return false;
+}
+
+std::string lights_facing_report(const Scene& scene) {
+  if (scene.lights.empty() || has_emissive_surfaces(scene)) return {};
+  bool any_area = false;
+  for (std::size_t t = 0; t < scene.triangle_count(); ++t) {
+    const glm::dvec3 a(scene.positions[scene.indices[3 * t]]);
+    const glm::dvec3 b(scene.positions[scene.indices[3 * t + 1]]);
+    const glm::dvec3 c(scene.positions[scene.indices[3 * t + 2]]);
+    const glm::dvec3 normal = glm::cross(b - a, c - a);  // towards the counter-clockwise (front) side
+    if (normal == glm::dvec3(0.0)) continue;
+    any_area = true;
+    const std::uint32_t m = scene.triangle_material[t];
+    const bool double_sided = m < scene.materials.size() && scene.materials[m].double_sided;
+    for (const Light& light : scene.lights) {
+      const double side = light.type == LightType::Directional ? -glm::dot(normal, glm::dvec3(light.direction))
+                                                               : glm::dot(normal, glm::dvec3(light.position) - a);
+      if (side > 0.0 || (double_sided && side < 0.0)) return {};
+    }
+  }
+  if (!any_area) return {};
+  const std::size_t n = scene.lights.size();
+  return "no surface faces any light: every triangle's front (counter-clockwise) side faces away from " +
+         (n == 1 ? std::string("the one light") : "all " + std::to_string(n) + " lights") +
+         "; the model may be wound the other way (set doubleSided, or flip the winding)";
+}
+
+std::vector<Light> emitter_lights(const Scene& scene, float spacing, int max_per_triangle) {
+  if (!(spacing > 0.0f) || !std::isfinite(spacing)) {
+    throw UsageError("emitter sample spacing must be positive and finite");
+  }
+  std::vector<Light> emitters;
+  for (std::size_t t = 0; t < scene.triangle_count(); ++t) {
+    const std::uint32_t m = scene.triangle_material[t];
+    if (m >= scene.materials.size()) continue;
+    const Material& material = scene.materials[m];
+    const glm::vec3& e = material.emission;
+    if (!(e.x > 0.0f || e.y > 0.0f || e.z > 0.0f)) continue;
+    const glm::vec3 v0 = scene.positions[scene.indices[3 * t]];
+    const glm::vec3 v1 = scene.positions[scene.indices[3 * t + 1]];
+    const glm::vec3 v2 = scene.positions[scene.indices[3 * t + 2]];
+    const glm::vec3 cross = glm::cross(v1 - v0, v2 - v0);
+    const float twice_area = glm::length(cross);
+    if (!(twice_area > 0.0f) || !std::isfinite(twice_area)) continue;
+    const glm::vec3 normal = cross / twice_area;
+    const float longest = std::max({glm::length(v1 - v0), glm::length(v2 - v1), glm::length(v0 - v2)});
+    const int n = std::clamp(static_cast<int>(std::ceil(longest / spacing)), 1, max_per_triangle);
+    const float piece_area = 0.5f * twice_area / static_cast<float>(n * n);
+    const glm::vec3 du = (v1 - v0) / static_cast<float>(n);
+    const glm::vec3 dv = (v2 - v0) / static_cast<float>(n);
+    // Row i, piece j: the upright piece has corners (i, j), (i, j + 1), (i + 1, j) in (u, v) steps; the
+    // inverted one (i, j + 1), (i + 1, j + 1), (i + 1, j). Their centroids:
+    auto add = [&](const glm::vec3& centroid) {
+      for (int side = 0; side < (material.double_sided ? 2 : 1); ++side) {
+        Light l;
+        l.name = "emitter " + std::to_string(t);
+        l.type = LightType::Emitter;
+        l.position = centroid;
+        l.direction = side == 0 ? normal : -normal;
+        l.color = e * piece_area;
+        emitters.push_back(l);
+      }
+    };
+    for (int i = 0; i < n; ++i) {
+      for (int j = 0; i + j < n; ++j) {
+        add(v0 + du * (static_cast<float>(i) + 1.0f / 3.0f) + dv * (static_cast<float>(j) + 1.0f / 3.0f));
+        if (i + j + 1 < n) {
+          add(v0 + du * (static_cast<float>(i) + 2.0f / 3.0f) + dv * (static_cast<float>(j) + 2.0f / 3.0f));
+        }
+      }
+    }
+  }
+  return emitters;
 }
 
 }  // namespace irvol

@@ -17,13 +17,28 @@ std::string cell_text(const glm::ivec3& c) {
 }  // namespace
 
 std::vector<LightPlacement> place_lights(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
-                                         const std::vector<PointLight>& lights) {
+                                         const std::vector<Light>& lights) {
   std::vector<LightPlacement> placements;
   for (std::size_t l = 0; l < lights.size(); ++l) {
     LightPlacement p;
     p.light = static_cast<int>(l);
     p.position = lights[l].position;
     p.color = lights[l].color;
+    if (lights[l].type == LightType::Directional) {
+      p.note = "directional light has no position; held sources cannot model it (use --sources surfaces)";
+      placements.push_back(p);
+      continue;
+    }
+    // A held source spreads its colour the same way in every direction: a spot's cone and an emitter's
+    // cosine lobe are lost, which the placement says.
+    const std::string shape_note =
+        lights[l].type == LightType::Spot ? "spot light held like a point light: held sources do not model its cone"
+        : lights[l].type == LightType::Emitter ? "emitter held like a point light: held sources do not model its lobe"
+                                               : "";
+    auto with_shape_note = [&shape_note](const std::string& note) {
+      if (shape_note.empty()) return note;
+      return note.empty() ? shape_note : note + "; " + shape_note;
+    };
     const glm::vec3 g = grid.world_to_grid(p.position);
     if (!std::isfinite(g.x) || !std::isfinite(g.y) || !std::isfinite(g.z)) {
       p.note = "position is not finite; injects nothing";
@@ -42,6 +57,7 @@ std::vector<LightPlacement> place_lights(const GridSpec& grid, const std::vector
     if (!solid[grid.index(cell.x, cell.y, cell.z)]) {
       p.cell = cell;
       p.injected = true;
+      p.note = with_shape_note("");
       placements.push_back(p);
       continue;
     }
@@ -67,8 +83,8 @@ std::vector<LightPlacement> place_lights(const GridSpec& grid, const std::vector
     if (found) {
       p.cell = best_cell;
       p.injected = true;
-      p.note = "cell " + cell_text(cell) + " is solid; injected into its nearest non-solid neighbour " +
-               cell_text(best_cell);
+      p.note = with_shape_note("cell " + cell_text(cell) + " is solid; injected into its nearest non-solid neighbour " +
+                               cell_text(best_cell));
     } else {
       p.note = "cell " + cell_text(cell) + " and all its neighbours are solid; injects nothing";
     }

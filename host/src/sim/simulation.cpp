@@ -536,7 +536,7 @@ void Simulation::set_params(const SimulationParams& params) {
 
 const SimulationParams& Simulation::params() const { return state_->params; }
 
-void Simulation::set_lights(const std::vector<PointLight>& lights) {
+void Simulation::set_lights(const std::vector<Light>& lights) {
   State& s = *state_;
   s.placements = place_lights(s.grid, s.solid, lights);
   s.injection = injection_from(s.grid, s.placements);
@@ -544,6 +544,28 @@ void Simulation::set_lights(const std::vector<PointLight>& lights) {
 }
 
 const std::vector<LightPlacement>& Simulation::light_placements() const { return state_->placements; }
+
+void Simulation::set_held_cells(const Injection& held) {
+  State& s = *state_;
+  if (held.colors.size() != held.cells.size() || held.lights.size() != held.cells.size()) {
+    throw UsageError("held cells: cells, colours and lights differ in length");
+  }
+  const auto cells = static_cast<std::int64_t>(s.grid.cell_count());
+  for (std::size_t n = 0; n < held.cells.size(); ++n) {
+    if (held.cells[n] < 0 || held.cells[n] >= cells || (n > 0 && held.cells[n] <= held.cells[n - 1])) {
+      throw UsageError("held cells: cell " + std::to_string(held.cells[n]) +
+                       " is outside the grid or not in ascending order");
+    }
+    const glm::vec3& c = held.colors[n];
+    if (!(c.x >= 0.0f && c.y >= 0.0f && c.z >= 0.0f) || !std::isfinite(c.x + c.y + c.z)) {
+      throw UsageError("held cells: the colour of cell " + std::to_string(held.cells[n]) +
+                       " is negative or not finite");
+    }
+  }
+  s.placements.clear();
+  s.injection = held;
+  with_device_errors("uploading held cells", [&] { s.upload_injection(); });
+}
 
 void Simulation::reset() {
   with_device_errors("resetting the simulation", [&] { state_->reset(); });

@@ -1,0 +1,83 @@
+// Surface cells and the direct light they receive (docs/method.md section 10): the light sources of the volume's
+// `surfaces` model, computed once per voxelization (the cells) and once per change of lights (the direct light).
+#pragma once
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "irvol/device.hpp"
+#include "irvol/grid.hpp"
+#include "irvol/scene.hpp"
+
+namespace irvol {
+
+/// The solid cells that hold a surface facing open space: each solid cell with at least one open face neighbour
+/// inside the grid and some triangle area inside its box. Arrays of one entry per surface cell, ascending cell.
+struct SurfaceCells {
+  std::vector<std::int32_t> cells;  ///< linear cell index (GridSpec::index)
+  /// Area-weighted mean of the linear base colour of the triangle pieces inside the cell (textures not decoded).
+  std::vector<glm::vec3> albedo;
+  /// Area-weighted mean emitted radiance of those pieces (Material::emission; 0 for non-emissive ones).
+  std::vector<glm::vec3> emission;
+  /// Unit outward normal: the area-weighted sum of the pieces' normals, each double-sided piece turned towards
+  /// the cell's open face neighbours; where that sum vanishes, the mean direction of the open face neighbours.
+  std::vector<glm::vec3> normal;
+  /// World-space area-weighted centroid of the pieces: where the direct light is evaluated.
+  std::vector<glm::vec3> position;
+  /// World-space area of the triangles inside the cell's box (each triangle clipped to the box).
+  std::vector<float> area;
+  /// 1 when more than half of the area is double-sided (then light from behind counts too).
+  std::vector<std::uint8_t> double_sided;
+  /// Bit f set when face neighbour f (docs/method.md section 3's order: -x, +x, -y, +y, -z, +z) is open.
+  std::vector<std::uint8_t> open_faces;
+
+  std::size_t size() const { return cells.size(); }
+};
+
+/// Finds the surface cells of a voxelized scene (`solid` as voxelize_reference gives it, fill_interior or not).
+/// Plain C++, multithreaded; deterministic.
+SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const std::vector<std::uint8_t>& solid);
+
+/// The lights that give direct light: the scene's punctual lights, then its emissive surfaces as emitter
+/// lights (emitter_lights with pieces no larger than two cells).
+std::vector<Light> direct_lights(const Scene& scene, const GridSpec& grid);
+
+/// Options of the direct light at surface cells.
+struct DirectLightOptions {
+  /// The ray towards a light starts this many cells in front of the surface (along its normal), so that the
+  /// surface's own cells do not shadow it, or by half a cell more at a time (up to two more) until it starts in an
+  /// open cell (edges and corners); an emitter's end of the ray is moved this far along its normal.
+  float ray_offset_cells = 1.0f;
+};
+
+/// Plain C++ reference of the direct light: per surface cell, the sum over lights of
+/// incident_light(light, position).irradiance * max(0, dot(normal, to_light)) (|dot| where double-sided) times the
+/// light's visibility: 1 when the segment from the offset start to the light (its offset end for emitters)
+/// crosses no solid cell other than the cells it starts and ends in (a 3D DDA in grid space), else 0.
+std::vector<glm::vec3> reference_direct_light(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                              const SurfaceCells& surfaces, const std::vector<Light>& lights,
+                                              const DirectLightOptions& options = {});
+
+/// The same computation as OpenCL kernels (kernels/direct.cl) on a device. Uploads the solid grid and the surface
+/// cells once; compute() uploads the lights and returns the direct irradiance per surface cell.
+class DirectLight {
+ public:
+  DirectLight(Device device, const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
+              const DirectLightOptions& options = {});
+  ~DirectLight();
+  DirectLight(DirectLight&&) noexcept;
+  DirectLight& operator=(DirectLight&&) noexcept;
+
+  /// Direct irradiance per surface cell (same order as SurfaceCells), matching reference_direct_light.
+  std::vector<glm::vec3> compute(const std::vector<Light>& lights);
+  /// Device seconds of the last compute()'s kernels (0 where the device gives no profiling times).
+  double last_kernel_seconds() const;
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace irvol

@@ -1,0 +1,171 @@
+// The direct light at surface cells on an OpenCL device (kernels/direct.cl): the same computation as
+// reference_direct_light (surfaces.cpp), float for float.
+//
+// Work is a 2D range (surface cell, chunk of lights): llvmpipe ends a work-item's loops after 65535 iterations
+// in all (docs/devices.md), so no work-item marches more than one chunk's rays; a second kernel sums the chunks
+// in order, as the reference does.
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "cl/device_impl.hpp"
+#include "cl/typed_kernel.hpp"
+#include "irvol/error.hpp"
+#include "irvol/surfaces.hpp"
+#include "surfaces/direct_light_impl.hpp"
+
+namespace irvol {
+namespace {
+
+/// The first dimension of the launches is rounded up to this (PoCL has no non-uniform work-groups); the
+/// kernels guard.
+constexpr std::size_t kRoundUp = 64;
+
+std::size_t round_up(std::size_t n, std::size_t to) { return (n + to - 1) / to * to; }
+
+cl_float4 float4_of(const glm::vec3& v, float w) { return {{v.x, v.y, v.z, w}}; }
+
+/// Build options: the chunk size, LightType's values, and correctly rounded division and sqrt where the device
+/// offers them (the host's are; without them OpenCL allows 2.5 and 3 ulp).
+std::string build_options(Device::Impl& impl, int lights_per_chunk) {
+  std::string options = "-DLIGHTS_PER_CHUNK=" + std::to_string(lights_per_chunk) +
+                        " -DLIGHT_SPOT=" + std::to_string(static_cast<int>(LightType::Spot)) +
+                        " -DLIGHT_DIRECTIONAL=" + std::to_string(static_cast<int>(LightType::Directional)) +
+                        " -DLIGHT_EMITTER=" + std::to_string(static_cast<int>(LightType::Emitter));
+  const cl_device_fp_config fp = impl.device.getInfo<CL_DEVICE_SINGLE_FP_CONFIG>();
+  if ((fp & CL_FP_CORRECTLY_ROUNDED_DIVIDE_SQRT) != 0) options += " -cl-fp32-correctly-rounded-divide-sqrt";
+  return options;
+}
+
+double event_seconds(const cl::Event& e) {
+  const cl_ulong start = e.getProfilingInfo<CL_PROFILING_COMMAND_START>();
+  const cl_ulong end = e.getProfilingInfo<CL_PROFILING_COMMAND_END>();
+  return end > start ? static_cast<double>(end - start) * 1e-9 : 0.0;
+}
+
+}  // namespace
+
+struct DirectLight::State {
+  Device device;
+  GridSpec grid;
+  DirectLightOptions options;
+  std::size_t cell_count = 0;
+  int lights_per_chunk = 1;
+  DeviceBuffer<cl_float4> cells;
+  DeviceBuffer<std::uint8_t> solid;
+  // The arguments of kernels/direct.cl's kernels, in order.
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer> direct;
+  TypedKernel<cl::Buffer, cl_uint, cl_uint, cl::Buffer> sum;
+  double last_seconds = 0.0;
+
+  explicit State(Device d) : device(std::move(d)) {}
+};
+
+DirectLight::DirectLight(Device device, const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                         const SurfaceCells& surfaces, const DirectLightOptions& options)
+    : state_(std::make_unique<State>(std::move(device))) {
+  State& st = *state_;
+  if (solid.size() != grid.cell_count()) {
+    throw UsageError("direct light: the solid mask has " + std::to_string(solid.size()) + " cells, the grid " +
+                     std::to_string(grid.cell_count()));
+  }
+  const std::size_t n = surfaces.size();
+  if (surfaces.position.size() != n || surfaces.normal.size() != n || surfaces.double_sided.size() != n) {
+    throw UsageError("direct light: the surface cells' arrays differ in length");
+  }
+  if (n > std::numeric_limits<cl_uint>::max() / 3) {
+    throw UsageError("direct light: " + std::to_string(n) + " surface cells are too many for one launch");
+  }
+  st.grid = grid;
+  st.options = options;
+  st.cell_count = n;
+  st.lights_per_chunk = direct::lights_per_chunk(grid.dims);
+
+  std::vector<cl_float4> packed;
+  packed.reserve(3 * n);
+  for (std::size_t s = 0; s < n; ++s) {
+    packed.push_back(float4_of(surfaces.position[s], surfaces.double_sided[s] != 0 ? 1.0f : 0.0f));
+    packed.push_back(float4_of(surfaces.normal[s], 0.0f));
+    packed.push_back(float4_of(direct::ray_start(grid, solid, surfaces, s, options), 0.0f));
+  }
+  Device::Impl& impl = st.device.impl();
+  const std::uint64_t cell_bytes = static_cast<std::uint64_t>(packed.size()) * sizeof(cl_float4);
+  impl.check_allocation("direct light: the " + std::to_string(n) + " surface cells", cell_bytes,
+                        cell_bytes + solid.size());
+  impl.check_allocation("direct light: the solid mask", solid.size(), cell_bytes + solid.size());
+  with_device_errors("uploading the surface cells for direct light", [&] {
+    st.cells = DeviceBuffer<cl_float4>(impl, packed.size(), CL_MEM_READ_ONLY);
+    st.solid = DeviceBuffer<std::uint8_t>(impl, solid.size(), CL_MEM_READ_ONLY);
+    st.cells.write(impl.queue, packed);
+    st.solid.write(impl.queue, solid);
+    cl::Program program = impl.program("direct.cl", build_options(impl, st.lights_per_chunk));
+    st.direct = decltype(st.direct)(program, "direct_light");
+    st.sum = decltype(st.sum)(program, "sum_chunks");
+  });
+}
+
+DirectLight::~DirectLight() = default;
+DirectLight::DirectLight(DirectLight&&) noexcept = default;
+DirectLight& DirectLight::operator=(DirectLight&&) noexcept = default;
+
+std::vector<glm::vec3> DirectLight::compute(const std::vector<Light>& lights) {
+  State& st = *state_;
+  st.last_seconds = 0.0;
+  std::vector<glm::vec3> out(st.cell_count, glm::vec3(0.0f));
+  if (st.cell_count == 0 || lights.empty()) return out;
+  const std::size_t chunk = static_cast<std::size_t>(st.lights_per_chunk);
+  const std::size_t chunks = (lights.size() + chunk - 1) / chunk;
+  if (lights.size() > std::numeric_limits<cl_uint>::max() / 5 ||
+      chunks * st.cell_count > std::numeric_limits<cl_uint>::max()) {
+    throw UsageError("direct light: " + std::to_string(lights.size()) + " lights on " + std::to_string(st.cell_count) +
+                     " surface cells are too many for one launch");
+  }
+  std::vector<cl_float4> packed;
+  packed.reserve(5 * lights.size());
+  for (const Light& l : lights) {
+    // The cone cosines as incident_light computes them (host libm; the device's cos may round differently).
+    const float cos_outer = std::cos(l.outer_cone);
+    const float cos_inner = std::cos(l.inner_cone);
+    packed.push_back(float4_of(l.position, 0.0f));
+    packed.push_back(float4_of(l.color, static_cast<float>(static_cast<int>(l.type))));
+    packed.push_back(float4_of(l.direction, l.range));
+    packed.push_back({{cos_outer, cos_inner, 0.0f, 0.0f}});
+    packed.push_back(float4_of(direct::ray_end(st.grid, l, st.options), 0.0f));
+  }
+  Device::Impl& impl = st.device.impl();
+  const std::uint64_t light_bytes = static_cast<std::uint64_t>(packed.size()) * sizeof(cl_float4);
+  const std::uint64_t partial_bytes = static_cast<std::uint64_t>(chunks * st.cell_count) * sizeof(cl_float4);
+  const std::uint64_t out_bytes = static_cast<std::uint64_t>(st.cell_count) * sizeof(cl_float4);
+  const std::uint64_t total = light_bytes + partial_bytes + out_bytes + st.cells.bytes() + st.solid.bytes();
+  impl.check_allocation("direct light: the " + std::to_string(lights.size()) + " lights", light_bytes, total);
+  impl.check_allocation("direct light: the partial sums of " + std::to_string(chunks) + " chunks of lights",
+                        partial_bytes, total);
+  const std::string context = "computing the direct light of " + std::to_string(lights.size()) + " lights at " +
+                              std::to_string(st.cell_count) + " surface cells";
+  const std::vector<cl_float4> result = with_device_errors(context.c_str(), [&] {
+    DeviceBuffer<cl_float4> light_buffer(impl, packed.size(), CL_MEM_READ_ONLY);
+    DeviceBuffer<cl_float4> partial(impl, chunks * st.cell_count);
+    DeviceBuffer<cl_float4> sums(impl, st.cell_count, CL_MEM_WRITE_ONLY);
+    light_buffer.write(impl.queue, packed);
+    const cl_uint cells = static_cast<cl_uint>(st.cell_count);
+    st.direct.bind(st.cells.get(), cells, light_buffer.get(), static_cast<cl_uint>(lights.size()), st.solid.get(),
+                   st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, partial.get());
+    st.sum.bind(partial.get(), cells, static_cast<cl_uint>(chunks), sums.get());
+    cl::Event direct_event, sum_event;
+    impl.enqueue(st.direct.get(), cl::NDRange(round_up(st.cell_count, kRoundUp), chunks), cl::NullRange, &direct_event);
+    impl.enqueue(st.sum.get(), cl::NDRange(round_up(st.cell_count, kRoundUp)), cl::NullRange, &sum_event);
+    std::vector<cl_float4> values = sums.read(impl.queue);
+    st.last_seconds = event_seconds(direct_event) + event_seconds(sum_event);
+    return values;
+  });
+  for (std::size_t s = 0; s < st.cell_count; ++s) out[s] = glm::vec3(result[s].s[0], result[s].s[1], result[s].s[2]);
+  return out;
+}
+
+double DirectLight::last_kernel_seconds() const { return state_->last_seconds; }
+
+}  // namespace irvol

@@ -1,0 +1,64 @@
+// What the direct light's C++ reference (surfaces.cpp) and its device version (direct_light.cpp,
+// kernels/direct.cl) share: where rays start and end, and how the lights are split into chunks. Both sides take
+// these floats from here, so that they march the same rays.
+#pragma once
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "irvol/grid.hpp"
+#include "irvol/scene.hpp"
+#include "irvol/surfaces.hpp"
+
+namespace irvol::direct {
+
+/// llvmpipe ends a work-item's loops after 65535 iterations in all (docs/devices.md); one light costs at most
+/// nx + ny + nz + 4 of them (its march, the march's set-up over three axes and the light loop), so a work-item takes at
+/// most this many lights.
+constexpr int kLoopBudget = 60000;
+
+/// Lights per chunk: the work of one work-item. The reference sums each chunk's lights in order from zero,
+/// then the chunks in order, as the device does.
+inline int lights_per_chunk(const glm::ivec3& dims) {
+  const long per_light = static_cast<long>(dims.x) + dims.y + dims.z + 4;
+  const long chunk = kLoopBudget / per_light;
+  return chunk < 1 ? 1 : static_cast<int>(chunk);
+}
+
+/// Grid-space start of surface cell `s`'s rays: its position moved along its normal (the grid is a uniform scale
+/// and a translation, so a world direction is the same grid direction) by `ray_offset_cells`, or by half a cell
+/// more at a time, up to two cells more, until the start lies in an open cell of the grid. The cells along an
+/// edge or in a corner hold two or three surfaces, and one cell along their mean normal can still be solid.
+inline glm::vec3 ray_start(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
+                           std::size_t s, const DirectLightOptions& options) {
+  const glm::vec3 g = grid.world_to_grid(surfaces.position[s]);
+  const glm::vec3& n = surfaces.normal[s];
+  glm::vec3 start(0.0f);
+  for (int step = 0; step <= 4; ++step) {
+    const float o = options.ray_offset_cells + 0.5f * static_cast<float>(step);
+    start = glm::vec3(g.x + n.x * o, g.y + n.y * o, g.z + n.z * o);
+    const glm::vec3 f(std::floor(start.x), std::floor(start.y), std::floor(start.z));
+    if (!(f.x >= 0.0f && f.y >= 0.0f && f.z >= 0.0f && f.x < static_cast<float>(grid.dims.x) &&
+          f.y < static_cast<float>(grid.dims.y) && f.z < static_cast<float>(grid.dims.z))) {
+      return start;  // outside the grid: nothing more to leave
+    }
+    if (!solid[grid.index(static_cast<int>(f.x), static_cast<int>(f.y), static_cast<int>(f.z))]) return start;
+  }
+  return start;
+}
+
+/// Grid-space end of the rays towards `light`: its position (an emitter's moved along its normal like a start);
+/// for a directional light the direction towards it instead (its rays end where they leave the grid).
+inline glm::vec3 ray_end(const GridSpec& grid, const Light& light, const DirectLightOptions& options) {
+  if (light.type == LightType::Directional) return -light.direction;
+  const glm::vec3 g = grid.world_to_grid(light.position);
+  if (light.type != LightType::Emitter) return g;
+  const glm::vec3& n = light.direction;
+  const float o = options.ray_offset_cells;
+  return glm::vec3(g.x + n.x * o, g.y + n.y * o, g.z + n.z * o);
+}
+
+}  // namespace irvol::direct

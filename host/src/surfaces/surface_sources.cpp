@@ -1,0 +1,308 @@
+#include "irvol/surface_sources.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <utility>
+
+#include <glm/common.hpp>
+#include <glm/geometric.hpp>
+
+#include "irvol/error.hpp"
+
+namespace irvol {
+
+std::string to_string(SourceModel model) { return model == SourceModel::Surfaces ? "surfaces" : "lights"; }
+
+HeldCells held_cells_of(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces) {
+  // The face offsets in docs/method.md section 3's order, the order of SurfaceCells::open_faces' bits.
+  static const int kFaces[6][3] = {{-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
+  struct Entry {
+    std::int32_t cell;
+    std::uint32_t surface;
+  };
+  std::vector<Entry> entries;
+  const glm::ivec3& d = grid.dims;
+  for (std::size_t s = 0; s < surfaces.size(); ++s) {
+    const auto c = static_cast<std::size_t>(surfaces.cells[s]);
+    const int i = static_cast<int>(c % static_cast<std::size_t>(d.x));
+    const int j = static_cast<int>((c / static_cast<std::size_t>(d.x)) % static_cast<std::size_t>(d.y));
+    const int k = static_cast<int>(c / (static_cast<std::size_t>(d.x) * static_cast<std::size_t>(d.y)));
+    for (int f = 0; f < 6; ++f) {
+      if (!(surfaces.open_faces[s] & (1u << f))) continue;
+      // A one-sided surface reflects only towards its front: the open cells behind it (the far side of a wall
+      // thinner than a cell, the padding under a floor) are not held at its radiosity.
+      const glm::vec3 face(static_cast<float>(kFaces[f][0]), static_cast<float>(kFaces[f][1]),
+                           static_cast<float>(kFaces[f][2]));
+      if (!surfaces.double_sided[s] && !(glm::dot(face, surfaces.normal[s]) > 0.0f)) continue;
+      const int a = i + kFaces[f][0], b = j + kFaces[f][1], e = k + kFaces[f][2];
+      if (!grid.inside(a, b, e)) continue;
+      const std::size_t o = grid.index(a, b, e);
+      if (solid[o]) continue;
+      entries.push_back({static_cast<std::int32_t>(o), static_cast<std::uint32_t>(s)});
+    }
+  }
+  // The open cells of the grid's outermost layer that no surface holds are held at 0: outside the grid is a black
+  // sky that absorbs what reaches it, as light leaving an open scene (the Cornell box's open front) is lost. Without
+  // them the border would reflect (no neighbour outside is read) and keep that light in the volume.
+  constexpr std::uint32_t kSky = 0xffffffffu;
+  std::vector<std::int32_t> surface_held;
+  surface_held.reserve(entries.size());
+  for (const Entry& e : entries) surface_held.push_back(e.cell);
+  std::sort(surface_held.begin(), surface_held.end());
+  for (int k = 0; k < d.z; ++k) {
+    for (int j = 0; j < d.y; ++j) {
+      for (int i = 0; i < d.x; ++i) {
+        const bool border = i == 0 || j == 0 || k == 0 || i == d.x - 1 || j == d.y - 1 || k == d.z - 1;
+        if (!border) {
+          i = d.x - 2;  // on to the row's last cell
+          continue;
+        }
+        const std::size_t c = grid.index(i, j, k);
+        if (solid[c]) continue;
+        const auto cell = static_cast<std::int32_t>(c);
+        if (!std::binary_search(surface_held.begin(), surface_held.end(), cell)) entries.push_back({cell, kSky});
+      }
+    }
+  }
+  std::sort(entries.begin(), entries.end(),
+            [](const Entry& x, const Entry& y) { return x.cell != y.cell ? x.cell < y.cell : x.surface < y.surface; });
+  HeldCells held;
+  for (std::size_t n = 0; n < entries.size();) {
+    std::size_t end = n;
+    double total = 0.0;
+    while (end < entries.size() && entries[end].cell == entries[n].cell) {
+      if (entries[end].surface != kSky) total += surfaces.area[entries[end].surface];
+      ++end;
+    }
+    held.cells.push_back(entries[n].cell);
+    held.first.push_back(static_cast<std::uint32_t>(held.surface.size()));
+    if (entries[n].surface == kSky) {  // a sky cell: no entries, held at 0
+      n = end;
+      continue;
+    }
+    for (std::size_t m = n; m < end; ++m) {
+      held.surface.push_back(entries[m].surface);
+      const double area = surfaces.area[entries[m].surface];
+      held.weight.push_back(total > 0.0 ? static_cast<float>(area / total) : 1.0f / static_cast<float>(end - n));
+    }
+    n = end;
+  }
+  held.first.push_back(static_cast<std::uint32_t>(held.surface.size()));
+  return held;
+}
+
+Injection held_injection(const HeldCells& held, const std::vector<glm::vec3>& radiosity) {
+  Injection injection;
+  injection.cells = held.cells;
+  injection.colors.resize(held.cells.size(), glm::vec3(0.0f));
+  injection.lights.assign(held.cells.size(), -1);
+  for (std::size_t h = 0; h < held.cells.size(); ++h) {
+    glm::vec3 sum(0.0f);
+    for (std::uint32_t e = held.first[h]; e < held.first[h + 1]; ++e)
+      sum += held.weight[e] * radiosity[held.surface[e]];
+    injection.colors[h] = sum;
+  }
+  return injection;
+}
+
+std::vector<std::int64_t> surface_cell_of_points(const GridSpec& grid, const SurfaceCells& surfaces,
+                                                 const std::vector<glm::vec3>& points,
+                                                 const std::vector<glm::vec3>& normals) {
+  if (normals.size() != points.size()) throw UsageError("surface_cell_of_points: one normal per point needed");
+  std::vector<std::int64_t> found(points.size(), -1);
+  for (std::size_t p = 0; p < points.size(); ++p) {
+    const glm::vec3 g = grid.world_to_grid(points[p]);
+    if (!std::isfinite(g.x + g.y + g.z)) continue;
+    const glm::ivec3 cell = glm::clamp(glm::ivec3(glm::floor(g)), glm::ivec3(0), grid.dims - 1);
+    double best_distance = 0.0;
+    float best_cos = -2.0f;
+    std::int64_t near = -1, aligned = -1;
+    for (int dz = -1; dz <= 1; ++dz) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          const glm::ivec3 q = cell + glm::ivec3(dx, dy, dz);
+          if (!grid.inside(q.x, q.y, q.z)) continue;
+          const auto index = static_cast<std::int32_t>(grid.index(q.x, q.y, q.z));
+          const auto it = std::lower_bound(surfaces.cells.begin(), surfaces.cells.end(), index);
+          if (it == surfaces.cells.end() || *it != index) continue;
+          const auto s = static_cast<std::int64_t>(it - surfaces.cells.begin());
+          const float cosine = glm::dot(surfaces.normal[static_cast<std::size_t>(s)], normals[p]);
+          const glm::vec3 d = glm::vec3(q) + glm::vec3(0.5f) - g;
+          const double distance = glm::dot(d, d);
+          if (cosine > 0.70710678f && (near < 0 || distance < best_distance)) {
+            near = s;
+            best_distance = distance;
+          }
+          if (cosine > 0.0f && cosine > best_cos) {
+            aligned = s;
+            best_cos = cosine;
+          }
+        }
+      }
+    }
+    found[p] = near >= 0 ? near : aligned;
+  }
+  return found;
+}
+
+struct SurfaceSources::State {
+  State(Device d, const Scene& scene, const GridSpec& g, const std::vector<std::uint8_t>& solid)
+      : grid(g),
+        cells(find_surface_cells(scene, g, solid)),
+        held(held_cells_of(g, solid, cells)),
+        direct_light(std::move(d), g, solid, cells) {}
+  GridSpec grid;
+  SurfaceCells cells;
+  HeldCells held;
+  DirectLight direct_light;
+  std::vector<glm::vec3> direct, indirect, radiosity;
+  // The emitter lights of the last set_lights() and their direct light.
+  std::vector<Light> emitters;
+  std::vector<glm::vec3> emitter_direct;
+  bool emitters_valid = false;
+  double direct_seconds = 0.0;
+  std::size_t lights = 0;
+};
+
+SurfaceSources::SurfaceSources(Device device, const Scene& scene, const GridSpec& grid,
+                               const std::vector<std::uint8_t>& solid)
+    : state_(std::make_unique<State>(std::move(device), scene, grid, solid)) {
+  const std::size_t n = state_->cells.size();
+  state_->direct.assign(n, glm::vec3(0.0f));
+  state_->indirect.assign(n, glm::vec3(0.0f));
+  state_->radiosity.assign(n, glm::vec3(0.0f));
+}
+SurfaceSources::~SurfaceSources() = default;
+SurfaceSources::SurfaceSources(SurfaceSources&&) noexcept = default;
+SurfaceSources& SurfaceSources::operator=(SurfaceSources&&) noexcept = default;
+
+const SurfaceCells& SurfaceSources::cells() const { return state_->cells; }
+const HeldCells& SurfaceSources::held() const { return state_->held; }
+
+namespace {
+bool same_lights(const std::vector<Light>& a, const std::vector<Light>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t l = 0; l < a.size(); ++l) {
+    if (a[l].position != b[l].position || a[l].color != b[l].color || a[l].direction != b[l].direction ||
+        a[l].type != b[l].type || a[l].range != b[l].range || a[l].inner_cone != b[l].inner_cone ||
+        a[l].outer_cone != b[l].outer_cone) {
+      return false;
+    }
+  }
+  return true;
+}
+}  // namespace
+
+void SurfaceSources::set_lights(const std::vector<Light>& lights, bool keep_indirect) {
+  State& s = *state_;
+  const auto started = std::chrono::steady_clock::now();
+  std::vector<Light> punctual, emitters;
+  for (const Light& l : lights) (l.type == LightType::Emitter ? emitters : punctual).push_back(l);
+  double kernel = 0.0;
+  if (!s.emitters_valid || !same_lights(emitters, s.emitters)) {
+    s.emitters = emitters;
+    s.emitter_direct =
+        emitters.empty() ? std::vector<glm::vec3>(s.cells.size(), glm::vec3(0.0f)) : s.direct_light.compute(emitters);
+    kernel += s.direct_light.last_kernel_seconds();
+    s.emitters_valid = true;
+  }
+  s.direct = s.emitter_direct;
+  if (!punctual.empty()) {
+    const std::vector<glm::vec3> from_punctual = s.direct_light.compute(punctual);
+    kernel += s.direct_light.last_kernel_seconds();
+    for (std::size_t c = 0; c < s.cells.size(); ++c) s.direct[c] += from_punctual[c];
+  }
+  s.direct_seconds =
+      kernel > 0.0 ? kernel : std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  s.lights = lights.size();
+  if (!keep_indirect) s.indirect.assign(s.cells.size(), glm::vec3(0.0f));
+  for (std::size_t c = 0; c < s.cells.size(); ++c) s.radiosity[c] = s.cells.albedo[c] * (s.direct[c] + s.indirect[c]);
+}
+
+void SurfaceSources::gather(const Simulation& simulation, float feedback_offset_cells) {
+  State& s = *state_;
+  LookupOptions lookup;
+  lookup.normal_aware = true;
+  lookup.normal_offset_cells = feedback_offset_cells;
+  s.indirect = simulation.lookup(s.cells.position, s.cells.normal, lookup);
+  for (std::size_t c = 0; c < s.cells.size(); ++c) {
+    s.radiosity[c] = s.cells.albedo[c] * (s.direct[c] + s.indirect[c]);
+  }
+}
+
+void SurfaceSources::hold_in(Simulation& simulation) const {
+  simulation.set_held_cells(held_injection(state_->held, state_->radiosity));
+}
+
+const std::vector<glm::vec3>& SurfaceSources::direct() const { return state_->direct; }
+const std::vector<glm::vec3>& SurfaceSources::indirect() const { return state_->indirect; }
+const std::vector<glm::vec3>& SurfaceSources::radiosity() const { return state_->radiosity; }
+
+namespace {
+double power_of(const std::vector<glm::vec3>& per_area, const std::vector<glm::vec3>* factor,
+                const std::vector<float>& area) {
+  double sum = 0.0;
+  for (std::size_t c = 0; c < per_area.size(); ++c) {
+    const glm::vec3 v = factor ? (*factor)[c] * per_area[c] : per_area[c];
+    sum += (static_cast<double>(v.x) + v.y + v.z) * area[c];
+  }
+  return sum;
+}
+}  // namespace
+
+double SurfaceSources::first_bounce_power() const {
+  return power_of(state_->direct, &state_->cells.albedo, state_->cells.area);
+}
+double SurfaceSources::reflected_power() const { return power_of(state_->radiosity, nullptr, state_->cells.area); }
+double SurfaceSources::direct_seconds() const { return state_->direct_seconds; }
+std::size_t SurfaceSources::light_count() const { return state_->lights; }
+
+BounceReport run_bounces(Simulation& simulation, SurfaceSources& sources, const BounceOptions& options,
+                         float tolerance, int max_updates) {
+  if (options.bounces < 0) throw UsageError("bounces must be 0 (all) or more");
+  if (options.gather_interval < 1) throw UsageError("the gather interval must be at least one update");
+  BounceReport report;
+  report.reflected_power.push_back(sources.reflected_power());
+  if (options.bounces > 0) {
+    report.converged = true;
+    for (int b = 1; b <= options.bounces; ++b) {
+      sources.hold_in(simulation);
+      if (tolerance > 0.0f) {
+        report.last = simulation.run_until_converged(tolerance, max_updates);
+      } else {
+        simulation.step(max_updates);
+        report.last = ConvergenceReport{max_updates, 0.0f, false};
+      }
+      report.updates += report.last.updates;
+      report.converged = report.converged && (tolerance <= 0.0f || report.last.converged);
+      report.bounces = b;
+      if (b == options.bounces) break;
+      sources.gather(simulation, options.feedback_offset_cells);
+      ++report.gathers;
+      report.reflected_power.push_back(sources.reflected_power());
+    }
+    return report;
+  }
+  sources.hold_in(simulation);
+  while (report.updates < max_updates) {
+    const int run = std::min(options.gather_interval, max_updates - report.updates);
+    if (run > 1) simulation.step(run - 1);
+    report.last.last_change = simulation.step_measuring_change();
+    report.last.updates = report.updates += run;
+    report.last.converged = tolerance > 0.0f && report.last.last_change < tolerance;
+    const double before = sources.reflected_power();
+    sources.gather(simulation, options.feedback_offset_cells);
+    ++report.gathers;
+    const double after = sources.reflected_power();
+    report.reflected_power.push_back(after);
+    sources.hold_in(simulation);
+    if (report.last.converged && std::abs(after - before) <= options.power_tolerance * std::abs(after)) {
+      report.converged = true;
+      break;
+    }
+  }
+  return report;
+}
+
+}  // namespace irvol

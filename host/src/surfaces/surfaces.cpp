@@ -1,0 +1,436 @@
+// Surface cells and the C++ reference of their direct light (docs/method.md section 10).
+//
+// reference_direct_light is kernels/direct.cl operation for operation: the same ray ends (direct_light_impl.hpp),
+// the same float operations in the same order (no FMA contraction on either side), the same chunks of lights.
+// Any change to the march or the sums here must be made there too.
+#include "irvol/surfaces.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include <glm/geometric.hpp>
+#include <glm/vec3.hpp>
+
+#include "irvol/error.hpp"
+#include "irvol/voxelize.hpp"
+#include "surfaces/direct_light_impl.hpp"
+
+namespace irvol {
+namespace {
+
+/// The six face neighbours in docs/method.md section 3's order: -x, +x, -y, +y, -z, +z.
+constexpr int kFaceOffsets[6][3] = {{-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
+
+/// Bit f set when face neighbour f of cell (i, j, k) lies inside the grid and is not solid.
+std::uint8_t open_faces_of(const GridSpec& grid, const std::vector<std::uint8_t>& solid, int i, int j, int k) {
+  std::uint8_t bits = 0;
+  for (int f = 0; f < 6; ++f) {
+    const int a = i + kFaceOffsets[f][0];
+    const int b = j + kFaceOffsets[f][1];
+    const int c = k + kFaceOffsets[f][2];
+    if (grid.inside(a, b, c) && solid[grid.index(a, b, c)] == 0) bits = static_cast<std::uint8_t>(bits | (1u << f));
+  }
+  return bits;
+}
+
+/// The sum of the unit directions of the open faces in `bits`.
+glm::dvec3 open_direction(std::uint8_t bits) {
+  glm::dvec3 sum(0.0);
+  for (int f = 0; f < 6; ++f) {
+    if ((bits >> f) & 1u) sum += glm::dvec3(kFaceOffsets[f][0], kFaceOffsets[f][1], kFaceOffsets[f][2]);
+  }
+  return sum;
+}
+
+/// The same candidate cells as the voxelizer: a closed cell [c, c+1] touches coordinates in [lo, hi] from
+/// ceil(lo) - 1 to floor(hi), clamped to the grid.
+bool candidate_range(float lo, float hi, int n, int& first, int& last) {
+  float first_f = std::ceil(lo) - 1.0f;
+  float last_f = std::floor(hi);
+  first_f = first_f > 0.0f ? first_f : 0.0f;
+  const float top = static_cast<float>(n - 1);
+  last_f = last_f < top ? last_f : top;
+  if (first_f > last_f) return false;
+  first = static_cast<int>(first_f);
+  last = static_cast<int>(last_f);
+  return true;
+}
+
+/// A convex polygon of at most 3 + 6 vertices (each clip plane adds at most one).
+struct Polygon {
+  glm::dvec3 v[9];
+  int count = 0;
+};
+
+/// Sutherland-Hodgman against one plane: keeps the part with sign * (p[axis] - plane) >= 0. Points made on the
+/// plane get the plane's coordinate exactly.
+Polygon clip(const Polygon& in, int axis, double plane, double sign) {
+  Polygon out;
+  for (int e = 0; e < in.count; ++e) {
+    const glm::dvec3& p = in.v[e];
+    const glm::dvec3& q = in.v[(e + 1) % in.count];
+    const double dp = sign * (p[axis] - plane);
+    const double dq = sign * (q[axis] - plane);
+    if (dp >= 0.0) out.v[out.count++] = p;
+    if ((dp >= 0.0) != (dq >= 0.0)) {
+      glm::dvec3 x = p + (q - p) * (dp / (dp - dq));
+      x[axis] = plane;
+      out.v[out.count++] = x;
+    }
+  }
+  return out;
+}
+
+/// One triangle's piece inside one cell's box (grid space).
+struct Piece {
+  double area = 0.0;         ///< grid-space area
+  glm::dvec3 centroid{0.0};  ///< grid space
+  glm::dvec3 normal{0.0};    ///< unit, already turned towards the open faces where double-sided
+};
+
+/// Clips triangle (a, b, c) to the closed box of cell (i, j, k). A piece lying in a face of the box, which the
+/// cell shares with the neighbour behind that face (both are solid, the voxelizer's boxes being closed), counts
+/// half in each, so that the pieces of a surface still add up to its area.
+Piece clip_to_cell(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, int i, int j, int k,
+                   const glm::dvec3& unit_normal) {
+  Polygon poly;
+  poly.v[0] = glm::dvec3(a);
+  poly.v[1] = glm::dvec3(b);
+  poly.v[2] = glm::dvec3(c);
+  poly.count = 3;
+  const int cell[3] = {i, j, k};
+  double weight = 1.0;
+  for (int axis = 0; axis < 3 && poly.count > 0; ++axis) {
+    const double lo = cell[axis];
+    const double hi = lo + 1.0;
+    if ((a[axis] == lo && b[axis] == lo && c[axis] == lo) || (a[axis] == hi && b[axis] == hi && c[axis] == hi)) {
+      weight = 0.5;
+    }
+    poly = clip(poly, axis, lo, 1.0);
+    if (poly.count > 0) poly = clip(poly, axis, hi, -1.0);
+  }
+  Piece piece;
+  if (poly.count < 3) return piece;
+  // Fan from the first vertex; areas signed along the triangle's normal (all of one sign for a convex piece of
+  // the triangle, up to rounding).
+  double area = 0.0;
+  glm::dvec3 moment(0.0);
+  for (int v = 1; v + 1 < poly.count; ++v) {
+    const double fan = 0.5 * glm::dot(glm::cross(poly.v[v] - poly.v[0], poly.v[v + 1] - poly.v[0]), unit_normal);
+    area += fan;
+    moment += fan * (poly.v[0] + poly.v[v] + poly.v[v + 1]) / 3.0;
+  }
+  if (!(area > 0.0)) return piece;
+  piece.area = weight * area;
+  piece.centroid = moment / area;
+  piece.normal = unit_normal;
+  return piece;
+}
+
+struct Candidate {
+  std::int32_t cell;
+  std::uint32_t triangle;
+  bool operator<(const Candidate& o) const { return cell != o.cell ? cell < o.cell : triangle < o.triangle; }
+};
+
+/// Runs body(first, last) over [0, count) split into contiguous ranges, one thread each.
+template <class Body>
+void parallel_ranges(std::size_t count, Body&& body) {
+  const unsigned hardware = std::thread::hardware_concurrency();
+  const std::size_t threads =
+      std::min<std::size_t>(hardware == 0 ? 1 : hardware, std::max<std::size_t>(1, count / 256));
+  if (threads <= 1) {
+    body(std::size_t(0), count);
+    return;
+  }
+  std::vector<std::thread> pool;
+  for (std::size_t t = 0; t < threads; ++t) {
+    pool.emplace_back([&, t] { body(count * t / threads, count * (t + 1) / threads); });
+  }
+  for (std::thread& th : pool) th.join();
+}
+
+void check_solid(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const char* what) {
+  if (solid.size() != grid.cell_count()) {
+    throw UsageError(std::string(what) + ": the solid mask has " + std::to_string(solid.size()) + " cells, the grid " +
+                     std::to_string(grid.cell_count()));
+  }
+}
+
+void check_surfaces(const SurfaceCells& s, const char* what) {
+  const std::size_t n = s.cells.size();
+  if (s.albedo.size() != n || s.emission.size() != n || s.normal.size() != n || s.position.size() != n ||
+      s.area.size() != n || s.double_sided.size() != n || s.open_faces.size() != n) {
+    throw UsageError(std::string(what) + ": the surface cells' arrays differ in length");
+  }
+}
+
+/// One axis of the march: the cell coordinate, its step (-1, 0, +1), the reciprocal of the direction and the ray
+/// parameter at the next boundary. A direction component below kTinyDirection counts as zero, so that no
+/// reciprocal overflows and devices that flush denormals march the same ray.
+struct Axis {
+  int c;
+  int step;
+  float inv;
+  float t_max;
+};
+constexpr float kTinyDirection = 1e-30f;
+
+Axis axis_start(float s, float d) {
+  Axis a;
+  a.c = static_cast<int>(std::floor(s));
+  a.step = d > kTinyDirection ? 1 : (d < -kTinyDirection ? -1 : 0);
+  a.inv = a.step != 0 ? 1.0f / d : 0.0f;
+  a.t_max = a.step != 0 ? (static_cast<float>(a.step > 0 ? a.c + 1 : a.c) - s) * a.inv
+                        : std::numeric_limits<float>::infinity();
+  return a;
+}
+
+/// Steps axis `a` into its next cell; false when that leaves [0, n).
+bool axis_step(Axis& a, float s, int n) {
+  a.c += a.step;
+  a.t_max = (static_cast<float>(a.step > 0 ? a.c + 1 : a.c) - s) * a.inv;
+  return a.c >= 0 && a.c < n;
+}
+
+/// Amanatides-Woo march in grid space from `start` along `dir` (end - start for a segment, ending at t = 1;
+/// the direction towards a directional light, never ending: `t_end` infinite). Visible when it leaves the grid,
+/// reaches the end cell or passes the segment's end before meeting a solid cell; the start and end cells
+/// themselves never block. Mirrored operation for operation in kernels/direct.cl's visible().
+bool visible(const glm::ivec3& dims, const std::uint8_t* solid, const glm::vec3& start, const glm::vec3& dir,
+             std::int64_t end_index, float t_end) {
+  // Outside the grid (or not a number): nothing can block.
+  if (!(start.x >= 0.0f && start.x < static_cast<float>(dims.x))) return true;
+  if (!(start.y >= 0.0f && start.y < static_cast<float>(dims.y))) return true;
+  if (!(start.z >= 0.0f && start.z < static_cast<float>(dims.z))) return true;
+  Axis x = axis_start(start.x, dir.x);
+  Axis y = axis_start(start.y, dir.y);
+  Axis z = axis_start(start.z, dir.z);
+  // The linear index of the current cell, kept up to date step by step (inside the grid it names the cell).
+  const std::int64_t stride_y = dims.x;
+  const std::int64_t stride_z = static_cast<std::int64_t>(dims.x) * dims.y;
+  std::int64_t index = x.c + stride_y * y.c + stride_z * z.c;
+  if (index == end_index) return true;
+  // A ray leaves the grid after at most nx + ny + nz steps.
+  const int max_steps = dims.x + dims.y + dims.z;
+  for (int n = 0; n < max_steps; ++n) {
+    // The nearest boundary; ties go to x, then y (a ray through an edge or corner steps one axis at a time).
+    // The segment ends in this cell when that boundary lies beyond t_end (also: no boundary ahead at all).
+    if (x.t_max <= y.t_max && x.t_max <= z.t_max) {
+      if (x.t_max > t_end) return true;
+      if (!axis_step(x, start.x, dims.x)) return true;
+      index += x.step;
+    } else if (y.t_max <= z.t_max) {
+      if (y.t_max > t_end) return true;
+      if (!axis_step(y, start.y, dims.y)) return true;
+      index += y.step * stride_y;
+    } else {
+      if (z.t_max > t_end) return true;
+      if (!axis_step(z, start.z, dims.z)) return true;
+      index += z.step * stride_z;
+    }
+    if (index == end_index) return true;
+    if (solid[index] != 0) return false;
+  }
+  return true;
+}
+
+/// The linear index of the cell holding grid point p, or -1 (no cell) where p lies outside the grid.
+std::int64_t cell_index_of(const glm::ivec3& dims, const glm::vec3& p) {
+  for (int a = 0; a < 3; ++a) {
+    if (!(p[a] >= 0.0f && p[a] < static_cast<float>(dims[a]))) return -1;
+  }
+  return static_cast<std::int64_t>(std::floor(p.x)) +
+         static_cast<std::int64_t>(dims.x) *
+             (static_cast<std::int64_t>(std::floor(p.y)) +
+              static_cast<std::int64_t>(dims.y) * static_cast<std::int64_t>(std::floor(p.z)));
+}
+
+}  // namespace
+
+SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const std::vector<std::uint8_t>& solid) {
+  check_solid(grid, solid, "find_surface_cells");
+  if (grid.cell_count() > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max())) {
+    throw UsageError("find_surface_cells: the grid's " + std::to_string(grid.cell_count()) +
+                     " cells exceed the 32-bit cell indices of SurfaceCells");
+  }
+  const std::vector<glm::vec3> triangles = grid_space_triangles(scene, grid);
+  const std::size_t triangle_count = triangles.size() / 3;
+
+  // Every (solid cell with an open face, triangle) pair the triangle's candidate box covers, in (cell, triangle)
+  // order: each cell's pieces are then summed in triangle order, whatever the threads do.
+  std::vector<Candidate> candidates;
+  for (std::size_t t = 0; t < triangle_count; ++t) {
+    const glm::vec3& a = triangles[3 * t];
+    const glm::vec3& b = triangles[3 * t + 1];
+    const glm::vec3& c = triangles[3 * t + 2];
+    int first[3] = {0, 0, 0};
+    int last[3] = {0, 0, 0};
+    bool any = true;
+    for (int axis = 0; axis < 3 && any; ++axis) {
+      if (!std::isfinite(a[axis]) || !std::isfinite(b[axis]) || !std::isfinite(c[axis])) any = false;
+      any = any && candidate_range(std::min({a[axis], b[axis], c[axis]}), std::max({a[axis], b[axis], c[axis]}),
+                                   grid.dims[axis], first[axis], last[axis]);
+    }
+    if (!any) continue;
+    for (int k = first[2]; k <= last[2]; ++k) {
+      for (int j = first[1]; j <= last[1]; ++j) {
+        for (int i = first[0]; i <= last[0]; ++i) {
+          const std::size_t index = grid.index(i, j, k);
+          if (solid[index] == 0 || open_faces_of(grid, solid, i, j, k) == 0) continue;
+          candidates.push_back({static_cast<std::int32_t>(index), static_cast<std::uint32_t>(t)});
+        }
+      }
+    }
+  }
+  std::sort(candidates.begin(), candidates.end());
+
+  std::vector<Piece> pieces(candidates.size());
+  std::vector<std::uint8_t> piece_double_sided(candidates.size(), 0);
+  parallel_ranges(candidates.size(), [&](std::size_t first, std::size_t last) {
+    for (std::size_t p = first; p < last; ++p) {
+      const std::size_t t = candidates[p].triangle;
+      const auto cell = static_cast<std::size_t>(candidates[p].cell);
+      const int i = static_cast<int>(cell % static_cast<std::size_t>(grid.dims.x));
+      const int j =
+          static_cast<int>(cell / static_cast<std::size_t>(grid.dims.x) % static_cast<std::size_t>(grid.dims.y));
+      const int k =
+          static_cast<int>(cell / (static_cast<std::size_t>(grid.dims.x) * static_cast<std::size_t>(grid.dims.y)));
+      const glm::vec3& a = triangles[3 * t];
+      const glm::vec3& b = triangles[3 * t + 1];
+      const glm::vec3& c = triangles[3 * t + 2];
+      // The grid is a uniform scale and a translation: the grid-space normal is the world normal.
+      const glm::dvec3 cross = glm::cross(glm::dvec3(b) - glm::dvec3(a), glm::dvec3(c) - glm::dvec3(a));
+      const double length = glm::length(cross);
+      if (!(length > 0.0)) continue;  // degenerate: no area
+      Piece piece = clip_to_cell(a, b, c, i, j, k, cross / length);
+      if (!(piece.area > 0.0)) continue;
+      const std::uint32_t m = t < scene.triangle_material.size() ? scene.triangle_material[t] : 0xffffffffu;
+      const bool double_sided = m < scene.materials.size() && scene.materials[m].double_sided;
+      if (double_sided && glm::dot(piece.normal, open_direction(open_faces_of(grid, solid, i, j, k))) < 0.0) {
+        piece.normal = -piece.normal;
+      }
+      piece_double_sided[p] = double_sided ? 1 : 0;
+      pieces[p] = piece;
+    }
+  });
+
+  SurfaceCells out;
+  const double world_area = static_cast<double>(grid.cell_size) * static_cast<double>(grid.cell_size);
+  for (std::size_t p = 0; p < candidates.size();) {
+    const std::int32_t cell = candidates[p].cell;
+    double area = 0.0, double_sided_area = 0.0;
+    glm::dvec3 albedo(0.0), emission(0.0), normal(0.0), centroid(0.0);
+    for (; p < candidates.size() && candidates[p].cell == cell; ++p) {
+      const Piece& piece = pieces[p];
+      if (!(piece.area > 0.0)) continue;
+      const std::size_t t = candidates[p].triangle;
+      const std::uint32_t m = t < scene.triangle_material.size() ? scene.triangle_material[t] : 0xffffffffu;
+      // A triangle without a valid material reflects as white and emits nothing (the loader never makes one).
+      const glm::dvec3 base = m < scene.materials.size() ? glm::dvec3(scene.materials[m].base_color) : glm::dvec3(1.0);
+      const glm::dvec3 emit = m < scene.materials.size() ? glm::dvec3(scene.materials[m].emission) : glm::dvec3(0.0);
+      area += piece.area;
+      if (piece_double_sided[p] != 0) double_sided_area += piece.area;
+      albedo += piece.area * base;
+      emission += piece.area * emit;
+      normal += piece.area * piece.normal;
+      centroid += piece.area * piece.centroid;
+    }
+    if (!(area > 0.0)) continue;  // triangles only touching the box
+    const auto index = static_cast<std::size_t>(cell);
+    const int i = static_cast<int>(index % static_cast<std::size_t>(grid.dims.x));
+    const int j =
+        static_cast<int>(index / static_cast<std::size_t>(grid.dims.x) % static_cast<std::size_t>(grid.dims.y));
+    const int k =
+        static_cast<int>(index / (static_cast<std::size_t>(grid.dims.x) * static_cast<std::size_t>(grid.dims.y)));
+    const std::uint8_t open = open_faces_of(grid, solid, i, j, k);
+    const double normal_length = glm::length(normal);
+    glm::dvec3 unit_normal;
+    if (normal_length > 1e-6 * area) {
+      unit_normal = normal / normal_length;
+    } else {
+      // Opposite pieces cancel (a thin double-sided sheet folded on itself): face the open neighbours instead,
+      // or the first open face where those cancel too.
+      const glm::dvec3 o = open_direction(open);
+      const double o_length = glm::length(o);
+      int f = 0;
+      while (f < 5 && ((open >> f) & 1u) == 0) ++f;
+      unit_normal =
+          o_length > 0.0 ? o / o_length : glm::dvec3(kFaceOffsets[f][0], kFaceOffsets[f][1], kFaceOffsets[f][2]);
+    }
+    out.cells.push_back(cell);
+    out.albedo.emplace_back(albedo / area);
+    out.emission.emplace_back(emission / area);
+    out.normal.emplace_back(unit_normal);
+    out.position.push_back(grid.grid_to_world_point(glm::vec3(centroid / area)));
+    out.area.push_back(static_cast<float>(area * world_area));
+    out.double_sided.push_back(double_sided_area > 0.5 * area ? 1 : 0);
+    out.open_faces.push_back(open);
+  }
+  return out;
+}
+
+std::vector<Light> direct_lights(const Scene& scene, const GridSpec& grid) {
+  std::vector<Light> lights = scene.lights;
+  if (has_emissive_surfaces(scene)) {
+    const std::vector<Light> emitters = emitter_lights(scene, 2.0f * grid.cell_size);
+    lights.insert(lights.end(), emitters.begin(), emitters.end());
+  }
+  return lights;
+}
+
+std::vector<glm::vec3> reference_direct_light(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                              const SurfaceCells& surfaces, const std::vector<Light>& lights,
+                                              const DirectLightOptions& options) {
+  check_solid(grid, solid, "reference_direct_light");
+  check_surfaces(surfaces, "reference_direct_light");
+  const std::size_t count = surfaces.size();
+  std::vector<glm::vec3> out(count, glm::vec3(0.0f));
+  if (lights.empty()) return out;
+
+  const float infinity = std::numeric_limits<float>::infinity();
+  std::vector<glm::vec3> ends(lights.size());
+  std::vector<std::int64_t> end_cells(lights.size());
+  for (std::size_t l = 0; l < lights.size(); ++l) {
+    ends[l] = direct::ray_end(grid, lights[l], options);
+    end_cells[l] = lights[l].type == LightType::Directional ? -1 : cell_index_of(grid.dims, ends[l]);
+  }
+  const std::size_t chunk = static_cast<std::size_t>(direct::lights_per_chunk(grid.dims));
+  parallel_ranges(count, [&](std::size_t first, std::size_t last) {
+    for (std::size_t s = first; s < last; ++s) {
+      const glm::vec3 start = direct::ray_start(grid, solid, surfaces, s, options);
+      const glm::vec3& p = surfaces.position[s];
+      const glm::vec3& n = surfaces.normal[s];
+      const bool double_sided = surfaces.double_sided[s] != 0;
+      glm::vec3 total(0.0f);
+      for (std::size_t c0 = 0; c0 < lights.size(); c0 += chunk) {
+        glm::vec3 partial(0.0f);
+        const std::size_t c1 = std::min(lights.size(), c0 + chunk);
+        for (std::size_t l = c0; l < c1; ++l) {
+          const IncidentLight in = incident_light(lights[l], p);
+          if (in.irradiance.x == 0.0f && in.irradiance.y == 0.0f && in.irradiance.z == 0.0f) continue;
+          const float d = n.x * in.to_light.x + n.y * in.to_light.y + n.z * in.to_light.z;
+          const float cosine = double_sided ? std::fabs(d) : (0.0f < d ? d : 0.0f);
+          if (!(cosine > 0.0f)) continue;
+          const bool directional = lights[l].type == LightType::Directional;
+          const glm::vec3& e = ends[l];
+          const glm::vec3 dir = directional ? e : glm::vec3(e.x - start.x, e.y - start.y, e.z - start.z);
+          if (!visible(grid.dims, solid.data(), start, dir, end_cells[l], directional ? infinity : 1.0f)) continue;
+          partial = glm::vec3(partial.x + in.irradiance.x * cosine, partial.y + in.irradiance.y * cosine,
+                              partial.z + in.irradiance.z * cosine);
+        }
+        total = c0 == 0 ? partial : glm::vec3(total.x + partial.x, total.y + partial.y, total.z + partial.z);
+      }
+      out[s] = total;
+    }
+  });
+  return out;
+}
+
+}  // namespace irvol

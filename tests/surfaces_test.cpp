@@ -1,0 +1,456 @@
+// Surface cells and their direct light (docs/method.md section 10): the cells' areas, albedo, normals; the direct
+// light of point, directional, spot and emitter lights against analytic values; the device against the reference.
+//
+// Tolerances: the analytic checks 1e-4 relative (float arithmetic), the emitter's pieces against the exact
+// irradiance of the square 2 %; the device against the reference 1e-5 relative, with no cell's visibility
+// different (both perform the same float operations in the same order, division and sqrt correctly rounded
+// where the device offers it, so on PoCL and rusticl they agree bit for bit).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <iostream>
+#include <map>
+#include <random>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <glm/gtc/matrix_transform.hpp>
+#include <glm/vec3.hpp>
+
+#include "irvol/grid.hpp"
+#include "irvol/scene.hpp"
+#include "irvol/surfaces.hpp"
+#include "irvol/voxelize.hpp"
+#include "test_support.hpp"
+
+namespace irvol {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+/// A grid of `dims` cubic cells of `cell` world units whose corner (0, 0, 0) is at `origin`.
+GridSpec make_grid(const glm::ivec3& dims, float cell, const glm::vec3& origin = glm::vec3(0.0f)) {
+  GridSpec grid;
+  grid.dims = dims;
+  grid.cell_size = cell;
+  grid.grid_to_world = glm::scale(glm::translate(glm::mat4(1.0f), origin), glm::vec3(cell));
+  return grid;
+}
+
+/// Adds a material and returns its index.
+std::uint32_t add_material(Scene& scene, const glm::vec3& base, const glm::vec3& emission = glm::vec3(0.0f),
+                           bool double_sided = false) {
+  scene.materials.push_back({"m" + std::to_string(scene.materials.size()), base, emission, double_sided});
+  return static_cast<std::uint32_t>(scene.materials.size() - 1);
+}
+
+/// Adds the quad a b c d (counter-clockwise seen from the side its normal points to) as two triangles.
+void add_quad(Scene& scene, const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, const glm::vec3& d,
+              std::uint32_t material) {
+  const auto base = static_cast<std::uint32_t>(scene.positions.size());
+  for (const glm::vec3& v : {a, b, c, d}) scene.positions.push_back(v);
+  for (std::uint32_t i : {0u, 1u, 2u, 0u, 2u, 3u}) scene.indices.push_back(base + i);
+  scene.triangle_material.push_back(material);
+  scene.triangle_material.push_back(material);
+}
+
+/// A horizontal rectangle [x0, x1] x [y0, y1] at height z, facing +z (up) or -z.
+void add_horizontal(Scene& scene, float x0, float x1, float y0, float y1, float z, bool up, std::uint32_t material) {
+  const glm::vec3 a(x0, y0, z), b(x1, y0, z), c(x1, y1, z), d(x0, y1, z);
+  if (up) {
+    add_quad(scene, a, b, c, d, material);
+  } else {
+    add_quad(scene, a, d, c, b, material);
+  }
+}
+
+/// The closed axis-aligned box [lo, hi], faces wound outwards (inwards with `inward`).
+void add_box(Scene& scene, const glm::vec3& lo, const glm::vec3& hi, std::uint32_t material, bool inward = false,
+             std::uint32_t top_material = 0xffffffffu) {
+  const glm::vec3 p[8] = {{lo.x, lo.y, lo.z}, {hi.x, lo.y, lo.z}, {hi.x, hi.y, lo.z}, {lo.x, hi.y, lo.z},
+                          {lo.x, lo.y, hi.z}, {hi.x, lo.y, hi.z}, {hi.x, hi.y, hi.z}, {lo.x, hi.y, hi.z}};
+  // Outward counter-clockwise: -z, +z, -y, +y, -x, +x.
+  const int faces[6][4] = {{0, 3, 2, 1}, {4, 5, 6, 7}, {0, 1, 5, 4}, {3, 7, 6, 2}, {0, 4, 7, 3}, {1, 2, 6, 5}};
+  for (int f = 0; f < 6; ++f) {
+    const std::uint32_t m = f == 1 && top_material != 0xffffffffu ? top_material : material;
+    const int* q = faces[f];
+    if (inward) {
+      add_quad(scene, p[q[0]], p[q[3]], p[q[2]], p[q[1]], m);
+    } else {
+      add_quad(scene, p[q[0]], p[q[1]], p[q[2]], p[q[3]], m);
+    }
+  }
+}
+
+Scene empty_scene() {
+  Scene scene;
+  scene.name = "test";
+  return scene;
+}
+
+double total_area(const SurfaceCells& s) {
+  double sum = 0.0;
+  for (float a : s.area) sum += a;
+  return sum;
+}
+
+void expect_near_vec3(const glm::vec3& got, const glm::vec3& want, double tolerance, const std::string& what) {
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(got[c], want[c], tolerance) << what << " channel " << c;
+}
+
+/// Relative difference of two irradiances against the larger of their magnitudes (and `floor`).
+double relative_difference(const glm::vec3& a, const glm::vec3& b, double floor) {
+  double worst = 0.0;
+  for (int c = 0; c < 3; ++c) {
+    const double scale = std::max({std::fabs(static_cast<double>(a[c])), std::fabs(static_cast<double>(b[c])), floor});
+    worst = std::max(worst, std::fabs(static_cast<double>(a[c]) - static_cast<double>(b[c])) / scale);
+  }
+  return worst;
+}
+
+TEST(SurfaceCells, AxisAlignedQuadHasItsAreaAlbedoEmissionAndNormal) {
+  Scene scene = empty_scene();
+  const glm::vec3 base(0.2f, 0.4f, 0.6f), emission(1.0f, 2.0f, 3.0f);
+  const std::uint32_t m = add_material(scene, base, emission);
+  // World = 2 x grid + (1, -3, 0.5): the areas scale by 4.
+  const GridSpec grid = make_grid({16, 16, 16}, 2.0f, {1.0f, -3.0f, 0.5f});
+  const float x0 = 1.0f + 2.0f * 2.2f, x1 = 1.0f + 2.0f * 10.7f;
+  const float y0 = -3.0f + 2.0f * 3.1f, y1 = -3.0f + 2.0f * 9.9f;
+  const float z = 0.5f + 2.0f * 8.3f;
+  add_horizontal(scene, x0, x1, y0, y1, z, true, m);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  const SurfaceCells s = find_surface_cells(scene, grid, solid);
+  ASSERT_EQ(s.size(), 9u * 7u);  // cells 2..10 by 3..9 in layer 8
+  const double want = static_cast<double>(x1 - x0) * static_cast<double>(y1 - y0);
+  EXPECT_NEAR(total_area(s), want, 1e-5 * want);
+  for (std::size_t c = 0; c < s.size(); ++c) {
+    EXPECT_EQ(static_cast<std::size_t>(s.cells[c]) / (16 * 16), 8u);
+    expect_near_vec3(s.albedo[c], base, 1e-6, "albedo");
+    expect_near_vec3(s.emission[c], emission, 1e-6, "emission");
+    expect_near_vec3(s.normal[c], glm::vec3(0.0f, 0.0f, 1.0f), 1e-6, "normal");
+    EXPECT_NEAR(s.position[c].z, z, 1e-4);
+    EXPECT_EQ(s.double_sided[c], 0);
+    EXPECT_EQ(s.open_faces[c] & 0x30, 0x30);  // a sheet in the open: open above and below
+    if (c > 0) {
+      EXPECT_LT(s.cells[c - 1], s.cells[c]);
+    }
+  }
+  // An inner cell holds a whole cell's face of area: 2 x 2 world units, centred in the cell.
+  const auto inner = std::find(s.cells.begin(), s.cells.end(), static_cast<std::int32_t>(grid.index(5, 5, 8)));
+  ASSERT_NE(inner, s.cells.end());
+  const std::size_t c = static_cast<std::size_t>(inner - s.cells.begin());
+  EXPECT_NEAR(s.area[c], 4.0f, 1e-5);
+  EXPECT_EQ(s.open_faces[c], 0x30);  // its neighbours in the sheet are solid
+  expect_near_vec3(s.position[c], grid.grid_to_world_point({5.5f, 5.5f, 8.3f}), 1e-4, "position");
+}
+
+TEST(SurfaceCells, QuadInACellFaceCountsHalfInEachCell) {
+  Scene scene = empty_scene();
+  add_horizontal(scene, 2.5f, 6.5f, 2.5f, 5.5f, 4.0f, true, add_material(scene, glm::vec3(0.5f)));
+  const GridSpec grid = make_grid({10, 10, 10}, 1.0f);
+  const SurfaceCells s = find_surface_cells(scene, grid, voxelize_reference(scene, grid));
+  EXPECT_NEAR(total_area(s), 12.0, 1e-5);
+  // Both layers 3 and 4 hold it, each half.
+  std::size_t below = 0;
+  for (std::int32_t cell : s.cells) below += static_cast<std::size_t>(cell) / 100 == 3 ? 1 : 0;
+  EXPECT_EQ(below * 2, s.size());
+}
+
+TEST(SurfaceCells, ClosedBoxHasItsSurfaceAreaAndOutwardNormals) {
+  Scene scene = empty_scene();
+  add_box(scene, {2.3f, 2.6f, 3.1f}, {9.4f, 8.2f, 7.7f}, add_material(scene, glm::vec3(0.7f)));
+  const GridSpec grid = make_grid({12, 11, 11}, 1.0f);
+  std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  fill_interior(solid, grid.dims);
+  const SurfaceCells s = find_surface_cells(scene, grid, solid);
+  const double dx = 9.4 - 2.3, dy = 8.2 - 2.6, dz = 7.7 - 3.1;
+  EXPECT_NEAR(total_area(s), 2.0 * (dx * dy + dy * dz + dz * dx), 1e-4);
+  // The cell in the middle of the top face (cells 2..9 by 2..8 by 3..7) faces +z; that of the -x face, -x.
+  for (const auto& [cell, normal] :
+       {std::pair{glm::ivec3(5, 5, 7), glm::vec3(0, 0, 1)}, std::pair{glm::ivec3(2, 5, 5), glm::vec3(-1, 0, 0)}}) {
+    const auto it =
+        std::find(s.cells.begin(), s.cells.end(), static_cast<std::int32_t>(grid.index(cell.x, cell.y, cell.z)));
+    ASSERT_NE(it, s.cells.end());
+    const std::size_t c = static_cast<std::size_t>(it - s.cells.begin());
+    expect_near_vec3(s.normal[c], normal, 1e-6, "normal");
+  }
+}
+
+TEST(SurfaceCells, DoubleSidedPiecesTurnTowardsOpenFaces) {
+  // A box wound inwards, filled: its cells are open only outwards. Single-sided, the normals point inwards as
+  // wound; double-sided, they turn outwards.
+  for (bool double_sided : {false, true}) {
+    Scene scene = empty_scene();
+    add_box(scene, {2.3f, 2.6f, 3.1f}, {9.4f, 8.2f, 7.7f}, add_material(scene, glm::vec3(0.7f), {}, double_sided),
+            true);
+    const GridSpec grid = make_grid({12, 11, 11}, 1.0f);
+    std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+    fill_interior(solid, grid.dims);
+    const SurfaceCells s = find_surface_cells(scene, grid, solid);
+    const auto it = std::find(s.cells.begin(), s.cells.end(), static_cast<std::int32_t>(grid.index(5, 5, 7)));
+    ASSERT_NE(it, s.cells.end());
+    const std::size_t c = static_cast<std::size_t>(it - s.cells.begin());
+    EXPECT_EQ(s.double_sided[c], double_sided ? 1 : 0);
+    EXPECT_EQ(s.open_faces[c], 1u << 5);  // only +z
+    expect_near_vec3(s.normal[c], glm::vec3(0.0f, 0.0f, double_sided ? 1.0f : -1.0f), 1e-6, "normal");
+  }
+}
+
+/// A 16^3 unit grid with a large upward plate at z = 2.3.
+struct PlateScene {
+  Scene scene = empty_scene();
+  GridSpec grid = make_grid({16, 16, 16}, 1.0f);
+  std::vector<std::uint8_t> solid;
+  SurfaceCells surfaces;
+
+  explicit PlateScene(bool with_slab = false) {
+    const std::uint32_t m = add_material(scene, glm::vec3(0.5f));
+    add_horizontal(scene, 0.5f, 15.5f, 0.5f, 15.5f, 2.3f, true, m);
+    if (with_slab) add_horizontal(scene, 2.5f, 6.5f, 3.5f, 12.5f, 8.5f, false, m);
+    solid = voxelize_reference(scene, grid);
+    surfaces = find_surface_cells(scene, grid, solid);
+  }
+  /// Indices of the plate's surface cells (layer 2).
+  std::vector<std::size_t> plate() const {
+    std::vector<std::size_t> out;
+    for (std::size_t c = 0; c < surfaces.size(); ++c) {
+      if (static_cast<std::size_t>(surfaces.cells[c]) / (16 * 16) == 2) out.push_back(c);
+    }
+    return out;
+  }
+};
+
+TEST(DirectLight, PointLightOverAPlateIsIntensityCosineOverDistanceSquared) {
+  const PlateScene p;
+  Light light;
+  light.position = {8.0f, 7.0f, 12.0f};
+  light.color = {100.0f, 50.0f, 25.0f};
+  const std::vector<glm::vec3> direct = reference_direct_light(p.grid, p.solid, p.surfaces, {light});
+  ASSERT_EQ(p.plate().size(), 16u * 16u);
+  for (std::size_t c : p.plate()) {
+    const glm::dvec3 d = glm::dvec3(light.position) - glm::dvec3(p.surfaces.position[c]);
+    const double r2 = d.x * d.x + d.y * d.y + d.z * d.z;
+    const double cosine = d.z / std::sqrt(r2);
+    for (int ch = 0; ch < 3; ++ch) {
+      const double want = light.color[ch] * cosine / r2;
+      EXPECT_NEAR(direct[c][ch], want, 1e-4 * want) << "cell " << p.surfaces.cells[c];
+    }
+  }
+}
+
+TEST(DirectLight, SlabShadowsPartOfAPlateUnderADirectionalLight) {
+  const PlateScene p(true);
+  Light sun;
+  sun.type = LightType::Directional;
+  sun.direction = {0.0f, 0.0f, -1.0f};
+  sun.color = glm::vec3(3.0f);
+  const std::vector<glm::vec3> direct = reference_direct_light(p.grid, p.solid, p.surfaces, {sun});
+  std::size_t shadowed = 0;
+  for (std::size_t c : p.plate()) {
+    const int cell = p.surfaces.cells[c];
+    const int i = cell % 16, j = cell / 16 % 16;
+    // Straight up from the cell's centre: the slab's cells are 2..6 by 3..12 in layer 8.
+    const bool under = i >= 2 && i <= 6 && j >= 3 && j <= 12;
+    shadowed += under ? 1 : 0;
+    expect_near_vec3(direct[c], under ? glm::vec3(0.0f) : glm::vec3(3.0f), 1e-6, "cell " + std::to_string(cell));
+  }
+  EXPECT_EQ(shadowed, 5u * 10u);
+
+  // Oblique, unshadowed: E cos.
+  const PlateScene open;
+  sun.direction = glm::normalize(glm::vec3(1.0f, 0.0f, -2.0f));
+  const std::vector<glm::vec3> oblique = reference_direct_light(open.grid, open.solid, open.surfaces, {sun});
+  for (std::size_t c : open.plate()) {
+    expect_near_vec3(oblique[c], glm::vec3(3.0f * 2.0f / std::sqrt(5.0f)), 1e-5, "oblique");
+  }
+}
+
+TEST(DirectLight, SpotLightIsFullInsideItsInnerConeAndDarkOutsideItsOuterCone) {
+  const PlateScene p;
+  Light spot;
+  spot.type = LightType::Spot;
+  spot.position = {8.0f, 8.0f, 12.0f};
+  spot.direction = {0.0f, 0.0f, -1.0f};
+  spot.color = glm::vec3(200.0f);
+  spot.inner_cone = 0.25f;
+  spot.outer_cone = 0.5f;
+  const std::vector<glm::vec3> direct = reference_direct_light(p.grid, p.solid, p.surfaces, {spot});
+  int inside = 0, between = 0, outside = 0;
+  for (std::size_t c : p.plate()) {
+    const glm::dvec3 d = glm::dvec3(spot.position) - glm::dvec3(p.surfaces.position[c]);
+    const double r2 = glm::dot(d, d);
+    const double cosine = d.z / std::sqrt(r2);  // also the cosine to the spot's axis
+    const double angle = std::acos(cosine);
+    const double full = 200.0 * cosine / r2;
+    if (angle < spot.inner_cone - 1e-3) {
+      ++inside;
+      EXPECT_NEAR(direct[c].x, full, 1e-4 * full);
+    } else if (angle > spot.outer_cone + 1e-3) {
+      ++outside;
+      EXPECT_EQ(direct[c].x, 0.0f);
+    } else if (angle > spot.inner_cone + 1e-3 && angle < spot.outer_cone - 1e-3) {
+      ++between;
+      const double t = (cosine - std::cos(0.5)) / (std::cos(0.25) - std::cos(0.5));
+      EXPECT_NEAR(direct[c].x, full * t * t, 1e-4 * full);
+      EXPECT_LT(direct[c].x, full);
+      EXPECT_GT(direct[c].x, 0.0f);
+    }
+  }
+  EXPECT_GT(inside, 0);
+  EXPECT_GT(between, 0);
+  EXPECT_GT(outside, 0);
+}
+
+/// Irradiance / radiance at a point facing a parallel Lambertian rectangle [x0, x1] x [y0, y1] (relative to the
+/// point's foot) at height h: pi times the form factor, the corner formula summed with signs.
+double rectangle_irradiance(double x0, double x1, double y0, double y1, double h) {
+  const auto corner = [h](double x, double y) {
+    const double sx = x < 0 ? -1.0 : 1.0, sy = y < 0 ? -1.0 : 1.0;
+    const double a = std::fabs(x) / h, b = std::fabs(y) / h;
+    const double f = (a / std::sqrt(1 + a * a) * std::atan(b / std::sqrt(1 + a * a)) +
+                      b / std::sqrt(1 + b * b) * std::atan(a / std::sqrt(1 + b * b))) /
+                     (2.0 * kPi);
+    return sx * sy * f;
+  };
+  return kPi * (corner(x1, y1) - corner(x0, y1) - corner(x1, y0) + corner(x0, y0));
+}
+
+TEST(DirectLight, EmissivePanelGivesTheIrradianceOfItsFormFactor) {
+  // A 2 x 2 panel of radiance L, facing down, 6 above a plate; cells of 0.25, so emitter pieces of at most 0.5.
+  Scene scene = empty_scene();
+  add_horizontal(scene, 1.0f, 9.0f, 1.0f, 9.0f, 1.3f, true, add_material(scene, glm::vec3(0.5f)));
+  const glm::vec3 radiance(4.0f, 2.0f, 1.0f);
+  add_horizontal(scene, 4.0f, 6.0f, 4.0f, 6.0f, 7.3f, false, add_material(scene, glm::vec3(0.8f), radiance));
+  const GridSpec grid = make_grid({40, 40, 40}, 0.25f);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  const SurfaceCells s = find_surface_cells(scene, grid, solid);
+  const std::vector<Light> lights = direct_lights(scene, grid);
+  ASSERT_GT(lights.size(), 8u);
+  for (const Light& l : lights) EXPECT_EQ(l.type, LightType::Emitter);
+  const std::vector<glm::vec3> direct = reference_direct_light(grid, solid, s, lights);
+  int checked = 0;
+  double worst = 0.0;
+  for (std::size_t c = 0; c < s.size(); ++c) {
+    const glm::vec3& p = s.position[c];
+    if (std::fabs(p.z - 1.3f) > 1e-3f || std::fabs(p.x - 5.0f) > 3.0f || std::fabs(p.y - 5.0f) > 3.0f) continue;
+    const double h = 7.3 - static_cast<double>(p.z);
+    const double e = rectangle_irradiance(4.0 - p.x, 6.0 - p.x, 4.0 - p.y, 6.0 - p.y, h);
+    for (int ch = 0; ch < 3; ++ch) {
+      const double want = radiance[ch] * e;
+      worst = std::max(worst, std::fabs(direct[c][ch] - want) / want);
+      EXPECT_NEAR(direct[c][ch], want, 0.02 * want) << "at " << p.x << ", " << p.y;
+    }
+    ++checked;
+  }
+  EXPECT_GT(checked, 500);
+  std::cout << "emitter pieces against the exact irradiance: " << checked << " cells, worst " << worst << "\n";
+}
+
+TEST(DirectLight, DirectLightsAreTheSceneLightsThenItsEmitters) {
+  const Scene scene = builtin_scene("cornell");
+  const GridSpec grid = fit_grid(scene.bounds(), 64, 1);
+  const std::vector<Light> lights = direct_lights(scene, grid);
+  const std::vector<Light> emitters = emitter_lights(scene, 2.0f * grid.cell_size);
+  ASSERT_EQ(lights.size(), scene.lights.size() + emitters.size());
+  ASSERT_FALSE(emitters.empty());
+  EXPECT_EQ(lights.back().position, emitters.back().position);
+}
+
+/// A point, a spot and a directional light inside the Cornell box, and then `extra` random point lights, so that
+/// the device's chunks of lights are more than one.
+std::vector<Light> punctual_lights(int extra) {
+  std::vector<Light> lights(3);
+  lights[0].position = {278.0f, 500.0f, 279.5f};
+  lights[0].color = {5e4f, 4e4f, 3e4f};
+  lights[1].type = LightType::Spot;
+  lights[1].position = {150.0f, 450.0f, 200.0f};
+  lights[1].direction = glm::normalize(glm::vec3(0.3f, -1.0f, 0.2f));
+  lights[1].inner_cone = 0.3f;
+  lights[1].outer_cone = 0.6f;
+  lights[1].range = 900.0f;
+  lights[1].color = glm::vec3(8e4f);
+  lights[2].type = LightType::Directional;
+  lights[2].direction = glm::normalize(glm::vec3(0.2f, -0.3f, 1.0f));  // in through the open side
+  lights[2].color = {2.0f, 2.0f, 1.5f};
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(20.0f, 530.0f);
+  for (int n = 0; n < extra; ++n) {
+    Light l;
+    l.position = {u(rng), u(rng), u(rng)};
+    l.color = glm::vec3(1e3f);
+    lights.push_back(l);
+  }
+  return lights;
+}
+
+IRVOL_DEVICE_TEST_SUITE(DirectLightOnDevice);
+
+TEST_P(DirectLightOnDevice, MatchesReferenceOnTheCornellBox) {
+  Device& device = device_under_test();
+  const Scene scene = builtin_scene("cornell");
+  const GridSpec grid = fit_grid(scene.bounds(), 64, 1);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  const SurfaceCells surfaces = find_surface_cells(scene, grid, solid);
+  ASSERT_GT(surfaces.size(), 10000u);
+  DirectLight on_device(device, grid, solid, surfaces);
+  std::vector<Light> mixed = punctual_lights(110);  // with the emitters, more than one chunk (306 at 64^3)
+  const std::vector<Light> emitters = direct_lights(scene, grid);
+  mixed.insert(mixed.end(), emitters.begin(), emitters.end());
+  for (const auto& [name, lights] : {std::pair{std::string("direct_lights"), emitters},
+                                     std::pair{std::string("point, spot, directional, emitters"), mixed}}) {
+    SCOPED_TRACE(name);
+    // The reference is the same for every device: computed once per light set.
+    static std::map<std::string, std::vector<glm::vec3>> references;
+    if (references.count(name) == 0) references[name] = reference_direct_light(grid, solid, surfaces, lights);
+    const std::vector<glm::vec3>& want = references[name];
+    const std::vector<glm::vec3> got = on_device.compute(lights);
+    ASSERT_EQ(got.size(), want.size());
+    float largest = 0.0f;
+    for (const glm::vec3& w : want) largest = std::max({largest, w.x, w.y, w.z});
+    ASSERT_GT(largest, 0.0f);
+    std::size_t identical = 0, lit = 0, visibility_differs = 0;
+    double worst = 0.0;
+    for (std::size_t c = 0; c < want.size(); ++c) {
+      identical += got[c] == want[c] ? 1 : 0;
+      lit += want[c] != glm::vec3(0.0f) ? 1 : 0;
+      visibility_differs += (got[c] == glm::vec3(0.0f)) != (want[c] == glm::vec3(0.0f)) ? 1 : 0;
+      worst = std::max(worst, relative_difference(got[c], want[c], 1e-6 * largest));
+    }
+    EXPECT_EQ(visibility_differs, 0u);
+    EXPECT_LE(worst, 1e-5);
+    EXPECT_GT(lit, want.size() / 4);
+    std::cout << name << ": " << lights.size() << " lights, " << want.size() << " surface cells, " << identical
+              << " identical to the reference, worst relative difference " << worst << "\n";
+  }
+  EXPECT_EQ(on_device.compute({}), std::vector<glm::vec3>(surfaces.size(), glm::vec3(0.0f)));
+}
+
+TEST_P(DirectLightOnDevice, MatchesReferenceWithRaysAlongCellEdges) {
+  // Lights and surfaces on cell corners and edges of a unit grid: the march's ties decide, by the same floats.
+  Device& device = device_under_test();
+  const PlateScene p(true);
+  std::vector<Light> lights;
+  for (int n = 0; n < 40; ++n) {
+    Light l;
+    l.position = {static_cast<float>(2 + n % 12), static_cast<float>(3 + n / 12), 13.0f};
+    l.color = glm::vec3(50.0f);
+    lights.push_back(l);
+  }
+  Light sun;
+  sun.type = LightType::Directional;
+  sun.direction = glm::normalize(glm::vec3(1.0f, 1.0f, -1.0f));
+  lights.push_back(sun);
+  DirectLight on_device(device, p.grid, p.solid, p.surfaces);
+  const std::vector<glm::vec3> want = reference_direct_light(p.grid, p.solid, p.surfaces, lights);
+  const std::vector<glm::vec3> got = on_device.compute(lights);
+  ASSERT_EQ(got.size(), want.size());
+  for (std::size_t c = 0; c < want.size(); ++c) {
+    EXPECT_LE(relative_difference(got[c], want[c], 1e-6), 1e-5) << "cell " << p.surfaces.cells[c];
+  }
+}
+
+}  // namespace
+}  // namespace irvol
