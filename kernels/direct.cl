@@ -7,6 +7,8 @@
 // Defines from host/src/surfaces/direct_light.cpp:
 //   LIGHTS_PER_CHUNK: lights per work-item (bounds a work-item's loop iterations: llvmpipe ends them at 65535)
 //   LIGHT_SPOT, LIGHT_DIRECTIONAL, LIGHT_EMITTER: irvol::LightType's values (anything else is a point light)
+//   OPEN_CELL: direct_light_impl.hpp's kOpenCell; PLANE_MARGIN: its kPlaneMargin (a float literal)
+//   SUB_CELL_OCCLUDERS: DirectLightOptions::sub_cell_occluders (0 or 1)
 //
 // Contraction into fused multiply-adds would change roundings; the host is compiled without it too.
 #pragma OPENCL FP_CONTRACT OFF
@@ -37,13 +39,33 @@ static bool axis_step(axis_t* a, float s, int n) {
   return a->c >= 0 && a->c < n;
 }
 
+// surfaces.cpp's crosses_plane(): whether the ray's piece from t_in to t_out crosses surface cell o's plane
+// (planes: 2 per surface cell, (unit normal, 0), (grid-space point, 0)) or comes within PLANE_MARGIN of it.
+// NaN blocks.
+static bool crosses_plane(__global const float4* planes, int o, float3 s, float3 d, float t_in, float t_out) {
+  const float3 n = planes[2 * (size_t)o].xyz;
+  const float3 p = planes[2 * (size_t)o + 1].xyz;
+  const float ax = s.x + d.x * t_in - p.x;
+  const float ay = s.y + d.y * t_in - p.y;
+  const float az = s.z + d.z * t_in - p.z;
+  const float bx = s.x + d.x * t_out - p.x;
+  const float by = s.y + d.y * t_out - p.y;
+  const float bz = s.z + d.z * t_out - p.z;
+  const float a = n.x * ax + n.y * ay + n.z * az;
+  const float b = n.x * bx + n.y * by + n.z * bz;
+  const float m = PLANE_MARGIN;
+  return !((a > m && b > m) || (a < -m && b < -m));
+}
+
 // surfaces.cpp's visible(): Amanatides-Woo in grid space from s along d (the segment ends at t_end = 1; a
 // directional light's never does, t_end infinite). Visible when it leaves the grid, reaches the end cell or
-// passes the segment's end before a solid cell; the start and end cells never block. Scalar axes rather than
-// arrays indexed by the chosen axis: compilers that vectorize across work-items (llvmpipe) turn those into
-// per-lane memory traffic.
-static bool visible(__global const uchar* solid, int nx, int ny, int nz, float3 s, float3 d, long end_index,
-                    float t_end) {
+// passes the segment's end before a blocking cell; the start and end cells never block. occluders: per cell
+// OPEN_CELL, a solid cell without a surface (blocks), or a surface cell's index (blocks where the piece of the
+// ray inside the cell crosses its plane; always without SUB_CELL_OCCLUDERS). Scalar axes rather than arrays
+// indexed by the chosen axis: compilers that vectorize across work-items (llvmpipe) turn those into per-lane
+// memory traffic.
+static bool visible(__global const int* occluders, __global const float4* planes, int nx, int ny, int nz, float3 s,
+                    float3 d, long end_index, float t_end) {
   if (!(s.x >= 0.0f && s.x < (float)nx)) return true;
   if (!(s.y >= 0.0f && s.y < (float)ny)) return true;
   if (!(s.z >= 0.0f && s.z < (float)nz)) return true;
@@ -55,22 +77,34 @@ static bool visible(__global const uchar* solid, int nx, int ny, int nz, float3 
   long index = x.c + stride_y * y.c + stride_z * z.c;
   if (index == end_index) return true;
   const int max_steps = nx + ny + nz;
+  const bool sub_cell = SUB_CELL_OCCLUDERS;
   for (int n = 0; n < max_steps; ++n) {
+    float t_in;
     if (x.t_max <= y.t_max && x.t_max <= z.t_max) {
       if (x.t_max > t_end) return true;
+      t_in = x.t_max;
       if (!axis_step(&x, s.x, nx)) return true;
       index += x.step;
     } else if (y.t_max <= z.t_max) {
       if (y.t_max > t_end) return true;
+      t_in = y.t_max;
       if (!axis_step(&y, s.y, ny)) return true;
       index += y.step * stride_y;
     } else {
       if (z.t_max > t_end) return true;
+      t_in = z.t_max;
       if (!axis_step(&z, s.z, nz)) return true;
       index += z.step * stride_z;
     }
     if (index == end_index) return true;
-    if (solid[index] != 0) return false;
+    const int o = occluders[index];
+    if (o == OPEN_CELL) continue;
+    if (o < 0) return false;
+    if (!sub_cell) return false;
+    float t_out = x.t_max < y.t_max ? x.t_max : y.t_max;
+    t_out = z.t_max < t_out ? z.t_max : t_out;
+    t_out = t_end < t_out ? t_end : t_out;
+    if (crosses_plane(planes, o, s, d, t_in, t_out)) return false;
   }
   return true;
 }
@@ -86,11 +120,11 @@ static long cell_index_of(int nx, int ny, int nz, float3 p) {
 // One work-item per (surface cell, chunk of LIGHTS_PER_CHUNK lights): the chunk's sum, lights in order from 0.
 // cells: 3 per surface cell: (world position, double-sided), (unit normal, 0), (grid-space ray start, 0).
 // lights: 5 per light: (world position, 0), (colour, type), (direction, range), (cos outer, cos inner, 0, 0),
-// (grid-space ray end (a directional light: the direction towards it), 0).
+// (grid-space ray end (a directional light: the direction towards it), 0). occluders, planes: visible()'s.
 // partial[chunk * cell_count + cell]. The global size's first dimension is rounded up: guard.
 __kernel void direct_light(__global const float4* cells, uint cell_count, __global const float4* lights,
-                           uint light_count, __global const uchar* solid, int nx, int ny, int nz,
-                           __global float4* partial) {
+                           uint light_count, __global const int* occluders, __global const float4* planes, int nx,
+                           int ny, int nz, __global float4* partial) {
   const uint s = (uint)get_global_id(0);
   const uint chunk = (uint)get_global_id(1);
   if (s >= cell_count) return;
@@ -153,7 +187,7 @@ __kernel void direct_light(__global const float4* cells, uint cell_count, __glob
     const bool directional = type == LIGHT_DIRECTIONAL;
     const float3 ray = directional ? end : (float3)(end.x - start.x, end.y - start.y, end.z - start.z);
     const long end_index = directional ? -1 : cell_index_of(nx, ny, nz, end);
-    if (!visible(solid, nx, ny, nz, start, ray, end_index, directional ? INFINITY : 1.0f)) continue;
+    if (!visible(occluders, planes, nx, ny, nz, start, ray, end_index, directional ? INFINITY : 1.0f)) continue;
     sum = (float3)(sum.x + irradiance.x * cosine, sum.y + irradiance.y * cosine, sum.z + irradiance.z * cosine);
   }
   partial[(size_t)chunk * cell_count + s] = (float4)(sum, 0.0f);

@@ -229,7 +229,7 @@ TEST(Cli, DeviceFailuresDuringARunNameTheCall) {
   };
   for (const auto& [environment, expected] : cases) {
     const CommandResult r =
-        run("simulate --resolution 16 --updates 100 --visibility --out " + dir.string(), environment);
+        run("simulate --resolution 16 --updates 100 --sources lights --visibility --out " + dir.string(), environment);
     EXPECT_EQ(r.exit_code, 1) << environment << "\n" << r.output;
     EXPECT_NE(r.output.find(expected), std::string::npos) << environment << "\n" << r.output;
     EXPECT_FALSE(fs::exists(dir / "light.npy")) << "nothing may be written after a failure";

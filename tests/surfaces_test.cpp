@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <iostream>
 #include <map>
 #include <random>
@@ -213,6 +214,15 @@ struct PlateScene {
     solid = voxelize_reference(scene, grid);
     surfaces = find_surface_cells(scene, grid, solid);
   }
+  /// The plate and what `add` adds (with the plate's material); `fill`: closed geometry's inside is solid.
+  PlateScene(const std::function<void(Scene&, std::uint32_t)>& add, bool fill) {
+    const std::uint32_t m = add_material(scene, glm::vec3(0.5f));
+    add_horizontal(scene, 0.5f, 15.5f, 0.5f, 15.5f, 2.3f, true, m);
+    add(scene, m);
+    solid = voxelize_reference(scene, grid);
+    if (fill) fill_interior(solid, grid.dims);
+    surfaces = find_surface_cells(scene, grid, solid);
+  }
   /// Indices of the plate's surface cells (layer 2).
   std::vector<std::size_t> plate() const {
     std::vector<std::size_t> out;
@@ -265,6 +275,142 @@ TEST(DirectLight, SlabShadowsPartOfAPlateUnderADirectionalLight) {
   const std::vector<glm::vec3> oblique = reference_direct_light(open.grid, open.solid, open.surfaces, {sun});
   for (std::size_t c : open.plate()) {
     expect_near_vec3(oblique[c], glm::vec3(3.0f * 2.0f / std::sqrt(5.0f)), 1e-5, "oblique");
+  }
+}
+
+/// The vertical quad x = `x` over y in [y0, y1], z in [z0, z1], facing +x (or -x).
+void add_wall(Scene& scene, float x, float y0, float y1, float z0, float z1, bool facing_plus_x,
+              std::uint32_t material) {
+  const glm::vec3 a(x, y0, z0), b(x, y1, z0), c(x, y1, z1), d(x, y0, z1);
+  if (facing_plus_x) {
+    add_quad(scene, a, b, c, d, material);
+  } else {
+    add_quad(scene, a, d, c, b, material);
+  }
+}
+
+/// A point light's irradiance on an upward surface at p without occluders: I cos / r^2.
+double unshadowed_irradiance(const Light& light, const glm::vec3& p) {
+  const glm::dvec3 d = glm::dvec3(light.position) - glm::dvec3(p);
+  const double r2 = glm::dot(d, d);
+  return static_cast<double>(light.color.x) * d.z / std::sqrt(r2) / r2;
+}
+
+DirectLightOptions conservative_occluders() {
+  DirectLightOptions options;
+  options.sub_cell_occluders = false;
+  return options;
+}
+
+TEST(DirectLight, RaysAlongABlocksFaceAreNotShadowedByTheFacesCells) {
+  // A filled block whose +x face, x = 5.8, lies inside the cells of column 5, and a point light at x = 5.95 beside
+  // it (in one of those cells): the rays from the floor beyond the face run in front of it, through its cells.
+  const PlateScene p([](Scene& s, std::uint32_t m) { add_box(s, {2.2f, 3.2f, 2.3f}, {5.8f, 12.7f, 13.4f}, m); }, true);
+  Light light;
+  light.position = {5.95f, 8.0f, 12.5f};
+  light.color = glm::vec3(100.0f);
+  const std::vector<glm::vec3> direct = reference_direct_light(p.grid, p.solid, p.surfaces, {light});
+  const std::vector<glm::vec3> conservative =
+      reference_direct_light(p.grid, p.solid, p.surfaces, {light}, conservative_occluders());
+  int checked = 0, dark_conservative = 0;
+  for (std::size_t c : p.plate()) {
+    if (p.surfaces.cells[c] % 16 < 6) continue;  // the floor beyond the block's face cells
+    const double want = unshadowed_irradiance(light, p.surfaces.position[c]);
+    EXPECT_NEAR(direct[c].x, want, 1e-4 * want) << "cell " << p.surfaces.cells[c];
+    dark_conservative += conservative[c].x == 0.0f ? 1 : 0;
+    ++checked;
+  }
+  EXPECT_EQ(checked, 10 * 16);
+  // Every solid cell blocking, the face's cells shadow the floor next to the block.
+  EXPECT_GT(dark_conservative, 16);
+  std::cout << "floor beside the block: " << checked << " cells lit; " << dark_conservative
+            << " dark with every solid cell blocking\n";
+}
+
+TEST(DirectLight, WallsACellThickOrThinnerBlockEveryRayThroughThem) {
+  // Walls across the whole grid between the floor's x < 7 and lights at x >= 10, in several ways a cell holds
+  // them; point lights at many positions (some on cell edges and corners) and oblique suns.
+  const float lo = -0.5f, hi = 16.5f;  // beyond the grid
+  const std::vector<std::pair<std::string, std::function<void(Scene&, std::uint32_t)>>> walls = {
+      {"quad facing the lights", [&](Scene& s, std::uint32_t m) { add_wall(s, 8.3f, lo, hi, 2.3f, hi, true, m); }},
+      {"quad facing the floor", [&](Scene& s, std::uint32_t m) { add_wall(s, 8.3f, lo, hi, 2.3f, hi, false, m); }},
+      {"quad in a cell face", [&](Scene& s, std::uint32_t m) { add_wall(s, 8.0f, lo, hi, 2.3f, hi, true, m); }},
+      {"double-sided quad",
+       [&](Scene& s, std::uint32_t) {
+         add_wall(s, 8.5f, lo, hi, 2.3f, hi, true, add_material(s, glm::vec3(0.5f), {}, true));
+       }},
+      {"box 0.4 thick",
+       [&](Scene& s, std::uint32_t m) {
+         add_box(s, {8.2f, lo, 2.3f}, {8.6f, hi, hi}, m);
+       }},
+      {"tilted quad",
+       [&](Scene& s, std::uint32_t m) {
+         add_quad(s, {7.6f, lo, 2.3f}, {7.6f, hi, 2.3f}, {9.4f, hi, hi}, {9.4f, lo, hi}, m);
+       }},
+  };
+  std::vector<Light> lights;
+  for (float x : {10.0f, 11.0f, 14.5f}) {
+    for (float y : {0.5f, 4.0f, 8.0f, 13.2f, 15.5f}) {
+      for (float z : {3.6f, 6.0f, 10.5f, 15.2f}) {
+        Light l;
+        l.position = {x, y, z};
+        l.color = glm::vec3(50.0f);
+        lights.push_back(l);
+      }
+    }
+  }
+  for (float slope : {0.25f, 0.5f, 1.0f, 1.2f}) {
+    Light sun;
+    sun.type = LightType::Directional;
+    sun.direction = -glm::normalize(glm::vec3(1.0f, 0.0f, slope));
+    sun.color = glm::vec3(2.0f);
+    lights.push_back(sun);
+  }
+  for (const auto& [name, add] : walls) {
+    SCOPED_TRACE(name);
+    const PlateScene p(add, true);
+    for (const DirectLightOptions& options : {DirectLightOptions{}, conservative_occluders()}) {
+      const std::vector<glm::vec3> direct = reference_direct_light(p.grid, p.solid, p.surfaces, lights, options);
+      int behind = 0, lit_beyond = 0;
+      for (std::size_t c : p.plate()) {
+        const int i = p.surfaces.cells[c] % 16;
+        if (i <= 6) {
+          ++behind;
+          EXPECT_EQ(direct[c], glm::vec3(0.0f)) << "cell " << p.surfaces.cells[c];
+        }
+        lit_beyond += i >= 10 && direct[c].x > 0.0f ? 1 : 0;
+      }
+      EXPECT_EQ(behind, 7 * 16);
+      EXPECT_GT(lit_beyond, 0);
+    }
+  }
+}
+
+TEST(DirectLight, SlabShadowUnderAnObliqueSunIsWithinACellRowOfItsGeometricShadow) {
+  // A 4 x 9 slab 6.3 above the floor, facing down. Every solid cell blocking, its shadow grows by the slab cells'
+  // depth along the rays; through its plane, only by the cells' lateral extent beyond the slab's edges.
+  const PlateScene p([](Scene& s, std::uint32_t m) { add_horizontal(s, 2.2f, 6.2f, 3.3f, 12.3f, 8.6f, false, m); },
+                     false);
+  const double geometric = 4.0 * 9.0;  // the slab's area: horizontal slab, horizontal floor
+  const double one_row = 2.0 * (4.0 + 9.0);
+  for (const glm::vec3& towards_sun : {glm::vec3(-1.0f, 0.0f, 1.0f), glm::vec3(-0.5f, 0.4f, 1.0f)}) {
+    Light sun;
+    sun.type = LightType::Directional;
+    sun.direction = -glm::normalize(towards_sun);
+    sun.color = glm::vec3(3.0f);
+    const auto shadowed_area = [&](const DirectLightOptions& options) {
+      const std::vector<glm::vec3> direct = reference_direct_light(p.grid, p.solid, p.surfaces, {sun}, options);
+      double area = 0.0;
+      for (std::size_t c : p.plate()) area += direct[c] == glm::vec3(0.0f) ? p.surfaces.area[c] : 0.0f;
+      return area;
+    };
+    const double sub_cell = shadowed_area({});
+    const double conservative = shadowed_area(conservative_occluders());
+    EXPECT_NEAR(sub_cell, geometric, one_row);
+    EXPECT_LT(sub_cell, conservative);
+    std::cout << "slab's shadow towards (" << towards_sun.x << ", " << towards_sun.y << ", " << towards_sun.z
+              << "): " << sub_cell << " through its plane, " << conservative << " every solid cell blocking, "
+              << geometric << " geometric\n";
   }
 }
 
@@ -353,7 +499,8 @@ TEST(DirectLight, DirectLightsAreTheSceneLightsThenItsEmitters) {
   const Scene scene = builtin_scene("cornell");
   const GridSpec grid = fit_grid(scene.bounds(), 64, 1);
   const std::vector<Light> lights = direct_lights(scene, grid);
-  const std::vector<Light> emitters = emitter_lights(scene, 2.0f * grid.cell_size);
+  const float diagonal = glm::length(scene.bounds().extent());
+  const std::vector<Light> emitters = emitter_lights(scene, std::max(2.0f * grid.cell_size, diagonal / 32.0f));
   ASSERT_EQ(lights.size(), scene.lights.size() + emitters.size());
   ASSERT_FALSE(emitters.empty());
   EXPECT_EQ(lights.back().position, emitters.back().position);
@@ -396,9 +543,11 @@ TEST_P(DirectLightOnDevice, MatchesReferenceOnTheCornellBox) {
   const SurfaceCells surfaces = find_surface_cells(scene, grid, solid);
   ASSERT_GT(surfaces.size(), 10000u);
   DirectLight on_device(device, grid, solid, surfaces);
-  std::vector<Light> mixed = punctual_lights(110);  // with the emitters, more than one chunk (306 at 64^3)
+  std::vector<Light> mixed = punctual_lights(240);
   const std::vector<Light> emitters = direct_lights(scene, grid);
   mixed.insert(mixed.end(), emitters.begin(), emitters.end());
+  // More than one chunk of lights (direct_light_impl.hpp's lights_per_chunk: 306 at 64^3).
+  ASSERT_GT(mixed.size(), static_cast<std::size_t>(60000 / (grid.dims.x + grid.dims.y + grid.dims.z + 4)));
   for (const auto& [name, lights] : {std::pair{std::string("direct_lights"), emitters},
                                      std::pair{std::string("point, spot, directional, emitters"), mixed}}) {
     SCOPED_TRACE(name);
@@ -449,6 +598,53 @@ TEST_P(DirectLightOnDevice, MatchesReferenceWithRaysAlongCellEdges) {
   ASSERT_EQ(got.size(), want.size());
   for (std::size_t c = 0; c < want.size(); ++c) {
     EXPECT_LE(relative_difference(got[c], want[c], 1e-6), 1e-5) << "cell " << p.surfaces.cells[c];
+  }
+}
+
+TEST_P(DirectLightOnDevice, MatchesReferenceThroughSurfaceCellsPlanes) {
+  // Rays through surface cells, crossing their planes or passing in front of them: a block's face beside a light,
+  // a tilted wall, an oblique slab; both visibility rules.
+  Device& device = device_under_test();
+  const std::vector<PlateScene> scenes = {
+      PlateScene(
+          [](Scene& s, std::uint32_t m) {
+            add_box(s, {2.2f, 3.2f, 2.3f}, {5.8f, 12.7f, 13.4f}, m);
+          },
+          true),
+      PlateScene(
+          [](Scene& s, std::uint32_t m) {
+            add_quad(s, {7.6f, -1.0f, 2.3f}, {7.6f, 17.0f, 2.3f}, {9.4f, 17.0f, 16.5f}, {9.4f, -1.0f, 16.5f}, m);
+          },
+          false),
+      PlateScene([](Scene& s, std::uint32_t m) { add_horizontal(s, 2.2f, 6.2f, 3.3f, 12.3f, 8.6f, false, m); }, false),
+  };
+  std::vector<Light> lights;
+  for (int n = 0; n < 30; ++n) {
+    Light l;
+    l.position = {5.95f + 0.3f * static_cast<float>(n % 6), 1.0f + 2.5f * static_cast<float>(n / 6), 12.5f};
+    l.color = glm::vec3(50.0f);
+    lights.push_back(l);
+  }
+  for (const glm::vec3& towards : {glm::vec3(-1.0f, 0.0f, 1.0f), glm::vec3(1.0f, 0.3f, 0.7f)}) {
+    Light sun;
+    sun.type = LightType::Directional;
+    sun.direction = -glm::normalize(towards);
+    sun.color = glm::vec3(2.0f);
+    lights.push_back(sun);
+  }
+  for (std::size_t n = 0; n < scenes.size(); ++n) {
+    const PlateScene& p = scenes[n];
+    for (const DirectLightOptions& options : {DirectLightOptions{}, conservative_occluders()}) {
+      SCOPED_TRACE("scene " + std::to_string(n) + (options.sub_cell_occluders ? ", sub-cell" : ", conservative"));
+      DirectLight on_device(device, p.grid, p.solid, p.surfaces, options);
+      const std::vector<glm::vec3> want = reference_direct_light(p.grid, p.solid, p.surfaces, lights, options);
+      const std::vector<glm::vec3> got = on_device.compute(lights);
+      ASSERT_EQ(got.size(), want.size());
+      for (std::size_t c = 0; c < want.size(); ++c) {
+        EXPECT_EQ(got[c] == glm::vec3(0.0f), want[c] == glm::vec3(0.0f)) << "cell " << p.surfaces.cells[c];
+        EXPECT_LE(relative_difference(got[c], want[c], 1e-6), 1e-5) << "cell " << p.surfaces.cells[c];
+      }
+    }
   }
 }
 

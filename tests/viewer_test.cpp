@@ -3,6 +3,7 @@
 // display it refuses with a message.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdlib>
 
 #include "image_compare.hpp"
@@ -49,6 +50,55 @@ TEST(Viewer, ScriptedFramesScreenshotAgreesWithRender) {
   if (!pass) write_file_atomic(dir / "diff.png", png_bytes(d.diff));
   EXPECT_TRUE(pass) << "viewer vs render: mean |difference| " << d.mean_abs
                     << ", pixels over 24: " << d.fraction_over * 100 << "%, largest " << d.max_abs << "; see " << dir;
+}
+
+/// Runs a scripted `irvol view` of the Cornell box under Xvfb with `arguments`; skips without a device, Xvfb or
+/// OpenGL 3.3, fails unless it exits 0 with a readable, lit screenshot.
+test::CommandResult scripted_view(const std::string& name, const std::string& arguments) {
+  const fs::path dir = test::output_dir("viewer");
+  const fs::path shot = dir / (name + ".png");
+  fs::remove(shot);
+  test::CommandResult view = test::run_command(
+      "xvfb-run -a -s '-screen 0 320x320x24 -nolisten tcp' " + std::string(IRVOL_EXE) +
+      " view builtin:cornell --resolution 24 --width 128 --height 128 " + arguments + " --screenshot " + shot.string());
+  if (view.exit_code != 0 && view.output.find("no OpenGL") != std::string::npos) {
+    view.exit_code = -2;  // the caller skips
+    return view;
+  }
+  EXPECT_EQ(view.exit_code, 0) << view.output;
+  if (view.exit_code != 0) return view;
+  const Image image = test::read_png(shot);
+  EXPECT_EQ(image.width, 128) << "unreadable screenshot " << shot;
+  double sum = 0.0;
+  for (const std::uint8_t v : image.rgb) sum += v;
+  EXPECT_GT(sum / static_cast<double>(std::max<std::size_t>(image.rgb.size(), 1)), 10.0) << "dark screenshot " << shot;
+  return view;
+}
+
+// The surfaces model with all bounces: a gather after every frame's updates.
+TEST(Viewer, ScriptedFramesWithSurfaces) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  if (!have_xvfb_run()) GTEST_SKIP() << "xvfb-run / Xvfb not installed (scripts/setup.sh installs xvfb and xauth)";
+  const test::CommandResult view =
+      scripted_view("surfaces", "--sources surfaces --bounces 0 --updates 60 --updates-per-frame 4 --frames 10");
+  if (view.exit_code == -2) GTEST_SKIP() << "Xvfb offers no OpenGL 3.3 core context: " << view.output;
+  EXPECT_NE(view.output.find("viewed 10 frames"), std::string::npos) << view.output;
+  EXPECT_NE(view.output.find("; sources surfaces: "), std::string::npos) << view.output;
+  EXPECT_NE(view.output.find(" 10 gathers in the viewer"), std::string::npos) << view.output;
+}
+
+// A roaming point light with surfaces and two bounces: its direct light is computed every frame, and the one
+// gather of each bounce still runs while it moves (24 cells: a bounce is 48 updates, 6 frames of 8).
+TEST(Viewer, ScriptedRoamingLightWithSurfaces) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  if (!have_xvfb_run()) GTEST_SKIP() << "xvfb-run / Xvfb not installed (scripts/setup.sh installs xvfb and xauth)";
+  const test::CommandResult view =
+      scripted_view("roaming",
+                    "--sources surfaces --bounces 2 --light 278,400,279.5,250983,149977,37586 --roam "
+                    "--updates 60 --updates-per-frame 8 --frames 12");
+  if (view.exit_code == -2) GTEST_SKIP() << "Xvfb offers no OpenGL 3.3 core context: " << view.output;
+  EXPECT_NE(view.output.find("viewed 12 frames"), std::string::npos) << view.output;
+  EXPECT_NE(view.output.find("in each of 12 frames, 2 gathers in the viewer"), std::string::npos) << view.output;
 }
 
 TEST(Viewer, WithoutADisplayFailsWithAMessage) {

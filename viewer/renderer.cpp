@@ -692,6 +692,7 @@ void Renderer::render(const Camera& camera, const RenderSettings& settings, int 
     glUniform1i(p.uniform("u_use_direct"), use_direct);
     glUniform1i(p.uniform("u_normal_aware"), settings.normal_aware);
     glUniform1f(p.uniform("u_normal_offset"), settings.normal_offset_cells);
+    glUniform1f(p.uniform("u_reach"), settings.reach_cells);
     glUniform1f(p.uniform("u_ambient"), settings.ambient);
     glUniform1i(p.uniform("u_light_count"), light_count);
     constexpr std::size_t kMax = kMaxDirectLights;

@@ -33,6 +33,8 @@ struct RenderSettings {
   bool shadows = true;
   bool normal_aware = false;  ///< docs/method.md section 6's normal-aware lookup (kernels/lookup.cl)
   float normal_offset_cells = 0.5f;
+  /// > 0: the surfaces model's lookup (irvol::reach_points with this reach, in cells), instead of the above.
+  float reach_cells = 0.0f;
   ToneMap tone_map = ToneMap::Filmic;
   float exposure = 1.5f;
   float ambient = 0.02f;  ///< irradiance added everywhere (times the base colour)

@@ -179,9 +179,17 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
   std::vector<glm::vec3> base_colors;
   for (const Light& l : lights) base_colors.push_back(l.color);
   renderer.set_lights(lights);
+  // The sources hold the panel's lights (the scene's punctual lights) and the volume's emitter pieces.
+  const auto held_lights = [&lights](const ViewerVolume& v) {
+    std::vector<Light> all = lights;
+    all.insert(all.end(), v.emitters.begin(), v.emitters.end());
+    return all;
+  };
+  SourceModel sources = volume.surfaces ? volume.sources : SourceModel::Lights;
   // Chosen once for the window's context: with interop, the simulation moves to the device opened shared with it.
   VolumeUpload transfer(volume.simulation->device_info(), config.device_options, config.force_host_copy);
-  volume.simulation = transfer.adopt(std::move(volume.simulation), lights);
+  volume.simulation = transfer.adopt(std::move(volume.simulation), held_lights(volume));
+  if (sources == SourceModel::Surfaces) volume.surfaces->hold_in(*volume.simulation);
   const DeviceInfo device = volume.simulation->device_info();
 
   RenderSettings& settings = config.settings;
@@ -195,7 +203,7 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
   int resolution = config.resolution;
   int updates_per_frame = config.updates_per_frame;
   int selected = lights.empty() ? -1 : 0;
-  bool roaming = false, disco = false, paused = false;
+  bool roaming = config.roaming, disco = false, paused = false;
   glm::vec3 roam_anchor = selected >= 0 ? lights[0].position : scene_centre;
   std::string message;
   int screenshot_count = 0;
@@ -204,8 +212,59 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
   report.transfer_path = transfer.description();
   report.transfer_reason = transfer.choice().reason;
   report.gl = gl_description();
-  Smoothed frame_ms, simulate_ms, read_ms, upload_ms, render_ms;
+  Smoothed frame_ms, simulate_ms, read_ms, upload_ms, render_ms, direct_ms, gather_ms;
   double total_frame = 0, total_simulate = 0, total_read = 0, total_upload = 0, total_render = 0;
+  double total_direct = 0, total_gather = 0;
+
+  // The bounces with surfaces: `gathers` counts the feedbacks since the lights were last set; all bounces gather
+  // after every frame's updates, N fixed bounces gather N - 1 times, each after the volume has settled on what
+  // it holds for bounce_updates() updates.
+  BounceOptions bounce = volume.bounce;
+  int gathers = sources == SourceModel::Surfaces ? volume.gathers : 0;
+  int updates_since_gather = 0;
+  // About twice the grid's longest axis (light crosses the grid in one), in whole gather intervals.
+  const auto bounce_updates = [&] {
+    const int longest = std::max({volume.grid.dims.x, volume.grid.dims.y, volume.grid.dims.z});
+    const int interval = std::max(bounce.gather_interval, 1);
+    return interval * std::max(1, (2 * longest + interval - 1) / interval);
+  };
+  // Sets the sources of `v` from the lights: the lights model holds them in their cells; the surfaces model
+  // computes their direct light at the surface cells and holds the radiosity, restarting the bounces (with
+  // keep_indirect, from the last gather's indirect light: a light that moves keeps its bounce light).
+  const auto set_sources = [&](ViewerVolume& v, bool keep_indirect) {
+    if (sources == SourceModel::Lights) {
+      v.simulation->set_lights(held_lights(v));
+      return;
+    }
+    v.surfaces->set_lights(held_lights(v), keep_indirect);
+    v.surfaces->hold_in(*v.simulation);
+    gathers = 0;
+    const double ms = v.surfaces->direct_seconds() * 1e3;
+    direct_ms.add(ms);
+    total_direct += ms;
+    ++report.direct_frames;
+  };
+  const auto switch_sources = [&](SourceModel to) {
+    if (to == SourceModel::Surfaces) {
+      if (!volume.surfaces) {
+        if (!config.make_surfaces) throw UsageError("the surfaces model is not available here");
+        volume.surfaces = config.make_surfaces(volume);
+      }
+      if (volume.surfaces->cells().size() == 0) {
+        throw SceneError("no surface cell: no solid cell of the grid faces open space");
+      }
+      // The visibility extension tracks the nearest light of held light cells: the surfaces hold none.
+      if (params.visibility) {
+        params.visibility = false;
+        volume.simulation->set_params(params);
+      }
+    }
+    sources = to;
+    set_sources(volume, false);
+    updates_since_gather = 0;
+    // The other model's light (direct light, with lights) leaves the volume at once.
+    volume.simulation->reset();
+  };
   const auto start = Clock::now();
   auto last_frame = Clock::now();
   double last_x = 0.0, last_y = 0.0;
@@ -266,7 +325,11 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
       if (ImGui::CollapsingHeader("Simulation", ImGuiTreeNodeFlags_DefaultOpen)) {
         ImGui::Checkbox("pause", &paused);
         ImGui::SameLine();
-        if (ImGui::Button("reset light")) volume.simulation->reset();
+        if (ImGui::Button("reset light")) {
+          if (sources == SourceModel::Surfaces) set_sources(volume, false);
+          updates_since_gather = 0;
+          volume.simulation->reset();
+        }
         ImGui::SliderInt("updates/frame", &updates_per_frame, 0, 16);
         const char* kernels[] = {"blur", "contribution", "final"};
         int kernel = static_cast<int>(params.kernel);
@@ -287,25 +350,70 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
           params.storage = storage == 1 ? Storage::Half : Storage::Float;
           params_changed = true;
         }
-        params_changed |= ImGui::Checkbox("visibility", &params.visibility);
+        ImGui::BeginDisabled(sources == SourceModel::Surfaces);
+        params_changed |= ImGui::Checkbox(
+            sources == SourceModel::Surfaces ? "visibility (lights model only)" : "visibility", &params.visibility);
         params_changed |= ImGui::SliderFloat("threshold", &params.visibility_threshold, 0.0f, 1.0f);
+        ImGui::EndDisabled();
         ImGui::SliderInt("resolution", &resolution, 8, 192);
         if (config.rebuild && ImGui::Button("re-voxelize")) {
           try {
-            ViewerVolume rebuilt = config.rebuild(resolution);
+            ViewerVolume rebuilt = config.rebuild(resolution, sources);
+            if (sources == SourceModel::Surfaces && !rebuilt.surfaces) {
+              throw UsageError("the new volume has no surface cells");
+            }
             rebuilt.simulation->set_params(params);
-            rebuilt.simulation->set_lights(lights);
+            set_sources(rebuilt, false);
             rebuilt.simulation->reset();
-            rebuilt.simulation = transfer.adopt(std::move(rebuilt.simulation), lights);
+            rebuilt.simulation = transfer.adopt(std::move(rebuilt.simulation), held_lights(rebuilt));
+            if (sources == SourceModel::Surfaces) rebuilt.surfaces->hold_in(*rebuilt.simulation);
             report.transfer_path = transfer.description();
             report.transfer_reason = transfer.choice().reason;
             volume = std::move(rebuilt);
+            updates_since_gather = 0;
             renderer.set_scene(volume.scene, volume.grid, volume.solid);
             renderer.set_lights(lights);
             message.clear();
           } catch (const std::exception& e) {
             message = e.what();
           }
+        }
+      }
+      if (ImGui::CollapsingHeader("Sources", ImGuiTreeNodeFlags_DefaultOpen)) {
+        const char* models[] = {"lights", "surfaces"};
+        int model = static_cast<int>(sources);
+        if (ImGui::Combo("sources", &model, models, 2) && model != static_cast<int>(sources)) {
+          try {
+            switch_sources(static_cast<SourceModel>(model));
+            message.clear();
+          } catch (const std::exception& e) {
+            message = std::string("surfaces: ") + e.what();
+          }
+        }
+        const std::string shown = bounce.bounces == 0 ? "all" : std::to_string(bounce.bounces);
+        if (ImGui::BeginCombo("bounces", shown.c_str())) {
+          for (int b = 0; b <= 8; ++b) {
+            if (ImGui::Selectable(b == 0 ? "all (continuous feedback)" : std::to_string(b).c_str(),
+                                  b == bounce.bounces) &&
+                b != bounce.bounces) {
+              bounce.bounces = b;
+              if (sources == SourceModel::Surfaces) set_sources(volume, false);
+              updates_since_gather = 0;
+            }
+          }
+          ImGui::EndCombo();
+        }
+        if (sources == SourceModel::Surfaces) {
+          ImGui::Text("%zu surface cells, direct light %.2f ms", volume.surfaces->cells().size(),
+                      direct_ms.started ? direct_ms.value : volume.surfaces->direct_seconds() * 1e3);
+          if (bounce.bounces == 0) {
+            ImGui::Text("%d gathers (every frame), %.2f ms each", gathers, gather_ms.value);
+          } else {
+            ImGui::Text("%d of %d gathers (every %d updates)", gathers, bounce.bounces - 1, bounce_updates());
+          }
+          ImGui::Text("reflected power %.4g", volume.surfaces->reflected_power());
+        } else {
+          ImGui::TextDisabled("bounces: with surfaces (lights carry all)");
         }
       }
       if (ImGui::CollapsingHeader("Lights", ImGuiTreeNodeFlags_DefaultOpen)) {
@@ -410,14 +518,31 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
       }
     }
     if (lights_changed) {
-      volume.simulation->set_lights(lights);
+      set_sources(volume, true);
       renderer.set_lights(lights);
     }
 
     auto stage = Clock::now();
-    if (!paused && updates_per_frame > 0) volume.simulation->step(updates_per_frame);
+    const int ran = paused ? 0 : updates_per_frame;
+    if (ran > 0) volume.simulation->step(ran);
     volume.simulation->finish();
     const double sim = ms_since(stage);
+    if (sources == SourceModel::Surfaces && ran > 0) {
+      updates_since_gather += ran;
+      const bool due =
+          bounce.bounces == 0 || (gathers < bounce.bounces - 1 && updates_since_gather >= bounce_updates());
+      if (due) {
+        stage = Clock::now();
+        volume.surfaces->gather(*volume.simulation, bounce.reach_cells);
+        volume.surfaces->hold_in(*volume.simulation);
+        const double ms = ms_since(stage);
+        gather_ms.add(ms);
+        total_gather += ms;
+        ++gathers;
+        ++report.gathers;
+        updates_since_gather = 0;
+      }
+    }
     const UploadTimings transfer_timings = transfer.upload(*volume.simulation, renderer);
     // V is read back only while a slice shows it (an extra copy per frame).
     if (settings.show_slice && settings.slice_content == SliceContent::Visibility && params.visibility) {
@@ -428,6 +553,10 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
     glfwGetFramebufferSize(session.window, &fb_width, &fb_height);
     stage = Clock::now();
     if (fb_width > 0 && fb_height > 0) {
+      // The surfaces model's volume is read at the reach points, as its gather reads it.
+      settings.reach_cells = sources == SourceModel::Surfaces ? (bounce.reach_cells > 0.0f ? bounce.reach_cells
+                                                                                         : default_reach_cells(volume.grid))
+                                                              : 0.0f;
       renderer.render(fly.camera(), settings, fb_width, fb_height);
       glFinish();
     }
@@ -481,6 +610,13 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
     report.mean_upload_ms = total_upload / n;
     report.mean_render_ms = total_render / n;
   }
+  report.sources = to_string(sources);
+  if (sources == SourceModel::Surfaces) {
+    report.surface_cells = volume.surfaces->cells().size();
+    report.reflected_power = volume.surfaces->reflected_power();
+  }
+  if (report.direct_frames > 0) report.mean_direct_ms = total_direct / report.direct_frames;
+  if (report.gathers > 0) report.mean_gather_ms = total_gather / report.gathers;
   check_gl("the viewer's last frame");
   return report;
 }

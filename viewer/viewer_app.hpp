@@ -8,6 +8,7 @@
 
 #include "camera.hpp"
 #include "irvol/simulation.hpp"
+#include "irvol/surface_sources.hpp"
 #include "renderer.hpp"
 
 namespace irvol::viewer {
@@ -18,6 +19,16 @@ struct ViewerVolume {
   GridSpec grid;
   std::vector<std::uint8_t> solid;
   std::unique_ptr<Simulation> simulation;
+  /// The emissive surfaces' pieces for this grid (direct_lights()' Emitter entries): the sources hold them beside
+  /// the scene's punctual lights (scene.lights), which are the ones the panel edits.
+  std::vector<Light> emitters;
+  /// The surfaces model's surface cells for this grid; null until that model is first chosen.
+  std::unique_ptr<SurfaceSources> surfaces;
+  /// The model the simulation holds now (surfaces: `surfaces` is set and held in it) and the bounces it runs.
+  SourceModel sources = SourceModel::Lights;
+  BounceOptions bounce;
+  /// Gathers `surfaces` has had since its lights were last set (the command line's initial bounces).
+  int gathers = 0;
 };
 
 /// What the viewer starts with and how it runs.
@@ -37,9 +48,13 @@ struct ViewerConfig {
   bool force_host_copy = false;
   /// The options the interop path opens the device with, shared with the window's context (the executable's).
   DeviceOptions device_options;
-  /// Makes a new volume of the same scene at another resolution (re-voxelizes); lights and parameters are
-  /// carried over by the viewer.
-  std::function<ViewerVolume(int resolution)> rebuild;
+  /// Makes a new volume of the same scene at another resolution (re-voxelizes), with its surface cells where
+  /// `sources` is the surfaces model; lights and parameters are carried over by the viewer.
+  std::function<ViewerVolume(int resolution, SourceModel sources)> rebuild;
+  /// Finds the surface cells of a volume, the first time the panel switches it to the surfaces model.
+  std::function<std::unique_ptr<SurfaceSources>(const ViewerVolume& volume)> make_surfaces;
+  /// The selected light roams the scene on a path from the first frame (the panel's "roam").
+  bool roaming = false;
 };
 
 /// What a run measured, for the command line's summary.
@@ -53,6 +68,13 @@ struct ViewerReport {
   std::string transfer_path;    ///< the upload's description
   std::string transfer_reason;  ///< why that path runs (UploadChoice::reason)
   std::string gl;
+  std::string sources;            ///< the source model at the end ("lights", "surfaces")
+  std::size_t surface_cells = 0;  ///< with surfaces at the end
+  int direct_frames = 0;          ///< frames that computed the surfaces' direct light (their lights changed)
+  double mean_direct_ms = 0.0;    ///< direct light per such frame (SurfaceSources::direct_seconds)
+  int gathers = 0;                ///< feedbacks from the volume to the surface cells, over the run
+  double mean_gather_ms = 0.0;    ///< per gather, hold_in included
+  double reflected_power = 0.0;   ///< SurfaceSources::reflected_power at the end
 };
 
 /// Throws GraphicsError with the reason when no window can be opened (no X display), before any other work.

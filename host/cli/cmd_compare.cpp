@@ -134,6 +134,7 @@ nlohmann::json metrics_json(const ComparisonMetrics& m) {
   auto number = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); };
   return {{"scale", number(m.scale)},
           {"relativeRmse", number(m.relative_rmse)},
+          {"relativeRmseUnscaled", number(m.relative_rmse_unscaled)},
           {"relativeRmseUnlit", number(m.relative_rmse_unlit)},
           {"leakRatio", number(m.leak_ratio)},
           {"correlation", number(m.correlation)},
@@ -251,7 +252,7 @@ int run_compare(const CompareOptions& o) {
   table << std::left << std::setw(14) << "variant" << std::setw(14) << "lookup" << std::right << std::setw(9) << "rRMSE"
         << std::setw(13) << "rRMSE unlit" << std::setw(8) << "leak" << std::setw(8) << "corr" << std::setw(11)
         << "ind rRMSE" << std::setw(10) << "ind corr" << std::setw(11) << "ind chroma" << std::setw(10)
-        << "ind scale" << std::setw(9) << "updates"
+        << "ind scale" << std::setw(12) << "ind rRMSE 1" << std::setw(9) << "updates"
         << "\n";
   for (const Variant& variant : variants) {
     sim.set_params(variant.params);
@@ -267,13 +268,23 @@ int run_compare(const CompareOptions& o) {
     const RunReport report = run_updates(prepared, run_options);
     const ConvergenceReport& run = report.convergence;
 
+    // The surfaces model's normal-aware lookup samples at the reach points (docs/method.md section 11), as its
+    // gather and the renderer do; the lights model's at the usual half cell.
+    const bool surfaces_model = variant.sources == SourceModel::Surfaces;
+    const float reach = o.simulation.bounce.reach_cells > 0.0f ? o.simulation.bounce.reach_cells
+                                                               : default_reach_cells(prepared.grid);
+    auto normal_aware_lookup = [&](const std::vector<glm::vec3>& at, const std::vector<glm::vec3>& at_normals) {
+      LookupOptions lookup;
+      lookup.normal_aware = true;
+      if (!surfaces_model) return sim.lookup(at, at_normals, lookup);
+      lookup.normal_offset_cells = 0.0f;
+      return sim.lookup(reach_points(prepared.grid, prepared.solid, at, at_normals, reach), at_normals, lookup);
+    };
     nlohmann::json lookups;
     ComparisonMetrics picture_metrics;
     for (const bool normal_aware : {false, true}) {
-      LookupOptions lookup;
-      lookup.normal_aware = normal_aware;
       const std::vector<glm::vec3> volume =
-          sim.lookup(centres, normal_aware ? normals : std::vector<glm::vec3>{}, lookup);
+          normal_aware ? normal_aware_lookup(centres, normals) : sim.lookup(centres, {}, LookupOptions{});
       const ComparisonMetrics m = compare_irradiance(areas, reference, volume, unlit);
       // The volume as the indirect term only, as the renderer uses it beside shadow-mapped direct light.
       const ComparisonMetrics as_indirect = compare_irradiance(areas, indirect, volume, unlit);
@@ -286,24 +297,23 @@ int run_compare(const CompareOptions& o) {
             << fixed(m.leak_ratio, 2) << std::setw(8) << fixed(m.correlation, 3) << std::setw(11)
             << fixed(as_indirect.relative_rmse, 3) << std::setw(10) << fixed(as_indirect.correlation, 3)
             << std::setw(11) << fixed(as_indirect.chroma_error, 3) << std::setw(10) << fixed(as_indirect.scale, 3)
+            << std::setw(12) << fixed(as_indirect.relative_rmse_unscaled, 3)
             << std::setw(9) << run.updates << "\n";
       if (normal_aware) picture_metrics = m;
     }
 
-    // The volume's picture uses the normal-aware lookup at the hit points, scaled by its fitted scale.
-    LookupOptions lookup;
-    lookup.normal_aware = true;
+    // The volume's picture uses the normal-aware lookup at the hit points.
     std::vector<glm::vec3> points, pixel_normals;
     for (std::size_t i = 0; i < hits.patch.size(); ++i) {
       if (hits.patch[i] < 0) continue;
       points.push_back(hits.points[i]);
       pixel_normals.push_back(hits.normals[i]);
     }
-    const std::vector<glm::vec3> looked_up = sim.lookup(points, pixel_normals, lookup);
+    const std::vector<glm::vec3> looked_up = normal_aware_lookup(points, pixel_normals);
     std::vector<glm::vec3> volume_pixels(hits.patch.size(), glm::vec3(0.0f));
     // The surfaces model holds indirect light in calibrated units: its picture is radiosity's direct light plus the
     // volume, unscaled. The lights model has no unit of its own: its picture is the volume times its fitted scale.
-    const bool indirect_only = variant.sources == SourceModel::Surfaces;
+    const bool indirect_only = surfaces_model;
     for (std::size_t i = 0, k = 0; i < hits.patch.size(); ++i) {
       if (hits.patch[i] < 0) continue;
       const auto patch = static_cast<std::size_t>(hits.patch[i]);
@@ -373,8 +383,7 @@ int run_compare(const CompareOptions& o) {
         {"ratio", radiosity_first_bounce > 0.0 ? first_bounce / radiosity_first_bounce : 0.0}}},
       {"metrics",
        "scale: area-weighted least-squares fit of the volume to radiosity irradiance; relativeRmse: sqrt(sum A "
-       "|sV-R|^2 "
-       "/ sum A |R|^2); unlit: patches without direct light; leakRatio: sum over unlit of A*sV / A*R (1 is right); "
+       "|sV-R|^2 / sum A |R|^2); relativeRmseUnscaled: the same with s = 1; unlit: patches without direct light; leakRatio: sum over unlit of A*sV / A*R (1 is right); "
        "correlation: area-weighted Pearson of the channel mean; chromaError: area-weighted mean of (|dr| + |dg|) / 2 of "
        "the chromaticities over patches above 10 % of the mean irradiance; againstIndirect: the same with radiosity's indirect "
        "irradiance (total - direct) as the reference, the volume taken as the indirect term beside exact direct light"},

@@ -27,6 +27,12 @@ struct RenderCommandOptions {
   int time_uploads = 0;
 };
 
+std::string fixed_text(float x) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(1) << x;
+  return s.str();
+}
+
 int run_render(const RenderCommandOptions& options) {
   options.simulation.note_ignored();
   if (options.out.empty()) throw UsageError("render: --out image.png is required");
@@ -48,7 +54,13 @@ int run_render(const RenderCommandOptions& options) {
   upload.upload(*prepared.simulation, renderer);
   if (prepared.simulation->params().visibility) renderer.upload_visibility(prepared.simulation->download_visibility());
   const viewer::Camera camera = options.render.camera_for(prepared.scene);
-  renderer.render(camera, options.render.settings, options.render.width, options.render.height);
+  viewer::RenderSettings settings = options.render.settings;
+  if (options.simulation.sources == SourceModel::Surfaces) {
+    // The surfaces model's volume is read at the reach points, as its gather and compare read it.
+    settings.reach_cells = options.simulation.bounce.reach_cells > 0.0f ? options.simulation.bounce.reach_cells
+                                                                          : default_reach_cells(prepared.grid);
+  }
+  renderer.render(camera, settings, options.render.width, options.render.height);
   const Image image = renderer.read_image();
   const double render_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   // After the image: the timed uploads leave the same light in the texture, but must not count in the render.
@@ -61,11 +73,12 @@ int run_render(const RenderCommandOptions& options) {
   if (!options.hdr.empty()) write_file_atomic(options.hdr, viewer::exr_bytes(renderer.read_hdr()));
 
   // One line: the simulation's summary, then what was rendered where.
-  const viewer::RenderSettings& settings = options.render.settings;
   std::ostringstream line;
   line << summary_line(prepared, options.simulation, report) << "; rendered " << image.width << "x" << image.height
        << " (" << viewer::to_string(settings.lighting) << (settings.shadows ? "" : ", no shadows")
-       << (settings.normal_aware ? ", normal-aware" : "") << ") in " << std::fixed << std::setprecision(1)
+       << (settings.reach_cells > 0.0f ? ", reach " + fixed_text(settings.reach_cells) + " cells"
+                                        : settings.normal_aware ? ", normal-aware" : "")
+       << ") in " << std::fixed << std::setprecision(1)
        << render_seconds * 1e3 << " ms, light by " << viewer::to_string(upload.choice().path) << " ("
        << upload.choice().reason << "), " << context.platform() << ", " << viewer::gl_description() << ": "
        << options.out << (options.hdr.empty() ? "" : " and " + options.hdr);

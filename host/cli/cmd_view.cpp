@@ -24,14 +24,23 @@ struct ViewCommandOptions {
   int frames = 0;
   std::string screenshot;
   bool screenshot_panel = false;
+  bool roam = false;
 };
 
-viewer::ViewerVolume volume_from(PreparedSimulation prepared) {
+viewer::ViewerVolume volume_from(PreparedSimulation prepared, const SimulationOptions& options, int gathers) {
   viewer::ViewerVolume volume;
   volume.scene = std::move(prepared.scene);
   volume.grid = prepared.grid;
   volume.solid = std::move(prepared.solid);
   volume.simulation = std::move(prepared.simulation);
+  // prepared.lights is the scene's punctual lights, then its emissive surfaces' pieces.
+  for (const Light& light : prepared.lights) {
+    if (light.type == LightType::Emitter) volume.emitters.push_back(light);
+  }
+  volume.surfaces = std::move(prepared.surfaces);
+  volume.sources = options.sources;
+  volume.bounce = options.bounce;
+  volume.gathers = gathers;
   return volume;
 }
 
@@ -61,22 +70,39 @@ int run_view(const ViewCommandOptions& options) {
   config.force_host_copy = options.render.host_copy;
   config.device_options = env::device_options();
   config.camera = options.render.camera_for(prepared.scene);
+  config.roaming = options.roam;
   const SimulationOptions base = options.simulation;
-  config.rebuild = [base](int resolution) {
+  // --light stays: the scene loads as it did (its emission off where --light replaced it); the viewer then sets
+  // its own lights on the new volume.
+  config.rebuild = [base](int resolution, SourceModel sources) {
     SimulationOptions changed = base;
     changed.resolution = resolution;
     changed.grid.reset();
-    changed.lights.clear();  // the viewer sets its own lights on the new volume
-    return volume_from(prepare_simulation(changed));
+    changed.sources = sources;
+    if (sources == SourceModel::Surfaces) changed.params.visibility = false;  // the viewer turned it off
+    return volume_from(prepare_simulation(changed), changed, 0);
+  };
+  const DeviceFlags device = options.simulation.device;
+  config.make_surfaces = [device](const viewer::ViewerVolume& volume) {
+    return std::make_unique<SurfaceSources>(device.open(), volume.scene, volume.grid, volume.solid);
   };
 
-  const viewer::ViewerReport report = viewer::run_viewer(volume_from(std::move(prepared)), config);
+  const viewer::ViewerReport report =
+      viewer::run_viewer(volume_from(std::move(prepared), options.simulation, initial.bounces.gathers), config);
   std::ostringstream line;
   line << std::fixed << std::setprecision(2) << "irvol: viewed " << report.frames << " frames at " << config.width
        << "x" << config.height << ", " << options.updates_per_frame << " updates/frame: frame " << report.mean_frame_ms
        << " ms (simulate " << report.mean_simulate_ms << ", read " << report.mean_read_ms << ", upload "
        << report.mean_upload_ms << ", render " << report.mean_render_ms << ") via " << report.transfer_path << " ("
        << report.transfer_reason << "), OpenGL " << report.gl;
+  if (report.sources == to_string(SourceModel::Surfaces)) {
+    line << "; sources surfaces: " << report.surface_cells << " surface cells, ";
+    if (report.direct_frames > 0) {
+      line << "direct light " << report.mean_direct_ms << " ms in each of " << report.direct_frames << " frames, ";
+    }
+    line << report.gathers << " gathers in the viewer of " << report.mean_gather_ms << " ms, reflected power "
+         << std::scientific << std::setprecision(4) << report.reflected_power << std::fixed << std::setprecision(2);
+  }
   if (!options.screenshot.empty()) line << ": " << options.screenshot;
   std::cout << line.str() << std::endl;
   return 0;
@@ -95,6 +121,7 @@ std::function<int()> add_view_command(CLI::App& app) {
           std::numeric_limits<int>::max(), "0 or more (at most 2147483647)");
   cmd->add_option("--screenshot", options->screenshot, "with --frames: write the last frame to this PNG");
   cmd->add_flag("--screenshot-panel", options->screenshot_panel, "screenshots show the whole window, panel included");
+  cmd->add_flag("--roam", options->roam, "the first light roams the scene on a path from the first frame");
   return [options] { return run_view(*options); };
 }
 

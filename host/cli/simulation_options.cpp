@@ -197,6 +197,12 @@ void SimulationOptions::add_to(CLI::App& app) {
           "bounce); 0: all, by feedback every 16 updates (--updates in all)",
           0, 1000, "0 to 1000")
       ->capture_default_str();
+  add_float(
+      app, "--reach", bounce.reach_cells,
+      "with --sources surfaces: how far in front of a surface its indirect light is read, in cells, at most half "
+      "way to the next solid cell (0: a fifth of the grid's longest axis)",
+      [](float f) { return f >= 0.0f && f <= 4096.0f; }, "0 to 4096 cells")
+      ->capture_default_str();
   device.add_to(app);
 }
 

@@ -32,7 +32,7 @@ struct SimulationOptions {
   int updates = 600;               ///< 0 or more; the maximum, with --converge
   float converge = -1.0f;          ///< a positive tolerance, or -1: run exactly `updates`
   std::vector<Light> lights;  ///< --light [TYPE:]VALUES (named "light 0", "light 1", ...): replace the scene's
-  SourceModel sources = SourceModel::Lights;  ///< --sources lights|surfaces
+  SourceModel sources = SourceModel::Surfaces;  ///< --sources lights|surfaces (surfaces: closer to radiosity)
   BounceOptions bounce;                       ///< --bounces N (0: until the reflected power settles)
   DeviceFlags device;
 

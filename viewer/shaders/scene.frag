@@ -16,6 +16,7 @@ uniform bool u_use_volume;
 uniform bool u_use_direct;
 uniform bool u_normal_aware;
 uniform float u_normal_offset;  // cells
+uniform float u_reach;          // cells; > 0: the surfaces model's reach lookup (reach_points), normal-aware
 uniform float u_ambient;
 
 // The lights, as irvol::Light: colour is intensity (point, spot, emitter) or irradiance (directional).
@@ -54,8 +55,27 @@ layout(location = 0) out vec4 o_radiance;
 // The lookup of kernels/lookup.cl (and reference_lookup), term for term: trilinear interpolation of cell
 // centres, corner indices clamped to the grid; normal-aware: offset along the normal, solid or unlit corners
 // left out with the weights renormalised, the plain value when every corner is left out.
+// With u_reach > 0 (the surfaces model, irvol::reach_points): the sample moves min(reach, free / 2) along the
+// normal, free being the distance to the first solid cell or the grid's edge, tried from 1.5 cells out in half-cell
+// steps; then the normal-aware lookup there with offset 0.
 vec3 volume_light(vec3 g, vec3 grid_normal) {
-  if (u_normal_aware) g = g + grid_normal * u_normal_offset;
+  bool normal_aware = u_normal_aware || u_reach > 0.0;
+  if (u_reach > 0.0) {
+    float free = 1e30;
+    int steps = int(ceil(4.0 * u_reach));
+    for (int s = 0; s <= steps; ++s) {
+      float d = 1.5 + 0.5 * float(s);
+      vec3 q = floor(g + grid_normal * d);
+      bool inside = all(greaterThanEqual(q, vec3(0.0))) && all(lessThan(q, vec3(u_dims)));
+      if (!inside || texelFetch(u_solid, ivec3(q), 0).r > 0.5) {
+        free = d;
+        break;
+      }
+    }
+    g = g + grid_normal * min(u_reach, 0.5 * free);
+  } else if (u_normal_aware) {
+    g = g + grid_normal * u_normal_offset;
+  }
   vec3 u = g - vec3(0.5);
   vec3 base = floor(u);
   vec3 t = u - base;
@@ -75,14 +95,14 @@ vec3 volume_light(vec3 g, vec3 grid_normal) {
         vec3 v = texelFetch(u_light, c, 0).rgb;
         plain += v * w;
         bool lit = v.r > 0.0 || v.g > 0.0 || v.b > 0.0;
-        if (u_normal_aware && lit && texelFetch(u_solid, c, 0).r < 0.5) {
+        if (normal_aware && lit && texelFetch(u_solid, c, 0).r < 0.5) {
           kept += v * w;
           kept_weight += w;
         }
       }
     }
   }
-  return (u_normal_aware && kept_weight > 0.0) ? kept / kept_weight : plain;
+  return (normal_aware && kept_weight > 0.0) ? kept / kept_weight : plain;
 }
 
 float stored_distance(int i, vec3 direction) {

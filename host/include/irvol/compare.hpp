@@ -18,6 +18,8 @@ struct ComparisonMetrics {
   double scale = 0.0;
   /// sqrt(sum area |s V - R|^2 / sum area |R|^2), over every patch.
   double relative_rmse = 0.0;
+  /// The same with s = 1: the candidate as it is, in its own units (what a renderer adds to exact direct light).
+  double relative_rmse_unscaled = 0.0;
   /// The same over the patches without direct light (mask), with the global scale s.
   double relative_rmse_unlit = 0.0;
   /// sum over unlit patches of area * (s V summed over channels) / the same of R: 1 is right, above 1 is light

@@ -48,6 +48,18 @@ std::vector<std::int64_t> surface_cell_of_points(const GridSpec& grid, const Sur
                                                  const std::vector<glm::vec3>& points,
                                                  const std::vector<glm::vec3>& normals);
 
+/// The reach of the surfaces model's lookup by default: a fifth of the grid's longest axis, in cells.
+float default_reach_cells(const GridSpec& grid);
+
+/// Where the surfaces model looks up the indirect light of a surface point with unit normal n (docs/method.md
+/// section 11): p + n * min(reach, free / 2), in world space, with `free` the distance, in cells, to the first
+/// solid cell (or the grid's edge) along n, tried from 1.5 cells out in steps of half a cell. Far enough in front
+/// of the surface that its own radiosity, held in the cells right in front of it, no longer dominates; never
+/// through a wall into the next room. The normal-aware lookup with offset 0 then samples there.
+std::vector<glm::vec3> reach_points(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                    const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
+                                    float reach_cells);
+
 /// Options of the bounces.
 struct BounceOptions {
   /// How many reflections the volume carries: 1 is the light reflected once (albedo x direct); each further bounce
@@ -57,9 +69,9 @@ struct BounceOptions {
   int bounces = 0;
   double power_tolerance = 1e-3;
   int gather_interval = 16;
-  /// The indirect irradiance a surface cell receives is the volume's normal-aware lookup this many cells in front
-  /// of it (the cells right in front hold its own radiosity).
-  float feedback_offset_cells = 1.5f;
+  /// The indirect irradiance a surface cell receives is the volume's lookup at its reach point (reach_points);
+  /// 0: default_reach_cells().
+  float reach_cells = 0.0f;
 };
 
 /// The surface cells of a voxelized scene, their direct light (on the device) and their radiosity.
@@ -77,9 +89,10 @@ class SurfaceSources {
   /// the indirect of the last gather) instead (a light that moves keeps its bounce light while it moves). The
   /// emitter lights' part is kept between calls while they stay the same (emissive surfaces do not move).
   void set_lights(const std::vector<Light>& lights, bool keep_indirect = false);
-  /// Reads the indirect irradiance at every surface cell from `simulation`'s volume and sets
-  /// radiosity = albedo x (direct + indirect): one more bounce.
-  void gather(const Simulation& simulation, float feedback_offset_cells);
+  /// Reads the indirect irradiance at every surface cell from `simulation`'s volume, at the cells' reach points
+  /// (reach_points with `reach_cells`, 0: the default), and sets radiosity = albedo x (direct + indirect): one
+  /// more bounce.
+  void gather(const Simulation& simulation, float reach_cells);
   /// Holds the current radiosity in the simulation's open cells in front of the surfaces.
   void hold_in(Simulation& simulation) const;
 

@@ -41,7 +41,8 @@ struct SurfaceCells {
 SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const std::vector<std::uint8_t>& solid);
 
 /// The lights that give direct light: the scene's punctual lights, then its emissive surfaces as emitter
-/// lights (emitter_lights with pieces no larger than two cells).
+/// lights (emitter_lights with pieces no larger than two cells or 1/32 of the scene's diagonal, whichever is
+/// longer).
 std::vector<Light> direct_lights(const Scene& scene, const GridSpec& grid);
 
 /// Options of the direct light at surface cells.
@@ -50,12 +51,17 @@ struct DirectLightOptions {
   /// surface's own cells do not shadow it, or by half a cell more at a time (up to two more) until it starts in an
   /// open cell (edges and corners); an emitter's end of the ray is moved this far along its normal.
   float ray_offset_cells = 1.0f;
+  /// A surface cell the ray passes blocks it only where the ray's piece inside the cell crosses the cell's plane
+  /// (through its position, along its normal); solid cells without a surface always block. Undoes most of the
+  /// conservative voxelization's fattening of occluders by up to a cell. False: every solid cell blocks.
+  bool sub_cell_occluders = true;
 };
 
 /// Plain C++ reference of the direct light: per surface cell, the sum over lights of
 /// incident_light(light, position).irradiance * max(0, dot(normal, to_light)) (|dot| where double-sided) times the
 /// light's visibility: 1 when the segment from the offset start to the light (its offset end for emitters)
-/// crosses no solid cell other than the cells it starts and ends in (a 3D DDA in grid space), else 0.
+/// meets no blocking cell other than the cells it starts and ends in (a 3D DDA in grid space; which cells block:
+/// DirectLightOptions::sub_cell_occluders), else 0.
 std::vector<glm::vec3> reference_direct_light(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
                                               const SurfaceCells& surfaces, const std::vector<Light>& lights,
                                               const DirectLightOptions& options = {});

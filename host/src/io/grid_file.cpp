@@ -56,6 +56,11 @@ std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& 
   if (run.sources == SourceModel::Surfaces) {
     j["bounces"] = run.bounces;
     j["gathers"] = run.gathers;
+    j["reachCells"] = run.reach_cells;
+    if (run.surfaces) {
+      j["firstBouncePower"] = run.surfaces->first_bounce_power();
+      j["reflectedPower"] = run.surfaces->reflected_power();
+    }
     if (run.surfaces) j["surfaceCells"] = run.surfaces->cells().size();
   }
   j["updates"] = run.convergence.updates;

@@ -38,6 +38,11 @@ ComparisonMetrics compare_irradiance(const std::vector<float>& areas, const std:
   }
   m.scale = vv > 0.0 ? vr / vv : 0.0;
 
+  double err_unscaled = 0.0;
+  for (std::size_t p = 0; p < n; ++p) {
+    const glm::dvec3 d = glm::dvec3(candidate[p]) - glm::dvec3(reference[p]);
+    err_unscaled += areas[p] * glm::dot(d, d);
+  }
   double err = 0.0, ref = 0.0, err_unlit = 0.0, ref_unlit = 0.0, leak_v = 0.0, leak_r = 0.0;
   double w = 0.0, mean_v = 0.0, mean_r = 0.0;
   for (std::size_t p = 0; p < n; ++p) {
@@ -59,6 +64,7 @@ ComparisonMetrics compare_irradiance(const std::vector<float>& areas, const std:
   }
   const double nan = std::numeric_limits<double>::quiet_NaN();
   m.relative_rmse = ref > 0.0 ? std::sqrt(err / ref) : nan;
+  m.relative_rmse_unscaled = ref > 0.0 ? std::sqrt(err_unscaled / ref) : nan;
   m.relative_rmse_unlit = ref_unlit > 0.0 ? std::sqrt(err_unlit / ref_unlit) : nan;
   m.leak_ratio = leak_r > 0.0 ? leak_v / leak_r : nan;
 

@@ -6,6 +6,7 @@
 // in order, as the reference does.
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <limits>
 #include <memory>
 #include <string>
@@ -29,13 +30,19 @@ std::size_t round_up(std::size_t n, std::size_t to) { return (n + to - 1) / to *
 
 cl_float4 float4_of(const glm::vec3& v, float w) { return {{v.x, v.y, v.z, w}}; }
 
-/// Build options: the chunk size, LightType's values, and correctly rounded division and sqrt where the device
-/// offers them (the host's are; without them OpenCL allows 2.5 and 3 ulp).
-std::string build_options(Device::Impl& impl, int lights_per_chunk) {
+/// Build options: the chunk size, LightType's values, the occluder map's open value, the plane margin (as a
+/// hexadecimal literal: exactly the host's float), whether surface cells block by their planes, and correctly
+/// rounded division and sqrt where the device offers them (the host's are; without them OpenCL allows 2.5 and
+/// 3 ulp).
+std::string build_options(Device::Impl& impl, int lights_per_chunk, bool sub_cell_occluders) {
+  char margin[64];
+  std::snprintf(margin, sizeof margin, "%af", static_cast<double>(direct::kPlaneMargin));
   std::string options = "-DLIGHTS_PER_CHUNK=" + std::to_string(lights_per_chunk) +
                         " -DLIGHT_SPOT=" + std::to_string(static_cast<int>(LightType::Spot)) +
                         " -DLIGHT_DIRECTIONAL=" + std::to_string(static_cast<int>(LightType::Directional)) +
-                        " -DLIGHT_EMITTER=" + std::to_string(static_cast<int>(LightType::Emitter));
+                        " -DLIGHT_EMITTER=" + std::to_string(static_cast<int>(LightType::Emitter)) +
+                        " -DOPEN_CELL=" + std::to_string(direct::kOpenCell) + " -DPLANE_MARGIN=" + margin +
+                        " -DSUB_CELL_OCCLUDERS=" + (sub_cell_occluders ? "1" : "0");
   const cl_device_fp_config fp = impl.device.getInfo<CL_DEVICE_SINGLE_FP_CONFIG>();
   if ((fp & CL_FP_CORRECTLY_ROUNDED_DIVIDE_SQRT) != 0) options += " -cl-fp32-correctly-rounded-divide-sqrt";
   return options;
@@ -56,9 +63,11 @@ struct DirectLight::State {
   std::size_t cell_count = 0;
   int lights_per_chunk = 1;
   DeviceBuffer<cl_float4> cells;
-  DeviceBuffer<std::uint8_t> solid;
+  DeviceBuffer<cl_int> occluders;  // direct::occluder_map
+  DeviceBuffer<cl_float4> planes;  // 2 per surface cell: (unit normal, 0), (grid-space point, 0)
   // The arguments of kernels/direct.cl's kernels, in order.
-  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer> direct;
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer>
+      direct;
   TypedKernel<cl::Buffer, cl_uint, cl_uint, cl::Buffer> sum;
   double last_seconds = 0.0;
 
@@ -85,24 +94,34 @@ DirectLight::DirectLight(Device device, const GridSpec& grid, const std::vector<
   st.cell_count = n;
   st.lights_per_chunk = direct::lights_per_chunk(grid.dims);
 
-  std::vector<cl_float4> packed;
+  std::vector<cl_float4> packed, planes;
   packed.reserve(3 * n);
+  planes.reserve(2 * n);
   for (std::size_t s = 0; s < n; ++s) {
     packed.push_back(float4_of(surfaces.position[s], surfaces.double_sided[s] != 0 ? 1.0f : 0.0f));
     packed.push_back(float4_of(surfaces.normal[s], 0.0f));
     packed.push_back(float4_of(direct::ray_start(grid, solid, surfaces, s, options), 0.0f));
+    planes.push_back(float4_of(surfaces.normal[s], 0.0f));
+    planes.push_back(float4_of(direct::plane_point(grid, surfaces, s), 0.0f));
   }
+  const std::vector<std::int32_t> occluders = direct::occluder_map(grid, solid, surfaces);
   Device::Impl& impl = st.device.impl();
   const std::uint64_t cell_bytes = static_cast<std::uint64_t>(packed.size()) * sizeof(cl_float4);
-  impl.check_allocation("direct light: the " + std::to_string(n) + " surface cells", cell_bytes,
-                        cell_bytes + solid.size());
-  impl.check_allocation("direct light: the solid mask", solid.size(), cell_bytes + solid.size());
+  const std::uint64_t plane_bytes = static_cast<std::uint64_t>(planes.size()) * sizeof(cl_float4);
+  const std::uint64_t occluder_bytes = static_cast<std::uint64_t>(occluders.size()) * sizeof(cl_int);
+  const std::uint64_t total = cell_bytes + plane_bytes + occluder_bytes;
+  impl.check_allocation("direct light: the " + std::to_string(n) + " surface cells", cell_bytes, total);
+  impl.check_allocation("direct light: the surface cells' planes", plane_bytes, total);
+  impl.check_allocation("direct light: the occluder map", occluder_bytes, total);
   with_device_errors("uploading the surface cells for direct light", [&] {
     st.cells = DeviceBuffer<cl_float4>(impl, packed.size(), CL_MEM_READ_ONLY);
-    st.solid = DeviceBuffer<std::uint8_t>(impl, solid.size(), CL_MEM_READ_ONLY);
+    st.planes = DeviceBuffer<cl_float4>(impl, planes.size(), CL_MEM_READ_ONLY);
+    st.occluders = DeviceBuffer<cl_int>(impl, occluders.size(), CL_MEM_READ_ONLY);
     st.cells.write(impl.queue, packed);
-    st.solid.write(impl.queue, solid);
-    cl::Program program = impl.program("direct.cl", build_options(impl, st.lights_per_chunk));
+    st.planes.write(impl.queue, planes);
+    st.occluders.write(impl.queue, occluders);
+    cl::Program program =
+        impl.program("direct.cl", build_options(impl, st.lights_per_chunk, options.sub_cell_occluders));
     st.direct = decltype(st.direct)(program, "direct_light");
     st.sum = decltype(st.sum)(program, "sum_chunks");
   });
@@ -140,7 +159,8 @@ std::vector<glm::vec3> DirectLight::compute(const std::vector<Light>& lights) {
   const std::uint64_t light_bytes = static_cast<std::uint64_t>(packed.size()) * sizeof(cl_float4);
   const std::uint64_t partial_bytes = static_cast<std::uint64_t>(chunks * st.cell_count) * sizeof(cl_float4);
   const std::uint64_t out_bytes = static_cast<std::uint64_t>(st.cell_count) * sizeof(cl_float4);
-  const std::uint64_t total = light_bytes + partial_bytes + out_bytes + st.cells.bytes() + st.solid.bytes();
+  const std::uint64_t total =
+      light_bytes + partial_bytes + out_bytes + st.cells.bytes() + st.planes.bytes() + st.occluders.bytes();
   impl.check_allocation("direct light: the " + std::to_string(lights.size()) + " lights", light_bytes, total);
   impl.check_allocation("direct light: the partial sums of " + std::to_string(chunks) + " chunks of lights",
                         partial_bytes, total);
@@ -152,8 +172,8 @@ std::vector<glm::vec3> DirectLight::compute(const std::vector<Light>& lights) {
     DeviceBuffer<cl_float4> sums(impl, st.cell_count, CL_MEM_WRITE_ONLY);
     light_buffer.write(impl.queue, packed);
     const cl_uint cells = static_cast<cl_uint>(st.cell_count);
-    st.direct.bind(st.cells.get(), cells, light_buffer.get(), static_cast<cl_uint>(lights.size()), st.solid.get(),
-                   st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, partial.get());
+    st.direct.bind(st.cells.get(), cells, light_buffer.get(), static_cast<cl_uint>(lights.size()), st.occluders.get(),
+                   st.planes.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, partial.get());
     st.sum.bind(partial.get(), cells, static_cast<cl_uint>(chunks), sums.get());
     cl::Event direct_event, sum_event;
     impl.enqueue(st.direct.get(), cl::NDRange(round_up(st.cell_count, kRoundUp), chunks), cl::NullRange, &direct_event);

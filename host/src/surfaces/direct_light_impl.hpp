@@ -15,9 +15,43 @@
 
 namespace irvol::direct {
 
+/// What a cell is to the march (occluder_map): open, solid without a surface cell (inside closed geometry, or no
+/// open face neighbour: always blocks), or else the index of the surface cell it is (blocks where the ray crosses
+/// that cell's plane).
+constexpr std::int32_t kOpenCell = -1;
+constexpr std::int32_t kSolidCell = -2;
+
+/// A ray passes a surface cell only when both ends of its piece inside the cell lie more than this many cells
+/// in front of, or both behind, the cell's plane. Where the ray crosses a surface at a face shared by two of
+/// its cells, each cell evaluates that point against its own plane; float rounding (about ulp(grid size) per
+/// coordinate: under 3e-4 cells in grids up to 1024 a side) must not let both cells call it clear, or light
+/// would leak through. The margin fattens surfaces by a negligible 1e-3 cells.
+constexpr float kPlaneMargin = 1e-3f;
+
+/// The march's view of the grid: kOpenCell or kSolidCell per cell, and surface cell s's index at its cell
+/// (only where that cell is solid, as find_surface_cells makes them; other entries are left as the mask says).
+inline std::vector<std::int32_t> occluder_map(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                              const SurfaceCells& surfaces) {
+  std::vector<std::int32_t> map(solid.size());
+  for (std::size_t c = 0; c < solid.size(); ++c) map[c] = solid[c] != 0 ? kSolidCell : kOpenCell;
+  for (std::size_t s = 0; s < surfaces.size(); ++s) {
+    const std::int32_t cell = surfaces.cells[s];
+    if (cell >= 0 && static_cast<std::size_t>(cell) < grid.cell_count() &&
+        static_cast<std::size_t>(cell) < map.size() && solid[static_cast<std::size_t>(cell)] != 0) {
+      map[static_cast<std::size_t>(cell)] = static_cast<std::int32_t>(s);
+    }
+  }
+  return map;
+}
+
+/// Grid-space point of surface cell s's plane (its position; the normal is the same in grid space).
+inline glm::vec3 plane_point(const GridSpec& grid, const SurfaceCells& surfaces, std::size_t s) {
+  return grid.world_to_grid(surfaces.position[s]);
+}
+
 /// llvmpipe ends a work-item's loops after 65535 iterations in all (docs/devices.md); one light costs at most
-/// nx + ny + nz + 4 of them (its march, the march's set-up over three axes and the light loop), so a work-item takes at
-/// most this many lights.
+/// nx + ny + nz + 4 of them (its march, the march's set-up over three axes and the light loop; the plane test at a
+/// surface cell adds work to a step, no iterations), so a work-item takes at most this many lights.
 constexpr int kLoopBudget = 60000;
 
 /// Lights per chunk: the work of one work-item. The reference sums each chunk's lights in order from zero,
@@ -34,7 +68,7 @@ inline int lights_per_chunk(const glm::ivec3& dims) {
 /// edge or in a corner hold two or three surfaces, and one cell along their mean normal can still be solid.
 inline glm::vec3 ray_start(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
                            std::size_t s, const DirectLightOptions& options) {
-  const glm::vec3 g = grid.world_to_grid(surfaces.position[s]);
+  const glm::vec3 g = plane_point(grid, surfaces, s);
   const glm::vec3& n = surfaces.normal[s];
   glm::vec3 start(0.0f);
   for (int step = 0; step <= 4; ++step) {

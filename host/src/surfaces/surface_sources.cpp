@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <utility>
 
 #include <glm/common.hpp>
@@ -146,6 +147,38 @@ std::vector<std::int64_t> surface_cell_of_points(const GridSpec& grid, const Sur
   return found;
 }
 
+float default_reach_cells(const GridSpec& grid) {
+  return static_cast<float>(std::max({grid.dims.x, grid.dims.y, grid.dims.z})) / 5.0f;
+}
+
+std::vector<glm::vec3> reach_points(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                    const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
+                                    float reach_cells) {
+  if (normals.size() != points.size()) throw UsageError("reach_points: one normal per point needed");
+  if (solid.size() != grid.cell_count()) throw UsageError("reach_points: the solid mask does not fit the grid");
+  if (!(reach_cells >= 0.0f) || !std::isfinite(reach_cells)) throw UsageError("reach_points: bad reach");
+  std::vector<glm::vec3> out(points.size());
+  const int steps = static_cast<int>(std::ceil(4.0f * reach_cells));  // free / 2 >= reach past 2 reach + 1.5
+  for (std::size_t p = 0; p < points.size(); ++p) {
+    const glm::vec3 g = grid.world_to_grid(points[p]);
+    const glm::vec3& n = normals[p];
+    float free = std::numeric_limits<float>::infinity();
+    for (int step = 0; step <= steps; ++step) {
+      const float s = 1.5f + 0.5f * static_cast<float>(step);
+      const glm::vec3 q = glm::floor(g + n * s);
+      const bool inside = q.x >= 0.0f && q.y >= 0.0f && q.z >= 0.0f && q.x < static_cast<float>(grid.dims.x) &&
+                          q.y < static_cast<float>(grid.dims.y) && q.z < static_cast<float>(grid.dims.z);
+      if (!inside || solid[grid.index(static_cast<int>(q.x), static_cast<int>(q.y), static_cast<int>(q.z))]) {
+        free = s;
+        break;
+      }
+    }
+    const float offset = std::min(reach_cells, 0.5f * free);
+    out[p] = grid.grid_to_world_point(g + n * offset);
+  }
+  return out;
+}
+
 struct SurfaceSources::State {
   State(Device d, const Scene& scene, const GridSpec& g, const std::vector<std::uint8_t>& solid)
       : grid(g),
@@ -161,6 +194,9 @@ struct SurfaceSources::State {
   std::vector<Light> emitters;
   std::vector<glm::vec3> emitter_direct;
   bool emitters_valid = false;
+  // The surface cells' reach points for reach_of_points (0: none yet).
+  std::vector<glm::vec3> reach;
+  float reach_of_points = 0.0f;
   double direct_seconds = 0.0;
   std::size_t lights = 0;
 };
@@ -220,12 +256,17 @@ void SurfaceSources::set_lights(const std::vector<Light>& lights, bool keep_indi
   for (std::size_t c = 0; c < s.cells.size(); ++c) s.radiosity[c] = s.cells.albedo[c] * (s.direct[c] + s.indirect[c]);
 }
 
-void SurfaceSources::gather(const Simulation& simulation, float feedback_offset_cells) {
+void SurfaceSources::gather(const Simulation& simulation, float reach_cells) {
   State& s = *state_;
+  const float reach = reach_cells > 0.0f ? reach_cells : default_reach_cells(s.grid);
+  if (reach != s.reach_of_points) {
+    s.reach = reach_points(s.grid, simulation.solid(), s.cells.position, s.cells.normal, reach);
+    s.reach_of_points = reach;
+  }
   LookupOptions lookup;
   lookup.normal_aware = true;
-  lookup.normal_offset_cells = feedback_offset_cells;
-  s.indirect = simulation.lookup(s.cells.position, s.cells.normal, lookup);
+  lookup.normal_offset_cells = 0.0f;
+  s.indirect = simulation.lookup(s.reach, s.cells.normal, lookup);
   for (std::size_t c = 0; c < s.cells.size(); ++c) {
     s.radiosity[c] = s.cells.albedo[c] * (s.direct[c] + s.indirect[c]);
   }
@@ -278,7 +319,7 @@ BounceReport run_bounces(Simulation& simulation, SurfaceSources& sources, const 
       report.converged = report.converged && (tolerance <= 0.0f || report.last.converged);
       report.bounces = b;
       if (b == options.bounces) break;
-      sources.gather(simulation, options.feedback_offset_cells);
+      sources.gather(simulation, options.reach_cells);
       ++report.gathers;
       report.reflected_power.push_back(sources.reflected_power());
     }
@@ -292,7 +333,7 @@ BounceReport run_bounces(Simulation& simulation, SurfaceSources& sources, const 
     report.last.updates = report.updates += run;
     report.last.converged = tolerance > 0.0f && report.last.last_change < tolerance;
     const double before = sources.reflected_power();
-    sources.gather(simulation, options.feedback_offset_cells);
+    sources.gather(simulation, options.reach_cells);
     ++report.gathers;
     const double after = sources.reflected_power();
     report.reflected_power.push_back(after);

@@ -199,12 +199,39 @@ bool axis_step(Axis& a, float s, int n) {
   return a.c >= 0 && a.c < n;
 }
 
+/// The planes of the surface cells, as the march tests them: unit normal and grid-space point per surface cell.
+struct Planes {
+  const glm::vec3* normal;
+  const glm::vec3* point;
+};
+
+/// Whether the ray's piece from t_in to t_out crosses surface cell o's plane (or comes within kPlaneMargin of
+/// it): the signed distances of its two ends, dot(n, start + dir t - p), are not both beyond the margin on one side.
+/// NaN blocks.
+bool crosses_plane(const Planes& planes, std::int32_t o, const glm::vec3& start, const glm::vec3& dir, float t_in,
+                   float t_out) {
+  const glm::vec3& n = planes.normal[o];
+  const glm::vec3& p = planes.point[o];
+  const float ax = start.x + dir.x * t_in - p.x;
+  const float ay = start.y + dir.y * t_in - p.y;
+  const float az = start.z + dir.z * t_in - p.z;
+  const float bx = start.x + dir.x * t_out - p.x;
+  const float by = start.y + dir.y * t_out - p.y;
+  const float bz = start.z + dir.z * t_out - p.z;
+  const float a = n.x * ax + n.y * ay + n.z * az;
+  const float b = n.x * bx + n.y * by + n.z * bz;
+  const float m = direct::kPlaneMargin;
+  return !((a > m && b > m) || (a < -m && b < -m));
+}
+
 /// Amanatides-Woo march in grid space from `start` along `dir` (end - start for a segment, ending at t = 1;
 /// the direction towards a directional light, never ending: `t_end` infinite). Visible when it leaves the grid,
-/// reaches the end cell or passes the segment's end before meeting a solid cell; the start and end cells
-/// themselves never block. Mirrored operation for operation in kernels/direct.cl's visible().
-bool visible(const glm::ivec3& dims, const std::uint8_t* solid, const glm::vec3& start, const glm::vec3& dir,
-             std::int64_t end_index, float t_end) {
+/// reaches the end cell or passes the segment's end before meeting a blocking cell; the start and end cells
+/// never block. A solid cell without a surface blocks; a surface cell blocks where the ray's piece inside it,
+/// from the t it enters at to the nearest boundary ahead (or the segment's end), crosses its plane, or, with
+/// `sub_cell` false, always. Mirrored operation for operation in kernels/direct.cl's visible().
+bool visible(const glm::ivec3& dims, const std::int32_t* occluders, const Planes& planes, bool sub_cell,
+             const glm::vec3& start, const glm::vec3& dir, std::int64_t end_index, float t_end) {
   // Outside the grid (or not a number): nothing can block.
   if (!(start.x >= 0.0f && start.x < static_cast<float>(dims.x))) return true;
   if (!(start.y >= 0.0f && start.y < static_cast<float>(dims.y))) return true;
@@ -222,21 +249,34 @@ bool visible(const glm::ivec3& dims, const std::uint8_t* solid, const glm::vec3&
   for (int n = 0; n < max_steps; ++n) {
     // The nearest boundary; ties go to x, then y (a ray through an edge or corner steps one axis at a time).
     // The segment ends in this cell when that boundary lies beyond t_end (also: no boundary ahead at all).
+    // t_in: where the ray enters the next cell.
+    float t_in;
     if (x.t_max <= y.t_max && x.t_max <= z.t_max) {
       if (x.t_max > t_end) return true;
+      t_in = x.t_max;
       if (!axis_step(x, start.x, dims.x)) return true;
       index += x.step;
     } else if (y.t_max <= z.t_max) {
       if (y.t_max > t_end) return true;
+      t_in = y.t_max;
       if (!axis_step(y, start.y, dims.y)) return true;
       index += y.step * stride_y;
     } else {
       if (z.t_max > t_end) return true;
+      t_in = z.t_max;
       if (!axis_step(z, start.z, dims.z)) return true;
       index += z.step * stride_z;
     }
     if (index == end_index) return true;
-    if (solid[index] != 0) return false;
+    const std::int32_t o = occluders[index];
+    if (o == direct::kOpenCell) continue;
+    if (o < 0 || !sub_cell) return false;
+    // Where the ray leaves the cell: the nearest boundary ahead (finite: the axis just stepped has one), or the
+    // segment's end within it.
+    float t_out = x.t_max < y.t_max ? x.t_max : y.t_max;
+    t_out = z.t_max < t_out ? z.t_max : t_out;
+    t_out = t_end < t_out ? t_end : t_out;
+    if (crosses_plane(planes, o, start, dir, t_in, t_out)) return false;
   }
   return true;
 }
@@ -379,7 +419,10 @@ SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const 
 std::vector<Light> direct_lights(const Scene& scene, const GridSpec& grid) {
   std::vector<Light> lights = scene.lights;
   if (has_emissive_surfaces(scene)) {
-    const std::vector<Light> emitters = emitter_lights(scene, 2.0f * grid.cell_size);
+    // Pieces of two cells, or of 1/32 of the scene's diagonal in fine grids: the direct light's cost grows with
+    // pieces x surface cells, and pieces of that size are already far smaller than the distances they light.
+    const float diagonal = glm::length(scene.bounds().extent());
+    const std::vector<Light> emitters = emitter_lights(scene, std::max(2.0f * grid.cell_size, diagonal / 32.0f));
     lights.insert(lights.end(), emitters.begin(), emitters.end());
   }
   return lights;
@@ -401,6 +444,10 @@ std::vector<glm::vec3> reference_direct_light(const GridSpec& grid, const std::v
     ends[l] = direct::ray_end(grid, lights[l], options);
     end_cells[l] = lights[l].type == LightType::Directional ? -1 : cell_index_of(grid.dims, ends[l]);
   }
+  const std::vector<std::int32_t> occluders = direct::occluder_map(grid, solid, surfaces);
+  std::vector<glm::vec3> plane_points(count);
+  for (std::size_t s = 0; s < count; ++s) plane_points[s] = direct::plane_point(grid, surfaces, s);
+  const Planes planes{surfaces.normal.data(), plane_points.data()};
   const std::size_t chunk = static_cast<std::size_t>(direct::lights_per_chunk(grid.dims));
   parallel_ranges(count, [&](std::size_t first, std::size_t last) {
     for (std::size_t s = first; s < last; ++s) {
@@ -421,7 +468,10 @@ std::vector<glm::vec3> reference_direct_light(const GridSpec& grid, const std::v
           const bool directional = lights[l].type == LightType::Directional;
           const glm::vec3& e = ends[l];
           const glm::vec3 dir = directional ? e : glm::vec3(e.x - start.x, e.y - start.y, e.z - start.z);
-          if (!visible(grid.dims, solid.data(), start, dir, end_cells[l], directional ? infinity : 1.0f)) continue;
+          if (!visible(grid.dims, occluders.data(), planes, options.sub_cell_occluders, start, dir, end_cells[l],
+                       directional ? infinity : 1.0f)) {
+            continue;
+          }
           partial = glm::vec3(partial.x + in.irradiance.x * cosine, partial.y + in.irradiance.y * cosine,
                               partial.z + in.irradiance.z * cosine);
         }
