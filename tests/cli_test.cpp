@@ -63,8 +63,8 @@ TEST(Cli, SimulateBothBuiltinScenesWritesFilesNumpyLoads) {
   if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";
   for (const std::string scene : {"cornell", "corridor"}) {
     const fs::path dir = fresh_dir(scene);
-    const CommandResult r = run("simulate builtin:" + scene + " --resolution 24 --updates 40 --out " + dir.string() +
-                                " --png " + (dir / "slices.png").string());
+    const CommandResult r = run("simulate builtin:" + scene + " --sources lights --resolution 24 --updates 40 --out " +
+                                dir.string() + " --png " + (dir / "slices.png").string());
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_NE(r.output.find("cell updates/s"), std::string::npos) << r.output;
     const std::string check = "/usr/bin/python3 -c \"import json, numpy; d='" + dir.string() +
@@ -91,7 +91,8 @@ TEST(Cli, SimulateWithVisibilityWritesVisibilityAndNearest) {
   if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";
   const fs::path dir = fresh_dir("visibility");
   const CommandResult r =
-      run("simulate builtin:corridor --resolution 24 --updates 60 --visibility --visibility-threshold 0.7 --out " +
+      run("simulate builtin:corridor --sources lights --resolution 24 --updates 60 --visibility --visibility-threshold "
+          "0.7 --out " +
           dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const std::string check =
@@ -136,8 +137,8 @@ TEST(Cli, SimulateEqualsTheReferenceForEachKernel) {
   cases.push_back({cases.back().options + " --visibility --visibility-threshold 0.6", visibility});
   for (const Case& c : cases) {
     const fs::path dir = fresh_dir("ref");
-    const CommandResult r =
-        run("simulate builtin:corridor --resolution 20 --updates 30 " + c.options + " --out " + dir.string());
+    const CommandResult r = run("simulate builtin:corridor --resolution 20 --updates 30 --sources lights " + c.options +
+                                " --out " + dir.string());
     ASSERT_EQ(r.exit_code, 0) << r.output;
     std::string header;
     const auto got = read_npy_float(dir / "light.npy", header);
@@ -259,7 +260,8 @@ TEST(Cli, LightOptionTakesPointSpotAndDirectionalLights) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   const fs::path dir = fresh_dir("light-forms");
   const CommandResult r =
-      run("simulate builtin:cornell --resolution 12 --updates 1 --light point:278,300,279,5,5,5,range=400 "
+      run("simulate builtin:cornell --resolution 12 --updates 1 --sources lights "
+          "--light point:278,300,279,5,5,5,range=400 "
           "--light spot:278,500,279,0,-2,0,10,10,10,20,45 --light directional:0,-1,0,1,2,3 --light 150,400,450,1,1,1 "
           "--out " +
           dir.string());
@@ -338,6 +340,49 @@ TEST(Cli, OptionValuesAreCheckedWhenParsedNamingOptionValueAndExpectation) {
   EXPECT_EQ(help.exit_code, 0) << help.output;
   EXPECT_NE(help.output.find("{blur,contribution,final}"), std::string::npos) << help.output;
   EXPECT_NE(help.output.find("{float,half}"), std::string::npos) << help.output;
+}
+
+// The surfaces model writes the surface cells' albedo, direct light and normal, and records its sources.
+TEST(Cli, SurfacesModelWritesItsSurfaceCells) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  const fs::path dir = fresh_dir("surfaces");
+  const CommandResult r = run(
+      "simulate builtin:cornell --resolution 24 --sources surfaces --bounces 2 --updates 200 --out " + dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("sources surfaces"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("2 bounces"), std::string::npos) << r.output;
+  std::ifstream in(dir / "grid.json");
+  const nlohmann::json grid = nlohmann::json::parse(in);
+  EXPECT_EQ(grid.at("sources"), "surfaces");
+  EXPECT_EQ(grid.at("bounces"), 2);
+  EXPECT_EQ(grid.at("gathers"), 1);
+  const std::size_t surface_cells = grid.at("surfaceCells").get<std::size_t>();
+  ASSERT_GT(surface_cells, 0u);
+  EXPECT_GT(grid.at("reflectedPower").get<double>(), grid.at("firstBouncePower").get<double>());
+  std::string header;
+  const std::vector<float> albedo = read_npy_float(dir / "albedo.npy", header);
+  const std::vector<float> direct = read_npy_float(dir / "direct.npy", header);
+  const std::vector<float> normal = read_npy_float(dir / "normal.npy", header);
+  const std::vector<float> light = read_npy_float(dir / "light.npy", header);
+  ASSERT_EQ(albedo.size(), light.size());
+  ASSERT_EQ(direct.size(), light.size());
+  ASSERT_EQ(normal.size(), light.size());
+  std::size_t with_albedo = 0, lit = 0;
+  for (std::size_t c = 0; c < albedo.size(); c += 3) {
+    const bool surface = albedo[c] > 0.0f || albedo[c + 1] > 0.0f || albedo[c + 2] > 0.0f;
+    with_albedo += surface;
+    lit += direct[c] + direct[c + 1] + direct[c + 2] > 0.0f;
+    const float length2 = normal[c] * normal[c] + normal[c + 1] * normal[c + 1] + normal[c + 2] * normal[c + 2];
+    if (surface) {
+      EXPECT_NEAR(length2, 1.0f, 1e-4f) << "cell " << c / 3;
+    } else {
+      EXPECT_EQ(length2, 0.0f) << "cell " << c / 3;
+      EXPECT_EQ(direct[c] + direct[c + 1] + direct[c + 2], 0.0f) << "cell " << c / 3;
+    }
+  }
+  EXPECT_EQ(with_albedo, surface_cells);
+  EXPECT_GT(lit, surface_cells / 4);  // the light quad lights the floor, the walls and the blocks' tops
+  fs::remove_all(dir);
 }
 
 }  // namespace

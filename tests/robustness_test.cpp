@@ -631,8 +631,9 @@ TEST(LongRunCli, HalfStorageSaysOnceThatItClampsBrightLights) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   TempDir root("half");
   const std::string lights = " --light 0,250,0,1e6,1e6,1e6 --light 100,250,100,7e4,1,1 --light -100,250,0,10,10,10";
-  const CommandResult half = run("simulate --resolution 16 --updates 10000 --preservation 1 --storage half" + lights +
-                                 " --out " + root.path().string());
+  const CommandResult half =
+      run("simulate --sources lights --resolution 16 --updates 10000 --preservation 1 --storage half" + lights +
+          " --out " + root.path().string());
   ASSERT_EQ(half.exit_code, 0) << half.output;
   const std::string note =
       "2 light cells have a colour channel above 65504 (the brightest 1e+06), the largest "

@@ -153,8 +153,8 @@ TEST_P(SurfaceSourceModel, ClosedBoxOfUniformAlbedoConservesEnergy) {
   for (int c = 0; c < 3; ++c) {
     const double direct = mean_of(sources.direct(), cells.area, c);
     const double expected = direct / (1.0 - rho[c]);
-    EXPECT_NEAR(mean_of(total, cells.area, c) / expected, 1.0, 0.03) << "channel " << c << ", gathers "
-                                                                      << report.gathers;
+    EXPECT_NEAR(mean_of(total, cells.area, c) / expected, 1.0, 0.03)
+        << "channel " << c << ", gathers " << report.gathers;
   }
   // The first bounce reflects albedo x direct.
   double first = 0.0;

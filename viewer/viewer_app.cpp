@@ -554,9 +554,9 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
     stage = Clock::now();
     if (fb_width > 0 && fb_height > 0) {
       // The surfaces model's volume is read at the reach points, as its gather reads it.
-      settings.reach_cells = sources == SourceModel::Surfaces ? (bounce.reach_cells > 0.0f ? bounce.reach_cells
-                                                                                         : default_reach_cells(volume.grid))
-                                                              : 0.0f;
+      settings.reach_cells = sources == SourceModel::Surfaces
+                                 ? (bounce.reach_cells > 0.0f ? bounce.reach_cells : default_reach_cells(volume.grid))
+                                 : 0.0f;
       renderer.render(fly.camera(), settings, fb_width, fb_height);
       glFinish();
     }

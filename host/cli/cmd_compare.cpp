@@ -226,10 +226,9 @@ int run_compare(const CompareOptions& o) {
   std::cerr << "irvol: direct light at " << surfaces.cells().size() << " surface cells from " << prepared.lights.size()
             << " lights in " << std::fixed << std::setprecision(3) << surfaces.direct_seconds()
             << " s: against radiosity's direct, correlation " << direct_metrics.correlation << ", mean ratio "
-            << direct_mean_ratio << "; first-bounce power " << std::scientific << std::setprecision(4)
-            << first_bounce << " against " << radiosity_first_bounce << " (ratio " << std::fixed
-            << std::setprecision(4) << (radiosity_first_bounce > 0.0 ? first_bounce / radiosity_first_bounce : 0.0)
-            << ")\n";
+            << direct_mean_ratio << "; first-bounce power " << std::scientific << std::setprecision(4) << first_bounce
+            << " against " << radiosity_first_bounce << " (ratio " << std::fixed << std::setprecision(4)
+            << (radiosity_first_bounce > 0.0 ? first_bounce / radiosity_first_bounce : 0.0) << ")\n";
   if (patches_without_cell > 0) {
     std::cerr << "irvol: note: " << patches_without_cell
               << " patches have no surface cell in or next to their cell; left out of directAtSurfaces\n";
@@ -251,8 +250,8 @@ int run_compare(const CompareOptions& o) {
   std::ostringstream table;
   table << std::left << std::setw(14) << "variant" << std::setw(14) << "lookup" << std::right << std::setw(9) << "rRMSE"
         << std::setw(13) << "rRMSE unlit" << std::setw(8) << "leak" << std::setw(8) << "corr" << std::setw(11)
-        << "ind rRMSE" << std::setw(10) << "ind corr" << std::setw(11) << "ind chroma" << std::setw(10)
-        << "ind scale" << std::setw(12) << "ind rRMSE 1" << std::setw(9) << "updates"
+        << "ind rRMSE" << std::setw(10) << "ind corr" << std::setw(11) << "ind chroma" << std::setw(10) << "ind scale"
+        << std::setw(12) << "ind rRMSE 1" << std::setw(9) << "updates"
         << "\n";
   for (const Variant& variant : variants) {
     sim.set_params(variant.params);
@@ -271,8 +270,8 @@ int run_compare(const CompareOptions& o) {
     // The surfaces model's normal-aware lookup samples at the reach points (docs/method.md section 11), as its
     // gather and the renderer do; the lights model's at the usual half cell.
     const bool surfaces_model = variant.sources == SourceModel::Surfaces;
-    const float reach = o.simulation.bounce.reach_cells > 0.0f ? o.simulation.bounce.reach_cells
-                                                               : default_reach_cells(prepared.grid);
+    const float reach =
+        o.simulation.bounce.reach_cells > 0.0f ? o.simulation.bounce.reach_cells : default_reach_cells(prepared.grid);
     auto normal_aware_lookup = [&](const std::vector<glm::vec3>& at, const std::vector<glm::vec3>& at_normals) {
       LookupOptions lookup;
       lookup.normal_aware = true;
@@ -297,8 +296,7 @@ int run_compare(const CompareOptions& o) {
             << fixed(m.leak_ratio, 2) << std::setw(8) << fixed(m.correlation, 3) << std::setw(11)
             << fixed(as_indirect.relative_rmse, 3) << std::setw(10) << fixed(as_indirect.correlation, 3)
             << std::setw(11) << fixed(as_indirect.chroma_error, 3) << std::setw(10) << fixed(as_indirect.scale, 3)
-            << std::setw(12) << fixed(as_indirect.relative_rmse_unscaled, 3)
-            << std::setw(9) << run.updates << "\n";
+            << std::setw(12) << fixed(as_indirect.relative_rmse_unscaled, 3) << std::setw(9) << run.updates << "\n";
       if (normal_aware) picture_metrics = m;
     }
 
@@ -383,9 +381,12 @@ int run_compare(const CompareOptions& o) {
         {"ratio", radiosity_first_bounce > 0.0 ? first_bounce / radiosity_first_bounce : 0.0}}},
       {"metrics",
        "scale: area-weighted least-squares fit of the volume to radiosity irradiance; relativeRmse: sqrt(sum A "
-       "|sV-R|^2 / sum A |R|^2); relativeRmseUnscaled: the same with s = 1; unlit: patches without direct light; leakRatio: sum over unlit of A*sV / A*R (1 is right); "
-       "correlation: area-weighted Pearson of the channel mean; chromaError: area-weighted mean of (|dr| + |dg|) / 2 of "
-       "the chromaticities over patches above 10 % of the mean irradiance; againstIndirect: the same with radiosity's indirect "
+       "|sV-R|^2 / sum A |R|^2); relativeRmseUnscaled: the same with s = 1; unlit: patches without direct light; "
+       "leakRatio: sum over unlit of A*sV / A*R (1 is right); "
+       "correlation: area-weighted Pearson of the channel mean; chromaError: area-weighted mean of (|dr| + |dg|) / 2 "
+       "of "
+       "the chromaticities over patches above 10 % of the mean irradiance; againstIndirect: the same with radiosity's "
+       "indirect "
        "irradiance (total - direct) as the reference, the volume taken as the indirect term beside exact direct light"},
       {"variants", variant_reports}};
   write_file_atomic(dir / "report.json", report.dump(2) + "\n");
@@ -409,8 +410,7 @@ std::function<int()> add_compare_command(CLI::App& app) {
   add_converted<std::vector<VariantKind>>(
       *cmd, "--variants", options->variants,
       "all, given, or a comma list of blur, contribution, preservation, diagonal, final, visibility, surfaces",
-      parse_variants,
-      "TEXT")
+      parse_variants, "TEXT")
       ->default_str("all");
   cmd->add_option("--out", options->out, "directory for report.json, patches.csv and the pictures (required)");
   add_int(*cmd, "--width", options->width, "picture width", 16, 8192, "16 to 8192 pixels")->capture_default_str();

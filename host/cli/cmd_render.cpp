@@ -58,7 +58,7 @@ int run_render(const RenderCommandOptions& options) {
   if (options.simulation.sources == SourceModel::Surfaces) {
     // The surfaces model's volume is read at the reach points, as its gather and compare read it.
     settings.reach_cells = options.simulation.bounce.reach_cells > 0.0f ? options.simulation.bounce.reach_cells
-                                                                          : default_reach_cells(prepared.grid);
+                                                                        : default_reach_cells(prepared.grid);
   }
   renderer.render(camera, settings, options.render.width, options.render.height);
   const Image image = renderer.read_image();
@@ -77,11 +77,11 @@ int run_render(const RenderCommandOptions& options) {
   line << summary_line(prepared, options.simulation, report) << "; rendered " << image.width << "x" << image.height
        << " (" << viewer::to_string(settings.lighting) << (settings.shadows ? "" : ", no shadows")
        << (settings.reach_cells > 0.0f ? ", reach " + fixed_text(settings.reach_cells) + " cells"
-                                        : settings.normal_aware ? ", normal-aware" : "")
-       << ") in " << std::fixed << std::setprecision(1)
-       << render_seconds * 1e3 << " ms, light by " << viewer::to_string(upload.choice().path) << " ("
-       << upload.choice().reason << "), " << context.platform() << ", " << viewer::gl_description() << ": "
-       << options.out << (options.hdr.empty() ? "" : " and " + options.hdr);
+           : settings.normal_aware     ? ", normal-aware"
+                                       : "")
+       << ") in " << std::fixed << std::setprecision(1) << render_seconds * 1e3 << " ms, light by "
+       << viewer::to_string(upload.choice().path) << " (" << upload.choice().reason << "), " << context.platform()
+       << ", " << viewer::gl_description() << ": " << options.out << (options.hdr.empty() ? "" : " and " + options.hdr);
   std::cout << line.str() << std::endl;
   if (!upload_timings.empty()) std::cout << "irvol: " << upload_timings << std::endl;
   return 0;

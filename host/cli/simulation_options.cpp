@@ -263,8 +263,9 @@ PreparedSimulation prepare_simulation(const SimulationOptions& o) {
   prepared.simulation = std::make_unique<Simulation>(device, prepared.grid, prepared.solid, params);
   prepared.lights = direct_lights(scene, prepared.grid);
   if (prepared.lights.empty()) {
-    throw SceneError(scene.name + ": the scene has no light: no punctual light and no emissive surface (--light "
-                                  "adds one)");
+    throw SceneError(scene.name +
+                     ": the scene has no light: no punctual light and no emissive surface (--light "
+                     "adds one)");
   }
   if (o.sources == SourceModel::Surfaces) {
     if (params.visibility) {
@@ -295,7 +296,8 @@ PreparedSimulation prepare_simulation(const SimulationOptions& o) {
     std::cerr << "irvol: light " << p.light << ": " << p.note << "\n";
   }
   if (notes > 0) {
-    std::cerr << "irvol: note: " << notes << " of the emissive surfaces' " << prepared.lights.size() - scene.lights.size()
+    std::cerr << "irvol: note: " << notes << " of the emissive surfaces' "
+              << prepared.lights.size() - scene.lights.size()
               << " pieces lie in solid cells and are held in a neighbouring open cell (or nowhere)\n";
   }
   if (params.storage == Storage::Half) note_half_clamping(prepared);

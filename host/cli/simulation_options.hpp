@@ -28,12 +28,12 @@ struct SimulationOptions {
   std::optional<glm::ivec3> grid;  ///< --grid NX,NY,NZ: the exact size, 3 to 16384 each
   bool fill_interior = false;
   Voxelizer voxelizer = Voxelizer::Device;
-  SimulationParams params;         ///< --kernel, --neighbours, --preservation, --storage, --visibility[-threshold]
-  int updates = 600;               ///< 0 or more; the maximum, with --converge
-  float converge = -1.0f;          ///< a positive tolerance, or -1: run exactly `updates`
+  SimulationParams params;    ///< --kernel, --neighbours, --preservation, --storage, --visibility[-threshold]
+  int updates = 600;          ///< 0 or more; the maximum, with --converge
+  float converge = -1.0f;     ///< a positive tolerance, or -1: run exactly `updates`
   std::vector<Light> lights;  ///< --light [TYPE:]VALUES (named "light 0", "light 1", ...): replace the scene's
   SourceModel sources = SourceModel::Surfaces;  ///< --sources lights|surfaces (surfaces: closer to radiosity)
-  BounceOptions bounce;                       ///< --bounces N (0: until the reflected power settles)
+  BounceOptions bounce;                         ///< --bounces N (0: until the reflected power settles)
   DeviceFlags device;
 
   /// Registers the options (and the SCENE positional) on a subcommand.

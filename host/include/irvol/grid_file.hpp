@@ -26,8 +26,8 @@ struct GridRun {
   /// emitter pieces: direct_lights()); empty: the scene's lights.
   std::vector<Light> lights;
   SourceModel sources = SourceModel::Lights;
-  int bounces = 0;  ///< with surfaces: --bounces (0: all, by continuous feedback)
-  int gathers = 0;  ///< with surfaces: the feedbacks from the volume to the surface cells run
+  int bounces = 0;           ///< with surfaces: --bounces (0: all, by continuous feedback)
+  int gathers = 0;           ///< with surfaces: the feedbacks from the volume to the surface cells run
   float reach_cells = 0.0f;  ///< with surfaces: the lookup's reach (BounceOptions::reach_cells, resolved)
   /// With surfaces: its cells, written as albedo.npy, direct.npy and normal.npy.
   const SurfaceSources* surfaces = nullptr;

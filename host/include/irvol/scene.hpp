@@ -81,7 +81,7 @@ struct Scene {
   std::vector<std::uint32_t> indices;            ///< three per triangle, into positions
   std::vector<std::uint32_t> triangle_material;  ///< one per triangle, into materials
   std::vector<Material> materials;               ///< never empty once loaded (a default white one)
-  std::vector<Light> lights;  ///< punctual lights (never of type Emitter: emissive materials emit instead)
+  std::vector<Light> lights;          ///< punctual lights (never of type Emitter: emissive materials emit instead)
   std::vector<std::string> warnings;  ///< things skipped while loading (non-triangle primitives, ...)
 
   std::size_t triangle_count() const { return indices.size() / 3; }

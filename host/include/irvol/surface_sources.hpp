@@ -29,8 +29,8 @@ std::string to_string(SourceModel model);
 /// surface cells it is in front of; every other open cell of the grid's outermost layer is held at 0 (the black
 /// outside, where light leaving an open scene is lost), with no entries.
 struct HeldCells {
-  std::vector<std::int32_t> cells;  ///< ascending linear indices of the held open cells
-  std::vector<std::uint32_t> first;  ///< per held cell, its first entry in `surface`/`weight`; size cells + 1
+  std::vector<std::int32_t> cells;     ///< ascending linear indices of the held open cells
+  std::vector<std::uint32_t> first;    ///< per held cell, its first entry in `surface`/`weight`; size cells + 1
   std::vector<std::uint32_t> surface;  ///< index into SurfaceCells
   std::vector<float> weight;  ///< the surface cell's area over the held cell's total; they sum to 1 per held cell
                               ///< (to 0 for the outermost layer's cells held at 0)
@@ -127,7 +127,7 @@ struct BounceReport {
 /// bounce ends with the volume settled on what it holds. Continuous feedback: at most max_updates updates in all,
 /// ending when an update changes no cell by `tolerance` (> 0; without one, after max_updates) and the last gather
 /// changed the reflected power by less than options.power_tolerance.
-BounceReport run_bounces(Simulation& simulation, SurfaceSources& sources, const BounceOptions& options,
-                         float tolerance, int max_updates);
+BounceReport run_bounces(Simulation& simulation, SurfaceSources& sources, const BounceOptions& options, float tolerance,
+                         int max_updates);
 
 }  // namespace irvol

@@ -299,8 +299,8 @@ double SurfaceSources::reflected_power() const { return power_of(state_->radiosi
 double SurfaceSources::direct_seconds() const { return state_->direct_seconds; }
 std::size_t SurfaceSources::light_count() const { return state_->lights; }
 
-BounceReport run_bounces(Simulation& simulation, SurfaceSources& sources, const BounceOptions& options,
-                         float tolerance, int max_updates) {
+BounceReport run_bounces(Simulation& simulation, SurfaceSources& sources, const BounceOptions& options, float tolerance,
+                         int max_updates) {
   if (options.bounces < 0) throw UsageError("bounces must be 0 (all) or more");
   if (options.gather_interval < 1) throw UsageError("the gather interval must be at least one update");
   BounceReport report;
