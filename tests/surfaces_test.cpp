@@ -148,16 +148,24 @@ TEST(SurfaceCells, AxisAlignedQuadHasItsAreaAlbedoEmissionAndNormal) {
   expect_near_vec3(s.position[c], grid.grid_to_world_point({5.5f, 5.5f, 8.3f}), 1e-4, "position");
 }
 
-TEST(SurfaceCells, QuadInACellFaceCountsHalfInEachCell) {
-  Scene scene = empty_scene();
-  add_horizontal(scene, 2.5f, 6.5f, 2.5f, 5.5f, 4.0f, true, add_material(scene, glm::vec3(0.5f)));
-  const GridSpec grid = make_grid({10, 10, 10}, 1.0f);
-  const SurfaceCells s = find_surface_cells(scene, grid, voxelize_reference(scene, grid));
-  EXPECT_NEAR(total_area(s), 12.0, 1e-5);
-  // Both layers 3 and 4 hold it, each half.
-  std::size_t below = 0;
-  for (std::int32_t cell : s.cells) below += static_cast<std::size_t>(cell) / 100 == 3 ? 1 : 0;
-  EXPECT_EQ(below * 2, s.size());
+// A quad in the face between two cell layers belongs to the layer on its front side (the one behind may lie inside
+// a wall, with no open face); double-sided, half to each.
+TEST(SurfaceCells, QuadInACellFaceBelongsToTheCellsInFrontOfIt) {
+  for (const bool double_sided : {false, true}) {
+    SCOPED_TRACE(double_sided ? "double-sided" : "one-sided");
+    Scene scene = empty_scene();
+    const std::uint32_t m = add_material(scene, glm::vec3(0.5f));
+    scene.materials[m].double_sided = double_sided;
+    add_horizontal(scene, 2.5f, 6.5f, 2.5f, 5.5f, 4.0f, true, m);  // facing +z, in the face of layers 3 and 4
+    const GridSpec grid = make_grid({10, 10, 10}, 1.0f);
+    const SurfaceCells s = find_surface_cells(scene, grid, voxelize_reference(scene, grid));
+    EXPECT_NEAR(total_area(s), 12.0, 1e-5);
+    double below = 0.0, above = 0.0;
+    for (std::size_t c = 0; c < s.size(); ++c)
+      (static_cast<std::size_t>(s.cells[c]) / 100 == 3 ? below : above) += s.area[c];
+    EXPECT_NEAR(above, double_sided ? 6.0 : 12.0, 1e-5);
+    EXPECT_NEAR(below, double_sided ? 6.0 : 0.0, 1e-5);
+  }
 }
 
 TEST(SurfaceCells, ClosedBoxHasItsSurfaceAreaAndOutwardNormals) {

@@ -61,7 +61,12 @@ std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& 
       j["firstBouncePower"] = run.surfaces->first_bounce_power();
       j["reflectedPower"] = run.surfaces->reflected_power();
     }
-    if (run.surfaces) j["surfaceCells"] = run.surfaces->cells().size();
+    if (run.surfaces) {
+      j["surfaceCells"] = run.surfaces->cells().size();
+      double area = 0.0;
+      for (float a : run.surfaces->cells().area) area += a;
+      j["surfaceArea"] = area;
+    }
   }
   j["updates"] = run.convergence.updates;
   if (run.tolerance > 0.0f) {

@@ -95,10 +95,12 @@ struct Piece {
 };
 
 /// Clips triangle (a, b, c) to the closed box of cell (i, j, k). A piece lying in a face of the box, which the
-/// cell shares with the neighbour behind that face (both are solid, the voxelizer's boxes being closed), counts
-/// half in each, so that the pieces of a surface still add up to its area.
+/// cell shares with the neighbour beyond that face (both are solid, the voxelizer's boxes being closed), belongs
+/// to the one of the two on its front side (the side its normal points to), where the open space it faces is: the
+/// cell behind it may lie inside a wall, with no open face, and not be a surface cell. A double-sided piece counts
+/// half in each. Either way the pieces of a surface add up to its area.
 Piece clip_to_cell(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, int i, int j, int k,
-                   const glm::dvec3& unit_normal) {
+                   const glm::dvec3& unit_normal, bool double_sided) {
   Polygon poly;
   poly.v[0] = glm::dvec3(a);
   poly.v[1] = glm::dvec3(b);
@@ -109,8 +111,11 @@ Piece clip_to_cell(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, i
   for (int axis = 0; axis < 3 && poly.count > 0; ++axis) {
     const double lo = cell[axis];
     const double hi = lo + 1.0;
-    if ((a[axis] == lo && b[axis] == lo && c[axis] == lo) || (a[axis] == hi && b[axis] == hi && c[axis] == hi)) {
-      weight = 0.5;
+    // In the low face the cell lies on the +axis side of the piece, in the high face on the -axis side.
+    if (a[axis] == lo && b[axis] == lo && c[axis] == lo) {
+      weight = double_sided ? 0.5 : (unit_normal[axis] > 0.0 ? 1.0 : 0.0);
+    } else if (a[axis] == hi && b[axis] == hi && c[axis] == hi) {
+      weight = double_sided ? 0.5 : (unit_normal[axis] < 0.0 ? 1.0 : 0.0);
     }
     poly = clip(poly, axis, lo, 1.0);
     if (poly.count > 0) poly = clip(poly, axis, hi, -1.0);
@@ -349,10 +354,10 @@ SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const 
       const glm::dvec3 cross = glm::cross(glm::dvec3(b) - glm::dvec3(a), glm::dvec3(c) - glm::dvec3(a));
       const double length = glm::length(cross);
       if (!(length > 0.0)) continue;  // degenerate: no area
-      Piece piece = clip_to_cell(a, b, c, i, j, k, cross / length);
-      if (!(piece.area > 0.0)) continue;
       const std::uint32_t m = t < scene.triangle_material.size() ? scene.triangle_material[t] : 0xffffffffu;
       const bool double_sided = m < scene.materials.size() && scene.materials[m].double_sided;
+      Piece piece = clip_to_cell(a, b, c, i, j, k, cross / length, double_sided);
+      if (!(piece.area > 0.0)) continue;
       if (double_sided && glm::dot(piece.normal, open_direction(open_faces_of(grid, solid, i, j, k))) < 0.0) {
         piece.normal = -piece.normal;
       }
