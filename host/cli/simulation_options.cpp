@@ -335,7 +335,9 @@ std::string summary_line(const PreparedSimulation& prepared, const SimulationOpt
           << " neighbours, f=" << params.preservation << ", " << to_string(params.storage);
   if (params.visibility) summary << ", visibility T=" << params.visibility_threshold;
   if (o.sources == SourceModel::Surfaces && prepared.surfaces) {
-    summary << ", sources surfaces: " << prepared.surfaces->cells().size() << " surface cells, ";
+    summary << ", sources surfaces: " << prepared.surfaces->cells().size() << " surface cells, direct light of "
+            << prepared.surfaces->light_count() << " lights in " << std::fixed << std::setprecision(3)
+            << prepared.surfaces->direct_seconds() << std::defaultfloat << " s, ";
     if (o.bounce.bounces > 0) {
       summary << report.bounces.bounces << (report.bounces.bounces == 1 ? " bounce" : " bounces");
     } else {

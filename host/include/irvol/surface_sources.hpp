@@ -103,7 +103,7 @@ class SurfaceSources {
   double first_bounce_power() const;
   /// The same of the current radiosity: sum of radiosity x area.
   double reflected_power() const;
-  /// Seconds the last set_lights() spent computing the direct light (device kernels where profiled, else wall).
+  /// Seconds the last set_lights() spent computing the direct light (wall clock, transfers included).
   double direct_seconds() const;
   std::size_t light_count() const;
 

@@ -235,22 +235,19 @@ void SurfaceSources::set_lights(const std::vector<Light>& lights, bool keep_indi
   const auto started = std::chrono::steady_clock::now();
   std::vector<Light> punctual, emitters;
   for (const Light& l : lights) (l.type == LightType::Emitter ? emitters : punctual).push_back(l);
-  double kernel = 0.0;
   if (!s.emitters_valid || !same_lights(emitters, s.emitters)) {
     s.emitters = emitters;
     s.emitter_direct =
         emitters.empty() ? std::vector<glm::vec3>(s.cells.size(), glm::vec3(0.0f)) : s.direct_light.compute(emitters);
-    kernel += s.direct_light.last_kernel_seconds();
     s.emitters_valid = true;
   }
   s.direct = s.emitter_direct;
   if (!punctual.empty()) {
     const std::vector<glm::vec3> from_punctual = s.direct_light.compute(punctual);
-    kernel += s.direct_light.last_kernel_seconds();
     for (std::size_t c = 0; c < s.cells.size(); ++c) s.direct[c] += from_punctual[c];
   }
-  s.direct_seconds =
-      kernel > 0.0 ? kernel : std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  // Wall clock, uploads and downloads included: some devices (rusticl) report no kernel times.
+  s.direct_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   s.lights = lights.size();
   if (!keep_indirect) s.indirect.assign(s.cells.size(), glm::vec3(0.0f));
   for (std::size_t c = 0; c < s.cells.size(); ++c) s.radiosity[c] = s.cells.albedo[c] * (s.direct[c] + s.indirect[c]);

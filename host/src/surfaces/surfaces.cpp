@@ -20,6 +20,7 @@
 #include "irvol/error.hpp"
 #include "irvol/voxelize.hpp"
 #include "surfaces/direct_light_impl.hpp"
+#include "voxelize/candidate_range.hpp"
 
 namespace irvol {
 namespace {
@@ -48,19 +49,8 @@ glm::dvec3 open_direction(std::uint8_t bits) {
   return sum;
 }
 
-/// The same candidate cells as the voxelizer: a closed cell [c, c+1] touches coordinates in [lo, hi] from
-/// ceil(lo) - 1 to floor(hi), clamped to the grid.
-bool candidate_range(float lo, float hi, int n, int& first, int& last) {
-  float first_f = std::ceil(lo) - 1.0f;
-  float last_f = std::floor(hi);
-  first_f = first_f > 0.0f ? first_f : 0.0f;
-  const float top = static_cast<float>(n - 1);
-  last_f = last_f < top ? last_f : top;
-  if (first_f > last_f) return false;
-  first = static_cast<int>(first_f);
-  last = static_cast<int>(last_f);
-  return true;
-}
+/// The same candidate cells as the voxelizer.
+using voxelize::candidate_range;
 
 /// A convex polygon of at most 3 + 6 vertices (each clip plane adds at most one).
 struct Polygon {
