@@ -476,7 +476,7 @@ class SceneBuilder {
   }
 
   /// Node i's local transform from its matrix or its translation, rotation (xyzw) and scale.
-  glm::dmat4 local_transform(std::size_t index) const {
+  [[gnu::noinline]] glm::dmat4 local_transform(std::size_t index) const {
     const tinygltf::Node& node = model_.nodes[index];
     const std::string where = index_path("nodes", index);
     auto check_values = [&](const std::vector<double>& values, const char* property, std::size_t expected) {
@@ -529,7 +529,9 @@ class SceneBuilder {
     return transform;
   }
 
-  /// Adds node i's geometry and light with its world transform, then its children's.
+  /// Adds node i's geometry and light with its world transform, then its children's. It recurses once per level
+  /// (at most kMaxNodeDepth), so what it calls is kept out of line (noinline): its frame must stay small enough
+  /// for 1024 levels under AddressSanitizer.
   void visit_node(std::size_t index, const glm::dmat4& parent, int depth) {
     const std::string where = index_path("nodes", index);
     if (node_state_[index] == NodeState::on_path) fail(where, "node cycle: the node is its own ancestor");
@@ -566,7 +568,7 @@ class SceneBuilder {
     node_state_[index] = NodeState::done;
   }
 
-  void add_mesh(std::size_t mesh_index, const glm::dmat4& world) {
+  [[gnu::noinline]] void add_mesh(std::size_t mesh_index, const glm::dmat4& world) {
     const tinygltf::Mesh& mesh = model_.meshes[mesh_index];
     for (std::size_t p = 0; p < mesh.primitives.size(); ++p) {
       const std::string where = index_path(index_path("meshes", mesh_index) + ".primitives", p);
@@ -864,7 +866,7 @@ class SceneBuilder {
   }
 
   /// Adds the KHR_lights_punctual light node i refers to: at the node's origin, shining along the node's -Z axis.
-  void add_light(std::size_t node_index, const tinygltf::Value& reference, const glm::dmat4& world) {
+  [[gnu::noinline]] void add_light(std::size_t node_index, const tinygltf::Value& reference, const glm::dmat4& world) {
     const std::string where = index_path("nodes", node_index) + ".extensions.KHR_lights_punctual";
     if (!reference.IsObject() || !reference.Has("light") || !reference.Get("light").IsInt()) {
       fail(where, "needs an integer \"light\"");
