@@ -188,6 +188,41 @@ TEST(SurfaceCells, ClosedBoxHasItsSurfaceAreaAndOutwardNormals) {
   }
 }
 
+// A box standing on a slab, as the corridor's walls stand on its floor: the slab's top under the box and the box's
+// bottom lie in one plane facing each other, buried; along the concave edges between the box's sides and the
+// slab's top the strips of both surfaces nearest the edge lie in cells with no open face neighbour, and go to the
+// surface cells beside them. The surface cells hold exactly the exposed area, filled or not.
+TEST(SurfaceCells, BoxStandingOnASlabHasItsExposedArea) {
+  for (const bool fill : {false, true}) {
+    SCOPED_TRACE(fill ? "interiors filled" : "interiors open");
+    Scene scene = empty_scene();
+    const std::uint32_t m = add_material(scene, glm::vec3(0.7f));
+    const glm::vec3 slab_lo(0.6f, 0.7f, 1.2f), slab_hi(11.3f, 11.4f, 2.3f);
+    const glm::vec3 box_lo(3.3f, 4.2f, 2.3f), box_hi(7.6f, 8.9f, 6.7f);
+    add_box(scene, slab_lo, slab_hi, m);
+    add_box(scene, box_lo, box_hi, m);
+    const GridSpec grid = make_grid({12, 12, 8}, 1.0f);
+    std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+    if (fill) fill_interior(solid, grid.dims);
+    const SurfaceCells s = find_surface_cells(scene, grid, solid);
+    const auto box_area = [](const glm::vec3& lo, const glm::vec3& hi) {
+      const glm::dvec3 d = glm::dvec3(hi) - glm::dvec3(lo);
+      return 2.0 * (d.x * d.y + d.y * d.z + d.z * d.x);
+    };
+    const double footprint = (static_cast<double>(box_hi.x) - box_lo.x) * (static_cast<double>(box_hi.y) - box_lo.y);
+    const double exposed = box_area(slab_lo, slab_hi) + box_area(box_lo, box_hi) - 2.0 * footprint;
+    EXPECT_NEAR(total_area(s), exposed, 1e-4 * exposed);
+    // The box's -x side reaches down to the slab: its cells in the layer above the slab's top hold the strip
+    // down to z = 2.3 from the layer below, so their centroids lie below their cells' centres.
+    const auto it = std::find(s.cells.begin(), s.cells.end(), static_cast<std::int32_t>(grid.index(3, 6, 3)));
+    ASSERT_NE(it, s.cells.end());
+    const std::size_t c = static_cast<std::size_t>(it - s.cells.begin());
+    expect_near_vec3(s.normal[c], glm::vec3(-1.0f, 0.0f, 0.0f), 1e-6, "normal");
+    EXPECT_NEAR(s.area[c], 1.7, 1e-5);  // z 2.3 .. 4
+    EXPECT_NEAR(s.position[c].z, 3.15, 1e-4);
+  }
+}
+
 TEST(SurfaceCells, DoubleSidedPiecesTurnTowardsOpenFaces) {
   // A box wound inwards, filled: its cells are open only outwards. Single-sided, the normals point inwards as
   // wound; double-sided, they turn outwards.

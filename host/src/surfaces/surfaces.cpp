@@ -77,6 +77,31 @@ Polygon clip(const Polygon& in, int axis, double plane, double sign) {
   return out;
 }
 
+/// Keeps the part of `in` where dot(normal, p) - offset >= 0 (a general plane; `clip` is the axis-aligned one).
+Polygon clip_half_space(const Polygon& in, const glm::dvec3& normal, double offset) {
+  Polygon out;
+  for (int e = 0; e < in.count; ++e) {
+    const glm::dvec3& p = in.v[e];
+    const glm::dvec3& q = in.v[(e + 1) % in.count];
+    const double dp = glm::dot(normal, p) - offset;
+    const double dq = glm::dot(normal, q) - offset;
+    if (dp >= 0.0) out.v[out.count++] = p;
+    if ((dp >= 0.0) != (dq >= 0.0)) out.v[out.count++] = p + (q - p) * (dp / (dp - dq));
+  }
+  return out;
+}
+
+/// Area (signed along `unit_normal`) and area moment of a convex polygon, by a fan from its first vertex.
+void polygon_area(const Polygon& poly, const glm::dvec3& unit_normal, double& area, glm::dvec3& moment) {
+  area = 0.0;
+  moment = glm::dvec3(0.0);
+  for (int v = 1; v + 1 < poly.count; ++v) {
+    const double fan = 0.5 * glm::dot(glm::cross(poly.v[v] - poly.v[0], poly.v[v + 1] - poly.v[0]), unit_normal);
+    area += fan;
+    moment += fan * (poly.v[0] + poly.v[v] + poly.v[v + 1]) / 3.0;
+  }
+}
+
 /// One triangle's piece inside one cell's box (grid space).
 struct Piece {
   double area = 0.0;         ///< grid-space area
@@ -84,17 +109,46 @@ struct Piece {
   glm::dvec3 normal{0.0};    ///< unit, already turned towards the open faces where double-sided
 };
 
-/// Clips triangle (a, b, c) to the closed box of cell (i, j, k). A piece lying in a face of the box, which the
-/// cell shares with the neighbour beyond that face (both are solid, the voxelizer's boxes being closed), belongs
-/// to the one of the two on its front side (the side its normal points to), where the open space it faces is: the
-/// cell behind it may lie inside a wall, with no open face, and not be a surface cell. A double-sided piece counts
-/// half in each. Either way the pieces of a surface add up to its area.
-Piece clip_to_cell(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, int i, int j, int k,
-                   const glm::dvec3& unit_normal, bool double_sided) {
+/// A triangle in grid space with its unit normal and whether it is one-sided.
+struct GridTriangle {
+  glm::dvec3 a, b, c;
+  glm::dvec3 normal;  ///< unit; zero for a degenerate triangle
+  bool one_sided = true;
+};
+
+/// Whether one-sided triangles `s` and `t` lie in one plane facing opposite ways: two closed meshes touching (a
+/// wall standing on a floor slab), where both faces are buried. Tolerances in grid units.
+bool opposite_coplanar(const GridTriangle& s, const GridTriangle& t) {
+  if (!s.one_sided || !t.one_sided) return false;
+  if (!(glm::dot(s.normal, t.normal) < -1.0 + 1e-9)) return false;
+  return std::fabs(glm::dot(s.normal, t.a - s.a)) < 1e-5 && std::fabs(glm::dot(s.normal, t.b - s.a)) < 1e-5 &&
+         std::fabs(glm::dot(s.normal, t.c - s.a)) < 1e-5;
+}
+
+/// The part of the cell's piece of `t` that `o`, opposite and coplanar, covers: `poly` clipped to inside `o`.
+Polygon covered_part(const Polygon& poly, const GridTriangle& o) {
+  Polygon out = poly;
+  const glm::dvec3 corners[3] = {o.a, o.b, o.c};
+  for (int e = 0; e < 3 && out.count > 0; ++e) {
+    const glm::dvec3& p = corners[e];
+    const glm::dvec3& q = corners[(e + 1) % 3];
+    // Inside o: to the left of each edge seen along o's normal (o is counter-clockwise about it).
+    const glm::dvec3 inward = glm::cross(o.normal, q - p);
+    out = clip_half_space(out, inward, glm::dot(inward, p));
+  }
+  return out;
+}
+
+/// Clips triangle t to the closed box of cell (i, j, k) and takes away the parts that opposite coplanar
+/// triangles among `others` (the other triangles overlapping the cell) cover. A piece lying in a face of the box,
+/// which the cell shares with the neighbour beyond that face (both are solid, the voxelizer's boxes being closed),
+/// belongs to the one of the two on its front side (the side its normal points to), where the open space it faces
+/// is. A double-sided piece counts half in each. Either way the pieces of a surface add up to its area.
+Piece clip_to_cell(const GridTriangle& t, int i, int j, int k, const std::vector<const GridTriangle*>& others) {
   Polygon poly;
-  poly.v[0] = glm::dvec3(a);
-  poly.v[1] = glm::dvec3(b);
-  poly.v[2] = glm::dvec3(c);
+  poly.v[0] = t.a;
+  poly.v[1] = t.b;
+  poly.v[2] = t.c;
   poly.count = 3;
   const int cell[3] = {i, j, k};
   double weight = 1.0;
@@ -102,29 +156,37 @@ Piece clip_to_cell(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, i
     const double lo = cell[axis];
     const double hi = lo + 1.0;
     // In the low face the cell lies on the +axis side of the piece, in the high face on the -axis side.
-    if (a[axis] == lo && b[axis] == lo && c[axis] == lo) {
-      weight = double_sided ? 0.5 : (unit_normal[axis] > 0.0 ? 1.0 : 0.0);
-    } else if (a[axis] == hi && b[axis] == hi && c[axis] == hi) {
-      weight = double_sided ? 0.5 : (unit_normal[axis] < 0.0 ? 1.0 : 0.0);
+    if (t.a[axis] == lo && t.b[axis] == lo && t.c[axis] == lo) {
+      weight = t.one_sided ? (t.normal[axis] > 0.0 ? 1.0 : 0.0) : 0.5;
+    } else if (t.a[axis] == hi && t.b[axis] == hi && t.c[axis] == hi) {
+      weight = t.one_sided ? (t.normal[axis] < 0.0 ? 1.0 : 0.0) : 0.5;
     }
     poly = clip(poly, axis, lo, 1.0);
     if (poly.count > 0) poly = clip(poly, axis, hi, -1.0);
   }
   Piece piece;
   if (poly.count < 3) return piece;
-  // Fan from the first vertex; areas signed along the triangle's normal (all of one sign for a convex piece of
-  // the triangle, up to rounding).
   double area = 0.0;
   glm::dvec3 moment(0.0);
-  for (int v = 1; v + 1 < poly.count; ++v) {
-    const double fan = 0.5 * glm::dot(glm::cross(poly.v[v] - poly.v[0], poly.v[v + 1] - poly.v[0]), unit_normal);
-    area += fan;
-    moment += fan * (poly.v[0] + poly.v[v] + poly.v[v + 1]) / 3.0;
-  }
+  polygon_area(poly, t.normal, area, moment);
   if (!(area > 0.0)) return piece;
+  // Opposite coplanar triangles of one closed mesh do not overlap one another, so their covered parts add up.
+  for (const GridTriangle* o : others) {
+    if (o == &t || !opposite_coplanar(t, *o)) continue;
+    const Polygon covered = covered_part(poly, *o);
+    if (covered.count < 3) continue;
+    double covered_area = 0.0;
+    glm::dvec3 covered_moment(0.0);
+    polygon_area(covered, t.normal, covered_area, covered_moment);
+    if (!(covered_area > 0.0)) continue;
+    area -= covered_area;
+    moment -= covered_moment;
+  }
+  // Below a millionth of a cell the remainder is rounding.
+  if (!(area > 1e-6)) return piece;
   piece.area = weight * area;
   piece.centroid = moment / area;
-  piece.normal = unit_normal;
+  piece.normal = t.normal;
   return piece;
 }
 
@@ -132,6 +194,13 @@ struct Candidate {
   std::int32_t cell;
   std::uint32_t triangle;
   bool operator<(const Candidate& o) const { return cell != o.cell ? cell < o.cell : triangle < o.triangle; }
+};
+
+/// A piece (index into the candidates) and the surface cell it goes to.
+struct Assigned {
+  std::int32_t cell;
+  std::uint32_t piece;
+  bool operator<(const Assigned& o) const { return cell != o.cell ? cell < o.cell : piece < o.piece; }
 };
 
 /// Runs body(first, last) over [0, count) split into contiguous ranges, one thread each.
@@ -287,6 +356,50 @@ std::int64_t cell_index_of(const glm::ivec3& dims, const glm::vec3& p) {
               static_cast<std::int64_t>(dims.y) * static_cast<std::int64_t>(std::floor(p.z)));
 }
 
+/// The cell coordinates of linear index `index`.
+glm::ivec3 cell_coordinates(const GridSpec& grid, std::size_t index) {
+  const auto nx = static_cast<std::size_t>(grid.dims.x);
+  const auto ny = static_cast<std::size_t>(grid.dims.y);
+  return {static_cast<int>(index % nx), static_cast<int>(index / nx % ny), static_cast<int>(index / (nx * ny))};
+}
+
+/// The surface cell that takes a piece lying in solid cell `c`, which has no open face neighbour: among the 8
+/// cells around `c` in the plane across the piece's dominant normal axis, the solid ones whose face neighbour on
+/// the piece's front side along that axis is open (the cells of the same surface beside the edge), the one whose
+/// centre lies nearest the piece's centroid; -1 where there is none (a piece inside closed geometry).
+std::int32_t host_of(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const glm::ivec3& c,
+                     const Piece& piece) {
+  int axis = 0;
+  for (int a = 1; a < 3; ++a) {
+    if (std::fabs(piece.normal[a]) > std::fabs(piece.normal[axis])) axis = a;
+  }
+  const int u = (axis + 1) % 3;
+  const int v = (axis + 2) % 3;
+  const int front = piece.normal[axis] > 0.0 ? 1 : -1;
+  std::int32_t best = -1;
+  double best_distance = std::numeric_limits<double>::infinity();
+  for (int dv = -1; dv <= 1; ++dv) {
+    for (int du = -1; du <= 1; ++du) {
+      if (du == 0 && dv == 0) continue;
+      glm::ivec3 h = c;
+      h[u] += du;
+      h[v] += dv;
+      if (!grid.inside(h.x, h.y, h.z) || solid[grid.index(h.x, h.y, h.z)] == 0) continue;
+      glm::ivec3 ahead = h;
+      ahead[axis] += front;
+      if (!grid.inside(ahead.x, ahead.y, ahead.z) || solid[grid.index(ahead.x, ahead.y, ahead.z)] != 0) continue;
+      const double eu = piece.centroid[u] - (h[u] + 0.5);
+      const double ev = piece.centroid[v] - (h[v] + 0.5);
+      const double distance = eu * eu + ev * ev;
+      if (distance < best_distance) {
+        best_distance = distance;
+        best = static_cast<std::int32_t>(grid.index(h.x, h.y, h.z));
+      }
+    }
+  }
+  return best;
+}
+
 }  // namespace
 
 SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const std::vector<std::uint8_t>& solid) {
@@ -295,83 +408,109 @@ SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const 
     throw UsageError("find_surface_cells: the grid's " + std::to_string(grid.cell_count()) +
                      " cells exceed the 32-bit cell indices of SurfaceCells");
   }
-  const std::vector<glm::vec3> triangles = grid_space_triangles(scene, grid);
-  const std::size_t triangle_count = triangles.size() / 3;
+  const std::vector<glm::vec3> corners = grid_space_triangles(scene, grid);
+  const std::size_t triangle_count = corners.size() / 3;
+  std::vector<GridTriangle> triangles(triangle_count);
+  for (std::size_t t = 0; t < triangle_count; ++t) {
+    GridTriangle& g = triangles[t];
+    g.a = glm::dvec3(corners[3 * t]);
+    g.b = glm::dvec3(corners[3 * t + 1]);
+    g.c = glm::dvec3(corners[3 * t + 2]);
+    // The grid is a uniform scale and a translation: the grid-space normal is the world normal.
+    const glm::dvec3 cross = glm::cross(g.b - g.a, g.c - g.a);
+    const double length = glm::length(cross);
+    g.normal = length > 0.0 && std::isfinite(length) ? cross / length : glm::dvec3(0.0);
+    const std::uint32_t m = t < scene.triangle_material.size() ? scene.triangle_material[t] : 0xffffffffu;
+    g.one_sided = !(m < scene.materials.size() && scene.materials[m].double_sided);
+  }
 
-  // Every (solid cell with an open face, triangle) pair the triangle's candidate box covers, in (cell, triangle)
-  // order: each cell's pieces are then summed in triangle order, whatever the threads do.
+  // Every (solid cell, triangle) pair the triangle's candidate box covers, in (cell, triangle) order: each cell's
+  // pieces are then summed in triangle order, whatever the threads do. Solid cells without an open face neighbour
+  // count too: along a concave edge (a wall standing on a floor) the strips of the two surfaces nearest the edge
+  // lie in such a cell, and go to a surface cell beside it (host_of below).
   std::vector<Candidate> candidates;
   for (std::size_t t = 0; t < triangle_count; ++t) {
-    const glm::vec3& a = triangles[3 * t];
-    const glm::vec3& b = triangles[3 * t + 1];
-    const glm::vec3& c = triangles[3 * t + 2];
+    const GridTriangle& g = triangles[t];
+    if (g.normal == glm::dvec3(0.0)) continue;  // degenerate or not finite: no area
     int first[3] = {0, 0, 0};
     int last[3] = {0, 0, 0};
     bool any = true;
     for (int axis = 0; axis < 3 && any; ++axis) {
-      if (!std::isfinite(a[axis]) || !std::isfinite(b[axis]) || !std::isfinite(c[axis])) any = false;
-      any = any && candidate_range(std::min({a[axis], b[axis], c[axis]}), std::max({a[axis], b[axis], c[axis]}),
-                                   grid.dims[axis], first[axis], last[axis]);
+      any = candidate_range(static_cast<float>(std::min({g.a[axis], g.b[axis], g.c[axis]})),
+                            static_cast<float>(std::max({g.a[axis], g.b[axis], g.c[axis]})), grid.dims[axis],
+                            first[axis], last[axis]);
     }
     if (!any) continue;
     for (int k = first[2]; k <= last[2]; ++k) {
       for (int j = first[1]; j <= last[1]; ++j) {
         for (int i = first[0]; i <= last[0]; ++i) {
           const std::size_t index = grid.index(i, j, k);
-          if (solid[index] == 0 || open_faces_of(grid, solid, i, j, k) == 0) continue;
+          if (solid[index] == 0) continue;
           candidates.push_back({static_cast<std::int32_t>(index), static_cast<std::uint32_t>(t)});
         }
       }
     }
   }
   std::sort(candidates.begin(), candidates.end());
+  // first_of[p]: the first candidate of p's cell.
+  std::vector<std::size_t> first_of(candidates.size());
+  for (std::size_t p = 0; p < candidates.size(); ++p) {
+    first_of[p] = p > 0 && candidates[p - 1].cell == candidates[p].cell ? first_of[p - 1] : p;
+  }
 
   std::vector<Piece> pieces(candidates.size());
-  std::vector<std::uint8_t> piece_double_sided(candidates.size(), 0);
   parallel_ranges(candidates.size(), [&](std::size_t first, std::size_t last) {
+    std::vector<const GridTriangle*> others;
     for (std::size_t p = first; p < last; ++p) {
-      const std::size_t t = candidates[p].triangle;
       const auto cell = static_cast<std::size_t>(candidates[p].cell);
-      const int i = static_cast<int>(cell % static_cast<std::size_t>(grid.dims.x));
-      const int j =
-          static_cast<int>(cell / static_cast<std::size_t>(grid.dims.x) % static_cast<std::size_t>(grid.dims.y));
-      const int k =
-          static_cast<int>(cell / (static_cast<std::size_t>(grid.dims.x) * static_cast<std::size_t>(grid.dims.y)));
-      const glm::vec3& a = triangles[3 * t];
-      const glm::vec3& b = triangles[3 * t + 1];
-      const glm::vec3& c = triangles[3 * t + 2];
-      // The grid is a uniform scale and a translation: the grid-space normal is the world normal.
-      const glm::dvec3 cross = glm::cross(glm::dvec3(b) - glm::dvec3(a), glm::dvec3(c) - glm::dvec3(a));
-      const double length = glm::length(cross);
-      if (!(length > 0.0)) continue;  // degenerate: no area
-      const std::uint32_t m = t < scene.triangle_material.size() ? scene.triangle_material[t] : 0xffffffffu;
-      const bool double_sided = m < scene.materials.size() && scene.materials[m].double_sided;
-      Piece piece = clip_to_cell(a, b, c, i, j, k, cross / length, double_sided);
-      if (!(piece.area > 0.0)) continue;
-      if (double_sided && glm::dot(piece.normal, open_direction(open_faces_of(grid, solid, i, j, k))) < 0.0) {
-        piece.normal = -piece.normal;
+      others.clear();
+      for (std::size_t q = first_of[p]; q < candidates.size() && candidates[q].cell == candidates[p].cell; ++q) {
+        others.push_back(&triangles[candidates[q].triangle]);
       }
-      piece_double_sided[p] = double_sided ? 1 : 0;
-      pieces[p] = piece;
+      const glm::ivec3 c = cell_coordinates(grid, cell);
+      pieces[p] = clip_to_cell(triangles[candidates[p].triangle], c.x, c.y, c.z, others);
     }
   });
 
+  // Each piece's surface cell: its own where that has an open face neighbour, else the one host_of picks (or
+  // none: a piece inside closed geometry). A double-sided piece then faces its surface cell's open neighbours.
+  std::vector<Assigned> kept;
+  for (std::size_t p = 0; p < candidates.size(); ++p) {
+    Piece& piece = pieces[p];
+    if (!(piece.area > 0.0)) continue;
+    const glm::ivec3 c = cell_coordinates(grid, static_cast<std::size_t>(candidates[p].cell));
+    std::int32_t cell = candidates[p].cell;
+    if (open_faces_of(grid, solid, c.x, c.y, c.z) == 0) {
+      cell = host_of(grid, solid, c, piece);
+      if (cell < 0) continue;
+    }
+    if (!triangles[candidates[p].triangle].one_sided) {
+      const glm::ivec3 h = cell_coordinates(grid, static_cast<std::size_t>(cell));
+      if (glm::dot(piece.normal, open_direction(open_faces_of(grid, solid, h.x, h.y, h.z))) < 0.0) {
+        piece.normal = -piece.normal;
+      }
+    }
+    kept.push_back({cell, static_cast<std::uint32_t>(p)});
+  }
+  // In (surface cell, piece) order, which is (surface cell, own cell, triangle) order: deterministic.
+  std::sort(kept.begin(), kept.end());
+
   SurfaceCells out;
   const double world_area = static_cast<double>(grid.cell_size) * static_cast<double>(grid.cell_size);
-  for (std::size_t p = 0; p < candidates.size();) {
-    const std::int32_t cell = candidates[p].cell;
+  for (std::size_t q = 0; q < kept.size();) {
+    const std::int32_t cell = kept[q].cell;
     double area = 0.0, double_sided_area = 0.0;
     glm::dvec3 albedo(0.0), emission(0.0), normal(0.0), centroid(0.0);
-    for (; p < candidates.size() && candidates[p].cell == cell; ++p) {
+    for (; q < kept.size() && kept[q].cell == cell; ++q) {
+      const std::size_t p = kept[q].piece;
       const Piece& piece = pieces[p];
-      if (!(piece.area > 0.0)) continue;
       const std::size_t t = candidates[p].triangle;
       const std::uint32_t m = t < scene.triangle_material.size() ? scene.triangle_material[t] : 0xffffffffu;
       // A triangle without a valid material reflects as white and emits nothing (the loader never makes one).
       const glm::dvec3 base = m < scene.materials.size() ? glm::dvec3(scene.materials[m].base_color) : glm::dvec3(1.0);
       const glm::dvec3 emit = m < scene.materials.size() ? glm::dvec3(scene.materials[m].emission) : glm::dvec3(0.0);
       area += piece.area;
-      if (piece_double_sided[p] != 0) double_sided_area += piece.area;
+      if (!triangles[t].one_sided) double_sided_area += piece.area;
       albedo += piece.area * base;
       emission += piece.area * emit;
       normal += piece.area * piece.normal;
