@@ -8,6 +8,7 @@
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <utility>
 
 #include <nlohmann/json.hpp>
 
@@ -382,6 +383,38 @@ TEST(Cli, SurfacesModelWritesItsSurfaceCells) {
   }
   EXPECT_EQ(with_albedo, surface_cells);
   EXPECT_GT(lit, surface_cells / 4);  // the light quad lights the floor, the walls and the blocks' tops
+  fs::remove_all(dir);
+}
+
+// Each source model runs with its own preservation factor unless one is given; with --converge the surfaces
+// model's settled volume is power-balanced, and grid.json records the balance; without it, the summary says so.
+TEST(Cli, SurfacesModelIsBalancedWithItsOwnPreservation) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  const fs::path dir = fresh_dir("balance");
+  const auto grid_of = [&](const std::string& options) {
+    const CommandResult r = run("simulate builtin:cornell --resolution 16 " + options + " --out " + dir.string());
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    std::ifstream in(dir / "grid.json");
+    return std::make_pair(nlohmann::json::parse(in), r.output);
+  };
+  const auto [balanced, balanced_output] = grid_of("--converge 1e-4 --updates 4000");
+  EXPECT_EQ(balanced.at("preservation"), 1.0);
+  EXPECT_EQ(balanced.at("balanced"), true) << balanced_output;
+  EXPECT_GT(balanced.at("rebalances").get<int>(), 0);
+  for (const auto& k : balanced.at("balance")) {
+    // Below 1 in the Cornell box (the lookup over-weights the bright surfaces); above 0 always.
+    EXPECT_GT(k.get<double>(), 0.3);
+    EXPECT_LT(k.get<double>(), 1.0);
+  }
+  EXPECT_NE(balanced_output.find(", balance "), std::string::npos) << balanced_output;
+  const auto [unbalanced, unbalanced_output] = grid_of("--updates 50");
+  EXPECT_EQ(unbalanced.at("rebalances"), 0);
+  EXPECT_EQ(unbalanced.at("balance"), nlohmann::json({1.0, 1.0, 1.0}));
+  EXPECT_NE(unbalanced_output.find("not balanced: needs --converge"), std::string::npos) << unbalanced_output;
+  const auto [lights, lights_output] = grid_of("--sources lights --updates 10");
+  EXPECT_NEAR(lights.at("preservation").get<double>(), 0.999, 1e-6);
+  const auto [given, given_output] = grid_of("--preservation 0.99 --updates 10");
+  EXPECT_NEAR(given.at("preservation").get<double>(), 0.99, 1e-6);
   fs::remove_all(dir);
 }
 

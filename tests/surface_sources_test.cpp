@@ -121,10 +121,10 @@ TEST_P(SurfaceSourceModel, UniformRadiosityGivesThatIrradianceEverywhere) {
 }
 
 // Energy conservation: in a closed box of uniform albedo rho, all the reflected light lands on the walls again,
-// so the mean irradiance with all bounces is E_direct / (1 - rho). The volume's transport weighs the walls by
-// their harmonic measure seen from the reach points, not by area, and the light's hot spots lie near the face
-// centres, which that measure favours over the corners: measured +2.0 %, +2.6 % and +0.7 % for rho 0.3, 0.5
-// and 0.7 (docs/accuracy.md), hence 3 %.
+// so the mean irradiance with all bounces is E_direct / (1 - rho). The volume's transport alone weighs the walls
+// by their harmonic measure seen from the reach points, not by area (+4 %, +7 %, +11 % for rho 0.3, 0.5, 0.7 with
+// f = 1); the power balance takes that out (measured within 0.05 % at 32 and 64 cells: docs/accuracy.md), hence
+// 0.5 %. Every surface cell of a closed box is wholly enclosed.
 TEST_P(SurfaceSourceModel, ClosedBoxOfUniformAlbedoConservesEnergy) {
   Device& device = device_under_test();
   const glm::vec3 rho(0.3f, 0.5f, 0.7f);
@@ -133,29 +133,43 @@ TEST_P(SurfaceSourceModel, ClosedBoxOfUniformAlbedoConservesEnergy) {
   light.position = {0.37f, 0.61f, 0.45f};
   light.color = glm::vec3(1.0f);
   scene.lights.push_back(light);
-  const GridSpec grid = fit_grid(scene.bounds(), 32);
+  const GridSpec grid = fit_grid(scene.bounds(), 24);
   const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
   SimulationParams params;
   params.kernel = KernelKind::Final;
+  params.preservation = default_preservation(SourceModel::Surfaces);
+  ASSERT_EQ(params.preservation, 1.0f);
   Simulation sim(device, grid, solid, params);
   SurfaceSources sources(device, scene, grid, solid);
   sources.set_lights(direct_lights(scene, grid));
   sources.hold_in(sim);
   sim.reset();
-  BounceOptions options;  // all bounces, by continuous feedback
+  BounceOptions options;  // all bounces, by continuous feedback, balanced
   const BounceReport report = run_bounces(sim, sources, options, 1e-6f, 20000);
   EXPECT_TRUE(report.converged) << report.updates << " updates";
-  // The irradiance after the last bounce: the last settle holds the last gather's radiosity; read it once more.
-  sources.gather(sim, options.reach_cells);
+  EXPECT_TRUE(report.balanced) << report.rebalances << " balances";
+  EXPECT_GT(report.rebalances, 0);
   const SurfaceCells& cells = sources.cells();
+  ASSERT_EQ(sources.enclosure().size(), cells.size());
+  for (std::size_t s = 0; s < cells.size(); ++s) ASSERT_EQ(sources.enclosure()[s], 1.0f) << "surface cell " << s;
+  // The irradiance the surface cells last received (the last balance's, fed back).
   std::vector<glm::vec3> total(cells.size());
   for (std::size_t s = 0; s < cells.size(); ++s) total[s] = sources.direct()[s] + sources.indirect()[s];
   for (int c = 0; c < 3; ++c) {
     const double direct = mean_of(sources.direct(), cells.area, c);
     const double expected = direct / (1.0 - rho[c]);
-    EXPECT_NEAR(mean_of(total, cells.area, c) / expected, 1.0, 0.03)
-        << "channel " << c << ", gathers " << report.gathers;
+    EXPECT_NEAR(mean_of(total, cells.area, c) / expected, 1.0, 0.005)
+        << "channel " << c << ", gathers " << report.gathers << ", balance " << report.balance[c];
   }
+  // The volume holds the balance times the radiosity: the received power is what the walls send, all of it.
+  double received = 0.0, sent = 0.0;
+  for (std::size_t s = 0; s < cells.size(); ++s) {
+    const glm::vec3& e = sources.indirect()[s];
+    const glm::vec3& b = sources.radiosity()[s];
+    received += (static_cast<double>(e.x) + e.y + e.z) * cells.area[s];
+    sent += (static_cast<double>(b.x) + b.y + b.z) * cells.area[s];
+  }
+  EXPECT_NEAR(received / sent, 1.0, 0.005);
   // The first bounce reflects albedo x direct.
   double first = 0.0;
   for (std::size_t s = 0; s < cells.size(); ++s) {

@@ -243,6 +243,51 @@ TEST(SurfaceCells, DoubleSidedPiecesTurnTowardsOpenFaces) {
   }
 }
 
+/// The form factor from a differential area to a parallel rectangle with one corner straight above it, X and Y
+/// its sides over the distance (Howell's catalogue, B-3).
+double corner_rectangle_form_factor(double x, double y) {
+  const double ax = std::sqrt(1.0 + x * x), ay = std::sqrt(1.0 + y * y);
+  return (x / ax * std::atan(y / ax) + y / ay * std::atan(x / ay)) / (2.0 * kPi);
+}
+
+// The share of a surface cell's reflected light that meets a surface: nothing above an open plate; under a parallel
+// square, the form factor from the cell's ray start to the square's cells (as the march sees them: the face of
+// the solid cells it enters), exactly that of a differential area (256 rays: 2 %).
+TEST(EnclosedShare, OpenPlateSeesNothingAndAParallelSquareItsFormFactor) {
+  {
+    Scene scene = empty_scene();
+    add_horizontal(scene, 2.5f, 13.5f, 2.5f, 13.5f, 3.3f, true, add_material(scene, glm::vec3(0.5f)));
+    const GridSpec grid = make_grid({16, 16, 16}, 1.0f);
+    const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+    const SurfaceCells s = find_surface_cells(scene, grid, solid);
+    ASSERT_GT(s.size(), 0u);
+    for (float e : enclosed_share(grid, solid, s)) ASSERT_EQ(e, 0.0f);
+  }
+  Scene scene = empty_scene();
+  const std::uint32_t m = add_material(scene, glm::vec3(0.5f));
+  add_horizontal(scene, 16.5f, 39.5f, 16.5f, 39.5f, 10.5f, true, m);   // facing up, cells 16..39 in layer 10
+  add_horizontal(scene, 16.5f, 39.5f, 16.5f, 39.5f, 34.5f, false, m);  // facing down, the same cells in layer 34
+  const GridSpec grid = make_grid({56, 56, 46}, 1.0f);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  const SurfaceCells s = find_surface_cells(scene, grid, solid);
+  const std::vector<float> share = enclosed_share(grid, solid, s, 256);
+  // Cell (27, 27, 10): its rays start at (27.5, 27.5, 11.5) and stop in the upper square's cells, x and y 16 to
+  // 40, from z = 34 on.
+  const auto it = std::find(s.cells.begin(), s.cells.end(), static_cast<std::int32_t>(grid.index(27, 27, 10)));
+  ASSERT_NE(it, s.cells.end());
+  const std::size_t c = static_cast<std::size_t>(it - s.cells.begin());
+  const double h = 34.0 - 11.5;
+  const double near_side = 11.5 / h, far_side = 12.5 / h;
+  const double want = corner_rectangle_form_factor(near_side, near_side) +
+                      2.0 * corner_rectangle_form_factor(near_side, far_side) +
+                      corner_rectangle_form_factor(far_side, far_side);
+  EXPECT_NEAR(share[c] / want, 1.0, 0.02) << share[c] << " against " << want;
+  // Towards the square's edge less of the hemisphere is covered.
+  const auto edge = std::find(s.cells.begin(), s.cells.end(), static_cast<std::int32_t>(grid.index(16, 16, 10)));
+  ASSERT_NE(edge, s.cells.end());
+  EXPECT_LT(share[static_cast<std::size_t>(edge - s.cells.begin())], share[c]);
+}
+
 /// A 16^3 unit grid with a large upward plate at z = 2.3.
 struct PlateScene {
   Scene scene = empty_scene();

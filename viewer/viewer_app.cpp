@@ -260,6 +260,9 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
       }
     }
     sources = to;
+    // Each model's own preservation factor (the surfaces model's calibration needs f = 1).
+    params.preservation = default_preservation(to);
+    volume.simulation->set_params(params);
     set_sources(volume, false);
     updates_since_gather = 0;
     // The other model's light (direct light, with lights) leaves the volume at once.

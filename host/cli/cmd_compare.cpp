@@ -84,8 +84,12 @@ struct Variant {
   SourceModel sources = SourceModel::Lights;
 };
 
-Variant make_variant(VariantKind kind, const SimulationParams& given, SourceModel given_sources) {
+/// `preservation_given`: --preservation was given, and every variant with preservation uses it; else each uses
+/// its source model's own (default_preservation).
+Variant make_variant(VariantKind kind, const SimulationParams& given, SourceModel given_sources,
+                     bool preservation_given) {
   Variant v{"", "", given, SourceModel::Lights};
+  if (!preservation_given) v.params.preservation = default_preservation(SourceModel::Lights);
   for (const auto& [name, k] : kVariantNames) {
     if (k == kind) v.name = name;
   }
@@ -119,10 +123,11 @@ Variant make_variant(VariantKind kind, const SimulationParams& given, SourceMode
     case VariantKind::Surfaces:
       p.kernel = KernelKind::Final, p.neighbours = 26;
       v.sources = SourceModel::Surfaces;
+      if (!preservation_given) p.preservation = default_preservation(SourceModel::Surfaces);
       v.description = "final, 26 neighbours, the surfaces' reflected light as sources (indirect only)";
       break;
     case VariantKind::Given:
-      p = given;
+      p = given;  // already the given model's own f unless one was given
       v.sources = given_sources;
       v.description = "the --kernel/--neighbours/--preservation/--visibility/--sources options";
       break;
@@ -155,7 +160,7 @@ int run_compare(const CompareOptions& o) {
   if (o.out.empty()) throw UsageError("compare: --out DIR is required");
   std::vector<Variant> variants;
   for (VariantKind kind : o.variants) {
-    variants.push_back(make_variant(kind, o.simulation.params, o.simulation.sources));
+    variants.push_back(make_variant(kind, o.simulation.params, o.simulation.sources, o.simulation.preservation_given));
   }
   const std::filesystem::path dir(o.out);
   ensure_writable_directory(dir);
@@ -347,6 +352,9 @@ int run_compare(const CompareOptions& o) {
       v["gathers"] = report.bounces.gathers;
       v["bouncesConverged"] = report.bounces.converged;
       v["reflectedPowerPerGather"] = report.bounces.reflected_power;
+      v["balance"] = {report.bounces.balance.x, report.bounces.balance.y, report.bounces.balance.z};
+      v["rebalances"] = report.bounces.rebalances;
+      v["balanced"] = report.bounces.balanced;
     }
     if (o.simulation.converge > 0.0f) {
       v["converged"] = run.converged;

@@ -45,6 +45,8 @@ int run_simulate(const SimulateOptions& options) {
     run.sources = o.sources;
     run.bounces = o.bounce.bounces;
     run.gathers = report.bounces.gathers;
+    run.rebalances = report.bounces.rebalances;
+    run.balanced = report.bounces.balanced;
     run.reach_cells = o.bounce.reach_cells > 0.0f ? o.bounce.reach_cells : default_reach_cells(prepared.grid);
     run.surfaces = prepared.surfaces.get();
     write_grid_files(options.out, prepared.scene, *prepared.simulation, light, run);

@@ -169,10 +169,10 @@ void SimulationOptions::add_to(CLI::App& app) {
       },
       "INT")
       ->capture_default_str();
-  add_float(
-      app, "--preservation", params.preservation, "light preservation factor f in (0, 1]; 1 means none",
-      [](float f) { return f > 0.0f && f <= 1.0f; }, "a value in (0, 1]")
-      ->capture_default_str();
+  CLI::Option* preservation = add_float(
+      app, "--preservation", params.preservation,
+      "light preservation factor f in (0, 1]; 1 means none (default: 1 with --sources surfaces, 0.999 with lights)",
+      [](float f) { return f > 0.0f && f <= 1.0f; }, "a value in (0, 1]");
   add_enum(app, "--storage", params.storage, "float or half", names_of({Storage::Float, Storage::Half}), "storage");
   add_int(app, "--updates", updates, "updates to run (the maximum, with --converge)", 0,
           std::numeric_limits<int>::max(), "0 or more (at most 2147483647)")
@@ -204,6 +204,11 @@ void SimulationOptions::add_to(CLI::App& app) {
       [](float f) { return f >= 0.0f && f <= 4096.0f; }, "0 to 4096 cells")
       ->capture_default_str();
   device.add_to(app);
+  // Each source model's own f unless one is given (the --sources value is known once parsing is complete).
+  app.parse_complete_callback([this, preservation] {
+    preservation_given = preservation->count() > 0;
+    if (!preservation_given) params.preservation = default_preservation(sources);
+  });
 }
 
 void SimulationOptions::note_ignored() const {
@@ -343,6 +348,15 @@ std::string summary_line(const PreparedSimulation& prepared, const SimulationOpt
     } else {
       summary << "all bounces (" << report.bounces.gathers << " gathers"
               << (report.bounces.converged ? ", settled)" : ", not settled)");
+    }
+    if (report.bounces.rebalances > 0) {
+      const glm::vec3 k = report.bounces.balance;
+      summary << ", balance " << std::setprecision(3) << k.x << "/" << k.y << "/" << k.z
+              << (report.bounces.balanced ? "" : " (not settled)");
+    } else if (o.bounce.balance) {
+      // The balance needs a settled volume (docs/method.md section 11).
+      summary << (o.converge > 0.0f ? ", not balanced: not settled within --updates"
+                                    : ", not balanced: needs --converge");
     }
   }
   if (o.converge > 0.0f) {

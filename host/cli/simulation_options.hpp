@@ -28,7 +28,9 @@ struct SimulationOptions {
   std::optional<glm::ivec3> grid;  ///< --grid NX,NY,NZ: the exact size, 3 to 16384 each
   bool fill_interior = false;
   Voxelizer voxelizer = Voxelizer::Device;
-  SimulationParams params;    ///< --kernel, --neighbours, --preservation, --storage, --visibility[-threshold]
+  SimulationParams params;  ///< --kernel, --neighbours, --preservation, --storage, --visibility[-threshold]
+  /// Whether --preservation was given; without it, params.preservation is default_preservation(sources).
+  bool preservation_given = false;
   int updates = 600;          ///< 0 or more; the maximum, with --converge
   float converge = -1.0f;     ///< a positive tolerance, or -1: run exactly `updates`
   std::vector<Light> lights;  ///< --light [TYPE:]VALUES (named "light 0", "light 1", ...): replace the scene's

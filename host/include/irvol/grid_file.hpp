@@ -29,6 +29,8 @@ struct GridRun {
   int bounces = 0;           ///< with surfaces: --bounces (0: all, by continuous feedback)
   int gathers = 0;           ///< with surfaces: the feedbacks from the volume to the surface cells run
   float reach_cells = 0.0f;  ///< with surfaces: the lookup's reach (BounceOptions::reach_cells, resolved)
+  int rebalances = 0;        ///< with surfaces: power balances run (BounceReport::rebalances)
+  bool balanced = false;     ///< with surfaces: the last balance changed it by less than its tolerance
   /// With surfaces: its cells, written as albedo.npy, direct.npy and normal.npy.
   const SurfaceSources* surfaces = nullptr;
 };

@@ -24,6 +24,11 @@ enum class SourceModel { Lights, Surfaces };
 /// "lights", "surfaces".
 std::string to_string(SourceModel model);
 
+/// The preservation factor f each source model is meant for: 0.999 for lights (the thesis's: light fades with
+/// distance from its cell), 1 for surfaces (the volume holds calibrated irradiance: nothing may be lost in the
+/// air; docs/method.md section 11).
+float default_preservation(SourceModel model);
+
 /// Which open cells the surface cells hold, and with what weights: each open face neighbour in front of a surface
 /// cell (on its normal's side, either side where double-sided) holds the area-weighted mean radiosity of the
 /// surface cells it is in front of; every other open cell of the grid's outermost layer is held at 0 (the black
@@ -72,6 +77,11 @@ struct BounceOptions {
   /// The indirect irradiance a surface cell receives is the volume's lookup at its reach point (reach_points);
   /// 0: default_reach_cells().
   float reach_cells = 0.0f;
+  /// The power balance (SurfaceSources::rebalance), each time the volume has settled, until it changes the
+  /// balance by less than `balance_tolerance`. Needs a tolerance for the settling (with a fixed number of updates
+  /// and all bounces the volume is never known to have settled, and the balance stays as it was).
+  bool balance = true;
+  double balance_tolerance = 1e-3;
 };
 
 /// The surface cells of a voxelized scene, their direct light (on the device) and their radiosity.
@@ -93,7 +103,20 @@ class SurfaceSources {
   /// (reach_points with `reach_cells`, 0: the default), and sets radiosity = albedo x (direct + indirect): one
   /// more bounce.
   void gather(const Simulation& simulation, float reach_cells);
-  /// Holds the current radiosity in the simulation's open cells in front of the surfaces.
+  /// Power balance (docs/method.md section 11), with the volume settled on what it holds: reads the volume at
+  /// the reach points as gather() does, and scales the balance k so that the power the surface cells receive from
+  /// it, sum of area x indirect, equals the power their radiosity sends to surfaces, sum of area x radiosity x
+  /// enclosed_share (per channel; where either is 0, k stays). Scales the simulation's volume by the change of k,
+  /// which makes it the settled volume of the new held values (the volume is linear in them); with `feed_back`
+  /// then sets radiosity = albedo x (direct + indirect), one more bounce, as gather() does. Holds the result in
+  /// `simulation`. Returns the change of k per channel (new over old).
+  glm::vec3 rebalance(Simulation& simulation, float reach_cells, bool feed_back);
+  /// The balance k per channel: the volume holds k x radiosity. 1 until the first rebalance(); kept by
+  /// set_lights() (a light that moves keeps its scene's balance).
+  glm::vec3 balance() const;
+  /// Per surface cell, enclosed_share() of the cells (computed on the first rebalance(), then kept).
+  const std::vector<float>& enclosure() const;
+  /// Holds k x the current radiosity in the simulation's open cells in front of the surfaces.
   void hold_in(Simulation& simulation) const;
 
   const std::vector<glm::vec3>& direct() const;
@@ -110,6 +133,8 @@ class SurfaceSources {
  private:
   struct State;
   std::unique_ptr<State> state_;
+  /// The volume's irradiance at the surface cells' reach points (normal-aware, no further offset).
+  std::vector<glm::vec3> look_up_at_reach(const Simulation& simulation, float reach_cells);
 };
 
 /// What run_bounces() did.
@@ -120,13 +145,18 @@ struct BounceReport {
   ConvergenceReport last;  ///< the last settle (fixed bounces) or the last update (continuous feedback)
   bool converged = false;  ///< fixed: every settle converged; continuous: volume and reflected power both settled
   std::vector<double> reflected_power;  ///< before the first gather (the first bounce's), then after each gather
+  int rebalances = 0;                   ///< power balances run (each also a gather with continuous feedback)
+  bool balanced = false;                ///< the last balance changed k by less than the tolerance
+  glm::vec3 balance{1.0f};              ///< SurfaceSources::balance() at the end
 };
 
 /// Runs the bounces from the radiosity `sources` holds now. Fixed bounces: hold the radiosity, settle the volume
-/// (run_until_converged(tolerance, max_updates) with a tolerance > 0, else max_updates updates), gather; the last
-/// bounce ends with the volume settled on what it holds. Continuous feedback: at most max_updates updates in all,
-/// ending when an update changes no cell by `tolerance` (> 0; without one, after max_updates) and the last gather
-/// changed the reflected power by less than options.power_tolerance.
+/// (run_until_converged(tolerance, max_updates) with a tolerance > 0, else max_updates updates), gather (with
+/// options.balance and a tolerance: rebalance with feedback); the last bounce ends with the volume settled on
+/// what it holds (rebalanced without feedback). Continuous feedback: at most max_updates updates in all, ending
+/// when an update changes no cell by `tolerance` (> 0; without one, after max_updates), the last gather changed
+/// the reflected power by less than options.power_tolerance, and (with options.balance) a rebalance then changed
+/// the balance by less than options.balance_tolerance; a larger change goes on with the feedback.
 BounceReport run_bounces(Simulation& simulation, SurfaceSources& sources, const BounceOptions& options, float tolerance,
                          int max_updates);
 

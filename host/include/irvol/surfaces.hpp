@@ -14,7 +14,9 @@
 namespace irvol {
 
 /// The solid cells that hold a surface facing open space: each solid cell with at least one open face neighbour
-/// inside the grid and some triangle area inside its box. Arrays of one entry per surface cell, ascending cell.
+/// inside the grid and some exposed triangle area: the pieces inside its box, less the parts buried against an
+/// opposite coplanar face, plus the strips of the same surface from the edge cells beside it that have no open
+/// face (docs/method.md section 10). Arrays of one entry per surface cell, ascending cell.
 struct SurfaceCells {
   std::vector<std::int32_t> cells;  ///< linear cell index (GridSpec::index)
   /// Area-weighted mean of the linear base colour of the triangle pieces inside the cell (textures not decoded).
@@ -26,7 +28,7 @@ struct SurfaceCells {
   std::vector<glm::vec3> normal;
   /// World-space area-weighted centroid of the pieces: where the direct light is evaluated.
   std::vector<glm::vec3> position;
-  /// World-space area of the triangles inside the cell's box (each triangle clipped to the box).
+  /// World-space exposed area of the pieces the cell holds (each triangle clipped to its box).
   std::vector<float> area;
   /// 1 when more than half of the area is double-sided (then light from behind counts too).
   std::vector<std::uint8_t> double_sided;
@@ -65,6 +67,14 @@ struct DirectLightOptions {
 std::vector<glm::vec3> reference_direct_light(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
                                               const SurfaceCells& surfaces, const std::vector<Light>& lights,
                                               const DirectLightOptions& options = {});
+
+/// Per surface cell, the share of the light it reflects that meets a surface rather than leaving the grid: the
+/// fraction of `rays` cosine-distributed rays about its normal, from the same start as its direct light's rays,
+/// that enter a solid cell before they leave the grid (the direct light's march with every solid cell blocking).
+/// Radiosity's sum of the form factors from the surface: 1 in a closed room. Plain C++, multithreaded;
+/// deterministic (the same directions, a Fibonacci spiral over the disk lifted to the hemisphere, for every cell).
+std::vector<float> enclosed_share(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                  const SurfaceCells& surfaces, int rays = 128);
 
 /// The same computation as OpenCL kernels (kernels/direct.cl) on a device. Uploads the solid grid and the surface
 /// cells once; compute() uploads the lights and returns the direct irradiance per surface cell.

@@ -58,6 +58,10 @@ std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& 
     j["gathers"] = run.gathers;
     j["reachCells"] = run.reach_cells;
     if (run.surfaces) {
+      const glm::vec3 k = run.surfaces->balance();
+      j["balance"] = {k.x, k.y, k.z};
+      j["rebalances"] = run.rebalances;
+      j["balanced"] = run.balanced;
       j["firstBouncePower"] = run.surfaces->first_bounce_power();
       j["reflectedPower"] = run.surfaces->reflected_power();
     }

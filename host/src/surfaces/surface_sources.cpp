@@ -93,6 +93,8 @@ HeldCells held_cells_of(const GridSpec& grid, const std::vector<std::uint8_t>& s
   return held;
 }
 
+float default_preservation(SourceModel model) { return model == SourceModel::Surfaces ? 1.0f : 0.999f; }
+
 Injection held_injection(const HeldCells& held, const std::vector<glm::vec3>& radiosity) {
   Injection injection;
   injection.cells = held.cells;
@@ -197,6 +199,10 @@ struct SurfaceSources::State {
   // The surface cells' reach points for reach_of_points (0: none yet).
   std::vector<glm::vec3> reach;
   float reach_of_points = 0.0f;
+  // The power balance: the volume holds balance x radiosity; enclosure per surface cell, once computed.
+  glm::vec3 balance{1.0f};
+  std::vector<float> enclosure;
+  bool enclosure_valid = false;
   double direct_seconds = 0.0;
   std::size_t lights = 0;
 };
@@ -253,7 +259,7 @@ void SurfaceSources::set_lights(const std::vector<Light>& lights, bool keep_indi
   for (std::size_t c = 0; c < s.cells.size(); ++c) s.radiosity[c] = s.cells.albedo[c] * (s.direct[c] + s.indirect[c]);
 }
 
-void SurfaceSources::gather(const Simulation& simulation, float reach_cells) {
+std::vector<glm::vec3> SurfaceSources::look_up_at_reach(const Simulation& simulation, float reach_cells) {
   State& s = *state_;
   const float reach = reach_cells > 0.0f ? reach_cells : default_reach_cells(s.grid);
   if (reach != s.reach_of_points) {
@@ -263,14 +269,66 @@ void SurfaceSources::gather(const Simulation& simulation, float reach_cells) {
   LookupOptions lookup;
   lookup.normal_aware = true;
   lookup.normal_offset_cells = 0.0f;
-  s.indirect = simulation.lookup(s.reach, s.cells.normal, lookup);
+  return simulation.lookup(s.reach, s.cells.normal, lookup);
+}
+
+void SurfaceSources::gather(const Simulation& simulation, float reach_cells) {
+  State& s = *state_;
+  s.indirect = look_up_at_reach(simulation, reach_cells);
   for (std::size_t c = 0; c < s.cells.size(); ++c) {
     s.radiosity[c] = s.cells.albedo[c] * (s.direct[c] + s.indirect[c]);
   }
 }
 
+glm::vec3 SurfaceSources::rebalance(Simulation& simulation, float reach_cells, bool feed_back) {
+  State& s = *state_;
+  if (!s.enclosure_valid) {
+    s.enclosure = enclosed_share(s.grid, simulation.solid(), s.cells);
+    s.enclosure_valid = true;
+  }
+  std::vector<glm::vec3> looked_up = look_up_at_reach(simulation, reach_cells);
+  glm::dvec3 received(0.0), sent(0.0);
+  for (std::size_t c = 0; c < s.cells.size(); ++c) {
+    const double area = s.cells.area[c];
+    received += area * glm::dvec3(looked_up[c]);
+    sent += area * static_cast<double>(s.enclosure[c]) * glm::dvec3(s.radiosity[c]);
+  }
+  glm::vec3 change(1.0f);
+  for (int ch = 0; ch < 3; ++ch) {
+    if (received[ch] > 0.0 && sent[ch] > 0.0 && std::isfinite(sent[ch] / received[ch])) {
+      change[ch] = static_cast<float>(sent[ch] / received[ch]);
+    }
+  }
+  if (change != glm::vec3(1.0f)) {
+    std::vector<float> light = simulation.download_light();
+    for (std::size_t i = 0; i < light.size(); ++i) light[i] *= change[static_cast<int>(i % 3)];
+    simulation.set_light(light);
+    for (glm::vec3& v : looked_up) v *= change;
+  }
+  s.balance *= change;
+  s.indirect = std::move(looked_up);
+  if (feed_back) {
+    for (std::size_t c = 0; c < s.cells.size(); ++c) {
+      s.radiosity[c] = s.cells.albedo[c] * (s.direct[c] + s.indirect[c]);
+    }
+  }
+  hold_in(simulation);
+  return change;
+}
+
+glm::vec3 SurfaceSources::balance() const { return state_->balance; }
+
+const std::vector<float>& SurfaceSources::enclosure() const { return state_->enclosure; }
+
 void SurfaceSources::hold_in(Simulation& simulation) const {
-  simulation.set_held_cells(held_injection(state_->held, state_->radiosity));
+  const State& s = *state_;
+  if (s.balance == glm::vec3(1.0f)) {
+    simulation.set_held_cells(held_injection(s.held, s.radiosity));
+    return;
+  }
+  std::vector<glm::vec3> held(s.radiosity.size());
+  for (std::size_t c = 0; c < held.size(); ++c) held[c] = s.balance * s.radiosity[c];
+  simulation.set_held_cells(held_injection(s.held, held));
 }
 
 const std::vector<glm::vec3>& SurfaceSources::direct() const { return state_->direct; }
@@ -302,6 +360,14 @@ BounceReport run_bounces(Simulation& simulation, SurfaceSources& sources, const 
   if (options.gather_interval < 1) throw UsageError("the gather interval must be at least one update");
   BounceReport report;
   report.reflected_power.push_back(sources.reflected_power());
+  // The balance needs a settled volume: only with a tolerance to settle it to.
+  const bool balance = options.balance && tolerance > 0.0f;
+  const auto balanced = [&](const glm::vec3& change) {
+    ++report.rebalances;
+    const float off = std::max({std::fabs(change.x - 1.0f), std::fabs(change.y - 1.0f), std::fabs(change.z - 1.0f)});
+    report.balanced = off <= options.balance_tolerance;
+    return report.balanced;
+  };
   if (options.bounces > 0) {
     report.converged = true;
     for (int b = 1; b <= options.bounces; ++b) {
@@ -315,11 +381,19 @@ BounceReport run_bounces(Simulation& simulation, SurfaceSources& sources, const 
       report.updates += report.last.updates;
       report.converged = report.converged && (tolerance <= 0.0f || report.last.converged);
       report.bounces = b;
-      if (b == options.bounces) break;
-      sources.gather(simulation, options.reach_cells);
+      if (b == options.bounces) {
+        if (balance) balanced(sources.rebalance(simulation, options.reach_cells, false));
+        break;
+      }
+      if (balance) {
+        balanced(sources.rebalance(simulation, options.reach_cells, true));
+      } else {
+        sources.gather(simulation, options.reach_cells);
+      }
       ++report.gathers;
       report.reflected_power.push_back(sources.reflected_power());
     }
+    report.balance = sources.balance();
     return report;
   }
   sources.hold_in(simulation);
@@ -336,10 +410,16 @@ BounceReport run_bounces(Simulation& simulation, SurfaceSources& sources, const 
     report.reflected_power.push_back(after);
     sources.hold_in(simulation);
     if (report.last.converged && std::abs(after - before) <= options.power_tolerance * std::abs(after)) {
+      // Settled on the current balance: balance it, and go on where that changed it.
+      if (balance && !balanced(sources.rebalance(simulation, options.reach_cells, true))) {
+        report.reflected_power.push_back(sources.reflected_power());
+        continue;
+      }
       report.converged = true;
       break;
     }
   }
+  report.balance = sources.balance();
   return report;
 }
 

@@ -617,4 +617,51 @@ std::vector<glm::vec3> reference_direct_light(const GridSpec& grid, const std::v
   return out;
 }
 
+std::vector<float> enclosed_share(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                  const SurfaceCells& surfaces, int rays) {
+  // Every solid cell a ray enters holds a surface it meets; the sub-cell planes, which sharpen shadows, would let
+  // rays slip between the cells of an edge.
+  DirectLightOptions options;
+  options.sub_cell_occluders = false;
+  check_solid(grid, solid, "enclosed_share");
+  check_surfaces(surfaces, "enclosed_share");
+  if (rays < 1) throw UsageError("enclosed_share: at least one ray per surface cell");
+  const std::size_t count = surfaces.size();
+  std::vector<float> out(count, 0.0f);
+  // Cosine-distributed directions about +z: a Fibonacci spiral over the unit disk (equal areas), lifted onto the
+  // hemisphere (Malley's method).
+  std::vector<glm::vec3> local(static_cast<std::size_t>(rays));
+  const double golden_angle = 3.14159265358979323846 * (3.0 - std::sqrt(5.0));
+  for (int r = 0; r < rays; ++r) {
+    const double radius = std::sqrt((r + 0.5) / rays);
+    const double phi = golden_angle * r;
+    local[static_cast<std::size_t>(r)] =
+        glm::vec3(static_cast<float>(radius * std::cos(phi)), static_cast<float>(radius * std::sin(phi)),
+                  static_cast<float>(std::sqrt(std::max(0.0, 1.0 - radius * radius))));
+  }
+  const std::vector<std::int32_t> occluders = direct::occluder_map(grid, solid, surfaces);
+  std::vector<glm::vec3> plane_points(count);
+  for (std::size_t s = 0; s < count; ++s) plane_points[s] = direct::plane_point(grid, surfaces, s);
+  const Planes planes{surfaces.normal.data(), plane_points.data()};
+  const float infinity = std::numeric_limits<float>::infinity();
+  parallel_ranges(count, [&](std::size_t first, std::size_t last) {
+    for (std::size_t s = first; s < last; ++s) {
+      const glm::vec3 start = direct::ray_start(grid, solid, surfaces, s, options);
+      const glm::vec3& n = surfaces.normal[s];
+      const glm::vec3 helper = std::fabs(n.x) < 0.9f ? glm::vec3(1.0f, 0.0f, 0.0f) : glm::vec3(0.0f, 1.0f, 0.0f);
+      const glm::vec3 t1 = glm::normalize(glm::cross(n, helper));
+      const glm::vec3 t2 = glm::cross(n, t1);
+      int enclosed = 0;
+      for (const glm::vec3& d : local) {
+        const glm::vec3 dir = t1 * d.x + t2 * d.y + n * d.z;
+        if (!visible(grid.dims, occluders.data(), planes, options.sub_cell_occluders, start, dir, -1, infinity)) {
+          ++enclosed;
+        }
+      }
+      out[s] = static_cast<float>(enclosed) / static_cast<float>(rays);
+    }
+  });
+  return out;
+}
+
 }  // namespace irvol
