@@ -300,6 +300,45 @@ TEST(Radiosity, RefusesBadOptionsAndScenes) {
   EXPECT_THROW(make_patches(scene, 1e-4f), UsageError);  // 2 x 14143^2 patches: over the limit
 }
 
+// A lamp quad mounted 0.01 under a ceiling: the ceiling's patches above it and the lamp's back face a gap thinner
+// than 0.05; the ceiling beyond the lamp (its patches 0.6 of the way to their corners clear of it) and the lamp's
+// underside do not.
+TEST(Patches, ThoseFacingAThinGapAreFound) {
+  Scene scene = with_material(glm::vec3(0.5f));
+  scene.materials[0].double_sided = true;
+  add_quad(scene, {-2, 1, -2}, {2, 1, -2}, {2, 1, 2}, {-2, 1, 2});  // the ceiling, y = 1
+  add_quad(scene, {-0.5f, 0.99f, -0.5f}, {0.5f, 0.99f, -0.5f}, {0.5f, 0.99f, 0.5f}, {-0.5f, 0.99f, 0.5f});  // lamp
+  std::vector<Patch> patches = make_patches(scene, 0.25f);
+  for (Patch& p : patches) {
+    p.exposed_area = p.area;
+    p.exposed_centre = p.centre;
+  }
+  const RayCaster caster(scene);
+  const std::vector<bool> in_gap = patches_facing_thin_gaps(patches, caster, 0.05f);
+  std::size_t ceiling_over_lamp = 0, lamp_back = 0;
+  for (std::size_t i = 0; i < patches.size(); ++i) {
+    const Patch& p = patches[i];
+    const bool ceiling = p.triangle < 2;
+    const bool over_lamp = std::fabs(p.centre.x) < 0.5f && std::fabs(p.centre.z) < 0.5f;
+    if (ceiling && p.normal.y < 0.0f && over_lamp) {
+      EXPECT_TRUE(in_gap[i]) << "ceiling patch at " << p.centre.x << ", " << p.centre.z;
+      ++ceiling_over_lamp;
+    } else if (!ceiling && p.normal.y > 0.0f) {
+      EXPECT_TRUE(in_gap[i]) << "lamp back at " << p.centre.x << ", " << p.centre.z;
+      ++lamp_back;
+    } else if (ceiling && p.normal.y < 0.0f && (std::fabs(p.centre.x) > 0.8f || std::fabs(p.centre.z) > 0.8f)) {
+      EXPECT_FALSE(in_gap[i]) << "ceiling patch at " << p.centre.x << ", " << p.centre.z;
+    } else if (!ceiling || p.normal.y > 0.0f) {
+      EXPECT_FALSE(in_gap[i]) << (ceiling ? "ceiling top" : "lamp underside") << " at " << p.centre.x << ", "
+                              << p.centre.z;
+    }
+  }
+  EXPECT_GT(ceiling_over_lamp, 0u);
+  EXPECT_GT(lamp_back, 0u);
+  // With a gap of 0.005, thinner than the lamp's 0.01, nothing is.
+  for (bool b : patches_facing_thin_gaps(patches, caster, 0.005f)) EXPECT_FALSE(b);
+}
+
 TEST(Patches, CoverTheTrianglesWithShortEdgesAndAreFoundByLocation) {
   Scene scene = with_material(glm::vec3(0.5f));
   add_quad(scene, {0, 0, 0}, {3, 0, 0}, {3, 1, 0.5f}, {0, 1, 0.5f});

@@ -243,6 +243,31 @@ TEST(SurfaceCells, DoubleSidedPiecesTurnTowardsOpenFaces) {
   }
 }
 
+// A double-sided sheet with open space on both sides is two surfaces, as in radiosity: each of its cells holds
+// two surface cells, one per side, each one-sided, facing its way and open towards it, each with the sheet's area.
+TEST(SurfaceCells, DoubleSidedSheetInTheOpenHasTwoSides) {
+  Scene scene = empty_scene();
+  const std::uint32_t m = add_material(scene, glm::vec3(0.5f), {}, true);
+  add_horizontal(scene, 2.5f, 6.5f, 2.5f, 5.5f, 4.3f, true, m);
+  const GridSpec grid = make_grid({10, 10, 10}, 1.0f);
+  const SurfaceCells s = find_surface_cells(scene, grid, voxelize_reference(scene, grid));
+  EXPECT_NEAR(total_area(s), 2.0 * 12.0, 1e-5);
+  ASSERT_EQ(s.size() % 2, 0u);
+  double up = 0.0, down = 0.0;
+  for (std::size_t c = 0; c < s.size(); ++c) {
+    if (c > 0) {
+      EXPECT_LE(s.cells[c - 1], s.cells[c]);
+    }
+    EXPECT_EQ(s.double_sided[c], 0);
+    const bool faces_up = s.normal[c].z > 0.5f;
+    expect_near_vec3(s.normal[c], glm::vec3(0.0f, 0.0f, faces_up ? 1.0f : -1.0f), 1e-6, "normal");
+    EXPECT_EQ(s.open_faces[c], faces_up ? 1u << 5 : 1u << 4);  // +z or -z only
+    (faces_up ? up : down) += s.area[c];
+  }
+  EXPECT_NEAR(up, 12.0, 1e-5);
+  EXPECT_NEAR(down, 12.0, 1e-5);
+}
+
 /// The form factor from a differential area to a parallel rectangle with one corner straight above it, X and Y
 /// its sides over the distance (Howell's catalogue, B-3).
 double corner_rectangle_form_factor(double x, double y) {

@@ -181,7 +181,12 @@ int run_compare(const CompareOptions& o) {
   write_file_atomic(dir / "patches.csv", patches_csv(radiosity));
   write_file_atomic(dir / "radiosity.json", radiosity_file);
 
-  // The exposed patches (not wholly inside closed geometry), sampled at their exposed centres.
+  // The exposed patches (not wholly inside closed geometry), sampled at their exposed centres, less those facing
+  // a gap thinner than half a cell: the grid has no cell there to hold what they receive (and it stays in the gap).
+  const RayCaster caster(scene);
+  const std::vector<bool> in_gap = patches_facing_thin_gaps(radiosity.patches, caster, 0.5f * prepared.grid.cell_size);
+  std::size_t gap_patches = 0;
+  double gap_area = 0.0, gap_first_bounce = 0.0;
   std::vector<float> areas;
   std::vector<glm::vec3> centres, normals, reference, indirect, reference_direct;
   std::vector<bool> unlit;
@@ -189,6 +194,13 @@ int run_compare(const CompareOptions& o) {
   for (std::size_t p = 0; p < radiosity.patches.size(); ++p) {
     const Patch& patch = radiosity.patches[p];
     if (patch.exposed_area <= 0.0f) continue;
+    if (in_gap[p]) {
+      const glm::dvec3 reflected = glm::dvec3(patch.albedo) * glm::dvec3(radiosity.direct[p]);
+      ++gap_patches;
+      gap_area += patch.exposed_area;
+      gap_first_bounce += (reflected.x + reflected.y + reflected.z) * patch.exposed_area;
+      continue;
+    }
     const glm::dvec3 reflected = glm::dvec3(patch.albedo) * glm::dvec3(radiosity.direct[p]);
     radiosity_first_bounce += (reflected.x + reflected.y + reflected.z) * patch.exposed_area;
     reference_direct.push_back(radiosity.direct[p]);
@@ -239,8 +251,14 @@ int run_compare(const CompareOptions& o) {
               << " patches have no surface cell in or next to their cell; left out of directAtSurfaces\n";
   }
 
+  if (gap_patches > 0) {
+    std::cerr << "irvol: note: " << gap_patches << " patches (area " << gap_area
+              << ") face a gap thinner than half a cell, which the grid cannot hold; left out of every metric "
+                 "(their first-bounce power "
+              << gap_first_bounce << ", against " << radiosity_first_bounce << " of the rest)\n";
+  }
+
   // Pictures: both solutions at the same primary hits.
-  const RayCaster caster(scene);
   const PictureCamera camera{view.eye, view.target, view.up, view.fov_y_degrees};
   const PrimaryHits hits = cast_primary_rays(caster, radiosity.patches, camera, o.width, o.height);
   std::vector<glm::vec3> reference_pixels(hits.patch.size(), glm::vec3(0.0f));
@@ -383,6 +401,11 @@ int run_compare(const CompareOptions& o) {
         {"relativeRmse", direct_metrics.relative_rmse},
         {"patches", direct_areas.size()},
         {"patchesWithoutSurfaceCell", patches_without_cell}}},
+      {"thinGapPatches",
+       {{"patches", gap_patches},
+        {"area", gap_area},
+        {"firstBouncePower", gap_first_bounce},
+        {"gap", 0.5f * prepared.grid.cell_size}}},
       {"firstBouncePower",
        {{"volume", first_bounce},
         {"radiosity", radiosity_first_bounce},

@@ -136,6 +136,14 @@ glm::vec3 direct_irradiance(const Patch& patch, const Light& light, int k, const
 glm::vec3 direct_irradiance(const Patch& patch, const glm::vec3& position, const glm::vec3& intensity, int k,
                             const RayCaster* caster);
 
+/// Per patch, whether it faces geometry closer than `gap` (world units) in most directions at its exposed centre
+/// or at one of three points 0.6 of the way from its centre to its corners: of five rays from the point (along
+/// its normal, and tilted 60 degrees towards four sides), three or more meet a triangle within `gap`. Such a patch
+/// faces a gap thinner than a grid of cells of about 2 x gap can hold (a lamp quad mounted a millimetre under the
+/// ceiling: the ceiling above it sees only the lamp's back), and what it receives stays in the gap. False for patches
+/// without exposed area.
+std::vector<bool> patches_facing_thin_gaps(const std::vector<Patch>& patches, const RayCaster& caster, float gap);
+
 /// The power a light emits, summed over channels, as solve_radiosity() counts it: point 4 pi I; spot
 /// 2 pi I * integral over cos from cos(outer) to 1 of the falloff (closed form); emitter pi I; directional E
 /// times the area of `bounds` projected across its direction (its flux into the scene's box). A range window

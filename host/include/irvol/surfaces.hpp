@@ -16,7 +16,8 @@ namespace irvol {
 /// The solid cells that hold a surface facing open space: each solid cell with at least one open face neighbour
 /// inside the grid and some exposed triangle area: the pieces inside its box, less the parts buried against an
 /// opposite coplanar face, plus the strips of the same surface from the edge cells beside it that have no open
-/// face (docs/method.md section 10). Arrays of one entry per surface cell, ascending cell.
+/// face (docs/method.md section 10). Arrays of one entry per surface cell, in ascending cell order; a cell holding a
+/// double-sided surface with open space on both sides holds two surface cells, one per side (two entries).
 struct SurfaceCells {
   std::vector<std::int32_t> cells;  ///< linear cell index (GridSpec::index)
   /// Area-weighted mean of the linear base colour of the triangle pieces inside the cell (textures not decoded).

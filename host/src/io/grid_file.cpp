@@ -134,6 +134,8 @@ void write_grid_files(const std::filesystem::path& dir, const Scene& scene, cons
     auto per_cell = [&](const std::vector<glm::vec3>& values) {
       std::vector<float> out(nx * ny * nz * 3, 0.0f);
       for (std::size_t s = 0; s < cells.size(); ++s) {
+        // A cell holding both sides of a double-sided sheet gives its first side.
+        if (s > 0 && cells.cells[s - 1] == cells.cells[s]) continue;
         const auto c = static_cast<std::size_t>(cells.cells[s]);
         out[3 * c] = values[s].x;
         out[3 * c + 1] = values[s].y;

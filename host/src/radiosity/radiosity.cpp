@@ -229,6 +229,34 @@ bool buried(const Scene& scene, const RayCaster& caster, const glm::vec3& sample
 
 }  // namespace
 
+std::vector<bool> patches_facing_thin_gaps(const std::vector<Patch>& patches, const RayCaster& caster, float gap) {
+  std::vector<bool> out(patches.size(), false);
+  for (std::size_t p = 0; p < patches.size(); ++p) {
+    const Patch& patch = patches[p];
+    if (!(patch.exposed_area > 0.0f)) continue;
+    const glm::vec3& n = patch.normal;
+    const glm::vec3 helper = std::fabs(n.x) < 0.9f ? glm::vec3(1, 0, 0) : glm::vec3(0, 1, 0);
+    const glm::vec3 t1 = glm::normalize(glm::cross(n, helper));
+    const glm::vec3 t2 = glm::cross(n, t1);
+    const float c = 0.5f, s = 0.8660254f;  // cos and sin of 60 degrees
+    const glm::vec3 directions[5] = {n, n * c + t1 * s, n * c - t1 * s, n * c + t2 * s, n * c - t2 * s};
+    // Its centre and three points towards its corners: a patch over the edge of the gap counts too.
+    const glm::vec3 points[4] = {patch.exposed_centre, patch.centre + 0.6f * (patch.vertices[0] - patch.centre),
+                                 patch.centre + 0.6f * (patch.vertices[1] - patch.centre),
+                                 patch.centre + 0.6f * (patch.vertices[2] - patch.centre)};
+    for (const glm::vec3& point : points) {
+      int near = 0;
+      for (const glm::vec3& d : directions) {
+        // Started a hair off the patch, so that its own triangle is not met.
+        const RayCaster::Hit hit = caster.intersect(point + n * (1e-3f * gap), d);
+        if (hit.triangle >= 0 && hit.distance < gap) ++near;
+      }
+      if (near >= 3) out[p] = true;
+    }
+  }
+  return out;
+}
+
 std::vector<Patch> make_patches(const Scene& scene, float patch_size, std::size_t max_patches) {
   if (!(patch_size > 0.0f) || !std::isfinite(patch_size)) {
     throw UsageError("--patch-size " + std::to_string(patch_size) + ": expected a positive length in world units");

@@ -127,19 +127,21 @@ std::vector<std::int64_t> surface_cell_of_points(const GridSpec& grid, const Sur
           const glm::ivec3 q = cell + glm::ivec3(dx, dy, dz);
           if (!grid.inside(q.x, q.y, q.z)) continue;
           const auto index = static_cast<std::int32_t>(grid.index(q.x, q.y, q.z));
-          const auto it = std::lower_bound(surfaces.cells.begin(), surfaces.cells.end(), index);
-          if (it == surfaces.cells.end() || *it != index) continue;
-          const auto s = static_cast<std::int64_t>(it - surfaces.cells.begin());
-          const float cosine = glm::dot(surfaces.normal[static_cast<std::size_t>(s)], normals[p]);
-          const glm::vec3 d = glm::vec3(q) + glm::vec3(0.5f) - g;
-          const double distance = glm::dot(d, d);
-          if (cosine > 0.70710678f && (near < 0 || distance < best_distance)) {
-            near = s;
-            best_distance = distance;
-          }
-          if (cosine > 0.0f && cosine > best_cos) {
-            aligned = s;
-            best_cos = cosine;
+          // A cell holds one surface cell, or two: the sides of a double-sided sheet.
+          const auto range = std::equal_range(surfaces.cells.begin(), surfaces.cells.end(), index);
+          for (auto it = range.first; it != range.second; ++it) {
+            const auto s = static_cast<std::int64_t>(it - surfaces.cells.begin());
+            const float cosine = glm::dot(surfaces.normal[static_cast<std::size_t>(s)], normals[p]);
+            const glm::vec3 d = glm::vec3(q) + glm::vec3(0.5f) - g;
+            const double distance = glm::dot(d, d);
+            if (cosine > 0.70710678f && (near < 0 || distance < best_distance)) {
+              near = s;
+              best_distance = distance;
+            }
+            if (cosine > 0.0f && cosine > best_cos) {
+              aligned = s;
+              best_cos = cosine;
+            }
           }
         }
       }

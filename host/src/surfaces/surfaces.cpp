@@ -473,22 +473,16 @@ SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const 
   });
 
   // Each piece's surface cell: its own where that has an open face neighbour, else the one host_of picks (or
-  // none: a piece inside closed geometry). A double-sided piece then faces its surface cell's open neighbours.
+  // none: a piece inside closed geometry).
   std::vector<Assigned> kept;
   for (std::size_t p = 0; p < candidates.size(); ++p) {
-    Piece& piece = pieces[p];
+    const Piece& piece = pieces[p];
     if (!(piece.area > 0.0)) continue;
     const glm::ivec3 c = cell_coordinates(grid, static_cast<std::size_t>(candidates[p].cell));
     std::int32_t cell = candidates[p].cell;
     if (open_faces_of(grid, solid, c.x, c.y, c.z) == 0) {
       cell = host_of(grid, solid, c, piece);
       if (cell < 0) continue;
-    }
-    if (!triangles[candidates[p].triangle].one_sided) {
-      const glm::ivec3 h = cell_coordinates(grid, static_cast<std::size_t>(cell));
-      if (glm::dot(piece.normal, open_direction(open_faces_of(grid, solid, h.x, h.y, h.z))) < 0.0) {
-        piece.normal = -piece.normal;
-      }
     }
     kept.push_back({cell, static_cast<std::uint32_t>(p)});
   }
@@ -497,11 +491,51 @@ SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const 
 
   SurfaceCells out;
   const double world_area = static_cast<double>(grid.cell_size) * static_cast<double>(grid.cell_size);
-  for (std::size_t q = 0; q < kept.size();) {
-    const std::int32_t cell = kept[q].cell;
+  /// One side's sums over its pieces.
+  struct Side {
     double area = 0.0, double_sided_area = 0.0;
-    glm::dvec3 albedo(0.0), emission(0.0), normal(0.0), centroid(0.0);
-    for (; q < kept.size() && kept[q].cell == cell; ++q) {
+    glm::dvec3 albedo{0.0}, emission{0.0}, normal{0.0}, centroid{0.0};
+    void add(const Piece& piece, const glm::dvec3& n, const glm::dvec3& base, const glm::dvec3& emit, bool two) {
+      area += piece.area;
+      if (two) double_sided_area += piece.area;
+      albedo += piece.area * base;
+      emission += piece.area * emit;
+      normal += piece.area * n;
+      centroid += piece.area * piece.centroid;
+    }
+  };
+  for (std::size_t q0 = 0; q0 < kept.size();) {
+    const std::int32_t cell = kept[q0].cell;
+    std::size_t q1 = q0;
+    while (q1 < kept.size() && kept[q1].cell == cell) ++q1;
+    const glm::ivec3 h = cell_coordinates(grid, static_cast<std::size_t>(cell));
+    const std::uint8_t open = open_faces_of(grid, solid, h.x, h.y, h.z);
+    const glm::dvec3 open_sum = open_direction(open);
+    // Whether open face neighbours lie on both sides of the plane of normal n.
+    const auto open_on_both_sides = [&](const glm::dvec3& n) {
+      bool front = false, back = false;
+      for (int f = 0; f < 6; ++f) {
+        if (((open >> f) & 1u) == 0) continue;
+        const double d = n.x * kFaceOffsets[f][0] + n.y * kFaceOffsets[f][1] + n.z * kFaceOffsets[f][2];
+        front = front || d > 0.0;
+        back = back || d < 0.0;
+      }
+      return front && back;
+    };
+    // A double-sided surface with open space on both sides (a sheet, a thin wall of a double-sided model) is two
+    // surfaces, as in radiosity: the cell then has two sides, split across the first such piece's plane (its
+    // normal r), each with the pieces that face its way, and the sheet's pieces on both.
+    glm::dvec3 r(0.0);
+    for (std::size_t q = q0; q < q1; ++q) {
+      const std::size_t p = kept[q].piece;
+      if (!triangles[candidates[p].triangle].one_sided && open_on_both_sides(pieces[p].normal)) {
+        r = pieces[p].normal;
+        break;
+      }
+    }
+    const bool split = r != glm::dvec3(0.0);
+    Side sides[2];
+    for (std::size_t q = q0; q < q1; ++q) {
       const std::size_t p = kept[q].piece;
       const Piece& piece = pieces[p];
       const std::size_t t = candidates[p].triangle;
@@ -509,43 +543,56 @@ SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const 
       // A triangle without a valid material reflects as white and emits nothing (the loader never makes one).
       const glm::dvec3 base = m < scene.materials.size() ? glm::dvec3(scene.materials[m].base_color) : glm::dvec3(1.0);
       const glm::dvec3 emit = m < scene.materials.size() ? glm::dvec3(scene.materials[m].emission) : glm::dvec3(0.0);
-      area += piece.area;
-      if (!triangles[t].one_sided) double_sided_area += piece.area;
-      albedo += piece.area * base;
-      emission += piece.area * emit;
-      normal += piece.area * piece.normal;
-      centroid += piece.area * piece.centroid;
+      const bool two_sided = !triangles[t].one_sided;
+      glm::dvec3 n = piece.normal;
+      if (split && two_sided && open_on_both_sides(n)) {
+        if (glm::dot(n, r) < 0.0) n = -n;
+        sides[0].add(piece, n, base, emit, false);
+        sides[1].add(piece, -n, base, emit, false);
+        continue;
+      }
+      // A double-sided piece faces the cell's open neighbours.
+      if (two_sided && glm::dot(n, open_sum) < 0.0) n = -n;
+      sides[split && glm::dot(n, r) < 0.0 ? 1 : 0].add(piece, n, base, emit, two_sided && !split);
     }
-    if (!(area > 0.0)) continue;  // triangles only touching the box
-    const auto index = static_cast<std::size_t>(cell);
-    const int i = static_cast<int>(index % static_cast<std::size_t>(grid.dims.x));
-    const int j =
-        static_cast<int>(index / static_cast<std::size_t>(grid.dims.x) % static_cast<std::size_t>(grid.dims.y));
-    const int k =
-        static_cast<int>(index / (static_cast<std::size_t>(grid.dims.x) * static_cast<std::size_t>(grid.dims.y)));
-    const std::uint8_t open = open_faces_of(grid, solid, i, j, k);
-    const double normal_length = glm::length(normal);
-    glm::dvec3 unit_normal;
-    if (normal_length > 1e-6 * area) {
-      unit_normal = normal / normal_length;
-    } else {
-      // Opposite pieces cancel (a thin double-sided sheet folded on itself): face the open neighbours instead,
-      // or the first open face where those cancel too.
-      const glm::dvec3 o = open_direction(open);
-      const double o_length = glm::length(o);
-      int f = 0;
-      while (f < 5 && ((open >> f) & 1u) == 0) ++f;
-      unit_normal =
-          o_length > 0.0 ? o / o_length : glm::dvec3(kFaceOffsets[f][0], kFaceOffsets[f][1], kFaceOffsets[f][2]);
+    for (int side = 0; side < (split ? 2 : 1); ++side) {
+      const Side& sum = sides[side];
+      if (!(sum.area > 0.0)) continue;  // triangles only touching the box
+      // A side of a split cell is open towards the faces on its side of the plane.
+      std::uint8_t side_open = open;
+      if (split) {
+        const glm::dvec3 towards = side == 0 ? r : -r;
+        side_open = 0;
+        for (int f = 0; f < 6; ++f) {
+          const double d =
+              towards.x * kFaceOffsets[f][0] + towards.y * kFaceOffsets[f][1] + towards.z * kFaceOffsets[f][2];
+          if (((open >> f) & 1u) != 0 && d > 0.0) side_open = static_cast<std::uint8_t>(side_open | (1u << f));
+        }
+      }
+      const double normal_length = glm::length(sum.normal);
+      glm::dvec3 unit_normal;
+      if (normal_length > 1e-6 * sum.area) {
+        unit_normal = sum.normal / normal_length;
+      } else {
+        // Opposite pieces cancel (a thin double-sided sheet folded on itself): face the open neighbours instead,
+        // or the first open face where those cancel too.
+        const glm::dvec3 o = open_direction(side_open);
+        const double o_length = glm::length(o);
+        int f = 0;
+        while (f < 5 && ((side_open >> f) & 1u) == 0) ++f;
+        unit_normal =
+            o_length > 0.0 ? o / o_length : glm::dvec3(kFaceOffsets[f][0], kFaceOffsets[f][1], kFaceOffsets[f][2]);
+      }
+      out.cells.push_back(cell);
+      out.albedo.emplace_back(sum.albedo / sum.area);
+      out.emission.emplace_back(sum.emission / sum.area);
+      out.normal.emplace_back(unit_normal);
+      out.position.push_back(grid.grid_to_world_point(glm::vec3(sum.centroid / sum.area)));
+      out.area.push_back(static_cast<float>(sum.area * world_area));
+      out.double_sided.push_back(sum.double_sided_area > 0.5 * sum.area ? 1 : 0);
+      out.open_faces.push_back(side_open);
     }
-    out.cells.push_back(cell);
-    out.albedo.emplace_back(albedo / area);
-    out.emission.emplace_back(emission / area);
-    out.normal.emplace_back(unit_normal);
-    out.position.push_back(grid.grid_to_world_point(glm::vec3(centroid / area)));
-    out.area.push_back(static_cast<float>(area * world_area));
-    out.double_sided.push_back(double_sided_area > 0.5 * area ? 1 : 0);
-    out.open_faces.push_back(open);
+    q0 = q1;
   }
   return out;
 }
