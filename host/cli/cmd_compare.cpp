@@ -194,15 +194,15 @@ int run_compare(const CompareOptions& o) {
   for (std::size_t p = 0; p < radiosity.patches.size(); ++p) {
     const Patch& patch = radiosity.patches[p];
     if (patch.exposed_area <= 0.0f) continue;
+    const glm::dvec3 reflected = glm::dvec3(patch.albedo) * glm::dvec3(radiosity.direct[p]);
+    const double reflected_power = (reflected.x + reflected.y + reflected.z) * patch.exposed_area;
     if (in_gap[p]) {
-      const glm::dvec3 reflected = glm::dvec3(patch.albedo) * glm::dvec3(radiosity.direct[p]);
       ++gap_patches;
       gap_area += patch.exposed_area;
-      gap_first_bounce += (reflected.x + reflected.y + reflected.z) * patch.exposed_area;
+      gap_first_bounce += reflected_power;
       continue;
     }
-    const glm::dvec3 reflected = glm::dvec3(patch.albedo) * glm::dvec3(radiosity.direct[p]);
-    radiosity_first_bounce += (reflected.x + reflected.y + reflected.z) * patch.exposed_area;
+    radiosity_first_bounce += reflected_power;
     reference_direct.push_back(radiosity.direct[p]);
     areas.push_back(patch.exposed_area);
     centres.push_back(patch.exposed_centre);

@@ -3,6 +3,7 @@
 #include "irvol/radiosity.hpp"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <string>
@@ -206,13 +207,18 @@ glm::dvec3 direct_from_samples(const Patch& patch, const std::vector<SubTriangle
 /// where two closed meshes touch (a wall standing on a floor slab, under a ceiling slab) the ray along the
 /// normal meets two coincident faces at the same distance, the front of one and the back of the other, and
 /// either may be reported.
-bool buried(const Scene& scene, const RayCaster& caster, const glm::vec3& sample, const glm::vec3& normal) {
+/// The five probe directions of buried() and patches_facing_thin_gaps(): `normal`, and tilted 60 degrees from it
+/// towards four sides.
+std::array<glm::vec3, 5> probe_directions(const glm::vec3& normal) {
   const glm::vec3 helper = std::fabs(normal.x) < 0.9f ? glm::vec3(1, 0, 0) : glm::vec3(0, 1, 0);
   const glm::vec3 t1 = glm::normalize(glm::cross(normal, helper));
   const glm::vec3 t2 = glm::cross(normal, t1);
   const float c = 0.5f, s = 0.8660254f;  // cos and sin of 60 degrees
-  const glm::vec3 directions[5] = {normal, normal * c + t1 * s, normal * c - t1 * s, normal * c + t2 * s,
-                                   normal * c - t2 * s};
+  return {normal, normal * c + t1 * s, normal * c - t1 * s, normal * c + t2 * s, normal * c - t2 * s};
+}
+
+bool buried(const Scene& scene, const RayCaster& caster, const glm::vec3& sample, const glm::vec3& normal) {
+  const std::array<glm::vec3, 5> directions = probe_directions(normal);
   int back = 0;
   for (const glm::vec3& d : directions) {
     const RayCaster::Hit hit = caster.intersect(sample, d);
@@ -235,11 +241,7 @@ std::vector<bool> patches_facing_thin_gaps(const std::vector<Patch>& patches, co
     const Patch& patch = patches[p];
     if (!(patch.exposed_area > 0.0f)) continue;
     const glm::vec3& n = patch.normal;
-    const glm::vec3 helper = std::fabs(n.x) < 0.9f ? glm::vec3(1, 0, 0) : glm::vec3(0, 1, 0);
-    const glm::vec3 t1 = glm::normalize(glm::cross(n, helper));
-    const glm::vec3 t2 = glm::cross(n, t1);
-    const float c = 0.5f, s = 0.8660254f;  // cos and sin of 60 degrees
-    const glm::vec3 directions[5] = {n, n * c + t1 * s, n * c - t1 * s, n * c + t2 * s, n * c - t2 * s};
+    const std::array<glm::vec3, 5> directions = probe_directions(n);
     // Its centre and three points towards its corners: a patch over the edge of the gap counts too.
     const glm::vec3 points[4] = {patch.exposed_centre, patch.centre + 0.6f * (patch.vertices[0] - patch.centre),
                                  patch.centre + 0.6f * (patch.vertices[1] - patch.centre),

@@ -207,6 +207,10 @@ struct SurfaceSources::State {
   bool enclosure_valid = false;
   double direct_seconds = 0.0;
   std::size_t lights = 0;
+  /// radiosity = albedo x (direct + indirect): the light the surfaces reflect.
+  void reflect() {
+    for (std::size_t c = 0; c < cells.size(); ++c) radiosity[c] = cells.albedo[c] * (direct[c] + indirect[c]);
+  }
 };
 
 SurfaceSources::SurfaceSources(Device device, const Scene& scene, const GridSpec& grid,
@@ -258,7 +262,7 @@ void SurfaceSources::set_lights(const std::vector<Light>& lights, bool keep_indi
   s.direct_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   s.lights = lights.size();
   if (!keep_indirect) s.indirect.assign(s.cells.size(), glm::vec3(0.0f));
-  for (std::size_t c = 0; c < s.cells.size(); ++c) s.radiosity[c] = s.cells.albedo[c] * (s.direct[c] + s.indirect[c]);
+  s.reflect();
 }
 
 std::vector<glm::vec3> SurfaceSources::look_up_at_reach(const Simulation& simulation, float reach_cells) {
@@ -277,9 +281,7 @@ std::vector<glm::vec3> SurfaceSources::look_up_at_reach(const Simulation& simula
 void SurfaceSources::gather(const Simulation& simulation, float reach_cells) {
   State& s = *state_;
   s.indirect = look_up_at_reach(simulation, reach_cells);
-  for (std::size_t c = 0; c < s.cells.size(); ++c) {
-    s.radiosity[c] = s.cells.albedo[c] * (s.direct[c] + s.indirect[c]);
-  }
+  s.reflect();
 }
 
 glm::vec3 SurfaceSources::rebalance(Simulation& simulation, float reach_cells, bool feed_back) {
@@ -309,11 +311,7 @@ glm::vec3 SurfaceSources::rebalance(Simulation& simulation, float reach_cells, b
   }
   s.balance *= change;
   s.indirect = std::move(looked_up);
-  if (feed_back) {
-    for (std::size_t c = 0; c < s.cells.size(); ++c) {
-      s.radiosity[c] = s.cells.albedo[c] * (s.direct[c] + s.indirect[c]);
-    }
-  }
+  if (feed_back) s.reflect();
   hold_in(simulation);
   return change;
 }
@@ -324,10 +322,6 @@ const std::vector<float>& SurfaceSources::enclosure() const { return state_->enc
 
 void SurfaceSources::hold_in(Simulation& simulation) const {
   const State& s = *state_;
-  if (s.balance == glm::vec3(1.0f)) {
-    simulation.set_held_cells(held_injection(s.held, s.radiosity));
-    return;
-  }
   std::vector<glm::vec3> held(s.radiosity.size());
   for (std::size_t c = 0; c < held.size(); ++c) held[c] = s.balance * s.radiosity[c];
   simulation.set_held_cells(held_injection(s.held, held));

@@ -40,6 +40,16 @@ std::uint8_t open_faces_of(const GridSpec& grid, const std::vector<std::uint8_t>
   return bits;
 }
 
+/// The faces in `bits` whose direction lies on the side of the plane that `n` points to.
+std::uint8_t open_faces_towards(std::uint8_t bits, const glm::dvec3& n) {
+  std::uint8_t out = 0;
+  for (int f = 0; f < 6; ++f) {
+    const double d = n.x * kFaceOffsets[f][0] + n.y * kFaceOffsets[f][1] + n.z * kFaceOffsets[f][2];
+    if (((bits >> f) & 1u) != 0 && d > 0.0) out = static_cast<std::uint8_t>(out | (1u << f));
+  }
+  return out;
+}
+
 /// The sum of the unit directions of the open faces in `bits`.
 glm::dvec3 open_direction(std::uint8_t bits) {
   glm::dvec3 sum(0.0);
@@ -267,6 +277,20 @@ bool axis_step(Axis& a, float s, int n) {
 struct Planes {
   const glm::vec3* normal;
   const glm::vec3* point;
+};
+
+/// What the march needs of the grid and the surface cells: occluder_map, and each surface cell's plane.
+struct Occluders {
+  Occluders(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces)
+      : map(direct::occluder_map(grid, solid, surfaces)), points(surfaces.size()) {
+    for (std::size_t s = 0; s < surfaces.size(); ++s) points[s] = direct::plane_point(grid, surfaces, s);
+    planes = Planes{surfaces.normal.data(), points.data()};
+  }
+  Occluders(const Occluders&) = delete;  // `planes` points into `points`
+  Occluders& operator=(const Occluders&) = delete;
+  std::vector<std::int32_t> map;
+  std::vector<glm::vec3> points;
+  Planes planes{nullptr, nullptr};
 };
 
 /// Whether the ray's piece from t_in to t_out crosses surface cell o's plane (or comes within kPlaneMargin of
@@ -513,14 +537,7 @@ SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const 
     const glm::dvec3 open_sum = open_direction(open);
     // Whether open face neighbours lie on both sides of the plane of normal n.
     const auto open_on_both_sides = [&](const glm::dvec3& n) {
-      bool front = false, back = false;
-      for (int f = 0; f < 6; ++f) {
-        if (((open >> f) & 1u) == 0) continue;
-        const double d = n.x * kFaceOffsets[f][0] + n.y * kFaceOffsets[f][1] + n.z * kFaceOffsets[f][2];
-        front = front || d > 0.0;
-        back = back || d < 0.0;
-      }
-      return front && back;
+      return open_faces_towards(open, n) != 0 && open_faces_towards(open, -n) != 0;
     };
     // A double-sided surface with open space on both sides (a sheet, a thin wall of a double-sided model) is two
     // surfaces, as in radiosity: the cell then has two sides, split across the first such piece's plane (its
@@ -559,16 +576,7 @@ SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const 
       const Side& sum = sides[side];
       if (!(sum.area > 0.0)) continue;  // triangles only touching the box
       // A side of a split cell is open towards the faces on its side of the plane.
-      std::uint8_t side_open = open;
-      if (split) {
-        const glm::dvec3 towards = side == 0 ? r : -r;
-        side_open = 0;
-        for (int f = 0; f < 6; ++f) {
-          const double d =
-              towards.x * kFaceOffsets[f][0] + towards.y * kFaceOffsets[f][1] + towards.z * kFaceOffsets[f][2];
-          if (((open >> f) & 1u) != 0 && d > 0.0) side_open = static_cast<std::uint8_t>(side_open | (1u << f));
-        }
-      }
+      const std::uint8_t side_open = split ? open_faces_towards(open, side == 0 ? r : -r) : open;
       const double normal_length = glm::length(sum.normal);
       glm::dvec3 unit_normal;
       if (normal_length > 1e-6 * sum.area) {
@@ -625,10 +633,7 @@ std::vector<glm::vec3> reference_direct_light(const GridSpec& grid, const std::v
     ends[l] = direct::ray_end(grid, lights[l], options);
     end_cells[l] = lights[l].type == LightType::Directional ? -1 : cell_index_of(grid.dims, ends[l]);
   }
-  const std::vector<std::int32_t> occluders = direct::occluder_map(grid, solid, surfaces);
-  std::vector<glm::vec3> plane_points(count);
-  for (std::size_t s = 0; s < count; ++s) plane_points[s] = direct::plane_point(grid, surfaces, s);
-  const Planes planes{surfaces.normal.data(), plane_points.data()};
+  const Occluders march(grid, solid, surfaces);
   const std::size_t chunk = static_cast<std::size_t>(direct::lights_per_chunk(grid.dims));
   parallel_ranges(count, [&](std::size_t first, std::size_t last) {
     for (std::size_t s = first; s < last; ++s) {
@@ -649,7 +654,7 @@ std::vector<glm::vec3> reference_direct_light(const GridSpec& grid, const std::v
           const bool directional = lights[l].type == LightType::Directional;
           const glm::vec3& e = ends[l];
           const glm::vec3 dir = directional ? e : glm::vec3(e.x - start.x, e.y - start.y, e.z - start.z);
-          if (!visible(grid.dims, occluders.data(), planes, options.sub_cell_occluders, start, dir, end_cells[l],
+          if (!visible(grid.dims, march.map.data(), march.planes, options.sub_cell_occluders, start, dir, end_cells[l],
                        directional ? infinity : 1.0f)) {
             continue;
           }
@@ -686,10 +691,7 @@ std::vector<float> enclosed_share(const GridSpec& grid, const std::vector<std::u
         glm::vec3(static_cast<float>(radius * std::cos(phi)), static_cast<float>(radius * std::sin(phi)),
                   static_cast<float>(std::sqrt(std::max(0.0, 1.0 - radius * radius))));
   }
-  const std::vector<std::int32_t> occluders = direct::occluder_map(grid, solid, surfaces);
-  std::vector<glm::vec3> plane_points(count);
-  for (std::size_t s = 0; s < count; ++s) plane_points[s] = direct::plane_point(grid, surfaces, s);
-  const Planes planes{surfaces.normal.data(), plane_points.data()};
+  const Occluders march(grid, solid, surfaces);
   const float infinity = std::numeric_limits<float>::infinity();
   parallel_ranges(count, [&](std::size_t first, std::size_t last) {
     for (std::size_t s = first; s < last; ++s) {
@@ -701,7 +703,7 @@ std::vector<float> enclosed_share(const GridSpec& grid, const std::vector<std::u
       int enclosed = 0;
       for (const glm::vec3& d : local) {
         const glm::vec3 dir = t1 * d.x + t2 * d.y + n * d.z;
-        if (!visible(grid.dims, occluders.data(), planes, options.sub_cell_occluders, start, dir, -1, infinity)) {
+        if (!visible(grid.dims, march.map.data(), march.planes, options.sub_cell_occluders, start, dir, -1, infinity)) {
           ++enclosed;
         }
       }
