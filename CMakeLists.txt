@@ -78,7 +78,9 @@ set(IRVOL_KERNELS
   kernels/visibility.clh
   kernels/copy.cl
   kernels/interop.cl
+  kernels/march.clh
   kernels/direct.cl
+  kernels/directional.cl
 )
 set(IRVOL_EMBEDDED_KERNELS_CPP ${CMAKE_BINARY_DIR}/generated/embedded_kernels.cpp)
 list(TRANSFORM IRVOL_KERNELS PREPEND ${CMAKE_SOURCE_DIR}/ OUTPUT_VARIABLE IRVOL_KERNEL_PATHS)
@@ -110,6 +112,8 @@ add_library(irvol_core STATIC
   host/src/io/grid_file.cpp
   host/src/surfaces/surfaces.cpp
   host/src/surfaces/direct_light.cpp
+  host/src/surfaces/directional.cpp
+  host/src/surfaces/directional_volume.cpp
   ${IRVOL_EMBEDDED_KERNELS_CPP}
 )
 add_library(irvol::core ALIAS irvol_core)

@@ -2,6 +2,8 @@
 // (docs/method.md section 8): metrics per kernel variant and lookup, a table, report.json and pictures.
 #include <algorithm>
 #include <cmath>
+#include <functional>
+#include <memory>
 #include <iomanip>
 #include <iostream>
 #include <sstream>
@@ -24,7 +26,18 @@ namespace irvol::cli {
 namespace {
 
 /// One kernel configuration of docs/method.md sections 3 and 5, or the one the simulation options give.
-enum class VariantKind { Blur, Contribution, Preservation, Diagonal, Final, Visibility, Surfaces, Given };
+enum class VariantKind {
+  Blur,
+  Contribution,
+  Preservation,
+  Diagonal,
+  Final,
+  Visibility,
+  Surfaces,
+  Directional,
+  DirectionalLights,
+  Given
+};
 
 const std::vector<std::pair<std::string, VariantKind>> kVariantNames = {
     {"blur", VariantKind::Blur},
@@ -34,6 +47,8 @@ const std::vector<std::pair<std::string, VariantKind>> kVariantNames = {
     {"final", VariantKind::Final},
     {"visibility", VariantKind::Visibility},
     {"surfaces", VariantKind::Surfaces},
+    {"directional", VariantKind::Directional},
+    {"directional-lights", VariantKind::DirectionalLights},
     {"given", VariantKind::Given},
 };
 
@@ -82,12 +97,13 @@ struct Variant {
   std::string description;
   SimulationParams params;
   SourceModel sources = SourceModel::Lights;
+  bool directional = false;  ///< the directional volume (docs/method.md section 12) instead of the diffusion
 };
 
 /// `preservation_given`: --preservation was given, and every variant with preservation uses it; else each uses
 /// its source model's own (default_preservation).
 Variant make_variant(VariantKind kind, const SimulationParams& given, SourceModel given_sources,
-                     bool preservation_given) {
+                     bool preservation_given, bool given_directional) {
   Variant v{"", "", given, SourceModel::Lights};
   if (!preservation_given) v.params.preservation = default_preservation(SourceModel::Lights);
   for (const auto& [name, k] : kVariantNames) {
@@ -126,9 +142,19 @@ Variant make_variant(VariantKind kind, const SimulationParams& given, SourceMode
       if (!preservation_given) p.preservation = default_preservation(SourceModel::Surfaces);
       v.description = "final, 26 neighbours, the surfaces' reflected light as sources (indirect only)";
       break;
+    case VariantKind::Directional:
+      v.sources = SourceModel::Surfaces;
+      v.directional = true;
+      v.description = "directional: the surfaces' radiosity gathered along rays through the grid, all bounces";
+      break;
+    case VariantKind::DirectionalLights:
+      v.directional = true;
+      v.description = "directional: the lights' direct light as a field, shadowed at cell resolution";
+      break;
     case VariantKind::Given:
       p = given;  // already the given model's own f unless one was given
       v.sources = given_sources;
+      v.directional = given_directional;
       v.description = "the --kernel/--neighbours/--preservation/--visibility/--sources options";
       break;
   }
@@ -160,7 +186,8 @@ int run_compare(const CompareOptions& o) {
   if (o.out.empty()) throw UsageError("compare: --out DIR is required");
   std::vector<Variant> variants;
   for (VariantKind kind : o.variants) {
-    variants.push_back(make_variant(kind, o.simulation.params, o.simulation.sources, o.simulation.preservation_given));
+    variants.push_back(make_variant(kind, o.simulation.params, o.simulation.sources, o.simulation.preservation_given,
+                                   o.simulation.directional()));
   }
   const std::filesystem::path dir(o.out);
   ensure_writable_directory(dir);
@@ -169,6 +196,7 @@ int run_compare(const CompareOptions& o) {
   SimulationOptions prepare_options = o.simulation;
   prepare_options.sources = SourceModel::Surfaces;
   prepare_options.params.visibility = false;
+  prepare_options.kernel = VolumeKernel::Final;  // compare makes its own directional volume, once, if a variant needs it
   PreparedSimulation prepared = prepare_simulation(prepare_options);
   const Scene& scene = prepared.scene;
   SurfaceSources& surfaces = *prepared.surfaces;
@@ -271,42 +299,68 @@ int run_compare(const CompareOptions& o) {
   Simulation& sim = *prepared.simulation;
   nlohmann::json variant_reports = nlohmann::json::array();
   std::ostringstream table;
-  table << std::left << std::setw(14) << "variant" << std::setw(14) << "lookup" << std::right << std::setw(9) << "rRMSE"
+  table << std::left << std::setw(20) << "variant" << std::setw(14) << "lookup" << std::right << std::setw(9) << "rRMSE"
         << std::setw(13) << "rRMSE unlit" << std::setw(8) << "leak" << std::setw(8) << "corr" << std::setw(11)
         << "ind rRMSE" << std::setw(10) << "ind corr" << std::setw(11) << "ind chroma" << std::setw(10) << "ind scale"
         << std::setw(12) << "ind rRMSE 1" << std::setw(9) << "updates"
         << "\n";
+  std::unique_ptr<DirectionalVolume> directional;
   for (const Variant& variant : variants) {
-    sim.set_params(variant.params);
-    SimulationOptions run_options = o.simulation;
-    run_options.sources = variant.sources;
-    if (variant.sources == SourceModel::Surfaces) {
-      surfaces.set_lights(prepared.lights);
-      surfaces.hold_in(sim);
-    } else {
-      sim.set_lights(prepared.lights);
-    }
-    sim.reset();
-    const RunReport report = run_updates(prepared, run_options);
-    const ConvergenceReport& run = report.convergence;
-
-    // The surfaces model's normal-aware lookup samples at the reach points (docs/method.md section 11), as its
-    // gather and the renderer do; the lights model's at the usual half cell.
+    RunReport report;
+    // The normal-aware lookup (and the plain one) of this variant's solution at world points with normals.
+    std::function<std::vector<glm::vec3>(const std::vector<glm::vec3>&, const std::vector<glm::vec3>&)>
+        normal_aware_lookup, plain_lookup;
     const bool surfaces_model = variant.sources == SourceModel::Surfaces;
-    const float reach =
-        o.simulation.bounce.reach_cells > 0.0f ? o.simulation.bounce.reach_cells : default_reach_cells(prepared.grid);
-    auto normal_aware_lookup = [&](const std::vector<glm::vec3>& at, const std::vector<glm::vec3>& at_normals) {
-      LookupOptions lookup;
-      lookup.normal_aware = true;
-      if (!surfaces_model) return sim.lookup(at, at_normals, lookup);
-      lookup.normal_offset_cells = 0.0f;
-      return sim.lookup(reach_points(prepared.grid, prepared.solid, at, at_normals, reach), at_normals, lookup);
-    };
+    if (variant.directional) {
+      if (!directional) {
+        DirectionalOptions options = o.simulation.directional_options;
+        options.storage = variant.params.storage;
+        directional = std::make_unique<DirectionalVolume>(*prepared.device, prepared.grid, prepared.solid,
+                                                          surfaces.cells(), options);
+        std::cerr << "irvol: " << directional->description() << ": ray tables traced in " << std::fixed
+                  << std::setprecision(3) << directional->trace_seconds() << " s\n";
+      }
+      report = run_directional(*directional, surfaces, prepared.lights, surfaces_model, o.simulation);
+      normal_aware_lookup = [&](const std::vector<glm::vec3>& at, const std::vector<glm::vec3>& at_normals) {
+        return directional->lookup(at, at_normals);
+      };
+      plain_lookup = [&](const std::vector<glm::vec3>& at, const std::vector<glm::vec3>& at_normals) {
+        return directional->lookup(at, at_normals, 0.0f);
+      };
+    } else {
+      sim.set_params(variant.params);
+      SimulationOptions run_options = o.simulation;
+      run_options.sources = variant.sources;
+      if (surfaces_model) {
+        surfaces.set_lights(prepared.lights);
+        surfaces.hold_in(sim);
+      } else {
+        sim.set_lights(prepared.lights);
+      }
+      sim.reset();
+      report = run_updates(prepared, run_options);
+      // The surfaces model's normal-aware lookup samples at the reach points (docs/method.md section 11), as its
+      // gather and the renderer do; the lights model's at the usual half cell.
+      const float reach = o.simulation.bounce.reach_cells > 0.0f ? o.simulation.bounce.reach_cells
+                                                                   : default_reach_cells(prepared.grid);
+      normal_aware_lookup = [&, reach, surfaces_model](const std::vector<glm::vec3>& at,
+                                                       const std::vector<glm::vec3>& at_normals) {
+        LookupOptions lookup;
+        lookup.normal_aware = true;
+        if (!surfaces_model) return sim.lookup(at, at_normals, lookup);
+        lookup.normal_offset_cells = 0.0f;
+        return sim.lookup(reach_points(prepared.grid, prepared.solid, at, at_normals, reach), at_normals, lookup);
+      };
+      plain_lookup = [&](const std::vector<glm::vec3>& at, const std::vector<glm::vec3>&) {
+        return sim.lookup(at, {}, LookupOptions{});
+      };
+    }
+    const ConvergenceReport& run = report.convergence;
     nlohmann::json lookups;
     ComparisonMetrics picture_metrics;
     for (const bool normal_aware : {false, true}) {
       const std::vector<glm::vec3> volume =
-          normal_aware ? normal_aware_lookup(centres, normals) : sim.lookup(centres, {}, LookupOptions{});
+          normal_aware ? normal_aware_lookup(centres, normals) : plain_lookup(centres, normals);
       const ComparisonMetrics m = compare_irradiance(areas, reference, volume, unlit);
       // The volume as the indirect term only, as the renderer uses it beside shadow-mapped direct light.
       const ComparisonMetrics as_indirect = compare_irradiance(areas, indirect, volume, unlit);
@@ -314,7 +368,7 @@ int run_compare(const CompareOptions& o) {
       nlohmann::json entry = metrics_json(m);
       entry["againstIndirect"] = metrics_json(as_indirect);
       lookups[normal_aware ? "normalAware" : "plain"] = entry;
-      table << std::left << std::setw(14) << variant.name << std::setw(14) << name << std::right << std::setw(9)
+      table << std::left << std::setw(20) << variant.name << std::setw(14) << name << std::right << std::setw(9)
             << fixed(m.relative_rmse, 3) << std::setw(13) << fixed(m.relative_rmse_unlit, 3) << std::setw(8)
             << fixed(m.leak_ratio, 2) << std::setw(8) << fixed(m.correlation, 3) << std::setw(11)
             << fixed(as_indirect.relative_rmse, 3) << std::setw(10) << fixed(as_indirect.correlation, 3)
@@ -365,7 +419,15 @@ int run_compare(const CompareOptions& o) {
         {"pictures",
          {"compare-" + variant.name + ".png", "volume-" + variant.name + ".png", "error-" + variant.name + ".png"}}};
     if (p.visibility) v["visibilityThreshold"] = p.visibility_threshold;
-    if (variant.sources == SourceModel::Surfaces) {
+    if (variant.directional) {
+      v["kernel"] = "directional";
+      v["directional"] = {{"surfaceRays", directional->options().surface_rays},
+                          {"probeRays", directional->options().probe_rays},
+                          {"latticeStride", directional->options().lattice_stride},
+                          {"probes", directional->probe_count()},
+                          {"traceSeconds", directional->trace_seconds()},
+                          {"basis", directional_basis_description()}};
+    } else if (variant.sources == SourceModel::Surfaces) {
       v["bounces"] = o.simulation.bounce.bounces;
       v["gathers"] = report.bounces.gathers;
       v["bouncesConverged"] = report.bounces.converged;

@@ -137,6 +137,20 @@ double seconds_since(std::chrono::steady_clock::time_point t) {
 
 std::string to_string(Voxelizer voxelizer) { return voxelizer == Voxelizer::Cpu ? "cpu" : "device"; }
 
+std::string to_string(VolumeKernel kernel) {
+  switch (kernel) {
+    case VolumeKernel::Blur:
+      return "blur";
+    case VolumeKernel::Contribution:
+      return "contribution";
+    case VolumeKernel::Final:
+      return "final";
+    case VolumeKernel::Directional:
+      return "directional";
+  }
+  return "final";
+}
+
 void add_light_option(CLI::App& app, std::vector<Light>& lights) {
   add_converted_list<Light>(app, "--light", lights,
                             "a light, replacing the scene's (repeatable): [point:]x,y,z,r,g,b, "
@@ -156,8 +170,20 @@ void SimulationOptions::add_to(CLI::App& app) {
   app.add_flag("--fill-interior", fill_interior, "mark the inside of closed models solid");
   add_enum(app, "--voxelizer", voxelizer, "device (OpenCL) or cpu", names_of({Voxelizer::Device, Voxelizer::Cpu}),
            "voxelizer");
-  add_enum(app, "--kernel", params.kernel, "blur, contribution or final (docs/method.md section 3)",
-           names_of({KernelKind::Blur, KernelKind::Contribution, KernelKind::Final}), "kernel");
+  add_enum(app, "--kernel", kernel,
+           "blur, contribution or final (the diffusion, docs/method.md section 3) or directional (light gathered "
+           "along rays, section 12)",
+           names_of({VolumeKernel::Blur, VolumeKernel::Contribution, VolumeKernel::Final, VolumeKernel::Directional}),
+           "kernel");
+  add_int(app, "--rays", directional_options.surface_rays,
+          "with --kernel directional: cosine-distributed rays per surface cell", 1, 4096, "1 to 4096")
+      ->capture_default_str();
+  add_int(app, "--probe-rays", directional_options.probe_rays,
+          "with --kernel directional: rays over the sphere per probe cell", 1, 4096, "1 to 4096")
+      ->capture_default_str();
+  add_int(app, "--lattice-stride", directional_options.lattice_stride,
+          "with --kernel directional: stride of the probe lattice away from surfaces", 2, 64, "2 to 64")
+      ->capture_default_str();
   add_converted<int>(
       app, "--neighbours", params.neighbours, "6, 18 or 26 (18 and 26: diagonal sampling)",
       [](const std::string& text) {
@@ -206,6 +232,10 @@ void SimulationOptions::add_to(CLI::App& app) {
   device.add_to(app);
   // Each source model's own f unless one is given (the --sources value is known once parsing is complete).
   app.parse_complete_callback([this, preservation] {
+    params.kernel = kernel == VolumeKernel::Blur           ? KernelKind::Blur
+                    : kernel == VolumeKernel::Contribution ? KernelKind::Contribution
+                                                           : KernelKind::Final;
+    directional_options.storage = params.storage;
     preservation_given = preservation->count() > 0;
     if (!preservation_given) params.preservation = default_preservation(sources);
   });
@@ -257,6 +287,7 @@ PreparedSimulation prepare_simulation(const SimulationOptions& o) {
     throw SceneError(scene.name + ": cannot fit a grid to the scene: " + e.what());
   }
   Device device = o.device.open();
+  prepared.device = device;
   Simulation::check_fits(device, prepared.grid, params);
 
   const auto voxelize_started = std::chrono::steady_clock::now();
@@ -272,7 +303,11 @@ PreparedSimulation prepare_simulation(const SimulationOptions& o) {
                      ": the scene has no light: no punctual light and no emissive surface (--light "
                      "adds one)");
   }
-  if (o.sources == SourceModel::Surfaces) {
+  if (o.directional() && params.visibility) {
+    throw UsageError("--visibility is an extension of the diffusion's kernels: --kernel directional has its own "
+                     "visibility (rays through the grid)");
+  }
+  if (o.sources == SourceModel::Surfaces || o.directional()) {
     if (params.visibility) {
       throw UsageError("--visibility tracks the nearest light of held light cells: it needs --sources lights");
     }
@@ -281,14 +316,17 @@ PreparedSimulation prepare_simulation(const SimulationOptions& o) {
     if (prepared.surfaces->cells().size() == 0) {
       throw SceneError(scene.name + ": no surface cell: no solid cell of the grid faces open space");
     }
-    if (prepared.surfaces->first_bounce_power() <= 0.0) {
+    if (o.sources == SourceModel::Surfaces && prepared.surfaces->first_bounce_power() <= 0.0) {
       std::cerr << "irvol: warning: " << scene.name << ": no surface cell receives direct light from the "
                 << prepared.lights.size() << " lights: the volume stays dark\n";
     }
-    prepared.surfaces->hold_in(*prepared.simulation);
-  } else {
-    prepared.simulation->set_lights(prepared.lights);
+    if (o.directional()) {
+      prepared.directional = std::make_unique<DirectionalVolume>(device, prepared.grid, prepared.solid,
+                                                                 prepared.surfaces->cells(), o.directional_options);
+    }
+    if (o.sources == SourceModel::Surfaces && !o.directional()) prepared.surfaces->hold_in(*prepared.simulation);
   }
+  if (o.sources == SourceModel::Lights) prepared.simulation->set_lights(prepared.lights);
   prepared.simulation->reset();
   std::size_t notes = 0;
   for (const LightPlacement& p : prepared.simulation->light_placements()) {
@@ -309,7 +347,28 @@ PreparedSimulation prepare_simulation(const SimulationOptions& o) {
   return prepared;
 }
 
+float directional_tolerance(const SimulationOptions& o) { return o.converge > 0.0f ? o.converge : 1e-4f; }
+
+RunReport run_directional(DirectionalVolume& volume, const SurfaceSources& sources, const std::vector<Light>& lights,
+                          bool surfaces_model, const SimulationOptions& o) {
+  RunReport report;
+  const auto started = std::chrono::steady_clock::now();
+  if (surfaces_model) {
+    volume.set_direct(sources.direct());
+    report.convergence = volume.settle(directional_tolerance(o), o.updates);
+  } else {
+    volume.set_lights(lights);
+    report.convergence.converged = true;
+  }
+  report.seconds = seconds_since(started);
+  return report;
+}
+
 RunReport run_updates(PreparedSimulation& prepared, const SimulationOptions& o) {
+  if (o.directional() && prepared.directional && prepared.surfaces) {
+    return run_directional(*prepared.directional, *prepared.surfaces, prepared.lights,
+                           o.sources == SourceModel::Surfaces, o);
+  }
   Simulation& sim = *prepared.simulation;
   RunReport report;
   const auto started = std::chrono::steady_clock::now();
@@ -334,6 +393,22 @@ std::string summary_line(const PreparedSimulation& prepared, const SimulationOpt
   const SimulationParams& params = prepared.simulation->params();
   const GridSpec& grid = prepared.grid;
   std::ostringstream summary;
+  if (o.directional() && prepared.directional) {
+    const DirectionalVolume& d = *prepared.directional;
+    summary << "irvol: " << prepared.scene.name << " on " << prepared.simulation->device_info().name << ": grid "
+            << grid.dims.x << "x" << grid.dims.y << "x" << grid.dims.z << ", " << d.description() << " ("
+            << d.surface_count() << " surface cells, ray tables in " << std::fixed << std::setprecision(3)
+            << d.trace_seconds() << " s), sources " << to_string(o.sources) << ": ";
+    if (o.sources == SourceModel::Surfaces) {
+      summary << report.convergence.updates << " bounces, "
+              << (report.convergence.converged ? "settled" : "not settled") << " at change " << std::defaultfloat
+              << report.convergence.last_change << " (relative, tolerance " << directional_tolerance(o) << ")";
+    } else {
+      summary << "direct light of " << prepared.lights.size() << " lights";
+    }
+    summary << " in " << std::fixed << std::setprecision(3) << report.seconds << " s";
+    return summary.str();
+  }
   summary << "irvol: " << prepared.scene.name << " on " << prepared.simulation->device_info().name << ": grid "
           << grid.dims.x << "x" << grid.dims.y << "x" << grid.dims.z << ", " << report.convergence.updates
           << " updates (" << to_string(params.kernel) << ", " << params.neighbours

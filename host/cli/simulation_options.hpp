@@ -10,6 +10,7 @@
 #include <glm/vec3.hpp>
 
 #include "commands.hpp"
+#include "irvol/directional.hpp"
 #include "irvol/simulation.hpp"
 #include "irvol/surface_sources.hpp"
 
@@ -20,6 +21,12 @@ enum class Voxelizer { Device, Cpu };
 /// "device", "cpu" (the --voxelizer names, and what grid.json records).
 std::string to_string(Voxelizer voxelizer);
 
+/// What --kernel names: one of the diffusion's kernels (docs/method.md section 3, run by Simulation) or the
+/// directional volume (section 12, run by DirectionalVolume).
+enum class VolumeKernel { Blur, Contribution, Final, Directional };
+/// "blur", "contribution", "final", "directional".
+std::string to_string(VolumeKernel kernel);
+
 /// Scene, grid, voxelizer, kernel and run options, with their command-line defaults; each is typed and checked
 /// when parsed (a bad value is a parse error naming the option and what it expects).
 struct SimulationOptions {
@@ -28,7 +35,10 @@ struct SimulationOptions {
   std::optional<glm::ivec3> grid;  ///< --grid NX,NY,NZ: the exact size, 3 to 16384 each
   bool fill_interior = false;
   Voxelizer voxelizer = Voxelizer::Device;
-  SimulationParams params;  ///< --kernel, --neighbours, --preservation, --storage, --visibility[-threshold]
+  VolumeKernel kernel = VolumeKernel::Final;  ///< --kernel; params.kernel is the diffusion's (final for directional)
+  DirectionalOptions directional_options;     ///< --rays, --probe-rays, --lattice-stride (storage: --storage)
+  bool directional() const { return kernel == VolumeKernel::Directional; }
+  SimulationParams params;  ///< --neighbours, --preservation, --storage, --visibility[-threshold]
   /// Whether --preservation was given; without it, params.preservation is default_preservation(sources).
   bool preservation_given = false;
   int updates = 600;          ///< 0 or more; the maximum, with --converge
@@ -50,12 +60,15 @@ struct PreparedSimulation {
   GridSpec grid;
   std::vector<std::uint8_t> solid;
   std::unique_ptr<Simulation> simulation;
+  std::optional<Device> device;  ///< the device the simulation runs on (set by prepare_simulation)
   double voxelize_seconds = 0.0;
   /// The lights the sources came from: the scene's punctual lights, then its emissive surfaces' pieces
   /// (direct_lights()); the light placements and grid.json index into it.
   std::vector<Light> lights;
-  /// With --sources surfaces: the surface cells, their direct light and radiosity.
+  /// With --sources surfaces (and with --kernel directional): the surface cells, their direct light and radiosity.
   std::unique_ptr<SurfaceSources> surfaces;
+  /// With --kernel directional: the directional volume (its field is what the run computes).
+  std::unique_ptr<DirectionalVolume> directional;
 };
 
 /// Loads a scene ("builtin:NAME" or a glTF path), prints its warnings to stderr, and replaces its lights by
@@ -84,6 +97,15 @@ struct RunReport {
 
 /// Runs the updates the options ask for.
 RunReport run_updates(PreparedSimulation& prepared, const SimulationOptions& options);
+
+/// Runs the directional volume: with `surfaces_model`, the radiosity from `sources`' direct light, bounced until a
+/// bounce changes it by less than --converge (relative; 1e-4 without it), at most --updates bounces; else the
+/// lights' field. `convergence.updates` counts the bounces.
+RunReport run_directional(DirectionalVolume& volume, const SurfaceSources& sources, const std::vector<Light>& lights,
+                          bool surfaces_model, const SimulationOptions& options);
+
+/// The directional volume's settle tolerance: --converge, or 1e-4 without it.
+float directional_tolerance(const SimulationOptions& options);
 
 /// "irvol: SCENE on DEVICE: grid NXxNYxNZ, N updates (...) in S s: R cell updates/s"
 std::string summary_line(const PreparedSimulation& prepared, const SimulationOptions& options, const RunReport& report);

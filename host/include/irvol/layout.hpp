@@ -21,6 +21,8 @@ std::string to_string(Storage storage);
 
 /// The float value half storage keeps of x: clamped to +-65504, rounded to nearest even half.
 float round_to_half(float x);
+/// The float value of half-precision bits (every half is exactly a float).
+float half_bits_to_float(std::uint16_t bits);
 
 /// Everything that differs between the storage formats. Light is never negative, so the stored sign marks
 /// solid cells: a solid (or halo) cell holds its light negated and a neighbour's share is max(v, 0); the

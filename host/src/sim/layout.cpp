@@ -44,6 +44,9 @@ std::uint16_t float_to_half_bits(float x) {
   return static_cast<std::uint16_t>(sign | ((biased << 10) + (significand - 1024)));
 }
 
+
+}  // namespace
+
 float half_bits_to_float(std::uint16_t h) {
   const std::uint32_t sign = (h & 0x8000u) ? 1u : 0u;
   const std::uint32_t exponent = (h >> 10) & 0x1fu;
@@ -58,8 +61,6 @@ float half_bits_to_float(std::uint16_t h) {
   }
   return sign ? -value : value;
 }
-
-}  // namespace
 
 StorageFormat StorageFormat::of(Storage storage) {
   StorageFormat f;

@@ -20,10 +20,18 @@
 #include "irvol/error.hpp"
 #include "irvol/voxelize.hpp"
 #include "surfaces/direct_light_impl.hpp"
+#include "surfaces/march.hpp"
 #include "voxelize/candidate_range.hpp"
 
 namespace irvol {
 namespace {
+
+using march::cell_index_of;
+using march::check_solid;
+using march::check_surfaces;
+using march::Occluders;
+using march::parallel_ranges;
+using march::visible;
 
 /// The six face neighbours in docs/method.md section 3's order: -x, +x, -y, +y, -z, +z.
 constexpr int kFaceOffsets[6][3] = {{-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
@@ -212,173 +220,6 @@ struct Assigned {
   std::uint32_t piece;
   bool operator<(const Assigned& o) const { return cell != o.cell ? cell < o.cell : piece < o.piece; }
 };
-
-/// Runs body(first, last) over [0, count) split into contiguous ranges, one thread each.
-template <class Body>
-void parallel_ranges(std::size_t count, Body&& body) {
-  const unsigned hardware = std::thread::hardware_concurrency();
-  const std::size_t threads =
-      std::min<std::size_t>(hardware == 0 ? 1 : hardware, std::max<std::size_t>(1, count / 256));
-  if (threads <= 1) {
-    body(std::size_t(0), count);
-    return;
-  }
-  std::vector<std::thread> pool;
-  for (std::size_t t = 0; t < threads; ++t) {
-    pool.emplace_back([&, t] { body(count * t / threads, count * (t + 1) / threads); });
-  }
-  for (std::thread& th : pool) th.join();
-}
-
-void check_solid(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const char* what) {
-  if (solid.size() != grid.cell_count()) {
-    throw UsageError(std::string(what) + ": the solid mask has " + std::to_string(solid.size()) + " cells, the grid " +
-                     std::to_string(grid.cell_count()));
-  }
-}
-
-void check_surfaces(const SurfaceCells& s, const char* what) {
-  const std::size_t n = s.cells.size();
-  if (s.albedo.size() != n || s.emission.size() != n || s.normal.size() != n || s.position.size() != n ||
-      s.area.size() != n || s.double_sided.size() != n || s.open_faces.size() != n) {
-    throw UsageError(std::string(what) + ": the surface cells' arrays differ in length");
-  }
-}
-
-/// One axis of the march: the cell coordinate, its step (-1, 0, +1), the reciprocal of the direction and the ray
-/// parameter at the next boundary. A direction component below kTinyDirection counts as zero, so that no
-/// reciprocal overflows and devices that flush denormals march the same ray.
-struct Axis {
-  int c;
-  int step;
-  float inv;
-  float t_max;
-};
-constexpr float kTinyDirection = 1e-30f;
-
-Axis axis_start(float s, float d) {
-  Axis a;
-  a.c = static_cast<int>(std::floor(s));
-  a.step = d > kTinyDirection ? 1 : (d < -kTinyDirection ? -1 : 0);
-  a.inv = a.step != 0 ? 1.0f / d : 0.0f;
-  a.t_max = a.step != 0 ? (static_cast<float>(a.step > 0 ? a.c + 1 : a.c) - s) * a.inv
-                        : std::numeric_limits<float>::infinity();
-  return a;
-}
-
-/// Steps axis `a` into its next cell; false when that leaves [0, n).
-bool axis_step(Axis& a, float s, int n) {
-  a.c += a.step;
-  a.t_max = (static_cast<float>(a.step > 0 ? a.c + 1 : a.c) - s) * a.inv;
-  return a.c >= 0 && a.c < n;
-}
-
-/// The planes of the surface cells, as the march tests them: unit normal and grid-space point per surface cell.
-struct Planes {
-  const glm::vec3* normal;
-  const glm::vec3* point;
-};
-
-/// What the march needs of the grid and the surface cells: occluder_map, and each surface cell's plane.
-struct Occluders {
-  Occluders(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces)
-      : map(direct::occluder_map(grid, solid, surfaces)), points(surfaces.size()) {
-    for (std::size_t s = 0; s < surfaces.size(); ++s) points[s] = direct::plane_point(grid, surfaces, s);
-    planes = Planes{surfaces.normal.data(), points.data()};
-  }
-  Occluders(const Occluders&) = delete;  // `planes` points into `points`
-  Occluders& operator=(const Occluders&) = delete;
-  std::vector<std::int32_t> map;
-  std::vector<glm::vec3> points;
-  Planes planes{nullptr, nullptr};
-};
-
-/// Whether the ray's piece from t_in to t_out crosses surface cell o's plane (or comes within kPlaneMargin of
-/// it): the signed distances of its two ends, dot(n, start + dir t - p), are not both beyond the margin on one side.
-/// NaN blocks.
-bool crosses_plane(const Planes& planes, std::int32_t o, const glm::vec3& start, const glm::vec3& dir, float t_in,
-                   float t_out) {
-  const glm::vec3& n = planes.normal[o];
-  const glm::vec3& p = planes.point[o];
-  const float ax = start.x + dir.x * t_in - p.x;
-  const float ay = start.y + dir.y * t_in - p.y;
-  const float az = start.z + dir.z * t_in - p.z;
-  const float bx = start.x + dir.x * t_out - p.x;
-  const float by = start.y + dir.y * t_out - p.y;
-  const float bz = start.z + dir.z * t_out - p.z;
-  const float a = n.x * ax + n.y * ay + n.z * az;
-  const float b = n.x * bx + n.y * by + n.z * bz;
-  const float m = direct::kPlaneMargin;
-  return !((a > m && b > m) || (a < -m && b < -m));
-}
-
-/// Amanatides-Woo march in grid space from `start` along `dir` (end - start for a segment, ending at t = 1;
-/// the direction towards a directional light, never ending: `t_end` infinite). Visible when it leaves the grid,
-/// reaches the end cell or passes the segment's end before meeting a blocking cell; the start and end cells
-/// never block. A solid cell without a surface blocks; a surface cell blocks where the ray's piece inside it,
-/// from the t it enters at to the nearest boundary ahead (or the segment's end), crosses its plane, or, with
-/// `sub_cell` false, always. Mirrored operation for operation in kernels/direct.cl's visible().
-bool visible(const glm::ivec3& dims, const std::int32_t* occluders, const Planes& planes, bool sub_cell,
-             const glm::vec3& start, const glm::vec3& dir, std::int64_t end_index, float t_end) {
-  // Outside the grid (or not a number): nothing can block.
-  if (!(start.x >= 0.0f && start.x < static_cast<float>(dims.x))) return true;
-  if (!(start.y >= 0.0f && start.y < static_cast<float>(dims.y))) return true;
-  if (!(start.z >= 0.0f && start.z < static_cast<float>(dims.z))) return true;
-  Axis x = axis_start(start.x, dir.x);
-  Axis y = axis_start(start.y, dir.y);
-  Axis z = axis_start(start.z, dir.z);
-  // The linear index of the current cell, kept up to date step by step (inside the grid it names the cell).
-  const std::int64_t stride_y = dims.x;
-  const std::int64_t stride_z = static_cast<std::int64_t>(dims.x) * dims.y;
-  std::int64_t index = x.c + stride_y * y.c + stride_z * z.c;
-  if (index == end_index) return true;
-  // A ray leaves the grid after at most nx + ny + nz steps.
-  const int max_steps = dims.x + dims.y + dims.z;
-  for (int n = 0; n < max_steps; ++n) {
-    // The nearest boundary; ties go to x, then y (a ray through an edge or corner steps one axis at a time).
-    // The segment ends in this cell when that boundary lies beyond t_end (also: no boundary ahead at all).
-    // t_in: where the ray enters the next cell.
-    float t_in;
-    if (x.t_max <= y.t_max && x.t_max <= z.t_max) {
-      if (x.t_max > t_end) return true;
-      t_in = x.t_max;
-      if (!axis_step(x, start.x, dims.x)) return true;
-      index += x.step;
-    } else if (y.t_max <= z.t_max) {
-      if (y.t_max > t_end) return true;
-      t_in = y.t_max;
-      if (!axis_step(y, start.y, dims.y)) return true;
-      index += y.step * stride_y;
-    } else {
-      if (z.t_max > t_end) return true;
-      t_in = z.t_max;
-      if (!axis_step(z, start.z, dims.z)) return true;
-      index += z.step * stride_z;
-    }
-    if (index == end_index) return true;
-    const std::int32_t o = occluders[index];
-    if (o == direct::kOpenCell) continue;
-    if (o < 0 || !sub_cell) return false;
-    // Where the ray leaves the cell: the nearest boundary ahead (finite: the axis just stepped has one), or the
-    // segment's end within it.
-    float t_out = x.t_max < y.t_max ? x.t_max : y.t_max;
-    t_out = z.t_max < t_out ? z.t_max : t_out;
-    t_out = t_end < t_out ? t_end : t_out;
-    if (crosses_plane(planes, o, start, dir, t_in, t_out)) return false;
-  }
-  return true;
-}
-
-/// The linear index of the cell holding grid point p, or -1 (no cell) where p lies outside the grid.
-std::int64_t cell_index_of(const glm::ivec3& dims, const glm::vec3& p) {
-  for (int a = 0; a < 3; ++a) {
-    if (!(p[a] >= 0.0f && p[a] < static_cast<float>(dims[a]))) return -1;
-  }
-  return static_cast<std::int64_t>(std::floor(p.x)) +
-         static_cast<std::int64_t>(dims.x) *
-             (static_cast<std::int64_t>(std::floor(p.y)) +
-              static_cast<std::int64_t>(dims.y) * static_cast<std::int64_t>(std::floor(p.z)));
-}
 
 /// The cell coordinates of linear index `index`.
 glm::ivec3 cell_coordinates(const GridSpec& grid, std::size_t index) {

@@ -1,0 +1,156 @@
+// The directional irradiance volume (docs/method.md section 12): light gathered through the voxel grid along rays,
+// stored per cell as the irradiance of every normal direction, E(n) = max(0, c0 + c1 . n) per colour channel.
+//
+// Surfaces model: each surface cell gathers the radiosity of the surface cells its cosine-distributed rays meet
+// first (its incident indirect light), bounces repeat that gather, and the open cells near the surfaces (the
+// probes) gather the same radiosity over the whole sphere into the field. Lights model: every open cell holds the
+// direct light of the scene's lights as a field, shadowed at cell resolution. Which cell a ray meets is computed
+// once per voxelization (the ray tables); a change of light only re-runs the gathers.
+#pragma once
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "irvol/device.hpp"
+#include "irvol/grid.hpp"
+#include "irvol/layout.hpp"
+#include "irvol/scene.hpp"
+#include "irvol/simulation.hpp"
+#include "irvol/surfaces.hpp"
+
+namespace irvol {
+
+/// Coefficients per cell: 3 channels (R, G, B) x (c0, c1.x, c1.y, c1.z), E_channel(n) = max(0, c0 + c1 . n) for a
+/// unit world-space normal n. c0 is the irradiance averaged over all normal directions. This is the
+/// spherical-harmonics band 0 and 1 projection of the irradiance (docs/method.md section 12): for incident
+/// radiance L, c0 = (1/4) integral of L, c1 = (1/2) integral of L w, over the sphere of directions w.
+constexpr int kDirectionalCoefficients = 12;
+
+/// The basis of kDirectionalCoefficients in words (grid.json's "directionalBasis").
+std::string directional_basis_description();
+
+/// Options of the directional volume.
+struct DirectionalOptions {
+  /// Cosine-distributed rays per surface cell for the gather of its incident light (1 to 4096).
+  int surface_rays = 128;
+  /// Rays over the sphere per probe cell for the field (1 to 4096).
+  int probe_rays = 128;
+  /// The open cells with a solid (or outside) cell among their 26 neighbours are probes, and so is every open cell
+  /// whose coordinates are all multiples of this stride; each other open cell interpolates the probes at the
+  /// corners of the stride-sized box around it (2 to 64).
+  int lattice_stride = 4;
+  Storage storage = Storage::Float;  ///< of the field (the surface cells' radiosity is always float)
+
+  /// Throws UsageError naming the bad value.
+  void validate() const;
+};
+
+/// Which surface cell a ray takes its light from, per ray: the ray tables, computed once per voxelization.
+/// A ray marches the grid from its start (surface cells: their direct light's ray start; probes: the cell's
+/// centre) until it enters a solid cell; it takes that cell's surface cell (of two, the side facing the ray: the
+/// lower dot product of normal and direction; a solid cell with an open face but no surface cell of its own:
+/// the nearest surface cell among its 26 neighbours), or -1 where it leaves the grid (the black outside).
+struct DirectionalRays {
+  int surface_rays = 0;
+  int probe_rays = 0;
+  int lattice_stride = 0;
+  std::vector<std::int32_t> surface_hits;  ///< surface cell s, ray r: [s * surface_rays + r]
+  std::vector<std::int32_t> probe_cells;   ///< linear indices of the probe cells, ascending
+  std::vector<std::int32_t> probe_hits;    ///< probe p, ray r: [p * probe_rays + r]
+  std::vector<std::int32_t> fill_cells;    ///< the other open cells, ascending: interpolated from the lattice
+};
+
+/// The local directions of the rays: surface rays cosine-distributed about +z (a Fibonacci spiral over the unit
+/// disk, lifted onto the hemisphere), probe rays uniform over the sphere (a Fibonacci sphere). Deterministic.
+std::vector<glm::vec3> cosine_ray_directions(int rays);
+std::vector<glm::vec3> sphere_ray_directions(int rays);
+
+/// Plain C++ reference of the ray tables (multithreaded; deterministic).
+DirectionalRays reference_directional_rays(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                           const SurfaceCells& surfaces, const DirectionalOptions& options);
+
+/// Plain C++ reference of one bounce: per surface cell, incident = the mean over its rays of the radiosity of the
+/// surface cell each meets (0 for none); returns it. Radiosity is per surface cell.
+std::vector<glm::vec3> reference_gather(const DirectionalRays& rays, const std::vector<glm::vec3>& radiosity);
+
+/// Plain C++ reference of the field (kDirectionalCoefficients floats per cell, x fastest; 0 in solid cells) for
+/// the surface cells' radiosity: each probe c0 = mean of B over its rays, c1 = 2 x mean of B w; each other open
+/// cell the trilinear interpolation of the probes at its lattice box's corners (weights renormalised over the
+/// corners that are probes; 0 where none is).
+std::vector<float> reference_surface_field(const GridSpec& grid, const DirectionalRays& rays,
+                                           const std::vector<glm::vec3>& radiosity);
+
+/// Plain C++ reference of the lights model's field: per open cell, for each light the irradiance I it gives at
+/// the cell's centre (incident_light), towards w, when the segment from the centre to the light is visible
+/// (reference_direct_light's march, sub-cell occluders): c0 += I / 4, c1 += I w / 2.
+std::vector<float> reference_light_field(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                         const SurfaceCells& surfaces, const std::vector<Light>& lights);
+
+/// Irradiance of a field at world points with unit normals (docs/method.md section 12): the sample point is
+/// p + n x `offset_cells`; the 8 cell centres around it are interpolated trilinearly, leaving out solid cells and
+/// cells whose centre lies behind the surface's plane (dot(centre - p, n) <= 0: the other side of a thin wall),
+/// weights renormalised; where all 8 are left out, the open ones regardless of the plane; E = max(0, c0 + c1 . n)
+/// of the result. Plain C++ reference of the device lookup.
+std::vector<glm::vec3> reference_directional_lookup(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                                    const std::vector<float>& field,
+                                                    const std::vector<glm::vec3>& points,
+                                                    const std::vector<glm::vec3>& normals, float offset_cells = 0.5f);
+
+/// The default lookup offset of the directional field, in cells.
+constexpr float kDirectionalLookupOffset = 0.5f;
+
+/// The directional volume on an OpenCL device (kernels/directional.cl). Traces the ray tables on construction;
+/// then either model runs on the same tables.
+class DirectionalVolume {
+ public:
+  DirectionalVolume(Device device, const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                    const SurfaceCells& surfaces, const DirectionalOptions& options = {});
+  ~DirectionalVolume();
+  DirectionalVolume(DirectionalVolume&&) noexcept;
+  DirectionalVolume& operator=(DirectionalVolume&&) noexcept;
+
+  /// Surfaces model: the direct irradiance per surface cell (SurfaceSources::direct()). Restarts the radiosity
+  /// at the first bounce, albedo x direct, or with `keep_indirect` at albedo x (direct + the last incident light)
+  /// (a light that moves keeps its bounce light while it moves).
+  void set_direct(const std::vector<glm::vec3>& direct, bool keep_indirect = false);
+  /// One bounce on the device: incident = gather(radiosity), radiosity = albedo x (direct + incident); then the
+  /// field of the new radiosity. Returns max over surface cells and channels of |change of radiosity| over the
+  /// largest radiosity (0 when all is dark).
+  float bounce();
+  /// Bounces until one changes the radiosity by less than `tolerance` (relative, as bounce() returns), at most
+  /// `max_bounces`; `updates` counts the bounces.
+  ConvergenceReport settle(float tolerance, int max_bounces);
+  /// Lights model: the field of the lights' direct light in every open cell.
+  void set_lights(const std::vector<Light>& lights);
+
+  /// The field, kDirectionalCoefficients floats per cell, x fastest (half storage: converted to float).
+  std::vector<float> download_field() const;
+  /// The field's c0 per cell, 3 floats (RGB) per cell: the irradiance averaged over all directions.
+  std::vector<float> download_mean_irradiance() const;
+  std::vector<glm::vec3> radiosity() const;
+  std::vector<glm::vec3> incident() const;
+  /// The lookup of reference_directional_lookup on the device.
+  std::vector<glm::vec3> lookup(const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
+                                float offset_cells = kDirectionalLookupOffset) const;
+
+  const DirectionalRays& rays() const;  ///< as traced on the device
+  const DirectionalOptions& options() const;
+  const GridSpec& grid() const;
+  const std::vector<std::uint8_t>& solid() const;
+  double trace_seconds() const;   ///< wall clock of tracing the ray tables (transfers included)
+  double last_seconds() const;    ///< wall clock of the last bounce() or set_lights()
+  int bounces_run() const;        ///< since the last set_direct()
+  std::size_t probe_count() const;
+  std::size_t surface_count() const;
+  std::uint64_t device_bytes() const;
+  std::string description() const;  ///< rays, probes, stride, storage, in words
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace irvol

@@ -1,0 +1,292 @@
+// The directional irradiance volume (docs/method.md section 12). host/src/surfaces/directional.cpp's references
+// operation for operation (the same march, march.clh; the same sums in the same order; no contraction into
+// fused multiply-adds on either side), so the ray tables agree exactly and the sums to rounding. Change both or
+// neither.
+//
+// Defines from host/src/surfaces/directional_volume.cpp: march.clh's (OPEN_CELL, PLANE_MARGIN, SUB_CELL_OCCLUDERS,
+// LIGHT_*), LIGHTS_PER_CHUNK (lights per work-item of light_field, as kernels/direct.cl), and STORAGE_HALF for a
+// field stored as halves.
+//
+// The field: 3 planes (R, G, B) of cell_count float4 each, (c0, c1.x, c1.y, c1.z), E(n) = max(0, c0 + c1 . n);
+// plane ch, cell c at [ch * cell_count + c], cells x fastest, unpadded. Every launch's first dimension is
+// rounded up (PoCL has no non-uniform work-groups): each kernel guards.
+#pragma OPENCL FP_CONTRACT OFF
+
+#include "march.clh"
+
+#ifdef STORAGE_HALF
+typedef half field_t;
+#define FIELD_MAX 65504.0f
+inline float4 load_field(__global const half* f, size_t i) { return vload_half4(i, f); }
+// Clamped to the largest finite half: HDR light must not turn into infinity.
+inline void store_field(__global half* f, size_t i, float4 v) {
+  vstore_half4(fmax(fmin(v, (float4)(FIELD_MAX)), (float4)(-FIELD_MAX)), i, f);
+}
+#else
+typedef float4 field_t;
+inline float4 load_field(__global const float4* f, size_t i) { return f[i]; }
+inline void store_field(__global float4* f, size_t i, float4 v) { f[i] = v; }
+#endif
+
+// The surface cell a ray that entered solid cell `cell` along d takes (directional.cpp's surface_taken):
+// surface_at[cell] = (first surface cell, how many: 0, 1 or 2); of two, the one whose normal has the lower dot
+// product with d (the side facing the ray; ties: the first). -1 for none or for no cell.
+static int surface_taken(__global const int2* surface_at, __global const float4* normals, long cell, float3 d) {
+  if (cell < 0) return -1;
+  const int2 sc = surface_at[cell];
+  if (sc.y <= 0) return -1;
+  if (sc.y == 1) return sc.x;
+  const float3 n0 = normals[sc.x].xyz;
+  const float3 n1 = normals[sc.x + 1].xyz;
+  const float d0 = n0.x * d.x + n0.y * d.y + n0.z * d.z;
+  const float d1 = n1.x * d.x + n1.y * d.y + n1.z * d.z;
+  return d1 < d0 ? sc.x + 1 : sc.x;
+}
+
+// One work-item per (surface cell s, ray r). frames: 4 per surface cell, (grid-space start, 0), (t1, 0), (t2, 0),
+// (n, 0); the ray's direction is t1 l.x + t2 l.y + n l.z for local direction l.
+__kernel void trace_surface_rays(__global const float4* frames, uint count, __global const float4* local_dirs,
+                                 uint rays, __global const int* occluders, __global const int2* surface_at,
+                                 __global const float4* normals, int nx, int ny, int nz, __global int* hits) {
+  const uint s = (uint)get_global_id(0);
+  const uint r = (uint)get_global_id(1);
+  if (s >= count) return;
+  const float3 start = frames[4 * (size_t)s].xyz;
+  const float3 t1 = frames[4 * (size_t)s + 1].xyz;
+  const float3 t2 = frames[4 * (size_t)s + 2].xyz;
+  const float3 n = frames[4 * (size_t)s + 3].xyz;
+  const float3 l = local_dirs[r].xyz;
+  const float3 d = (float3)(t1.x * l.x + t2.x * l.y + n.x * l.z, t1.y * l.x + t2.y * l.y + n.y * l.z,
+                            t1.z * l.x + t2.z * l.y + n.z * l.z);
+  hits[(size_t)s * rays + r] = surface_taken(surface_at, normals, first_hit(occluders, nx, ny, nz, start, d), d);
+}
+
+// One work-item per (probe p, ray r), from the probe cell's centre along dirs[r].
+__kernel void trace_probe_rays(__global const int* probe_cells, uint count, __global const float4* dirs, uint rays,
+                               __global const int* occluders, __global const int2* surface_at,
+                               __global const float4* normals, int nx, int ny, int nz, __global int* hits) {
+  const uint p = (uint)get_global_id(0);
+  const uint r = (uint)get_global_id(1);
+  if (p >= count) return;
+  const int c = probe_cells[p];
+  const int i = c % nx;
+  const int j = (c / nx) % ny;
+  const int k = c / (nx * ny);
+  const float3 start = (float3)((float)i + 0.5f, (float)j + 0.5f, (float)k + 0.5f);
+  const float3 d = dirs[r].xyz;
+  hits[(size_t)p * rays + r] = surface_taken(surface_at, normals, first_hit(occluders, nx, ny, nz, start, d), d);
+}
+
+// One work-item per surface cell: incident = (sum over rays of the radiosity met, in ray order) x inv_rays;
+// radiosity_out = albedo x (direct + incident).
+__kernel void bounce(__global const int* hits, uint rays, float inv_rays, uint count,
+                     __global const float4* radiosity_in, __global const float4* direct,
+                     __global const float4* albedo, __global float4* incident, __global float4* radiosity_out) {
+  const uint s = (uint)get_global_id(0);
+  if (s >= count) return;
+  float3 sum = (float3)(0.0f);
+  for (uint r = 0; r < rays; ++r) {
+    const int h = hits[(size_t)s * rays + r];
+    if (h < 0) continue;
+    const float4 b = radiosity_in[h];
+    sum = (float3)(sum.x + b.x, sum.y + b.y, sum.z + b.z);
+  }
+  const float3 e = (float3)(sum.x * inv_rays, sum.y * inv_rays, sum.z * inv_rays);
+  const float4 d = direct[s];
+  const float4 a = albedo[s];
+  incident[s] = (float4)(e, 0.0f);
+  radiosity_out[s] = (float4)(a.x * (d.x + e.x), a.y * (d.y + e.y), a.z * (d.z + e.z), 0.0f);
+}
+
+// One work-item per probe: c0 = (sum of B) x inv_rays, c1 = (sum of B w) x two_inv_rays, per channel.
+__kernel void project_probes(__global const int* probe_cells, uint count, __global const int* hits, uint rays,
+                             __global const float4* dirs, float inv_rays, float two_inv_rays,
+                             __global const float4* radiosity, uint cell_count, __global field_t* field) {
+  const uint p = (uint)get_global_id(0);
+  if (p >= count) return;
+  float3 s0 = (float3)(0.0f);
+  float3 sr = (float3)(0.0f);
+  float3 sg = (float3)(0.0f);
+  float3 sb = (float3)(0.0f);
+  for (uint r = 0; r < rays; ++r) {
+    const int h = hits[(size_t)p * rays + r];
+    if (h < 0) continue;
+    const float4 b = radiosity[h];
+    const float3 w = dirs[r].xyz;
+    s0 = (float3)(s0.x + b.x, s0.y + b.y, s0.z + b.z);
+    sr = (float3)(sr.x + b.x * w.x, sr.y + b.x * w.y, sr.z + b.x * w.z);
+    sg = (float3)(sg.x + b.y * w.x, sg.y + b.y * w.y, sg.z + b.y * w.z);
+    sb = (float3)(sb.x + b.z * w.x, sb.y + b.z * w.y, sb.z + b.z * w.z);
+  }
+  const size_t c = (size_t)probe_cells[p];
+  store_field(field, c, (float4)(s0.x * inv_rays, sr.x * two_inv_rays, sr.y * two_inv_rays, sr.z * two_inv_rays));
+  store_field(field, (size_t)cell_count + c,
+              (float4)(s0.y * inv_rays, sg.x * two_inv_rays, sg.y * two_inv_rays, sg.z * two_inv_rays));
+  store_field(field, 2 * (size_t)cell_count + c,
+              (float4)(s0.z * inv_rays, sb.x * two_inv_rays, sb.y * two_inv_rays, sb.z * two_inv_rays));
+}
+
+// The lattice box of coordinate x along one axis: corners a0 (the multiple of stride at or below x) and a1 (the
+// next, at most n - 1), and x's fraction between them.
+static int lattice_low(int x, int stride) { return (x / stride) * stride; }
+static int lattice_high(int a0, int stride, int n) { return min(a0 + stride, n - 1); }
+static float lattice_fraction(int x, int a0, int a1) { return a1 > a0 ? (float)(x - a0) / (float)(a1 - a0) : 0.0f; }
+
+// One work-item per fill cell: the trilinear interpolation of the probes (probe_of >= 0) at its lattice box's
+// corners, in the order z, y, x from low to high, weights renormalised; 0 where no corner is a probe.
+__kernel void fill_cells(__global const int* fill, uint count, __global const int* probe_of, int stride, int nx,
+                         int ny, int nz, uint cell_count, __global field_t* field) {
+  const uint f = (uint)get_global_id(0);
+  if (f >= count) return;
+  const int c = fill[f];
+  const int i = c % nx;
+  const int j = (c / nx) % ny;
+  const int k = c / (nx * ny);
+  const int x0 = lattice_low(i, stride), y0 = lattice_low(j, stride), z0 = lattice_low(k, stride);
+  const int x1 = lattice_high(x0, stride, nx), y1 = lattice_high(y0, stride, ny), z1 = lattice_high(z0, stride, nz);
+  const float tx = lattice_fraction(i, x0, x1), ty = lattice_fraction(j, y0, y1), tz = lattice_fraction(k, z0, z1);
+  float4 r = (float4)(0.0f), g = (float4)(0.0f), b = (float4)(0.0f);
+  float weight = 0.0f;
+  for (int dz = 0; dz < 2; ++dz) {
+    for (int dy = 0; dy < 2; ++dy) {
+      for (int dx = 0; dx < 2; ++dx) {
+        const int cx = dx ? x1 : x0, cy = dy ? y1 : y0, cz = dz ? z1 : z0;
+        const size_t corner = (size_t)cx + (size_t)nx * ((size_t)cy + (size_t)ny * (size_t)cz);
+        if (probe_of[corner] < 0) continue;
+        const float w = (dx ? tx : 1.0f - tx) * (dy ? ty : 1.0f - ty) * (dz ? tz : 1.0f - tz);
+        if (!(w > 0.0f)) continue;
+        r += load_field(field, corner) * w;
+        g += load_field(field, (size_t)cell_count + corner) * w;
+        b += load_field(field, 2 * (size_t)cell_count + corner) * w;
+        weight += w;
+      }
+    }
+  }
+  if (weight > 0.0f) {
+    r /= weight;
+    g /= weight;
+    b /= weight;
+  }
+  store_field(field, (size_t)c, r);
+  store_field(field, (size_t)cell_count + c, g);
+  store_field(field, 2 * (size_t)cell_count + c, b);
+}
+
+// Lights model. One work-item per (open cell o, chunk of LIGHTS_PER_CHUNK lights), lights in order: for each
+// light visible from the cell's centre (march.clh's visible(), the direct light's march), c0 += I / 4 and
+// c1 += (I / 2) w. centres: the open cells' world-space centres. lights: kernels/direct.cl's layout.
+// partial[3 * (chunk * count + o) + channel].
+__kernel void light_field(__global const int* open_cells, __global const float4* centres, uint count,
+                          __global const float4* lights, uint light_count, __global const int* occluders,
+                          __global const float4* planes, int nx, int ny, int nz, __global float4* partial) {
+  const uint o = (uint)get_global_id(0);
+  const uint chunk = (uint)get_global_id(1);
+  if (o >= count) return;
+  const int c = open_cells[o];
+  const int i = c % nx;
+  const int j = (c / nx) % ny;
+  const int k = c / (nx * ny);
+  const float3 start = (float3)((float)i + 0.5f, (float)j + 0.5f, (float)k + 0.5f);
+  const float3 p = centres[o].xyz;
+  const uint first = chunk * (uint)LIGHTS_PER_CHUNK;
+  const uint last = min(light_count, first + (uint)LIGHTS_PER_CHUNK);
+  float4 r = (float4)(0.0f), g = (float4)(0.0f), b = (float4)(0.0f);
+  for (uint l = first; l < last; ++l) {
+    float3 w;
+    const float3 irradiance = incident_light(lights, l, p, &w);
+    if (irradiance.x == 0.0f && irradiance.y == 0.0f && irradiance.z == 0.0f) continue;
+    const float3 end = lights[5 * (size_t)l + 4].xyz;
+    const bool directional = (int)lights[5 * (size_t)l + 1].w == LIGHT_DIRECTIONAL;
+    const float3 ray = directional ? end : (float3)(end.x - start.x, end.y - start.y, end.z - start.z);
+    const long end_index = directional ? -1 : cell_index_of(nx, ny, nz, end);
+    if (!visible(occluders, planes, nx, ny, nz, start, ray, end_index, directional ? INFINITY : 1.0f)) continue;
+    const float3 q = (float3)(irradiance.x * 0.25f, irradiance.y * 0.25f, irradiance.z * 0.25f);
+    const float3 h = (float3)(irradiance.x * 0.5f, irradiance.y * 0.5f, irradiance.z * 0.5f);
+    r = (float4)(r.x + q.x, r.y + h.x * w.x, r.z + h.x * w.y, r.w + h.x * w.z);
+    g = (float4)(g.x + q.y, g.y + h.y * w.x, g.z + h.y * w.y, g.w + h.y * w.z);
+    b = (float4)(b.x + q.z, b.y + h.z * w.x, b.z + h.z * w.y, b.w + h.z * w.z);
+  }
+  const size_t at = 3 * ((size_t)chunk * count + o);
+  partial[at] = r;
+  partial[at + 1] = g;
+  partial[at + 2] = b;
+}
+
+// The chunks' sums per open cell, in chunk order, into the field.
+__kernel void sum_light_chunks(__global const float4* partial, __global const int* open_cells, uint count,
+                               uint chunks, uint cell_count, __global field_t* field) {
+  const uint o = (uint)get_global_id(0);
+  if (o >= count) return;
+  float4 r = partial[3 * (size_t)o];
+  float4 g = partial[3 * (size_t)o + 1];
+  float4 b = partial[3 * (size_t)o + 2];
+  for (uint ch = 1; ch < chunks; ++ch) {
+    const size_t at = 3 * ((size_t)ch * count + o);
+    r += partial[at];
+    g += partial[at + 1];
+    b += partial[at + 2];
+  }
+  const size_t c = (size_t)open_cells[o];
+  store_field(field, c, r);
+  store_field(field, (size_t)cell_count + c, g);
+  store_field(field, 2 * (size_t)cell_count + c, b);
+}
+
+// The lookup of directional.cpp's reference_directional_lookup. points: grid space; normals: unit.
+__kernel void directional_lookup(__global const field_t* field, uint cell_count, __global const uchar* solid, int nx,
+                                 int ny, int nz, __global const float4* points, __global const float4* normals,
+                                 float offset, uint count, __global float4* out) {
+  const uint q = (uint)get_global_id(0);
+  if (q >= count) return;
+  const float3 p = points[q].xyz;
+  const float3 n = normals[q].xyz;
+  const float3 g = (float3)(p.x + n.x * offset, p.y + n.y * offset, p.z + n.z * offset);
+  const float3 u = (float3)(g.x - 0.5f, g.y - 0.5f, g.z - 0.5f);
+  const float3 base = floor(u);
+  const float3 t = (float3)(u.x - base.x, u.y - base.y, u.z - base.z);
+  const int3 lower = convert_int3(base);
+  float4 fr = (float4)(0.0f), fg = (float4)(0.0f), fb = (float4)(0.0f);
+  float4 ar = (float4)(0.0f), ag = (float4)(0.0f), ab = (float4)(0.0f);
+  float front = 0.0f, open = 0.0f;
+  for (int dz = 0; dz < 2; ++dz) {
+    for (int dy = 0; dy < 2; ++dy) {
+      for (int dx = 0; dx < 2; ++dx) {
+        const int cx = clamp(lower.x + dx, 0, nx - 1);
+        const int cy = clamp(lower.y + dy, 0, ny - 1);
+        const int cz = clamp(lower.z + dz, 0, nz - 1);
+        const size_t ci = (size_t)cx + (size_t)nx * ((size_t)cy + (size_t)ny * (size_t)cz);
+        if (solid[ci]) continue;
+        const float w = (dx ? t.x : 1.0f - t.x) * (dy ? t.y : 1.0f - t.y) * (dz ? t.z : 1.0f - t.z);
+        const float4 vr = load_field(field, ci) * w;
+        const float4 vg = load_field(field, (size_t)cell_count + ci) * w;
+        const float4 vb = load_field(field, 2 * (size_t)cell_count + ci) * w;
+        ar += vr;
+        ag += vg;
+        ab += vb;
+        open += w;
+        const float ahead = ((float)cx + 0.5f - p.x) * n.x + ((float)cy + 0.5f - p.y) * n.y +
+                            ((float)cz + 0.5f - p.z) * n.z;
+        if (ahead > 0.0f) {
+          fr += vr;
+          fg += vg;
+          fb += vb;
+          front += w;
+        }
+      }
+    }
+  }
+  float4 r = (float4)(0.0f), gg = (float4)(0.0f), b = (float4)(0.0f);
+  if (front > 0.0f) {
+    r = fr / front;
+    gg = fg / front;
+    b = fb / front;
+  } else if (open > 0.0f) {
+    r = ar / open;
+    gg = ag / open;
+    b = ab / open;
+  }
+  const float er = r.x + (r.y * n.x + r.z * n.y + r.w * n.z);
+  const float eg = gg.x + (gg.y * n.x + gg.z * n.y + gg.w * n.z);
+  const float eb = b.x + (b.y * n.x + b.z * n.y + b.w * n.z);
+  out[q] = (float4)(fmax(er, 0.0f), fmax(eg, 0.0f), fmax(eb, 0.0f), 0.0f);
+}
