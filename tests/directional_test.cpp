@@ -1,0 +1,385 @@
+// The directional volume (docs/method.md section 12): the kernels against their C++ references on every device,
+// and analytic answers: a closed box of uniform radiosity, energy conservation, a thin wall, a plate's indirect
+// shadow, a point light's inverse-square falloff.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include <glm/geometric.hpp>
+
+#include "irvol/directional.hpp"
+#include "irvol/grid.hpp"
+#include "irvol/scene.hpp"
+#include "irvol/surface_sources.hpp"
+#include "irvol/surfaces.hpp"
+#include "irvol/voxelize.hpp"
+#include "test_support.hpp"
+
+namespace irvol {
+namespace {
+
+/// Adds the box [lo, hi] of one material, wound to face inwards (or outwards with `outwards`).
+void add_box(Scene& scene, const glm::vec3& lo, const glm::vec3& hi, std::uint32_t material, bool outwards = false) {
+  const auto base = static_cast<std::uint32_t>(scene.positions.size());
+  for (int c = 0; c < 8; ++c) {
+    scene.positions.emplace_back((c & 1) ? hi.x : lo.x, (c & 2) ? hi.y : lo.y, (c & 4) ? hi.z : lo.z);
+  }
+  // Each face as four corners counter-clockwise seen from outside.
+  const int faces[6][4] = {{0, 4, 6, 2}, {1, 3, 7, 5}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 2, 3, 1}, {4, 5, 7, 6}};
+  for (const auto& f : faces) {
+    const std::uint32_t a = base + static_cast<std::uint32_t>(f[0]), b = base + static_cast<std::uint32_t>(f[1]),
+                        c = base + static_cast<std::uint32_t>(f[2]), d = base + static_cast<std::uint32_t>(f[3]);
+    if (outwards) {
+      scene.indices.insert(scene.indices.end(), {a, b, c, a, c, d});
+    } else {
+      scene.indices.insert(scene.indices.end(), {a, c, b, a, d, c});
+    }
+    scene.triangle_material.insert(scene.triangle_material.end(), {material, material});
+  }
+}
+
+/// A double-sided quad with corners p0, p1, p2, p3 (in order around it).
+void add_quad(Scene& scene, const glm::vec3& p0, const glm::vec3& p1, const glm::vec3& p2, const glm::vec3& p3,
+              std::uint32_t material) {
+  const auto base = static_cast<std::uint32_t>(scene.positions.size());
+  scene.positions.insert(scene.positions.end(), {p0, p1, p2, p3});
+  scene.indices.insert(scene.indices.end(), {base, base + 1, base + 2, base, base + 2, base + 3});
+  scene.triangle_material.insert(scene.triangle_material.end(), {material, material});
+}
+
+Scene closed_box(const glm::vec3& albedo) {
+  Scene scene;
+  scene.name = "closed box";
+  scene.materials.push_back({"walls", albedo, glm::vec3(0.0f), false});
+  add_box(scene, glm::vec3(0.0f), glm::vec3(1.0f), 0);
+  return scene;
+}
+
+Light point_light(const glm::vec3& p) {
+  Light light;
+  light.position = p;
+  light.color = glm::vec3(1.0f);
+  return light;
+}
+
+double area_mean(const std::vector<glm::vec3>& values, const std::vector<float>& areas, int channel) {
+  double sum = 0.0, area = 0.0;
+  for (std::size_t s = 0; s < values.size(); ++s) {
+    sum += static_cast<double>(values[s][channel]) * areas[s];
+    area += areas[s];
+  }
+  return sum / area;
+}
+
+/// Largest |a - b| over max(|b|, floor), per channel.
+float relative_difference(const std::vector<glm::vec3>& a, const std::vector<glm::vec3>& b, float floor) {
+  float worst = 0.0f;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    for (int c = 0; c < 3; ++c) {
+      worst = std::max(worst, std::fabs(a[i][c] - b[i][c]) / std::max(std::fabs(b[i][c]), floor));
+    }
+  }
+  return worst;
+}
+
+float relative_difference(const std::vector<float>& a, const std::vector<float>& b, float floor) {
+  float worst = 0.0f;
+  for (std::size_t i = 0; i < a.size(); ++i) worst = std::max(worst, std::fabs(a[i] - b[i]) / std::max(std::fabs(b[i]), floor));
+  return worst;
+}
+
+float largest_of(const std::vector<float>& values) {
+  float largest = 0.0f;
+  for (const float v : values) largest = std::max(largest, std::fabs(v));
+  return largest;
+}
+
+TEST(DirectionalRays, EveryRayInAClosedBoxMeetsAWall) {
+  const Scene scene = closed_box(glm::vec3(0.5f));
+  const GridSpec grid = fit_grid(scene.bounds(), 16);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  const SurfaceCells cells = find_surface_cells(scene, grid, solid);
+  DirectionalOptions options;
+  options.surface_rays = 32;
+  options.probe_rays = 32;
+  const DirectionalRays rays = reference_directional_rays(grid, solid, cells, options);
+  ASSERT_EQ(rays.surface_hits.size(), cells.size() * 32);
+  ASSERT_FALSE(rays.probe_cells.empty());
+  for (const std::int32_t h : rays.surface_hits) ASSERT_GE(h, 0);
+  // Probes inside the box meet its walls; those outside (the padding between box and grid edge) look outwards and
+  // meet nothing in at least some directions.
+  std::size_t inside = 0;
+  for (std::size_t p = 0; p < rays.probe_cells.size(); ++p) {
+    const std::int32_t c = rays.probe_cells[p];
+    const glm::vec3 centre = grid.grid_to_world_point(
+        glm::vec3(c % grid.dims.x, c / grid.dims.x % grid.dims.y, c / (grid.dims.x * grid.dims.y)) + 0.5f);
+    if (glm::all(glm::greaterThan(centre, glm::vec3(0.0f))) && glm::all(glm::lessThan(centre, glm::vec3(1.0f)))) {
+      ++inside;
+      for (int r = 0; r < 32; ++r) ASSERT_GE(rays.probe_hits[p * 32 + static_cast<std::size_t>(r)], 0) << "probe " << c;
+    }
+  }
+  EXPECT_GT(inside, 0u);
+  // Every open cell is a probe or filled, once.
+  std::size_t open = 0;
+  for (const std::uint8_t s : solid) open += s == 0 ? 1 : 0;
+  EXPECT_EQ(rays.probe_cells.size() + rays.fill_cells.size(), open);
+}
+
+TEST(DirectionalRays, SurfaceRaysAreCosineDistributedAndProbeRaysCoverTheSphere) {
+  const std::vector<glm::vec3> cosine = cosine_ray_directions(4096);
+  double mean_z = 0.0;
+  for (const glm::vec3& d : cosine) {
+    ASSERT_NEAR(glm::length(d), 1.0f, 1e-5f);
+    ASSERT_GE(d.z, 0.0f);
+    mean_z += d.z;
+  }
+  EXPECT_NEAR(mean_z / 4096.0, 2.0 / 3.0, 1e-3);  // E[cos] under the cosine density
+  const std::vector<glm::vec3> sphere = sphere_ray_directions(4096);
+  glm::dvec3 sum(0.0);
+  for (const glm::vec3& d : sphere) {
+    ASSERT_NEAR(glm::length(d), 1.0f, 1e-5f);
+    sum += glm::dvec3(d);
+  }
+  EXPECT_LT(glm::length(sum) / 4096.0, 1e-3);
+}
+
+// Calibration: inside a closed box whose walls all have radiosity B, every surface receives B, and the field gives
+// E = B for every normal at every surface (c0 = B exactly; c1 = 2B times the rays' mean direction, near 0).
+TEST(DirectionalField, UniformRadiosityGivesThatIrradianceEverywhere) {
+  const Scene scene = closed_box(glm::vec3(0.5f));
+  const GridSpec grid = fit_grid(scene.bounds(), 20);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  const SurfaceCells cells = find_surface_cells(scene, grid, solid);
+  const DirectionalRays rays = reference_directional_rays(grid, solid, cells, DirectionalOptions{});
+  const glm::vec3 b(3.0f, 2.0f, 1.0f);
+  const std::vector<glm::vec3> radiosity(cells.size(), b);
+  for (const glm::vec3& e : reference_gather(rays, radiosity)) {
+    ASSERT_NEAR(e.x, b.x, 1e-5f);
+    ASSERT_NEAR(e.y, b.y, 1e-5f);
+    ASSERT_NEAR(e.z, b.z, 1e-5f);
+  }
+  const std::vector<float> field = reference_surface_field(grid, rays, radiosity);
+  const std::vector<glm::vec3> e = reference_directional_lookup(grid, solid, field, cells.position, cells.normal);
+  for (std::size_t s = 0; s < e.size(); ++s) {
+    ASSERT_NEAR(e[s].x / b.x, 1.0f, 0.02f) << "surface cell " << cells.cells[s];
+    ASSERT_NEAR(e[s].y / b.y, 1.0f, 0.02f) << "surface cell " << cells.cells[s];
+    ASSERT_NEAR(e[s].z / b.z, 1.0f, 0.02f) << "surface cell " << cells.cells[s];
+  }
+}
+
+IRVOL_DEVICE_TEST_SUITE(DirectionalVolumeOnDevice);
+
+// The kernels against the references on the built-in Cornell box (real light: emitter lights), both storages: the
+// ray tables exactly (the same march on the same floats), the sums to float rounding, half storage to its
+// precision.
+TEST_P(DirectionalVolumeOnDevice, KernelsMatchTheReference) {
+  Device& device = device_under_test();
+  const Scene scene = load_scene("builtin:cornell");
+  const GridSpec grid = fit_grid(scene.bounds(), 20);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  SurfaceSources sources(device, scene, grid, solid);
+  const std::vector<Light> lights = direct_lights(scene, grid);
+  sources.set_lights(lights);
+  const SurfaceCells& cells = sources.cells();
+  DirectionalOptions options;
+  options.surface_rays = 48;
+  options.probe_rays = 40;
+  const DirectionalRays expected = reference_directional_rays(grid, solid, cells, options);
+  for (const Storage storage : {Storage::Float, Storage::Half}) {
+    SCOPED_TRACE(to_string(storage));
+    options.storage = storage;
+    DirectionalVolume volume(device, grid, solid, cells, options);
+    const DirectionalRays& got = volume.rays();
+    ASSERT_EQ(got.probe_cells, expected.probe_cells);
+    ASSERT_EQ(got.fill_cells, expected.fill_cells);
+    ASSERT_EQ(got.surface_hits.size(), expected.surface_hits.size());
+    ASSERT_EQ(got.probe_hits.size(), expected.probe_hits.size());
+    EXPECT_EQ(got.surface_hits, expected.surface_hits);
+    EXPECT_EQ(got.probe_hits, expected.probe_hits);
+
+    // First bounce: the radiosity albedo x direct, its field.
+    volume.set_direct(sources.direct());
+    std::vector<glm::vec3> b0(cells.size());
+    for (std::size_t s = 0; s < cells.size(); ++s) b0[s] = cells.albedo[s] * sources.direct()[s];
+    // Float: rounding of the same sums. Half: 11 significant bits of each stored coefficient, which interpolation
+    // can combine into a small difference of large values, so its error is measured against the field's largest.
+    const bool half = storage == Storage::Half;
+    const float field_tolerance = half ? 2e-3f : 1e-5f;
+    float largest = 0.0f;
+    for (const glm::vec3& b : b0) largest = std::max({largest, b.x, b.y, b.z});
+    ASSERT_GT(largest, 0.0f);
+    EXPECT_LT(relative_difference(volume.radiosity(), b0, 1e-6f * largest), 1e-6f);
+    const std::vector<float> field0 = reference_surface_field(grid, expected, b0);
+    EXPECT_LT(relative_difference(volume.download_field(), field0, half ? largest_of(field0) : 1e-3f * largest),
+              field_tolerance);
+
+    // One bounce on the device against the reference's.
+    volume.bounce();
+    const std::vector<glm::vec3> e1 = reference_gather(expected, b0);
+    std::vector<glm::vec3> b1(cells.size());
+    for (std::size_t s = 0; s < cells.size(); ++s) b1[s] = cells.albedo[s] * (sources.direct()[s] + e1[s]);
+    EXPECT_LT(relative_difference(volume.incident(), e1, 1e-6f * largest), 1e-5f);
+    EXPECT_LT(relative_difference(volume.radiosity(), b1, 1e-6f * largest), 1e-5f);
+    const std::vector<float> field1 = reference_surface_field(grid, expected, b1);
+    const std::vector<float> got_field = volume.download_field();
+    EXPECT_LT(relative_difference(got_field, field1, half ? largest_of(field1) : 1e-3f * largest), field_tolerance);
+
+    // The lookup of the device's own field, against the reference's lookup of the same field.
+    const std::vector<glm::vec3> looked_up = volume.lookup(cells.position, cells.normal);
+    const std::vector<glm::vec3> reference = reference_directional_lookup(grid, solid, got_field, cells.position,
+                                                                          cells.normal, kDirectionalLookupOffset);
+    EXPECT_LT(relative_difference(looked_up, reference, 1e-3f * largest), 1e-5f);
+
+    // The lights model's field.
+    volume.set_lights(lights);
+    const std::vector<float> light_field = reference_light_field(grid, solid, cells, lights);
+    const float brightest = largest_of(light_field);
+    ASSERT_GT(brightest, 0.0f);
+    EXPECT_LT(relative_difference(volume.download_field(), light_field, half ? brightest : 1e-4f * brightest),
+              field_tolerance);
+  }
+}
+
+// Energy conservation: in a closed box of uniform albedo rho every reflected ray lands on a wall again, so the mean
+// irradiance with all bounces is E_direct / (1 - rho). The rays meet the grid's open faces, whose area differs from
+// the surfaces' along the box's edges (docs/accuracy.md): measured +0.6 / +1.1 / +1.8 % at 32 cells for rho 0.3 /
+// 0.5 / 0.7, shrinking as 1 / resolution (+0.3 / +0.5 / +0.8 % at 64), hence 2.5 % here.
+TEST_P(DirectionalVolumeOnDevice, ClosedBoxOfUniformAlbedoConservesEnergy) {
+  Device& device = device_under_test();
+  const glm::vec3 rho(0.3f, 0.5f, 0.7f);
+  Scene scene = closed_box(rho);
+  scene.lights.push_back(point_light({0.37f, 0.61f, 0.45f}));
+  const GridSpec grid = fit_grid(scene.bounds(), 32);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  SurfaceSources sources(device, scene, grid, solid);
+  sources.set_lights(direct_lights(scene, grid));
+  const SurfaceCells& cells = sources.cells();
+  DirectionalVolume volume(device, grid, solid, cells);
+  volume.set_direct(sources.direct());
+  const ConvergenceReport report = volume.settle(1e-6f, 500);
+  EXPECT_TRUE(report.converged) << report.updates << " bounces";
+  const std::vector<glm::vec3> incident = volume.incident();
+  std::vector<glm::vec3> total(cells.size());
+  for (std::size_t s = 0; s < cells.size(); ++s) total[s] = sources.direct()[s] + incident[s];
+  for (int c = 0; c < 3; ++c) {
+    const double expected = area_mean(sources.direct(), cells.area, c) / (1.0 - rho[c]);
+    EXPECT_NEAR(area_mean(total, cells.area, c) / expected, 1.0, 0.025) << "channel " << c;
+  }
+}
+
+// A wall thinner than a cell between a lit room and a dark one: the dark side gets no light, directly or through
+// the volume (issue goal: at most 1 % of the lit side's).
+TEST_P(DirectionalVolumeOnDevice, ThinWallKeepsTheDarkRoomDark) {
+  Device& device = device_under_test();
+  Scene scene;
+  scene.name = "two rooms";
+  scene.materials.push_back({"walls", glm::vec3(0.7f), glm::vec3(0.0f), false});
+  scene.materials.push_back({"partition", glm::vec3(0.7f), glm::vec3(0.0f), true});
+  add_box(scene, glm::vec3(0.0f), glm::vec3(2.0f, 1.0f, 1.0f), 0);
+  const float x = 1.037f;  // not on a cell boundary
+  add_quad(scene, {x, 0.0f, 0.0f}, {x, 1.0f, 0.0f}, {x, 1.0f, 1.0f}, {x, 0.0f, 1.0f}, 1);
+  scene.lights.push_back(point_light({0.5f, 0.6f, 0.5f}));
+  const GridSpec grid = fit_grid(scene.bounds(), 40);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  SurfaceSources sources(device, scene, grid, solid);
+  sources.set_lights(direct_lights(scene, grid));
+  DirectionalVolume volume(device, grid, solid, sources.cells());
+  volume.set_direct(sources.direct());
+  volume.settle(1e-5f, 500);
+  // Points on both faces of the partition, each looked up with its own side's normal.
+  std::vector<glm::vec3> lit_points, dark_points, lit_normals, dark_normals;
+  for (int j = 1; j < 10; ++j) {
+    for (int k = 1; k < 10; ++k) {
+      const glm::vec3 p(x, 0.1f * static_cast<float>(j), 0.1f * static_cast<float>(k));
+      lit_points.push_back(p);
+      lit_normals.emplace_back(-1.0f, 0.0f, 0.0f);
+      dark_points.push_back(p);
+      dark_normals.emplace_back(1.0f, 0.0f, 0.0f);
+    }
+  }
+  const std::vector<glm::vec3> lit = volume.lookup(lit_points, lit_normals);
+  const std::vector<glm::vec3> dark = volume.lookup(dark_points, dark_normals);
+  double lit_sum = 0.0, dark_sum = 0.0;
+  for (std::size_t i = 0; i < lit.size(); ++i) {
+    lit_sum += lit[i].x + lit[i].y + lit[i].z;
+    dark_sum += dark[i].x + dark[i].y + dark[i].z;
+  }
+  ASSERT_GT(lit_sum, 0.0);
+  EXPECT_LE(dark_sum / lit_sum, 0.01);
+  // And no surface cell of the dark room receives direct or bounced light.
+  const SurfaceCells& cells = sources.cells();
+  const std::vector<glm::vec3> incident = volume.incident();
+  for (std::size_t s = 0; s < cells.size(); ++s) {
+    if (cells.position[s].x > x + 0.01f && cells.normal[s].x > -0.5f) {
+      const glm::vec3 d = sources.direct()[s], e = incident[s];
+      ASSERT_EQ(d.x + d.y + d.z + e.x + e.y + e.z, 0.0f) << "surface cell " << cells.cells[s];
+    }
+  }
+}
+
+// A plate above the floor of a closed box lit from above: the floor under it gets no direct light and less indirect
+// light than the open floor, whose upper hemisphere holds the lit ceiling's and walls' light where the floor under
+// the plate sees the plate's unlit underside (an indirect shadow the isotropic diffusion cannot make).
+TEST_P(DirectionalVolumeOnDevice, PlateCastsAnIndirectShadow) {
+  Device& device = device_under_test();
+  Scene scene;
+  scene.name = "plate";
+  scene.materials.push_back({"walls", glm::vec3(0.6f), glm::vec3(0.0f), false});
+  add_box(scene, glm::vec3(0.0f), glm::vec3(1.0f), 0);
+  add_box(scene, glm::vec3(0.1f, 0.15f, 0.1f), glm::vec3(0.5f, 0.2f, 0.5f), 0, true);
+  scene.lights.push_back(point_light({0.5f, 0.9f, 0.5f}));
+  const GridSpec grid = fit_grid(scene.bounds(), 40);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  SurfaceSources sources(device, scene, grid, solid);
+  sources.set_lights(direct_lights(scene, grid));
+  DirectionalVolume volume(device, grid, solid, sources.cells());
+  volume.set_direct(sources.direct());
+  volume.settle(1e-5f, 500);
+  const glm::vec3 up(0.0f, 1.0f, 0.0f);
+  const std::vector<glm::vec3> e =
+      volume.lookup({{0.3f, 0.0f, 0.3f}, {0.75f, 0.0f, 0.75f}, {0.3f, 0.0f, 0.75f}}, {up, up, up});
+  const float under = e[0].x, open = e[1].x;
+  ASSERT_GT(open, 0.0f);
+  EXPECT_LT(under / open, 0.5f) << "under the plate " << under << ", open floor " << open;
+  EXPECT_GT(under, 0.0f);  // light still reaches it from the walls between plate and floor
+}
+
+// The lights model: a point light's field in an empty (open) grid falls off as r^-2 (the issue's goal: the exponent
+// fitted from 4 to 16 cells within 0.2 of -2; the diffusion's final kernel gives -1.4).
+TEST_P(DirectionalVolumeOnDevice, PointLightFallsOffAsTheInverseSquare) {
+  Device& device = device_under_test();
+  Scene scene;
+  scene.name = "floor";
+  scene.materials.push_back({"floor", glm::vec3(0.5f), glm::vec3(0.0f), false});
+  add_quad(scene, {0.0f, 0.0f, 0.0f}, {0.0f, 0.0f, 1.0f}, {1.0f, 0.0f, 1.0f}, {1.0f, 0.0f, 0.0f}, 0);
+  add_quad(scene, {0.0f, 1.0f, 0.0f}, {1.0f, 1.0f, 0.0f}, {1.0f, 1.0f, 1.0f}, {0.0f, 1.0f, 1.0f}, 0);
+  const GridSpec grid = fit_grid(scene.bounds(), 40);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  const SurfaceCells cells = find_surface_cells(scene, grid, solid);
+  const glm::vec3 light_at = grid.grid_to_world_point(glm::vec3(20.5f, 20.5f, 2.5f));
+  DirectionalVolume volume(device, grid, solid, cells);
+  volume.set_lights({point_light(light_at)});
+  // Along +z from the light, normals facing it.
+  std::vector<glm::vec3> points, normals;
+  std::vector<double> log_r;
+  for (int d = 4; d <= 16; ++d) {
+    points.push_back(grid.grid_to_world_point(glm::vec3(20.5f, 20.5f, 2.5f + static_cast<float>(d))));
+    normals.emplace_back(0.0f, 0.0f, -1.0f);
+    log_r.push_back(std::log(static_cast<double>(d)));
+  }
+  const std::vector<glm::vec3> e = volume.lookup(points, normals, 0.0f);
+  double sx = 0, sy = 0, sxx = 0, sxy = 0;
+  const double n = static_cast<double>(e.size());
+  for (std::size_t i = 0; i < e.size(); ++i) {
+    ASSERT_GT(e[i].x, 0.0f);
+    const double y = std::log(static_cast<double>(e[i].x));
+    sx += log_r[i], sy += y, sxx += log_r[i] * log_r[i], sxy += log_r[i] * y;
+  }
+  const double exponent = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+  EXPECT_NEAR(exponent, -2.0, 0.2);
+}
+
+}  // namespace
+}  // namespace irvol
