@@ -27,7 +27,9 @@ int run_simulate(const SimulateOptions& options) {
 
   PreparedSimulation prepared = prepare_simulation(o);
   const RunReport report = run_updates(prepared, o);
-  const std::vector<float> light = prepared.simulation->download_light();
+  // The directional volume's scalar is its c0: the irradiance averaged over all normal directions.
+  const std::vector<float> light = prepared.directional ? prepared.directional->download_mean_irradiance()
+                                                        : prepared.simulation->download_light();
 
   const GridSpec& grid = prepared.grid;
   if (!options.out.empty()) {
@@ -49,6 +51,7 @@ int run_simulate(const SimulateOptions& options) {
     run.balanced = report.bounces.balanced;
     run.reach_cells = o.bounce.reach_cells > 0.0f ? o.bounce.reach_cells : default_reach_cells(prepared.grid);
     run.surfaces = prepared.surfaces.get();
+    run.directional = prepared.directional.get();
     write_grid_files(options.out, prepared.scene, *prepared.simulation, light, run);
   }
   if (!options.png.empty()) {
@@ -57,6 +60,17 @@ int run_simulate(const SimulateOptions& options) {
       if (p.injected) {
         focus = p.cell;
         break;
+      }
+    }
+    if (prepared.directional) {
+      for (std::size_t l = 0; l < prepared.lights.size(); ++l) {
+        const glm::ivec3 c = glm::ivec3(glm::floor(grid.world_to_grid(prepared.lights[l].position)));
+        // Emitter pieces lie on their surface, in solid cells: the slices go through a light in the open, if any.
+        if (grid.inside(c.x, c.y, c.z) && prepared.lights[l].type != LightType::Directional &&
+            prepared.solid[grid.index(c.x, c.y, c.z)] == 0) {
+          focus = c;
+          break;
+        }
       }
     }
     const std::vector<float> visibility =

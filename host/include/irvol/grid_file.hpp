@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "irvol/scene.hpp"
+#include "irvol/directional.hpp"
 #include "irvol/simulation.hpp"
 #include "irvol/surface_sources.hpp"
 
@@ -33,6 +34,8 @@ struct GridRun {
   bool balanced = false;     ///< with surfaces: the last balance changed it by less than its tolerance
   /// With surfaces: its cells, written as albedo.npy, direct.npy and normal.npy.
   const SurfaceSources* surfaces = nullptr;
+  /// With --kernel directional: the directional volume, written as directional.npy (and its c0 as light.npy).
+  const DirectionalVolume* directional = nullptr;
 };
 
 /// The text of grid.json (format "irvol-grid-1": JSON indented by two spaces, ending in a newline) for
@@ -48,7 +51,8 @@ std::string grid_json(const Scene& scene, const Simulation& simulation, const Gr
 /// simulation's solid mask), with the visibility extension on visibility.npy (float32, V per cell) and
 /// nearest.npy (int32, the nearest light's index or -1) downloaded from the simulation, with surface sources
 /// albedo.npy, direct.npy and normal.npy (float32, (nz, ny, nx, 3): per surface cell its albedo, direct
-/// irradiance and outward normal, 0 elsewhere), and last grid.json
+/// irradiance and outward normal, 0 elsewhere), with a directional volume directional.npy (float32, (nz, ny, nx,
+/// 3, 4): per cell and channel (c0, c1x, c1y, c1z), directional_basis_description()), and last grid.json
 /// (grid_json). Each file is written atomically (write_file_atomic): throws IoError naming the file that
 /// cannot be written, DeviceError when a download fails, UsageError when `light` has the wrong size.
 void write_grid_files(const std::filesystem::path& dir, const Scene& scene, const Simulation& simulation,

@@ -45,15 +45,32 @@ std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& 
   j["solidCells"] = solid_cells;
   j["fillInterior"] = run.fill_interior;
   j["voxelizer"] = run.voxelizer;
-  j["kernel"] = to_string(params.kernel);
-  j["neighbours"] = params.neighbours;
-  j["preservation"] = params.preservation;
-  j["preservationApplied"] = params.kernel != KernelKind::Blur;
-  j["storage"] = to_string(params.storage);
-  j["visibility"] = params.visibility;
-  if (params.visibility) j["visibilityThreshold"] = params.visibility_threshold;
+  if (run.directional) {
+    // The diffusion's parameters do not apply: the directional volume has its own (docs/method.md section 12).
+    const DirectionalVolume& d = *run.directional;
+    j["kernel"] = "directional";
+    j["storage"] = to_string(d.options().storage);
+    j["visibility"] = false;
+    j["directional"] = {{"basis", directional_basis_description()},
+                        {"coefficients", "directional.npy"},
+                        {"lightNpy", "c0 per channel: the irradiance averaged over all normal directions"},
+                        {"surfaceRays", d.options().surface_rays},
+                        {"probeRays", d.options().probe_rays},
+                        {"latticeStride", d.options().lattice_stride},
+                        {"probes", d.probe_count()},
+                        {"bounces", d.bounces_run()},
+                        {"traceSeconds", d.trace_seconds()}};
+  } else {
+    j["kernel"] = to_string(params.kernel);
+    j["neighbours"] = params.neighbours;
+    j["preservation"] = params.preservation;
+    j["preservationApplied"] = params.kernel != KernelKind::Blur;
+    j["storage"] = to_string(params.storage);
+    j["visibility"] = params.visibility;
+    if (params.visibility) j["visibilityThreshold"] = params.visibility_threshold;
+  }
   j["sources"] = to_string(run.sources);
-  if (run.sources == SourceModel::Surfaces) {
+  if (run.sources == SourceModel::Surfaces && !run.directional) {
     j["bounces"] = run.bounces;
     j["gathers"] = run.gathers;
     j["reachCells"] = run.reach_cells;
@@ -82,6 +99,7 @@ std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& 
   const std::vector<Light>& given = run.lights.empty() ? scene.lights : run.lights;
   nlohmann::json lights = nlohmann::json::array();
   for (const LightPlacement& p : sim.light_placements()) {
+    if (run.directional) break;  // no light is placed in a cell: the field holds them all
     if (p.light < 0 || static_cast<std::size_t>(p.light) >= given.size()) {
       throw UsageError("grid.json: the simulation places light " + std::to_string(p.light) + " but " + scene.name +
                        " has " + std::to_string(given.size()) + " lights");
@@ -97,6 +115,18 @@ std::string grid_json(const Scene& scene, const Simulation& sim, const GridRun& 
     l["cell"] = p.injected ? ivec_json(p.cell) : nlohmann::json(nullptr);
     if (!p.note.empty()) l["note"] = p.note;
     lights.push_back(l);
+  }
+  if (run.directional) {
+    for (std::size_t i = 0; i < given.size(); ++i) {
+      nlohmann::json l = {{"index", i},
+                          {"name", given[i].name},
+                          {"type", to_string(given[i].type)},
+                          {"position", vec_json(given[i].position)},
+                          {"color", vec_json(given[i].color)}};
+      add_light_shape(l, given[i]);
+      lights.push_back(l);
+    }
+    if (run.surfaces) j["surfaceCells"] = run.surfaces->cells().size();
   }
   j["lights"] = lights;
   const DeviceInfo& info = sim.device_info();
@@ -128,6 +158,10 @@ void write_grid_files(const std::filesystem::path& dir, const Scene& scene, cons
   if (sim.params().visibility) {
     write_file_atomic(dir / "visibility.npy", npy_bytes(sim.download_visibility(), {nz, ny, nx}));
     write_file_atomic(dir / "nearest.npy", npy_bytes(sim.download_nearest(), {nz, ny, nx}));
+  }
+  if (run.directional) {
+    write_file_atomic(dir / "directional.npy",
+                      npy_bytes(run.directional->download_field(), {nz, ny, nx, 3, 4}));
   }
   if (run.surfaces) {
     const SurfaceCells& cells = run.surfaces->cells();
