@@ -14,6 +14,7 @@
 #include "camera.hpp"
 #include "headless_context.hpp"
 #include "image_compare.hpp"
+#include "irvol/directional.hpp"
 #include "irvol/reference.hpp"
 #include "irvol/voxelize.hpp"
 #include "renderer.hpp"
@@ -298,6 +299,102 @@ TEST(Render, GlslLookupEqualsTheReferenceLookup) {
       EXPECT_EQ(off, 0u) << "the plain lookup is continuous: no pixel should differ";
     }
   }
+}
+
+/// The GLSL directional lookup of scene.frag against reference_directional_lookup (the definition
+/// kernels/directional.cl implements): a white quad across a grid of random coefficients (half-rounded, as the
+/// textures store them) and random solid cells, rendered volume-only without ambient light, each pixel compared
+/// with the reference at the world point its ray meets the quad. Tolerance: 4e-3 of the largest coefficient (the
+/// HDR target is half-float), for all but a few pixels where a corner switches sides of a cell-centre plane
+/// between the rasterizer's point and the host's.
+TEST(Render, GlslDirectionalLookupEqualsTheReference) {
+  if (!no_gl_reason().empty()) GTEST_SKIP() << "no headless OpenGL: " << no_gl_reason();
+  Scene scene;
+  scene.name = "lookup quad";
+  scene.materials.push_back({"white", glm::vec3(1.0f)});
+  const float z = 0.43f;
+  scene.positions = {{0.02f, 0.03f, z}, {0.97f, 0.03f, z}, {0.97f, 0.98f, z}, {0.02f, 0.98f, z}};
+  scene.indices = {0, 1, 2, 0, 2, 3};
+  scene.triangle_material = {0, 0};
+  Bounds bounds;
+  bounds.add(glm::vec3(0.0f));
+  bounds.add(glm::vec3(1.0f));
+  const GridSpec grid = fit_grid(bounds, 12);
+  const std::size_t cells = grid.cell_count();
+  std::vector<std::uint8_t> solid(cells, 0);
+  std::vector<float> field(cells * kDirectionalCoefficients, 0.0f);
+  std::uint32_t state = 777u;
+  auto next = [&state] {
+    state = state * 1664525u + 1013904223u;
+    return float(state >> 8) / float(1u << 24);
+  };
+  float largest = 0.0f;
+  for (std::size_t c = 0; c < cells; ++c) {
+    solid[c] = next() < 0.25f ? 1 : 0;
+    for (int ch = 0; ch < 3; ++ch) {
+      // c0 in [0.5, 2.5], c1 of length up to c0: E stays mostly positive, and the clamp is exercised too.
+      const float c0 = round_to_half(0.5f + 2.0f * next());
+      float* f = &field[c * kDirectionalCoefficients + 4 * static_cast<std::size_t>(ch)];
+      f[0] = c0;
+      for (int q = 1; q < 4; ++q) f[q] = round_to_half(c0 * (next() - 0.5f) * 1.6f);
+      largest = std::max(largest, c0);
+    }
+  }
+
+  viewer::HeadlessContext context;
+  viewer::Renderer renderer;
+  renderer.set_scene(scene, grid, solid);
+  renderer.set_lights({});
+  renderer.upload_directional(field);
+  viewer::Camera camera;
+  camera.eye = {0.5f, 0.5f, -1.5f};
+  camera.target = {0.5f, 0.5f, z};
+  camera.fov_y_degrees = 30.0f;
+  camera.near_plane = 0.1f;
+  camera.far_plane = 10.0f;
+  const int size = 96;
+  const glm::mat4 inverse = glm::inverse(camera.view_projection(1.0f));
+  viewer::RenderSettings settings;
+  settings.lighting = viewer::LightingMode::Volume;
+  settings.shadows = false;
+  settings.ambient = 0.0f;
+  settings.directional = true;
+  settings.normal_offset_cells = kDirectionalLookupOffset;
+  renderer.render(camera, settings, size, size);
+  const viewer::HdrImage hdr = renderer.read_hdr();
+  ASSERT_EQ(hdr.width, size);
+  std::vector<glm::vec3> points, normals;
+  std::vector<std::size_t> pixels;
+  for (int y = 0; y < size; ++y) {
+    for (int x = 0; x < size; ++x) {
+      const glm::vec2 ndc((float(x) + 0.5f) / float(size) * 2.0f - 1.0f, 1.0f - (float(y) + 0.5f) / float(size) * 2.0f);
+      glm::vec4 near_point = inverse * glm::vec4(ndc, -1.0f, 1.0f), far_point = inverse * glm::vec4(ndc, 1.0f, 1.0f);
+      const glm::vec3 a = glm::vec3(near_point) / near_point.w, b = glm::vec3(far_point) / far_point.w;
+      const glm::vec3 p = a + (b - a) * ((z - a.z) / (b.z - a.z));
+      if (p.x < 0.03f || p.x > 0.96f || p.y < 0.04f || p.y > 0.97f) continue;
+      points.push_back(p);
+      normals.push_back({0.0f, 0.0f, -1.0f});  // the side facing the camera, as the shader picks it
+      pixels.push_back(std::size_t(y) * std::size_t(size) + std::size_t(x));
+    }
+  }
+  ASSERT_GT(pixels.size(), std::size_t(size * size / 2));
+  const std::vector<glm::vec3> expected =
+      reference_directional_lookup(grid, solid, field, points, normals, kDirectionalLookupOffset);
+  std::size_t off = 0, positive = 0;
+  double worst = 0.0;
+  for (std::size_t i = 0; i < pixels.size(); ++i) {
+    if (expected[i].x > 0.0f) ++positive;
+    for (int ch = 0; ch < 3; ++ch) {
+      const double d = std::fabs(double(hdr.rgb[3 * pixels[i] + std::size_t(ch)]) - double(expected[i][ch]));
+      if (d > 4e-3 * largest) {
+        ++off;
+        worst = std::max(worst, d);
+        break;
+      }
+    }
+  }
+  EXPECT_GT(positive, pixels.size() / 2);
+  EXPECT_LE(off, pixels.size() / 200) << off << " of " << pixels.size() << " pixels differ, by up to " << worst;
 }
 
 /// Appends the quad a, b, c, d (counter-clockwise seen from its front) of material `material`.

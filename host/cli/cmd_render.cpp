@@ -50,12 +50,20 @@ int run_render(const RenderCommandOptions& options) {
   renderer.set_scene(prepared.scene, prepared.grid, prepared.solid);
   renderer.set_lights(prepared.scene.lights);
   viewer::VolumeUpload upload(prepared.simulation->device_info(), env::device_options(), options.render.host_copy);
-  prepared.simulation = upload.adopt(std::move(prepared.simulation), prepared.scene.lights);
-  upload.upload(*prepared.simulation, renderer);
-  if (prepared.simulation->params().visibility) renderer.upload_visibility(prepared.simulation->download_visibility());
   const viewer::Camera camera = options.render.camera_for(prepared.scene);
   viewer::RenderSettings settings = options.render.settings;
-  if (options.simulation.sources == SourceModel::Surfaces) {
+  if (prepared.directional) {
+    // The field by a host copy (its c0 also as the light texture, for the slice view); no interop path yet.
+    renderer.upload_directional(prepared.directional->download_field());
+    renderer.upload_light(prepared.directional->download_mean_irradiance());
+    settings.directional = true;
+    settings.normal_offset_cells = kDirectionalLookupOffset;
+  } else {
+    prepared.simulation = upload.adopt(std::move(prepared.simulation), prepared.scene.lights);
+    upload.upload(*prepared.simulation, renderer);
+  }
+  if (prepared.simulation->params().visibility) renderer.upload_visibility(prepared.simulation->download_visibility());
+  if (options.simulation.sources == SourceModel::Surfaces && !prepared.directional) {
     // The surfaces model's volume is read at the reach points, as its gather and compare read it.
     settings.reach_cells = options.simulation.bounce.reach_cells > 0.0f ? options.simulation.bounce.reach_cells
                                                                         : default_reach_cells(prepared.grid);
@@ -65,7 +73,7 @@ int run_render(const RenderCommandOptions& options) {
   const double render_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   // After the image: the timed uploads leave the same light in the texture, but must not count in the render.
   const std::string upload_timings =
-      options.time_uploads > 0
+      options.time_uploads > 0 && !prepared.directional
           ? viewer::to_string(viewer::time_uploads(upload, *prepared.simulation, renderer, options.time_uploads))
           : std::string();
 
@@ -76,11 +84,14 @@ int run_render(const RenderCommandOptions& options) {
   std::ostringstream line;
   line << summary_line(prepared, options.simulation, report) << "; rendered " << image.width << "x" << image.height
        << " (" << viewer::to_string(settings.lighting) << (settings.shadows ? "" : ", no shadows")
-       << (settings.reach_cells > 0.0f ? ", reach " + fixed_text(settings.reach_cells) + " cells"
-           : settings.normal_aware     ? ", normal-aware"
-                                       : "")
+       << (settings.directional      ? ", directional lookup"
+           : settings.reach_cells > 0.0f ? ", reach " + fixed_text(settings.reach_cells) + " cells"
+           : settings.normal_aware       ? ", normal-aware"
+                                         : "")
        << ") in " << std::fixed << std::setprecision(1) << render_seconds * 1e3 << " ms, light by "
-       << viewer::to_string(upload.choice().path) << " (" << upload.choice().reason << "), " << context.platform()
+       << (settings.directional ? std::string("host copy")
+                                : viewer::to_string(upload.choice().path) + " (" + upload.choice().reason + ")")
+       << ", " << context.platform()
        << ", " << viewer::gl_description() << ": " << options.out << (options.hdr.empty() ? "" : " and " + options.hdr);
   std::cout << line.str() << std::endl;
   if (!upload_timings.empty()) std::cout << "irvol: " << upload_timings << std::endl;

@@ -18,6 +18,11 @@ uniform bool u_normal_aware;
 uniform float u_normal_offset;  // cells
 uniform float u_reach;          // cells; > 0: the surfaces model's reach lookup (reach_points), normal-aware
 uniform float u_ambient;
+// The directional field (irvol/directional.hpp), per channel (c0, c1x, c1y, c1z): E(n) = max(0, c0 + c1 . n).
+uniform bool u_directional;
+uniform sampler3D u_directional_r;
+uniform sampler3D u_directional_g;
+uniform sampler3D u_directional_b;
 
 // The lights, as irvol::Light: colour is intensity (point, spot, emitter) or irradiance (directional).
 const int kMaxLights = 8;
@@ -105,6 +110,47 @@ vec3 volume_light(vec3 g, vec3 grid_normal) {
   return (normal_aware && kept_weight > 0.0) ? kept / kept_weight : plain;
 }
 
+// reference_directional_lookup of host/src/surfaces/directional.cpp (and kernels/directional.cl's
+// directional_lookup), term for term: the sample p + n * offset; of the 8 cell centres around it, the open ones
+// whose centre lies in front of the surface's plane, interpolated trilinearly with the weights renormalised (where
+// none is, the open ones); then max(0, c0 + c1 . n) per channel. p in grid space, n unit.
+vec3 directional_light(vec3 p, vec3 n) {
+  vec3 g = p + n * u_normal_offset;
+  vec3 u = g - vec3(0.5);
+  vec3 base = floor(u);
+  vec3 t = u - base;
+  ivec3 lower = ivec3(base);
+  ivec3 last = u_dims - ivec3(1);
+  vec4 front_sum[3] = vec4[3](vec4(0.0), vec4(0.0), vec4(0.0));
+  vec4 open_sum[3] = vec4[3](vec4(0.0), vec4(0.0), vec4(0.0));
+  float front = 0.0;
+  float open = 0.0;
+  for (int dz = 0; dz < 2; ++dz) {
+    for (int dy = 0; dy < 2; ++dy) {
+      for (int dx = 0; dx < 2; ++dx) {
+        ivec3 c = clamp(lower + ivec3(dx, dy, dz), ivec3(0), last);
+        if (texelFetch(u_solid, c, 0).r > 0.5) continue;
+        float w = (dx == 1 ? t.x : 1.0 - t.x) * (dy == 1 ? t.y : 1.0 - t.y) * (dz == 1 ? t.z : 1.0 - t.z);
+        vec4 v[3] = vec4[3](texelFetch(u_directional_r, c, 0) * w, texelFetch(u_directional_g, c, 0) * w,
+                            texelFetch(u_directional_b, c, 0) * w);
+        bool ahead = dot(vec3(c) + vec3(0.5) - p, n) > 0.0;
+        for (int ch = 0; ch < 3; ++ch) {
+          open_sum[ch] += v[ch];
+          if (ahead) front_sum[ch] += v[ch];
+        }
+        open += w;
+        if (ahead) front += w;
+      }
+    }
+  }
+  vec3 e = vec3(0.0);
+  for (int ch = 0; ch < 3; ++ch) {
+    vec4 v = front > 0.0 ? front_sum[ch] / front : (open > 0.0 ? open_sum[ch] / open : vec4(0.0));
+    e[ch] = max(v.x + dot(v.yzw, n), 0.0);
+  }
+  return e;
+}
+
 float stored_distance(int i, vec3 direction) {
   if (i == 0) return texture(u_shadow0, direction).r;
   if (i == 1) return texture(u_shadow1, direction).r;
@@ -180,7 +226,7 @@ void main() {
     vec3 grid_normal = mat3(u_world_to_grid) * n;
     float length_g = length(grid_normal);
     grid_normal = length_g > 0.0 ? grid_normal / length_g : vec3(0.0);
-    irradiance += volume_light(g, grid_normal);
+    irradiance += u_directional ? directional_light(g, grid_normal) : volume_light(g, grid_normal);
   }
   if (u_use_direct) {
     // The visible side's irradiance: incident_light's irradiance times max(0, cos) on that side (an opaque
