@@ -231,19 +231,41 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
   // Sets the sources of `v` from the lights: the lights model holds them in their cells; the surfaces model
   // computes their direct light at the surface cells and holds the radiosity, restarting the bounces (with
   // keep_indirect, from the last gather's indirect light: a light that moves keeps its bounce light).
+  bool field_changed = true;  // the directional field differs from what the renderer has
   const auto set_sources = [&](ViewerVolume& v, bool keep_indirect) {
     if (sources == SourceModel::Lights) {
       v.simulation->set_lights(held_lights(v));
+      if (v.directional) {
+        v.directional->set_lights(held_lights(v));
+        field_changed = true;
+      }
       return;
     }
     v.surfaces->set_lights(held_lights(v), keep_indirect);
     v.surfaces->hold_in(*v.simulation);
+    if (v.directional) {
+      v.directional->set_direct(v.surfaces->direct(), keep_indirect);
+      field_changed = true;
+    }
     gathers = 0;
     const double ms = v.surfaces->direct_seconds() * 1e3;
     direct_ms.add(ms);
     total_direct += ms;
     ++report.direct_frames;
   };
+  // Makes `v`'s directional volume (and the surface cells it needs) where it has none.
+  const auto make_directional = [&](ViewerVolume& v) {
+    if (v.directional) return;
+    if (!config.make_directional) throw UsageError("the directional volume is not available here");
+    if (!v.surfaces) {
+      if (!config.make_surfaces) throw UsageError("the directional volume needs surface cells");
+      v.surfaces = config.make_surfaces(v);
+    }
+    if (v.surfaces->cells().size() == 0) throw SceneError("no surface cell: no solid cell of the grid faces open space");
+    v.directional = config.make_directional(v);
+  };
+  Smoothed bounce_ms;
+  double total_bounce = 0.0;
   const auto switch_sources = [&](SourceModel to) {
     if (to == SourceModel::Surfaces) {
       if (!volume.surfaces) {
@@ -370,6 +392,10 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
             rebuilt.simulation->reset();
             rebuilt.simulation = transfer.adopt(std::move(rebuilt.simulation), held_lights(rebuilt));
             if (sources == SourceModel::Surfaces) rebuilt.surfaces->hold_in(*rebuilt.simulation);
+            if (volume.directional) {
+              make_directional(rebuilt);
+              set_sources(rebuilt, false);
+            }
             report.transfer_path = transfer.description();
             report.transfer_reason = transfer.choice().reason;
             volume = std::move(rebuilt);
@@ -379,6 +405,33 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
             message.clear();
           } catch (const std::exception& e) {
             message = e.what();
+          }
+        }
+      }
+      if (ImGui::CollapsingHeader("Directional", ImGuiTreeNodeFlags_DefaultOpen)) {
+        bool on = volume.directional != nullptr;
+        if (ImGui::Checkbox("directional (rays through the grid)", &on)) {
+          try {
+            if (on) {
+              make_directional(volume);
+              set_sources(volume, false);
+            } else {
+              volume.directional.reset();
+            }
+            message.clear();
+          } catch (const std::exception& e) {
+            volume.directional.reset();
+            message = std::string("directional: ") + e.what();
+          }
+        }
+        if (volume.directional) {
+          const DirectionalVolume& d = *volume.directional;
+          ImGui::TextWrapped("%s", d.description().c_str());
+          if (sources == SourceModel::Surfaces) {
+            ImGui::Text("%d bounces (updates/frame per frame), %.2f ms each", d.bounces_run(), bounce_ms.value);
+            ImGui::Text("last change %.2e of the radiosity", static_cast<double>(report.last_change));
+          } else {
+            ImGui::Text("the lights' direct light, %.2f ms per change", d.last_seconds() * 1e3);
           }
         }
       }
@@ -527,10 +580,25 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
 
     auto stage = Clock::now();
     const int ran = paused ? 0 : updates_per_frame;
-    if (ran > 0) volume.simulation->step(ran);
+    const bool directional = volume.directional != nullptr;
+    // The directional volume runs its bounces instead of the diffusion's updates (the lights model has none: its
+    // field is made when the lights change).
+    if (directional && sources == SourceModel::Surfaces) {
+      for (int b = 0; b < ran; ++b) {
+        const auto bounce_started = Clock::now();
+        report.last_change = volume.directional->bounce();
+        const double ms = ms_since(bounce_started);
+        bounce_ms.add(ms);
+        total_bounce += ms;
+        ++report.directional_bounces;
+        field_changed = true;
+      }
+    } else if (!directional && ran > 0) {
+      volume.simulation->step(ran);
+    }
     volume.simulation->finish();
     const double sim = ms_since(stage);
-    if (sources == SourceModel::Surfaces && ran > 0) {
+    if (!directional && sources == SourceModel::Surfaces && ran > 0) {
       updates_since_gather += ran;
       const bool due =
           bounce.bounces == 0 || (gathers < bounce.bounces - 1 && updates_since_gather >= bounce_updates());
@@ -546,7 +614,24 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
         updates_since_gather = 0;
       }
     }
-    const UploadTimings transfer_timings = transfer.upload(*volume.simulation, renderer);
+    UploadTimings transfer_timings;
+    if (!directional) {
+      transfer_timings = transfer.upload(*volume.simulation, renderer);
+    } else if (field_changed) {
+      // The field by a host copy; its c0 (the irradiance averaged over directions) also for the light slice.
+      stage = Clock::now();
+      const std::vector<float> field = volume.directional->download_field();
+      transfer_timings.read_ms = ms_since(stage);
+      stage = Clock::now();
+      renderer.upload_directional(field);
+      std::vector<float> mean(field.size() / kDirectionalCoefficients * 3);
+      for (std::size_t c = 0; c < mean.size() / 3; ++c) {
+        for (std::size_t ch = 0; ch < 3; ++ch) mean[3 * c + ch] = field[c * kDirectionalCoefficients + 4 * ch];
+      }
+      renderer.upload_light(mean);
+      transfer_timings.upload_ms = ms_since(stage);
+      field_changed = false;
+    }
     // V is read back only while a slice shows it (an extra copy per frame).
     if (settings.show_slice && settings.slice_content == SliceContent::Visibility && params.visibility) {
       renderer.upload_visibility(volume.simulation->download_visibility());
@@ -557,9 +642,11 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
     stage = Clock::now();
     if (fb_width > 0 && fb_height > 0) {
       // The surfaces model's volume is read at the reach points, as its gather reads it.
-      settings.reach_cells = sources == SourceModel::Surfaces
+      settings.reach_cells = sources == SourceModel::Surfaces && !directional
                                  ? (bounce.reach_cells > 0.0f ? bounce.reach_cells : default_reach_cells(volume.grid))
                                  : 0.0f;
+      settings.directional = directional;
+      if (directional) settings.normal_offset_cells = kDirectionalLookupOffset;
       renderer.render(fly.camera(), settings, fb_width, fb_height);
       glFinish();
     }
@@ -620,6 +707,8 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
   }
   if (report.direct_frames > 0) report.mean_direct_ms = total_direct / report.direct_frames;
   if (report.gathers > 0) report.mean_gather_ms = total_gather / report.gathers;
+  report.directional = volume.directional != nullptr;
+  if (report.directional_bounces > 0) report.mean_bounce_ms = total_bounce / report.directional_bounces;
   check_gl("the viewer's last frame");
   return report;
 }

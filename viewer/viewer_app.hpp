@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "camera.hpp"
+#include "irvol/directional.hpp"
 #include "irvol/simulation.hpp"
 #include "irvol/surface_sources.hpp"
 #include "renderer.hpp"
@@ -29,6 +30,9 @@ struct ViewerVolume {
   BounceOptions bounce;
   /// Gathers `surfaces` has had since its lights were last set (the command line's initial bounces).
   int gathers = 0;
+  /// The directional volume (docs/method.md section 12) on the same surface cells; null until first chosen. While
+  /// it is set, it is the volume shown: its bounces run instead of the diffusion's updates.
+  std::unique_ptr<DirectionalVolume> directional;
 };
 
 /// What the viewer starts with and how it runs.
@@ -53,6 +57,9 @@ struct ViewerConfig {
   std::function<ViewerVolume(int resolution, SourceModel sources)> rebuild;
   /// Finds the surface cells of a volume, the first time the panel switches it to the surfaces model.
   std::function<std::unique_ptr<SurfaceSources>(const ViewerVolume& volume)> make_surfaces;
+  /// Makes the directional volume of a volume (its surface cells already made), the first time the panel chooses
+  /// it or after a re-voxelization.
+  std::function<std::unique_ptr<DirectionalVolume>(const ViewerVolume& volume)> make_directional;
   /// The selected light roams the scene on a path from the first frame (the panel's "roam").
   bool roaming = false;
 };
@@ -75,6 +82,10 @@ struct ViewerReport {
   int gathers = 0;                ///< feedbacks from the volume to the surface cells, over the run
   double mean_gather_ms = 0.0;    ///< per gather, hold_in included
   double reflected_power = 0.0;   ///< SurfaceSources::reflected_power at the end
+  bool directional = false;       ///< the directional volume was shown at the end
+  int directional_bounces = 0;    ///< its bounces over the run
+  double mean_bounce_ms = 0.0;    ///< per bounce, the field's projection included
+  float last_change = 0.0f;       ///< the last bounce's relative change of the radiosity
 };
 
 /// Throws GraphicsError with the reason when no window can be opened (no X display), before any other work.

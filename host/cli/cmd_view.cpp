@@ -38,6 +38,7 @@ viewer::ViewerVolume volume_from(PreparedSimulation prepared, const SimulationOp
     if (light.type == LightType::Emitter) volume.emitters.push_back(light);
   }
   volume.surfaces = std::move(prepared.surfaces);
+  volume.directional = std::move(prepared.directional);
   volume.sources = options.sources;
   volume.bounce = options.bounce;
   volume.gathers = gathers;
@@ -86,6 +87,11 @@ int run_view(const ViewCommandOptions& options) {
   config.make_surfaces = [device](const viewer::ViewerVolume& volume) {
     return std::make_unique<SurfaceSources>(device.open(), volume.scene, volume.grid, volume.solid);
   };
+  const DirectionalOptions directional_options = options.simulation.directional_options;
+  config.make_directional = [device, directional_options](const viewer::ViewerVolume& volume) {
+    return std::make_unique<DirectionalVolume>(device.open(), volume.grid, volume.solid, volume.surfaces->cells(),
+                                               directional_options);
+  };
 
   const viewer::ViewerReport report =
       viewer::run_viewer(volume_from(std::move(prepared), options.simulation, initial.bounces.gathers), config);
@@ -102,6 +108,11 @@ int run_view(const ViewCommandOptions& options) {
     }
     line << report.gathers << " gathers in the viewer of " << report.mean_gather_ms << " ms, reflected power "
          << std::scientific << std::setprecision(4) << report.reflected_power << std::fixed << std::setprecision(2);
+  }
+  if (report.directional) {
+    line << "; directional: " << report.directional_bounces << " bounces in the viewer of " << report.mean_bounce_ms
+         << " ms, last change " << std::scientific << std::setprecision(3) << report.last_change << std::fixed
+         << std::setprecision(2);
   }
   if (!options.screenshot.empty()) line << ": " << options.screenshot;
   std::cout << line.str() << std::endl;
