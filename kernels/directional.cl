@@ -3,9 +3,8 @@
 // fused multiply-adds on either side), so the ray tables agree exactly and the sums to rounding. Change both or
 // neither.
 //
-// Defines from host/src/surfaces/directional_volume.cpp: march.clh's (OPEN_CELL, PLANE_MARGIN, SUB_CELL_OCCLUDERS,
-// LIGHT_*), LIGHTS_PER_CHUNK (lights per work-item of light_field, as kernels/direct.cl), and STORAGE_HALF for a
-// field stored as halves.
+// Defines from host/src/surfaces/directional_volume.cpp: march.clh's (OPEN_CELL, PLANE_MARGIN, SUB_CELL_OCCLUDERS),
+// and STORAGE_HALF for a field stored as halves.
 //
 // The field: 3 planes (R, G, B) of cell_count float4 each, (c0, c1.x, c1.y, c1.z), E(n) = max(0, c0 + c1 . n);
 // plane ch, cell c at [ch * cell_count + c], cells x fastest, unpadded. Every launch's first dimension is
@@ -172,47 +171,8 @@ __kernel void fill_cells(__global const int* fill, uint count, __global const in
   store_field(field, 2 * (size_t)cell_count + c, b);
 }
 
-// Lights model. One work-item per (open cell o, chunk of LIGHTS_PER_CHUNK lights), lights in order: for each
-// light visible from the cell's centre (march.clh's visible(), the direct light's march), c0 += I / 4 and
-// c1 += (I / 2) w. centres: the open cells' world-space centres. lights: kernels/direct.cl's layout.
-// partial[3 * (chunk * count + o) + channel].
-__kernel void light_field(__global const int* open_cells, __global const float4* centres, uint count,
-                          __global const float4* lights, uint light_count, __global const int* occluders,
-                          __global const float4* planes, int nx, int ny, int nz, __global float4* partial) {
-  const uint o = (uint)get_global_id(0);
-  const uint chunk = (uint)get_global_id(1);
-  if (o >= count) return;
-  const int c = open_cells[o];
-  const int i = c % nx;
-  const int j = (c / nx) % ny;
-  const int k = c / (nx * ny);
-  const float3 start = (float3)((float)i + 0.5f, (float)j + 0.5f, (float)k + 0.5f);
-  const float3 p = centres[o].xyz;
-  const uint first = chunk * (uint)LIGHTS_PER_CHUNK;
-  const uint last = min(light_count, first + (uint)LIGHTS_PER_CHUNK);
-  float4 r = (float4)(0.0f), g = (float4)(0.0f), b = (float4)(0.0f);
-  for (uint l = first; l < last; ++l) {
-    float3 w;
-    const float3 irradiance = incident_light(lights, l, p, &w);
-    if (irradiance.x == 0.0f && irradiance.y == 0.0f && irradiance.z == 0.0f) continue;
-    const float3 end = lights[5 * (size_t)l + 4].xyz;
-    const bool directional = (int)lights[5 * (size_t)l + 1].w == LIGHT_DIRECTIONAL;
-    const float3 ray = directional ? end : (float3)(end.x - start.x, end.y - start.y, end.z - start.z);
-    const long end_index = directional ? -1 : cell_index_of(nx, ny, nz, end);
-    if (!visible(occluders, planes, nx, ny, nz, start, ray, end_index, directional ? INFINITY : 1.0f)) continue;
-    const float3 q = (float3)(irradiance.x * 0.25f, irradiance.y * 0.25f, irradiance.z * 0.25f);
-    const float3 h = (float3)(irradiance.x * 0.5f, irradiance.y * 0.5f, irradiance.z * 0.5f);
-    r = (float4)(r.x + q.x, r.y + h.x * w.x, r.z + h.x * w.y, r.w + h.x * w.z);
-    g = (float4)(g.x + q.y, g.y + h.y * w.x, g.z + h.y * w.y, g.w + h.y * w.z);
-    b = (float4)(b.x + q.z, b.y + h.z * w.x, b.z + h.z * w.y, b.w + h.z * w.z);
-  }
-  const size_t at = 3 * ((size_t)chunk * count + o);
-  partial[at] = r;
-  partial[at + 1] = g;
-  partial[at + 2] = b;
-}
-
-// The chunks' sums per open cell, in chunk order, into the field.
+// Lights model: kernels/direct.cl built with -DLIGHT_FIELD writes the chunks' partial sums (3 float4 per open
+// cell and chunk); this sums them in chunk order into the field.
 __kernel void sum_light_chunks(__global const float4* partial, __global const int* open_cells, uint count,
                                uint chunks, uint cell_count, __global field_t* field) {
   const uint o = (uint)get_global_id(0);

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iostream>
 #include <vector>
 
 #include <glm/geometric.hpp>
@@ -308,6 +309,7 @@ TEST_P(DirectionalVolumeOnDevice, ThinWallKeepsTheDarkRoomDark) {
   }
   ASSERT_GT(lit_sum, 0.0);
   EXPECT_LE(dark_sum / lit_sum, 0.01);
+  std::cout << "dark side over lit side: " << dark_sum / lit_sum << "\n";
   // And no surface cell of the dark room receives direct or bounced light.
   const SurfaceCells& cells = sources.cells();
   const std::vector<glm::vec3> incident = volume.incident();
@@ -343,6 +345,7 @@ TEST_P(DirectionalVolumeOnDevice, PlateCastsAnIndirectShadow) {
   const float under = e[0].x, open = e[1].x;
   ASSERT_GT(open, 0.0f);
   EXPECT_LT(under / open, 0.5f) << "under the plate " << under << ", open floor " << open;
+  std::cout << "floor under the plate over open floor: " << under / open << "\n";
   EXPECT_GT(under, 0.0f);  // light still reaches it from the walls between plate and floor
 }
 
@@ -379,6 +382,7 @@ TEST_P(DirectionalVolumeOnDevice, PointLightFallsOffAsTheInverseSquare) {
   }
   const double exponent = (n * sxy - sx * sy) / (n * sxx - sx * sx);
   EXPECT_NEAR(exponent, -2.0, 0.2);
+  std::cout << "fitted falloff exponent: " << exponent << "\n";
 }
 
 }  // namespace

@@ -30,10 +30,10 @@ std::size_t round_up(std::size_t n, std::size_t to) { return (n + to - 1) / to *
 
 cl_float4 float4_of(const glm::vec3& v, float w) { return {{v.x, v.y, v.z, w}}; }
 
-/// Build options: the chunk size, LightType's values, the occluder map's open value, the plane margin (as a
-/// hexadecimal literal: exactly the host's float), whether surface cells block by their planes, and correctly
-/// rounded division and sqrt where the device offers them (the host's are; without them OpenCL allows 2.5 and
-/// 3 ulp).
+}  // namespace
+
+namespace direct {
+
 std::string build_options(Device::Impl& impl, int lights_per_chunk, bool sub_cell_occluders) {
   char margin[64];
   std::snprintf(margin, sizeof margin, "%af", static_cast<double>(direct::kPlaneMargin));
@@ -47,6 +47,10 @@ std::string build_options(Device::Impl& impl, int lights_per_chunk, bool sub_cel
   if ((fp & CL_FP_CORRECTLY_ROUNDED_DIVIDE_SQRT) != 0) options += " -cl-fp32-correctly-rounded-divide-sqrt";
   return options;
 }
+
+}  // namespace direct
+
+namespace {
 
 double event_seconds(const cl::Event& e) {
   const cl_ulong start = e.getProfilingInfo<CL_PROFILING_COMMAND_START>();
@@ -121,7 +125,7 @@ DirectLight::DirectLight(Device device, const GridSpec& grid, const std::vector<
     st.planes.write(impl.queue, planes);
     st.occluders.write(impl.queue, occluders);
     cl::Program program =
-        impl.program("direct.cl", build_options(impl, st.lights_per_chunk, options.sub_cell_occluders));
+        impl.program("direct.cl", direct::build_options(impl, st.lights_per_chunk, options.sub_cell_occluders));
     st.direct = decltype(st.direct)(program, "direct_light");
     st.sum = decltype(st.sum)(program, "sum_chunks");
   });

@@ -5,10 +5,12 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include <glm/vec3.hpp>
 
+#include "irvol/device.hpp"
 #include "irvol/grid.hpp"
 #include "irvol/scene.hpp"
 #include "irvol/surfaces.hpp"
@@ -94,5 +96,11 @@ inline glm::vec3 ray_end(const GridSpec& grid, const Light& light, const DirectL
   const float o = options.ray_offset_cells;
   return glm::vec3(g.x + n.x * o, g.y + n.y * o, g.z + n.z * o);
 }
+
+/// kernels/direct.cl's build options: the chunk size, LightType's values, the occluder map's open value, the plane
+/// margin (as a hexadecimal literal: exactly the host's float), whether surface cells block by their planes, and
+/// correctly rounded division and sqrt where the device offers them (the host's are; without them OpenCL allows 2.5
+/// and 3 ulp). Defined in direct_light.cpp.
+std::string build_options(Device::Impl& impl, int lights_per_chunk, bool sub_cell_occluders);
 
 }  // namespace irvol::direct

@@ -33,14 +33,12 @@ double seconds_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
 }
 
-std::string build_options(Device::Impl& impl, int lights_per_chunk, Storage storage) {
+/// kernels/directional.cl's options: march.clh's defines (every solid cell blocks the rays; the sub-cell planes are
+/// only for the lights' field) and the field's storage.
+std::string build_options(Device::Impl& impl, Storage storage) {
   char margin[64];
   std::snprintf(margin, sizeof margin, "%af", static_cast<double>(direct::kPlaneMargin));
-  std::string options = "-DLIGHTS_PER_CHUNK=" + std::to_string(lights_per_chunk) +
-                        " -DLIGHT_SPOT=" + std::to_string(static_cast<int>(LightType::Spot)) +
-                        " -DLIGHT_DIRECTIONAL=" + std::to_string(static_cast<int>(LightType::Directional)) +
-                        " -DLIGHT_EMITTER=" + std::to_string(static_cast<int>(LightType::Emitter)) +
-                        " -DOPEN_CELL=" + std::to_string(direct::kOpenCell) + " -DPLANE_MARGIN=" + margin +
+  std::string options = "-DOPEN_CELL=" + std::to_string(direct::kOpenCell) + " -DPLANE_MARGIN=" + margin +
                         " -DSUB_CELL_OCCLUDERS=1";
   if (storage == Storage::Half) options += " -DSTORAGE_HALF";
   const cl_device_fp_config fp = impl.device.getInfo<CL_DEVICE_SINGLE_FP_CONFIG>();
@@ -67,7 +65,7 @@ struct DirectionalVolume::State {
   DeviceBuffer<cl_float4> planes;
   DeviceBuffer<cl_float4> sphere_dirs;
   DeviceBuffer<cl_int> surface_hits, probe_cells, probe_hits, fill_cells, probe_of, open_buffer;
-  DeviceBuffer<cl_float4> open_centres;
+  DeviceBuffer<cl_float4> open_packed;  // 3 per open cell: (world centre, 0), 0, (grid centre, 0)
   DeviceBuffer<cl_uchar> solid_buffer;
   DeviceBuffer<cl_float4> direct_buffer, albedo_buffer, incident_buffer, radiosity[2];
   DeviceBuffer<cl_float> field_float;    // 12 per cell, as 3 planes of float4
@@ -85,8 +83,8 @@ struct DirectionalVolume::State {
   TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_float, cl_float, cl::Buffer, cl_uint, cl::Buffer>
       project;
   TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_int, cl_int, cl_int, cl_int, cl_uint, cl::Buffer> fill;
-  TypedKernel<cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int,
-              cl::Buffer>
+  // kernels/direct.cl's direct_light built with -DLIGHT_FIELD.
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer>
       light_field;
   TypedKernel<cl::Buffer, cl::Buffer, cl_uint, cl_uint, cl_uint, cl::Buffer> sum_lights;
   TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer, cl::Buffer, cl_float, cl_uint,
@@ -176,9 +174,10 @@ DirectionalVolume::DirectionalVolume(Device device, const GridSpec& grid, const 
   for (const glm::vec3& d : sphere_ray_directions(options.probe_rays)) sphere.push_back(float4_of(d));
   for (const std::int32_t c : st.open_cells) {
     const int i = c % grid.dims.x, j = (c / grid.dims.x) % grid.dims.y, k = c / (grid.dims.x * grid.dims.y);
-    centres.push_back(float4_of(grid.grid_to_world_point(glm::vec3(static_cast<float>(i) + 0.5f,
-                                                                    static_cast<float>(j) + 0.5f,
-                                                                    static_cast<float>(k) + 0.5f))));
+    const glm::vec3 centre(static_cast<float>(i) + 0.5f, static_cast<float>(j) + 0.5f, static_cast<float>(k) + 0.5f);
+    centres.push_back(float4_of(grid.grid_to_world_point(centre)));
+    centres.push_back(float4_of(glm::vec3(0.0f)));
+    centres.push_back(float4_of(centre));
   }
 
   Device::Impl& impl = st.device.impl();
@@ -187,20 +186,22 @@ DirectionalVolume::DirectionalVolume(Device device, const GridSpec& grid, const 
   const std::uint64_t table_bytes =
       static_cast<std::uint64_t>(st.surfaces * sr + layout.probe_cells.size() * pr) * sizeof(cl_int);
   const std::uint64_t grid_bytes = static_cast<std::uint64_t>(st.cells) * (3 * sizeof(cl_int) + 1) +
-                                   static_cast<std::uint64_t>(st.open_cells.size()) * (sizeof(cl_int) + 16);
+                                   static_cast<std::uint64_t>(st.open_cells.size()) * (sizeof(cl_int) + 48);
   const std::uint64_t surface_bytes = static_cast<std::uint64_t>(st.surfaces) * 16 * 11;
   const std::uint64_t total = field_bytes + table_bytes + grid_bytes + surface_bytes;
   impl.check_allocation("directional volume: the field", field_bytes, total);
   impl.check_allocation("directional volume: the ray tables", table_bytes, total);
 
   with_device_errors("setting up the directional volume", [&] {
-    cl::Program program = impl.program("directional.cl", build_options(impl, st.lights_per_chunk, options.storage));
+    cl::Program program = impl.program("directional.cl", build_options(impl, options.storage));
+    cl::Program field_program = impl.program("direct.cl", direct::build_options(impl, st.lights_per_chunk, true) +
+                                                              " -DLIGHT_FIELD");
     st.trace_surface = decltype(st.trace_surface)(program, "trace_surface_rays");
     st.trace_probe = decltype(st.trace_probe)(program, "trace_probe_rays");
     st.bounce = decltype(st.bounce)(program, "bounce");
     st.project = decltype(st.project)(program, "project_probes");
     st.fill = decltype(st.fill)(program, "fill_cells");
-    st.light_field = decltype(st.light_field)(program, "light_field");
+    st.light_field = decltype(st.light_field)(field_program, "direct_light");
     st.sum_lights = decltype(st.sum_lights)(program, "sum_light_chunks");
     st.lookup = decltype(st.lookup)(program, "directional_lookup");
 
@@ -227,8 +228,8 @@ DirectionalVolume::DirectionalVolume(Device device, const GridSpec& grid, const 
     st.probe_of.write(q, layout.probe_of);
     st.open_buffer = DeviceBuffer<cl_int>(impl, st.open_cells.size(), CL_MEM_READ_ONLY);
     st.open_buffer.write(q, st.open_cells);
-    st.open_centres = DeviceBuffer<cl_float4>(impl, centres.size(), CL_MEM_READ_ONLY);
-    st.open_centres.write(q, centres);
+    st.open_packed = DeviceBuffer<cl_float4>(impl, centres.size(), CL_MEM_READ_ONLY);
+    st.open_packed.write(q, centres);
     st.solid_buffer = DeviceBuffer<cl_uchar>(impl, solid.size(), CL_MEM_READ_ONLY);
     st.solid_buffer.write(q, solid);
     st.albedo_buffer = DeviceBuffer<cl_float4>(impl, albedo.size(), CL_MEM_READ_ONLY);
@@ -378,7 +379,7 @@ void DirectionalVolume::set_lights(const std::vector<Light>& lights) {
       DeviceBuffer<cl_float4> light_buffer(impl, packed.size(), CL_MEM_READ_ONLY);
       light_buffer.write(impl.queue, packed);
       DeviceBuffer<cl_float4> partial(impl, chunks * open * 3);
-      st.light_field.bind(st.open_buffer.get(), st.open_centres.get(), static_cast<cl_uint>(open), light_buffer.get(),
+      st.light_field.bind(st.open_packed.get(), static_cast<cl_uint>(open), light_buffer.get(),
                           static_cast<cl_uint>(lights.size()), st.occluders.get(), st.planes.get(), st.grid.dims.x,
                           st.grid.dims.y, st.grid.dims.z, partial.get());
       impl.enqueue(st.light_field.get(), cl::NDRange(round_up(open, kRoundUp), chunks));
@@ -488,7 +489,7 @@ std::uint64_t DirectionalVolume::device_bytes() const {
   const State& st = *state_;
   return st.surface_hits.bytes() + st.probe_hits.bytes() + st.occluders.bytes() + st.planes.bytes() +
          st.probe_cells.bytes() + st.fill_cells.bytes() + st.probe_of.bytes() + st.open_buffer.bytes() +
-         st.open_centres.bytes() + st.solid_buffer.bytes() + st.direct_buffer.bytes() + st.albedo_buffer.bytes() +
+         st.open_packed.bytes() + st.solid_buffer.bytes() + st.direct_buffer.bytes() + st.albedo_buffer.bytes() +
          st.incident_buffer.bytes() + st.radiosity[0].bytes() + st.radiosity[1].bytes() + st.field_float.bytes() +
          st.field_half.bytes();
 }
