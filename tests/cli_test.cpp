@@ -87,6 +87,40 @@ TEST(Cli, SimulateBothBuiltinScenesWritesFilesNumpyLoads) {
   }
 }
 
+// --kernel directional: directional.npy holds 12 coefficients per cell, light.npy their c0, grid.json names the
+// basis and the bounces; the surfaces' light is in it (some open cell lit, every solid cell 0, no negative c0).
+TEST(Cli, SimulateDirectionalWritesItsCoefficientsAndBasis) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";
+  for (const std::string storage : {"float", "half"}) {
+    const fs::path dir = fresh_dir("directional-" + storage);
+    const CommandResult r = run("simulate builtin:cornell --kernel directional --resolution 20 --rays 32 --probe-rays 24 "
+                                "--storage " + storage + " --out " + dir.string());
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_NE(r.output.find("directional: 32 rays per surface cell"), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("settled"), std::string::npos) << r.output;
+    const std::string check =
+        "/usr/bin/python3 -c \"import json, numpy; d='" + dir.string() +
+        "'; g=json.load(open(d+'/grid.json')); nx,ny,nz=g['dims']; D=numpy.load(d+'/directional.npy'); "
+        "L=numpy.load(d+'/light.npy'); S=numpy.load(d+'/solid.npy'); "
+        "assert D.dtype==numpy.float32 and D.shape==(nz,ny,nx,3,4), D.shape; "
+        "assert (D[...,0]==L).all(); assert (D[S==1]==0).all(); assert L.min()>=0 and L.max()>0; "
+        "assert numpy.isfinite(D).all(); "
+        "assert g['kernel']=='directional' and g['storage']=='" + storage + "'; "
+        "x=g['directional']; assert 'max(0, c0 + c1 . n)' in x['basis']; "
+        "assert x['surfaceRays']==32 and x['probeRays']==24 and x['bounces']==g['updates']>0\"";
+    EXPECT_EQ(std::system(check.c_str()), 0) << "numpy could not load or check the output in " << dir;
+    fs::remove_all(dir);
+  }
+  // The lights model: the field of the lights' direct light, no bounces.
+  const fs::path dir = fresh_dir("directional-lights");
+  const CommandResult r = run("simulate builtin:corridor --kernel directional --sources lights --resolution 20 --out " +
+                              dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("direct light of 3 lights"), std::string::npos) << r.output;
+  fs::remove_all(dir);
+}
+
 TEST(Cli, SimulateWithVisibilityWritesVisibilityAndNearest) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";
@@ -187,6 +221,7 @@ TEST(Cli, BadRequestsFailWithAMessageAndTouchNothing) {
       {"simulate --updates -3" + out, "--updates"},
       {"simulate --voxelizer gpu" + out, "--voxelizer"},
       {"simulate --visibility --visibility-threshold 1.5" + out, "--visibility-threshold"},
+      {"simulate --kernel directional --visibility" + out, "--kernel directional has its own"},
       {"simulate --out " + (dir / "plainfile").string(), "not a directory"},
       {"simulate --platform 99" + out, "platform 99"},
       {"simulate --grid 16384,16384,16384" + out, "MiB"},
@@ -299,7 +334,11 @@ TEST(Cli, OptionValuesAreCheckedWhenParsedNamingOptionValueAndExpectation) {
   const std::string out = " --out " + dir.string();
   const std::string png = " --out " + (dir / "image.png").string();
   const std::vector<std::pair<std::string, std::string>> cases = {
-      {"simulate --kernel 0" + out, "--kernel: unknown kernel '0': expected blur, contribution or final"},
+      {"simulate --kernel 0" + out,
+       "--kernel: unknown kernel '0': expected blur, contribution, final or directional"},
+      {"simulate --kernel directional --rays 0" + out, "--rays 0: expected 1 to 4096"},
+      {"simulate --kernel directional --probe-rays 5000" + out, "--probe-rays 5000: expected 1 to 4096"},
+      {"simulate --kernel directional --lattice-stride 1" + out, "--lattice-stride 1: expected 2 to 64"},
       {"simulate --storage HALF" + out, "--storage: unknown storage 'HALF': expected float or half"},
       {"simulate --voxelizer gpu" + out, "--voxelizer: unknown voxelizer 'gpu': expected device or cpu"},
       {"simulate --resolution 99999999999" + out, "--resolution 99999999999: expected 3 to 16384 cells"},
@@ -339,7 +378,7 @@ TEST(Cli, OptionValuesAreCheckedWhenParsedNamingOptionValueAndExpectation) {
   // --help lists an enumeration's names.
   const CommandResult help = run("simulate --help");
   EXPECT_EQ(help.exit_code, 0) << help.output;
-  EXPECT_NE(help.output.find("{blur,contribution,final}"), std::string::npos) << help.output;
+  EXPECT_NE(help.output.find("{blur,contribution,final,directional}"), std::string::npos) << help.output;
   EXPECT_NE(help.output.find("{float,half}"), std::string::npos) << help.output;
 }
 
