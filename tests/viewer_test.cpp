@@ -101,6 +101,49 @@ TEST(Viewer, ScriptedRoamingLightWithSurfaces) {
   EXPECT_NE(view.output.find("in each of 12 frames, 2 gathers in the viewer"), std::string::npos) << view.output;
 }
 
+// The directional volume in the viewer: settled before the first frame, one bounce per frame after it (which
+// changes it by under 1e-4), so its screenshot agrees with `irvol render --kernel directional` of the same view.
+TEST(Viewer, ScriptedDirectionalAgreesWithRender) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  if (!have_xvfb_run()) GTEST_SKIP() << "xvfb-run / Xvfb not installed (scripts/setup.sh installs xvfb and xauth)";
+  const fs::path dir = test::output_dir("viewer");
+  const fs::path shot = dir / "directional-view.png";
+  const fs::path rendered = dir / "directional-render.png";
+  fs::remove(shot);
+  const std::string exe = IRVOL_EXE;
+  const std::string common = " builtin:cornell --kernel directional --resolution 24 --width 160 --height 160";
+  const test::CommandResult view =
+      test::run_command("xvfb-run -a -s '-screen 0 320x320x24 -nolisten tcp' " + exe + " view" + common +
+                        " --updates-per-frame 1 --frames 6 --screenshot " + shot.string());
+  if (view.exit_code != 0 && view.output.find("no OpenGL") != std::string::npos) {
+    GTEST_SKIP() << "Xvfb offers no OpenGL 3.3 core context: " << view.output;
+  }
+  ASSERT_EQ(view.exit_code, 0) << view.output;
+  EXPECT_NE(view.output.find("directional: 6 bounces in the viewer"), std::string::npos) << view.output;
+  const test::CommandResult render = test::run_command(exe + " render" + common + " --out " + rendered.string());
+  ASSERT_EQ(render.exit_code, 0) << render.output;
+  EXPECT_NE(render.output.find("directional lookup"), std::string::npos) << render.output;
+  const test::ImageDifference d = test::compare_images(test::read_png(shot), test::read_png(rendered), 24);
+  ASSERT_TRUE(d.same_size);
+  const bool pass = d.mean_abs <= 1.5 && d.fraction_over <= 0.005;
+  if (!pass) write_file_atomic(dir / "directional-diff.png", png_bytes(d.diff));
+  EXPECT_TRUE(pass) << "viewer vs render: mean |difference| " << d.mean_abs
+                    << ", pixels over 24: " << d.fraction_over * 100 << "%, largest " << d.max_abs << "; see " << dir;
+}
+
+// A roaming point light with the directional volume: its direct light every frame, a bounce every frame.
+TEST(Viewer, ScriptedRoamingLightWithDirectional) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  if (!have_xvfb_run()) GTEST_SKIP() << "xvfb-run / Xvfb not installed (scripts/setup.sh installs xvfb and xauth)";
+  const test::CommandResult view = scripted_view(
+      "roaming-directional",
+      "--kernel directional --light 278,400,279.5,250983,149977,37586 --roam --updates-per-frame 1 --frames 8");
+  if (view.exit_code == -2) GTEST_SKIP() << "Xvfb offers no OpenGL 3.3 core context: " << view.output;
+  EXPECT_NE(view.output.find("viewed 8 frames"), std::string::npos) << view.output;
+  EXPECT_NE(view.output.find("in each of 8 frames"), std::string::npos) << view.output;
+  EXPECT_NE(view.output.find("directional: 8 bounces in the viewer"), std::string::npos) << view.output;
+}
+
 TEST(Viewer, WithoutADisplayFailsWithAMessage) {
   const test::CommandResult r =
       test::run_command("env -u DISPLAY -u WAYLAND_DISPLAY " + std::string(IRVOL_EXE) + " view --frames 1");
