@@ -423,7 +423,7 @@ TEST(HostileInput, ImpossibleRequestsAreRefusedBeforeAnyWork) {
       {"--preservation -0.5" + to, {"preservation -0.5", "expected a value in (0, 1]"}},
       {"--preservation nan" + to, {"preservation nan", "expected a value in (0, 1]"}},
       {"--preservation inf" + to, {"preservation inf", "expected a value in (0, 1]"}},
-      {"--kernel sharpen" + to, {"unknown kernel 'sharpen': expected blur, contribution or final"}},
+      {"--kernel sharpen" + to, {"unknown kernel 'sharpen': expected blur, contribution, final or directional"}},
       {"--neighbours 8" + to, {"neighbours 8: expected 6, 18 or 26"}},
       {"--updates 99999999999" + to, {"--updates", "99999999999"}},
       {"--light 0,0,0,1e39,1,1" + to, {"--light '0,0,0,1e39,1,1': value out of float range"}},
