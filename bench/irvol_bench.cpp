@@ -256,6 +256,26 @@ nlohmann::json device_json(const DeviceInfo& info) {
 
 /// The whole benchmark on one device: prints its tables and returns its figures (the single-device JSON).
 /// `prefix` starts the progress line (the device, when several run in one process).
+/// The built-in Cornell box at `size` cells across (one cell of padding), its surface cells and its direct lights
+/// (the emitter pieces of its quad).
+struct CornellSurfaces {
+  Scene scene;
+  GridSpec grid;
+  std::vector<std::uint8_t> solid;
+  SurfaceCells surfaces;
+  std::vector<Light> lights;
+};
+
+CornellSurfaces cornell_surfaces(int size) {
+  CornellSurfaces c;
+  c.scene = builtin_scene("cornell");
+  c.grid = fit_grid(c.scene.bounds(), size, 1);
+  c.solid = voxelize_reference(c.scene, c.grid);
+  c.surfaces = find_surface_cells(c.scene, c.grid, c.solid);
+  c.lights = direct_lights(c.scene, c.grid);
+  return c;
+}
+
 nlohmann::json run_device(const Options& o, const DeviceSelection& selection, const std::string& prefix) {
   Device device = Device::open(selection, env::device_options());
   const DeviceInfo& info = device.info();
@@ -642,11 +662,11 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
   std::printf("\ndirect light at surface cells (Cornell box, its emitter lights):\n");
   for (int size : o.smoke ? std::vector<int>{16} : o.quick ? std::vector<int>{64} : std::vector<int>{64, 128}) {
     progress.step("direct light " + std::to_string(size) + "^3");
-    const Scene cornell = builtin_scene("cornell");
-    const GridSpec grid = fit_grid(cornell.bounds(), size, 1);
-    const std::vector<std::uint8_t> solid = voxelize_reference(cornell, grid);
-    const SurfaceCells surfaces = find_surface_cells(cornell, grid, solid);
-    const std::vector<Light> lights = direct_lights(cornell, grid);
+    const CornellSurfaces c = cornell_surfaces(size);
+    const GridSpec& grid = c.grid;
+    const std::vector<std::uint8_t>& solid = c.solid;
+    const SurfaceCells& surfaces = c.surfaces;
+    const std::vector<Light>& lights = c.lights;
     DirectLight direct(device, grid, solid, surfaces);
     direct.compute({lights.front()});  // warm-up: the first launch compiles on some devices
     std::vector<double> wall, kernel_seconds;
@@ -679,11 +699,12 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
   std::printf("\ndirectional volume (Cornell box, its emitter lights), against the final kernel's convergence:\n");
   for (int size : o.smoke ? std::vector<int>{16} : o.quick ? std::vector<int>{64} : std::vector<int>{64, 128}) {
     progress.step("directional " + std::to_string(size) + "^3");
-    const Scene cornell = builtin_scene("cornell");
-    const GridSpec grid = fit_grid(cornell.bounds(), size, 1);
-    const std::vector<std::uint8_t> solid = voxelize_reference(cornell, grid);
-    const SurfaceCells surfaces = find_surface_cells(cornell, grid, solid);
-    const std::vector<Light> lights = direct_lights(cornell, grid);
+    const CornellSurfaces c = cornell_surfaces(size);
+    const Scene& cornell = c.scene;
+    const GridSpec& grid = c.grid;
+    const std::vector<std::uint8_t>& solid = c.solid;
+    const SurfaceCells& surfaces = c.surfaces;
+    const std::vector<Light>& lights = c.lights;
     DirectLight direct(device, grid, solid, surfaces);
     const std::vector<glm::vec3> direct_light_at = direct.compute(lights);
     auto t0 = clock_type::now();

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iostream>
+#include <memory>
 #include <vector>
 
 #include <glm/geometric.hpp>
@@ -95,6 +96,26 @@ float largest_of(const std::vector<float>& values) {
   float largest = 0.0f;
   for (const float v : values) largest = std::max(largest, std::fabs(v));
   return largest;
+}
+
+/// A scene voxelized at `resolution`, its surface cells lit by its lights, and its directional volume settled.
+struct SettledScene {
+  GridSpec grid;
+  std::vector<std::uint8_t> solid;
+  std::unique_ptr<SurfaceSources> sources;
+  std::unique_ptr<DirectionalVolume> volume;
+};
+
+SettledScene settle(Device& device, const Scene& scene, int resolution, float tolerance) {
+  SettledScene out;
+  out.grid = fit_grid(scene.bounds(), resolution);
+  out.solid = voxelize_reference(scene, out.grid);
+  out.sources = std::make_unique<SurfaceSources>(device, scene, out.grid, out.solid);
+  out.sources->set_lights(direct_lights(scene, out.grid));
+  out.volume = std::make_unique<DirectionalVolume>(device, out.grid, out.solid, out.sources->cells());
+  out.volume->set_direct(out.sources->direct());
+  out.volume->settle(tolerance, 500);
+  return out;
 }
 
 TEST(DirectionalRays, EveryRayInAClosedBoxMeetsAWall) {
@@ -282,13 +303,9 @@ TEST_P(DirectionalVolumeOnDevice, ThinWallKeepsTheDarkRoomDark) {
   const float x = 1.037f;  // not on a cell boundary
   add_quad(scene, {x, 0.0f, 0.0f}, {x, 1.0f, 0.0f}, {x, 1.0f, 1.0f}, {x, 0.0f, 1.0f}, 1);
   scene.lights.push_back(point_light({0.5f, 0.6f, 0.5f}));
-  const GridSpec grid = fit_grid(scene.bounds(), 40);
-  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
-  SurfaceSources sources(device, scene, grid, solid);
-  sources.set_lights(direct_lights(scene, grid));
-  DirectionalVolume volume(device, grid, solid, sources.cells());
-  volume.set_direct(sources.direct());
-  volume.settle(1e-5f, 500);
+  const SettledScene settled = settle(device, scene, 40, 1e-5f);
+  const SurfaceSources& sources = *settled.sources;
+  const DirectionalVolume& volume = *settled.volume;
   // Points on both faces of the partition, each looked up with its own side's normal.
   std::vector<glm::vec3> lit_points, dark_points, lit_normals, dark_normals;
   for (int j = 1; j < 10; ++j) {
@@ -332,13 +349,8 @@ TEST_P(DirectionalVolumeOnDevice, PlateCastsAnIndirectShadow) {
   add_box(scene, glm::vec3(0.0f), glm::vec3(1.0f), 0);
   add_box(scene, glm::vec3(0.1f, 0.15f, 0.1f), glm::vec3(0.5f, 0.2f, 0.5f), 0, true);
   scene.lights.push_back(point_light({0.5f, 0.9f, 0.5f}));
-  const GridSpec grid = fit_grid(scene.bounds(), 40);
-  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
-  SurfaceSources sources(device, scene, grid, solid);
-  sources.set_lights(direct_lights(scene, grid));
-  DirectionalVolume volume(device, grid, solid, sources.cells());
-  volume.set_direct(sources.direct());
-  volume.settle(1e-5f, 500);
+  const SettledScene settled = settle(device, scene, 40, 1e-5f);
+  const DirectionalVolume& volume = *settled.volume;
   const glm::vec3 up(0.0f, 1.0f, 0.0f);
   const std::vector<glm::vec3> e =
       volume.lookup({{0.3f, 0.0f, 0.3f}, {0.75f, 0.0f, 0.75f}, {0.3f, 0.0f, 0.75f}}, {up, up, up});

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <stdexcept>
 
 #include <tinyexr.h>
 #include <glm/glm.hpp>
@@ -194,6 +195,80 @@ TEST(Render, SceneWithoutLightIsBlackButAmbient) {
   EXPECT_GT(lit, image.rgb.size() / 3 / 4) << "the ambient term should show the box";
 }
 
+/// The GLSL lookup tests' set-up: a white quad at z = 0.43 across the unit cube, a 12-cell grid over the cube, a
+/// camera in front of the quad, and the world points (with the camera-facing normal, as the shader picks it) where
+/// the rays of the pixels meet the quad away from its edge.
+struct LookupQuad {
+  static constexpr float kZ = 0.43f;
+  static constexpr int kSize = 96;
+  Scene scene;
+  GridSpec grid;
+  viewer::Camera camera;
+  std::vector<glm::vec3> points, normals;
+  std::vector<std::size_t> pixels;  ///< y * kSize + x, more than half of the image's
+
+  /// The volume's light only: no direct light, no ambient.
+  static viewer::RenderSettings volume_only() {
+    viewer::RenderSettings settings;
+    settings.lighting = viewer::LightingMode::Volume;
+    settings.shadows = false;
+    settings.ambient = 0.0f;
+    return settings;
+  }
+
+  LookupQuad() {
+    const float z = kZ;
+    scene.name = "lookup quad";
+    scene.materials.push_back({"white", glm::vec3(1.0f)});
+    scene.positions = {{0.02f, 0.03f, z}, {0.97f, 0.03f, z}, {0.97f, 0.98f, z}, {0.02f, 0.98f, z}};
+    scene.indices = {0, 1, 2, 0, 2, 3};
+    scene.triangle_material = {0, 0};
+    Bounds bounds;
+    bounds.add(glm::vec3(0.0f));
+    bounds.add(glm::vec3(1.0f));
+    grid = fit_grid(bounds, 12);
+    camera.eye = {0.5f, 0.5f, -1.5f};
+    camera.target = {0.5f, 0.5f, z};
+    camera.fov_y_degrees = 30.0f;
+    camera.near_plane = 0.1f;
+    camera.far_plane = 10.0f;
+    const int size = kSize;
+    const glm::mat4 inverse = glm::inverse(camera.view_projection(1.0f));
+    for (int y = 0; y < size; ++y) {
+      for (int x = 0; x < size; ++x) {
+        const glm::vec2 ndc((float(x) + 0.5f) / float(size) * 2.0f - 1.0f,
+                            1.0f - (float(y) + 0.5f) / float(size) * 2.0f);
+        glm::vec4 near_point = inverse * glm::vec4(ndc, -1.0f, 1.0f), far_point = inverse * glm::vec4(ndc, 1.0f, 1.0f);
+        const glm::vec3 a = glm::vec3(near_point) / near_point.w, b = glm::vec3(far_point) / far_point.w;
+        const glm::vec3 p = a + (b - a) * ((z - a.z) / (b.z - a.z));
+        if (p.x < 0.03f || p.x > 0.96f || p.y < 0.04f || p.y > 0.97f) continue;  // off the quad or at its edge
+        points.push_back(p);
+        normals.push_back({0.0f, 0.0f, -1.0f});
+        pixels.push_back(std::size_t(y) * std::size_t(size) + std::size_t(x));
+      }
+    }
+    if (pixels.size() <= std::size_t(size * size / 2)) throw std::logic_error("the lookup quad fills too few pixels");
+  }
+};
+
+/// How many of `pixels` differ from `expected` by more than `tolerance` in some channel; `worst` the largest such
+/// difference.
+std::size_t pixels_off(const viewer::HdrImage& hdr, const std::vector<std::size_t>& pixels,
+                       const std::vector<glm::vec3>& expected, double tolerance, double& worst) {
+  std::size_t off = 0;
+  for (std::size_t i = 0; i < pixels.size(); ++i) {
+    for (int ch = 0; ch < 3; ++ch) {
+      const double d = std::fabs(double(hdr.rgb[3 * pixels[i] + std::size_t(ch)]) - double(expected[i][ch]));
+      if (d > tolerance) {
+        ++off;
+        worst = std::max(worst, d);
+        break;
+      }
+    }
+  }
+  return off;
+}
+
 /// The GLSL lookup of scene.frag against reference_lookup (the definition kernels/lookup.cl implements),
 /// plain and normal-aware: a white quad across a grid of random light (half-rounded, as the texture stores
 /// it) and random solid cells, rendered volume-only without ambient light, read back as linear HDR, and each
@@ -202,17 +277,9 @@ TEST(Render, SceneWithoutLightIsBlackButAmbient) {
 /// corners, at a cell-centre plane, between the rasterizer's point and the host's.
 TEST(Render, GlslLookupEqualsTheReferenceLookup) {
   if (!no_gl_reason().empty()) GTEST_SKIP() << "no headless OpenGL: " << no_gl_reason();
-  Scene scene;
-  scene.name = "lookup quad";
-  scene.materials.push_back({"white", glm::vec3(1.0f)});
-  const float z = 0.43f;
-  scene.positions = {{0.02f, 0.03f, z}, {0.97f, 0.03f, z}, {0.97f, 0.98f, z}, {0.02f, 0.98f, z}};
-  scene.indices = {0, 1, 2, 0, 2, 3};
-  scene.triangle_material = {0, 0};
-  Bounds bounds;
-  bounds.add(glm::vec3(0.0f));
-  bounds.add(glm::vec3(1.0f));
-  const GridSpec grid = fit_grid(bounds, 12);
+  const LookupQuad q;
+  const Scene& scene = q.scene;
+  const GridSpec& grid = q.grid;
   const std::size_t cells = grid.cell_count();
   std::vector<std::uint8_t> solid(cells, 0);
   std::vector<float> light(cells * 3, 0.0f);
@@ -238,42 +305,19 @@ TEST(Render, GlslLookupEqualsTheReferenceLookup) {
   renderer.set_scene(scene, grid, solid);
   renderer.set_lights({});
   renderer.upload_light(light);
-  viewer::Camera camera;
-  camera.eye = {0.5f, 0.5f, -1.5f};
-  camera.target = {0.5f, 0.5f, z};
-  camera.fov_y_degrees = 30.0f;
-  camera.near_plane = 0.1f;
-  camera.far_plane = 10.0f;
-  const int size = 96;
-  const glm::mat4 inverse = glm::inverse(camera.view_projection(1.0f));
+  const viewer::Camera& camera = q.camera;
+  const int size = LookupQuad::kSize;
   const std::vector<std::uint8_t> flags = cell_flags(grid.dims, solid, 6);
 
   for (const bool normal_aware : {false, true}) {
-    viewer::RenderSettings settings;
-    settings.lighting = viewer::LightingMode::Volume;
-    settings.shadows = false;
-    settings.ambient = 0.0f;
+    viewer::RenderSettings settings = LookupQuad::volume_only();
     settings.normal_aware = normal_aware;
     renderer.render(camera, settings, size, size);
     const viewer::HdrImage hdr = renderer.read_hdr();
     ASSERT_EQ(hdr.width, size);
-
-    std::vector<glm::vec3> points, normals;
-    std::vector<std::size_t> pixels;
-    for (int y = 0; y < size; ++y) {
-      for (int x = 0; x < size; ++x) {
-        const glm::vec2 ndc((float(x) + 0.5f) / float(size) * 2.0f - 1.0f,
-                            1.0f - (float(y) + 0.5f) / float(size) * 2.0f);
-        glm::vec4 near_point = inverse * glm::vec4(ndc, -1.0f, 1.0f), far_point = inverse * glm::vec4(ndc, 1.0f, 1.0f);
-        const glm::vec3 a = glm::vec3(near_point) / near_point.w, b = glm::vec3(far_point) / far_point.w;
-        const glm::vec3 p = a + (b - a) * ((z - a.z) / (b.z - a.z));
-        if (p.x < 0.03f || p.x > 0.96f || p.y < 0.04f || p.y > 0.97f) continue;  // off the quad or at its edge
-        points.push_back(p);
-        normals.push_back({0.0f, 0.0f, -1.0f});  // the side facing the camera, as the shader picks it
-        pixels.push_back(std::size_t(y) * std::size_t(size) + std::size_t(x));
-      }
-    }
-    ASSERT_GT(pixels.size(), std::size_t(size * size / 2));
+    const std::vector<glm::vec3>& points = q.points;
+    const std::vector<glm::vec3>& normals = q.normals;
+    const std::vector<std::size_t>& pixels = q.pixels;
     std::vector<glm::vec3> grid_points, grid_normals;
     world_to_grid_samples(grid, points, normals, grid_points, grid_normals);
     LookupOptions options;
@@ -281,18 +325,8 @@ TEST(Render, GlslLookupEqualsTheReferenceLookup) {
     options.normal_offset_cells = settings.normal_offset_cells;
     const std::vector<glm::vec3> expected =
         reference_lookup(grid.dims, flags, light_cells, grid_points, grid_normals, options);
-    std::size_t off = 0;
     double worst = 0.0;
-    for (std::size_t i = 0; i < pixels.size(); ++i) {
-      for (int ch = 0; ch < 3; ++ch) {
-        const double d = std::fabs(double(hdr.rgb[3 * pixels[i] + std::size_t(ch)]) - double(expected[i][ch]));
-        if (d > 4e-3 * largest) {
-          ++off;
-          worst = std::max(worst, d);
-          break;
-        }
-      }
-    }
+    const std::size_t off = pixels_off(hdr, pixels, expected, 4e-3 * largest, worst);
     EXPECT_LE(off, pixels.size() / 200) << (normal_aware ? "normal-aware" : "plain") << ": " << off << " of "
                                         << pixels.size() << " pixels differ, by up to " << worst;
     if (!normal_aware) {
@@ -309,17 +343,9 @@ TEST(Render, GlslLookupEqualsTheReferenceLookup) {
 /// between the rasterizer's point and the host's.
 TEST(Render, GlslDirectionalLookupEqualsTheReference) {
   if (!no_gl_reason().empty()) GTEST_SKIP() << "no headless OpenGL: " << no_gl_reason();
-  Scene scene;
-  scene.name = "lookup quad";
-  scene.materials.push_back({"white", glm::vec3(1.0f)});
-  const float z = 0.43f;
-  scene.positions = {{0.02f, 0.03f, z}, {0.97f, 0.03f, z}, {0.97f, 0.98f, z}, {0.02f, 0.98f, z}};
-  scene.indices = {0, 1, 2, 0, 2, 3};
-  scene.triangle_material = {0, 0};
-  Bounds bounds;
-  bounds.add(glm::vec3(0.0f));
-  bounds.add(glm::vec3(1.0f));
-  const GridSpec grid = fit_grid(bounds, 12);
+  const LookupQuad q;
+  const Scene& scene = q.scene;
+  const GridSpec& grid = q.grid;
   const std::size_t cells = grid.cell_count();
   std::vector<std::uint8_t> solid(cells, 0);
   std::vector<float> field(cells * kDirectionalCoefficients, 0.0f);
@@ -336,7 +362,7 @@ TEST(Render, GlslDirectionalLookupEqualsTheReference) {
       const float c0 = round_to_half(0.5f + 2.0f * next());
       float* f = &field[c * kDirectionalCoefficients + 4 * static_cast<std::size_t>(ch)];
       f[0] = c0;
-      for (int q = 1; q < 4; ++q) f[q] = round_to_half(c0 * (next() - 0.5f) * 1.6f);
+      for (int k = 1; k < 4; ++k) f[k] = round_to_half(c0 * (next() - 0.5f) * 1.6f);
       largest = std::max(largest, c0);
     }
   }
@@ -346,53 +372,23 @@ TEST(Render, GlslDirectionalLookupEqualsTheReference) {
   renderer.set_scene(scene, grid, solid);
   renderer.set_lights({});
   renderer.upload_directional(field);
-  viewer::Camera camera;
-  camera.eye = {0.5f, 0.5f, -1.5f};
-  camera.target = {0.5f, 0.5f, z};
-  camera.fov_y_degrees = 30.0f;
-  camera.near_plane = 0.1f;
-  camera.far_plane = 10.0f;
-  const int size = 96;
-  const glm::mat4 inverse = glm::inverse(camera.view_projection(1.0f));
-  viewer::RenderSettings settings;
-  settings.lighting = viewer::LightingMode::Volume;
-  settings.shadows = false;
-  settings.ambient = 0.0f;
+  const viewer::Camera& camera = q.camera;
+  const int size = LookupQuad::kSize;
+  viewer::RenderSettings settings = LookupQuad::volume_only();
   settings.directional = true;
   settings.normal_offset_cells = kDirectionalLookupOffset;
   renderer.render(camera, settings, size, size);
   const viewer::HdrImage hdr = renderer.read_hdr();
   ASSERT_EQ(hdr.width, size);
-  std::vector<glm::vec3> points, normals;
-  std::vector<std::size_t> pixels;
-  for (int y = 0; y < size; ++y) {
-    for (int x = 0; x < size; ++x) {
-      const glm::vec2 ndc((float(x) + 0.5f) / float(size) * 2.0f - 1.0f, 1.0f - (float(y) + 0.5f) / float(size) * 2.0f);
-      glm::vec4 near_point = inverse * glm::vec4(ndc, -1.0f, 1.0f), far_point = inverse * glm::vec4(ndc, 1.0f, 1.0f);
-      const glm::vec3 a = glm::vec3(near_point) / near_point.w, b = glm::vec3(far_point) / far_point.w;
-      const glm::vec3 p = a + (b - a) * ((z - a.z) / (b.z - a.z));
-      if (p.x < 0.03f || p.x > 0.96f || p.y < 0.04f || p.y > 0.97f) continue;
-      points.push_back(p);
-      normals.push_back({0.0f, 0.0f, -1.0f});  // the side facing the camera, as the shader picks it
-      pixels.push_back(std::size_t(y) * std::size_t(size) + std::size_t(x));
-    }
-  }
-  ASSERT_GT(pixels.size(), std::size_t(size * size / 2));
+  const std::vector<glm::vec3>& points = q.points;
+  const std::vector<glm::vec3>& normals = q.normals;
+  const std::vector<std::size_t>& pixels = q.pixels;
   const std::vector<glm::vec3> expected =
       reference_directional_lookup(grid, solid, field, points, normals, kDirectionalLookupOffset);
-  std::size_t off = 0, positive = 0;
+  std::size_t positive = 0;
+  for (const glm::vec3& e : expected) positive += e.x > 0.0f ? 1 : 0;
   double worst = 0.0;
-  for (std::size_t i = 0; i < pixels.size(); ++i) {
-    if (expected[i].x > 0.0f) ++positive;
-    for (int ch = 0; ch < 3; ++ch) {
-      const double d = std::fabs(double(hdr.rgb[3 * pixels[i] + std::size_t(ch)]) - double(expected[i][ch]));
-      if (d > 4e-3 * largest) {
-        ++off;
-        worst = std::max(worst, d);
-        break;
-      }
-    }
-  }
+  const std::size_t off = pixels_off(hdr, pixels, expected, 4e-3 * largest, worst);
   EXPECT_GT(positive, pixels.size() / 2);
   EXPECT_LE(off, pixels.size() / 200) << off << " of " << pixels.size() << " pixels differ, by up to " << worst;
 }

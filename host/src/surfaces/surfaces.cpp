@@ -17,9 +17,11 @@
 #include <glm/geometric.hpp>
 #include <glm/vec3.hpp>
 
+#include "irvol/directional.hpp"
 #include "irvol/error.hpp"
 #include "irvol/voxelize.hpp"
 #include "surfaces/direct_light_impl.hpp"
+#include "surfaces/directional_impl.hpp"
 #include "surfaces/march.hpp"
 #include "voxelize/candidate_range.hpp"
 
@@ -521,30 +523,18 @@ std::vector<float> enclosed_share(const GridSpec& grid, const std::vector<std::u
   if (rays < 1) throw UsageError("enclosed_share: at least one ray per surface cell");
   const std::size_t count = surfaces.size();
   std::vector<float> out(count, 0.0f);
-  // Cosine-distributed directions about +z: a Fibonacci spiral over the unit disk (equal areas), lifted onto the
-  // hemisphere (Malley's method).
-  std::vector<glm::vec3> local(static_cast<std::size_t>(rays));
-  const double golden_angle = 3.14159265358979323846 * (3.0 - std::sqrt(5.0));
-  for (int r = 0; r < rays; ++r) {
-    const double radius = std::sqrt((r + 0.5) / rays);
-    const double phi = golden_angle * r;
-    local[static_cast<std::size_t>(r)] =
-        glm::vec3(static_cast<float>(radius * std::cos(phi)), static_cast<float>(radius * std::sin(phi)),
-                  static_cast<float>(std::sqrt(std::max(0.0, 1.0 - radius * radius))));
-  }
+  // The directional volume's surface rays (cosine-distributed, the same frame and start).
+  const std::vector<glm::vec3> local = cosine_ray_directions(rays);
   const Occluders march(grid, solid, surfaces);
   const float infinity = std::numeric_limits<float>::infinity();
   parallel_ranges(count, [&](std::size_t first, std::size_t last) {
     for (std::size_t s = first; s < last; ++s) {
-      const glm::vec3 start = direct::ray_start(grid, solid, surfaces, s, options);
-      const glm::vec3& n = surfaces.normal[s];
-      const glm::vec3 helper = std::fabs(n.x) < 0.9f ? glm::vec3(1.0f, 0.0f, 0.0f) : glm::vec3(0.0f, 1.0f, 0.0f);
-      const glm::vec3 t1 = glm::normalize(glm::cross(n, helper));
-      const glm::vec3 t2 = glm::cross(n, t1);
+      const directional::Frame f = directional::ray_frame(grid, solid, surfaces, s);
       int enclosed = 0;
       for (const glm::vec3& d : local) {
-        const glm::vec3 dir = t1 * d.x + t2 * d.y + n * d.z;
-        if (!visible(grid.dims, march.map.data(), march.planes, options.sub_cell_occluders, start, dir, -1, infinity)) {
+        const glm::vec3 dir = directional::frame_direction(f, d);
+        if (!visible(grid.dims, march.map.data(), march.planes, options.sub_cell_occluders, f.start, dir, -1,
+                     infinity)) {
           ++enclosed;
         }
       }
