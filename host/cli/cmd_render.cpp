@@ -52,6 +52,12 @@ int run_render(const RenderCommandOptions& options) {
   viewer::VolumeUpload upload(prepared.simulation->device_info(), env::device_options(), options.render.host_copy);
   const viewer::Camera camera = options.render.camera_for(prepared.scene);
   viewer::RenderSettings settings = options.render.settings;
+  if (prepared.directional && options.simulation.sources == SourceModel::Lights &&
+      settings.lighting == viewer::LightingMode::DirectAndVolume) {
+    std::cerr << "irvol: note: with --sources lights the directional field holds the lights' direct light, which "
+                 "--lighting both adds again as shadow-mapped direct light (--lighting volume shows the field "
+                 "alone)\n";
+  }
   if (prepared.directional) {
     // The field by a host copy (its c0 also as the light texture, for the slice view); no interop path yet.
     renderer.upload_directional(prepared.directional->download_field());
