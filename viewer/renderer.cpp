@@ -646,15 +646,27 @@ void Renderer::upload_directional(const std::vector<float>& field) {
     throw UsageError("renderer: the directional field has " + std::to_string(field.size()) +
                      " floats, the grid needs " + std::to_string(cells * kDirectionalCoefficients));
   }
-  std::vector<float> plane(cells * 4);
-  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  std::vector<float> planes(cells * kDirectionalCoefficients);
   for (std::size_t ch = 0; ch < 3; ++ch) {
     for (std::size_t c = 0; c < cells; ++c) {
-      for (std::size_t q = 0; q < 4; ++q) plane[4 * c + q] = field[c * kDirectionalCoefficients + 4 * ch + q];
+      for (std::size_t q = 0; q < 4; ++q) planes[(ch * cells + c) * 4 + q] = field[c * kDirectionalCoefficients + 4 * ch + q];
     }
+  }
+  upload_directional_planes(planes);
+}
+
+void Renderer::upload_directional_planes(const std::vector<float>& planes) {
+  State& s = *state_;
+  const std::size_t cells = s.grid.cell_count();
+  if (planes.size() != cells * kDirectionalCoefficients) {
+    throw UsageError("renderer: the directional field has " + std::to_string(planes.size()) +
+                     " floats, the grid needs " + std::to_string(cells * kDirectionalCoefficients));
+  }
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  for (std::size_t ch = 0; ch < 3; ++ch) {
     glBindTexture(GL_TEXTURE_3D, s.directional_textures[ch].get());
     glTexSubImage3D(GL_TEXTURE_3D, 0, 0, 0, 0, s.grid.dims.x, s.grid.dims.y, s.grid.dims.z, GL_RGBA, GL_FLOAT,
-                    plane.data());
+                    planes.data() + ch * cells * 4);
   }
   check_gl("uploading the directional field");
 }

@@ -87,6 +87,8 @@ class Renderer {
   /// The directional field, irvol::kDirectionalCoefficients floats per cell (DirectionalVolume::download_field()),
   /// into three RGBA16F volume textures (one per channel).
   void upload_directional(const std::vector<float>& field);
+  /// The same from DirectionalVolume::download_planes() (3 planes of 4 floats per cell), with no repacking.
+  void upload_directional_planes(const std::vector<float>& planes);
   /// V per cell of the visibility extension (Simulation::download_visibility()), for the visibility slice.
   void upload_visibility(const std::vector<float>& visibility);
   /// The RGBA16F 3D texture holding the light (for tests and for an interop path that writes it directly).

@@ -232,6 +232,7 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
   // computes their direct light at the surface cells and holds the radiosity, restarting the bounces (with
   // keep_indirect, from the last gather's indirect light: a light that moves keeps its bounce light).
   bool field_changed = true;  // the directional field differs from what the renderer has
+  bool mean_stale = true;     // the light texture does not hold the field's c0 (uploaded only for the light slice)
   const auto set_sources = [&](ViewerVolume& v, bool keep_indirect) {
     if (sources == SourceModel::Lights) {
       v.simulation->set_lights(held_lights(v));
@@ -615,20 +616,27 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
       }
     }
     UploadTimings transfer_timings;
+    const bool slice_shows_light = settings.show_slice && settings.slice_content == SliceContent::Light;
+    if (directional && slice_shows_light && mean_stale) field_changed = true;
     if (!directional) {
       transfer_timings = transfer.upload(*volume.simulation, renderer);
     } else if (field_changed) {
-      // The field by a host copy; its c0 (the irradiance averaged over directions) also for the light slice.
+      // The field by a host copy, as the device holds it; its c0 (the irradiance averaged over directions) also
+      // as the light texture while the light slice shows it.
       stage = Clock::now();
-      const std::vector<float> field = volume.directional->download_field();
+      const std::vector<float> planes = volume.directional->download_planes();
       transfer_timings.read_ms = ms_since(stage);
       stage = Clock::now();
-      renderer.upload_directional(field);
-      std::vector<float> mean(field.size() / kDirectionalCoefficients * 3);
-      for (std::size_t c = 0; c < mean.size() / 3; ++c) {
-        for (std::size_t ch = 0; ch < 3; ++ch) mean[3 * c + ch] = field[c * kDirectionalCoefficients + 4 * ch];
+      renderer.upload_directional_planes(planes);
+      mean_stale = !slice_shows_light;
+      if (slice_shows_light) {
+        const std::size_t cells = planes.size() / kDirectionalCoefficients;
+        std::vector<float> mean(cells * 3);
+        for (std::size_t c = 0; c < cells; ++c) {
+          for (std::size_t ch = 0; ch < 3; ++ch) mean[3 * c + ch] = planes[(ch * cells + c) * 4];
+        }
+        renderer.upload_light(mean);
       }
-      renderer.upload_light(mean);
       transfer_timings.upload_ms = ms_since(stage);
       field_changed = false;
     }

@@ -128,6 +128,9 @@ class DirectionalVolume {
 
   /// The field, kDirectionalCoefficients floats per cell, x fastest (half storage: converted to float).
   std::vector<float> download_field() const;
+  /// The field as the device holds it: 3 planes (R, G, B), each 4 floats (c0, c1x, c1y, c1z) per cell, x fastest
+  /// (half storage: converted to float). What a renderer uploads as three RGBA volume textures.
+  std::vector<float> download_planes() const;
   /// The field's c0 per cell, 3 floats (RGB) per cell: the irradiance averaged over all directions.
   std::vector<float> download_mean_irradiance() const;
   std::vector<glm::vec3> radiosity() const;

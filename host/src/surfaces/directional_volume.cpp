@@ -392,7 +392,7 @@ void DirectionalVolume::set_lights(const std::vector<Light>& lights) {
   st.last_seconds = seconds_since(started);
 }
 
-std::vector<float> DirectionalVolume::download_field() const {
+std::vector<float> DirectionalVolume::download_planes() const {
   const State& st = *state_;
   Device::Impl& impl = st.device.impl();
   std::vector<float> planes;
@@ -405,6 +405,12 @@ std::vector<float> DirectionalVolume::download_field() const {
       planes = st.field_float.read(impl.queue);
     }
   });
+  return planes;
+}
+
+std::vector<float> DirectionalVolume::download_field() const {
+  const State& st = *state_;
+  const std::vector<float> planes = download_planes();
   // 3 planes of float4 per cell -> per cell 12 values.
   std::vector<float> out(st.cells * kDirectionalCoefficients);
   for (std::size_t c = 0; c < st.cells; ++c) {
