@@ -71,6 +71,7 @@ struct DirectionalVolume::State {
   DeviceBuffer<cl_float> field_float;    // 12 per cell, as 3 planes of float4
   DeviceBuffer<cl_ushort> field_half;    // the same as halves
   int current = 0;                       // radiosity[current] holds the radiosity
+  std::vector<cl_float4> host_radiosity;  // a copy of radiosity[current], to measure a bounce's change
   int bounces = 0;
   double trace_seconds = 0.0;
   double last_seconds = 0.0;
@@ -243,6 +244,7 @@ DirectionalVolume::DirectionalVolume(Device device, const GridSpec& grid, const 
     st.incident_buffer.fill(q, zero);
     st.radiosity[0].fill(q, zero);
     st.radiosity[1].fill(q, zero);
+    st.host_radiosity.assign(st.surfaces, zero);
     if (options.storage == Storage::Half) {
       st.field_half = DeviceBuffer<cl_ushort>(impl, st.cells * kDirectionalCoefficients);
     } else {
@@ -299,6 +301,7 @@ void DirectionalVolume::set_direct(const std::vector<glm::vec3>& direct, bool ke
     st.incident_buffer.write(impl.queue, e);
     st.current = 0;
     st.radiosity[0].write(impl.queue, b);
+    st.host_radiosity = std::move(b);
     st.clear_field(impl.queue);
     st.project_field(impl);
     impl.queue.finish();
@@ -318,8 +321,8 @@ float DirectionalVolume::bounce() {
                    st.radiosity[st.current].get(), st.direct_buffer.get(), st.albedo_buffer.get(),
                    st.incident_buffer.get(), st.radiosity[next].get());
     if (st.surfaces > 0) impl.enqueue(st.bounce.get(), cl::NDRange(round_up(st.surfaces, kRoundUp)));
-    const std::vector<cl_float4> before = st.radiosity[st.current].read(impl.queue);
-    const std::vector<cl_float4> after = st.radiosity[next].read(impl.queue);
+    std::vector<cl_float4> after = st.radiosity[next].read(impl.queue);
+    const std::vector<cl_float4>& before = st.host_radiosity;
     st.current = next;
     st.project_field(impl);
     float largest = 0.0f, largest_change = 0.0f;
@@ -330,6 +333,7 @@ float DirectionalVolume::bounce() {
       }
     }
     change = largest > 0.0f ? largest_change / largest : 0.0f;
+    st.host_radiosity = std::move(after);
     impl.queue.finish();
   });
   ++st.bounces;
@@ -442,7 +446,7 @@ std::vector<glm::vec3> vec3s(const std::vector<cl_float4>& v) {
 
 std::vector<glm::vec3> DirectionalVolume::radiosity() const {
   const State& st = *state_;
-  return with_device_errors("reading the radiosity", [&] { return vec3s(st.radiosity[st.current].read(st.device.impl().queue)); });
+  return vec3s(st.host_radiosity);
 }
 
 std::vector<glm::vec3> DirectionalVolume::incident() const {
