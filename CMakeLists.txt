@@ -21,7 +21,9 @@ cmake_dependent_option(IRVOL_BUILD_TESTS "Build the GoogleTest suite" ON "IRVOL_
 # AddressSanitizer and UndefinedBehaviorSanitizer (UBSan halts on the first finding); IRVOL_FUZZ (clang only)
 # adds libFuzzer coverage and the fuzz/ targets. Both compile tinygltf from its header into irvol
 # (host/src/scene/tinygltf_impl.cpp) instead of linking Debian's uninstrumented libtinygltf.so, so that the
-# sanitizers and the fuzzer see into the JSON parsing and buffer decoding too.
+# sanitizers and the fuzzer see into the JSON parsing and buffer decoding too. Their presets compile at -O1 -g1
+# (ASan's and libFuzzer's own advice; line tables are all a report's stack trace needs), which builds in well
+# under half the time of -O2 -g (docs/robustness.md, the test suite's budget).
 option(IRVOL_SANITIZE "Build with -fsanitize=address,undefined" OFF)
 option(IRVOL_FUZZ "Build the libFuzzer targets in fuzz/ (clang, with ASan and UBSan)" OFF)
 if(IRVOL_SANITIZE OR IRVOL_FUZZ)
@@ -212,11 +214,20 @@ if(IRVOL_BUILD_RENDER)
 endif()
 
 if(IRVOL_BUILD_CLI)
-  # The subcommands and their options as a library, so that the fuzz target parses options as irvol does.
-  add_library(irvol_cli STATIC
+  # The subcommands and their options as libraries, so that the fuzz target parses options as irvol does: the
+  # simulation's and device's options alone (all fuzz_options needs, so the fuzz build compiles neither the
+  # renderer nor radiosity), and the subcommands over them.
+  add_library(irvol_cli_options STATIC
     host/cli/cmd_devices.cpp
-    host/cli/cmd_simulate.cpp
     host/cli/simulation_options.cpp
+    host/cli/typed_options.cpp
+  )
+  target_include_directories(irvol_cli_options PUBLIC host/cli)
+  target_link_libraries(irvol_cli_options
+    PUBLIC irvol_core irvol_environment CLI11::CLI11
+    PRIVATE irvol_warnings)
+  add_library(irvol_cli STATIC
+    host/cli/cmd_simulate.cpp
     host/cli/slices.cpp
     host/cli/render_options.cpp
     host/cli/cmd_render.cpp
@@ -224,11 +235,9 @@ if(IRVOL_BUILD_CLI)
     host/cli/radiosity_options.cpp
     host/cli/cmd_radiosity.cpp
     host/cli/cmd_compare.cpp
-    host/cli/typed_options.cpp
   )
-  target_include_directories(irvol_cli PUBLIC host/cli)
   target_link_libraries(irvol_cli
-    PUBLIC irvol_core irvol_render irvol_radiosity irvol_environment CLI11::CLI11
+    PUBLIC irvol_cli_options irvol_core irvol_render irvol_radiosity irvol_environment CLI11::CLI11
     PRIVATE irvol_warnings nlohmann_json::nlohmann_json)
   add_executable(irvol host/cli/main.cpp)
   target_link_libraries(irvol PRIVATE irvol_cli irvol_warnings)
@@ -260,9 +269,14 @@ if(IRVOL_BUILD_BENCH)
     add_test(NAME irvol_bench_smoke
              COMMAND ${CMAKE_COMMAND} -DBENCH=$<TARGET_FILE:irvol-bench>
                      -DOUT=${CMAKE_BINARY_DIR}/bench-smoke/bench.json -P ${CMAKE_SOURCE_DIR}/bench/smoke_test.cmake)
+    set(IRVOL_BENCH_SMOKE_ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/irvol_bench_smoke")
+    if(IRVOL_TEST_RUSTICL)
+      list(APPEND IRVOL_BENCH_SMOKE_ENVIRONMENT "RUSTICL_ENABLE=swrast")
+    endif()
     set_tests_properties(irvol_bench_smoke PROPERTIES
-      ENVIRONMENT "RUSTICL_ENABLE=swrast;POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/irvol_bench_smoke"
+      ENVIRONMENT "${IRVOL_BENCH_SMOKE_ENVIRONMENT}"
       RESOURCE_LOCK "pocl-cache-irvol_bench_smoke"
+      COST 50
       SKIP_REGULAR_EXPRESSION "irvol-bench smoke test skipped"
       TIMEOUT 300)
   endif()

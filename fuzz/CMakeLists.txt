@@ -10,7 +10,7 @@ add_executable(fuzz_gltf fuzz_gltf.cpp)
 target_link_libraries(fuzz_gltf PRIVATE irvol_core irvol_warnings)
 target_link_options(fuzz_gltf PRIVATE -fsanitize=fuzzer)
 
-# The command line's option values (the simulation and device options of irvol_cli).
+# The command line's option values (the simulation and device options, irvol_cli_options).
 add_executable(fuzz_options fuzz_options.cpp)
-target_link_libraries(fuzz_options PRIVATE irvol_cli irvol_warnings)
+target_link_libraries(fuzz_options PRIVATE irvol_cli_options irvol_warnings)
 target_link_options(fuzz_options PRIVATE -fsanitize=fuzzer)

@@ -10,22 +10,37 @@ get_filename_component(IRVOL_SHARED_DIR_ABSOLUTE "${IRVOL_SHARED_DIR}" ABSOLUTE)
 # its CPU device (llvmpipe) only with RUSTICL_ENABLE=swrast, which the tests set unless the caller set it.
 option(IRVOL_TEST_RUSTICL "Run the device tests on Mesa's rusticl (llvmpipe) too, where it is installed" ON)
 
+# The helpers every test executable shares, compiled once (an object library: its static initializer, which
+# enables rusticl before main, is linked into every executable whether or not it calls a helper).
+add_library(irvol_test_support OBJECT test_support.cpp)
+target_include_directories(irvol_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(irvol_test_support
+  PUBLIC irvol_core irvol_core_internals irvol_reference irvol_radiosity irvol_warnings GTest::gtest)
+target_compile_definitions(irvol_test_support PUBLIC
+  IRVOL_SHARED_DIR="${IRVOL_SHARED_DIR_ABSOLUTE}"
+  IRVOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  IRVOL_BINARY_DIR="${CMAKE_BINARY_DIR}"
+  $<$<BOOL:${IRVOL_TEST_RUSTICL}>:IRVOL_TEST_ENABLE_RUSTICL>)
+# The PNG comparison of the renderer's and the viewer's tests.
+add_library(irvol_test_images STATIC image_compare.cpp)
+target_include_directories(irvol_test_images PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(irvol_test_images PUBLIC irvol_core GTest::gtest PRIVATE irvol_warnings PkgConfig::STB)
+
 # One CTest entry per GoogleTest case (gtest_discover_tests), named EXECUTABLE.Suite.Case (device cases
 # EXECUTABLE.Suite.Case/DEVICE: the names are already readable, hence NO_PRETTY_VALUES), so that CTest reports
 # a GTEST_SKIP as skipped and lists it by name. The cases of one executable share its PoCL kernel cache and run
 # one at a time (RESOURCE_LOCK, also under ctest -j): a cache shared between processes at once races.
 # Discovery runs each executable with --gtest_list_tests when CTest starts (PRE_TEST), so the device cases are
 # those of the machine that runs the tests; DISCOVERY_TIMEOUT leaves room for the sanitizer build's slower start.
+# COST (default 0) orders the executables under ctest -j where CTest has no times of an earlier run (a fresh
+# clone): the higher first, so that an executable whose cases add up to minutes starts at once rather than last.
 function(irvol_add_test name)
-  add_executable(${name} ${ARGN} test_support.cpp)
-  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(${name} PRIVATE irvol_core irvol_core_internals irvol_reference irvol_radiosity irvol_warnings
-                        GTest::gtest GTest::gtest_main)
-  target_compile_definitions(${name} PRIVATE
-    IRVOL_SHARED_DIR="${IRVOL_SHARED_DIR_ABSOLUTE}"
-    IRVOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
-    IRVOL_BINARY_DIR="${CMAKE_BINARY_DIR}"
-    $<$<BOOL:${IRVOL_TEST_RUSTICL}>:IRVOL_TEST_ENABLE_RUSTICL>)
+  cmake_parse_arguments(PARSE_ARGV 1 arg "" "COST" "")
+  if(NOT arg_COST)
+    set(arg_COST 0)
+  endif()
+  add_executable(${name} ${arg_UNPARSED_ARGUMENTS})
+  target_link_libraries(${name} PRIVATE irvol_test_support GTest::gtest_main)
   gtest_discover_tests(${name}
     TEST_PREFIX "${name}."
     DISCOVERY_TIMEOUT 120
@@ -34,6 +49,7 @@ function(irvol_add_test name)
     PROPERTIES
       ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/${name}"
       RESOURCE_LOCK "pocl-cache-${name}"
+      COST ${arg_COST}
       TIMEOUT 900)
 endfunction()
 
@@ -41,7 +57,7 @@ irvol_add_test(scene_gltf_test scene_gltf_test.cpp)
 target_link_libraries(scene_gltf_test PRIVATE nlohmann_json::nlohmann_json)
 irvol_add_test(builtin_grid_test builtin_grid_test.cpp)
 irvol_add_test(voxelize_test voxelize_test.cpp)
-irvol_add_test(kernels_test kernels_test.cpp)
+irvol_add_test(kernels_test kernels_test.cpp COST 50)
 irvol_add_test(properties_test properties_test.cpp)
 irvol_add_test(lookup_test lookup_test.cpp)
 irvol_add_test(visibility_test visibility_test.cpp)
@@ -50,28 +66,28 @@ irvol_add_test(surface_sources_test surface_sources_test.cpp)
 irvol_add_test(directional_test directional_test.cpp)
 irvol_add_test(io_test io_test.cpp)
 irvol_add_test(radiosity_test radiosity_test.cpp)
-irvol_add_test(cli_test cli_test.cpp)
+irvol_add_test(cli_test cli_test.cpp COST 50)
 target_link_libraries(cli_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(cli_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(cli_test irvol)
-irvol_add_test(radiosity_cli_test radiosity_cli_test.cpp)
+irvol_add_test(radiosity_cli_test radiosity_cli_test.cpp COST 50)  # the corridor's radiosity: a minute
 target_link_libraries(radiosity_cli_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(radiosity_cli_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(radiosity_cli_test irvol)
 
 # The renderer and viewer (viewer/): headless through EGL, the viewer under an Xvfb the test starts itself.
-irvol_add_test(render_test render_test.cpp image_compare.cpp)
-target_link_libraries(render_test PRIVATE irvol_render PkgConfig::STB tinyexr::tinyexr)
+irvol_add_test(render_test render_test.cpp)
+target_link_libraries(render_test PRIVATE irvol_render irvol_test_images PkgConfig::STB tinyexr::tinyexr)
 target_compile_definitions(render_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(render_test irvol)
-irvol_add_test(viewer_test viewer_test.cpp image_compare.cpp)
-target_link_libraries(viewer_test PRIVATE PkgConfig::STB)
+irvol_add_test(viewer_test viewer_test.cpp)
+target_link_libraries(viewer_test PRIVATE irvol_test_images PkgConfig::STB)
 target_compile_definitions(viewer_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(viewer_test irvol)
 
 # Robustness: hostile files and requests against the irvol executable, scale, long runs, injected
 # device failures.
-irvol_add_test(robustness_test robustness_test.cpp)
+irvol_add_test(robustness_test robustness_test.cpp COST 100)  # rusticl's 10,000-update run alone: minutes
 target_link_libraries(robustness_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(robustness_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(robustness_test irvol)
