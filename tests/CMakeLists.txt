@@ -10,21 +10,18 @@ get_filename_component(IRVOL_SHARED_DIR_ABSOLUTE "${IRVOL_SHARED_DIR}" ABSOLUTE)
 # its CPU device (llvmpipe) only with RUSTICL_ENABLE=swrast, which the tests set unless the caller set it.
 option(IRVOL_TEST_RUSTICL "Run the device tests on Mesa's rusticl (llvmpipe) too, where it is installed" ON)
 
-# The helpers every test executable shares, compiled once (an object library: its static initializer, which
-# enables rusticl before main, is linked into every executable whether or not it calls a helper).
-add_library(irvol_test_support OBJECT test_support.cpp)
+# The helpers every test executable shares (devices, temporary folders, commands, PNG comparison), compiled once:
+# an object library, so that its static initializer, which enables rusticl before main, is linked into every
+# executable whether or not it calls a helper.
+add_library(irvol_test_support OBJECT test_support.cpp image_compare.cpp)
 target_include_directories(irvol_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(irvol_test_support
-  PUBLIC irvol_core irvol_core_internals irvol_reference irvol_radiosity irvol_warnings GTest::gtest)
+  PUBLIC irvol_core irvol_core_internals irvol_reference irvol_radiosity irvol_warnings GTest::gtest PkgConfig::STB)
 target_compile_definitions(irvol_test_support PUBLIC
   IRVOL_SHARED_DIR="${IRVOL_SHARED_DIR_ABSOLUTE}"
   IRVOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   IRVOL_BINARY_DIR="${CMAKE_BINARY_DIR}"
   $<$<BOOL:${IRVOL_TEST_RUSTICL}>:IRVOL_TEST_ENABLE_RUSTICL>)
-# The PNG comparison of the renderer's and the viewer's tests.
-add_library(irvol_test_images STATIC image_compare.cpp)
-target_include_directories(irvol_test_images PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(irvol_test_images PUBLIC irvol_core GTest::gtest PRIVATE irvol_warnings PkgConfig::STB)
 
 # One CTest entry per GoogleTest case (gtest_discover_tests), named EXECUTABLE.Suite.Case (device cases
 # EXECUTABLE.Suite.Case/DEVICE: the names are already readable, hence NO_PRETTY_VALUES), so that CTest reports
@@ -77,11 +74,10 @@ add_dependencies(radiosity_cli_test irvol)
 
 # The renderer and viewer (viewer/): headless through EGL, the viewer under an Xvfb the test starts itself.
 irvol_add_test(render_test render_test.cpp)
-target_link_libraries(render_test PRIVATE irvol_render irvol_test_images PkgConfig::STB tinyexr::tinyexr)
+target_link_libraries(render_test PRIVATE irvol_render tinyexr::tinyexr)
 target_compile_definitions(render_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(render_test irvol)
 irvol_add_test(viewer_test viewer_test.cpp)
-target_link_libraries(viewer_test PRIVATE irvol_test_images PkgConfig::STB)
 target_compile_definitions(viewer_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(viewer_test irvol)
 
