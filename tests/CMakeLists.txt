@@ -17,6 +17,11 @@ add_library(irvol_test_support OBJECT test_support.cpp image_compare.cpp)
 target_include_directories(irvol_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(irvol_test_support
   PUBLIC irvol_core irvol_core_internals irvol_reference irvol_radiosity irvol_warnings GTest::gtest PkgConfig::STB)
+# The tests' own code (scenes, set-up, assertions) compiles at -O1, and at -O0 in the sanitizer build: the code
+# they test, the libraries, keeps its build's optimization, and the test sources, about half of each build's
+# compile time, compile in half the time or less (docs/robustness.md, the test suite's budget).
+set(IRVOL_TEST_CODE_OPTIMIZATION $<IF:$<BOOL:${IRVOL_SANITIZE}>,-O0,-O1>)
+target_compile_options(irvol_test_support PRIVATE ${IRVOL_TEST_CODE_OPTIMIZATION})
 target_compile_definitions(irvol_test_support PUBLIC
   IRVOL_SHARED_DIR="${IRVOL_SHARED_DIR_ABSOLUTE}"
   IRVOL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
@@ -37,6 +42,7 @@ function(irvol_add_test name)
     set(arg_COST 0)
   endif()
   add_executable(${name} ${arg_UNPARSED_ARGUMENTS})
+  target_compile_options(${name} PRIVATE ${IRVOL_TEST_CODE_OPTIMIZATION})
   target_link_libraries(${name} PRIVATE irvol_test_support GTest::gtest_main)
   gtest_discover_tests(${name}
     TEST_PREFIX "${name}."
