@@ -262,7 +262,11 @@ if(IRVOL_BUILD_BENCH)
   # The OpenMP peer is compiled for this machine's processor; IRVOL_BENCH_ARCH=x86-64-v2 (say) builds a
   # benchmark that runs on other x86-64 machines (scripts/device-check.sh --prepare).
   set(IRVOL_BENCH_ARCH "native" CACHE STRING "-march of irvol-bench (the OpenMP peer)")
-  target_compile_options(irvol-bench PRIVATE -O3 -march=${IRVOL_BENCH_ARCH})
+  if(NOT IRVOL_SANITIZE)
+    # The sanitizer build runs the benchmark as a smoke test, whose speed nobody reads: it keeps that build's
+    # -O1, which compiles the benchmark several times faster than -O3 with the sanitizers.
+    target_compile_options(irvol-bench PRIVATE -O3 -march=${IRVOL_BENCH_ARCH})
+  endif()
   # The smoke test: `irvol-bench --smoke --devices all` on tiny grids runs on every device (rusticl's llvmpipe
   # included) and writes a section per device with positive figures; it asserts no speed.
   if(IRVOL_BUILD_TESTS)

@@ -62,7 +62,10 @@ slowest() {
 run_ctest() {
   local dir="$1" title="$2" log="$1/test.sh-ctest.log" status=0
   shift 2
-  (cd "$dir" && ctest --output-on-failure -j "$jobs" "$@") 2>&1 | tee "$log" || status=$?
+  # OMP_WAIT_POLICY: OpenMP's threads (radiosity, the benchmark's peer) wait for work without spinning, leaving the
+  # cores to the test beside them.
+  (cd "$dir" && OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}" ctest --output-on-failure -j "$jobs" "$@") 2>&1 |
+    tee "$log" || status=$?
   slowest "$title" "$log"
   local totals total=0 failures=0 skips disabled
   totals=$(sed -n 's/^[0-9]*% tests passed, \([0-9]*\) tests failed out of \([0-9]*\)$/\1 \2/p' "$log" | tail -n 1)

@@ -36,10 +36,16 @@ target_compile_definitions(irvol_test_support PUBLIC
 # those of the machine that runs the tests; DISCOVERY_TIMEOUT leaves room for the sanitizer build's slower start.
 # COST (default 0) orders the executables under ctest -j where CTest has no times of an earlier run (a fresh
 # clone): the higher first, so that an executable whose cases add up to minutes starts at once rather than last.
+# NOT_SANITIZED names cases (a gtest filter) the sanitizer build leaves out: only cases whose host code other cases
+# run under the sanitizers too, and only where they cost minutes (docs/robustness.md lists them and why).
 function(irvol_add_test name)
-  cmake_parse_arguments(PARSE_ARGV 1 arg "" "COST" "")
+  cmake_parse_arguments(PARSE_ARGV 1 arg "" "COST;NOT_SANITIZED" "")
   if(NOT arg_COST)
     set(arg_COST 0)
+  endif()
+  set(filter "*")
+  if(IRVOL_SANITIZE AND arg_NOT_SANITIZED)
+    set(filter "-${arg_NOT_SANITIZED}")
   endif()
   add_executable(${name} ${arg_UNPARSED_ARGUMENTS})
   target_compile_options(${name} PRIVATE ${IRVOL_TEST_CODE_OPTIMIZATION})
@@ -48,6 +54,7 @@ function(irvol_add_test name)
     TEST_PREFIX "${name}."
     DISCOVERY_TIMEOUT 120
     DISCOVERY_MODE PRE_TEST
+    TEST_FILTER "${filter}"
     NO_PRETTY_VALUES
     PROPERTIES
       ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/${name}"
@@ -73,7 +80,10 @@ irvol_add_test(cli_test cli_test.cpp COST 50)
 target_link_libraries(cli_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(cli_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(cli_test irvol)
-irvol_add_test(radiosity_cli_test radiosity_cli_test.cpp COST 50)  # the corridor's radiosity: a minute
+# The corridor's radiosity at the default patch size takes a minute, two with the sanitizers, whose solver, CSV and
+# JSON the Cornell box's cases here and in radiosity_test run under them too.
+irvol_add_test(radiosity_cli_test radiosity_cli_test.cpp COST 50
+               NOT_SANITIZED RadiosityCli.ClosedCorridorBalancesEmittedAndAbsorbedPowerFromTheCsv)
 target_link_libraries(radiosity_cli_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(radiosity_cli_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(radiosity_cli_test irvol)
