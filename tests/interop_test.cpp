@@ -23,10 +23,6 @@
 namespace irvol {
 namespace {
 
-// Mesa's rusticl lists its llvmpipe device only with RUSTICL_ENABLE=swrast; a value the caller set is kept. Set
-// before main, so before the first OpenCL call.
-const bool rusticl_enabled = ::setenv("RUSTICL_ENABLE", "swrast", 0) == 0;
-
 /// Why no headless OpenGL context can be made here ("" when one can).
 const std::string& no_gl_reason() {
   static const std::string reason = [] {
