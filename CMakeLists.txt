@@ -237,7 +237,7 @@ if(IRVOL_BUILD_CLI)
     host/cli/cmd_compare.cpp
   )
   target_link_libraries(irvol_cli
-    PUBLIC irvol_cli_options irvol_core irvol_render irvol_radiosity irvol_environment CLI11::CLI11
+    PUBLIC irvol_cli_options irvol_render irvol_radiosity
     PRIVATE irvol_warnings nlohmann_json::nlohmann_json)
   add_executable(irvol host/cli/main.cpp)
   target_link_libraries(irvol PRIVATE irvol_cli irvol_warnings)

@@ -99,7 +99,7 @@ add_dependencies(viewer_test irvol)
 
 # Robustness: hostile files and requests against the irvol executable, scale, long runs, injected
 # device failures.
-irvol_add_test(robustness_test robustness_test.cpp COST 100)  # rusticl's 10,000-update run alone: minutes
+irvol_add_test(robustness_test robustness_test.cpp COST 100)  # rusticl's 10,000-update run alone: a minute or more
 target_link_libraries(robustness_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(robustness_test PRIVATE IRVOL_EXE="$<TARGET_FILE:irvol>")
 add_dependencies(robustness_test irvol)
