@@ -111,7 +111,8 @@ add_library(irvol_core STATIC
   host/src/surfaces/surface_sources.cpp
   host/src/io/io.cpp
   host/src/io/png.cpp
-  host/src/io/grid_file.cpp
+  host/src/volume/volume.cpp
+  host/src/volume/grid_files.cpp
   host/src/surfaces/surfaces.cpp
   host/src/surfaces/direct_light.cpp
   host/src/surfaces/directional.cpp

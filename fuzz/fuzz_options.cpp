@@ -17,7 +17,7 @@
 #include "simulation_options.hpp"
 
 extern "C" int LLVMFuzzerInitialize(int*, char***) {
-  std::cerr.setstate(std::ios::failbit);  // note_ignored() prints notes; thousands per second would drown the log
+  std::cerr.setstate(std::ios::failbit);  // check_combinations() prints notes; thousands per second would drown the log
   return 0;
 }
 
@@ -48,14 +48,18 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   } catch (const CLI::ParseError&) {
     return 0;
   }
-  options.note_ignored();
-  const irvol::SimulationParams& params = options.params;
+  try {
+    options.check_combinations();  // refuses options of the other engine: a clear error, not a finding
+  } catch (const irvol::UsageError&) {
+  }
+  const irvol::SimulationParams& params = options.setup.diffusion;
   params.validate();  // throws (an uncaught exception: a finding) if parsing let a bad value through
+  options.setup.gather.validate();
   if (params.neighbours != 6 && params.neighbours != 18 && params.neighbours != 26) __builtin_trap();
   if (!(params.preservation > 0.0f && params.preservation <= 1.0f)) __builtin_trap();
-  if (options.resolution < 3 || options.resolution > 16384) __builtin_trap();
-  if (options.grid && (glm::any(glm::lessThan(*options.grid, glm::ivec3(3))) ||
-                       glm::any(glm::greaterThan(*options.grid, glm::ivec3(16384))))) {
+  if (options.setup.resolution < 3 || options.setup.resolution > 16384) __builtin_trap();
+  if (options.setup.grid && (glm::any(glm::lessThan(*options.setup.grid, glm::ivec3(3))) ||
+                       glm::any(glm::greaterThan(*options.setup.grid, glm::ivec3(16384))))) {
     __builtin_trap();
   }
   if (options.updates < 0) __builtin_trap();

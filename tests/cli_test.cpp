@@ -64,7 +64,7 @@ TEST(Cli, SimulateBothBuiltinScenesWritesFilesNumpyLoads) {
   if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";
   for (const std::string scene : {"cornell", "corridor"}) {
     const fs::path dir = fresh_dir(scene);
-    const CommandResult r = run("simulate builtin:" + scene + " --sources lights --resolution 24 --updates 40 --out " +
+    const CommandResult r = run("simulate builtin:" + scene + " --volume diffusion --sources lights --resolution 24 --updates 40 --out " +
                                 dir.string() + " --png " + (dir / "slices.png").string());
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_NE(r.output.find("cell updates/s"), std::string::npos) << r.output;
@@ -126,7 +126,7 @@ TEST(Cli, SimulateWithVisibilityWritesVisibilityAndNearest) {
   if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";
   const fs::path dir = fresh_dir("visibility");
   const CommandResult r =
-      run("simulate builtin:corridor --sources lights --resolution 24 --updates 60 --visibility --visibility-threshold "
+      run("simulate builtin:corridor --volume diffusion --sources lights --resolution 24 --updates 60 --visibility --visibility-threshold "
           "0.7 --out " +
           dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -172,7 +172,7 @@ TEST(Cli, SimulateEqualsTheReferenceForEachKernel) {
   cases.push_back({cases.back().options + " --visibility --visibility-threshold 0.6", visibility});
   for (const Case& c : cases) {
     const fs::path dir = fresh_dir("ref");
-    const CommandResult r = run("simulate builtin:corridor --resolution 20 --updates 30 --sources lights " + c.options +
+    const CommandResult r = run("simulate builtin:corridor --volume diffusion --resolution 20 --updates 30 --sources lights " + c.options +
                                 " --out " + dir.string());
     ASSERT_EQ(r.exit_code, 0) << r.output;
     std::string header;
@@ -221,7 +221,9 @@ TEST(Cli, BadRequestsFailWithAMessageAndTouchNothing) {
       {"simulate --updates -3" + out, "--updates"},
       {"simulate --voxelizer gpu" + out, "--voxelizer"},
       {"simulate --visibility --visibility-threshold 1.5" + out, "--visibility-threshold"},
-      {"simulate --kernel directional --visibility" + out, "--kernel directional has its own"},
+      {"simulate --kernel directional --visibility" + out, "--visibility is for the diffusion, not the gather volume"},
+      {"simulate --volume diffusion --rays 8" + out, "--rays is for the gather volume, not the diffusion"},
+      {"simulate --volume gather --kernel final" + out, "--kernel final is a kernel of the diffusion"},
       {"simulate --out " + (dir / "plainfile").string(), "not a directory"},
       {"simulate --platform 99" + out, "platform 99"},
       {"simulate --grid 16384,16384,16384" + out, "MiB"},
@@ -266,7 +268,7 @@ TEST(Cli, DeviceFailuresDuringARunNameTheCall) {
   };
   for (const auto& [environment, expected] : cases) {
     const CommandResult r =
-        run("simulate --resolution 16 --updates 100 --sources lights --visibility --out " + dir.string(), environment);
+        run("simulate --volume diffusion --resolution 16 --updates 100 --sources lights --visibility --out " + dir.string(), environment);
     EXPECT_EQ(r.exit_code, 1) << environment << "\n" << r.output;
     EXPECT_NE(r.output.find(expected), std::string::npos) << environment << "\n" << r.output;
     EXPECT_FALSE(fs::exists(dir / "light.npy")) << "nothing may be written after a failure";
@@ -283,7 +285,8 @@ TEST(Cli, KernelBuildFailureShowsTheBuildLog) {
     fs::copy_file(entry.path(), dir / entry.path().filename());
   }
   std::ofstream(dir / "diffuse.cl", std::ios::app) << "\n__kernel void broken( { this is not OpenCL C }\n";
-  const CommandResult r = run("simulate --resolution 12 --updates 1", "IRVOL_KERNEL_DIR=" + dir.string());
+  const CommandResult r =
+      run("simulate --volume diffusion --resolution 12 --updates 1", "IRVOL_KERNEL_DIR=" + dir.string());
   EXPECT_NE(r.exit_code, 0);
   EXPECT_LT(r.exit_code, 128) << r.output;
   EXPECT_NE(r.output.find("clBuildProgram"), std::string::npos) << r.output;
@@ -296,7 +299,7 @@ TEST(Cli, LightOptionTakesPointSpotAndDirectionalLights) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   const fs::path dir = fresh_dir("light-forms");
   const CommandResult r =
-      run("simulate builtin:cornell --resolution 12 --updates 1 --sources lights "
+      run("simulate builtin:cornell --volume diffusion --resolution 12 --updates 1 --sources lights "
           "--light point:278,300,279,5,5,5,range=400 "
           "--light spot:278,500,279,0,-2,0,10,10,10,20,45 --light directional:0,-1,0,1,2,3 --light 150,400,450,1,1,1 "
           "--out " +
@@ -387,7 +390,7 @@ TEST(Cli, SurfacesModelWritesItsSurfaceCells) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   const fs::path dir = fresh_dir("surfaces");
   const CommandResult r = run(
-      "simulate builtin:cornell --resolution 24 --sources surfaces --bounces 2 --updates 200 --out " + dir.string());
+      "simulate builtin:cornell --volume diffusion --resolution 24 --sources surfaces --bounces 2 --updates 200 --out " + dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("sources surfaces"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("2 bounces"), std::string::npos) << r.output;
@@ -431,7 +434,8 @@ TEST(Cli, SurfacesModelIsBalancedWithItsOwnPreservation) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   const fs::path dir = fresh_dir("balance");
   const auto grid_of = [&](const std::string& options) {
-    const CommandResult r = run("simulate builtin:cornell --resolution 16 " + options + " --out " + dir.string());
+    const CommandResult r =
+        run("simulate builtin:cornell --volume diffusion --resolution 16 " + options + " --out " + dir.string());
     EXPECT_EQ(r.exit_code, 0) << r.output;
     std::ifstream in(dir / "grid.json");
     return std::make_pair(nlohmann::json::parse(in), r.output);

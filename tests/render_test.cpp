@@ -49,7 +49,7 @@ const std::string& no_gl_reason() {
 // balance runs as in the quick start. To regenerate it after a deliberate change of the picture:
 // IRVOL_UPDATE_GOLDEN=1 render_test --gtest_filter=Render.CornellBoxMatchesGoldenImage (then look at it).
 const std::string kCornellArguments =
-    "builtin:cornell --resolution 32 --converge 1e-4 --updates 3000 --width 256 --height 256";
+    "builtin:cornell --volume diffusion --resolution 32 --converge 1e-4 --updates 3000 --width 256 --height 256";
 const fs::path kGolden = fs::path(IRVOL_SOURCE_DIR) / "tests/golden/cornell_256.png";
 
 /// Pixel position of a world point in a `width` x `height` image of `camera` (row 0 at the top).

@@ -41,26 +41,28 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-// A refusal must come within 10 s. Under AddressSanitizer the program runs a few times slower, and
-// PoCL's LLVM, inside the same process, is instrumented-malloc heavy: the sanitizer build allows 30 s.
-#ifdef IRVOL_SANITIZED
-constexpr int kCommandTimeoutSeconds = 30;
-#else
-constexpr int kCommandTimeoutSeconds = 10;
-#endif
+// Hang guards, not timings (speed is the benchmark's): a refusal takes about a second, a run of work up to a
+// minute on an idle 2-core machine; the limits leave room for a loaded CI machine and the sanitizer build.
+constexpr int kRefusalTimeoutSeconds = 120;
+constexpr int kWorkTimeoutSeconds = 600;
 
 using test::CommandResult;
 
 /// Runs irvol with `arguments` under a time limit, with `environment` ("A=1 B=2") added to its environment.
-CommandResult run(const std::string& arguments, const std::string& environment = "") {
-  return test::run_command("env " + environment + " " + std::string(IRVOL_EXE) + " " + arguments,
-                           kCommandTimeoutSeconds);
+CommandResult run(const std::string& arguments, const std::string& environment = "",
+                  int timeout_seconds = kRefusalTimeoutSeconds) {
+  return test::run_command("env " + environment + " " + std::string(IRVOL_EXE) + " " + arguments, timeout_seconds);
+}
+
+/// Runs irvol on work expected to succeed, under the longer limit.
+CommandResult run_work(const std::string& arguments, const std::string& environment = "") {
+  return run(arguments, environment, kWorkTimeoutSeconds);
 }
 
 /// Checks a refusal: finished in time, exit status 1 (not a crash, not a sanitizer's), every `expected` piece
 /// of text in the output, and no sanitizer report.
 void expect_refusal(const CommandResult& r, const std::string& what, const std::vector<std::string>& expected) {
-  EXPECT_FALSE(r.timed_out()) << what << ": did not finish within " << kCommandTimeoutSeconds << " s\n" << r.output;
+  EXPECT_FALSE(r.timed_out()) << what << ": did not finish within " << kRefusalTimeoutSeconds << " s\n" << r.output;
   EXPECT_EQ(r.exit_code, 1) << what << "\n" << r.output;
   for (const std::string& e : expected) {
     EXPECT_NE(r.output.find(e), std::string::npos) << what << ": expected '" << e << "' in:\n" << r.output;
@@ -354,7 +356,7 @@ std::vector<HostileCase> write_hostile_scenes(const fs::path& root) {
 /// Whether `irvol render` works here at all (EGL surfaceless with Mesa); the hostile files are tried against
 /// it only then.
 bool render_works(const fs::path& dir, std::string& why) {
-  const CommandResult r = run("render builtin:cornell --resolution 8 --updates 1 --width 16 --height 16 --out " +
+  const CommandResult r = run_work("render builtin:cornell --resolution 8 --updates 1 --width 16 --height 16 --out " +
                               (dir / "probe.png").string());
   fs::remove(dir / "probe.png");
   why = r.output;
@@ -632,7 +634,7 @@ TEST(LongRunCli, HalfStorageSaysOnceThatItClampsBrightLights) {
   TempDir root("half");
   const std::string lights = " --light 0,250,0,1e6,1e6,1e6 --light 100,250,100,7e4,1,1 --light -100,250,0,10,10,10";
   const CommandResult half =
-      run("simulate --sources lights --resolution 16 --updates 10000 --preservation 1 --storage half" + lights +
+      run_work("simulate --volume diffusion --sources lights --resolution 16 --updates 10000 --preservation 1 --storage half" + lights +
           " --out " + root.path().string());
   ASSERT_EQ(half.exit_code, 0) << half.output;
   const std::string note =
@@ -649,7 +651,7 @@ TEST(LongRunCli, HalfStorageSaysOnceThatItClampsBrightLights) {
   std::memcpy(values.data(), light.data() + header, values.size() * 4);
   EXPECT_EQ(*std::max_element(values.begin(), values.end()), 65504.0f);
   EXPECT_TRUE(std::all_of(values.begin(), values.end(), [](float v) { return std::isfinite(v); }));
-  const CommandResult full = run("simulate --resolution 16 --updates 10 --storage float" + lights);
+  const CommandResult full = run_work("simulate --volume diffusion --resolution 16 --updates 10 --storage float" + lights);
   ASSERT_EQ(full.exit_code, 0) << full.output;
   EXPECT_EQ(full.output.find("65504"), std::string::npos) << full.output;
 }

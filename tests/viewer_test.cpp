@@ -26,7 +26,7 @@ TEST(Viewer, ScriptedFramesScreenshotAgreesWithRender) {
   const fs::path rendered = dir / "render.png";
   fs::remove(shot);
   const std::string exe = IRVOL_EXE;
-  const std::string common = " builtin:cornell --resolution 32 --width 192 --height 192";
+  const std::string common = " builtin:cornell --volume diffusion --resolution 32 --width 192 --height 192";
   // 400 updates before the first frame and one per frame: after 30 frames the volume has had 430, as the render.
   const test::CommandResult view =
       test::run_command("xvfb-run -a -s '-screen 0 320x320x24 -nolisten tcp' " + exe + " view" + common +
@@ -80,7 +80,7 @@ TEST(Viewer, ScriptedFramesWithSurfaces) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   if (!have_xvfb_run()) GTEST_SKIP() << "xvfb-run / Xvfb not installed (scripts/setup.sh installs xvfb and xauth)";
   const test::CommandResult view =
-      scripted_view("surfaces", "--sources surfaces --bounces 0 --updates 60 --updates-per-frame 4 --frames 10");
+      scripted_view("surfaces", "--volume diffusion --sources surfaces --bounces 0 --updates 60 --updates-per-frame 4 --frames 10");
   if (view.exit_code == -2) GTEST_SKIP() << "Xvfb offers no OpenGL 3.3 core context: " << view.output;
   EXPECT_NE(view.output.find("viewed 10 frames"), std::string::npos) << view.output;
   EXPECT_NE(view.output.find("; sources surfaces: "), std::string::npos) << view.output;
@@ -94,7 +94,7 @@ TEST(Viewer, ScriptedRoamingLightWithSurfaces) {
   if (!have_xvfb_run()) GTEST_SKIP() << "xvfb-run / Xvfb not installed (scripts/setup.sh installs xvfb and xauth)";
   const test::CommandResult view =
       scripted_view("roaming",
-                    "--sources surfaces --bounces 2 --light 278,400,279.5,250983,149977,37586 --roam "
+                    "--volume diffusion --sources surfaces --bounces 2 --light 278,400,279.5,250983,149977,37586 --roam "
                     "--updates 60 --updates-per-frame 8 --frames 12");
   if (view.exit_code == -2) GTEST_SKIP() << "Xvfb offers no OpenGL 3.3 core context: " << view.output;
   EXPECT_NE(view.output.find("viewed 12 frames"), std::string::npos) << view.output;
@@ -119,7 +119,7 @@ TEST(Viewer, ScriptedDirectionalAgreesWithRender) {
     GTEST_SKIP() << "Xvfb offers no OpenGL 3.3 core context: " << view.output;
   }
   ASSERT_EQ(view.exit_code, 0) << view.output;
-  EXPECT_NE(view.output.find("directional: 6 bounces in the viewer"), std::string::npos) << view.output;
+  EXPECT_NE(view.output.find("gather: 6 bounces in the viewer"), std::string::npos) << view.output;
   const test::CommandResult render = test::run_command(exe + " render" + common + " --out " + rendered.string());
   ASSERT_EQ(render.exit_code, 0) << render.output;
   EXPECT_NE(render.output.find("directional lookup"), std::string::npos) << render.output;
@@ -131,17 +131,17 @@ TEST(Viewer, ScriptedDirectionalAgreesWithRender) {
                     << ", pixels over 24: " << d.fraction_over * 100 << "%, largest " << d.max_abs << "; see " << dir;
 }
 
-// A roaming point light with the directional volume: its direct light every frame, a bounce every frame.
+// A roaming point light with the gather volume (the default): its direct light every frame, a bounce every frame.
 TEST(Viewer, ScriptedRoamingLightWithDirectional) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   if (!have_xvfb_run()) GTEST_SKIP() << "xvfb-run / Xvfb not installed (scripts/setup.sh installs xvfb and xauth)";
   const test::CommandResult view = scripted_view(
       "roaming-directional",
-      "--kernel directional --light 278,400,279.5,250983,149977,37586 --roam --updates-per-frame 1 --frames 8");
+      "--light 278,400,279.5,250983,149977,37586 --roam --updates-per-frame 1 --frames 8");
   if (view.exit_code == -2) GTEST_SKIP() << "Xvfb offers no OpenGL 3.3 core context: " << view.output;
   EXPECT_NE(view.output.find("viewed 8 frames"), std::string::npos) << view.output;
   EXPECT_NE(view.output.find("in each of 8 frames"), std::string::npos) << view.output;
-  EXPECT_NE(view.output.find("directional: 8 bounces in the viewer"), std::string::npos) << view.output;
+  EXPECT_NE(view.output.find("gather: 8 bounces in the viewer"), std::string::npos) << view.output;
 }
 
 TEST(Viewer, WithoutADisplayFailsWithAMessage) {

@@ -167,39 +167,38 @@ void require_display() {
   glfwTerminate();
 }
 
-ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
-  if (!volume.simulation) throw UsageError("viewer: no simulation");
+ViewerReport run_viewer(Volume volume, ViewerConfig config) {
   const bool scripted = config.frames > 0;
   WindowSession session(config.width, config.height, !scripted);
   glfwSwapInterval(scripted ? 0 : 1);
 
   Renderer renderer(config.shader_dir);
-  renderer.set_scene(volume.scene, volume.grid, volume.solid);
-  std::vector<Light> lights = volume.scene.lights;
+  renderer.set_scene(volume.scene(), volume.grid(), volume.solid());
+  // The panel edits the scene's punctual lights; the volume keeps its emitter pieces beside them.
+  std::vector<Light> lights = volume.scene().lights;
   std::vector<glm::vec3> base_colors;
   for (const Light& l : lights) base_colors.push_back(l.color);
   renderer.set_lights(lights);
-  // The sources hold the panel's lights (the scene's punctual lights) and the volume's emitter pieces.
-  const auto held_lights = [&lights](const ViewerVolume& v) {
-    std::vector<Light> all = lights;
-    all.insert(all.end(), v.emitters.begin(), v.emitters.end());
-    return all;
+  // Chosen once for the window's context: with interop, the diffusion moves to the device shared with it.
+  VolumeUpload transfer(volume.device_info(), config.device_options, config.force_host_copy);
+  const Simulation* adopted = nullptr;
+  const auto adopt = [&](Volume& v) {
+    if (v.engine() != Engine::Diffusion || v.diffusion() == adopted) return;
+    adopt_volume(v, transfer);
+    adopted = v.diffusion();
   };
-  SourceModel sources = volume.surfaces ? volume.sources : SourceModel::Lights;
-  // Chosen once for the window's context: with interop, the simulation moves to the device opened shared with it.
-  VolumeUpload transfer(volume.simulation->device_info(), config.device_options, config.force_host_copy);
-  volume.simulation = transfer.adopt(std::move(volume.simulation), held_lights(volume));
-  if (sources == SourceModel::Surfaces) volume.surfaces->hold_in(*volume.simulation);
-  const DeviceInfo device = volume.simulation->device_info();
+  adopt(volume);
+  const DeviceInfo device = volume.device_info();
 
   RenderSettings& settings = config.settings;
   FlyCamera fly(config.camera);
-  const Bounds bounds = volume.scene.bounds();
+  const Bounds bounds = volume.scene().bounds();
   const glm::vec3 scene_centre = bounds.empty() ? glm::vec3(0.0f) : 0.5f * (bounds.lo + bounds.hi);
   const glm::vec3 scene_extent = bounds.extent();
   const float scene_radius = std::max(0.5f * glm::length(scene_extent), 1e-6f);
 
-  SimulationParams params = volume.simulation->params();
+  VolumeSetup setup = volume.setup();
+  SimulationParams& params = setup.diffusion;
   int resolution = config.resolution;
   int updates_per_frame = config.updates_per_frame;
   int selected = lights.empty() ? -1 : 0;
@@ -215,81 +214,28 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
   Smoothed frame_ms, simulate_ms, read_ms, upload_ms, render_ms, direct_ms, gather_ms;
   double total_frame = 0, total_simulate = 0, total_read = 0, total_upload = 0, total_render = 0;
   double total_direct = 0, total_gather = 0;
+  Smoothed bounce_ms;
+  double total_bounce = 0.0;
 
-  // The bounces with surfaces: `gathers` counts the feedbacks since the lights were last set; all bounces gather
-  // after every frame's updates, N fixed bounces gather N - 1 times, each after the volume has settled on what
-  // it holds for bounce_updates() updates.
-  BounceOptions bounce = volume.bounce;
-  int gathers = sources == SourceModel::Surfaces ? volume.gathers : 0;
-  int updates_since_gather = 0;
-  // About twice the grid's longest axis (light crosses the grid in one), in whole gather intervals.
-  const auto bounce_updates = [&] {
-    const int longest = std::max({volume.grid.dims.x, volume.grid.dims.y, volume.grid.dims.z});
-    const int interval = std::max(bounce.gather_interval, 1);
-    return interval * std::max(1, (2 * longest + interval - 1) / interval);
-  };
-  // Sets the sources of `v` from the lights: the lights model holds them in their cells; the surfaces model
-  // computes their direct light at the surface cells and holds the radiosity, restarting the bounces (with
-  // keep_indirect, from the last gather's indirect light: a light that moves keeps its bounce light).
-  bool field_changed = true;  // the directional field differs from what the renderer has
+  bool field_changed = true;  // the gather's field differs from what the renderer has
   bool mean_stale = true;     // the light texture does not hold the field's c0 (uploaded only for the light slice)
-  const auto set_sources = [&](ViewerVolume& v, bool keep_indirect) {
-    if (sources == SourceModel::Lights) {
-      v.simulation->set_lights(held_lights(v));
-      if (v.directional) {
-        v.directional->set_lights(held_lights(v));
-        field_changed = true;
-      }
-      return;
-    }
-    v.surfaces->set_lights(held_lights(v), keep_indirect);
-    v.surfaces->hold_in(*v.simulation);
-    if (v.directional) {
-      v.directional->set_direct(v.surfaces->direct(), keep_indirect);
-      field_changed = true;
-    }
-    gathers = 0;
-    const double ms = v.surfaces->direct_seconds() * 1e3;
+  // The direct light at the surface cells was computed anew: counted per frame.
+  const auto count_direct = [&](const Volume& v) {
+    if (!v.surfaces() || (v.engine() == Engine::Diffusion && v.setup().sources == SourceModel::Lights)) return;
+    const double ms = v.surfaces()->direct_seconds() * 1e3;
     direct_ms.add(ms);
     total_direct += ms;
     ++report.direct_frames;
   };
-  // Makes `v`'s directional volume (and the surface cells it needs) where it has none.
-  const auto make_directional = [&](ViewerVolume& v) {
-    if (v.directional) return;
-    if (!config.make_directional) throw UsageError("the directional volume is not available here");
-    if (!v.surfaces) {
-      if (!config.make_surfaces) throw UsageError("the directional volume needs surface cells");
-      v.surfaces = config.make_surfaces(v);
-    }
-    if (v.surfaces->cells().size() == 0) throw SceneError("no surface cell: no solid cell of the grid faces open space");
-    v.directional = config.make_directional(v);
-  };
-  Smoothed bounce_ms;
-  double total_bounce = 0.0;
-  const auto switch_sources = [&](SourceModel to) {
-    if (to == SourceModel::Surfaces) {
-      if (!volume.surfaces) {
-        if (!config.make_surfaces) throw UsageError("the surfaces model is not available here");
-        volume.surfaces = config.make_surfaces(volume);
-      }
-      if (volume.surfaces->cells().size() == 0) {
-        throw SceneError("no surface cell: no solid cell of the grid faces open space");
-      }
-      // The visibility extension tracks the nearest light of held light cells: the surfaces hold none.
-      if (params.visibility) {
-        params.visibility = false;
-        volume.simulation->set_params(params);
-      }
-    }
-    sources = to;
-    // Each model's own preservation factor (the surfaces model's calibration needs f = 1).
-    params.preservation = default_preservation(to);
-    volume.simulation->set_params(params);
-    set_sources(volume, false);
-    updates_since_gather = 0;
-    // The other model's light (direct light, with lights) leaves the volume at once.
-    volume.simulation->reset();
+  // Another engine, source model or bounce count: the volume builds what it lacks and starts its light again.
+  const auto reconfigure = [&](VolumeSetup changed) {
+    changed.resolution = setup.resolution;
+    changed.grid = setup.grid;
+    volume.reconfigure(changed);
+    adopt(volume);
+    setup = volume.setup();
+    field_changed = true;
+    count_direct(volume);
   };
   const auto start = Clock::now();
   auto last_frame = Clock::now();
@@ -338,9 +284,15 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
       ImGui::SetNextWindowSize(ImVec2(340, 0), ImGuiCond_FirstUseEver);
       ImGui::Begin("irvol");
       ImGui::Text("%s", device.name.c_str());
-      ImGui::Text("grid %dx%dx%d, %d updates run", volume.grid.dims.x, volume.grid.dims.y, volume.grid.dims.z,
-                  volume.simulation->updates_run());
-      const double cells = static_cast<double>(volume.grid.cell_count());
+      const GridSpec& grid = volume.grid();
+      if (volume.engine() == Engine::Gather) {
+        ImGui::Text("grid %dx%dx%d, gather volume, %d bounces run", grid.dims.x, grid.dims.y, grid.dims.z,
+                    volume.gather()->bounces_run());
+      } else {
+        ImGui::Text("grid %dx%dx%d, diffusion, %d updates run", grid.dims.x, grid.dims.y, grid.dims.z,
+                    volume.diffusion()->updates_run());
+      }
+      const double cells = static_cast<double>(grid.cell_count());
       ImGui::Text("frame %.1f ms, simulation %.1f ms (%d updates)", frame_ms.value, simulate_ms.value,
                   updates_per_frame);
       ImGui::Text("cell updates/s %.3g",
@@ -352,11 +304,12 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
         ImGui::Checkbox("pause", &paused);
         ImGui::SameLine();
         if (ImGui::Button("reset light")) {
-          if (sources == SourceModel::Surfaces) set_sources(volume, false);
-          updates_since_gather = 0;
-          volume.simulation->reset();
+          volume.restart();
+          field_changed = true;
         }
         ImGui::SliderInt("updates/frame", &updates_per_frame, 0, 16);
+        // The diffusion's parameters (the gather volume has its rays, set on the command line).
+        ImGui::BeginDisabled(volume.engine() != Engine::Diffusion);
         const char* kernels[] = {"blur", "contribution", "final"};
         int kernel = static_cast<int>(params.kernel);
         if (ImGui::Combo("kernel", &kernel, kernels, 3)) {
@@ -376,32 +329,28 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
           params.storage = storage == 1 ? Storage::Half : Storage::Float;
           params_changed = true;
         }
-        ImGui::BeginDisabled(sources == SourceModel::Surfaces);
-        params_changed |= ImGui::Checkbox(
-            sources == SourceModel::Surfaces ? "visibility (lights model only)" : "visibility", &params.visibility);
+        ImGui::BeginDisabled(setup.sources == SourceModel::Surfaces);
+        params_changed |=
+            ImGui::Checkbox(setup.sources == SourceModel::Surfaces ? "visibility (lights model only)" : "visibility",
+                            &params.visibility);
         params_changed |= ImGui::SliderFloat("threshold", &params.visibility_threshold, 0.0f, 1.0f);
+        ImGui::EndDisabled();
         ImGui::EndDisabled();
         ImGui::SliderInt("resolution", &resolution, 8, 192);
         if (config.rebuild && ImGui::Button("re-voxelize")) {
           try {
-            ViewerVolume rebuilt = config.rebuild(resolution, sources);
-            if (sources == SourceModel::Surfaces && !rebuilt.surfaces) {
-              throw UsageError("the new volume has no surface cells");
-            }
-            rebuilt.simulation->set_params(params);
-            set_sources(rebuilt, false);
-            rebuilt.simulation->reset();
-            rebuilt.simulation = transfer.adopt(std::move(rebuilt.simulation), held_lights(rebuilt));
-            if (sources == SourceModel::Surfaces) rebuilt.surfaces->hold_in(*rebuilt.simulation);
-            if (volume.directional) {
-              make_directional(rebuilt);
-              set_sources(rebuilt, false);
-            }
+            VolumeSetup changed = setup;
+            changed.resolution = resolution;
+            changed.grid.reset();
+            Volume rebuilt = config.rebuild(changed);
+            rebuilt.set_lights(lights);
+            adopt(rebuilt);
             report.transfer_path = transfer.description();
             report.transfer_reason = transfer.choice().reason;
             volume = std::move(rebuilt);
-            updates_since_gather = 0;
-            renderer.set_scene(volume.scene, volume.grid, volume.solid);
+            setup = volume.setup();
+            field_changed = true;
+            renderer.set_scene(volume.scene(), volume.grid(), volume.solid());
             renderer.set_lights(lights);
             message.clear();
           } catch (const std::exception& e) {
@@ -409,66 +358,75 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
           }
         }
       }
-      if (ImGui::CollapsingHeader("Directional", ImGuiTreeNodeFlags_DefaultOpen)) {
-        bool on = volume.directional != nullptr;
-        if (ImGui::Checkbox("directional (rays through the grid)", &on)) {
+      if (ImGui::CollapsingHeader("Volume", ImGuiTreeNodeFlags_DefaultOpen)) {
+        bool gather = volume.engine() == Engine::Gather;
+        if (ImGui::Checkbox("gather volume (rays through the grid; off: the diffusion)", &gather)) {
           try {
-            if (on) {
-              make_directional(volume);
-              set_sources(volume, false);
-            } else {
-              volume.directional.reset();
-            }
+            VolumeSetup changed = setup;
+            changed.engine = gather ? Engine::Gather : Engine::Diffusion;
+            // The visibility extension is the diffusion's alone.
+            if (gather) changed.diffusion.visibility = false;
+            reconfigure(changed);
             message.clear();
           } catch (const std::exception& e) {
-            volume.directional.reset();
-            message = std::string("directional: ") + e.what();
+            message = std::string(gather ? "gather: " : "diffusion: ") + e.what();
           }
         }
-        if (volume.directional) {
-          const DirectionalVolume& d = *volume.directional;
-          ImGui::TextWrapped("%s", d.description().c_str());
-          if (sources == SourceModel::Surfaces) {
-            ImGui::Text("%d bounces (updates/frame per frame), %.2f ms each", d.bounces_run(), bounce_ms.value);
+        if (const DirectionalVolume* d = volume.engine() == Engine::Gather ? volume.gather() : nullptr) {
+          ImGui::TextWrapped("%s", d->description().c_str());
+          if (setup.sources == SourceModel::Surfaces) {
+            ImGui::Text("%d bounces (updates/frame per frame), %.2f ms each", d->bounces_run(), bounce_ms.value);
             ImGui::Text("last change %.2e of the radiosity", static_cast<double>(report.last_change));
           } else {
-            ImGui::Text("the lights' direct light, %.2f ms per change", d.last_seconds() * 1e3);
+            ImGui::Text("the lights' direct light, %.2f ms per change", d->last_seconds() * 1e3);
           }
         }
       }
       if (ImGui::CollapsingHeader("Sources", ImGuiTreeNodeFlags_DefaultOpen)) {
         const char* models[] = {"lights", "surfaces"};
-        int model = static_cast<int>(sources);
-        if (ImGui::Combo("sources", &model, models, 2) && model != static_cast<int>(sources)) {
+        int model = static_cast<int>(setup.sources);
+        if (ImGui::Combo("sources", &model, models, 2) && model != static_cast<int>(setup.sources)) {
           try {
-            switch_sources(static_cast<SourceModel>(model));
+            VolumeSetup changed = setup;
+            changed.sources = static_cast<SourceModel>(model);
+            // Each model's own preservation factor (the surfaces model's calibration needs f = 1); the visibility
+            // extension tracks the nearest light of held light cells, which the surfaces hold none of.
+            changed.diffusion.preservation = default_preservation(changed.sources);
+            if (changed.sources == SourceModel::Surfaces) changed.diffusion.visibility = false;
+            reconfigure(changed);
             message.clear();
           } catch (const std::exception& e) {
             message = std::string("surfaces: ") + e.what();
           }
         }
-        const std::string shown = bounce.bounces == 0 ? "all" : std::to_string(bounce.bounces);
+        const int bounces = setup.bounce.bounces;
+        ImGui::BeginDisabled(volume.engine() != Engine::Diffusion);
+        const std::string shown = bounces == 0 ? "all" : std::to_string(bounces);
         if (ImGui::BeginCombo("bounces", shown.c_str())) {
           for (int b = 0; b <= 8; ++b) {
             if (ImGui::Selectable(b == 0 ? "all (continuous feedback)" : std::to_string(b).c_str(),
-                                  b == bounce.bounces) &&
-                b != bounce.bounces) {
-              bounce.bounces = b;
-              if (sources == SourceModel::Surfaces) set_sources(volume, false);
-              updates_since_gather = 0;
+                                  b == bounces) &&
+                b != bounces) {
+              VolumeSetup changed = setup;
+              changed.bounce.bounces = b;
+              reconfigure(changed);
             }
           }
           ImGui::EndCombo();
         }
-        if (sources == SourceModel::Surfaces) {
-          ImGui::Text("%zu surface cells, direct light %.2f ms", volume.surfaces->cells().size(),
-                      direct_ms.started ? direct_ms.value : volume.surfaces->direct_seconds() * 1e3);
-          if (bounce.bounces == 0) {
-            ImGui::Text("%d gathers (every frame), %.2f ms each", gathers, gather_ms.value);
-          } else {
-            ImGui::Text("%d of %d gathers (every %d updates)", gathers, bounce.bounces - 1, bounce_updates());
+        ImGui::EndDisabled();
+        if (setup.sources == SourceModel::Surfaces) {
+          const SurfaceSources& surfaces = *volume.surfaces();
+          ImGui::Text("%zu surface cells, direct light %.2f ms", surfaces.cells().size(),
+                      direct_ms.started ? direct_ms.value : surfaces.direct_seconds() * 1e3);
+          if (volume.engine() == Engine::Diffusion) {
+            if (bounces == 0) {
+              ImGui::Text("%d gathers (every frame), %.2f ms each", volume.gathers(), gather_ms.value);
+            } else {
+              ImGui::Text("%d of %d gathers", volume.gathers(), bounces - 1);
+            }
+            ImGui::Text("reflected power %.4g", surfaces.reflected_power());
           }
-          ImGui::Text("reflected power %.4g", volume.surfaces->reflected_power());
         } else {
           ImGui::TextDisabled("bounces: with surfaces (lights carry all)");
         }
@@ -536,7 +494,7 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
         ImGui::Checkbox("slice", &settings.show_slice);
         const char* axes[] = {"x", "y", "z"};
         ImGui::Combo("slice axis", &settings.slice_axis, axes, 3);
-        const int layers = volume.grid.dims[std::clamp(settings.slice_axis, 0, 2)];
+        const int layers = volume.grid().dims[std::clamp(settings.slice_axis, 0, 2)];
         if (settings.slice_cell < 0) settings.slice_cell = layers / 2;
         ImGui::SliderInt("slice cell", &settings.slice_cell, 0, layers - 1);
         const char* contents[] = {"light", "solid", "visibility"};
@@ -567,94 +525,60 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
     }
     if (params_changed) {
       try {
-        volume.simulation->set_params(params);
+        volume.set_diffusion_params(params);
         message.clear();
       } catch (const std::exception& e) {
         message = e.what();
-        params = volume.simulation->params();
+        params = volume.setup().diffusion;
       }
     }
     if (lights_changed) {
-      set_sources(volume, true);
+      volume.set_lights(lights, true);
+      count_direct(volume);
+      field_changed = true;
       renderer.set_lights(lights);
     }
 
     auto stage = Clock::now();
     const int ran = paused ? 0 : updates_per_frame;
-    const bool directional = volume.directional != nullptr;
-    // The directional volume runs its bounces instead of the diffusion's updates (the lights model has none: its
-    // field is made when the lights change).
-    if (directional && sources == SourceModel::Surfaces) {
-      for (int b = 0; b < ran; ++b) {
-        const auto bounce_started = Clock::now();
-        report.last_change = volume.directional->bounce();
-        const double ms = ms_since(bounce_started);
-        bounce_ms.add(ms);
-        total_bounce += ms;
-        ++report.directional_bounces;
-        field_changed = true;
-      }
-    } else if (!directional && ran > 0) {
-      volume.simulation->step(ran);
-    }
-    volume.simulation->finish();
+    const bool gather = volume.engine() == Engine::Gather;
+    const VolumeRun step = volume.advance(ran);
     const double sim = ms_since(stage);
-    if (!directional && sources == SourceModel::Surfaces && ran > 0) {
-      updates_since_gather += ran;
-      const bool due =
-          bounce.bounces == 0 || (gathers < bounce.bounces - 1 && updates_since_gather >= bounce_updates());
-      if (due) {
-        stage = Clock::now();
-        volume.surfaces->gather(*volume.simulation, bounce.reach_cells);
-        volume.surfaces->hold_in(*volume.simulation);
-        const double ms = ms_since(stage);
-        gather_ms.add(ms);
-        total_gather += ms;
-        ++gathers;
-        ++report.gathers;
-        updates_since_gather = 0;
-      }
+    if (gather && step.convergence.updates > 0) {
+      const double ms = step.seconds * 1e3 / step.convergence.updates;
+      for (int b = 0; b < step.convergence.updates; ++b) bounce_ms.add(ms);
+      total_bounce += step.seconds * 1e3;
+      report.directional_bounces += step.convergence.updates;
+      report.last_change = step.convergence.last_change;
+      field_changed = true;
+    }
+    if (step.bounces.gathers > 0) {
+      const double ms = step.gather_seconds * 1e3;
+      gather_ms.add(ms);
+      total_gather += ms;
+      report.gathers += step.bounces.gathers;
     }
     UploadTimings transfer_timings;
     const bool slice_shows_light = settings.show_slice && settings.slice_content == SliceContent::Light;
-    if (directional && slice_shows_light && mean_stale) field_changed = true;
-    if (!directional) {
-      transfer_timings = transfer.upload(*volume.simulation, renderer);
-    } else if (field_changed) {
-      // The field by a host copy, as the device holds it; its c0 (the irradiance averaged over directions) also
-      // as the light texture while the light slice shows it.
-      stage = Clock::now();
-      const std::vector<float> planes = volume.directional->download_planes();
-      transfer_timings.read_ms = ms_since(stage);
-      stage = Clock::now();
-      renderer.upload_directional_planes(planes);
-      mean_stale = !slice_shows_light;
-      if (slice_shows_light) {
-        const std::size_t cells = planes.size() / kDirectionalCoefficients;
-        std::vector<float> mean(cells * 3);
-        for (std::size_t c = 0; c < cells; ++c) {
-          for (std::size_t ch = 0; ch < 3; ++ch) mean[3 * c + ch] = planes[(ch * cells + c) * 4];
-        }
-        renderer.upload_light(mean);
-      }
-      transfer_timings.upload_ms = ms_since(stage);
-      field_changed = false;
-    }
+    if (gather && slice_shows_light && mean_stale) field_changed = true;
     // V is read back only while a slice shows it (an extra copy per frame).
-    if (settings.show_slice && settings.slice_content == SliceContent::Visibility && params.visibility) {
-      renderer.upload_visibility(volume.simulation->download_visibility());
+    const bool with_visibility = settings.show_slice && settings.slice_content == SliceContent::Visibility;
+    if (!gather || field_changed) {
+      // The gather's field by a host copy, only when it changed; its c0 (the irradiance averaged over directions)
+      // also as the light texture while the light slice shows it.
+      transfer_timings = upload_volume(volume, transfer, renderer, slice_shows_light, with_visibility);
+      if (gather) {
+        mean_stale = !slice_shows_light;
+        field_changed = false;
+      }
     }
 
     int fb_width = 0, fb_height = 0;
     glfwGetFramebufferSize(session.window, &fb_width, &fb_height);
     stage = Clock::now();
     if (fb_width > 0 && fb_height > 0) {
-      // The surfaces model's volume is read at the reach points, as its gather reads it.
-      settings.reach_cells = sources == SourceModel::Surfaces && !directional
-                                 ? (bounce.reach_cells > 0.0f ? bounce.reach_cells : default_reach_cells(volume.grid))
-                                 : 0.0f;
-      settings.directional = directional;
-      if (directional) settings.normal_offset_cells = kDirectionalLookupOffset;
+      // The surfaces model's diffusion is read at the reach points, as its gather reads it.
+      set_lookup(volume, settings);
       renderer.render(fly.camera(), settings, fb_width, fb_height);
       glFinish();
     }
@@ -708,14 +632,14 @@ ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config) {
     report.mean_upload_ms = total_upload / n;
     report.mean_render_ms = total_render / n;
   }
-  report.sources = to_string(sources);
-  if (sources == SourceModel::Surfaces) {
-    report.surface_cells = volume.surfaces->cells().size();
-    report.reflected_power = volume.surfaces->reflected_power();
+  report.sources = to_string(volume.setup().sources);
+  if (volume.setup().sources == SourceModel::Surfaces) {
+    report.surface_cells = volume.surfaces()->cells().size();
+    report.reflected_power = volume.surfaces()->reflected_power();
   }
   if (report.direct_frames > 0) report.mean_direct_ms = total_direct / report.direct_frames;
   if (report.gathers > 0) report.mean_gather_ms = total_gather / report.gathers;
-  report.directional = volume.directional != nullptr;
+  report.directional = volume.engine() == Engine::Gather;
   if (report.directional_bounces > 0) report.mean_bounce_ms = total_bounce / report.directional_bounces;
   check_gl("the viewer's last frame");
   return report;

@@ -1,5 +1,5 @@
-// The interactive viewer: a GLFW window, the simulation running continuously, the shared renderer, and a Dear
-// ImGui panel to change lights, kernel, grid and views at run time.
+// The interactive viewer: a GLFW window, the volume running continuously, the shared renderer, and a Dear ImGui
+// panel to change lights, engine, kernel, grid and views at run time.
 #pragma once
 #include <functional>
 #include <memory>
@@ -7,33 +7,10 @@
 #include <vector>
 
 #include "camera.hpp"
-#include "irvol/directional.hpp"
-#include "irvol/simulation.hpp"
-#include "irvol/surface_sources.hpp"
+#include "irvol/volume.hpp"
 #include "renderer.hpp"
 
 namespace irvol::viewer {
-
-/// A volume ready to show: the scene, its grid and solid mask, and the device-resident simulation.
-struct ViewerVolume {
-  Scene scene;
-  GridSpec grid;
-  std::vector<std::uint8_t> solid;
-  std::unique_ptr<Simulation> simulation;
-  /// The emissive surfaces' pieces for this grid (direct_lights()' Emitter entries): the sources hold them beside
-  /// the scene's punctual lights (scene.lights), which are the ones the panel edits.
-  std::vector<Light> emitters;
-  /// The surfaces model's surface cells for this grid; null until that model is first chosen.
-  std::unique_ptr<SurfaceSources> surfaces;
-  /// The model the simulation holds now (surfaces: `surfaces` is set and held in it) and the bounces it runs.
-  SourceModel sources = SourceModel::Lights;
-  BounceOptions bounce;
-  /// Gathers `surfaces` has had since its lights were last set (the command line's initial bounces).
-  int gathers = 0;
-  /// The directional volume (docs/method.md section 12) on the same surface cells; null until first chosen. While
-  /// it is set, it is the volume shown: its bounces run instead of the diffusion's updates.
-  std::unique_ptr<DirectionalVolume> directional;
-};
 
 /// What the viewer starts with and how it runs.
 struct ViewerConfig {
@@ -52,14 +29,9 @@ struct ViewerConfig {
   bool force_host_copy = false;
   /// The options the interop path opens the device with, shared with the window's context (the executable's).
   DeviceOptions device_options;
-  /// Makes a new volume of the same scene at another resolution (re-voxelizes), with its surface cells where
-  /// `sources` is the surfaces model; lights and parameters are carried over by the viewer.
-  std::function<ViewerVolume(int resolution, SourceModel sources)> rebuild;
-  /// Finds the surface cells of a volume, the first time the panel switches it to the surfaces model.
-  std::function<std::unique_ptr<SurfaceSources>(const ViewerVolume& volume)> make_surfaces;
-  /// Makes the directional volume of a volume (its surface cells already made), the first time the panel chooses
-  /// it or after a re-voxelization.
-  std::function<std::unique_ptr<DirectionalVolume>(const ViewerVolume& volume)> make_directional;
+  /// Makes a new volume of the same scene with `setup` (another resolution: it voxelizes again); the viewer then
+  /// sets its lights.
+  std::function<Volume(const VolumeSetup& setup)> rebuild;
   /// The selected light roams the scene on a path from the first frame (the panel's "roam").
   bool roaming = false;
 };
@@ -82,7 +54,7 @@ struct ViewerReport {
   int gathers = 0;                ///< feedbacks from the volume to the surface cells, over the run
   double mean_gather_ms = 0.0;    ///< per gather, hold_in included
   double reflected_power = 0.0;   ///< SurfaceSources::reflected_power at the end
-  bool directional = false;       ///< the directional volume was shown at the end
+  bool directional = false;       ///< the gather volume was shown at the end
   int directional_bounces = 0;    ///< its bounces over the run
   double mean_bounce_ms = 0.0;    ///< per bounce, the field's projection included
   float last_change = 0.0f;       ///< the last bounce's relative change of the radiosity
@@ -93,6 +65,6 @@ void require_display();
 
 /// Opens the window and runs until it is closed (or `config.frames` frames). Throws GraphicsError with the
 /// reason when there is no display or no OpenGL 3.3 context.
-ViewerReport run_viewer(ViewerVolume volume, ViewerConfig config);
+ViewerReport run_viewer(Volume volume, ViewerConfig config);
 
 }  // namespace irvol::viewer

@@ -194,4 +194,45 @@ std::string to_string(const UploadComparison& c) {
   return line.str();
 }
 
+void adopt_volume(Volume& volume, VolumeUpload& upload) {
+  const std::vector<Light> lights = volume.lights();
+  volume.adopt_diffusion(
+      [&](std::unique_ptr<Simulation> simulation) { return upload.adopt(std::move(simulation), lights); });
+}
+
+UploadTimings upload_volume(const Volume& volume, VolumeUpload& upload, Renderer& renderer, bool with_mean,
+                            bool with_visibility) {
+  UploadTimings timings;
+  if (volume.engine() == Engine::Diffusion) {
+    const Simulation& simulation = *volume.diffusion();
+    timings = upload.upload(simulation, renderer);
+    if (with_visibility && simulation.params().visibility) {
+      renderer.upload_visibility(simulation.download_visibility());
+    }
+    return timings;
+  }
+  auto stage = std::chrono::steady_clock::now();
+  const std::vector<float> planes = volume.gather()->download_planes();
+  timings.read_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - stage).count();
+  stage = std::chrono::steady_clock::now();
+  renderer.upload_directional_planes(planes);
+  if (with_mean) {
+    // Plane ch holds (c0, c1x, c1y, c1z) per cell of channel ch.
+    const std::size_t cells = planes.size() / kDirectionalCoefficients;
+    std::vector<float> mean(cells * 3);
+    for (std::size_t c = 0; c < cells; ++c) {
+      for (std::size_t ch = 0; ch < 3; ++ch) mean[3 * c + ch] = planes[(ch * cells + c) * 4];
+    }
+    renderer.upload_light(mean);
+  }
+  timings.upload_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - stage).count();
+  return timings;
+}
+
+void set_lookup(const Volume& volume, RenderSettings& settings) {
+  settings.directional = volume.engine() == Engine::Gather;
+  if (settings.directional) settings.normal_offset_cells = volume.lookup_offset_cells();
+  settings.reach_cells = volume.reach_cells();
+}
+
 }  // namespace irvol::viewer

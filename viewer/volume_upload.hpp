@@ -9,6 +9,7 @@
 #include "gl.hpp"
 #include "irvol/gl_sharing.hpp"
 #include "irvol/simulation.hpp"
+#include "irvol/volume.hpp"
 #include "renderer.hpp"
 
 namespace irvol::viewer {
@@ -127,5 +128,19 @@ UploadComparison time_uploads(VolumeUpload& upload, const Simulation& simulation
 
 /// One line: "uploads (mean of N): host copy R + U ms; interop R + U ms" or "...; interop not run: REASON".
 std::string to_string(const UploadComparison& comparison);
+
+/// Moves the volume's diffusion to the device `upload` shares with OpenGL, where it runs interop (the gather's
+/// field goes by the host copy).
+void adopt_volume(Volume& volume, VolumeUpload& upload);
+
+/// The volume into `renderer`: the diffusion's light by `upload`'s path (its visibility too, with
+/// `with_visibility` where it has the extension), or the gather's field planes as the device holds them by a
+/// host copy, with their c0 as the light texture where `with_mean` (the slice view shows it).
+UploadTimings upload_volume(const Volume& volume, VolumeUpload& upload, Renderer& renderer, bool with_mean,
+                            bool with_visibility);
+
+/// How the renderer reads the volume: the gather's field (its lookup offset), or the diffusion's light (at the
+/// reach points with surfaces sources).
+void set_lookup(const Volume& volume, RenderSettings& settings);
 
 }  // namespace irvol::viewer

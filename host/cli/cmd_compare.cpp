@@ -34,12 +34,15 @@ enum class VariantKind {
   Final,
   Visibility,
   Surfaces,
-  Directional,
-  DirectionalLights,
+  Gather,
+  GatherLights,
   Given
 };
 
+// In table order: the default volume first.
 const std::vector<std::pair<std::string, VariantKind>> kVariantNames = {
+    {"gather", VariantKind::Gather},
+    {"gather-lights", VariantKind::GatherLights},
     {"blur", VariantKind::Blur},
     {"contribution", VariantKind::Contribution},
     {"preservation", VariantKind::Preservation},
@@ -47,10 +50,17 @@ const std::vector<std::pair<std::string, VariantKind>> kVariantNames = {
     {"final", VariantKind::Final},
     {"visibility", VariantKind::Visibility},
     {"surfaces", VariantKind::Surfaces},
-    {"directional", VariantKind::Directional},
-    {"directional-lights", VariantKind::DirectionalLights},
     {"given", VariantKind::Given},
 };
+
+/// The gather variants' names before the gather volume was named, accepted for scripts.
+const std::vector<std::pair<std::string, VariantKind>> kVariantSynonyms = {
+    {"directional", VariantKind::Gather},
+    {"directional-lights", VariantKind::GatherLights},
+};
+
+const std::string kVariantList =
+    "gather, gather-lights, blur, contribution, preservation, diagonal, final, visibility, surfaces";
 
 /// --variants: "all" (every variant but given, in table order), or a comma list of names, each once.
 std::vector<VariantKind> parse_variants(const std::string& text) {
@@ -64,12 +74,12 @@ std::vector<VariantKind> parse_variants(const std::string& text) {
   std::stringstream list(text);
   std::string name;
   while (std::getline(list, name, ',')) {
-    const auto known = std::find_if(kVariantNames.begin(), kVariantNames.end(),
-                                    [&name](const auto& entry) { return entry.first == name; });
-    if (known == kVariantNames.end()) {
-      throw UsageError("--variants: unknown variant '" + name +
-                       "'; expected all, given, or a comma list of blur, contribution, preservation, diagonal, "
-                       "final, visibility, surfaces");
+    const auto named = [&name](const auto& entry) { return entry.first == name; };
+    auto known = std::find_if(kVariantNames.begin(), kVariantNames.end(), named);
+    if (known == kVariantNames.end()) known = std::find_if(kVariantSynonyms.begin(), kVariantSynonyms.end(), named);
+    if (known == kVariantSynonyms.end()) {
+      throw UsageError("--variants: unknown variant '" + name + "'; expected all, given, or a comma list of " +
+                       kVariantList);
     }
     if (std::find(variants.begin(), variants.end(), known->second) != variants.end()) {
       throw UsageError("--variants: '" + name + "' is listed twice");
@@ -97,13 +107,13 @@ struct Variant {
   std::string description;
   SimulationParams params;
   SourceModel sources = SourceModel::Lights;
-  bool directional = false;  ///< the directional volume (docs/method.md section 12) instead of the diffusion
+  Engine engine = Engine::Diffusion;
 };
 
 /// `preservation_given`: --preservation was given, and every variant with preservation uses it; else each uses
 /// its source model's own (default_preservation).
 Variant make_variant(VariantKind kind, const SimulationParams& given, SourceModel given_sources,
-                     bool preservation_given, bool given_directional) {
+                     bool preservation_given, Engine given_engine) {
   Variant v{"", "", given, SourceModel::Lights};
   if (!preservation_given) v.params.preservation = default_preservation(SourceModel::Lights);
   for (const auto& [name, k] : kVariantNames) {
@@ -142,20 +152,20 @@ Variant make_variant(VariantKind kind, const SimulationParams& given, SourceMode
       if (!preservation_given) p.preservation = default_preservation(SourceModel::Surfaces);
       v.description = "final, 26 neighbours, the surfaces' reflected light as sources (indirect only)";
       break;
-    case VariantKind::Directional:
+    case VariantKind::Gather:
       v.sources = SourceModel::Surfaces;
-      v.directional = true;
-      v.description = "directional: the surfaces' radiosity gathered along rays through the grid, all bounces";
+      v.engine = Engine::Gather;
+      v.description = "the gather volume: the surfaces' radiosity gathered along rays through the grid, all bounces";
       break;
-    case VariantKind::DirectionalLights:
-      v.directional = true;
-      v.description = "directional: the lights' direct light as a field, shadowed at cell resolution";
+    case VariantKind::GatherLights:
+      v.engine = Engine::Gather;
+      v.description = "the gather volume of the lights' direct light, shadowed at cell resolution";
       break;
     case VariantKind::Given:
       p = given;  // already the given model's own f unless one was given
       v.sources = given_sources;
-      v.directional = given_directional;
-      v.description = "the --kernel/--neighbours/--preservation/--visibility/--sources options";
+      v.engine = given_engine;
+      v.description = "the --volume/--kernel/--neighbours/--preservation/--visibility/--sources options";
       break;
   }
   return v;
@@ -182,24 +192,25 @@ std::string fixed(double x, int digits) {
 }
 
 int run_compare(const CompareOptions& o) {
-  o.simulation.note_ignored();
+  if (!o.simulation.conflict.empty()) throw UsageError(o.simulation.conflict);
   if (o.out.empty()) throw UsageError("compare: --out DIR is required");
   std::vector<Variant> variants;
   for (VariantKind kind : o.variants) {
-    variants.push_back(make_variant(kind, o.simulation.params, o.simulation.sources, o.simulation.preservation_given,
-                                   o.simulation.directional()));
+    variants.push_back(make_variant(kind, o.simulation.setup.diffusion, o.simulation.setup.sources,
+                                   o.simulation.preservation_given, o.simulation.setup.engine));
   }
   const std::filesystem::path dir(o.out);
   ensure_writable_directory(dir);
 
   // The surface cells are made whatever the variants: their direct light and first bounce are measured too.
   SimulationOptions prepare_options = o.simulation;
-  prepare_options.sources = SourceModel::Surfaces;
-  prepare_options.params.visibility = false;
-  prepare_options.kernel = VolumeKernel::Final;  // compare makes its own directional volume, once, if a variant needs it
-  PreparedSimulation prepared = prepare_simulation(prepare_options);
-  const Scene& scene = prepared.scene;
-  SurfaceSources& surfaces = *prepared.surfaces;
+  prepare_options.setup.sources = SourceModel::Surfaces;
+  prepare_options.setup.engine = Engine::Diffusion;
+  prepare_options.setup.diffusion.visibility = false;
+  Volume volume = prepare_volume(prepare_options);
+  const Scene& scene = volume.scene();
+  const GridSpec& grid = volume.grid();
+  SurfaceSources& surfaces = *volume.surfaces();
   const viewer::Camera view =
       o.camera ? viewer::camera_looking_at(*o.camera, scene, o.fov) : viewer::default_camera(scene, o.fov);
 
@@ -212,7 +223,7 @@ int run_compare(const CompareOptions& o) {
   // The exposed patches (not wholly inside closed geometry), sampled at their exposed centres, less those facing
   // a gap thinner than half a cell: the grid has no cell there to hold what they receive (and it stays in the gap).
   const RayCaster caster(scene);
-  const std::vector<bool> in_gap = patches_facing_thin_gaps(radiosity.patches, caster, 0.5f * prepared.grid.cell_size);
+  const std::vector<bool> in_gap = patches_facing_thin_gaps(radiosity.patches, caster, 0.5f * grid.cell_size);
   std::size_t gap_patches = 0;
   double gap_area = 0.0, gap_first_bounce = 0.0;
   std::vector<float> areas;
@@ -244,7 +255,7 @@ int run_compare(const CompareOptions& o) {
   // The direct light at the surface cells, each patch read at the surface cell its exposed centre lies in or
   // next to, against radiosity's direct column; and the power reflected on the first bounce.
   const std::vector<std::int64_t> patch_cells =
-      surface_cell_of_points(prepared.grid, surfaces.cells(), centres, normals);
+      surface_cell_of_points(grid, surfaces.cells(), centres, normals);
   std::vector<float> direct_areas;
   std::vector<glm::vec3> direct_reference, direct_volume;
   std::vector<bool> direct_mask;
@@ -268,7 +279,7 @@ int run_compare(const CompareOptions& o) {
   }
   const double direct_mean_ratio = direct_reference_sum > 0.0 ? direct_volume_sum / direct_reference_sum : 0.0;
   const double first_bounce = surfaces.first_bounce_power();
-  std::cerr << "irvol: direct light at " << surfaces.cells().size() << " surface cells from " << prepared.lights.size()
+  std::cerr << "irvol: direct light at " << surfaces.cells().size() << " surface cells from " << volume.lights().size()
             << " lights in " << std::fixed << std::setprecision(3) << surfaces.direct_seconds()
             << " s: against radiosity's direct, correlation " << direct_metrics.correlation << ", mean ratio "
             << direct_mean_ratio << "; first-bounce power " << std::scientific << std::setprecision(4) << first_bounce
@@ -296,7 +307,6 @@ int run_compare(const CompareOptions& o) {
   const Image radiosity_image = tone_mapped_pictures(hits, radiosity.patches, {reference_pixels}).at(0);
   write_file_atomic(dir / "radiosity.png", png_bytes(radiosity_image));
 
-  Simulation& sim = *prepared.simulation;
   nlohmann::json variant_reports = nlohmann::json::array();
   std::ostringstream table;
   table << std::left << std::setw(20) << "variant" << std::setw(14) << "lookup" << std::right << std::setw(9) << "rRMSE"
@@ -304,66 +314,37 @@ int run_compare(const CompareOptions& o) {
         << "ind rRMSE" << std::setw(10) << "ind corr" << std::setw(11) << "ind chroma" << std::setw(10) << "ind scale"
         << std::setw(12) << "ind rRMSE 1" << std::setw(9) << "updates"
         << "\n";
-  std::unique_ptr<DirectionalVolume> directional;
+  const DirectionalVolume* traced = nullptr;
   for (const Variant& variant : variants) {
-    RunReport report;
-    // The normal-aware lookup (and the plain one) of this variant's solution at world points with normals.
-    std::function<std::vector<glm::vec3>(const std::vector<glm::vec3>&, const std::vector<glm::vec3>&)>
-        normal_aware_lookup, plain_lookup;
-    const bool surfaces_model = variant.sources == SourceModel::Surfaces;
-    if (variant.directional) {
-      if (!directional) {
-        DirectionalOptions options = o.simulation.directional_options;
-        options.storage = variant.params.storage;
-        directional = std::make_unique<DirectionalVolume>(*prepared.device, prepared.grid, prepared.solid,
-                                                          surfaces.cells(), options);
-        std::cerr << "irvol: " << directional->description() << ": ray tables traced in " << std::fixed
-                  << std::setprecision(3) << directional->trace_seconds() << " s\n";
-      }
-      report = run_directional(*directional, surfaces, prepared.lights, surfaces_model, o.simulation);
-      normal_aware_lookup = [&](const std::vector<glm::vec3>& at, const std::vector<glm::vec3>& at_normals) {
-        return directional->lookup(at, at_normals);
-      };
-      plain_lookup = [&](const std::vector<glm::vec3>& at, const std::vector<glm::vec3>& at_normals) {
-        return directional->lookup(at, at_normals, 0.0f);
-      };
-    } else {
-      sim.set_params(variant.params);
-      SimulationOptions run_options = o.simulation;
-      run_options.sources = variant.sources;
-      if (surfaces_model) {
-        surfaces.set_lights(prepared.lights);
-        surfaces.hold_in(sim);
-      } else {
-        sim.set_lights(prepared.lights);
-      }
-      sim.reset();
-      report = run_updates(prepared, run_options);
-      // The surfaces model's normal-aware lookup samples at the reach points (docs/method.md section 11), as its
-      // gather and the renderer do; the lights model's at the usual half cell.
-      const float reach = o.simulation.bounce.reach_cells > 0.0f ? o.simulation.bounce.reach_cells
-                                                                   : default_reach_cells(prepared.grid);
-      normal_aware_lookup = [&, reach, surfaces_model](const std::vector<glm::vec3>& at,
-                                                       const std::vector<glm::vec3>& at_normals) {
-        LookupOptions lookup;
-        lookup.normal_aware = true;
-        if (!surfaces_model) return sim.lookup(at, at_normals, lookup);
-        lookup.normal_offset_cells = 0.0f;
-        return sim.lookup(reach_points(prepared.grid, prepared.solid, at, at_normals, reach), at_normals, lookup);
-      };
-      plain_lookup = [&](const std::vector<glm::vec3>& at, const std::vector<glm::vec3>&) {
-        return sim.lookup(at, {}, LookupOptions{});
-      };
+    VolumeSetup setup = volume.setup();
+    setup.engine = variant.engine;
+    setup.sources = variant.sources;
+    setup.diffusion = variant.params;
+    setup.gather.storage = variant.params.storage;
+    volume.reconfigure(setup);
+    if (volume.gather() && volume.gather() != traced) {
+      traced = volume.gather();
+      std::cerr << "irvol: " << traced->description() << ": ray tables traced in " << std::fixed
+                << std::setprecision(3) << traced->trace_seconds() << " s\n";
     }
+    const VolumeRun report = volume.settle(settle_tolerance(o.simulation.converge, setup), o.simulation.updates);
+    const bool surfaces_model = variant.sources == SourceModel::Surfaces;
+    const auto normal_aware_lookup = [&volume](const std::vector<glm::vec3>& at,
+                                               const std::vector<glm::vec3>& at_normals) {
+      return volume.irradiance(at, at_normals);
+    };
+    const auto plain_lookup = [&volume](const std::vector<glm::vec3>& at, const std::vector<glm::vec3>& at_normals) {
+      return volume.plain_irradiance(at, at_normals);
+    };
     const ConvergenceReport& run = report.convergence;
     nlohmann::json lookups;
     ComparisonMetrics picture_metrics;
     for (const bool normal_aware : {false, true}) {
-      const std::vector<glm::vec3> volume =
+      const std::vector<glm::vec3> looked_up_at_patches =
           normal_aware ? normal_aware_lookup(centres, normals) : plain_lookup(centres, normals);
-      const ComparisonMetrics m = compare_irradiance(areas, reference, volume, unlit);
+      const ComparisonMetrics m = compare_irradiance(areas, reference, looked_up_at_patches, unlit);
       // The volume as the indirect term only, as the renderer uses it beside shadow-mapped direct light.
-      const ComparisonMetrics as_indirect = compare_irradiance(areas, indirect, volume, unlit);
+      const ComparisonMetrics as_indirect = compare_irradiance(areas, indirect, looked_up_at_patches, unlit);
       const char* name = normal_aware ? "normal-aware" : "plain";
       nlohmann::json entry = metrics_json(m);
       entry["againstIndirect"] = metrics_json(as_indirect);
@@ -419,16 +400,17 @@ int run_compare(const CompareOptions& o) {
         {"pictures",
          {"compare-" + variant.name + ".png", "volume-" + variant.name + ".png", "error-" + variant.name + ".png"}}};
     if (p.visibility) v["visibilityThreshold"] = p.visibility_threshold;
-    if (variant.directional) {
+    v["volume"] = to_string(variant.engine);
+    if (const DirectionalVolume* d = variant.engine == Engine::Gather ? volume.gather() : nullptr) {
       v["kernel"] = "directional";
-      v["directional"] = {{"surfaceRays", directional->options().surface_rays},
-                          {"probeRays", directional->options().probe_rays},
-                          {"latticeStride", directional->options().lattice_stride},
-                          {"probes", directional->probe_count()},
-                          {"traceSeconds", directional->trace_seconds()},
+      v["directional"] = {{"surfaceRays", d->options().surface_rays},
+                          {"probeRays", d->options().probe_rays},
+                          {"latticeStride", d->options().lattice_stride},
+                          {"probes", d->probe_count()},
+                          {"traceSeconds", d->trace_seconds()},
                           {"basis", directional_basis_description()}};
     } else if (variant.sources == SourceModel::Surfaces) {
-      v["bounces"] = o.simulation.bounce.bounces;
+      v["bounces"] = o.simulation.setup.bounce.bounces;
       v["gathers"] = report.bounces.gathers;
       v["bouncesConverged"] = report.bounces.converged;
       v["reflectedPowerPerGather"] = report.bounces.reflected_power;
@@ -443,18 +425,17 @@ int run_compare(const CompareOptions& o) {
     variant_reports.push_back(v);
   }
 
-  const GridSpec& grid = prepared.grid;
   const nlohmann::json report = {
       {"format", "irvol-compare-1"},
       {"scene", scene.name},
-      {"device", sim.device_info().name},
+      {"device", volume.device_info().name},
       {"grid", {grid.dims.x, grid.dims.y, grid.dims.z}},
       {"convergeTolerance", o.simulation.converge},
       {"maxUpdates", o.simulation.updates},
       {"radiosity", nlohmann::json::parse(radiosity_file)},
       {"unlitPatches", std::count(unlit.begin(), unlit.end(), true)},
       {"surfaceCells", surfaces.cells().size()},
-      {"directLights", prepared.lights.size()},
+      {"directLights", volume.lights().size()},
       {"directSeconds", surfaces.direct_seconds()},
       {"directAtSurfaces",
        {{"correlation", direct_metrics.correlation},
@@ -467,7 +448,7 @@ int run_compare(const CompareOptions& o) {
        {{"patches", gap_patches},
         {"area", gap_area},
         {"firstBouncePower", gap_first_bounce},
-        {"gap", 0.5f * prepared.grid.cell_size}}},
+        {"gap", 0.5f * grid.cell_size}}},
       {"firstBouncePower",
        {{"volume", first_bounce},
         {"radiosity", radiosity_first_bounce},
@@ -502,7 +483,7 @@ std::function<int()> add_compare_command(CLI::App& app) {
   options->radiosity.add_to(*cmd);
   add_converted<std::vector<VariantKind>>(
       *cmd, "--variants", options->variants,
-      "all, given, or a comma list of blur, contribution, preservation, diagonal, final, visibility, surfaces",
+      "all, given, or a comma list of " + kVariantList + " (directional and directional-lights: gather's old names)",
       parse_variants, "TEXT")
       ->default_str("all");
   cmd->add_option("--out", options->out, "directory for report.json, patches.csv and the pictures (required)");

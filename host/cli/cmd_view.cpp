@@ -27,26 +27,8 @@ struct ViewCommandOptions {
   bool roam = false;
 };
 
-viewer::ViewerVolume volume_from(PreparedSimulation prepared, const SimulationOptions& options, int gathers) {
-  viewer::ViewerVolume volume;
-  volume.scene = std::move(prepared.scene);
-  volume.grid = prepared.grid;
-  volume.solid = std::move(prepared.solid);
-  volume.simulation = std::move(prepared.simulation);
-  // prepared.lights is the scene's punctual lights, then its emissive surfaces' pieces.
-  for (const Light& light : prepared.lights) {
-    if (light.type == LightType::Emitter) volume.emitters.push_back(light);
-  }
-  volume.surfaces = std::move(prepared.surfaces);
-  volume.directional = std::move(prepared.directional);
-  volume.sources = options.sources;
-  volume.bounce = options.bounce;
-  volume.gathers = gathers;
-  return volume;
-}
-
 int run_view(const ViewCommandOptions& options) {
-  options.simulation.note_ignored();
+  options.simulation.check_combinations();
   if (!options.screenshot.empty() && options.frames == 0) {
     throw UsageError("--screenshot needs --frames N (in a session, the F12 key writes screenshots)");
   }
@@ -54,9 +36,9 @@ int run_view(const ViewCommandOptions& options) {
 
   // No display: refused before any simulation work.
   viewer::require_display();
-  PreparedSimulation prepared = prepare_simulation(options.simulation);
-  const RunReport initial = run_updates(prepared, options.simulation);
-  std::cout << summary_line(prepared, options.simulation, initial) << std::endl;
+  Volume volume = prepare_volume(options.simulation);
+  const VolumeRun initial = run_volume(volume, options.simulation);
+  std::cout << volume.summary(initial) << std::endl;
 
   viewer::ViewerConfig config;
   config.width = options.render.width;
@@ -65,36 +47,24 @@ int run_view(const ViewCommandOptions& options) {
   config.frames = options.frames;
   config.screenshot = options.screenshot;
   config.screenshot_panel = options.screenshot_panel;
-  config.resolution = options.simulation.resolution;
+  config.resolution = options.simulation.setup.resolution;
   config.settings = options.render.settings;
   config.shader_dir = env::shader_dir();
   config.force_host_copy = options.render.host_copy;
   config.device_options = env::device_options();
-  config.camera = options.render.camera_for(prepared.scene);
+  config.camera = options.render.camera_for(volume.scene());
   config.roaming = options.roam;
   const SimulationOptions base = options.simulation;
   // --light stays: the scene loads as it did (its emission off where --light replaced it); the viewer then sets
   // its own lights on the new volume.
-  config.rebuild = [base](int resolution, SourceModel sources) {
+  config.rebuild = [base](const VolumeSetup& setup) {
     SimulationOptions changed = base;
-    changed.resolution = resolution;
-    changed.grid.reset();
-    changed.sources = sources;
-    if (sources == SourceModel::Surfaces) changed.params.visibility = false;  // the viewer turned it off
-    return volume_from(prepare_simulation(changed), changed, 0);
-  };
-  const DeviceFlags device = options.simulation.device;
-  config.make_surfaces = [device](const viewer::ViewerVolume& volume) {
-    return std::make_unique<SurfaceSources>(device.open(), volume.scene, volume.grid, volume.solid);
-  };
-  const DirectionalOptions directional_options = options.simulation.directional_options;
-  config.make_directional = [device, directional_options](const viewer::ViewerVolume& volume) {
-    return std::make_unique<DirectionalVolume>(device.open(), volume.grid, volume.solid, volume.surfaces->cells(),
-                                               directional_options);
+    changed.setup = setup;
+    return prepare_volume(changed);
   };
 
   const viewer::ViewerReport report =
-      viewer::run_viewer(volume_from(std::move(prepared), options.simulation, initial.bounces.gathers), config);
+      viewer::run_viewer(std::move(volume), config);
   std::ostringstream line;
   line << std::fixed << std::setprecision(2) << "irvol: viewed " << report.frames << " frames at " << config.width
        << "x" << config.height << ", " << options.updates_per_frame << " updates/frame: frame " << report.mean_frame_ms
@@ -110,7 +80,7 @@ int run_view(const ViewCommandOptions& options) {
          << std::scientific << std::setprecision(4) << report.reflected_power << std::fixed << std::setprecision(2);
   }
   if (report.directional) {
-    line << "; directional: " << report.directional_bounces << " bounces in the viewer of " << report.mean_bounce_ms
+    line << "; gather: " << report.directional_bounces << " bounces in the viewer of " << report.mean_bounce_ms
          << " ms, last change " << std::scientific << std::setprecision(3) << report.last_change << std::fixed
          << std::setprecision(2);
   }

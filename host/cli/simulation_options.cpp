@@ -111,31 +111,7 @@ Light parse_light(const std::string& text, std::size_t index) {
   return light;
 }
 
-/// Half storage clamps every value to its largest value, 65504; says so once when a light cell starts above it.
-void note_half_clamping(const PreparedSimulation& prepared) {
-  const float largest = StorageFormat::of(Storage::Half).largest_value;
-  const Injection injection = injection_from(prepared.grid, prepared.simulation->light_placements());
-  float brightest = 0.0f;
-  std::size_t over = 0;
-  for (const glm::vec3& c : injection.colors) {
-    const float m = std::max({c.x, c.y, c.z});
-    if (m > largest) ++over;
-    brightest = std::max(brightest, m);
-  }
-  if (over == 0) return;
-  std::cerr << "irvol: note: " << over << (over == 1 ? " light cell has" : " light cells have")
-            << " a colour channel above " << largest << " (the brightest " << brightest
-            << "), the largest half-precision value; --storage half clamps it to " << largest
-            << " (--storage float keeps it)\n";
-}
-
-double seconds_since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
-
 }  // namespace
-
-std::string to_string(Voxelizer voxelizer) { return voxelizer == Voxelizer::Cpu ? "cpu" : "device"; }
 
 std::string to_string(VolumeKernel kernel) {
   switch (kernel) {
@@ -161,93 +137,166 @@ void add_light_option(CLI::App& app, std::vector<Light>& lights) {
 
 void SimulationOptions::add_to(CLI::App& app) {
   app.add_option("scene", scene, "glTF file (.gltf/.glb) or builtin:cornell / builtin:corridor")->capture_default_str();
-  add_int(app, "--resolution", resolution, "cells along the longest axis, padding included", 3, kMaxCellsPerAxis,
-          "3 to 16384 cells")
+  add_int(app, "--resolution", setup.resolution, "cells along the longest axis, padding included", 3,
+          kMaxCellsPerAxis, "3 to 16384 cells")
       ->capture_default_str();
   add_converted<std::optional<glm::ivec3>>(
-      app, "--grid", grid, "exact grid size NX,NY,NZ (instead of --resolution)",
+      app, "--grid", setup.grid, "exact grid size NX,NY,NZ (instead of --resolution)",
       [](const std::string& text) { return std::optional<glm::ivec3>(parse_grid(text)); }, "NX,NY,NZ");
-  app.add_flag("--fill-interior", fill_interior, "mark the inside of closed models solid");
-  add_enum(app, "--voxelizer", voxelizer, "device (OpenCL) or cpu", names_of({Voxelizer::Device, Voxelizer::Cpu}),
-           "voxelizer");
-  add_enum(app, "--kernel", kernel,
-           "blur, contribution or final (the diffusion, docs/method.md section 3) or directional (light gathered "
-           "along rays, section 12)",
-           names_of({VolumeKernel::Blur, VolumeKernel::Contribution, VolumeKernel::Final, VolumeKernel::Directional}),
-           "kernel");
-  add_int(app, "--rays", directional_options.surface_rays,
-          "with --kernel directional: cosine-distributed rays per surface cell", 1, 4096, "1 to 4096")
-      ->capture_default_str();
-  add_int(app, "--probe-rays", directional_options.probe_rays,
-          "with --kernel directional: rays over the sphere per probe cell", 1, 4096, "1 to 4096")
-      ->capture_default_str();
-  add_int(app, "--lattice-stride", directional_options.lattice_stride,
-          "with --kernel directional: stride of the probe lattice away from surfaces", 2, 64, "2 to 64")
-      ->capture_default_str();
-  add_converted<int>(
-      app, "--neighbours", params.neighbours, "6, 18 or 26 (18 and 26: diagonal sampling)",
-      [](const std::string& text) {
-        int n = 0;
-        if (!CLI::detail::lexical_cast(text, n) || (n != 6 && n != 18 && n != 26)) {
-          throw UsageError("--neighbours " + text + ": expected 6, 18 or 26");
-        }
-        return n;
-      },
-      "INT")
-      ->capture_default_str();
+  app.add_flag("--fill-interior", setup.fill_interior, "mark the inside of closed models solid");
+  add_enum(app, "--voxelizer", setup.voxelizer, "device (OpenCL) or cpu",
+           names_of({Voxelizer::Device, Voxelizer::Cpu}), "voxelizer");
+  CLI::Option* volume =
+      add_enum(app, "--volume", setup.engine,
+               "gather (the default: surfaces gather the light of the surfaces their rays meet through the grid, "
+               "docs/method.md section 12) or diffusion (the thesis's: light diffuses cell to cell, sections 2 to 5)",
+               names_of({Engine::Gather, Engine::Diffusion}), "volume");
+  // Parsed into `kernel` and resolved against --volume once parsing is complete.
+  auto kernel = std::make_shared<VolumeKernel>(VolumeKernel::Final);
+  CLI::Option* kernel_option = add_enum(
+      app, "--kernel", *kernel,
+      "the diffusion's kernel: blur, contribution or final (docs/method.md section 3; names --volume diffusion); "
+      "directional: the same as --volume gather",
+      names_of({VolumeKernel::Blur, VolumeKernel::Contribution, VolumeKernel::Final, VolumeKernel::Directional}),
+      "kernel");
+  std::vector<std::pair<std::string, CLI::Option*>> gather_only, diffusion_only;
+  gather_only.emplace_back("--rays", add_int(app, "--rays", setup.gather.surface_rays,
+                                             "the gather volume: cosine-distributed rays per surface cell", 1, 4096,
+                                             "1 to 4096")
+                                         ->capture_default_str());
+  gather_only.emplace_back("--probe-rays", add_int(app, "--probe-rays", setup.gather.probe_rays,
+                                                   "the gather volume: rays over the sphere per probe cell", 1, 4096,
+                                                   "1 to 4096")
+                                               ->capture_default_str());
+  gather_only.emplace_back("--lattice-stride",
+                           add_int(app, "--lattice-stride", setup.gather.lattice_stride,
+                                   "the gather volume: stride of the probe lattice away from surfaces", 2, 64,
+                                   "2 to 64")
+                               ->capture_default_str());
+  diffusion_only.emplace_back("--neighbours", add_converted<int>(
+                                                  app, "--neighbours", setup.diffusion.neighbours,
+                                                  "the diffusion: 6, 18 or 26 (18 and 26: diagonal sampling)",
+                                                  [](const std::string& text) {
+                                                    int n = 0;
+                                                    if (!CLI::detail::lexical_cast(text, n) ||
+                                                        (n != 6 && n != 18 && n != 26)) {
+                                                      throw UsageError("--neighbours " + text +
+                                                                       ": expected 6, 18 or 26");
+                                                    }
+                                                    return n;
+                                                  },
+                                                  "INT")
+                                                  ->capture_default_str());
   CLI::Option* preservation = add_float(
-      app, "--preservation", params.preservation,
-      "light preservation factor f in (0, 1]; 1 means none (default: 1 with --sources surfaces, 0.999 with lights)",
+      app, "--preservation", setup.diffusion.preservation,
+      "the diffusion: light preservation factor f in (0, 1]; 1 means none (default: 1 with --sources surfaces, "
+      "0.999 with lights)",
       [](float f) { return f > 0.0f && f <= 1.0f; }, "a value in (0, 1]");
-  add_enum(app, "--storage", params.storage, "float or half", names_of({Storage::Float, Storage::Half}), "storage");
-  add_int(app, "--updates", updates, "updates to run (the maximum, with --converge)", 0,
-          std::numeric_limits<int>::max(), "0 or more (at most 2147483647)")
+  diffusion_only.emplace_back("--preservation", preservation);
+  add_enum(app, "--storage", setup.diffusion.storage, "float or half (the volume's light, or the gather's field)",
+           names_of({Storage::Float, Storage::Half}), "storage");
+  add_int(app, "--updates", updates,
+          "the most steps to run: the gather's bounces, the diffusion's updates (exactly this many without a "
+          "tolerance)",
+          0, std::numeric_limits<int>::max(), "0 or more (at most 2147483647)")
       ->capture_default_str();
   add_float(
-      app, "--converge", converge, "stop once max |B - A| of an update falls below this tolerance",
+      app, "--converge", converge,
+      "stop once a step changes the light by less than this tolerance (the gather: relative to the largest "
+      "radiosity, 1e-4 by default; the diffusion: max |B - A| of an update, none by default)",
       [](float t) { return t == -1.0f || (t > 0.0f && std::isfinite(t)); }, "a positive tolerance");
-  app.add_flag("--visibility", params.visibility,
-               "the cell visibility extension: less light behind occluders (docs/method.md section 5)");
-  add_float(
-      app, "--visibility-threshold", params.visibility_threshold,
-      "scale the light of cells whose visibility is below this, in [0, 1]",
-      [](float t) { return t >= 0.0f && t <= 1.0f; }, "a value in [0, 1]")
-      ->capture_default_str();
+  diffusion_only.emplace_back(
+      "--visibility", app.add_flag("--visibility", setup.diffusion.visibility,
+                                   "the diffusion: the cell visibility extension, less light behind occluders "
+                                   "(docs/method.md section 5)"));
+  diffusion_only.emplace_back("--visibility-threshold",
+                              add_float(
+                                  app, "--visibility-threshold", setup.diffusion.visibility_threshold,
+                                  "the diffusion: scale the light of cells whose visibility is below this, in [0, 1]",
+                                  [](float t) { return t >= 0.0f && t <= 1.0f; }, "a value in [0, 1]")
+                                  ->capture_default_str());
   add_light_option(app, lights);
-  add_enum(app, "--sources", sources,
-           "what the volume holds: lights (the lights in their cells, the thesis's model) or surfaces (the light "
-           "the surfaces reflect: indirect light only)",
+  add_enum(app, "--sources", setup.sources,
+           "what the volume's light comes from: surfaces (the light the surfaces reflect: indirect light only) or "
+           "lights (the lights themselves: the gather's field of their direct light, the thesis's lights in their "
+           "cells)",
            names_of({SourceModel::Lights, SourceModel::Surfaces}), "source model");
-  add_int(app, "--bounces", bounce.bounces,
-          "with --sources surfaces: reflections carried, each on a settled volume (--updates and --converge per "
-          "bounce); 0: all, by feedback every 16 updates (--updates in all)",
-          0, 1000, "0 to 1000")
-      ->capture_default_str();
-  add_float(
-      app, "--reach", bounce.reach_cells,
-      "with --sources surfaces: how far in front of a surface its indirect light is read, in cells, at most half "
-      "way to the next solid cell (0: a fifth of the grid's longest axis)",
-      [](float f) { return f >= 0.0f && f <= 4096.0f; }, "0 to 4096 cells")
-      ->capture_default_str();
+  diffusion_only.emplace_back(
+      "--bounces", add_int(app, "--bounces", setup.bounce.bounces,
+                           "the diffusion with --sources surfaces: reflections carried, each on a settled volume "
+                           "(--updates and --converge per bounce); 0: all, by feedback every 16 updates (--updates "
+                           "in all)",
+                           0, 1000, "0 to 1000")
+                       ->capture_default_str());
+  diffusion_only.emplace_back(
+      "--reach", add_float(
+                     app, "--reach", setup.bounce.reach_cells,
+                     "the diffusion with --sources surfaces: how far in front of a surface its indirect light is "
+                     "read, in cells, at most half way to the next solid cell (0: a fifth of the grid's longest axis)",
+                     [](float f) { return f >= 0.0f && f <= 4096.0f; }, "0 to 4096 cells")
+                     ->capture_default_str());
   device.add_to(app);
-  // Each source model's own f unless one is given (the --sources value is known once parsing is complete).
-  app.parse_complete_callback([this, preservation] {
-    params.kernel = kernel == VolumeKernel::Blur           ? KernelKind::Blur
-                    : kernel == VolumeKernel::Contribution ? KernelKind::Contribution
-                                                           : KernelKind::Final;
-    directional_options.storage = params.storage;
+  app.parse_complete_callback([this, volume, kernel, kernel_option, preservation, gather_only, diffusion_only] {
+    const bool volume_given = volume->count() > 0;
+    if (kernel_option->count() > 0) {
+      const Engine named = *kernel == VolumeKernel::Directional ? Engine::Gather : Engine::Diffusion;
+      conflict.clear();
+      if (volume_given && named != setup.engine) {
+        conflict = "--kernel " + to_string(*kernel) + " is " +
+                   (named == Engine::Gather ? std::string("the gather volume") : "a kernel of the diffusion") +
+                   ": it cannot run with --volume " + to_string(setup.engine);
+      } else {
+        setup.engine = named;
+      }
+    }
+    setup.diffusion.kernel = *kernel == VolumeKernel::Blur           ? KernelKind::Blur
+                             : *kernel == VolumeKernel::Contribution ? KernelKind::Contribution
+                                                                     : KernelKind::Final;
+    setup.gather.storage = setup.diffusion.storage;
     preservation_given = preservation->count() > 0;
-    if (!preservation_given) params.preservation = default_preservation(sources);
+    if (!preservation_given) setup.diffusion.preservation = default_preservation(setup.sources);
+    gather_options_given.clear();
+    diffusion_options_given.clear();
+    for (const auto& [name, option] : gather_only) {
+      if (option->count() > 0) gather_options_given.push_back(name);
+    }
+    for (const auto& [name, option] : diffusion_only) {
+      if (option->count() > 0) diffusion_options_given.push_back(name);
+    }
   });
 }
 
-void SimulationOptions::note_ignored() const {
-  if (params.kernel == KernelKind::Blur && params.preservation != 1.0f) {
+void SimulationOptions::check_combinations() const {
+  if (!conflict.empty()) throw UsageError(conflict);
+  const auto listed = [](const std::vector<std::string>& names) {
+    std::string text;
+    for (std::size_t i = 0; i < names.size(); ++i) text += (i == 0 ? "" : i + 1 == names.size() ? " and " : ", ") + names[i];
+    return text;
+  };
+  if (setup.engine == Engine::Gather && !diffusion_options_given.empty()) {
+    throw UsageError(listed(diffusion_options_given) + (diffusion_options_given.size() == 1 ? " is" : " are") +
+                     " for the diffusion, not the gather volume: add --volume diffusion (or leave " +
+                     (diffusion_options_given.size() == 1 ? "it" : "them") + " out)");
+  }
+  if (setup.engine == Engine::Diffusion && !gather_options_given.empty()) {
+    throw UsageError(listed(gather_options_given) + (gather_options_given.size() == 1 ? " is" : " are") +
+                     " for the gather volume, not the diffusion: leave out --volume diffusion (or " +
+                     (gather_options_given.size() == 1 ? "it" : "them") + ")");
+  }
+  setup.validate();
+  if (setup.engine == Engine::Diffusion && setup.diffusion.kernel == KernelKind::Blur &&
+      setup.diffusion.preservation != 1.0f) {
     std::cerr << "irvol: note: the blur kernel has no preservation factor (docs/method.md section 3, step 1); "
-                 "--preservation is "
-                 "ignored\n";
+                 "--preservation is ignored\n";
   }
 }
+
+float settle_tolerance(float converge, const VolumeSetup& setup) {
+  if (converge > 0.0f) return converge;
+  return setup.engine == Engine::Gather && setup.sources == SourceModel::Surfaces ? kGatherDefaultTolerance : 0.0f;
+}
+
+float SimulationOptions::tolerance() const { return settle_tolerance(converge, setup); }
 
 Scene load_scene_with_lights(const std::string& spec, const std::vector<Light>& lights) {
   Scene scene = load_scene(spec);
@@ -274,173 +323,16 @@ void ensure_parent_writable(const std::string& file) {
   if (!parent.empty()) ensure_writable_directory(parent);
 }
 
-PreparedSimulation prepare_simulation(const SimulationOptions& o) {
-  const SimulationParams& params = o.params;
-  PreparedSimulation prepared;
-  prepared.scene = load_scene_with_lights(o.scene, o.lights);
-  Scene& scene = prepared.scene;
+Volume prepare_volume(const SimulationOptions& o) {
+  Scene scene = load_scene_with_lights(o.scene, o.lights);
   check_has_surface(scene);
-
-  try {
-    prepared.grid = o.grid ? fit_grid_dims(scene.bounds(), *o.grid) : fit_grid(scene.bounds(), o.resolution);
-  } catch (const UsageError& e) {
-    throw SceneError(scene.name + ": cannot fit a grid to the scene: " + e.what());
-  }
-  Device device = o.device.open();
-  prepared.device = device;
-  Simulation::check_fits(device, prepared.grid, params);
-
-  const auto voxelize_started = std::chrono::steady_clock::now();
-  prepared.solid = o.voxelizer == Voxelizer::Device ? voxelize_on_device(device, scene, prepared.grid)
-                                                    : voxelize_reference(scene, prepared.grid);
-  if (o.fill_interior) fill_interior(prepared.solid, prepared.grid.dims);
-  prepared.voxelize_seconds = seconds_since(voxelize_started);
-
-  prepared.simulation = std::make_unique<Simulation>(device, prepared.grid, prepared.solid, params);
-  prepared.lights = direct_lights(scene, prepared.grid);
-  if (prepared.lights.empty()) {
-    throw SceneError(scene.name +
-                     ": the scene has no light: no punctual light and no emissive surface (--light "
-                     "adds one)");
-  }
-  if (o.directional() && params.visibility) {
-    throw UsageError("--visibility is an extension of the diffusion's kernels: --kernel directional has its own "
-                     "visibility (rays through the grid)");
-  }
-  if (o.sources == SourceModel::Surfaces || o.directional()) {
-    if (params.visibility) {
-      throw UsageError("--visibility tracks the nearest light of held light cells: it needs --sources lights");
-    }
-    prepared.surfaces = std::make_unique<SurfaceSources>(device, scene, prepared.grid, prepared.solid);
-    prepared.surfaces->set_lights(prepared.lights);
-    if (prepared.surfaces->cells().size() == 0) {
-      throw SceneError(scene.name + ": no surface cell: no solid cell of the grid faces open space");
-    }
-    if (o.sources == SourceModel::Surfaces && prepared.surfaces->first_bounce_power() <= 0.0) {
-      std::cerr << "irvol: warning: " << scene.name << ": no surface cell receives direct light from the "
-                << prepared.lights.size() << " lights: the volume stays dark\n";
-    }
-    if (o.directional()) {
-      prepared.directional = std::make_unique<DirectionalVolume>(device, prepared.grid, prepared.solid,
-                                                                 prepared.surfaces->cells(), o.directional_options);
-    }
-    if (o.sources == SourceModel::Surfaces && !o.directional()) prepared.surfaces->hold_in(*prepared.simulation);
-  }
-  if (o.sources == SourceModel::Lights) prepared.simulation->set_lights(prepared.lights);
-  prepared.simulation->reset();
-  std::size_t notes = 0;
-  for (const LightPlacement& p : prepared.simulation->light_placements()) {
-    if (p.note.empty()) continue;
-    // Emitter pieces sit on their surface, in solid cells: their notes would be one per piece.
-    if (prepared.lights[static_cast<std::size_t>(p.light)].type == LightType::Emitter) {
-      ++notes;
-      continue;
-    }
-    std::cerr << "irvol: light " << p.light << ": " << p.note << "\n";
-  }
-  if (notes > 0) {
-    std::cerr << "irvol: note: " << notes << " of the emissive surfaces' "
-              << prepared.lights.size() - scene.lights.size()
-              << " pieces lie in solid cells and are held in a neighbouring open cell (or nowhere)\n";
-  }
-  if (params.storage == Storage::Half) note_half_clamping(prepared);
-  return prepared;
+  // The grid is fitted inside the Volume; a scene it cannot fit is refused there before the device opens.
+  o.setup.validate();
+  Volume volume(std::move(scene), o.device.open(), o.setup);
+  for (const std::string& note : volume.notes()) std::cerr << "irvol: " << note << "\n";
+  return volume;
 }
 
-float directional_tolerance(const SimulationOptions& o) { return o.converge > 0.0f ? o.converge : 1e-4f; }
-
-RunReport run_directional(DirectionalVolume& volume, const SurfaceSources& sources, const std::vector<Light>& lights,
-                          bool surfaces_model, const SimulationOptions& o) {
-  RunReport report;
-  const auto started = std::chrono::steady_clock::now();
-  if (surfaces_model) {
-    volume.set_direct(sources.direct());
-    report.convergence = volume.settle(directional_tolerance(o), o.updates);
-  } else {
-    volume.set_lights(lights);
-    report.convergence.converged = true;
-  }
-  report.seconds = seconds_since(started);
-  return report;
-}
-
-RunReport run_updates(PreparedSimulation& prepared, const SimulationOptions& o) {
-  if (o.directional() && prepared.directional && prepared.surfaces) {
-    return run_directional(*prepared.directional, *prepared.surfaces, prepared.lights,
-                           o.sources == SourceModel::Surfaces, o);
-  }
-  Simulation& sim = *prepared.simulation;
-  RunReport report;
-  const auto started = std::chrono::steady_clock::now();
-  if (o.sources == SourceModel::Surfaces && prepared.surfaces) {
-    report.bounces = run_bounces(sim, *prepared.surfaces, o.bounce, o.converge > 0.0f ? o.converge : 0.0f, o.updates);
-    report.convergence = report.bounces.last;
-    report.convergence.updates = report.bounces.updates;
-  } else if (o.converge > 0.0f) {
-    report.convergence = sim.run_until_converged(o.converge, o.updates);
-  } else {
-    sim.step(o.updates);
-    report.convergence.updates = o.updates;
-  }
-  sim.finish();
-  report.seconds = seconds_since(started);
-  const double cells = static_cast<double>(prepared.grid.cell_count());
-  report.cell_updates_per_second = report.seconds > 0.0 ? cells * report.convergence.updates / report.seconds : 0.0;
-  return report;
-}
-
-std::string summary_line(const PreparedSimulation& prepared, const SimulationOptions& o, const RunReport& report) {
-  const SimulationParams& params = prepared.simulation->params();
-  const GridSpec& grid = prepared.grid;
-  std::ostringstream summary;
-  if (o.directional() && prepared.directional) {
-    const DirectionalVolume& d = *prepared.directional;
-    summary << "irvol: " << prepared.scene.name << " on " << prepared.simulation->device_info().name << ": grid "
-            << grid.dims.x << "x" << grid.dims.y << "x" << grid.dims.z << ", " << d.description() << " ("
-            << d.surface_count() << " surface cells, ray tables in " << std::fixed << std::setprecision(3)
-            << d.trace_seconds() << " s), sources " << to_string(o.sources) << ": ";
-    if (o.sources == SourceModel::Surfaces) {
-      summary << report.convergence.updates << " bounces, "
-              << (report.convergence.converged ? "settled" : "not settled") << " at change " << std::defaultfloat
-              << report.convergence.last_change << " (relative, tolerance " << directional_tolerance(o) << ")";
-    } else {
-      summary << "direct light of " << prepared.lights.size() << " lights";
-    }
-    summary << " in " << std::fixed << std::setprecision(3) << report.seconds << " s";
-    return summary.str();
-  }
-  summary << "irvol: " << prepared.scene.name << " on " << prepared.simulation->device_info().name << ": grid "
-          << grid.dims.x << "x" << grid.dims.y << "x" << grid.dims.z << ", " << report.convergence.updates
-          << " updates (" << to_string(params.kernel) << ", " << params.neighbours
-          << " neighbours, f=" << params.preservation << ", " << to_string(params.storage);
-  if (params.visibility) summary << ", visibility T=" << params.visibility_threshold;
-  if (o.sources == SourceModel::Surfaces && prepared.surfaces) {
-    summary << ", sources surfaces: " << prepared.surfaces->cells().size() << " surface cells, direct light of "
-            << prepared.surfaces->light_count() << " lights in " << std::fixed << std::setprecision(3)
-            << prepared.surfaces->direct_seconds() << std::defaultfloat << " s, ";
-    if (o.bounce.bounces > 0) {
-      summary << report.bounces.bounces << (report.bounces.bounces == 1 ? " bounce" : " bounces");
-    } else {
-      summary << "all bounces (" << report.bounces.gathers << " gathers"
-              << (report.bounces.converged ? ", settled)" : ", not settled)");
-    }
-    if (report.bounces.rebalances > 0) {
-      const glm::vec3 k = report.bounces.balance;
-      summary << ", balance " << std::setprecision(3) << k.x << "/" << k.y << "/" << k.z
-              << (report.bounces.balanced ? "" : " (not settled)");
-    } else if (o.bounce.balance) {
-      // The balance needs a settled volume (docs/method.md section 11).
-      summary << (o.converge > 0.0f ? ", not balanced: not settled within --updates"
-                                    : ", not balanced: needs --converge");
-    }
-  }
-  if (o.converge > 0.0f) {
-    summary << (report.convergence.converged ? ", converged" : ", not converged") << " at change "
-            << report.convergence.last_change;
-  }
-  summary << ") in " << std::fixed << std::setprecision(3) << report.seconds << " s: " << std::scientific
-          << std::setprecision(3) << report.cell_updates_per_second << " cell updates/s";
-  return summary.str();
-}
+VolumeRun run_volume(Volume& volume, const SimulationOptions& o) { return volume.settle(o.tolerance(), o.updates); }
 
 }  // namespace irvol::cli

@@ -1,5 +1,5 @@
-// The options every simulating subcommand shares (simulate, render, view, compare), and the steps they all
-// take: load the scene, fit the grid, voxelize, create the simulation, run the updates.
+// The options every simulating subcommand shares (simulate, render, view, compare), parsed into the library's
+// VolumeSetup; the scene loaded with the --light options, and the volume prepared and settled.
 #pragma once
 #include <memory>
 #include <optional>
@@ -10,66 +10,49 @@
 #include <glm/vec3.hpp>
 
 #include "commands.hpp"
-#include "irvol/directional.hpp"
-#include "irvol/simulation.hpp"
-#include "irvol/surface_sources.hpp"
+#include "irvol/volume.hpp"
 
 namespace irvol::cli {
 
-/// Which voxelizer makes the solid mask: voxelize_on_device (OpenCL) or voxelize_reference (the CPU).
-enum class Voxelizer { Device, Cpu };
-/// "device", "cpu" (the --voxelizer names, and what grid.json records).
-std::string to_string(Voxelizer voxelizer);
-
-/// What --kernel names: one of the diffusion's kernels (docs/method.md section 3, run by Simulation) or the
-/// directional volume (section 12, run by DirectionalVolume).
+/// What --kernel names: one of the diffusion's kernels (docs/method.md section 3) or, as a synonym of --volume
+/// gather kept for scripts, "directional".
 enum class VolumeKernel { Blur, Contribution, Final, Directional };
 /// "blur", "contribution", "final", "directional".
 std::string to_string(VolumeKernel kernel);
 
-/// Scene, grid, voxelizer, kernel and run options, with their command-line defaults; each is typed and checked
+/// Scene, grid, voxelizer, volume and run options, with their command-line defaults; each is typed and checked
 /// when parsed (a bad value is a parse error naming the option and what it expects).
 struct SimulationOptions {
   std::string scene = "builtin:cornell";
-  int resolution = 64;             ///< 3 to 16384; ignored when `grid` is set
-  std::optional<glm::ivec3> grid;  ///< --grid NX,NY,NZ: the exact size, 3 to 16384 each
-  bool fill_interior = false;
-  Voxelizer voxelizer = Voxelizer::Device;
-  VolumeKernel kernel = VolumeKernel::Final;  ///< --kernel; params.kernel is the diffusion's (final for directional)
-  DirectionalOptions directional_options;     ///< --rays, --probe-rays, --lattice-stride (storage: --storage)
-  bool directional() const { return kernel == VolumeKernel::Directional; }
-  SimulationParams params;  ///< --neighbours, --preservation, --storage, --visibility[-threshold]
-  /// Whether --preservation was given; without it, params.preservation is default_preservation(sources).
+  /// --resolution, --grid, --fill-interior, --voxelizer, --volume (and --kernel), --rays, --probe-rays,
+  /// --lattice-stride, --neighbours, --preservation, --storage, --visibility[-threshold], --sources, --bounces,
+  /// --reach.
+  VolumeSetup setup;
+  /// Whether --preservation was given; without it, the diffusion's preservation is default_preservation(sources).
   bool preservation_given = false;
-  int updates = 600;          ///< 0 or more; the maximum, with --converge
-  float converge = -1.0f;     ///< a positive tolerance, or -1: run exactly `updates`
+  /// The options given that only one engine reads (their names), for the refusal of the other's.
+  std::vector<std::string> diffusion_options_given;
+  std::vector<std::string> gather_options_given;
+  /// --kernel naming the other engine than --volume: said by check_combinations().
+  std::string conflict;
+  int updates = 600;          ///< 0 or more; the maximum, with a tolerance
+  float converge = -1.0f;     ///< --converge: a positive tolerance, or -1: the engine's default
   std::vector<Light> lights;  ///< --light [TYPE:]VALUES (named "light 0", "light 1", ...): replace the scene's
-  SourceModel sources = SourceModel::Surfaces;  ///< --sources lights|surfaces (surfaces: closer to radiosity)
-  BounceOptions bounce;                         ///< --bounces N (0: until the reflected power settles)
   DeviceFlags device;
 
   /// Registers the options (and the SCENE positional) on a subcommand.
   void add_to(CLI::App& app);
-  /// Says on stderr which given options the others make meaningless (--preservation with the blur kernel).
-  void note_ignored() const;
+  /// Refuses options the chosen engine does not read (UsageError naming them and the engine that does), and says
+  /// on stderr which given options the others make meaningless (--preservation with the blur kernel).
+  void check_combinations() const;
+  /// What the run settles to: --converge; without it, kGatherDefaultTolerance for the gather volume with surfaces
+  /// sources (it settles by default), 0 for the diffusion (exactly --updates updates).
+  float tolerance() const;
 };
 
-/// A simulation ready to run: the scene, its grid and solid mask, and the device-resident volume.
-struct PreparedSimulation {
-  Scene scene;
-  GridSpec grid;
-  std::vector<std::uint8_t> solid;
-  std::unique_ptr<Simulation> simulation;
-  std::optional<Device> device;  ///< the device the simulation runs on (set by prepare_simulation)
-  double voxelize_seconds = 0.0;
-  /// The lights the sources came from: the scene's punctual lights, then its emissive surfaces' pieces
-  /// (direct_lights()); the light placements and grid.json index into it.
-  std::vector<Light> lights;
-  /// With --sources surfaces (and with --kernel directional): the surface cells, their direct light and radiosity.
-  std::unique_ptr<SurfaceSources> surfaces;
-  /// With --kernel directional: the directional volume (its field is what the run computes).
-  std::unique_ptr<DirectionalVolume> directional;
-};
+/// What a volume of `setup` settles to with --converge `converge` (-1: not given): see
+/// SimulationOptions::tolerance().
+float settle_tolerance(float converge, const VolumeSetup& setup);
 
 /// Loads a scene ("builtin:NAME" or a glTF path), prints its warnings to stderr, and replaces its lights by
 /// `lights` when any are given: then its emissive surfaces emit nothing either (said on stderr), so that the
@@ -84,30 +67,11 @@ void add_light_option(CLI::App& app, std::vector<Light>& lights);
 /// Refuses, before any work, an output file whose directory cannot be created or written (IoError).
 void ensure_parent_writable(const std::string& file);
 
-/// Loads, fits, voxelizes and uploads; prints scene warnings and light placement notes to stderr.
-PreparedSimulation prepare_simulation(const SimulationOptions& options);
+/// Loads the scene, opens the device and prepares the volume; prints scene warnings and the volume's notes to
+/// stderr.
+Volume prepare_volume(const SimulationOptions& options);
 
-/// What running the updates did.
-struct RunReport {
-  ConvergenceReport convergence;  ///< updates run, over all bounces (and the last one's convergence, with --converge)
-  BounceReport bounces;           ///< with surfaces: the bounces run
-  double seconds = 0.0;           ///< wall clock around the updates, device queue drained
-  double cell_updates_per_second = 0.0;
-};
-
-/// Runs the updates the options ask for.
-RunReport run_updates(PreparedSimulation& prepared, const SimulationOptions& options);
-
-/// Runs the directional volume: with `surfaces_model`, the radiosity from `sources`' direct light, bounced until a
-/// bounce changes it by less than --converge (relative; 1e-4 without it), at most --updates bounces; else the
-/// lights' field. `convergence.updates` counts the bounces.
-RunReport run_directional(DirectionalVolume& volume, const SurfaceSources& sources, const std::vector<Light>& lights,
-                          bool surfaces_model, const SimulationOptions& options);
-
-/// The directional volume's settle tolerance: --converge, or 1e-4 without it.
-float directional_tolerance(const SimulationOptions& options);
-
-/// "irvol: SCENE on DEVICE: grid NXxNYxNZ, N updates (...) in S s: R cell updates/s"
-std::string summary_line(const PreparedSimulation& prepared, const SimulationOptions& options, const RunReport& report);
+/// Settles the volume as the options ask: to tolerance(), at most --updates steps.
+VolumeRun run_volume(Volume& volume, const SimulationOptions& options);
 
 }  // namespace irvol::cli

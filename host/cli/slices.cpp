@@ -113,4 +113,31 @@ Image light_slices_image(const GridSpec& grid, const std::vector<float>& rgb, co
   return image;
 }
 
+Image light_slices_image(const Volume& volume) {
+  const GridSpec& grid = volume.grid();
+  glm::ivec3 focus = grid.dims / 2;
+  const Simulation* diffusion = volume.engine() == Engine::Diffusion ? volume.diffusion() : nullptr;
+  if (diffusion) {
+    for (const LightPlacement& p : diffusion->light_placements()) {
+      if (p.injected) {
+        focus = p.cell;
+        break;
+      }
+    }
+  } else {
+    for (const Light& light : volume.lights()) {
+      const glm::ivec3 c = glm::ivec3(glm::floor(grid.world_to_grid(light.position)));
+      // Emitter pieces lie on their surface, in solid cells: the slices go through a light in the open, if any.
+      if (grid.inside(c.x, c.y, c.z) && light.type != LightType::Directional &&
+          volume.solid()[grid.index(c.x, c.y, c.z)] == 0) {
+        focus = c;
+        break;
+      }
+    }
+  }
+  const std::vector<float> visibility =
+      diffusion && diffusion->params().visibility ? diffusion->download_visibility() : std::vector<float>{};
+  return light_slices_image(grid, volume.mean_irradiance(), volume.solid(), focus, visibility);
+}
+
 }  // namespace irvol::cli

@@ -7,6 +7,7 @@
 
 #include "irvol/grid.hpp"
 #include "irvol/io.hpp"
+#include "irvol/volume.hpp"
 
 namespace irvol::cli {
 
@@ -16,5 +17,10 @@ namespace irvol::cli {
 /// with grey in the light rows, and drawn dark blue in the visibility row, so the geometry shows.
 Image light_slices_image(const GridSpec& grid, const std::vector<float>& rgb, const std::vector<std::uint8_t>& solid,
                          const glm::ivec3& focus, const std::vector<float>& visibility = {});
+
+
+/// The slices of a volume's mean irradiance (with the diffusion's visibility where it has it) through its first
+/// light in an open cell (the diffusion: the first injected light's cell), else the grid's centre.
+Image light_slices_image(const Volume& volume);
 
 }  // namespace irvol::cli
