@@ -82,7 +82,7 @@ set(IRVOL_KERNELS
   kernels/interop.cl
   kernels/march.clh
   kernels/direct.cl
-  kernels/directional.cl
+  kernels/gather.cl
 )
 set(IRVOL_EMBEDDED_KERNELS_CPP ${CMAKE_BINARY_DIR}/generated/embedded_kernels.cpp)
 list(TRANSFORM IRVOL_KERNELS PREPEND ${CMAKE_SOURCE_DIR}/ OUTPUT_VARIABLE IRVOL_KERNEL_PATHS)
@@ -94,6 +94,9 @@ add_custom_command(
   COMMENT "Embedding OpenCL kernels"
   VERBATIM)
 
+# host/src's folders in layers, each including only its own and lower ones: cl, scene, grid, voxelize < surfaces
+# (the surface cells, their direct light, the rays' directions and frames) < sim (the diffusion and its held
+# sources), gather (the gather volume) < volume, io.
 add_library(irvol_core STATIC
   host/src/cl/device.cpp
   host/src/cl/kernel_source.cpp
@@ -104,19 +107,20 @@ add_library(irvol_core STATIC
   host/src/scene/builtin.cpp
   host/src/grid/grid.cpp
   host/src/voxelize/voxelize.cpp
+  host/src/surfaces/surface_cells.cpp
+  host/src/surfaces/direct_light.cpp
+  host/src/surfaces/ray_directions.cpp
   host/src/sim/layout.cpp
   host/src/sim/lights.cpp
   host/src/sim/update_variant.cpp
   host/src/sim/simulation.cpp
-  host/src/surfaces/surface_sources.cpp
-  host/src/io/io.cpp
-  host/src/io/png.cpp
+  host/src/sim/held_sources.cpp
+  host/src/gather/gather_tables.cpp
+  host/src/gather/gather_volume.cpp
   host/src/volume/volume.cpp
   host/src/volume/grid_files.cpp
-  host/src/surfaces/surfaces.cpp
-  host/src/surfaces/direct_light.cpp
-  host/src/surfaces/directional.cpp
-  host/src/surfaces/directional_volume.cpp
+  host/src/io/io.cpp
+  host/src/io/png.cpp
   ${IRVOL_EMBEDDED_KERNELS_CPP}
 )
 add_library(irvol::core ALIAS irvol_core)
@@ -135,9 +139,15 @@ add_library(irvol::core_internals ALIAS irvol_core_internals)
 target_include_directories(irvol_core_internals INTERFACE host/src)
 target_link_libraries(irvol_core_internals INTERFACE irvol_core OpenCL::OpenCL OpenCL::HeadersCpp)
 
-# The plain C++ reference of every kernel: what tests and the benchmark compare the kernels against.
-add_library(irvol_reference STATIC host/src/reference/reference.cpp)
+# The plain C++ reference of every kernel: what tests and the benchmark compare the kernels against. They share
+# the library's internal tables and march (host/src/surfaces/march.hpp, host/src/gather/gather_impl.hpp).
+add_library(irvol_reference STATIC
+  host/src/reference/reference.cpp
+  host/src/reference/direct_light_reference.cpp
+  host/src/reference/gather_reference.cpp
+)
 add_library(irvol::reference ALIAS irvol_reference)
+target_include_directories(irvol_reference PRIVATE host/src)
 target_link_libraries(irvol_reference PUBLIC irvol_core PRIVATE irvol_warnings)
 # The same summation and rounding as the kernels: no contraction into FMA.
 target_compile_options(irvol_reference PRIVATE -ffp-contract=off)
@@ -158,6 +168,8 @@ if(IRVOL_BUILD_RADIOSITY)
     host/src/radiosity/radiosity_file.cpp
   )
   add_library(irvol::radiosity ALIAS irvol_radiosity)
+  # host/src for the library's one clock (host/src/cl/clock.hpp, header-only); nothing of OpenCL.
+  target_include_directories(irvol_radiosity PRIVATE host/src)
   target_link_libraries(irvol_radiosity PUBLIC irvol_core PRIVATE irvol_warnings embree OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json)
   target_compile_options(irvol_radiosity PRIVATE -ffp-contract=off)
 endif()

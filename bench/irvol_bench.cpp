@@ -20,8 +20,8 @@
 
 #include "environment.hpp"
 #include "irvol/copy_bandwidth.hpp"
-#include "irvol/directional.hpp"
 #include "irvol/error.hpp"
+#include "irvol/gather.hpp"
 #include "irvol/io.hpp"
 #include "irvol/reference.hpp"
 #include "irvol/simulation.hpp"
@@ -689,16 +689,16 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
                 seconds * 1e9 / pairs);
   }
 
-  // The directional volume (docs/method.md section 12) on the Cornell box, its emitter lights: the ray tables (once
+  // The gather volume (docs/method.md section 12) on the Cornell box, its emitter lights: the ray tables (once
   // per voxelization), bounces until a bounce changes the radiosity by less than 1e-4, and beside it, in the same
   // run, the diffusion's final kernel (26 neighbours, f = 0.999, the lights model) run to convergence at 1e-4 (as
   // compare runs it). Then a point light moved by a fifth of the box: the bounces until the field is within 5 %
   // (relative RMS of c0 over the open cells) of the field settled at the new place, one bounce per frame in the
   // viewer. --quick: 64^3; --smoke: 16^3.
-  nlohmann::json directional = nlohmann::json::array();
-  std::printf("\ndirectional volume (Cornell box, its emitter lights), against the final kernel's convergence:\n");
+  nlohmann::json gather_rows = nlohmann::json::array();  // bench.json's "directional"
+  std::printf("\ngather volume (Cornell box, its emitter lights), against the final kernel's convergence:\n");
   for (int size : o.smoke ? std::vector<int>{16} : o.quick ? std::vector<int>{64} : std::vector<int>{64, 128}) {
-    progress.step("directional " + std::to_string(size) + "^3");
+    progress.step("gather " + std::to_string(size) + "^3");
     const CornellSurfaces c = cornell_surfaces(size);
     const Scene& cornell = c.scene;
     const GridSpec& grid = c.grid;
@@ -708,7 +708,7 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
     DirectLight direct(device, grid, solid, surfaces);
     const std::vector<glm::vec3> direct_light_at = direct.compute(lights);
     auto t0 = clock_type::now();
-    DirectionalVolume volume(device, grid, solid, surfaces);
+    GatherVolume volume(device, grid, solid, surfaces);
     const double trace_seconds = seconds_since(t0);
     t0 = clock_type::now();
     volume.set_direct(direct_light_at);
@@ -769,7 +769,7 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
     }
     const double bounce_ms = bounce_seconds.empty() ? 0.0 : median(bounce_seconds) * 1e3;
     const double frame_ms = bounce_ms + download_seconds * 1e3;
-    directional.push_back({{"grid", {grid.dims.x, grid.dims.y, grid.dims.z}},
+    gather_rows.push_back({{"grid", {grid.dims.x, grid.dims.y, grid.dims.z}},
                            {"surface_cells", surfaces.size()},
                            {"probes", volume.probe_count()},
                            {"surface_rays", volume.options().surface_rays},
@@ -788,7 +788,7 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
                            {"moved_light_ms_per_frame_without_render", frame_ms}});
     std::printf(
         "  %dx%dx%d: %zu surface cells, %zu probes: ray tables %.3f s, %d bounces to settle in %.3f s (%s); final "
-        "kernel %d updates in %.3f s: directional %.2fx faster (%.2fx with the ray tables); light moved: %.3f of "
+        "kernel %d updates in %.3f s: gather %.2fx faster (%.2fx with the ray tables); light moved: %.3f of "
         "the field off, within 5 %% after %d bounces of %.1f ms (%.1f ms a frame with the field's download: %.0f "
         "frames/s before rendering)\n",
         grid.dims.x, grid.dims.y, grid.dims.z, surfaces.size(), volume.probe_count(), trace_seconds, settled.updates,
@@ -818,7 +818,7 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
               {"references", references},
               {"voxelization", voxelization},
               {"direct_light", direct_light},
-              {"directional", directional}});
+              {"directional", gather_rows}});
   return out;
 }
 

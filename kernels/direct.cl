@@ -1,4 +1,4 @@
-// Direct light at surface cells (docs/method.md section 10). host/src/surfaces/surfaces.cpp's
+// Direct light at surface cells (docs/method.md section 10). host/src/reference/direct_light_reference.cpp's
 // reference_direct_light operation for operation: incident_light of host/src/scene/scene.cpp, the same march
 // (march.clh's visible()), the same sums in the same order, so the two agree bit for bit where division and sqrt are
 // correctly rounded (the host asks for -cl-fp32-correctly-rounded-divide-sqrt where the device offers it).
@@ -9,8 +9,8 @@
 //   LIGHT_SPOT, LIGHT_DIRECTIONAL, LIGHT_EMITTER: irvol::LightType's values (anything else is a point light)
 //   OPEN_CELL: direct_light_impl.hpp's kOpenCell; PLANE_MARGIN: its kPlaneMargin (a float literal)
 //   SUB_CELL_OCCLUDERS: DirectLightOptions::sub_cell_occluders (0 or 1)
-//   LIGHT_FIELD: the lights model's directional field instead (docs/method.md section 12, directional.cpp's
-//     reference_light_field, built by directional_volume.cpp): per open cell every direction, no cosine, and the
+//   LIGHT_FIELD: the lights model's gather field instead (docs/method.md section 12, gather_reference.cpp's
+//     reference_light_field, built by gather_volume.cpp): per open cell every direction, no cosine, and the
 //     sums are the field's coefficients (c0 += I / 4, c1 += (I / 2) w per channel), 3 float4 per work-item.
 //     The incident light is written once, here, for both (a function for it measured slower on PoCL).
 //

@@ -1,10 +1,10 @@
-// The directional irradiance volume (docs/method.md section 12). host/src/surfaces/directional.cpp's references
-// operation for operation (the same march, march.clh; the same sums in the same order; no contraction into
-// fused multiply-adds on either side), so the ray tables agree exactly and the sums to rounding. Change both or
-// neither.
+// The gather volume, a directional irradiance volume (docs/method.md section 12).
+// host/src/reference/gather_reference.cpp's references operation for operation (the same march, march.clh; the
+// same sums in the same order; no contraction into fused multiply-adds on either side), so the ray tables agree
+// exactly and the sums to rounding. Change both or neither.
 //
-// Defines from host/src/surfaces/directional_volume.cpp: march.clh's (OPEN_CELL, PLANE_MARGIN, SUB_CELL_OCCLUDERS),
-// and STORAGE_HALF for a field stored as halves.
+// Defines from host/src/gather/gather_volume.cpp: march.clh's (OPEN_CELL, PLANE_MARGIN, SUB_CELL_OCCLUDERS),
+// and for a field stored as halves StorageFormat's: STORAGE_HALF and FIELD_MAX (the largest value it keeps).
 //
 // The field: 3 planes (R, G, B) of cell_count float4 each, (c0, c1.x, c1.y, c1.z), E(n) = max(0, c0 + c1 . n);
 // plane ch, cell c at [ch * cell_count + c], cells x fastest, unpadded. Every launch's first dimension is
@@ -14,8 +14,10 @@
 #include "march.clh"
 
 #ifdef STORAGE_HALF
+#ifndef FIELD_MAX
+#error "FIELD_MAX (StorageFormat::largest_value of half storage) comes from the host"
+#endif
 typedef half field_t;
-#define FIELD_MAX 65504.0f
 inline float4 load_field(__global const half* f, size_t i) { return vload_half4(i, f); }
 // Clamped to the largest finite half: HDR light must not turn into infinity.
 inline void store_field(__global half* f, size_t i, float4 v) {
@@ -27,7 +29,7 @@ inline float4 load_field(__global const float4* f, size_t i) { return f[i]; }
 inline void store_field(__global float4* f, size_t i, float4 v) { f[i] = v; }
 #endif
 
-// The surface cell a ray that entered solid cell `cell` along d takes (directional.cpp's surface_taken):
+// The surface cell a ray that entered solid cell `cell` along d takes (gather_impl.hpp's surface_taken):
 // surface_at[cell] = (first surface cell, how many: 0, 1 or 2); of two, the one whose normal has the lower dot
 // product with d (the side facing the ray; ties: the first). -1 for none or for no cell.
 static int surface_taken(__global const int2* surface_at, __global const float4* normals, long cell, float3 d) {
@@ -192,7 +194,7 @@ __kernel void sum_light_chunks(__global const float4* partial, __global const in
   store_field(field, 2 * (size_t)cell_count + c, b);
 }
 
-// The lookup of directional.cpp's reference_directional_lookup. points: grid space; normals: unit.
+// The lookup of gather_reference.cpp's reference_gather_lookup. points: grid space; normals: unit.
 __kernel void directional_lookup(__global const field_t* field, uint cell_count, __global const uchar* solid, int nx,
                                  int ny, int nz, __global const float4* points, __global const float4* normals,
                                  float offset, uint count, __global float4* out) {

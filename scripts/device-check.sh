@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The one check for a machine with a GPU: lists the OpenCL devices, runs every device test on each device
-# that is not a CPU runtime checked by CI (PoCL, rusticl; the directional volume's among them), runs
-# `irvol-bench --quick --devices all` (its directional rows too) and the
+# that is not a CPU runtime checked by CI (PoCL, rusticl; the gather volume's among them), runs
+# `irvol-bench --quick --devices all` (its gather volume's rows too) and the
 # CL/GL interop test, and writes a short report with the figures into the folder given as its argument (default
 # $OUT, else ./device-check-report): report.md, bench.json, bench.log, tests.log, interop.log, check.log and
 # cornell.png, seven files (the lent machine returns at most eight).
@@ -26,7 +26,7 @@ started=$(date +%s)
 budget="${IRVOL_CHECK_BUDGET:-420}"
 
 # Executables the check runs; every other file of the bundle is a shared library they load.
-executables=(irvol irvol-bench tests/kernels_test tests/voxelize_test tests/visibility_test tests/lookup_test tests/directional_test
+executables=(irvol irvol-bench tests/kernels_test tests/voxelize_test tests/visibility_test tests/lookup_test tests/gather_test
              tests/properties_test tests/interop_test)
 
 prepare() {
@@ -37,7 +37,7 @@ prepare() {
     cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release -DIRVOL_BENCH_ARCH=x86-64-v2 >&2 || return 1
   fi
   cmake --build "$build" -j "$(nproc)" --target irvol irvol-bench kernels_test voxelize_test visibility_test \
-    lookup_test properties_test interop_test directional_test >&2 || return 1
+    lookup_test properties_test interop_test gather_test >&2 || return 1
   stage="$(mktemp -d)"
   mkdir -p "$stage/bin/tests" "$stage/lib"
   for e in "${executables[@]}"; do cp "$build/$e" "$stage/bin/$e"; done
@@ -84,7 +84,7 @@ if [ -f "$bundle" ]; then
   fi
   origin="the bundle of commit $(cat "$run_dir/commit")"
 else
-  "$root/scripts/build.sh" irvol irvol-bench kernels_test voxelize_test visibility_test lookup_test directional_test \
+  "$root/scripts/build.sh" irvol irvol-bench kernels_test voxelize_test visibility_test lookup_test gather_test \
     properties_test interop_test >> "$log" 2>&1 || { echo "device-check: the build failed (see $log)" >&2; exit 1; }
   bin="${IRVOL_BUILD_DIR:-$root/build}"
   origin="a build of commit $(git -C "$root" rev-parse --short HEAD 2>/dev/null || echo unknown)"
@@ -135,7 +135,7 @@ say ""
 say "| executable | device case | passed | failed | skipped | seconds |"
 say "|---|---|---:|---:|---:|---:|"
 tests_failed=0
-for t in kernels_test voxelize_test visibility_test lookup_test properties_test interop_test directional_test; do
+for t in kernels_test voxelize_test visibility_test lookup_test properties_test interop_test gather_test; do
   cases=$("$bin/tests/$t" --gtest_list_tests 2>/dev/null | sed -n 's/^  [^ ]*\/\([a-z0-9_]*\).*/\1/p' | sort -u)
   for c in $cases; do
     case "$c" in pocl_*|rusticl_*|no_device) [ "${IRVOL_CHECK_DEVICES:-}" = all ] || continue ;; esac

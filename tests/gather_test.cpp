@@ -1,4 +1,4 @@
-// The directional volume (docs/method.md section 12): the kernels against their C++ references on every device,
+// The gather volume (docs/method.md section 12): the kernels against their C++ references on every device,
 // and analytic answers: a closed box of uniform radiosity, energy conservation, a thin wall, a plate's indirect
 // shadow, a point light's inverse-square falloff.
 #include <gtest/gtest.h>
@@ -11,12 +11,14 @@
 
 #include <glm/geometric.hpp>
 
-#include "irvol/directional.hpp"
+#include "irvol/gather.hpp"
 #include "irvol/grid.hpp"
+#include "irvol/reference.hpp"
 #include "irvol/scene.hpp"
 #include "irvol/surface_sources.hpp"
 #include "irvol/surfaces.hpp"
 #include "irvol/voxelize.hpp"
+#include "test_scenes.hpp"
 #include "test_support.hpp"
 
 namespace irvol {
@@ -42,14 +44,7 @@ void add_box(Scene& scene, const glm::vec3& lo, const glm::vec3& hi, std::uint32
   }
 }
 
-/// A double-sided quad with corners p0, p1, p2, p3 (in order around it).
-void add_quad(Scene& scene, const glm::vec3& p0, const glm::vec3& p1, const glm::vec3& p2, const glm::vec3& p3,
-              std::uint32_t material) {
-  const auto base = static_cast<std::uint32_t>(scene.positions.size());
-  scene.positions.insert(scene.positions.end(), {p0, p1, p2, p3});
-  scene.indices.insert(scene.indices.end(), {base, base + 1, base + 2, base, base + 2, base + 3});
-  scene.triangle_material.insert(scene.triangle_material.end(), {material, material});
-}
+using test::add_quad;
 
 Scene closed_box(const glm::vec3& albedo) {
   Scene scene;
@@ -98,12 +93,12 @@ float largest_of(const std::vector<float>& values) {
   return largest;
 }
 
-/// A scene voxelized at `resolution`, its surface cells lit by its lights, and its directional volume settled.
+/// A scene voxelized at `resolution`, its surface cells lit by its lights, and its gather volume settled.
 struct SettledScene {
   GridSpec grid;
   std::vector<std::uint8_t> solid;
   std::unique_ptr<SurfaceSources> sources;
-  std::unique_ptr<DirectionalVolume> volume;
+  std::unique_ptr<GatherVolume> volume;
 };
 
 SettledScene settle(Device& device, const Scene& scene, int resolution, float tolerance) {
@@ -112,21 +107,21 @@ SettledScene settle(Device& device, const Scene& scene, int resolution, float to
   out.solid = voxelize_reference(scene, out.grid);
   out.sources = std::make_unique<SurfaceSources>(device, scene, out.grid, out.solid);
   out.sources->set_lights(direct_lights(scene, out.grid));
-  out.volume = std::make_unique<DirectionalVolume>(device, out.grid, out.solid, out.sources->cells());
+  out.volume = std::make_unique<GatherVolume>(device, out.grid, out.solid, out.sources->cells());
   out.volume->set_direct(out.sources->direct());
   out.volume->settle(tolerance, 500);
   return out;
 }
 
-TEST(DirectionalRays, EveryRayInAClosedBoxMeetsAWall) {
+TEST(GatherRays, EveryRayInAClosedBoxMeetsAWall) {
   const Scene scene = closed_box(glm::vec3(0.5f));
   const GridSpec grid = fit_grid(scene.bounds(), 16);
   const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
   const SurfaceCells cells = find_surface_cells(scene, grid, solid);
-  DirectionalOptions options;
+  GatherOptions options;
   options.surface_rays = 32;
   options.probe_rays = 32;
-  const DirectionalRays rays = reference_directional_rays(grid, solid, cells, options);
+  const GatherRays rays = reference_gather_rays(grid, solid, cells, options);
   ASSERT_EQ(rays.surface_hits.size(), cells.size() * 32);
   ASSERT_FALSE(rays.probe_cells.empty());
   for (const std::int32_t h : rays.surface_hits) ASSERT_GE(h, 0);
@@ -149,7 +144,7 @@ TEST(DirectionalRays, EveryRayInAClosedBoxMeetsAWall) {
   EXPECT_EQ(rays.probe_cells.size() + rays.fill_cells.size(), open);
 }
 
-TEST(DirectionalRays, SurfaceRaysAreCosineDistributedAndProbeRaysCoverTheSphere) {
+TEST(GatherRays, SurfaceRaysAreCosineDistributedAndProbeRaysCoverTheSphere) {
   const std::vector<glm::vec3> cosine = cosine_ray_directions(4096);
   double mean_z = 0.0;
   for (const glm::vec3& d : cosine) {
@@ -169,12 +164,12 @@ TEST(DirectionalRays, SurfaceRaysAreCosineDistributedAndProbeRaysCoverTheSphere)
 
 // Calibration: inside a closed box whose walls all have radiosity B, every surface receives B, and the field gives
 // E = B for every normal at every surface (c0 = B exactly; c1 = 2B times the rays' mean direction, near 0).
-TEST(DirectionalField, UniformRadiosityGivesThatIrradianceEverywhere) {
+TEST(GatherField, UniformRadiosityGivesThatIrradianceEverywhere) {
   const Scene scene = closed_box(glm::vec3(0.5f));
   const GridSpec grid = fit_grid(scene.bounds(), 20);
   const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
   const SurfaceCells cells = find_surface_cells(scene, grid, solid);
-  const DirectionalRays rays = reference_directional_rays(grid, solid, cells, DirectionalOptions{});
+  const GatherRays rays = reference_gather_rays(grid, solid, cells, GatherOptions{});
   const glm::vec3 b(3.0f, 2.0f, 1.0f);
   const std::vector<glm::vec3> radiosity(cells.size(), b);
   for (const glm::vec3& e : reference_gather(rays, radiosity)) {
@@ -183,7 +178,7 @@ TEST(DirectionalField, UniformRadiosityGivesThatIrradianceEverywhere) {
     ASSERT_NEAR(e.z, b.z, 1e-5f);
   }
   const std::vector<float> field = reference_surface_field(grid, rays, radiosity);
-  const std::vector<glm::vec3> e = reference_directional_lookup(grid, solid, field, cells.position, cells.normal);
+  const std::vector<glm::vec3> e = reference_gather_lookup(grid, solid, field, cells.position, cells.normal);
   for (std::size_t s = 0; s < e.size(); ++s) {
     ASSERT_NEAR(e[s].x / b.x, 1.0f, 0.02f) << "surface cell " << cells.cells[s];
     ASSERT_NEAR(e[s].y / b.y, 1.0f, 0.02f) << "surface cell " << cells.cells[s];
@@ -191,12 +186,12 @@ TEST(DirectionalField, UniformRadiosityGivesThatIrradianceEverywhere) {
   }
 }
 
-IRVOL_DEVICE_TEST_SUITE(DirectionalVolumeOnDevice);
+IRVOL_DEVICE_TEST_SUITE(GatherVolumeOnDevice);
 
 // The kernels against the references on the built-in Cornell box (real light: emitter lights), both storages: the
 // ray tables exactly (the same march on the same floats), the sums to float rounding, half storage to its
 // precision.
-TEST_P(DirectionalVolumeOnDevice, KernelsMatchTheReference) {
+TEST_P(GatherVolumeOnDevice, KernelsMatchTheReference) {
   Device& device = device_under_test();
   const Scene scene = load_scene("builtin:cornell");
   const GridSpec grid = fit_grid(scene.bounds(), 20);
@@ -205,15 +200,15 @@ TEST_P(DirectionalVolumeOnDevice, KernelsMatchTheReference) {
   const std::vector<Light> lights = direct_lights(scene, grid);
   sources.set_lights(lights);
   const SurfaceCells& cells = sources.cells();
-  DirectionalOptions options;
+  GatherOptions options;
   options.surface_rays = 48;
   options.probe_rays = 40;
-  const DirectionalRays expected = reference_directional_rays(grid, solid, cells, options);
+  const GatherRays expected = reference_gather_rays(grid, solid, cells, options);
   for (const Storage storage : {Storage::Float, Storage::Half}) {
     SCOPED_TRACE(to_string(storage));
     options.storage = storage;
-    DirectionalVolume volume(device, grid, solid, cells, options);
-    const DirectionalRays& got = volume.rays();
+    GatherVolume volume(device, grid, solid, cells, options);
+    const GatherRays& got = volume.rays();
     ASSERT_EQ(got.probe_cells, expected.probe_cells);
     ASSERT_EQ(got.fill_cells, expected.fill_cells);
     ASSERT_EQ(got.surface_hits.size(), expected.surface_hits.size());
@@ -250,8 +245,8 @@ TEST_P(DirectionalVolumeOnDevice, KernelsMatchTheReference) {
 
     // The lookup of the device's own field, against the reference's lookup of the same field.
     const std::vector<glm::vec3> looked_up = volume.lookup(cells.position, cells.normal);
-    const std::vector<glm::vec3> reference = reference_directional_lookup(grid, solid, got_field, cells.position,
-                                                                          cells.normal, kDirectionalLookupOffset);
+    const std::vector<glm::vec3> reference =
+        reference_gather_lookup(grid, solid, got_field, cells.position, cells.normal, kGatherLookupOffset);
     EXPECT_LT(relative_difference(looked_up, reference, 1e-3f * largest), 1e-5f);
 
     // The lights model's field.
@@ -268,7 +263,7 @@ TEST_P(DirectionalVolumeOnDevice, KernelsMatchTheReference) {
 // irradiance with all bounces is E_direct / (1 - rho). The rays meet the grid's open faces, whose area differs from
 // the surfaces' along the box's edges (docs/accuracy.md): measured +0.6 / +1.1 / +1.8 % at 32 cells for rho 0.3 /
 // 0.5 / 0.7, shrinking as 1 / resolution (+0.3 / +0.5 / +0.8 % at 64), hence 2.5 % here.
-TEST_P(DirectionalVolumeOnDevice, ClosedBoxOfUniformAlbedoConservesEnergy) {
+TEST_P(GatherVolumeOnDevice, ClosedBoxOfUniformAlbedoConservesEnergy) {
   Device& device = device_under_test();
   const glm::vec3 rho(0.3f, 0.5f, 0.7f);
   Scene scene = closed_box(rho);
@@ -278,7 +273,7 @@ TEST_P(DirectionalVolumeOnDevice, ClosedBoxOfUniformAlbedoConservesEnergy) {
   SurfaceSources sources(device, scene, grid, solid);
   sources.set_lights(direct_lights(scene, grid));
   const SurfaceCells& cells = sources.cells();
-  DirectionalVolume volume(device, grid, solid, cells);
+  GatherVolume volume(device, grid, solid, cells);
   volume.set_direct(sources.direct());
   const ConvergenceReport report = volume.settle(1e-6f, 500);
   EXPECT_TRUE(report.converged) << report.updates << " bounces";
@@ -293,7 +288,7 @@ TEST_P(DirectionalVolumeOnDevice, ClosedBoxOfUniformAlbedoConservesEnergy) {
 
 // A wall thinner than a cell between a lit room and a dark one: the dark side gets no light, directly or through
 // the volume (issue goal: at most 1 % of the lit side's).
-TEST_P(DirectionalVolumeOnDevice, ThinWallKeepsTheDarkRoomDark) {
+TEST_P(GatherVolumeOnDevice, ThinWallKeepsTheDarkRoomDark) {
   Device& device = device_under_test();
   Scene scene;
   scene.name = "two rooms";
@@ -305,7 +300,7 @@ TEST_P(DirectionalVolumeOnDevice, ThinWallKeepsTheDarkRoomDark) {
   scene.lights.push_back(point_light({0.5f, 0.6f, 0.5f}));
   const SettledScene settled = settle(device, scene, 40, 1e-5f);
   const SurfaceSources& sources = *settled.sources;
-  const DirectionalVolume& volume = *settled.volume;
+  const GatherVolume& volume = *settled.volume;
   // Points on both faces of the partition, each looked up with its own side's normal.
   std::vector<glm::vec3> lit_points, dark_points, lit_normals, dark_normals;
   for (int j = 1; j < 10; ++j) {
@@ -341,7 +336,7 @@ TEST_P(DirectionalVolumeOnDevice, ThinWallKeepsTheDarkRoomDark) {
 // A plate above the floor of a closed box lit from above: the floor under it gets no direct light and less indirect
 // light than the open floor, whose upper hemisphere holds the lit ceiling's and walls' light where the floor under
 // the plate sees the plate's unlit underside (an indirect shadow the isotropic diffusion cannot make).
-TEST_P(DirectionalVolumeOnDevice, PlateCastsAnIndirectShadow) {
+TEST_P(GatherVolumeOnDevice, PlateCastsAnIndirectShadow) {
   Device& device = device_under_test();
   Scene scene;
   scene.name = "plate";
@@ -350,7 +345,7 @@ TEST_P(DirectionalVolumeOnDevice, PlateCastsAnIndirectShadow) {
   add_box(scene, glm::vec3(0.1f, 0.15f, 0.1f), glm::vec3(0.5f, 0.2f, 0.5f), 0, true);
   scene.lights.push_back(point_light({0.5f, 0.9f, 0.5f}));
   const SettledScene settled = settle(device, scene, 40, 1e-5f);
-  const DirectionalVolume& volume = *settled.volume;
+  const GatherVolume& volume = *settled.volume;
   const glm::vec3 up(0.0f, 1.0f, 0.0f);
   const std::vector<glm::vec3> e =
       volume.lookup({{0.3f, 0.0f, 0.3f}, {0.75f, 0.0f, 0.75f}, {0.3f, 0.0f, 0.75f}}, {up, up, up});
@@ -363,7 +358,7 @@ TEST_P(DirectionalVolumeOnDevice, PlateCastsAnIndirectShadow) {
 
 // The lights model: a point light's field in an empty (open) grid falls off as r^-2 (the issue's goal: the exponent
 // fitted from 4 to 16 cells within 0.2 of -2; the diffusion's final kernel gives -1.4).
-TEST_P(DirectionalVolumeOnDevice, PointLightFallsOffAsTheInverseSquare) {
+TEST_P(GatherVolumeOnDevice, PointLightFallsOffAsTheInverseSquare) {
   Device& device = device_under_test();
   Scene scene;
   scene.name = "floor";
@@ -374,7 +369,7 @@ TEST_P(DirectionalVolumeOnDevice, PointLightFallsOffAsTheInverseSquare) {
   const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
   const SurfaceCells cells = find_surface_cells(scene, grid, solid);
   const glm::vec3 light_at = grid.grid_to_world_point(glm::vec3(20.5f, 20.5f, 2.5f));
-  DirectionalVolume volume(device, grid, solid, cells);
+  GatherVolume volume(device, grid, solid, cells);
   volume.set_lights({point_light(light_at)});
   // Along +z from the light, normals facing it.
   std::vector<glm::vec3> points, normals;

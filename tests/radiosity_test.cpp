@@ -12,19 +12,14 @@
 #include "irvol/compare.hpp"
 #include "irvol/error.hpp"
 #include "irvol/radiosity.hpp"
+#include "test_scenes.hpp"
 
 namespace irvol {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-/// A quad (a, b, c, d) counter-clockwise seen from the side its normal points to, as two triangles.
-void add_quad(Scene& scene, glm::vec3 a, glm::vec3 b, glm::vec3 c, glm::vec3 d, std::uint32_t material = 0) {
-  const auto first = static_cast<std::uint32_t>(scene.positions.size());
-  scene.positions.insert(scene.positions.end(), {a, b, c, d});
-  scene.indices.insert(scene.indices.end(), {first, first + 1, first + 2, first, first + 2, first + 3});
-  scene.triangle_material.insert(scene.triangle_material.end(), {material, material});
-}
+using test::add_quad;
 
 /// The same, wound so that its normal faces `towards`.
 void add_quad_facing(Scene& scene, glm::vec3 a, glm::vec3 b, glm::vec3 c, glm::vec3 d, glm::vec3 towards,

@@ -15,10 +15,11 @@
 #include "camera.hpp"
 #include "headless_context.hpp"
 #include "image_compare.hpp"
-#include "irvol/directional.hpp"
+#include "irvol/gather.hpp"
 #include "irvol/reference.hpp"
 #include "irvol/voxelize.hpp"
 #include "renderer.hpp"
+#include "test_scenes.hpp"
 #include "test_support.hpp"
 #include "volume_upload.hpp"
 
@@ -335,8 +336,8 @@ TEST(Render, GlslLookupEqualsTheReferenceLookup) {
   }
 }
 
-/// The GLSL directional lookup of scene.frag against reference_directional_lookup (the definition
-/// kernels/directional.cl implements): a white quad across a grid of random coefficients (half-rounded, as the
+/// The GLSL gather lookup of scene.frag against reference_gather_lookup (the definition
+/// kernels/gather.cl implements): a white quad across a grid of random coefficients (half-rounded, as the
 /// textures store them) and random solid cells, rendered volume-only without ambient light, each pixel compared
 /// with the reference at the world point its ray meets the quad. Tolerance: 4e-3 of the largest coefficient (the
 /// HDR target is half-float), for all but a few pixels where a corner switches sides of a cell-centre plane
@@ -348,7 +349,7 @@ TEST(Render, GlslDirectionalLookupEqualsTheReference) {
   const GridSpec& grid = q.grid;
   const std::size_t cells = grid.cell_count();
   std::vector<std::uint8_t> solid(cells, 0);
-  std::vector<float> field(cells * kDirectionalCoefficients, 0.0f);
+  std::vector<float> field(cells * kGatherCoefficients, 0.0f);
   std::uint32_t state = 777u;
   auto next = [&state] {
     state = state * 1664525u + 1013904223u;
@@ -360,7 +361,7 @@ TEST(Render, GlslDirectionalLookupEqualsTheReference) {
     for (int ch = 0; ch < 3; ++ch) {
       // c0 in [0.5, 2.5], c1 of length up to c0: E stays mostly positive, and the clamp is exercised too.
       const float c0 = round_to_half(0.5f + 2.0f * next());
-      float* f = &field[c * kDirectionalCoefficients + 4 * static_cast<std::size_t>(ch)];
+      float* f = &field[c * kGatherCoefficients + 4 * static_cast<std::size_t>(ch)];
       f[0] = c0;
       for (int k = 1; k < 4; ++k) f[k] = round_to_half(c0 * (next() - 0.5f) * 1.6f);
       largest = std::max(largest, c0);
@@ -371,12 +372,12 @@ TEST(Render, GlslDirectionalLookupEqualsTheReference) {
   viewer::Renderer renderer;
   renderer.set_scene(scene, grid, solid);
   renderer.set_lights({});
-  renderer.upload_directional(field);
+  renderer.upload_gather_field(field);
   const viewer::Camera& camera = q.camera;
   const int size = LookupQuad::kSize;
   viewer::RenderSettings settings = LookupQuad::volume_only();
-  settings.directional = true;
-  settings.normal_offset_cells = kDirectionalLookupOffset;
+  settings.gather = true;
+  settings.normal_offset_cells = kGatherLookupOffset;
   renderer.render(camera, settings, size, size);
   const viewer::HdrImage hdr = renderer.read_hdr();
   ASSERT_EQ(hdr.width, size);
@@ -384,7 +385,7 @@ TEST(Render, GlslDirectionalLookupEqualsTheReference) {
   const std::vector<glm::vec3>& normals = q.normals;
   const std::vector<std::size_t>& pixels = q.pixels;
   const std::vector<glm::vec3> expected =
-      reference_directional_lookup(grid, solid, field, points, normals, kDirectionalLookupOffset);
+      reference_gather_lookup(grid, solid, field, points, normals, kGatherLookupOffset);
   std::size_t positive = 0;
   for (const glm::vec3& e : expected) positive += e.x > 0.0f ? 1 : 0;
   double worst = 0.0;
@@ -393,14 +394,7 @@ TEST(Render, GlslDirectionalLookupEqualsTheReference) {
   EXPECT_LE(off, pixels.size() / 200) << off << " of " << pixels.size() << " pixels differ, by up to " << worst;
 }
 
-/// Appends the quad a, b, c, d (counter-clockwise seen from its front) of material `material`.
-void add_quad(Scene& scene, const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, const glm::vec3& d,
-              std::uint32_t material) {
-  const auto first = static_cast<std::uint32_t>(scene.positions.size());
-  scene.positions.insert(scene.positions.end(), {a, b, c, d});
-  scene.indices.insert(scene.indices.end(), {first, first + 1, first + 2, first, first + 2, first + 3});
-  scene.triangle_material.insert(scene.triangle_material.end(), {material, material});
-}
+using test::add_quad;
 
 /// A 2 x 2 white (0.8) floor at y = 0 facing up, material 0.
 Scene floor_scene() {

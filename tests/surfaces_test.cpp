@@ -22,9 +22,11 @@
 #include <glm/vec3.hpp>
 
 #include "irvol/grid.hpp"
+#include "irvol/reference.hpp"
 #include "irvol/scene.hpp"
 #include "irvol/surfaces.hpp"
 #include "irvol/voxelize.hpp"
+#include "test_scenes.hpp"
 #include "test_support.hpp"
 
 namespace irvol {
@@ -48,15 +50,7 @@ std::uint32_t add_material(Scene& scene, const glm::vec3& base, const glm::vec3&
   return static_cast<std::uint32_t>(scene.materials.size() - 1);
 }
 
-/// Adds the quad a b c d (counter-clockwise seen from the side its normal points to) as two triangles.
-void add_quad(Scene& scene, const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, const glm::vec3& d,
-              std::uint32_t material) {
-  const auto base = static_cast<std::uint32_t>(scene.positions.size());
-  for (const glm::vec3& v : {a, b, c, d}) scene.positions.push_back(v);
-  for (std::uint32_t i : {0u, 1u, 2u, 0u, 2u, 3u}) scene.indices.push_back(base + i);
-  scene.triangle_material.push_back(material);
-  scene.triangle_material.push_back(material);
-}
+using test::add_quad;
 
 /// A horizontal rectangle [x0, x1] x [y0, y1] at height z, facing +z (up) or -z.
 void add_horizontal(Scene& scene, float x0, float x1, float y0, float y1, float z, bool up, std::uint32_t material) {

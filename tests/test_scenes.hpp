@@ -1,4 +1,4 @@
-// Small hand-made grids and lights shared by the kernel and property tests.
+// Small hand-made grids, lights and scene pieces shared by the tests.
 #pragma once
 #include <cstdint>
 #include <random>
@@ -12,6 +12,17 @@
 #include "irvol/simulation.hpp"
 
 namespace irvol::test {
+
+/// Appends the quad a, b, c, d as the two triangles (a, b, c) and (a, c, d) of material `material`: counter-clockwise
+/// seen from its front, the side its normal (b - a) x (c - a) points to (whether the back counts too is the
+/// material's double_sided).
+inline void add_quad(Scene& scene, const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, const glm::vec3& d,
+                     std::uint32_t material = 0) {
+  const auto first = static_cast<std::uint32_t>(scene.positions.size());
+  scene.positions.insert(scene.positions.end(), {a, b, c, d});
+  scene.indices.insert(scene.indices.end(), {first, first + 1, first + 2, first, first + 2, first + 3});
+  scene.triangle_material.insert(scene.triangle_material.end(), {material, material});
+}
 
 /// A grid of `dims` unit cells at the origin (grid space == world space).
 inline GridSpec unit_grid(const glm::ivec3& dims) {

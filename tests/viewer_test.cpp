@@ -101,7 +101,7 @@ TEST(Viewer, ScriptedRoamingLightWithSurfaces) {
   EXPECT_NE(view.output.find("in each of 12 frames, 2 gathers in the viewer"), std::string::npos) << view.output;
 }
 
-// The directional volume in the viewer: settled before the first frame, one bounce per frame after it (which
+// The gather volume in the viewer: settled before the first frame, one bounce per frame after it (which
 // changes it by under 1e-4), so its screenshot agrees with `irvol render --kernel directional` of the same view.
 TEST(Viewer, ScriptedDirectionalAgreesWithRender) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();

@@ -12,8 +12,8 @@
 #include <glm/gtc/type_ptr.hpp>
 #include <glm/mat4x4.hpp>
 
-#include "irvol/directional.hpp"
 #include "irvol/error.hpp"
+#include "irvol/gather.hpp"
 
 namespace irvol::viewer {
 
@@ -49,7 +49,7 @@ constexpr GLuint kFirstShadowUnit = 2;
 constexpr GLuint kRadianceUnit = 10;
 constexpr GLuint kVisibilityUnit = 11;
 constexpr GLuint kOrthoShadowUnit = 12;  // under GL 3.3's 16 units, with the 8 cube maps
-constexpr GLuint kFirstDirectionalUnit = 13;  // 13, 14, 15: the directional field's R, G and B coefficients
+constexpr GLuint kFirstGatherUnit = 13;  // 13, 14, 15: the gather field's R, G and B coefficients
 
 /// A unit cube (-1..1) as 36 vertices of position and face normal.
 std::vector<float> unit_cube() {
@@ -237,8 +237,8 @@ struct Renderer::State {
   GLsizei solid_count = 0, light_marker_count = 0;
 
   Texture light_texture, solid_texture, visibility_texture;
-  /// The directional field (irvol/directional.hpp): per channel (c0, c1x, c1y, c1z) as RGBA16F, R, G, B.
-  std::array<Texture, 3> directional_textures;
+  /// The gather field (irvol/gather.hpp): per channel (c0, c1x, c1y, c1z) as RGBA16F, R, G, B.
+  std::array<Texture, 3> gather_textures;
   std::array<Texture, kMaxDirectLights> shadow_maps;  // cube maps of the positional lights, by slot
   Texture ortho_maps;                                 // a 2D array: the directional lights' maps, one layer each
   int ortho_layers = 0, ortho_size = 0;
@@ -566,7 +566,7 @@ void Renderer::set_scene(const Scene& scene, const GridSpec& grid, const std::ve
   set_texture_sampling(GL_TEXTURE_3D, GL_NEAREST);
   s.max_luminance = 0.0f;
 
-  for (Texture& t : s.directional_textures) {
+  for (Texture& t : s.gather_textures) {
     t = make_texture();
     glBindTexture(GL_TEXTURE_3D, t.get());
     glTexImage3D(GL_TEXTURE_3D, 0, GL_RGBA16F, grid.dims.x, grid.dims.y, grid.dims.z, 0, GL_RGBA, GL_FLOAT,
@@ -639,36 +639,36 @@ void Renderer::upload_light_from_buffer(GLuint pixel_buffer, GLenum type, float 
   check_gl("uploading the light volume from a pixel buffer");
 }
 
-void Renderer::upload_directional(const std::vector<float>& field) {
+void Renderer::upload_gather_field(const std::vector<float>& field) {
   State& s = *state_;
   const std::size_t cells = s.grid.cell_count();
-  if (field.size() != cells * kDirectionalCoefficients) {
-    throw UsageError("renderer: the directional field has " + std::to_string(field.size()) +
-                     " floats, the grid needs " + std::to_string(cells * kDirectionalCoefficients));
+  if (field.size() != cells * kGatherCoefficients) {
+    throw UsageError("renderer: the gather field has " + std::to_string(field.size()) + " floats, the grid needs " +
+                     std::to_string(cells * kGatherCoefficients));
   }
-  std::vector<float> planes(cells * kDirectionalCoefficients);
+  std::vector<float> planes(cells * kGatherCoefficients);
   for (std::size_t ch = 0; ch < 3; ++ch) {
     for (std::size_t c = 0; c < cells; ++c) {
-      for (std::size_t q = 0; q < 4; ++q) planes[(ch * cells + c) * 4 + q] = field[c * kDirectionalCoefficients + 4 * ch + q];
+      for (std::size_t q = 0; q < 4; ++q) planes[(ch * cells + c) * 4 + q] = field[c * kGatherCoefficients + 4 * ch + q];
     }
   }
-  upload_directional_planes(planes);
+  upload_gather_planes(planes);
 }
 
-void Renderer::upload_directional_planes(const std::vector<float>& planes) {
+void Renderer::upload_gather_planes(const std::vector<float>& planes) {
   State& s = *state_;
   const std::size_t cells = s.grid.cell_count();
-  if (planes.size() != cells * kDirectionalCoefficients) {
-    throw UsageError("renderer: the directional field has " + std::to_string(planes.size()) +
-                     " floats, the grid needs " + std::to_string(cells * kDirectionalCoefficients));
+  if (planes.size() != cells * kGatherCoefficients) {
+    throw UsageError("renderer: the gather field has " + std::to_string(planes.size()) + " floats, the grid needs " +
+                     std::to_string(cells * kGatherCoefficients));
   }
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
   for (std::size_t ch = 0; ch < 3; ++ch) {
-    glBindTexture(GL_TEXTURE_3D, s.directional_textures[ch].get());
+    glBindTexture(GL_TEXTURE_3D, s.gather_textures[ch].get());
     glTexSubImage3D(GL_TEXTURE_3D, 0, 0, 0, 0, s.grid.dims.x, s.grid.dims.y, s.grid.dims.z, GL_RGBA, GL_FLOAT,
                     planes.data() + ch * cells * 4);
   }
-  check_gl("uploading the directional field");
+  check_gl("uploading the gather field");
 }
 
 void Renderer::upload_visibility(const std::vector<float>& visibility) {
@@ -726,13 +726,13 @@ void Renderer::render(const Camera& camera, const RenderSettings& settings, int 
     glActiveTexture(GL_TEXTURE0 + kOrthoShadowUnit);
     glBindTexture(GL_TEXTURE_2D_ARRAY, s.ortho_maps.get());
     glUniform1i(p.uniform("u_shadow_ortho"), kOrthoShadowUnit);
-    const char* directional_names[3] = {"u_directional_r", "u_directional_g", "u_directional_b"};
+    const char* gather_names[3] = {"u_directional_r", "u_directional_g", "u_directional_b"};
     for (GLuint ch = 0; ch < 3; ++ch) {
-      glActiveTexture(GL_TEXTURE0 + kFirstDirectionalUnit + ch);
-      glBindTexture(GL_TEXTURE_3D, s.directional_textures[ch].get());
-      glUniform1i(p.uniform(directional_names[ch]), static_cast<GLint>(kFirstDirectionalUnit + ch));
+      glActiveTexture(GL_TEXTURE0 + kFirstGatherUnit + ch);
+      glBindTexture(GL_TEXTURE_3D, s.gather_textures[ch].get());
+      glUniform1i(p.uniform(gather_names[ch]), static_cast<GLint>(kFirstGatherUnit + ch));
     }
-    glUniform1i(p.uniform("u_directional"), settings.directional);
+    glUniform1i(p.uniform("u_directional"), settings.gather);
     glUniform1i(p.uniform("u_light"), kLightUnit);
     glUniform1i(p.uniform("u_solid"), kSolidUnit);
     glUniformMatrix4fv(p.uniform("u_view_projection"), 1, GL_FALSE, glm::value_ptr(view_projection));

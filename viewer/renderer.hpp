@@ -35,9 +35,9 @@ struct RenderSettings {
   float normal_offset_cells = 0.5f;
   /// > 0: the surfaces model's lookup (irvol::reach_points with this reach, in cells), instead of the above.
   float reach_cells = 0.0f;
-  /// The volume term is the directional field's lookup (irvol::reference_directional_lookup, offset
-  /// normal_offset_cells) instead of the light texture's; the field comes from upload_directional().
-  bool directional = false;
+  /// The volume term is the gather field's lookup (irvol::reference_gather_lookup, offset
+  /// normal_offset_cells) instead of the light texture's; the field comes from upload_gather_field().
+  bool gather = false;
   ToneMap tone_map = ToneMap::Filmic;
   float exposure = 1.5f;
   float ambient = 0.02f;  ///< irradiance added everywhere (times the base colour)
@@ -84,11 +84,11 @@ class Renderer {
   /// GL_FLOAT) per cell, x fastest (Simulation::copy_light_to), into the volume texture on the device.
   /// `peak_luminance` scales the light slice, as upload_light() scales it by the light it is given.
   void upload_light_from_buffer(GLuint pixel_buffer, GLenum type, float peak_luminance);
-  /// The directional field, irvol::kDirectionalCoefficients floats per cell (DirectionalVolume::download_field()),
+  /// The gather field, irvol::kGatherCoefficients floats per cell (GatherVolume::download_field()),
   /// into three RGBA16F volume textures (one per channel).
-  void upload_directional(const std::vector<float>& field);
-  /// The same from DirectionalVolume::download_planes() (3 planes of 4 floats per cell), with no repacking.
-  void upload_directional_planes(const std::vector<float>& planes);
+  void upload_gather_field(const std::vector<float>& field);
+  /// The same from GatherVolume::download_planes() (3 planes of 4 floats per cell), with no repacking.
+  void upload_gather_planes(const std::vector<float>& planes);
   /// V per cell of the visibility extension (Simulation::download_visibility()), for the visibility slice.
   void upload_visibility(const std::vector<float>& visibility);
   /// The RGBA16F 3D texture holding the light (for tests and for an interop path that writes it directly).

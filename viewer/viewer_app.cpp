@@ -372,7 +372,7 @@ ViewerReport run_viewer(Volume volume, ViewerConfig config) {
             message = std::string(gather ? "gather: " : "diffusion: ") + e.what();
           }
         }
-        if (const DirectionalVolume* d = volume.engine() == Engine::Gather ? volume.gather() : nullptr) {
+        if (const GatherVolume* d = volume.engine() == Engine::Gather ? volume.gather() : nullptr) {
           ImGui::TextWrapped("%s", d->description().c_str());
           if (setup.sources == SourceModel::Surfaces) {
             ImGui::Text("%d bounces (updates/frame per frame), %.2f ms each", d->bounces_run(), bounce_ms.value);
@@ -548,7 +548,7 @@ ViewerReport run_viewer(Volume volume, ViewerConfig config) {
       const double ms = step.seconds * 1e3 / step.convergence.updates;
       for (int b = 0; b < step.convergence.updates; ++b) bounce_ms.add(ms);
       total_bounce += step.seconds * 1e3;
-      report.directional_bounces += step.convergence.updates;
+      report.gather_bounces += step.convergence.updates;
       report.last_change = step.convergence.last_change;
       field_changed = true;
     }
@@ -639,8 +639,8 @@ ViewerReport run_viewer(Volume volume, ViewerConfig config) {
   }
   if (report.direct_frames > 0) report.mean_direct_ms = total_direct / report.direct_frames;
   if (report.gathers > 0) report.mean_gather_ms = total_gather / report.gathers;
-  report.directional = volume.engine() == Engine::Gather;
-  if (report.directional_bounces > 0) report.mean_bounce_ms = total_bounce / report.directional_bounces;
+  report.gather = volume.engine() == Engine::Gather;
+  if (report.gather_bounces > 0) report.mean_bounce_ms = total_bounce / report.gather_bounces;
   check_gl("the viewer's last frame");
   return report;
 }

@@ -54,8 +54,8 @@ struct ViewerReport {
   int gathers = 0;                ///< feedbacks from the volume to the surface cells, over the run
   double mean_gather_ms = 0.0;    ///< per gather, hold_in included
   double reflected_power = 0.0;   ///< SurfaceSources::reflected_power at the end
-  bool directional = false;       ///< the gather volume was shown at the end
-  int directional_bounces = 0;    ///< its bounces over the run
+  bool gather = false;            ///< the gather volume was shown at the end
+  int gather_bounces = 0;         ///< its bounces over the run
   double mean_bounce_ms = 0.0;    ///< per bounce, the field's projection included
   float last_change = 0.0f;       ///< the last bounce's relative change of the radiosity
 };

@@ -215,10 +215,10 @@ UploadTimings upload_volume(const Volume& volume, VolumeUpload& upload, Renderer
   const std::vector<float> planes = volume.gather()->download_planes();
   timings.read_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - stage).count();
   stage = std::chrono::steady_clock::now();
-  renderer.upload_directional_planes(planes);
+  renderer.upload_gather_planes(planes);
   if (with_mean) {
     // Plane ch holds (c0, c1x, c1y, c1z) per cell of channel ch.
-    const std::size_t cells = planes.size() / kDirectionalCoefficients;
+    const std::size_t cells = planes.size() / kGatherCoefficients;
     std::vector<float> mean(cells * 3);
     for (std::size_t c = 0; c < cells; ++c) {
       for (std::size_t ch = 0; ch < 3; ++ch) mean[3 * c + ch] = planes[(ch * cells + c) * 4];
@@ -230,8 +230,8 @@ UploadTimings upload_volume(const Volume& volume, VolumeUpload& upload, Renderer
 }
 
 void set_lookup(const Volume& volume, RenderSettings& settings) {
-  settings.directional = volume.engine() == Engine::Gather;
-  if (settings.directional) settings.normal_offset_cells = volume.lookup_offset_cells();
+  settings.gather = volume.engine() == Engine::Gather;
+  if (settings.gather) settings.normal_offset_cells = volume.lookup_offset_cells();
   settings.reach_cells = volume.reach_cells();
 }
 

@@ -314,7 +314,7 @@ int run_compare(const CompareOptions& o) {
         << "ind rRMSE" << std::setw(10) << "ind corr" << std::setw(11) << "ind chroma" << std::setw(10) << "ind scale"
         << std::setw(12) << "ind rRMSE 1" << std::setw(9) << "updates"
         << "\n";
-  const DirectionalVolume* traced = nullptr;
+  const GatherVolume* traced = nullptr;
   for (const Variant& variant : variants) {
     VolumeSetup setup = volume.setup();
     setup.engine = variant.engine;
@@ -401,14 +401,14 @@ int run_compare(const CompareOptions& o) {
          {"compare-" + variant.name + ".png", "volume-" + variant.name + ".png", "error-" + variant.name + ".png"}}};
     if (p.visibility) v["visibilityThreshold"] = p.visibility_threshold;
     v["volume"] = to_string(variant.engine);
-    if (const DirectionalVolume* d = variant.engine == Engine::Gather ? volume.gather() : nullptr) {
+    if (const GatherVolume* d = variant.engine == Engine::Gather ? volume.gather() : nullptr) {
       v["kernel"] = "directional";
       v["directional"] = {{"surfaceRays", d->options().surface_rays},
                           {"probeRays", d->options().probe_rays},
                           {"latticeStride", d->options().lattice_stride},
                           {"probes", d->probe_count()},
                           {"traceSeconds", d->trace_seconds()},
-                          {"basis", directional_basis_description()}};
+                          {"basis", gather_basis_description()}};
     } else if (variant.sources == SourceModel::Surfaces) {
       v["bounces"] = o.simulation.setup.bounce.bounces;
       v["gathers"] = report.bounces.gathers;

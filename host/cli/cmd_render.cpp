@@ -77,13 +77,13 @@ int run_render(const RenderCommandOptions& options) {
   std::ostringstream line;
   line << volume.summary(run) << "; rendered " << image.width << "x" << image.height << " ("
        << viewer::to_string(settings.lighting) << (settings.shadows ? "" : ", no shadows")
-       << (settings.directional      ? ", directional lookup"
+       << (settings.gather               ? ", directional lookup"
            : settings.reach_cells > 0.0f ? ", reach " + fixed_text(settings.reach_cells) + " cells"
            : settings.normal_aware       ? ", normal-aware"
                                          : "")
        << ") in " << std::fixed << std::setprecision(1) << render_seconds * 1e3 << " ms, light by "
-       << (settings.directional ? std::string("host copy")
-                                : viewer::to_string(upload.choice().path) + " (" + upload.choice().reason + ")")
+       << (settings.gather ? std::string("host copy")
+                           : viewer::to_string(upload.choice().path) + " (" + upload.choice().reason + ")")
        << ", " << context.platform() << ", " << viewer::gl_description() << ": " << options.out
        << (options.hdr.empty() ? "" : " and " + options.hdr);
   std::cout << line.str() << std::endl;

@@ -79,8 +79,8 @@ int run_view(const ViewCommandOptions& options) {
     line << report.gathers << " gathers in the viewer of " << report.mean_gather_ms << " ms, reflected power "
          << std::scientific << std::setprecision(4) << report.reflected_power << std::fixed << std::setprecision(2);
   }
-  if (report.directional) {
-    line << "; gather: " << report.directional_bounces << " bounces in the viewer of " << report.mean_bounce_ms
+  if (report.gather) {
+    line << "; gather: " << report.gather_bounces << " bounces in the viewer of " << report.mean_bounce_ms
          << " ms, last change " << std::scientific << std::setprecision(3) << report.last_change << std::fixed
          << std::setprecision(2);
   }

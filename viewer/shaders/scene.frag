@@ -18,7 +18,7 @@ uniform bool u_normal_aware;
 uniform float u_normal_offset;  // cells
 uniform float u_reach;          // cells; > 0: the surfaces model's reach lookup (reach_points), normal-aware
 uniform float u_ambient;
-// The directional field (irvol/directional.hpp), per channel (c0, c1x, c1y, c1z): E(n) = max(0, c0 + c1 . n).
+// The gather field (irvol/gather.hpp), per channel (c0, c1x, c1y, c1z): E(n) = max(0, c0 + c1 . n).
 uniform bool u_directional;
 uniform sampler3D u_directional_r;
 uniform sampler3D u_directional_g;
@@ -110,7 +110,7 @@ vec3 volume_light(vec3 g, vec3 grid_normal) {
   return (normal_aware && kept_weight > 0.0) ? kept / kept_weight : plain;
 }
 
-// reference_directional_lookup of host/src/surfaces/directional.cpp (and kernels/directional.cl's
+// reference_gather_lookup of host/src/reference/gather_reference.cpp (and kernels/gather.cl's
 // directional_lookup), term for term: the sample p + n * offset; of the 8 cell centres around it, the open ones
 // whose centre lies in front of the surface's plane, interpolated trilinearly with the weights renormalised (where
 // none is, the open ones); then max(0, c0 + c1 . n) per channel. p in grid space, n unit.

@@ -1,5 +1,6 @@
-// The directional irradiance volume (docs/method.md section 12): light gathered through the voxel grid along rays,
-// stored per cell as the irradiance of every normal direction, E(n) = max(0, c0 + c1 . n) per colour channel.
+// The gather volume (docs/method.md section 12), a directional irradiance volume: light gathered through the voxel
+// grid along rays, stored per cell as the irradiance of every normal direction, E(n) = max(0, c0 + c1 . n) per
+// colour channel.
 //
 // Surfaces model: each surface cell gathers the radiosity of the surface cells its cosine-distributed rays meet
 // first (its incident indirect light), bounces repeat that gather, and the open cells near the surfaces (the
@@ -27,13 +28,13 @@ namespace irvol {
 /// unit world-space normal n. c0 is the irradiance averaged over all normal directions. This is the
 /// spherical-harmonics band 0 and 1 projection of the irradiance (docs/method.md section 12): for incident
 /// radiance L, c0 = (1/4) integral of L, c1 = (1/2) integral of L w, over the sphere of directions w.
-constexpr int kDirectionalCoefficients = 12;
+constexpr int kGatherCoefficients = 12;
 
-/// The basis of kDirectionalCoefficients in words (grid.json's "directionalBasis").
-std::string directional_basis_description();
+/// The basis of kGatherCoefficients in words (grid.json's "directionalBasis").
+std::string gather_basis_description();
 
-/// Options of the directional volume.
-struct DirectionalOptions {
+/// Options of the gather volume.
+struct GatherOptions {
   /// Cosine-distributed rays per surface cell for the gather of its incident light (1 to 4096).
   int surface_rays = 128;
   /// Rays over the sphere per probe cell for the field (1 to 4096).
@@ -53,7 +54,7 @@ struct DirectionalOptions {
 /// centre) until it enters a solid cell; it takes that cell's surface cell (of two, the side facing the ray: the
 /// lower dot product of normal and direction; a solid cell with an open face but no surface cell of its own:
 /// the nearest surface cell among its 26 neighbours), or -1 where it leaves the grid (the black outside).
-struct DirectionalRays {
+struct GatherRays {
   int surface_rays = 0;
   int probe_rays = 0;
   int lattice_stride = 0;
@@ -63,54 +64,18 @@ struct DirectionalRays {
   std::vector<std::int32_t> fill_cells;    ///< the other open cells, ascending: interpolated from the lattice
 };
 
-/// The local directions of the rays: surface rays cosine-distributed about +z (a Fibonacci spiral over the unit
-/// disk, lifted onto the hemisphere), probe rays uniform over the sphere (a Fibonacci sphere). Deterministic.
-std::vector<glm::vec3> cosine_ray_directions(int rays);
-std::vector<glm::vec3> sphere_ray_directions(int rays);
+/// The default lookup offset of the gather field, in cells.
+constexpr float kGatherLookupOffset = 0.5f;
 
-/// Plain C++ reference of the ray tables (multithreaded; deterministic).
-DirectionalRays reference_directional_rays(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
-                                           const SurfaceCells& surfaces, const DirectionalOptions& options);
-
-/// Plain C++ reference of one bounce: per surface cell, incident = the mean over its rays of the radiosity of the
-/// surface cell each meets (0 for none); returns it. Radiosity is per surface cell.
-std::vector<glm::vec3> reference_gather(const DirectionalRays& rays, const std::vector<glm::vec3>& radiosity);
-
-/// Plain C++ reference of the field (kDirectionalCoefficients floats per cell, x fastest; 0 in solid cells) for
-/// the surface cells' radiosity: each probe c0 = mean of B over its rays, c1 = 2 x mean of B w; each other open
-/// cell the trilinear interpolation of the probes at its lattice box's corners (weights renormalised over the
-/// corners that are probes; 0 where none is).
-std::vector<float> reference_surface_field(const GridSpec& grid, const DirectionalRays& rays,
-                                           const std::vector<glm::vec3>& radiosity);
-
-/// Plain C++ reference of the lights model's field: per open cell, for each light the irradiance I it gives at
-/// the cell's centre (incident_light), towards w, when the segment from the centre to the light is visible
-/// (reference_direct_light's march, sub-cell occluders): c0 += I / 4, c1 += I w / 2.
-std::vector<float> reference_light_field(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
-                                         const SurfaceCells& surfaces, const std::vector<Light>& lights);
-
-/// Irradiance of a field at world points with unit normals (docs/method.md section 12): the sample point is
-/// p + n x `offset_cells`; the 8 cell centres around it are interpolated trilinearly, leaving out solid cells and
-/// cells whose centre lies behind the surface's plane (dot(centre - p, n) <= 0: the other side of a thin wall),
-/// weights renormalised; where all 8 are left out, the open ones regardless of the plane; E = max(0, c0 + c1 . n)
-/// of the result. Plain C++ reference of the device lookup.
-std::vector<glm::vec3> reference_directional_lookup(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
-                                                    const std::vector<float>& field,
-                                                    const std::vector<glm::vec3>& points,
-                                                    const std::vector<glm::vec3>& normals, float offset_cells = 0.5f);
-
-/// The default lookup offset of the directional field, in cells.
-constexpr float kDirectionalLookupOffset = 0.5f;
-
-/// The directional volume on an OpenCL device (kernels/directional.cl). Traces the ray tables on construction;
+/// The gather volume on an OpenCL device (kernels/gather.cl). Traces the ray tables on construction;
 /// then either model runs on the same tables.
-class DirectionalVolume {
+class GatherVolume {
  public:
-  DirectionalVolume(Device device, const GridSpec& grid, const std::vector<std::uint8_t>& solid,
-                    const SurfaceCells& surfaces, const DirectionalOptions& options = {});
-  ~DirectionalVolume();
-  DirectionalVolume(DirectionalVolume&&) noexcept;
-  DirectionalVolume& operator=(DirectionalVolume&&) noexcept;
+  GatherVolume(Device device, const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+               const SurfaceCells& surfaces, const GatherOptions& options = {});
+  ~GatherVolume();
+  GatherVolume(GatherVolume&&) noexcept;
+  GatherVolume& operator=(GatherVolume&&) noexcept;
 
   /// Surfaces model: the direct irradiance per surface cell (SurfaceSources::direct()). Restarts the radiosity
   /// at the first bounce, albedo x direct, or with `keep_indirect` at albedo x (direct + the last incident light)
@@ -126,7 +91,7 @@ class DirectionalVolume {
   /// Lights model: the field of the lights' direct light in every open cell.
   void set_lights(const std::vector<Light>& lights);
 
-  /// The field, kDirectionalCoefficients floats per cell, x fastest (half storage: converted to float).
+  /// The field, kGatherCoefficients floats per cell, x fastest (half storage: converted to float).
   std::vector<float> download_field() const;
   /// The field as the device holds it: 3 planes (R, G, B), each 4 floats (c0, c1x, c1y, c1z) per cell, x fastest
   /// (half storage: converted to float). What a renderer uploads as three RGBA volume textures.
@@ -135,12 +100,12 @@ class DirectionalVolume {
   std::vector<float> download_mean_irradiance() const;
   std::vector<glm::vec3> radiosity() const;
   std::vector<glm::vec3> incident() const;
-  /// The lookup of reference_directional_lookup on the device.
+  /// The lookup of reference_gather_lookup (irvol/reference.hpp) on the device.
   std::vector<glm::vec3> lookup(const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
-                                float offset_cells = kDirectionalLookupOffset) const;
+                                float offset_cells = kGatherLookupOffset) const;
 
-  const DirectionalRays& rays() const;  ///< as traced on the device
-  const DirectionalOptions& options() const;
+  const GatherRays& rays() const;  ///< as traced on the device
+  const GatherOptions& options() const;
   const GridSpec& grid() const;
   const std::vector<std::uint8_t>& solid() const;
   double trace_seconds() const;   ///< wall clock of tracing the ray tables (transfers included)

@@ -7,9 +7,12 @@
 
 #include <glm/vec3.hpp>
 
+#include "irvol/gather.hpp"
 #include "irvol/grid.hpp"
 #include "irvol/layout.hpp"
+#include "irvol/scene.hpp"
 #include "irvol/simulation.hpp"
+#include "irvol/surfaces.hpp"
 
 namespace irvol {
 
@@ -35,6 +38,50 @@ float reference_max_abs_diff(const std::vector<glm::vec3>& a, const std::vector<
 std::vector<glm::vec3> reference_lookup(const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
                                         const std::vector<glm::vec3>& light, const std::vector<glm::vec3>& grid_points,
                                         const std::vector<glm::vec3>& grid_normals, const LookupOptions& options);
+
+// The direct light at surface cells (irvol/surfaces.hpp, kernels/direct.cl):
+// host/src/reference/direct_light_reference.cpp.
+
+/// Plain C++ reference of the direct light: per surface cell, the sum over lights of
+/// incident_light(light, position).irradiance * max(0, dot(normal, to_light)) (|dot| where double-sided) times the
+/// light's visibility: 1 when the segment from the offset start to the light (its offset end for emitters)
+/// meets no blocking cell other than the cells it starts and ends in (a 3D DDA in grid space; which cells block:
+/// DirectLightOptions::sub_cell_occluders), else 0.
+std::vector<glm::vec3> reference_direct_light(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                              const SurfaceCells& surfaces, const std::vector<Light>& lights,
+                                              const DirectLightOptions& options = {});
+
+// The gather volume (irvol/gather.hpp, kernels/gather.cl): host/src/reference/gather_reference.cpp.
+
+/// Plain C++ reference of the ray tables (multithreaded; deterministic).
+GatherRays reference_gather_rays(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                 const SurfaceCells& surfaces, const GatherOptions& options);
+
+/// Plain C++ reference of one bounce: per surface cell, incident = the mean over its rays of the radiosity of the
+/// surface cell each meets (0 for none); returns it. Radiosity is per surface cell.
+std::vector<glm::vec3> reference_gather(const GatherRays& rays, const std::vector<glm::vec3>& radiosity);
+
+/// Plain C++ reference of the field (kGatherCoefficients floats per cell, x fastest; 0 in solid cells) for
+/// the surface cells' radiosity: each probe c0 = mean of B over its rays, c1 = 2 x mean of B w; each other open
+/// cell the trilinear interpolation of the probes at its lattice box's corners (weights renormalised over the
+/// corners that are probes; 0 where none is).
+std::vector<float> reference_surface_field(const GridSpec& grid, const GatherRays& rays,
+                                           const std::vector<glm::vec3>& radiosity);
+
+/// Plain C++ reference of the lights model's field: per open cell, for each light the irradiance I it gives at
+/// the cell's centre (incident_light), towards w, when the segment from the centre to the light is visible
+/// (reference_direct_light's march, sub-cell occluders): c0 += I / 4, c1 += I w / 2.
+std::vector<float> reference_light_field(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                         const SurfaceCells& surfaces, const std::vector<Light>& lights);
+
+/// Irradiance of a field at world points with unit normals (docs/method.md section 12): the sample point is
+/// p + n x `offset_cells`; the 8 cell centres around it are interpolated trilinearly, leaving out solid cells and
+/// cells whose centre lies behind the surface's plane (dot(centre - p, n) <= 0: the other side of a thin wall),
+/// weights renormalised; where all 8 are left out, the open ones regardless of the plane; E = max(0, c0 + c1 . n)
+/// of the result. Plain C++ reference of the device lookup.
+std::vector<glm::vec3> reference_gather_lookup(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                               const std::vector<float>& field, const std::vector<glm::vec3>& points,
+                                               const std::vector<glm::vec3>& normals, float offset_cells = 0.5f);
 
 /// The whole simulation on the CPU, with the same interface as Simulation where it matters.
 class ReferenceSimulation {

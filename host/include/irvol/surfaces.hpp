@@ -60,14 +60,11 @@ struct DirectLightOptions {
   bool sub_cell_occluders = true;
 };
 
-/// Plain C++ reference of the direct light: per surface cell, the sum over lights of
-/// incident_light(light, position).irradiance * max(0, dot(normal, to_light)) (|dot| where double-sided) times the
-/// light's visibility: 1 when the segment from the offset start to the light (its offset end for emitters)
-/// meets no blocking cell other than the cells it starts and ends in (a 3D DDA in grid space; which cells block:
-/// DirectLightOptions::sub_cell_occluders), else 0.
-std::vector<glm::vec3> reference_direct_light(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
-                                              const SurfaceCells& surfaces, const std::vector<Light>& lights,
-                                              const DirectLightOptions& options = {});
+/// The local directions of the rays of enclosed_share and the gather volume (irvol/gather.hpp): surface rays
+/// cosine-distributed about +z (a Fibonacci spiral over the unit disk, lifted onto the hemisphere; a surface cell's
+/// ray frame turns them about its normal), probe rays uniform over the sphere (a Fibonacci sphere). Deterministic.
+std::vector<glm::vec3> cosine_ray_directions(int rays);
+std::vector<glm::vec3> sphere_ray_directions(int rays);
 
 /// Per surface cell, the share of the light it reflects that meets a surface rather than leaving the grid: the
 /// fraction of `rays` cosine-distributed rays about its normal, from the same start as its direct light's rays,
@@ -87,7 +84,8 @@ class DirectLight {
   DirectLight(DirectLight&&) noexcept;
   DirectLight& operator=(DirectLight&&) noexcept;
 
-  /// Direct irradiance per surface cell (same order as SurfaceCells), matching reference_direct_light.
+  /// Direct irradiance per surface cell (same order as SurfaceCells), matching reference_direct_light
+  /// (irvol/reference.hpp).
   std::vector<glm::vec3> compute(const std::vector<Light>& lights);
   /// Device seconds of the last compute()'s kernels (0 where the device gives no profiling times).
   double last_kernel_seconds() const;

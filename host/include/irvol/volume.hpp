@@ -18,7 +18,7 @@
 #include <glm/vec3.hpp>
 
 #include "irvol/device.hpp"
-#include "irvol/directional.hpp"
+#include "irvol/gather.hpp"
 #include "irvol/grid.hpp"
 #include "irvol/scene.hpp"
 #include "irvol/simulation.hpp"
@@ -46,7 +46,7 @@ struct VolumeSetup {
   /// The diffusion's kernel, neighbours, preservation, storage and visibility extension.
   SimulationParams diffusion;
   /// The gather volume's rays, probe rays, lattice stride and field storage.
-  DirectionalOptions gather;
+  GatherOptions gather;
   /// What the volume's light comes from: the surfaces' reflected light (indirect only) or the lights.
   SourceModel sources = SourceModel::Surfaces;
   /// The diffusion's bounces with surfaces sources (the gather always carries all of them).
@@ -131,14 +131,14 @@ class Volume {
   std::vector<float> mean_irradiance() const;
   /// What a renderer reads the volume with: the gather's field planes (3 planes, R, G, B, of 4 floats per cell,
   /// as the device holds them) or the diffusion's light; the lookup offset and reach it uses.
-  float lookup_offset_cells() const;  ///< the gather: kDirectionalLookupOffset; the diffusion: 0.5
+  float lookup_offset_cells() const;  ///< the gather: kGatherLookupOffset; the diffusion: 0.5
   float reach_cells() const;          ///< the diffusion with surfaces sources: the resolved reach; else 0
 
   /// The engines, for the renderer's uploads and white-box tests; null where the engine is not built.
   Simulation* diffusion();
   const Simulation* diffusion() const;
-  DirectionalVolume* gather();
-  const DirectionalVolume* gather() const;
+  GatherVolume* gather();
+  const GatherVolume* gather() const;
   /// The surface cells and their direct light; null with the diffusion and lights sources until first needed.
   SurfaceSources* surfaces();
   const SurfaceSources* surfaces() const;

@@ -6,7 +6,9 @@
 #include <string>
 #include <vector>
 
+#include "cl/clock.hpp"
 #include "cl/device_impl.hpp"
+#include "cl/launch.hpp"
 #include "cl/typed_kernel.hpp"
 
 namespace irvol {
@@ -15,8 +17,6 @@ namespace {
 constexpr std::size_t kGroup = 64;
 constexpr std::size_t kCellBytes = 16;
 constexpr std::size_t kCellsPerRun = 4;  // kernels/copy.cl's copy copies one float16 (four cells) per work-item
-
-std::size_t round_up(std::size_t n, std::size_t multiple) { return (n + multiple - 1) / multiple * multiple; }
 
 }  // namespace
 
@@ -70,7 +70,7 @@ DeviceCopy::DeviceCopy(const Device& device, std::size_t cells)
     for (int repeat = 0; repeat < 3; ++repeat) {
       const auto start = std::chrono::steady_clock::now();
       run();
-      const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      const double seconds = seconds_since(start);
       best = repeat == 0 ? seconds : std::min(best, seconds);
     }
     if (w == 0 || best < fastest_seconds) {

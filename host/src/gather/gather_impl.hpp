@@ -1,16 +1,17 @@
-// What the directional volume's C++ references (directional.cpp) and its device version (directional_volume.cpp,
-// kernels/directional.cl) share: the tables they both march with, computed once on the host.
+// What the gather volume's C++ references (host/src/reference/gather_reference.cpp) and its device version
+// (gather_volume.cpp, kernels/gather.cl) share: the tables they both march with, computed once on the host
+// (gather_tables.cpp). The surface rays' frames are surfaces/ray_frame.hpp's.
 #pragma once
 #include <cstdint>
 #include <vector>
 
 #include <glm/vec3.hpp>
 
-#include "irvol/directional.hpp"
+#include "irvol/gather.hpp"
 #include "irvol/grid.hpp"
 #include "irvol/surfaces.hpp"
 
-namespace irvol::directional {
+namespace irvol::gather {
 
 /// Per cell, the surface cells a ray entering it takes its light from: (first, count), count 0, 1 or 2 (a cell
 /// with two sides). A solid cell with an open face neighbour but no surface cell of its own borrows the nearest
@@ -18,21 +19,7 @@ namespace irvol::directional {
 std::vector<std::int32_t> surface_at_table(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
                                            const SurfaceCells& surfaces);
 
-/// The ray frame of surface cell s: grid-space start (the direct light's ray start), tangents t1, t2 and normal
-/// n; a local direction l becomes t1 l.x + t2 l.y + n l.z.
-struct Frame {
-  glm::vec3 start, t1, t2, n;
-};
-Frame ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
-                std::size_t s);
-
-/// t1 l.x + t2 l.y + n l.z, component by component in that order (the kernel's).
-inline glm::vec3 frame_direction(const Frame& f, const glm::vec3& l) {
-  return glm::vec3(f.t1.x * l.x + f.t2.x * l.y + f.n.x * l.z, f.t1.y * l.x + f.t2.y * l.y + f.n.y * l.z,
-                   f.t1.z * l.x + f.t2.z * l.y + f.n.z * l.z);
-}
-
-/// The probes and the other open cells (DirectionalRays::probe_cells and fill_cells), and per cell the probe
+/// The probes and the other open cells (GatherRays::probe_cells and fill_cells), and per cell the probe
 /// index (-1 for a cell that is not a probe).
 struct ProbeLayout {
   std::vector<std::int32_t> probe_cells;
@@ -56,4 +43,4 @@ inline std::int32_t surface_taken(const std::int32_t* surface_at, const SurfaceC
   return d1 < d0 ? first + 1 : first;
 }
 
-}  // namespace irvol::directional
+}  // namespace irvol::gather

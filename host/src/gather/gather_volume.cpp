@@ -1,5 +1,5 @@
-// The directional volume on an OpenCL device (kernels/directional.cl): the computations of directional.cpp's
-// references, float for float where division is correctly rounded (the host asks for
+// The gather volume on an OpenCL device (kernels/gather.cl): the computations of its references
+// (host/src/reference/gather_reference.cpp), float for float where division is correctly rounded (the host asks for
 // -cl-fp32-correctly-rounded-divide-sqrt where the device offers it).
 //
 // Every launch is one work-item per ray (the tables) or per cell, so no work-item loops more than 4096 rays or one
@@ -15,32 +15,39 @@
 #include <utility>
 #include <vector>
 
+#include "cl/clock.hpp"
 #include "cl/device_impl.hpp"
+#include "cl/launch.hpp"
 #include "cl/typed_kernel.hpp"
-#include "irvol/directional.hpp"
+#include "gather/gather_impl.hpp"
 #include "irvol/error.hpp"
+#include "irvol/gather.hpp"
+#include "irvol/layout.hpp"
 #include "surfaces/direct_light_impl.hpp"
-#include "surfaces/directional_impl.hpp"
 #include "surfaces/march.hpp"
+#include "surfaces/ray_frame.hpp"
 
 namespace irvol {
 namespace {
 
 constexpr std::size_t kRoundUp = 64;
-std::size_t round_up(std::size_t n, std::size_t to) { return (n + to - 1) / to * to; }
 cl_float4 float4_of(const glm::vec3& v, float w = 0.0f) { return {{v.x, v.y, v.z, w}}; }
-double seconds_since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
 
-/// kernels/directional.cl's options: march.clh's defines (every solid cell blocks the rays; the sub-cell planes are
-/// only for the lights' field) and the field's storage.
-std::string build_options(Device::Impl& impl, Storage storage) {
+/// kernels/gather.cl's options: march.clh's defines (every solid cell blocks the rays; the sub-cell planes are
+/// only for the lights' field) and the field's storage as StorageFormat defines it: its kernel variant
+/// (StorageFormat::device_defines()) and, for half storage, FIELD_MAX, the largest value it keeps
+/// (StorageFormat::largest_value, as a hexadecimal literal: exactly the host's float).
+std::string build_options(Device::Impl& impl, const StorageFormat& format) {
   char margin[64];
   std::snprintf(margin, sizeof margin, "%af", static_cast<double>(direct::kPlaneMargin));
   std::string options = "-DOPEN_CELL=" + std::to_string(direct::kOpenCell) + " -DPLANE_MARGIN=" + margin +
                         " -DSUB_CELL_OCCLUDERS=1";
-  if (storage == Storage::Half) options += " -DSTORAGE_HALF";
+  if (!format.device_defines().empty()) options += " " + format.device_defines();
+  if (format.storage == Storage::Half) {
+    char largest[64];
+    std::snprintf(largest, sizeof largest, "%af", static_cast<double>(format.largest_value));
+    options += std::string(" -DFIELD_MAX=") + largest;
+  }
   const cl_device_fp_config fp = impl.device.getInfo<CL_DEVICE_SINGLE_FP_CONFIG>();
   if ((fp & CL_FP_CORRECTLY_ROUNDED_DIVIDE_SQRT) != 0) options += " -cl-fp32-correctly-rounded-divide-sqrt";
   return options;
@@ -48,12 +55,12 @@ std::string build_options(Device::Impl& impl, Storage storage) {
 
 }  // namespace
 
-struct DirectionalVolume::State {
+struct GatherVolume::State {
   Device device;
   GridSpec grid;
   std::vector<std::uint8_t> solid;
-  DirectionalOptions options;
-  DirectionalRays rays;
+  GatherOptions options;
+  GatherRays rays;
   std::vector<glm::vec3> albedo;
   std::vector<glm::vec3> direct;
   std::vector<std::int32_t> open_cells;
@@ -118,13 +125,13 @@ struct DirectionalVolume::State {
   }
 };
 
-DirectionalVolume::DirectionalVolume(Device device, const GridSpec& grid, const std::vector<std::uint8_t>& solid,
-                                     const SurfaceCells& surfaces, const DirectionalOptions& options)
+GatherVolume::GatherVolume(Device device, const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                           const SurfaceCells& surfaces, const GatherOptions& options)
     : state_(std::make_unique<State>(std::move(device))) {
   const auto started = std::chrono::steady_clock::now();
   options.validate();
-  march::check_solid(grid, solid, "directional volume");
-  march::check_surfaces(surfaces, "directional volume");
+  march::check_solid(grid, solid, "gather volume");
+  march::check_surfaces(surfaces, "gather volume");
   State& st = *state_;
   st.grid = grid;
   st.solid = solid;
@@ -138,17 +145,17 @@ DirectionalVolume::DirectionalVolume(Device device, const GridSpec& grid, const 
   const std::size_t pr = static_cast<std::size_t>(options.probe_rays);
   if (st.cells > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()) ||
       st.surfaces * sr > std::numeric_limits<cl_uint>::max()) {
-    throw UsageError("directional volume: " + std::to_string(st.cells) + " cells and " + std::to_string(st.surfaces) +
+    throw UsageError("gather volume: " + std::to_string(st.cells) + " cells and " + std::to_string(st.surfaces) +
                      " surface cells are too many for one launch");
   }
 
   // Host-side tables, shared with the reference.
   const std::vector<std::int32_t> occluders = direct::occluder_map(grid, solid, surfaces);
-  const std::vector<std::int32_t> surface_at = directional::surface_at_table(grid, solid, surfaces);
-  directional::ProbeLayout layout = directional::probe_layout(grid, solid, options.lattice_stride);
+  const std::vector<std::int32_t> surface_at = gather::surface_at_table(grid, solid, surfaces);
+  gather::ProbeLayout layout = gather::probe_layout(grid, solid, options.lattice_stride);
   if (layout.probe_cells.size() * pr > std::numeric_limits<cl_uint>::max()) {
-    throw UsageError("directional volume: " + std::to_string(layout.probe_cells.size()) + " probes x " +
-                     std::to_string(pr) + " rays are too many for one launch");
+    throw UsageError("gather volume: " + std::to_string(layout.probe_cells.size()) + " probes x " + std::to_string(pr) +
+                     " rays are too many for one launch");
   }
   st.rays.surface_rays = options.surface_rays;
   st.rays.probe_rays = options.probe_rays;
@@ -161,7 +168,7 @@ DirectionalVolume::DirectionalVolume(Device device, const GridSpec& grid, const 
   std::vector<cl_float4> frames, normals, planes, local, sphere, centres, albedo;
   frames.reserve(4 * st.surfaces);
   for (std::size_t s = 0; s < st.surfaces; ++s) {
-    const directional::Frame f = directional::ray_frame(grid, solid, surfaces, s);
+    const surfaces::Frame f = surfaces::ray_frame(grid, solid, surfaces, s);
     frames.push_back(float4_of(f.start));
     frames.push_back(float4_of(f.t1));
     frames.push_back(float4_of(f.t2));
@@ -182,19 +189,21 @@ DirectionalVolume::DirectionalVolume(Device device, const GridSpec& grid, const 
   }
 
   Device::Impl& impl = st.device.impl();
-  const std::uint64_t field_bytes = static_cast<std::uint64_t>(st.cells) * kDirectionalCoefficients *
-                                    (options.storage == Storage::Half ? 2u : 4u);
+  // kGatherCoefficients values per cell, each taking what one of light's four values takes in the storage format.
+  const StorageFormat format = StorageFormat::of(options.storage);
+  const std::uint64_t field_bytes =
+      static_cast<std::uint64_t>(st.cells) * kGatherCoefficients * (format.light_bytes_per_cell / 4);
   const std::uint64_t table_bytes =
       static_cast<std::uint64_t>(st.surfaces * sr + layout.probe_cells.size() * pr) * sizeof(cl_int);
   const std::uint64_t grid_bytes = static_cast<std::uint64_t>(st.cells) * (3 * sizeof(cl_int) + 1) +
                                    static_cast<std::uint64_t>(st.open_cells.size()) * (sizeof(cl_int) + 48);
   const std::uint64_t surface_bytes = static_cast<std::uint64_t>(st.surfaces) * 16 * 11;
   const std::uint64_t total = field_bytes + table_bytes + grid_bytes + surface_bytes;
-  impl.check_allocation("directional volume: the field", field_bytes, total);
-  impl.check_allocation("directional volume: the ray tables", table_bytes, total);
+  impl.check_allocation("gather volume: the field", field_bytes, total);
+  impl.check_allocation("gather volume: the ray tables", table_bytes, total);
 
-  with_device_errors("setting up the directional volume", [&] {
-    cl::Program program = impl.program("directional.cl", build_options(impl, options.storage));
+  with_device_errors("setting up the gather volume", [&] {
+    cl::Program program = impl.program("gather.cl", build_options(impl, format));
     cl::Program field_program = impl.program("direct.cl", direct::build_options(impl, st.lights_per_chunk, true) +
                                                               " -DLIGHT_FIELD");
     st.trace_surface = decltype(st.trace_surface)(program, "trace_surface_rays");
@@ -246,9 +255,9 @@ DirectionalVolume::DirectionalVolume(Device device, const GridSpec& grid, const 
     st.radiosity[1].fill(q, zero);
     st.host_radiosity.assign(st.surfaces, zero);
     if (options.storage == Storage::Half) {
-      st.field_half = DeviceBuffer<cl_ushort>(impl, st.cells * kDirectionalCoefficients);
+      st.field_half = DeviceBuffer<cl_ushort>(impl, st.cells * kGatherCoefficients);
     } else {
-      st.field_float = DeviceBuffer<cl_float>(impl, st.cells * kDirectionalCoefficients);
+      st.field_float = DeviceBuffer<cl_float>(impl, st.cells * kGatherCoefficients);
     }
     st.clear_field(q);
 
@@ -270,20 +279,20 @@ DirectionalVolume::DirectionalVolume(Device device, const GridSpec& grid, const 
   st.trace_seconds = seconds_since(started);
 }
 
-DirectionalVolume::~DirectionalVolume() = default;
-DirectionalVolume::DirectionalVolume(DirectionalVolume&&) noexcept = default;
-DirectionalVolume& DirectionalVolume::operator=(DirectionalVolume&&) noexcept = default;
+GatherVolume::~GatherVolume() = default;
+GatherVolume::GatherVolume(GatherVolume&&) noexcept = default;
+GatherVolume& GatherVolume::operator=(GatherVolume&&) noexcept = default;
 
-void DirectionalVolume::set_direct(const std::vector<glm::vec3>& direct, bool keep_indirect) {
+void GatherVolume::set_direct(const std::vector<glm::vec3>& direct, bool keep_indirect) {
   State& st = *state_;
   if (direct.size() != st.surfaces) {
-    throw UsageError("directional volume: direct light for " + std::to_string(direct.size()) + " surface cells, " +
+    throw UsageError("gather volume: direct light for " + std::to_string(direct.size()) + " surface cells, " +
                      std::to_string(st.surfaces) + " expected");
   }
   st.direct = direct;
   std::vector<glm::vec3> incident(st.surfaces, glm::vec3(0.0f));
   Device::Impl& impl = st.device.impl();
-  with_device_errors("setting the direct light of the directional volume", [&] {
+  with_device_errors("setting the direct light of the gather volume", [&] {
     if (keep_indirect) {
       const std::vector<cl_float4> e = st.incident_buffer.read(impl.queue);
       for (std::size_t s = 0; s < st.surfaces; ++s) incident[s] = glm::vec3(e[s].s[0], e[s].s[1], e[s].s[2]);
@@ -309,12 +318,12 @@ void DirectionalVolume::set_direct(const std::vector<glm::vec3>& direct, bool ke
   st.bounces = 0;
 }
 
-float DirectionalVolume::bounce() {
+float GatherVolume::bounce() {
   State& st = *state_;
   const auto started = std::chrono::steady_clock::now();
   Device::Impl& impl = st.device.impl();
   float change = 0.0f;
-  with_device_errors("a bounce of the directional volume", [&] {
+  with_device_errors("a bounce of the gather volume", [&] {
     const int next = 1 - st.current;
     st.bounce.bind(st.surface_hits.get(), static_cast<cl_uint>(st.options.surface_rays),
                    1.0f / static_cast<float>(st.options.surface_rays), static_cast<cl_uint>(st.surfaces),
@@ -341,7 +350,7 @@ float DirectionalVolume::bounce() {
   return change;
 }
 
-ConvergenceReport DirectionalVolume::settle(float tolerance, int max_bounces) {
+ConvergenceReport GatherVolume::settle(float tolerance, int max_bounces) {
   ConvergenceReport report;
   while (report.updates < max_bounces) {
     report.last_change = bounce();
@@ -354,7 +363,7 @@ ConvergenceReport DirectionalVolume::settle(float tolerance, int max_bounces) {
   return report;
 }
 
-void DirectionalVolume::set_lights(const std::vector<Light>& lights) {
+void GatherVolume::set_lights(const std::vector<Light>& lights) {
   State& st = *state_;
   const auto started = std::chrono::steady_clock::now();
   Device::Impl& impl = st.device.impl();
@@ -362,7 +371,7 @@ void DirectionalVolume::set_lights(const std::vector<Light>& lights) {
   const std::size_t chunks = (lights.size() + chunk - 1) / chunk;
   const std::size_t open = st.open_cells.size();
   if (lights.size() > std::numeric_limits<cl_uint>::max() / 5 || chunks * open * 3 > std::numeric_limits<cl_uint>::max()) {
-    throw UsageError("directional volume: " + std::to_string(lights.size()) + " lights on " + std::to_string(open) +
+    throw UsageError("gather volume: " + std::to_string(lights.size()) + " lights on " + std::to_string(open) +
                      " open cells are too many for one launch");
   }
   const DirectLightOptions ray_options;
@@ -375,9 +384,9 @@ void DirectionalVolume::set_lights(const std::vector<Light>& lights) {
     packed.push_back(float4_of(direct::ray_end(st.grid, l, ray_options)));
   }
   const std::uint64_t partial_bytes = static_cast<std::uint64_t>(chunks * open * 3) * sizeof(cl_float4);
-  impl.check_allocation("directional volume: the partial sums of " + std::to_string(chunks) + " chunks of lights",
+  impl.check_allocation("gather volume: the partial sums of " + std::to_string(chunks) + " chunks of lights",
                         partial_bytes, partial_bytes);
-  with_device_errors("the lights' directional field", [&] {
+  with_device_errors("the lights' gather field", [&] {
     st.clear_field(impl.queue);
     if (!lights.empty() && open > 0) {
       DeviceBuffer<cl_float4> light_buffer(impl, packed.size(), CL_MEM_READ_ONLY);
@@ -396,11 +405,11 @@ void DirectionalVolume::set_lights(const std::vector<Light>& lights) {
   st.last_seconds = seconds_since(started);
 }
 
-std::vector<float> DirectionalVolume::download_planes() const {
+std::vector<float> GatherVolume::download_planes() const {
   const State& st = *state_;
   Device::Impl& impl = st.device.impl();
   std::vector<float> planes;
-  with_device_errors("reading the directional field", [&] {
+  with_device_errors("reading the gather field", [&] {
     if (st.options.storage == Storage::Half) {
       const std::vector<cl_ushort> h = st.field_half.read(impl.queue);
       planes.resize(h.size());
@@ -412,26 +421,26 @@ std::vector<float> DirectionalVolume::download_planes() const {
   return planes;
 }
 
-std::vector<float> DirectionalVolume::download_field() const {
+std::vector<float> GatherVolume::download_field() const {
   const State& st = *state_;
   const std::vector<float> planes = download_planes();
   // 3 planes of float4 per cell -> per cell 12 values.
-  std::vector<float> out(st.cells * kDirectionalCoefficients);
+  std::vector<float> out(st.cells * kGatherCoefficients);
   for (std::size_t c = 0; c < st.cells; ++c) {
     for (int ch = 0; ch < 3; ++ch) {
       for (int q = 0; q < 4; ++q) {
-        out[c * kDirectionalCoefficients + 4 * ch + q] = planes[(static_cast<std::size_t>(ch) * st.cells + c) * 4 + q];
+        out[c * kGatherCoefficients + 4 * ch + q] = planes[(static_cast<std::size_t>(ch) * st.cells + c) * 4 + q];
       }
     }
   }
   return out;
 }
 
-std::vector<float> DirectionalVolume::download_mean_irradiance() const {
+std::vector<float> GatherVolume::download_mean_irradiance() const {
   const std::vector<float> field = download_field();
   std::vector<float> out(state_->cells * 3);
   for (std::size_t c = 0; c < state_->cells; ++c) {
-    for (int ch = 0; ch < 3; ++ch) out[3 * c + ch] = field[c * kDirectionalCoefficients + 4 * ch];
+    for (int ch = 0; ch < 3; ++ch) out[3 * c + ch] = field[c * kGatherCoefficients + 4 * ch];
   }
   return out;
 }
@@ -444,32 +453,32 @@ std::vector<glm::vec3> vec3s(const std::vector<cl_float4>& v) {
 }
 }  // namespace
 
-std::vector<glm::vec3> DirectionalVolume::radiosity() const {
+std::vector<glm::vec3> GatherVolume::radiosity() const {
   const State& st = *state_;
   return vec3s(st.host_radiosity);
 }
 
-std::vector<glm::vec3> DirectionalVolume::incident() const {
+std::vector<glm::vec3> GatherVolume::incident() const {
   const State& st = *state_;
   return with_device_errors("reading the incident light", [&] { return vec3s(st.incident_buffer.read(st.device.impl().queue)); });
 }
 
-std::vector<glm::vec3> DirectionalVolume::lookup(const std::vector<glm::vec3>& points,
-                                                 const std::vector<glm::vec3>& normals, float offset_cells) const {
+std::vector<glm::vec3> GatherVolume::lookup(const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
+                                            float offset_cells) const {
   const State& st = *state_;
   if (normals.size() != points.size()) {
-    throw UsageError("directional lookup: " + std::to_string(points.size()) + " points but " +
+    throw UsageError("gather lookup: " + std::to_string(points.size()) + " points but " +
                      std::to_string(normals.size()) + " normals");
   }
   if (points.empty()) return {};
-  if (points.size() > std::numeric_limits<cl_uint>::max()) throw UsageError("directional lookup: too many points");
+  if (points.size() > std::numeric_limits<cl_uint>::max()) throw UsageError("gather lookup: too many points");
   std::vector<cl_float4> p(points.size()), n(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) {
     p[i] = float4_of(st.grid.world_to_grid(points[i]));
     n[i] = float4_of(normals[i]);
   }
   Device::Impl& impl = st.device.impl();
-  const std::vector<cl_float4> out = with_device_errors("the directional lookup", [&] {
+  const std::vector<cl_float4> out = with_device_errors("the gather lookup", [&] {
     DeviceBuffer<cl_float4> pb(impl, p.size(), CL_MEM_READ_ONLY), nb(impl, n.size(), CL_MEM_READ_ONLY),
         ob(impl, p.size(), CL_MEM_WRITE_ONLY);
     pb.write(impl.queue, p);
@@ -485,17 +494,17 @@ std::vector<glm::vec3> DirectionalVolume::lookup(const std::vector<glm::vec3>& p
   return vec3s(out);
 }
 
-const DirectionalRays& DirectionalVolume::rays() const { return state_->rays; }
-const DirectionalOptions& DirectionalVolume::options() const { return state_->options; }
-const GridSpec& DirectionalVolume::grid() const { return state_->grid; }
-const std::vector<std::uint8_t>& DirectionalVolume::solid() const { return state_->solid; }
-double DirectionalVolume::trace_seconds() const { return state_->trace_seconds; }
-double DirectionalVolume::last_seconds() const { return state_->last_seconds; }
-int DirectionalVolume::bounces_run() const { return state_->bounces; }
-std::size_t DirectionalVolume::probe_count() const { return state_->rays.probe_cells.size(); }
-std::size_t DirectionalVolume::surface_count() const { return state_->surfaces; }
+const GatherRays& GatherVolume::rays() const { return state_->rays; }
+const GatherOptions& GatherVolume::options() const { return state_->options; }
+const GridSpec& GatherVolume::grid() const { return state_->grid; }
+const std::vector<std::uint8_t>& GatherVolume::solid() const { return state_->solid; }
+double GatherVolume::trace_seconds() const { return state_->trace_seconds; }
+double GatherVolume::last_seconds() const { return state_->last_seconds; }
+int GatherVolume::bounces_run() const { return state_->bounces; }
+std::size_t GatherVolume::probe_count() const { return state_->rays.probe_cells.size(); }
+std::size_t GatherVolume::surface_count() const { return state_->surfaces; }
 
-std::uint64_t DirectionalVolume::device_bytes() const {
+std::uint64_t GatherVolume::device_bytes() const {
   const State& st = *state_;
   return st.surface_hits.bytes() + st.probe_hits.bytes() + st.occluders.bytes() + st.planes.bytes() +
          st.probe_cells.bytes() + st.fill_cells.bytes() + st.probe_of.bytes() + st.open_buffer.bytes() +
@@ -504,7 +513,7 @@ std::uint64_t DirectionalVolume::device_bytes() const {
          st.field_half.bytes();
 }
 
-std::string DirectionalVolume::description() const {
+std::string GatherVolume::description() const {
   const State& st = *state_;
   std::ostringstream s;
   s << "directional: " << st.options.surface_rays << " rays per surface cell, " << st.rays.probe_cells.size()

@@ -10,6 +10,7 @@
 
 #include <glm/geometric.hpp>
 
+#include "cl/clock.hpp"
 #include "irvol/error.hpp"
 
 namespace irvol {
@@ -19,10 +20,6 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 
 glm::dvec3 to_double(const glm::vec3& v) { return glm::dvec3(v); }
-
-double seconds_since(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
 
 Patch make_patch(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, const Material& material,
                  std::uint32_t triangle, std::uint32_t divisions, bool back) {

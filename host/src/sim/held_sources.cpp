@@ -9,6 +9,7 @@
 #include <glm/common.hpp>
 #include <glm/geometric.hpp>
 
+#include "cl/clock.hpp"
 #include "irvol/error.hpp"
 
 namespace irvol {
@@ -259,7 +260,7 @@ void SurfaceSources::set_lights(const std::vector<Light>& lights, bool keep_indi
     for (std::size_t c = 0; c < s.cells.size(); ++c) s.direct[c] += from_punctual[c];
   }
   // Wall clock, uploads and downloads included: some devices (rusticl) report no kernel times.
-  s.direct_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  s.direct_seconds = seconds_since(started);
   s.lights = lights.size();
   if (!keep_indirect) s.indirect.assign(s.cells.size(), glm::vec3(0.0f));
   s.reflect();

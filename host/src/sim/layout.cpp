@@ -9,13 +9,19 @@
 
 namespace irvol {
 
+namespace {
+
+/// The largest finite half: what half storage keeps of larger values (StorageFormat::largest_value).
+constexpr float kHalfMax = 65504.0f;
+
+}  // namespace
+
 std::string to_string(Storage storage) { return storage == Storage::Half ? "half" : "float"; }
 
 float round_to_half(float x) {
   if (std::isnan(x)) return x;
-  const float half_max = 65504.0f;
-  x = std::min(x, half_max);
-  x = std::max(x, -half_max);
+  x = std::min(x, kHalfMax);
+  x = std::max(x, -kHalfMax);
   // Below the smallest normal half (2^-14) halves are spaced 2^-24 apart; above, they keep 11 significant bits.
   // Scaling by powers of two is exact, and nearbyint rounds to nearest even in the default rounding mode.
   if (std::fabs(x) < std::ldexp(1.0f, -14)) return std::ldexp(std::nearbyint(std::ldexp(x, 24)), -24);
@@ -68,7 +74,7 @@ StorageFormat StorageFormat::of(Storage storage) {
   if (storage == Storage::Half) {
     f.light_bytes_per_cell = 4 * sizeof(std::uint16_t);
     f.visibility_bytes_per_cell = sizeof(std::uint16_t);
-    f.largest_value = 65504.0f;
+    f.largest_value = kHalfMax;
   }
   return f;
 }

@@ -9,6 +9,7 @@
 
 #include "cl/device_impl.hpp"
 #include "cl/gl_sharing_impl.hpp"
+#include "cl/launch.hpp"
 #include "cl/typed_kernel.hpp"
 #include "irvol/error.hpp"
 #include "sim/update_variant.hpp"
@@ -45,8 +46,6 @@ constexpr std::size_t kReduceGroup = 64;
 constexpr std::size_t kReduceCellsPerItem = 1024;
 /// Work-groups of the injection kernels: left to itself PoCL may run thousands of one-item groups.
 constexpr std::size_t kInjectGroup = 64;
-
-std::size_t round_up(std::size_t n, std::size_t multiple) { return (n + multiple - 1) / multiple * multiple; }
 
 // The kernels' argument lists, in the order of their parameters in kernels/diffuse.cl, reduce.cl, lookup.cl.
 // diffuse's first argument, the light it reads, is the buffer or, with UpdateVariant::light_images, an image
@@ -681,15 +680,7 @@ double Simulation::profiled_seconds() {
   return with_device_errors("reading profiling events", [&] {
     s.queue().finish();
     double seconds = 0.0;
-    for (const std::vector<cl::Event>& group : s.events) {
-      cl_ulong first_start = std::numeric_limits<cl_ulong>::max();
-      cl_ulong last_end = 0;
-      for (const cl::Event& e : group) {
-        first_start = std::min(first_start, e.getProfilingInfo<CL_PROFILING_COMMAND_START>());
-        last_end = std::max(last_end, e.getProfilingInfo<CL_PROFILING_COMMAND_END>());
-      }
-      if (last_end > first_start) seconds += 1e-9 * static_cast<double>(last_end - first_start);
-    }
+    for (const std::vector<cl::Event>& group : s.events) seconds += span_seconds(group);
     s.events.clear();
     return seconds;
   });

@@ -1,5 +1,5 @@
 // The direct light at surface cells on an OpenCL device (kernels/direct.cl): the same computation as
-// reference_direct_light (surfaces.cpp), float for float.
+// reference_direct_light (host/src/reference/direct_light_reference.cpp), float for float.
 //
 // Work is a 2D range (surface cell, chunk of lights): llvmpipe ends a work-item's loops after 65535 iterations
 // in all (docs/devices.md), so no work-item marches more than one chunk's rays; a second kernel sums the chunks
@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "cl/device_impl.hpp"
+#include "cl/launch.hpp"
 #include "cl/typed_kernel.hpp"
 #include "irvol/error.hpp"
 #include "irvol/surfaces.hpp"
@@ -25,8 +26,6 @@ namespace {
 /// The first dimension of the launches is rounded up to this (PoCL has no non-uniform work-groups); the
 /// kernels guard.
 constexpr std::size_t kRoundUp = 64;
-
-std::size_t round_up(std::size_t n, std::size_t to) { return (n + to - 1) / to * to; }
 
 cl_float4 float4_of(const glm::vec3& v, float w) { return {{v.x, v.y, v.z, w}}; }
 
@@ -49,16 +48,6 @@ std::string build_options(Device::Impl& impl, int lights_per_chunk, bool sub_cel
 }
 
 }  // namespace direct
-
-namespace {
-
-double event_seconds(const cl::Event& e) {
-  const cl_ulong start = e.getProfilingInfo<CL_PROFILING_COMMAND_START>();
-  const cl_ulong end = e.getProfilingInfo<CL_PROFILING_COMMAND_END>();
-  return end > start ? static_cast<double>(end - start) * 1e-9 : 0.0;
-}
-
-}  // namespace
 
 struct DirectLight::State {
   Device device;

@@ -1,6 +1,6 @@
-// What the direct light's C++ reference (surfaces.cpp) and its device version (direct_light.cpp,
-// kernels/direct.cl) share: where rays start and end, and how the lights are split into chunks. Both sides take
-// these floats from here, so that they march the same rays.
+// What the direct light's C++ reference (host/src/reference/direct_light_reference.cpp) and its device version
+// (direct_light.cpp, kernels/direct.cl) share: where rays start and end, and how the lights are split into chunks.
+// Both sides take these floats from here, so that they march the same rays.
 #pragma once
 #include <cmath>
 #include <cstddef>

@@ -1,4 +1,4 @@
-// The march through the grid that the direct light, the enclosed share and the directional volume share, on the
+// The march through the grid that the direct light, the enclosed share and the gather volume share, on the
 // host: kernels/march.clh operation for operation (the same float operations in the same order, no FMA
 // contraction on either side). Change both or neither.
 #pragma once

@@ -1,8 +1,5 @@
-// Surface cells and the C++ reference of their direct light (docs/method.md section 10).
-//
-// reference_direct_light is kernels/direct.cl operation for operation: the same ray ends (direct_light_impl.hpp),
-// the same float operations in the same order (no FMA contraction on either side), the same chunks of lights.
-// Any change to the march or the sums here must be made there too.
+// Surface cells (docs/method.md section 10): find_surface_cells, direct_lights and enclosed_share. The C++
+// reference of their direct light is host/src/reference/direct_light_reference.cpp.
 #include "irvol/surfaces.hpp"
 
 #include <algorithm>
@@ -17,18 +14,15 @@
 #include <glm/geometric.hpp>
 #include <glm/vec3.hpp>
 
-#include "irvol/directional.hpp"
 #include "irvol/error.hpp"
 #include "irvol/voxelize.hpp"
-#include "surfaces/direct_light_impl.hpp"
-#include "surfaces/directional_impl.hpp"
 #include "surfaces/march.hpp"
+#include "surfaces/ray_frame.hpp"
 #include "voxelize/candidate_range.hpp"
 
 namespace irvol {
 namespace {
 
-using march::cell_index_of;
 using march::check_solid;
 using march::check_surfaces;
 using march::Occluders;
@@ -460,58 +454,6 @@ std::vector<Light> direct_lights(const Scene& scene, const GridSpec& grid) {
   return lights;
 }
 
-std::vector<glm::vec3> reference_direct_light(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
-                                              const SurfaceCells& surfaces, const std::vector<Light>& lights,
-                                              const DirectLightOptions& options) {
-  check_solid(grid, solid, "reference_direct_light");
-  check_surfaces(surfaces, "reference_direct_light");
-  const std::size_t count = surfaces.size();
-  std::vector<glm::vec3> out(count, glm::vec3(0.0f));
-  if (lights.empty()) return out;
-
-  const float infinity = std::numeric_limits<float>::infinity();
-  std::vector<glm::vec3> ends(lights.size());
-  std::vector<std::int64_t> end_cells(lights.size());
-  for (std::size_t l = 0; l < lights.size(); ++l) {
-    ends[l] = direct::ray_end(grid, lights[l], options);
-    end_cells[l] = lights[l].type == LightType::Directional ? -1 : cell_index_of(grid.dims, ends[l]);
-  }
-  const Occluders march(grid, solid, surfaces);
-  const std::size_t chunk = static_cast<std::size_t>(direct::lights_per_chunk(grid.dims));
-  parallel_ranges(count, [&](std::size_t first, std::size_t last) {
-    for (std::size_t s = first; s < last; ++s) {
-      const glm::vec3 start = direct::ray_start(grid, solid, surfaces, s, options);
-      const glm::vec3& p = surfaces.position[s];
-      const glm::vec3& n = surfaces.normal[s];
-      const bool double_sided = surfaces.double_sided[s] != 0;
-      glm::vec3 total(0.0f);
-      for (std::size_t c0 = 0; c0 < lights.size(); c0 += chunk) {
-        glm::vec3 partial(0.0f);
-        const std::size_t c1 = std::min(lights.size(), c0 + chunk);
-        for (std::size_t l = c0; l < c1; ++l) {
-          const IncidentLight in = incident_light(lights[l], p);
-          if (in.irradiance.x == 0.0f && in.irradiance.y == 0.0f && in.irradiance.z == 0.0f) continue;
-          const float d = n.x * in.to_light.x + n.y * in.to_light.y + n.z * in.to_light.z;
-          const float cosine = double_sided ? std::fabs(d) : (0.0f < d ? d : 0.0f);
-          if (!(cosine > 0.0f)) continue;
-          const bool directional = lights[l].type == LightType::Directional;
-          const glm::vec3& e = ends[l];
-          const glm::vec3 dir = directional ? e : glm::vec3(e.x - start.x, e.y - start.y, e.z - start.z);
-          if (!visible(grid.dims, march.map.data(), march.planes, options.sub_cell_occluders, start, dir, end_cells[l],
-                       directional ? infinity : 1.0f)) {
-            continue;
-          }
-          partial = glm::vec3(partial.x + in.irradiance.x * cosine, partial.y + in.irradiance.y * cosine,
-                              partial.z + in.irradiance.z * cosine);
-        }
-        total = c0 == 0 ? partial : glm::vec3(total.x + partial.x, total.y + partial.y, total.z + partial.z);
-      }
-      out[s] = total;
-    }
-  });
-  return out;
-}
-
 std::vector<float> enclosed_share(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
                                   const SurfaceCells& surfaces, int rays) {
   // Every solid cell a ray enters holds a surface it meets; the sub-cell planes, which sharpen shadows, would let
@@ -523,16 +465,16 @@ std::vector<float> enclosed_share(const GridSpec& grid, const std::vector<std::u
   if (rays < 1) throw UsageError("enclosed_share: at least one ray per surface cell");
   const std::size_t count = surfaces.size();
   std::vector<float> out(count, 0.0f);
-  // The directional volume's surface rays (cosine-distributed, the same frame and start).
+  // The gather volume's surface rays (cosine-distributed, the same frame and start).
   const std::vector<glm::vec3> local = cosine_ray_directions(rays);
   const Occluders march(grid, solid, surfaces);
   const float infinity = std::numeric_limits<float>::infinity();
   parallel_ranges(count, [&](std::size_t first, std::size_t last) {
     for (std::size_t s = first; s < last; ++s) {
-      const directional::Frame f = directional::ray_frame(grid, solid, surfaces, s);
+      const surfaces::Frame f = surfaces::ray_frame(grid, solid, surfaces, s);
       int enclosed = 0;
       for (const glm::vec3& d : local) {
-        const glm::vec3 dir = directional::frame_direction(f, d);
+        const glm::vec3 dir = surfaces::frame_direction(f, d);
         if (!visible(grid.dims, march.map.data(), march.planes, options.sub_cell_occluders, f.start, dir, -1,
                      infinity)) {
           ++enclosed;

@@ -50,12 +50,12 @@ std::string Volume::grid_json(const VolumeRun& run, double total_seconds) const 
   j["voxelizer"] = to_string(o.voxelizer);
   j["volume"] = to_string(engine());
   const SurfaceSources* sources = surfaces();
-  if (const DirectionalVolume* d = gather()) {
+  if (const GatherVolume* d = gather()) {
     // The diffusion's parameters do not apply: the gather volume has its own (docs/method.md section 12).
     j["kernel"] = "directional";
     j["storage"] = to_string(d->options().storage);
     j["visibility"] = false;
-    j["directional"] = {{"basis", directional_basis_description()},
+    j["directional"] = {{"basis", gather_basis_description()},
                         {"coefficients", "directional.npy"},
                         {"lightNpy", "c0 per channel: the irradiance averaged over all normal directions"},
                         {"surfaceRays", d->options().surface_rays},

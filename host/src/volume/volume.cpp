@@ -5,6 +5,7 @@
 #include <iomanip>
 #include <sstream>
 
+#include "cl/clock.hpp"
 #include "irvol/error.hpp"
 #include "irvol/voxelize.hpp"
 
@@ -12,11 +13,7 @@ namespace irvol {
 
 namespace {
 
-double seconds_since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
-
-bool same_gather_options(const DirectionalOptions& a, const DirectionalOptions& b) {
+bool same_gather_options(const GatherOptions& a, const GatherOptions& b) {
   return a.surface_rays == b.surface_rays && a.probe_rays == b.probe_rays && a.lattice_stride == b.lattice_stride &&
          a.storage == b.storage;
 }
@@ -69,7 +66,7 @@ struct Volume::State {
   std::vector<std::string> notes;
   double voxelize_seconds = 0.0;
   std::unique_ptr<SurfaceSources> surfaces;
-  std::unique_ptr<DirectionalVolume> gather;
+  std::unique_ptr<GatherVolume> gather;
   std::unique_ptr<Simulation> diffusion;
   int gathers = 0;
   int updates_since_gather = 0;
@@ -99,7 +96,7 @@ struct Volume::State {
     if (setup.engine == Engine::Gather) {
       if (!gather || !same_gather_options(gather->options(), setup.gather)) {
         gather.reset();
-        gather = std::make_unique<DirectionalVolume>(device, grid, solid, surfaces->cells(), setup.gather);
+        gather = std::make_unique<GatherVolume>(device, grid, solid, surfaces->cells(), setup.gather);
       }
     } else if (!diffusion) {
       diffusion = std::make_unique<Simulation>(device, grid, solid, setup.diffusion);
@@ -359,7 +356,7 @@ std::vector<float> Volume::mean_irradiance() const {
 }
 
 float Volume::lookup_offset_cells() const {
-  return state_->setup.engine == Engine::Gather ? kDirectionalLookupOffset : LookupOptions{}.normal_offset_cells;
+  return state_->setup.engine == Engine::Gather ? kGatherLookupOffset : LookupOptions{}.normal_offset_cells;
 }
 
 float Volume::reach_cells() const {
@@ -369,8 +366,8 @@ float Volume::reach_cells() const {
 
 Simulation* Volume::diffusion() { return state_->diffusion.get(); }
 const Simulation* Volume::diffusion() const { return state_->diffusion.get(); }
-DirectionalVolume* Volume::gather() { return state_->gather.get(); }
-const DirectionalVolume* Volume::gather() const { return state_->gather.get(); }
+GatherVolume* Volume::gather() { return state_->gather.get(); }
+const GatherVolume* Volume::gather() const { return state_->gather.get(); }
 SurfaceSources* Volume::surfaces() { return state_->surfaces.get(); }
 const SurfaceSources* Volume::surfaces() const { return state_->surfaces.get(); }
 
@@ -394,7 +391,7 @@ std::string Volume::summary(const VolumeRun& run) const {
   summary << "irvol: " << s.scene.name << " on " << s.device.info().name << ": grid " << grid.dims.x << "x"
           << grid.dims.y << "x" << grid.dims.z << ", ";
   if (s.setup.engine == Engine::Gather) {
-    const DirectionalVolume& d = *s.gather;
+    const GatherVolume& d = *s.gather;
     summary << "gather volume, " << d.description() << " (" << d.surface_count() << " surface cells, ray tables in "
             << std::fixed << std::setprecision(3) << d.trace_seconds() << " s), sources "
             << to_string(s.setup.sources) << ": ";

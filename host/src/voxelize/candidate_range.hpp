@@ -1,5 +1,5 @@
 // The voxelizer's candidate cells along one axis, shared by the voxelizers (host/src/voxelize/voxelize.cpp,
-// mirrored by kernels/voxelize.cl) and the surface cells (host/src/surfaces/surfaces.cpp), so both visit the same
+// mirrored by kernels/voxelize.cl) and the surface cells (host/src/surfaces/surface_cells.cpp), so both visit the same
 // cells for the same grid-space floats.
 #pragma once
 #include <cmath>

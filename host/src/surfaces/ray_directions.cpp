@@ -1,0 +1,64 @@
+// The directions of the rays that surface cells and probes cast (enclosed_share, the gather volume), and the frame
+// that turns a surface cell's local directions into grid-space ones (ray_frame.hpp).
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include <glm/geometric.hpp>
+#include <glm/vec3.hpp>
+
+#include "irvol/error.hpp"
+#include "irvol/surfaces.hpp"
+#include "surfaces/direct_light_impl.hpp"
+#include "surfaces/ray_frame.hpp"
+
+namespace irvol {
+
+std::vector<glm::vec3> cosine_ray_directions(int rays) {
+  if (rays < 1) throw UsageError("cosine_ray_directions: at least one ray");
+  std::vector<glm::vec3> local(static_cast<std::size_t>(rays));
+  const double golden_angle = 3.14159265358979323846 * (3.0 - std::sqrt(5.0));
+  for (int r = 0; r < rays; ++r) {
+    const double radius = std::sqrt((r + 0.5) / rays);
+    const double phi = golden_angle * r;
+    local[static_cast<std::size_t>(r)] =
+        glm::vec3(static_cast<float>(radius * std::cos(phi)), static_cast<float>(radius * std::sin(phi)),
+                  static_cast<float>(std::sqrt(std::max(0.0, 1.0 - radius * radius))));
+  }
+  return local;
+}
+
+std::vector<glm::vec3> sphere_ray_directions(int rays) {
+  if (rays < 1) throw UsageError("sphere_ray_directions: at least one ray");
+  std::vector<glm::vec3> dirs(static_cast<std::size_t>(rays));
+  const double golden_angle = 3.14159265358979323846 * (3.0 - std::sqrt(5.0));
+  for (int r = 0; r < rays; ++r) {
+    const double z = 1.0 - 2.0 * (r + 0.5) / rays;
+    const double radius = std::sqrt(std::max(0.0, 1.0 - z * z));
+    const double phi = golden_angle * r;
+    glm::dvec3 d(radius * std::cos(phi), radius * std::sin(phi), z);
+    d /= std::sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+    dirs[static_cast<std::size_t>(r)] = glm::vec3(d);
+  }
+  return dirs;
+}
+
+namespace surfaces {
+
+Frame ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
+                std::size_t s) {
+  DirectLightOptions options;
+  options.sub_cell_occluders = false;
+  Frame f;
+  f.start = direct::ray_start(grid, solid, surfaces, s, options);
+  f.n = surfaces.normal[s];
+  const glm::vec3 helper = std::fabs(f.n.x) < 0.9f ? glm::vec3(1.0f, 0.0f, 0.0f) : glm::vec3(0.0f, 1.0f, 0.0f);
+  f.t1 = glm::normalize(glm::cross(f.n, helper));
+  f.t2 = glm::cross(f.n, f.t1);
+  return f;
+}
+
+}  // namespace surfaces
+
+}  // namespace irvol

@@ -1,0 +1,31 @@
+// The frame of a surface cell's rays: where they start and how a local direction turns into a grid-space one.
+// Shared by enclosed_share (surface_cells.cpp), the gather volume's ray tables on the device (gather/) and their
+// C++ reference (host/src/reference/gather_reference.cpp), so that all of them march the same rays; the kernel
+// (kernels/gather.cl's trace_surface_rays) takes the frames from the host.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "irvol/grid.hpp"
+#include "irvol/surfaces.hpp"
+
+namespace irvol::surfaces {
+
+/// The ray frame of surface cell s: grid-space start (the direct light's ray start), tangents t1, t2 and normal
+/// n; a local direction l becomes t1 l.x + t2 l.y + n l.z.
+struct Frame {
+  glm::vec3 start, t1, t2, n;
+};
+Frame ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
+                std::size_t s);
+
+/// t1 l.x + t2 l.y + n l.z, component by component in that order (the kernel's).
+inline glm::vec3 frame_direction(const Frame& f, const glm::vec3& l) {
+  return glm::vec3(f.t1.x * l.x + f.t2.x * l.y + f.n.x * l.z, f.t1.y * l.x + f.t2.y * l.y + f.n.y * l.z,
+                   f.t1.z * l.x + f.t2.z * l.y + f.n.z * l.z);
+}
+
+}  // namespace irvol::surfaces
