@@ -126,6 +126,40 @@ TEST(Render, CornellBoxMatchesGoldenImage) {
   EXPECT_GT(brightest, 0.1f);
 }
 
+// The default volume's picture (the gather, settled to its default 1e-4, as the quick start renders it) against
+// its own golden image. To regenerate it after a deliberate change of the picture:
+// IRVOL_UPDATE_GOLDEN=1 render_test --gtest_filter=Render.GatherVolumeMatchesItsGoldenImage (then look at it).
+TEST(Render, GatherVolumeMatchesItsGoldenImage) {
+  IRVOL_REQUIRE_GL_AND_CL();
+  const fs::path golden_path = fs::path(IRVOL_SOURCE_DIR) / "tests/golden/cornell_gather_256.png";
+  const fs::path dir = test::output_dir("golden");
+  const fs::path actual_path = dir / "cornell_gather_actual.png";
+  fs::remove(actual_path);
+  const test::CommandResult r =
+      test::run_command(std::string(IRVOL_EXE) + " render builtin:cornell --resolution 32 --width 256 --height 256 --out " +
+                        actual_path.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("gather volume"), std::string::npos) << "the default volume is the gather:\n" << r.output;
+  EXPECT_NE(r.output.find(", settled at change"), std::string::npos) << r.output;
+  const Image actual = test::read_png(actual_path);
+  ASSERT_EQ(actual.width, 256) << "unreadable " << actual_path;
+  if (std::getenv("IRVOL_UPDATE_GOLDEN") != nullptr) {
+    write_file_atomic(golden_path, png_bytes(actual));
+    GTEST_SKIP() << "IRVOL_UPDATE_GOLDEN: wrote " << golden_path;
+  }
+  const Image golden = test::read_png(golden_path);
+  ASSERT_GT(golden.width, 0) << "missing golden image " << golden_path;
+  const test::ImageDifference d = test::compare_images(actual, golden, 24);
+  ASSERT_TRUE(d.same_size);
+  // As the diffusion's golden image: a thin band of differing edge pixels and a small mean between llvmpipe
+  // versions, nothing like a changed image.
+  const bool pass = d.mean_abs <= 1.5 && d.fraction_over <= 0.005;
+  if (!pass) write_file_atomic(dir / "cornell_gather_diff.png", png_bytes(d.diff));
+  EXPECT_TRUE(pass) << "mean |difference| " << d.mean_abs << " (bound 1.5), pixels over 24: " << d.fraction_over * 100
+                    << "% (bound 0.5%), largest " << d.max_abs << "; actual " << actual_path << ", difference "
+                    << dir / "cornell_gather_diff.png";
+}
+
 TEST(Render, RedWallNeighbourhoodIsRedderThanTheGreenWalls) {
   IRVOL_REQUIRE_GL_AND_CL();
   const fs::path out = test::output_dir("bleed") / "cornell.png";
