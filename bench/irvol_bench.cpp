@@ -26,6 +26,7 @@
 #include "irvol/reference.hpp"
 #include "irvol/simulation.hpp"
 #include "irvol/surfaces.hpp"
+#include "irvol/volume.hpp"
 #include "irvol/voxelize.hpp"
 #include "openmp_peer.hpp"
 
@@ -254,8 +255,114 @@ nlohmann::json device_json(const DeviceInfo& info) {
           {"compute_units", info.compute_units}};
 }
 
-/// The whole benchmark on one device: prints its tables and returns its figures (the single-device JSON).
-/// `prefix` starts the progress line (the device, when several run in one process).
+/// The gather volume (docs/method.md section 12) on the Cornell box, its emitter lights, through irvol::Volume: the
+/// ray tables (once per voxelization), bounces until a bounce changes the radiosity by less than 1e-4, and beside
+/// it, on the same grid in the same run, the diffusion's final kernel (26 neighbours, f = 0.999, the lights model)
+/// run to convergence at 1e-4 (as compare runs it). Then a point light moved by a fifth of the box, on the gather
+/// engine itself: the bounces until the field is within 5 % (relative RMS of c0 over the open cells) of the field
+/// settled at the new place, one bounce per frame in the viewer. --quick: 64^3; --smoke: 16^3.
+nlohmann::json gather_volume_rows(Device& device, const Options& o, Progress& progress) {
+  nlohmann::json rows = nlohmann::json::array();
+  std::printf("\ngather volume (Cornell box, its emitter lights), against the final kernel's convergence:\n");
+  for (int size : o.smoke ? std::vector<int>{16} : o.quick ? std::vector<int>{64} : std::vector<int>{64, 128}) {
+    progress.step("gather " + std::to_string(size) + "^3");
+    VolumeSetup setup;
+    setup.resolution = size;
+    setup.voxelizer = Voxelizer::Cpu;
+    Volume volume(builtin_scene("cornell"), device, setup);
+    const GridSpec& grid = volume.grid();
+    const double trace_seconds = volume.gather()->trace_seconds();
+    const VolumeRun settled = volume.settle(1e-4f, 1000);
+    const double settle_seconds = settled.seconds;
+    auto t0 = clock_type::now();
+    volume.gather()->download_field();
+    const double download_seconds = seconds_since(t0);
+
+    VolumeSetup final_kernel = setup;
+    final_kernel.engine = Engine::Diffusion;
+    final_kernel.sources = SourceModel::Lights;
+    final_kernel.diffusion.kernel = KernelKind::Final;
+    final_kernel.diffusion.neighbours = 26;
+    final_kernel.diffusion.preservation = 0.999f;
+    volume.reconfigure(final_kernel);
+    volume.advance(1);  // warm-up: the first launch compiles on some devices
+    volume.restart();
+    const VolumeRun final_run = volume.settle(1e-4f, 20000);
+    const double final_seconds = final_run.seconds;
+
+    // A point light moved, on the gather engine: settled at A, then at B from A's state (its bounce light kept),
+    // against B settled alone.
+    volume.reconfigure(setup);
+    GatherVolume& gather = *volume.gather();
+    const SurfaceCells& surfaces = volume.surfaces()->cells();
+    DirectLight direct(device, grid, volume.solid(), surfaces);
+    const Bounds b = volume.scene().bounds();
+    Light moving;
+    moving.color = glm::vec3(1.0f);
+    moving.position = b.lo + glm::vec3(0.3f, 0.7f, 0.5f) * b.extent();
+    const glm::vec3 to = b.lo + glm::vec3(0.5f, 0.7f, 0.5f) * b.extent();
+    std::vector<Light> at_b = {moving};
+    at_b[0].position = to;
+    const std::vector<glm::vec3> direct_b = direct.compute(at_b);
+    gather.set_direct(direct_b);
+    gather.settle(1e-6f, 1000);
+    const std::vector<float> settled_b = gather.download_mean_irradiance();
+    gather.set_direct(direct.compute({moving}));
+    gather.settle(1e-6f, 1000);
+    gather.set_direct(direct_b, true);
+    auto distance_to_b = [&] {
+      const std::vector<float> now = gather.download_mean_irradiance();
+      double d2 = 0.0, r2 = 0.0;
+      for (std::size_t i = 0; i < now.size(); ++i) {
+        d2 += (now[i] - settled_b[i]) * static_cast<double>(now[i] - settled_b[i]);
+        r2 += settled_b[i] * static_cast<double>(settled_b[i]);
+      }
+      return r2 > 0.0 ? std::sqrt(d2 / r2) : 0.0;
+    };
+    int frames_to_5_percent = 0;
+    double moved_distance = distance_to_b();
+    const double first_distance = moved_distance;
+    std::vector<double> bounce_seconds;
+    while (moved_distance > 0.05 && frames_to_5_percent < 200) {
+      const auto b0 = clock_type::now();
+      gather.bounce();
+      bounce_seconds.push_back(seconds_since(b0));
+      ++frames_to_5_percent;
+      moved_distance = distance_to_b();
+    }
+    const double bounce_ms = bounce_seconds.empty() ? 0.0 : median(bounce_seconds) * 1e3;
+    const double frame_ms = bounce_ms + download_seconds * 1e3;
+    rows.push_back({{"grid", {grid.dims.x, grid.dims.y, grid.dims.z}},
+                    {"surface_cells", surfaces.size()},
+                    {"probes", gather.probe_count()},
+                    {"surface_rays", gather.options().surface_rays},
+                    {"probe_rays", gather.options().probe_rays},
+                    {"trace_seconds", trace_seconds},
+                    {"bounces_to_settle", settled.convergence.updates},
+                    {"settled", settled.convergence.converged},
+                    {"settle_seconds", settle_seconds},
+                    {"field_download_seconds", download_seconds},
+                    {"final_kernel_updates", final_run.convergence.updates},
+                    {"final_kernel_converged", final_run.convergence.converged},
+                    {"final_kernel_seconds", final_seconds},
+                    {"moved_light_start_distance", first_distance},
+                    {"moved_light_frames_to_5_percent", frames_to_5_percent},
+                    {"moved_light_ms_per_bounce", bounce_ms},
+                    {"moved_light_ms_per_frame_without_render", frame_ms}});
+    std::printf(
+        "  %dx%dx%d: %zu surface cells, %zu probes: ray tables %.3f s, %d bounces to settle in %.3f s (%s); final "
+        "kernel %d updates in %.3f s: gather %.2fx faster (%.2fx with the ray tables); light moved: %.3f of "
+        "the field off, within 5 %% after %d bounces of %.1f ms (%.1f ms a frame with the field's download: %.0f "
+        "frames/s before rendering)\n",
+        grid.dims.x, grid.dims.y, grid.dims.z, surfaces.size(), gather.probe_count(), trace_seconds,
+        settled.convergence.updates, settle_seconds, settled.convergence.converged ? "settled" : "NOT settled",
+        final_run.convergence.updates, final_seconds, final_seconds / settle_seconds,
+        final_seconds / (settle_seconds + trace_seconds), first_distance, frames_to_5_percent, bounce_ms, frame_ms,
+        frame_ms > 0.0 ? 1e3 / frame_ms : 0.0);
+  }
+  return rows;
+}
+
 /// The built-in Cornell box at `size` cells across (one cell of padding), its surface cells and its direct lights
 /// (the emitter pieces of its quad).
 struct CornellSurfaces {
@@ -276,6 +383,8 @@ CornellSurfaces cornell_surfaces(int size) {
   return c;
 }
 
+/// The whole benchmark on one device: prints its tables and returns its figures (the single-device JSON).
+/// `prefix` starts the progress line (the device, when several run in one process).
 nlohmann::json run_device(const Options& o, const DeviceSelection& selection, const std::string& prefix) {
   Device device = Device::open(selection, env::device_options());
   const DeviceInfo& info = device.info();
@@ -689,113 +798,7 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
                 seconds * 1e9 / pairs);
   }
 
-  // The gather volume (docs/method.md section 12) on the Cornell box, its emitter lights: the ray tables (once
-  // per voxelization), bounces until a bounce changes the radiosity by less than 1e-4, and beside it, in the same
-  // run, the diffusion's final kernel (26 neighbours, f = 0.999, the lights model) run to convergence at 1e-4 (as
-  // compare runs it). Then a point light moved by a fifth of the box: the bounces until the field is within 5 %
-  // (relative RMS of c0 over the open cells) of the field settled at the new place, one bounce per frame in the
-  // viewer. --quick: 64^3; --smoke: 16^3.
-  nlohmann::json gather_rows = nlohmann::json::array();  // bench.json's "directional"
-  std::printf("\ngather volume (Cornell box, its emitter lights), against the final kernel's convergence:\n");
-  for (int size : o.smoke ? std::vector<int>{16} : o.quick ? std::vector<int>{64} : std::vector<int>{64, 128}) {
-    progress.step("gather " + std::to_string(size) + "^3");
-    const CornellSurfaces c = cornell_surfaces(size);
-    const Scene& cornell = c.scene;
-    const GridSpec& grid = c.grid;
-    const std::vector<std::uint8_t>& solid = c.solid;
-    const SurfaceCells& surfaces = c.surfaces;
-    const std::vector<Light>& lights = c.lights;
-    DirectLight direct(device, grid, solid, surfaces);
-    const std::vector<glm::vec3> direct_light_at = direct.compute(lights);
-    auto t0 = clock_type::now();
-    GatherVolume volume(device, grid, solid, surfaces);
-    const double trace_seconds = seconds_since(t0);
-    t0 = clock_type::now();
-    volume.set_direct(direct_light_at);
-    const ConvergenceReport settled = volume.settle(1e-4f, 1000);
-    const double settle_seconds = seconds_since(t0);
-    t0 = clock_type::now();
-    volume.download_field();
-    const double download_seconds = seconds_since(t0);
-
-    SimulationParams final_params;
-    final_params.kernel = KernelKind::Final;
-    final_params.neighbours = 26;
-    final_params.preservation = 0.999f;
-    Simulation sim(device, grid, solid, final_params);
-    sim.set_lights(lights);
-    sim.reset();
-    sim.step(1);  // warm-up: the first launch compiles on some devices
-    sim.reset();
-    t0 = clock_type::now();
-    const ConvergenceReport final_run = sim.run_until_converged(1e-4f, 20000);
-    sim.finish();
-    const double final_seconds = seconds_since(t0);
-
-    // A point light moved: settled at A, then at B from A's state (its bounce light kept), against B settled alone.
-    const Bounds b = cornell.bounds();
-    Light moving;
-    moving.color = glm::vec3(1.0f);
-    moving.position = b.lo + glm::vec3(0.3f, 0.7f, 0.5f) * b.extent();
-    const glm::vec3 to = b.lo + glm::vec3(0.5f, 0.7f, 0.5f) * b.extent();
-    std::vector<Light> at_b = {moving};
-    at_b[0].position = to;
-    const std::vector<glm::vec3> direct_b = direct.compute(at_b);
-    volume.set_direct(direct_b);
-    volume.settle(1e-6f, 1000);
-    const std::vector<float> settled_b = volume.download_mean_irradiance();
-    volume.set_direct(direct.compute({moving}));
-    volume.settle(1e-6f, 1000);
-    volume.set_direct(direct_b, true);
-    auto distance_to_b = [&] {
-      const std::vector<float> now = volume.download_mean_irradiance();
-      double d2 = 0.0, r2 = 0.0;
-      for (std::size_t i = 0; i < now.size(); ++i) {
-        d2 += (now[i] - settled_b[i]) * static_cast<double>(now[i] - settled_b[i]);
-        r2 += settled_b[i] * static_cast<double>(settled_b[i]);
-      }
-      return r2 > 0.0 ? std::sqrt(d2 / r2) : 0.0;
-    };
-    int frames_to_5_percent = 0;
-    double moved_distance = distance_to_b();
-    const double first_distance = moved_distance;
-    std::vector<double> bounce_seconds;
-    while (moved_distance > 0.05 && frames_to_5_percent < 200) {
-      const auto b0 = clock_type::now();
-      volume.bounce();
-      bounce_seconds.push_back(seconds_since(b0));
-      ++frames_to_5_percent;
-      moved_distance = distance_to_b();
-    }
-    const double bounce_ms = bounce_seconds.empty() ? 0.0 : median(bounce_seconds) * 1e3;
-    const double frame_ms = bounce_ms + download_seconds * 1e3;
-    gather_rows.push_back({{"grid", {grid.dims.x, grid.dims.y, grid.dims.z}},
-                           {"surface_cells", surfaces.size()},
-                           {"probes", volume.probe_count()},
-                           {"surface_rays", volume.options().surface_rays},
-                           {"probe_rays", volume.options().probe_rays},
-                           {"trace_seconds", trace_seconds},
-                           {"bounces_to_settle", settled.updates},
-                           {"settled", settled.converged},
-                           {"settle_seconds", settle_seconds},
-                           {"field_download_seconds", download_seconds},
-                           {"final_kernel_updates", final_run.updates},
-                           {"final_kernel_converged", final_run.converged},
-                           {"final_kernel_seconds", final_seconds},
-                           {"moved_light_start_distance", first_distance},
-                           {"moved_light_frames_to_5_percent", frames_to_5_percent},
-                           {"moved_light_ms_per_bounce", bounce_ms},
-                           {"moved_light_ms_per_frame_without_render", frame_ms}});
-    std::printf(
-        "  %dx%dx%d: %zu surface cells, %zu probes: ray tables %.3f s, %d bounces to settle in %.3f s (%s); final "
-        "kernel %d updates in %.3f s: gather %.2fx faster (%.2fx with the ray tables); light moved: %.3f of "
-        "the field off, within 5 %% after %d bounces of %.1f ms (%.1f ms a frame with the field's download: %.0f "
-        "frames/s before rendering)\n",
-        grid.dims.x, grid.dims.y, grid.dims.z, surfaces.size(), volume.probe_count(), trace_seconds, settled.updates,
-        settle_seconds, settled.converged ? "settled" : "NOT settled", final_run.updates, final_seconds,
-        final_seconds / settle_seconds, final_seconds / (settle_seconds + trace_seconds), first_distance,
-        frames_to_5_percent, bounce_ms, frame_ms, frame_ms > 0.0 ? 1e3 / frame_ms : 0.0);
-  }
+  const nlohmann::json gather_rows = gather_volume_rows(device, o, progress);  // bench.json's "directional"
 
   std::printf("\ncopy bandwidth over the whole run: median %.2f GB/s of %zu runs (%.2f to %.2f)\n",
               copy.median_all() / 1e9, copy.samples(), copy.min_all() / 1e9, copy.max_all() / 1e9);
