@@ -23,6 +23,7 @@
 #include "irvol/error.hpp"
 #include "irvol/gather.hpp"
 #include "irvol/layout.hpp"
+#include "surfaces/direct_light_device.hpp"
 #include "surfaces/direct_light_impl.hpp"
 #include "surfaces/march.hpp"
 #include "surfaces/ray_frame.hpp"
@@ -31,7 +32,7 @@ namespace irvol {
 namespace {
 
 constexpr std::size_t kRoundUp = 64;
-cl_float4 float4_of(const glm::vec3& v, float w = 0.0f) { return {{v.x, v.y, v.z, w}}; }
+using direct::float4_of;
 
 /// kernels/gather.cl's options: march.clh's defines (every solid cell blocks the rays; the sub-cell planes are
 /// only for the lights' field) and the field's storage as StorageFormat defines it: its kernel variant
@@ -165,7 +166,8 @@ GatherVolume::GatherVolume(Device device, const GridSpec& grid, const std::vecto
   for (std::size_t c = 0; c < st.cells; ++c) {
     if (solid[c] == 0) st.open_cells.push_back(static_cast<std::int32_t>(c));
   }
-  std::vector<cl_float4> frames, normals, planes, local, sphere, centres, albedo;
+  const std::vector<cl_float4> planes = direct::occluder_planes(grid, surfaces);
+  std::vector<cl_float4> frames, normals, local, sphere, centres, albedo;
   frames.reserve(4 * st.surfaces);
   for (std::size_t s = 0; s < st.surfaces; ++s) {
     const surfaces::Frame f = surfaces::ray_frame(grid, solid, surfaces, s);
@@ -174,8 +176,6 @@ GatherVolume::GatherVolume(Device device, const GridSpec& grid, const std::vecto
     frames.push_back(float4_of(f.t2));
     frames.push_back(float4_of(f.n));
     normals.push_back(float4_of(surfaces.normal[s]));
-    planes.push_back(float4_of(surfaces.normal[s]));
-    planes.push_back(float4_of(direct::plane_point(grid, surfaces, s)));
     albedo.push_back(float4_of(surfaces.albedo[s]));
   }
   for (const glm::vec3& d : cosine_ray_directions(options.surface_rays)) local.push_back(float4_of(d));
@@ -374,15 +374,7 @@ void GatherVolume::set_lights(const std::vector<Light>& lights) {
     throw UsageError("gather volume: " + std::to_string(lights.size()) + " lights on " + std::to_string(open) +
                      " open cells are too many for one launch");
   }
-  const DirectLightOptions ray_options;
-  std::vector<cl_float4> packed;
-  for (const Light& l : lights) {
-    packed.push_back(float4_of(l.position));
-    packed.push_back(float4_of(l.color, static_cast<float>(static_cast<int>(l.type))));
-    packed.push_back(float4_of(l.direction, l.range));
-    packed.push_back({{std::cos(l.outer_cone), std::cos(l.inner_cone), 0.0f, 0.0f}});
-    packed.push_back(float4_of(direct::ray_end(st.grid, l, ray_options)));
-  }
+  const std::vector<cl_float4> packed = direct::pack_lights(st.grid, lights, DirectLightOptions{});
   const std::uint64_t partial_bytes = static_cast<std::uint64_t>(chunks * open * 3) * sizeof(cl_float4);
   impl.check_allocation("gather volume: the partial sums of " + std::to_string(chunks) + " chunks of lights",
                         partial_bytes, partial_bytes);

@@ -18,6 +18,7 @@
 #include "cl/typed_kernel.hpp"
 #include "irvol/error.hpp"
 #include "irvol/surfaces.hpp"
+#include "surfaces/direct_light_device.hpp"
 #include "surfaces/direct_light_impl.hpp"
 
 namespace irvol {
@@ -27,7 +28,7 @@ namespace {
 /// kernels guard.
 constexpr std::size_t kRoundUp = 64;
 
-cl_float4 float4_of(const glm::vec3& v, float w) { return {{v.x, v.y, v.z, w}}; }
+using direct::float4_of;
 
 }  // namespace
 
@@ -87,16 +88,14 @@ DirectLight::DirectLight(Device device, const GridSpec& grid, const std::vector<
   st.cell_count = n;
   st.lights_per_chunk = direct::lights_per_chunk(grid.dims);
 
-  std::vector<cl_float4> packed, planes;
+  std::vector<cl_float4> packed;
   packed.reserve(3 * n);
-  planes.reserve(2 * n);
   for (std::size_t s = 0; s < n; ++s) {
     packed.push_back(float4_of(surfaces.position[s], surfaces.double_sided[s] != 0 ? 1.0f : 0.0f));
     packed.push_back(float4_of(surfaces.normal[s], 0.0f));
     packed.push_back(float4_of(direct::ray_start(grid, solid, surfaces, s, options), 0.0f));
-    planes.push_back(float4_of(surfaces.normal[s], 0.0f));
-    planes.push_back(float4_of(direct::plane_point(grid, surfaces, s), 0.0f));
   }
+  const std::vector<cl_float4> planes = direct::occluder_planes(grid, surfaces);
   const std::vector<std::int32_t> occluders = direct::occluder_map(grid, solid, surfaces);
   Device::Impl& impl = st.device.impl();
   const std::uint64_t cell_bytes = static_cast<std::uint64_t>(packed.size()) * sizeof(cl_float4);
@@ -136,18 +135,7 @@ std::vector<glm::vec3> DirectLight::compute(const std::vector<Light>& lights) {
     throw UsageError("direct light: " + std::to_string(lights.size()) + " lights on " + std::to_string(st.cell_count) +
                      " surface cells are too many for one launch");
   }
-  std::vector<cl_float4> packed;
-  packed.reserve(5 * lights.size());
-  for (const Light& l : lights) {
-    // The cone cosines as incident_light computes them (host libm; the device's cos may round differently).
-    const float cos_outer = std::cos(l.outer_cone);
-    const float cos_inner = std::cos(l.inner_cone);
-    packed.push_back(float4_of(l.position, 0.0f));
-    packed.push_back(float4_of(l.color, static_cast<float>(static_cast<int>(l.type))));
-    packed.push_back(float4_of(l.direction, l.range));
-    packed.push_back({{cos_outer, cos_inner, 0.0f, 0.0f}});
-    packed.push_back(float4_of(direct::ray_end(st.grid, l, st.options), 0.0f));
-  }
+  const std::vector<cl_float4> packed = direct::pack_lights(st.grid, lights, st.options);
   Device::Impl& impl = st.device.impl();
   const std::uint64_t light_bytes = static_cast<std::uint64_t>(packed.size()) * sizeof(cl_float4);
   const std::uint64_t partial_bytes = static_cast<std::uint64_t>(chunks * st.cell_count) * sizeof(cl_float4);
