@@ -74,6 +74,30 @@ glm::dvec3 window_mean(const Image& image, glm::ivec2 centre, int r) {
   return n > 0 ? sum / double(n) : sum;
 }
 
+/// Holds `actual` to the golden image at `golden` (IRVOL_UPDATE_GOLDEN=1 writes it instead and skips). llvmpipe
+/// versions and vector widths differ in the last bits of rasterization and filtering: a thin band of differing
+/// edge pixels and a small mean are allowed, nothing like a changed image. On failure the difference and the
+/// expected image go to `dir` as STEM_diff.png and STEM_expected.png.
+void expect_matches_golden(const Image& actual, const fs::path& golden_path, const fs::path& dir,
+                           const std::string& stem) {
+  if (std::getenv("IRVOL_UPDATE_GOLDEN") != nullptr) {
+    write_file_atomic(golden_path, png_bytes(actual));
+    GTEST_SKIP() << "IRVOL_UPDATE_GOLDEN: wrote " << golden_path;
+  }
+  const Image golden = test::read_png(golden_path);
+  ASSERT_GT(golden.width, 0) << "missing golden image " << golden_path;
+  const test::ImageDifference d = test::compare_images(actual, golden, 24);
+  ASSERT_TRUE(d.same_size) << actual.width << "x" << actual.height << " vs golden " << golden.width << "x"
+                           << golden.height;
+  const bool pass = d.mean_abs <= 1.5 && d.fraction_over <= 0.005;
+  if (!pass) {
+    write_file_atomic(dir / (stem + "_diff.png"), png_bytes(d.diff));
+    write_file_atomic(dir / (stem + "_expected.png"), png_bytes(golden));
+  }
+  EXPECT_TRUE(pass) << "mean |difference| " << d.mean_abs << " (bound 1.5), pixels over 24: " << d.fraction_over * 100
+                    << "% (bound 0.5%), largest " << d.max_abs << "; difference " << dir / (stem + "_diff.png");
+}
+
 TEST(Render, CornellBoxMatchesGoldenImage) {
   IRVOL_REQUIRE_GL_AND_CL();
   const fs::path dir = test::output_dir("golden");
@@ -88,25 +112,8 @@ TEST(Render, CornellBoxMatchesGoldenImage) {
   const Image actual = test::read_png(actual_path);
   ASSERT_EQ(actual.width, 256) << "unreadable " << actual_path;
 
-  if (std::getenv("IRVOL_UPDATE_GOLDEN") != nullptr) {
-    write_file_atomic(kGolden, png_bytes(actual));
-    GTEST_SKIP() << "IRVOL_UPDATE_GOLDEN: wrote " << kGolden;
-  }
-  const Image golden = test::read_png(kGolden);
-  ASSERT_GT(golden.width, 0) << "missing golden image " << kGolden;
-  const test::ImageDifference d = test::compare_images(actual, golden, 24);
-  ASSERT_TRUE(d.same_size) << actual.width << "x" << actual.height << " vs golden " << golden.width << "x"
-                           << golden.height;
-  // llvmpipe versions and vector widths differ in the last bits of rasterization and filtering: allow a thin
-  // band of differing edge pixels and a small mean, nothing like a changed image.
-  const bool pass = d.mean_abs <= 1.5 && d.fraction_over <= 0.005;
-  if (!pass) {
-    write_file_atomic(dir / "cornell_diff.png", png_bytes(d.diff));
-    write_file_atomic(dir / "cornell_expected.png", png_bytes(golden));
-  }
-  EXPECT_TRUE(pass) << "mean |difference| " << d.mean_abs << " (bound 1.5), pixels over 24: " << d.fraction_over * 100
-                    << "% (bound 0.5%), largest " << d.max_abs << "; actual " << actual_path << ", difference "
-                    << dir / "cornell_diff.png";
+  expect_matches_golden(actual, kGolden, dir, "cornell");
+  if (IsSkipped()) return;
 
   // The EXR is linear radiance of the same size, finite and not all dark.
   float* rgba = nullptr;
@@ -143,21 +150,7 @@ TEST(Render, GatherVolumeMatchesItsGoldenImage) {
   EXPECT_NE(r.output.find(", settled at change"), std::string::npos) << r.output;
   const Image actual = test::read_png(actual_path);
   ASSERT_EQ(actual.width, 256) << "unreadable " << actual_path;
-  if (std::getenv("IRVOL_UPDATE_GOLDEN") != nullptr) {
-    write_file_atomic(golden_path, png_bytes(actual));
-    GTEST_SKIP() << "IRVOL_UPDATE_GOLDEN: wrote " << golden_path;
-  }
-  const Image golden = test::read_png(golden_path);
-  ASSERT_GT(golden.width, 0) << "missing golden image " << golden_path;
-  const test::ImageDifference d = test::compare_images(actual, golden, 24);
-  ASSERT_TRUE(d.same_size);
-  // As the diffusion's golden image: a thin band of differing edge pixels and a small mean between llvmpipe
-  // versions, nothing like a changed image.
-  const bool pass = d.mean_abs <= 1.5 && d.fraction_over <= 0.005;
-  if (!pass) write_file_atomic(dir / "cornell_gather_diff.png", png_bytes(d.diff));
-  EXPECT_TRUE(pass) << "mean |difference| " << d.mean_abs << " (bound 1.5), pixels over 24: " << d.fraction_over * 100
-                    << "% (bound 0.5%), largest " << d.max_abs << "; actual " << actual_path << ", difference "
-                    << dir / "cornell_gather_diff.png";
+  expect_matches_golden(actual, golden_path, dir, "cornell_gather");
 }
 
 TEST(Render, RedWallNeighbourhoodIsRedderThanTheGreenWalls) {
