@@ -1,7 +1,8 @@
-// libFuzzer target: the glTF/GLB loader with irvol's own range checks, then the grid fit, the CPU voxelizer,
-// the interior fill and light placement on whatever it returns. Every input must either load or be refused with
-// a SceneError; a scene that loads must keep the loader's promises (indices in range, finite positions within
-// 1e30, a material per triangle), and what follows must not fail except with irvol's documented errors.
+// libFuzzer target: the glTF/GLB loader with irvol's own range checks, at rest and posed at 0.5 s (the animation
+// checks run either way; posing evaluates every channel), then the grid fit, the CPU voxelizer, the interior fill
+// and light placement on the rest pose. Every input must either load or be refused with a SceneError; a scene
+// that loads must keep the loader's promises (indices in range, finite positions within 1e30, a material per
+// triangle), and what follows must not fail except with irvol's documented errors.
 #include <unistd.h>
 
 #include <cmath>
@@ -36,19 +37,8 @@ void check(bool condition) {
   if (!condition) __builtin_trap();
 }
 
-}  // namespace
-
-extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  {
-    std::ofstream out(input_path(), std::ios::binary | std::ios::trunc);
-    out.write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));
-  }
-  irvol::Scene scene;
-  try {
-    scene = irvol::load_gltf(input_path());
-  } catch (const irvol::SceneError&) {
-    return 0;  // refused with a message: fine. Anything else escapes and is a finding.
-  }
+/// The loader's promises about a scene it returns.
+void check_scene(const irvol::Scene& scene) {
   check(scene.indices.size() % 3 == 0);
   check(scene.triangle_material.size() == scene.triangle_count());
   check(!scene.materials.empty());
@@ -61,7 +51,36 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     for (int a = 0; a < 3; ++a)
       check(std::isfinite(light.position[a]) && std::isfinite(light.color[a]) && light.color[a] >= 0.0f);
   }
-  if (scene.triangle_count() == 0) return 0;
+  for (const irvol::SceneAnimation& animation : scene.animations) {
+    check(std::isfinite(animation.start) && animation.start >= 0.0 && animation.end >= animation.start);
+  }
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  {
+    std::ofstream out(input_path(), std::ios::binary | std::ios::trunc);
+    out.write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));
+  }
+  // Refused with a message: fine. Anything else escapes and is a finding.
+  irvol::Scene scene;
+  bool loaded = true;
+  try {
+    scene = irvol::load_gltf(input_path());
+    check_scene(scene);
+  } catch (const irvol::SceneError&) {
+    loaded = false;
+  }
+  // Posing checks nothing less than the rest pose does, and changes no triangle count.
+  try {
+    const irvol::Scene posed = irvol::load_gltf(input_path(), 0.5);
+    check(loaded);
+    check_scene(posed);
+    check(posed.triangle_count() == scene.triangle_count() && posed.animations.size() == scene.animations.size());
+  } catch (const irvol::SceneError&) {
+  }
+  if (!loaded || scene.triangle_count() == 0) return 0;
   irvol::GridSpec grid;
   try {
     grid = irvol::fit_grid(scene.bounds(), 12);

@@ -332,6 +332,36 @@ std::vector<HostileCase> write_hostile_scenes(const fs::path& root) {
   cases.push_back(
       {"hot_emission.gltf", {"materials[0]: emissiveFactor x emissiveStrength overflows single precision"}});
 
+  // Animations: checked whether or not a time is asked for. Times 0, 1, 0.5 s; rotations 1, 2 (not unit) and 1.
+  std::string animation_bin = triangle_bin();
+  for (float t : {0.0f, 1.0f, 0.5f}) append(animation_bin, t);
+  for (float w : {1.0f, 2.0f, 1.0f}) {
+    for (float q : {0.0f, 0.0f, 0.0f, w}) append(animation_bin, q);
+  }
+  write(scene_dir / "animation.bin", animation_bin);
+  auto animated = [](std::uint64_t keyframes, int node) {
+    json a = triangle_json("animation.bin");
+    a["buffers"][0]["byteLength"] = 44 + 12 + 48;
+    a["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", 44}, {"byteLength", 12}});
+    a["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", 56}, {"byteLength", 48}});
+    a["accessors"].push_back({{"bufferView", 2}, {"componentType", 5126}, {"count", keyframes}, {"type", "SCALAR"}});
+    a["accessors"].push_back({{"bufferView", 3}, {"componentType", 5126}, {"count", keyframes}, {"type", "VEC4"}});
+    a["animations"] =
+        json::array({{{"channels", {{{"sampler", 0}, {"target", {{"node", node}, {"path", "rotation"}}}}}},
+                      {"samplers", {{{"input", 2}, {"output", 3}}}}}});
+    return a;
+  };
+  scene("backwards_time.gltf", animated(3, 0));
+  cases.push_back({"backwards_time.gltf",
+                   {"animations[0].samplers[0].input: accessors[2] element 2 (0.5) is not greater than element 1 (1); "
+                    "keyframe times must increase strictly"}});
+  scene("long_quaternion.gltf", animated(2, 0));
+  cases.push_back({"long_quaternion.gltf",
+                   {"animations[0].channels[0]: keyframe 1 of nodes[0].rotation (accessors[3] element 1) is not a "
+                    "unit quaternion (length 2)"}});
+  scene("missing_target.gltf", animated(2, 5));
+  cases.push_back({"missing_target.gltf", {"animations[0].channels[0].target.node: node 5 does not exist (1 nodes)"}});
+
   // Geometry that is not there.
   write(scene_dir / "degenerate.bin", triangle_bin({0, 0, 0, 1, 1, 1, 2, 2, 2}));
   scene("degenerate.gltf", triangle_json("degenerate.bin"));

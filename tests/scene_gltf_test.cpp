@@ -14,6 +14,7 @@
 #include <iostream>
 #include <limits>
 #include <map>
+#include <optional>
 #include <random>
 #include <set>
 #include <sstream>
@@ -160,7 +161,8 @@ std::vector<glm::vec3> corners(const irvol::Scene& scene, std::size_t t) {
 
 /// JSON pointers of what irvol reads from a glTF document, found independently of the loader: the default
 /// scene's node trees, their meshes' triangle primitives (POSITION, indices, material base colour, emission and
-/// doubleSided), the accessors, bufferViews and buffers behind those, and the lights the nodes use.
+/// doubleSided), the lights the nodes use, every animation, and the accessors, bufferViews and buffers behind
+/// those.
 struct ReadPointers {
   std::set<std::string> exact;        ///< objects whose own-level errors matter ("/nodes/3")
   std::set<std::string> subtree;      ///< properties read with everything below them ("/accessors/2")
@@ -275,6 +277,18 @@ ReadPointers pointers_read_by_irvol(const json& gltf, bool is_glb) {
     }
   };
 
+  // Every animation is checked, whatever nodes it targets.
+  if (const json* animations = member(gltf, "animations"); animations && animations->is_array()) {
+    read.subtree.insert("/animations");
+    for (const json& animation : *animations) {
+      const json* samplers = member(animation, "samplers");
+      for (std::size_t s = 0; samplers && samplers->is_array() && s < samplers->size(); ++s) {
+        add_accessor(member((*samplers)[s], "input"));
+        add_accessor(member((*samplers)[s], "output"));
+      }
+    }
+  }
+
   const json* scenes = member(gltf, "scenes");
   const json* scene_index = member(gltf, "scene");
   if ((scenes && scenes->is_array() && !scenes->empty()) || scene_index) {
@@ -328,6 +342,8 @@ const std::map<std::string, std::string>& codes_irvol_does_not_depend_on() {
       {"MESH_PRIMITIVE_TOO_FEW_TEXCOORDS", "textures are not read"},
       {"EMPTY_ENTITY", "an empty array (of children, scene nodes, ...) holds nothing to read"},
       {"MESH_PRIMITIVES_UNEQUAL_TARGETS_COUNT", "morph targets are not read"},
+      {"ANIMATION_CHANNEL_TARGET_NODE_WEIGHTS_NO_MORPHS", "weights channels are never applied (a warning says so)"},
+      {"ANIMATION_SAMPLER_INPUT_ACCESSOR_WITHOUT_BOUNDS", "accessor min/max are never read"},
       // Index 255 (or 65535) is forbidden only because GPUs may treat it as primitive restart; irvol checks
       // it against the vertex count like any other index, so the triangle is well-defined.
       {"ACCESSOR_INDEX_PRIMITIVE_RESTART", "the index is still range-checked against the vertex count"},
@@ -422,10 +438,10 @@ struct LoadOutcome {
   std::size_t triangles = 0;
 };
 
-LoadOutcome try_load(const fs::path& file) {
+LoadOutcome try_load(const fs::path& file, std::optional<double> time = std::nullopt) {
   LoadOutcome outcome;
   try {
-    outcome.triangles = irvol::load_gltf(file).triangle_count();
+    outcome.triangles = irvol::load_gltf(file, time).triangle_count();
     outcome.loaded = true;
   } catch (const irvol::SceneError& e) {
     outcome.error = e.what();
@@ -442,7 +458,7 @@ TEST(GltfCorpus, EveryFileLoadsOrIsRefusedAndGeometryErrorsAreRefused) {
   if (files.empty()) GTEST_SKIP() << "validator corpus missing: " << corpus;
   ASSERT_GT(files.size(), 150u) << "the corpus looks incomplete";
 
-  int loaded = 0, refused = 0, must_refuse = 0, valid = 0, valid_with_triangles = 0, invalid_loaded = 0;
+  int loaded = 0, refused = 0, must_refuse = 0, valid = 0, valid_with_triangles = 0, invalid_loaded = 0, animated = 0;
   std::vector<std::string> valid_refused, invalid_loaded_codes;
   for (const fs::path& file : files) {
     const fs::path report_path = file.string() + ".report.json";
@@ -458,6 +474,17 @@ TEST(GltfCorpus, EveryFileLoadsOrIsRefusedAndGeometryErrorsAreRefused) {
     if (outcome.threw_other) {
       ADD_FAILURE() << file << ": threw a non-SceneError: " << outcome.error;
       continue;
+    }
+    // Posed at a time, a file is checked the same way; only posing itself could refuse more (an animated
+    // value out of range), which a valid file, or one without animations, cannot give.
+    const LoadOutcome posed = try_load(file, 0.5);
+    EXPECT_FALSE(posed.threw_other) << file << " posed at 0.5 s: threw a non-SceneError: " << posed.error;
+    const bool has_animations = document.is_object() && member(document, "animations");
+    animated += has_animations ? 1 : 0;
+    if (!has_animations || issues.at("numErrors").get<int>() == 0) {
+      EXPECT_EQ(posed.loaded, outcome.loaded) << file << " posed at 0.5 s: " << posed.error;
+      EXPECT_EQ(posed.error, outcome.error) << file;
+      EXPECT_EQ(posed.triangles, outcome.triangles) << file;
     }
     (outcome.loaded ? loaded : refused) += 1;
     if (!outcome.loaded) {
@@ -491,7 +518,8 @@ TEST(GltfCorpus, EveryFileLoadsOrIsRefusedAndGeometryErrorsAreRefused) {
   std::cout << "[ corpus   ] " << files.size() << " files: " << loaded << " loaded, " << refused << " refused; "
             << must_refuse << " have validator errors in what irvol reads and must be refused; " << valid << " valid ("
             << valid_with_triangles << " with loadable triangles in the scene); " << invalid_loaded
-            << " invalid files loaded (their errors concern nothing irvol reads)\n";
+            << " invalid files loaded (their errors concern nothing irvol reads); " << animated
+            << " with animations, each also loaded posed at 0.5 s\n";
   for (const std::string& line : valid_refused) std::cout << "[ corpus   ] valid, but refused: " << line << "\n";
   if (std::getenv("IRVOL_CORPUS_VERBOSE")) {
     for (const std::string& line : invalid_loaded_codes) std::cout << "[ corpus   ] invalid, loaded: " << line << "\n";
@@ -586,6 +614,38 @@ TEST(GltfCorpus, EveryMeshPlacedInASceneObeysTheSameRule) {
             << " valid ones loaded with the expected triangles\n";
   EXPECT_GE(must_refuse, 7);
   EXPECT_GE(valid_loaded, 6);
+}
+
+// The corpus's animated files that its reports call valid keep their buffers elsewhere (no uri), so neither load
+// as they are; here each such buffer is filled with zeros, and the file must load both at rest and posed.
+TEST(GltfCorpus, ValidAnimatedFilesLoadPosedOnceTheirBuffersAreFilledIn) {
+  const fs::path corpus = corpus_dir();
+  const std::vector<fs::path> files = corpus_files(corpus);
+  if (files.empty()) GTEST_SKIP() << "validator corpus missing: " << corpus;
+  int checked = 0;
+  for (const fs::path& file : files) {
+    if (file.extension() != ".gltf") continue;
+    json document = parse_document(file);
+    if (!document.is_object() || !member(document, "animations")) continue;
+    const json issues = json::parse(read_all(file.string() + ".report.json")).at("issues");
+    if (issues.at("numErrors").get<int>() != 0) continue;
+    for (json& buffer : document["buffers"]) {
+      if (!member(buffer, "uri")) {
+        buffer["uri"] = "data:application/octet-stream;base64," +
+                        base64(std::string(buffer.at("byteLength").get<std::size_t>(), '\0'));
+      }
+    }
+    TempDir dir;
+    const fs::path copy = dir.write(file.filename().string(), document.dump());
+    const LoadOutcome rest = try_load(copy);
+    const LoadOutcome posed = try_load(copy, 0.5);
+    EXPECT_TRUE(rest.loaded) << file << ": " << rest.error;
+    EXPECT_TRUE(posed.loaded) << file << " posed at 0.5 s: " << posed.error;
+    EXPECT_EQ(posed.triangles, rest.triangles) << file;
+    ++checked;
+  }
+  std::cout << "[ corpus   ] " << checked << " valid animated files loaded at rest and posed\n";
+  EXPECT_GE(checked, 2);
 }
 
 // ---------------------------------------------------------------------------------------------------------------
@@ -1338,6 +1398,475 @@ TEST(GltfFiles, MissingFileIsRefused) {
   const std::string error = load_error(dir.path() / "nowhere.gltf");
   EXPECT_TRUE(contains(error, "nowhere.gltf")) << error;
   EXPECT_TRUE(contains(load_error(dir.path()), dir.path().string())) << "a directory is not a scene";
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Animations
+
+/// triangle_json() with animation data appended to its buffer: each add_* call adds a tightly packed bufferView
+/// and an accessor over it, and animate() an animation with one sampler per channel.
+struct AnimatedScene {
+  json gltf = triangle_json();
+  Bytes bin{triangle_bin()};
+
+  /// Node 0 a parent at rest at (9, 9, 9) holding node 1, which holds the triangle 2 above it.
+  AnimatedScene() {
+    gltf["nodes"] =
+        json::array({{{"translation", {9, 9, 9}}, {"children", {1}}}, {{"mesh", 0}, {"translation", {0, 2, 0}}}});
+  }
+
+  template <typename T>
+  int add(const std::vector<T>& values, const std::string& type, int component_type, bool normalized = false) {
+    bin.pad4();
+    const std::size_t offset = bin.data.size();
+    for (T v : values) bin.add(v);
+    const std::size_t components = type == "SCALAR" ? 1 : type == "VEC3" ? 3 : 4;
+    gltf["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", offset}, {"byteLength", values.size() * sizeof(T)}});
+    json accessor = {{"bufferView", gltf["bufferViews"].size() - 1},
+                     {"componentType", component_type},
+                     {"count", values.size() / components},
+                     {"type", type}};
+    if (normalized) accessor["normalized"] = true;
+    gltf["accessors"].push_back(accessor);
+    return static_cast<int>(gltf["accessors"].size() - 1);
+  }
+  int times(const std::vector<float>& seconds) { return add(seconds, "SCALAR", 5126); }
+  int vec3s(const std::vector<float>& values) { return add(values, "VEC3", 5126); }
+  int vec4s(const std::vector<float>& values) { return add(values, "VEC4", 5126); }
+
+  struct Channel {
+    int node;
+    std::string path;
+    int input;
+    int output;
+    std::string interpolation = "LINEAR";
+  };
+  /// Adds an animation (named unless `name` is empty) and returns its index.
+  std::size_t animate(const std::vector<Channel>& channels, const std::string& name = "") {
+    json animation = {{"channels", json::array()}, {"samplers", json::array()}};
+    if (!name.empty()) animation["name"] = name;
+    for (const Channel& c : channels) {
+      animation["channels"].push_back(
+          {{"sampler", animation["samplers"].size()}, {"target", {{"node", c.node}, {"path", c.path}}}});
+      animation["samplers"].push_back({{"input", c.input}, {"output", c.output}, {"interpolation", c.interpolation}});
+    }
+    gltf["animations"].push_back(animation);
+    return gltf["animations"].size() - 1;
+  }
+
+  fs::path write(const TempDir& dir) {
+    gltf["buffers"][0]["byteLength"] = bin.data.size();
+    return write_triangle_scene(dir, gltf, bin.data);
+  }
+};
+
+/// The world position of the triangle's first corner (the mesh's local origin).
+glm::vec3 origin_at(const fs::path& file, std::optional<double> time) {
+  const irvol::Scene scene = irvol::load_gltf(file, time);
+  return corners(scene, 0).at(0);
+}
+
+TEST(GltfAnimations, LinearTranslationOfAParentMovesItsChildWithItsOwnOffsetAndClamps) {
+  TempDir dir;
+  AnimatedScene a;
+  a.animate({{0, "translation", a.times({1, 3}), a.vec3s({0, 0, 0, 4, 0, 0})}}, "slide");
+  const fs::path file = a.write(dir);
+  expect_vec3_eq(origin_at(file, std::nullopt), {9, 11, 9});  // no time: the rest pose
+  expect_vec3_eq(origin_at(file, 1.0), {0, 2, 0});            // the start
+  expect_vec3_eq(origin_at(file, 2.0), {2, 2, 0});            // the middle
+  expect_vec3_eq(origin_at(file, 2.5), {3, 2, 0});
+  expect_vec3_eq(origin_at(file, 3.0), {4, 2, 0});   // the end
+  expect_vec3_eq(origin_at(file, 10.0), {4, 2, 0});  // after the end: clamped
+  expect_vec3_eq(origin_at(file, 0.0), {0, 2, 0});   // before the start: clamped
+  expect_vec3_eq(origin_at(file, -5.0), {0, 2, 0});
+  const irvol::Scene scene = irvol::load_gltf(file, 2.0);
+  EXPECT_TRUE(scene.warnings.empty()) << scene.warnings.front();
+  ASSERT_EQ(scene.animations.size(), 1u);
+  EXPECT_EQ(scene.animations[0].name, "slide");
+  EXPECT_EQ(scene.animations[0].start, 1.0);
+  EXPECT_EQ(scene.animations[0].end, 3.0);
+  EXPECT_EQ(scene.animations[0].channel_count, 1u);
+}
+
+TEST(GltfAnimations, WithoutATimeTheRestPoseLoadsAndTheAnimationsAreListed) {
+  TempDir dir;
+  AnimatedScene a;
+  a.animate({{0, "translation", a.times({1, 3}), a.vec3s({0, 0, 0, 4, 0, 0})}}, "walk");
+  a.animate({{0, "scale", a.times({0, 0.5f}), a.vec3s({1, 1, 1, 2, 2, 2})},
+             {1, "rotation", a.times({0.25f}), a.vec4s({0, 0, 0, 1})}});
+  const irvol::Scene scene = irvol::load_gltf(a.write(dir));
+  expect_vec3_eq(corners(scene, 0)[0], {9, 11, 9});
+  expect_vec3_eq(corners(scene, 0)[1], {10, 11, 9});
+  EXPECT_TRUE(scene.warnings.empty());
+  ASSERT_EQ(scene.animations.size(), 2u);
+  EXPECT_EQ(scene.animations[0].name, "walk");
+  EXPECT_EQ(scene.animations[0].start, 1.0);
+  EXPECT_EQ(scene.animations[0].end, 3.0);
+  EXPECT_EQ(scene.animations[0].channel_count, 1u);
+  EXPECT_EQ(scene.animations[1].name, "animation 1");
+  EXPECT_EQ(scene.animations[1].start, 0.0);  // the earliest and latest keyframe over both samplers
+  EXPECT_EQ(scene.animations[1].end, 0.5);
+  EXPECT_EQ(scene.animations[1].channel_count, 2u);
+  EXPECT_TRUE(irvol::load_gltf(write_triangle_scene(dir, triangle_json())).animations.empty());
+}
+
+TEST(GltfAnimations, EachAnimationClampsToItsOwnRange) {
+  TempDir dir;
+  AnimatedScene a;
+  // The parent's animation ends at 1 s, the child's runs to 4 s: at 2 s the parent holds its last value.
+  a.animate({{0, "translation", a.times({0, 1}), a.vec3s({0, 0, 0, 1, 0, 0})}});
+  a.animate({{1, "translation", a.times({0, 4}), a.vec3s({0, 0, 0, 0, 0, 8})}});
+  const fs::path file = a.write(dir);
+  expect_vec3_eq(origin_at(file, 2.0), {1, 0, 4});
+  expect_vec3_eq(origin_at(file, 0.5), {0.5, 0, 1});
+}
+
+TEST(GltfAnimations, StepHoldsTheLastKeyframeAtOrBeforeTheTime) {
+  TempDir dir;
+  AnimatedScene a;
+  a.animate({{0, "translation", a.times({0, 1, 2}), a.vec3s({0, 0, 0, 5, 0, 0, 7, 0, 0}), "STEP"}});
+  const fs::path file = a.write(dir);
+  expect_vec3_eq(origin_at(file, 0.0), {0, 2, 0});
+  expect_vec3_eq(origin_at(file, 0.5), {0, 2, 0});
+  expect_vec3_eq(origin_at(file, 1.0), {5, 2, 0});
+  expect_vec3_eq(origin_at(file, 1.99), {5, 2, 0});
+  expect_vec3_eq(origin_at(file, 2.0), {7, 2, 0});
+  expect_vec3_eq(origin_at(file, 9.0), {7, 2, 0});
+}
+
+TEST(GltfAnimations, CubicSplineFollowsTheHermiteFormulaWithTangentsScaledByTheInterval) {
+  TempDir dir;
+  AnimatedScene a;
+  // Keyframes at 0, 2 and 3 s; per keyframe an in-tangent, a value and an out-tangent (VEC3 each).
+  const std::vector<glm::vec3> in = {{9, 9, 9}, {-3, 2, 1}, {1, -1, 2}};
+  const std::vector<glm::vec3> value = {{1, 0, 0}, {5, 4, -2}, {2, 2, 2}};
+  const std::vector<glm::vec3> out = {{2, 1, 0}, {0.5f, -1, 3}, {9, 9, 9}};
+  std::vector<float> triples;
+  for (std::size_t k = 0; k < 3; ++k) {
+    for (const glm::vec3* v : {&in[k], &value[k], &out[k]}) triples.insert(triples.end(), {v->x, v->y, v->z});
+  }
+  a.animate({{1, "translation", a.times({0, 2, 3}), a.vec3s(triples), "CUBICSPLINE"}});
+  a.gltf["nodes"][0].erase("translation");
+  const fs::path file = a.write(dir);
+  // p(s) = (2s^3 - 3s^2 + 1) v_k + d (s^3 - 2s^2 + s) b_k + (-2s^3 + 3s^2) v_k+1 + d (s^3 - s^2) a_k+1,
+  // with d the interval's length, b_k keyframe k's out-tangent and a_k+1 keyframe k+1's in-tangent.
+  auto expected = [&](std::size_t k, double s, double d) {
+    const double h00 = 2 * s * s * s - 3 * s * s + 1, h10 = s * s * s - 2 * s * s + s;
+    const double h01 = -2 * s * s * s + 3 * s * s, h11 = s * s * s - s * s;
+    return glm::vec3(glm::dvec3(value[k]) * h00 + glm::dvec3(out[k]) * (d * h10) + glm::dvec3(value[k + 1]) * h01 +
+                     glm::dvec3(in[k + 1]) * (d * h11));
+  };
+  expect_vec3_eq(origin_at(file, 0.5), expected(0, 0.25, 2.0));
+  expect_vec3_eq(origin_at(file, 1.5), expected(0, 0.75, 2.0));
+  expect_vec3_eq(origin_at(file, 2.5), expected(1, 0.5, 1.0));
+  expect_vec3_eq(origin_at(file, 0.0), value[0]);
+  expect_vec3_eq(origin_at(file, 2.0), value[1]);
+  expect_vec3_eq(origin_at(file, 7.0), value[2]);
+  // By hand, at 0.5 s (s = 1/4, d = 2): 0.84375 v0 + 0.28125 b0 + 0.15625 v1 - 0.09375 a1.
+  expect_vec3_eq(origin_at(file, 0.5),
+                 {0.84375f + 0.5625f + 0.78125f + 0.28125f, 0.28125f + 0.625f - 0.1875f, -0.3125f - 0.09375f});
+}
+
+TEST(GltfAnimations, LinearRotationIsASlerpAlongTheShorterArc) {
+  TempDir dir;
+  const float h = static_cast<float>(std::sqrt(0.5));
+  const auto about_y = [](double degrees) {
+    const double r = degrees * 3.14159265358979323846 / 180.0;
+    return glm::vec3(static_cast<float>(std::cos(r)), 0.0f, static_cast<float>(-std::sin(r)));  // R_y (1, 0, 0)
+  };
+  // Identity to 90 degrees about +y, written as q and (the same rotation) as -q, and as normalized shorts.
+  for (int form = 0; form < 3; ++form) {
+    AnimatedScene a;
+    a.gltf["nodes"][1].erase("translation");
+    const float sign = form == 1 ? -1.0f : 1.0f;
+    int output = 0;
+    if (form < 2) {
+      output = a.vec4s({0, 0, 0, 1, 0, sign * h, 0, sign * h});
+    } else {
+      const auto q = static_cast<std::int16_t>(std::lround(32767 * h));
+      output = a.add(std::vector<std::int16_t>{0, 0, 0, 32767, 0, q, 0, q}, "VEC4", 5122, true);
+    }
+    a.animate({{1, "rotation", a.times({0, 1}), output}});
+    a.gltf["nodes"][0]["translation"] = {0, 0, 0};
+    const fs::path file = a.write(dir);
+    const float tolerance = form == 2 ? 1e-4f : 1e-5f;
+    SCOPED_TRACE(form);
+    expect_vec3_eq(corners(irvol::load_gltf(file, 0.5), 0)[1], about_y(45), tolerance);
+    // A quarter of the way is 22.5 degrees (a normalized linear blend of the two would give 21.6).
+    expect_vec3_eq(corners(irvol::load_gltf(file, 0.25), 0)[1], about_y(22.5), tolerance);
+    expect_vec3_eq(corners(irvol::load_gltf(file, 1.0), 0)[1], about_y(90), tolerance);
+    expect_vec3_eq(corners(irvol::load_gltf(file, std::nullopt), 0)[1], {1, 0, 0}, tolerance);
+  }
+}
+
+TEST(GltfAnimations, CubicSplineRotationIsNormalized) {
+  TempDir dir;
+  AnimatedScene a;
+  const float h = static_cast<float>(std::sqrt(0.5));
+  a.gltf["nodes"][0]["translation"] = {0, 0, 0};
+  a.gltf["nodes"][1].erase("translation");
+  // Zero tangents: half way the spline is the average of the two keyframes, of length cos(22.5 degrees).
+  a.animate({{1, "rotation", a.times({0, 2}), a.vec4s({0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0,  //
+                                                       0, 0, 0, 0, 0, h, 0, h, 0, 0, 0, 0}),
+              "CUBICSPLINE"}});
+  const irvol::Scene scene = irvol::load_gltf(a.write(dir), 1.0);
+  expect_vec3_eq(corners(scene, 0)[1], {h, 0, -h});  // 45 degrees, and no scaling by the shorter quaternion
+}
+
+TEST(GltfAnimations, ScaleIsInterpolatedLinearly) {
+  TempDir dir;
+  AnimatedScene a;
+  a.animate({{1, "scale", a.times({0, 2}), a.vec3s({1, 1, 1, 3, 1, 1})}});
+  a.gltf["nodes"][1]["scale"] = {7, 7, 7};  // replaced by the animation
+  const fs::path file = a.write(dir);
+  const irvol::Scene scene = irvol::load_gltf(file, 1.0);
+  expect_vec3_eq(corners(scene, 0)[1], {9 + 2, 11, 9});
+  expect_vec3_eq(corners(scene, 0)[2], {9, 12, 9});
+  expect_vec3_eq(corners(irvol::load_gltf(file), 0)[1], {9 + 7, 11, 9});
+}
+
+TEST(GltfAnimations, LightsOnAnimatedNodesFollowThem) {
+  TempDir dir;
+  AnimatedScene a;
+  a.gltf = with_lights(a.gltf, json::array({{{"type", "point"}, {"intensity", 2}}, {{"type", "directional"}}}));
+  a.gltf["nodes"] =
+      json::array({{{"translation", {9, 9, 9}}, {"children", {1, 2}}},
+                   {{"mesh", 0}},
+                   {{"translation", {0, 1, 0}}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}},
+                   {{"extensions", {{"KHR_lights_punctual", {{"light", 1}}}}}}});
+  a.gltf["scenes"][0]["nodes"] = {0, 3};
+  const float h = static_cast<float>(std::sqrt(0.5));
+  a.animate({{0, "translation", a.times({0, 2}), a.vec3s({0, 0, 0, 4, 0, 0})},
+             {3, "rotation", a.times({0, 2}), a.vec4s({0, 0, 0, 1, 0, h, 0, h})}});
+  const fs::path file = a.write(dir);
+  const irvol::Scene posed = irvol::load_gltf(file, 1.0);
+  ASSERT_EQ(posed.lights.size(), 2u);
+  expect_vec3_eq(posed.lights[0].position, {2, 1, 0});  // the parent's animation plus the light node's offset
+  // The directional light's -Z turned 45 degrees about +y: (-sin 45, 0, -cos 45).
+  expect_vec3_eq(posed.lights[1].direction, {-h, 0, -h});
+  const irvol::Scene rest = irvol::load_gltf(file);
+  expect_vec3_eq(rest.lights[0].position, {9, 10, 9});
+  expect_vec3_eq(rest.lights[1].direction, {0, 0, -1});
+}
+
+TEST(GltfAnimations, LoadSceneForwardsTheTimeAndBuiltinScenesIgnoreIt) {
+  TempDir dir;
+  AnimatedScene a;
+  a.animate({{0, "translation", a.times({0, 2}), a.vec3s({0, 0, 0, 4, 0, 0})}});
+  const fs::path file = a.write(dir);
+  expect_vec3_eq(corners(irvol::load_scene(file.string(), 1.0), 0)[0], {2, 2, 0});
+  expect_vec3_eq(corners(irvol::load_scene(file.string()), 0)[0], {9, 11, 9});
+  const irvol::Scene cornell = irvol::load_scene("builtin:cornell");
+  const irvol::Scene cornell_at_3 = irvol::load_scene("builtin:cornell", 3.0);
+  EXPECT_EQ(cornell_at_3.positions, cornell.positions);
+  EXPECT_EQ(cornell_at_3.indices, cornell.indices);
+  EXPECT_TRUE(cornell_at_3.animations.empty());
+  for (double bad : {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+    EXPECT_THROW(irvol::load_gltf(file, bad), irvol::UsageError);
+    EXPECT_THROW(irvol::load_scene("builtin:cornell", bad), irvol::UsageError);
+  }
+}
+
+TEST(GltfAnimations, BrokenAnimationsAreRefusedWithOrWithoutATime) {
+  TempDir dir;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  // Accessors 2 (times 0 and 1) and 3 (two translations) drive node 0's translation; each case breaks one thing.
+  struct Case {
+    std::function<void(AnimatedScene&)> mutate;
+    std::string expected;
+  };
+  const std::vector<Case> cases = {
+      {[](AnimatedScene& a) { a.gltf["animations"][0]["channels"][0]["target"]["node"] = 7; },
+       "animations[0].channels[0].target.node: node 7 does not exist (2 nodes)"},
+      {[](AnimatedScene& a) { a.gltf["animations"][0]["channels"][0]["target"]["node"] = 0.5; },
+       "animations[0].channels[0].target.node: must be an integer index"},
+      {[](AnimatedScene& a) { a.gltf["animations"][0]["channels"][0]["target"]["path"] = "color"; },
+       "animations[0].channels[0].target.path: \"color\" is not translation, rotation, scale or weights"},
+      {[](AnimatedScene& a) { a.gltf["animations"][0]["channels"][0]["sampler"] = 3; },
+       "animations[0].channels[0].sampler: sampler 3 does not exist (1 samplers in animations[0])"},
+      {[](AnimatedScene& a) { a.gltf["animations"][0]["channels"][0].erase("sampler"); },
+       "animations[0].channels[0]: needs \"sampler\" (the spec requires it)"},
+      {[](AnimatedScene& a) { a.gltf["animations"][0]["samplers"][0].erase("input"); },
+       "animations[0].samplers[0]: needs \"input\" (the spec requires it)"},
+      {[](AnimatedScene& a) { a.gltf["animations"][0].erase("samplers"); },
+       "animations[0]: needs a \"samplers\" array (the spec requires it)"},
+      {[](AnimatedScene& a) { a.gltf["animations"][0]["samplers"][0]["interpolation"] = "SMOOTH"; },
+       "animations[0].samplers[0].interpolation: \"SMOOTH\" is not LINEAR, STEP or CUBICSPLINE"},
+      {[](AnimatedScene& a) { a.gltf["animations"][0]["samplers"][0]["interpolation"] = 1; },
+       "animations[0].samplers[0].interpolation: must be a string"},
+      {[](AnimatedScene& a) { a.gltf["animations"][0]["samplers"][0]["input"] = 9; },
+       "animations[0].samplers[0].input: accessor 9 does not exist (4 accessors)"},
+      {[](AnimatedScene& a) { a.gltf["animations"][0]["samplers"][0]["input"] = 1; },
+       "animations[0].samplers[0].input: accessors[1] must be SCALAR FLOAT (componentType 5126), got SCALAR "
+       "componentType 5123"},
+      {[](AnimatedScene& a) { a.gltf["accessors"][2]["count"] = 0; },
+       "animations[0].samplers[0].input: accessors[2] has no elements; a sampler needs at least one keyframe"},
+      {[nan](AnimatedScene& a) {
+         a.gltf["animations"][0]["samplers"][0]["input"] = a.times({0, nan});
+       },
+       "animations[0].samplers[0].input: accessors[4] element 1 is not finite"},
+      {[](AnimatedScene& a) {
+         a.gltf["animations"][0]["samplers"][0]["input"] = a.times({-1, 1});
+       },
+       "animations[0].samplers[0].input: accessors[4] element 0 is -1; keyframe times must not be negative"},
+      {[](AnimatedScene& a) {
+         a.gltf["animations"][0]["samplers"][0]["input"] = a.times({0, 1, 1});
+         a.gltf["animations"][0]["samplers"][0]["output"] = a.vec3s({0, 0, 0, 1, 1, 1, 2, 2, 2});
+       },
+       "animations[0].samplers[0].input: accessors[4] element 2 (1) is not greater than element 1 (1); keyframe "
+       "times must increase strictly"},
+      {[](AnimatedScene& a) { a.gltf["accessors"][2].erase("bufferView"); },
+       "animations[0].samplers[0].input: accessors[2] has no bufferView, so its 2 times are all 0"},
+      {[](AnimatedScene& a) {
+         a.gltf["animations"][0]["samplers"][0]["output"] = a.vec4s({0, 0, 0, 1, 0, 0, 0, 1});
+       },
+       "animations[0].samplers[0].output: accessors[4] must be VEC3 FLOAT (componentType 5126) to animate "
+       "nodes[0].translation (channels[0]), got VEC4 componentType 5126"},
+      {[](AnimatedScene& a) {
+         a.gltf["animations"][0]["samplers"][0]["output"] = a.vec3s({0, 0, 0, 1, 1, 1, 2, 2, 2});
+       },
+       "animations[0].samplers[0].output: accessors[4] has 3 elements, but the 2 keyframes of its input need 2"},
+      {[](AnimatedScene& a) { a.gltf["animations"][0]["samplers"][0]["interpolation"] = "CUBICSPLINE"; },
+       "animations[0].samplers[0].output: accessors[3] has 2 elements, but the 2 keyframes of its input need 6 (an "
+       "in-tangent, a value and an out-tangent each: CUBICSPLINE)"},
+      {[](AnimatedScene& a) {
+         a.gltf["animations"][0]["samplers"][0]["interpolation"] = "CUBICSPLINE";
+         a.gltf["animations"][0]["samplers"][0]["input"] = a.times({0});
+       },
+       "animations[0].samplers[0].input: accessors[4] has 1 element; CUBICSPLINE needs at least 2 keyframes"},
+      {[nan](AnimatedScene& a) {
+         a.gltf["animations"][0]["samplers"][0]["output"] = a.vec3s({0, 0, 0, 1, nan, 1});
+       },
+       "animations[0].samplers[0].output: accessors[4] element 1 has a non-finite or absurd value (magnitude above "
+       "1e12)"},
+      {[](AnimatedScene& a) {
+         a.gltf["animations"][0]["channels"][0]["target"]["path"] = "rotation";
+         a.gltf["animations"][0]["samplers"][0]["output"] = a.vec4s({0, 0, 0, 1, 0, 0, 0, 2});
+       },
+       "animations[0].channels[0]: keyframe 1 of nodes[0].rotation (accessors[4] element 1) is not a unit quaternion "
+       "(length 2); glTF requires unit rotations"},
+      {[](AnimatedScene& a) {
+         a.gltf["animations"][0]["channels"][0]["target"]["path"] = "rotation";
+         a.gltf["animations"][0]["samplers"][0]["output"] =
+             a.add(std::vector<std::int16_t>{0, 0, 0, 32767, 0, 0, 0, 32767}, "VEC4", 5122);
+       },
+       "animations[0].samplers[0].output: accessors[4] must be VEC4 FLOAT, or VEC4 normalized BYTE, UNSIGNED_BYTE, "
+       "SHORT or UNSIGNED_SHORT to animate nodes[0].rotation (channels[0]), got VEC4 componentType 5122"},
+      {[](AnimatedScene& a) {
+         a.gltf["nodes"][0].erase("translation");
+         a.gltf["nodes"][0]["matrix"] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+       },
+       "animations[0].channels[0].target.node: nodes[0] has a matrix; an animated node must use translation, "
+       "rotation and scale instead (the spec forbids animating a matrix)"},
+      {[](AnimatedScene& a) { a.gltf["animations"][0]["channels"].push_back(a.gltf["animations"][0]["channels"][0]); },
+       "animations[0].channels[1]: animates nodes[0].translation like channels[0]; one animation may animate a "
+       "node's property only once"},
+      {[](AnimatedScene& a) { a.gltf["accessors"][2]["count"] = 50; },
+       "accessors[2]: count 50 x 4 bytes (byteOffset 0) exceeds bufferView 2 (8 bytes)"},
+      {[](AnimatedScene& a) { a.gltf["accessors"][3]["count"] = 50; },
+       "accessors[3]: count 50 x 12 bytes (byteOffset 0) exceeds bufferView 3 (24 bytes)"},
+      {[](AnimatedScene& a) { a.gltf["bufferViews"][2]["byteOffset"] = 4000; },
+       "bufferViews[2]: byteOffset 4000 + byteLength 8 exceeds buffer 0"},
+      {[](AnimatedScene& a) { a.gltf["bufferViews"][2]["byteStride"] = 4; },
+       "bufferViews[2].byteStride: must not be defined for animation data (accessors[2])"},
+      {[](AnimatedScene& a) {
+         // A sampler no channel uses is still range-checked.
+         const int unused = a.vec3s({0, 0, 0, 1, 1, 1});
+         a.gltf["accessors"][unused]["count"] = 5;
+         a.gltf["animations"][0]["samplers"].push_back({{"input", 2}, {"output", unused}});
+       },
+       "accessors[4]: count 5 x 12 bytes (byteOffset 0) exceeds bufferView 4 (24 bytes)"},
+  };
+  for (std::size_t i = 0; i < cases.size(); ++i) {
+    AnimatedScene a;
+    a.animate({{0, "translation", a.times({0, 1}), a.vec3s({0, 0, 0, 1, 0, 0})}});
+    cases[i].mutate(a);
+    const fs::path file = a.write(dir);
+    for (const std::optional<double> time : {std::optional<double>(), std::optional<double>(0.5)}) {
+      std::string error;
+      try {
+        irvol::load_gltf(file, time);
+        ADD_FAILURE() << "case " << i << " loaded: " << cases[i].expected;
+      } catch (const irvol::SceneError& e) {
+        error = e.what();
+      }
+      EXPECT_TRUE(contains(error, file.string() + ": ")) << error;
+      EXPECT_TRUE(contains(error, cases[i].expected)) << "case " << i << ": " << error;
+    }
+  }
+}
+
+TEST(GltfAnimations, AZeroQuaternionOnTheSplineIsRefusedWhenPosed) {
+  TempDir dir;
+  AnimatedScene a;
+  // q and -q with zero tangents: half way, the spline passes through 0.
+  a.animate({{1, "rotation", a.times({0, 2}),
+              a.vec4s({0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, -1, 0, 0, 0, 0}), "CUBICSPLINE"}});
+  const fs::path file = a.write(dir);
+  EXPECT_EQ(irvol::load_gltf(file, 0.5).triangle_count(), 1u);
+  try {
+    irvol::load_gltf(file, 1.0);
+    ADD_FAILURE() << "posed through a zero quaternion";
+  } catch (const irvol::SceneError& e) {
+    EXPECT_TRUE(contains(e.what(), "animations[0].channels[0]: nodes[1].rotation at 1 s is a zero quaternion"))
+        << e.what();
+  }
+}
+
+TEST(GltfAnimations, WeightsSkinsAndOverlappingAnimationsAreWarnedAboutWhenPosed) {
+  TempDir dir;
+  AnimatedScene a;
+  a.gltf["nodes"][1]["skin"] = 0;
+  a.gltf["nodes"].push_back({{"translation", {0, 0, 5}}});  // node 2: the skin's joint
+  a.gltf["nodes"][0]["children"].push_back(2);
+  a.gltf["skins"] = json::array({{{"joints", {2}}}});
+  a.animate({{1, "translation", a.times({0, 1}), a.vec3s({0, 0, 0, 1, 0, 0})},
+             {1, "weights", a.times({0, 1}), a.add(std::vector<float>{0, 1}, "SCALAR", 5126)},
+             {2, "translation", a.times({0, 1}), a.vec3s({0, 0, 0, 0, 1, 0})},
+             {0, "translation", a.times({0, 1}), a.vec3s({0, 0, 0, 1, 0, 0})}},
+            "wave");
+  a.animate({{0, "translation", a.times({0, 1}), a.vec3s({0, 0, 0, 0, 3, 0})}});
+  const fs::path file = a.write(dir);
+  // tinygltf notes each time that the skin has no inverseBindMatrices (which irvol does not read either).
+  auto irvol_warnings = [](const irvol::Scene& scene) {
+    std::vector<std::string> warnings;
+    for (const std::string& w : scene.warnings) {
+      if (!contains(w, "tinygltf: ")) warnings.push_back(w);
+    }
+    return warnings;
+  };
+  const irvol::Scene posed = irvol::load_gltf(file, 1.0);
+  // The skinned node stays where it rests, under its parent, whose later animation wins.
+  expect_vec3_eq(corners(posed, 0)[0], {0, 3 + 2, 0});
+  const std::vector<std::string> warnings = irvol_warnings(posed);
+  const std::vector<std::string> expected = {
+      "animations[0] (\"wave\"): channels[0] animates nodes[1], which has a skin; skinning is not supported, so the "
+      "channel is ignored and the mesh keeps its rest pose",
+      "animations[0] (\"wave\"): channels[1] animates nodes[1].weights (morph targets), which irvol does not "
+      "support; the mesh keeps its rest shape",
+      "animations[0] (\"wave\"): moves joints of skins[0], the skin of nodes[1]; skinning is not supported, so that "
+      "mesh keeps its rest pose",
+      "nodes[0].translation: animated by animations[0] (\"wave\") and by animations[1]; the later in the file, "
+      "animations[1], is used",
+  };
+  for (const std::string& warning : expected) {
+    EXPECT_NE(std::find(warnings.begin(), warnings.end(), warning), warnings.end()) << "missing: " << warning;
+  }
+  EXPECT_EQ(warnings.size(), expected.size());
+  const irvol::Scene rest = irvol::load_gltf(file);
+  EXPECT_TRUE(irvol_warnings(rest).empty()) << "without a time nothing is posed, so nothing is left out";
+  expect_vec3_eq(corners(rest, 0)[0], {9, 11, 9});
+}
+
+TEST(GltfAnimations, ChannelsWithoutATargetNodeAreIgnored) {
+  TempDir dir;
+  AnimatedScene a;
+  a.animate({{0, "translation", a.times({0, 1}), a.vec3s({0, 0, 0, 1, 0, 0})}});
+  a.gltf["animations"][0]["channels"][0]["target"].erase("node");
+  const irvol::Scene scene = irvol::load_gltf(a.write(dir), 1.0);
+  expect_vec3_eq(corners(scene, 0)[0], {9, 11, 9});
+  ASSERT_EQ(scene.animations.size(), 1u);
+  EXPECT_EQ(scene.animations[0].channel_count, 1u);
 }
 
 }  // namespace

@@ -13,7 +13,7 @@ import os
 import struct
 import sys
 
-FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
+FLOAT, SHORT, UBYTE, USHORT, UINT = 5126, 5122, 5121, 5123, 5125
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 
 
@@ -53,6 +53,18 @@ class Builder:
                                  max=[max(p[a] for p in points) for a in range(3)])
         normal = self.accessor(view, FLOAT, "VEC3", len(points), byteOffset=12)
         return position, normal
+
+    def times(self, seconds):
+        """An animation sampler's input: SCALAR FLOAT keyframe times, with the min and max the spec requires."""
+        view = self._view(struct.pack("<%df" % len(seconds), *seconds))
+        return self.accessor(view, FLOAT, "SCALAR", len(seconds), min=[min(seconds)], max=[max(seconds)])
+
+    def keyframes(self, values, kind, component=FLOAT):
+        """An animation sampler's output: `values` flattened, as VEC3 or VEC4 of FLOAT or normalized SHORT."""
+        fmt = {FLOAT: "f", SHORT: "h"}[component]
+        view = self._view(struct.pack("<%d%s" % (len(values), fmt), *values))
+        extra = {"normalized": True} if component != FLOAT else {}
+        return self.accessor(view, component, kind, len(values) // {"VEC3": 3, "VEC4": 4}[kind], **extra)
 
     def indices(self, values, component=USHORT):
         fmt = {UBYTE: "B", USHORT: "H", UINT: "I"}[component]
@@ -250,6 +262,39 @@ def mixed_modes():
     return b
 
 
+def animated():
+    """A room with a cube and a point light under a parent moved by LINEAR keyframes, the cube turned by a
+    CUBICSPLINE rotation and scaled in STEPs; a second animation turns the light's holder with normalized SHORT
+    quaternions. Both run from 0 to 1 s, so the fuzz target's 0.5 s poses them half way."""
+    b = point_lights()
+    corners, indices = box((-0.25, -0.25, -0.25), (0.25, 0.25, 0.25))
+    b.mesh([{"attributes": {"POSITION": b.vec3(corners)}, "indices": b.indices(indices)}], "cube")
+    cube = b.node(name="cube", mesh=1, translation=[0, 0.3, 0])
+    lamp = b.node(name="lamp", translation=[0, 0.8, 0], extensions={"KHR_lights_punctual": {"light": 0}})
+    mover = b.node(name="mover", translation=[1.0, 0.5, 1.0], children=[cube, lamp])
+    b.doc["scenes"][0]["nodes"].append(mover)
+    half = math.sqrt(0.5)
+    t3, t2 = b.times([0.0, 0.5, 1.0]), b.times([0.0, 1.0])
+    slide = b.keyframes([0.8, 0.5, 1.0, 1.2, 0.5, 1.0, 1.0, 0.5, 0.6], "VEC3")
+    # CUBICSPLINE: in-tangent, value, out-tangent per keyframe.
+    turn = b.keyframes([0, 0, 0, 0, 0, 0, 0, 1, 0, 0.5, 0, 0,
+                        0, -0.5, 0, 0, 0, half, 0, half, 0, 0, 0, 0], "VEC4")
+    grow = b.keyframes([1, 1, 1, 1.5, 1.5, 1.5, 1, 1, 1], "VEC3")
+    swing = b.keyframes([0, 0, 0, 32767, 0, 23170, 0, 23170], "VEC4", SHORT)
+    b.doc["animations"] = [
+        {"name": "move", "channels": [
+            {"sampler": 0, "target": {"node": mover, "path": "translation"}},
+            {"sampler": 1, "target": {"node": cube, "path": "rotation"}},
+            {"sampler": 2, "target": {"node": cube, "path": "scale"}}],
+         "samplers": [{"input": t3, "output": slide},
+                      {"input": t2, "output": turn, "interpolation": "CUBICSPLINE"},
+                      {"input": t3, "output": grow, "interpolation": "STEP"}]},
+        {"name": "swing", "channels": [{"sampler": 0, "target": {"node": 2, "path": "rotation"}}],
+         "samplers": [{"input": t2, "output": swing}]},
+    ]
+    return b
+
+
 def invalid_index_out_of_range():
     b = indexed_quad()
     b.data[-2:] = struct.pack("<H", 9)  # the last index names vertex 9 of 4
@@ -286,6 +331,7 @@ def main():
         "two_scenes.gltf": two_scenes().gltf(),
         "no_scene.gltf": no_scene().gltf(),
         "mixed_modes.gltf": mixed_modes().gltf(),
+        "animated.gltf": animated().gltf(),
         "invalid_index_out_of_range.gltf": invalid_index_out_of_range().gltf(),
         "invalid_points_only.gltf": invalid_points_only().gltf(),
         "invalid_accessor_overrun.glb": invalid_accessor_overrun().glb(),

@@ -2,6 +2,7 @@
 #pragma once
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -74,6 +75,14 @@ struct IncidentLight {
 /// A point at the light's position (d = 0) receives nothing.
 IncidentLight incident_light(const Light& light, const glm::vec3& point);
 
+/// One glTF animation as the file describes it (what posing at a time chooses from).
+struct SceneAnimation {
+  std::string name;                ///< the file's name for it, or "animation N" (N its index in the file)
+  double start = 0.0;              ///< seconds: the earliest keyframe time of its samplers (0 without samplers)
+  double end = 0.0;                ///< seconds: the latest keyframe time of its samplers
+  std::size_t channel_count = 0;  ///< channels, as in the file (also those irvol ignores)
+};
+
 /// A scene flattened to world space: every triangle of every node, transforms applied.
 struct Scene {
   std::string name;                              ///< file path or "builtin:NAME"
@@ -83,6 +92,7 @@ struct Scene {
   std::vector<Material> materials;               ///< never empty once loaded (a default white one)
   std::vector<Light> lights;          ///< punctual lights (never of type Emitter: emissive materials emit instead)
   std::vector<std::string> warnings;  ///< things skipped while loading (non-triangle primitives, ...)
+  std::vector<SceneAnimation> animations;  ///< the file's animations, in file order (posed or not)
 
   std::size_t triangle_count() const { return indices.size() / 3; }
   /// Bounds of the vertices that triangles actually use.
@@ -107,8 +117,13 @@ std::string lights_facing_report(const Scene& scene);
 std::vector<Light> emitter_lights(const Scene& scene, float spacing, int max_per_triangle = 64);
 
 /// Loads a .gltf (external or data-URI buffers) or .glb file. Checks every range itself and never decodes
-/// images; throws SceneError naming the file and JSON path on anything invalid.
-Scene load_gltf(const std::filesystem::path& path);
+/// images; throws SceneError naming the file and JSON path on anything invalid, animations included.
+/// Without a time the nodes keep their own transforms (the rest pose). With a time T (seconds), every
+/// animation is evaluated at T clamped to its own [start, end] and the animated translation, rotation and
+/// scale replace the nodes' own before flattening; a later animation overrides an earlier one on the same
+/// node property (with a warning). Morph-target weights and skinned nodes keep their rest pose (with a
+/// warning). Throws UsageError for a time that is not finite.
+Scene load_gltf(const std::filesystem::path& path, std::optional<double> time = std::nullopt);
 
 /// Names accepted by builtin_scene(): "cornell", "corridor".
 std::vector<std::string> builtin_scene_names();
@@ -116,8 +131,9 @@ std::vector<std::string> builtin_scene_names();
 /// Builds a built-in scene by name (without the "builtin:" prefix); throws UsageError for unknown names.
 Scene builtin_scene(const std::string& name);
 
-/// Loads "builtin:NAME" or a glTF path.
-Scene load_scene(const std::string& spec);
+/// Loads "builtin:NAME" or a glTF path, posed at `time` as load_gltf does (built-in scenes have no
+/// animations: a time changes nothing there, but must still be finite).
+Scene load_scene(const std::string& spec, std::optional<double> time = std::nullopt);
 
 /// Throws SceneError naming the scene when it has no surface to voxelize: no triangles at all ("the scene has
 /// no triangles to voxelize"), or only triangles of zero area, points and segments ("all N triangles have zero

@@ -1,5 +1,6 @@
 // glTF 2.0 loading. tinygltf parses the JSON and fetches buffers; irvol trusts none of the numbers it
 // hands back: every index and byte range is checked here, in 64-bit arithmetic, before anything is read.
+// Animations are read from the JSON directly (read_animations_json) and posed before the node tree is flattened.
 #include <tiny_gltf.h>
 
 #include <algorithm>
@@ -17,6 +18,7 @@
 #include <sstream>
 #include <string>
 #include <system_error>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -25,6 +27,7 @@
 #include <glm/mat4x4.hpp>
 #include <glm/vec3.hpp>
 #include <glm/vec4.hpp>
+#include <nlohmann/json.hpp>
 
 #include "irvol/error.hpp"
 #include "irvol/scene.hpp"
@@ -272,17 +275,192 @@ void append_lines(std::vector<std::string>& out, const std::string& prefix, cons
   }
 }
 
-/// Runs tinygltf on the file's bytes with the sandboxed file system and the no-op image loader.
-tinygltf::Model parse_model(const fs::path& path, const std::string& label, Scene& scene) {
+// ---------------------------------------------------------------------------------------------------------------
+// Animations, as JSON
+
+/// What an animation channel sets. "pointer" is KHR_animation_pointer's, which irvol reads past but never applies.
+enum class AnimatedPath { translation, rotation, scale, weights, pointer };
+
+const char* path_name(AnimatedPath path) {
+  switch (path) {
+    case AnimatedPath::translation:
+      return "translation";
+    case AnimatedPath::rotation:
+      return "rotation";
+    case AnimatedPath::scale:
+      return "scale";
+    case AnimatedPath::weights:
+      return "weights";
+    case AnimatedPath::pointer:
+      return "pointer";
+  }
+  return "unknown";
+}
+
+bool is_transform_path(AnimatedPath path) {
+  return path == AnimatedPath::translation || path == AnimatedPath::rotation || path == AnimatedPath::scale;
+}
+
+enum class Interpolation { linear, step, cubic_spline };
+
+/// An index as the JSON writes it; negative or beyond int64 (saturated) it names nothing.
+using JsonIndex = std::int64_t;
+
+struct ChannelJson {
+  JsonIndex sampler = -1;
+  std::optional<JsonIndex> node;  ///< absent: the spec says the channel is to be ignored
+  AnimatedPath path = AnimatedPath::translation;
+};
+
+struct SamplerJson {
+  JsonIndex input = -1;
+  JsonIndex output = -1;
+  Interpolation interpolation = Interpolation::linear;
+};
+
+struct AnimationJson {
+  std::string name;  ///< empty when the file gives none
+  std::vector<ChannelJson> channels;
+  std::vector<SamplerJson> samplers;
+};
+
+/// The document's top-level "animations" as JSON (null when absent, or when the text is not a JSON object,
+/// which tinygltf then reports). Everything else is discarded while parsing, so a large document costs no
+/// second copy.
+nlohmann::json animations_json(const unsigned char* text, std::uint64_t size) {
+  const nlohmann::json::parser_callback_t keep_animations = [](int depth, nlohmann::json::parse_event_t event,
+                                                               nlohmann::json& parsed) {
+    return !(depth == 1 && event == nlohmann::json::parse_event_t::key && parsed != "animations");
+  };
+  const auto* first = reinterpret_cast<const char*>(text);
+  const nlohmann::json root = nlohmann::json::parse(first, first + size, keep_animations, /*allow_exceptions=*/false);
+  if (!root.is_object()) return nullptr;
+  const auto animations = root.find("animations");
+  return animations == root.end() ? nlohmann::json() : *animations;
+}
+
+[[noreturn]] void fail_at(const std::string& label, const std::string& where, const std::string& what) {
+  throw SceneError(label + ": " + where + ": " + what);
+}
+
+/// object[key] as an index; nullopt when absent and not required.
+std::optional<JsonIndex> json_index(const nlohmann::json& object, const char* key, const std::string& where,
+                                    bool required, const std::string& label) {
+  const auto it = object.find(key);
+  if (it == object.end()) {
+    if (required) fail_at(label, where, std::string("needs \"") + key + "\" (the spec requires it)");
+    return std::nullopt;
+  }
+  if (it->is_number_unsigned()) {
+    const auto value = it->get<std::uint64_t>();
+    return value > static_cast<std::uint64_t>(std::numeric_limits<JsonIndex>::max())
+               ? std::numeric_limits<JsonIndex>::max()
+               : static_cast<JsonIndex>(value);
+  }
+  if (it->is_number_integer()) return it->get<JsonIndex>();
+  fail_at(label, where + "." + key, "must be an integer index");
+}
+
+/// object[key] as a string; `fallback` when absent.
+std::string json_string(const nlohmann::json& object, const char* key, const std::string& where,
+                        const std::string& fallback, bool required, const std::string& label) {
+  const auto it = object.find(key);
+  if (it == object.end()) {
+    if (required) fail_at(label, where, std::string("needs \"") + key + "\" (the spec requires it)");
+    return fallback;
+  }
+  if (!it->is_string()) fail_at(label, where + "." + key, "must be a string");
+  return it->get<std::string>();
+}
+
+/// Reads "animations" with every property's presence and JSON type checked. It is read here rather than from
+/// tinygltf's model because tinygltf 2.7 silently drops a channel without sampler or target node (shifting the
+/// indices of those after it), keeps LINEAR for an interpolation that is not a string, and fails without naming
+/// the sampler that lacks an input.
+std::vector<AnimationJson> read_animations_json(const nlohmann::json& animations, const std::string& label) {
+  std::vector<AnimationJson> out;
+  if (animations.is_null()) return out;
+  if (!animations.is_array()) fail_at(label, "animations", "must be an array");
+  for (std::size_t a = 0; a < animations.size(); ++a) {
+    const nlohmann::json& animation = animations[a];
+    const std::string where = index_path("animations", a);
+    if (!animation.is_object()) fail_at(label, where, "must be an object");
+    AnimationJson parsed;
+    parsed.name = json_string(animation, "name", where, "", false, label);
+    for (const char* key : {"channels", "samplers"}) {
+      const auto it = animation.find(key);
+      if (it == animation.end() || !it->is_array()) {
+        fail_at(label, where, std::string("needs a \"") + key + "\" array (the spec requires it)");
+      }
+    }
+    const nlohmann::json& channels = animation.at("channels");
+    for (std::size_t c = 0; c < channels.size(); ++c) {
+      const std::string channel_where = index_path(where + ".channels", c);
+      const nlohmann::json& channel = channels[c];
+      if (!channel.is_object()) fail_at(label, channel_where, "must be an object");
+      ChannelJson out_channel;
+      out_channel.sampler = *json_index(channel, "sampler", channel_where, true, label);
+      const auto target = channel.find("target");
+      if (target == channel.end() || !target->is_object()) {
+        fail_at(label, channel_where, "needs a \"target\" object (the spec requires it)");
+      }
+      const std::string target_where = channel_where + ".target";
+      out_channel.node = json_index(*target, "node", target_where, false, label);
+      const std::string path = json_string(*target, "path", target_where, "", true, label);
+      if (path == "translation") {
+        out_channel.path = AnimatedPath::translation;
+      } else if (path == "rotation") {
+        out_channel.path = AnimatedPath::rotation;
+      } else if (path == "scale") {
+        out_channel.path = AnimatedPath::scale;
+      } else if (path == "weights") {
+        out_channel.path = AnimatedPath::weights;
+      } else if (path == "pointer") {
+        out_channel.path = AnimatedPath::pointer;
+      } else {
+        fail_at(label, target_where + ".path",
+                "\"" + one_line(path, 40) + "\" is not translation, rotation, scale or weights");
+      }
+      parsed.channels.push_back(out_channel);
+    }
+    const nlohmann::json& samplers = animation.at("samplers");
+    for (std::size_t s = 0; s < samplers.size(); ++s) {
+      const std::string sampler_where = index_path(where + ".samplers", s);
+      const nlohmann::json& sampler = samplers[s];
+      if (!sampler.is_object()) fail_at(label, sampler_where, "must be an object");
+      SamplerJson out_sampler;
+      out_sampler.input = *json_index(sampler, "input", sampler_where, true, label);
+      out_sampler.output = *json_index(sampler, "output", sampler_where, true, label);
+      const std::string interpolation = json_string(sampler, "interpolation", sampler_where, "LINEAR", false, label);
+      if (interpolation == "LINEAR") {
+        out_sampler.interpolation = Interpolation::linear;
+      } else if (interpolation == "STEP") {
+        out_sampler.interpolation = Interpolation::step;
+      } else if (interpolation == "CUBICSPLINE") {
+        out_sampler.interpolation = Interpolation::cubic_spline;
+      } else {
+        fail_at(label, sampler_where + ".interpolation",
+                "\"" + one_line(interpolation, 40) + "\" is not LINEAR, STEP or CUBICSPLINE");
+      }
+      parsed.samplers.push_back(out_sampler);
+    }
+    out.push_back(std::move(parsed));
+  }
+  return out;
+}
+
+/// Runs tinygltf on the file's bytes with the sandboxed file system and the no-op image loader. The animations
+/// are read first, on their own (read_animations_json), since tinygltf's reading of them can fail vaguely.
+tinygltf::Model parse_model(const fs::path& path, const std::string& label, Scene& scene,
+                            std::vector<AnimationJson>& animations) {
   const std::vector<unsigned char> bytes = read_scene_file(path, label);
   const bool is_glb =
       to_lower(path.extension().string()) == ".glb" || (bytes.size() >= 4 && read_u32_le(bytes.data()) == kGlbMagic);
-  if (is_glb) {
-    const auto [json_offset, json_length] = check_glb_container(bytes, label);
-    check_json_depth(bytes.data() + json_offset, json_length, label);
-  } else {
-    check_json_depth(bytes.data(), bytes.size(), label);
-  }
+  std::uint64_t json_offset = 0;
+  std::uint64_t json_length = bytes.size();
+  if (is_glb) std::tie(json_offset, json_length) = check_glb_container(bytes, label);
+  check_json_depth(bytes.data() + json_offset, json_length, label);
+  animations = read_animations_json(animations_json(bytes.data() + json_offset, json_length), label);
 
   FileSandbox sandbox;
   std::error_code ec;
@@ -388,20 +566,154 @@ const char* mode_name(int mode) {
 
 bool is_finite_and_sane(double value) { return std::isfinite(value) && std::fabs(value) <= kMaxTransformEntry; }
 
+// ---------------------------------------------------------------------------------------------------------------
+// Animations, as keyframes
+
+std::string format_number(double value) {
+  std::ostringstream text;
+  text.precision(9);
+  text << value;
+  return text.str();
+}
+
+const char* accessor_type_name(int type) {
+  switch (type) {
+    case TINYGLTF_TYPE_SCALAR:
+      return "SCALAR";
+    case TINYGLTF_TYPE_VEC2:
+      return "VEC2";
+    case TINYGLTF_TYPE_VEC3:
+      return "VEC3";
+    case TINYGLTF_TYPE_VEC4:
+      return "VEC4";
+    case TINYGLTF_TYPE_MAT2:
+      return "MAT2";
+    case TINYGLTF_TYPE_MAT3:
+      return "MAT3";
+    case TINYGLTF_TYPE_MAT4:
+      return "MAT4";
+    default:
+      return "unknown";
+  }
+}
+
+std::string accessor_format(const tinygltf::Accessor& accessor) {
+  return std::string(accessor_type_name(accessor.type)) + " componentType " + std::to_string(accessor.componentType) +
+         (accessor.normalized ? " normalized" : "");
+}
+
+/// A sampler's keyframe times: `count` floats, checked finite, non-negative and strictly increasing.
+struct KeyframeTimes {
+  ElementRange range;
+
+  double at(std::uint64_t i) const {
+    float time = 0.0f;
+    range.copy(i, &time, sizeof time);
+    return time;
+  }
+  /// The last keyframe at or before t, for time(0) <= t < time(count - 1).
+  std::uint64_t interval(double t) const {
+    std::uint64_t lo = 0, hi = range.count - 1;  // at(lo) <= t < at(hi)
+    while (hi - lo > 1) {
+      const std::uint64_t mid = lo + (hi - lo) / 2;
+      (at(mid) <= t ? lo : hi) = mid;
+    }
+    return lo;
+  }
+};
+
+/// An output accessor's elements as doubles: FLOAT as stored, normalized integers converted as the spec says
+/// (max(c / 127, -1) for BYTE, c / 255 for UNSIGNED_BYTE, max(c / 32767, -1) for SHORT, c / 65535 for
+/// UNSIGNED_SHORT). Components beyond `components` read as 0.
+struct KeyframeValues {
+  ElementRange range;
+  int component_type = TINYGLTF_COMPONENT_TYPE_FLOAT;
+  int components = 3;
+
+  glm::dvec4 at(std::uint64_t i) const {
+    unsigned char bytes[16] = {};
+    const auto component_size =
+        static_cast<std::size_t>(tinygltf::GetComponentSizeInBytes(static_cast<std::uint32_t>(component_type)));
+    range.copy(i, bytes, component_size * static_cast<std::size_t>(components));
+    glm::dvec4 value(0.0);
+    for (int c = 0; c < components; ++c) {
+      const unsigned char* raw = bytes + component_size * static_cast<std::size_t>(c);
+      switch (component_type) {
+        case TINYGLTF_COMPONENT_TYPE_BYTE: {
+          std::int8_t v = 0;
+          std::memcpy(&v, raw, 1);
+          value[c] = std::max(v / 127.0, -1.0);
+          break;
+        }
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE:
+          value[c] = raw[0] / 255.0;
+          break;
+        case TINYGLTF_COMPONENT_TYPE_SHORT: {
+          std::int16_t v = 0;
+          std::memcpy(&v, raw, 2);
+          value[c] = std::max(v / 32767.0, -1.0);
+          break;
+        }
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+          std::uint16_t v = 0;
+          std::memcpy(&v, raw, 2);
+          value[c] = v / 65535.0;
+          break;
+        }
+        default: {
+          float v = 0.0f;
+          std::memcpy(&v, raw, 4);
+          value[c] = v;
+        }
+      }
+    }
+    return value;
+  }
+};
+
+/// Spherical linear interpolation of unit quaternions (x, y, z, w) along the shorter arc: q and -q are the
+/// same rotation, so b is flipped when it lies more than 90 degrees from a on the 4-sphere.
+glm::dvec4 slerp_shorter_arc(const glm::dvec4& a, glm::dvec4 b, double s) {
+  double cos_angle = glm::dot(a, b);
+  if (cos_angle < 0.0) {
+    b = -b;
+    cos_angle = -cos_angle;
+  }
+  // Nearly the same rotation: the chord is the arc to double precision, and sin(angle) would vanish.
+  if (cos_angle > 1.0 - 1e-12) return a + (b - a) * s;
+  const double angle = std::acos(cos_angle);
+  return (std::sin((1.0 - s) * angle) * a + std::sin(s * angle) * b) / std::sin(angle);
+}
+
+/// The glTF cubic Hermite spline between keyframes k and k + 1, at s in [0, 1] of an interval `span` seconds
+/// long: v_k with out-tangent b_k, v_k+1 with in-tangent a_k+1 (tangents are per second, hence the span).
+glm::dvec4 hermite(const glm::dvec4& v0, const glm::dvec4& b0, const glm::dvec4& v1, const glm::dvec4& a1, double s,
+                   double span) {
+  const double s2 = s * s;
+  const double s3 = s2 * s;
+  return (2.0 * s3 - 3.0 * s2 + 1.0) * v0 + span * (s3 - 2.0 * s2 + s) * b0 + (-2.0 * s3 + 3.0 * s2) * v1 +
+         span * (s3 - s2) * a1;
+}
+
 /// Flattens the default scene of a parsed model into a Scene, checking everything it reads.
 class SceneBuilder {
  public:
-  SceneBuilder(std::string label, const tinygltf::Model& model, Scene& scene)
+  SceneBuilder(std::string label, const tinygltf::Model& model, Scene& scene,
+               const std::vector<AnimationJson>& animations)
       : label_(std::move(label)),
         model_(model),
         scene_(scene),
+        animations_json_(animations),
         node_state_(model.nodes.size(), NodeState::unvisited),
         material_slots_(model.materials.size()) {}
 
-  /// Visits the default scene's node trees (or every root node when the file has no scenes).
-  void build() {
+  /// Checks every animation, poses the nodes at `time` when given, then visits the default scene's node trees
+  /// (or every root node when the file has no scenes).
+  void build(std::optional<double> time) {
     check_asset_version();
     check_required_extensions();
+    read_animations();
+    if (time) pose(*time);
     const bool has_scenes = !model_.scenes.empty() || model_.defaultScene != -1;
     if (has_scenes) {
       const int scene_index = model_.defaultScene == -1 ? 0 : model_.defaultScene;
@@ -475,6 +787,380 @@ class SceneBuilder {
     return static_cast<std::size_t>(index);
   }
 
+  // -------------------------------------------------------------------------------------------------------------
+  // Animations
+
+  struct SamplerKeys {
+    Interpolation interpolation = Interpolation::linear;
+    KeyframeTimes times;
+  };
+
+  struct ChannelKeys {
+    std::size_t index = 0;            ///< in the animation's channels
+    std::optional<std::size_t> node;  ///< checked to exist
+    AnimatedPath path = AnimatedPath::translation;
+    std::size_t sampler = 0;  ///< checked to exist
+    KeyframeValues values;    ///< checked for this path: format, count, finite, unit rotations
+  };
+
+  struct AnimationKeys {
+    std::string label;  ///< animations[a], with its name if it has one
+    double start = 0.0;
+    double end = 0.0;
+    std::vector<SamplerKeys> samplers;
+    std::vector<ChannelKeys> channels;
+  };
+
+  /// What the animations set on one node; `by` is the animation that set each (translation, rotation, scale).
+  struct NodePose {
+    std::optional<glm::dvec3> translation;
+    std::optional<glm::dquat> rotation;
+    std::optional<glm::dvec3> scale;
+    std::size_t by[3] = {0, 0, 0};
+  };
+
+  std::size_t checked_json_index(JsonIndex index, std::size_t count, const std::string& where, const char* kind,
+                                 const std::string& among) const {
+    if (index < 0 || static_cast<std::uint64_t>(index) >= count) {
+      fail(where, std::string(kind) + " " + std::to_string(index) + " does not exist (" + std::to_string(count) + " " +
+                      among + ")");
+    }
+    return static_cast<std::size_t>(index);
+  }
+
+  /// Checks every animation (whether or not a time is given: a broken animation is a broken file) and
+  /// describes each in Scene::animations.
+  void read_animations() {
+    for (std::size_t a = 0; a < animations_json_.size(); ++a) {
+      const AnimationJson& source = animations_json_[a];
+      const std::string where = index_path("animations", a);
+      AnimationKeys animation;
+      animation.label = where + (source.name.empty() ? "" : " (\"" + one_line(source.name, 80) + "\")");
+      std::optional<double> start, end;
+      for (std::size_t s = 0; s < source.samplers.size(); ++s) {
+        const SamplerJson& sampler = source.samplers[s];
+        const std::string sampler_where = index_path(where + ".samplers", s);
+        SamplerKeys keys;
+        keys.interpolation = sampler.interpolation;
+        keys.times = keyframe_times(sampler, sampler_where);
+        checked_json_index(sampler.output, model_.accessors.size(), sampler_where + ".output", "accessor", "accessors");
+        const double first = keys.times.at(0);
+        const double last = keys.times.at(keys.times.range.count - 1);
+        start = start ? std::min(*start, first) : first;
+        end = end ? std::max(*end, last) : last;
+        animation.samplers.push_back(keys);
+      }
+      animation.start = start.value_or(0.0);
+      animation.end = end.value_or(0.0);
+
+      // Outputs are checked once per sampler and path: many channels may share one sampler.
+      std::map<std::pair<std::size_t, AnimatedPath>, KeyframeValues> checked_outputs;
+      std::map<std::pair<std::size_t, AnimatedPath>, std::size_t> targets;  // -> the channel animating it
+      std::vector<bool> sampler_used(source.samplers.size(), false);
+      for (std::size_t c = 0; c < source.channels.size(); ++c) {
+        const ChannelJson& channel = source.channels[c];
+        const std::string channel_where = index_path(where + ".channels", c);
+        ChannelKeys keys;
+        keys.index = c;
+        keys.path = channel.path;
+        keys.sampler = checked_json_index(channel.sampler, source.samplers.size(), channel_where + ".sampler",
+                                          "sampler", "samplers in " + where);
+        sampler_used[keys.sampler] = true;
+        if (channel.node) {
+          const std::string node_where = channel_where + ".target.node";
+          keys.node = checked_json_index(*channel.node, model_.nodes.size(), node_where, "node", "nodes");
+          // The spec forbids it: a channel replaces a translation, rotation or scale, which such a node lacks.
+          if (is_transform_path(channel.path) && !model_.nodes[*keys.node].matrix.empty()) {
+            fail(node_where, index_path("nodes", *keys.node) +
+                                 " has a matrix; an animated node must use translation, "
+                                 "rotation and scale instead (the spec forbids animating a matrix)");
+          }
+          if (channel.path != AnimatedPath::pointer) {
+            const auto [previous, inserted] = targets.emplace(std::make_pair(*keys.node, channel.path), c);
+            if (!inserted) {
+              fail(channel_where, "animates " + index_path("nodes", *keys.node) + "." + path_name(channel.path) +
+                                      " like " + index_path("channels", previous->second) +
+                                      "; one animation may animate a node's property only once");
+            }
+          }
+        }
+        const auto key = std::make_pair(keys.sampler, channel.path);
+        auto checked = checked_outputs.find(key);
+        if (checked == checked_outputs.end()) {
+          checked =
+              checked_outputs
+                  .emplace(key, keyframe_values(source.samplers[keys.sampler], animation.samplers[keys.sampler],
+                                                index_path(where + ".samplers", keys.sampler), keys, channel_where))
+                  .first;
+        }
+        keys.values = checked->second;
+        animation.channels.push_back(keys);
+      }
+      // A sampler no channel uses is never evaluated, but its output must still lie inside its buffer.
+      for (std::size_t s = 0; s < source.samplers.size(); ++s) {
+        if (!sampler_used[s]) {
+          any_output_range(source.samplers[s].output, index_path(where + ".samplers", s) + ".output");
+        }
+      }
+
+      SceneAnimation description;
+      description.name = source.name.empty() ? "animation " + std::to_string(a) : source.name;
+      description.start = animation.start;
+      description.end = animation.end;
+      description.channel_count = source.channels.size();
+      scene_.animations.push_back(description);
+      animations_.push_back(std::move(animation));
+    }
+  }
+
+  /// The sampler's input: SCALAR FLOAT times in seconds, at least one (two for CUBICSPLINE, which needs an
+  /// interval), each finite, non-negative and greater than the one before.
+  KeyframeTimes keyframe_times(const SamplerJson& sampler, const std::string& sampler_where) const {
+    const std::string where = sampler_where + ".input";
+    const std::size_t a = checked_json_index(sampler.input, model_.accessors.size(), where, "accessor", "accessors");
+    const tinygltf::Accessor& accessor = model_.accessors[a];
+    const std::string accessor_where = index_path("accessors", a);
+    if (accessor.type != TINYGLTF_TYPE_SCALAR || accessor.componentType != TINYGLTF_COMPONENT_TYPE_FLOAT) {
+      fail(where, accessor_where + " must be SCALAR FLOAT (componentType 5126), got " + accessor_format(accessor));
+    }
+    KeyframeTimes times;
+    times.range = element_range(a, sizeof(float), "animation data");
+    const std::uint64_t count = times.range.count;
+    if (count == 0) fail(where, accessor_where + " has no elements; a sampler needs at least one keyframe");
+    if (!times.range.data && count > 1) {
+      // The spec's zeros (or data "supplied by external means", which irvol has no means to read).
+      fail(where, accessor_where + " has no bufferView, so its " + std::to_string(count) +
+                      " times are all 0; keyframe times must increase strictly");
+    }
+    if (sampler.interpolation == Interpolation::cubic_spline && count < 2) {
+      fail(where, accessor_where + " has 1 element; CUBICSPLINE needs at least 2 keyframes");
+    }
+    double previous = 0.0;
+    for (std::uint64_t i = 0; i < count; ++i) {
+      const double time = times.at(i);
+      const std::string element = accessor_where + " element " + std::to_string(i);
+      if (!std::isfinite(time)) fail(where, element + " is not finite");
+      if (time < 0.0) fail(where, element + " is " + format_number(time) + "; keyframe times must not be negative");
+      if (i > 0 && !(time > previous)) {
+        fail(where, element + " (" + format_number(time) + ") is not greater than element " + std::to_string(i - 1) +
+                        " (" + format_number(previous) + "); keyframe times must increase strictly");
+      }
+      previous = time;
+    }
+    return times;
+  }
+
+  /// The sampler's output as `channel` reads it: VEC3 FLOAT for translation and scale, VEC4 FLOAT or normalized
+  /// (UNSIGNED_)BYTE/SHORT for rotation; one element per keyframe, three (in-tangent, value, out-tangent) for
+  /// CUBICSPLINE. Every value is finite and within 1e12 (as node transforms are), and rotations are unit
+  /// quaternions. Weights and KHR_animation_pointer are never applied: their outputs are only range-checked.
+  KeyframeValues keyframe_values(const SamplerJson& sampler, const SamplerKeys& keys, const std::string& sampler_where,
+                                 const ChannelKeys& channel, const std::string& channel_where) const {
+    const std::string where = sampler_where + ".output";
+    if (!is_transform_path(channel.path)) return any_output_range(sampler.output, where);
+    const std::size_t a = checked_json_index(sampler.output, model_.accessors.size(), where, "accessor", "accessors");
+    const tinygltf::Accessor& accessor = model_.accessors[a];
+    const std::string accessor_where = index_path("accessors", a);
+    const std::string property =
+        (channel.node ? index_path("nodes", *channel.node) + "." : std::string("the ")) + path_name(channel.path);
+    const bool is_float = accessor.componentType == TINYGLTF_COMPONENT_TYPE_FLOAT;
+    const bool is_normalized_integer =
+        accessor.normalized && (accessor.componentType == TINYGLTF_COMPONENT_TYPE_BYTE ||
+                                accessor.componentType == TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE ||
+                                accessor.componentType == TINYGLTF_COMPONENT_TYPE_SHORT ||
+                                accessor.componentType == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT);
+    const bool rotation = channel.path == AnimatedPath::rotation;
+    KeyframeValues values;
+    values.component_type = accessor.componentType;
+    values.components = rotation ? 4 : 3;
+    const char* expected = rotation ? "VEC4 FLOAT, or VEC4 normalized BYTE, UNSIGNED_BYTE, SHORT or UNSIGNED_SHORT"
+                                    : "VEC3 FLOAT (componentType 5126)";
+    const bool format_ok = rotation ? accessor.type == TINYGLTF_TYPE_VEC4 && (is_float || is_normalized_integer)
+                                    : accessor.type == TINYGLTF_TYPE_VEC3 && is_float;
+    if (!format_ok) {
+      fail(where, accessor_where + " must be " + expected + " to animate " + property + " (" +
+                      index_path("channels", channel.index) + "), got " + accessor_format(accessor));
+    }
+    const std::uint64_t element_size =
+        static_cast<std::uint64_t>(values.components) * static_cast<std::uint64_t>(tinygltf::GetComponentSizeInBytes(
+                                                            static_cast<std::uint32_t>(accessor.componentType)));
+    values.range = element_range(a, element_size, "animation data");
+
+    const std::uint64_t keyframes = keys.times.range.count;
+    const bool cubic = keys.interpolation == Interpolation::cubic_spline;
+    const std::uint64_t per_keyframe = cubic ? 3 : 1;
+    const std::uint64_t count = values.range.count;
+    if (count != keyframes * per_keyframe) {
+      fail(where, accessor_where + " has " + std::to_string(count) + " elements, but the " + std::to_string(keyframes) +
+                      " keyframes of its input need " + std::to_string(keyframes * per_keyframe) +
+                      (cubic ? " (an in-tangent, a value and an out-tangent each: CUBICSPLINE)" : ""));
+    }
+    for (std::uint64_t i = 0; i < count; ++i) {
+      const glm::dvec4 value = values.at(i);
+      for (int c = 0; c < values.components; ++c) {
+        if (!is_finite_and_sane(value[c])) {
+          fail(where, accessor_where + " element " + std::to_string(i) +
+                          " has a non-finite or absurd value (magnitude above 1e12)");
+        }
+      }
+      // A CUBICSPLINE's tangents are not rotations; its values (the middle of each triple) are.
+      const bool is_rotation_value = rotation && (!cubic || i % 3 == 1);
+      if (is_rotation_value) {
+        const double length = glm::length(value);
+        if (std::fabs(length - 1.0) > kUnitQuaternionTolerance) {
+          fail(channel_where, "keyframe " + std::to_string(i / per_keyframe) + " of " + property + " (" +
+                                  accessor_where + " element " + std::to_string(i) +
+                                  ") is not a unit quaternion (length " + format_number(length) +
+                                  "); glTF requires unit rotations");
+        }
+      }
+    }
+    return values;
+  }
+
+  /// Checks that an output accessor irvol never evaluates exists and lies inside its buffer (a sparse one, whose
+  /// data irvol would not read either, is left alone).
+  KeyframeValues any_output_range(JsonIndex output, const std::string& where) const {
+    const std::size_t a = checked_json_index(output, model_.accessors.size(), where, "accessor", "accessors");
+    const tinygltf::Accessor& accessor = model_.accessors[a];
+    if (accessor.sparse.isSparse) return KeyframeValues{};
+    const int component_size = tinygltf::GetComponentSizeInBytes(static_cast<std::uint32_t>(accessor.componentType));
+    const int components = tinygltf::GetNumComponentsInType(static_cast<std::uint32_t>(accessor.type));
+    if (component_size <= 0 || components <= 0) {
+      fail(where,
+           index_path("accessors", a) + " has an unknown type or componentType (" + accessor_format(accessor) + ")");
+    }
+    KeyframeValues values;
+    values.range = element_range(a, static_cast<std::uint64_t>(component_size) * static_cast<std::uint64_t>(components),
+                                 "animation data");
+    return values;
+  }
+
+  /// Poses the nodes: each animation at `time` clamped to its own [start, end], in file order, so that a later
+  /// animation's value for a node's property replaces an earlier one's.
+  void pose(double time) {
+    // Skins (by index) that some node uses, for the warning that moving their joints deforms nothing here.
+    std::vector<std::optional<std::size_t>> skin_user(model_.skins.size());
+    for (std::size_t n = 0; n < model_.nodes.size(); ++n) {
+      const int skin = model_.nodes[n].skin;
+      if (skin >= 0 && static_cast<std::size_t>(skin) < skin_user.size() &&
+          !skin_user[static_cast<std::size_t>(skin)]) {
+        skin_user[static_cast<std::size_t>(skin)] = n;
+      }
+    }
+    std::map<std::size_t, std::vector<std::size_t>> skins_of_joint;
+    for (std::size_t s = 0; s < model_.skins.size(); ++s) {
+      if (!skin_user[s]) continue;
+      for (int joint : model_.skins[s].joints) {
+        if (joint >= 0 && static_cast<std::size_t>(joint) < model_.nodes.size()) {
+          std::vector<std::size_t>& skins = skins_of_joint[static_cast<std::size_t>(joint)];
+          if (skins.empty() || skins.back() != s) skins.push_back(s);
+        }
+      }
+    }
+
+    for (std::size_t a = 0; a < animations_.size(); ++a) {
+      const AnimationKeys& animation = animations_[a];
+      const double t = std::clamp(time, animation.start, animation.end);
+      for (const ChannelKeys& channel : animation.channels) {
+        const std::string channel_name = index_path("channels", channel.index);
+        if (channel.path == AnimatedPath::pointer) {
+          warn_once(animation.label, channel_name +
+                                         " animates through KHR_animation_pointer, which irvol does not support; "
+                                         "ignored");
+          continue;
+        }
+        if (!channel.node) continue;  // the spec: a channel without a target node is ignored
+        const std::size_t n = *channel.node;
+        const std::string node_name = index_path("nodes", n);
+        if (channel.path == AnimatedPath::weights) {
+          warn_once(animation.label, channel_name + " animates " + node_name +
+                                         ".weights (morph targets), which irvol does not support; the mesh keeps "
+                                         "its rest shape");
+          continue;
+        }
+        if (model_.nodes[n].skin != -1) {
+          warn_once(animation.label, channel_name + " animates " + node_name +
+                                         ", which has a skin; skinning is not supported, so the channel is "
+                                         "ignored and the mesh keeps its rest pose");
+          continue;
+        }
+        const auto joint = skins_of_joint.find(n);
+        if (joint != skins_of_joint.end()) {
+          for (std::size_t s : joint->second) {
+            warn_once(animation.label, "moves joints of " + index_path("skins", s) + ", the skin of " +
+                                           index_path("nodes", *skin_user[s]) +
+                                           "; skinning is not supported, so that mesh keeps its rest pose");
+          }
+        }
+        const glm::dvec4 value = sample(animation.samplers[channel.sampler], channel, t);
+        const std::string property = node_name + "." + path_name(channel.path);
+        for (int c = 0; c < (channel.path == AnimatedPath::rotation ? 4 : 3); ++c) {
+          if (!is_finite_and_sane(value[c])) {
+            fail(index_path(index_path("animations", a) + ".channels", channel.index),
+                 property + " at " + format_number(t) + " s is non-finite or absurd (magnitude above 1e12)");
+          }
+        }
+        NodePose& pose = node_pose_[n];
+        const auto slot = static_cast<std::size_t>(channel.path);  // translation, rotation, scale: 0, 1, 2
+        const bool already = channel.path == AnimatedPath::translation ? pose.translation.has_value()
+                             : channel.path == AnimatedPath::rotation  ? pose.rotation.has_value()
+                                                                       : pose.scale.has_value();
+        if (already) {
+          warn_once(property, "animated by " + animations_[pose.by[slot]].label + " and by " + animation.label +
+                                  "; the later in the file, " + index_path("animations", a) + ", is used");
+        }
+        pose.by[slot] = a;
+        if (channel.path == AnimatedPath::translation) {
+          pose.translation = glm::dvec3(value);
+        } else if (channel.path == AnimatedPath::scale) {
+          pose.scale = glm::dvec3(value);
+        } else {
+          const double length = glm::length(value);
+          if (!(length > 0.0)) {
+            fail(index_path(index_path("animations", a) + ".channels", channel.index),
+                 property + " at " + format_number(t) + " s is a zero quaternion, which is no rotation");
+          }
+          glm::dquat q;
+          q.x = value.x / length;
+          q.y = value.y / length;
+          q.z = value.z / length;
+          q.w = value.w / length;
+          pose.rotation = q;
+        }
+      }
+    }
+  }
+
+  /// The channel's value at t (seconds): before the first keyframe the first value, after the last the last;
+  /// in between STEP holds the last keyframe at or before t, LINEAR interpolates (slerp for rotations) and
+  /// CUBICSPLINE follows the Hermite spline. Rotations come out unnormalized; pose() normalizes them.
+  glm::dvec4 sample(const SamplerKeys& sampler, const ChannelKeys& channel, double t) const {
+    const KeyframeTimes& times = sampler.times;
+    const bool cubic = sampler.interpolation == Interpolation::cubic_spline;
+    const bool rotation = channel.path == AnimatedPath::rotation;
+    // Keyframe k's value; for CUBICSPLINE its in-tangent, value and out-tangent are elements 3k, 3k + 1, 3k + 2.
+    auto value = [&](std::uint64_t k) {
+      const glm::dvec4 v = channel.values.at(cubic ? 3 * k + 1 : k);
+      return rotation && !cubic ? v / glm::length(v) : v;  // read_animations checked unit length within 1e-3
+    };
+    const std::uint64_t last = times.range.count - 1;
+    if (t <= times.at(0)) return value(0);
+    if (t >= times.at(last)) return value(last);
+    const std::uint64_t k = times.interval(t);
+    if (sampler.interpolation == Interpolation::step) return value(k);
+    const double t0 = times.at(k);
+    const double span = times.at(k + 1) - t0;
+    const double s = (t - t0) / span;
+    if (cubic) {
+      const glm::dvec4 out_tangent = channel.values.at(3 * k + 2);
+      const glm::dvec4 in_tangent = channel.values.at(3 * (k + 1));
+      return hermite(value(k), out_tangent, value(k + 1), in_tangent, s, span);
+    }
+    if (rotation) return slerp_shorter_arc(value(k), value(k + 1), s);
+    return value(k) + (value(k + 1) - value(k)) * s;
+  }
+
   /// Node i's local transform from its matrix or its translation, rotation (xyzw) and scale.
   [[gnu::noinline]] glm::dmat4 local_transform(std::size_t index) const {
     const tinygltf::Node& node = model_.nodes[index];
@@ -491,6 +1177,7 @@ class SceneBuilder {
       }
     };
     if (!node.matrix.empty()) {
+      // read_animations refuses a transform channel on a node with a matrix, so no pose applies here.
       check_values(node.matrix, "matrix", 16);
       glm::dmat4 matrix = glm::make_mat4(node.matrix.data());  // both column-major
       // A projective last row has no meaning for a triangle soup; exporters' rounding noise is tolerated.
@@ -503,28 +1190,44 @@ class SceneBuilder {
       matrix[3][3] = 1.0;
       return matrix;
     }
-    glm::dmat4 transform(1.0);
+    // The node's own values are checked even where a pose replaces them: they are the file's rest pose.
+    std::optional<glm::dvec3> translation;
+    std::optional<glm::dquat> rotation;
+    std::optional<glm::dvec3> scale;
     if (!node.translation.empty()) {
       check_values(node.translation, "translation", 3);
-      transform[3] = glm::dvec4(node.translation[0], node.translation[1], node.translation[2], 1.0);
+      translation = glm::dvec3(node.translation[0], node.translation[1], node.translation[2]);
     }
     if (!node.rotation.empty()) {
       check_values(node.rotation, "rotation", 4);
-      glm::dquat rotation;
-      rotation.x = node.rotation[0];
-      rotation.y = node.rotation[1];
-      rotation.z = node.rotation[2];
-      rotation.w = node.rotation[3];
-      const double length = glm::length(rotation);
+      glm::dquat q;
+      q.x = node.rotation[0];
+      q.y = node.rotation[1];
+      q.z = node.rotation[2];
+      q.w = node.rotation[3];
+      const double length = glm::length(q);
       if (std::fabs(length - 1.0) > kUnitQuaternionTolerance) {
         fail(where + ".rotation", "is not a unit quaternion (length " + std::to_string(length) + ")");
       }
-      transform = transform * glm::mat4_cast(rotation / length);
+      rotation = q / length;
     }
     if (!node.scale.empty()) {
       check_values(node.scale, "scale", 3);
-      transform = transform * glm::dmat4(glm::dvec4(node.scale[0], 0, 0, 0), glm::dvec4(0, node.scale[1], 0, 0),
-                                         glm::dvec4(0, 0, node.scale[2], 0), glm::dvec4(0, 0, 0, 1));
+      scale = glm::dvec3(node.scale[0], node.scale[1], node.scale[2]);
+    }
+    const auto posed = node_pose_.find(index);
+    if (posed != node_pose_.end()) {
+      const NodePose& pose = posed->second;
+      if (pose.translation) translation = pose.translation;
+      if (pose.rotation) rotation = pose.rotation;
+      if (pose.scale) scale = pose.scale;
+    }
+    glm::dmat4 transform(1.0);
+    if (translation) transform[3] = glm::dvec4(*translation, 1.0);
+    if (rotation) transform = transform * glm::mat4_cast(*rotation);
+    if (scale) {
+      transform = transform * glm::dmat4(glm::dvec4(scale->x, 0, 0, 0), glm::dvec4(0, scale->y, 0, 0),
+                                         glm::dvec4(0, 0, scale->z, 0), glm::dvec4(0, 0, 0, 1));
     }
     return transform;
   }
@@ -598,7 +1301,7 @@ class SceneBuilder {
                                " componentType " + std::to_string(positions.componentType));
     }
     const ElementRange position_range =
-        element_range(static_cast<std::size_t>(position_accessor), 3 * sizeof(float), false);
+        element_range(static_cast<std::size_t>(position_accessor), 3 * sizeof(float), nullptr);
     const std::uint64_t vertex_count = position_range.count;
 
     std::vector<std::uint32_t> local_indices;
@@ -624,7 +1327,8 @@ class SceneBuilder {
                               " must be SCALAR UNSIGNED_BYTE/SHORT/INT, got type " + std::to_string(indices.type) +
                               " componentType " + std::to_string(indices.componentType));
       }
-      const ElementRange index_range = element_range(static_cast<std::size_t>(primitive.indices), index_size, true);
+      const ElementRange index_range =
+          element_range(static_cast<std::size_t>(primitive.indices), index_size, "index data");
       // The validator only warns about this (MESH_PRIMITIVE_INCOMPATIBLE_MODE): keep the whole triangles.
       if (index_range.count % 3 != 0) {
         warn_once(index_where, std::to_string(index_range.count) + " indices is not a multiple of 3; the last " +
@@ -713,8 +1417,9 @@ class SceneBuilder {
   }
 
   /// Checks that accessor a's `count` elements of `element_size` bytes lie inside its bufferView and that
-  /// the bufferView lies inside its buffer. Index data must be tightly packed (the spec forbids byteStride).
-  ElementRange element_range(std::size_t a, std::uint64_t element_size, bool is_index_data) const {
+  /// the bufferView lies inside its buffer. Index and animation data (`packed_data` names which) must be
+  /// tightly packed: the spec allows byteStride for vertex attributes only.
+  ElementRange element_range(std::size_t a, std::uint64_t element_size, const char* packed_data) const {
     const tinygltf::Accessor& accessor = model_.accessors[a];
     const std::string where = index_path("accessors", a);
     if (accessor.sparse.isSparse) fail(where, "sparse accessors are not supported");
@@ -754,8 +1459,8 @@ class SceneBuilder {
     }
     if (view.byteStride != 0) {
       const std::uint64_t stride = view.byteStride;
-      if (is_index_data) {
-        fail(view_where + ".byteStride", "must not be defined for index data (" + where + ")");
+      if (packed_data) {
+        fail(view_where + ".byteStride", std::string("must not be defined for ") + packed_data + " (" + where + ")");
       }
       if (stride < element_size || stride > kMaxByteStride || stride % 4 != 0) {
         fail(view_where + ".byteStride", "byteStride " + std::to_string(stride) +
@@ -989,6 +1694,9 @@ class SceneBuilder {
   std::string label_;
   const tinygltf::Model& model_;
   Scene& scene_;
+  const std::vector<AnimationJson>& animations_json_;
+  std::vector<AnimationKeys> animations_;
+  std::map<std::size_t, NodePose> node_pose_;  ///< the nodes an animation sets, when posing
   std::vector<NodeState> node_state_;
   std::vector<std::optional<std::uint32_t>> material_slots_;
   std::optional<std::uint32_t> default_slot_;
@@ -998,13 +1706,15 @@ class SceneBuilder {
 
 }  // namespace
 
-Scene load_gltf(const std::filesystem::path& path) {
+Scene load_gltf(const std::filesystem::path& path, std::optional<double> time) {
+  if (time && !std::isfinite(*time)) throw UsageError("the animation time must be a finite number of seconds");
   const std::string label = path.string();
   Scene scene;
   scene.name = label;
   try {
-    const tinygltf::Model model = parse_model(path, label, scene);
-    SceneBuilder(label, model, scene).build();
+    std::vector<AnimationJson> animations;
+    const tinygltf::Model model = parse_model(path, label, scene, animations);
+    SceneBuilder(label, model, scene, animations).build(time);
     const std::string facing = lights_facing_report(scene);
     if (!facing.empty()) scene.warnings.push_back(facing);
   } catch (const SceneError&) {

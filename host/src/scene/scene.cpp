@@ -22,10 +22,14 @@ Bounds Scene::bounds() const {
   return b;
 }
 
-Scene load_scene(const std::string& spec) {
+Scene load_scene(const std::string& spec, std::optional<double> time) {
   const std::string prefix = "builtin:";
-  if (spec.compare(0, prefix.size(), prefix) == 0) return builtin_scene(spec.substr(prefix.size()));
-  return load_gltf(spec);
+  if (spec.compare(0, prefix.size(), prefix) == 0) {
+    // The same argument check as load_gltf's, so a caller's bad time is refused whatever the scene.
+    if (time && !std::isfinite(*time)) throw UsageError("the animation time must be a finite number of seconds");
+    return builtin_scene(spec.substr(prefix.size()));
+  }
+  return load_gltf(spec, time);
 }
 
 void check_has_surface(const Scene& scene) {
