@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 #include <utility>
 
@@ -89,6 +90,105 @@ TEST(Cli, SimulateBothBuiltinScenesWritesFilesNumpyLoads) {
 
 // --kernel directional: directional.npy holds 12 coefficients per cell, light.npy their c0, grid.json names the
 // basis and the bounces; the surfaces' light is in it (some open cell lit, every solid cell 0, no negative c0).
+std::string file_bytes(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+/// Writes DIR/NAME.gltf and its buffer: a floor slab and a unit block (one cube mesh, two nodes) with a point
+/// light above them. With `animated`, the block's node is moved by a LINEAR translation from (-1.5, 0.5, 0) at 0 s
+/// to (1.5, 0.5, 0) at 2 s; otherwise it stands at `block_x`.
+fs::path write_block_scene(const fs::path& dir, const std::string& name, bool animated, float block_x) {
+  const float cube[8][3] = {{-0.5f, -0.5f, -0.5f}, {0.5f, -0.5f, -0.5f}, {0.5f, 0.5f, -0.5f}, {-0.5f, 0.5f, -0.5f},
+                            {-0.5f, -0.5f, 0.5f},  {0.5f, -0.5f, 0.5f},  {0.5f, 0.5f, 0.5f},  {-0.5f, 0.5f, 0.5f}};
+  const std::uint16_t faces[36] = {0, 2, 1, 0, 3, 2, 4, 5, 6, 4, 6, 7, 0, 1, 5, 0, 5, 4,
+                                   3, 6, 2, 3, 7, 6, 0, 4, 7, 0, 7, 3, 1, 2, 6, 1, 6, 5};
+  const float times[2] = {0.0f, 2.0f};
+  const float moves[2][3] = {{-1.5f, 0.5f, 0.0f}, {1.5f, 0.5f, 0.0f}};
+  std::string bytes(reinterpret_cast<const char*>(cube), sizeof(cube));
+  bytes.append(reinterpret_cast<const char*>(faces), sizeof(faces));
+  bytes.append(reinterpret_cast<const char*>(times), sizeof(times));
+  bytes.append(reinterpret_cast<const char*>(moves), sizeof(moves));
+  std::ofstream(dir / (name + ".bin"), std::ios::binary) << bytes;
+  nlohmann::json block = {{"mesh", 0}, {"translation", {animated ? -1.5f : block_x, 0.5f, 0.0f}}};
+  nlohmann::json gltf = {
+      {"asset", {{"version", "2.0"}}},
+      {"extensionsUsed", {"KHR_lights_punctual"}},
+      {"extensions", {{"KHR_lights_punctual", {{"lights", {{{"type", "point"}, {"intensity", 40.0}}}}}}}},
+      {"scene", 0},
+      {"scenes", {{{"nodes", {0, 1, 2}}}}},
+      {"nodes",
+       {{{"mesh", 0}, {"scale", {6.0, 0.2, 4.0}}, {"translation", {0.0, -0.1, 0.0}}},
+        block,
+        {{"translation", {0.0, 3.0, 0.0}}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}}}},
+      {"meshes", {{{"primitives", {{{"attributes", {{"POSITION", 0}}}, {"indices", 1}}}}}}},
+      {"buffers", {{{"uri", name + ".bin"}, {"byteLength", bytes.size()}}}},
+      {"bufferViews",
+       {{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", 96}},
+        {{"buffer", 0}, {"byteOffset", 96}, {"byteLength", 72}},
+        {{"buffer", 0}, {"byteOffset", 168}, {"byteLength", 8}},
+        {{"buffer", 0}, {"byteOffset", 176}, {"byteLength", 24}}}},
+      {"accessors",
+       {{{"bufferView", 0}, {"componentType", 5126}, {"count", 8}, {"type", "VEC3"},
+         {"min", {-0.5, -0.5, -0.5}}, {"max", {0.5, 0.5, 0.5}}},
+        {{"bufferView", 1}, {"componentType", 5123}, {"count", 36}, {"type", "SCALAR"}},
+        {{"bufferView", 2}, {"componentType", 5126}, {"count", 2}, {"type", "SCALAR"}, {"min", {0.0}}, {"max", {2.0}}},
+        {{"bufferView", 3}, {"componentType", 5126}, {"count", 2}, {"type", "VEC3"}}}}};
+  if (animated) {
+    nlohmann::json sampler = {{"input", 2}, {"output", 3}, {"interpolation", "LINEAR"}};
+    nlohmann::json channel = {{"sampler", 0}, {"target", {{"node", 1}, {"path", "translation"}}}};
+    nlohmann::json slide = {{"name", "slide"}};
+    slide["samplers"] = nlohmann::json::array({sampler});
+    slide["channels"] = nlohmann::json::array({channel});
+    gltf["animations"] = nlohmann::json::array({slide});
+  }
+  const fs::path file = dir / (name + ".gltf");
+  std::ofstream(file) << gltf.dump(1);
+  return file;
+}
+
+// --time poses a file's animations before voxelizing: the block slid half way equals the same file with the block
+// placed there by hand, array for array; without --time the rest pose, said in a note; a time on a scene without
+// animations is said to pose nothing; a time that is not a number is refused.
+TEST(Cli, TimePosesTheAnimationBeforeVoxelizing) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  const fs::path dir = fresh_dir("time");
+  fs::create_directories(dir);
+  const fs::path animated = write_block_scene(dir, "animated", true, 0.0f);
+  const fs::path placed = write_block_scene(dir, "placed", false, 0.0f);
+  const fs::path rest = write_block_scene(dir, "rest", false, -1.5f);
+  const auto simulate = [&](const std::string& arguments, const std::string& out) {
+    const CommandResult r = run("simulate " + arguments + " --resolution 20 --out " + (dir / out).string());
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    return r.output;
+  };
+  const std::string posed_output = simulate(animated.string() + " --time 1", "posed");
+  EXPECT_EQ(posed_output.find("rest pose"), std::string::npos) << posed_output;
+  simulate(placed.string(), "placed");
+  const std::string rest_output = simulate(animated.string(), "animated-rest");
+  EXPECT_NE(rest_output.find("has 1 animation (0 to 2 s), left in the rest pose"), std::string::npos) << rest_output;
+  simulate(rest.string(), "rest");
+  for (const char* array : {"solid.npy", "light.npy", "directional.npy"}) {
+    EXPECT_EQ(file_bytes(dir / "posed" / array), file_bytes(dir / "placed" / array)) << array;
+    EXPECT_EQ(file_bytes(dir / "animated-rest" / array), file_bytes(dir / "rest" / array)) << array;
+  }
+  EXPECT_NE(file_bytes(dir / "posed" / "solid.npy"), file_bytes(dir / "rest" / "solid.npy"))
+      << "the block must have moved";
+  // Past the end the last keyframe holds.
+  simulate(animated.string() + " --time 30", "clamped");
+  const fs::path end = write_block_scene(dir, "end", false, 1.5f);
+  simulate(end.string(), "end");
+  EXPECT_EQ(file_bytes(dir / "clamped" / "solid.npy"), file_bytes(dir / "end" / "solid.npy"));
+
+  const CommandResult builtin = run("simulate builtin:cornell --resolution 12 --time 3");
+  EXPECT_EQ(builtin.exit_code, 0) << builtin.output;
+  EXPECT_NE(builtin.output.find("has no animation: --time poses nothing"), std::string::npos) << builtin.output;
+  const CommandResult bad = run("simulate builtin:cornell --time soon");
+  EXPECT_EQ(bad.exit_code, 1) << bad.output;
+  EXPECT_NE(bad.output.find("--time"), std::string::npos) << bad.output;
+  fs::remove_all(dir);
+}
+
 TEST(Cli, SimulateDirectionalWritesItsCoefficientsAndBasis) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";

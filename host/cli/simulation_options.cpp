@@ -137,6 +137,14 @@ void add_light_option(CLI::App& app, std::vector<Light>& lights) {
 
 void SimulationOptions::add_to(CLI::App& app) {
   app.add_option("scene", scene, "glTF file (.gltf/.glb) or builtin:cornell / builtin:corridor")->capture_default_str();
+  add_converted<std::optional<double>>(
+      app, "--time", time,
+      "pose the scene's animations at this time in seconds before voxelizing (each clamped to its own range; "
+      "default: the rest pose)",
+      [](const std::string& text) {
+        return std::optional<double>(parse_numbers(text, 1, "--time", "a time in seconds")[0]);
+      },
+      "SECONDS");
   add_int(app, "--resolution", setup.resolution, "cells along the longest axis, padding included", 3,
           kMaxCellsPerAxis, "3 to 16384 cells")
       ->capture_default_str();
@@ -298,8 +306,21 @@ float settle_tolerance(float converge, const VolumeSetup& setup) {
 
 float SimulationOptions::tolerance() const { return settle_tolerance(converge, setup); }
 
-Scene load_scene_with_lights(const std::string& spec, const std::vector<Light>& lights) {
-  Scene scene = load_scene(spec);
+Scene load_scene_with_lights(const std::string& spec, const std::vector<Light>& lights,
+                             std::optional<double> time) {
+  Scene scene = load_scene(spec, time);
+  if (time && scene.animations.empty()) {
+    std::cerr << "irvol: note: " << scene.name << " has no animation: --time poses nothing\n";
+  } else if (!time && !scene.animations.empty()) {
+    double start = scene.animations.front().start, end = scene.animations.front().end;
+    for (const SceneAnimation& a : scene.animations) {
+      start = std::min(start, a.start);
+      end = std::max(end, a.end);
+    }
+    std::cerr << "irvol: note: " << scene.name << " has " << scene.animations.size()
+              << (scene.animations.size() == 1 ? " animation" : " animations") << " (" << start << " to " << end
+              << " s), left in the rest pose: --time SECONDS poses them\n";
+  }
   // The scene's own facing warning is about its own lights: with --light it is made again for those.
   const std::string facing = lights_facing_report(scene);
   for (const std::string& w : scene.warnings) {
@@ -324,7 +345,7 @@ void ensure_parent_writable(const std::string& file) {
 }
 
 Volume prepare_volume(const SimulationOptions& o) {
-  Scene scene = load_scene_with_lights(o.scene, o.lights);
+  Scene scene = load_scene_with_lights(o.scene, o.lights, o.time);
   check_has_surface(scene);
   // The grid is fitted inside the Volume; a scene it cannot fit is refused there before the device opens.
   o.setup.validate();

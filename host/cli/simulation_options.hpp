@@ -24,6 +24,8 @@ std::string to_string(VolumeKernel kernel);
 /// when parsed (a bad value is a parse error naming the option and what it expects).
 struct SimulationOptions {
   std::string scene = "builtin:cornell";
+  /// --time T: the scene's animations posed at T seconds (each clamped to its own range); unset: the rest pose.
+  std::optional<double> time;
   /// --resolution, --grid, --fill-interior, --voxelizer, --volume (and --kernel), --rays, --probe-rays,
   /// --lattice-stride, --neighbours, --preservation, --storage, --visibility[-threshold], --sources, --bounces,
   /// --reach.
@@ -54,10 +56,12 @@ struct SimulationOptions {
 /// SimulationOptions::tolerance().
 float settle_tolerance(float converge, const VolumeSetup& setup);
 
-/// Loads a scene ("builtin:NAME" or a glTF path), prints its warnings to stderr, and replaces its lights by
-/// `lights` when any are given: then its emissive surfaces emit nothing either (said on stderr), so that the
-/// lights given are the only light.
-Scene load_scene_with_lights(const std::string& spec, const std::vector<Light>& lights);
+/// Loads a scene ("builtin:NAME" or a glTF path) posed at `time` (load_scene), prints its warnings to stderr, and
+/// replaces its lights by `lights` when any are given: then its emissive surfaces emit nothing either (said on
+/// stderr), so that the lights given are the only light. Says on stderr when a time poses nothing (the scene has
+/// no animation) and when a file's animations are left in their rest pose (no time).
+Scene load_scene_with_lights(const std::string& spec, const std::vector<Light>& lights,
+                             std::optional<double> time = std::nullopt);
 
 /// Adds --light (repeatable): each "[point:]x,y,z,r,g,b", "spot:x,y,z,dx,dy,dz,r,g,b,inner,outer" (degrees) or
 /// "directional:dx,dy,dz,r,g,b", point and spot optionally ending in ",range=R", parsed into a Light named

@@ -94,8 +94,8 @@ struct Volume::State {
       }
     }
     if (setup.engine == Engine::Gather) {
+      // Built before the old one goes, so that a failure (a device too small) leaves the volume as it was.
       if (!gather || !same_gather_options(gather->options(), setup.gather)) {
-        gather.reset();
         gather = std::make_unique<GatherVolume>(device, grid, solid, surfaces->cells(), setup.gather);
       }
     } else if (!diffusion) {
