@@ -469,6 +469,7 @@ TEST(HostileInput, ImpossibleRequestsAreRefusedBeforeAnyWork) {
       {"--light cone:0,0,0,1,1,1" + to, {"--light 'cone:0,0,0,1,1,1': unknown light type 'cone'"}},
       {"--light 0,0,0,1,1,1,range=-1" + to, {"range=-1 must be positive"}},
       {"--converge -1e-3" + to, {"--converge"}},
+      {"--converge -1" + to, {"--converge -1: expected a positive tolerance"}},
       {"--no-such-option" + to, {"--no-such-option"}},
       {"--out " + (root.path() / "plainfile" / "sub").string(), {(root.path() / "plainfile").string()}},
       {"--out /proc/irvol-robustness-out", {"/proc/irvol-robustness-out"}},

@@ -418,7 +418,7 @@ int run_compare(const CompareOptions& o) {
       v["rebalances"] = report.bounces.rebalances;
       v["balanced"] = report.bounces.balanced;
     }
-    if (o.simulation.converge > 0.0f) {
+    if (o.simulation.converge) {
       v["converged"] = run.converged;
       v["lastChange"] = run.last_change;
     }
@@ -430,7 +430,7 @@ int run_compare(const CompareOptions& o) {
       {"scene", scene.name},
       {"device", volume.device_info().name},
       {"grid", {grid.dims.x, grid.dims.y, grid.dims.z}},
-      {"convergeTolerance", o.simulation.converge},
+      {"convergeTolerance", o.simulation.converge ? nlohmann::json(*o.simulation.converge) : nlohmann::json(nullptr)},
       {"maxUpdates", o.simulation.updates},
       {"radiosity", nlohmann::json::parse(radiosity_file)},
       {"unlitPatches", std::count(unlit.begin(), unlit.end(), true)},

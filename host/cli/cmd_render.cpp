@@ -36,6 +36,8 @@ std::string fixed_text(float x) {
 int run_render(const RenderCommandOptions& options) {
   options.simulation.check_combinations();
   if (options.out.empty()) throw UsageError("render: --out image.png is required");
+  check_output_extension(options.out, "--out", ".png");
+  if (!options.hdr.empty()) check_output_extension(options.hdr, "--hdr", ".exr");
   ensure_parent_writable(options.out);
   if (!options.hdr.empty()) ensure_parent_writable(options.hdr);
 

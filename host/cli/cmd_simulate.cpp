@@ -20,7 +20,8 @@ int run_simulate(const SimulateOptions& options) {
   const auto started = std::chrono::steady_clock::now();
   const SimulationOptions& o = options.simulation;
   o.check_combinations();
-  // Refuse an unwritable output before doing any work.
+  // Refuse an unwritable output before doing any work, and a misnamed one before creating any folder.
+  if (!options.png.empty()) check_output_extension(options.png, "--png", ".png");
   if (!options.out.empty()) ensure_writable_directory(options.out);
   if (!options.png.empty()) ensure_parent_writable(options.png);
 

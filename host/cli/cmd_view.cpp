@@ -32,6 +32,7 @@ int run_view(const ViewCommandOptions& options) {
   if (!options.screenshot.empty() && options.frames == 0) {
     throw UsageError("--screenshot needs --frames N (in a session, the F12 key writes screenshots)");
   }
+  if (!options.screenshot.empty()) check_output_extension(options.screenshot, "--screenshot", ".png");
   if (!options.screenshot.empty()) ensure_parent_writable(options.screenshot);
 
   // No display: refused before any simulation work.

@@ -20,7 +20,19 @@ int main(int argc, char** argv) {
     // --help and --version exit 0 as CLI11 prints them; every real parse error is one line and status 1, as
     // for any other refusal (CLI11's own codes, 100 and up, would look like crashes to a caller).
     if (e.get_exit_code() == 0) return app.exit(e);
-    std::cerr << "irvol: error: " << e.what() << " (irvol --help lists the options)\n";
+    // The help that lists what was wrong: the command's options, or the commands themselves.
+    const std::vector<CLI::App*> parsed = app.get_subcommands();
+    if (parsed.empty() && argc > 1 && argv[1][0] != '-') {
+      std::string names;
+      for (const CLI::App* command : app.get_subcommands({})) names += (names.empty() ? "" : ", ") + command->get_name();
+      std::cerr << "irvol: error: unknown command '" << argv[1] << "': expected one of " << names
+                << " (irvol --help says what each does)\n";
+      return 1;
+    }
+    std::cerr << "irvol: error: " << e.what() << " ("
+              << (parsed.empty() ? std::string("irvol --help lists the commands")
+                                 : "irvol " + parsed.front()->get_name() + " --help lists its options")
+              << ")\n";
     return 1;
   }
   try {

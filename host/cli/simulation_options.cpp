@@ -1,6 +1,7 @@
 #include "simulation_options.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -208,11 +209,18 @@ void SimulationOptions::add_to(CLI::App& app) {
           "tolerance)",
           0, std::numeric_limits<int>::max(), "0 or more (at most 2147483647)")
       ->capture_default_str();
-  add_float(
+  add_converted<std::optional<float>>(
       app, "--converge", converge,
       "stop once a step changes the light by less than this tolerance (the gather: relative to the largest "
       "radiosity, 1e-4 by default; the diffusion: max |B - A| of an update, none by default)",
-      [](float t) { return t == -1.0f || (t > 0.0f && std::isfinite(t)); }, "a positive tolerance");
+      [](const std::string& text) {
+        const double t = parse_numbers(text, 1, "--converge", "a positive tolerance")[0];
+        if (!(t > 0.0) || t > std::numeric_limits<float>::max()) {
+          throw UsageError("--converge " + text + ": expected a positive tolerance");
+        }
+        return std::optional<float>(static_cast<float>(t));
+      },
+      "TOL");
   diffusion_only.emplace_back(
       "--visibility", app.add_flag("--visibility", setup.diffusion.visibility,
                                    "the diffusion: the cell visibility extension, less light behind occluders "
@@ -299,8 +307,8 @@ void SimulationOptions::check_combinations() const {
   }
 }
 
-float settle_tolerance(float converge, const VolumeSetup& setup) {
-  if (converge > 0.0f) return converge;
+float settle_tolerance(std::optional<float> converge, const VolumeSetup& setup) {
+  if (converge) return *converge;
   return setup.engine == Engine::Gather && setup.sources == SourceModel::Surfaces ? kGatherDefaultTolerance : 0.0f;
 }
 
@@ -337,6 +345,15 @@ Scene load_scene_with_lights(const std::string& spec, const std::vector<Light>& 
     if (!given_facing.empty()) std::cerr << "irvol: warning: " << scene.name << ": " << given_facing << "\n";
   }
   return scene;
+}
+
+void check_output_extension(const std::string& file, const std::string& option, const std::string& extension) {
+  std::string given = std::filesystem::path(file).extension().string();
+  std::transform(given.begin(), given.end(), given.begin(), [](unsigned char c) { return std::tolower(c); });
+  if (given != extension) {
+    throw UsageError(option + " " + file + ": irvol writes " + extension.substr(1) + " there; name the file *" +
+                     extension);
+  }
 }
 
 void ensure_parent_writable(const std::string& file) {

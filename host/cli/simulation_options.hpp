@@ -38,7 +38,7 @@ struct SimulationOptions {
   /// --kernel naming the other engine than --volume: said by check_combinations().
   std::string conflict;
   int updates = 600;          ///< 0 or more; the maximum, with a tolerance
-  float converge = -1.0f;     ///< --converge: a positive tolerance, or -1: the engine's default
+  std::optional<float> converge;  ///< --converge: a positive tolerance; unset: the engine's default
   std::vector<Light> lights;  ///< --light [TYPE:]VALUES (named "light 0", "light 1", ...): replace the scene's
   DeviceFlags device;
 
@@ -52,9 +52,9 @@ struct SimulationOptions {
   float tolerance() const;
 };
 
-/// What a volume of `setup` settles to with --converge `converge` (-1: not given): see
+/// What a volume of `setup` settles to with --converge `converge` (unset: not given): see
 /// SimulationOptions::tolerance().
-float settle_tolerance(float converge, const VolumeSetup& setup);
+float settle_tolerance(std::optional<float> converge, const VolumeSetup& setup);
 
 /// Loads a scene ("builtin:NAME" or a glTF path) posed at `time` (load_scene), prints its warnings to stderr, and
 /// replaces its lights by `lights` when any are given: then its emissive surfaces emit nothing either (said on
@@ -70,6 +70,10 @@ void add_light_option(CLI::App& app, std::vector<Light>& lights);
 
 /// Refuses, before any work, an output file whose directory cannot be created or written (IoError).
 void ensure_parent_writable(const std::string& file);
+
+/// Refuses, before any work, an output file of `option` whose name does not end in `extension` (".png", ".exr":
+/// the format irvol writes there, case aside), naming the path (UsageError). Touches nothing.
+void check_output_extension(const std::string& file, const std::string& option, const std::string& extension);
 
 /// Loads the scene, opens the device and prepares the volume; prints scene warnings and the volume's notes to
 /// stderr.
