@@ -105,25 +105,30 @@ struct Volume::State {
     }
   }
 
-  /// Holds the sources again and starts the light from them.
-  void restart() {
-    gathers = 0;
-    updates_since_gather = 0;
-    if (needs_surfaces()) surfaces->set_lights(lights);
+  /// Holds the current lights in the engine: the surfaces' direct light recomputed (with `keep_indirect`, their
+  /// last bounce light kept), the gather restarted from it or its lights' field made, the diffusion's held
+  /// sources replaced (its light is kept: it carries on from the new sources).
+  void hold_sources(bool keep_indirect) {
+    if (needs_surfaces()) surfaces->set_lights(lights, keep_indirect);
     if (setup.engine == Engine::Gather) {
       if (setup.sources == SourceModel::Surfaces) {
-        gather->set_direct(surfaces->direct());
+        gather->set_direct(surfaces->direct(), keep_indirect);
       } else {
         gather->set_lights(lights);
       }
-      return;
-    }
-    if (setup.sources == SourceModel::Surfaces) {
+    } else if (setup.sources == SourceModel::Surfaces) {
       surfaces->hold_in(*diffusion);
     } else {
       diffusion->set_lights(lights);
     }
-    diffusion->reset();
+  }
+
+  /// Holds the sources again and starts the light from them.
+  void restart() {
+    gathers = 0;
+    updates_since_gather = 0;
+    hold_sources(false);
+    if (setup.engine == Engine::Diffusion) diffusion->reset();
   }
 };
 
@@ -237,19 +242,7 @@ void Volume::set_lights(const std::vector<Light>& punctual, bool keep_indirect) 
   // The bounce count starts again; the updates towards the next gather go on (a light that moves every frame
   // still gets its gathers).
   s.gathers = 0;
-  if (s.needs_surfaces()) s.surfaces->set_lights(s.lights, keep_indirect);
-  if (s.setup.engine == Engine::Gather) {
-    if (s.setup.sources == SourceModel::Surfaces) {
-      s.gather->set_direct(s.surfaces->direct(), keep_indirect);
-    } else {
-      s.gather->set_lights(s.lights);
-    }
-  } else if (s.setup.sources == SourceModel::Surfaces) {
-    s.surfaces->hold_in(*s.diffusion);
-  } else {
-    // The diffusion keeps the light it holds and carries it on from the new lights.
-    s.diffusion->set_lights(s.lights);
-  }
+  s.hold_sources(keep_indirect);
 }
 
 void Volume::restart() { state_->restart(); }
