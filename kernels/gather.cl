@@ -44,38 +44,177 @@ static int surface_taken(__global const int2* surface_at, __global const float4*
   return d1 < d0 ? sc.x + 1 : sc.x;
 }
 
-// One work-item per (surface cell s, ray r). frames: 4 per surface cell, (grid-space start, 0), (t1, 0), (t2, 0),
-// (n, 0); the ray's direction is t1 l.x + t2 l.y + n l.z for local direction l.
-__kernel void trace_surface_rays(__global const float4* frames, uint count, __global const float4* local_dirs,
-                                 uint rays, __global const int* occluders, __global const int2* surface_at,
-                                 __global const float4* normals, int nx, int ny, int nz, __global int* hits) {
-  const uint s = (uint)get_global_id(0);
-  const uint r = (uint)get_global_id(1);
-  if (s >= count) return;
-  const float3 start = frames[4 * (size_t)s].xyz;
+// Surface cell s's ray along local direction l: frames hold 4 per surface cell, (grid-space start, 0), (t1, 0),
+// (t2, 0), (n, 0), and the ray's direction is t1 l.x + t2 l.y + n l.z.
+static float3 surface_ray_direction(__global const float4* frames, uint s, float3 l) {
   const float3 t1 = frames[4 * (size_t)s + 1].xyz;
   const float3 t2 = frames[4 * (size_t)s + 2].xyz;
   const float3 n = frames[4 * (size_t)s + 3].xyz;
-  const float3 l = local_dirs[r].xyz;
-  const float3 d = (float3)(t1.x * l.x + t2.x * l.y + n.x * l.z, t1.y * l.x + t2.y * l.y + n.y * l.z,
-                            t1.z * l.x + t2.z * l.y + n.z * l.z);
-  hits[(size_t)s * rays + r] = surface_taken(surface_at, normals, first_hit(occluders, nx, ny, nz, start, d), d);
+  return (float3)(t1.x * l.x + t2.x * l.y + n.x * l.z, t1.y * l.x + t2.y * l.y + n.y * l.z,
+                  t1.z * l.x + t2.z * l.y + n.z * l.z);
+}
+
+static float3 probe_ray_start(int c, int nx, int ny) {
+  const int i = c % nx;
+  const int j = (c / nx) % ny;
+  const int k = c / (nx * ny);
+  return (float3)((float)i + 0.5f, (float)j + 0.5f, (float)k + 0.5f);
+}
+
+// The ray tables hold the cell each ray meets first (first_hit: the march depends on the solid mask alone), and
+// the surface cell it takes from there (resolve_*_hits), which depends on the surface cells too.
+
+// One work-item per (surface cell s, ray r).
+__kernel void trace_surface_rays(__global const float4* frames, uint count, __global const float4* local_dirs,
+                                 uint rays, __global const int* occluders, int nx, int ny, int nz,
+                                 __global int* hit_cells) {
+  const uint s = (uint)get_global_id(0);
+  const uint r = (uint)get_global_id(1);
+  if (s >= count) return;
+  const float3 d = surface_ray_direction(frames, s, local_dirs[r].xyz);
+  hit_cells[(size_t)s * rays + r] = (int)first_hit(occluders, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
 }
 
 // One work-item per (probe p, ray r), from the probe cell's centre along dirs[r].
 __kernel void trace_probe_rays(__global const int* probe_cells, uint count, __global const float4* dirs, uint rays,
-                               __global const int* occluders, __global const int2* surface_at,
-                               __global const float4* normals, int nx, int ny, int nz, __global int* hits) {
+                               __global const int* occluders, int nx, int ny, int nz, __global int* hit_cells) {
   const uint p = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
   if (p >= count) return;
-  const int c = probe_cells[p];
-  const int i = c % nx;
-  const int j = (c / nx) % ny;
-  const int k = c / (nx * ny);
-  const float3 start = (float3)((float)i + 0.5f, (float)j + 0.5f, (float)k + 0.5f);
-  const float3 d = dirs[r].xyz;
-  hits[(size_t)p * rays + r] = surface_taken(surface_at, normals, first_hit(occluders, nx, ny, nz, start, d), d);
+  const float3 start = probe_ray_start(probe_cells[p], nx, ny);
+  hit_cells[(size_t)p * rays + r] = (int)first_hit(occluders, nx, ny, nz, start, dirs[r].xyz);
+}
+
+// One work-item per listed ray (s * rays + r) of the surface rays: traced again after a change of geometry.
+__kernel void retrace_surface_rays(__global const uint* listed, uint listed_count, __global const float4* frames,
+                                   __global const float4* local_dirs, uint rays, __global const int* occluders, int nx,
+                                   int ny, int nz, __global int* hit_cells) {
+  const uint g = (uint)get_global_id(0);
+  if (g >= listed_count) return;
+  const uint ray = listed[g];
+  const uint s = ray / rays;
+  const float3 d = surface_ray_direction(frames, s, local_dirs[ray % rays].xyz);
+  hit_cells[ray] = (int)first_hit(occluders, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
+}
+
+// The same for listed probe rays (p * rays + r).
+__kernel void retrace_probe_rays(__global const uint* listed, uint listed_count, __global const int* probe_cells,
+                                 __global const float4* dirs, uint rays, __global const int* occluders, int nx, int ny,
+                                 int nz, __global int* hit_cells) {
+  const uint g = (uint)get_global_id(0);
+  if (g >= listed_count) return;
+  const uint ray = listed[g];
+  const float3 start = probe_ray_start(probe_cells[ray / rays], nx, ny);
+  hit_cells[ray] = (int)first_hit(occluders, nx, ny, nz, start, dirs[ray % rays].xyz);
+}
+
+// One work-item per (surface cell s, ray r): the surface cell its hit cell gives it.
+__kernel void resolve_surface_hits(__global const float4* frames, uint count, __global const float4* local_dirs,
+                                   uint rays, __global const int* hit_cells, __global const int2* surface_at,
+                                   __global const float4* normals, __global int* hits) {
+  const uint s = (uint)get_global_id(0);
+  const uint r = (uint)get_global_id(1);
+  if (s >= count) return;
+  const size_t ray = (size_t)s * rays + r;
+  hits[ray] = surface_taken(surface_at, normals, hit_cells[ray], surface_ray_direction(frames, s, local_dirs[r].xyz));
+}
+
+__kernel void resolve_probe_hits(uint count, __global const float4* dirs, uint rays, __global const int* hit_cells,
+                                 __global const int2* surface_at, __global const float4* normals, __global int* hits) {
+  const uint p = (uint)get_global_id(0);
+  const uint r = (uint)get_global_id(1);
+  if (p >= count) return;
+  const size_t ray = (size_t)p * rays + r;
+  hits[ray] = surface_taken(surface_at, normals, hit_cells[ray], dirs[r].xyz);
+}
+
+// Whether the ray from s along d, up to where it leaves cell `hit` (the whole ray for hit -1), meets one of the
+// boxes (2 float4 per box: grid-space low and high corners, already widened by a margin far above the march's
+// rounding). Then its march may meet a cell whose solidity changed, and it is traced again; a ray that meets none
+// marches through the same cells to the same hit as before.
+static bool ray_meets_boxes(float3 s, float3 d, int hit, int nx, int ny, __global const float4* boxes,
+                            uint box_count, float margin) {
+  float t_far = INFINITY;
+  if (hit >= 0) {
+    const float3 c = probe_ray_start(hit, nx, ny) - (float3)(0.5f);
+    const float sa[3] = {s.x, s.y, s.z};
+    const float da[3] = {d.x, d.y, d.z};
+    const float ca[3] = {c.x, c.y, c.z};
+    for (int a = 0; a < 3; ++a) {
+      if (fabs(da[a]) <= TINY_DIRECTION) continue;
+      const float t0 = (ca[a] - margin - sa[a]) / da[a];
+      const float t1 = (ca[a] + 1.0f + margin - sa[a]) / da[a];
+      t_far = fmin(t_far, fmax(t0, t1));
+    }
+  }
+  for (uint b = 0; b < box_count; ++b) {
+    const float4 lo = boxes[2 * (size_t)b];
+    const float4 hi = boxes[2 * (size_t)b + 1];
+    const float la[3] = {lo.x, lo.y, lo.z};
+    const float ha[3] = {hi.x, hi.y, hi.z};
+    const float sa[3] = {s.x, s.y, s.z};
+    const float da[3] = {d.x, d.y, d.z};
+    float t_in = 0.0f;
+    float t_out = t_far;
+    bool meets = true;
+    for (int a = 0; a < 3 && meets; ++a) {
+      if (fabs(da[a]) <= TINY_DIRECTION) {
+        meets = sa[a] >= la[a] && sa[a] <= ha[a];
+        continue;
+      }
+      const float t0 = (la[a] - sa[a]) / da[a];
+      const float t1 = (ha[a] - sa[a]) / da[a];
+      t_in = fmax(t_in, fmin(t0, t1));
+      t_out = fmin(t_out, fmax(t0, t1));
+      meets = t_in <= t_out;
+    }
+    if (meets) return true;
+  }
+  return false;
+}
+
+// One work-item per (new surface cell s, ray r) after a change of geometry: the hit cell of the same ray of
+// surface cell previous[s] (-1: none, or its rays start or turn differently now) is kept where the ray meets none
+// of the changed boxes; every other ray is listed (listed_count counts them) for retrace_surface_rays.
+__kernel void carry_surface_rays(__global const float4* frames, uint count, __global const float4* local_dirs,
+                                 uint rays, __global const int* previous, __global const int* previous_hit_cells,
+                                 __global const float4* boxes, uint box_count, float margin, int nx, int ny,
+                                 __global int* hit_cells, __global uint* listed, __global uint* listed_count) {
+  const uint s = (uint)get_global_id(0);
+  const uint r = (uint)get_global_id(1);
+  if (s >= count) return;
+  const uint ray = s * rays + r;
+  const int before = previous[s];
+  if (before >= 0) {
+    const int hit = previous_hit_cells[(size_t)before * rays + r];
+    const float3 d = surface_ray_direction(frames, s, local_dirs[r].xyz);
+    if (!ray_meets_boxes(frames[4 * (size_t)s].xyz, d, hit, nx, ny, boxes, box_count, margin)) {
+      hit_cells[ray] = hit;
+      return;
+    }
+  }
+  listed[atomic_inc(listed_count)] = ray;
+}
+
+// The same for the probes: previous[p] is the probe of the same cell before the change, or -1.
+__kernel void carry_probe_rays(__global const int* probe_cells, uint count, __global const float4* dirs, uint rays,
+                               __global const int* previous, __global const int* previous_hit_cells,
+                               __global const float4* boxes, uint box_count, float margin, int nx, int ny,
+                               __global int* hit_cells, __global uint* listed, __global uint* listed_count) {
+  const uint p = (uint)get_global_id(0);
+  const uint r = (uint)get_global_id(1);
+  if (p >= count) return;
+  const uint ray = p * rays + r;
+  const int before = previous[p];
+  if (before >= 0) {
+    const int hit = previous_hit_cells[(size_t)before * rays + r];
+    if (!ray_meets_boxes(probe_ray_start(probe_cells[p], nx, ny), dirs[r].xyz, hit, nx, ny, boxes, box_count,
+                         margin)) {
+      hit_cells[ray] = hit;
+      return;
+    }
+  }
+  listed[atomic_inc(listed_count)] = ray;
 }
 
 // One work-item per surface cell: incident = (sum over rays of the radiosity met, in ray order) x inv_rays;

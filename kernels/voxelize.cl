@@ -77,8 +77,11 @@ static bool candidate_range(float lo, float hi, int n, int* first, int* last) {
 // ends a work-item's loops after 65535 iterations in all (docs/devices.md), and one triangle of a wall spans
 // far more cells than that. solid: one byte per cell, x-fastest; several work-items may write 1 to the same
 // byte, which is the only value ever written.
+//
+// box: the cells voxelized, [box_lo, box_hi] inclusive (the whole grid, or a region re-voxelized after a change);
+// each triangle's candidate range is clamped to it, and solid holds the box's cells alone, x fastest.
 __kernel void voxelize(__global const float* triangles, __global const uint2* pieces, ulong piece_count, int nx,
-                       int ny, int nz, __global uchar* solid) {
+                       int ny, int nz, int4 box_lo, int4 box_hi, __global uchar* solid) {
   const size_t p = get_global_id(0);
   if (p >= piece_count) return;
   const uint2 piece = pieces[p];
@@ -93,6 +96,15 @@ __kernel void voxelize(__global const float* triangles, __global const uint2* pi
   if (!candidate_range(min3(v[0].x, v[1].x, v[2].x), max3(v[0].x, v[1].x, v[2].x), nx, &first_x, &last_x)) return;
   if (!candidate_range(min3(v[0].y, v[1].y, v[2].y), max3(v[0].y, v[1].y, v[2].y), ny, &first_y, &last_y)) return;
   if (!candidate_range(min3(v[0].z, v[1].z, v[2].z), max3(v[0].z, v[1].z, v[2].z), nz, &first_z, &last_z)) return;
+  first_x = max(first_x, box_lo.x);
+  first_y = max(first_y, box_lo.y);
+  first_z = max(first_z, box_lo.z);
+  last_x = min(last_x, box_hi.x);
+  last_y = min(last_y, box_hi.y);
+  last_z = min(last_z, box_hi.z);
+  if (first_x > last_x || first_y > last_y || first_z > last_z) return;
+  const size_t box_nx = (size_t)(box_hi.x - box_lo.x + 1);
+  const size_t box_ny = (size_t)(box_hi.y - box_lo.y + 1);
 
   // Edges from the untranslated vertices, and their cross product, exactly as the host prepares them.
   float3 e[3];
@@ -110,7 +122,8 @@ __kernel void voxelize(__global const float* triangles, __global const uint2* pi
   int j = first_y + (int)(row % (ulong)(last_y - first_y + 1));
   int k = first_z + (int)(row / (ulong)(last_y - first_y + 1));
   for (int step = 0; step < CANDIDATES_PER_ITEM && k <= last_z; ++step) {
-    const size_t index = (size_t)i + (size_t)nx * ((size_t)j + (size_t)ny * (size_t)k);
+    const size_t index =
+        (size_t)(i - box_lo.x) + box_nx * ((size_t)(j - box_lo.y) + box_ny * (size_t)(k - box_lo.z));
     if (solid[index] == 0) {
       const float3 centre = (float3)((float)i + 0.5f, (float)j + 0.5f, (float)k + 0.5f);
       if (overlaps(v, e, n, centre, 0.5f)) solid[index] = 1;

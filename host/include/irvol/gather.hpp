@@ -64,6 +64,15 @@ struct GatherRays {
   std::vector<std::int32_t> fill_cells;    ///< the other open cells, ascending: interpolated from the lattice
 };
 
+/// What tracing or updating the ray tables did.
+struct GatherUpdate {
+  std::size_t rays = 0;               ///< surface and probe rays of the tables
+  std::size_t rays_traced = 0;        ///< of them, traced (all of them when the tables are made)
+  std::size_t surface_rays_traced = 0;
+  std::size_t probe_rays_traced = 0;
+  double seconds = 0.0;               ///< wall clock, the tables' uploads included
+};
+
 /// The default lookup offset of the gather field, in cells.
 constexpr float kGatherLookupOffset = 0.5f;
 
@@ -76,6 +85,18 @@ class GatherVolume {
   ~GatherVolume();
   GatherVolume(GatherVolume&&) noexcept;
   GatherVolume& operator=(GatherVolume&&) noexcept;
+
+  /// Takes a changed solid mask and its surface cells (update_surface_cells), when every cell whose solidity
+  /// changed lies in one of the `changed` boxes: the probe layout is found again around the boxes, and of the ray
+  /// tables only the rays that can have changed are traced again (those of surface cells whose ray start or frame
+  /// changed, of new probes, and those whose march up to their hit cell meets a changed box); every other ray keeps
+  /// the cell it meets. The tables then equal a fresh volume's on the new geometry. `previous` gives, per surface
+  /// cell, its previous index (-1 for a new one): its incident light is kept, so that set_direct(direct, true)
+  /// carries on from it. The radiosity and the field restart at 0 until set_direct().
+  GatherUpdate update_geometry(const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
+                               const std::vector<std::int32_t>& previous, const std::vector<CellBox>& changed);
+  /// The construction's tracing or the last update_geometry().
+  const GatherUpdate& last_update() const;
 
   /// Surfaces model: the direct irradiance per surface cell (SurfaceSources::direct()). Restarts the radiosity
   /// at the first bounce, albedo x direct, or with `keep_indirect` at albedo x (direct + the last incident light)
@@ -104,7 +125,7 @@ class GatherVolume {
   std::vector<glm::vec3> lookup(const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
                                 float offset_cells = kGatherLookupOffset) const;
 
-  const GatherRays& rays() const;  ///< as traced on the device
+  const GatherRays& rays() const;  ///< as traced on the device (downloaded on the first call after a change)
   const GatherOptions& options() const;
   const GridSpec& grid() const;
   const std::vector<std::uint8_t>& solid() const;

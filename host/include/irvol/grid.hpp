@@ -2,6 +2,7 @@
 #pragma once
 #include <cstddef>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include <glm/mat4x4.hpp>
@@ -32,6 +33,27 @@ struct GridSpec {
   glm::vec3 world_to_grid(const glm::vec3& p) const;
   glm::vec3 grid_to_world_point(const glm::vec3& g) const;
 };
+
+/// A box of cells, [lo, hi] inclusive along each axis.
+struct CellBox {
+  glm::ivec3 lo{0};
+  glm::ivec3 hi{-1};
+  bool empty() const { return lo.x > hi.x || lo.y > hi.y || lo.z > hi.z; }
+  std::size_t cell_count() const;
+  std::string describe() const;  ///< "[x,y,z]-[x,y,z]"
+};
+/// Every cell of a grid of `dims`.
+CellBox whole_grid(const glm::ivec3& dims);
+
+/// The boxes grown by `cells` on every side and clamped to a grid of `dims`, then merged until no two overlap or
+/// touch (each merge takes the two boxes' bounding box). Empty boxes are dropped.
+std::vector<CellBox> grown_and_merged(std::vector<CellBox> boxes, int cells, const glm::ivec3& dims);
+/// Each box grown outwards to multiples of `brick` cells (clamped to the grid), then merged as above.
+std::vector<CellBox> snapped_to_bricks(std::vector<CellBox> boxes, int brick, const glm::ivec3& dims);
+/// Whether cell (i, j, k) lies in one of the boxes.
+bool in_boxes(const std::vector<CellBox>& boxes, int i, int j, int k);
+/// The cells the boxes cover (merged boxes do not overlap).
+std::size_t cell_count(const std::vector<CellBox>& boxes);
 
 /// Fits a grid to `bounds` with `padding` empty cells on every side and `resolution` cells along the
 /// longest axis (padding included); the scene is centred in the grid. Cells are made a few ulps (4e-6

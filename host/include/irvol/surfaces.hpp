@@ -43,6 +43,26 @@ struct SurfaceCells {
 /// Plain C++, multithreaded; deterministic.
 SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const std::vector<std::uint8_t>& solid);
 
+/// The surface cells of find_surface_cells whose cell lies in `region` (boxes that neither overlap nor touch, as
+/// grown_and_merged leaves them), equal to those entries of the whole grid's: a surface cell depends only on the
+/// solid cells within three cells of it and the triangles within a cell of it.
+SurfaceCells find_surface_cells_in(const Scene& scene, const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                   const std::vector<CellBox>& region);
+
+/// The surface cells after a change confined to `region` (every solid cell that changed, grown by three cells, and
+/// every moved triangle's old and new candidate cells, grown by one): `previous`'s entries outside the region, and
+/// the region's found again. Equal to find_surface_cells on the new solid mask.
+struct SurfaceCellsUpdate {
+  SurfaceCells cells;
+  /// Per new surface cell, the previous one of the same cell and side (index into `previous`), or -1.
+  std::vector<std::int32_t> previous;
+  /// Surface cells that are new, gone, or whose values changed.
+  std::size_t changed = 0;
+};
+SurfaceCellsUpdate update_surface_cells(const Scene& scene, const GridSpec& grid,
+                                        const std::vector<std::uint8_t>& solid, const SurfaceCells& previous,
+                                        const std::vector<CellBox>& region);
+
 /// The lights that give direct light: the scene's punctual lights, then its emissive surfaces as emitter
 /// lights (emitter_lights with pieces no larger than two cells or 1/32 of the scene's diagonal, whichever is
 /// longer).

@@ -20,6 +20,15 @@ bool triangle_box_overlap(const glm::vec3 triangle[3], const glm::vec3& box_cent
 /// exactly these floats, so they agree bit for bit.
 std::vector<glm::vec3> grid_space_triangles(const Scene& scene, const GridSpec& grid);
 
+/// Voxelizes grid-space `triangles` (grid_space_triangles) into the cells of `box` alone: one byte per cell of the
+/// box, x fastest, equal to those cells of the whole grid's mask (each cell's value depends only on the triangles
+/// overlapping it). Re-voxelizes the region a moved object covers. UsageError for a box that leaves the grid.
+std::vector<std::uint8_t> voxelize_box_reference(const std::vector<glm::vec3>& triangles, const glm::ivec3& dims,
+                                                 const CellBox& box);
+/// The same on `device` (kernels/voxelize.cl).
+std::vector<std::uint8_t> voxelize_box_on_device(Device& device, const std::vector<glm::vec3>& triangles,
+                                                 const glm::ivec3& dims, const CellBox& box);
+
 /// Plain C++ voxelizer: one byte per cell (x-fastest), 1 = solid.
 std::vector<std::uint8_t> voxelize_reference(const Scene& scene, const GridSpec& grid);
 

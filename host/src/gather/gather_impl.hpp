@@ -27,6 +27,11 @@ struct ProbeLayout {
   std::vector<std::int32_t> probe_of;
 };
 ProbeLayout probe_layout(const GridSpec& grid, const std::vector<std::uint8_t>& solid, int lattice_stride);
+/// probe_layout after a change of the solid mask within `region` (each cell's role depends on the solid cells
+/// within one cell of it: the region is the changed cells grown by one): the cells of the region found again, the
+/// others kept from `previous`. Equal to probe_layout on the new mask.
+ProbeLayout updated_probe_layout(const GridSpec& grid, const std::vector<std::uint8_t>& solid, int lattice_stride,
+                                 const ProbeLayout& previous, const std::vector<CellBox>& region);
 
 /// The surface cell a ray along d takes from table entry (first, count) of surface_at_table (-1: none).
 inline std::int32_t surface_taken(const std::int32_t* surface_at, const SurfaceCells& surfaces, std::int64_t cell,

@@ -90,34 +90,70 @@ std::vector<std::int32_t> surface_at_table(const GridSpec& grid, const std::vect
   return table;
 }
 
-ProbeLayout probe_layout(const GridSpec& grid, const std::vector<std::uint8_t>& solid, int lattice_stride) {
+namespace {
+
+/// Whether open cell (i, j, k) is a probe: on the lattice, or with a solid (or outside) cell among its 26 neighbours.
+bool is_probe(const GridSpec& grid, const std::vector<std::uint8_t>& solid, int lattice_stride, int i, int j, int k) {
+  if (i % lattice_stride == 0 && j % lattice_stride == 0 && k % lattice_stride == 0) return true;
+  for (int dz = -1; dz <= 1; ++dz) {
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int a = i + dx, b = j + dy, e = k + dz;
+        if (!grid.inside(a, b, e) || solid[grid.index(a, b, e)] != 0) return true;
+      }
+    }
+  }
+  return false;
+}
+
+/// The layout's lists from per-cell roles: role 1 a probe, 2 a fill cell, 0 solid.
+ProbeLayout layout_of_roles(const std::vector<std::uint8_t>& role) {
   ProbeLayout layout;
+  layout.probe_of.assign(role.size(), -1);
+  for (std::size_t c = 0; c < role.size(); ++c) {
+    if (role[c] == 1) {
+      layout.probe_of[c] = static_cast<std::int32_t>(layout.probe_cells.size());
+      layout.probe_cells.push_back(static_cast<std::int32_t>(c));
+    } else if (role[c] == 2) {
+      layout.fill_cells.push_back(static_cast<std::int32_t>(c));
+    }
+  }
+  return layout;
+}
+
+}  // namespace
+
+ProbeLayout probe_layout(const GridSpec& grid, const std::vector<std::uint8_t>& solid, int lattice_stride) {
   const glm::ivec3 d = grid.dims;
-  layout.probe_of.assign(grid.cell_count(), -1);
+  std::vector<std::uint8_t> role(grid.cell_count(), 0);
   for (int k = 0; k < d.z; ++k) {
     for (int j = 0; j < d.y; ++j) {
       for (int i = 0; i < d.x; ++i) {
         const std::size_t c = grid.index(i, j, k);
         if (solid[c] != 0) continue;
-        bool probe = i % lattice_stride == 0 && j % lattice_stride == 0 && k % lattice_stride == 0;
-        for (int dz = -1; dz <= 1 && !probe; ++dz) {
-          for (int dy = -1; dy <= 1 && !probe; ++dy) {
-            for (int dx = -1; dx <= 1 && !probe; ++dx) {
-              const int a = i + dx, b = j + dy, e = k + dz;
-              if (!grid.inside(a, b, e) || solid[grid.index(a, b, e)] != 0) probe = true;
-            }
-          }
-        }
-        if (probe) {
-          layout.probe_of[c] = static_cast<std::int32_t>(layout.probe_cells.size());
-          layout.probe_cells.push_back(static_cast<std::int32_t>(c));
-        } else {
-          layout.fill_cells.push_back(static_cast<std::int32_t>(c));
+        role[c] = is_probe(grid, solid, lattice_stride, i, j, k) ? 1 : 2;
+      }
+    }
+  }
+  return layout_of_roles(role);
+}
+
+ProbeLayout updated_probe_layout(const GridSpec& grid, const std::vector<std::uint8_t>& solid, int lattice_stride,
+                                 const ProbeLayout& previous, const std::vector<CellBox>& region) {
+  std::vector<std::uint8_t> role(grid.cell_count(), 0);
+  for (const std::int32_t c : previous.probe_cells) role[static_cast<std::size_t>(c)] = 1;
+  for (const std::int32_t c : previous.fill_cells) role[static_cast<std::size_t>(c)] = 2;
+  for (const CellBox& b : region) {
+    for (int k = b.lo.z; k <= b.hi.z; ++k) {
+      for (int j = b.lo.y; j <= b.hi.y; ++j) {
+        for (int i = b.lo.x; i <= b.hi.x; ++i) {
+          const std::size_t c = grid.index(i, j, k);
+          role[c] = solid[c] != 0 ? 0 : (is_probe(grid, solid, lattice_stride, i, j, k) ? 1 : 2);
         }
       }
     }
   }
-  return layout;
+  return layout_of_roles(role);
 }
 
 }  // namespace gather

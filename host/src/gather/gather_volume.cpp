@@ -56,23 +56,37 @@ std::string build_options(Device::Impl& impl, const StorageFormat& format) {
 
 }  // namespace
 
+/// A changed box's margin in the carry kernels' ray test, in cells: far above the march's rounding (a few ulps of
+/// the grid's size), so that a ray the test lets pass never marches through a changed cell.
+constexpr float kCarryMargin = 1.0f / 64.0f;
+
 struct GatherVolume::State {
   Device device;
   GridSpec grid;
   std::vector<std::uint8_t> solid;
   GatherOptions options;
-  GatherRays rays;
+  GatherRays rays;          // sizes, probe and fill cells; the hit tables only once downloaded
+  bool hits_downloaded = false;
+  gather::ProbeLayout layout;
+  std::vector<cl_float4> frames;  // 4 per surface cell (kernels/gather.cl's frames)
   std::vector<glm::vec3> albedo;
   std::vector<glm::vec3> direct;
-  std::vector<std::int32_t> open_cells;
   std::size_t surfaces = 0;
   std::size_t cells = 0;
   int lights_per_chunk = 1;
+  GatherUpdate last_update;
 
   DeviceBuffer<cl_int> occluders;
+  DeviceBuffer<cl_int> surface_at;
+  DeviceBuffer<cl_float4> frame_buffer, normal_buffer, local_dirs;
   DeviceBuffer<cl_float4> planes;
   DeviceBuffer<cl_float4> sphere_dirs;
-  DeviceBuffer<cl_int> surface_hits, probe_cells, probe_hits, fill_cells, probe_of, open_buffer;
+  DeviceBuffer<cl_int> surface_hit_cells, probe_hit_cells;  // the cell each ray meets first (-1: none)
+  DeviceBuffer<cl_int> surface_hits, probe_cells, probe_hits, fill_cells, probe_of;
+  // The open cells, for the lights' field: made when it is first needed after a change of geometry.
+  bool open_valid = false;
+  std::size_t open_count = 0;
+  DeviceBuffer<cl_int> open_buffer;
   DeviceBuffer<cl_float4> open_packed;  // 3 per open cell: (world centre, 0), 0, (grid centre, 0)
   DeviceBuffer<cl_uchar> solid_buffer;
   DeviceBuffer<cl_float4> direct_buffer, albedo_buffer, incident_buffer, radiosity[2];
@@ -84,9 +98,15 @@ struct GatherVolume::State {
   double trace_seconds = 0.0;
   double last_seconds = 0.0;
 
-  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int,
-              cl::Buffer>
-      trace_surface, trace_probe;
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer> trace_surface,
+      trace_probe;
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer>
+      retrace_surface, retrace_probe;
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer> resolve_surface;
+  TypedKernel<cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer> resolve_probe;
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl_uint, cl_float, cl_int,
+              cl_int, cl::Buffer, cl::Buffer, cl::Buffer>
+      carry_surface, carry_probe;
   TypedKernel<cl::Buffer, cl_uint, cl_float, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
       bounce;
   TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_float, cl_float, cl::Buffer, cl_uint, cl::Buffer>
@@ -112,17 +132,207 @@ struct GatherVolume::State {
       field_float.fill(q, 0.0f);
     }
   }
+  std::size_t probe_count() const { return layout.probe_cells.size(); }
+  std::size_t surface_ray_count() const { return surfaces * static_cast<std::size_t>(options.surface_rays); }
+  std::size_t probe_ray_count() const { return probe_count() * static_cast<std::size_t>(options.probe_rays); }
+
   void project_field(Device::Impl& impl) {
-    const cl_uint probes = static_cast<cl_uint>(rays.probe_cells.size());
-    const float inv = 1.0f / static_cast<float>(rays.probe_rays);
-    const float two_inv = 2.0f / static_cast<float>(rays.probe_rays);
-    project.bind(probe_cells.get(), probes, probe_hits.get(), static_cast<cl_uint>(rays.probe_rays), sphere_dirs.get(),
-                 inv, two_inv, radiosity[current].get(), static_cast<cl_uint>(cells), field());
+    const cl_uint probes = static_cast<cl_uint>(probe_count());
+    const float inv = 1.0f / static_cast<float>(options.probe_rays);
+    const float two_inv = 2.0f / static_cast<float>(options.probe_rays);
+    project.bind(probe_cells.get(), probes, probe_hits.get(), static_cast<cl_uint>(options.probe_rays),
+                 sphere_dirs.get(), inv, two_inv, radiosity[current].get(), static_cast<cl_uint>(cells), field());
     if (probes > 0) impl.enqueue(project.get(), cl::NDRange(round_up(probes, kRoundUp)));
-    const cl_uint fills = static_cast<cl_uint>(rays.fill_cells.size());
-    fill.bind(fill_cells.get(), fills, probe_of.get(), rays.lattice_stride, grid.dims.x, grid.dims.y, grid.dims.z,
+    const cl_uint fills = static_cast<cl_uint>(layout.fill_cells.size());
+    fill.bind(fill_cells.get(), fills, probe_of.get(), options.lattice_stride, grid.dims.x, grid.dims.y, grid.dims.z,
               static_cast<cl_uint>(cells), field());
     if (fills > 0) impl.enqueue(fill.get(), cl::NDRange(round_up(fills, kRoundUp)));
+  }
+
+  void build_kernels(Device::Impl& impl) {
+    const StorageFormat format = StorageFormat::of(options.storage);
+    cl::Program program = impl.program("gather.cl", build_options(impl, format));
+    cl::Program field_program =
+        impl.program("direct.cl", direct::build_options(impl, lights_per_chunk, true) + " -DLIGHT_FIELD");
+    trace_surface = decltype(trace_surface)(program, "trace_surface_rays");
+    trace_probe = decltype(trace_probe)(program, "trace_probe_rays");
+    retrace_surface = decltype(retrace_surface)(program, "retrace_surface_rays");
+    retrace_probe = decltype(retrace_probe)(program, "retrace_probe_rays");
+    resolve_surface = decltype(resolve_surface)(program, "resolve_surface_hits");
+    resolve_probe = decltype(resolve_probe)(program, "resolve_probe_hits");
+    carry_surface = decltype(carry_surface)(program, "carry_surface_rays");
+    carry_probe = decltype(carry_probe)(program, "carry_probe_rays");
+    bounce = decltype(bounce)(program, "bounce");
+    project = decltype(project)(program, "project_probes");
+    fill = decltype(fill)(program, "fill_cells");
+    light_field = decltype(light_field)(field_program, "direct_light");
+    sum_lights = decltype(sum_lights)(program, "sum_light_chunks");
+    lookup = decltype(lookup)(program, "directional_lookup");
+  }
+
+  /// Takes the solid mask and the surface cells: the host's tables (the probe layout, with `changed` only its
+  /// cells within a cell of the boxes found again, the rest kept from the last layout), and every buffer but the
+  /// ray tables. The surface cells' light restarts at 0.
+  void set_geometry(Device::Impl& impl, const std::vector<std::uint8_t>& new_solid, const SurfaceCells& surface_cells,
+                    const std::vector<CellBox>* changed) {
+    march::check_solid(grid, new_solid, "gather volume");
+    march::check_surfaces(surface_cells, "gather volume");
+    const std::size_t sr = static_cast<std::size_t>(options.surface_rays);
+    const std::size_t pr = static_cast<std::size_t>(options.probe_rays);
+    if (cells > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()) ||
+        surface_cells.size() * sr > std::numeric_limits<cl_uint>::max()) {
+      throw UsageError("gather volume: " + std::to_string(cells) + " cells and " +
+                       std::to_string(surface_cells.size()) + " surface cells are too many for one launch");
+    }
+    const std::vector<std::int32_t> occluder_map = direct::occluder_map(grid, new_solid, surface_cells);
+    const std::vector<std::int32_t> surface_table = gather::surface_at_table(grid, new_solid, surface_cells);
+    gather::ProbeLayout new_layout = changed ? gather::updated_probe_layout(grid, new_solid, options.lattice_stride,
+                                                                             layout, grown_and_merged(*changed, 1, grid.dims))
+                                             : gather::probe_layout(grid, new_solid, options.lattice_stride);
+    if (new_layout.probe_cells.size() * pr > std::numeric_limits<cl_uint>::max()) {
+      throw UsageError("gather volume: " + std::to_string(new_layout.probe_cells.size()) + " probes x " +
+                       std::to_string(pr) + " rays are too many for one launch");
+    }
+    const std::size_t n = surface_cells.size();
+    std::vector<cl_float4> new_frames, normals, albedo4;
+    new_frames.reserve(4 * n);
+    normals.reserve(n);
+    albedo4.reserve(n);
+    for (std::size_t s = 0; s < n; ++s) {
+      const surfaces::Frame f = surfaces::ray_frame(grid, new_solid, surface_cells, s);
+      new_frames.push_back(float4_of(f.start));
+      new_frames.push_back(float4_of(f.t1));
+      new_frames.push_back(float4_of(f.t2));
+      new_frames.push_back(float4_of(f.n));
+      normals.push_back(float4_of(surface_cells.normal[s]));
+      albedo4.push_back(float4_of(surface_cells.albedo[s]));
+    }
+    const std::vector<cl_float4> plane_table = direct::occluder_planes(grid, surface_cells);
+
+    const StorageFormat format = StorageFormat::of(options.storage);
+    const std::uint64_t field_bytes =
+        static_cast<std::uint64_t>(cells) * kGatherCoefficients * (format.light_bytes_per_cell / 4);
+    // Hit cells and hit surface cells per ray, and while the geometry changes, the previous hit cells.
+    const std::uint64_t table_bytes = static_cast<std::uint64_t>(n * sr + new_layout.probe_cells.size() * pr) * 3 *
+                                      sizeof(cl_int);
+    const std::uint64_t grid_bytes = static_cast<std::uint64_t>(cells) * (3 * sizeof(cl_int) + 1);
+    const std::uint64_t surface_bytes = static_cast<std::uint64_t>(n) * 16 * 11;
+    const std::uint64_t total = field_bytes + table_bytes + grid_bytes + surface_bytes;
+    impl.check_allocation("gather volume: the field", field_bytes, total);
+    impl.check_allocation("gather volume: the ray tables", table_bytes, total);
+
+    cl::CommandQueue& q = impl.queue;
+    occluders = DeviceBuffer<cl_int>(impl, occluder_map.size(), CL_MEM_READ_ONLY);
+    occluders.write(q, occluder_map);
+    surface_at = DeviceBuffer<cl_int>(impl, surface_table.size(), CL_MEM_READ_ONLY);
+    surface_at.write(q, surface_table);
+    frame_buffer = DeviceBuffer<cl_float4>(impl, new_frames.size(), CL_MEM_READ_ONLY);
+    frame_buffer.write(q, new_frames);
+    normal_buffer = DeviceBuffer<cl_float4>(impl, normals.size(), CL_MEM_READ_ONLY);
+    normal_buffer.write(q, normals);
+    planes = DeviceBuffer<cl_float4>(impl, plane_table.size(), CL_MEM_READ_ONLY);
+    planes.write(q, plane_table);
+    probe_cells = DeviceBuffer<cl_int>(impl, new_layout.probe_cells.size(), CL_MEM_READ_ONLY);
+    probe_cells.write(q, new_layout.probe_cells);
+    fill_cells = DeviceBuffer<cl_int>(impl, new_layout.fill_cells.size(), CL_MEM_READ_ONLY);
+    fill_cells.write(q, new_layout.fill_cells);
+    probe_of = DeviceBuffer<cl_int>(impl, new_layout.probe_of.size(), CL_MEM_READ_ONLY);
+    probe_of.write(q, new_layout.probe_of);
+    if (solid_buffer.bytes() != new_solid.size()) solid_buffer = DeviceBuffer<cl_uchar>(impl, new_solid.size(), CL_MEM_READ_ONLY);
+    solid_buffer.write(q, new_solid);
+    albedo_buffer = DeviceBuffer<cl_float4>(impl, albedo4.size(), CL_MEM_READ_ONLY);
+    albedo_buffer.write(q, albedo4);
+    direct_buffer = DeviceBuffer<cl_float4>(impl, n, CL_MEM_READ_ONLY);
+    incident_buffer = DeviceBuffer<cl_float4>(impl, n);
+    radiosity[0] = DeviceBuffer<cl_float4>(impl, n);
+    radiosity[1] = DeviceBuffer<cl_float4>(impl, n);
+    const cl_float4 zero{{0.0f, 0.0f, 0.0f, 0.0f}};
+    direct_buffer.fill(q, zero);
+    incident_buffer.fill(q, zero);
+    radiosity[0].fill(q, zero);
+    radiosity[1].fill(q, zero);
+    host_radiosity.assign(n, zero);
+    if (options.storage == Storage::Half) {
+      if (field_half.bytes() == 0) field_half = DeviceBuffer<cl_ushort>(impl, cells * kGatherCoefficients);
+    } else if (field_float.bytes() == 0) {
+      field_float = DeviceBuffer<cl_float>(impl, cells * kGatherCoefficients);
+    }
+    clear_field(q);
+
+    solid = new_solid;
+    layout = std::move(new_layout);
+    frames = std::move(new_frames);
+    surfaces = n;
+    albedo = surface_cells.albedo;
+    direct.assign(n, glm::vec3(0.0f));
+    current = 0;
+    bounces = 0;
+    open_valid = false;
+    hits_downloaded = false;
+    rays.surface_rays = options.surface_rays;
+    rays.probe_rays = options.probe_rays;
+    rays.lattice_stride = options.lattice_stride;
+    rays.probe_cells = layout.probe_cells;
+    rays.fill_cells = layout.fill_cells;
+    rays.surface_hits.clear();
+    rays.probe_hits.clear();
+  }
+
+  /// Traces every ray of the current geometry into fresh hit-cell tables.
+  void trace_all(Device::Impl& impl) {
+    const std::size_t sr = static_cast<std::size_t>(options.surface_rays);
+    const std::size_t pr = static_cast<std::size_t>(options.probe_rays);
+    surface_hit_cells = DeviceBuffer<cl_int>(impl, surface_ray_count());
+    probe_hit_cells = DeviceBuffer<cl_int>(impl, probe_ray_count());
+    trace_surface.bind(frame_buffer.get(), static_cast<cl_uint>(surfaces), local_dirs.get(), static_cast<cl_uint>(sr),
+                       occluders.get(), grid.dims.x, grid.dims.y, grid.dims.z, surface_hit_cells.get());
+    if (surfaces > 0) impl.enqueue(trace_surface.get(), cl::NDRange(round_up(surfaces, kRoundUp), sr));
+    trace_probe.bind(probe_cells.get(), static_cast<cl_uint>(probe_count()), sphere_dirs.get(),
+                     static_cast<cl_uint>(pr), occluders.get(), grid.dims.x, grid.dims.y, grid.dims.z,
+                     probe_hit_cells.get());
+    if (probe_count() > 0) impl.enqueue(trace_probe.get(), cl::NDRange(round_up(probe_count(), kRoundUp), pr));
+  }
+
+  /// The surface cell each ray takes, from its hit cell and the current surface cells.
+  void resolve(Device::Impl& impl) {
+    const std::size_t sr = static_cast<std::size_t>(options.surface_rays);
+    const std::size_t pr = static_cast<std::size_t>(options.probe_rays);
+    surface_hits = DeviceBuffer<cl_int>(impl, surface_ray_count());
+    probe_hits = DeviceBuffer<cl_int>(impl, probe_ray_count());
+    resolve_surface.bind(frame_buffer.get(), static_cast<cl_uint>(surfaces), local_dirs.get(),
+                         static_cast<cl_uint>(sr), surface_hit_cells.get(), surface_at.get(), normal_buffer.get(),
+                         surface_hits.get());
+    if (surfaces > 0) impl.enqueue(resolve_surface.get(), cl::NDRange(round_up(surfaces, kRoundUp), sr));
+    resolve_probe.bind(static_cast<cl_uint>(probe_count()), sphere_dirs.get(), static_cast<cl_uint>(pr),
+                       probe_hit_cells.get(), surface_at.get(), normal_buffer.get(), probe_hits.get());
+    if (probe_count() > 0) impl.enqueue(resolve_probe.get(), cl::NDRange(round_up(probe_count(), kRoundUp), pr));
+  }
+
+  /// The open cells and their centres for the lights' field.
+  void make_open_cells(Device::Impl& impl) {
+    if (open_valid) return;
+    std::vector<std::int32_t> open_cells;
+    std::vector<cl_float4> centres;
+    for (std::size_t c = 0; c < cells; ++c) {
+      if (solid[c] != 0) continue;
+      open_cells.push_back(static_cast<std::int32_t>(c));
+      const int i = static_cast<int>(c % static_cast<std::size_t>(grid.dims.x));
+      const int j = static_cast<int>((c / static_cast<std::size_t>(grid.dims.x)) % static_cast<std::size_t>(grid.dims.y));
+      const int k = static_cast<int>(c / (static_cast<std::size_t>(grid.dims.x) * static_cast<std::size_t>(grid.dims.y)));
+      const glm::vec3 centre(static_cast<float>(i) + 0.5f, static_cast<float>(j) + 0.5f, static_cast<float>(k) + 0.5f);
+      centres.push_back(float4_of(grid.grid_to_world_point(centre)));
+      centres.push_back(float4_of(glm::vec3(0.0f)));
+      centres.push_back(float4_of(centre));
+    }
+    impl.check_allocation("gather volume: the open cells for the lights' field",
+                          static_cast<std::uint64_t>(open_cells.size()) * (sizeof(cl_int) + 48),
+                          static_cast<std::uint64_t>(open_cells.size()) * (sizeof(cl_int) + 48));
+    open_count = open_cells.size();
+    open_buffer = DeviceBuffer<cl_int>(impl, std::max<std::size_t>(open_cells.size(), 1), CL_MEM_READ_ONLY);
+    if (!open_cells.empty()) open_buffer.write(impl.queue, open_cells);
+    open_packed = DeviceBuffer<cl_float4>(impl, std::max<std::size_t>(centres.size(), 1), CL_MEM_READ_ONLY);
+    if (!centres.empty()) open_packed.write(impl.queue, centres);
+    open_valid = true;
   }
 };
 
@@ -132,151 +342,150 @@ GatherVolume::GatherVolume(Device device, const GridSpec& grid, const std::vecto
   const auto started = std::chrono::steady_clock::now();
   options.validate();
   march::check_solid(grid, solid, "gather volume");
-  march::check_surfaces(surfaces, "gather volume");
   State& st = *state_;
   st.grid = grid;
-  st.solid = solid;
   st.options = options;
-  st.surfaces = surfaces.size();
   st.cells = grid.cell_count();
-  st.albedo = surfaces.albedo;
-  st.direct.assign(surfaces.size(), glm::vec3(0.0f));
   st.lights_per_chunk = direct::lights_per_chunk(grid.dims);
-  const std::size_t sr = static_cast<std::size_t>(options.surface_rays);
-  const std::size_t pr = static_cast<std::size_t>(options.probe_rays);
-  if (st.cells > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()) ||
-      st.surfaces * sr > std::numeric_limits<cl_uint>::max()) {
-    throw UsageError("gather volume: " + std::to_string(st.cells) + " cells and " + std::to_string(st.surfaces) +
-                     " surface cells are too many for one launch");
-  }
-
-  // Host-side tables, shared with the reference.
-  const std::vector<std::int32_t> occluders = direct::occluder_map(grid, solid, surfaces);
-  const std::vector<std::int32_t> surface_at = gather::surface_at_table(grid, solid, surfaces);
-  gather::ProbeLayout layout = gather::probe_layout(grid, solid, options.lattice_stride);
-  if (layout.probe_cells.size() * pr > std::numeric_limits<cl_uint>::max()) {
-    throw UsageError("gather volume: " + std::to_string(layout.probe_cells.size()) + " probes x " + std::to_string(pr) +
-                     " rays are too many for one launch");
-  }
-  st.rays.surface_rays = options.surface_rays;
-  st.rays.probe_rays = options.probe_rays;
-  st.rays.lattice_stride = options.lattice_stride;
-  st.rays.probe_cells = layout.probe_cells;
-  st.rays.fill_cells = layout.fill_cells;
-  for (std::size_t c = 0; c < st.cells; ++c) {
-    if (solid[c] == 0) st.open_cells.push_back(static_cast<std::int32_t>(c));
-  }
-  const std::vector<cl_float4> planes = direct::occluder_planes(grid, surfaces);
-  std::vector<cl_float4> frames, normals, local, sphere, centres, albedo;
-  frames.reserve(4 * st.surfaces);
-  for (std::size_t s = 0; s < st.surfaces; ++s) {
-    const surfaces::Frame f = surfaces::ray_frame(grid, solid, surfaces, s);
-    frames.push_back(float4_of(f.start));
-    frames.push_back(float4_of(f.t1));
-    frames.push_back(float4_of(f.t2));
-    frames.push_back(float4_of(f.n));
-    normals.push_back(float4_of(surfaces.normal[s]));
-    albedo.push_back(float4_of(surfaces.albedo[s]));
-  }
-  for (const glm::vec3& d : cosine_ray_directions(options.surface_rays)) local.push_back(float4_of(d));
-  for (const glm::vec3& d : sphere_ray_directions(options.probe_rays)) sphere.push_back(float4_of(d));
-  for (const std::int32_t c : st.open_cells) {
-    const int i = c % grid.dims.x, j = (c / grid.dims.x) % grid.dims.y, k = c / (grid.dims.x * grid.dims.y);
-    const glm::vec3 centre(static_cast<float>(i) + 0.5f, static_cast<float>(j) + 0.5f, static_cast<float>(k) + 0.5f);
-    centres.push_back(float4_of(grid.grid_to_world_point(centre)));
-    centres.push_back(float4_of(glm::vec3(0.0f)));
-    centres.push_back(float4_of(centre));
-  }
-
   Device::Impl& impl = st.device.impl();
-  // kGatherCoefficients values per cell, each taking what one of light's four values takes in the storage format.
-  const StorageFormat format = StorageFormat::of(options.storage);
-  const std::uint64_t field_bytes =
-      static_cast<std::uint64_t>(st.cells) * kGatherCoefficients * (format.light_bytes_per_cell / 4);
-  const std::uint64_t table_bytes =
-      static_cast<std::uint64_t>(st.surfaces * sr + layout.probe_cells.size() * pr) * sizeof(cl_int);
-  const std::uint64_t grid_bytes = static_cast<std::uint64_t>(st.cells) * (3 * sizeof(cl_int) + 1) +
-                                   static_cast<std::uint64_t>(st.open_cells.size()) * (sizeof(cl_int) + 48);
-  const std::uint64_t surface_bytes = static_cast<std::uint64_t>(st.surfaces) * 16 * 11;
-  const std::uint64_t total = field_bytes + table_bytes + grid_bytes + surface_bytes;
-  impl.check_allocation("gather volume: the field", field_bytes, total);
-  impl.check_allocation("gather volume: the ray tables", table_bytes, total);
-
   with_device_errors("setting up the gather volume", [&] {
-    cl::Program program = impl.program("gather.cl", build_options(impl, format));
-    cl::Program field_program = impl.program("direct.cl", direct::build_options(impl, st.lights_per_chunk, true) +
-                                                              " -DLIGHT_FIELD");
-    st.trace_surface = decltype(st.trace_surface)(program, "trace_surface_rays");
-    st.trace_probe = decltype(st.trace_probe)(program, "trace_probe_rays");
-    st.bounce = decltype(st.bounce)(program, "bounce");
-    st.project = decltype(st.project)(program, "project_probes");
-    st.fill = decltype(st.fill)(program, "fill_cells");
-    st.light_field = decltype(st.light_field)(field_program, "direct_light");
-    st.sum_lights = decltype(st.sum_lights)(program, "sum_light_chunks");
-    st.lookup = decltype(st.lookup)(program, "directional_lookup");
-
-    cl::CommandQueue& q = impl.queue;
-    st.occluders = DeviceBuffer<cl_int>(impl, occluders.size(), CL_MEM_READ_ONLY);
-    st.occluders.write(q, occluders);
-    DeviceBuffer<cl_int> surface_at_buffer(impl, surface_at.size(), CL_MEM_READ_ONLY);
-    surface_at_buffer.write(q, surface_at);
-    DeviceBuffer<cl_float4> frame_buffer(impl, frames.size(), CL_MEM_READ_ONLY);
-    frame_buffer.write(q, frames);
-    DeviceBuffer<cl_float4> normal_buffer(impl, normals.size(), CL_MEM_READ_ONLY);
-    normal_buffer.write(q, normals);
-    DeviceBuffer<cl_float4> local_buffer(impl, local.size(), CL_MEM_READ_ONLY);
-    local_buffer.write(q, local);
-    st.planes = DeviceBuffer<cl_float4>(impl, planes.size(), CL_MEM_READ_ONLY);
-    st.planes.write(q, planes);
+    st.build_kernels(impl);
+    std::vector<cl_float4> local, sphere;
+    for (const glm::vec3& d : cosine_ray_directions(options.surface_rays)) local.push_back(float4_of(d));
+    for (const glm::vec3& d : sphere_ray_directions(options.probe_rays)) sphere.push_back(float4_of(d));
+    st.local_dirs = DeviceBuffer<cl_float4>(impl, local.size(), CL_MEM_READ_ONLY);
+    st.local_dirs.write(impl.queue, local);
     st.sphere_dirs = DeviceBuffer<cl_float4>(impl, sphere.size(), CL_MEM_READ_ONLY);
-    st.sphere_dirs.write(q, sphere);
-    st.probe_cells = DeviceBuffer<cl_int>(impl, layout.probe_cells.size(), CL_MEM_READ_ONLY);
-    st.probe_cells.write(q, layout.probe_cells);
-    st.fill_cells = DeviceBuffer<cl_int>(impl, layout.fill_cells.size(), CL_MEM_READ_ONLY);
-    st.fill_cells.write(q, layout.fill_cells);
-    st.probe_of = DeviceBuffer<cl_int>(impl, layout.probe_of.size(), CL_MEM_READ_ONLY);
-    st.probe_of.write(q, layout.probe_of);
-    st.open_buffer = DeviceBuffer<cl_int>(impl, st.open_cells.size(), CL_MEM_READ_ONLY);
-    st.open_buffer.write(q, st.open_cells);
-    st.open_packed = DeviceBuffer<cl_float4>(impl, centres.size(), CL_MEM_READ_ONLY);
-    st.open_packed.write(q, centres);
-    st.solid_buffer = DeviceBuffer<cl_uchar>(impl, solid.size(), CL_MEM_READ_ONLY);
-    st.solid_buffer.write(q, solid);
-    st.albedo_buffer = DeviceBuffer<cl_float4>(impl, albedo.size(), CL_MEM_READ_ONLY);
-    st.albedo_buffer.write(q, albedo);
-    st.direct_buffer = DeviceBuffer<cl_float4>(impl, st.surfaces, CL_MEM_READ_ONLY);
-    st.incident_buffer = DeviceBuffer<cl_float4>(impl, st.surfaces);
-    st.radiosity[0] = DeviceBuffer<cl_float4>(impl, st.surfaces);
-    st.radiosity[1] = DeviceBuffer<cl_float4>(impl, st.surfaces);
-    const cl_float4 zero{{0.0f, 0.0f, 0.0f, 0.0f}};
-    st.direct_buffer.fill(q, zero);
-    st.incident_buffer.fill(q, zero);
-    st.radiosity[0].fill(q, zero);
-    st.radiosity[1].fill(q, zero);
-    st.host_radiosity.assign(st.surfaces, zero);
-    if (options.storage == Storage::Half) {
-      st.field_half = DeviceBuffer<cl_ushort>(impl, st.cells * kGatherCoefficients);
-    } else {
-      st.field_float = DeviceBuffer<cl_float>(impl, st.cells * kGatherCoefficients);
-    }
-    st.clear_field(q);
-
-    st.surface_hits = DeviceBuffer<cl_int>(impl, st.surfaces * sr);
-    st.probe_hits = DeviceBuffer<cl_int>(impl, layout.probe_cells.size() * pr);
-    st.trace_surface.bind(frame_buffer.get(), static_cast<cl_uint>(st.surfaces), local_buffer.get(),
-                          static_cast<cl_uint>(sr), st.occluders.get(), surface_at_buffer.get(), normal_buffer.get(),
-                          grid.dims.x, grid.dims.y, grid.dims.z, st.surface_hits.get());
-    if (st.surfaces > 0) impl.enqueue(st.trace_surface.get(), cl::NDRange(round_up(st.surfaces, kRoundUp), sr));
-    st.trace_probe.bind(st.probe_cells.get(), static_cast<cl_uint>(layout.probe_cells.size()), st.sphere_dirs.get(),
-                        static_cast<cl_uint>(pr), st.occluders.get(), surface_at_buffer.get(), normal_buffer.get(),
-                        grid.dims.x, grid.dims.y, grid.dims.z, st.probe_hits.get());
-    if (!layout.probe_cells.empty()) {
-      impl.enqueue(st.trace_probe.get(), cl::NDRange(round_up(layout.probe_cells.size(), kRoundUp), pr));
-    }
-    st.rays.surface_hits = st.surface_hits.read(q);
-    st.rays.probe_hits = st.probe_hits.read(q);
+    st.sphere_dirs.write(impl.queue, sphere);
+    st.set_geometry(impl, solid, surfaces, nullptr);
+    st.trace_all(impl);
+    st.resolve(impl);
+    st.project_field(impl);
+    impl.queue.finish();
   });
   st.trace_seconds = seconds_since(started);
+  st.last_update = GatherUpdate{};
+  st.last_update.rays = st.surface_ray_count() + st.probe_ray_count();
+  st.last_update.rays_traced = st.last_update.rays;
+  st.last_update.seconds = st.trace_seconds;
+}
+
+GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
+                                           const std::vector<std::int32_t>& previous,
+                                           const std::vector<CellBox>& changed) {
+  State& st = *state_;
+  const auto started = std::chrono::steady_clock::now();
+  if (previous.size() != surfaces.size()) {
+    throw UsageError("gather volume: " + std::to_string(previous.size()) + " previous indices for " +
+                     std::to_string(surfaces.size()) + " surface cells");
+  }
+  for (const CellBox& b : changed) {
+    if (b.empty() || b.lo.x < 0 || b.lo.y < 0 || b.lo.z < 0 || b.hi.x >= st.grid.dims.x || b.hi.y >= st.grid.dims.y ||
+        b.hi.z >= st.grid.dims.z) {
+      throw UsageError("gather volume: the changed box " + b.describe() + " is empty or leaves the grid");
+    }
+  }
+  Device::Impl& impl = st.device.impl();
+  GatherUpdate report;
+  with_device_errors("updating the gather volume's geometry", [&] {
+    // What the carry kernels compare against: the previous rays and incident light.
+    const std::size_t previous_surfaces = st.surfaces;
+    const std::vector<cl_float4> previous_frames = st.frames;
+    const std::vector<std::int32_t> previous_probe_of = st.layout.probe_of;
+    const std::vector<cl_float4> previous_incident = st.incident_buffer.read(impl.queue);
+    DeviceBuffer<cl_int> previous_surface_hits = std::move(st.surface_hit_cells);
+    DeviceBuffer<cl_int> previous_probe_hits = std::move(st.probe_hit_cells);
+
+    st.set_geometry(impl, solid, surfaces, &changed);
+
+    // A surface cell's rays carry over only from the previous surface cell of its cell and side, and only where
+    // they start and turn exactly as before.
+    std::vector<cl_int> surface_from(st.surfaces, -1);
+    for (std::size_t s = 0; s < st.surfaces; ++s) {
+      const std::int32_t p = previous[s];
+      if (p < 0 || static_cast<std::size_t>(p) >= previous_surfaces) continue;
+      bool same = true;
+      for (int q = 0; q < 4 && same; ++q) {
+        const cl_float4& a = st.frames[4 * s + static_cast<std::size_t>(q)];
+        const cl_float4& b = previous_frames[4 * static_cast<std::size_t>(p) + static_cast<std::size_t>(q)];
+        same = a.s[0] == b.s[0] && a.s[1] == b.s[1] && a.s[2] == b.s[2];
+      }
+      if (same) surface_from[s] = p;
+    }
+    std::vector<cl_int> probe_from(st.probe_count(), -1);
+    for (std::size_t p = 0; p < st.probe_count(); ++p) {
+      probe_from[p] = previous_probe_of[static_cast<std::size_t>(st.layout.probe_cells[p])];
+    }
+    std::vector<cl_float4> boxes;
+    for (const CellBox& b : changed) {
+      boxes.push_back(float4_of(glm::vec3(b.lo) - glm::vec3(kCarryMargin)));
+      boxes.push_back(float4_of(glm::vec3(b.hi + glm::ivec3(1)) + glm::vec3(kCarryMargin)));
+    }
+    if (boxes.empty()) boxes.push_back(float4_of(glm::vec3(0.0f)));  // no zero-sized buffer; box_count stays 0
+    DeviceBuffer<cl_float4> box_buffer(impl, boxes.size(), CL_MEM_READ_ONLY);
+    box_buffer.write(impl.queue, boxes);
+    const cl_uint box_count = static_cast<cl_uint>(changed.size());
+
+    const std::size_t sr = static_cast<std::size_t>(st.options.surface_rays);
+    const std::size_t pr = static_cast<std::size_t>(st.options.probe_rays);
+    st.surface_hit_cells = DeviceBuffer<cl_int>(impl, st.surface_ray_count());
+    st.probe_hit_cells = DeviceBuffer<cl_int>(impl, st.probe_ray_count());
+    // The surface rays first.
+    {
+      DeviceBuffer<cl_int> from(impl, std::max<std::size_t>(surface_from.size(), 1), CL_MEM_READ_ONLY);
+      if (!surface_from.empty()) from.write(impl.queue, surface_from);
+      DeviceBuffer<cl_uint> listed(impl, std::max<std::size_t>(st.surface_ray_count(), 1));
+      DeviceBuffer<cl_uint> surface_count(impl, 1);
+      surface_count.fill(impl.queue, cl_uint(0));
+      st.carry_surface.bind(st.frame_buffer.get(), static_cast<cl_uint>(st.surfaces), st.local_dirs.get(),
+                            static_cast<cl_uint>(sr), from.get(), previous_surface_hits.get(), box_buffer.get(),
+                            box_count, kCarryMargin, st.grid.dims.x, st.grid.dims.y, st.surface_hit_cells.get(),
+                            listed.get(), surface_count.get());
+      if (st.surfaces > 0) impl.enqueue(st.carry_surface.get(), cl::NDRange(round_up(st.surfaces, kRoundUp), sr));
+      const cl_uint n = surface_count.read(impl.queue).at(0);
+      report.surface_rays_traced = n;
+      st.retrace_surface.bind(listed.get(), n, st.frame_buffer.get(), st.local_dirs.get(), static_cast<cl_uint>(sr),
+                              st.occluders.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
+                              st.surface_hit_cells.get());
+      if (n > 0) impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)));
+    }
+    {
+      DeviceBuffer<cl_int> from(impl, std::max<std::size_t>(probe_from.size(), 1), CL_MEM_READ_ONLY);
+      if (!probe_from.empty()) from.write(impl.queue, probe_from);
+      DeviceBuffer<cl_uint> listed(impl, std::max<std::size_t>(st.probe_ray_count(), 1));
+      DeviceBuffer<cl_uint> probe_count(impl, 1);
+      probe_count.fill(impl.queue, cl_uint(0));
+      st.carry_probe.bind(st.probe_cells.get(), static_cast<cl_uint>(st.probe_count()), st.sphere_dirs.get(),
+                          static_cast<cl_uint>(pr), from.get(), previous_probe_hits.get(), box_buffer.get(), box_count,
+                          kCarryMargin, st.grid.dims.x, st.grid.dims.y, st.probe_hit_cells.get(), listed.get(),
+                          probe_count.get());
+      if (st.probe_count() > 0) {
+        impl.enqueue(st.carry_probe.get(), cl::NDRange(round_up(st.probe_count(), kRoundUp), pr));
+      }
+      const cl_uint n = probe_count.read(impl.queue).at(0);
+      report.probe_rays_traced = n;
+      st.retrace_probe.bind(listed.get(), n, st.probe_cells.get(), st.sphere_dirs.get(), static_cast<cl_uint>(pr),
+                            st.occluders.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
+                            st.probe_hit_cells.get());
+      if (n > 0) impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)));
+    }
+    st.resolve(impl);
+
+    // The incident light of the surface cells that stay, for set_direct(direct, true).
+    std::vector<cl_float4> incident(st.surfaces, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
+    for (std::size_t s = 0; s < st.surfaces; ++s) {
+      const std::int32_t p = previous[s];
+      if (p >= 0 && static_cast<std::size_t>(p) < previous_incident.size()) incident[s] = previous_incident[static_cast<std::size_t>(p)];
+    }
+    if (!incident.empty()) st.incident_buffer.write(impl.queue, incident);
+    st.project_field(impl);
+    impl.queue.finish();
+  });
+  report.rays = st.surface_ray_count() + st.probe_ray_count();
+  report.rays_traced = report.surface_rays_traced + report.probe_rays_traced;
+  report.seconds = seconds_since(started);
+  st.last_update = report;
+  return report;
 }
 
 GatherVolume::~GatherVolume() = default;
@@ -369,7 +578,8 @@ void GatherVolume::set_lights(const std::vector<Light>& lights) {
   Device::Impl& impl = st.device.impl();
   const std::size_t chunk = static_cast<std::size_t>(st.lights_per_chunk);
   const std::size_t chunks = (lights.size() + chunk - 1) / chunk;
-  const std::size_t open = st.open_cells.size();
+  with_device_errors("the open cells of the lights' field", [&] { st.make_open_cells(impl); });
+  const std::size_t open = st.open_count;
   if (lights.size() > std::numeric_limits<cl_uint>::max() / 5 || chunks * open * 3 > std::numeric_limits<cl_uint>::max()) {
     throw UsageError("gather volume: " + std::to_string(lights.size()) + " lights on " + std::to_string(open) +
                      " open cells are too many for one launch");
@@ -486,19 +696,32 @@ std::vector<glm::vec3> GatherVolume::lookup(const std::vector<glm::vec3>& points
   return vec3s(out);
 }
 
-const GatherRays& GatherVolume::rays() const { return state_->rays; }
+const GatherRays& GatherVolume::rays() const {
+  State& st = *state_;
+  if (!st.hits_downloaded) {
+    with_device_errors("reading the ray tables", [&] {
+      cl::CommandQueue& q = st.device.impl().queue;
+      st.rays.surface_hits = st.surface_ray_count() > 0 ? st.surface_hits.read(q) : std::vector<std::int32_t>{};
+      st.rays.probe_hits = st.probe_ray_count() > 0 ? st.probe_hits.read(q) : std::vector<std::int32_t>{};
+    });
+    st.hits_downloaded = true;
+  }
+  return st.rays;
+}
+const GatherUpdate& GatherVolume::last_update() const { return state_->last_update; }
 const GatherOptions& GatherVolume::options() const { return state_->options; }
 const GridSpec& GatherVolume::grid() const { return state_->grid; }
 const std::vector<std::uint8_t>& GatherVolume::solid() const { return state_->solid; }
 double GatherVolume::trace_seconds() const { return state_->trace_seconds; }
 double GatherVolume::last_seconds() const { return state_->last_seconds; }
 int GatherVolume::bounces_run() const { return state_->bounces; }
-std::size_t GatherVolume::probe_count() const { return state_->rays.probe_cells.size(); }
+std::size_t GatherVolume::probe_count() const { return state_->probe_count(); }
 std::size_t GatherVolume::surface_count() const { return state_->surfaces; }
 
 std::uint64_t GatherVolume::device_bytes() const {
   const State& st = *state_;
-  return st.surface_hits.bytes() + st.probe_hits.bytes() + st.occluders.bytes() + st.planes.bytes() +
+  return st.surface_hits.bytes() + st.probe_hits.bytes() + st.surface_hit_cells.bytes() + st.probe_hit_cells.bytes() +
+         st.surface_at.bytes() + st.frame_buffer.bytes() + st.normal_buffer.bytes() + st.occluders.bytes() + st.planes.bytes() +
          st.probe_cells.bytes() + st.fill_cells.bytes() + st.probe_of.bytes() + st.open_buffer.bytes() +
          st.open_packed.bytes() + st.solid_buffer.bytes() + st.direct_buffer.bytes() + st.albedo_buffer.bytes() +
          st.incident_buffer.bytes() + st.radiosity[0].bytes() + st.radiosity[1].bytes() + st.field_float.bytes() +

@@ -27,6 +27,7 @@
 #include <sstream>
 #include <string>
 
+#include <glm/common.hpp>
 #include <glm/gtc/matrix_transform.hpp>
 #include <glm/mat4x4.hpp>
 
@@ -186,6 +187,95 @@ void world_to_grid_samples(const GridSpec& grid, const std::vector<glm::vec3>& p
       if (length > 0.0f && std::isfinite(length)) grid_normals[p] = d / length;
     }
   }
+}
+
+std::size_t CellBox::cell_count() const {
+  if (empty()) return 0;
+  return static_cast<std::size_t>(hi.x - lo.x + 1) * static_cast<std::size_t>(hi.y - lo.y + 1) *
+         static_cast<std::size_t>(hi.z - lo.z + 1);
+}
+
+std::string CellBox::describe() const {
+  return "[" + std::to_string(lo.x) + "," + std::to_string(lo.y) + "," + std::to_string(lo.z) + "]-[" +
+         std::to_string(hi.x) + "," + std::to_string(hi.y) + "," + std::to_string(hi.z) + "]";
+}
+
+CellBox whole_grid(const glm::ivec3& dims) { return CellBox{glm::ivec3(0), dims - glm::ivec3(1)}; }
+
+namespace {
+
+/// Whether the boxes overlap or touch (share a face, edge or corner, or lie side by side).
+bool overlap_or_touch(const CellBox& a, const CellBox& b) {
+  for (int axis = 0; axis < 3; ++axis) {
+    if (a.hi[axis] + 1 < b.lo[axis] || b.hi[axis] + 1 < a.lo[axis]) return false;
+  }
+  return true;
+}
+
+std::vector<CellBox> merged(std::vector<CellBox> boxes) {
+  boxes.erase(std::remove_if(boxes.begin(), boxes.end(), [](const CellBox& b) { return b.empty(); }), boxes.end());
+  bool changed = true;
+  while (changed) {
+    changed = false;
+    for (std::size_t a = 0; a < boxes.size() && !changed; ++a) {
+      for (std::size_t b = a + 1; b < boxes.size(); ++b) {
+        if (!overlap_or_touch(boxes[a], boxes[b])) continue;
+        boxes[a].lo = glm::min(boxes[a].lo, boxes[b].lo);
+        boxes[a].hi = glm::max(boxes[a].hi, boxes[b].hi);
+        boxes.erase(boxes.begin() + static_cast<std::ptrdiff_t>(b));
+        changed = true;
+        break;
+      }
+    }
+  }
+  // In a fixed order whatever the input's: lowest corner first.
+  std::sort(boxes.begin(), boxes.end(), [](const CellBox& a, const CellBox& b) {
+    if (a.lo.z != b.lo.z) return a.lo.z < b.lo.z;
+    if (a.lo.y != b.lo.y) return a.lo.y < b.lo.y;
+    return a.lo.x < b.lo.x;
+  });
+  return boxes;
+}
+
+CellBox clamped(CellBox box, const glm::ivec3& dims) {
+  box.lo = glm::max(box.lo, glm::ivec3(0));
+  box.hi = glm::min(box.hi, dims - glm::ivec3(1));
+  return box;
+}
+
+}  // namespace
+
+std::vector<CellBox> grown_and_merged(std::vector<CellBox> boxes, int cells, const glm::ivec3& dims) {
+  for (CellBox& box : boxes) {
+    if (box.empty()) continue;
+    box.lo -= glm::ivec3(cells);
+    box.hi += glm::ivec3(cells);
+    box = clamped(box, dims);
+  }
+  return merged(std::move(boxes));
+}
+
+std::vector<CellBox> snapped_to_bricks(std::vector<CellBox> boxes, int brick, const glm::ivec3& dims) {
+  for (CellBox& box : boxes) {
+    if (box.empty()) continue;
+    box.lo = (box.lo / brick) * brick;
+    box.hi = (box.hi / brick) * brick + glm::ivec3(brick - 1);
+    box = clamped(box, dims);
+  }
+  return merged(std::move(boxes));
+}
+
+bool in_boxes(const std::vector<CellBox>& boxes, int i, int j, int k) {
+  for (const CellBox& b : boxes) {
+    if (i >= b.lo.x && i <= b.hi.x && j >= b.lo.y && j <= b.hi.y && k >= b.lo.z && k <= b.hi.z) return true;
+  }
+  return false;
+}
+
+std::size_t cell_count(const std::vector<CellBox>& boxes) {
+  std::size_t n = 0;
+  for (const CellBox& b : boxes) n += b.cell_count();
+  return n;
 }
 
 }  // namespace irvol

@@ -263,8 +263,15 @@ std::int32_t host_of(const GridSpec& grid, const std::vector<std::uint8_t>& soli
 
 }  // namespace
 
-SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const std::vector<std::uint8_t>& solid) {
+namespace {
+
+/// find_surface_cells, or with `region` only the surface cells whose cell lies in it.
+SurfaceCells surface_cells_of(const Scene& scene, const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                              const std::vector<CellBox>* region) {
   check_solid(grid, solid, "find_surface_cells");
+  // A piece lying in a cell goes to that cell or to one beside it (host_of): a region's surface cells take their
+  // pieces from the region grown by a cell.
+  const std::vector<CellBox> near = region ? grown_and_merged(*region, 1, grid.dims) : std::vector<CellBox>{};
   if (grid.cell_count() > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max())) {
     throw UsageError("find_surface_cells: the grid's " + std::to_string(grid.cell_count()) +
                      " cells exceed the 32-bit cell indices of SurfaceCells");
@@ -302,11 +309,20 @@ SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const 
                             first[axis], last[axis]);
     }
     if (!any) continue;
+    if (region) {
+      bool meets = false;
+      for (const CellBox& b : near) {
+        meets = meets || (first[0] <= b.hi.x && last[0] >= b.lo.x && first[1] <= b.hi.y && last[1] >= b.lo.y &&
+                          first[2] <= b.hi.z && last[2] >= b.lo.z);
+      }
+      if (!meets) continue;
+    }
     for (int k = first[2]; k <= last[2]; ++k) {
       for (int j = first[1]; j <= last[1]; ++j) {
         for (int i = first[0]; i <= last[0]; ++i) {
           const std::size_t index = grid.index(i, j, k);
           if (solid[index] == 0) continue;
+          if (region && !in_boxes(near, i, j, k)) continue;
           candidates.push_back({static_cast<std::int32_t>(index), static_cast<std::uint32_t>(t)});
         }
       }
@@ -344,6 +360,10 @@ SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const 
     if (open_faces_of(grid, solid, c.x, c.y, c.z) == 0) {
       cell = host_of(grid, solid, c, piece);
       if (cell < 0) continue;
+    }
+    if (region) {
+      const glm::ivec3 h = cell_coordinates(grid, static_cast<std::size_t>(cell));
+      if (!in_boxes(*region, h.x, h.y, h.z)) continue;
     }
     kept.push_back({cell, static_cast<std::uint32_t>(p)});
   }
@@ -438,6 +458,83 @@ SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const 
       out.open_faces.push_back(side_open);
     }
     q0 = q1;
+  }
+  return out;
+}
+
+}  // namespace
+
+SurfaceCells find_surface_cells(const Scene& scene, const GridSpec& grid, const std::vector<std::uint8_t>& solid) {
+  return surface_cells_of(scene, grid, solid, nullptr);
+}
+
+SurfaceCells find_surface_cells_in(const Scene& scene, const GridSpec& grid, const std::vector<std::uint8_t>& solid,
+                                   const std::vector<CellBox>& region) {
+  return surface_cells_of(scene, grid, solid, &region);
+}
+
+namespace {
+
+/// Appends entry `s` of `from` to `to`.
+void append_entry(SurfaceCells& to, const SurfaceCells& from, std::size_t s) {
+  to.cells.push_back(from.cells[s]);
+  to.albedo.push_back(from.albedo[s]);
+  to.emission.push_back(from.emission[s]);
+  to.normal.push_back(from.normal[s]);
+  to.position.push_back(from.position[s]);
+  to.area.push_back(from.area[s]);
+  to.double_sided.push_back(from.double_sided[s]);
+  to.open_faces.push_back(from.open_faces[s]);
+}
+
+bool same_entry(const SurfaceCells& a, std::size_t s, const SurfaceCells& b, std::size_t t) {
+  return a.cells[s] == b.cells[t] && a.albedo[s] == b.albedo[t] && a.emission[s] == b.emission[t] &&
+         a.normal[s] == b.normal[t] && a.position[s] == b.position[t] && a.area[s] == b.area[t] &&
+         a.double_sided[s] == b.double_sided[t] && a.open_faces[s] == b.open_faces[t];
+}
+
+}  // namespace
+
+SurfaceCellsUpdate update_surface_cells(const Scene& scene, const GridSpec& grid,
+                                        const std::vector<std::uint8_t>& solid, const SurfaceCells& previous,
+                                        const std::vector<CellBox>& region) {
+  check_surfaces(previous, "update_surface_cells");
+  const SurfaceCells inside = find_surface_cells_in(scene, grid, solid, region);
+  const auto in_region = [&](std::int32_t cell) {
+    const glm::ivec3 c = cell_coordinates(grid, static_cast<std::size_t>(cell));
+    return in_boxes(region, c.x, c.y, c.z);
+  };
+  SurfaceCellsUpdate out;
+  std::size_t p = 0;  // next entry of `previous`
+  std::size_t q = 0;  // next entry of `inside`
+  while (p < previous.size() || q < inside.size()) {
+    // The previous entries outside the region stay; those inside give way to `inside`'s, matched by cell and side.
+    if (p < previous.size() && !in_region(previous.cells[p]) &&
+        (q >= inside.size() || previous.cells[p] < inside.cells[q])) {
+      out.previous.push_back(static_cast<std::int32_t>(p));
+      append_entry(out.cells, previous, p++);
+      continue;
+    }
+    if (p < previous.size() && in_region(previous.cells[p]) &&
+        (q >= inside.size() || previous.cells[p] < inside.cells[q])) {
+      ++out.changed;  // gone
+      ++p;
+      continue;
+    }
+    // inside.cells[q] <= previous.cells[p] (or no previous entry left): the cell's sides, in order.
+    const std::int32_t cell = inside.cells[q];
+    std::size_t p_end = p;
+    while (p_end < previous.size() && previous.cells[p_end] == cell) ++p_end;
+    std::size_t side = 0;
+    for (; q < inside.size() && inside.cells[q] == cell; ++q, ++side) {
+      const std::size_t match = p + side;
+      const bool matched = match < p_end;
+      out.previous.push_back(matched ? static_cast<std::int32_t>(match) : -1);
+      if (!matched || !same_entry(inside, q, previous, match)) ++out.changed;
+      append_entry(out.cells, inside, q);
+    }
+    if (p_end - p > side) out.changed += p_end - p - side;  // sides gone
+    p = p_end;
   }
   return out;
 }

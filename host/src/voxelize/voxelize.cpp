@@ -6,6 +6,7 @@
 #include "irvol/voxelize.hpp"
 
 #include <cmath>
+#include <algorithm>
 #include <cstdint>
 #include <limits>
 #include <string>
@@ -197,30 +198,57 @@ std::vector<glm::vec3> grid_space_triangles(const Scene& scene, const GridSpec& 
   return out;
 }
 
-std::vector<std::uint8_t> voxelize_reference(const Scene& scene, const GridSpec& grid) {
-  check_dims(grid.dims, "voxelize");
-  std::vector<std::uint8_t> solid(grid.cell_count(), 0);
-  const std::vector<glm::vec3> triangles = grid_space_triangles(scene, grid);
+namespace {
+
+/// The candidate cells of triangle (a, b, c) within `box`, as the kernel clamps them; false when there are none
+/// (or a vertex is not finite: every comparison would be false, i.e. overlap everywhere).
+bool candidate_box(const glm::vec3& a, const glm::vec3& b, const glm::vec3& c, const glm::ivec3& dims,
+                   const CellBox& box, int first[3], int last[3]) {
+  if (!all_finite(a, b, c)) return false;
+  for (int axis = 0; axis < 3; ++axis) {
+    if (!candidate_range(min3(a[axis], b[axis], c[axis]), max3(a[axis], b[axis], c[axis]), dims[axis], first[axis],
+                         last[axis])) {
+      return false;
+    }
+    first[axis] = std::max(first[axis], box.lo[axis]);
+    last[axis] = std::min(last[axis], box.hi[axis]);
+    if (first[axis] > last[axis]) return false;
+  }
+  return true;
+}
+
+void check_box(const CellBox& box, const glm::ivec3& dims, const char* what) {
+  for (int axis = 0; axis < 3; ++axis) {
+    if (box.lo[axis] < 0 || box.hi[axis] >= dims[axis] || box.lo[axis] > box.hi[axis]) {
+      throw UsageError(std::string(what) + ": the box of cells " + box.describe() + " is empty or leaves the grid");
+    }
+  }
+}
+
+}  // namespace
+
+std::vector<std::uint8_t> voxelize_box_reference(const std::vector<glm::vec3>& triangles, const glm::ivec3& dims,
+                                                 const CellBox& box) {
+  check_dims(dims, "voxelize");
+  check_box(box, dims, "voxelize");
+  std::vector<std::uint8_t> solid(box.cell_count(), 0);
+  const std::size_t box_nx = static_cast<std::size_t>(box.hi.x - box.lo.x + 1);
+  const std::size_t box_ny = static_cast<std::size_t>(box.hi.y - box.lo.y + 1);
   const glm::vec3 half(0.5f);
   for (std::size_t t = 0; t < triangles.size() / 3; ++t) {
     const glm::vec3& a = triangles[3 * t];
     const glm::vec3& b = triangles[3 * t + 1];
     const glm::vec3& c = triangles[3 * t + 2];
-    // A non-finite vertex would make every comparison false, i.e. overlap everywhere: skip such triangles.
-    if (!all_finite(a, b, c)) continue;
     int first[3] = {0, 0, 0};
     int last[3] = {0, 0, 0};
-    bool any = true;
-    for (int axis = 0; axis < 3; ++axis) {
-      any = any && candidate_range(min3(a[axis], b[axis], c[axis]), max3(a[axis], b[axis], c[axis]), grid.dims[axis],
-                                   first[axis], last[axis]);
-    }
-    if (!any) continue;
+    if (!candidate_box(a, b, c, dims, box, first, last)) continue;
     const PreparedTriangle prepared = prepare(a, b, c);
     for (int k = first[2]; k <= last[2]; ++k) {
       for (int j = first[1]; j <= last[1]; ++j) {
         for (int i = first[0]; i <= last[0]; ++i) {
-          const std::size_t index = grid.index(i, j, k);
+          const std::size_t index = static_cast<std::size_t>(i - box.lo.x) +
+                                    box_nx * (static_cast<std::size_t>(j - box.lo.y) +
+                                              box_ny * static_cast<std::size_t>(k - box.lo.z));
           if (solid[index] != 0) continue;
           const glm::vec3 centre(static_cast<float>(i) + 0.5f, static_cast<float>(j) + 0.5f,
                                  static_cast<float>(k) + 0.5f);
@@ -232,28 +260,27 @@ std::vector<std::uint8_t> voxelize_reference(const Scene& scene, const GridSpec&
   return solid;
 }
 
+std::vector<std::uint8_t> voxelize_reference(const Scene& scene, const GridSpec& grid) {
+  check_dims(grid.dims, "voxelize");
+  return voxelize_box_reference(grid_space_triangles(scene, grid), grid.dims, whole_grid(grid.dims));
+}
+
 namespace {
 /// The device voxelizer's work is split so that no work-item tests more than this many candidate cells.
 constexpr std::uint64_t kVoxelizeCandidatesPerItem = 1024;
 
 /// How many pieces of kVoxelizeCandidatesPerItem candidates each triangle's candidate box has, from the same
 /// candidate ranges as the kernel: 0 for triangles with a non-finite vertex or no candidate cell.
-std::vector<std::uint64_t> voxelize_piece_counts(const std::vector<glm::vec3>& triangles, const glm::ivec3& dims) {
+std::vector<std::uint64_t> voxelize_piece_counts(const std::vector<glm::vec3>& triangles, const glm::ivec3& dims,
+                                                 const CellBox& box) {
   std::vector<std::uint64_t> counts(triangles.size() / 3, 0);
   for (std::size_t t = 0; t < counts.size(); ++t) {
-    const glm::vec3& a = triangles[3 * t];
-    const glm::vec3& b = triangles[3 * t + 1];
-    const glm::vec3& c = triangles[3 * t + 2];
-    if (!all_finite(a, b, c)) continue;
+    int first[3] = {0, 0, 0};
+    int last[3] = {0, 0, 0};
+    if (!candidate_box(triangles[3 * t], triangles[3 * t + 1], triangles[3 * t + 2], dims, box, first, last)) continue;
     std::uint64_t candidates = 1;
-    bool any = true;
-    for (int axis = 0; axis < 3 && any; ++axis) {
-      int first = 0;
-      int last = 0;
-      any = candidate_range(min3(a[axis], b[axis], c[axis]), max3(a[axis], b[axis], c[axis]), dims[axis], first, last);
-      candidates *= static_cast<std::uint64_t>(last - first + 1);
-    }
-    if (any) counts[t] = (candidates + kVoxelizeCandidatesPerItem - 1) / kVoxelizeCandidatesPerItem;
+    for (int axis = 0; axis < 3; ++axis) candidates *= static_cast<std::uint64_t>(last[axis] - first[axis] + 1);
+    counts[t] = (candidates + kVoxelizeCandidatesPerItem - 1) / kVoxelizeCandidatesPerItem;
   }
   return counts;
 }
@@ -271,16 +298,17 @@ std::vector<cl_uint2> voxelize_pieces(const std::vector<std::uint64_t>& counts, 
 }
 }  // namespace
 
-std::vector<std::uint8_t> voxelize_on_device(Device& device, const Scene& scene, const GridSpec& grid) {
-  check_dims(grid.dims, "voxelize");
-  const std::size_t cells = grid.cell_count();
-  const std::vector<glm::vec3> triangles = grid_space_triangles(scene, grid);
+std::vector<std::uint8_t> voxelize_box_on_device(Device& device, const std::vector<glm::vec3>& triangles,
+                                                 const glm::ivec3& dims, const CellBox& box) {
+  check_dims(dims, "voxelize");
+  check_box(box, dims, "voxelize");
+  const std::size_t cells = box.cell_count();
   const std::size_t triangle_count = triangles.size() / 3;
   if (triangle_count > std::numeric_limits<cl_uint>::max()) {
     throw UsageError("voxelize: " + std::to_string(triangle_count) + " triangles exceed the device voxelizer's " +
                      std::to_string(std::numeric_limits<cl_uint>::max()));
   }
-  const std::vector<std::uint64_t> piece_counts = voxelize_piece_counts(triangles, grid.dims);
+  const std::vector<std::uint64_t> piece_counts = voxelize_piece_counts(triangles, dims, box);
   std::uint64_t piece_total = 0;
   for (const std::uint64_t count : piece_counts) piece_total += count;
   if (piece_total == 0) return std::vector<std::uint8_t>(cells, 0);
@@ -290,8 +318,8 @@ std::vector<std::uint8_t> voxelize_on_device(Device& device, const Scene& scene,
   const std::uint64_t triangle_bytes = static_cast<std::uint64_t>(triangles.size()) * sizeof(glm::vec3);
   const std::uint64_t piece_bytes = piece_total * sizeof(cl_uint2);
   const std::uint64_t total_bytes = mask_bytes + triangle_bytes + piece_bytes;
-  const std::string size =
-      std::to_string(grid.dims.x) + "x" + std::to_string(grid.dims.y) + "x" + std::to_string(grid.dims.z);
+  const glm::ivec3 extent = box.hi - box.lo + glm::ivec3(1);
+  const std::string size = std::to_string(extent.x) + "x" + std::to_string(extent.y) + "x" + std::to_string(extent.z);
   impl.check_allocation("voxelizing: the " + size + " solid mask", mask_bytes, total_bytes);
   impl.check_allocation("voxelizing: the " + std::to_string(triangle_count) + " grid-space triangles", triangle_bytes,
                         total_bytes);
@@ -309,13 +337,21 @@ std::vector<std::uint8_t> voxelize_on_device(Device& device, const Scene& scene,
     cl::Program program =
         impl.program("voxelize.cl", "-DCANDIDATES_PER_ITEM=" + std::to_string(kVoxelizeCandidatesPerItem));
     // The arguments of kernels/voxelize.cl's voxelize, in order.
-    TypedKernel<cl::Buffer, cl::Buffer, cl_ulong, cl_int, cl_int, cl_int, cl::Buffer> kernel(program, "voxelize");
-    kernel.bind(triangle_buffer.get(), piece_buffer.get(), static_cast<cl_ulong>(pieces.size()), grid.dims.x,
-                grid.dims.y, grid.dims.z, solid_buffer.get());
+    TypedKernel<cl::Buffer, cl::Buffer, cl_ulong, cl_int, cl_int, cl_int, cl_int4, cl_int4, cl::Buffer> kernel(
+        program, "voxelize");
+    const cl_int4 lo{{box.lo.x, box.lo.y, box.lo.z, 0}};
+    const cl_int4 hi{{box.hi.x, box.hi.y, box.hi.z, 0}};
+    kernel.bind(triangle_buffer.get(), piece_buffer.get(), static_cast<cl_ulong>(pieces.size()), dims.x, dims.y,
+                dims.z, lo, hi, solid_buffer.get());
     // Exact global size, implementation-chosen work-group size: valid without non-uniform work-groups.
     impl.enqueue(kernel.get(), cl::NDRange(pieces.size()), cl::NullRange);
     return solid_buffer.read(impl.queue);
   });
+}
+
+std::vector<std::uint8_t> voxelize_on_device(Device& device, const Scene& scene, const GridSpec& grid) {
+  check_dims(grid.dims, "voxelize");
+  return voxelize_box_on_device(device, grid_space_triangles(scene, grid), grid.dims, whole_grid(grid.dims));
 }
 
 void fill_interior(std::vector<std::uint8_t>& solid, const glm::ivec3& dims) {
