@@ -144,6 +144,145 @@ TEST_P(VolumeOnDevice, ReconfiguredEnginesEqualFreshVolumes) {
 }
 
 // What cannot run is refused before any work, naming the option.
+/// The Cornell box with a block on a turning arm: a parent node at `parent` (in units of the box's extent from its
+/// centre) turned by `turn` radians about the vertical, holding the block (0.12 wide) at its own offset; the scene's other nodes stay.
+Scene cornell_with_block(const glm::vec3& parent, float turn) {
+  Scene scene = builtin_scene("cornell");
+  const glm::vec3 extent = scene.bounds().extent();
+  const glm::vec3 centre = scene.bounds().lo + 0.5f * extent;
+  const float half = 0.06f * std::max({extent.x, extent.y, extent.z});
+  const glm::vec3 child_offset(0.1f * extent.x, 0.0f, 0.0f);
+  const float c = std::cos(turn), s = std::sin(turn);
+  const auto place = [&](const glm::vec3& local) {
+    const glm::vec3 p = local + child_offset;  // the child's offset from its parent
+    return centre + parent * extent + glm::vec3(c * p.x + s * p.z, p.y, -s * p.x + c * p.z);
+  };
+  const std::uint32_t first = static_cast<std::uint32_t>(scene.positions.size());
+  for (int corner = 0; corner < 8; ++corner) {
+    scene.positions.push_back(place(glm::vec3((corner & 1) ? half : -half, (corner & 2) ? half : -half,
+                                              (corner & 4) ? half : -half)));
+  }
+  // Two triangles per face, counter-clockwise seen from outside.
+  const int faces[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+  for (const auto& f : faces) {
+    for (const int t : {0, 2}) {
+      scene.indices.push_back(first + static_cast<std::uint32_t>(f[0]));
+      scene.indices.push_back(first + static_cast<std::uint32_t>(f[t == 0 ? 1 : 2]));
+      scene.indices.push_back(first + static_cast<std::uint32_t>(f[t == 0 ? 2 : 3]));
+      scene.triangle_material.push_back(0);
+    }
+  }
+  return scene;
+}
+
+void expect_same_surface_cells(const SurfaceCells& a, const SurfaceCells& b) {
+  EXPECT_EQ(a.cells, b.cells);
+  EXPECT_EQ(a.albedo, b.albedo);
+  EXPECT_EQ(a.emission, b.emission);
+  EXPECT_EQ(a.normal, b.normal);
+  EXPECT_EQ(a.position, b.position);
+  EXPECT_EQ(a.area, b.area);
+  EXPECT_EQ(a.double_sided, b.double_sided);
+  EXPECT_EQ(a.open_faces, b.open_faces);
+}
+
+// A block carried by a turning, moving parent node through the Cornell box, pose after pose: after each update the
+// grid, the surface cells, their direct light and the ray tables equal a fresh volume's at the same pose bit for
+// bit, with only a small share of the rays traced again; settled, the field equals the fresh settle within 1e-3 of
+// its largest value. With the interior filled and the CPU voxelizer too, and the diffusion carries on.
+TEST_P(VolumeOnDevice, MovedGeometryEqualsAFreshVolumeAtEveryPose) {
+  Device& device = device_under_test();
+  const std::vector<std::pair<glm::vec3, float>> poses = {
+      {{0.0f, 0.0f, 0.0f}, 0.0f}, {{0.06f, 0.0f, 0.0f}, 0.0f}, {{0.05f, 0.02f, -0.04f}, 0.4f},
+      {{0.05f, 0.02f, -0.04f}, 0.4f}, {{-0.1f, -0.05f, 0.08f}, 1.2f}};
+  Bounds bounds = builtin_scene("cornell").bounds();
+  for (const auto& pose : poses) {
+    const Bounds b = cornell_with_block(pose.first, pose.second).bounds();
+    bounds.add(b.lo);
+    bounds.add(b.hi);
+  }
+  struct Case {
+    const char* name;
+    bool fill_interior;
+    Voxelizer voxelizer;
+  };
+  for (const Case& c : {Case{"device voxelizer", false, Voxelizer::Device}, Case{"filled, cpu voxelizer", true, Voxelizer::Cpu}}) {
+    SCOPED_TRACE(c.name);
+    VolumeSetup setup;
+    setup.resolution = 28;
+    setup.bounds = bounds;
+    setup.fill_interior = c.fill_interior;
+    setup.voxelizer = c.voxelizer;
+    setup.gather.surface_rays = 24;
+    setup.gather.probe_rays = 24;
+    Volume volume(cornell_with_block(poses[0].first, poses[0].second), device, setup);
+    volume.settle(1e-5f, 300);
+    for (std::size_t p = 1; p < poses.size(); ++p) {
+      SCOPED_TRACE("pose " + std::to_string(p));
+      const Scene posed = cornell_with_block(poses[p].first, poses[p].second);
+      const GeometryUpdate update = volume.update_geometry(posed);
+      volume.advance(1);
+      Volume fresh(posed, device, setup);
+      ASSERT_EQ(volume.grid().dims, fresh.grid().dims);
+      EXPECT_EQ(volume.solid(), fresh.solid());
+      expect_same_surface_cells(volume.surfaces()->cells(), fresh.surfaces()->cells());
+      EXPECT_EQ(volume.surfaces()->direct(), fresh.surfaces()->direct());
+      const GatherRays& a = volume.gather()->rays();
+      const GatherRays& b = fresh.gather()->rays();
+      EXPECT_EQ(a.probe_cells, b.probe_cells);
+      EXPECT_EQ(a.fill_cells, b.fill_cells);
+      EXPECT_EQ(a.surface_hits, b.surface_hits);
+      EXPECT_EQ(a.probe_hits, b.probe_hits);
+      EXPECT_EQ(update.rays, a.surface_hits.size() + a.probe_hits.size());
+      if (p == 3) {  // the same pose again: nothing moved
+        EXPECT_EQ(update.triangles_moved, 0u);
+        EXPECT_EQ(update.rays_traced, 0u);
+      } else {
+        EXPECT_EQ(update.triangles_moved, 12u);
+        EXPECT_GT(update.cells_changed, 0u);
+        EXPECT_GT(update.rays_traced, 0u);
+        EXPECT_LT(update.rays_traced, update.rays / 2) << "most rays must keep their hit";
+      }
+      if (p + 1 == poses.size()) {
+        volume.settle(1e-6f, 400);
+        fresh.settle(1e-6f, 400);
+        EXPECT_LT(relative_difference(volume.gather()->download_field(), fresh.gather()->download_field()), 1e-3f);
+      }
+    }
+  }
+  // The diffusion carries on over the changed mask.
+  VolumeSetup diffusion;
+  diffusion.resolution = 20;
+  diffusion.bounds = bounds;
+  diffusion.engine = Engine::Diffusion;
+  diffusion.diffusion.preservation = default_preservation(diffusion.sources);
+  Volume volume(cornell_with_block(poses[0].first, poses[0].second), device, diffusion);
+  volume.settle(0.0f, 40);
+  const Scene last = cornell_with_block(poses.back().first, poses.back().second);
+  volume.update_geometry(last);
+  EXPECT_EQ(volume.solid(), Volume(last, device, diffusion).solid());
+  EXPECT_EQ(volume.diffusion()->solid(), volume.solid());
+  volume.settle(0.0f, 40);
+  for (const float v : volume.mean_irradiance()) ASSERT_TRUE(std::isfinite(v) && v >= 0.0f);
+}
+
+// What cannot move is refused by name: another scene's triangles or materials.
+TEST_P(VolumeOnDevice, UpdateGeometryRefusesAnotherScene) {
+  Device& device = device_under_test();
+  VolumeSetup setup;
+  setup.resolution = 12;
+  Volume volume(cornell_with_block({0.0f, 0.0f, 0.0f}, 0.0f), device, setup);
+  try {
+    volume.update_geometry(builtin_scene("cornell"));
+    ADD_FAILURE() << "another scene was accepted";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("only positions and lights may change"), std::string::npos) << e.what();
+  }
+  Scene recoloured = cornell_with_block({0.0f, 0.0f, 0.0f}, 0.0f);
+  recoloured.materials[0].base_color = glm::vec3(0.1f);
+  EXPECT_THROW(volume.update_geometry(recoloured), UsageError);
+}
+
 TEST(Volume, CombinationsThatCannotRunAreRefusedByName) {
   VolumeSetup gather_with_visibility;
   gather_with_visibility.diffusion.visibility = true;

@@ -98,6 +98,10 @@ class Simulation {
   void set_params(const SimulationParams& params);
   const SimulationParams& params() const;
 
+  /// Replaces the solid mask (a moved object) and carries on: the light of cells that stay open is kept, cells
+  /// that turn solid lose theirs, cells that open start dark. The lights or held cells must be set again after it
+  /// (their placements depend on the mask). UsageError for a mask of another size.
+  void set_solid(std::vector<std::uint8_t> solid);
   /// Replaces the lights; takes effect at the next update's injection. Does not touch the grid.
   void set_lights(const std::vector<Light>& lights);
   const std::vector<LightPlacement>& light_placements() const;

@@ -94,6 +94,11 @@ class SurfaceSources {
 
   const SurfaceCells& cells() const;
   const HeldCells& held() const;
+  /// Takes the surface cells of a changed solid mask (update_surface_cells) and computes the direct light of
+  /// `lights` on the new geometry: every surface cell's, as a moved object's shadow can fall anywhere. Each
+  /// surface cell that stays keeps its indirect light (set_lights with `keep_indirect`); new ones start without.
+  void update_geometry(const std::vector<std::uint8_t>& solid, SurfaceCellsUpdate update,
+                       const std::vector<Light>& lights);
   /// Computes the direct light of `lights` at the surface cells on the device and restarts the radiosity at the
   /// first bounce: radiosity = albedo x direct, indirect = 0; with `keep_indirect`, radiosity = albedo x (direct +
   /// the indirect of the last gather) instead (a light that moves keeps its bounce light while it moves). The

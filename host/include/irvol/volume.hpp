@@ -40,6 +40,9 @@ std::string to_string(Voxelizer voxelizer);
 struct VolumeSetup {
   int resolution = 64;             ///< cells along the scene's longest axis, 3 to 16384; unused when `grid` is set
   std::optional<glm::ivec3> grid;  ///< the exact size, 3 to 16384 each
+  /// The region the grid is fitted to; without it the scene's bounds. A scene that moves needs the bounds of all
+  /// its poses (animation_bounds), so that every pose is voxelized into the same grid.
+  std::optional<Bounds> bounds;
   bool fill_interior = false;      ///< mark the inside of closed models solid
   Voxelizer voxelizer = Voxelizer::Device;
   Engine engine = Engine::Gather;
@@ -68,6 +71,23 @@ struct VolumeRun {
   double gather_seconds = 0.0;  ///< advance() of the diffusion with surfaces: of it, the gather from the volume
   /// The diffusion: cells x updates per second; the gather: 0.
   double cell_updates_per_second = 0.0;
+};
+
+/// What update_geometry() did.
+struct GeometryUpdate {
+  std::size_t triangles_moved = 0;
+  std::size_t cells_voxelized = 0;  ///< cells of the bricks voxelized again
+  std::size_t cells_changed = 0;    ///< cells whose solidity changed
+  std::size_t surface_cells = 0;    ///< after the update
+  std::size_t surface_cells_changed = 0;  ///< new, gone or changed surface cells
+  std::size_t rays = 0;             ///< the gather's ray tables: rays, and of them traced again
+  std::size_t rays_traced = 0;
+  bool lights_changed = false;      ///< the punctual lights or the emissive surfaces moved
+  double voxel_seconds = 0.0;       ///< re-voxelizing, filling and comparing the mask
+  double surface_seconds = 0.0;     ///< the surface cells found again in the changed region
+  double direct_seconds = 0.0;      ///< their direct light
+  double ray_seconds = 0.0;         ///< the gather's tables updated (or the diffusion's mask replaced)
+  double seconds = 0.0;             ///< all of it
 };
 
 /// The tolerance the gather volume settles to by default: a bounce changes the radiosity by less than 1e-4 of
@@ -103,6 +123,16 @@ class Volume {
   /// What preparing found worth telling the user (light placements, clamping, a dark scene), one line each.
   const std::vector<std::string>& notes() const;
   double voxelize_seconds() const;
+
+  /// Moves the geometry to `posed`, the volume's scene in another pose (the same triangles, indices and
+  /// materials; positions and punctual lights may differ: a glTF animation at another time, an object moved by
+  /// hand). Incremental and exact: only the bricks that moved triangles cover, old and new, are voxelized again;
+  /// only the surface cells near the changed cells are found again; the gather re-traces only the rays that can
+  /// have changed (GatherVolume::update_geometry); the direct light is computed again. The grid, the surface cells
+  /// and the ray tables then equal those of a fresh volume of `posed` on the same grid, bit for bit. The light
+  /// carries on: the surface cells that stay keep their bounce light, the diffusion its field; run advance() or
+  /// settle() for it to follow. UsageError for a scene whose triangles or materials differ.
+  GeometryUpdate update_geometry(const Scene& posed);
 
   /// Replaces the punctual lights (the emissive surfaces' pieces stay) and restarts the light; with
   /// `keep_indirect` the surfaces keep their last bounce light (a light that moves keeps it while it moves).

@@ -186,10 +186,12 @@ std::vector<glm::vec3> reach_points(const GridSpec& grid, const std::vector<std:
 
 struct SurfaceSources::State {
   State(Device d, const Scene& scene, const GridSpec& g, const std::vector<std::uint8_t>& solid)
-      : grid(g),
+      : device(d),
+        grid(g),
         cells(find_surface_cells(scene, g, solid)),
         held(held_cells_of(g, solid, cells)),
         direct_light(std::move(d), g, solid, cells) {}
+  Device device;
   GridSpec grid;
   SurfaceCells cells;
   HeldCells held;
@@ -227,6 +229,33 @@ SurfaceSources::SurfaceSources(SurfaceSources&&) noexcept = default;
 SurfaceSources& SurfaceSources::operator=(SurfaceSources&&) noexcept = default;
 
 const SurfaceCells& SurfaceSources::cells() const { return state_->cells; }
+
+void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, SurfaceCellsUpdate update,
+                                     const std::vector<Light>& lights) {
+  State& s = *state_;
+  if (update.previous.size() != update.cells.size()) {
+    throw UsageError("surface sources: the update's previous indices differ in length from its surface cells");
+  }
+  std::vector<glm::vec3> indirect(update.cells.size(), glm::vec3(0.0f));
+  for (std::size_t c = 0; c < indirect.size(); ++c) {
+    const std::int32_t p = update.previous[c];
+    if (p >= 0 && static_cast<std::size_t>(p) < s.indirect.size()) indirect[c] = s.indirect[static_cast<std::size_t>(p)];
+  }
+  // Built before anything is replaced, so that a failure leaves the sources as they were.
+  DirectLight direct_light(s.device, s.grid, solid, update.cells);
+  s.direct_light = std::move(direct_light);
+  s.cells = std::move(update.cells);
+  s.held = held_cells_of(s.grid, solid, s.cells);
+  s.emitters_valid = false;
+  s.reach.clear();
+  s.reach_of_points = 0.0f;
+  s.enclosure.clear();
+  s.enclosure_valid = false;
+  s.indirect = std::move(indirect);
+  s.direct.assign(s.cells.size(), glm::vec3(0.0f));
+  s.radiosity.assign(s.cells.size(), glm::vec3(0.0f));
+  set_lights(lights, true);
+}
 const HeldCells& SurfaceSources::held() const { return state_->held; }
 
 namespace {

@@ -609,6 +609,23 @@ void Simulation::finish() {
   with_device_errors("waiting for updates", [&] { state_->queue().finish(); });
 }
 
+void Simulation::set_solid(std::vector<std::uint8_t> solid) {
+  State& s = *state_;
+  if (solid.size() != s.grid.cell_count()) {
+    throw UsageError("set_solid: the solid mask has " + std::to_string(solid.size()) + " cells, the grid " +
+                     std::to_string(s.grid.cell_count()));
+  }
+  with_device_errors("changing the solid mask", [&] {
+    std::vector<float> light = s.download();
+    for (std::size_t c = 0; c < solid.size(); ++c) {
+      if (solid[c] != 0 && s.solid[c] == 0) light[3 * c] = light[3 * c + 1] = light[3 * c + 2] = 0.0f;
+    }
+    s.solid = std::move(solid);
+    s.upload_flags();
+    s.upload(light);
+  });
+}
+
 void Simulation::set_light(const std::vector<float>& rgb) {
   if (rgb.size() != state_->cells() * 3) {
     throw UsageError("set_light: expected " + std::to_string(state_->cells() * 3) + " floats, got " +

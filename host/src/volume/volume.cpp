@@ -2,12 +2,14 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <iomanip>
 #include <sstream>
 
 #include "cl/clock.hpp"
 #include "irvol/error.hpp"
 #include "irvol/voxelize.hpp"
+#include "voxelize/candidate_range.hpp"
 
 namespace irvol {
 
@@ -61,6 +63,8 @@ struct Volume::State {
   VolumeSetup setup;
   GridSpec grid;
   std::vector<std::uint8_t> solid;
+  std::vector<glm::vec3> triangles;  ///< the scene's, in grid space (what was voxelized)
+  std::vector<std::uint8_t> shell;   ///< with fill_interior: the mask before filling
   std::vector<Light> lights;    ///< punctual, then emitter pieces
   std::vector<Light> emitters;  ///< the emitter pieces alone
   std::vector<std::string> notes;
@@ -105,11 +109,11 @@ struct Volume::State {
     }
   }
 
-  /// Holds the current lights in the engine: the surfaces' direct light recomputed (with `keep_indirect`, their
-  /// last bounce light kept), the gather restarted from it or its lights' field made, the diffusion's held
+  /// Holds the current lights in the engine: the surfaces' direct light recomputed unless `direct_computed`
+  /// (with `keep_indirect`, their last bounce light kept), the gather restarted from it or its lights' field made, the diffusion's held
   /// sources replaced (its light is kept: it carries on from the new sources).
-  void hold_sources(bool keep_indirect) {
-    if (needs_surfaces()) surfaces->set_lights(lights, keep_indirect);
+  void hold_sources(bool keep_indirect, bool direct_computed = false) {
+    if (needs_surfaces() && !direct_computed) surfaces->set_lights(lights, keep_indirect);
     if (setup.engine == Engine::Gather) {
       if (setup.sources == SourceModel::Surfaces) {
         gather->set_direct(surfaces->direct(), keep_indirect);
@@ -139,7 +143,8 @@ Volume::Volume(Scene scene, Device device, const VolumeSetup& setup)
   s.setup = setup;
   check_has_surface(s.scene);
   try {
-    s.grid = setup.grid ? fit_grid_dims(s.scene.bounds(), *setup.grid) : fit_grid(s.scene.bounds(), setup.resolution);
+    const Bounds bounds = setup.bounds ? *setup.bounds : s.scene.bounds();
+    s.grid = setup.grid ? fit_grid_dims(bounds, *setup.grid) : fit_grid(bounds, setup.resolution);
   } catch (const UsageError& e) {
     throw SceneError(s.scene.name + ": cannot fit a grid to the scene: " + e.what());
   }
@@ -150,9 +155,14 @@ Volume::Volume(Scene scene, Device device, const VolumeSetup& setup)
   Simulation::check_fits(s.device, s.grid, fits);
 
   const auto voxelize_started = std::chrono::steady_clock::now();
-  s.solid = setup.voxelizer == Voxelizer::Device ? voxelize_on_device(s.device, s.scene, s.grid)
-                                                 : voxelize_reference(s.scene, s.grid);
-  if (setup.fill_interior) fill_interior(s.solid, s.grid.dims);
+  s.triangles = grid_space_triangles(s.scene, s.grid);
+  s.solid = setup.voxelizer == Voxelizer::Device
+                ? voxelize_box_on_device(s.device, s.triangles, s.grid.dims, whole_grid(s.grid.dims))
+                : voxelize_box_reference(s.triangles, s.grid.dims, whole_grid(s.grid.dims));
+  if (setup.fill_interior) {
+    s.shell = s.solid;
+    fill_interior(s.solid, s.grid.dims);
+  }
   s.voxelize_seconds = seconds_since(voxelize_started);
 
   s.lights = direct_lights(s.scene, s.grid);
@@ -243,6 +253,190 @@ void Volume::set_lights(const std::vector<Light>& punctual, bool keep_indirect) 
   // still gets its gathers).
   s.gathers = 0;
   s.hold_sources(keep_indirect);
+}
+
+namespace {
+
+/// Bricks of this many cells along each axis are what a change voxelizes again.
+constexpr int kBrickCells = 8;
+
+/// The candidate cells of grid-space triangle t (three vertices at `v`), as the voxelizer visits them.
+CellBox candidate_cells(const glm::vec3* v, const glm::ivec3& dims) {
+  CellBox box;
+  for (int axis = 0; axis < 3; ++axis) {
+    const float lo = std::min({v[0][axis], v[1][axis], v[2][axis]});
+    const float hi = std::max({v[0][axis], v[1][axis], v[2][axis]});
+    if (!std::isfinite(lo) || !std::isfinite(hi)) return CellBox{};
+    int first = 0, last = 0;
+    if (!voxelize::candidate_range(lo, hi, dims[axis], first, last)) return CellBox{};
+    box.lo[axis] = first;
+    box.hi[axis] = last;
+  }
+  return box;
+}
+
+bool same_light(const Light& a, const Light& b) {
+  return a.position == b.position && a.color == b.color && a.direction == b.direction && a.type == b.type &&
+         a.range == b.range && a.inner_cone == b.inner_cone && a.outer_cone == b.outer_cone;
+}
+
+bool same_lights(const std::vector<Light>& a, const std::vector<Light>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t l = 0; l < a.size(); ++l) {
+    if (!same_light(a[l], b[l])) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+GeometryUpdate Volume::update_geometry(const Scene& posed) {
+  State& s = *state_;
+  const auto started = std::chrono::steady_clock::now();
+  const Scene& scene = s.scene;
+  if (posed.indices != scene.indices || posed.triangle_material != scene.triangle_material ||
+      posed.materials.size() != scene.materials.size() || posed.positions.size() != scene.positions.size()) {
+    throw UsageError(posed.name + ": the moved scene has " + std::to_string(posed.triangle_count()) + " triangles and " +
+                     std::to_string(posed.materials.size()) + " materials, the volume's " +
+                     std::to_string(scene.triangle_count()) + " and " + std::to_string(scene.materials.size()) +
+                     ": only positions and lights may change (another scene needs a new volume)");
+  }
+  for (std::size_t m = 0; m < scene.materials.size(); ++m) {
+    const Material& a = posed.materials[m];
+    const Material& b = scene.materials[m];
+    if (a.base_color != b.base_color || a.emission != b.emission || a.double_sided != b.double_sided) {
+      throw UsageError(posed.name + ": material " + std::to_string(m) + " differs from the volume's: only positions "
+                       "and lights may change");
+    }
+  }
+  GeometryUpdate report;
+  const glm::ivec3 dims = s.grid.dims;
+
+  // The moved triangles, and the candidate cells they covered and cover.
+  const auto voxel_started = std::chrono::steady_clock::now();
+  std::vector<glm::vec3> triangles = grid_space_triangles(posed, s.grid);
+  std::vector<CellBox> moved;
+  for (std::size_t t = 0; t < triangles.size() / 3; ++t) {
+    const glm::vec3* now = &triangles[3 * t];
+    const glm::vec3* was = &s.triangles[3 * t];
+    if (now[0] == was[0] && now[1] == was[1] && now[2] == was[2]) continue;
+    ++report.triangles_moved;
+    moved.push_back(candidate_cells(was, dims));
+    moved.push_back(candidate_cells(now, dims));
+  }
+  const std::vector<CellBox> bricks = snapped_to_bricks(moved, kBrickCells, dims);
+  report.cells_voxelized = cell_count(bricks);
+
+  std::vector<std::uint8_t>& shell = s.setup.fill_interior ? s.shell : s.solid;
+  std::vector<std::uint8_t> new_shell = shell;
+  for (const CellBox& b : bricks) {
+    const std::vector<std::uint8_t> cells = s.setup.voxelizer == Voxelizer::Device
+                                                ? voxelize_box_on_device(s.device, triangles, dims, b)
+                                                : voxelize_box_reference(triangles, dims, b);
+    std::size_t n = 0;
+    for (int k = b.lo.z; k <= b.hi.z; ++k) {
+      for (int j = b.lo.y; j <= b.hi.y; ++j) {
+        for (int i = b.lo.x; i <= b.hi.x; ++i) new_shell[s.grid.index(i, j, k)] = cells[n++];
+      }
+    }
+  }
+  std::vector<std::uint8_t> new_solid = new_shell;
+  if (s.setup.fill_interior) fill_interior(new_solid, dims);
+  // The changed cells, as a box per brick around those of the brick: without filling they lie in the bricks
+  // voxelized again; filling can change cells anywhere.
+  const std::vector<CellBox> scanned = s.setup.fill_interior ? std::vector<CellBox>{whole_grid(dims)} : bricks;
+  std::vector<CellBox> changed;
+  for (const CellBox& region : scanned) {
+    for (int bz = region.lo.z; bz <= region.hi.z; bz += kBrickCells) {
+      for (int by = region.lo.y; by <= region.hi.y; by += kBrickCells) {
+        for (int bx = region.lo.x; bx <= region.hi.x; bx += kBrickCells) {
+          CellBox found;
+          for (int k = bz; k <= std::min(bz + kBrickCells - 1, region.hi.z); ++k) {
+            for (int j = by; j <= std::min(by + kBrickCells - 1, region.hi.y); ++j) {
+              for (int i = bx; i <= std::min(bx + kBrickCells - 1, region.hi.x); ++i) {
+                const std::size_t c = s.grid.index(i, j, k);
+                if (new_solid[c] == s.solid[c]) continue;
+                ++report.cells_changed;
+                const glm::ivec3 cell(i, j, k);
+                if (found.empty()) {
+                  found.lo = found.hi = cell;
+                } else {
+                  found.lo = glm::min(found.lo, cell);
+                  found.hi = glm::max(found.hi, cell);
+                }
+              }
+            }
+          }
+          if (!found.empty()) changed.push_back(found);
+        }
+      }
+    }
+  }
+  changed = grown_and_merged(changed, 0, dims);
+  report.voxel_seconds = seconds_since(voxel_started);
+
+  // The lights of the new pose: punctual lights that animations moved, emissive surfaces that moved.
+  Scene next = posed;
+  next.name = scene.name;
+  std::vector<Light> lights = direct_lights(next, s.grid);
+  report.lights_changed = !same_lights(lights, s.lights);
+  if (report.triangles_moved == 0 && !report.lights_changed) {
+    report.surface_cells = s.surfaces ? s.surfaces->cells().size() : 0;
+    if (s.gather) report.rays = s.gather->last_update().rays;
+    report.seconds = seconds_since(started);
+    return report;
+  }
+  if (lights.empty()) {
+    throw SceneError(posed.name + ": the moved scene has no light: no punctual light and no emissive surface");
+  }
+
+  // Engines the setup does not use are dropped rather than kept up to date.
+  if (s.setup.engine != Engine::Gather) s.gather.reset();
+  if (s.setup.engine != Engine::Diffusion) s.diffusion.reset();
+  if (!s.needs_surfaces()) s.surfaces.reset();
+
+  if (s.surfaces) {
+    const auto surface_started = std::chrono::steady_clock::now();
+    // A surface cell depends on the solid cells within three cells of it and the triangles within a cell of it.
+    std::vector<CellBox> region = grown_and_merged(changed, 3, dims);
+    const std::vector<CellBox> near_moved = grown_and_merged(moved, 1, dims);
+    region.insert(region.end(), near_moved.begin(), near_moved.end());
+    region = grown_and_merged(region, 0, dims);
+    SurfaceCellsUpdate update = update_surface_cells(next, s.grid, new_solid, s.surfaces->cells(), region);
+    if (update.cells.size() == 0) {
+      throw SceneError(posed.name + ": no surface cell in the moved scene: no solid cell of the grid faces open space");
+    }
+    report.surface_cells = update.cells.size();
+    report.surface_cells_changed = update.changed;
+    report.surface_seconds = seconds_since(surface_started);
+    const std::vector<std::int32_t> previous = update.previous;
+    s.surfaces->update_geometry(new_solid, std::move(update), lights);
+    report.direct_seconds = s.surfaces->direct_seconds();
+    if (s.gather) {
+      const GatherUpdate rays = s.gather->update_geometry(new_solid, s.surfaces->cells(), previous, changed);
+      report.rays = rays.rays;
+      report.rays_traced = rays.rays_traced;
+      report.ray_seconds = rays.seconds;
+    }
+  }
+  if (s.diffusion) {
+    const auto mask_started = std::chrono::steady_clock::now();
+    s.diffusion->set_solid(new_solid);
+    report.ray_seconds = seconds_since(mask_started);
+  }
+  s.solid = std::move(new_solid);
+  if (s.setup.fill_interior) s.shell = std::move(new_shell);
+  s.triangles = std::move(triangles);
+  s.scene = std::move(next);
+  s.lights = std::move(lights);
+  s.emitters.clear();
+  for (const Light& l : s.lights) {
+    if (l.type == LightType::Emitter) s.emitters.push_back(l);
+  }
+  // The light carries on from what it was: the bounce light of the surface cells that stay, the diffusion's field.
+  s.hold_sources(true, true);
+  report.seconds = seconds_since(started);
+  return report;
 }
 
 void Volume::restart() { state_->restart(); }
