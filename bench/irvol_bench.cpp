@@ -211,6 +211,7 @@ struct Options {
   bool large = false;
   bool smoke = false;
   std::string json;
+  std::string only;  ///< --only: one section alone (empty: all of them)
 };
 
 nlohmann::json result_json(const SimulationParams& p, const glm::ivec3& dims, int lights, int updates, const Timing& t,
@@ -363,6 +364,120 @@ nlohmann::json gather_volume_rows(Device& device, const Options& o, Progress& pr
   return rows;
 }
 
+/// The built-in Cornell box with a cube a sixteenth of the box wide standing on its floor, its centre `x` world
+/// units right of the box's centre line (white, the floor's material).
+Scene cornell_with_block(float x) {
+  Scene scene = builtin_scene("cornell");
+  const Bounds b = scene.bounds();
+  const glm::vec3 e = b.extent();
+  const float half = std::max({e.x, e.y, e.z}) / 32.0f;
+  const glm::vec3 centre(b.lo.x + 0.5f * e.x + x, b.lo.y + 0.02f * e.y + half, b.lo.z + 0.5f * e.z);
+  const std::uint32_t first = static_cast<std::uint32_t>(scene.positions.size());
+  for (int corner = 0; corner < 8; ++corner) {
+    scene.positions.push_back(centre + glm::vec3((corner & 1) ? half : -half, (corner & 2) ? half : -half,
+                                                 (corner & 4) ? half : -half));
+  }
+  const int faces[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+  for (const auto& f : faces) {
+    for (const int t : {0, 2}) {
+      scene.indices.push_back(first + static_cast<std::uint32_t>(f[0]));
+      scene.indices.push_back(first + static_cast<std::uint32_t>(f[t == 0 ? 1 : 2]));
+      scene.indices.push_back(first + static_cast<std::uint32_t>(f[t == 0 ? 2 : 3]));
+      scene.triangle_material.push_back(0);
+    }
+  }
+  return scene;
+}
+
+/// Relative RMS distance of a to b (0 when b is dark).
+double relative_rms(const std::vector<float>& a, const std::vector<float>& b) {
+  double d2 = 0.0, r2 = 0.0;
+  for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) {
+    d2 += (a[i] - b[i]) * static_cast<double>(a[i] - b[i]);
+    r2 += b[i] * static_cast<double>(b[i]);
+  }
+  return r2 > 0.0 ? std::sqrt(d2 / r2) : 0.0;
+}
+
+/// Moving geometry on the gather volume: a block a sixteenth of the Cornell box wide moves one cell per frame across
+/// the floor, each frame Volume::update_geometry then one bounce. Per frame (median over the frames): the seconds of
+/// the voxels, the surface cells, their direct light, the rays and the bounce, and the share of rays traced again,
+/// against a full preparation of the same scene in the same run. Then the block stops: frames (one bounce each) until
+/// the field (c0) is within 5 % and 1 % (relative RMS) of a fresh volume settled at the last pose. --quick: 64^3;
+/// --smoke: 16^3.
+nlohmann::json moving_geometry_rows(Device& device, const Options& o, Progress& progress) {
+  nlohmann::json rows = nlohmann::json::array();
+  std::printf("\nmoving geometry (gather volume, a block 1/16 of the Cornell box moving a cell per frame):\n");
+  for (int size : o.smoke ? std::vector<int>{16} : o.quick ? std::vector<int>{64} : std::vector<int>{64, 128}) {
+    progress.step("moving geometry " + std::to_string(size) + "^3");
+    VolumeSetup setup;
+    setup.resolution = size;
+    setup.bounds = builtin_scene("cornell").bounds();  // the block stays inside the box
+    const int frames = o.smoke ? 3 : 12;
+    // A full preparation of the first pose (warmed: the kernels are compiled), timed as a fresh volume.
+    { Volume warm(cornell_with_block(0.0f), device, setup); }
+    auto t0 = clock_type::now();
+    Volume volume(cornell_with_block(0.0f), device, setup);
+    const double full_seconds = seconds_since(t0);
+    const double cell = volume.grid().cell_size;
+    const float start_x = -static_cast<float>(frames / 2) * static_cast<float>(cell);
+    volume.update_geometry(cornell_with_block(start_x));
+    volume.settle(1e-4f, 1000);
+    std::vector<double> voxel, surface, direct, rays, bounce, update, share, total;
+    for (int f = 1; f <= frames; ++f) {
+      const Scene posed = cornell_with_block(start_x + static_cast<float>(f) * static_cast<float>(cell));
+      const GeometryUpdate u = volume.update_geometry(posed);
+      const VolumeRun run = volume.advance(1);
+      voxel.push_back(u.voxel_seconds);
+      surface.push_back(u.surface_seconds);
+      direct.push_back(u.direct_seconds);
+      rays.push_back(u.ray_seconds);
+      update.push_back(u.seconds);
+      bounce.push_back(run.seconds);
+      total.push_back(u.seconds + run.seconds);
+      share.push_back(u.rays > 0 ? static_cast<double>(u.rays_traced) / static_cast<double>(u.rays) : 0.0);
+    }
+    const Scene last = cornell_with_block(start_x + static_cast<float>(frames) * static_cast<float>(cell));
+    Volume fresh(last, device, setup);
+    fresh.settle(1e-6f, 1000);
+    const std::vector<float> settled = fresh.mean_irradiance();
+    double distance = relative_rms(volume.mean_irradiance(), settled);
+    const double stop_distance = distance;
+    int to_5 = distance <= 0.05 ? 0 : -1, to_1 = distance <= 0.01 ? 0 : -1;
+    for (int f = 1; f <= 200 && to_1 < 0; ++f) {
+      volume.advance(1);
+      distance = relative_rms(volume.mean_irradiance(), settled);
+      if (to_5 < 0 && distance <= 0.05) to_5 = f;
+      if (to_1 < 0 && distance <= 0.01) to_1 = f;
+    }
+    const GridSpec& grid = volume.grid();
+    const double geometry = median(voxel) + median(surface) + median(direct) + median(rays);
+    rows.push_back({{"grid", {grid.dims.x, grid.dims.y, grid.dims.z}},
+                    {"frames", frames},
+                    {"full_preparation_seconds", full_seconds},
+                    {"voxel_seconds", median(voxel)},
+                    {"surface_seconds", median(surface)},
+                    {"direct_seconds", median(direct)},
+                    {"ray_seconds", median(rays)},
+                    {"update_seconds", median(update)},
+                    {"bounce_seconds", median(bounce)},
+                    {"frame_seconds", median(total)},
+                    {"rays_retraced_share", median(share)},
+                    {"full_over_geometry_update", geometry > 0.0 ? full_seconds / geometry : 0.0},
+                    {"stop_distance", stop_distance},
+                    {"frames_to_5_percent", to_5},
+                    {"frames_to_1_percent", to_1}});
+    std::printf(
+        "  %dx%dx%d: full preparation %.3f s; a frame: voxels %.1f ms, surface cells %.1f ms, direct light %.1f ms, "
+        "rays %.1f ms (%.2f %% traced again), bounce %.1f ms: update %.1f ms = 1/%.0f of a full preparation; "
+        "stopped %.3f off, within 5 %% after %d frames, 1 %% after %d\n",
+        grid.dims.x, grid.dims.y, grid.dims.z, full_seconds, median(voxel) * 1e3, median(surface) * 1e3,
+        median(direct) * 1e3, median(rays) * 1e3, 100.0 * median(share), median(bounce) * 1e3, median(update) * 1e3,
+        median(update) > 0.0 ? full_seconds / median(update) : 0.0, stop_distance, to_5, to_1);
+  }
+  return rows;
+}
+
 /// The built-in Cornell box at `size` cells across (one cell of padding), its surface cells and its direct lights
 /// (the emitter pieces of its quad).
 struct CornellSurfaces {
@@ -388,6 +503,12 @@ CornellSurfaces cornell_surfaces(int size) {
 nlohmann::json run_device(const Options& o, const DeviceSelection& selection, const std::string& prefix) {
   Device device = Device::open(selection, env::device_options());
   const DeviceInfo& info = device.info();
+  if (o.only == "moving-geometry") {
+    Progress progress(o.smoke ? 1 : o.quick ? 1 : 2, prefix);
+    nlohmann::json out = device_json(info);
+    out.update({{"quick", o.quick}, {"smoke", o.smoke}, {"moving_geometry", moving_geometry_rows(device, o, progress)}});
+    return out;
+  }
   // --smoke: tiny grids and the headline variant only, so that a run checks that every step works on a device
   // in seconds; its figures say nothing about speed.
   const int big = o.smoke ? 32 : o.large ? 512 : 256;
@@ -430,7 +551,7 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
     }
   }
   const std::vector<int> light_counts = {1, 16, 256, 4096};
-  Progress progress(static_cast<int>(cases.size() + light_counts.size() + sizes.size() * 4 + 6), prefix);
+  Progress progress(static_cast<int>(cases.size() + light_counts.size() + sizes.size() * 4 + 8), prefix);
 
   progress.step("copy kernel");
   const std::size_t copy_cells = static_cast<std::size_t>(big) * big * big;
@@ -799,6 +920,7 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
   }
 
   const nlohmann::json gather_rows = gather_volume_rows(device, o, progress);  // bench.json's "directional"
+  const nlohmann::json moving_rows = moving_geometry_rows(device, o, progress);
 
   std::printf("\ncopy bandwidth over the whole run: median %.2f GB/s of %zu runs (%.2f to %.2f)\n",
               copy.median_all() / 1e9, copy.samples(), copy.min_all() / 1e9, copy.max_all() / 1e9);
@@ -821,7 +943,8 @@ nlohmann::json run_device(const Options& o, const DeviceSelection& selection, co
               {"references", references},
               {"voxelization", voxelization},
               {"direct_light", direct_light},
-              {"directional", gather_rows}});
+              {"directional", gather_rows},
+              {"moving_geometry", moving_rows}});
   return out;
 }
 
@@ -1055,6 +1178,8 @@ int main(int argc, char** argv) {
                "tiny grids and the headline variant only: checks in seconds that the benchmark runs (its figures "
                "say nothing about speed)");
   app.add_option("--json", o.json, "write every figure to this JSON file");
+  app.add_option("--only", o.only, "run one section alone: moving-geometry")
+      ->check(CLI::IsMember({"moving-geometry"}));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
