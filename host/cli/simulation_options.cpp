@@ -10,6 +10,8 @@
 #include <limits>
 #include <sstream>
 
+#include <nlohmann/json.hpp>
+
 #include "irvol/error.hpp"
 #include "irvol/io.hpp"
 #include "irvol/voxelize.hpp"
@@ -314,6 +316,17 @@ float settle_tolerance(std::optional<float> converge, const VolumeSetup& setup) 
 
 float SimulationOptions::tolerance() const { return settle_tolerance(converge, setup); }
 
+namespace {
+
+/// --light replaces the scene's lights, and then its emissive surfaces emit nothing.
+void replace_lights(Scene& scene, const std::vector<Light>& lights) {
+  if (lights.empty()) return;
+  scene.lights = lights;
+  for (Material& m : scene.materials) m.emission = glm::vec3(0.0f);
+}
+
+}  // namespace
+
 Scene load_scene_with_lights(const std::string& spec, const std::vector<Light>& lights,
                              std::optional<double> time) {
   Scene scene = load_scene(spec, time);
@@ -336,11 +349,10 @@ Scene load_scene_with_lights(const std::string& spec, const std::vector<Light>& 
     std::cerr << "irvol: warning: " << scene.name << ": " << w << "\n";
   }
   if (!lights.empty()) {
-    scene.lights = lights;
     if (has_emissive_surfaces(scene)) {
       std::cerr << "irvol: note: --light replaces the scene's lights: its emissive surfaces emit nothing\n";
-      for (Material& m : scene.materials) m.emission = glm::vec3(0.0f);
     }
+    replace_lights(scene, lights);
     const std::string given_facing = lights_facing_report(scene);
     if (!given_facing.empty()) std::cerr << "irvol: warning: " << scene.name << ": " << given_facing << "\n";
   }
@@ -366,11 +378,114 @@ Volume prepare_volume(const SimulationOptions& o) {
   check_has_surface(scene);
   // The grid is fitted inside the Volume; a scene it cannot fit is refused there before the device opens.
   o.setup.validate();
-  Volume volume(std::move(scene), o.device.open(), o.setup);
+  VolumeSetup setup = o.setup;
+  if (o.time && !scene.animations.empty()) setup.bounds = animation_bounds(o.scene);
+  Volume volume(std::move(scene), o.device.open(), setup);
   for (const std::string& note : volume.notes()) std::cerr << "irvol: " << note << "\n";
   return volume;
 }
 
 VolumeRun run_volume(Volume& volume, const SimulationOptions& o) { return volume.settle(o.tolerance(), o.updates); }
+
+void PlaybackOptions::add_to(CLI::App& app) {
+  add_int(app, "--frames", frames,
+          "play the scene's animations for N frames from --time (default 0), moving the volume each frame "
+          "incrementally, then settle at the last frame (--converge/--updates)",
+          1, 1000000, "1 to 1000000 frames");
+  add_double(
+      app, "--fps", fps, "frames per second of animation time with --frames",
+      [](double v) { return v > 0.0 && v <= 1e6; }, "a frame rate above 0, at most 1e6");
+  add_converted<std::optional<int>>(
+      app, "--updates-per-frame", updates_per_frame,
+      "the diffusion's updates per frame with --frames (default " + std::to_string(kDefaultUpdatesPerFrame) +
+          "; the gather volume runs one bounce a frame)",
+      [](const std::string& text) {
+        const double v = parse_numbers(text, 1, "--updates-per-frame", "1 to 100000 updates")[0];
+        if (!(v >= 1.0 && v <= 100000.0) || v != static_cast<double>(static_cast<int>(v))) {
+          throw UsageError("--updates-per-frame " + text + ": expected 1 to 100000 updates");
+        }
+        return std::optional<int>(static_cast<int>(v));
+      },
+      "K");
+}
+
+void PlaybackOptions::check(const SimulationOptions& simulation, const CLI::App& app) const {
+  if (frames == 0) {
+    for (const char* name : {"--fps", "--updates-per-frame"}) {
+      if (app.count(name) > 0) throw UsageError(std::string(name) + " needs --frames N (the frames to play)");
+    }
+    return;
+  }
+  if (updates_per_frame && simulation.setup.engine == Engine::Gather) {
+    throw UsageError("--updates-per-frame is for the diffusion, not the gather volume (it runs one bounce a frame): "
+                     "add --volume diffusion (or leave it out)");
+  }
+  const double last = time_of(simulation, frames - 1);
+  if (!std::isfinite(last)) throw UsageError("--frames " + std::to_string(frames) + " at --fps ends at no finite time");
+}
+
+double PlaybackOptions::time_of(const SimulationOptions& simulation, int frame) const {
+  return simulation.time.value_or(0.0) + static_cast<double>(frame) / fps;
+}
+
+std::vector<PlayedFrame> play_frames(Volume& volume, const SimulationOptions& simulation,
+                                     const PlaybackOptions& playback,
+                                     const std::function<void(const PlayedFrame&)>& on_frame) {
+  std::vector<PlayedFrame> played;
+  const int steps = volume.engine() == Engine::Gather
+                        ? 1
+                        : playback.updates_per_frame.value_or(PlaybackOptions::kDefaultUpdatesPerFrame);
+  for (int k = 0; k < playback.frames; ++k) {
+    PlayedFrame frame;
+    frame.frame = k;
+    frame.time = playback.time_of(simulation, k);
+    if (k > 0) {
+      Scene posed = load_scene(simulation.scene, frame.time);
+      replace_lights(posed, simulation.lights);
+      frame.update = volume.update_geometry(posed);
+    }
+    frame.step = volume.advance(steps);
+    played.push_back(frame);
+    if (on_frame) on_frame(played.back());
+  }
+  return played;
+}
+
+std::string frames_json(const Volume& volume, const std::vector<PlayedFrame>& frames, const PlaybackOptions& playback,
+                        double preparation_seconds) {
+  nlohmann::json list = nlohmann::json::array();
+  for (const PlayedFrame& f : frames) {
+    const GeometryUpdate& u = f.update;
+    list.push_back({{"frame", f.frame},
+                    {"time", f.time},
+                    {"trianglesMoved", u.triangles_moved},
+                    {"cellsVoxelized", u.cells_voxelized},
+                    {"cellsChanged", u.cells_changed},
+                    {"surfaceCells", u.surface_cells},
+                    {"surfaceCellsChanged", u.surface_cells_changed},
+                    {"rays", u.rays},
+                    {"raysRetraced", u.rays_traced},
+                    {"lightsChanged", u.lights_changed},
+                    {"steps", f.step.convergence.updates},
+                    {"seconds",
+                     {{"voxels", u.voxel_seconds},
+                      {"surfaceCells", u.surface_seconds},
+                      {"directLight", u.direct_seconds},
+                      {"rays", u.ray_seconds},
+                      {"update", u.seconds},
+                      {"step", f.step.seconds},
+                      {"frame", u.seconds + f.step.seconds}}}});
+  }
+  const nlohmann::json out = {{"format", "irvol-frames-1"},
+                              {"scene", volume.scene().name},
+                              {"volume", to_string(volume.engine())},
+                              {"fps", playback.fps},
+                              {"frameCount", frames.size()},
+                              {"stepsPerFrameMeaning", volume.engine() == Engine::Gather ? "gather bounces"
+                                                                                         : "diffusion updates"},
+                              {"preparationSeconds", preparation_seconds},
+                              {"frames", list}};
+  return out.dump(1) + "\n";
+}
 
 }  // namespace irvol::cli

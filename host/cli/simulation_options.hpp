@@ -1,6 +1,7 @@
 // The options every simulating subcommand shares (simulate, render, view, compare), parsed into the library's
 // VolumeSetup; the scene loaded with the --light options, and the volume prepared and settled.
 #pragma once
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -75,8 +76,44 @@ void ensure_parent_writable(const std::string& file);
 /// the format irvol writes there, case aside), naming the path (UsageError). Touches nothing.
 void check_output_extension(const std::string& file, const std::string& option, const std::string& extension);
 
+/// --frames N, --fps F and --updates-per-frame K (simulate and render): the scene's animations played from --time.
+struct PlaybackOptions {
+  int frames = 0;       ///< 0: no playback
+  double fps = 30.0;    ///< frames per second of animation time
+  std::optional<int> updates_per_frame;  ///< the diffusion's updates per frame (unset: kDefaultUpdatesPerFrame)
+  static constexpr int kDefaultUpdatesPerFrame = 9;  ///< the thesis's real-time budget
+
+  void add_to(CLI::App& app);
+  /// Refuses --fps or --updates-per-frame without --frames, and --updates-per-frame with the gather volume (it runs
+  /// one bounce a frame), naming the options (UsageError).
+  void check(const SimulationOptions& simulation, const CLI::App& app) const;
+  /// The animation time of frame k: (--time, default 0) + k / fps.
+  double time_of(const SimulationOptions& simulation, int frame) const;
+};
+
+/// One played frame: its time, what moving the geometry did (nothing for frame 0, the prepared pose) and what the
+/// volume's per-frame work ran.
+struct PlayedFrame {
+  int frame = 0;
+  double time = 0.0;
+  GeometryUpdate update;
+  VolumeRun step;
+};
+
+/// Plays the frames: frame k poses the scene at time_of(k) (frame 0 is the pose prepared), moves the volume's
+/// geometry (Volume::update_geometry) and runs its per-frame work (one gather bounce, or the diffusion's updates per
+/// frame); `on_frame` follows each frame (render writes its image).
+std::vector<PlayedFrame> play_frames(Volume& volume, const SimulationOptions& simulation,
+                                     const PlaybackOptions& playback,
+                                     const std::function<void(const PlayedFrame&)>& on_frame = {});
+
+/// frames.json (format "irvol-frames-1", docs/formats.md) for the played frames, beside grid.json.
+std::string frames_json(const Volume& volume, const std::vector<PlayedFrame>& frames, const PlaybackOptions& playback,
+                        double preparation_seconds);
+
 /// Loads the scene, opens the device and prepares the volume; prints scene warnings and the volume's notes to
-/// stderr.
+/// stderr. A scene posed at a time (--time, or frames played) is fitted to the bounds of all its poses
+/// (animation_bounds), so that every pose lies in the same grid.
 Volume prepare_volume(const SimulationOptions& options);
 
 /// Settles the volume as the options ask: to tolerance(), at most --updates steps.

@@ -125,6 +125,14 @@ std::vector<Light> emitter_lights(const Scene& scene, float spacing, int max_per
 /// warning). Throws UsageError for a time that is not finite.
 Scene load_gltf(const std::filesystem::path& path, std::optional<double> time = std::nullopt);
 
+/// The bounds of a glTF file's scene over its animations: the union of its poses at `samples` evenly spaced times
+/// from the earliest animation's start to the latest one's end (the rest pose's bounds without animations). The
+/// grid of a scene that moves is fitted to them, so that every pose is voxelized into the same grid. Reads the file
+/// once.
+Bounds gltf_animation_bounds(const std::filesystem::path& path, int samples = 65);
+/// gltf_animation_bounds for "builtin:NAME" (which has no animations: its bounds) or a glTF path.
+Bounds animation_bounds(const std::string& spec);
+
 /// Names accepted by builtin_scene(): "cornell", "corridor".
 std::vector<std::string> builtin_scene_names();
 

@@ -1706,6 +1706,43 @@ class SceneBuilder {
 
 }  // namespace
 
+Bounds gltf_animation_bounds(const std::filesystem::path& path, int samples) {
+  if (samples < 2) throw UsageError("animation bounds: at least two samples");
+  const std::string label = path.string();
+  try {
+    Scene scene;
+    scene.name = label;
+    std::vector<AnimationJson> animations;
+    const tinygltf::Model model = parse_model(path, label, scene, animations);
+    SceneBuilder(label, model, scene, animations).build(std::nullopt);
+    Bounds bounds = scene.bounds();
+    if (scene.animations.empty()) return bounds;
+    double start = scene.animations.front().start, end = scene.animations.front().end;
+    for (const SceneAnimation& a : scene.animations) {
+      start = std::min(start, a.start);
+      end = std::max(end, a.end);
+    }
+    bounds = Bounds{};
+    for (int k = 0; k < samples; ++k) {
+      Scene posed;
+      posed.name = label;
+      const double t = start + (end - start) * static_cast<double>(k) / static_cast<double>(samples - 1);
+      SceneBuilder(label, model, posed, animations).build(t);
+      const Bounds b = posed.bounds();
+      if (b.empty()) continue;
+      bounds.add(b.lo);
+      bounds.add(b.hi);
+    }
+    return bounds;
+  } catch (const SceneError&) {
+    throw;
+  } catch (const std::bad_alloc&) {
+    throw SceneError(label + ": out of memory while loading");
+  } catch (const std::exception& e) {
+    throw SceneError(label + ": " + e.what());
+  }
+}
+
 Scene load_gltf(const std::filesystem::path& path, std::optional<double> time) {
   if (time && !std::isfinite(*time)) throw UsageError("the animation time must be a finite number of seconds");
   const std::string label = path.string();

@@ -32,6 +32,12 @@ Scene load_scene(const std::string& spec, std::optional<double> time) {
   return load_gltf(spec, time);
 }
 
+Bounds animation_bounds(const std::string& spec) {
+  const std::string prefix = "builtin:";
+  if (spec.compare(0, prefix.size(), prefix) == 0) return builtin_scene(spec.substr(prefix.size())).bounds();
+  return gltf_animation_bounds(spec);
+}
+
 void check_has_surface(const Scene& scene) {
   if (scene.triangle_count() == 0) throw SceneError(scene.name + ": the scene has no triangles to voxelize");
   for (std::size_t t = 0; t < scene.triangle_count(); ++t) {
