@@ -2,6 +2,7 @@
 // reference, and clear refusals (non-zero exit, a message naming the value) for bad requests.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -186,6 +187,137 @@ TEST(Cli, TimePosesTheAnimationBeforeVoxelizing) {
   const CommandResult bad = run("simulate builtin:cornell --time soon");
   EXPECT_EQ(bad.exit_code, 1) << bad.output;
   EXPECT_NE(bad.output.find("--time"), std::string::npos) << bad.output;
+  fs::remove_all(dir);
+}
+
+/// The float32 values of a .npy file irvol wrote (format 1.0: a 10-byte preamble, the header, then the data).
+std::vector<float> npy_floats(const fs::path& path) {
+  const std::string bytes = file_bytes(path);
+  if (bytes.size() < 10) return {};
+  const std::size_t header = static_cast<unsigned char>(bytes[8]) | (static_cast<unsigned char>(bytes[9]) << 8);
+  const std::size_t start = 10 + header;
+  std::vector<float> out((bytes.size() - std::min(bytes.size(), start)) / sizeof(float));
+  if (!out.empty()) std::memcpy(out.data(), bytes.data() + start, out.size() * sizeof(float));
+  return out;
+}
+
+/// A floor, a wall and a block carried by an animated parent node: the parent slides from x = -1 to 1 (and 0.3
+/// along z) while turning a quarter about the vertical over 2 s; the block, its child, sits at its own offset
+/// (0.6 along x, on the floor). Node hierarchy, translation and rotation, as the check of moving geometry asks.
+fs::path write_carried_block_scene(const fs::path& dir) {
+  const float cube[8][3] = {{-0.5f, -0.5f, -0.5f}, {0.5f, -0.5f, -0.5f}, {0.5f, 0.5f, -0.5f}, {-0.5f, 0.5f, -0.5f},
+                            {-0.5f, -0.5f, 0.5f},  {0.5f, -0.5f, 0.5f},  {0.5f, 0.5f, 0.5f},  {-0.5f, 0.5f, 0.5f}};
+  const std::uint16_t faces[36] = {0, 2, 1, 0, 3, 2, 4, 5, 6, 4, 6, 7, 0, 1, 5, 0, 5, 4,
+                                   3, 6, 2, 3, 7, 6, 0, 4, 7, 0, 7, 3, 1, 2, 6, 1, 6, 5};
+  const float times[2] = {0.0f, 2.0f};
+  const float moves[2][3] = {{-1.0f, 0.0f, 0.0f}, {1.0f, 0.0f, 0.3f}};
+  const float h = std::sqrt(0.5f);
+  const float turns[2][4] = {{0.0f, 0.0f, 0.0f, 1.0f}, {0.0f, h, 0.0f, h}};
+  std::string bytes(reinterpret_cast<const char*>(cube), sizeof(cube));
+  bytes.append(reinterpret_cast<const char*>(faces), sizeof(faces));
+  bytes.append(reinterpret_cast<const char*>(times), sizeof(times));
+  bytes.append(reinterpret_cast<const char*>(moves), sizeof(moves));
+  bytes.append(reinterpret_cast<const char*>(turns), sizeof(turns));
+  std::ofstream(dir / "carried.bin", std::ios::binary) << bytes;
+  nlohmann::json gltf = {
+      {"asset", {{"version", "2.0"}}},
+      {"extensionsUsed", {"KHR_lights_punctual"}},
+      {"extensions", {{"KHR_lights_punctual", {{"lights", {{{"type", "point"}, {"intensity", 40.0}}}}}}}},
+      {"scene", 0},
+      {"scenes", {{{"nodes", {0, 1, 3, 4}}}}},
+      {"nodes",
+       {{{"mesh", 0}, {"scale", {6.0, 0.2, 4.0}}, {"translation", {0.0, -0.1, 0.0}}},
+        {{"children", {2}}, {"translation", {-1.0, 0.0, 0.0}}},
+        {{"mesh", 0}, {"translation", {0.6, 0.5, 0.0}}, {"scale", {0.8, 1.0, 0.6}}},
+        {{"translation", {0.0, 3.0, 0.0}}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}},
+        {{"mesh", 0}, {"scale", {0.2, 2.0, 4.0}}, {"translation", {-3.1, 1.0, 0.0}}}}},
+      {"meshes", {{{"primitives", {{{"attributes", {{"POSITION", 0}}}, {"indices", 1}}}}}}},
+      {"buffers", {{{"uri", "carried.bin"}, {"byteLength", bytes.size()}}}},
+      {"bufferViews",
+       {{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", 96}},
+        {{"buffer", 0}, {"byteOffset", 96}, {"byteLength", 72}},
+        {{"buffer", 0}, {"byteOffset", 168}, {"byteLength", 8}},
+        {{"buffer", 0}, {"byteOffset", 176}, {"byteLength", 24}},
+        {{"buffer", 0}, {"byteOffset", 200}, {"byteLength", 32}}}},
+      {"accessors",
+       {{{"bufferView", 0}, {"componentType", 5126}, {"count", 8}, {"type", "VEC3"},
+         {"min", {-0.5, -0.5, -0.5}}, {"max", {0.5, 0.5, 0.5}}},
+        {{"bufferView", 1}, {"componentType", 5123}, {"count", 36}, {"type", "SCALAR"}},
+        {{"bufferView", 2}, {"componentType", 5126}, {"count", 2}, {"type", "SCALAR"}, {"min", {0.0}}, {"max", {2.0}}},
+        {{"bufferView", 3}, {"componentType", 5126}, {"count", 2}, {"type", "VEC3"}},
+        {{"bufferView", 4}, {"componentType", 5126}, {"count", 2}, {"type", "VEC4"}}}}};
+  nlohmann::json carry = {{"name", "carry"}};
+  carry["samplers"] = nlohmann::json::array({{{"input", 2}, {"output", 3}, {"interpolation", "LINEAR"}},
+                                             {{"input", 2}, {"output", 4}, {"interpolation", "LINEAR"}}});
+  carry["channels"] = nlohmann::json::array({{{"sampler", 0}, {"target", {{"node", 1}, {"path", "translation"}}}},
+                                             {{"sampler", 1}, {"target", {{"node", 1}, {"path", "rotation"}}}}});
+  gltf["animations"] = nlohmann::json::array({carry});
+  const fs::path file = dir / "carried.gltf";
+  std::ofstream(file) << gltf.dump(1);
+  return file;
+}
+
+// --frames plays the animation frame by frame, moving the volume incrementally, then settles: the result equals
+// --time at the last frame's time (the same grid; solid.npy identical, directional.npy within 1e-3 of its
+// largest value), and frames.json tells each frame's time, changes and seconds. render --frames writes a numbered
+// image per frame. What playback cannot take is refused before any work.
+TEST(Cli, FramesPlayTheAnimationIncrementallyAndEndWhereTimeDoes) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  const fs::path dir = fresh_dir("frames");
+  fs::create_directories(dir);
+  const fs::path scene = write_carried_block_scene(dir);
+  const std::string common = scene.string() + " --resolution 32 --rays 32 --probe-rays 32 --converge 1e-5";
+  const CommandResult played = run("simulate " + common + " --frames 13 --fps 6 --out " + (dir / "A").string());
+  ASSERT_EQ(played.exit_code, 0) << played.output;
+  EXPECT_NE(played.output.find("after 13 frames played"), std::string::npos) << played.output;
+  const CommandResult timed = run("simulate " + common + " --time 2 --out " + (dir / "B").string());
+  ASSERT_EQ(timed.exit_code, 0) << timed.output;
+  EXPECT_EQ(file_bytes(dir / "A" / "solid.npy"), file_bytes(dir / "B" / "solid.npy"));
+  const std::vector<float> a = npy_floats(dir / "A" / "directional.npy");
+  const std::vector<float> b = npy_floats(dir / "B" / "directional.npy");
+  ASSERT_EQ(a.size(), b.size());
+  ASSERT_FALSE(b.empty());
+  float largest = 0.0f, difference = 0.0f;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    largest = std::max(largest, std::fabs(b[i]));
+    difference = std::max(difference, std::fabs(a[i] - b[i]));
+  }
+  EXPECT_GT(largest, 0.0f);
+  EXPECT_LE(difference, 1e-3f * largest);
+
+  std::ifstream frames_file(dir / "A" / "frames.json");
+  const nlohmann::json frames = nlohmann::json::parse(frames_file);
+  EXPECT_EQ(frames.at("format"), "irvol-frames-1");
+  ASSERT_EQ(frames.at("frames").size(), 13u);
+  EXPECT_DOUBLE_EQ(frames["frames"][12]["time"].get<double>(), 2.0);
+  EXPECT_EQ(frames["frames"][0]["trianglesMoved"], 0);
+  for (int k = 1; k < 13; ++k) {
+    const nlohmann::json& f = frames["frames"][static_cast<std::size_t>(k)];
+    EXPECT_EQ(f["trianglesMoved"], 12) << "frame " << k;
+    EXPECT_GT(f["raysRetraced"].get<std::size_t>(), 0u) << "frame " << k;
+    EXPECT_LT(f["raysRetraced"].get<std::size_t>(), f["rays"].get<std::size_t>() / 2) << "frame " << k;
+    EXPECT_GE(f["seconds"]["update"].get<double>(), f["seconds"]["rays"].get<double>()) << "frame " << k;
+  }
+
+  const CommandResult rendered =
+      run("render " + scene.string() + " --resolution 24 --frames 3 --fps 1 --width 64 --height 48 --out " +
+          (dir / "pictures" / "carried.png").string());
+  ASSERT_EQ(rendered.exit_code, 0) << rendered.output;
+  for (const char* name : {"carried-0000.png", "carried-0001.png", "carried-0002.png", "carried.png"}) {
+    EXPECT_TRUE(fs::exists(dir / "pictures" / name)) << name;
+  }
+  EXPECT_NE(file_bytes(dir / "pictures" / "carried-0000.png"), file_bytes(dir / "pictures" / "carried-0002.png"))
+      << "the block must have moved between the first and the last frame";
+
+  for (const auto& [arguments, expected] : std::vector<std::pair<std::string, std::string>>{
+           {"simulate builtin:cornell --fps 10", "--fps needs --frames"},
+           {"simulate builtin:cornell --frames 3 --updates-per-frame 4", "--updates-per-frame is for the diffusion"},
+           {"simulate builtin:cornell --frames 0", "--frames 0"},
+           {"simulate builtin:cornell --frames 2 --fps 0", "--fps 0"}}) {
+    const CommandResult r = run(arguments);
+    EXPECT_EQ(r.exit_code, 1) << arguments << ": " << r.output;
+    EXPECT_NE(r.output.find(expected), std::string::npos) << arguments << ": " << r.output;
+  }
   fs::remove_all(dir);
 }
 
