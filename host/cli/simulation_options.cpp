@@ -463,6 +463,7 @@ std::string frames_json(const Volume& volume, const std::vector<PlayedFrame>& fr
                     {"cellsChanged", u.cells_changed},
                     {"surfaceCells", u.surface_cells},
                     {"surfaceCellsChanged", u.surface_cells_changed},
+                    {"directLightCells", u.direct_cells},
                     {"rays", u.rays},
                     {"raysRetraced", u.rays_traced},
                     {"lightsChanged", u.lights_changed},

@@ -94,11 +94,16 @@ class SurfaceSources {
 
   const SurfaceCells& cells() const;
   const HeldCells& held() const;
-  /// Takes the surface cells of a changed solid mask (update_surface_cells) and computes the direct light of
-  /// `lights` on the new geometry: every surface cell's, as a moved object's shadow can fall anywhere. Each
-  /// surface cell that stays keeps its indirect light (set_lights with `keep_indirect`); new ones start without.
+  /// Takes the surface cells of a changed solid mask (update_surface_cells, whose `region` holds every cell and
+  /// surface cell that changed) and the direct light of `lights` on the new geometry: computed again for the
+  /// surface cells that are new or changed and for those whose rays towards a light meet the region (a moved
+  /// object's shadow can fall anywhere), kept for the others; equal to set_lights() on a fresh SurfaceSources.
+  /// Each surface cell that stays keeps its indirect light (set_lights with `keep_indirect`); new ones start
+  /// without.
   void update_geometry(const std::vector<std::uint8_t>& solid, SurfaceCellsUpdate update,
-                       const std::vector<Light>& lights);
+                       const std::vector<Light>& lights, const std::vector<CellBox>& region);
+  /// Surface cells whose direct light the last update_geometry() computed (the others kept theirs).
+  std::size_t last_direct_cells() const;
   /// Computes the direct light of `lights` at the surface cells on the device and restarts the radiosity at the
   /// first bounce: radiosity = albedo x direct, indirect = 0; with `keep_indirect`, radiosity = albedo x (direct +
   /// the indirect of the last gather) instead (a light that moves keeps its bounce light while it moves). The

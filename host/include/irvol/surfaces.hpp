@@ -107,12 +107,22 @@ class DirectLight {
   /// Direct irradiance per surface cell (same order as SurfaceCells), matching reference_direct_light
   /// (irvol/reference.hpp).
   std::vector<glm::vec3> compute(const std::vector<Light>& lights);
+  /// The direct irradiance at the listed surface cells alone (indices into the SurfaceCells), equal to those
+  /// entries of compute(lights): after a change of geometry, the cells it can have changed.
+  std::vector<glm::vec3> compute_at(const std::vector<Light>& lights, const std::vector<std::uint32_t>& cells);
+  /// Whether surface cell s receives its direct light from the same position, normal, sidedness and ray start as
+  /// surface cell t of `other` (then equal lights and an unchanged path give it the same light).
+  bool same_cell(std::size_t s, const DirectLight& other, std::size_t t) const;
+  /// Surface cell s's grid-space ray start (where its rays towards the lights begin).
+  glm::vec3 ray_start(std::size_t s) const;
   /// Device seconds of the last compute()'s kernels (0 where the device gives no profiling times).
   double last_kernel_seconds() const;
 
  private:
   struct State;
   std::unique_ptr<State> state_;
+  /// compute() at the listed cells (all of them for null).
+  std::vector<glm::vec3> compute_cells(const std::vector<Light>& lights, const std::vector<std::uint32_t>* cells);
 };
 
 }  // namespace irvol

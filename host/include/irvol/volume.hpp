@@ -80,6 +80,7 @@ struct GeometryUpdate {
   std::size_t cells_changed = 0;    ///< cells whose solidity changed
   std::size_t surface_cells = 0;    ///< after the update
   std::size_t surface_cells_changed = 0;  ///< new, gone or changed surface cells
+  std::size_t direct_cells = 0;     ///< surface cells whose direct light was computed again
   std::size_t rays = 0;             ///< the gather's ray tables: rays, and of them traced again
   std::size_t rays_traced = 0;
   bool lights_changed = false;      ///< the punctual lights or the emissive surfaces moved

@@ -201,6 +201,9 @@ struct SurfaceSources::State {
   std::vector<Light> emitters;
   std::vector<glm::vec3> emitter_direct;
   bool emitters_valid = false;
+  // The punctual lights of the last set_lights() and their direct light.
+  std::vector<Light> punctual;
+  std::vector<glm::vec3> punctual_direct;
   // The surface cells' reach points for reach_of_points (0: none yet).
   std::vector<glm::vec3> reach;
   float reach_of_points = 0.0f;
@@ -210,6 +213,14 @@ struct SurfaceSources::State {
   bool enclosure_valid = false;
   double direct_seconds = 0.0;
   std::size_t lights = 0;
+  std::size_t affected = 0;  // surface cells whose direct light the last set_lights() or update computed
+  /// direct = the emitters' + the punctual lights' (added in that order).
+  void sum_direct() {
+    direct = emitter_direct;
+    if (!punctual.empty()) {
+      for (std::size_t c = 0; c < cells.size(); ++c) direct[c] += punctual_direct[c];
+    }
+  }
   /// radiosity = albedo x (direct + indirect): the light the surfaces reflect.
   void reflect() {
     for (std::size_t c = 0; c < cells.size(); ++c) radiosity[c] = cells.albedo[c] * (direct[c] + indirect[c]);
@@ -230,32 +241,6 @@ SurfaceSources& SurfaceSources::operator=(SurfaceSources&&) noexcept = default;
 
 const SurfaceCells& SurfaceSources::cells() const { return state_->cells; }
 
-void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, SurfaceCellsUpdate update,
-                                     const std::vector<Light>& lights) {
-  State& s = *state_;
-  if (update.previous.size() != update.cells.size()) {
-    throw UsageError("surface sources: the update's previous indices differ in length from its surface cells");
-  }
-  std::vector<glm::vec3> indirect(update.cells.size(), glm::vec3(0.0f));
-  for (std::size_t c = 0; c < indirect.size(); ++c) {
-    const std::int32_t p = update.previous[c];
-    if (p >= 0 && static_cast<std::size_t>(p) < s.indirect.size()) indirect[c] = s.indirect[static_cast<std::size_t>(p)];
-  }
-  // Built before anything is replaced, so that a failure leaves the sources as they were.
-  DirectLight direct_light(s.device, s.grid, solid, update.cells);
-  s.direct_light = std::move(direct_light);
-  s.cells = std::move(update.cells);
-  s.held = held_cells_of(s.grid, solid, s.cells);
-  s.emitters_valid = false;
-  s.reach.clear();
-  s.reach_of_points = 0.0f;
-  s.enclosure.clear();
-  s.enclosure_valid = false;
-  s.indirect = std::move(indirect);
-  s.direct.assign(s.cells.size(), glm::vec3(0.0f));
-  s.radiosity.assign(s.cells.size(), glm::vec3(0.0f));
-  set_lights(lights, true);
-}
 const HeldCells& SurfaceSources::held() const { return state_->held; }
 
 namespace {
@@ -283,11 +268,9 @@ void SurfaceSources::set_lights(const std::vector<Light>& lights, bool keep_indi
         emitters.empty() ? std::vector<glm::vec3>(s.cells.size(), glm::vec3(0.0f)) : s.direct_light.compute(emitters);
     s.emitters_valid = true;
   }
-  s.direct = s.emitter_direct;
-  if (!punctual.empty()) {
-    const std::vector<glm::vec3> from_punctual = s.direct_light.compute(punctual);
-    for (std::size_t c = 0; c < s.cells.size(); ++c) s.direct[c] += from_punctual[c];
-  }
+  s.punctual = punctual;
+  s.punctual_direct = punctual.empty() ? std::vector<glm::vec3>{} : s.direct_light.compute(punctual);
+  s.sum_direct();
   // Wall clock, uploads and downloads included: some devices (rusticl) report no kernel times.
   s.direct_seconds = seconds_since(started);
   s.lights = lights.size();
@@ -307,6 +290,119 @@ std::vector<glm::vec3> SurfaceSources::look_up_at_reach(const Simulation& simula
   lookup.normal_offset_cells = 0.0f;
   return simulation.lookup(s.reach, s.cells.normal, lookup);
 }
+
+namespace {
+
+/// Whether the segment from a to b comes into the box [lo, hi] (slab test in double).
+bool segment_meets_box(const glm::dvec3& a, const glm::dvec3& b, const glm::dvec3& lo, const glm::dvec3& hi) {
+  double t_in = 0.0, t_out = 1.0;
+  for (int axis = 0; axis < 3; ++axis) {
+    const double d = b[axis] - a[axis];
+    if (d == 0.0) {
+      if (a[axis] < lo[axis] || a[axis] > hi[axis]) return false;
+      continue;
+    }
+    double t0 = (lo[axis] - a[axis]) / d, t1 = (hi[axis] - a[axis]) / d;
+    if (t0 > t1) std::swap(t0, t1);
+    t_in = std::max(t_in, t0);
+    t_out = std::min(t_out, t1);
+    if (t_in > t_out) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, SurfaceCellsUpdate update,
+                                     const std::vector<Light>& lights, const std::vector<CellBox>& region) {
+  State& s = *state_;
+  const auto started = std::chrono::steady_clock::now();
+  const std::size_t n = update.cells.size();
+  if (update.previous.size() != n) {
+    throw UsageError("surface sources: the update's previous indices differ in length from its surface cells");
+  }
+  // Built before anything is replaced, so that a failure leaves the sources as they were.
+  DirectLight direct_light(s.device, s.grid, solid, update.cells);
+  std::vector<Light> punctual, emitters;
+  for (const Light& l : lights) (l.type == LightType::Emitter ? emitters : punctual).push_back(l);
+
+  // A surface cell keeps its direct light where it receives it as before (same position, normal, sidedness and ray
+  // start) along rays that meet no cell of the region, where cells and surface cells can have changed. The region
+  // is grown by two cells: an emitter's end of the ray lies up to a cell in front of it.
+  const std::vector<CellBox> near = grown_and_merged(region, 2, s.grid.dims);
+  const double far = 2.0 * static_cast<double>(s.grid.dims.x + s.grid.dims.y + s.grid.dims.z);
+  std::vector<glm::dvec3> ends;
+  for (const Light& l : lights) {
+    ends.push_back(glm::dvec3(l.type == LightType::Directional ? -glm::normalize(l.direction) : s.grid.world_to_grid(l.position)));
+  }
+  std::vector<std::int32_t> from(n, -1);
+  std::vector<std::uint32_t> affected;
+  for (std::size_t c = 0; c < n; ++c) {
+    const std::int32_t p = update.previous[c];
+    bool keeps = p >= 0 && static_cast<std::size_t>(p) < s.cells.size() &&
+                 direct_light.same_cell(c, s.direct_light, static_cast<std::size_t>(p));
+    const glm::dvec3 start(direct_light.ray_start(c));
+    for (std::size_t l = 0; l < lights.size() && keeps; ++l) {
+      const glm::dvec3 end = lights[l].type == LightType::Directional ? start + far * ends[l] : ends[l];
+      for (const CellBox& b : near) {
+        if (segment_meets_box(start, end, glm::dvec3(b.lo), glm::dvec3(b.hi + glm::ivec3(1)))) {
+          keeps = false;
+          break;
+        }
+      }
+    }
+    if (keeps) {
+      from[c] = p;
+    } else {
+      affected.push_back(static_cast<std::uint32_t>(c));
+    }
+  }
+  // Each part carried over where it may be, computed again where it must be.
+  const auto part = [&](const std::vector<Light>& part_lights, bool same, const std::vector<glm::vec3>& before) {
+    if (part_lights.empty()) return std::vector<glm::vec3>(n, glm::vec3(0.0f));
+    if (!same) return direct_light.compute(part_lights);
+    std::vector<glm::vec3> out(n, glm::vec3(0.0f));
+    for (std::size_t c = 0; c < n; ++c) {
+      if (from[c] >= 0) out[c] = before[static_cast<std::size_t>(from[c])];
+    }
+    const std::vector<glm::vec3> computed = direct_light.compute_at(part_lights, affected);
+    for (std::size_t k = 0; k < affected.size(); ++k) out[affected[k]] = computed[k];
+    return out;
+  };
+  std::vector<glm::vec3> emitter_direct =
+      part(emitters, s.emitters_valid && same_lights(emitters, s.emitters), s.emitter_direct);
+  std::vector<glm::vec3> punctual_direct =
+      punctual.empty() ? std::vector<glm::vec3>{}
+                       : part(punctual, same_lights(punctual, s.punctual) && s.punctual_direct.size() == s.cells.size(),
+                              s.punctual_direct);
+
+  std::vector<glm::vec3> indirect(n, glm::vec3(0.0f));
+  for (std::size_t c = 0; c < n; ++c) {
+    const std::int32_t p = update.previous[c];
+    if (p >= 0 && static_cast<std::size_t>(p) < s.indirect.size()) indirect[c] = s.indirect[static_cast<std::size_t>(p)];
+  }
+  s.direct_light = std::move(direct_light);
+  s.cells = std::move(update.cells);
+  s.held = held_cells_of(s.grid, solid, s.cells);
+  s.emitters = emitters;
+  s.emitter_direct = std::move(emitter_direct);
+  s.emitters_valid = true;
+  s.punctual = punctual;
+  s.punctual_direct = std::move(punctual_direct);
+  s.reach.clear();
+  s.reach_of_points = 0.0f;
+  s.enclosure.clear();
+  s.enclosure_valid = false;
+  s.indirect = std::move(indirect);
+  s.lights = lights.size();
+  s.affected = affected.size();
+  s.sum_direct();
+  s.radiosity.assign(n, glm::vec3(0.0f));
+  s.reflect();
+  s.direct_seconds = seconds_since(started);
+}
+
+std::size_t SurfaceSources::last_direct_cells() const { return state_->affected; }
 
 void SurfaceSources::gather(const Simulation& simulation, float reach_cells) {
   State& s = *state_;

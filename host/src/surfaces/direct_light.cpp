@@ -56,6 +56,7 @@ struct DirectLight::State {
   DirectLightOptions options;
   std::size_t cell_count = 0;
   int lights_per_chunk = 1;
+  std::vector<cl_float4> packed;  // 3 per surface cell, as `cells` holds them
   DeviceBuffer<cl_float4> cells;
   DeviceBuffer<cl_int> occluders;  // direct::occluder_map
   DeviceBuffer<cl_float4> planes;  // 2 per surface cell: (unit normal, 0), (grid-space point, 0)
@@ -110,6 +111,7 @@ DirectLight::DirectLight(Device device, const GridSpec& grid, const std::vector<
     st.planes = DeviceBuffer<cl_float4>(impl, planes.size(), CL_MEM_READ_ONLY);
     st.occluders = DeviceBuffer<cl_int>(impl, occluders.size(), CL_MEM_READ_ONLY);
     st.cells.write(impl.queue, packed);
+    st.packed = packed;
     st.planes.write(impl.queue, planes);
     st.occluders.write(impl.queue, occluders);
     cl::Program program =
@@ -123,47 +125,91 @@ DirectLight::~DirectLight() = default;
 DirectLight::DirectLight(DirectLight&&) noexcept = default;
 DirectLight& DirectLight::operator=(DirectLight&&) noexcept = default;
 
-std::vector<glm::vec3> DirectLight::compute(const std::vector<Light>& lights) {
+std::vector<glm::vec3> DirectLight::compute(const std::vector<Light>& lights) { return compute_cells(lights, nullptr); }
+
+std::vector<glm::vec3> DirectLight::compute_at(const std::vector<Light>& lights,
+                                               const std::vector<std::uint32_t>& cells) {
+  for (const std::uint32_t c : cells) {
+    if (c >= state_->cell_count) {
+      throw UsageError("direct light: surface cell " + std::to_string(c) + " of " + std::to_string(state_->cell_count));
+    }
+  }
+  return compute_cells(lights, &cells);
+}
+
+bool DirectLight::same_cell(std::size_t s, const DirectLight& other, std::size_t t) const {
+  const State& a = *state_;
+  const State& b = *other.state_;
+  if (s >= a.cell_count || t >= b.cell_count) return false;
+  for (std::size_t q = 0; q < 3; ++q) {
+    const cl_float4& x = a.packed[3 * s + q];
+    const cl_float4& y = b.packed[3 * t + q];
+    if (x.s[0] != y.s[0] || x.s[1] != y.s[1] || x.s[2] != y.s[2] || x.s[3] != y.s[3]) return false;
+  }
+  return true;
+}
+
+glm::vec3 DirectLight::ray_start(std::size_t s) const {
+  const cl_float4& p = state_->packed.at(3 * s + 2);
+  return glm::vec3(p.s[0], p.s[1], p.s[2]);
+}
+
+std::vector<glm::vec3> DirectLight::compute_cells(const std::vector<Light>& lights,
+                                                  const std::vector<std::uint32_t>* listed) {
   State& st = *state_;
   st.last_seconds = 0.0;
-  std::vector<glm::vec3> out(st.cell_count, glm::vec3(0.0f));
-  if (st.cell_count == 0 || lights.empty()) return out;
+  const std::size_t cell_count = listed ? listed->size() : st.cell_count;
+  std::vector<glm::vec3> out(cell_count, glm::vec3(0.0f));
+  if (cell_count == 0 || lights.empty()) return out;
   const std::size_t chunk = static_cast<std::size_t>(st.lights_per_chunk);
   const std::size_t chunks = (lights.size() + chunk - 1) / chunk;
   if (lights.size() > std::numeric_limits<cl_uint>::max() / 5 ||
-      chunks * st.cell_count > std::numeric_limits<cl_uint>::max()) {
-    throw UsageError("direct light: " + std::to_string(lights.size()) + " lights on " + std::to_string(st.cell_count) +
+      chunks * cell_count > std::numeric_limits<cl_uint>::max()) {
+    throw UsageError("direct light: " + std::to_string(lights.size()) + " lights on " + std::to_string(cell_count) +
                      " surface cells are too many for one launch");
   }
   const std::vector<cl_float4> packed = direct::pack_lights(st.grid, lights, st.options);
   Device::Impl& impl = st.device.impl();
   const std::uint64_t light_bytes = static_cast<std::uint64_t>(packed.size()) * sizeof(cl_float4);
-  const std::uint64_t partial_bytes = static_cast<std::uint64_t>(chunks * st.cell_count) * sizeof(cl_float4);
-  const std::uint64_t out_bytes = static_cast<std::uint64_t>(st.cell_count) * sizeof(cl_float4);
+  const std::uint64_t partial_bytes = static_cast<std::uint64_t>(chunks * cell_count) * sizeof(cl_float4);
+  const std::uint64_t out_bytes = static_cast<std::uint64_t>(cell_count) * sizeof(cl_float4);
   const std::uint64_t total =
       light_bytes + partial_bytes + out_bytes + st.cells.bytes() + st.planes.bytes() + st.occluders.bytes();
   impl.check_allocation("direct light: the " + std::to_string(lights.size()) + " lights", light_bytes, total);
   impl.check_allocation("direct light: the partial sums of " + std::to_string(chunks) + " chunks of lights",
                         partial_bytes, total);
   const std::string context = "computing the direct light of " + std::to_string(lights.size()) + " lights at " +
-                              std::to_string(st.cell_count) + " surface cells";
+                              std::to_string(cell_count) + " surface cells";
   const std::vector<cl_float4> result = with_device_errors(context.c_str(), [&] {
+    // The kernel reads only its own cell's entries of the cells (the occluders and planes are the whole grid's), so
+    // the listed cells' entries alone give the same values as the whole set.
+    DeviceBuffer<cl_float4> listed_cells;
+    if (listed) {
+      std::vector<cl_float4> entries;
+      entries.reserve(3 * listed->size());
+      for (const std::uint32_t c : *listed) {
+        for (std::size_t q = 0; q < 3; ++q) entries.push_back(st.packed[3 * static_cast<std::size_t>(c) + q]);
+      }
+      listed_cells = DeviceBuffer<cl_float4>(impl, entries.size(), CL_MEM_READ_ONLY);
+      listed_cells.write(impl.queue, entries);
+    }
+    const DeviceBuffer<cl_float4>& cell_buffer = listed ? listed_cells : st.cells;
     DeviceBuffer<cl_float4> light_buffer(impl, packed.size(), CL_MEM_READ_ONLY);
-    DeviceBuffer<cl_float4> partial(impl, chunks * st.cell_count);
-    DeviceBuffer<cl_float4> sums(impl, st.cell_count, CL_MEM_WRITE_ONLY);
+    DeviceBuffer<cl_float4> partial(impl, chunks * cell_count);
+    DeviceBuffer<cl_float4> sums(impl, cell_count, CL_MEM_WRITE_ONLY);
     light_buffer.write(impl.queue, packed);
-    const cl_uint cells = static_cast<cl_uint>(st.cell_count);
-    st.direct.bind(st.cells.get(), cells, light_buffer.get(), static_cast<cl_uint>(lights.size()), st.occluders.get(),
+    const cl_uint cells = static_cast<cl_uint>(cell_count);
+    st.direct.bind(cell_buffer.get(), cells, light_buffer.get(), static_cast<cl_uint>(lights.size()), st.occluders.get(),
                    st.planes.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, partial.get());
     st.sum.bind(partial.get(), cells, static_cast<cl_uint>(chunks), sums.get());
     cl::Event direct_event, sum_event;
-    impl.enqueue(st.direct.get(), cl::NDRange(round_up(st.cell_count, kRoundUp), chunks), cl::NullRange, &direct_event);
-    impl.enqueue(st.sum.get(), cl::NDRange(round_up(st.cell_count, kRoundUp)), cl::NullRange, &sum_event);
+    impl.enqueue(st.direct.get(), cl::NDRange(round_up(cell_count, kRoundUp), chunks), cl::NullRange, &direct_event);
+    impl.enqueue(st.sum.get(), cl::NDRange(round_up(cell_count, kRoundUp)), cl::NullRange, &sum_event);
     std::vector<cl_float4> values = sums.read(impl.queue);
     st.last_seconds = event_seconds(direct_event) + event_seconds(sum_event);
     return values;
   });
-  for (std::size_t s = 0; s < st.cell_count; ++s) out[s] = glm::vec3(result[s].s[0], result[s].s[1], result[s].s[2]);
+  for (std::size_t c = 0; c < cell_count; ++c) out[c] = glm::vec3(result[c].s[0], result[c].s[1], result[c].s[2]);
   return out;
 }
 

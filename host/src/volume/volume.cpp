@@ -410,8 +410,9 @@ GeometryUpdate Volume::update_geometry(const Scene& posed) {
     report.surface_cells_changed = update.changed;
     report.surface_seconds = seconds_since(surface_started);
     const std::vector<std::int32_t> previous = update.previous;
-    s.surfaces->update_geometry(new_solid, std::move(update), lights);
+    s.surfaces->update_geometry(new_solid, std::move(update), lights, region);
     report.direct_seconds = s.surfaces->direct_seconds();
+    report.direct_cells = s.surfaces->last_direct_cells();
     if (s.gather) {
       const GatherUpdate rays = s.gather->update_geometry(new_solid, s.surfaces->cells(), previous, changed);
       report.rays = rays.rays;
