@@ -62,78 +62,92 @@ static float3 probe_ray_start(int c, int nx, int ny) {
 }
 
 // The ray tables hold the cell each ray meets first (first_hit: the march depends on the solid mask alone), and
-// the surface cell it takes from there (resolve_*_hits), which depends on the surface cells too.
+// the surface cell it takes from there (surface_taken), which depends on the surface cells too: after a change of
+// geometry a ray may keep its hit cell, but its surface cell is taken again.
 
 // One work-item per (surface cell s, ray r).
 __kernel void trace_surface_rays(__global const float4* frames, uint count, __global const float4* local_dirs,
                                  uint rays, __global const int* occluders, int nx, int ny, int nz,
-                                 __global int* hit_cells) {
+                                 __global const int2* surface_at, __global const float4* normals,
+                                 __global int* hit_cells, __global int* hits) {
   const uint s = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
   if (s >= count) return;
   const float3 d = surface_ray_direction(frames, s, local_dirs[r].xyz);
-  hit_cells[(size_t)s * rays + r] = (int)first_hit(occluders, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
+  const size_t ray = (size_t)s * rays + r;
+  const int hit = (int)first_hit(occluders, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
+  hit_cells[ray] = hit;
+  hits[ray] = surface_taken(surface_at, normals, hit, d);
 }
 
 // One work-item per (probe p, ray r), from the probe cell's centre along dirs[r].
 __kernel void trace_probe_rays(__global const int* probe_cells, uint count, __global const float4* dirs, uint rays,
-                               __global const int* occluders, int nx, int ny, int nz, __global int* hit_cells) {
+                               __global const int* occluders, int nx, int ny, int nz, __global const int2* surface_at,
+                               __global const float4* normals, __global int* hit_cells, __global int* hits) {
   const uint p = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
   if (p >= count) return;
   const float3 start = probe_ray_start(probe_cells[p], nx, ny);
-  hit_cells[(size_t)p * rays + r] = (int)first_hit(occluders, nx, ny, nz, start, dirs[r].xyz);
+  const float3 d = dirs[r].xyz;
+  const size_t ray = (size_t)p * rays + r;
+  const int hit = (int)first_hit(occluders, nx, ny, nz, start, d);
+  hit_cells[ray] = hit;
+  hits[ray] = surface_taken(surface_at, normals, hit, d);
 }
 
 // One work-item per listed ray (s * rays + r) of the surface rays: traced again after a change of geometry.
 __kernel void retrace_surface_rays(__global const uint* listed, uint listed_count, __global const float4* frames,
                                    __global const float4* local_dirs, uint rays, __global const int* occluders, int nx,
-                                   int ny, int nz, __global int* hit_cells) {
+                                   int ny, int nz, __global const int2* surface_at, __global const float4* normals,
+                                   __global int* hit_cells, __global int* hits) {
   const uint g = (uint)get_global_id(0);
   if (g >= listed_count) return;
   const uint ray = listed[g];
   const uint s = ray / rays;
   const float3 d = surface_ray_direction(frames, s, local_dirs[ray % rays].xyz);
-  hit_cells[ray] = (int)first_hit(occluders, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
+  const int hit = (int)first_hit(occluders, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
+  hit_cells[ray] = hit;
+  hits[ray] = surface_taken(surface_at, normals, hit, d);
 }
 
 // The same for listed probe rays (p * rays + r).
 __kernel void retrace_probe_rays(__global const uint* listed, uint listed_count, __global const int* probe_cells,
                                  __global const float4* dirs, uint rays, __global const int* occluders, int nx, int ny,
-                                 int nz, __global int* hit_cells) {
+                                 int nz, __global const int2* surface_at, __global const float4* normals,
+                                 __global int* hit_cells, __global int* hits) {
   const uint g = (uint)get_global_id(0);
   if (g >= listed_count) return;
   const uint ray = listed[g];
   const float3 start = probe_ray_start(probe_cells[ray / rays], nx, ny);
-  hit_cells[ray] = (int)first_hit(occluders, nx, ny, nz, start, dirs[ray % rays].xyz);
-}
-
-// One work-item per (surface cell s, ray r): the surface cell its hit cell gives it.
-__kernel void resolve_surface_hits(__global const float4* frames, uint count, __global const float4* local_dirs,
-                                   uint rays, __global const int* hit_cells, __global const int2* surface_at,
-                                   __global const float4* normals, __global int* hits) {
-  const uint s = (uint)get_global_id(0);
-  const uint r = (uint)get_global_id(1);
-  if (s >= count) return;
-  const size_t ray = (size_t)s * rays + r;
-  hits[ray] = surface_taken(surface_at, normals, hit_cells[ray], surface_ray_direction(frames, s, local_dirs[r].xyz));
-}
-
-__kernel void resolve_probe_hits(uint count, __global const float4* dirs, uint rays, __global const int* hit_cells,
-                                 __global const int2* surface_at, __global const float4* normals, __global int* hits) {
-  const uint p = (uint)get_global_id(0);
-  const uint r = (uint)get_global_id(1);
-  if (p >= count) return;
-  const size_t ray = (size_t)p * rays + r;
-  hits[ray] = surface_taken(surface_at, normals, hit_cells[ray], dirs[r].xyz);
+  const float3 d = dirs[ray % rays].xyz;
+  const int hit = (int)first_hit(occluders, nx, ny, nz, start, d);
+  hit_cells[ray] = hit;
+  hits[ray] = surface_taken(surface_at, normals, hit, d);
 }
 
 // Whether the ray from s along d, up to where it leaves cell `hit` (the whole ray for hit -1), meets one of the
-// boxes (2 float4 per box: grid-space low and high corners, already widened by a margin far above the march's
-// rounding). Then its march may meet a cell whose solidity changed, and it is traced again; a ray that meets none
+// boxes (grid-space low and high corners, already widened by a margin far above the march's rounding, and their
+// bounding sphere, widened by a cell). Then its march may meet a cell whose solidity changed, and it is traced again; a ray that meets none
 // marches through the same cells to the same hit as before.
 static bool ray_meets_boxes(float3 s, float3 d, int hit, int nx, int ny, __global const float4* boxes,
                             uint box_count, float margin) {
+  // First the boxes' bounding spheres (3 float4 per box: low corner, high corner, (centre, radius)): a ray whose
+  // line passes farther than the radius from the centre, or that starts outside the sphere heading away, misses.
+  bool near = false;
+  const float dd = d.x * d.x + d.y * d.y + d.z * d.z;
+  for (uint b = 0; b < box_count && !near; ++b) {
+    const float4 sphere = boxes[3 * (size_t)b + 2];
+    const float3 v = (float3)(sphere.x - s.x, sphere.y - s.y, sphere.z - s.z);
+    const float vv = v.x * v.x + v.y * v.y + v.z * v.z;
+    const float rr = sphere.w * sphere.w;
+    if (vv <= rr) {
+      near = true;
+      break;
+    }
+    const float along = d.x * v.x + d.y * v.y + d.z * v.z;
+    near = along > 0.0f && vv * dd - along * along <= rr * dd;
+  }
+  if (!near) return false;
   float t_far = INFINITY;
   if (hit >= 0) {
     const float3 c = probe_ray_start(hit, nx, ny) - (float3)(0.5f);
@@ -148,8 +162,8 @@ static bool ray_meets_boxes(float3 s, float3 d, int hit, int nx, int ny, __globa
     }
   }
   for (uint b = 0; b < box_count; ++b) {
-    const float4 lo = boxes[2 * (size_t)b];
-    const float4 hi = boxes[2 * (size_t)b + 1];
+    const float4 lo = boxes[3 * (size_t)b];
+    const float4 hi = boxes[3 * (size_t)b + 1];
     const float la[3] = {lo.x, lo.y, lo.z};
     const float ha[3] = {hi.x, hi.y, hi.z};
     const float sa[3] = {s.x, s.y, s.z};
@@ -179,7 +193,9 @@ static bool ray_meets_boxes(float3 s, float3 d, int hit, int nx, int ny, __globa
 __kernel void carry_surface_rays(__global const float4* frames, uint count, __global const float4* local_dirs,
                                  uint rays, __global const int* previous, __global const int* previous_hit_cells,
                                  __global const float4* boxes, uint box_count, float margin, int nx, int ny,
-                                 __global int* hit_cells, __global uint* listed, __global uint* listed_count) {
+                                 __global const int2* surface_at, __global const float4* normals,
+                                 __global int* hit_cells, __global int* hits, __global uint* listed,
+                                 __global uint* listed_count) {
   const uint s = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
   if (s >= count) return;
@@ -190,6 +206,7 @@ __kernel void carry_surface_rays(__global const float4* frames, uint count, __gl
     const float3 d = surface_ray_direction(frames, s, local_dirs[r].xyz);
     if (!ray_meets_boxes(frames[4 * (size_t)s].xyz, d, hit, nx, ny, boxes, box_count, margin)) {
       hit_cells[ray] = hit;
+      hits[ray] = surface_taken(surface_at, normals, hit, d);
       return;
     }
   }
@@ -200,7 +217,9 @@ __kernel void carry_surface_rays(__global const float4* frames, uint count, __gl
 __kernel void carry_probe_rays(__global const int* probe_cells, uint count, __global const float4* dirs, uint rays,
                                __global const int* previous, __global const int* previous_hit_cells,
                                __global const float4* boxes, uint box_count, float margin, int nx, int ny,
-                               __global int* hit_cells, __global uint* listed, __global uint* listed_count) {
+                               __global const int2* surface_at, __global const float4* normals,
+                               __global int* hit_cells, __global int* hits, __global uint* listed,
+                               __global uint* listed_count) {
   const uint p = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
   if (p >= count) return;
@@ -208,9 +227,10 @@ __kernel void carry_probe_rays(__global const int* probe_cells, uint count, __gl
   const int before = previous[p];
   if (before >= 0) {
     const int hit = previous_hit_cells[(size_t)before * rays + r];
-    if (!ray_meets_boxes(probe_ray_start(probe_cells[p], nx, ny), dirs[r].xyz, hit, nx, ny, boxes, box_count,
-                         margin)) {
+    const float3 d = dirs[r].xyz;
+    if (!ray_meets_boxes(probe_ray_start(probe_cells[p], nx, ny), d, hit, nx, ny, boxes, box_count, margin)) {
       hit_cells[ray] = hit;
+      hits[ray] = surface_taken(surface_at, normals, hit, d);
       return;
     }
   }

@@ -98,14 +98,14 @@ struct GatherVolume::State {
   double trace_seconds = 0.0;
   double last_seconds = 0.0;
 
-  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer> trace_surface,
-      trace_probe;
-  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer>
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer, cl::Buffer,
+              cl::Buffer, cl::Buffer>
+      trace_surface, trace_probe;
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer,
+              cl::Buffer, cl::Buffer, cl::Buffer>
       retrace_surface, retrace_probe;
-  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer> resolve_surface;
-  TypedKernel<cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer> resolve_probe;
   TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl_uint, cl_float, cl_int,
-              cl_int, cl::Buffer, cl::Buffer, cl::Buffer>
+              cl_int, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
       carry_surface, carry_probe;
   TypedKernel<cl::Buffer, cl_uint, cl_float, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
       bounce;
@@ -158,8 +158,6 @@ struct GatherVolume::State {
     trace_probe = decltype(trace_probe)(program, "trace_probe_rays");
     retrace_surface = decltype(retrace_surface)(program, "retrace_surface_rays");
     retrace_probe = decltype(retrace_probe)(program, "retrace_probe_rays");
-    resolve_surface = decltype(resolve_surface)(program, "resolve_surface_hits");
-    resolve_probe = decltype(resolve_probe)(program, "resolve_probe_hits");
     carry_surface = decltype(carry_surface)(program, "carry_surface_rays");
     carry_probe = decltype(carry_probe)(program, "carry_probe_rays");
     bounce = decltype(bounce)(program, "bounce");
@@ -278,34 +276,27 @@ struct GatherVolume::State {
     rays.probe_hits.clear();
   }
 
-  /// Traces every ray of the current geometry into fresh hit-cell tables.
+  /// Fresh tables for the current geometry: the hit cells and the surface cells they give.
+  void allocate_tables(Device::Impl& impl) {
+    surface_hit_cells = DeviceBuffer<cl_int>(impl, surface_ray_count());
+    probe_hit_cells = DeviceBuffer<cl_int>(impl, probe_ray_count());
+    surface_hits = DeviceBuffer<cl_int>(impl, surface_ray_count());
+    probe_hits = DeviceBuffer<cl_int>(impl, probe_ray_count());
+  }
+
+  /// Traces every ray of the current geometry.
   void trace_all(Device::Impl& impl) {
     const std::size_t sr = static_cast<std::size_t>(options.surface_rays);
     const std::size_t pr = static_cast<std::size_t>(options.probe_rays);
-    surface_hit_cells = DeviceBuffer<cl_int>(impl, surface_ray_count());
-    probe_hit_cells = DeviceBuffer<cl_int>(impl, probe_ray_count());
+    allocate_tables(impl);
     trace_surface.bind(frame_buffer.get(), static_cast<cl_uint>(surfaces), local_dirs.get(), static_cast<cl_uint>(sr),
-                       occluders.get(), grid.dims.x, grid.dims.y, grid.dims.z, surface_hit_cells.get());
+                       occluders.get(), grid.dims.x, grid.dims.y, grid.dims.z, surface_at.get(), normal_buffer.get(),
+                       surface_hit_cells.get(), surface_hits.get());
     if (surfaces > 0) impl.enqueue(trace_surface.get(), cl::NDRange(round_up(surfaces, kRoundUp), sr));
     trace_probe.bind(probe_cells.get(), static_cast<cl_uint>(probe_count()), sphere_dirs.get(),
                      static_cast<cl_uint>(pr), occluders.get(), grid.dims.x, grid.dims.y, grid.dims.z,
-                     probe_hit_cells.get());
+                     surface_at.get(), normal_buffer.get(), probe_hit_cells.get(), probe_hits.get());
     if (probe_count() > 0) impl.enqueue(trace_probe.get(), cl::NDRange(round_up(probe_count(), kRoundUp), pr));
-  }
-
-  /// The surface cell each ray takes, from its hit cell and the current surface cells.
-  void resolve(Device::Impl& impl) {
-    const std::size_t sr = static_cast<std::size_t>(options.surface_rays);
-    const std::size_t pr = static_cast<std::size_t>(options.probe_rays);
-    surface_hits = DeviceBuffer<cl_int>(impl, surface_ray_count());
-    probe_hits = DeviceBuffer<cl_int>(impl, probe_ray_count());
-    resolve_surface.bind(frame_buffer.get(), static_cast<cl_uint>(surfaces), local_dirs.get(),
-                         static_cast<cl_uint>(sr), surface_hit_cells.get(), surface_at.get(), normal_buffer.get(),
-                         surface_hits.get());
-    if (surfaces > 0) impl.enqueue(resolve_surface.get(), cl::NDRange(round_up(surfaces, kRoundUp), sr));
-    resolve_probe.bind(static_cast<cl_uint>(probe_count()), sphere_dirs.get(), static_cast<cl_uint>(pr),
-                       probe_hit_cells.get(), surface_at.get(), normal_buffer.get(), probe_hits.get());
-    if (probe_count() > 0) impl.enqueue(resolve_probe.get(), cl::NDRange(round_up(probe_count(), kRoundUp), pr));
   }
 
   /// The open cells and their centres for the lights' field.
@@ -359,7 +350,6 @@ GatherVolume::GatherVolume(Device device, const GridSpec& grid, const std::vecto
     st.sphere_dirs.write(impl.queue, sphere);
     st.set_geometry(impl, solid, surfaces, nullptr);
     st.trace_all(impl);
-    st.resolve(impl);
     st.project_field(impl);
     impl.queue.finish();
   });
@@ -418,8 +408,12 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
     }
     std::vector<cl_float4> boxes;
     for (const CellBox& b : changed) {
-      boxes.push_back(float4_of(glm::vec3(b.lo) - glm::vec3(kCarryMargin)));
-      boxes.push_back(float4_of(glm::vec3(b.hi + glm::ivec3(1)) + glm::vec3(kCarryMargin)));
+      const glm::vec3 lo = glm::vec3(b.lo) - glm::vec3(kCarryMargin);
+      const glm::vec3 hi = glm::vec3(b.hi + glm::ivec3(1)) + glm::vec3(kCarryMargin);
+      boxes.push_back(float4_of(lo));
+      boxes.push_back(float4_of(hi));
+      // The bounding sphere, a cell wider: the kernels' first, cheaper test, far from its rounding.
+      boxes.push_back(float4_of(0.5f * (lo + hi), 0.5f * glm::length(hi - lo) + 1.0f));
     }
     if (boxes.empty()) boxes.push_back(float4_of(glm::vec3(0.0f)));  // no zero-sized buffer; box_count stays 0
     DeviceBuffer<cl_float4> box_buffer(impl, boxes.size(), CL_MEM_READ_ONLY);
@@ -428,8 +422,7 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
 
     const std::size_t sr = static_cast<std::size_t>(st.options.surface_rays);
     const std::size_t pr = static_cast<std::size_t>(st.options.probe_rays);
-    st.surface_hit_cells = DeviceBuffer<cl_int>(impl, st.surface_ray_count());
-    st.probe_hit_cells = DeviceBuffer<cl_int>(impl, st.probe_ray_count());
+    st.allocate_tables(impl);
     // The surface rays first.
     {
       DeviceBuffer<cl_int> from(impl, std::max<std::size_t>(surface_from.size(), 1), CL_MEM_READ_ONLY);
@@ -439,14 +432,15 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       surface_count.fill(impl.queue, cl_uint(0));
       st.carry_surface.bind(st.frame_buffer.get(), static_cast<cl_uint>(st.surfaces), st.local_dirs.get(),
                             static_cast<cl_uint>(sr), from.get(), previous_surface_hits.get(), box_buffer.get(),
-                            box_count, kCarryMargin, st.grid.dims.x, st.grid.dims.y, st.surface_hit_cells.get(),
-                            listed.get(), surface_count.get());
+                            box_count, kCarryMargin, st.grid.dims.x, st.grid.dims.y, st.surface_at.get(),
+                            st.normal_buffer.get(), st.surface_hit_cells.get(), st.surface_hits.get(), listed.get(),
+                            surface_count.get());
       if (st.surfaces > 0) impl.enqueue(st.carry_surface.get(), cl::NDRange(round_up(st.surfaces, kRoundUp), sr));
       const cl_uint n = surface_count.read(impl.queue).at(0);
       report.surface_rays_traced = n;
       st.retrace_surface.bind(listed.get(), n, st.frame_buffer.get(), st.local_dirs.get(), static_cast<cl_uint>(sr),
-                              st.occluders.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
-                              st.surface_hit_cells.get());
+                              st.occluders.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, st.surface_at.get(),
+                              st.normal_buffer.get(), st.surface_hit_cells.get(), st.surface_hits.get());
       if (n > 0) impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)));
     }
     {
@@ -457,19 +451,18 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       probe_count.fill(impl.queue, cl_uint(0));
       st.carry_probe.bind(st.probe_cells.get(), static_cast<cl_uint>(st.probe_count()), st.sphere_dirs.get(),
                           static_cast<cl_uint>(pr), from.get(), previous_probe_hits.get(), box_buffer.get(), box_count,
-                          kCarryMargin, st.grid.dims.x, st.grid.dims.y, st.probe_hit_cells.get(), listed.get(),
-                          probe_count.get());
+                          kCarryMargin, st.grid.dims.x, st.grid.dims.y, st.surface_at.get(), st.normal_buffer.get(),
+                          st.probe_hit_cells.get(), st.probe_hits.get(), listed.get(), probe_count.get());
       if (st.probe_count() > 0) {
         impl.enqueue(st.carry_probe.get(), cl::NDRange(round_up(st.probe_count(), kRoundUp), pr));
       }
       const cl_uint n = probe_count.read(impl.queue).at(0);
       report.probe_rays_traced = n;
       st.retrace_probe.bind(listed.get(), n, st.probe_cells.get(), st.sphere_dirs.get(), static_cast<cl_uint>(pr),
-                            st.occluders.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
-                            st.probe_hit_cells.get());
+                            st.occluders.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, st.surface_at.get(),
+                            st.normal_buffer.get(), st.probe_hit_cells.get(), st.probe_hits.get());
       if (n > 0) impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)));
     }
-    st.resolve(impl);
 
     // The incident light of the surface cells that stay, for set_direct(direct, true).
     std::vector<cl_float4> incident(st.surfaces, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
