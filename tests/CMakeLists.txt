@@ -13,10 +13,11 @@ option(IRVOL_TEST_RUSTICL "Run the device tests on Mesa's rusticl (llvmpipe) too
 # The helpers every test executable shares (devices, temporary folders, commands, PNG comparison), compiled once:
 # an object library, so that its static initializer, which enables rusticl before main, is linked into every
 # executable whether or not it calls a helper.
-add_library(irvol_test_support OBJECT test_support.cpp image_compare.cpp)
+add_library(irvol_test_support OBJECT test_support.cpp image_compare.cpp animated_scene.cpp)
 target_include_directories(irvol_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(irvol_test_support
-  PUBLIC irvol_core irvol_core_internals irvol_reference irvol_radiosity irvol_warnings GTest::gtest PkgConfig::STB)
+  PUBLIC irvol_core irvol_core_internals irvol_reference irvol_radiosity irvol_warnings GTest::gtest PkgConfig::STB
+  PRIVATE nlohmann_json::nlohmann_json)
 # The tests' own code (scenes, set-up, assertions) compiles at -O1, and at -O0 in the sanitizer build: the code
 # they test, the libraries, keeps its build's optimization, and the test sources, about half of each build's
 # compile time, compile in half the time or less (docs/robustness.md, the test suite's budget).

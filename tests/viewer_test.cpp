@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cstdlib>
 
+#include "animated_scene.hpp"
 #include "image_compare.hpp"
 #include "test_support.hpp"
 
@@ -142,6 +143,44 @@ TEST(Viewer, ScriptedRoamingLightWithDirectional) {
   EXPECT_NE(view.output.find("viewed 8 frames"), std::string::npos) << view.output;
   EXPECT_NE(view.output.find("in each of 8 frames"), std::string::npos) << view.output;
   EXPECT_NE(view.output.find("gather: 8 bounces in the viewer"), std::string::npos) << view.output;
+}
+
+// A file's animation played in the viewer (a block carried by an animated parent node): every frame moves the
+// volume's geometry, and after 30 frames (1/30 s each) the screenshot agrees with `irvol render --frames` ending at
+// the same time and settled there, within what one bounce per frame leaves behind the moving block.
+TEST(Viewer, PlaysAFilesAnimationAndTheVolumeFollows) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  if (!have_xvfb_run()) GTEST_SKIP() << "xvfb-run / Xvfb not installed (scripts/setup.sh installs xvfb and xauth)";
+  const fs::path dir = test::output_dir("viewer") / "animation";
+  fs::create_directories(dir);
+  const fs::path scene = test::write_carried_block_scene(dir);
+  const fs::path shot = dir / "played.png";
+  const fs::path rendered = dir / "rendered.png";
+  fs::remove(shot);
+  const std::string exe = IRVOL_EXE;
+  const std::string common = " " + scene.string() + " --resolution 24 --width 128 --height 96";
+  const test::CommandResult view =
+      test::run_command("xvfb-run -a -s '-screen 0 320x320x24 -nolisten tcp' " + exe + " view" + common +
+                        " --play --frames 30 --screenshot " + shot.string());
+  if (view.exit_code != 0 && view.output.find("no OpenGL") != std::string::npos) {
+    GTEST_SKIP() << "Xvfb offers no OpenGL 3.3 core context: " << view.output;
+  }
+  ASSERT_EQ(view.exit_code, 0) << view.output;
+  EXPECT_NE(view.output.find("geometry moved in 30 frames"), std::string::npos) << view.output;
+  EXPECT_NE(view.output.find("animations at 1.00 s"), std::string::npos) << view.output;
+  const test::CommandResult render =
+      test::run_command(exe + " render" + common + " --frames 31 --fps 30 --out " + rendered.string());
+  ASSERT_EQ(render.exit_code, 0) << render.output;
+  const test::ImageDifference d = test::compare_images(test::read_png(shot), test::read_png(rendered), 24);
+  ASSERT_TRUE(d.same_size);
+  const bool pass = d.mean_abs <= 2.0 && d.fraction_over <= 0.01;
+  if (!pass) write_file_atomic(dir / "diff.png", png_bytes(d.diff));
+  EXPECT_TRUE(pass) << "played vs rendered: mean |difference| " << d.mean_abs
+                    << ", pixels over 24: " << d.fraction_over * 100 << "%, largest " << d.max_abs << "; see " << dir;
+  // The first frame's image differs: the block has moved.
+  const test::ImageDifference moved =
+      test::compare_images(test::read_png(dir / "rendered-0000.png"), test::read_png(rendered), 24);
+  EXPECT_GT(moved.fraction_over, 0.002) << "the block must have moved in 1 s";
 }
 
 TEST(Viewer, WithoutADisplayFailsWithAMessage) {

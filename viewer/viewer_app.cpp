@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <iostream>
+#include <sstream>
 
 #define GLFW_INCLUDE_NONE
 #include <GLFW/glfw3.h>
@@ -13,6 +14,7 @@
 
 #include <glm/geometric.hpp>
 #include <glm/gtc/constants.hpp>
+#include <glm/trigonometric.hpp>
 
 #include "gl.hpp"
 #include "irvol/error.hpp"
@@ -217,6 +219,25 @@ ViewerReport run_viewer(Volume volume, ViewerConfig config) {
   Smoothed bounce_ms;
   double total_bounce = 0.0;
 
+  // Motion: the animations' time and the nodes moved by hand (offset, turn in degrees), applied to the pose.
+  const Scene rest_scene = volume.scene();
+  const std::vector<SceneAnimation> animations = rest_scene.animations;
+  double animation_start = 0.0, animation_end = 0.0;
+  for (std::size_t a = 0; a < animations.size(); ++a) {
+    animation_start = a == 0 ? animations[a].start : std::min(animation_start, animations[a].start);
+    animation_end = a == 0 ? animations[a].end : std::max(animation_end, animations[a].end);
+  }
+  const bool animated = config.pose && !animations.empty();
+  double animation_time = config.start_time;
+  float animation_speed = 1.0f;
+  bool playing = config.play && animated, looping = true;
+  std::vector<glm::vec4> node_moves(rest_scene.nodes.size(), glm::vec4(0.0f));
+  int selected_node = rest_scene.nodes.empty() ? -1 : 0;
+  bool pose_changed = false;
+  Smoothed geometry_ms;
+  double total_geometry = 0.0;
+  std::string geometry_status;
+
   bool field_changed = true;  // the gather's field differs from what the renderer has
   bool mean_stale = true;     // the light texture does not hold the field's c0 (uploaded only for the light slice)
   // The direct light at the surface cells was computed anew: counted per frame.
@@ -352,6 +373,7 @@ ViewerReport run_viewer(Volume volume, ViewerConfig config) {
             field_changed = true;
             renderer.set_scene(volume.scene(), volume.grid(), volume.solid());
             renderer.set_lights(lights);
+            pose_changed = true;  // the new volume is voxelized in the rest pose
             message.clear();
           } catch (const std::exception& e) {
             message = e.what();
@@ -430,6 +452,39 @@ ViewerReport run_viewer(Volume volume, ViewerConfig config) {
         } else {
           ImGui::TextDisabled("bounces: with surfaces (lights carry all)");
         }
+      }
+      if (ImGui::CollapsingHeader("Motion", ImGuiTreeNodeFlags_DefaultOpen)) {
+        if (animated) {
+          ImGui::Checkbox("play", &playing);
+          ImGui::SameLine();
+          ImGui::Checkbox("loop", &looping);
+          float t = static_cast<float>(animation_time);
+          if (ImGui::SliderFloat("time", &t, static_cast<float>(animation_start), static_cast<float>(animation_end),
+                                 "%.3f s")) {
+            animation_time = t;
+            pose_changed = true;
+          }
+          ImGui::SliderFloat("speed", &animation_speed, 0.1f, 4.0f, "%.2fx", ImGuiSliderFlags_Logarithmic);
+        } else {
+          ImGui::TextDisabled("no animations in the scene");
+        }
+        if (selected_node >= 0) {
+          const auto& nodes = rest_scene.nodes;
+          if (ImGui::BeginCombo("node", nodes[static_cast<std::size_t>(selected_node)].name.c_str())) {
+            for (int n = 0; n < static_cast<int>(nodes.size()); ++n) {
+              if (ImGui::Selectable(nodes[static_cast<std::size_t>(n)].name.c_str(), n == selected_node)) selected_node = n;
+            }
+            ImGui::EndCombo();
+          }
+          glm::vec4& move = node_moves[static_cast<std::size_t>(selected_node)];
+          pose_changed |= ImGui::DragFloat3("offset", &move.x, scene_radius * 0.002f);
+          pose_changed |= ImGui::SliderFloat("turn", &move.w, -180.0f, 180.0f, "%.1f deg");
+          if (ImGui::Button("reset node")) {
+            move = glm::vec4(0.0f);
+            pose_changed = true;
+          }
+        }
+        if (!geometry_status.empty()) ImGui::TextWrapped("%s", geometry_status.c_str());
       }
       if (ImGui::CollapsingHeader("Lights", ImGuiTreeNodeFlags_DefaultOpen)) {
         if (ImGui::Button("add light")) {
@@ -530,6 +585,51 @@ ViewerReport run_viewer(Volume volume, ViewerConfig config) {
       } catch (const std::exception& e) {
         message = e.what();
         params = volume.setup().diffusion;
+      }
+    }
+    // The animations' clock: wall time while playing, 1/30 s a frame in scripted runs (the same frames every run).
+    if (playing) {
+      animation_time += static_cast<double>(animation_speed) * (scripted ? 1.0 / 30.0 : static_cast<double>(dt));
+      if (animation_time > animation_end) {
+        if (looping && animation_end > animation_start) {
+          animation_time = animation_start + std::fmod(animation_time - animation_start, animation_end - animation_start);
+        } else {
+          animation_time = animation_end;
+          playing = false;
+        }
+      }
+      pose_changed = true;
+    }
+    if (pose_changed) {
+      pose_changed = false;
+      try {
+        Scene posed = animated ? config.pose(animation_time) : rest_scene;
+        for (std::size_t n = 0; n < node_moves.size() && n < posed.nodes.size(); ++n) {
+          const glm::vec4& m = node_moves[n];
+          if (m != glm::vec4(0.0f)) move_node(posed, n, glm::vec3(m), glm::radians(m.w));
+        }
+        posed.lights = lights;  // the panel's lights stay as the panel has them
+        const GeometryUpdate update = volume.update_geometry(posed);
+        if (update.triangles_moved > 0 || update.lights_changed) {
+          const double ms = update.seconds * 1e3;
+          geometry_ms.add(ms);
+          total_geometry += ms;
+          ++report.geometry_updates;
+          renderer.set_scene(volume.scene(), volume.grid(), volume.solid());
+          field_changed = true;
+          count_direct(volume);
+        }
+        std::ostringstream status;
+        status.setf(std::ios::fixed);
+        status.precision(1);
+        status << "geometry " << geometry_ms.value << " ms: " << update.cells_changed << " cells, "
+               << update.surface_cells_changed << " surface cells changed, " << update.rays_traced << " of "
+               << update.rays << " rays traced again";
+        geometry_status = status.str();
+        message.clear();
+      } catch (const std::exception& e) {
+        message = e.what();
+        playing = false;
       }
     }
     if (lights_changed) {
@@ -639,6 +739,8 @@ ViewerReport run_viewer(Volume volume, ViewerConfig config) {
   }
   if (report.direct_frames > 0) report.mean_direct_ms = total_direct / report.direct_frames;
   if (report.gathers > 0) report.mean_gather_ms = total_gather / report.gathers;
+  if (report.geometry_updates > 0) report.mean_geometry_ms = total_geometry / report.geometry_updates;
+  report.animation_time = animation_time;
   report.gather = volume.engine() == Engine::Gather;
   if (report.gather_bounces > 0) report.mean_bounce_ms = total_bounce / report.gather_bounces;
   check_gl("the viewer's last frame");

@@ -34,6 +34,12 @@ struct ViewerConfig {
   std::function<Volume(const VolumeSetup& setup)> rebuild;
   /// The selected light roams the scene on a path from the first frame (the panel's "roam").
   bool roaming = false;
+  /// The scene posed at an animation time (its file's animations; null for a scene without any). The panel plays,
+  /// pauses, scrubs, speeds and loops them; each frame whose pose changed moves the volume (Volume::update_geometry).
+  std::function<Scene(double time)> pose;
+  double start_time = 0.0;  ///< the animation time of the first frame
+  /// Play from the first frame; scripted runs (frames > 0) step 1/30 s of animation time a frame.
+  bool play = false;
 };
 
 /// What a run measured, for the command line's summary.
@@ -58,6 +64,9 @@ struct ViewerReport {
   int gather_bounces = 0;         ///< its bounces over the run
   double mean_bounce_ms = 0.0;    ///< per bounce, the field's projection included
   float last_change = 0.0f;       ///< the last bounce's relative change of the radiosity
+  int geometry_updates = 0;       ///< frames that moved the geometry (an animation played, a node moved)
+  double mean_geometry_ms = 0.0;  ///< Volume::update_geometry per such frame
+  double animation_time = 0.0;    ///< where the animations stood at the end
 };
 
 /// Throws GraphicsError with the reason when no window can be opened (no X display), before any other work.

@@ -25,6 +25,7 @@ struct ViewCommandOptions {
   std::string screenshot;
   bool screenshot_panel = false;
   bool roam = false;
+  bool play = false;
 };
 
 int run_view(const ViewCommandOptions& options) {
@@ -37,7 +38,10 @@ int run_view(const ViewCommandOptions& options) {
 
   // No display: refused before any simulation work.
   viewer::require_display();
-  Volume volume = prepare_volume(options.simulation);
+  SimulationOptions posed = options.simulation;
+  // Playing fits the grid to every pose of the animations (as --time does).
+  if (options.play) posed.time = posed.time.value_or(0.0);
+  Volume volume = prepare_volume(posed);
   const VolumeRun initial = run_volume(volume, options.simulation);
   std::cout << volume.summary(initial) << std::endl;
 
@@ -55,7 +59,12 @@ int run_view(const ViewCommandOptions& options) {
   config.device_options = env::device_options();
   config.camera = options.render.camera_for(volume.scene());
   config.roaming = options.roam;
-  const SimulationOptions base = options.simulation;
+  config.play = options.play;
+  config.start_time = posed.time.value_or(0.0);
+  if (!volume.scene().animations.empty()) {
+    config.pose = [posed](double time) { return load_posed_scene(posed, time); };
+  }
+  const SimulationOptions base = posed;
   // --light stays: the scene loads as it did (its emission off where --light replaced it); the viewer then sets
   // its own lights on the new volume.
   config.rebuild = [base](const VolumeSetup& setup) {
@@ -85,6 +94,10 @@ int run_view(const ViewCommandOptions& options) {
          << " ms, last change " << std::scientific << std::setprecision(3) << report.last_change << std::fixed
          << std::setprecision(2);
   }
+  if (report.geometry_updates > 0) {
+    line << "; geometry moved in " << report.geometry_updates << " frames, " << report.mean_geometry_ms
+         << " ms each, animations at " << report.animation_time << " s";
+  }
   if (!options.screenshot.empty()) line << ": " << options.screenshot;
   std::cout << line.str() << std::endl;
   return 0;
@@ -104,6 +117,9 @@ std::function<int()> add_view_command(CLI::App& app) {
   cmd->add_option("--screenshot", options->screenshot, "with --frames: write the last frame to this PNG");
   cmd->add_flag("--screenshot-panel", options->screenshot_panel, "screenshots show the whole window, panel included");
   cmd->add_flag("--roam", options->roam, "the first light roams the scene on a path from the first frame");
+  cmd->add_flag("--play", options->play,
+                "play the scene's animations from --time (default 0) from the first frame; scripted runs step 1/30 s "
+                "a frame");
   return [options] { return run_view(*options); };
 }
 

@@ -387,6 +387,12 @@ Volume prepare_volume(const SimulationOptions& o) {
 
 VolumeRun run_volume(Volume& volume, const SimulationOptions& o) { return volume.settle(o.tolerance(), o.updates); }
 
+Scene load_posed_scene(const SimulationOptions& options, double time) {
+  Scene posed = load_scene(options.scene, time);
+  replace_lights(posed, options.lights);
+  return posed;
+}
+
 void PlaybackOptions::add_to(CLI::App& app) {
   add_int(app, "--frames", frames,
           "play the scene's animations for N frames from --time (default 0), moving the volume each frame "
@@ -439,11 +445,7 @@ std::vector<PlayedFrame> play_frames(Volume& volume, const SimulationOptions& si
     PlayedFrame frame;
     frame.frame = k;
     frame.time = playback.time_of(simulation, k);
-    if (k > 0) {
-      Scene posed = load_scene(simulation.scene, frame.time);
-      replace_lights(posed, simulation.lights);
-      frame.update = volume.update_geometry(posed);
-    }
+    if (k > 0) frame.update = volume.update_geometry(load_posed_scene(simulation, frame.time));
     frame.step = volume.advance(steps);
     played.push_back(frame);
     if (on_frame) on_frame(played.back());

@@ -76,6 +76,10 @@ void ensure_parent_writable(const std::string& file);
 /// the format irvol writes there, case aside), naming the path (UsageError). Touches nothing.
 void check_output_extension(const std::string& file, const std::string& option, const std::string& extension);
 
+/// The options' scene posed at `time` as prepare_volume loads it (--light replacing its lights), without the notes
+/// and warnings loading it first said: what each played frame moves the volume to.
+Scene load_posed_scene(const SimulationOptions& options, double time);
+
 /// --frames N, --fps F and --updates-per-frame K (simulate and render): the scene's animations played from --time.
 struct PlaybackOptions {
   int frames = 0;       ///< 0: no playback

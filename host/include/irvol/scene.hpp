@@ -83,6 +83,17 @@ struct SceneAnimation {
   std::size_t channel_count = 0;  ///< channels, as in the file (also those irvol ignores)
 };
 
+/// A node of the scene as it was flattened: what a viewer lists to move by hand (move_node).
+struct SceneNode {
+  std::string name;               ///< the file's name for it, or "node N" (N its index in the file)
+  int parent = -1;                ///< index into Scene::nodes; -1 for a root
+  glm::vec3 origin{0.0f};         ///< world position of its origin (the pivot move_node turns it about)
+  std::size_t first_vertex = 0;   ///< the positions its own meshes placed: [first_vertex, first_vertex + count)
+  std::size_t vertex_count = 0;
+  std::size_t first_light = 0;    ///< the punctual lights it placed
+  std::size_t light_count = 0;
+};
+
 /// A scene flattened to world space: every triangle of every node, transforms applied.
 struct Scene {
   std::string name;                              ///< file path or "builtin:NAME"
@@ -93,11 +104,17 @@ struct Scene {
   std::vector<Light> lights;          ///< punctual lights (never of type Emitter: emissive materials emit instead)
   std::vector<std::string> warnings;  ///< things skipped while loading (non-triangle primitives, ...)
   std::vector<SceneAnimation> animations;  ///< the file's animations, in file order (posed or not)
+  std::vector<SceneNode> nodes;  ///< the nodes visited, parents before their children (built-in scenes: their parts)
 
   std::size_t triangle_count() const { return indices.size() / 3; }
   /// Bounds of the vertices that triangles actually use.
   Bounds bounds() const;
 };
+
+/// Moves node `node` of `scene` with everything below it: turned by `yaw` radians about the vertical (+y) through
+/// its origin, then shifted by `offset` (world units); its vertices, and its punctual lights' positions and
+/// directions. UsageError for a node that does not exist.
+void move_node(Scene& scene, std::size_t node, const glm::vec3& offset, float yaw);
 
 /// True when some material emits and some triangle uses it.
 bool has_emissive_surfaces(const Scene& scene);

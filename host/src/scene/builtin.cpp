@@ -124,9 +124,24 @@ Scene cornell_box() {
       {White, {{265.0f, 0.0f, 296.0f}, {265.0f, 330.0f, 296.0f}, {423.0f, 330.0f, 247.0f}, {423.0f, 0.0f, 247.0f}}},
   };
   const std::uint32_t materials[] = {white, red, green, light};
-  for (const Quad& q : kQuads) {
-    auto corner = [&q](int c) { return glm::vec3(q.corners[c][0], q.corners[c][1], q.corners[c][2]); };
-    b.add_quad(corner(0), corner(1), corner(2), corner(3), materials[q.surface]);
+  // The room's ten quads, then each block's five: three parts a viewer can move.
+  const std::size_t part_quads[3][2] = {{0, 10}, {10, 15}, {15, 20}};
+  const char* part_names[3] = {"room", "short block", "tall block"};
+  for (int part = 0; part < 3; ++part) {
+    SceneNode node;
+    node.name = part_names[part];
+    node.first_vertex = scene.positions.size();
+    Bounds footprint;
+    for (std::size_t quad = part_quads[part][0]; quad < part_quads[part][1]; ++quad) {
+      const Quad& q = kQuads[quad];
+      auto corner = [&q](int c) { return glm::vec3(q.corners[c][0], q.corners[c][1], q.corners[c][2]); };
+      b.add_quad(corner(0), corner(1), corner(2), corner(3), materials[q.surface]);
+      for (int c = 0; c < 4; ++c) footprint.add(corner(c));
+    }
+    node.vertex_count = scene.positions.size() - node.first_vertex;
+    // A block turns about the centre of its base.
+    node.origin = glm::vec3(0.5f * (footprint.lo.x + footprint.hi.x), footprint.lo.y, 0.5f * (footprint.lo.z + footprint.hi.z));
+    scene.nodes.push_back(node);
   }
 
   return scene;

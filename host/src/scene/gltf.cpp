@@ -1235,7 +1235,7 @@ class SceneBuilder {
   /// Adds node i's geometry and light with its world transform, then its children's. It recurses once per level
   /// (at most kMaxNodeDepth), so what it calls is kept out of line (noinline): its frame must stay small enough
   /// for 1024 levels under AddressSanitizer.
-  void visit_node(std::size_t index, const glm::dmat4& parent, int depth) {
+  void visit_node(std::size_t index, const glm::dmat4& parent, int depth, int parent_entry = -1) {
     const std::string where = index_path("nodes", index);
     if (node_state_[index] == NodeState::on_path) fail(where, "node cycle: the node is its own ancestor");
     if (node_state_[index] == NodeState::done) {
@@ -1254,6 +1254,16 @@ class SceneBuilder {
         if (!is_finite_and_sane(world[column][row])) fail(where, "world transform is non-finite or absurd");
       }
     }
+    const std::size_t entry = scene_.nodes.size();
+    {
+      SceneNode record;
+      record.name = node.name.empty() ? "node " + std::to_string(index) : one_line(node.name, 80);
+      record.parent = parent_entry;
+      record.origin = glm::vec3(world[3]);
+      record.first_vertex = scene_.positions.size();
+      record.first_light = scene_.lights.size();
+      scene_.nodes.push_back(record);
+    }
     if (node.mesh != -1) {
       if (node.mesh < 0 || static_cast<std::size_t>(node.mesh) >= model_.meshes.size()) {
         fail(where + ".mesh", "mesh " + std::to_string(node.mesh) + " does not exist (" +
@@ -1263,10 +1273,12 @@ class SceneBuilder {
     }
     const auto light = node.extensions.find("KHR_lights_punctual");
     if (light != node.extensions.end()) add_light(index, light->second, world);
+    scene_.nodes[entry].vertex_count = scene_.positions.size() - scene_.nodes[entry].first_vertex;
+    scene_.nodes[entry].light_count = scene_.lights.size() - scene_.nodes[entry].first_light;
 
     for (std::size_t k = 0; k < node.children.size(); ++k) {
       const std::size_t child = checked_node_index(node.children[k], index_path(where + ".children", k));
-      visit_node(child, world, depth + 1);
+      visit_node(child, world, depth + 1, static_cast<int>(entry));
     }
     node_state_[index] = NodeState::done;
   }

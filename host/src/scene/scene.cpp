@@ -32,6 +32,37 @@ Scene load_scene(const std::string& spec, std::optional<double> time) {
   return load_gltf(spec, time);
 }
 
+void move_node(Scene& scene, std::size_t node, const glm::vec3& offset, float yaw) {
+  if (node >= scene.nodes.size()) {
+    throw UsageError(scene.name + ": node " + std::to_string(node) + " does not exist (" +
+                     std::to_string(scene.nodes.size()) + " nodes)");
+  }
+  // The node and its descendants: parents come before their children.
+  std::vector<bool> moved(scene.nodes.size(), false);
+  moved[node] = true;
+  for (std::size_t n = node + 1; n < scene.nodes.size(); ++n) {
+    const int parent = scene.nodes[n].parent;
+    moved[n] = parent >= 0 && moved[static_cast<std::size_t>(parent)];
+  }
+  const glm::vec3 pivot = scene.nodes[node].origin;
+  const float c = std::cos(yaw), s = std::sin(yaw);
+  const auto turn = [&](const glm::vec3& v) { return glm::vec3(c * v.x + s * v.z, v.y, -s * v.x + c * v.z); };
+  for (std::size_t n = 0; n < scene.nodes.size(); ++n) {
+    if (!moved[n]) continue;
+    SceneNode& part = scene.nodes[n];
+    for (std::size_t v = part.first_vertex; v < part.first_vertex + part.vertex_count && v < scene.positions.size();
+         ++v) {
+      scene.positions[v] = pivot + turn(scene.positions[v] - pivot) + offset;
+    }
+    for (std::size_t l = part.first_light; l < part.first_light + part.light_count && l < scene.lights.size(); ++l) {
+      Light& light = scene.lights[l];
+      light.position = pivot + turn(light.position - pivot) + offset;
+      light.direction = turn(light.direction);
+    }
+    part.origin = pivot + turn(part.origin - pivot) + offset;
+  }
+}
+
 Bounds animation_bounds(const std::string& spec) {
   const std::string prefix = "builtin:";
   if (spec.compare(0, prefix.size(), prefix) == 0) return builtin_scene(spec.substr(prefix.size())).bounds();
