@@ -414,11 +414,25 @@ nlohmann::json moving_geometry_rows(Device& device, const Options& o, Progress& 
     setup.resolution = size;
     setup.bounds = builtin_scene("cornell").bounds();  // the block stays inside the box
     const int frames = o.smoke ? 3 : 12;
-    // A full preparation of the first pose (warmed: the kernels are compiled), timed as a fresh volume.
-    { Volume warm(cornell_with_block(0.0f), device, setup); }
-    auto t0 = clock_type::now();
+    // Full preparations of the first pose (warmed: the kernels are compiled), timed as fresh volumes, alternating
+    // the plain march (cell by cell, the default) and the one with empty-space skipping.
+    VolumeSetup plain = setup;
+    plain.gather.empty_space_skipping = false;
+    VolumeSetup skipping_setup = setup;
+    skipping_setup.gather.empty_space_skipping = true;
+    { Volume warm(cornell_with_block(0.0f), device, skipping_setup); }
+    { Volume warm(cornell_with_block(0.0f), device, plain); }
+    std::vector<double> full, full_skipping, trace, trace_skipping;
+    for (int round = 0; round < (o.smoke ? 1 : 2); ++round) {
+      for (const bool skipping : {false, true}) {
+        const auto t = clock_type::now();
+        const Volume v(cornell_with_block(0.0f), device, skipping ? skipping_setup : plain);
+        (skipping ? full_skipping : full).push_back(seconds_since(t));
+        (skipping ? trace_skipping : trace).push_back(v.gather()->trace_seconds());
+      }
+    }
+    const double full_seconds = median(full);
     Volume volume(cornell_with_block(0.0f), device, setup);
-    const double full_seconds = seconds_since(t0);
     const double cell = volume.grid().cell_size;
     const float start_x = -static_cast<float>(frames / 2) * static_cast<float>(cell);
     volume.update_geometry(cornell_with_block(start_x));
@@ -455,6 +469,9 @@ nlohmann::json moving_geometry_rows(Device& device, const Options& o, Progress& 
     rows.push_back({{"grid", {grid.dims.x, grid.dims.y, grid.dims.z}},
                     {"frames", frames},
                     {"full_preparation_seconds", full_seconds},
+                    {"full_preparation_skipping_seconds", median(full_skipping)},
+                    {"ray_tables_seconds", median(trace)},
+                    {"ray_tables_skipping_seconds", median(trace_skipping)},
                     {"voxel_seconds", median(voxel)},
                     {"surface_seconds", median(surface)},
                     {"direct_seconds", median(direct)},
@@ -467,6 +484,10 @@ nlohmann::json moving_geometry_rows(Device& device, const Options& o, Progress& 
                     {"stop_distance", stop_distance},
                     {"frames_to_5_percent", to_5},
                     {"frames_to_1_percent", to_1}});
+    std::printf("  %dx%dx%d: full preparation %.3f s (with empty-space skipping %.3f s: %.2fx faster), of it the ray "
+                "tables %.3f s (skipping %.3f s: %.2fx faster)\n",
+                grid.dims.x, grid.dims.y, grid.dims.z, full_seconds, median(full_skipping), full_seconds / median(full_skipping),
+                median(trace), median(trace_skipping), median(trace) / median(trace_skipping));
     std::printf(
         "  %dx%dx%d: full preparation %.3f s; a frame: voxels %.1f ms, surface cells %.1f ms, direct light %.1f ms, "
         "rays %.1f ms (%.2f %% traced again), bounce %.1f ms: update %.1f ms = 1/%.0f of a full preparation; "

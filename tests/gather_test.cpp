@@ -259,6 +259,48 @@ TEST_P(GatherVolumeOnDevice, KernelsMatchTheReference) {
   }
 }
 
+// Empty-space skipping (the march jumps across bricks of 8^3 open cells) meets exactly the cells the plain march
+// meets: the device's tables with it, and without it, equal the reference's (which marches cell by cell), on
+// grids whose sizes are no multiple of the brick (partial bricks at the far edges) and with many empty bricks.
+TEST_P(GatherVolumeOnDevice, EmptySpaceSkippingMeetsTheSameCells) {
+  Device& device = device_under_test();
+  for (const auto& [name, resolution] : {std::pair<std::string, int>{"cornell", 41}, {"corridor", 37}}) {
+    SCOPED_TRACE(name);
+    const Scene scene = load_scene("builtin:" + name);
+    const GridSpec grid = fit_grid(scene.bounds(), resolution);
+    const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+    const SurfaceCells cells = find_surface_cells(scene, grid, solid);
+    // The bricks the march can jump: every cell open.
+    std::size_t empty = 0, bricks = 0;
+    for (int bz = 0; bz < grid.dims.z; bz += 8) {
+      for (int by = 0; by < grid.dims.y; by += 8) {
+        for (int bx = 0; bx < grid.dims.x; bx += 8) {
+          bool open = true;
+          for (int k = bz; k < std::min(bz + 8, grid.dims.z); ++k) {
+            for (int j = by; j < std::min(by + 8, grid.dims.y); ++j) {
+              for (int i = bx; i < std::min(bx + 8, grid.dims.x); ++i) open = open && solid[grid.index(i, j, k)] == 0;
+            }
+          }
+          ++bricks;
+          if (open) ++empty;
+        }
+      }
+    }
+    ASSERT_GT(empty, bricks / 4) << "the scene must leave bricks for the march to jump";
+    GatherOptions options;
+    options.surface_rays = 40;
+    options.probe_rays = 40;
+    const GatherRays expected = reference_gather_rays(grid, solid, cells, options);
+    for (const bool skipping : {true, false}) {
+      SCOPED_TRACE(skipping ? "skipping" : "cell by cell");
+      options.empty_space_skipping = skipping;
+      GatherVolume volume(device, grid, solid, cells, options);
+      EXPECT_EQ(volume.rays().surface_hits, expected.surface_hits);
+      EXPECT_EQ(volume.rays().probe_hits, expected.probe_hits);
+    }
+  }
+}
+
 // Energy conservation: in a closed box of uniform albedo rho every reflected ray lands on a wall again, so the mean
 // irradiance with all bounces is E_direct / (1 - rho). The rays meet the grid's open faces, whose area differs from
 // the surfaces' along the box's edges (docs/accuracy.md): measured +0.6 / +1.1 / +1.8 % at 32 cells for rho 0.3 /

@@ -25,6 +25,7 @@
 
 #include "irvol/error.hpp"
 #include "irvol/scene.hpp"
+#include "animated_scene.hpp"
 #include "test_support.hpp"
 
 namespace {
@@ -1867,6 +1868,70 @@ TEST(GltfAnimations, ChannelsWithoutATargetNodeAreIgnored) {
   expect_vec3_eq(corners(scene, 0)[0], {9, 11, 9});
   ASSERT_EQ(scene.animations.size(), 1u);
   EXPECT_EQ(scene.animations[0].channel_count, 1u);
+}
+
+// The nodes a viewer moves by hand: the glTF hierarchy as visited (parents first, each with the vertices and lights
+// it placed and its origin), the built-in Cornell box's room and blocks; move_node moves a node with everything
+// below it, turned about its origin, and nothing else.
+TEST(SceneNodes, RecordTheHierarchyAndMoveANodeWithItsChildren) {
+  const irvol::test::TempDir dir("nodes");
+  const fs::path file = irvol::test::write_carried_block_scene(dir.path());
+  const irvol::Scene scene = irvol::load_gltf(file);
+  ASSERT_EQ(scene.nodes.size(), 5u);
+  std::size_t vertices = 0;
+  for (const irvol::SceneNode& n : scene.nodes) vertices += n.vertex_count;
+  EXPECT_EQ(vertices, scene.positions.size());
+  const irvol::SceneNode& parent = scene.nodes[1];
+  const irvol::SceneNode& child = scene.nodes[2];
+  EXPECT_EQ(parent.name, "node 1");
+  EXPECT_EQ(parent.vertex_count, 0u);
+  EXPECT_EQ(child.parent, 1);
+  EXPECT_EQ(child.vertex_count, 8u);
+  EXPECT_EQ(scene.nodes[3].light_count, 1u);
+  EXPECT_EQ(parent.origin, glm::vec3(-1.0f, 0.0f, 0.0f));
+
+  irvol::Scene moved = scene;
+  irvol::move_node(moved, 1, glm::vec3(0.5f, 0.0f, 0.0f), 0.0f);
+  for (std::size_t v = 0; v < scene.positions.size(); ++v) {
+    const bool in_child = v >= child.first_vertex && v < child.first_vertex + child.vertex_count;
+    EXPECT_EQ(moved.positions[v], in_child ? scene.positions[v] + glm::vec3(0.5f, 0.0f, 0.0f) : scene.positions[v]);
+  }
+  // A quarter turn about the parent's origin takes the child's offset (+0.6 along x) to -z.
+  irvol::Scene turned = scene;
+  irvol::move_node(turned, 1, glm::vec3(0.0f), 1.5707963267948966f);
+  glm::vec3 before(0.0f), after(0.0f);
+  for (std::size_t v = child.first_vertex; v < child.first_vertex + child.vertex_count; ++v) {
+    before += scene.positions[v] / 8.0f;
+    after += turned.positions[v] / 8.0f;
+  }
+  EXPECT_NEAR(before.x - parent.origin.x, 0.6f, 1e-5f);
+  EXPECT_NEAR(after.x - parent.origin.x, 0.0f, 1e-5f);
+  EXPECT_NEAR(after.z - parent.origin.z, -0.6f, 1e-5f);
+  EXPECT_THROW(irvol::move_node(turned, 5, glm::vec3(1.0f), 0.0f), irvol::UsageError);
+
+  const irvol::Scene cornell = irvol::builtin_scene("cornell");
+  ASSERT_EQ(cornell.nodes.size(), 3u);
+  EXPECT_EQ(cornell.nodes[2].name, "tall block");
+  EXPECT_EQ(cornell.nodes[0].vertex_count + cornell.nodes[1].vertex_count + cornell.nodes[2].vertex_count,
+            cornell.positions.size());
+}
+
+// The grid of a scene that moves is fitted to the bounds of all its poses: they hold every pose's bounds over the
+// animation's range (the block carried from x = -1 to +1).
+TEST(SceneNodes, AnimationBoundsHoldEveryPose) {
+  const irvol::test::TempDir dir("animation-bounds");
+  const fs::path file = irvol::test::write_carried_block_scene(dir.path());
+  const irvol::Bounds all = irvol::animation_bounds(file.string());
+  for (const double t : {0.0, 0.37, 1.0, 1.5, 2.0, 5.0}) {
+    const irvol::Bounds b = irvol::load_gltf(file, t).bounds();
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_LE(all.lo[a], b.lo[a] + 1e-6f) << "t " << t << " axis " << a;
+      EXPECT_GE(all.hi[a], b.hi[a] - 1e-6f) << "t " << t << " axis " << a;
+    }
+  }
+  const irvol::Bounds cornell = irvol::animation_bounds("builtin:cornell");
+  EXPECT_EQ(cornell.lo, irvol::builtin_scene("cornell").bounds().lo);
+  EXPECT_THROW(irvol::gltf_animation_bounds(file, 1), irvol::UsageError);
 }
 
 }  // namespace

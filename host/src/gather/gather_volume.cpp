@@ -56,6 +56,28 @@ std::string build_options(Device::Impl& impl, const StorageFormat& format) {
 
 }  // namespace
 
+/// Empty-space skipping's bricks: cells along a brick's edge (kernels/march.clh's EMPTY_BRICK_CELLS).
+constexpr int kEmptyBrickCells = 8;
+
+/// Per brick of kEmptyBrickCells^3 cells (x fastest, partial bricks at the far edges), 1 where some cell is not
+/// open to the march.
+std::vector<cl_uchar> occupied_bricks(const glm::ivec3& dims, const std::vector<std::int32_t>& occluders) {
+  const glm::ivec3 b = (dims + glm::ivec3(kEmptyBrickCells - 1)) / kEmptyBrickCells;
+  std::vector<cl_uchar> out(static_cast<std::size_t>(b.x) * static_cast<std::size_t>(b.y) * static_cast<std::size_t>(b.z), 0);
+  std::size_t c = 0;
+  for (int k = 0; k < dims.z; ++k) {
+    for (int j = 0; j < dims.y; ++j) {
+      const std::size_t row = static_cast<std::size_t>(b.x) *
+                              (static_cast<std::size_t>(j / kEmptyBrickCells) +
+                               static_cast<std::size_t>(b.y) * static_cast<std::size_t>(k / kEmptyBrickCells));
+      for (int i = 0; i < dims.x; ++i, ++c) {
+        if (occluders[c] != direct::kOpenCell) out[row + static_cast<std::size_t>(i / kEmptyBrickCells)] = 1;
+      }
+    }
+  }
+  return out;
+}
+
 /// A changed box's margin in the carry kernels' ray test, in cells: far above the march's rounding (a few ulps of
 /// the grid's size), so that a ray the test lets pass never marches through a changed cell.
 constexpr float kCarryMargin = 1.0f / 64.0f;
@@ -77,6 +99,7 @@ struct GatherVolume::State {
   GatherUpdate last_update;
 
   DeviceBuffer<cl_int> occluders;
+  DeviceBuffer<cl_uchar> bricks;  // empty-space skipping: per brick, 1 where a cell is not open
   DeviceBuffer<cl_int> surface_at;
   DeviceBuffer<cl_float4> frame_buffer, normal_buffer, local_dirs;
   DeviceBuffer<cl_float4> planes;
@@ -98,11 +121,11 @@ struct GatherVolume::State {
   double trace_seconds = 0.0;
   double last_seconds = 0.0;
 
-  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer, cl::Buffer,
-              cl::Buffer, cl::Buffer>
-      trace_surface, trace_probe;
-  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer,
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer,
               cl::Buffer, cl::Buffer, cl::Buffer>
+      trace_surface, trace_probe;
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int,
+              cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
       retrace_surface, retrace_probe;
   TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl_uint, cl_float, cl_int,
               cl_int, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
@@ -151,7 +174,9 @@ struct GatherVolume::State {
 
   void build_kernels(Device::Impl& impl) {
     const StorageFormat format = StorageFormat::of(options.storage);
-    cl::Program program = impl.program("gather.cl", build_options(impl, format));
+    std::string gather_options = build_options(impl, format);
+    if (options.empty_space_skipping) gather_options += " -DEMPTY_BRICK_CELLS=" + std::to_string(kEmptyBrickCells);
+    cl::Program program = impl.program("gather.cl", gather_options);
     cl::Program field_program =
         impl.program("direct.cl", direct::build_options(impl, lights_per_chunk, true) + " -DLIGHT_FIELD");
     trace_surface = decltype(trace_surface)(program, "trace_surface_rays");
@@ -222,6 +247,9 @@ struct GatherVolume::State {
     cl::CommandQueue& q = impl.queue;
     occluders = DeviceBuffer<cl_int>(impl, occluder_map.size(), CL_MEM_READ_ONLY);
     occluders.write(q, occluder_map);
+    const std::vector<cl_uchar> occupied = occupied_bricks(grid.dims, occluder_map);
+    bricks = DeviceBuffer<cl_uchar>(impl, occupied.size(), CL_MEM_READ_ONLY);
+    bricks.write(q, occupied);
     surface_at = DeviceBuffer<cl_int>(impl, surface_table.size(), CL_MEM_READ_ONLY);
     surface_at.write(q, surface_table);
     frame_buffer = DeviceBuffer<cl_float4>(impl, new_frames.size(), CL_MEM_READ_ONLY);
@@ -290,11 +318,11 @@ struct GatherVolume::State {
     const std::size_t pr = static_cast<std::size_t>(options.probe_rays);
     allocate_tables(impl);
     trace_surface.bind(frame_buffer.get(), static_cast<cl_uint>(surfaces), local_dirs.get(), static_cast<cl_uint>(sr),
-                       occluders.get(), grid.dims.x, grid.dims.y, grid.dims.z, surface_at.get(), normal_buffer.get(),
-                       surface_hit_cells.get(), surface_hits.get());
+                       occluders.get(), bricks.get(), grid.dims.x, grid.dims.y, grid.dims.z, surface_at.get(),
+                       normal_buffer.get(), surface_hit_cells.get(), surface_hits.get());
     if (surfaces > 0) impl.enqueue(trace_surface.get(), cl::NDRange(round_up(surfaces, kRoundUp), sr));
     trace_probe.bind(probe_cells.get(), static_cast<cl_uint>(probe_count()), sphere_dirs.get(),
-                     static_cast<cl_uint>(pr), occluders.get(), grid.dims.x, grid.dims.y, grid.dims.z,
+                     static_cast<cl_uint>(pr), occluders.get(), bricks.get(), grid.dims.x, grid.dims.y, grid.dims.z,
                      surface_at.get(), normal_buffer.get(), probe_hit_cells.get(), probe_hits.get());
     if (probe_count() > 0) impl.enqueue(trace_probe.get(), cl::NDRange(round_up(probe_count(), kRoundUp), pr));
   }
@@ -439,8 +467,9 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       const cl_uint n = surface_count.read(impl.queue).at(0);
       report.surface_rays_traced = n;
       st.retrace_surface.bind(listed.get(), n, st.frame_buffer.get(), st.local_dirs.get(), static_cast<cl_uint>(sr),
-                              st.occluders.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, st.surface_at.get(),
-                              st.normal_buffer.get(), st.surface_hit_cells.get(), st.surface_hits.get());
+                              st.occluders.get(), st.bricks.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
+                              st.surface_at.get(), st.normal_buffer.get(), st.surface_hit_cells.get(),
+                              st.surface_hits.get());
       if (n > 0) impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)));
     }
     {
@@ -459,8 +488,9 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       const cl_uint n = probe_count.read(impl.queue).at(0);
       report.probe_rays_traced = n;
       st.retrace_probe.bind(listed.get(), n, st.probe_cells.get(), st.sphere_dirs.get(), static_cast<cl_uint>(pr),
-                            st.occluders.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, st.surface_at.get(),
-                            st.normal_buffer.get(), st.probe_hit_cells.get(), st.probe_hits.get());
+                            st.occluders.get(), st.bricks.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
+                            st.surface_at.get(), st.normal_buffer.get(), st.probe_hit_cells.get(),
+                            st.probe_hits.get());
       if (n > 0) impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)));
     }
 
@@ -713,7 +743,7 @@ std::size_t GatherVolume::surface_count() const { return state_->surfaces; }
 
 std::uint64_t GatherVolume::device_bytes() const {
   const State& st = *state_;
-  return st.surface_hits.bytes() + st.probe_hits.bytes() + st.surface_hit_cells.bytes() + st.probe_hit_cells.bytes() +
+  return st.bricks.bytes() + st.surface_hits.bytes() + st.probe_hits.bytes() + st.surface_hit_cells.bytes() + st.probe_hit_cells.bytes() +
          st.surface_at.bytes() + st.frame_buffer.bytes() + st.normal_buffer.bytes() + st.occluders.bytes() + st.planes.bytes() +
          st.probe_cells.bytes() + st.fill_cells.bytes() + st.probe_of.bytes() + st.open_buffer.bytes() +
          st.open_packed.bytes() + st.solid_buffer.bytes() + st.direct_buffer.bytes() + st.albedo_buffer.bytes() +

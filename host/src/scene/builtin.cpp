@@ -124,8 +124,9 @@ Scene cornell_box() {
       {White, {{265.0f, 0.0f, 296.0f}, {265.0f, 330.0f, 296.0f}, {423.0f, 330.0f, 247.0f}, {423.0f, 0.0f, 247.0f}}},
   };
   const std::uint32_t materials[] = {white, red, green, light};
-  // The room's ten quads, then each block's five: three parts a viewer can move.
-  const std::size_t part_quads[3][2] = {{0, 10}, {10, 15}, {15, 20}};
+  // The room's nine quads, then each block's five: three parts a viewer can move.
+  static_assert(sizeof(kQuads) / sizeof(kQuads[0]) == 19, "the room's 9 quads and the blocks' 5 each");
+  const std::size_t part_quads[3][2] = {{0, 9}, {9, 14}, {14, 19}};
   const char* part_names[3] = {"room", "short block", "tall block"};
   for (int part = 0; part < 3; ++part) {
     SceneNode node;

@@ -17,7 +17,7 @@ namespace {
 
 bool same_gather_options(const GatherOptions& a, const GatherOptions& b) {
   return a.surface_rays == b.surface_rays && a.probe_rays == b.probe_rays && a.lattice_stride == b.lattice_stride &&
-         a.storage == b.storage;
+         a.storage == b.storage && a.empty_space_skipping == b.empty_space_skipping;
 }
 
 /// Half storage clamps every value to its largest; says so once when a held light cell starts above it.
