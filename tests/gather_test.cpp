@@ -264,8 +264,8 @@ TEST_P(GatherVolumeOnDevice, KernelsMatchTheReference) {
 // grids whose sizes are no multiple of the brick (partial bricks at the far edges) and with many empty bricks.
 TEST_P(GatherVolumeOnDevice, EmptySpaceSkippingMeetsTheSameCells) {
   Device& device = device_under_test();
-  for (const auto& [name, resolution] : {std::pair<std::string, int>{"cornell", 41}, {"corridor", 37}}) {
-    SCOPED_TRACE(name);
+  for (const auto& [name, resolution] : {std::pair<std::string, int>{"cornell", 41}, {"cornell", 66}}) {
+    SCOPED_TRACE(name + " at " + std::to_string(resolution));
     const Scene scene = load_scene("builtin:" + name);
     const GridSpec grid = fit_grid(scene.bounds(), resolution);
     const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
