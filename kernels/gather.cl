@@ -29,23 +29,28 @@ inline float4 load_field(__global const float4* f, size_t i) { return f[i]; }
 inline void store_field(__global float4* f, size_t i, float4 v) { f[i] = v; }
 #endif
 
-// The surface cell a ray that entered solid cell `cell` along d takes (gather_impl.hpp's surface_taken):
-// surface_at[cell] = (first surface cell, how many: 0, 1 or 2); of two, the one whose normal has the lower dot
-// product with d (the side facing the ray; ties: the first). -1 for none or for no cell.
+// The surface cell a ray that entered solid cell `cell` along d takes (gather_impl.hpp's surface_taken, on slots):
+// surface_at[cell] = the slots of its surface cells (-1: none; the second -1 unless the cell has two sides); of
+// two, the one whose normal has the lower dot product with d (the side facing the ray; ties: the first). -1 for
+// none or for no cell.
+// Every read is of a valid index whatever the branches. On llvmpipe (rusticl), a call with cell -1 was seen to return
+// garbage all the same, so the callers also test the cell first.
 static int surface_taken(__global const int2* surface_at, __global const float4* normals, long cell, float3 d) {
-  if (cell < 0) return -1;
-  const int2 sc = surface_at[cell];
-  if (sc.y <= 0) return -1;
-  if (sc.y == 1) return sc.x;
-  const float3 n0 = normals[sc.x].xyz;
-  const float3 n1 = normals[sc.x + 1].xyz;
+  const int2 sc = surface_at[cell < 0 ? 0 : cell];
+  const float3 n0 = normals[sc.x < 0 ? 0 : sc.x].xyz;
+  const float3 n1 = normals[sc.y < 0 ? 0 : sc.y].xyz;
   const float d0 = n0.x * d.x + n0.y * d.y + n0.z * d.z;
   const float d1 = n1.x * d.x + n1.y * d.y + n1.z * d.z;
-  return d1 < d0 ? sc.x + 1 : sc.x;
+  const int two_sided = d1 < d0 ? sc.y : sc.x;
+  return cell < 0 || sc.x < 0 ? -1 : (sc.y < 0 ? sc.x : two_sided);
 }
 
-// Surface cell s's ray along local direction l: frames hold 4 per surface cell, (grid-space start, 0), (t1, 0),
-// (t2, 0), (n, 0), and the ray's direction is t1 l.x + t2 l.y + n l.z.
+// The surface cells and probes live in slots that keep their place while the geometry changes (a new surface cell
+// takes a free slot), so that a ray the change cannot reach keeps its table entry untouched. A surface slot is in
+// use where active[slot] is 1; a probe slot where probe_cells[slot] >= 0.
+
+// Surface slot s's ray along local direction l: frames hold 4 per slot, (grid-space start, 0), (t1, 0), (t2, 0),
+// (n, 0), and the ray's direction is t1 l.x + t2 l.y + n l.z.
 static float3 surface_ray_direction(__global const float4* frames, uint s, float3 l) {
   const float3 t1 = frames[4 * (size_t)s + 1].xyz;
   const float3 t2 = frames[4 * (size_t)s + 2].xyz;
@@ -77,18 +82,18 @@ static long march_first_hit(__global const int* occluders, __global const uchar*
 // geometry a ray may keep its hit cell, but its surface cell is taken again.
 
 // One work-item per (surface cell s, ray r).
-__kernel void trace_surface_rays(__global const float4* frames, uint count, __global const float4* local_dirs,
-                                 uint rays, __global const int* occluders, __global const uchar* bricks, int nx, int ny, int nz,
-                                 __global const int2* surface_at, __global const float4* normals,
-                                 __global int* hit_cells, __global int* hits) {
+__kernel void trace_surface_rays(__global const float4* frames, __global const uchar* active, uint count,
+                                 __global const float4* local_dirs, uint rays, __global const int* occluders,
+                                 __global const uchar* bricks, int nx, int ny, int nz, __global const int2* surface_at,
+                                 __global const float4* normals, __global int* hit_cells, __global int* hits) {
   const uint s = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
-  if (s >= count) return;
+  if (s >= count || active[s] == 0) return;
   const float3 d = surface_ray_direction(frames, s, local_dirs[r].xyz);
   const size_t ray = (size_t)s * rays + r;
   const int hit = (int)march_first_hit(occluders, bricks, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
   hit_cells[ray] = hit;
-  hits[ray] = surface_taken(surface_at, normals, hit, d);
+  hits[ray] = hit < 0 ? -1 : surface_taken(surface_at, normals, hit, d);
 }
 
 // One work-item per (probe p, ray r), from the probe cell's centre along dirs[r].
@@ -97,13 +102,13 @@ __kernel void trace_probe_rays(__global const int* probe_cells, uint count, __gl
                                __global const float4* normals, __global int* hit_cells, __global int* hits) {
   const uint p = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
-  if (p >= count) return;
+  if (p >= count || probe_cells[p] < 0) return;
   const float3 start = probe_ray_start(probe_cells[p], nx, ny);
   const float3 d = dirs[r].xyz;
   const size_t ray = (size_t)p * rays + r;
   const int hit = (int)march_first_hit(occluders, bricks, nx, ny, nz, start, d);
   hit_cells[ray] = hit;
-  hits[ray] = surface_taken(surface_at, normals, hit, d);
+  hits[ray] = hit < 0 ? -1 : surface_taken(surface_at, normals, hit, d);
 }
 
 // One work-item per listed ray (s * rays + r) of the surface rays: traced again after a change of geometry.
@@ -118,7 +123,7 @@ __kernel void retrace_surface_rays(__global const uint* listed, uint listed_coun
   const float3 d = surface_ray_direction(frames, s, local_dirs[ray % rays].xyz);
   const int hit = (int)march_first_hit(occluders, bricks, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
   hit_cells[ray] = hit;
-  hits[ray] = surface_taken(surface_at, normals, hit, d);
+  hits[ray] = hit < 0 ? -1 : surface_taken(surface_at, normals, hit, d);
 }
 
 // The same for listed probe rays (p * rays + r).
@@ -133,7 +138,7 @@ __kernel void retrace_probe_rays(__global const uint* listed, uint listed_count,
   const float3 d = dirs[ray % rays].xyz;
   const int hit = (int)march_first_hit(occluders, bricks, nx, ny, nz, start, d);
   hit_cells[ray] = hit;
-  hits[ray] = surface_taken(surface_at, normals, hit, d);
+  hits[ray] = hit < 0 ? -1 : surface_taken(surface_at, normals, hit, d);
 }
 
 // Whether the ray from s along d, up to where it leaves cell `hit` (the whole ray for hit -1), meets one of the
@@ -201,60 +206,54 @@ static bool ray_meets_boxes(float3 s, float3 d, int hit, int nx, int ny, __globa
 // One work-item per (new surface cell s, ray r) after a change of geometry: the hit cell of the same ray of
 // surface cell previous[s] (-1: none, or its rays start or turn differently now) is kept where the ray meets none
 // of the changed boxes; every other ray is listed (listed_count counts them) for retrace_surface_rays.
-__kernel void carry_surface_rays(__global const float4* frames, uint count, __global const float4* local_dirs,
-                                 uint rays, __global const int* previous, __global const int* previous_hit_cells,
-                                 __global const float4* boxes, uint box_count, float margin, int nx, int ny,
-                                 __global const int2* surface_at, __global const float4* normals,
-                                 __global int* hit_cells, __global int* hits, __global uint* listed,
-                                 __global uint* listed_count) {
+// One work-item per (surface slot s, ray r) after a change of geometry: lists the rays to trace again (listed_count
+// counts them): every ray of a slot whose surface cell is new or starts or turns differently (retrace_all), and every
+// ray whose march up to its hit cell meets one of the changed boxes (where solidity or the surface cells changed).
+// Every other ray keeps its entry.
+__kernel void mark_surface_rays(__global const float4* frames, __global const uchar* active,
+                                __global const uchar* retrace_all, uint count, __global const float4* local_dirs,
+                                uint rays, __global const int* hit_cells, __global const float4* boxes, uint box_count,
+                                float margin, int nx, int ny, __global uint* listed, __global uint* listed_count) {
   const uint s = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
-  if (s >= count) return;
+  if (s >= count || active[s] == 0) return;
   const uint ray = s * rays + r;
-  const int before = previous[s];
-  if (before >= 0) {
-    const int hit = previous_hit_cells[(size_t)before * rays + r];
+  if (retrace_all[s] == 0) {
     const float3 d = surface_ray_direction(frames, s, local_dirs[r].xyz);
-    if (!ray_meets_boxes(frames[4 * (size_t)s].xyz, d, hit, nx, ny, boxes, box_count, margin)) {
-      hit_cells[ray] = hit;
-      hits[ray] = surface_taken(surface_at, normals, hit, d);
-      return;
-    }
+    if (!ray_meets_boxes(frames[4 * (size_t)s].xyz, d, hit_cells[ray], nx, ny, boxes, box_count, margin)) return;
   }
   listed[atomic_inc(listed_count)] = ray;
 }
 
-// The same for the probes: previous[p] is the probe of the same cell before the change, or -1.
-__kernel void carry_probe_rays(__global const int* probe_cells, uint count, __global const float4* dirs, uint rays,
-                               __global const int* previous, __global const int* previous_hit_cells,
-                               __global const float4* boxes, uint box_count, float margin, int nx, int ny,
-                               __global const int2* surface_at, __global const float4* normals,
-                               __global int* hit_cells, __global int* hits, __global uint* listed,
-                               __global uint* listed_count) {
+// The same for the probe slots: retrace_all[p] for a probe new in its cell.
+__kernel void mark_probe_rays(__global const int* probe_cells, __global const uchar* retrace_all, uint count,
+                              __global const float4* dirs, uint rays, __global const int* hit_cells,
+                              __global const float4* boxes, uint box_count, float margin, int nx, int ny,
+                              __global uint* listed, __global uint* listed_count) {
   const uint p = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
-  if (p >= count) return;
+  if (p >= count || probe_cells[p] < 0) return;
   const uint ray = p * rays + r;
-  const int before = previous[p];
-  if (before >= 0) {
-    const int hit = previous_hit_cells[(size_t)before * rays + r];
-    const float3 d = dirs[r].xyz;
-    if (!ray_meets_boxes(probe_ray_start(probe_cells[p], nx, ny), d, hit, nx, ny, boxes, box_count, margin)) {
-      hit_cells[ray] = hit;
-      hits[ray] = surface_taken(surface_at, normals, hit, d);
-      return;
-    }
+  if (retrace_all[p] == 0 &&
+      !ray_meets_boxes(probe_ray_start(probe_cells[p], nx, ny), dirs[r].xyz, hit_cells[ray], nx, ny, boxes, box_count,
+                       margin)) {
+    return;
   }
   listed[atomic_inc(listed_count)] = ray;
 }
 
-// One work-item per surface cell: incident = (sum over rays of the radiosity met, in ray order) x inv_rays;
+// One work-item per surface slot: incident = (sum over rays of the radiosity met, in ray order) x inv_rays;
 // radiosity_out = albedo x (direct + incident).
-__kernel void bounce(__global const int* hits, uint rays, float inv_rays, uint count,
+__kernel void bounce(__global const int* hits, uint rays, float inv_rays, uint count, __global const uchar* active,
                      __global const float4* radiosity_in, __global const float4* direct,
                      __global const float4* albedo, __global float4* incident, __global float4* radiosity_out) {
   const uint s = (uint)get_global_id(0);
   if (s >= count) return;
+  if (active[s] == 0) {  // a free slot: no ray takes it
+    incident[s] = (float4)(0.0f);
+    radiosity_out[s] = (float4)(0.0f);
+    return;
+  }
   float3 sum = (float3)(0.0f);
   for (uint r = 0; r < rays; ++r) {
     const int h = hits[(size_t)s * rays + r];
@@ -274,7 +273,7 @@ __kernel void project_probes(__global const int* probe_cells, uint count, __glob
                              __global const float4* dirs, float inv_rays, float two_inv_rays,
                              __global const float4* radiosity, uint cell_count, __global field_t* field) {
   const uint p = (uint)get_global_id(0);
-  if (p >= count) return;
+  if (p >= count || probe_cells[p] < 0) return;
   float3 s0 = (float3)(0.0f);
   float3 sr = (float3)(0.0f);
   float3 sg = (float3)(0.0f);

@@ -89,48 +89,65 @@ struct GatherVolume::State {
   GatherOptions options;
   GatherRays rays;          // sizes, probe and fill cells; the hit tables only once downloaded
   bool hits_downloaded = false;
-  gather::ProbeLayout layout;
-  std::vector<cl_float4> frames;  // 4 per surface cell (kernels/gather.cl's frames)
-  std::vector<glm::vec3> albedo;
-  std::vector<glm::vec3> direct;
-  std::size_t surfaces = 0;
+  gather::ProbeLayout layout;   // canonical: probe p is the p-th probe cell in ascending order
+  std::size_t surfaces = 0;     // surface cells (canonical indices 0 .. surfaces - 1)
   std::size_t cells = 0;
   int lights_per_chunk = 1;
   GatherUpdate last_update;
 
+  // Slots: the device arrays hold each surface cell and probe in a slot that keeps its place while the geometry
+  // changes, so that a ray the change cannot reach keeps its table entry untouched.
+  std::size_t surface_capacity = 0, probe_capacity = 0;
+  std::vector<std::int32_t> surface_slot;  // canonical surface cell -> slot
+  std::vector<std::int32_t> slot_surface;  // slot -> canonical surface cell, -1 when free
+  std::vector<std::int32_t> probe_slot;    // canonical probe -> slot
+  std::vector<std::int32_t> slot_cell;     // probe slot -> its cell, -1 when free
+  std::vector<cl_float4> frames;           // 4 per surface slot (kernels/gather.cl's frames)
+  std::vector<cl_float4> albedo4;          // per surface slot
+  std::vector<cl_uchar> active;            // per surface slot
+
   DeviceBuffer<cl_int> occluders;
   DeviceBuffer<cl_uchar> bricks;  // empty-space skipping: per brick, 1 where a cell is not open
-  DeviceBuffer<cl_int> surface_at;
+  DeviceBuffer<cl_int> surface_at;  // per cell, the slots of its surface cells (int2)
   DeviceBuffer<cl_float4> frame_buffer, normal_buffer, local_dirs;
+  DeviceBuffer<cl_uchar> active_buffer;
   DeviceBuffer<cl_float4> planes;
   DeviceBuffer<cl_float4> sphere_dirs;
-  DeviceBuffer<cl_int> surface_hit_cells, probe_hit_cells;  // the cell each ray meets first (-1: none)
-  DeviceBuffer<cl_int> surface_hits, probe_cells, probe_hits, fill_cells, probe_of;
+  DeviceBuffer<cl_int> surface_hit_cells, probe_hit_cells;  // per slot and ray, the cell it meets first (-1: none)
+  DeviceBuffer<cl_int> surface_hits, probe_hits;            // per slot and ray, the surface slot it takes (-1: none)
+  DeviceBuffer<cl_int> probe_cells, fill_cells, probe_of;   // probe_cells per probe slot (-1: free)
   // The open cells, for the lights' field: made when it is first needed after a change of geometry.
   bool open_valid = false;
   std::size_t open_count = 0;
   DeviceBuffer<cl_int> open_buffer;
   DeviceBuffer<cl_float4> open_packed;  // 3 per open cell: (world centre, 0), 0, (grid centre, 0)
   DeviceBuffer<cl_uchar> solid_buffer;
-  DeviceBuffer<cl_float4> direct_buffer, albedo_buffer, incident_buffer, radiosity[2];
+  DeviceBuffer<cl_float4> direct_buffer, albedo_buffer, incident_buffer, radiosity[2];  // per surface slot
   DeviceBuffer<cl_float> field_float;    // 12 per cell, as 3 planes of float4
   DeviceBuffer<cl_ushort> field_half;    // the same as halves
   int current = 0;                       // radiosity[current] holds the radiosity
-  std::vector<cl_float4> host_radiosity;  // a copy of radiosity[current], to measure a bounce's change
+  std::vector<cl_float4> host_radiosity;  // a copy of radiosity[current] (per slot), to measure a bounce's change
   int bounces = 0;
   double trace_seconds = 0.0;
   double last_seconds = 0.0;
 
+  TypedKernel<cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int,
+              cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
+      trace_surface;
   TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer,
               cl::Buffer, cl::Buffer, cl::Buffer>
-      trace_surface, trace_probe;
+      trace_probe;
   TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int,
               cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
       retrace_surface, retrace_probe;
-  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl_uint, cl_float, cl_int,
-              cl_int, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
-      carry_surface, carry_probe;
-  TypedKernel<cl::Buffer, cl_uint, cl_float, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
+  TypedKernel<cl::Buffer, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint,
+              cl_float, cl_int, cl_int, cl::Buffer, cl::Buffer>
+      mark_surface;
+  TypedKernel<cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint, cl_float, cl_int,
+              cl_int, cl::Buffer, cl::Buffer>
+      mark_probe;
+  TypedKernel<cl::Buffer, cl_uint, cl_float, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer,
+              cl::Buffer>
       bounce;
   TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_float, cl_float, cl::Buffer, cl_uint, cl::Buffer>
       project;
@@ -156,16 +173,18 @@ struct GatherVolume::State {
     }
   }
   std::size_t probe_count() const { return layout.probe_cells.size(); }
-  std::size_t surface_ray_count() const { return surfaces * static_cast<std::size_t>(options.surface_rays); }
-  std::size_t probe_ray_count() const { return probe_count() * static_cast<std::size_t>(options.probe_rays); }
+  std::size_t sr() const { return static_cast<std::size_t>(options.surface_rays); }
+  std::size_t pr() const { return static_cast<std::size_t>(options.probe_rays); }
+  std::size_t surface_ray_count() const { return surfaces * sr(); }
+  std::size_t probe_ray_count() const { return probe_count() * pr(); }
 
   void project_field(Device::Impl& impl) {
-    const cl_uint probes = static_cast<cl_uint>(probe_count());
+    const cl_uint slots = static_cast<cl_uint>(probe_capacity);
     const float inv = 1.0f / static_cast<float>(options.probe_rays);
     const float two_inv = 2.0f / static_cast<float>(options.probe_rays);
-    project.bind(probe_cells.get(), probes, probe_hits.get(), static_cast<cl_uint>(options.probe_rays),
+    project.bind(probe_cells.get(), slots, probe_hits.get(), static_cast<cl_uint>(options.probe_rays),
                  sphere_dirs.get(), inv, two_inv, radiosity[current].get(), static_cast<cl_uint>(cells), field());
-    if (probes > 0) impl.enqueue(project.get(), cl::NDRange(round_up(probes, kRoundUp)));
+    if (slots > 0) impl.enqueue(project.get(), cl::NDRange(round_up(slots, kRoundUp)));
     const cl_uint fills = static_cast<cl_uint>(layout.fill_cells.size());
     fill.bind(fill_cells.get(), fills, probe_of.get(), options.lattice_stride, grid.dims.x, grid.dims.y, grid.dims.z,
               static_cast<cl_uint>(cells), field());
@@ -183,8 +202,8 @@ struct GatherVolume::State {
     trace_probe = decltype(trace_probe)(program, "trace_probe_rays");
     retrace_surface = decltype(retrace_surface)(program, "retrace_surface_rays");
     retrace_probe = decltype(retrace_probe)(program, "retrace_probe_rays");
-    carry_surface = decltype(carry_surface)(program, "carry_surface_rays");
-    carry_probe = decltype(carry_probe)(program, "carry_probe_rays");
+    mark_surface = decltype(mark_surface)(program, "mark_surface_rays");
+    mark_probe = decltype(mark_probe)(program, "mark_probe_rays");
     bounce = decltype(bounce)(program, "bounce");
     project = decltype(project)(program, "project_probes");
     fill = decltype(fill)(program, "fill_cells");
@@ -193,53 +212,167 @@ struct GatherVolume::State {
     lookup = decltype(lookup)(program, "directional_lookup");
   }
 
-  /// Takes the solid mask and the surface cells: the host's tables (the probe layout, with `changed` only its
-  /// cells within a cell of the boxes found again, the rest kept from the last layout), and every buffer but the
-  /// ray tables. The surface cells' light restarts at 0.
-  void set_geometry(Device::Impl& impl, const std::vector<std::uint8_t>& new_solid, const SurfaceCells& surface_cells,
-                    const std::vector<CellBox>* changed) {
+  /// What set_geometry() leaves for the rays: per surface slot and per probe slot, whether every ray of it must be
+  /// traced (a new surface cell or probe, or one whose rays start or turn differently).
+  struct SlotChanges {
+    std::vector<cl_uchar> surface_retrace;
+    std::vector<cl_uchar> probe_retrace;
+  };
+
+  /// Grows a per-slot device buffer to `count` elements, keeping the first `kept` (the slots in use before).
+  template <class T>
+  static void grow(Device::Impl& impl, DeviceBuffer<T>& buffer, std::size_t count, std::size_t kept) {
+    if (buffer.size() == count) return;
+    DeviceBuffer<T> grown(impl, count);
+    const std::size_t copied = std::min({kept, buffer.size(), count});
+    if (copied > 0) impl.queue.enqueueCopyBuffer(buffer.get(), grown.get(), 0, 0, copied * sizeof(T));
+    buffer = std::move(grown);
+  }
+
+  /// Takes the solid mask and the surface cells: the host's tables (the probe layout: with `changed`, only its
+  /// cells within a cell of the boxes found again), the slots (with `previous`, each surface cell and probe that
+  /// stays keeps its slot; new ones take free slots, or new ones past the end), and every buffer. First time
+  /// (`previous` null): slot = canonical index, and the light starts at 0; after a change the light of the slots
+  /// that stay is kept and the new and freed slots start at 0.
+  SlotChanges set_geometry(Device::Impl& impl, const std::vector<std::uint8_t>& new_solid,
+                           const SurfaceCells& surface_cells, const std::vector<CellBox>* changed,
+                           const std::vector<std::int32_t>* previous) {
     march::check_solid(grid, new_solid, "gather volume");
     march::check_surfaces(surface_cells, "gather volume");
-    const std::size_t sr = static_cast<std::size_t>(options.surface_rays);
-    const std::size_t pr = static_cast<std::size_t>(options.probe_rays);
-    if (cells > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()) ||
-        surface_cells.size() * sr > std::numeric_limits<cl_uint>::max()) {
-      throw UsageError("gather volume: " + std::to_string(cells) + " cells and " +
-                       std::to_string(surface_cells.size()) + " surface cells are too many for one launch");
-    }
+    const std::size_t n = surface_cells.size();
     const std::vector<std::int32_t> occluder_map = direct::occluder_map(grid, new_solid, surface_cells);
     const std::vector<std::int32_t> surface_table = gather::surface_at_table(grid, new_solid, surface_cells);
-    gather::ProbeLayout new_layout = changed ? gather::updated_probe_layout(grid, new_solid, options.lattice_stride,
-                                                                             layout, grown_and_merged(*changed, 1, grid.dims))
-                                             : gather::probe_layout(grid, new_solid, options.lattice_stride);
-    if (new_layout.probe_cells.size() * pr > std::numeric_limits<cl_uint>::max()) {
-      throw UsageError("gather volume: " + std::to_string(new_layout.probe_cells.size()) + " probes x " +
-                       std::to_string(pr) + " rays are too many for one launch");
+    gather::ProbeLayout new_layout =
+        changed ? gather::updated_probe_layout(grid, new_solid, options.lattice_stride, layout,
+                                               grown_and_merged(*changed, 1, grid.dims))
+                : gather::probe_layout(grid, new_solid, options.lattice_stride);
+
+    // Surface slots.
+    SlotChanges out;
+    std::vector<std::int32_t> new_surface_slot(n, -1);
+    std::vector<std::int32_t> new_slot_surface;
+    std::vector<cl_float4> new_frames(4 * n);
+    for (std::size_t c = 0; c < n; ++c) {
+      const surfaces::Frame f = surfaces::ray_frame(grid, new_solid, surface_cells, c);
+      new_frames[4 * c] = float4_of(f.start);
+      new_frames[4 * c + 1] = float4_of(f.t1);
+      new_frames[4 * c + 2] = float4_of(f.t2);
+      new_frames[4 * c + 3] = float4_of(f.n);
     }
-    const std::size_t n = surface_cells.size();
-    std::vector<cl_float4> new_frames, normals, albedo4;
-    new_frames.reserve(4 * n);
-    normals.reserve(n);
-    albedo4.reserve(n);
-    for (std::size_t s = 0; s < n; ++s) {
-      const surfaces::Frame f = surfaces::ray_frame(grid, new_solid, surface_cells, s);
-      new_frames.push_back(float4_of(f.start));
-      new_frames.push_back(float4_of(f.t1));
-      new_frames.push_back(float4_of(f.t2));
-      new_frames.push_back(float4_of(f.n));
-      normals.push_back(float4_of(surface_cells.normal[s]));
-      albedo4.push_back(float4_of(surface_cells.albedo[s]));
+    std::vector<cl_uchar> surface_retrace;
+    std::vector<cl_uchar> fresh_slot;  // taken by a new surface cell
+    if (!previous) {
+      new_slot_surface.resize(n);
+      for (std::size_t c = 0; c < n; ++c) new_surface_slot[c] = new_slot_surface[c] = static_cast<std::int32_t>(c);
+      surface_retrace.assign(n, 1);
+    } else {
+      new_slot_surface.assign(slot_surface.size(), -1);
+      surface_retrace.assign(slot_surface.size(), 0);
+      for (std::size_t c = 0; c < n; ++c) {
+        const std::int32_t p = (*previous)[c];
+        if (p < 0 || static_cast<std::size_t>(p) >= surface_slot.size()) continue;
+        const std::int32_t slot = surface_slot[static_cast<std::size_t>(p)];
+        new_surface_slot[c] = slot;
+        new_slot_surface[static_cast<std::size_t>(slot)] = static_cast<std::int32_t>(c);
+        bool same = true;
+        for (std::size_t q = 0; q < 4 && same; ++q) {
+          const cl_float4& x = new_frames[4 * c + q];
+          const cl_float4& y = frames[4 * static_cast<std::size_t>(slot) + q];
+          same = x.s[0] == y.s[0] && x.s[1] == y.s[1] && x.s[2] == y.s[2];
+        }
+        if (!same) surface_retrace[static_cast<std::size_t>(slot)] = 1;
+      }
+      fresh_slot.assign(new_slot_surface.size(), 0);
+      std::size_t next_free = 0;
+      for (std::size_t c = 0; c < n; ++c) {
+        if (new_surface_slot[c] >= 0) continue;
+        while (next_free < new_slot_surface.size() && new_slot_surface[next_free] >= 0) ++next_free;
+        if (next_free == new_slot_surface.size()) {
+          new_slot_surface.push_back(-1);
+          surface_retrace.push_back(0);
+          fresh_slot.push_back(0);
+        }
+        new_surface_slot[c] = static_cast<std::int32_t>(next_free);
+        new_slot_surface[next_free] = static_cast<std::int32_t>(c);
+        surface_retrace[next_free] = 1;
+        fresh_slot[next_free] = 1;
+      }
+    }
+    const std::size_t surface_slots = new_slot_surface.size();
+    // Probe slots: a probe keeps the slot of the probe in its cell before.
+    const std::size_t probes = new_layout.probe_cells.size();
+    std::vector<std::int32_t> new_probe_slot(probes, -1);
+    std::vector<std::int32_t> new_slot_cell;
+    std::vector<cl_uchar> probe_retrace;
+    if (!previous) {
+      new_slot_cell = new_layout.probe_cells;
+      for (std::size_t q = 0; q < probes; ++q) new_probe_slot[q] = static_cast<std::int32_t>(q);
+      probe_retrace.assign(probes, 1);
+    } else {
+      new_slot_cell.assign(slot_cell.size(), -1);
+      probe_retrace.assign(slot_cell.size(), 0);
+      for (std::size_t q = 0; q < probes; ++q) {
+        const std::int32_t before = layout.probe_of[static_cast<std::size_t>(new_layout.probe_cells[q])];
+        if (before < 0) continue;
+        const std::int32_t slot = probe_slot[static_cast<std::size_t>(before)];
+        new_probe_slot[q] = slot;
+        new_slot_cell[static_cast<std::size_t>(slot)] = new_layout.probe_cells[q];
+      }
+      std::size_t next_free = 0;
+      for (std::size_t q = 0; q < probes; ++q) {
+        if (new_probe_slot[q] >= 0) continue;
+        while (next_free < new_slot_cell.size() && new_slot_cell[next_free] >= 0) ++next_free;
+        if (next_free == new_slot_cell.size()) {
+          new_slot_cell.push_back(-1);
+          probe_retrace.push_back(0);
+        }
+        new_probe_slot[q] = static_cast<std::int32_t>(next_free);
+        new_slot_cell[next_free] = new_layout.probe_cells[q];
+        probe_retrace[next_free] = 1;
+      }
+    }
+    const std::size_t probe_slots = new_slot_cell.size();
+    if (cells > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()) ||
+        surface_slots * sr() > std::numeric_limits<cl_uint>::max() ||
+        probe_slots * pr() > std::numeric_limits<cl_uint>::max()) {
+      throw UsageError("gather volume: " + std::to_string(cells) + " cells, " + std::to_string(n) +
+                       " surface cells and " + std::to_string(probes) + " probes are too many for one launch");
+    }
+
+    // Per-slot host arrays.
+    std::vector<cl_float4> slot_frames(4 * surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
+    std::vector<cl_float4> normals(surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
+    std::vector<cl_float4> slot_albedo(surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
+    std::vector<cl_uchar> slot_active(surface_slots, 0);
+    for (std::size_t c = 0; c < n; ++c) {
+      const auto slot = static_cast<std::size_t>(new_surface_slot[c]);
+      for (std::size_t q = 0; q < 4; ++q) slot_frames[4 * slot + q] = new_frames[4 * c + q];
+      normals[slot] = float4_of(surface_cells.normal[c]);
+      slot_albedo[slot] = float4_of(surface_cells.albedo[c]);
+      slot_active[slot] = 1;
+    }
+    // The table of slots: (first side's slot, second side's or -1), -1 for none.
+    std::vector<cl_int> slot_table(surface_table.size(), -1);
+    for (std::size_t c = 0; c < cells; ++c) {
+      const std::int32_t first = surface_table[2 * c];
+      const std::int32_t count = surface_table[2 * c + 1];
+      if (count >= 1 && first >= 0) slot_table[2 * c] = new_surface_slot[static_cast<std::size_t>(first)];
+      if (count >= 2 && first >= 0) slot_table[2 * c + 1] = new_surface_slot[static_cast<std::size_t>(first) + 1];
+    }
+    std::vector<cl_int> slot_probe_of(new_layout.probe_of.size(), -1);
+    for (std::size_t q = 0; q < probes; ++q) {
+      slot_probe_of[static_cast<std::size_t>(new_layout.probe_cells[q])] = new_probe_slot[q];
     }
     const std::vector<cl_float4> plane_table = direct::occluder_planes(grid, surface_cells);
 
     const StorageFormat format = StorageFormat::of(options.storage);
     const std::uint64_t field_bytes =
         static_cast<std::uint64_t>(cells) * kGatherCoefficients * (format.light_bytes_per_cell / 4);
-    // Hit cells and hit surface cells per ray, and while the geometry changes, the previous hit cells.
-    const std::uint64_t table_bytes = static_cast<std::uint64_t>(n * sr + new_layout.probe_cells.size() * pr) * 3 *
-                                      sizeof(cl_int);
-    const std::uint64_t grid_bytes = static_cast<std::uint64_t>(cells) * (3 * sizeof(cl_int) + 1);
-    const std::uint64_t surface_bytes = static_cast<std::uint64_t>(n) * 16 * 11;
+    // Hit cells and surface slots per ray, and the list of rays to trace again.
+    const std::uint64_t table_bytes =
+        static_cast<std::uint64_t>(surface_slots * sr() + probe_slots * pr()) * 3 * sizeof(cl_int);
+    const std::uint64_t grid_bytes = static_cast<std::uint64_t>(cells) * (4 * sizeof(cl_int) + 2);
+    const std::uint64_t surface_bytes = static_cast<std::uint64_t>(surface_slots) * 16 * 11;
     const std::uint64_t total = field_bytes + table_bytes + grid_bytes + surface_bytes;
     impl.check_allocation("gather volume: the field", field_bytes, total);
     impl.check_allocation("gather volume: the ray tables", table_bytes, total);
@@ -250,34 +383,56 @@ struct GatherVolume::State {
     const std::vector<cl_uchar> occupied = occupied_bricks(grid.dims, occluder_map);
     bricks = DeviceBuffer<cl_uchar>(impl, occupied.size(), CL_MEM_READ_ONLY);
     bricks.write(q, occupied);
-    surface_at = DeviceBuffer<cl_int>(impl, surface_table.size(), CL_MEM_READ_ONLY);
-    surface_at.write(q, surface_table);
-    frame_buffer = DeviceBuffer<cl_float4>(impl, new_frames.size(), CL_MEM_READ_ONLY);
-    frame_buffer.write(q, new_frames);
+    surface_at = DeviceBuffer<cl_int>(impl, slot_table.size(), CL_MEM_READ_ONLY);
+    surface_at.write(q, slot_table);
+    frame_buffer = DeviceBuffer<cl_float4>(impl, slot_frames.size(), CL_MEM_READ_ONLY);
+    frame_buffer.write(q, slot_frames);
     normal_buffer = DeviceBuffer<cl_float4>(impl, normals.size(), CL_MEM_READ_ONLY);
     normal_buffer.write(q, normals);
+    active_buffer = DeviceBuffer<cl_uchar>(impl, slot_active.size(), CL_MEM_READ_ONLY);
+    active_buffer.write(q, slot_active);
     planes = DeviceBuffer<cl_float4>(impl, plane_table.size(), CL_MEM_READ_ONLY);
     planes.write(q, plane_table);
-    probe_cells = DeviceBuffer<cl_int>(impl, new_layout.probe_cells.size(), CL_MEM_READ_ONLY);
-    probe_cells.write(q, new_layout.probe_cells);
+    probe_cells = DeviceBuffer<cl_int>(impl, new_slot_cell.size(), CL_MEM_READ_ONLY);
+    probe_cells.write(q, new_slot_cell);
     fill_cells = DeviceBuffer<cl_int>(impl, new_layout.fill_cells.size(), CL_MEM_READ_ONLY);
     fill_cells.write(q, new_layout.fill_cells);
-    probe_of = DeviceBuffer<cl_int>(impl, new_layout.probe_of.size(), CL_MEM_READ_ONLY);
-    probe_of.write(q, new_layout.probe_of);
-    if (solid_buffer.bytes() != new_solid.size()) solid_buffer = DeviceBuffer<cl_uchar>(impl, new_solid.size(), CL_MEM_READ_ONLY);
+    probe_of = DeviceBuffer<cl_int>(impl, slot_probe_of.size(), CL_MEM_READ_ONLY);
+    probe_of.write(q, slot_probe_of);
+    if (solid_buffer.bytes() != new_solid.size()) {
+      solid_buffer = DeviceBuffer<cl_uchar>(impl, new_solid.size(), CL_MEM_READ_ONLY);
+    }
     solid_buffer.write(q, new_solid);
-    albedo_buffer = DeviceBuffer<cl_float4>(impl, albedo4.size(), CL_MEM_READ_ONLY);
-    albedo_buffer.write(q, albedo4);
-    direct_buffer = DeviceBuffer<cl_float4>(impl, n, CL_MEM_READ_ONLY);
-    incident_buffer = DeviceBuffer<cl_float4>(impl, n);
-    radiosity[0] = DeviceBuffer<cl_float4>(impl, n);
-    radiosity[1] = DeviceBuffer<cl_float4>(impl, n);
+    albedo_buffer = DeviceBuffer<cl_float4>(impl, slot_albedo.size(), CL_MEM_READ_ONLY);
+    albedo_buffer.write(q, slot_albedo);
+
+    // The light per slot: kept for the slots that stay, 0 for new and freed ones.
     const cl_float4 zero{{0.0f, 0.0f, 0.0f, 0.0f}};
-    direct_buffer.fill(q, zero);
-    incident_buffer.fill(q, zero);
+    const std::size_t kept_surface_slots = previous ? surface_capacity : 0;
+    const std::size_t kept_probe_slots = previous ? probe_capacity : 0;
+    grow(impl, direct_buffer, surface_slots, kept_surface_slots);
+    grow(impl, incident_buffer, surface_slots, kept_surface_slots);
+    grow(impl, radiosity[0], surface_slots, 0);
+    grow(impl, radiosity[1], surface_slots, 0);
+    grow(impl, surface_hit_cells, surface_slots * sr(), kept_surface_slots * sr());
+    grow(impl, surface_hits, surface_slots * sr(), kept_surface_slots * sr());
+    grow(impl, probe_hit_cells, probe_slots * pr(), kept_probe_slots * pr());
+    grow(impl, probe_hits, probe_slots * pr(), kept_probe_slots * pr());
+    if (previous) {
+      // A surface cell that stays keeps its incident light, even where its rays start or turn differently now;
+      // new surface cells and free slots start dark.
+      std::vector<cl_float4> incident = incident_buffer.read(q);
+      for (std::size_t slot = 0; slot < surface_slots; ++slot) {
+        if (fresh_slot[slot] != 0 || slot_active[slot] == 0) incident[slot] = zero;
+      }
+      incident_buffer.write(q, incident);
+    } else {
+      direct_buffer.fill(q, zero);
+      incident_buffer.fill(q, zero);
+    }
     radiosity[0].fill(q, zero);
     radiosity[1].fill(q, zero);
-    host_radiosity.assign(n, zero);
+    host_radiosity.assign(surface_slots, zero);
     if (options.storage == Storage::Half) {
       if (field_half.bytes() == 0) field_half = DeviceBuffer<cl_ushort>(impl, cells * kGatherCoefficients);
     } else if (field_float.bytes() == 0) {
@@ -287,10 +442,16 @@ struct GatherVolume::State {
 
     solid = new_solid;
     layout = std::move(new_layout);
-    frames = std::move(new_frames);
+    frames = std::move(slot_frames);
+    albedo4 = std::move(slot_albedo);
+    active = std::move(slot_active);
+    surface_slot = std::move(new_surface_slot);
+    slot_surface = std::move(new_slot_surface);
+    probe_slot = std::move(new_probe_slot);
+    slot_cell = std::move(new_slot_cell);
+    surface_capacity = surface_slots;
+    probe_capacity = probe_slots;
     surfaces = n;
-    albedo = surface_cells.albedo;
-    direct.assign(n, glm::vec3(0.0f));
     current = 0;
     bounces = 0;
     open_valid = false;
@@ -302,29 +463,22 @@ struct GatherVolume::State {
     rays.fill_cells = layout.fill_cells;
     rays.surface_hits.clear();
     rays.probe_hits.clear();
+    out.surface_retrace = std::move(surface_retrace);
+    out.probe_retrace = std::move(probe_retrace);
+    return out;
   }
 
-  /// Fresh tables for the current geometry: the hit cells and the surface cells they give.
-  void allocate_tables(Device::Impl& impl) {
-    surface_hit_cells = DeviceBuffer<cl_int>(impl, surface_ray_count());
-    probe_hit_cells = DeviceBuffer<cl_int>(impl, probe_ray_count());
-    surface_hits = DeviceBuffer<cl_int>(impl, surface_ray_count());
-    probe_hits = DeviceBuffer<cl_int>(impl, probe_ray_count());
-  }
-
-  /// Traces every ray of the current geometry.
+  /// Traces every ray of every slot in use.
   void trace_all(Device::Impl& impl) {
-    const std::size_t sr = static_cast<std::size_t>(options.surface_rays);
-    const std::size_t pr = static_cast<std::size_t>(options.probe_rays);
-    allocate_tables(impl);
-    trace_surface.bind(frame_buffer.get(), static_cast<cl_uint>(surfaces), local_dirs.get(), static_cast<cl_uint>(sr),
-                       occluders.get(), bricks.get(), grid.dims.x, grid.dims.y, grid.dims.z, surface_at.get(),
-                       normal_buffer.get(), surface_hit_cells.get(), surface_hits.get());
-    if (surfaces > 0) impl.enqueue(trace_surface.get(), cl::NDRange(round_up(surfaces, kRoundUp), sr));
-    trace_probe.bind(probe_cells.get(), static_cast<cl_uint>(probe_count()), sphere_dirs.get(),
-                     static_cast<cl_uint>(pr), occluders.get(), bricks.get(), grid.dims.x, grid.dims.y, grid.dims.z,
+    trace_surface.bind(frame_buffer.get(), active_buffer.get(), static_cast<cl_uint>(surface_capacity),
+                       local_dirs.get(), static_cast<cl_uint>(sr()), occluders.get(), bricks.get(), grid.dims.x,
+                       grid.dims.y, grid.dims.z, surface_at.get(), normal_buffer.get(), surface_hit_cells.get(),
+                       surface_hits.get());
+    if (surface_capacity > 0) impl.enqueue(trace_surface.get(), cl::NDRange(round_up(surface_capacity, kRoundUp), sr()));
+    trace_probe.bind(probe_cells.get(), static_cast<cl_uint>(probe_capacity), sphere_dirs.get(),
+                     static_cast<cl_uint>(pr()), occluders.get(), bricks.get(), grid.dims.x, grid.dims.y, grid.dims.z,
                      surface_at.get(), normal_buffer.get(), probe_hit_cells.get(), probe_hits.get());
-    if (probe_count() > 0) impl.enqueue(trace_probe.get(), cl::NDRange(round_up(probe_count(), kRoundUp), pr));
+    if (probe_capacity > 0) impl.enqueue(trace_probe.get(), cl::NDRange(round_up(probe_capacity, kRoundUp), pr()));
   }
 
   /// The open cells and their centres for the lights' field.
@@ -347,11 +501,21 @@ struct GatherVolume::State {
                           static_cast<std::uint64_t>(open_cells.size()) * (sizeof(cl_int) + 48),
                           static_cast<std::uint64_t>(open_cells.size()) * (sizeof(cl_int) + 48));
     open_count = open_cells.size();
-    open_buffer = DeviceBuffer<cl_int>(impl, std::max<std::size_t>(open_cells.size(), 1), CL_MEM_READ_ONLY);
-    if (!open_cells.empty()) open_buffer.write(impl.queue, open_cells);
-    open_packed = DeviceBuffer<cl_float4>(impl, std::max<std::size_t>(centres.size(), 1), CL_MEM_READ_ONLY);
-    if (!centres.empty()) open_packed.write(impl.queue, centres);
+    open_buffer = DeviceBuffer<cl_int>(impl, open_cells.size(), CL_MEM_READ_ONLY);
+    open_buffer.write(impl.queue, open_cells);
+    open_packed = DeviceBuffer<cl_float4>(impl, centres.size(), CL_MEM_READ_ONLY);
+    open_packed.write(impl.queue, centres);
     open_valid = true;
+  }
+
+  /// A per-slot array in canonical order.
+  std::vector<glm::vec3> canonical(const std::vector<cl_float4>& per_slot) const {
+    std::vector<glm::vec3> out(surfaces);
+    for (std::size_t c = 0; c < surfaces; ++c) {
+      const cl_float4& v = per_slot[static_cast<std::size_t>(surface_slot[c])];
+      out[c] = glm::vec3(v.s[0], v.s[1], v.s[2]);
+    }
+    return out;
   }
 };
 
@@ -376,7 +540,7 @@ GatherVolume::GatherVolume(Device device, const GridSpec& grid, const std::vecto
     st.local_dirs.write(impl.queue, local);
     st.sphere_dirs = DeviceBuffer<cl_float4>(impl, sphere.size(), CL_MEM_READ_ONLY);
     st.sphere_dirs.write(impl.queue, sphere);
-    st.set_geometry(impl, solid, surfaces, nullptr);
+    st.set_geometry(impl, solid, surfaces, nullptr, nullptr);
     st.trace_all(impl);
     st.project_field(impl);
     impl.queue.finish();
@@ -390,52 +554,33 @@ GatherVolume::GatherVolume(Device device, const GridSpec& grid, const std::vecto
 
 GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
                                            const std::vector<std::int32_t>& previous,
-                                           const std::vector<CellBox>& changed) {
+                                           const std::vector<CellBox>& changed, const std::vector<CellBox>& region) {
   State& st = *state_;
   const auto started = std::chrono::steady_clock::now();
   if (previous.size() != surfaces.size()) {
     throw UsageError("gather volume: " + std::to_string(previous.size()) + " previous indices for " +
                      std::to_string(surfaces.size()) + " surface cells");
   }
-  for (const CellBox& b : changed) {
-    if (b.empty() || b.lo.x < 0 || b.lo.y < 0 || b.lo.z < 0 || b.hi.x >= st.grid.dims.x || b.hi.y >= st.grid.dims.y ||
-        b.hi.z >= st.grid.dims.z) {
-      throw UsageError("gather volume: the changed box " + b.describe() + " is empty or leaves the grid");
+  for (const std::vector<CellBox>* boxes : {&changed, &region}) {
+    for (const CellBox& b : *boxes) {
+      if (b.empty() || b.lo.x < 0 || b.lo.y < 0 || b.lo.z < 0 || b.hi.x >= st.grid.dims.x ||
+          b.hi.y >= st.grid.dims.y || b.hi.z >= st.grid.dims.z) {
+        throw UsageError("gather volume: the changed box " + b.describe() + " is empty or leaves the grid");
+      }
     }
   }
   Device::Impl& impl = st.device.impl();
   GatherUpdate report;
   with_device_errors("updating the gather volume's geometry", [&] {
-    // What the carry kernels compare against: the previous rays and incident light.
-    const std::size_t previous_surfaces = st.surfaces;
-    const std::vector<cl_float4> previous_frames = st.frames;
-    const std::vector<std::int32_t> previous_probe_of = st.layout.probe_of;
-    const std::vector<cl_float4> previous_incident = st.incident_buffer.read(impl.queue);
-    DeviceBuffer<cl_int> previous_surface_hits = std::move(st.surface_hit_cells);
-    DeviceBuffer<cl_int> previous_probe_hits = std::move(st.probe_hit_cells);
-
-    st.set_geometry(impl, solid, surfaces, &changed);
-
-    // A surface cell's rays carry over only from the previous surface cell of its cell and side, and only where
-    // they start and turn exactly as before.
-    std::vector<cl_int> surface_from(st.surfaces, -1);
-    for (std::size_t s = 0; s < st.surfaces; ++s) {
-      const std::int32_t p = previous[s];
-      if (p < 0 || static_cast<std::size_t>(p) >= previous_surfaces) continue;
-      bool same = true;
-      for (int q = 0; q < 4 && same; ++q) {
-        const cl_float4& a = st.frames[4 * s + static_cast<std::size_t>(q)];
-        const cl_float4& b = previous_frames[4 * static_cast<std::size_t>(p) + static_cast<std::size_t>(q)];
-        same = a.s[0] == b.s[0] && a.s[1] == b.s[1] && a.s[2] == b.s[2];
-      }
-      if (same) surface_from[s] = p;
-    }
-    std::vector<cl_int> probe_from(st.probe_count(), -1);
-    for (std::size_t p = 0; p < st.probe_count(); ++p) {
-      probe_from[p] = previous_probe_of[static_cast<std::size_t>(st.layout.probe_cells[p])];
-    }
+    const State::SlotChanges slots = st.set_geometry(impl, solid, surfaces, &changed, &previous);
+    // A ray keeps its entry unless its march can meet a cell whose solidity changed or a cell whose surface cells
+    // (the one the ray takes there) changed: the changed boxes, and the region whose surface cells were found
+    // again, grown by a cell (a solid cell without a surface cell of its own takes a neighbour's).
+    std::vector<CellBox> reach = grown_and_merged(region, 1, st.grid.dims);
+    reach.insert(reach.end(), changed.begin(), changed.end());
+    reach = grown_and_merged(reach, 0, st.grid.dims);
     std::vector<cl_float4> boxes;
-    for (const CellBox& b : changed) {
+    for (const CellBox& b : reach) {
       const glm::vec3 lo = glm::vec3(b.lo) - glm::vec3(kCarryMargin);
       const glm::vec3 hi = glm::vec3(b.hi + glm::ivec3(1)) + glm::vec3(kCarryMargin);
       boxes.push_back(float4_of(lo));
@@ -443,64 +588,56 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       // The bounding sphere, a cell wider: the kernels' first, cheaper test, far from its rounding.
       boxes.push_back(float4_of(0.5f * (lo + hi), 0.5f * glm::length(hi - lo) + 1.0f));
     }
-    if (boxes.empty()) boxes.push_back(float4_of(glm::vec3(0.0f)));  // no zero-sized buffer; box_count stays 0
     DeviceBuffer<cl_float4> box_buffer(impl, boxes.size(), CL_MEM_READ_ONLY);
     box_buffer.write(impl.queue, boxes);
-    const cl_uint box_count = static_cast<cl_uint>(changed.size());
+    const cl_uint box_count = static_cast<cl_uint>(reach.size());
 
-    const std::size_t sr = static_cast<std::size_t>(st.options.surface_rays);
-    const std::size_t pr = static_cast<std::size_t>(st.options.probe_rays);
-    st.allocate_tables(impl);
-    // The surface rays first.
+    // The surface rays.
     {
-      DeviceBuffer<cl_int> from(impl, std::max<std::size_t>(surface_from.size(), 1), CL_MEM_READ_ONLY);
-      if (!surface_from.empty()) from.write(impl.queue, surface_from);
-      DeviceBuffer<cl_uint> listed(impl, std::max<std::size_t>(st.surface_ray_count(), 1));
-      DeviceBuffer<cl_uint> surface_count(impl, 1);
-      surface_count.fill(impl.queue, cl_uint(0));
-      st.carry_surface.bind(st.frame_buffer.get(), static_cast<cl_uint>(st.surfaces), st.local_dirs.get(),
-                            static_cast<cl_uint>(sr), from.get(), previous_surface_hits.get(), box_buffer.get(),
-                            box_count, kCarryMargin, st.grid.dims.x, st.grid.dims.y, st.surface_at.get(),
-                            st.normal_buffer.get(), st.surface_hit_cells.get(), st.surface_hits.get(), listed.get(),
-                            surface_count.get());
-      if (st.surfaces > 0) impl.enqueue(st.carry_surface.get(), cl::NDRange(round_up(st.surfaces, kRoundUp), sr));
-      const cl_uint n = surface_count.read(impl.queue).at(0);
-      report.surface_rays_traced = n;
-      st.retrace_surface.bind(listed.get(), n, st.frame_buffer.get(), st.local_dirs.get(), static_cast<cl_uint>(sr),
-                              st.occluders.get(), st.bricks.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
-                              st.surface_at.get(), st.normal_buffer.get(), st.surface_hit_cells.get(),
-                              st.surface_hits.get());
-      if (n > 0) impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)));
-    }
-    {
-      DeviceBuffer<cl_int> from(impl, std::max<std::size_t>(probe_from.size(), 1), CL_MEM_READ_ONLY);
-      if (!probe_from.empty()) from.write(impl.queue, probe_from);
-      DeviceBuffer<cl_uint> listed(impl, std::max<std::size_t>(st.probe_ray_count(), 1));
-      DeviceBuffer<cl_uint> probe_count(impl, 1);
-      probe_count.fill(impl.queue, cl_uint(0));
-      st.carry_probe.bind(st.probe_cells.get(), static_cast<cl_uint>(st.probe_count()), st.sphere_dirs.get(),
-                          static_cast<cl_uint>(pr), from.get(), previous_probe_hits.get(), box_buffer.get(), box_count,
-                          kCarryMargin, st.grid.dims.x, st.grid.dims.y, st.surface_at.get(), st.normal_buffer.get(),
-                          st.probe_hit_cells.get(), st.probe_hits.get(), listed.get(), probe_count.get());
-      if (st.probe_count() > 0) {
-        impl.enqueue(st.carry_probe.get(), cl::NDRange(round_up(st.probe_count(), kRoundUp), pr));
+      DeviceBuffer<cl_uchar> retrace(impl, slots.surface_retrace.size(), CL_MEM_READ_ONLY);
+      retrace.write(impl.queue, slots.surface_retrace);
+      DeviceBuffer<cl_uint> listed(impl, st.surface_capacity * st.sr());
+      DeviceBuffer<cl_uint> listed_count(impl, 1);
+      listed_count.fill(impl.queue, cl_uint(0));
+      st.mark_surface.bind(st.frame_buffer.get(), st.active_buffer.get(), retrace.get(),
+                           static_cast<cl_uint>(st.surface_capacity), st.local_dirs.get(),
+                           static_cast<cl_uint>(st.sr()), st.surface_hit_cells.get(), box_buffer.get(), box_count,
+                           kCarryMargin, st.grid.dims.x, st.grid.dims.y, listed.get(), listed_count.get());
+      if (st.surface_capacity > 0) {
+        impl.enqueue(st.mark_surface.get(), cl::NDRange(round_up(st.surface_capacity, kRoundUp), st.sr()));
       }
-      const cl_uint n = probe_count.read(impl.queue).at(0);
+      const cl_uint n = listed_count.read(impl.queue).at(0);
+      report.surface_rays_traced = n;
+      st.retrace_surface.bind(listed.get(), n, st.frame_buffer.get(), st.local_dirs.get(),
+                              static_cast<cl_uint>(st.sr()), st.occluders.get(), st.bricks.get(), st.grid.dims.x,
+                              st.grid.dims.y, st.grid.dims.z, st.surface_at.get(), st.normal_buffer.get(),
+                              st.surface_hit_cells.get(), st.surface_hits.get());
+      if (n > 0) impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)));
+      impl.queue.finish();  // `listed` goes out of scope
+    }
+    // The probe rays.
+    {
+      DeviceBuffer<cl_uchar> retrace(impl, slots.probe_retrace.size(), CL_MEM_READ_ONLY);
+      retrace.write(impl.queue, slots.probe_retrace);
+      DeviceBuffer<cl_uint> listed(impl, st.probe_capacity * st.pr());
+      DeviceBuffer<cl_uint> listed_count(impl, 1);
+      listed_count.fill(impl.queue, cl_uint(0));
+      st.mark_probe.bind(st.probe_cells.get(), retrace.get(), static_cast<cl_uint>(st.probe_capacity),
+                         st.sphere_dirs.get(), static_cast<cl_uint>(st.pr()), st.probe_hit_cells.get(),
+                         box_buffer.get(), box_count, kCarryMargin, st.grid.dims.x, st.grid.dims.y, listed.get(),
+                         listed_count.get());
+      if (st.probe_capacity > 0) {
+        impl.enqueue(st.mark_probe.get(), cl::NDRange(round_up(st.probe_capacity, kRoundUp), st.pr()));
+      }
+      const cl_uint n = listed_count.read(impl.queue).at(0);
       report.probe_rays_traced = n;
-      st.retrace_probe.bind(listed.get(), n, st.probe_cells.get(), st.sphere_dirs.get(), static_cast<cl_uint>(pr),
+      st.retrace_probe.bind(listed.get(), n, st.probe_cells.get(), st.sphere_dirs.get(), static_cast<cl_uint>(st.pr()),
                             st.occluders.get(), st.bricks.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
                             st.surface_at.get(), st.normal_buffer.get(), st.probe_hit_cells.get(),
                             st.probe_hits.get());
       if (n > 0) impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)));
+      impl.queue.finish();
     }
-
-    // The incident light of the surface cells that stay, for set_direct(direct, true).
-    std::vector<cl_float4> incident(st.surfaces, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
-    for (std::size_t s = 0; s < st.surfaces; ++s) {
-      const std::int32_t p = previous[s];
-      if (p >= 0 && static_cast<std::size_t>(p) < previous_incident.size()) incident[s] = previous_incident[static_cast<std::size_t>(p)];
-    }
-    if (!incident.empty()) st.incident_buffer.write(impl.queue, incident);
     st.project_field(impl);
     impl.queue.finish();
   });
@@ -521,22 +658,22 @@ void GatherVolume::set_direct(const std::vector<glm::vec3>& direct, bool keep_in
     throw UsageError("gather volume: direct light for " + std::to_string(direct.size()) + " surface cells, " +
                      std::to_string(st.surfaces) + " expected");
   }
-  st.direct = direct;
-  std::vector<glm::vec3> incident(st.surfaces, glm::vec3(0.0f));
   Device::Impl& impl = st.device.impl();
   with_device_errors("setting the direct light of the gather volume", [&] {
-    if (keep_indirect) {
-      const std::vector<cl_float4> e = st.incident_buffer.read(impl.queue);
-      for (std::size_t s = 0; s < st.surfaces; ++s) incident[s] = glm::vec3(e[s].s[0], e[s].s[1], e[s].s[2]);
+    const cl_float4 zero{{0.0f, 0.0f, 0.0f, 0.0f}};
+    std::vector<cl_float4> e(st.surface_capacity, zero);
+    if (keep_indirect) e = st.incident_buffer.read(impl.queue);
+    std::vector<cl_float4> d(st.surface_capacity, zero), b(st.surface_capacity, zero);
+    for (std::size_t c = 0; c < st.surfaces; ++c) {
+      const auto slot = static_cast<std::size_t>(st.surface_slot[c]);
+      const cl_float4& a = st.albedo4[slot];
+      const glm::vec3& x = direct[c];
+      const cl_float4 y = e[slot];
+      d[slot] = float4_of(x);
+      b[slot] = float4_of(glm::vec3(a.s[0] * (x.x + y.s[0]), a.s[1] * (x.y + y.s[1]), a.s[2] * (x.z + y.s[2])));
     }
-    std::vector<cl_float4> d(st.surfaces), b(st.surfaces), e(st.surfaces);
-    for (std::size_t s = 0; s < st.surfaces; ++s) {
-      const glm::vec3& a = st.albedo[s];
-      const glm::vec3& x = direct[s];
-      const glm::vec3& y = incident[s];
-      d[s] = float4_of(x);
-      e[s] = float4_of(y);
-      b[s] = float4_of(glm::vec3(a.x * (x.x + y.x), a.y * (x.y + y.y), a.z * (x.z + y.z)));
+    for (std::size_t slot = 0; slot < st.surface_capacity; ++slot) {
+      if (st.active[slot] == 0) e[slot] = zero;
     }
     st.direct_buffer.write(impl.queue, d);
     st.incident_buffer.write(impl.queue, e);
@@ -558,16 +695,16 @@ float GatherVolume::bounce() {
   with_device_errors("a bounce of the gather volume", [&] {
     const int next = 1 - st.current;
     st.bounce.bind(st.surface_hits.get(), static_cast<cl_uint>(st.options.surface_rays),
-                   1.0f / static_cast<float>(st.options.surface_rays), static_cast<cl_uint>(st.surfaces),
-                   st.radiosity[st.current].get(), st.direct_buffer.get(), st.albedo_buffer.get(),
-                   st.incident_buffer.get(), st.radiosity[next].get());
-    if (st.surfaces > 0) impl.enqueue(st.bounce.get(), cl::NDRange(round_up(st.surfaces, kRoundUp)));
+                   1.0f / static_cast<float>(st.options.surface_rays), static_cast<cl_uint>(st.surface_capacity),
+                   st.active_buffer.get(), st.radiosity[st.current].get(), st.direct_buffer.get(),
+                   st.albedo_buffer.get(), st.incident_buffer.get(), st.radiosity[next].get());
+    if (st.surface_capacity > 0) impl.enqueue(st.bounce.get(), cl::NDRange(round_up(st.surface_capacity, kRoundUp)));
     std::vector<cl_float4> after = st.radiosity[next].read(impl.queue);
     const std::vector<cl_float4>& before = st.host_radiosity;
     st.current = next;
     st.project_field(impl);
     float largest = 0.0f, largest_change = 0.0f;
-    for (std::size_t s = 0; s < st.surfaces; ++s) {
+    for (std::size_t s = 0; s < st.surface_capacity; ++s) {
       for (int c = 0; c < 3; ++c) {
         largest = std::max(largest, after[s].s[c]);
         largest_change = std::max(largest_change, std::fabs(after[s].s[c] - before[s].s[c]));
@@ -680,12 +817,13 @@ std::vector<glm::vec3> vec3s(const std::vector<cl_float4>& v) {
 
 std::vector<glm::vec3> GatherVolume::radiosity() const {
   const State& st = *state_;
-  return vec3s(st.host_radiosity);
+  return st.canonical(st.host_radiosity);
 }
 
 std::vector<glm::vec3> GatherVolume::incident() const {
   const State& st = *state_;
-  return with_device_errors("reading the incident light", [&] { return vec3s(st.incident_buffer.read(st.device.impl().queue)); });
+  return with_device_errors("reading the incident light",
+                            [&] { return st.canonical(st.incident_buffer.read(st.device.impl().queue)); });
 }
 
 std::vector<glm::vec3> GatherVolume::lookup(const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
@@ -722,10 +860,29 @@ std::vector<glm::vec3> GatherVolume::lookup(const std::vector<glm::vec3>& points
 const GatherRays& GatherVolume::rays() const {
   State& st = *state_;
   if (!st.hits_downloaded) {
+    // In canonical order (surface cells and probes ascending by cell), the surface slots taken as surface cells.
     with_device_errors("reading the ray tables", [&] {
       cl::CommandQueue& q = st.device.impl().queue;
-      st.rays.surface_hits = st.surface_ray_count() > 0 ? st.surface_hits.read(q) : std::vector<std::int32_t>{};
-      st.rays.probe_hits = st.probe_ray_count() > 0 ? st.probe_hits.read(q) : std::vector<std::int32_t>{};
+      const std::vector<cl_int> surface = st.surface_hits.read(q);
+      const std::vector<cl_int> probe = st.probe_hits.read(q);
+      const auto taken = [&](cl_int slot) {
+        if (slot < 0) return std::int32_t(-1);
+        if (static_cast<std::size_t>(slot) >= st.slot_surface.size()) {
+          throw DeviceError("the gather volume's ray tables hold surface slot " + std::to_string(slot) + " of " +
+                            std::to_string(st.slot_surface.size()));
+        }
+        return st.slot_surface[static_cast<std::size_t>(slot)];
+      };
+      st.rays.surface_hits.assign(st.surface_ray_count(), -1);
+      for (std::size_t c = 0; c < st.surfaces; ++c) {
+        const std::size_t from = static_cast<std::size_t>(st.surface_slot[c]) * st.sr();
+        for (std::size_t r = 0; r < st.sr(); ++r) st.rays.surface_hits[c * st.sr() + r] = taken(surface[from + r]);
+      }
+      st.rays.probe_hits.assign(st.probe_ray_count(), -1);
+      for (std::size_t p = 0; p < st.probe_count(); ++p) {
+        const std::size_t from = static_cast<std::size_t>(st.probe_slot[p]) * st.pr();
+        for (std::size_t r = 0; r < st.pr(); ++r) st.rays.probe_hits[p * st.pr() + r] = taken(probe[from + r]);
+      }
     });
     st.hits_downloaded = true;
   }
