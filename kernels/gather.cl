@@ -142,28 +142,10 @@ __kernel void retrace_probe_rays(__global const uint* listed, uint listed_count,
 }
 
 // Whether the ray from s along d, up to where it leaves cell `hit` (the whole ray for hit -1), meets one of the
-// boxes (grid-space low and high corners, already widened by a margin far above the march's rounding, and their
-// bounding sphere, widened by a cell). Then its march may meet a cell whose solidity changed, and it is traced again; a ray that meets none
-// marches through the same cells to the same hit as before.
-static bool ray_meets_boxes(float3 s, float3 d, int hit, int nx, int ny, __global const float4* boxes,
-                            uint box_count, float margin) {
-  // First the boxes' bounding spheres (3 float4 per box: low corner, high corner, (centre, radius)): a ray whose
-  // line passes farther than the radius from the centre, or that starts outside the sphere heading away, misses.
-  bool near = false;
-  const float dd = d.x * d.x + d.y * d.y + d.z * d.z;
-  for (uint b = 0; b < box_count && !near; ++b) {
-    const float4 sphere = boxes[3 * (size_t)b + 2];
-    const float3 v = (float3)(sphere.x - s.x, sphere.y - s.y, sphere.z - s.z);
-    const float vv = v.x * v.x + v.y * v.y + v.z * v.z;
-    const float rr = sphere.w * sphere.w;
-    if (vv <= rr) {
-      near = true;
-      break;
-    }
-    const float along = d.x * v.x + d.y * v.y + d.z * v.z;
-    near = along > 0.0f && vv * dd - along * along <= rr * dd;
-  }
-  if (!near) return false;
+// boxes (3 float4 per box: grid-space low and high corners, already widened by a margin far above the march's
+// rounding, and their bounding sphere, a cell wider still). Then its march may meet a cell that changed, and it is
+// traced again; a ray that meets none marches through the same cells to the same hit as before.
+static bool ray_meets_box(float3 s, float3 d, int hit, int nx, int ny, float4 lo, float4 hi, float margin) {
   float t_far = INFINITY;
   if (hit >= 0) {
     const float3 c = probe_ray_start(hit, nx, ny) - (float3)(0.5f);
@@ -177,69 +159,88 @@ static bool ray_meets_boxes(float3 s, float3 d, int hit, int nx, int ny, __globa
       t_far = fmin(t_far, fmax(t0, t1));
     }
   }
-  for (uint b = 0; b < box_count; ++b) {
-    const float4 lo = boxes[3 * (size_t)b];
-    const float4 hi = boxes[3 * (size_t)b + 1];
-    const float la[3] = {lo.x, lo.y, lo.z};
-    const float ha[3] = {hi.x, hi.y, hi.z};
-    const float sa[3] = {s.x, s.y, s.z};
-    const float da[3] = {d.x, d.y, d.z};
-    float t_in = 0.0f;
-    float t_out = t_far;
-    bool meets = true;
-    for (int a = 0; a < 3 && meets; ++a) {
-      if (fabs(da[a]) <= TINY_DIRECTION) {
-        meets = sa[a] >= la[a] && sa[a] <= ha[a];
-        continue;
-      }
-      const float t0 = (la[a] - sa[a]) / da[a];
-      const float t1 = (ha[a] - sa[a]) / da[a];
-      t_in = fmax(t_in, fmin(t0, t1));
-      t_out = fmin(t_out, fmax(t0, t1));
-      meets = t_in <= t_out;
+  const float la[3] = {lo.x, lo.y, lo.z};
+  const float ha[3] = {hi.x, hi.y, hi.z};
+  const float sa[3] = {s.x, s.y, s.z};
+  const float da[3] = {d.x, d.y, d.z};
+  float t_in = 0.0f;
+  float t_out = t_far;
+  for (int a = 0; a < 3; ++a) {
+    if (fabs(da[a]) <= TINY_DIRECTION) {
+      if (sa[a] < la[a] || sa[a] > ha[a]) return false;
+      continue;
     }
-    if (meets) return true;
+    const float t0 = (la[a] - sa[a]) / da[a];
+    const float t1 = (ha[a] - sa[a]) / da[a];
+    t_in = fmax(t_in, fmin(t0, t1));
+    t_out = fmin(t_out, fmax(t0, t1));
+    if (t_in > t_out) return false;
   }
-  return false;
+  return true;
 }
 
-// One work-item per (new surface cell s, ray r) after a change of geometry: the hit cell of the same ray of
-// surface cell previous[s] (-1: none, or its rays start or turn differently now) is kept where the ray meets none
-// of the changed boxes; every other ray is listed (listed_count counts them) for retrace_surface_rays.
-// One work-item per (surface slot s, ray r) after a change of geometry: lists the rays to trace again (listed_count
-// counts them): every ray of a slot whose surface cell is new or starts or turns differently (retrace_all), and every
-// ray whose march up to its hit cell meets one of the changed boxes (where solidity or the surface cells changed).
-// Every other ray keeps its entry.
+// At most this many changed boxes are tested ray by ray; more are merged by the host into their bounding box.
+#define MAX_MARK_BOXES 8
+
+// Lists the rays of one slot to trace again: all of them with retrace_all, else those that can meet a changed box.
+// The boxes' spheres, seen from the slot's start, are set up once; per ray the first test is a dot product per box:
+// a ray whose line passes farther than the radius from a sphere's centre, or that starts outside it heading away,
+// misses that box.
+static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays,
+                      __global const float4* local_dirs, __global const float4* frames, uint frame_slot,
+                      bool turned, __global const int* hit_cells, __global const float4* boxes, uint box_count,
+                      float margin, int nx, int ny, __global uint* listed, __global uint* listed_count) {
+  if (retrace_all) {
+    for (uint r = 0; r < rays; ++r) listed[atomic_inc(listed_count)] = first_ray + r;
+    return;
+  }
+  float4 v[MAX_MARK_BOXES];  // (centre - start, |centre - start|^2 - radius^2); w < 0: the start is inside
+  float rr[MAX_MARK_BOXES];
+  const uint count = min(box_count, (uint)MAX_MARK_BOXES);
+  for (uint b = 0; b < count; ++b) {
+    const float4 sphere = boxes[3 * (size_t)b + 2];
+    const float3 w = (float3)(sphere.x - start.x, sphere.y - start.y, sphere.z - start.z);
+    rr[b] = sphere.w * sphere.w;
+    v[b] = (float4)(w, w.x * w.x + w.y * w.y + w.z * w.z);
+  }
+  for (uint r = 0; r < rays; ++r) {
+    const float3 d = turned ? surface_ray_direction(frames, frame_slot, local_dirs[r].xyz) : local_dirs[r].xyz;
+    const float dd = d.x * d.x + d.y * d.y + d.z * d.z;
+    bool meets = false;
+    for (uint b = 0; b < count && !meets; ++b) {
+      const float along = d.x * v[b].x + d.y * v[b].y + d.z * v[b].z;
+      const bool near = v[b].w <= rr[b] || (along > 0.0f && v[b].w * dd - along * along <= rr[b] * dd);
+      meets = near && ray_meets_box(start, d, hit_cells[first_ray + r], nx, ny, boxes[3 * (size_t)b],
+                                    boxes[3 * (size_t)b + 1], margin);
+    }
+    if (meets) listed[atomic_inc(listed_count)] = first_ray + r;
+  }
+}
+
+// One work-item per surface slot after a change of geometry: lists the rays to trace again (listed_count counts
+// them): every ray of a slot whose surface cell is new or starts or turns differently (retrace_all), and every ray
+// whose march up to its hit cell meets one of the changed boxes (where solidity or the surface cells changed).
+// Every other ray keeps its entry. A work-item loops over its slot's rays (at most 4096, well within llvmpipe's
+// limit).
 __kernel void mark_surface_rays(__global const float4* frames, __global const uchar* active,
                                 __global const uchar* retrace_all, uint count, __global const float4* local_dirs,
                                 uint rays, __global const int* hit_cells, __global const float4* boxes, uint box_count,
                                 float margin, int nx, int ny, __global uint* listed, __global uint* listed_count) {
   const uint s = (uint)get_global_id(0);
-  const uint r = (uint)get_global_id(1);
   if (s >= count || active[s] == 0) return;
-  const uint ray = s * rays + r;
-  if (retrace_all[s] == 0) {
-    const float3 d = surface_ray_direction(frames, s, local_dirs[r].xyz);
-    if (!ray_meets_boxes(frames[4 * (size_t)s].xyz, d, hit_cells[ray], nx, ny, boxes, box_count, margin)) return;
-  }
-  listed[atomic_inc(listed_count)] = ray;
+  mark_slot(frames[4 * (size_t)s].xyz, retrace_all[s] != 0, s * rays, rays, local_dirs, frames, s, true, hit_cells,
+            boxes, box_count, margin, nx, ny, listed, listed_count);
 }
 
-// The same for the probe slots: retrace_all[p] for a probe new in its cell.
+// The same for the probe slots: retrace_all[p] for a probe new in its cell; its rays go along dirs.
 __kernel void mark_probe_rays(__global const int* probe_cells, __global const uchar* retrace_all, uint count,
                               __global const float4* dirs, uint rays, __global const int* hit_cells,
                               __global const float4* boxes, uint box_count, float margin, int nx, int ny,
                               __global uint* listed, __global uint* listed_count) {
   const uint p = (uint)get_global_id(0);
-  const uint r = (uint)get_global_id(1);
   if (p >= count || probe_cells[p] < 0) return;
-  const uint ray = p * rays + r;
-  if (retrace_all[p] == 0 &&
-      !ray_meets_boxes(probe_ray_start(probe_cells[p], nx, ny), dirs[r].xyz, hit_cells[ray], nx, ny, boxes, box_count,
-                       margin)) {
-    return;
-  }
-  listed[atomic_inc(listed_count)] = ray;
+  mark_slot(probe_ray_start(probe_cells[p], nx, ny), retrace_all[p] != 0, p * rays, rays, dirs, dirs, 0, false,
+            hit_cells, boxes, box_count, margin, nx, ny, listed, listed_count);
 }
 
 // One work-item per surface slot: incident = (sum over rays of the radiosity met, in ray order) x inv_rays;

@@ -31,6 +31,9 @@
 namespace irvol {
 namespace {
 
+/// Launches' first dimension is rounded up to this (kernels guard), and the launches whose size changes from one
+/// change of geometry to the next (the rays listed to trace again) take it as their work-group size, so that PoCL,
+/// which compiles a kernel per work-group size, compiles them once.
 constexpr std::size_t kRoundUp = 64;
 using direct::float4_of;
 
@@ -77,6 +80,9 @@ std::vector<cl_uchar> occupied_bricks(const glm::ivec3& dims, const std::vector<
   }
   return out;
 }
+
+/// The most changed boxes the mark kernels test ray by ray (kernels/gather.cl's MAX_MARK_BOXES).
+constexpr std::size_t kMaxMarkBoxes = 8;
 
 /// A changed box's margin in the carry kernels' ray test, in cells: far above the march's rounding (a few ulps of
 /// the grid's size), so that a ray the test lets pass never marches through a changed cell.
@@ -579,6 +585,14 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
     std::vector<CellBox> reach = grown_and_merged(region, 1, st.grid.dims);
     reach.insert(reach.end(), changed.begin(), changed.end());
     reach = grown_and_merged(reach, 0, st.grid.dims);
+    if (reach.size() > kMaxMarkBoxes) {  // the kernels test at most that many: one box around them all
+      CellBox all = reach.front();
+      for (const CellBox& b : reach) {
+        all.lo = glm::min(all.lo, b.lo);
+        all.hi = glm::max(all.hi, b.hi);
+      }
+      reach = {all};
+    }
     std::vector<cl_float4> boxes;
     for (const CellBox& b : reach) {
       const glm::vec3 lo = glm::vec3(b.lo) - glm::vec3(kCarryMargin);
@@ -604,7 +618,7 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
                            static_cast<cl_uint>(st.sr()), st.surface_hit_cells.get(), box_buffer.get(), box_count,
                            kCarryMargin, st.grid.dims.x, st.grid.dims.y, listed.get(), listed_count.get());
       if (st.surface_capacity > 0) {
-        impl.enqueue(st.mark_surface.get(), cl::NDRange(round_up(st.surface_capacity, kRoundUp), st.sr()));
+        impl.enqueue(st.mark_surface.get(), cl::NDRange(round_up(st.surface_capacity, kRoundUp)), cl::NDRange(kRoundUp));
       }
       const cl_uint n = listed_count.read(impl.queue).at(0);
       report.surface_rays_traced = n;
@@ -612,7 +626,7 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
                               static_cast<cl_uint>(st.sr()), st.occluders.get(), st.bricks.get(), st.grid.dims.x,
                               st.grid.dims.y, st.grid.dims.z, st.surface_at.get(), st.normal_buffer.get(),
                               st.surface_hit_cells.get(), st.surface_hits.get());
-      if (n > 0) impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)));
+      if (n > 0) impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
       impl.queue.finish();  // `listed` goes out of scope
     }
     // The probe rays.
@@ -627,7 +641,7 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
                          box_buffer.get(), box_count, kCarryMargin, st.grid.dims.x, st.grid.dims.y, listed.get(),
                          listed_count.get());
       if (st.probe_capacity > 0) {
-        impl.enqueue(st.mark_probe.get(), cl::NDRange(round_up(st.probe_capacity, kRoundUp), st.pr()));
+        impl.enqueue(st.mark_probe.get(), cl::NDRange(round_up(st.probe_capacity, kRoundUp)), cl::NDRange(kRoundUp));
       }
       const cl_uint n = listed_count.read(impl.queue).at(0);
       report.probe_rays_traced = n;
@@ -635,7 +649,7 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
                             st.occluders.get(), st.bricks.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
                             st.surface_at.get(), st.normal_buffer.get(), st.probe_hit_cells.get(),
                             st.probe_hits.get());
-      if (n > 0) impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)));
+      if (n > 0) impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
       impl.queue.finish();
     }
     st.project_field(impl);
