@@ -372,20 +372,7 @@ Scene cornell_with_block(float x) {
   const glm::vec3 e = b.extent();
   const float half = std::max({e.x, e.y, e.z}) / 32.0f;
   const glm::vec3 centre(b.lo.x + 0.5f * e.x + x, b.lo.y + 0.02f * e.y + half, b.lo.z + 0.5f * e.z);
-  const std::uint32_t first = static_cast<std::uint32_t>(scene.positions.size());
-  for (int corner = 0; corner < 8; ++corner) {
-    scene.positions.push_back(centre + glm::vec3((corner & 1) ? half : -half, (corner & 2) ? half : -half,
-                                                 (corner & 4) ? half : -half));
-  }
-  const int faces[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
-  for (const auto& f : faces) {
-    for (const int t : {0, 2}) {
-      scene.indices.push_back(first + static_cast<std::uint32_t>(f[0]));
-      scene.indices.push_back(first + static_cast<std::uint32_t>(f[t == 0 ? 1 : 2]));
-      scene.indices.push_back(first + static_cast<std::uint32_t>(f[t == 0 ? 2 : 3]));
-      scene.triangle_material.push_back(0);
-    }
-  }
+  append_box(scene, centre - glm::vec3(half), centre + glm::vec3(half), 0);
   return scene;
 }
 

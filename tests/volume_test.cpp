@@ -157,21 +157,9 @@ Scene cornell_with_block(const glm::vec3& parent, float turn) {
     const glm::vec3 p = local + child_offset;  // the child's offset from its parent
     return centre + parent * extent + glm::vec3(c * p.x + s * p.z, p.y, -s * p.x + c * p.z);
   };
-  const std::uint32_t first = static_cast<std::uint32_t>(scene.positions.size());
-  for (int corner = 0; corner < 8; ++corner) {
-    scene.positions.push_back(place(glm::vec3((corner & 1) ? half : -half, (corner & 2) ? half : -half,
-                                              (corner & 4) ? half : -half)));
-  }
-  // Two triangles per face, counter-clockwise seen from outside.
-  const int faces[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
-  for (const auto& f : faces) {
-    for (const int t : {0, 2}) {
-      scene.indices.push_back(first + static_cast<std::uint32_t>(f[0]));
-      scene.indices.push_back(first + static_cast<std::uint32_t>(f[t == 0 ? 1 : 2]));
-      scene.indices.push_back(first + static_cast<std::uint32_t>(f[t == 0 ? 2 : 3]));
-      scene.triangle_material.push_back(0);
-    }
-  }
+  const std::size_t first = scene.positions.size();
+  append_box(scene, glm::vec3(-half), glm::vec3(half), 0);
+  for (std::size_t v = first; v < scene.positions.size(); ++v) scene.positions[v] = place(scene.positions[v]);
   return scene;
 }
 

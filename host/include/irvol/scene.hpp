@@ -111,6 +111,10 @@ struct Scene {
   Bounds bounds() const;
 };
 
+/// Appends an axis-aligned box [lo, hi] of material `material`: 8 vertices and 12 triangles, each face wound
+/// counter-clockwise seen from outside (its normal points out).
+void append_box(Scene& scene, const glm::vec3& lo, const glm::vec3& hi, std::uint32_t material);
+
 /// Moves node `node` of `scene` with everything below it: turned by `yaw` radians about the vertical (+y) through
 /// its origin, then shifted by `offset` (world units); its vertices, and its punctual lights' positions and
 /// directions. UsageError for a node that does not exist.

@@ -1718,10 +1718,29 @@ class SceneBuilder {
 
 }  // namespace
 
+namespace {
+
+/// Runs `load` and turns whatever it throws but a SceneError into one naming the file: nothing in the loader should
+/// throw anything else; if it does, callers still get the one documented type.
+template <class Load>
+auto with_scene_errors(const std::string& label, Load&& load) {
+  try {
+    return load();
+  } catch (const SceneError&) {
+    throw;
+  } catch (const std::bad_alloc&) {
+    throw SceneError(label + ": out of memory while loading");
+  } catch (const std::exception& e) {
+    throw SceneError(label + ": " + e.what());
+  }
+}
+
+}  // namespace
+
 Bounds gltf_animation_bounds(const std::filesystem::path& path, int samples) {
   if (samples < 2) throw UsageError("animation bounds: at least two samples");
   const std::string label = path.string();
-  try {
+  return with_scene_errors(label, [&] {
     Scene scene;
     scene.name = label;
     std::vector<AnimationJson> animations;
@@ -1746,35 +1765,22 @@ Bounds gltf_animation_bounds(const std::filesystem::path& path, int samples) {
       bounds.add(b.hi);
     }
     return bounds;
-  } catch (const SceneError&) {
-    throw;
-  } catch (const std::bad_alloc&) {
-    throw SceneError(label + ": out of memory while loading");
-  } catch (const std::exception& e) {
-    throw SceneError(label + ": " + e.what());
-  }
+  });
 }
 
 Scene load_gltf(const std::filesystem::path& path, std::optional<double> time) {
   if (time && !std::isfinite(*time)) throw UsageError("the animation time must be a finite number of seconds");
   const std::string label = path.string();
-  Scene scene;
-  scene.name = label;
-  try {
+  return with_scene_errors(label, [&] {
+    Scene scene;
+    scene.name = label;
     std::vector<AnimationJson> animations;
     const tinygltf::Model model = parse_model(path, label, scene, animations);
     SceneBuilder(label, model, scene, animations).build(time);
     const std::string facing = lights_facing_report(scene);
     if (!facing.empty()) scene.warnings.push_back(facing);
-  } catch (const SceneError&) {
-    throw;
-  } catch (const std::bad_alloc&) {
-    throw SceneError(label + ": out of memory while loading");
-  } catch (const std::exception& e) {
-    // Nothing above should throw anything else; if it does, callers still get the one documented type.
-    throw SceneError(label + ": " + e.what());
-  }
-  return scene;
+    return scene;
+  });
 }
 
 }  // namespace irvol

@@ -32,6 +32,22 @@ Scene load_scene(const std::string& spec, std::optional<double> time) {
   return load_gltf(spec, time);
 }
 
+void append_box(Scene& scene, const glm::vec3& lo, const glm::vec3& hi, std::uint32_t material) {
+  const auto first = static_cast<std::uint32_t>(scene.positions.size());
+  for (std::uint32_t corner = 0; corner < 8; ++corner) {
+    scene.positions.emplace_back((corner & 1u) ? hi.x : lo.x, (corner & 2u) ? hi.y : lo.y, (corner & 4u) ? hi.z : lo.z);
+  }
+  // Corners 0..7 by bits (x, y, z); each face's four corners counter-clockwise from outside.
+  constexpr std::uint32_t kFaces[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2},
+                                          {1, 3, 7, 5}};
+  for (const auto& f : kFaces) {
+    scene.indices.insert(scene.indices.end(), {first + f[0], first + f[1], first + f[2]});
+    scene.indices.insert(scene.indices.end(), {first + f[0], first + f[2], first + f[3]});
+    scene.triangle_material.push_back(material);
+    scene.triangle_material.push_back(material);
+  }
+}
+
 void move_node(Scene& scene, std::size_t node, const glm::vec3& offset, float yaw) {
   if (node >= scene.nodes.size()) {
     throw UsageError(scene.name + ": node " + std::to_string(node) + " does not exist (" +
