@@ -62,9 +62,8 @@ std::string build_options(Device::Impl& impl, const StorageFormat& format) {
 /// Empty-space skipping's bricks: cells along a brick's edge (kernels/march.clh's EMPTY_BRICK_CELLS).
 constexpr int kEmptyBrickCells = 8;
 
-/// Per brick of kEmptyBrickCells^3 cells (x fastest, partial bricks at the far edges), 1 where some cell is not
-/// open to the march.
-std::vector<cl_uchar> occupied_bricks(const glm::ivec3& dims, const std::vector<std::int32_t>& occluders) {
+/// Per brick of kEmptyBrickCells^3 cells (x fastest, partial bricks at the far edges), 1 where some cell is solid.
+std::vector<cl_uchar> occupied_bricks(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid) {
   const glm::ivec3 b = (dims + glm::ivec3(kEmptyBrickCells - 1)) / kEmptyBrickCells;
   std::vector<cl_uchar> out(static_cast<std::size_t>(b.x) * static_cast<std::size_t>(b.y) * static_cast<std::size_t>(b.z), 0);
   std::size_t c = 0;
@@ -74,7 +73,7 @@ std::vector<cl_uchar> occupied_bricks(const glm::ivec3& dims, const std::vector<
                               (static_cast<std::size_t>(j / kEmptyBrickCells) +
                                static_cast<std::size_t>(b.y) * static_cast<std::size_t>(k / kEmptyBrickCells));
       for (int i = 0; i < dims.x; ++i, ++c) {
-        if (occluders[c] != direct::kOpenCell) out[row + static_cast<std::size_t>(i / kEmptyBrickCells)] = 1;
+        if (solid[c] != 0) out[row + static_cast<std::size_t>(i / kEmptyBrickCells)] = 1;
       }
     }
   }
@@ -111,6 +110,7 @@ struct GatherVolume::State {
   std::vector<cl_float4> frames;           // 4 per surface slot (kernels/gather.cl's frames)
   std::vector<cl_float4> albedo4;          // per surface slot
   std::vector<cl_uchar> active;            // per surface slot
+  SurfaceCells surface_cells;              // canonical, for the lights' field's occluders (made when first needed)
 
   DeviceBuffer<cl_int> occluders;
   DeviceBuffer<cl_uchar> bricks;  // empty-space skipping: per brick, 1 where a cell is not open
@@ -241,13 +241,12 @@ struct GatherVolume::State {
   /// (`previous` null): slot = canonical index, and the light starts at 0; after a change the light of the slots
   /// that stay is kept and the new and freed slots start at 0.
   SlotChanges set_geometry(Device::Impl& impl, const std::vector<std::uint8_t>& new_solid,
-                           const SurfaceCells& surface_cells, const std::vector<CellBox>* changed,
+                           const SurfaceCells& given, const std::vector<CellBox>* changed,
                            const std::vector<std::int32_t>* previous) {
     march::check_solid(grid, new_solid, "gather volume");
-    march::check_surfaces(surface_cells, "gather volume");
-    const std::size_t n = surface_cells.size();
-    const std::vector<std::int32_t> occluder_map = direct::occluder_map(grid, new_solid, surface_cells);
-    const std::vector<std::int32_t> surface_table = gather::surface_at_table(grid, new_solid, surface_cells);
+    march::check_surfaces(given, "gather volume");
+    const std::size_t n = given.size();
+    const std::vector<std::int32_t> surface_table = gather::surface_at_table(grid, new_solid, given);
     gather::ProbeLayout new_layout =
         changed ? gather::updated_probe_layout(grid, new_solid, options.lattice_stride, layout,
                                                grown_and_merged(*changed, 1, grid.dims))
@@ -259,7 +258,7 @@ struct GatherVolume::State {
     std::vector<std::int32_t> new_slot_surface;
     std::vector<cl_float4> new_frames(4 * n);
     for (std::size_t c = 0; c < n; ++c) {
-      const surfaces::Frame f = surfaces::ray_frame(grid, new_solid, surface_cells, c);
+      const surfaces::Frame f = surfaces::ray_frame(grid, new_solid, given, c);
       new_frames[4 * c] = float4_of(f.start);
       new_frames[4 * c + 1] = float4_of(f.t1);
       new_frames[4 * c + 2] = float4_of(f.t2);
@@ -353,8 +352,8 @@ struct GatherVolume::State {
     for (std::size_t c = 0; c < n; ++c) {
       const auto slot = static_cast<std::size_t>(new_surface_slot[c]);
       for (std::size_t q = 0; q < 4; ++q) slot_frames[4 * slot + q] = new_frames[4 * c + q];
-      normals[slot] = float4_of(surface_cells.normal[c]);
-      slot_albedo[slot] = float4_of(surface_cells.albedo[c]);
+      normals[slot] = float4_of(given.normal[c]);
+      slot_albedo[slot] = float4_of(given.albedo[c]);
       slot_active[slot] = 1;
     }
     // The table of slots: (first side's slot, second side's or -1), -1 for none.
@@ -369,7 +368,6 @@ struct GatherVolume::State {
     for (std::size_t q = 0; q < probes; ++q) {
       slot_probe_of[static_cast<std::size_t>(new_layout.probe_cells[q])] = new_probe_slot[q];
     }
-    const std::vector<cl_float4> plane_table = direct::occluder_planes(grid, surface_cells);
 
     const StorageFormat format = StorageFormat::of(options.storage);
     const std::uint64_t field_bytes =
@@ -384,9 +382,7 @@ struct GatherVolume::State {
     impl.check_allocation("gather volume: the ray tables", table_bytes, total);
 
     cl::CommandQueue& q = impl.queue;
-    occluders = DeviceBuffer<cl_int>(impl, occluder_map.size(), CL_MEM_READ_ONLY);
-    occluders.write(q, occluder_map);
-    const std::vector<cl_uchar> occupied = occupied_bricks(grid.dims, occluder_map);
+    const std::vector<cl_uchar> occupied = occupied_bricks(grid.dims, new_solid);
     bricks = DeviceBuffer<cl_uchar>(impl, occupied.size(), CL_MEM_READ_ONLY);
     bricks.write(q, occupied);
     surface_at = DeviceBuffer<cl_int>(impl, slot_table.size(), CL_MEM_READ_ONLY);
@@ -397,8 +393,6 @@ struct GatherVolume::State {
     normal_buffer.write(q, normals);
     active_buffer = DeviceBuffer<cl_uchar>(impl, slot_active.size(), CL_MEM_READ_ONLY);
     active_buffer.write(q, slot_active);
-    planes = DeviceBuffer<cl_float4>(impl, plane_table.size(), CL_MEM_READ_ONLY);
-    planes.write(q, plane_table);
     probe_cells = DeviceBuffer<cl_int>(impl, new_slot_cell.size(), CL_MEM_READ_ONLY);
     probe_cells.write(q, new_slot_cell);
     fill_cells = DeviceBuffer<cl_int>(impl, new_layout.fill_cells.size(), CL_MEM_READ_ONLY);
@@ -452,6 +446,7 @@ struct GatherVolume::State {
     albedo4 = std::move(slot_albedo);
     active = std::move(slot_active);
     surface_slot = std::move(new_surface_slot);
+    surface_cells = given;
     slot_surface = std::move(new_slot_surface);
     probe_slot = std::move(new_probe_slot);
     slot_cell = std::move(new_slot_cell);
@@ -477,19 +472,25 @@ struct GatherVolume::State {
   /// Traces every ray of every slot in use.
   void trace_all(Device::Impl& impl) {
     trace_surface.bind(frame_buffer.get(), active_buffer.get(), static_cast<cl_uint>(surface_capacity),
-                       local_dirs.get(), static_cast<cl_uint>(sr()), occluders.get(), bricks.get(), grid.dims.x,
+                       local_dirs.get(), static_cast<cl_uint>(sr()), solid_buffer.get(), bricks.get(), grid.dims.x,
                        grid.dims.y, grid.dims.z, surface_at.get(), normal_buffer.get(), surface_hit_cells.get(),
                        surface_hits.get());
     if (surface_capacity > 0) impl.enqueue(trace_surface.get(), cl::NDRange(round_up(surface_capacity, kRoundUp), sr()));
     trace_probe.bind(probe_cells.get(), static_cast<cl_uint>(probe_capacity), sphere_dirs.get(),
-                     static_cast<cl_uint>(pr()), occluders.get(), bricks.get(), grid.dims.x, grid.dims.y, grid.dims.z,
+                     static_cast<cl_uint>(pr()), solid_buffer.get(), bricks.get(), grid.dims.x, grid.dims.y, grid.dims.z,
                      surface_at.get(), normal_buffer.get(), probe_hit_cells.get(), probe_hits.get());
     if (probe_capacity > 0) impl.enqueue(trace_probe.get(), cl::NDRange(round_up(probe_capacity, kRoundUp), pr()));
   }
 
-  /// The open cells and their centres for the lights' field.
+  /// The open cells and their centres, the occluder map and the surface cells' planes, for the lights' field.
   void make_open_cells(Device::Impl& impl) {
     if (open_valid) return;
+    const std::vector<std::int32_t> occluder_map = direct::occluder_map(grid, solid, surface_cells);
+    occluders = DeviceBuffer<cl_int>(impl, occluder_map.size(), CL_MEM_READ_ONLY);
+    occluders.write(impl.queue, occluder_map);
+    const std::vector<cl_float4> plane_table = direct::occluder_planes(grid, surface_cells);
+    planes = DeviceBuffer<cl_float4>(impl, plane_table.size(), CL_MEM_READ_ONLY);
+    planes.write(impl.queue, plane_table);
     std::vector<std::int32_t> open_cells;
     std::vector<cl_float4> centres;
     for (std::size_t c = 0; c < cells; ++c) {
@@ -623,7 +624,7 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       const cl_uint n = listed_count.read(impl.queue).at(0);
       report.surface_rays_traced = n;
       st.retrace_surface.bind(listed.get(), n, st.frame_buffer.get(), st.local_dirs.get(),
-                              static_cast<cl_uint>(st.sr()), st.occluders.get(), st.bricks.get(), st.grid.dims.x,
+                              static_cast<cl_uint>(st.sr()), st.solid_buffer.get(), st.bricks.get(), st.grid.dims.x,
                               st.grid.dims.y, st.grid.dims.z, st.surface_at.get(), st.normal_buffer.get(),
                               st.surface_hit_cells.get(), st.surface_hits.get());
       if (n > 0) impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
@@ -646,7 +647,7 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       const cl_uint n = listed_count.read(impl.queue).at(0);
       report.probe_rays_traced = n;
       st.retrace_probe.bind(listed.get(), n, st.probe_cells.get(), st.sphere_dirs.get(), static_cast<cl_uint>(st.pr()),
-                            st.occluders.get(), st.bricks.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
+                            st.solid_buffer.get(), st.bricks.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
                             st.surface_at.get(), st.normal_buffer.get(), st.probe_hit_cells.get(),
                             st.probe_hits.get());
       if (n > 0) impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));

@@ -188,7 +188,8 @@ inline std::int64_t cell_index_of(const glm::ivec3& dims, const glm::vec3& p) {
 
 /// The march of visible() from `start` along `dir`, never ending, in which every cell other than kOpenCell blocks
 /// (the start cell never does): the linear index of the first blocking cell, or -1 where the ray leaves the grid
-/// first (or starts outside it). Mirrored in kernels/march.clh's first_hit().
+/// first (or starts outside it). Mirrored in kernels/march.clh's first_hit(), which reads the solid mask instead of
+/// this map (nonzero exactly where the map is not kOpenCell).
 inline std::int64_t first_hit(const glm::ivec3& dims, const std::int32_t* occluders, const glm::vec3& start,
                               const glm::vec3& dir) {
   if (!(start.x >= 0.0f && start.x < static_cast<float>(dims.x))) return -1;
