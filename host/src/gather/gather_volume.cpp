@@ -653,8 +653,7 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       if (n > 0) impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
       impl.queue.finish();
     }
-    st.project_field(impl);
-    impl.queue.finish();
+    // The field stays cleared until set_direct() projects the radiosity it starts from.
   });
   report.rays = st.surface_ray_count() + st.probe_ray_count();
   report.rays_traced = report.surface_rays_traced + report.probe_rays_traced;

@@ -11,6 +11,7 @@
 
 #include "cl/clock.hpp"
 #include "irvol/error.hpp"
+#include "surfaces/march.hpp"
 
 namespace irvol {
 
@@ -335,27 +336,47 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
   for (const Light& l : lights) {
     ends.push_back(glm::dvec3(l.type == LightType::Directional ? -glm::normalize(l.direction) : s.grid.world_to_grid(l.position)));
   }
+  // The boxes' bounding spheres (a cell wider), for a cheaper first test: a segment whose line passes farther than
+  // the radius from the centre, or that stays beyond it, misses the box.
+  std::vector<glm::dvec4> spheres;
+  for (const CellBox& b : near) {
+    const glm::dvec3 lo(b.lo), hi(b.hi + glm::ivec3(1));
+    spheres.emplace_back(0.5 * (lo + hi), 0.5 * glm::length(hi - lo) + 1.0);
+  }
+  const auto segment_meets = [&](const glm::dvec3& a, const glm::dvec3& e) {
+    for (std::size_t k = 0; k < near.size(); ++k) {
+      const glm::dvec3 centre(spheres[k]);
+      const glm::dvec3 d = e - a;
+      const double dd = glm::dot(d, d);
+      const double t = dd > 0.0 ? std::clamp(glm::dot(centre - a, d) / dd, 0.0, 1.0) : 0.0;
+      const glm::dvec3 closest = a + t * d - centre;
+      if (glm::dot(closest, closest) > spheres[k].w * spheres[k].w) continue;
+      const CellBox& b = near[k];
+      if (segment_meets_box(a, e, glm::dvec3(b.lo), glm::dvec3(b.hi + glm::ivec3(1)))) return true;
+    }
+    return false;
+  };
   std::vector<std::int32_t> from(n, -1);
-  std::vector<std::uint32_t> affected;
-  for (std::size_t c = 0; c < n; ++c) {
-    const std::int32_t p = update.previous[c];
-    bool keeps = p >= 0 && static_cast<std::size_t>(p) < s.cells.size() &&
-                 direct_light.same_cell(c, s.direct_light, static_cast<std::size_t>(p));
-    const glm::dvec3 start(direct_light.ray_start(c));
-    for (std::size_t l = 0; l < lights.size() && keeps; ++l) {
-      const glm::dvec3 end = lights[l].type == LightType::Directional ? start + far * ends[l] : ends[l];
-      for (const CellBox& b : near) {
-        if (segment_meets_box(start, end, glm::dvec3(b.lo), glm::dvec3(b.hi + glm::ivec3(1)))) {
-          keeps = false;
-          break;
-        }
+  std::vector<std::uint8_t> lit_again(n, 0);
+  march::parallel_ranges(n, [&](std::size_t first, std::size_t last) {
+    for (std::size_t c = first; c < last; ++c) {
+      const std::int32_t p = update.previous[c];
+      bool keeps = p >= 0 && static_cast<std::size_t>(p) < s.cells.size() &&
+                   direct_light.same_cell(c, s.direct_light, static_cast<std::size_t>(p));
+      const glm::dvec3 start(direct_light.ray_start(c));
+      for (std::size_t l = 0; l < lights.size() && keeps; ++l) {
+        keeps = !segment_meets(start, lights[l].type == LightType::Directional ? start + far * ends[l] : ends[l]);
+      }
+      if (keeps) {
+        from[c] = p;
+      } else {
+        lit_again[c] = 1;
       }
     }
-    if (keeps) {
-      from[c] = p;
-    } else {
-      affected.push_back(static_cast<std::uint32_t>(c));
-    }
+  });
+  std::vector<std::uint32_t> affected;
+  for (std::size_t c = 0; c < n; ++c) {
+    if (lit_again[c] != 0) affected.push_back(static_cast<std::uint32_t>(c));
   }
   // Each part carried over where it may be, computed again where it must be.
   const auto part = [&](const std::vector<Light>& part_lights, bool same, const std::vector<glm::vec3>& before) {
