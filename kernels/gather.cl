@@ -191,10 +191,11 @@ static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays,
                       bool turned, __global const int* hit_cells, __global const float4* boxes, uint box_count,
                       float margin, int nx, int ny, __global uint* listed, __global uint* listed_count) {
   if (retrace_all) {
-    for (uint r = 0; r < rays; ++r) listed[atomic_inc(listed_count)] = first_ray + r;
+    const uint base = atomic_add(listed_count, rays);
+    for (uint r = 0; r < rays; ++r) listed[base + r] = first_ray + r;
     return;
   }
-  float4 v[MAX_MARK_BOXES];  // (centre - start, |centre - start|^2 - radius^2); w < 0: the start is inside
+  float4 v[MAX_MARK_BOXES];  // (centre - start, |centre - start|^2)
   float rr[MAX_MARK_BOXES];
   const uint count = min(box_count, (uint)MAX_MARK_BOXES);
   for (uint b = 0; b < count; ++b) {
@@ -203,17 +204,32 @@ static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays,
     rr[b] = sphere.w * sphere.w;
     v[b] = (float4)(w, w.x * w.x + w.y * w.y + w.z * w.z);
   }
-  for (uint r = 0; r < rays; ++r) {
-    const float3 d = turned ? surface_ray_direction(frames, frame_slot, local_dirs[r].xyz) : local_dirs[r].xyz;
-    const float dd = d.x * d.x + d.y * d.y + d.z * d.z;
-    bool meets = false;
-    for (uint b = 0; b < count && !meets; ++b) {
-      const float along = d.x * v[b].x + d.y * v[b].y + d.z * v[b].z;
-      const bool near = v[b].w <= rr[b] || (along > 0.0f && v[b].w * dd - along * along <= rr[b] * dd);
-      meets = near && ray_meets_box(start, d, hit_cells[first_ray + r], nx, ny, boxes[3 * (size_t)b],
-                                    boxes[3 * (size_t)b + 1], margin);
+  // Up to 64 rays at a time: their marks as bits, then one atomic_add reserves their places in the list (one
+  // atomic per ray on a single counter serialized the work-items).
+  for (uint first = 0; first < rays; first += 64) {
+    const uint last = min(rays, first + 64);
+    ulong marks = 0;
+    uint marked = 0;
+    for (uint r = first; r < last; ++r) {
+      const float3 d = turned ? surface_ray_direction(frames, frame_slot, local_dirs[r].xyz) : local_dirs[r].xyz;
+      const float dd = d.x * d.x + d.y * d.y + d.z * d.z;
+      bool meets = false;
+      for (uint b = 0; b < count && !meets; ++b) {
+        const float along = d.x * v[b].x + d.y * v[b].y + d.z * v[b].z;
+        const bool near = v[b].w <= rr[b] || (along > 0.0f && v[b].w * dd - along * along <= rr[b] * dd);
+        meets = near && ray_meets_box(start, d, hit_cells[first_ray + r], nx, ny, boxes[3 * (size_t)b],
+                                      boxes[3 * (size_t)b + 1], margin);
+      }
+      if (meets) {
+        marks |= (ulong)1 << (r - first);
+        ++marked;
+      }
     }
-    if (meets) listed[atomic_inc(listed_count)] = first_ray + r;
+    if (marked == 0) continue;
+    uint at = atomic_add(listed_count, marked);
+    for (uint r = first; r < last; ++r) {
+      if ((marks >> (r - first)) & 1) listed[at++] = first_ray + r;
+    }
   }
 }
 
