@@ -91,17 +91,16 @@ class GatherVolume {
   GatherVolume& operator=(GatherVolume&&) noexcept;
 
   /// Takes a changed solid mask and its surface cells (update_surface_cells), when every cell whose solidity
-  /// changed lies in one of the `changed` boxes and every surface cell that changed in `region`: the probe layout
-  /// is found again around the boxes, and of the ray tables only the rays that can have changed are traced again
-  /// (those of new surface cells or probes, of surface cells whose ray start or frame changed, and those whose
-  /// march up to their hit cell meets a changed box or the region grown by a cell); every other ray keeps its
-  /// entry untouched (each surface cell and probe keeps its slot on the device). The tables then equal a fresh
+  /// changed lies in one of the `changed` boxes: the probe layout is found again around the boxes, and of the ray
+  /// tables only the rays that can have changed are traced again (those of new surface cells or probes, of surface
+  /// cells whose ray start or frame changed, and those whose march up to their hit cell meets a changed box or a
+  /// cell whose surface cells changed); every other ray keeps its entry untouched (each surface cell and probe keeps
+  /// its slot on the device). The tables then equal a fresh
   /// volume's on the new geometry. `previous` gives, per surface cell, its previous index (-1 for a new one): its
   /// incident light is kept, so that set_direct(direct, true) carries on from it. The radiosity and the field
   /// restart at 0 until set_direct().
   GatherUpdate update_geometry(const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
-                               const std::vector<std::int32_t>& previous, const std::vector<CellBox>& changed,
-                               const std::vector<CellBox>& region);
+                               const std::vector<std::int32_t>& previous, const std::vector<CellBox>& changed);
   /// The construction's tracing or the last update_geometry().
   const GatherUpdate& last_update() const;
 

@@ -110,6 +110,8 @@ struct GatherVolume::State {
   std::vector<cl_float4> frames;           // 4 per surface slot (kernels/gather.cl's frames)
   std::vector<cl_float4> albedo4;          // per surface slot
   std::vector<cl_uchar> active;            // per surface slot
+  std::vector<cl_int> slot_at;             // the slot table as uploaded (surface_at)
+  std::vector<cl_float4> slot_normals;     // per surface slot, as uploaded
   SurfaceCells surface_cells;              // canonical, for the lights' field's occluders (made when first needed)
 
   DeviceBuffer<cl_int> occluders;
@@ -223,6 +225,9 @@ struct GatherVolume::State {
   struct SlotChanges {
     std::vector<cl_uchar> surface_retrace;
     std::vector<cl_uchar> probe_retrace;
+    /// The cells whose surface cells a ray takes changed (other slots, or slots whose normal changed), as a box per
+    /// brick of 8 cells around them: a ray whose march reaches one must take its surface cell again.
+    std::vector<CellBox> taken_changed;
   };
 
   /// Grows a per-slot device buffer to `count` elements, keeping the first `kept` (the slots in use before).
@@ -364,6 +369,7 @@ struct GatherVolume::State {
       if (count >= 1 && first >= 0) slot_table[2 * c] = new_surface_slot[static_cast<std::size_t>(first)];
       if (count >= 2 && first >= 0) slot_table[2 * c + 1] = new_surface_slot[static_cast<std::size_t>(first) + 1];
     }
+    if (previous) out.taken_changed = changed_entries(slot_table, normals);
     std::vector<cl_int> slot_probe_of(new_layout.probe_of.size(), -1);
     for (std::size_t q = 0; q < probes; ++q) {
       slot_probe_of[static_cast<std::size_t>(new_layout.probe_cells[q])] = new_probe_slot[q];
@@ -442,6 +448,8 @@ struct GatherVolume::State {
 
     solid = new_solid;
     layout = std::move(new_layout);
+    slot_at = std::move(slot_table);
+    slot_normals = std::move(normals);
     frames = std::move(slot_frames);
     albedo4 = std::move(slot_albedo);
     active = std::move(slot_active);
@@ -467,6 +475,46 @@ struct GatherVolume::State {
     out.surface_retrace = std::move(surface_retrace);
     out.probe_retrace = std::move(probe_retrace);
     return out;
+  }
+
+  /// The cells whose entry of the slot table differs from the last one's, or names a slot whose normal differs (the
+  /// side a ray takes of two can change): a box per brick of 8 cells around those of the brick.
+  std::vector<CellBox> changed_entries(const std::vector<cl_int>& table, const std::vector<cl_float4>& normals) const {
+    const auto normal_changed = [&](cl_int slot) {
+      if (slot < 0) return false;
+      const auto k = static_cast<std::size_t>(slot);
+      if (k >= slot_normals.size()) return true;
+      const cl_float4& a = normals[k];
+      const cl_float4& b = slot_normals[k];
+      return a.s[0] != b.s[0] || a.s[1] != b.s[1] || a.s[2] != b.s[2];
+    };
+    constexpr int kBrick = 8;
+    const glm::ivec3 d = grid.dims;
+    const glm::ivec3 bricks_per_axis = (d + glm::ivec3(kBrick - 1)) / kBrick;
+    std::vector<CellBox> per_brick(static_cast<std::size_t>(bricks_per_axis.x) * bricks_per_axis.y * bricks_per_axis.z);
+    std::size_t c = 0;
+    for (int k = 0; k < d.z; ++k) {
+      for (int j = 0; j < d.y; ++j) {
+        for (int i = 0; i < d.x; ++i, ++c) {
+          const cl_int a = table[2 * c], b = table[2 * c + 1];
+          const bool same = slot_at.size() == table.size() && a == slot_at[2 * c] && b == slot_at[2 * c + 1] &&
+                            !normal_changed(a) && !normal_changed(b);
+          if (same) continue;
+          CellBox& box = per_brick[static_cast<std::size_t>(i / kBrick) +
+                                   static_cast<std::size_t>(bricks_per_axis.x) *
+                                       (static_cast<std::size_t>(j / kBrick) +
+                                        static_cast<std::size_t>(bricks_per_axis.y) * static_cast<std::size_t>(k / kBrick))];
+          const glm::ivec3 cell(i, j, k);
+          if (box.empty()) {
+            box.lo = box.hi = cell;
+          } else {
+            box.lo = glm::min(box.lo, cell);
+            box.hi = glm::max(box.hi, cell);
+          }
+        }
+      }
+    }
+    return grown_and_merged(per_brick, 0, d);
   }
 
   /// Traces every ray of every slot in use.
@@ -561,29 +609,26 @@ GatherVolume::GatherVolume(Device device, const GridSpec& grid, const std::vecto
 
 GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
                                            const std::vector<std::int32_t>& previous,
-                                           const std::vector<CellBox>& changed, const std::vector<CellBox>& region) {
+                                           const std::vector<CellBox>& changed) {
   State& st = *state_;
   const auto started = std::chrono::steady_clock::now();
   if (previous.size() != surfaces.size()) {
     throw UsageError("gather volume: " + std::to_string(previous.size()) + " previous indices for " +
                      std::to_string(surfaces.size()) + " surface cells");
   }
-  for (const std::vector<CellBox>* boxes : {&changed, &region}) {
-    for (const CellBox& b : *boxes) {
-      if (b.empty() || b.lo.x < 0 || b.lo.y < 0 || b.lo.z < 0 || b.hi.x >= st.grid.dims.x ||
-          b.hi.y >= st.grid.dims.y || b.hi.z >= st.grid.dims.z) {
-        throw UsageError("gather volume: the changed box " + b.describe() + " is empty or leaves the grid");
-      }
+  for (const CellBox& b : changed) {
+    if (b.empty() || b.lo.x < 0 || b.lo.y < 0 || b.lo.z < 0 || b.hi.x >= st.grid.dims.x || b.hi.y >= st.grid.dims.y ||
+        b.hi.z >= st.grid.dims.z) {
+      throw UsageError("gather volume: the changed box " + b.describe() + " is empty or leaves the grid");
     }
   }
   Device::Impl& impl = st.device.impl();
   GatherUpdate report;
   with_device_errors("updating the gather volume's geometry", [&] {
     const State::SlotChanges slots = st.set_geometry(impl, solid, surfaces, &changed, &previous);
-    // A ray keeps its entry unless its march can meet a cell whose solidity changed or a cell whose surface cells
-    // (the one the ray takes there) changed: the changed boxes, and the region whose surface cells were found
-    // again, grown by a cell (a solid cell without a surface cell of its own takes a neighbour's).
-    std::vector<CellBox> reach = grown_and_merged(region, 1, st.grid.dims);
+    // A ray keeps its entry unless its march can meet a cell whose solidity changed (the changed boxes) or reach a
+    // cell where it would take another surface cell (the slot table's changed entries).
+    std::vector<CellBox> reach = slots.taken_changed;
     reach.insert(reach.end(), changed.begin(), changed.end());
     reach = grown_and_merged(reach, 0, st.grid.dims);
     if (reach.size() > kMaxMarkBoxes) {  // the kernels test at most that many: one box around them all

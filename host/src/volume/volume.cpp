@@ -414,7 +414,7 @@ GeometryUpdate Volume::update_geometry(const Scene& posed) {
     report.direct_seconds = s.surfaces->direct_seconds();
     report.direct_cells = s.surfaces->last_direct_cells();
     if (s.gather) {
-      const GatherUpdate rays = s.gather->update_geometry(new_solid, s.surfaces->cells(), previous, changed, region);
+      const GatherUpdate rays = s.gather->update_geometry(new_solid, s.surfaces->cells(), previous, changed);
       report.rays = rays.rays;
       report.rays_traced = rays.rays_traced;
       report.ray_seconds = rays.seconds;
