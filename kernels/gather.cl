@@ -186,32 +186,74 @@ static bool ray_meets_box(float3 s, float3 d, int hit, int nx, int ny, float4 lo
 // The boxes' spheres, seen from the slot's start, are set up once; per ray the first test is a dot product per box:
 // a ray whose line passes farther than the radius from a sphere's centre, or that starts outside it heading away,
 // misses that box.
-static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays,
-                      __global const float4* local_dirs, __global const float4* frames, uint frame_slot,
-                      bool turned, __global const int* hit_cells, __global const float4* boxes, uint box_count,
-                      float margin, int nx, int ny, __global uint* listed, __global uint* listed_count) {
+// Lists the rays of one slot to trace again: all of them with retrace_all, else those that can meet a changed box.
+// The rays' directions are grouped into buckets, each with a bounding cone (buckets: per bucket (axis, cos of its
+// half-angle) and (first, count) into `order`, the ray numbers bucket by bucket); `to_local` turns a world direction
+// into the rays' own frame (the surface cell's t1, t2, n; none for probes). Per box, seen from the slot's start,
+// its bounding sphere covers a cone; a bucket whose cone stays clear of it holds no ray that can meet the box, and
+// only the rays of the other buckets are tested: first the sphere (a dot product), then the box itself.
+static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays, __global const float4* dirs,
+                      __global const float4* frames, uint frame_slot, bool turned, __global const float4* buckets,
+                      uint bucket_count, __global const int* order, __global const int* hit_cells,
+                      __global const float4* boxes, uint box_count, float margin, int nx, int ny,
+                      __global uint* listed, __global uint* listed_count) {
   if (retrace_all) {
     const uint base = atomic_add(listed_count, rays);
     for (uint r = 0; r < rays; ++r) listed[base + r] = first_ray + r;
     return;
   }
-  float4 v[MAX_MARK_BOXES];  // (centre - start, |centre - start|^2)
-  float rr[MAX_MARK_BOXES];
+  float3 t1 = (float3)(1.0f, 0.0f, 0.0f), t2 = (float3)(0.0f, 1.0f, 0.0f), n = (float3)(0.0f, 0.0f, 1.0f);
+  if (turned) {
+    t1 = frames[4 * (size_t)frame_slot + 1].xyz;
+    t2 = frames[4 * (size_t)frame_slot + 2].xyz;
+    n = frames[4 * (size_t)frame_slot + 3].xyz;
+  }
+  float4 v[MAX_MARK_BOXES];     // (centre - start, |centre - start|^2)
+  float rr[MAX_MARK_BOXES];     // radius^2
+  float4 cone[MAX_MARK_BOXES];  // (unit axis towards the centre in the rays' frame, sin of the half-angle); w > 1: all
+  float cos_cone[MAX_MARK_BOXES];
   const uint count = min(box_count, (uint)MAX_MARK_BOXES);
   for (uint b = 0; b < count; ++b) {
     const float4 sphere = boxes[3 * (size_t)b + 2];
     const float3 w = (float3)(sphere.x - start.x, sphere.y - start.y, sphere.z - start.z);
     rr[b] = sphere.w * sphere.w;
-    v[b] = (float4)(w, w.x * w.x + w.y * w.y + w.z * w.z);
+    const float ww = w.x * w.x + w.y * w.y + w.z * w.z;
+    v[b] = (float4)(w, ww);
+    if (ww <= rr[b]) {
+      cone[b] = (float4)(0.0f, 0.0f, 0.0f, 2.0f);  // the start lies inside: every direction
+      cos_cone[b] = -1.0f;
+    } else {
+      const float length = sqrt(ww);
+      const float3 u = w / length;
+      const float3 in_frame = (float3)(dot(u, t1), dot(u, t2), dot(u, n));
+      const float sin_half = sphere.w / length;
+      cone[b] = (float4)(in_frame, sin_half);
+      cos_cone[b] = sqrt(fmax(0.0f, 1.0f - sin_half * sin_half));
+    }
   }
-  // Up to 64 rays at a time: their marks as bits, then one atomic_add reserves their places in the list (one
-  // atomic per ray on a single counter serialized the work-items).
-  for (uint first = 0; first < rays; first += 64) {
-    const uint last = min(rays, first + 64);
-    ulong marks = 0;
-    uint marked = 0;
-    for (uint r = first; r < last; ++r) {
-      const float3 d = turned ? surface_ray_direction(frames, frame_slot, local_dirs[r].xyz) : local_dirs[r].xyz;
+  for (uint k = 0; k < bucket_count; ++k) {
+    const float4 axis = buckets[2 * (size_t)k];          // (unit axis, cos of the bucket's half-angle)
+    const float4 range = buckets[2 * (size_t)k + 1];     // (first, count, sin of the half-angle, 0)
+    bool overlaps = false;  // (not `any`: an OpenCL built-in)
+    for (uint b = 0; b < count && !overlaps; ++b) {
+      if (cone[b].w > 1.0f) {
+        overlaps = true;
+        break;
+      }
+      // The two cones overlap when the angle between their axes is below the sum of their half-angles (with a
+      // hundredth of a radian to spare for rounding): cos(angle) >= cos(a + b) = cos a cos b - sin a sin b.
+      // Where the sum exceeds pi (its sine is negative) every angle qualifies.
+      const float c = axis.x * cone[b].x + axis.y * cone[b].y + axis.z * cone[b].z;
+      const float limit = cos_cone[b] * axis.w - cone[b].w * range.z;
+      const float sine_of_sum = cone[b].w * axis.w + cos_cone[b] * range.z;
+      overlaps = sine_of_sum < 0.01f || c >= limit - 0.01f;
+    }
+    if (!overlaps) continue;
+    const uint first = (uint)range.x;
+    const uint last = first + (uint)range.y;
+    for (uint q = first; q < last; ++q) {
+      const uint r = (uint)order[q];
+      const float3 d = turned ? surface_ray_direction(frames, frame_slot, dirs[r].xyz) : dirs[r].xyz;
       const float dd = d.x * d.x + d.y * d.y + d.z * d.z;
       bool meets = false;
       for (uint b = 0; b < count && !meets; ++b) {
@@ -220,15 +262,7 @@ static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays,
         meets = near && ray_meets_box(start, d, hit_cells[first_ray + r], nx, ny, boxes[3 * (size_t)b],
                                       boxes[3 * (size_t)b + 1], margin);
       }
-      if (meets) {
-        marks |= (ulong)1 << (r - first);
-        ++marked;
-      }
-    }
-    if (marked == 0) continue;
-    uint at = atomic_add(listed_count, marked);
-    for (uint r = first; r < last; ++r) {
-      if ((marks >> (r - first)) & 1) listed[at++] = first_ray + r;
+      if (meets) listed[atomic_inc(listed_count)] = first_ray + r;
     }
   }
 }
@@ -240,23 +274,26 @@ static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays,
 // limit).
 __kernel void mark_surface_rays(__global const float4* frames, __global const uchar* active,
                                 __global const uchar* retrace_all, uint count, __global const float4* local_dirs,
-                                uint rays, __global const int* hit_cells, __global const float4* boxes, uint box_count,
-                                float margin, int nx, int ny, __global uint* listed, __global uint* listed_count) {
+                                uint rays, __global const float4* buckets, uint bucket_count,
+                                __global const int* order, __global const int* hit_cells,
+                                __global const float4* boxes, uint box_count, float margin, int nx, int ny,
+                                __global uint* listed, __global uint* listed_count) {
   const uint s = (uint)get_global_id(0);
   if (s >= count || active[s] == 0) return;
-  mark_slot(frames[4 * (size_t)s].xyz, retrace_all[s] != 0, s * rays, rays, local_dirs, frames, s, true, hit_cells,
-            boxes, box_count, margin, nx, ny, listed, listed_count);
+  mark_slot(frames[4 * (size_t)s].xyz, retrace_all[s] != 0, s * rays, rays, local_dirs, frames, s, true, buckets,
+            bucket_count, order, hit_cells, boxes, box_count, margin, nx, ny, listed, listed_count);
 }
 
 // The same for the probe slots: retrace_all[p] for a probe new in its cell; its rays go along dirs.
 __kernel void mark_probe_rays(__global const int* probe_cells, __global const uchar* retrace_all, uint count,
-                              __global const float4* dirs, uint rays, __global const int* hit_cells,
+                              __global const float4* dirs, uint rays, __global const float4* buckets,
+                              uint bucket_count, __global const int* order, __global const int* hit_cells,
                               __global const float4* boxes, uint box_count, float margin, int nx, int ny,
                               __global uint* listed, __global uint* listed_count) {
   const uint p = (uint)get_global_id(0);
   if (p >= count || probe_cells[p] < 0) return;
   mark_slot(probe_ray_start(probe_cells[p], nx, ny), retrace_all[p] != 0, p * rays, rays, dirs, dirs, 0, false,
-            hit_cells, boxes, box_count, margin, nx, ny, listed, listed_count);
+            buckets, bucket_count, order, hit_cells, boxes, box_count, margin, nx, ny, listed, listed_count);
 }
 
 // One work-item per surface slot: incident = (sum over rays of the radiosity met, in ray order) x inv_rays;

@@ -80,6 +80,49 @@ std::vector<cl_uchar> occupied_bricks(const glm::ivec3& dims, const std::vector<
   return out;
 }
 
+/// Directions in buckets, for the mark kernels: per bucket two float4, (unit axis, cos of its half-angle) and (first,
+/// count into `order`, sin of the half-angle, 0); `order` the direction numbers bucket by bucket.
+struct DirectionBuckets {
+  std::vector<cl_float4> cones;
+  std::vector<cl_int> order;
+};
+
+/// Groups unit directions by the cube face they point to (the axis of their largest component) and the quadrant of
+/// the face's 2 x 2 squares: 24 buckets at most, each with the cone around the normalized mean that holds its
+/// directions (its half-angle widened by 1e-3 radians for rounding).
+DirectionBuckets direction_buckets(const std::vector<glm::vec3>& dirs) {
+  std::vector<std::vector<int>> groups(24);
+  for (std::size_t r = 0; r < dirs.size(); ++r) {
+    const glm::vec3& d = dirs[r];
+    int axis = 0;
+    for (int a = 1; a < 3; ++a) {
+      if (std::fabs(d[a]) > std::fabs(d[axis])) axis = a;
+    }
+    const int face = 2 * axis + (d[axis] < 0.0f ? 1 : 0);
+    const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+    const int quadrant = (d[u] < 0.0f ? 0 : 1) + (d[v] < 0.0f ? 0 : 2);
+    groups[static_cast<std::size_t>(4 * face + quadrant)].push_back(static_cast<int>(r));
+  }
+  DirectionBuckets out;
+  for (const std::vector<int>& group : groups) {
+    if (group.empty()) continue;
+    glm::dvec3 mean(0.0);
+    for (const int r : group) mean += glm::dvec3(dirs[static_cast<std::size_t>(r)]);
+    const glm::dvec3 axis = glm::length(mean) > 0.0 ? glm::normalize(mean) : glm::dvec3(0.0, 0.0, 1.0);
+    double half = 0.0;
+    for (const int r : group) {
+      const double c = std::clamp(glm::dot(axis, glm::normalize(glm::dvec3(dirs[static_cast<std::size_t>(r)]))), -1.0, 1.0);
+      half = std::max(half, std::acos(c));
+    }
+    half = std::min(half + 1e-3, 3.14159265358979323846);
+    const auto first = static_cast<float>(out.order.size());
+    out.order.insert(out.order.end(), group.begin(), group.end());
+    out.cones.push_back(float4_of(glm::vec3(axis), static_cast<float>(std::cos(half))));
+    out.cones.push_back(cl_float4{{first, static_cast<float>(group.size()), static_cast<float>(std::sin(half)), 0.0f}});
+  }
+  return out;
+}
+
 /// The most changed boxes the mark kernels test ray by ray (kernels/gather.cl's MAX_MARK_BOXES).
 constexpr std::size_t kMaxMarkBoxes = 8;
 
@@ -148,12 +191,16 @@ struct GatherVolume::State {
   TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int,
               cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
       retrace_surface, retrace_probe;
-  TypedKernel<cl::Buffer, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint,
-              cl_float, cl_int, cl_int, cl::Buffer, cl::Buffer>
+  TypedKernel<cl::Buffer, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer,
+              cl::Buffer, cl::Buffer, cl_uint, cl_float, cl_int, cl_int, cl::Buffer, cl::Buffer>
       mark_surface;
-  TypedKernel<cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint, cl_float, cl_int,
-              cl_int, cl::Buffer, cl::Buffer>
+  TypedKernel<cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer,
+              cl::Buffer, cl_uint, cl_float, cl_int, cl_int, cl::Buffer, cl::Buffer>
       mark_probe;
+  // The rays' directions in buckets with bounding cones, for the mark kernels (direction_buckets).
+  DeviceBuffer<cl_float4> surface_buckets, probe_buckets;
+  DeviceBuffer<cl_int> surface_order, probe_order;
+  cl_uint surface_bucket_count = 0, probe_bucket_count = 0;
   TypedKernel<cl::Buffer, cl_uint, cl_float, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer,
               cl::Buffer>
       bounce;
@@ -595,6 +642,18 @@ GatherVolume::GatherVolume(Device device, const GridSpec& grid, const std::vecto
     st.local_dirs.write(impl.queue, local);
     st.sphere_dirs = DeviceBuffer<cl_float4>(impl, sphere.size(), CL_MEM_READ_ONLY);
     st.sphere_dirs.write(impl.queue, sphere);
+    const auto upload_buckets = [&](const std::vector<glm::vec3>& dirs, DeviceBuffer<cl_float4>& cones,
+                                    DeviceBuffer<cl_int>& order, cl_uint& count) {
+      const DirectionBuckets b = direction_buckets(dirs);
+      cones = DeviceBuffer<cl_float4>(impl, b.cones.size(), CL_MEM_READ_ONLY);
+      cones.write(impl.queue, b.cones);
+      order = DeviceBuffer<cl_int>(impl, b.order.size(), CL_MEM_READ_ONLY);
+      order.write(impl.queue, b.order);
+      count = static_cast<cl_uint>(b.cones.size() / 2);
+    };
+    upload_buckets(cosine_ray_directions(options.surface_rays), st.surface_buckets, st.surface_order,
+                   st.surface_bucket_count);
+    upload_buckets(sphere_ray_directions(options.probe_rays), st.probe_buckets, st.probe_order, st.probe_bucket_count);
     st.set_geometry(impl, solid, surfaces, nullptr, nullptr);
     st.trace_all(impl);
     st.project_field(impl);
@@ -661,7 +720,8 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       listed_count.fill(impl.queue, cl_uint(0));
       st.mark_surface.bind(st.frame_buffer.get(), st.active_buffer.get(), retrace.get(),
                            static_cast<cl_uint>(st.surface_capacity), st.local_dirs.get(),
-                           static_cast<cl_uint>(st.sr()), st.surface_hit_cells.get(), box_buffer.get(), box_count,
+                           static_cast<cl_uint>(st.sr()), st.surface_buckets.get(), st.surface_bucket_count,
+                           st.surface_order.get(), st.surface_hit_cells.get(), box_buffer.get(), box_count,
                            kCarryMargin, st.grid.dims.x, st.grid.dims.y, listed.get(), listed_count.get());
       if (st.surface_capacity > 0) {
         impl.enqueue(st.mark_surface.get(), cl::NDRange(round_up(st.surface_capacity, kRoundUp)), cl::NDRange(kRoundUp));
@@ -683,9 +743,9 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       DeviceBuffer<cl_uint> listed_count(impl, 1);
       listed_count.fill(impl.queue, cl_uint(0));
       st.mark_probe.bind(st.probe_cells.get(), retrace.get(), static_cast<cl_uint>(st.probe_capacity),
-                         st.sphere_dirs.get(), static_cast<cl_uint>(st.pr()), st.probe_hit_cells.get(),
-                         box_buffer.get(), box_count, kCarryMargin, st.grid.dims.x, st.grid.dims.y, listed.get(),
-                         listed_count.get());
+                         st.sphere_dirs.get(), static_cast<cl_uint>(st.pr()), st.probe_buckets.get(),
+                         st.probe_bucket_count, st.probe_order.get(), st.probe_hit_cells.get(), box_buffer.get(),
+                         box_count, kCarryMargin, st.grid.dims.x, st.grid.dims.y, listed.get(), listed_count.get());
       if (st.probe_capacity > 0) {
         impl.enqueue(st.mark_probe.get(), cl::NDRange(round_up(st.probe_capacity, kRoundUp)), cl::NDRange(kRoundUp));
       }
