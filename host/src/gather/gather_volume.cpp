@@ -177,6 +177,9 @@ struct GatherVolume::State {
   DeviceBuffer<cl_float> field_float;    // 12 per cell, as 3 planes of float4
   DeviceBuffer<cl_ushort> field_half;    // the same as halves
   int current = 0;                       // radiosity[current] holds the radiosity
+  // The field is not yet projected from radiosity[current] (set_direct leaves it to the next bounce or read, which
+  // projects it: a frame's set_direct is followed by a bounce that projects again).
+  bool field_stale = false;
   std::vector<cl_float4> host_radiosity;  // a copy of radiosity[current] (per slot), to measure a bounce's change
   int bounces = 0;
   double trace_seconds = 0.0;
@@ -244,6 +247,14 @@ struct GatherVolume::State {
     fill.bind(fill_cells.get(), fills, probe_of.get(), options.lattice_stride, grid.dims.x, grid.dims.y, grid.dims.z,
               static_cast<cl_uint>(cells), field());
     if (fills > 0) impl.enqueue(fill.get(), cl::NDRange(round_up(fills, kRoundUp)));
+  }
+
+  /// Projects the field from the radiosity where set_direct() left that to be done.
+  void ensure_field(Device::Impl& impl) {
+    if (!field_stale) return;
+    project_field(impl);
+    impl.queue.finish();
+    field_stale = false;
   }
 
   void build_kernels(Device::Impl& impl) {
@@ -656,7 +667,6 @@ GatherVolume::GatherVolume(Device device, const GridSpec& grid, const std::vecto
     upload_buckets(sphere_ray_directions(options.probe_rays), st.probe_buckets, st.probe_order, st.probe_bucket_count);
     st.set_geometry(impl, solid, surfaces, nullptr, nullptr);
     st.trace_all(impl);
-    st.project_field(impl);
     impl.queue.finish();
   });
   st.trace_seconds = seconds_since(started);
@@ -758,8 +768,9 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       if (n > 0) impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
       impl.queue.finish();
     }
-    // The field stays cleared until set_direct() projects the radiosity it starts from.
+    // The field stays cleared until set_direct()'s radiosity is projected.
   });
+  st.field_stale = true;
   report.rays = st.surface_ray_count() + st.probe_ray_count();
   report.rays_traced = report.surface_rays_traced + report.probe_rays_traced;
   report.seconds = seconds_since(started);
@@ -799,10 +810,10 @@ void GatherVolume::set_direct(const std::vector<glm::vec3>& direct, bool keep_in
     st.current = 0;
     st.radiosity[0].write(impl.queue, b);
     st.host_radiosity = std::move(b);
-    st.clear_field(impl.queue);
-    st.project_field(impl);
     impl.queue.finish();
   });
+  // The projection writes every open cell (solid cells stay as set_geometry cleared them).
+  st.field_stale = true;
   st.bounces = 0;
 }
 
@@ -822,6 +833,7 @@ float GatherVolume::bounce() {
     const std::vector<cl_float4>& before = st.host_radiosity;
     st.current = next;
     st.project_field(impl);
+    st.field_stale = false;
     float largest = 0.0f, largest_change = 0.0f;
     for (std::size_t s = 0; s < st.surface_capacity; ++s) {
       for (int c = 0; c < 3; ++c) {
@@ -867,6 +879,7 @@ void GatherVolume::set_lights(const std::vector<Light>& lights) {
   const std::uint64_t partial_bytes = static_cast<std::uint64_t>(chunks * open * 3) * sizeof(cl_float4);
   impl.check_allocation("gather volume: the partial sums of " + std::to_string(chunks) + " chunks of lights",
                         partial_bytes, partial_bytes);
+  st.field_stale = false;
   with_device_errors("the lights' gather field", [&] {
     st.clear_field(impl.queue);
     if (!lights.empty() && open > 0) {
@@ -887,10 +900,11 @@ void GatherVolume::set_lights(const std::vector<Light>& lights) {
 }
 
 std::vector<float> GatherVolume::download_planes() const {
-  const State& st = *state_;
+  State& st = *state_;
   Device::Impl& impl = st.device.impl();
   std::vector<float> planes;
   with_device_errors("reading the gather field", [&] {
+    st.ensure_field(impl);
     if (st.options.storage == Storage::Half) {
       const std::vector<cl_ushort> h = st.field_half.read(impl.queue);
       planes.resize(h.size());
@@ -947,7 +961,8 @@ std::vector<glm::vec3> GatherVolume::incident() const {
 
 std::vector<glm::vec3> GatherVolume::lookup(const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
                                             float offset_cells) const {
-  const State& st = *state_;
+  State& st = *state_;
+  with_device_errors("projecting the gather field", [&] { st.ensure_field(st.device.impl()); });
   if (normals.size() != points.size()) {
     throw UsageError("gather lookup: " + std::to_string(points.size()) + " points but " +
                      std::to_string(normals.size()) + " normals");
