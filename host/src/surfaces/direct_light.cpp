@@ -203,8 +203,12 @@ std::vector<glm::vec3> DirectLight::compute_cells(const std::vector<Light>& ligh
                    st.planes.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, partial.get());
     st.sum.bind(partial.get(), cells, static_cast<cl_uint>(chunks), sums.get());
     cl::Event direct_event, sum_event;
-    impl.enqueue(st.direct.get(), cl::NDRange(round_up(cell_count, kRoundUp), chunks), cl::NullRange, &direct_event);
-    impl.enqueue(st.sum.get(), cl::NDRange(round_up(cell_count, kRoundUp)), cl::NullRange, &sum_event);
+    // The listed cells' count changes with every change of geometry: a fixed work-group size then, as PoCL compiles
+    // a kernel per work-group size it chooses.
+    const cl::NDRange local2 = listed ? cl::NDRange(kRoundUp, 1) : cl::NullRange;
+    const cl::NDRange local1 = listed ? cl::NDRange(kRoundUp) : cl::NullRange;
+    impl.enqueue(st.direct.get(), cl::NDRange(round_up(cell_count, kRoundUp), chunks), local2, &direct_event);
+    impl.enqueue(st.sum.get(), cl::NDRange(round_up(cell_count, kRoundUp)), local1, &sum_event);
     std::vector<cl_float4> values = sums.read(impl.queue);
     st.last_seconds = event_seconds(direct_event) + event_seconds(sum_event);
     return values;
