@@ -186,16 +186,26 @@ std::vector<glm::vec3> reach_points(const GridSpec& grid, const std::vector<std:
 }
 
 struct SurfaceSources::State {
-  State(Device d, const Scene& scene, const GridSpec& g, const std::vector<std::uint8_t>& solid)
+  State(Device d, const Scene& scene, const GridSpec& g, const std::vector<std::uint8_t>& mask)
       : device(d),
         grid(g),
-        cells(find_surface_cells(scene, g, solid)),
-        held(held_cells_of(g, solid, cells)),
-        direct_light(std::move(d), g, solid, cells) {}
+        solid(mask),
+        cells(find_surface_cells(scene, g, mask)),
+        direct_light(std::move(d), g, mask, cells) {}
   Device device;
   GridSpec grid;
+  std::vector<std::uint8_t> solid;
   SurfaceCells cells;
+  // The diffusion's held cells, made when first asked for (the gather does not use them).
   HeldCells held;
+  bool held_valid = false;
+  const HeldCells& held_cells() {
+    if (!held_valid) {
+      held = held_cells_of(grid, solid, cells);
+      held_valid = true;
+    }
+    return held;
+  }
   DirectLight direct_light;
   std::vector<glm::vec3> direct, indirect, radiosity;
   // The emitter lights of the last set_lights() and their direct light.
@@ -242,7 +252,7 @@ SurfaceSources& SurfaceSources::operator=(SurfaceSources&&) noexcept = default;
 
 const SurfaceCells& SurfaceSources::cells() const { return state_->cells; }
 
-const HeldCells& SurfaceSources::held() const { return state_->held; }
+const HeldCells& SurfaceSources::held() const { return state_->held_cells(); }
 
 namespace {
 bool same_lights(const std::vector<Light>& a, const std::vector<Light>& b) {
@@ -343,8 +353,38 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
     const glm::dvec3 lo(b.lo), hi(b.hi + glm::ivec3(1));
     spheres.emplace_back(0.5 * (lo + hi), 0.5 * glm::length(hi - lo) + 1.0);
   }
-  const auto segment_meets = [&](const glm::dvec3& a, const glm::dvec3& e) {
+  // Per light and box, the cone of the box's sphere seen from the light: a surface cell outside it, or nearer the
+  // light than the sphere begins, sends that light's segment past the box (a hundredth more in the cosine for
+  // rounding); directional lights and lights inside a sphere take the exact test alone.
+  struct Cone {
+    glm::vec3 axis{0.0f};
+    float cos_half = -2.0f;  // below -1: every cell is a candidate
+    float nearest = 0.0f;
+  };
+  std::vector<Cone> cones(lights.size() * near.size());
+  for (std::size_t l = 0; l < lights.size(); ++l) {
+    if (lights[l].type == LightType::Directional) continue;
     for (std::size_t k = 0; k < near.size(); ++k) {
+      const glm::dvec3 to_centre = glm::dvec3(spheres[k]) - ends[l];
+      const double distance = glm::length(to_centre);
+      const double radius = spheres[k].w;
+      if (distance <= radius) continue;
+      Cone& c = cones[l * near.size() + k];
+      c.axis = glm::vec3(to_centre / distance);
+      c.cos_half = static_cast<float>(std::sqrt(1.0 - (radius / distance) * (radius / distance))) - 0.01f;
+      c.nearest = static_cast<float>(distance - radius) - 0.01f;
+    }
+  }
+  const auto outside_cone = [&](std::size_t l, std::size_t k, const glm::dvec3& start) {
+    const Cone& c = cones[l * near.size() + k];
+    if (c.cos_half < -1.0f) return false;
+    const glm::vec3 w = glm::vec3(start - ends[l]);
+    const float length = glm::length(w);
+    return length < c.nearest || glm::dot(w, c.axis) < c.cos_half * length;
+  };
+  const auto segment_meets = [&](std::size_t l, const glm::dvec3& a, const glm::dvec3& e) {
+    for (std::size_t k = 0; k < near.size(); ++k) {
+      if (outside_cone(l, k, a)) continue;
       const glm::dvec3 centre(spheres[k]);
       const glm::dvec3 d = e - a;
       const double dd = glm::dot(d, d);
@@ -365,7 +405,7 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
                    direct_light.same_cell(c, s.direct_light, static_cast<std::size_t>(p));
       const glm::dvec3 start(direct_light.ray_start(c));
       for (std::size_t l = 0; l < lights.size() && keeps; ++l) {
-        keeps = !segment_meets(start, lights[l].type == LightType::Directional ? start + far * ends[l] : ends[l]);
+        keeps = !segment_meets(l, start, lights[l].type == LightType::Directional ? start + far * ends[l] : ends[l]);
       }
       if (keeps) {
         from[c] = p;
@@ -404,7 +444,8 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
   }
   s.direct_light = std::move(direct_light);
   s.cells = std::move(update.cells);
-  s.held = held_cells_of(s.grid, solid, s.cells);
+  s.solid = solid;
+  s.held_valid = false;
   s.emitters = emitters;
   s.emitter_direct = std::move(emitter_direct);
   s.emitters_valid = true;
@@ -468,10 +509,10 @@ glm::vec3 SurfaceSources::balance() const { return state_->balance; }
 const std::vector<float>& SurfaceSources::enclosure() const { return state_->enclosure; }
 
 void SurfaceSources::hold_in(Simulation& simulation) const {
-  const State& s = *state_;
+  State& s = *state_;
   std::vector<glm::vec3> held(s.radiosity.size());
   for (std::size_t c = 0; c < held.size(); ++c) held[c] = s.balance * s.radiosity[c];
-  simulation.set_held_cells(held_injection(s.held, held));
+  simulation.set_held_cells(held_injection(s.held_cells(), held));
 }
 
 const std::vector<glm::vec3>& SurfaceSources::direct() const { return state_->direct; }
