@@ -1,10 +1,12 @@
 // The grid of docs/method.md section 1: cubic cells, x-fastest storage, gridToWorld matrix.
 #pragma once
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
 
+#include <glm/common.hpp>
 #include <glm/mat4x4.hpp>
 #include <glm/vec3.hpp>
 
@@ -50,6 +52,40 @@ CellBox whole_grid(const glm::ivec3& dims);
 std::vector<CellBox> grown_and_merged(std::vector<CellBox> boxes, int cells, const glm::ivec3& dims);
 /// Each box grown outwards to multiples of `brick` cells (clamped to the grid), then merged as above.
 std::vector<CellBox> snapped_to_bricks(std::vector<CellBox> boxes, int brick, const glm::ivec3& dims);
+/// The cells of `regions` (boxes starting on multiples of `brick`) for which changed(linear index) holds, as a box
+/// per brick of `brick` cells around those of the brick, merged as grown_and_merged leaves them.
+template <class Changed>
+std::vector<CellBox> changed_boxes(const glm::ivec3& dims, int brick, const std::vector<CellBox>& regions,
+                                   Changed&& changed) {
+  std::vector<CellBox> out;
+  for (const CellBox& region : regions) {
+    for (int bz = region.lo.z; bz <= region.hi.z; bz += brick) {
+      for (int by = region.lo.y; by <= region.hi.y; by += brick) {
+        for (int bx = region.lo.x; bx <= region.hi.x; bx += brick) {
+          CellBox found;
+          for (int k = bz; k <= std::min(bz + brick - 1, region.hi.z); ++k) {
+            for (int j = by; j <= std::min(by + brick - 1, region.hi.y); ++j) {
+              const std::size_t row = static_cast<std::size_t>(dims.x) *
+                                      (static_cast<std::size_t>(j) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(k));
+              for (int i = bx; i <= std::min(bx + brick - 1, region.hi.x); ++i) {
+                if (!changed(row + static_cast<std::size_t>(i))) continue;
+                if (found.empty()) {
+                  found.lo = found.hi = glm::ivec3(i, j, k);
+                } else {
+                  found.lo = glm::min(found.lo, glm::ivec3(i, j, k));
+                  found.hi = glm::max(found.hi, glm::ivec3(i, j, k));
+                }
+              }
+            }
+          }
+          if (!found.empty()) out.push_back(found);
+        }
+      }
+    }
+  }
+  return grown_and_merged(std::move(out), 0, dims);
+}
+
 /// Whether cell (i, j, k) lies in one of the boxes.
 bool in_boxes(const std::vector<CellBox>& boxes, int i, int j, int k);
 /// The cells the boxes cover (merged boxes do not overlap).

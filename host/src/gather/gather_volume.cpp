@@ -546,33 +546,11 @@ struct GatherVolume::State {
       const cl_float4& b = slot_normals[k];
       return a.s[0] != b.s[0] || a.s[1] != b.s[1] || a.s[2] != b.s[2];
     };
-    constexpr int kBrick = 8;
-    const glm::ivec3 d = grid.dims;
-    const glm::ivec3 bricks_per_axis = (d + glm::ivec3(kBrick - 1)) / kBrick;
-    std::vector<CellBox> per_brick(static_cast<std::size_t>(bricks_per_axis.x) * bricks_per_axis.y * bricks_per_axis.z);
-    std::size_t c = 0;
-    for (int k = 0; k < d.z; ++k) {
-      for (int j = 0; j < d.y; ++j) {
-        for (int i = 0; i < d.x; ++i, ++c) {
-          const cl_int a = table[2 * c], b = table[2 * c + 1];
-          const bool same = slot_at.size() == table.size() && a == slot_at[2 * c] && b == slot_at[2 * c + 1] &&
-                            !normal_changed(a) && !normal_changed(b);
-          if (same) continue;
-          CellBox& box = per_brick[static_cast<std::size_t>(i / kBrick) +
-                                   static_cast<std::size_t>(bricks_per_axis.x) *
-                                       (static_cast<std::size_t>(j / kBrick) +
-                                        static_cast<std::size_t>(bricks_per_axis.y) * static_cast<std::size_t>(k / kBrick))];
-          const glm::ivec3 cell(i, j, k);
-          if (box.empty()) {
-            box.lo = box.hi = cell;
-          } else {
-            box.lo = glm::min(box.lo, cell);
-            box.hi = glm::max(box.hi, cell);
-          }
-        }
-      }
-    }
-    return grown_and_merged(per_brick, 0, d);
+    return changed_boxes(grid.dims, 8, {whole_grid(grid.dims)}, [&](std::size_t c) {
+      const cl_int a = table[2 * c], b = table[2 * c + 1];
+      return !(slot_at.size() == table.size() && a == slot_at[2 * c] && b == slot_at[2 * c + 1] &&
+               !normal_changed(a) && !normal_changed(b));
+    });
   }
 
   /// Traces every ray of every slot in use.

@@ -345,34 +345,11 @@ GeometryUpdate Volume::update_geometry(const Scene& posed) {
   // The changed cells, as a box per brick around those of the brick: without filling they lie in the bricks
   // voxelized again; filling can change cells anywhere.
   const std::vector<CellBox> scanned = s.setup.fill_interior ? std::vector<CellBox>{whole_grid(dims)} : bricks;
-  std::vector<CellBox> changed;
-  for (const CellBox& region : scanned) {
-    for (int bz = region.lo.z; bz <= region.hi.z; bz += kBrickCells) {
-      for (int by = region.lo.y; by <= region.hi.y; by += kBrickCells) {
-        for (int bx = region.lo.x; bx <= region.hi.x; bx += kBrickCells) {
-          CellBox found;
-          for (int k = bz; k <= std::min(bz + kBrickCells - 1, region.hi.z); ++k) {
-            for (int j = by; j <= std::min(by + kBrickCells - 1, region.hi.y); ++j) {
-              for (int i = bx; i <= std::min(bx + kBrickCells - 1, region.hi.x); ++i) {
-                const std::size_t c = s.grid.index(i, j, k);
-                if (new_solid[c] == s.solid[c]) continue;
-                ++report.cells_changed;
-                const glm::ivec3 cell(i, j, k);
-                if (found.empty()) {
-                  found.lo = found.hi = cell;
-                } else {
-                  found.lo = glm::min(found.lo, cell);
-                  found.hi = glm::max(found.hi, cell);
-                }
-              }
-            }
-          }
-          if (!found.empty()) changed.push_back(found);
-        }
-      }
-    }
-  }
-  changed = grown_and_merged(changed, 0, dims);
+  const std::vector<CellBox> changed = changed_boxes(dims, kBrickCells, scanned, [&](std::size_t c) {
+    if (new_solid[c] == s.solid[c]) return false;
+    ++report.cells_changed;
+    return true;
+  });
   report.voxel_seconds = seconds_since(voxel_started);
 
   // The lights of the new pose: punctual lights that animations moved, emissive surfaces that moved.
