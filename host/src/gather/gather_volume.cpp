@@ -126,9 +126,9 @@ DirectionBuckets direction_buckets(const std::vector<glm::vec3>& dirs) {
 /// The most changed boxes the mark kernels test ray by ray (kernels/gather.cl's MAX_MARK_BOXES).
 constexpr std::size_t kMaxMarkBoxes = 8;
 
-/// A changed box's margin in the carry kernels' ray test, in cells: far above the march's rounding (a few ulps of
+/// A changed box's margin in the mark kernels' ray test, in cells: far above the march's rounding (a few ulps of
 /// the grid's size), so that a ray the test lets pass never marches through a changed cell.
-constexpr float kCarryMargin = 1.0f / 64.0f;
+constexpr float kMarkMargin = 1.0f / 64.0f;
 
 struct GatherVolume::State {
   Device device;
@@ -288,6 +288,27 @@ struct GatherVolume::State {
     std::vector<CellBox> taken_changed;
   };
 
+  /// Gives every item without a slot (slot_of[item] < 0) the lowest free slot (owner[slot] < 0), past the end when
+  /// none is free, and sets owner[slot] = owned(item). Returns, per slot, 1 where an item took it here.
+  template <class Owned>
+  static std::vector<cl_uchar> take_free_slots(std::vector<std::int32_t>& slot_of, std::vector<std::int32_t>& owner,
+                                               Owned&& owned) {
+    std::vector<cl_uchar> taken(owner.size(), 0);
+    std::size_t next_free = 0;
+    for (std::size_t item = 0; item < slot_of.size(); ++item) {
+      if (slot_of[item] >= 0) continue;
+      while (next_free < owner.size() && owner[next_free] >= 0) ++next_free;
+      if (next_free == owner.size()) {
+        owner.push_back(-1);
+        taken.push_back(0);
+      }
+      slot_of[item] = static_cast<std::int32_t>(next_free);
+      owner[next_free] = owned(item);
+      taken[next_free] = 1;
+    }
+    return taken;
+  }
+
   /// Grows a per-slot device buffer to `count` elements, keeping the first `kept` (the slots in use before).
   template <class T>
   static void grow(Device::Impl& impl, DeviceBuffer<T>& buffer, std::size_t count, std::size_t kept) {
@@ -318,7 +339,6 @@ struct GatherVolume::State {
     // Surface slots.
     SlotChanges out;
     std::vector<std::int32_t> new_surface_slot(n, -1);
-    std::vector<std::int32_t> new_slot_surface;
     std::vector<cl_float4> new_frames(4 * n);
     for (std::size_t c = 0; c < n; ++c) {
       const surfaces::Frame f = surfaces::ray_frame(grid, new_solid, given, c);
@@ -327,78 +347,42 @@ struct GatherVolume::State {
       new_frames[4 * c + 2] = float4_of(f.t2);
       new_frames[4 * c + 3] = float4_of(f.n);
     }
-    std::vector<cl_uchar> surface_retrace;
-    std::vector<cl_uchar> fresh_slot;  // taken by a new surface cell
-    if (!previous) {
-      new_slot_surface.resize(n);
-      for (std::size_t c = 0; c < n; ++c) new_surface_slot[c] = new_slot_surface[c] = static_cast<std::int32_t>(c);
-      surface_retrace.assign(n, 1);
-    } else {
-      new_slot_surface.assign(slot_surface.size(), -1);
-      surface_retrace.assign(slot_surface.size(), 0);
-      for (std::size_t c = 0; c < n; ++c) {
-        const std::int32_t p = (*previous)[c];
-        if (p < 0 || static_cast<std::size_t>(p) >= surface_slot.size()) continue;
-        const std::int32_t slot = surface_slot[static_cast<std::size_t>(p)];
-        new_surface_slot[c] = slot;
-        new_slot_surface[static_cast<std::size_t>(slot)] = static_cast<std::int32_t>(c);
-        bool same = true;
-        for (std::size_t q = 0; q < 4 && same; ++q) {
-          const cl_float4& x = new_frames[4 * c + q];
-          const cl_float4& y = frames[4 * static_cast<std::size_t>(slot) + q];
-          same = x.s[0] == y.s[0] && x.s[1] == y.s[1] && x.s[2] == y.s[2];
-        }
-        if (!same) surface_retrace[static_cast<std::size_t>(slot)] = 1;
+    // A surface cell that stays keeps its slot (its rays traced again where they start or turn differently now); a
+    // new one takes a free slot. The first time every slot is new, slot = canonical index.
+    std::vector<std::int32_t> new_slot_surface(previous ? slot_surface.size() : 0, -1);
+    std::vector<cl_uchar> surface_retrace(new_slot_surface.size(), 0);
+    for (std::size_t c = 0; previous && c < n; ++c) {
+      const std::int32_t p = (*previous)[c];
+      if (p < 0 || static_cast<std::size_t>(p) >= surface_slot.size()) continue;
+      const std::int32_t slot = surface_slot[static_cast<std::size_t>(p)];
+      new_surface_slot[c] = slot;
+      new_slot_surface[static_cast<std::size_t>(slot)] = static_cast<std::int32_t>(c);
+      bool same = true;
+      for (std::size_t q = 0; q < 4 && same; ++q) {
+        const cl_float4& x = new_frames[4 * c + q];
+        const cl_float4& y = frames[4 * static_cast<std::size_t>(slot) + q];
+        same = x.s[0] == y.s[0] && x.s[1] == y.s[1] && x.s[2] == y.s[2];
       }
-      fresh_slot.assign(new_slot_surface.size(), 0);
-      std::size_t next_free = 0;
-      for (std::size_t c = 0; c < n; ++c) {
-        if (new_surface_slot[c] >= 0) continue;
-        while (next_free < new_slot_surface.size() && new_slot_surface[next_free] >= 0) ++next_free;
-        if (next_free == new_slot_surface.size()) {
-          new_slot_surface.push_back(-1);
-          surface_retrace.push_back(0);
-          fresh_slot.push_back(0);
-        }
-        new_surface_slot[c] = static_cast<std::int32_t>(next_free);
-        new_slot_surface[next_free] = static_cast<std::int32_t>(c);
-        surface_retrace[next_free] = 1;
-        fresh_slot[next_free] = 1;
-      }
+      if (!same) surface_retrace[static_cast<std::size_t>(slot)] = 1;
     }
+    const std::vector<cl_uchar> fresh_slot =
+        take_free_slots(new_surface_slot, new_slot_surface, [](std::size_t c) { return static_cast<std::int32_t>(c); });
+    surface_retrace.resize(fresh_slot.size(), 0);
+    for (std::size_t slot = 0; slot < fresh_slot.size(); ++slot) surface_retrace[slot] |= fresh_slot[slot];
     const std::size_t surface_slots = new_slot_surface.size();
-    // Probe slots: a probe keeps the slot of the probe in its cell before.
+    // A probe keeps the slot of the probe in its cell before; a new one takes a free slot.
     const std::size_t probes = new_layout.probe_cells.size();
     std::vector<std::int32_t> new_probe_slot(probes, -1);
-    std::vector<std::int32_t> new_slot_cell;
-    std::vector<cl_uchar> probe_retrace;
-    if (!previous) {
-      new_slot_cell = new_layout.probe_cells;
-      for (std::size_t q = 0; q < probes; ++q) new_probe_slot[q] = static_cast<std::int32_t>(q);
-      probe_retrace.assign(probes, 1);
-    } else {
-      new_slot_cell.assign(slot_cell.size(), -1);
-      probe_retrace.assign(slot_cell.size(), 0);
-      for (std::size_t q = 0; q < probes; ++q) {
-        const std::int32_t before = layout.probe_of[static_cast<std::size_t>(new_layout.probe_cells[q])];
-        if (before < 0) continue;
-        const std::int32_t slot = probe_slot[static_cast<std::size_t>(before)];
-        new_probe_slot[q] = slot;
-        new_slot_cell[static_cast<std::size_t>(slot)] = new_layout.probe_cells[q];
-      }
-      std::size_t next_free = 0;
-      for (std::size_t q = 0; q < probes; ++q) {
-        if (new_probe_slot[q] >= 0) continue;
-        while (next_free < new_slot_cell.size() && new_slot_cell[next_free] >= 0) ++next_free;
-        if (next_free == new_slot_cell.size()) {
-          new_slot_cell.push_back(-1);
-          probe_retrace.push_back(0);
-        }
-        new_probe_slot[q] = static_cast<std::int32_t>(next_free);
-        new_slot_cell[next_free] = new_layout.probe_cells[q];
-        probe_retrace[next_free] = 1;
-      }
+    std::vector<std::int32_t> new_slot_cell(previous ? slot_cell.size() : 0, -1);
+    for (std::size_t q = 0; previous && q < probes; ++q) {
+      const std::int32_t before = layout.probe_of[static_cast<std::size_t>(new_layout.probe_cells[q])];
+      if (before < 0) continue;
+      const std::int32_t slot = probe_slot[static_cast<std::size_t>(before)];
+      new_probe_slot[q] = slot;
+      new_slot_cell[static_cast<std::size_t>(slot)] = new_layout.probe_cells[q];
     }
+    std::vector<cl_uchar> probe_retrace =
+        take_free_slots(new_probe_slot, new_slot_cell, [&](std::size_t q) { return new_layout.probe_cells[q]; });
     const std::size_t probe_slots = new_slot_cell.size();
     if (cells > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()) ||
         surface_slots * sr() > std::numeric_limits<cl_uint>::max() ||
@@ -688,8 +672,8 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
     }
     std::vector<cl_float4> boxes;
     for (const CellBox& b : reach) {
-      const glm::vec3 lo = glm::vec3(b.lo) - glm::vec3(kCarryMargin);
-      const glm::vec3 hi = glm::vec3(b.hi + glm::ivec3(1)) + glm::vec3(kCarryMargin);
+      const glm::vec3 lo = glm::vec3(b.lo) - glm::vec3(kMarkMargin);
+      const glm::vec3 hi = glm::vec3(b.hi + glm::ivec3(1)) + glm::vec3(kMarkMargin);
       boxes.push_back(float4_of(lo));
       boxes.push_back(float4_of(hi));
       // The bounding sphere, a cell wider: the kernels' first, cheaper test, far from its rounding.
@@ -710,7 +694,7 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
                            static_cast<cl_uint>(st.surface_capacity), st.local_dirs.get(),
                            static_cast<cl_uint>(st.sr()), st.surface_buckets.get(), st.surface_bucket_count,
                            st.surface_order.get(), st.surface_hit_cells.get(), box_buffer.get(), box_count,
-                           kCarryMargin, st.grid.dims.x, st.grid.dims.y, listed.get(), listed_count.get());
+                           kMarkMargin, st.grid.dims.x, st.grid.dims.y, listed.get(), listed_count.get());
       if (st.surface_capacity > 0) {
         impl.enqueue(st.mark_surface.get(), cl::NDRange(round_up(st.surface_capacity, kRoundUp)), cl::NDRange(kRoundUp));
       }
@@ -733,7 +717,7 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       st.mark_probe.bind(st.probe_cells.get(), retrace.get(), static_cast<cl_uint>(st.probe_capacity),
                          st.sphere_dirs.get(), static_cast<cl_uint>(st.pr()), st.probe_buckets.get(),
                          st.probe_bucket_count, st.probe_order.get(), st.probe_hit_cells.get(), box_buffer.get(),
-                         box_count, kCarryMargin, st.grid.dims.x, st.grid.dims.y, listed.get(), listed_count.get());
+                         box_count, kMarkMargin, st.grid.dims.x, st.grid.dims.y, listed.get(), listed_count.get());
       if (st.probe_capacity > 0) {
         impl.enqueue(st.mark_probe.get(), cl::NDRange(round_up(st.probe_capacity, kRoundUp)), cl::NDRange(kRoundUp));
       }
