@@ -83,6 +83,7 @@ set(IRVOL_KERNELS
   kernels/march.clh
   kernels/direct.cl
   kernels/gather.cl
+  kernels/clearance.cl
 )
 set(IRVOL_EMBEDDED_KERNELS_CPP ${CMAKE_BINARY_DIR}/generated/embedded_kernels.cpp)
 list(TRANSFORM IRVOL_KERNELS PREPEND ${CMAKE_SOURCE_DIR}/ OUTPUT_VARIABLE IRVOL_KERNEL_PATHS)
@@ -108,6 +109,7 @@ add_library(irvol_core STATIC
   host/src/grid/grid.cpp
   host/src/voxelize/voxelize.cpp
   host/src/surfaces/surface_cells.cpp
+  host/src/surfaces/clearance.cpp
   host/src/surfaces/direct_light.cpp
   host/src/surfaces/ray_directions.cpp
   host/src/sim/layout.cpp

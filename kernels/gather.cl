@@ -66,13 +66,15 @@ static float3 probe_ray_start(int c, int nx, int ny) {
   return (float3)((float)i + 0.5f, (float)j + 0.5f, (float)k + 0.5f);
 }
 
-// first_hit, with empty-space skipping where the host asks for it (EMPTY_BRICK_CELLS): the same cell either way.
-static long march_first_hit(__global const uchar* solid, __global const uchar* bricks, int nx, int ny, int nz,
+// first_hit, or with empty-space skipping where the host asks for it (CLEARANCE_MAX, clearance the field of the
+// solid mask): the same cell either way.
+static long march_first_hit(__global const uchar* solid, __global const uchar* clearance, int nx, int ny, int nz,
                             float3 s, float3 d) {
-#ifdef EMPTY_BRICK_CELLS
-  return first_hit_skipping(solid, bricks, nx, ny, nz, s, d);
+#ifdef CLEARANCE_MAX
+  (void)solid;
+  return first_hit_clear(clearance, nx, ny, nz, s, d);
 #else
-  (void)bricks;
+  (void)clearance;
   return first_hit(solid, nx, ny, nz, s, d);
 #endif
 }
@@ -84,21 +86,21 @@ static long march_first_hit(__global const uchar* solid, __global const uchar* b
 // One work-item per (surface cell s, ray r).
 __kernel void trace_surface_rays(__global const float4* frames, __global const uchar* active, uint count,
                                  __global const float4* local_dirs, uint rays, __global const uchar* solid,
-                                 __global const uchar* bricks, int nx, int ny, int nz, __global const int2* surface_at,
+                                 __global const uchar* clearance, int nx, int ny, int nz, __global const int2* surface_at,
                                  __global const float4* normals, __global int* hit_cells, __global int* hits) {
   const uint s = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
   if (s >= count || active[s] == 0) return;
   const float3 d = surface_ray_direction(frames, s, local_dirs[r].xyz);
   const size_t ray = (size_t)s * rays + r;
-  const int hit = (int)march_first_hit(solid, bricks, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
+  const int hit = (int)march_first_hit(solid, clearance, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
   hit_cells[ray] = hit;
   hits[ray] = hit < 0 ? -1 : surface_taken(surface_at, normals, hit, d);
 }
 
 // One work-item per (probe p, ray r), from the probe cell's centre along dirs[r].
 __kernel void trace_probe_rays(__global const int* probe_cells, uint count, __global const float4* dirs, uint rays,
-                               __global const uchar* solid, __global const uchar* bricks, int nx, int ny, int nz, __global const int2* surface_at,
+                               __global const uchar* solid, __global const uchar* clearance, int nx, int ny, int nz, __global const int2* surface_at,
                                __global const float4* normals, __global int* hit_cells, __global int* hits) {
   const uint p = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
@@ -106,14 +108,14 @@ __kernel void trace_probe_rays(__global const int* probe_cells, uint count, __gl
   const float3 start = probe_ray_start(probe_cells[p], nx, ny);
   const float3 d = dirs[r].xyz;
   const size_t ray = (size_t)p * rays + r;
-  const int hit = (int)march_first_hit(solid, bricks, nx, ny, nz, start, d);
+  const int hit = (int)march_first_hit(solid, clearance, nx, ny, nz, start, d);
   hit_cells[ray] = hit;
   hits[ray] = hit < 0 ? -1 : surface_taken(surface_at, normals, hit, d);
 }
 
 // One work-item per listed ray (s * rays + r) of the surface rays: traced again after a change of geometry.
 __kernel void retrace_surface_rays(__global const uint* listed, uint listed_count, __global const float4* frames,
-                                   __global const float4* local_dirs, uint rays, __global const uchar* solid, __global const uchar* bricks, int nx,
+                                   __global const float4* local_dirs, uint rays, __global const uchar* solid, __global const uchar* clearance, int nx,
                                    int ny, int nz, __global const int2* surface_at, __global const float4* normals,
                                    __global int* hit_cells, __global int* hits) {
   const uint g = (uint)get_global_id(0);
@@ -121,14 +123,14 @@ __kernel void retrace_surface_rays(__global const uint* listed, uint listed_coun
   const uint ray = listed[g];
   const uint s = ray / rays;
   const float3 d = surface_ray_direction(frames, s, local_dirs[ray % rays].xyz);
-  const int hit = (int)march_first_hit(solid, bricks, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
+  const int hit = (int)march_first_hit(solid, clearance, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
   hit_cells[ray] = hit;
   hits[ray] = hit < 0 ? -1 : surface_taken(surface_at, normals, hit, d);
 }
 
 // The same for listed probe rays (p * rays + r).
 __kernel void retrace_probe_rays(__global const uint* listed, uint listed_count, __global const int* probe_cells,
-                                 __global const float4* dirs, uint rays, __global const uchar* solid, __global const uchar* bricks, int nx, int ny,
+                                 __global const float4* dirs, uint rays, __global const uchar* solid, __global const uchar* clearance, int nx, int ny,
                                  int nz, __global const int2* surface_at, __global const float4* normals,
                                  __global int* hit_cells, __global int* hits) {
   const uint g = (uint)get_global_id(0);
@@ -136,7 +138,7 @@ __kernel void retrace_probe_rays(__global const uint* listed, uint listed_count,
   const uint ray = listed[g];
   const float3 start = probe_ray_start(probe_cells[ray / rays], nx, ny);
   const float3 d = dirs[ray % rays].xyz;
-  const int hit = (int)march_first_hit(solid, bricks, nx, ny, nz, start, d);
+  const int hit = (int)march_first_hit(solid, clearance, nx, ny, nz, start, d);
   hit_cells[ray] = hit;
   hits[ray] = hit < 0 ? -1 : surface_taken(surface_at, normals, hit, d);
 }

@@ -18,6 +18,8 @@
 #include "irvol/surface_sources.hpp"
 #include "irvol/surfaces.hpp"
 #include "irvol/voxelize.hpp"
+#include "cl/device_impl.hpp"
+#include "surfaces/clearance.hpp"
 #include "test_scenes.hpp"
 #include "test_support.hpp"
 
@@ -262,6 +264,55 @@ TEST_P(GatherVolumeOnDevice, KernelsMatchTheReference) {
 // Empty-space skipping (the march jumps across bricks of 8^3 open cells) meets exactly the cells the plain march
 // meets: the device's tables with it, and without it, equal the reference's (which marches cell by cell), on
 // grids whose sizes are no multiple of the brick (partial bricks at the far edges) and with many empty bricks.
+// The clearance field the march jumps by: the kernel's passes equal the breadth-first reference, on the Cornell box and
+// on a mask of scattered solid boxes; after the mask changes in a few boxes, the update of those boxes equals the
+// reference on the new mask (it recomputes only what the changes can reach).
+TEST_P(GatherVolumeOnDevice, ClearanceFieldEqualsItsReferenceAndUpdatesExactly) {
+  Device& device = device_under_test();
+  Device::Impl& impl = device.impl();
+  const auto on_device = [&](const std::vector<std::uint8_t>& mask, ClearanceField& field,
+                             const std::vector<CellBox>* changed) {
+    DeviceBuffer<cl_uchar> buffer(impl, mask.size());
+    buffer.write(impl.queue, std::vector<cl_uchar>(mask.begin(), mask.end()));
+    if (changed) {
+      field.update(impl, buffer.get(), *changed);
+    } else {
+      field.compute(impl, buffer.get());
+    }
+    return field.download(impl);
+  };
+  const Scene scene = load_scene("builtin:cornell");
+  const GridSpec grid = fit_grid(scene.bounds(), 45);
+  const std::vector<std::uint8_t> cornell = voxelize_reference(scene, grid);
+  {
+    ClearanceField field(impl, grid.dims);
+    EXPECT_EQ(on_device(cornell, field, nullptr), reference_clearance(grid.dims, cornell, kClearanceMax));
+  }
+  // Scattered boxes in an odd-sized grid wider than two clamps along x, then some moved.
+  const glm::ivec3 dims(71, 23, 30);
+  std::vector<std::uint8_t> mask(static_cast<std::size_t>(dims.x) * dims.y * dims.z, 0);
+  const auto index = [&](int i, int j, int k) { return static_cast<std::size_t>(i + dims.x * (j + dims.y * k)); };
+  const auto set_box = [&](std::vector<std::uint8_t>& m, glm::ivec3 lo, glm::ivec3 hi, std::uint8_t v) {
+    for (int k = lo.z; k <= hi.z; ++k)
+      for (int j = lo.y; j <= hi.y; ++j)
+        for (int i = lo.x; i <= hi.x; ++i) m[index(i, j, k)] = v;
+  };
+  set_box(mask, {3, 4, 5}, {5, 6, 9}, 1);
+  set_box(mask, {40, 0, 0}, {40, 22, 29}, 2);  // a wall with a door
+  set_box(mask, {40, 8, 10}, {40, 14, 18}, 0);
+  set_box(mask, {60, 20, 27}, {70, 22, 29}, 1);
+  ClearanceField field(impl, dims);
+  const std::vector<std::uint8_t> expected = reference_clearance(dims, mask, kClearanceMax);
+  EXPECT_EQ(on_device(mask, field, nullptr), expected);
+  EXPECT_EQ(*std::max_element(expected.begin(), expected.end()), kClearanceMax) << "the clamp must be reached";
+  std::vector<std::uint8_t> moved = mask;
+  set_box(moved, {3, 4, 5}, {5, 6, 9}, 0);
+  set_box(moved, {8, 4, 5}, {10, 6, 9}, 1);    // the small box moved along x
+  set_box(moved, {40, 8, 10}, {40, 14, 18}, 3);  // the door closed
+  const std::vector<CellBox> changed = {CellBox{{3, 4, 5}, {10, 6, 9}}, CellBox{{40, 8, 10}, {40, 14, 18}}};
+  EXPECT_EQ(on_device(moved, field, &changed), reference_clearance(dims, moved, kClearanceMax));
+}
+
 TEST_P(GatherVolumeOnDevice, EmptySpaceSkippingMeetsTheSameCells) {
   Device& device = device_under_test();
   for (const auto& [name, resolution] : {std::pair<std::string, int>{"cornell", 41}, {"cornell", 66}}) {

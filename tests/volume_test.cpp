@@ -193,8 +193,11 @@ TEST_P(VolumeOnDevice, MovedGeometryEqualsAFreshVolumeAtEveryPose) {
     const char* name;
     bool fill_interior;
     Voxelizer voxelizer;
+    bool empty_space_skipping;  // the march's clearance field updated in the changed boxes
   };
-  for (const Case& c : {Case{"device voxelizer", false, Voxelizer::Device}, Case{"filled, cpu voxelizer", true, Voxelizer::Cpu}}) {
+  for (const Case& c : {Case{"device voxelizer", false, Voxelizer::Device, false},
+                        Case{"filled, cpu voxelizer", true, Voxelizer::Cpu, false},
+                        Case{"device voxelizer, empty-space skipping", false, Voxelizer::Device, true}}) {
     SCOPED_TRACE(c.name);
     VolumeSetup setup;
     setup.resolution = 28;
@@ -203,6 +206,7 @@ TEST_P(VolumeOnDevice, MovedGeometryEqualsAFreshVolumeAtEveryPose) {
     setup.voxelizer = c.voxelizer;
     setup.gather.surface_rays = 24;
     setup.gather.probe_rays = 24;
+    setup.gather.empty_space_skipping = c.empty_space_skipping;
     Volume volume(cornell_with_block(poses[0].first, poses[0].second), device, setup);
     volume.settle(1e-5f, 300);
     for (std::size_t p = 1; p < poses.size(); ++p) {

@@ -44,9 +44,10 @@ struct GatherOptions {
   /// corners of the stride-sized box around it (2 to 64).
   int lattice_stride = 4;
   Storage storage = Storage::Float;  ///< of the field (the surface cells' radiosity is always float)
-  /// The march jumps across bricks of 8^3 open cells (the same hits exactly, in fewer steps) instead of going cell by
-  /// cell as the references do. Off by default: on PoCL it measured slower than the plain march (docs/performance.md,
-  /// "Moving geometry"); kept for devices where a step costs more than the jump's arithmetic.
+  /// The march jumps across boxes of open cells by a clearance field kept on the device (docs/method.md section 14:
+  /// the same hits exactly, in fewer steps) instead of going cell by cell as the references do. Off by default: on
+  /// PoCL it measured slower than the plain march (docs/performance.md, "Moving geometry"); for devices where a step
+  /// costs more than the jump's arithmetic.
   bool empty_space_skipping = false;
 
   /// Throws UsageError naming the bad value.

@@ -39,6 +39,13 @@ std::vector<glm::vec3> reference_lookup(const glm::ivec3& dims, const std::vecto
                                         const std::vector<glm::vec3>& light, const std::vector<glm::vec3>& grid_points,
                                         const std::vector<glm::vec3>& grid_normals, const LookupOptions& options);
 
+/// The clearance field (kernels/clearance.cl): per cell the Chebyshev distance in cells to the nearest cell whose
+/// `solid` entry is nonzero, at most `largest`, 0 at such a cell (cells outside the grid count as open). Found
+/// another way than the kernel's three passes: a breadth-first search from the solid cells over the 26 neighbours
+/// (one move of a 26-neighbour walk changes each coordinate by at most one, so its length is the Chebyshev distance).
+std::vector<std::uint8_t> reference_clearance(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid,
+                                              int largest);
+
 // The direct light at surface cells (irvol/surfaces.hpp, kernels/direct.cl):
 // host/src/reference/direct_light_reference.cpp.
 

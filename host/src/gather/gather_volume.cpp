@@ -23,6 +23,7 @@
 #include "irvol/error.hpp"
 #include "irvol/gather.hpp"
 #include "irvol/layout.hpp"
+#include "surfaces/clearance.hpp"
 #include "surfaces/direct_light_device.hpp"
 #include "surfaces/direct_light_impl.hpp"
 #include "surfaces/march.hpp"
@@ -59,26 +60,6 @@ std::string build_options(Device::Impl& impl, const StorageFormat& format) {
 
 }  // namespace
 
-/// Empty-space skipping's bricks: cells along a brick's edge (kernels/march.clh's EMPTY_BRICK_CELLS).
-constexpr int kEmptyBrickCells = 8;
-
-/// Per brick of kEmptyBrickCells^3 cells (x fastest, partial bricks at the far edges), 1 where some cell is solid.
-std::vector<cl_uchar> occupied_bricks(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid) {
-  const glm::ivec3 b = (dims + glm::ivec3(kEmptyBrickCells - 1)) / kEmptyBrickCells;
-  std::vector<cl_uchar> out(static_cast<std::size_t>(b.x) * static_cast<std::size_t>(b.y) * static_cast<std::size_t>(b.z), 0);
-  std::size_t c = 0;
-  for (int k = 0; k < dims.z; ++k) {
-    for (int j = 0; j < dims.y; ++j) {
-      const std::size_t row = static_cast<std::size_t>(b.x) *
-                              (static_cast<std::size_t>(j / kEmptyBrickCells) +
-                               static_cast<std::size_t>(b.y) * static_cast<std::size_t>(k / kEmptyBrickCells));
-      for (int i = 0; i < dims.x; ++i, ++c) {
-        if (solid[c] != 0) out[row + static_cast<std::size_t>(i / kEmptyBrickCells)] = 1;
-      }
-    }
-  }
-  return out;
-}
 
 /// Directions in buckets, for the mark kernels: per bucket two float4, (unit axis, cos of its half-angle) and (first,
 /// count into `order`, sin of the half-angle, 0); `order` the direction numbers bucket by bucket.
@@ -158,7 +139,7 @@ struct GatherVolume::State {
   SurfaceCells surface_cells;              // canonical, for the lights' field's occluders (made when first needed)
 
   DeviceBuffer<cl_int> occluders;
-  DeviceBuffer<cl_uchar> bricks;  // empty-space skipping: per brick, 1 where a cell is not open
+  ClearanceField clearance;  // empty-space skipping: the solid mask's clearance field (a byte per cell)
   DeviceBuffer<cl_int> surface_at;  // per cell, the slots of its surface cells (int2)
   DeviceBuffer<cl_float4> frame_buffer, normal_buffer, local_dirs;
   DeviceBuffer<cl_uchar> active_buffer;
@@ -257,10 +238,15 @@ struct GatherVolume::State {
     field_stale = false;
   }
 
+  /// The march's clearance field, or the solid mask where the march goes cell by cell (the kernels ignore it).
+  const cl::Buffer& clearance_buffer() const {
+    return options.empty_space_skipping ? clearance.buffer() : solid_buffer.get();
+  }
+
   void build_kernels(Device::Impl& impl) {
     const StorageFormat format = StorageFormat::of(options.storage);
     std::string gather_options = build_options(impl, format);
-    if (options.empty_space_skipping) gather_options += " -DEMPTY_BRICK_CELLS=" + std::to_string(kEmptyBrickCells);
+    if (options.empty_space_skipping) gather_options += " " + clearance_build_options();
     cl::Program program = impl.program("gather.cl", gather_options);
     cl::Program field_program =
         impl.program("direct.cl", direct::build_options(impl, lights_per_chunk, true) + " -DLIGHT_FIELD");
@@ -430,9 +416,6 @@ struct GatherVolume::State {
     impl.check_allocation("gather volume: the ray tables", table_bytes, total);
 
     cl::CommandQueue& q = impl.queue;
-    const std::vector<cl_uchar> occupied = occupied_bricks(grid.dims, new_solid);
-    bricks = DeviceBuffer<cl_uchar>(impl, occupied.size(), CL_MEM_READ_ONLY);
-    bricks.write(q, occupied);
     surface_at = DeviceBuffer<cl_int>(impl, slot_table.size(), CL_MEM_READ_ONLY);
     surface_at.write(q, slot_table);
     frame_buffer = DeviceBuffer<cl_float4>(impl, slot_frames.size(), CL_MEM_READ_ONLY);
@@ -451,6 +434,14 @@ struct GatherVolume::State {
       solid_buffer = DeviceBuffer<cl_uchar>(impl, new_solid.size(), CL_MEM_READ_ONLY);
     }
     solid_buffer.write(q, new_solid);
+    if (options.empty_space_skipping) {
+      if (!changed) {
+        clearance = ClearanceField(impl, grid.dims);
+        clearance.compute(impl, solid_buffer.get());
+      } else {
+        clearance.update(impl, solid_buffer.get(), *changed);
+      }
+    }
     albedo_buffer = DeviceBuffer<cl_float4>(impl, slot_albedo.size(), CL_MEM_READ_ONLY);
     albedo_buffer.write(q, slot_albedo);
 
@@ -540,12 +531,12 @@ struct GatherVolume::State {
   /// Traces every ray of every slot in use.
   void trace_all(Device::Impl& impl) {
     trace_surface.bind(frame_buffer.get(), active_buffer.get(), static_cast<cl_uint>(surface_capacity),
-                       local_dirs.get(), static_cast<cl_uint>(sr()), solid_buffer.get(), bricks.get(), grid.dims.x,
+                       local_dirs.get(), static_cast<cl_uint>(sr()), solid_buffer.get(), clearance_buffer(), grid.dims.x,
                        grid.dims.y, grid.dims.z, surface_at.get(), normal_buffer.get(), surface_hit_cells.get(),
                        surface_hits.get());
     if (surface_capacity > 0) impl.enqueue(trace_surface.get(), cl::NDRange(round_up(surface_capacity, kRoundUp), sr()));
     trace_probe.bind(probe_cells.get(), static_cast<cl_uint>(probe_capacity), sphere_dirs.get(),
-                     static_cast<cl_uint>(pr()), solid_buffer.get(), bricks.get(), grid.dims.x, grid.dims.y, grid.dims.z,
+                     static_cast<cl_uint>(pr()), solid_buffer.get(), clearance_buffer(), grid.dims.x, grid.dims.y, grid.dims.z,
                      surface_at.get(), normal_buffer.get(), probe_hit_cells.get(), probe_hits.get());
     if (probe_capacity > 0) impl.enqueue(trace_probe.get(), cl::NDRange(round_up(probe_capacity, kRoundUp), pr()));
   }
@@ -701,7 +692,7 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       const cl_uint n = listed_count.read(impl.queue).at(0);
       report.surface_rays_traced = n;
       st.retrace_surface.bind(listed.get(), n, st.frame_buffer.get(), st.local_dirs.get(),
-                              static_cast<cl_uint>(st.sr()), st.solid_buffer.get(), st.bricks.get(), st.grid.dims.x,
+                              static_cast<cl_uint>(st.sr()), st.solid_buffer.get(), st.clearance_buffer(), st.grid.dims.x,
                               st.grid.dims.y, st.grid.dims.z, st.surface_at.get(), st.normal_buffer.get(),
                               st.surface_hit_cells.get(), st.surface_hits.get());
       if (n > 0) impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
@@ -724,7 +715,7 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       const cl_uint n = listed_count.read(impl.queue).at(0);
       report.probe_rays_traced = n;
       st.retrace_probe.bind(listed.get(), n, st.probe_cells.get(), st.sphere_dirs.get(), static_cast<cl_uint>(st.pr()),
-                            st.solid_buffer.get(), st.bricks.get(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
+                            st.solid_buffer.get(), st.clearance_buffer(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
                             st.surface_at.get(), st.normal_buffer.get(), st.probe_hit_cells.get(),
                             st.probe_hits.get());
       if (n > 0) impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
@@ -996,7 +987,7 @@ std::size_t GatherVolume::surface_count() const { return state_->surfaces; }
 
 std::uint64_t GatherVolume::device_bytes() const {
   const State& st = *state_;
-  return st.bricks.bytes() + st.surface_hits.bytes() + st.probe_hits.bytes() + st.surface_hit_cells.bytes() + st.probe_hit_cells.bytes() +
+  return st.clearance.bytes() + st.surface_hits.bytes() + st.probe_hits.bytes() + st.surface_hit_cells.bytes() + st.probe_hit_cells.bytes() +
          st.surface_at.bytes() + st.frame_buffer.bytes() + st.normal_buffer.bytes() + st.occluders.bytes() + st.planes.bytes() +
          st.probe_cells.bytes() + st.fill_cells.bytes() + st.probe_of.bytes() + st.open_buffer.bytes() +
          st.open_packed.bytes() + st.solid_buffer.bytes() + st.direct_buffer.bytes() + st.albedo_buffer.bytes() +

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include "irvol/error.hpp"
 
@@ -156,6 +157,45 @@ float reference_max_abs_diff(const std::vector<glm::vec3>& a, const std::vector<
     }
   }
   return m;
+}
+
+std::vector<std::uint8_t> reference_clearance(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid,
+                                              int largest) {
+  const std::size_t count = static_cast<std::size_t>(dims.x) * static_cast<std::size_t>(dims.y) *
+                            static_cast<std::size_t>(dims.z);
+  if (solid.size() != count) throw UsageError("reference_clearance: the mask's size differs from the grid's");
+  std::vector<std::uint8_t> out(count, static_cast<std::uint8_t>(largest));
+  std::vector<std::size_t> frontier;
+  for (std::size_t c = 0; c < count; ++c) {
+    if (solid[c] != 0) {
+      out[c] = 0;
+      frontier.push_back(c);
+    }
+  }
+  for (int d = 1; d < largest && !frontier.empty(); ++d) {
+    std::vector<std::size_t> next;
+    for (const std::size_t c : frontier) {
+      const int i = static_cast<int>(c % static_cast<std::size_t>(dims.x));
+      const int j = static_cast<int>((c / static_cast<std::size_t>(dims.x)) % static_cast<std::size_t>(dims.y));
+      const int k = static_cast<int>(c / (static_cast<std::size_t>(dims.x) * static_cast<std::size_t>(dims.y)));
+      for (int dk = -1; dk <= 1; ++dk) {
+        for (int dj = -1; dj <= 1; ++dj) {
+          for (int di = -1; di <= 1; ++di) {
+            const int a = i + di, b = j + dj, e = k + dk;
+            if (a < 0 || b < 0 || e < 0 || a >= dims.x || b >= dims.y || e >= dims.z) continue;
+            const std::size_t n = static_cast<std::size_t>(a) +
+                                  static_cast<std::size_t>(dims.x) *
+                                      (static_cast<std::size_t>(b) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(e));
+            if (out[n] != largest) continue;  // solid, or reached at a smaller distance
+            out[n] = static_cast<std::uint8_t>(d);
+            next.push_back(n);
+          }
+        }
+      }
+    }
+    frontier = std::move(next);
+  }
+  return out;
 }
 
 std::vector<glm::vec3> reference_lookup(const glm::ivec3& dims, const std::vector<std::uint8_t>& flags,
