@@ -185,15 +185,41 @@ static bool ray_meets_box(float3 s, float3 d, int hit, int nx, int ny, float4 lo
 #define MAX_MARK_BOXES 8
 
 // Lists the rays of one slot to trace again: all of them with retrace_all, else those that can meet a changed box.
-// The boxes' spheres, seen from the slot's start, are set up once; per ray the first test is a dot product per box:
-// a ray whose line passes farther than the radius from a sphere's centre, or that starts outside it heading away,
-// misses that box.
-// Lists the rays of one slot to trace again: all of them with retrace_all, else those that can meet a changed box.
 // The rays' directions are grouped into buckets, each with a bounding cone (buckets: per bucket (axis, cos of its
 // half-angle) and (first, count) into `order`, the ray numbers bucket by bucket); `to_local` turns a world direction
 // into the rays' own frame (the surface cell's t1, t2, n; none for probes). Per box, seen from the slot's start,
 // its bounding sphere covers a cone; a bucket whose cone stays clear of it holds no ray that can meet the box, and
-// only the rays of the other buckets are tested: first the sphere (a dot product), then the box itself.
+// only the rays of the other buckets are tested: first the sphere (a dot product), then the box itself. After the
+// boxes' 3 float4 each, one more: the sphere around all of them.
+// The cone a sphere (centre, radius) covers seen from `start`, in the frame (t1, t2, n): (unit axis, sin of the
+// half-angle) and the half-angle's cosine; w above 1 where the start lies inside (every direction).
+static void slot_cone(float4 sphere, float3 start, float3 t1, float3 t2, float3 n, float4* cone, float* cos_cone) {
+  const float3 w = (float3)(sphere.x - start.x, sphere.y - start.y, sphere.z - start.z);
+  const float ww = w.x * w.x + w.y * w.y + w.z * w.z;
+  if (ww <= sphere.w * sphere.w) {
+    *cone = (float4)(0.0f, 0.0f, 0.0f, 2.0f);
+    *cos_cone = -1.0f;
+    return;
+  }
+  const float length = sqrt(ww);
+  const float3 u = w / length;
+  const float sin_half = sphere.w / length;
+  *cone = (float4)(dot(u, t1), dot(u, t2), dot(u, n), sin_half);
+  *cos_cone = sqrt(fmax(0.0f, 1.0f - sin_half * sin_half));
+}
+
+// Whether a bucket's cone (unit axis and cos of its half-angle in `axis`, the half-angle's sine) overlaps a
+// slot_cone. The two overlap when the angle between their axes is below the sum of their half-angles (with a
+// hundredth of a radian to spare for rounding): cos(angle) >= cos(a + b) = cos a cos b - sin a sin b. Where the sum
+// exceeds pi (its sine is negative) every angle qualifies.
+static bool cones_overlap(float4 axis, float sin_axis, float4 cone, float cos_cone) {
+  if (cone.w > 1.0f) return true;
+  const float c = axis.x * cone.x + axis.y * cone.y + axis.z * cone.z;
+  const float limit = cos_cone * axis.w - cone.w * sin_axis;
+  const float sine_of_sum = cone.w * axis.w + cos_cone * sin_axis;
+  return sine_of_sum < 0.01f || c >= limit - 0.01f;
+}
+
 static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays, __global const float4* dirs,
                       __global const float4* frames, uint frame_slot, bool turned, __global const float4* buckets,
                       uint bucket_count, __global const int* order, __global const int* hit_cells,
@@ -219,37 +245,20 @@ static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays,
     const float4 sphere = boxes[3 * (size_t)b + 2];
     const float3 w = (float3)(sphere.x - start.x, sphere.y - start.y, sphere.z - start.z);
     rr[b] = sphere.w * sphere.w;
-    const float ww = w.x * w.x + w.y * w.y + w.z * w.z;
-    v[b] = (float4)(w, ww);
-    if (ww <= rr[b]) {
-      cone[b] = (float4)(0.0f, 0.0f, 0.0f, 2.0f);  // the start lies inside: every direction
-      cos_cone[b] = -1.0f;
-    } else {
-      const float length = sqrt(ww);
-      const float3 u = w / length;
-      const float3 in_frame = (float3)(dot(u, t1), dot(u, t2), dot(u, n));
-      const float sin_half = sphere.w / length;
-      cone[b] = (float4)(in_frame, sin_half);
-      cos_cone[b] = sqrt(fmax(0.0f, 1.0f - sin_half * sin_half));
-    }
+    v[b] = (float4)(w, w.x * w.x + w.y * w.y + w.z * w.z);
+    slot_cone(sphere, start, t1, t2, n, &cone[b], &cos_cone[b]);
   }
+  // The sphere around every box (after the boxes' entries), for a first test per bucket: a bucket clear of its
+  // cone is clear of every box's.
+  float4 all_cone;
+  float all_cos;
+  slot_cone(boxes[3 * (size_t)count], start, t1, t2, n, &all_cone, &all_cos);
   for (uint k = 0; k < bucket_count; ++k) {
     const float4 axis = buckets[2 * (size_t)k];          // (unit axis, cos of the bucket's half-angle)
     const float4 range = buckets[2 * (size_t)k + 1];     // (first, count, sin of the half-angle, 0)
+    if (!cones_overlap(axis, range.z, all_cone, all_cos)) continue;
     bool overlaps = false;  // (not `any`: an OpenCL built-in)
-    for (uint b = 0; b < count && !overlaps; ++b) {
-      if (cone[b].w > 1.0f) {
-        overlaps = true;
-        break;
-      }
-      // The two cones overlap when the angle between their axes is below the sum of their half-angles (with a
-      // hundredth of a radian to spare for rounding): cos(angle) >= cos(a + b) = cos a cos b - sin a sin b.
-      // Where the sum exceeds pi (its sine is negative) every angle qualifies.
-      const float c = axis.x * cone[b].x + axis.y * cone[b].y + axis.z * cone[b].z;
-      const float limit = cos_cone[b] * axis.w - cone[b].w * range.z;
-      const float sine_of_sum = cone[b].w * axis.w + cos_cone[b] * range.z;
-      overlaps = sine_of_sum < 0.01f || c >= limit - 0.01f;
-    }
+    for (uint b = 0; b < count && !overlaps; ++b) overlaps = cones_overlap(axis, range.z, cone[b], cos_cone[b]);
     if (!overlaps) continue;
     const uint first = (uint)range.x;
     const uint last = first + (uint)range.y;

@@ -217,6 +217,7 @@ TEST_P(GatherVolumeOnDevice, KernelsMatchTheReference) {
     ASSERT_EQ(got.probe_hits.size(), expected.probe_hits.size());
     EXPECT_EQ(got.surface_hits, expected.surface_hits);
     EXPECT_EQ(got.probe_hits, expected.probe_hits);
+    EXPECT_EQ(got.surface_at, expected.surface_at);
 
     // First bounce: the radiosity albedo x direct, its field.
     volume.set_direct(sources.direct());
@@ -264,6 +265,70 @@ TEST_P(GatherVolumeOnDevice, KernelsMatchTheReference) {
 // Empty-space skipping (the march jumps across bricks of 8^3 open cells) meets exactly the cells the plain march
 // meets: the device's tables with it, and without it, equal the reference's (which marches cell by cell), on
 // grids whose sizes are no multiple of the brick (partial bricks at the far edges) and with many empty bricks.
+// update_geometry on a change its scenes rarely make: surface cells missing (so that solid cells with open faces
+// take their neighbours'), others gone and back, a small block turned solid. The tables, the table of surface cells
+// per cell among them, equal a fresh volume's and the reference's.
+TEST_P(GatherVolumeOnDevice, UpdatedTablesEqualFreshOnesWhereCellsTakeTheirNeighbours) {
+  Device& device = device_under_test();
+  const Scene scene = load_scene("builtin:cornell");
+  const GridSpec grid = fit_grid(scene.bounds(), 30);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  const SurfaceCells all = find_surface_cells(scene, grid, solid);
+  // The surface cells whose index passes `keep`, and per kept one its index in `all`.
+  const auto subset = [&](auto keep, std::vector<std::int32_t>& origin) {
+    SurfaceCells out;
+    origin.clear();
+    for (std::size_t s = 0; s < all.size(); ++s) {
+      if (!keep(s)) continue;
+      origin.push_back(static_cast<std::int32_t>(s));
+      out.cells.push_back(all.cells[s]);
+      out.albedo.push_back(all.albedo[s]);
+      out.emission.push_back(all.emission[s]);
+      out.normal.push_back(all.normal[s]);
+      out.position.push_back(all.position[s]);
+      out.area.push_back(all.area[s]);
+      out.double_sided.push_back(all.double_sided[s]);
+      out.open_faces.push_back(all.open_faces[s]);
+    }
+    return out;
+  };
+  std::vector<std::int32_t> origin_a, origin_b;
+  const SurfaceCells a = subset([](std::size_t s) { return s % 7 != 0; }, origin_a);
+  const SurfaceCells b = subset([](std::size_t s) { return s % 7 != 3; }, origin_b);
+  std::vector<std::int32_t> index_in_a(all.size(), -1);
+  for (std::size_t i = 0; i < origin_a.size(); ++i) index_in_a[static_cast<std::size_t>(origin_a[i])] = static_cast<std::int32_t>(i);
+  std::vector<std::int32_t> previous;
+  for (const std::int32_t o : origin_b) previous.push_back(index_in_a[static_cast<std::size_t>(o)]);
+  std::vector<std::uint8_t> changed_solid = solid;
+  const CellBox block{{12, 10, 12}, {14, 12, 14}};
+  for (int k = block.lo.z; k <= block.hi.z; ++k)
+    for (int j = block.lo.y; j <= block.hi.y; ++j)
+      for (int i = block.lo.x; i <= block.hi.x; ++i) changed_solid[grid.index(i, j, k)] = 1;
+  ASSERT_NE(changed_solid, solid) << "the block must lie in open space";
+
+  GatherOptions options;
+  options.surface_rays = 24;
+  options.probe_rays = 24;
+  GatherVolume volume(device, grid, solid, a, options);
+  volume.update_geometry(changed_solid, b, previous, {block});
+  const GatherVolume fresh(device, grid, changed_solid, b, options);
+  const GatherRays expected = reference_gather_rays(grid, changed_solid, b, options);
+  std::size_t taken_from_a_neighbour = 0;
+  for (std::size_t c = 0; c < grid.cell_count(); ++c) {
+    if (expected.surface_at[2 * c] >= 0 && b.cells[static_cast<std::size_t>(expected.surface_at[2 * c])] != static_cast<std::int32_t>(c)) {
+      ++taken_from_a_neighbour;
+    }
+  }
+  EXPECT_GT(taken_from_a_neighbour, 100u);
+  for (const GatherVolume* v : std::vector<const GatherVolume*>{&volume, &fresh}) {
+    SCOPED_TRACE(v == &volume ? "updated" : "fresh");
+    EXPECT_EQ(v->rays().surface_at, expected.surface_at);
+    EXPECT_EQ(v->rays().surface_hits, expected.surface_hits);
+    EXPECT_EQ(v->rays().probe_hits, expected.probe_hits);
+    EXPECT_EQ(v->rays().probe_cells, expected.probe_cells);
+  }
+}
+
 // The clearance field the march jumps by: the kernel's passes equal the breadth-first reference, on the Cornell box and
 // on a mask of scattered solid boxes; after the mask changes in a few boxes, the update of those boxes equals the
 // reference on the new mask (it recomputes only what the changes can reach).

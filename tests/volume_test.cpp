@@ -225,6 +225,7 @@ TEST_P(VolumeOnDevice, MovedGeometryEqualsAFreshVolumeAtEveryPose) {
       EXPECT_EQ(a.fill_cells, b.fill_cells);
       EXPECT_EQ(a.surface_hits, b.surface_hits);
       EXPECT_EQ(a.probe_hits, b.probe_hits);
+      EXPECT_EQ(a.surface_at, b.surface_at);
       EXPECT_EQ(update.rays, a.surface_hits.size() + a.probe_hits.size());
       if (p == 3) {  // the same pose again: nothing moved
         EXPECT_EQ(update.triangles_moved, 0u);

@@ -67,6 +67,10 @@ struct GatherRays {
   std::vector<std::int32_t> probe_cells;   ///< linear indices of the probe cells, ascending
   std::vector<std::int32_t> probe_hits;    ///< probe p, ray r: [p * probe_rays + r]
   std::vector<std::int32_t> fill_cells;    ///< the other open cells, ascending: interpolated from the lattice
+  /// Per cell c, [2c] and [2c + 1]: the surface cells a ray that enters it takes from (of two sides, the one facing
+  /// the ray; the second -1 for one side), -1 for none (an open cell, or a solid one with no open face or no
+  /// neighbour with surface cells).
+  std::vector<std::int32_t> surface_at;
 };
 
 /// What tracing or updating the ray tables did.

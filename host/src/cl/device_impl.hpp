@@ -1,5 +1,6 @@
 // Library-internal view of an opened device: the thin RAII layer over CLHPP.
 #pragma once
+#include <array>
 #include <cstddef>
 #include <map>
 #include <mutex>
@@ -99,6 +100,30 @@ class DeviceBuffer {
   void write(cl::CommandQueue& q, const std::vector<T>& data, std::size_t offset = 0) {
     if (data.empty()) return;
     q.enqueueWriteBuffer(buffer_, CL_TRUE, offset * sizeof(T), data.size() * sizeof(T), data.data());
+  }
+  /// Writes the box of cells [lo, lo + size) of a grid of `dims` cells (x fastest, `per_cell` elements a cell) from
+  /// `data`, the whole grid laid out as the buffer is.
+  void write_box(cl::CommandQueue& q, const std::vector<T>& data, const std::array<std::size_t, 3>& dims,
+                 std::size_t per_cell, const std::array<std::size_t, 3>& lo, const std::array<std::size_t, 3>& size) {
+    if (size[0] == 0 || size[1] == 0 || size[2] == 0) return;
+    const std::size_t cell = per_cell * sizeof(T);
+    const std::array<std::size_t, 3> origin = {lo[0] * cell, lo[1], lo[2]};
+    const std::array<std::size_t, 3> region = {size[0] * cell, size[1], size[2]};
+    const std::size_t row = dims[0] * cell, slice = row * dims[1];
+    q.enqueueWriteBufferRect(buffer_, CL_TRUE, origin, origin, region, row, slice, row, slice, data.data());
+  }
+  /// Sets the box of cells [lo, lo + size) of a grid of `dims` cells (x fastest, `per_cell` elements a cell) to
+  /// `value`.
+  void fill_box(cl::CommandQueue& q, const T& value, const std::array<std::size_t, 3>& dims, std::size_t per_cell,
+                const std::array<std::size_t, 3>& lo, const std::array<std::size_t, 3>& size) {
+    if (size[0] == 0 || size[1] == 0 || size[2] == 0) return;
+    const std::vector<T> values(per_cell * size[0] * size[1] * size[2], value);
+    const std::size_t cell = per_cell * sizeof(T);
+    const std::array<std::size_t, 3> origin = {lo[0] * cell, lo[1], lo[2]};
+    const std::array<std::size_t, 3> region = {size[0] * cell, size[1], size[2]};
+    const std::array<std::size_t, 3> host_origin = {0, 0, 0};
+    q.enqueueWriteBufferRect(buffer_, CL_TRUE, origin, host_origin, region, dims[0] * cell, dims[0] * cell * dims[1],
+                             size[0] * cell, size[0] * cell * size[1], values.data());
   }
   std::vector<T> read(cl::CommandQueue& q) const {
     std::vector<T> out(count_);

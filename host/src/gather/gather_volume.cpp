@@ -4,6 +4,8 @@
 //
 // Every launch is one work-item per ray (the tables) or per cell, so no work-item loops more than 4096 rays or one
 // march: llvmpipe ends a work-item's loops after 65535 iterations (docs/devices.md).
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -111,6 +113,13 @@ constexpr std::size_t kMaxMarkBoxes = 8;
 /// the grid's size), so that a ray the test lets pass never marches through a changed cell.
 constexpr float kMarkMargin = 1.0f / 64.0f;
 
+/// A surface cell's ray frame reads the solid cells within this many cells of its cell (surfaces::ray_frame: the
+/// start moves up to three cells along the normal from a position inside the cell, a cell to spare).
+constexpr int kFrameReach = 5;
+
+/// The slot table is found again after a change in boxes of bricks of this many cells.
+constexpr int kTableBrick = 8;
+
 struct GatherVolume::State {
   Device device;
   GridSpec grid;
@@ -209,6 +218,20 @@ struct GatherVolume::State {
       field_half.fill(q, cl_ushort(0));
     } else {
       field_float.fill(q, 0.0f);
+    }
+  }
+  /// clear_field in the cells of box b (the field's three planes).
+  void clear_field_in(cl::CommandQueue& q, const CellBox& b) {
+    const std::array<std::size_t, 3> size = extent_of(b.hi - b.lo + glm::ivec3(1));
+    for (std::size_t plane = 0; plane < 3; ++plane) {
+      std::array<std::size_t, 3> lo = extent_of(b.lo);
+      lo[2] += plane * static_cast<std::size_t>(grid.dims.z);  // plane p follows p whole grids of float4
+      const std::array<std::size_t, 3> three_grids = {grid_extent()[0], grid_extent()[1], 3 * grid_extent()[2]};
+      if (options.storage == Storage::Half) {
+        field_half.fill_box(q, cl_ushort(0), three_grids, 4, lo, size);
+      } else {
+        field_float.fill_box(q, 0.0f, three_grids, 4, lo, size);
+      }
     }
   }
   std::size_t probe_count() const { return layout.probe_cells.size(); }
@@ -316,23 +339,47 @@ struct GatherVolume::State {
     march::check_solid(grid, new_solid, "gather volume");
     march::check_surfaces(given, "gather volume");
     const std::size_t n = given.size();
-    const std::vector<std::int32_t> surface_table = gather::surface_at_table(grid, new_solid, given);
+    auto LAP = std::chrono::steady_clock::now();
+    auto lap = [&](const char* w) { if (changed) std::fprintf(stderr, "PROF gather %s %.2f ms\n", w, 1e3 * seconds_since(LAP)); LAP = std::chrono::steady_clock::now(); };
+    // After a change the slot table is found again only where it can have changed (slot_table_in); the first time
+    // over the whole grid.
+    const std::vector<std::int32_t> surface_table =
+        previous ? std::vector<std::int32_t>{} : gather::surface_at_table(grid, new_solid, given);
+    lap("surface_at_table");
     gather::ProbeLayout new_layout =
         changed ? gather::updated_probe_layout(grid, new_solid, options.lattice_stride, layout,
                                                grown_and_merged(*changed, 1, grid.dims))
                 : gather::probe_layout(grid, new_solid, options.lattice_stride);
+    lap("probe layout");
 
     // Surface slots.
     SlotChanges out;
     std::vector<std::int32_t> new_surface_slot(n, -1);
     std::vector<cl_float4> new_frames(4 * n);
-    for (std::size_t c = 0; c < n; ++c) {
-      const surfaces::Frame f = surfaces::ray_frame(grid, new_solid, given, c);
-      new_frames[4 * c] = float4_of(f.start);
-      new_frames[4 * c + 1] = float4_of(f.t1);
-      new_frames[4 * c + 2] = float4_of(f.t2);
-      new_frames[4 * c + 3] = float4_of(f.n);
-    }
+    // A frame depends on its surface cell's position and normal and on the solid cells within kFrameReach of its cell
+    // (the ray start moves up to three cells along the normal): one that stays the same there keeps its frame.
+    const std::vector<CellBox> frame_region =
+        previous ? grown_and_merged(*changed, kFrameReach, grid.dims) : std::vector<CellBox>{};
+    march::parallel_ranges(n, [&](std::size_t first, std::size_t last) {
+      for (std::size_t c = first; c < last; ++c) {
+        const std::int32_t p = previous ? (*previous)[c] : -1;
+        if (p >= 0 && static_cast<std::size_t>(p) < surface_slot.size() && surface_cells.cells[p] == given.cells[c] &&
+            surface_cells.position[p] == given.position[c] && surface_cells.normal[p] == given.normal[c]) {
+          const glm::ivec3 at = coords_of(given.cells[c]);
+          if (!in_boxes(frame_region, at.x, at.y, at.z)) {
+            const auto slot = static_cast<std::size_t>(surface_slot[static_cast<std::size_t>(p)]);
+            for (std::size_t q = 0; q < 4; ++q) new_frames[4 * c + q] = frames[4 * slot + q];
+            continue;
+          }
+        }
+        const surfaces::Frame f = surfaces::ray_frame(grid, new_solid, given, c);
+        new_frames[4 * c] = float4_of(f.start);
+        new_frames[4 * c + 1] = float4_of(f.t1);
+        new_frames[4 * c + 2] = float4_of(f.t2);
+        new_frames[4 * c + 3] = float4_of(f.n);
+      }
+    });
+    lap("frames");
     // A surface cell that stays keeps its slot (its rays traced again where they start or turn differently now); a
     // new one takes a free slot. The first time every slot is new, slot = canonical index.
     std::vector<std::int32_t> new_slot_surface(previous ? slot_surface.size() : 0, -1);
@@ -377,6 +424,7 @@ struct GatherVolume::State {
                        " surface cells and " + std::to_string(probes) + " probes are too many for one launch");
     }
 
+    lap("slots");
     // Per-slot host arrays.
     std::vector<cl_float4> slot_frames(4 * surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
     std::vector<cl_float4> normals(surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
@@ -390,14 +438,38 @@ struct GatherVolume::State {
       slot_active[slot] = 1;
     }
     // The table of slots: (first side's slot, second side's or -1), -1 for none.
-    std::vector<cl_int> slot_table(surface_table.size(), -1);
-    for (std::size_t c = 0; c < cells; ++c) {
-      const std::int32_t first = surface_table[2 * c];
-      const std::int32_t count = surface_table[2 * c + 1];
-      if (count >= 1 && first >= 0) slot_table[2 * c] = new_surface_slot[static_cast<std::size_t>(first)];
-      if (count >= 2 && first >= 0) slot_table[2 * c + 1] = new_surface_slot[static_cast<std::size_t>(first) + 1];
+    std::vector<CellBox> table_region;
+    if (!previous) {
+      slot_at.assign(surface_table.size(), -1);
+      for (std::size_t c = 0; c < cells; ++c) {
+        const std::int32_t first = surface_table[2 * c];
+        const std::int32_t count = surface_table[2 * c + 1];
+        if (count >= 1 && first >= 0) slot_at[2 * c] = new_surface_slot[static_cast<std::size_t>(first)];
+        if (count >= 2 && first >= 0) slot_at[2 * c + 1] = new_surface_slot[static_cast<std::size_t>(first) + 1];
+      }
+    } else {
+      // An entry depends on the cell's own surface cells, its solidity and its neighbours' (an open face; the
+      // nearest neighbour with surface cells of its own): it can change only within a cell of a changed box or of a
+      // surface cell that is new, gone, moved to another cell or turned (its normal: of two sides a ray takes the
+      // one facing it).
+      std::vector<std::int32_t> touched;
+      for (std::size_t c = 0; c < n; ++c) {
+        const std::int32_t p = (*previous)[c];
+        if (p < 0 || static_cast<std::size_t>(p) >= surface_cells.size()) {
+          touched.push_back(given.cells[c]);
+        } else if (surface_cells.cells[p] != given.cells[c] || surface_cells.normal[p] != given.normal[c]) {
+          touched.push_back(given.cells[c]);
+          touched.push_back(surface_cells.cells[p]);
+        }
+      }
+      for (std::size_t slot = 0; slot < slot_surface.size(); ++slot) {
+        const std::int32_t before = slot_surface[slot];
+        if (before >= 0 && new_slot_surface[slot] < 0) touched.push_back(surface_cells.cells[before]);
+      }
+      table_region = brick_region(touched, *changed, 1);
+      out.taken_changed = update_slot_table(new_solid, given, new_surface_slot, normals, table_region);
     }
-    if (previous) out.taken_changed = changed_entries(slot_table, normals);
+    lap("slot arrays and table, changed entries");
     std::vector<cl_int> slot_probe_of(new_layout.probe_of.size(), -1);
     for (std::size_t q = 0; q < probes; ++q) {
       slot_probe_of[static_cast<std::size_t>(new_layout.probe_cells[q])] = new_probe_slot[q];
@@ -416,8 +488,13 @@ struct GatherVolume::State {
     impl.check_allocation("gather volume: the ray tables", table_bytes, total);
 
     cl::CommandQueue& q = impl.queue;
-    surface_at = DeviceBuffer<cl_int>(impl, slot_table.size(), CL_MEM_READ_ONLY);
-    surface_at.write(q, slot_table);
+    lap("probe_of");
+    if (!previous || surface_at.size() != slot_at.size()) {
+      surface_at = DeviceBuffer<cl_int>(impl, slot_at.size(), CL_MEM_READ_ONLY);
+      surface_at.write(q, slot_at);
+    } else {
+      for (const CellBox& b : table_region) surface_at.write_box(q, slot_at, grid_extent(), 2, extent_of(b.lo), extent_of(b.hi - b.lo + glm::ivec3(1)));
+    }
     frame_buffer = DeviceBuffer<cl_float4>(impl, slot_frames.size(), CL_MEM_READ_ONLY);
     frame_buffer.write(q, slot_frames);
     normal_buffer = DeviceBuffer<cl_float4>(impl, normals.size(), CL_MEM_READ_ONLY);
@@ -444,6 +521,8 @@ struct GatherVolume::State {
     }
     albedo_buffer = DeviceBuffer<cl_float4>(impl, slot_albedo.size(), CL_MEM_READ_ONLY);
     albedo_buffer.write(q, slot_albedo);
+    q.finish();
+    lap("uploads");
 
     // The light per slot: kept for the slots that stay, 0 for new and freed ones.
     const cl_float4 zero{{0.0f, 0.0f, 0.0f, 0.0f}};
@@ -459,12 +538,20 @@ struct GatherVolume::State {
     grow(impl, probe_hits, probe_slots * pr(), kept_probe_slots * pr());
     if (previous) {
       // A surface cell that stays keeps its incident light, even where its rays start or turn differently now;
-      // new surface cells and free slots start dark.
-      std::vector<cl_float4> incident = incident_buffer.read(q);
-      for (std::size_t slot = 0; slot < surface_slots; ++slot) {
-        if (fresh_slot[slot] != 0 || slot_active[slot] == 0) incident[slot] = zero;
+      // new surface cells and slots freed now start dark (slots free before are dark already), run by run.
+      const auto dark = [&](std::size_t slot) {
+        return fresh_slot[slot] != 0 || (slot_active[slot] == 0 && slot < active.size() && active[slot] != 0);
+      };
+      for (std::size_t slot = 0; slot < surface_slots;) {
+        if (!dark(slot)) {
+          ++slot;
+          continue;
+        }
+        std::size_t end = slot + 1;
+        while (end < surface_slots && dark(end)) ++end;
+        q.enqueueFillBuffer(incident_buffer.get(), zero, slot * sizeof(cl_float4), (end - slot) * sizeof(cl_float4));
+        slot = end;
       }
-      incident_buffer.write(q, incident);
     } else {
       direct_buffer.fill(q, zero);
       incident_buffer.fill(q, zero);
@@ -477,11 +564,17 @@ struct GatherVolume::State {
     } else if (field_float.bytes() == 0) {
       field_float = DeviceBuffer<cl_float>(impl, cells * kGatherCoefficients);
     }
-    clear_field(q);
+    if (previous) {
+      // The projection writes every open cell: of the others only those that turned solid here hold a value.
+      for (const CellBox& b : *changed) clear_field_in(q, b);
+    } else {
+      clear_field(q);
+    }
+    q.finish();
+    lap("light buffers");
 
     solid = new_solid;
     layout = std::move(new_layout);
-    slot_at = std::move(slot_table);
     slot_normals = std::move(normals);
     frames = std::move(slot_frames);
     albedo4 = std::move(slot_albedo);
@@ -505,14 +598,60 @@ struct GatherVolume::State {
     rays.fill_cells = layout.fill_cells;
     rays.surface_hits.clear();
     rays.probe_hits.clear();
+    rays.surface_at.clear();
     out.surface_retrace = std::move(surface_retrace);
     out.probe_retrace = std::move(probe_retrace);
     return out;
   }
 
-  /// The cells whose entry of the slot table differs from the last one's, or names a slot whose normal differs (the
-  /// side a ray takes of two can change): a box per brick of 8 cells around those of the brick.
-  std::vector<CellBox> changed_entries(const std::vector<cl_int>& table, const std::vector<cl_float4>& normals) const {
+  glm::ivec3 coords_of(std::int32_t cell) const {
+    const int c = cell;
+    return glm::ivec3(c % grid.dims.x, (c / grid.dims.x) % grid.dims.y, c / (grid.dims.x * grid.dims.y));
+  }
+  std::array<std::size_t, 3> grid_extent() const { return extent_of(grid.dims); }
+  static std::array<std::size_t, 3> extent_of(const glm::ivec3& v) {
+    return {static_cast<std::size_t>(v.x), static_cast<std::size_t>(v.y), static_cast<std::size_t>(v.z)};
+  }
+
+  /// A box per brick of kTableBrick cells that comes within `grow` cells of one of the cells or boxes, merged.
+  std::vector<CellBox> brick_region(const std::vector<std::int32_t>& cell_list, const std::vector<CellBox>& boxes,
+                                    int grow) const {
+    std::vector<CellBox> around;
+    around.reserve(cell_list.size() + boxes.size());
+    for (const std::int32_t c : cell_list) {
+      const glm::ivec3 at = coords_of(c);
+      around.push_back(CellBox{at, at});
+    }
+    around.insert(around.end(), boxes.begin(), boxes.end());
+    const glm::ivec3 bricks = (grid.dims + glm::ivec3(kTableBrick - 1)) / kTableBrick;
+    std::vector<std::uint8_t> marked(static_cast<std::size_t>(bricks.x) * bricks.y * bricks.z, 0);
+    for (CellBox b : around) {
+      b.lo = glm::max(b.lo - glm::ivec3(grow), glm::ivec3(0)) / kTableBrick;
+      b.hi = glm::min(b.hi + glm::ivec3(grow), grid.dims - glm::ivec3(1)) / kTableBrick;
+      for (int k = b.lo.z; k <= b.hi.z; ++k)
+        for (int j = b.lo.y; j <= b.hi.y; ++j)
+          for (int i = b.lo.x; i <= b.hi.x; ++i) marked[static_cast<std::size_t>(i + bricks.x * (j + bricks.y * k))] = 1;
+    }
+    std::vector<CellBox> out;
+    for (std::size_t m = 0; m < marked.size(); ++m) {
+      if (marked[m] == 0) continue;
+      const glm::ivec3 at(static_cast<int>(m % static_cast<std::size_t>(bricks.x)),
+                          static_cast<int>((m / static_cast<std::size_t>(bricks.x)) % static_cast<std::size_t>(bricks.y)),
+                          static_cast<int>(m / (static_cast<std::size_t>(bricks.x) * static_cast<std::size_t>(bricks.y))));
+      out.push_back(CellBox{at * kTableBrick, glm::min(at * kTableBrick + glm::ivec3(kTableBrick - 1), grid.dims - glm::ivec3(1))});
+    }
+    return grown_and_merged(std::move(out), 0, grid.dims);
+  }
+
+  /// Finds the slot table's entries again in `boxes` (gather::surface_at_table's rules, on slots): a cell's own surface
+  /// cells' slots (of two, in canonical order), or for a solid cell with an open face and none of its own those of
+  /// its nearest neighbour among the 26 that has some (ties: the lower cell index), else -1. `slot_of`: per canonical
+  /// surface cell its slot. Returns the cells whose entries differ from the last ones' or name a slot whose normal
+  /// differs (the side a ray takes of two can change), as a box per brick of 8 cells around those of the brick.
+  std::vector<CellBox> update_slot_table(const std::vector<std::uint8_t>& new_solid, const SurfaceCells& given,
+                                         const std::vector<std::int32_t>& slot_of, const std::vector<cl_float4>& normals,
+                                         const std::vector<CellBox>& boxes) {
+    const glm::ivec3 d = grid.dims;
     const auto normal_changed = [&](cl_int slot) {
       if (slot < 0) return false;
       const auto k = static_cast<std::size_t>(slot);
@@ -521,11 +660,67 @@ struct GatherVolume::State {
       const cl_float4& b = slot_normals[k];
       return a.s[0] != b.s[0] || a.s[1] != b.s[1] || a.s[2] != b.s[2];
     };
-    return changed_boxes(grid.dims, 8, {whole_grid(grid.dims)}, [&](std::size_t c) {
-      const cl_int a = table[2 * c], b = table[2 * c + 1];
-      return !(slot_at.size() == table.size() && a == slot_at[2 * c] && b == slot_at[2 * c + 1] &&
-               !normal_changed(a) && !normal_changed(b));
-    });
+    std::vector<std::uint8_t> entry_changed(cells, 0);  // set only in the boxes
+    for (const CellBox& b : boxes) {
+      // The own surface cells (first canonical index, count) of the box grown by a cell.
+      const CellBox h = grown_and_merged({b}, 1, d).front();
+      const glm::ivec3 hs = h.hi - h.lo + glm::ivec3(1);
+      const auto local = [&](int i, int j, int k) {
+        return static_cast<std::size_t>((i - h.lo.x) + hs.x * ((j - h.lo.y) + hs.y * (k - h.lo.z)));
+      };
+      std::vector<std::int32_t> first(static_cast<std::size_t>(hs.x) * hs.y * hs.z, -1), count(first.size(), 0);
+      for (int k = h.lo.z; k <= h.hi.z; ++k) {
+        for (int j = h.lo.y; j <= h.hi.y; ++j) {
+          const auto row_lo = static_cast<std::int32_t>(grid.index(h.lo.x, j, k));
+          const auto row_hi = static_cast<std::int32_t>(grid.index(h.hi.x, j, k));
+          for (auto it = std::lower_bound(given.cells.begin(), given.cells.end(), row_lo);
+               it != given.cells.end() && *it <= row_hi; ++it) {
+            const std::size_t l = local(*it % d.x, j, k);
+            if (count[l] == 0) first[l] = static_cast<std::int32_t>(it - given.cells.begin());
+            ++count[l];
+          }
+        }
+      }
+      constexpr int kFace[6][3] = {{-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}, {0, 0, -1}, {0, 0, 1}};
+      for (int k = b.lo.z; k <= b.hi.z; ++k) {
+        for (int j = b.lo.y; j <= b.hi.y; ++j) {
+          for (int i = b.lo.x; i <= b.hi.x; ++i) {
+            const std::size_t c = grid.index(i, j, k);
+            std::size_t from = local(i, j, k);
+            if (count[from] == 0 && new_solid[c] != 0) {
+              bool open_face = false;
+              for (const auto& f : kFace) {
+                const int a = i + f[0], e = j + f[1], g = k + f[2];
+                if (grid.inside(a, e, g) && new_solid[grid.index(a, e, g)] == 0) open_face = true;
+              }
+              int best_distance = std::numeric_limits<int>::max();
+              std::size_t best_cell = cells;
+              for (int dz = -1; dz <= 1 && open_face; ++dz) {
+                for (int dy = -1; dy <= 1; ++dy) {
+                  for (int dx = -1; dx <= 1; ++dx) {
+                    const int a = i + dx, e = j + dy, g = k + dz;
+                    if (!grid.inside(a, e, g) || count[local(a, e, g)] == 0) continue;
+                    const std::size_t nc = grid.index(a, e, g);
+                    const int distance = dx * dx + dy * dy + dz * dz;
+                    if (distance < best_distance || (distance == best_distance && nc < best_cell)) {
+                      best_distance = distance;
+                      best_cell = nc;
+                      from = local(a, e, g);
+                    }
+                  }
+                }
+              }
+            }
+            const cl_int a = count[from] >= 1 ? slot_of[static_cast<std::size_t>(first[from])] : -1;
+            const cl_int e = count[from] >= 2 ? slot_of[static_cast<std::size_t>(first[from]) + 1] : -1;
+            entry_changed[c] = (a != slot_at[2 * c] || e != slot_at[2 * c + 1] || normal_changed(a) || normal_changed(e)) ? 1 : 0;
+            slot_at[2 * c] = a;
+            slot_at[2 * c + 1] = e;
+          }
+        }
+      }
+    }
+    return changed_boxes(grid.dims, 8, boxes, [&](std::size_t c) { return entry_changed[c] != 0; });
   }
 
   /// Traces every ray of every slot in use.
@@ -648,6 +843,8 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
   GatherUpdate report;
   with_device_errors("updating the gather volume's geometry", [&] {
     const State::SlotChanges slots = st.set_geometry(impl, solid, surfaces, &changed, &previous);
+    auto LAP = std::chrono::steady_clock::now();
+    auto lap = [&](const char* w) { std::fprintf(stderr, "PROF gather %s %.2f ms\n", w, 1e3 * seconds_since(LAP)); LAP = std::chrono::steady_clock::now(); };
     // A ray keeps its entry unless its march can meet a cell whose solidity changed (the changed boxes) or reach a
     // cell where it would take another surface cell (the slot table's changed entries).
     std::vector<CellBox> reach = slots.taken_changed;
@@ -668,6 +865,15 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       boxes.push_back(float4_of(lo));
       boxes.push_back(float4_of(hi));
       // The bounding sphere, a cell wider: the kernels' first, cheaper test, far from its rounding.
+      boxes.push_back(float4_of(0.5f * (lo + hi), 0.5f * glm::length(hi - lo) + 1.0f));
+    }
+    {  // The sphere around them all (the kernels' first test per bucket of directions).
+      glm::vec3 lo(std::numeric_limits<float>::max()), hi(-std::numeric_limits<float>::max());
+      for (const CellBox& b : reach) {
+        lo = glm::min(lo, glm::vec3(b.lo) - glm::vec3(kMarkMargin));
+        hi = glm::max(hi, glm::vec3(b.hi + glm::ivec3(1)) + glm::vec3(kMarkMargin));
+      }
+      if (reach.empty()) lo = hi = glm::vec3(0.0f);
       boxes.push_back(float4_of(0.5f * (lo + hi), 0.5f * glm::length(hi - lo) + 1.0f));
     }
     DeviceBuffer<cl_float4> box_buffer(impl, boxes.size(), CL_MEM_READ_ONLY);
@@ -695,8 +901,10 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
                               static_cast<cl_uint>(st.sr()), st.solid_buffer.get(), st.clearance_buffer(), st.grid.dims.x,
                               st.grid.dims.y, st.grid.dims.z, st.surface_at.get(), st.normal_buffer.get(),
                               st.surface_hit_cells.get(), st.surface_hits.get());
+      lap("surface mark");
       if (n > 0) impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
       impl.queue.finish();  // `listed` goes out of scope
+      lap("surface retrace");
     }
     // The probe rays.
     {
@@ -718,8 +926,10 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
                             st.solid_buffer.get(), st.clearance_buffer(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
                             st.surface_at.get(), st.normal_buffer.get(), st.probe_hit_cells.get(),
                             st.probe_hits.get());
+      lap("probe mark");
       if (n > 0) impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
       impl.queue.finish();
+      lap("probe retrace");
     }
     // The field stays cleared until set_direct()'s radiosity is projected.
   });
@@ -965,6 +1175,8 @@ const GatherRays& GatherVolume::rays() const {
         const std::size_t from = static_cast<std::size_t>(st.surface_slot[c]) * st.sr();
         for (std::size_t r = 0; r < st.sr(); ++r) st.rays.surface_hits[c * st.sr() + r] = taken(surface[from + r]);
       }
+      st.rays.surface_at.resize(st.slot_at.size());
+      for (std::size_t e = 0; e < st.slot_at.size(); ++e) st.rays.surface_at[e] = taken(st.slot_at[e]);
       st.rays.probe_hits.assign(st.probe_ray_count(), -1);
       for (std::size_t p = 0; p < st.probe_count(); ++p) {
         const std::size_t from = static_cast<std::size_t>(st.probe_slot[p]) * st.pr();

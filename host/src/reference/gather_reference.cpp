@@ -70,6 +70,12 @@ GatherRays reference_gather_rays(const GridSpec& grid, const std::vector<std::ui
       }
     }
   });
+  out.surface_at.assign(surface_at.size(), -1);
+  for (std::size_t c = 0; 2 * c < surface_at.size(); ++c) {
+    const std::int32_t first = surface_at[2 * c], count = surface_at[2 * c + 1];
+    if (count >= 1 && first >= 0) out.surface_at[2 * c] = first;
+    if (count >= 2 && first >= 0) out.surface_at[2 * c + 1] = first + 1;
+  }
   gather::ProbeLayout layout = gather::probe_layout(grid, solid, options.lattice_stride);
   out.probe_cells = std::move(layout.probe_cells);
   out.fill_cells = std::move(layout.fill_cells);

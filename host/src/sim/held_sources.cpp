@@ -1,3 +1,4 @@
+#include <cstdio>
 #include "irvol/surface_sources.hpp"
 
 #include <algorithm>
@@ -334,6 +335,7 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
   }
   // Built before anything is replaced, so that a failure leaves the sources as they were.
   DirectLight direct_light(s.device, s.grid, solid, update.cells);
+  std::fprintf(stderr, "PROF direct ctor %.2f ms\n", 1e3 * seconds_since(started));
   std::vector<Light> punctual, emitters;
   for (const Light& l : lights) (l.type == LightType::Emitter ? emitters : punctual).push_back(l);
 
@@ -396,6 +398,76 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
     }
     return false;
   };
+  // The surface cells by brick of kBrick^3 cells, with the sphere around their ray starts: a brick whose sphere lies
+  // outside every box's cone of a light, or wholly nearer the light than the cone begins, sends all its segments
+  // towards that light past the boxes, and its cells skip the tests for it.
+  std::fprintf(stderr, "PROF direct cones %.2f ms (near %zu)\n", 1e3 * seconds_since(started), near.size());
+  constexpr int kBrick = 8;
+  const double kCosSpare = std::cos(0.01), kSinSpare = std::sin(0.01);
+  const glm::ivec3 bricks3 = (s.grid.dims + glm::ivec3(kBrick - 1)) / kBrick;
+  const std::size_t groups = static_cast<std::size_t>(bricks3.x) * bricks3.y * bricks3.z;
+  std::vector<std::uint32_t> group_of(n);
+  std::vector<std::uint32_t> group_start(groups + 1, 0);
+  for (std::size_t c = 0; c < n; ++c) {
+    const auto cell = static_cast<std::size_t>(update.cells.cells[c]);
+    const int i = static_cast<int>(cell % static_cast<std::size_t>(s.grid.dims.x));
+    const int j = static_cast<int>((cell / static_cast<std::size_t>(s.grid.dims.x)) % static_cast<std::size_t>(s.grid.dims.y));
+    const int k = static_cast<int>(cell / (static_cast<std::size_t>(s.grid.dims.x) * static_cast<std::size_t>(s.grid.dims.y)));
+    group_of[c] = static_cast<std::uint32_t>(i / kBrick + bricks3.x * (j / kBrick + bricks3.y * (k / kBrick)));
+    ++group_start[group_of[c] + 1];
+  }
+  for (std::size_t g = 0; g < groups; ++g) group_start[g + 1] += group_start[g];
+  std::vector<std::uint32_t> members(n);
+  {
+    std::vector<std::uint32_t> next(group_start.begin(), group_start.end() - 1);
+    for (std::size_t c = 0; c < n; ++c) members[next[group_of[c]]++] = static_cast<std::uint32_t>(c);
+  }
+  std::fprintf(stderr, "PROF direct grouped %.2f ms\n", 1e3 * seconds_since(started));
+  std::vector<std::uint8_t> group_clear(groups * lights.size(), 0);
+  std::vector<std::uint8_t> group_all_clear(groups, 1);  // every light's segments pass the boxes
+  march::parallel_ranges(groups, [&](std::size_t first, std::size_t last) {
+    for (std::size_t g = first; g < last; ++g) {
+      if (group_start[g] == group_start[g + 1]) continue;
+      glm::dvec3 lo(std::numeric_limits<double>::max()), hi(-std::numeric_limits<double>::max());
+      for (std::uint32_t m = group_start[g]; m < group_start[g + 1]; ++m) {
+        const glm::dvec3 a(direct_light.ray_start(members[m]));
+        lo = glm::min(lo, a);
+        hi = glm::max(hi, a);
+      }
+      const glm::dvec3 centre = 0.5 * (lo + hi);
+      const double radius = 0.5 * glm::length(hi - lo) + 1e-3;
+      for (std::size_t l = 0; l < lights.size(); ++l) {
+        bool clear = true;
+        for (std::size_t k = 0; k < near.size() && clear; ++k) {
+          const Cone& cone = cones[l * near.size() + k];
+          if (cone.cos_half < -1.0f) {
+            clear = false;
+            break;
+          }
+          const glm::dvec3 w = centre - ends[l];
+          const double length = glm::length(w);
+          if (length + radius < static_cast<double>(cone.nearest)) continue;  // every start nearer than the cone begins
+          if (length <= radius) {
+            clear = false;
+            break;
+          }
+          // Outside the cone by more than the sphere's angular radius a, a hundredth of a radian to spare: the angle
+          // to the axis above h + a + 0.01 (h the cone's half-angle), compared by cosines (the sum below pi: its
+          // sine positive).
+          const double cos_h = std::clamp(static_cast<double>(cone.cos_half), -1.0, 1.0);
+          const double sin_h = std::sqrt(1.0 - cos_h * cos_h);
+          const double sin_a = std::min(1.0, radius / length);
+          const double cos_a = std::sqrt(1.0 - sin_a * sin_a);
+          const double cos_ae = cos_a * kCosSpare - sin_a * kSinSpare, sin_ae = sin_a * kCosSpare + cos_a * kSinSpare;
+          const double cos_sum = cos_h * cos_ae - sin_h * sin_ae, sin_sum = sin_h * cos_ae + cos_h * sin_ae;
+          clear = sin_sum > 0.0 && glm::dot(w, glm::dvec3(cone.axis)) < cos_sum * length;
+        }
+        group_clear[g * lights.size() + l] = clear ? 1 : 0;
+        if (!clear) group_all_clear[g] = 0;
+      }
+    }
+  });
+  std::fprintf(stderr, "PROF direct group tests %.2f ms\n", 1e3 * seconds_since(started));
   std::vector<std::int32_t> from(n, -1);
   std::vector<std::uint8_t> lit_again(n, 0);
   march::parallel_ranges(n, [&](std::size_t first, std::size_t last) {
@@ -404,7 +476,9 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
       bool keeps = p >= 0 && static_cast<std::size_t>(p) < s.cells.size() &&
                    direct_light.same_cell(c, s.direct_light, static_cast<std::size_t>(p));
       const glm::dvec3 start(direct_light.ray_start(c));
-      for (std::size_t l = 0; l < lights.size() && keeps; ++l) {
+      const std::uint8_t* clear = &group_clear[static_cast<std::size_t>(group_of[c]) * lights.size()];
+      for (std::size_t l = 0; l < lights.size() && keeps && group_all_clear[group_of[c]] == 0; ++l) {
+        if (clear[l] != 0) continue;
         keeps = !segment_meets(l, start, lights[l].type == LightType::Directional ? start + far * ends[l] : ends[l]);
       }
       if (keeps) {
@@ -414,10 +488,12 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
       }
     }
   });
+  std::fprintf(stderr, "PROF direct select %.2f ms\n", 1e3 * seconds_since(started));
   std::vector<std::uint32_t> affected;
   for (std::size_t c = 0; c < n; ++c) {
     if (lit_again[c] != 0) affected.push_back(static_cast<std::uint32_t>(c));
   }
+  std::fprintf(stderr, "PROF direct affected %zu of %zu\n", affected.size(), n);
   // Each part carried over where it may be, computed again where it must be.
   const auto part = [&](const std::vector<Light>& part_lights, bool same, const std::vector<glm::vec3>& before) {
     if (part_lights.empty()) return std::vector<glm::vec3>(n, glm::vec3(0.0f));
@@ -437,6 +513,7 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
                        : part(punctual, same_lights(punctual, s.punctual) && s.punctual_direct.size() == s.cells.size(),
                               s.punctual_direct);
 
+  std::fprintf(stderr, "PROF direct computed %.2f ms\n", 1e3 * seconds_since(started));
   std::vector<glm::vec3> indirect(n, glm::vec3(0.0f));
   for (std::size_t c = 0; c < n; ++c) {
     const std::int32_t p = update.previous[c];
