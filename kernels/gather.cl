@@ -184,13 +184,6 @@ static bool ray_meets_box(float3 s, float3 d, int hit, int nx, int ny, float4 lo
 // At most this many changed boxes are tested ray by ray; more are merged by the host into their bounding box.
 #define MAX_MARK_BOXES 8
 
-// Lists the rays of one slot to trace again: all of them with retrace_all, else those that can meet a changed box.
-// The rays' directions are grouped into buckets, each with a bounding cone (buckets: per bucket (axis, cos of its
-// half-angle) and (first, count) into `order`, the ray numbers bucket by bucket); `to_local` turns a world direction
-// into the rays' own frame (the surface cell's t1, t2, n; none for probes). Per box, seen from the slot's start,
-// its bounding sphere covers a cone; a bucket whose cone stays clear of it holds no ray that can meet the box, and
-// only the rays of the other buckets are tested: first the sphere (a dot product), then the box itself. After the
-// boxes' 3 float4 each, one more: the sphere around all of them.
 // The cone a sphere (centre, radius) covers seen from `start`, in the frame (t1, t2, n): (unit axis, sin of the
 // half-angle) and the half-angle's cosine; w above 1 where the start lies inside (every direction).
 static void slot_cone(float4 sphere, float3 start, float3 t1, float3 t2, float3 n, float4* cone, float* cos_cone) {
@@ -220,14 +213,23 @@ static bool cones_overlap(float4 axis, float sin_axis, float4 cone, float cos_co
   return sine_of_sum < 0.01f || c >= limit - 0.01f;
 }
 
+// Lists the rays of one slot to trace again: all of them with retrace_all, else those that can meet a changed box.
+// The rays' directions are grouped into buckets, each with a bounding cone (buckets: per bucket (axis, cos of its
+// half-angle) and (first, count) into `order`, the ray numbers bucket by bucket); `to_local` turns a world direction
+// into the rays' own frame (the surface cell's t1, t2, n; none for probes). Per box, seen from the slot's start,
+// its bounding sphere covers a cone; a bucket whose cone stays clear of it holds no ray that can meet the box, and
+// only the rays of the other buckets are tested: first the sphere (a dot product), then the box itself. After the
+// boxes' 3 float4 each, one more: the sphere around all of them.
 static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays, __global const float4* dirs,
                       __global const float4* frames, uint frame_slot, bool turned, __global const float4* buckets,
                       uint bucket_count, __global const int* order, __global const int* hit_cells,
                       __global const float4* boxes, uint box_count, float margin, int nx, int ny,
-                      __global uint* listed, __global uint* listed_count) {
+                      __global uint* listed, uint listed_capacity, __global uint* listed_count) {
   if (retrace_all) {
     const uint base = atomic_add(listed_count, rays);
-    for (uint r = 0; r < rays; ++r) listed[base + r] = first_ray + r;
+    for (uint r = 0; r < rays; ++r) {
+      if (base + r < listed_capacity) listed[base + r] = first_ray + r;
+    }
     return;
   }
   float3 t1 = (float3)(1.0f, 0.0f, 0.0f), t2 = (float3)(0.0f, 1.0f, 0.0f), n = (float3)(0.0f, 0.0f, 1.0f);
@@ -273,26 +275,29 @@ static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays,
         meets = near && ray_meets_box(start, d, hit_cells[first_ray + r], nx, ny, boxes[3 * (size_t)b],
                                       boxes[3 * (size_t)b + 1], margin);
       }
-      if (meets) listed[atomic_inc(listed_count)] = first_ray + r;
+      if (meets) {
+        const uint at = atomic_inc(listed_count);
+        if (at < listed_capacity) listed[at] = first_ray + r;
+      }
     }
   }
 }
 
 // One work-item per surface slot after a change of geometry: lists the rays to trace again (listed_count counts
-// them): every ray of a slot whose surface cell is new or starts or turns differently (retrace_all), and every ray
-// whose march up to its hit cell meets one of the changed boxes (where solidity or the surface cells changed).
-// Every other ray keeps its entry. A work-item loops over its slot's rays (at most 4096, well within llvmpipe's
-// limit).
+// them; at most listed_capacity are written, and the host traces every ray when more are counted): every ray of a
+// slot whose surface cell is new or starts or turns differently (retrace_all), and every ray whose march up to its
+// hit cell meets one of the changed boxes (where solidity or the surface cells changed). Every other ray keeps its
+// entry. A work-item loops over its slot's rays (at most 4096, well within llvmpipe's limit).
 __kernel void mark_surface_rays(__global const float4* frames, __global const uchar* active,
                                 __global const uchar* retrace_all, uint count, __global const float4* local_dirs,
                                 uint rays, __global const float4* buckets, uint bucket_count,
                                 __global const int* order, __global const int* hit_cells,
                                 __global const float4* boxes, uint box_count, float margin, int nx, int ny,
-                                __global uint* listed, __global uint* listed_count) {
+                                __global uint* listed, uint listed_capacity, __global uint* listed_count) {
   const uint s = (uint)get_global_id(0);
   if (s >= count || active[s] == 0) return;
   mark_slot(frames[4 * (size_t)s].xyz, retrace_all[s] != 0, s * rays, rays, local_dirs, frames, s, true, buckets,
-            bucket_count, order, hit_cells, boxes, box_count, margin, nx, ny, listed, listed_count);
+            bucket_count, order, hit_cells, boxes, box_count, margin, nx, ny, listed, listed_capacity, listed_count);
 }
 
 // The same for the probe slots: retrace_all[p] for a probe new in its cell; its rays go along dirs.
@@ -300,11 +305,12 @@ __kernel void mark_probe_rays(__global const int* probe_cells, __global const uc
                               __global const float4* dirs, uint rays, __global const float4* buckets,
                               uint bucket_count, __global const int* order, __global const int* hit_cells,
                               __global const float4* boxes, uint box_count, float margin, int nx, int ny,
-                              __global uint* listed, __global uint* listed_count) {
+                              __global uint* listed, uint listed_capacity, __global uint* listed_count) {
   const uint p = (uint)get_global_id(0);
   if (p >= count || probe_cells[p] < 0) return;
   mark_slot(probe_ray_start(probe_cells[p], nx, ny), retrace_all[p] != 0, p * rays, rays, dirs, dirs, 0, false,
-            buckets, bucket_count, order, hit_cells, boxes, box_count, margin, nx, ny, listed, listed_count);
+            buckets, bucket_count, order, hit_cells, boxes, box_count, margin, nx, ny, listed, listed_capacity,
+            listed_count);
 }
 
 // One work-item per surface slot: incident = (sum over rays of the radiosity met, in ray order) x inv_rays;

@@ -11,6 +11,7 @@
 
 #include <glm/geometric.hpp>
 
+#include "cl/device_impl.hpp"
 #include "irvol/gather.hpp"
 #include "irvol/grid.hpp"
 #include "irvol/reference.hpp"
@@ -18,7 +19,6 @@
 #include "irvol/surface_sources.hpp"
 #include "irvol/surfaces.hpp"
 #include "irvol/voxelize.hpp"
-#include "cl/device_impl.hpp"
 #include "surfaces/clearance.hpp"
 #include "test_scenes.hpp"
 #include "test_support.hpp"
@@ -85,7 +85,8 @@ float relative_difference(const std::vector<glm::vec3>& a, const std::vector<glm
 
 float relative_difference(const std::vector<float>& a, const std::vector<float>& b, float floor) {
   float worst = 0.0f;
-  for (std::size_t i = 0; i < a.size(); ++i) worst = std::max(worst, std::fabs(a[i] - b[i]) / std::max(std::fabs(b[i]), floor));
+  for (std::size_t i = 0; i < a.size(); ++i)
+    worst = std::max(worst, std::fabs(a[i] - b[i]) / std::max(std::fabs(b[i]), floor));
   return worst;
 }
 
@@ -296,7 +297,8 @@ TEST_P(GatherVolumeOnDevice, UpdatedTablesEqualFreshOnesWhereCellsTakeTheirNeigh
   const SurfaceCells a = subset([](std::size_t s) { return s % 7 != 0; }, origin_a);
   const SurfaceCells b = subset([](std::size_t s) { return s % 7 != 3; }, origin_b);
   std::vector<std::int32_t> index_in_a(all.size(), -1);
-  for (std::size_t i = 0; i < origin_a.size(); ++i) index_in_a[static_cast<std::size_t>(origin_a[i])] = static_cast<std::int32_t>(i);
+  for (std::size_t i = 0; i < origin_a.size(); ++i)
+    index_in_a[static_cast<std::size_t>(origin_a[i])] = static_cast<std::int32_t>(i);
   std::vector<std::int32_t> previous;
   for (const std::int32_t o : origin_b) previous.push_back(index_in_a[static_cast<std::size_t>(o)]);
   std::vector<std::uint8_t> changed_solid = solid;
@@ -315,7 +317,8 @@ TEST_P(GatherVolumeOnDevice, UpdatedTablesEqualFreshOnesWhereCellsTakeTheirNeigh
   const GatherRays expected = reference_gather_rays(grid, changed_solid, b, options);
   std::size_t taken_from_a_neighbour = 0;
   for (std::size_t c = 0; c < grid.cell_count(); ++c) {
-    if (expected.surface_at[2 * c] >= 0 && b.cells[static_cast<std::size_t>(expected.surface_at[2 * c])] != static_cast<std::int32_t>(c)) {
+    if (expected.surface_at[2 * c] >= 0 &&
+        b.cells[static_cast<std::size_t>(expected.surface_at[2 * c])] != static_cast<std::int32_t>(c)) {
       ++taken_from_a_neighbour;
     }
   }
@@ -372,7 +375,7 @@ TEST_P(GatherVolumeOnDevice, ClearanceFieldEqualsItsReferenceAndUpdatesExactly) 
   EXPECT_EQ(*std::max_element(expected.begin(), expected.end()), kClearanceMax) << "the clamp must be reached";
   std::vector<std::uint8_t> moved = mask;
   set_box(moved, {3, 4, 5}, {5, 6, 9}, 0);
-  set_box(moved, {8, 4, 5}, {10, 6, 9}, 1);    // the small box moved along x
+  set_box(moved, {8, 4, 5}, {10, 6, 9}, 1);      // the small box moved along x
   set_box(moved, {40, 8, 10}, {40, 14, 18}, 3);  // the door closed
   const std::vector<CellBox> changed = {CellBox{{3, 4, 5}, {10, 6, 9}}, CellBox{{40, 8, 10}, {40, 14, 18}}};
   EXPECT_EQ(on_device(moved, field, &changed), reference_clearance(dims, moved, kClearanceMax));

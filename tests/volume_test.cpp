@@ -145,7 +145,8 @@ TEST_P(VolumeOnDevice, ReconfiguredEnginesEqualFreshVolumes) {
 
 // What cannot run is refused before any work, naming the option.
 /// The Cornell box with a block on a turning arm: a parent node at `parent` (in units of the box's extent from its
-/// centre) turned by `turn` radians about the vertical, holding the block (0.12 wide) at its own offset; the scene's other nodes stay.
+/// centre) turned by `turn` radians about the vertical, holding the block (0.12 wide) at its own offset; the scene's
+/// other nodes stay.
 Scene cornell_with_block(const glm::vec3& parent, float turn) {
   Scene scene = builtin_scene("cornell");
   const glm::vec3 extent = scene.bounds().extent();
@@ -180,9 +181,11 @@ void expect_same_surface_cells(const SurfaceCells& a, const SurfaceCells& b) {
 // its largest value. With the interior filled and the CPU voxelizer too, and the diffusion carries on.
 TEST_P(VolumeOnDevice, MovedGeometryEqualsAFreshVolumeAtEveryPose) {
   Device& device = device_under_test();
-  const std::vector<std::pair<glm::vec3, float>> poses = {
-      {{0.0f, 0.0f, 0.0f}, 0.0f}, {{0.06f, 0.0f, 0.0f}, 0.0f}, {{0.05f, 0.02f, -0.04f}, 0.4f},
-      {{0.05f, 0.02f, -0.04f}, 0.4f}, {{-0.1f, -0.05f, 0.08f}, 1.2f}};
+  const std::vector<std::pair<glm::vec3, float>> poses = {{{0.0f, 0.0f, 0.0f}, 0.0f},
+                                                          {{0.06f, 0.0f, 0.0f}, 0.0f},
+                                                          {{0.05f, 0.02f, -0.04f}, 0.4f},
+                                                          {{0.05f, 0.02f, -0.04f}, 0.4f},
+                                                          {{-0.1f, -0.05f, 0.08f}, 1.2f}};
   Bounds bounds = builtin_scene("cornell").bounds();
   for (const auto& pose : poses) {
     const Bounds b = cornell_with_block(pose.first, pose.second).bounds();

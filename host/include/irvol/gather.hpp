@@ -75,11 +75,11 @@ struct GatherRays {
 
 /// What tracing or updating the ray tables did.
 struct GatherUpdate {
-  std::size_t rays = 0;               ///< surface and probe rays of the tables
-  std::size_t rays_traced = 0;        ///< of them, traced (all of them when the tables are made)
+  std::size_t rays = 0;         ///< surface and probe rays of the tables
+  std::size_t rays_traced = 0;  ///< of them, traced (all of them when the tables are made)
   std::size_t surface_rays_traced = 0;
   std::size_t probe_rays_traced = 0;
-  double seconds = 0.0;               ///< wall clock, the tables' uploads included
+  double seconds = 0.0;  ///< wall clock, the tables' uploads included
 };
 
 /// The default lookup offset of the gather field, in cells.
@@ -140,9 +140,9 @@ class GatherVolume {
   const GatherOptions& options() const;
   const GridSpec& grid() const;
   const std::vector<std::uint8_t>& solid() const;
-  double trace_seconds() const;   ///< wall clock of tracing the ray tables (transfers included)
-  double last_seconds() const;    ///< wall clock of the last bounce() or set_lights()
-  int bounces_run() const;        ///< since the last set_direct()
+  double trace_seconds() const;  ///< wall clock of tracing the ray tables (transfers included)
+  double last_seconds() const;   ///< wall clock of the last bounce() or set_lights()
+  int bounces_run() const;       ///< since the last set_direct()
   std::size_t probe_count() const;
   std::size_t surface_count() const;
   std::uint64_t device_bytes() const;

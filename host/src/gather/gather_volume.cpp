@@ -47,8 +47,8 @@ using direct::float4_of;
 std::string build_options(Device::Impl& impl, const StorageFormat& format) {
   char margin[64];
   std::snprintf(margin, sizeof margin, "%af", static_cast<double>(direct::kPlaneMargin));
-  std::string options = "-DOPEN_CELL=" + std::to_string(direct::kOpenCell) + " -DPLANE_MARGIN=" + margin +
-                        " -DSUB_CELL_OCCLUDERS=1";
+  std::string options =
+      "-DOPEN_CELL=" + std::to_string(direct::kOpenCell) + " -DPLANE_MARGIN=" + margin + " -DSUB_CELL_OCCLUDERS=1";
   if (!format.device_defines().empty()) options += " " + format.device_defines();
   if (format.storage == Storage::Half) {
     char largest[64];
@@ -61,7 +61,6 @@ std::string build_options(Device::Impl& impl, const StorageFormat& format) {
 }
 
 }  // namespace
-
 
 /// Directions in buckets, for the mark kernels: per bucket two float4, (unit axis, cos of its half-angle) and (first,
 /// count into `order`, sin of the half-angle, 0); `order` the direction numbers bucket by bucket.
@@ -94,7 +93,8 @@ DirectionBuckets direction_buckets(const std::vector<glm::vec3>& dirs) {
     const glm::dvec3 axis = glm::length(mean) > 0.0 ? glm::normalize(mean) : glm::dvec3(0.0, 0.0, 1.0);
     double half = 0.0;
     for (const int r : group) {
-      const double c = std::clamp(glm::dot(axis, glm::normalize(glm::dvec3(dirs[static_cast<std::size_t>(r)]))), -1.0, 1.0);
+      const double c =
+          std::clamp(glm::dot(axis, glm::normalize(glm::dvec3(dirs[static_cast<std::size_t>(r)]))), -1.0, 1.0);
       half = std::max(half, std::acos(c));
     }
     half = std::min(half + 1e-3, 3.14159265358979323846);
@@ -125,10 +125,10 @@ struct GatherVolume::State {
   GridSpec grid;
   std::vector<std::uint8_t> solid;
   GatherOptions options;
-  GatherRays rays;          // sizes, probe and fill cells; the hit tables only once downloaded
+  GatherRays rays;  // sizes, probe and fill cells; the hit tables only once downloaded
   bool hits_downloaded = false;
-  gather::ProbeLayout layout;   // canonical: probe p is the p-th probe cell in ascending order
-  std::size_t surfaces = 0;     // surface cells (canonical indices 0 .. surfaces - 1)
+  gather::ProbeLayout layout;  // canonical: probe p is the p-th probe cell in ascending order
+  std::size_t surfaces = 0;    // surface cells (canonical indices 0 .. surfaces - 1)
   std::size_t cells = 0;
   int lights_per_chunk = 1;
   GatherUpdate last_update;
@@ -148,7 +148,7 @@ struct GatherVolume::State {
   SurfaceCells surface_cells;              // canonical, for the lights' field's occluders (made when first needed)
 
   DeviceBuffer<cl_int> occluders;
-  ClearanceField clearance;  // empty-space skipping: the solid mask's clearance field (a byte per cell)
+  ClearanceField clearance;         // empty-space skipping: the solid mask's clearance field (a byte per cell)
   DeviceBuffer<cl_int> surface_at;  // per cell, the slots of its surface cells (int2)
   DeviceBuffer<cl_float4> frame_buffer, normal_buffer, local_dirs;
   DeviceBuffer<cl_uchar> active_buffer;
@@ -164,9 +164,9 @@ struct GatherVolume::State {
   DeviceBuffer<cl_float4> open_packed;  // 3 per open cell: (world centre, 0), 0, (grid centre, 0)
   DeviceBuffer<cl_uchar> solid_buffer;
   DeviceBuffer<cl_float4> direct_buffer, albedo_buffer, incident_buffer, radiosity[2];  // per surface slot
-  DeviceBuffer<cl_float> field_float;    // 12 per cell, as 3 planes of float4
-  DeviceBuffer<cl_ushort> field_half;    // the same as halves
-  int current = 0;                       // radiosity[current] holds the radiosity
+  DeviceBuffer<cl_float> field_float;  // 12 per cell, as 3 planes of float4
+  DeviceBuffer<cl_ushort> field_half;  // the same as halves
+  int current = 0;                     // radiosity[current] holds the radiosity
   // The field is not yet projected from radiosity[current] (set_direct leaves it to the next bounce or read, which
   // projects it: a frame's set_direct is followed by a bounce that projects again).
   bool field_stale = false;
@@ -185,11 +185,13 @@ struct GatherVolume::State {
               cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
       retrace_surface, retrace_probe;
   TypedKernel<cl::Buffer, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer,
-              cl::Buffer, cl::Buffer, cl_uint, cl_float, cl_int, cl_int, cl::Buffer, cl::Buffer>
+              cl::Buffer, cl::Buffer, cl_uint, cl_float, cl_int, cl_int, cl::Buffer, cl_uint, cl::Buffer>
       mark_surface;
   TypedKernel<cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer,
-              cl::Buffer, cl_uint, cl_float, cl_int, cl_int, cl::Buffer, cl::Buffer>
+              cl::Buffer, cl_uint, cl_float, cl_int, cl_int, cl::Buffer, cl_uint, cl::Buffer>
       mark_probe;
+  // The rays the mark kernels list (at most its size: beyond it every ray is traced), and their count.
+  DeviceBuffer<cl_uint> listed, listed_count;
   // The rays' directions in buckets with bounding cones, for the mark kernels (direction_buckets).
   DeviceBuffer<cl_float4> surface_buckets, probe_buckets;
   DeviceBuffer<cl_int> surface_order, probe_order;
@@ -210,9 +212,7 @@ struct GatherVolume::State {
 
   explicit State(Device d) : device(std::move(d)) {}
 
-  const cl::Buffer& field() const {
-    return options.storage == Storage::Half ? field_half.get() : field_float.get();
-  }
+  const cl::Buffer& field() const { return options.storage == Storage::Half ? field_half.get() : field_float.get(); }
   void clear_field(cl::CommandQueue& q) {
     if (options.storage == Storage::Half) {
       field_half.fill(q, cl_ushort(0));
@@ -333,24 +333,19 @@ struct GatherVolume::State {
   /// stays keeps its slot; new ones take free slots, or new ones past the end), and every buffer. First time
   /// (`previous` null): slot = canonical index, and the light starts at 0; after a change the light of the slots
   /// that stay is kept and the new and freed slots start at 0.
-  SlotChanges set_geometry(Device::Impl& impl, const std::vector<std::uint8_t>& new_solid,
-                           const SurfaceCells& given, const std::vector<CellBox>* changed,
-                           const std::vector<std::int32_t>* previous) {
+  SlotChanges set_geometry(Device::Impl& impl, const std::vector<std::uint8_t>& new_solid, const SurfaceCells& given,
+                           const std::vector<CellBox>* changed, const std::vector<std::int32_t>* previous) {
     march::check_solid(grid, new_solid, "gather volume");
     march::check_surfaces(given, "gather volume");
     const std::size_t n = given.size();
-    auto LAP = std::chrono::steady_clock::now();
-    auto lap = [&](const char* w) { if (changed) std::fprintf(stderr, "PROF gather %s %.2f ms\n", w, 1e3 * seconds_since(LAP)); LAP = std::chrono::steady_clock::now(); };
     // After a change the slot table is found again only where it can have changed (slot_table_in); the first time
     // over the whole grid.
     const std::vector<std::int32_t> surface_table =
         previous ? std::vector<std::int32_t>{} : gather::surface_at_table(grid, new_solid, given);
-    lap("surface_at_table");
-    gather::ProbeLayout new_layout =
-        changed ? gather::updated_probe_layout(grid, new_solid, options.lattice_stride, layout,
-                                               grown_and_merged(*changed, 1, grid.dims))
-                : gather::probe_layout(grid, new_solid, options.lattice_stride);
-    lap("probe layout");
+    gather::ProbeLayout new_layout = changed
+                                         ? gather::updated_probe_layout(grid, new_solid, options.lattice_stride, layout,
+                                                                        grown_and_merged(*changed, 1, grid.dims))
+                                         : gather::probe_layout(grid, new_solid, options.lattice_stride);
 
     // Surface slots.
     SlotChanges out;
@@ -379,7 +374,6 @@ struct GatherVolume::State {
         new_frames[4 * c + 3] = float4_of(f.n);
       }
     });
-    lap("frames");
     // A surface cell that stays keeps its slot (its rays traced again where they start or turn differently now); a
     // new one takes a free slot. The first time every slot is new, slot = canonical index.
     std::vector<std::int32_t> new_slot_surface(previous ? slot_surface.size() : 0, -1);
@@ -424,7 +418,6 @@ struct GatherVolume::State {
                        " surface cells and " + std::to_string(probes) + " probes are too many for one launch");
     }
 
-    lap("slots");
     // Per-slot host arrays.
     std::vector<cl_float4> slot_frames(4 * surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
     std::vector<cl_float4> normals(surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
@@ -469,7 +462,6 @@ struct GatherVolume::State {
       table_region = brick_region(touched, *changed, 1);
       out.taken_changed = update_slot_table(new_solid, given, new_surface_slot, normals, table_region);
     }
-    lap("slot arrays and table, changed entries");
     std::vector<cl_int> slot_probe_of(new_layout.probe_of.size(), -1);
     for (std::size_t q = 0; q < probes; ++q) {
       slot_probe_of[static_cast<std::size_t>(new_layout.probe_cells[q])] = new_probe_slot[q];
@@ -488,12 +480,12 @@ struct GatherVolume::State {
     impl.check_allocation("gather volume: the ray tables", table_bytes, total);
 
     cl::CommandQueue& q = impl.queue;
-    lap("probe_of");
     if (!previous || surface_at.size() != slot_at.size()) {
       surface_at = DeviceBuffer<cl_int>(impl, slot_at.size(), CL_MEM_READ_ONLY);
       surface_at.write(q, slot_at);
     } else {
-      for (const CellBox& b : table_region) surface_at.write_box(q, slot_at, grid_extent(), 2, extent_of(b.lo), extent_of(b.hi - b.lo + glm::ivec3(1)));
+      for (const CellBox& b : table_region)
+        surface_at.write_box(q, slot_at, grid_extent(), 2, extent_of(b.lo), extent_of(b.hi - b.lo + glm::ivec3(1)));
     }
     frame_buffer = DeviceBuffer<cl_float4>(impl, slot_frames.size(), CL_MEM_READ_ONLY);
     frame_buffer.write(q, slot_frames);
@@ -522,7 +514,6 @@ struct GatherVolume::State {
     albedo_buffer = DeviceBuffer<cl_float4>(impl, slot_albedo.size(), CL_MEM_READ_ONLY);
     albedo_buffer.write(q, slot_albedo);
     q.finish();
-    lap("uploads");
 
     // The light per slot: kept for the slots that stay, 0 for new and freed ones.
     const cl_float4 zero{{0.0f, 0.0f, 0.0f, 0.0f}};
@@ -571,7 +562,6 @@ struct GatherVolume::State {
       clear_field(q);
     }
     q.finish();
-    lap("light buffers");
 
     solid = new_solid;
     layout = std::move(new_layout);
@@ -630,15 +620,18 @@ struct GatherVolume::State {
       b.hi = glm::min(b.hi + glm::ivec3(grow), grid.dims - glm::ivec3(1)) / kTableBrick;
       for (int k = b.lo.z; k <= b.hi.z; ++k)
         for (int j = b.lo.y; j <= b.hi.y; ++j)
-          for (int i = b.lo.x; i <= b.hi.x; ++i) marked[static_cast<std::size_t>(i + bricks.x * (j + bricks.y * k))] = 1;
+          for (int i = b.lo.x; i <= b.hi.x; ++i)
+            marked[static_cast<std::size_t>(i + bricks.x * (j + bricks.y * k))] = 1;
     }
     std::vector<CellBox> out;
     for (std::size_t m = 0; m < marked.size(); ++m) {
       if (marked[m] == 0) continue;
-      const glm::ivec3 at(static_cast<int>(m % static_cast<std::size_t>(bricks.x)),
-                          static_cast<int>((m / static_cast<std::size_t>(bricks.x)) % static_cast<std::size_t>(bricks.y)),
-                          static_cast<int>(m / (static_cast<std::size_t>(bricks.x) * static_cast<std::size_t>(bricks.y))));
-      out.push_back(CellBox{at * kTableBrick, glm::min(at * kTableBrick + glm::ivec3(kTableBrick - 1), grid.dims - glm::ivec3(1))});
+      const glm::ivec3 at(
+          static_cast<int>(m % static_cast<std::size_t>(bricks.x)),
+          static_cast<int>((m / static_cast<std::size_t>(bricks.x)) % static_cast<std::size_t>(bricks.y)),
+          static_cast<int>(m / (static_cast<std::size_t>(bricks.x) * static_cast<std::size_t>(bricks.y))));
+      out.push_back(CellBox{at * kTableBrick,
+                            glm::min(at * kTableBrick + glm::ivec3(kTableBrick - 1), grid.dims - glm::ivec3(1))});
     }
     return grown_and_merged(std::move(out), 0, grid.dims);
   }
@@ -649,8 +642,8 @@ struct GatherVolume::State {
   /// surface cell its slot. Returns the cells whose entries differ from the last ones' or name a slot whose normal
   /// differs (the side a ray takes of two can change), as a box per brick of 8 cells around those of the brick.
   std::vector<CellBox> update_slot_table(const std::vector<std::uint8_t>& new_solid, const SurfaceCells& given,
-                                         const std::vector<std::int32_t>& slot_of, const std::vector<cl_float4>& normals,
-                                         const std::vector<CellBox>& boxes) {
+                                         const std::vector<std::int32_t>& slot_of,
+                                         const std::vector<cl_float4>& normals, const std::vector<CellBox>& boxes) {
     const glm::ivec3 d = grid.dims;
     const auto normal_changed = [&](cl_int slot) {
       if (slot < 0) return false;
@@ -713,7 +706,8 @@ struct GatherVolume::State {
             }
             const cl_int a = count[from] >= 1 ? slot_of[static_cast<std::size_t>(first[from])] : -1;
             const cl_int e = count[from] >= 2 ? slot_of[static_cast<std::size_t>(first[from]) + 1] : -1;
-            entry_changed[c] = (a != slot_at[2 * c] || e != slot_at[2 * c + 1] || normal_changed(a) || normal_changed(e)) ? 1 : 0;
+            entry_changed[c] =
+                (a != slot_at[2 * c] || e != slot_at[2 * c + 1] || normal_changed(a) || normal_changed(e)) ? 1 : 0;
             slot_at[2 * c] = a;
             slot_at[2 * c + 1] = e;
           }
@@ -725,14 +719,21 @@ struct GatherVolume::State {
 
   /// Traces every ray of every slot in use.
   void trace_all(Device::Impl& impl) {
+    trace_all_surface(impl);
+    trace_all_probe(impl);
+  }
+  void trace_all_surface(Device::Impl& impl) {
     trace_surface.bind(frame_buffer.get(), active_buffer.get(), static_cast<cl_uint>(surface_capacity),
-                       local_dirs.get(), static_cast<cl_uint>(sr()), solid_buffer.get(), clearance_buffer(), grid.dims.x,
-                       grid.dims.y, grid.dims.z, surface_at.get(), normal_buffer.get(), surface_hit_cells.get(),
-                       surface_hits.get());
-    if (surface_capacity > 0) impl.enqueue(trace_surface.get(), cl::NDRange(round_up(surface_capacity, kRoundUp), sr()));
+                       local_dirs.get(), static_cast<cl_uint>(sr()), solid_buffer.get(), clearance_buffer(),
+                       grid.dims.x, grid.dims.y, grid.dims.z, surface_at.get(), normal_buffer.get(),
+                       surface_hit_cells.get(), surface_hits.get());
+    if (surface_capacity > 0)
+      impl.enqueue(trace_surface.get(), cl::NDRange(round_up(surface_capacity, kRoundUp), sr()));
+  }
+  void trace_all_probe(Device::Impl& impl) {
     trace_probe.bind(probe_cells.get(), static_cast<cl_uint>(probe_capacity), sphere_dirs.get(),
-                     static_cast<cl_uint>(pr()), solid_buffer.get(), clearance_buffer(), grid.dims.x, grid.dims.y, grid.dims.z,
-                     surface_at.get(), normal_buffer.get(), probe_hit_cells.get(), probe_hits.get());
+                     static_cast<cl_uint>(pr()), solid_buffer.get(), clearance_buffer(), grid.dims.x, grid.dims.y,
+                     grid.dims.z, surface_at.get(), normal_buffer.get(), probe_hit_cells.get(), probe_hits.get());
     if (probe_capacity > 0) impl.enqueue(trace_probe.get(), cl::NDRange(round_up(probe_capacity, kRoundUp), pr()));
   }
 
@@ -751,8 +752,10 @@ struct GatherVolume::State {
       if (solid[c] != 0) continue;
       open_cells.push_back(static_cast<std::int32_t>(c));
       const int i = static_cast<int>(c % static_cast<std::size_t>(grid.dims.x));
-      const int j = static_cast<int>((c / static_cast<std::size_t>(grid.dims.x)) % static_cast<std::size_t>(grid.dims.y));
-      const int k = static_cast<int>(c / (static_cast<std::size_t>(grid.dims.x) * static_cast<std::size_t>(grid.dims.y)));
+      const int j =
+          static_cast<int>((c / static_cast<std::size_t>(grid.dims.x)) % static_cast<std::size_t>(grid.dims.y));
+      const int k =
+          static_cast<int>(c / (static_cast<std::size_t>(grid.dims.x) * static_cast<std::size_t>(grid.dims.y)));
       const glm::vec3 centre(static_cast<float>(i) + 0.5f, static_cast<float>(j) + 0.5f, static_cast<float>(k) + 0.5f);
       centres.push_back(float4_of(grid.grid_to_world_point(centre)));
       centres.push_back(float4_of(glm::vec3(0.0f)));
@@ -843,8 +846,6 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
   GatherUpdate report;
   with_device_errors("updating the gather volume's geometry", [&] {
     const State::SlotChanges slots = st.set_geometry(impl, solid, surfaces, &changed, &previous);
-    auto LAP = std::chrono::steady_clock::now();
-    auto lap = [&](const char* w) { std::fprintf(stderr, "PROF gather %s %.2f ms\n", w, 1e3 * seconds_since(LAP)); LAP = std::chrono::steady_clock::now(); };
     // A ray keeps its entry unless its march can meet a cell whose solidity changed (the changed boxes) or reach a
     // cell where it would take another surface cell (the slot table's changed entries).
     std::vector<CellBox> reach = slots.taken_changed;
@@ -880,56 +881,66 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
     box_buffer.write(impl.queue, boxes);
     const cl_uint box_count = static_cast<cl_uint>(reach.size());
 
+    // The listed rays' buffer: a sixteenth of the rays (a change that reaches more traces them all).
+    const std::size_t capacity =
+        std::max<std::size_t>(1u << 16, (st.surface_capacity * st.sr() + st.probe_capacity * st.pr()) / 16);
+    if (st.listed.size() != capacity) st.listed = DeviceBuffer<cl_uint>(impl, capacity);
+    if (st.listed_count.size() != 1) st.listed_count = DeviceBuffer<cl_uint>(impl, 1);
+    const auto listed_capacity = static_cast<cl_uint>(st.listed.size());
     // The surface rays.
     {
       DeviceBuffer<cl_uchar> retrace(impl, slots.surface_retrace.size(), CL_MEM_READ_ONLY);
       retrace.write(impl.queue, slots.surface_retrace);
-      DeviceBuffer<cl_uint> listed(impl, st.surface_capacity * st.sr());
-      DeviceBuffer<cl_uint> listed_count(impl, 1);
-      listed_count.fill(impl.queue, cl_uint(0));
+      st.listed_count.fill(impl.queue, cl_uint(0));
       st.mark_surface.bind(st.frame_buffer.get(), st.active_buffer.get(), retrace.get(),
                            static_cast<cl_uint>(st.surface_capacity), st.local_dirs.get(),
                            static_cast<cl_uint>(st.sr()), st.surface_buckets.get(), st.surface_bucket_count,
-                           st.surface_order.get(), st.surface_hit_cells.get(), box_buffer.get(), box_count,
-                           kMarkMargin, st.grid.dims.x, st.grid.dims.y, listed.get(), listed_count.get());
+                           st.surface_order.get(), st.surface_hit_cells.get(), box_buffer.get(), box_count, kMarkMargin,
+                           st.grid.dims.x, st.grid.dims.y, st.listed.get(), listed_capacity, st.listed_count.get());
       if (st.surface_capacity > 0) {
-        impl.enqueue(st.mark_surface.get(), cl::NDRange(round_up(st.surface_capacity, kRoundUp)), cl::NDRange(kRoundUp));
+        impl.enqueue(st.mark_surface.get(), cl::NDRange(round_up(st.surface_capacity, kRoundUp)),
+                     cl::NDRange(kRoundUp));
       }
-      const cl_uint n = listed_count.read(impl.queue).at(0);
-      report.surface_rays_traced = n;
-      st.retrace_surface.bind(listed.get(), n, st.frame_buffer.get(), st.local_dirs.get(),
-                              static_cast<cl_uint>(st.sr()), st.solid_buffer.get(), st.clearance_buffer(), st.grid.dims.x,
-                              st.grid.dims.y, st.grid.dims.z, st.surface_at.get(), st.normal_buffer.get(),
-                              st.surface_hit_cells.get(), st.surface_hits.get());
-      lap("surface mark");
-      if (n > 0) impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
-      impl.queue.finish();  // `listed` goes out of scope
-      lap("surface retrace");
+      const cl_uint n = st.listed_count.read(impl.queue).at(0);
+      if (n > listed_capacity) {
+        st.trace_all_surface(impl);
+        report.surface_rays_traced = st.surface_ray_count();
+      } else if (n > 0) {
+        st.retrace_surface.bind(st.listed.get(), n, st.frame_buffer.get(), st.local_dirs.get(),
+                                static_cast<cl_uint>(st.sr()), st.solid_buffer.get(), st.clearance_buffer(),
+                                st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, st.surface_at.get(),
+                                st.normal_buffer.get(), st.surface_hit_cells.get(), st.surface_hits.get());
+        impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
+        report.surface_rays_traced = n;
+      }
+      impl.queue.finish();  // `retrace` goes out of scope, `listed` is taken again
     }
     // The probe rays.
     {
       DeviceBuffer<cl_uchar> retrace(impl, slots.probe_retrace.size(), CL_MEM_READ_ONLY);
       retrace.write(impl.queue, slots.probe_retrace);
-      DeviceBuffer<cl_uint> listed(impl, st.probe_capacity * st.pr());
-      DeviceBuffer<cl_uint> listed_count(impl, 1);
-      listed_count.fill(impl.queue, cl_uint(0));
+      st.listed_count.fill(impl.queue, cl_uint(0));
       st.mark_probe.bind(st.probe_cells.get(), retrace.get(), static_cast<cl_uint>(st.probe_capacity),
                          st.sphere_dirs.get(), static_cast<cl_uint>(st.pr()), st.probe_buckets.get(),
                          st.probe_bucket_count, st.probe_order.get(), st.probe_hit_cells.get(), box_buffer.get(),
-                         box_count, kMarkMargin, st.grid.dims.x, st.grid.dims.y, listed.get(), listed_count.get());
+                         box_count, kMarkMargin, st.grid.dims.x, st.grid.dims.y, st.listed.get(), listed_capacity,
+                         st.listed_count.get());
       if (st.probe_capacity > 0) {
         impl.enqueue(st.mark_probe.get(), cl::NDRange(round_up(st.probe_capacity, kRoundUp)), cl::NDRange(kRoundUp));
       }
-      const cl_uint n = listed_count.read(impl.queue).at(0);
-      report.probe_rays_traced = n;
-      st.retrace_probe.bind(listed.get(), n, st.probe_cells.get(), st.sphere_dirs.get(), static_cast<cl_uint>(st.pr()),
-                            st.solid_buffer.get(), st.clearance_buffer(), st.grid.dims.x, st.grid.dims.y, st.grid.dims.z,
-                            st.surface_at.get(), st.normal_buffer.get(), st.probe_hit_cells.get(),
-                            st.probe_hits.get());
-      lap("probe mark");
-      if (n > 0) impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
+      const cl_uint n = st.listed_count.read(impl.queue).at(0);
+      if (n > listed_capacity) {
+        st.trace_all_probe(impl);
+        report.probe_rays_traced = st.probe_ray_count();
+      } else if (n > 0) {
+        st.retrace_probe.bind(st.listed.get(), n, st.probe_cells.get(), st.sphere_dirs.get(),
+                              static_cast<cl_uint>(st.pr()), st.solid_buffer.get(), st.clearance_buffer(),
+                              st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, st.surface_at.get(),
+                              st.normal_buffer.get(), st.probe_hit_cells.get(), st.probe_hits.get());
+        impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
+        report.probe_rays_traced = n;
+      }
       impl.queue.finish();
-      lap("probe retrace");
     }
     // The field stays cleared until set_direct()'s radiosity is projected.
   });
@@ -1034,7 +1045,8 @@ void GatherVolume::set_lights(const std::vector<Light>& lights) {
   const std::size_t chunks = (lights.size() + chunk - 1) / chunk;
   with_device_errors("the open cells of the lights' field", [&] { st.make_open_cells(impl); });
   const std::size_t open = st.open_count;
-  if (lights.size() > std::numeric_limits<cl_uint>::max() / 5 || chunks * open * 3 > std::numeric_limits<cl_uint>::max()) {
+  if (lights.size() > std::numeric_limits<cl_uint>::max() / 5 ||
+      chunks * open * 3 > std::numeric_limits<cl_uint>::max()) {
     throw UsageError("gather volume: " + std::to_string(lights.size()) + " lights on " + std::to_string(open) +
                      " open cells are too many for one launch");
   }
@@ -1199,12 +1211,13 @@ std::size_t GatherVolume::surface_count() const { return state_->surfaces; }
 
 std::uint64_t GatherVolume::device_bytes() const {
   const State& st = *state_;
-  return st.clearance.bytes() + st.surface_hits.bytes() + st.probe_hits.bytes() + st.surface_hit_cells.bytes() + st.probe_hit_cells.bytes() +
-         st.surface_at.bytes() + st.frame_buffer.bytes() + st.normal_buffer.bytes() + st.occluders.bytes() + st.planes.bytes() +
-         st.probe_cells.bytes() + st.fill_cells.bytes() + st.probe_of.bytes() + st.open_buffer.bytes() +
-         st.open_packed.bytes() + st.solid_buffer.bytes() + st.direct_buffer.bytes() + st.albedo_buffer.bytes() +
-         st.incident_buffer.bytes() + st.radiosity[0].bytes() + st.radiosity[1].bytes() + st.field_float.bytes() +
-         st.field_half.bytes();
+  return st.clearance.bytes() + st.surface_hits.bytes() + st.probe_hits.bytes() + st.surface_hit_cells.bytes() +
+         st.probe_hit_cells.bytes() + st.surface_at.bytes() + st.frame_buffer.bytes() + st.normal_buffer.bytes() +
+         st.occluders.bytes() + st.planes.bytes() + st.probe_cells.bytes() + st.fill_cells.bytes() +
+         st.probe_of.bytes() + st.open_buffer.bytes() + st.open_packed.bytes() + st.solid_buffer.bytes() +
+         st.direct_buffer.bytes() + st.albedo_buffer.bytes() + st.incident_buffer.bytes() + st.radiosity[0].bytes() +
+         st.radiosity[1].bytes() + st.field_float.bytes() + st.field_half.bytes() + st.listed.bytes() +
+         st.listed_count.bytes();
 }
 
 std::string GatherVolume::description() const {

@@ -141,9 +141,9 @@ std::vector<float> reference_surface_field(const GridSpec& grid, const GatherRay
       sb = glm::vec3(sb.x + b.z * w.x, sb.y + b.z * w.y, sb.z + b.z * w.z);
     }
     float* f = &field[c * kGatherCoefficients];
-    const float values[12] = {s0.x * inv_rays,     sr.x * two_inv_rays, sr.y * two_inv_rays, sr.z * two_inv_rays,
-                              s0.y * inv_rays,     sg.x * two_inv_rays, sg.y * two_inv_rays, sg.z * two_inv_rays,
-                              s0.z * inv_rays,     sb.x * two_inv_rays, sb.y * two_inv_rays, sb.z * two_inv_rays};
+    const float values[12] = {s0.x * inv_rays, sr.x * two_inv_rays, sr.y * two_inv_rays, sr.z * two_inv_rays,
+                              s0.y * inv_rays, sg.x * two_inv_rays, sg.y * two_inv_rays, sg.z * two_inv_rays,
+                              s0.z * inv_rays, sb.x * two_inv_rays, sb.y * two_inv_rays, sb.z * two_inv_rays};
     std::copy(values, values + 12, f);
   }
   const int stride = rays.lattice_stride;
@@ -269,8 +269,8 @@ std::vector<glm::vec3> reference_gather_lookup(const GridSpec& grid, const std::
           if (solid[ci] != 0) continue;
           const float w = (dx ? t.x : 1.0f - t.x) * (dy ? t.y : 1.0f - t.y) * (dz ? t.z : 1.0f - t.z);
           const float* f = &field[ci * kGatherCoefficients];
-          const float ahead = (static_cast<float>(cx) + 0.5f - p.x) * n.x + (static_cast<float>(cy) + 0.5f - p.y) * n.y +
-                              (static_cast<float>(cz) + 0.5f - p.z) * n.z;
+          const float ahead = (static_cast<float>(cx) + 0.5f - p.x) * n.x +
+                              (static_cast<float>(cy) + 0.5f - p.y) * n.y + (static_cast<float>(cz) + 0.5f - p.z) * n.z;
           for (int ch = 0; ch < 3; ++ch) {
             const glm::vec4 v = glm::vec4(f[4 * ch], f[4 * ch + 1], f[4 * ch + 2], f[4 * ch + 3]) * w;
             open_sum[ch] += v;

@@ -161,8 +161,8 @@ float reference_max_abs_diff(const std::vector<glm::vec3>& a, const std::vector<
 
 std::vector<std::uint8_t> reference_clearance(const glm::ivec3& dims, const std::vector<std::uint8_t>& solid,
                                               int largest) {
-  const std::size_t count = static_cast<std::size_t>(dims.x) * static_cast<std::size_t>(dims.y) *
-                            static_cast<std::size_t>(dims.z);
+  const std::size_t count =
+      static_cast<std::size_t>(dims.x) * static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(dims.z);
   if (solid.size() != count) throw UsageError("reference_clearance: the mask's size differs from the grid's");
   std::vector<std::uint8_t> out(count, static_cast<std::uint8_t>(largest));
   std::vector<std::size_t> frontier;
@@ -183,9 +183,10 @@ std::vector<std::uint8_t> reference_clearance(const glm::ivec3& dims, const std:
           for (int di = -1; di <= 1; ++di) {
             const int a = i + di, b = j + dj, e = k + dk;
             if (a < 0 || b < 0 || e < 0 || a >= dims.x || b >= dims.y || e >= dims.z) continue;
-            const std::size_t n = static_cast<std::size_t>(a) +
-                                  static_cast<std::size_t>(dims.x) *
-                                      (static_cast<std::size_t>(b) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(e));
+            const std::size_t n =
+                static_cast<std::size_t>(a) +
+                static_cast<std::size_t>(dims.x) *
+                    (static_cast<std::size_t>(b) + static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(e));
             if (out[n] != largest) continue;  // solid, or reached at a smaller distance
             out[n] = static_cast<std::uint8_t>(d);
             next.push_back(n);

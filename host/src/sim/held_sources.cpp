@@ -1,4 +1,3 @@
-#include <cstdio>
 #include "irvol/surface_sources.hpp"
 
 #include <algorithm>
@@ -335,7 +334,6 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
   }
   // Built before anything is replaced, so that a failure leaves the sources as they were.
   DirectLight direct_light(s.device, s.grid, solid, update.cells);
-  std::fprintf(stderr, "PROF direct ctor %.2f ms\n", 1e3 * seconds_since(started));
   std::vector<Light> punctual, emitters;
   for (const Light& l : lights) (l.type == LightType::Emitter ? emitters : punctual).push_back(l);
 
@@ -346,7 +344,8 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
   const double far = 2.0 * static_cast<double>(s.grid.dims.x + s.grid.dims.y + s.grid.dims.z);
   std::vector<glm::dvec3> ends;
   for (const Light& l : lights) {
-    ends.push_back(glm::dvec3(l.type == LightType::Directional ? -glm::normalize(l.direction) : s.grid.world_to_grid(l.position)));
+    ends.push_back(
+        glm::dvec3(l.type == LightType::Directional ? -glm::normalize(l.direction) : s.grid.world_to_grid(l.position)));
   }
   // The boxes' bounding spheres (a cell wider), for a cheaper first test: a segment whose line passes farther than
   // the radius from the centre, or that stays beyond it, misses the box.
@@ -401,7 +400,6 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
   // The surface cells by brick of kBrick^3 cells, with the sphere around their ray starts: a brick whose sphere lies
   // outside every box's cone of a light, or wholly nearer the light than the cone begins, sends all its segments
   // towards that light past the boxes, and its cells skip the tests for it.
-  std::fprintf(stderr, "PROF direct cones %.2f ms (near %zu)\n", 1e3 * seconds_since(started), near.size());
   constexpr int kBrick = 8;
   const double kCosSpare = std::cos(0.01), kSinSpare = std::sin(0.01);
   const glm::ivec3 bricks3 = (s.grid.dims + glm::ivec3(kBrick - 1)) / kBrick;
@@ -411,8 +409,10 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
   for (std::size_t c = 0; c < n; ++c) {
     const auto cell = static_cast<std::size_t>(update.cells.cells[c]);
     const int i = static_cast<int>(cell % static_cast<std::size_t>(s.grid.dims.x));
-    const int j = static_cast<int>((cell / static_cast<std::size_t>(s.grid.dims.x)) % static_cast<std::size_t>(s.grid.dims.y));
-    const int k = static_cast<int>(cell / (static_cast<std::size_t>(s.grid.dims.x) * static_cast<std::size_t>(s.grid.dims.y)));
+    const int j =
+        static_cast<int>((cell / static_cast<std::size_t>(s.grid.dims.x)) % static_cast<std::size_t>(s.grid.dims.y));
+    const int k =
+        static_cast<int>(cell / (static_cast<std::size_t>(s.grid.dims.x) * static_cast<std::size_t>(s.grid.dims.y)));
     group_of[c] = static_cast<std::uint32_t>(i / kBrick + bricks3.x * (j / kBrick + bricks3.y * (k / kBrick)));
     ++group_start[group_of[c] + 1];
   }
@@ -422,7 +422,6 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
     std::vector<std::uint32_t> next(group_start.begin(), group_start.end() - 1);
     for (std::size_t c = 0; c < n; ++c) members[next[group_of[c]]++] = static_cast<std::uint32_t>(c);
   }
-  std::fprintf(stderr, "PROF direct grouped %.2f ms\n", 1e3 * seconds_since(started));
   std::vector<std::uint8_t> group_clear(groups * lights.size(), 0);
   std::vector<std::uint8_t> group_all_clear(groups, 1);  // every light's segments pass the boxes
   march::parallel_ranges(groups, [&](std::size_t first, std::size_t last) {
@@ -467,7 +466,6 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
       }
     }
   });
-  std::fprintf(stderr, "PROF direct group tests %.2f ms\n", 1e3 * seconds_since(started));
   std::vector<std::int32_t> from(n, -1);
   std::vector<std::uint8_t> lit_again(n, 0);
   march::parallel_ranges(n, [&](std::size_t first, std::size_t last) {
@@ -488,12 +486,10 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
       }
     }
   });
-  std::fprintf(stderr, "PROF direct select %.2f ms\n", 1e3 * seconds_since(started));
   std::vector<std::uint32_t> affected;
   for (std::size_t c = 0; c < n; ++c) {
     if (lit_again[c] != 0) affected.push_back(static_cast<std::uint32_t>(c));
   }
-  std::fprintf(stderr, "PROF direct affected %zu of %zu\n", affected.size(), n);
   // Each part carried over where it may be, computed again where it must be.
   const auto part = [&](const std::vector<Light>& part_lights, bool same, const std::vector<glm::vec3>& before) {
     if (part_lights.empty()) return std::vector<glm::vec3>(n, glm::vec3(0.0f));
@@ -513,11 +509,11 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
                        : part(punctual, same_lights(punctual, s.punctual) && s.punctual_direct.size() == s.cells.size(),
                               s.punctual_direct);
 
-  std::fprintf(stderr, "PROF direct computed %.2f ms\n", 1e3 * seconds_since(started));
   std::vector<glm::vec3> indirect(n, glm::vec3(0.0f));
   for (std::size_t c = 0; c < n; ++c) {
     const std::int32_t p = update.previous[c];
-    if (p >= 0 && static_cast<std::size_t>(p) < s.indirect.size()) indirect[c] = s.indirect[static_cast<std::size_t>(p)];
+    if (p >= 0 && static_cast<std::size_t>(p) < s.indirect.size())
+      indirect[c] = s.indirect[static_cast<std::size_t>(p)];
   }
   s.direct_light = std::move(direct_light);
   s.cells = std::move(update.cells);

@@ -17,17 +17,15 @@ constexpr std::size_t kGroup = 64;
 std::string clearance_build_options() { return "-DCLEARANCE_MAX=" + std::to_string(kClearanceMax); }
 
 ClearanceField::ClearanceField(Device::Impl& impl, const glm::ivec3& dims) : dims_(dims) {
-  const std::size_t cells = static_cast<std::size_t>(dims.x) * static_cast<std::size_t>(dims.y) *
-                            static_cast<std::size_t>(dims.z);
+  const std::size_t cells =
+      static_cast<std::size_t>(dims.x) * static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(dims.z);
   along_x_ = DeviceBuffer<cl_uchar>(impl, cells);
   along_xy_ = DeviceBuffer<cl_uchar>(impl, cells);
   field_ = DeviceBuffer<cl_uchar>(impl, cells);
   pass_ = decltype(pass_)(impl.program("clearance.cl", clearance_build_options()), "clearance_pass");
 }
 
-void ClearanceField::compute(Device::Impl& impl, const cl::Buffer& solid) {
-  passes(impl, solid, {whole_grid(dims_)});
-}
+void ClearanceField::compute(Device::Impl& impl, const cl::Buffer& solid) { passes(impl, solid, {whole_grid(dims_)}); }
 
 void ClearanceField::update(Device::Impl& impl, const cl::Buffer& solid, const std::vector<CellBox>& changed) {
   // Each pass over a box reads the previous pass (or the mask) up to kClearanceMax cells beyond it along its axis:
