@@ -584,8 +584,8 @@ struct GatherVolume::State {
     rays.surface_rays = options.surface_rays;
     rays.probe_rays = options.probe_rays;
     rays.lattice_stride = options.lattice_stride;
-    rays.probe_cells = layout.probe_cells;
-    rays.fill_cells = layout.fill_cells;
+    rays.probe_cells.clear();  // (copied from the layout with the hits, when read)
+    rays.fill_cells.clear();
     rays.surface_hits.clear();
     rays.probe_hits.clear();
     rays.surface_at.clear();
@@ -1187,6 +1187,8 @@ const GatherRays& GatherVolume::rays() const {
         const std::size_t from = static_cast<std::size_t>(st.surface_slot[c]) * st.sr();
         for (std::size_t r = 0; r < st.sr(); ++r) st.rays.surface_hits[c * st.sr() + r] = taken(surface[from + r]);
       }
+      st.rays.probe_cells = st.layout.probe_cells;
+      st.rays.fill_cells = st.layout.fill_cells;
       st.rays.surface_at.resize(st.slot_at.size());
       for (std::size_t e = 0; e < st.slot_at.size(); ++e) st.rays.surface_at[e] = taken(st.slot_at[e]);
       st.rays.probe_hits.assign(st.probe_ray_count(), -1);
@@ -1223,8 +1225,8 @@ std::uint64_t GatherVolume::device_bytes() const {
 std::string GatherVolume::description() const {
   const State& st = *state_;
   std::ostringstream s;
-  s << "directional: " << st.options.surface_rays << " rays per surface cell, " << st.rays.probe_cells.size()
-    << " probes of " << st.options.probe_rays << " rays, " << st.rays.fill_cells.size()
+  s << "directional: " << st.options.surface_rays << " rays per surface cell, " << st.layout.probe_cells.size()
+    << " probes of " << st.options.probe_rays << " rays, " << st.layout.fill_cells.size()
     << " cells interpolated (lattice stride " << st.options.lattice_stride << "), " << to_string(st.options.storage)
     << " field";
   return s.str();

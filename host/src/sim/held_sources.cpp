@@ -338,14 +338,50 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
   for (const Light& l : lights) (l.type == LightType::Emitter ? emitters : punctual).push_back(l);
 
   // A surface cell keeps its direct light where it receives it as before (same position, normal, sidedness and ray
-  // start) along rays that meet no cell of the region, where cells and surface cells can have changed. The region
-  // is grown by two cells: an emitter's end of the ray lies up to a cell in front of it.
-  const std::vector<CellBox> near = grown_and_merged(region, 2, s.grid.dims);
+  // start) along rays that meet no cell whose occluder changed: a cell that turned solid or open, or a surface cell
+  // (its plane) that is new, gone or moved; all of them lie in the region. Each changed cell is taken as a box per
+  // brick of 8 around those of the brick, grown by a cell (the segments are tested in double to where the march
+  // ends, DirectLight's ray ends; the march's rounding is far below a cell).
+  std::vector<std::uint8_t> occluder_changed(s.grid.cell_count(), 0);
+  for (const CellBox& b : region) {
+    for (int k = b.lo.z; k <= b.hi.z; ++k) {
+      for (int j = b.lo.y; j <= b.hi.y; ++j) {
+        for (int i = b.lo.x; i <= b.hi.x; ++i) {
+          const std::size_t c = s.grid.index(i, j, k);
+          if (solid[c] != s.solid[c]) occluder_changed[c] = 1;
+        }
+      }
+    }
+  }
+  {
+    std::vector<std::uint8_t> kept(s.cells.size(), 0);
+    for (std::size_t c = 0; c < n; ++c) {
+      const std::int32_t p = update.previous[c];
+      const auto cell = static_cast<std::size_t>(update.cells.cells[c]);
+      if (p < 0 || static_cast<std::size_t>(p) >= s.cells.size()) {
+        occluder_changed[cell] = 1;
+        continue;
+      }
+      const auto q = static_cast<std::size_t>(p);
+      kept[q] = 1;
+      if (s.cells.cells[q] != update.cells.cells[c] || s.cells.position[q] != update.cells.position[c] ||
+          s.cells.normal[q] != update.cells.normal[c]) {
+        occluder_changed[cell] = 1;
+        occluder_changed[static_cast<std::size_t>(s.cells.cells[q])] = 1;
+      }
+    }
+    for (std::size_t q = 0; q < s.cells.size(); ++q) {
+      if (kept[q] == 0) occluder_changed[static_cast<std::size_t>(s.cells.cells[q])] = 1;
+    }
+  }
+  const std::vector<CellBox> near = grown_and_merged(
+      changed_boxes(s.grid.dims, 8, region, [&](std::size_t c) { return occluder_changed[c] != 0; }), 1,
+      s.grid.dims);
   const double far = 2.0 * static_cast<double>(s.grid.dims.x + s.grid.dims.y + s.grid.dims.z);
   std::vector<glm::dvec3> ends;
   for (const Light& l : lights) {
-    ends.push_back(
-        glm::dvec3(l.type == LightType::Directional ? -glm::normalize(l.direction) : s.grid.world_to_grid(l.position)));
+    ends.push_back(glm::dvec3(l.type == LightType::Directional ? -glm::normalize(l.direction)
+                                                               : direct::ray_end(s.grid, l, DirectLightOptions{})));
   }
   // The boxes' bounding spheres (a cell wider), for a cheaper first test: a segment whose line passes farther than
   // the radius from the centre, or that stays beyond it, misses the box.
