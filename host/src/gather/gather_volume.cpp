@@ -338,8 +338,8 @@ struct GatherVolume::State {
     march::check_solid(grid, new_solid, "gather volume");
     march::check_surfaces(given, "gather volume");
     const std::size_t n = given.size();
-    // After a change the slot table is found again only where it can have changed (slot_table_in); the first time
-    // over the whole grid.
+    // After a change the slot table is found again only where it can have changed (update_slot_table); the first
+    // time over the whole grid.
     const std::vector<std::int32_t> surface_table =
         previous ? std::vector<std::int32_t>{} : gather::surface_at_table(grid, new_solid, given);
     gather::ProbeLayout new_layout = changed
@@ -513,7 +513,6 @@ struct GatherVolume::State {
     }
     albedo_buffer = DeviceBuffer<cl_float4>(impl, slot_albedo.size(), CL_MEM_READ_ONLY);
     albedo_buffer.write(q, slot_albedo);
-    q.finish();
 
     // The light per slot: kept for the slots that stay, 0 for new and freed ones.
     const cl_float4 zero{{0.0f, 0.0f, 0.0f, 0.0f}};
@@ -561,7 +560,6 @@ struct GatherVolume::State {
     } else {
       clear_field(q);
     }
-    q.finish();
 
     solid = new_solid;
     layout = std::move(new_layout);
