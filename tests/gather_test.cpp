@@ -282,14 +282,7 @@ TEST_P(GatherVolumeOnDevice, UpdatedTablesEqualFreshOnesWhereCellsTakeTheirNeigh
     for (std::size_t s = 0; s < all.size(); ++s) {
       if (!keep(s)) continue;
       origin.push_back(static_cast<std::int32_t>(s));
-      out.cells.push_back(all.cells[s]);
-      out.albedo.push_back(all.albedo[s]);
-      out.emission.push_back(all.emission[s]);
-      out.normal.push_back(all.normal[s]);
-      out.position.push_back(all.position[s]);
-      out.area.push_back(all.area[s]);
-      out.double_sided.push_back(all.double_sided[s]);
-      out.open_faces.push_back(all.open_faces[s]);
+      out.append(all, s);
     }
     return out;
   };

@@ -37,6 +37,8 @@ struct SurfaceCells {
   std::vector<std::uint8_t> open_faces;
 
   std::size_t size() const { return cells.size(); }
+  /// Appends entry `s` of `from` (every array).
+  void append(const SurfaceCells& from, std::size_t s);
 };
 
 /// Finds the surface cells of a voxelized scene (`solid` as voxelize_reference gives it, fill_interior or not).

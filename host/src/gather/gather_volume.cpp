@@ -144,6 +144,7 @@ struct GatherVolume::State {
   std::vector<cl_float4> albedo4;          // per surface slot
   std::vector<cl_uchar> active;            // per surface slot
   std::vector<cl_int> slot_at;             // the slot table as uploaded (surface_at)
+  std::vector<cl_int> slot_probe_at;       // per cell its probe's slot, -1 for none, as uploaded (probe_of)
   std::vector<cl_float4> slot_normals;     // per surface slot, as uploaded
   SurfaceCells surface_cells;              // canonical, for the lights' field's occluders (made when first needed)
 
@@ -462,9 +463,27 @@ struct GatherVolume::State {
       table_region = brick_region(touched, *changed, 1);
       out.taken_changed = update_slot_table(new_solid, given, new_surface_slot, normals, table_region);
     }
-    std::vector<cl_int> slot_probe_of(new_layout.probe_of.size(), -1);
-    for (std::size_t q = 0; q < probes; ++q) {
-      slot_probe_of[static_cast<std::size_t>(new_layout.probe_cells[q])] = new_probe_slot[q];
+    // Per cell its probe's slot: after a change found again only where the probe layout was (a probe that stays keeps
+    // its slot).
+    const std::vector<CellBox> layout_region =
+        changed ? grown_and_merged(*changed, 1, grid.dims) : std::vector<CellBox>{};
+    if (!previous) {
+      slot_probe_at.assign(new_layout.probe_of.size(), -1);
+      for (std::size_t q = 0; q < probes; ++q) {
+        slot_probe_at[static_cast<std::size_t>(new_layout.probe_cells[q])] = new_probe_slot[q];
+      }
+    } else {
+      for (const CellBox& b : layout_region) {
+        for (int k = b.lo.z; k <= b.hi.z; ++k) {
+          for (int j = b.lo.y; j <= b.hi.y; ++j) {
+            for (int i = b.lo.x; i <= b.hi.x; ++i) {
+              const std::size_t c = grid.index(i, j, k);
+              const std::int32_t probe = new_layout.probe_of[c];
+              slot_probe_at[c] = probe < 0 ? -1 : new_probe_slot[static_cast<std::size_t>(probe)];
+            }
+          }
+        }
+      }
     }
 
     const StorageFormat format = StorageFormat::of(options.storage);
@@ -497,12 +516,20 @@ struct GatherVolume::State {
     probe_cells.write(q, new_slot_cell);
     fill_cells = DeviceBuffer<cl_int>(impl, new_layout.fill_cells.size(), CL_MEM_READ_ONLY);
     fill_cells.write(q, new_layout.fill_cells);
-    probe_of = DeviceBuffer<cl_int>(impl, slot_probe_of.size(), CL_MEM_READ_ONLY);
-    probe_of.write(q, slot_probe_of);
-    if (solid_buffer.bytes() != new_solid.size()) {
+    if (!previous || probe_of.size() != slot_probe_at.size() || solid_buffer.size() != new_solid.size()) {
+      probe_of = DeviceBuffer<cl_int>(impl, slot_probe_at.size(), CL_MEM_READ_ONLY);
+      probe_of.write(q, slot_probe_at);
       solid_buffer = DeviceBuffer<cl_uchar>(impl, new_solid.size(), CL_MEM_READ_ONLY);
+      solid_buffer.write(q, new_solid);
+    } else {
+      // Only the boxes where they can have changed.
+      for (const CellBox& b : layout_region) {
+        probe_of.write_box(q, slot_probe_at, grid_extent(), 1, extent_of(b.lo), extent_of(b.hi - b.lo + glm::ivec3(1)));
+      }
+      for (const CellBox& b : *changed) {
+        solid_buffer.write_box(q, new_solid, grid_extent(), 1, extent_of(b.lo), extent_of(b.hi - b.lo + glm::ivec3(1)));
+      }
     }
-    solid_buffer.write(q, new_solid);
     if (options.empty_space_skipping) {
       if (!changed) {
         clearance = ClearanceField(impl, grid.dims);

@@ -473,19 +473,18 @@ SurfaceCells find_surface_cells_in(const Scene& scene, const GridSpec& grid, con
   return surface_cells_of(scene, grid, solid, &region);
 }
 
-namespace {
-
-/// Appends entry `s` of `from` to `to`.
-void append_entry(SurfaceCells& to, const SurfaceCells& from, std::size_t s) {
-  to.cells.push_back(from.cells[s]);
-  to.albedo.push_back(from.albedo[s]);
-  to.emission.push_back(from.emission[s]);
-  to.normal.push_back(from.normal[s]);
-  to.position.push_back(from.position[s]);
-  to.area.push_back(from.area[s]);
-  to.double_sided.push_back(from.double_sided[s]);
-  to.open_faces.push_back(from.open_faces[s]);
+void SurfaceCells::append(const SurfaceCells& from, std::size_t s) {
+  cells.push_back(from.cells[s]);
+  albedo.push_back(from.albedo[s]);
+  emission.push_back(from.emission[s]);
+  normal.push_back(from.normal[s]);
+  position.push_back(from.position[s]);
+  area.push_back(from.area[s]);
+  double_sided.push_back(from.double_sided[s]);
+  open_faces.push_back(from.open_faces[s]);
 }
+
+namespace {
 
 bool same_entry(const SurfaceCells& a, std::size_t s, const SurfaceCells& b, std::size_t t) {
   return a.cells[s] == b.cells[t] && a.albedo[s] == b.albedo[t] && a.emission[s] == b.emission[t] &&
@@ -512,7 +511,7 @@ SurfaceCellsUpdate update_surface_cells(const Scene& scene, const GridSpec& grid
     if (p < previous.size() && !in_region(previous.cells[p]) &&
         (q >= inside.size() || previous.cells[p] < inside.cells[q])) {
       out.previous.push_back(static_cast<std::int32_t>(p));
-      append_entry(out.cells, previous, p++);
+      out.cells.append(previous, p++);
       continue;
     }
     if (p < previous.size() && in_region(previous.cells[p]) &&
@@ -531,7 +530,7 @@ SurfaceCellsUpdate update_surface_cells(const Scene& scene, const GridSpec& grid
       const bool matched = match < p_end;
       out.previous.push_back(matched ? static_cast<std::int32_t>(match) : -1);
       if (!matched || !same_entry(inside, q, previous, match)) ++out.changed;
-      append_entry(out.cells, inside, q);
+      out.cells.append(inside, q);
     }
     if (p_end - p > side) out.changed += p_end - p - side;  // sides gone
     p = p_end;
