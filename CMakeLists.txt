@@ -168,6 +168,7 @@ if(IRVOL_BUILD_RADIOSITY)
     host/src/radiosity/compare.cpp
     host/src/radiosity/picture.cpp
     host/src/radiosity/radiosity_file.cpp
+    host/src/radiosity/pathtrace.cpp
   )
   add_library(irvol::radiosity ALIAS irvol_radiosity)
   # host/src for the library's one clock (host/src/cl/clock.hpp, header-only); nothing of OpenCL.
@@ -250,6 +251,7 @@ if(IRVOL_BUILD_CLI)
     host/cli/radiosity_options.cpp
     host/cli/cmd_radiosity.cpp
     host/cli/cmd_compare.cpp
+    host/cli/cmd_pathtrace.cpp
   )
   target_link_libraries(irvol_cli
     PUBLIC irvol_cli_options irvol_render irvol_radiosity

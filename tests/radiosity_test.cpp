@@ -8,9 +8,11 @@
 
 #include <gtest/gtest.h>
 #include <glm/geometric.hpp>
+#include <glm/gtc/matrix_transform.hpp>
 
 #include "irvol/compare.hpp"
 #include "irvol/error.hpp"
+#include "irvol/pathtrace.hpp"
 #include "irvol/radiosity.hpp"
 #include "test_scenes.hpp"
 
@@ -734,6 +736,85 @@ TEST(CompareMetrics, HandMadePairHasItsKnownError) {
   EXPECT_NEAR(m.leak_ratio, 1.2, 1e-7);
   EXPECT_TRUE(std::isnan(m.correlation));  // a constant reference has no variance
   EXPECT_THROW(compare_irradiance(areas, r, {glm::vec3(1.0f)}, {false, true}), UsageError);
+}
+
+// The path-traced reference against analytic answers. A closed box whose walls all emit Le and reflect rho: every
+// point sees L = Le / (1 - rho), of it Le + rho Le direct (the emission seen, and reflected once) and the rest
+// indirect; at a pixel in the middle of the view the camera sees the same everywhere.
+TEST(PathTrace, ClosedGlowingBoxIsTheGeometricSeriesOfItsAlbedo) {
+  const float rho = 0.5f;
+  Scene scene = with_material(glm::vec3(rho));
+  scene.materials[0].emission = glm::vec3(1.0f);
+  add_closed_box(scene, glm::vec3(0.0f), glm::vec3(1.0f, 0.8f, 1.2f));
+  const glm::mat4 view_projection =
+      glm::perspective(glm::radians(60.0f), 4.0f / 3.0f, 0.01f, 10.0f) *
+      glm::lookAt(glm::vec3(0.5f, 0.4f, 0.6f), glm::vec3(0.5f, 0.4f, 1.2f), glm::vec3(0.0f, 1.0f, 0.0f));
+  PathTraceOptions options;
+  options.width = 32;
+  options.height = 24;
+  options.samples = 64;
+  const PathTraceImage image = path_trace(scene, view_projection, options);
+  ASSERT_EQ(image.direct.size(), 32u * 24u);
+  glm::dvec3 direct(0.0), indirect(0.0);
+  for (std::size_t p = 0; p < image.direct.size(); ++p) {
+    direct += glm::dvec3(image.direct[p]);
+    indirect += glm::dvec3(image.indirect[p]);
+  }
+  direct /= static_cast<double>(image.direct.size());
+  indirect /= static_cast<double>(image.direct.size());
+  EXPECT_GT(image.relative_error, 0.0);
+  EXPECT_LT(image.relative_error, 0.01);
+  const double tolerance = 4.0 * image.relative_error * 2.0 + 1e-3;
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_NEAR(direct[c], 1.0 + rho, tolerance) << "channel " << c;
+    EXPECT_NEAR(direct[c] + indirect[c], 1.0 / (1.0 - rho), tolerance) << "channel " << c;
+  }
+  // Deterministic for a seed, and another seed is another estimate of the same.
+  EXPECT_EQ(path_trace(scene, view_projection, options).indirect, image.indirect);
+  options.seed = 7;
+  EXPECT_NE(path_trace(scene, view_projection, options).indirect, image.indirect);
+}
+
+// A point light of intensity I a height h above a white plate, seen from above: the plate's radiance under it is
+// rho I / (pi h^2) (no noise: one shadow ray per light), and nothing reflects a second time.
+TEST(PathTrace, PointLightOverAPlateIsItsInverseSquare) {
+  const float rho = 0.8f;
+  Scene scene = with_material(glm::vec3(rho));
+  add_quad(scene, {-5.0f, 0.0f, -5.0f}, {-5.0f, 0.0f, 5.0f}, {5.0f, 0.0f, 5.0f}, {5.0f, 0.0f, -5.0f});
+  const float intensity = 3.0f, height = 2.0f;
+  scene.lights.push_back({"light", {0.0f, height, 0.0f}, glm::vec3(intensity)});
+  const glm::mat4 view_projection =
+      glm::perspective(glm::radians(2.0f), 1.0f, 0.1f, 100.0f) *
+      glm::lookAt(glm::vec3(0.0f, 10.0f, 0.0f), glm::vec3(0.0f), glm::vec3(0.0f, 0.0f, -1.0f));
+  PathTraceOptions options;
+  options.width = 5;
+  options.height = 5;
+  options.samples = 4;
+  const PathTraceImage image = path_trace(scene, view_projection, options);
+  const glm::mat4 inverse = glm::inverse(view_projection);
+  for (int y = 0; y < 5; ++y) {
+    for (int x = 0; x < 5; ++x) {
+      // Where the pixel's centre sees the plate: E = I h / r^3 there.
+      const float ndc_x = (static_cast<float>(x) + 0.5f) / 2.5f - 1.0f;
+      const float ndc_y = 1.0f - (static_cast<float>(y) + 0.5f) / 2.5f;
+      const glm::vec4 near = inverse * glm::vec4(ndc_x, ndc_y, -1.0f, 1.0f);
+      const glm::vec4 far = inverse * glm::vec4(ndc_x, ndc_y, 1.0f, 1.0f);
+      const glm::vec3 a = glm::vec3(near) / near.w, b = glm::vec3(far) / far.w;
+      const glm::vec3 on_plate = a + (a.y / (a.y - b.y)) * (b - a);
+      const double r = glm::length(on_plate - scene.lights[0].position);
+      const double expected = rho * intensity * height / (kPi * r * r * r);
+      const std::size_t p = static_cast<std::size_t>(5 * y + x);
+      EXPECT_NEAR(image.direct[p].x, expected, 2e-3 * expected) << "pixel " << x << ", " << y;
+      EXPECT_EQ(image.indirect[p], glm::vec3(0.0f));
+    }
+  }
+  // The plate's back is one-sided: seen from below it neither reflects nor emits.
+  const glm::mat4 from_below = glm::perspective(glm::radians(2.0f), 1.0f, 0.1f, 100.0f) *
+                               glm::lookAt(glm::vec3(0.0f, -10.0f, 0.0f), glm::vec3(0.0f), glm::vec3(0.0f, 0.0f, 1.0f));
+  const PathTraceImage below = path_trace(scene, from_below, options);
+  for (const glm::vec3& v : below.direct) EXPECT_EQ(v, glm::vec3(0.0f));
+  options.samples = 0;
+  EXPECT_THROW(path_trace(scene, view_projection, options), UsageError);
 }
 
 }  // namespace

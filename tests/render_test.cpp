@@ -142,9 +142,9 @@ TEST(Render, GatherVolumeMatchesItsGoldenImage) {
   const fs::path dir = test::output_dir("golden");
   const fs::path actual_path = dir / "cornell_gather_actual.png";
   fs::remove(actual_path);
-  const test::CommandResult r =
-      test::run_command(std::string(IRVOL_EXE) + " render builtin:cornell --resolution 32 --width 256 --height 256 --out " +
-                        actual_path.string());
+  const test::CommandResult r = test::run_command(
+      std::string(IRVOL_EXE) + " render builtin:cornell --resolution 32 --width 256 --height 256 --out " +
+      actual_path.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("gather volume"), std::string::npos) << "the default volume is the gather:\n" << r.output;
   EXPECT_NE(r.output.find(", settled at change"), std::string::npos) << r.output;
@@ -791,6 +791,63 @@ TEST(Render, BadRequestsFailWithAMessage) {
     EXPECT_EQ(r.output.find("terminate"), std::string::npos) << r.output;
   }
   EXPECT_FALSE(fs::exists(dir / "a.png"));
+}
+
+// irvol pathtrace (method.md section 15) from the command line: the image and its direct and indirect parts as
+// OpenEXR of the size asked, finite, the whole the sum of its parts, and a picture; bad requests refused before any
+// work, writing nothing.
+TEST(Render, PathTraceWritesTheImageItsPartsAndRefusesBadRequests) {
+  const fs::path dir = test::output_dir("pathtrace");
+  for (const char* name : {"pt.exr", "pt-direct.exr", "pt-indirect.exr", "pt.png", "bad.exr"}) fs::remove(dir / name);
+  const std::string exe = IRVOL_EXE;
+  const test::CommandResult r =
+      test::run_command(exe + " pathtrace builtin:cornell --width 24 --height 16 --samples 4 --out " +
+                        (dir / "pt.exr").string() + " --png " + (dir / "pt.png").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("path-traced 24x16, 4 samples a pixel"), std::string::npos) << r.output;
+  const auto load = [](const fs::path& path) {
+    float* rgba = nullptr;
+    int width = 0, height = 0;
+    const char* error = nullptr;
+    std::vector<float> pixels;
+    EXPECT_EQ(LoadEXR(&rgba, &width, &height, path.c_str(), &error), TINYEXR_SUCCESS) << path << (error ? error : "");
+    if (rgba) {
+      EXPECT_EQ(width, 24);
+      EXPECT_EQ(height, 16);
+      pixels.assign(rgba, rgba + 4 * width * height);
+      std::free(rgba);
+    }
+    return pixels;
+  };
+  const std::vector<float> total = load(dir / "pt.exr");
+  const std::vector<float> direct = load(dir / "pt-direct.exr");
+  const std::vector<float> indirect = load(dir / "pt-indirect.exr");
+  ASSERT_EQ(total.size(), 24u * 16u * 4u);
+  ASSERT_EQ(direct.size(), total.size());
+  ASSERT_EQ(indirect.size(), total.size());
+  float brightest = 0.0f, brightest_indirect = 0.0f;
+  for (std::size_t p = 0; p < total.size(); ++p) {
+    if (p % 4 == 3) continue;
+    ASSERT_TRUE(std::isfinite(total[p]) && direct[p] >= 0.0f && indirect[p] >= 0.0f) << p;
+    EXPECT_NEAR(total[p], direct[p] + indirect[p], 1e-3f * std::max(1.0f, total[p])) << p;
+    brightest = std::max(brightest, total[p]);
+    brightest_indirect = std::max(brightest_indirect, indirect[p]);
+  }
+  EXPECT_GT(brightest, 0.1f);
+  EXPECT_GT(brightest_indirect, 0.0f);
+  EXPECT_EQ(test::read_png(dir / "pt.png").width, 24);
+
+  for (const auto& [arguments, expected] : std::vector<std::pair<std::string, std::string>>{
+           {"--samples 0 --out " + (dir / "bad.exr").string(), "--samples 0: expected 1 to 1000000"},
+           {"--out " + (dir / "bad.png").string(), "irvol writes exr there; name the file *.exr"},
+           {"--out " + (dir / "bad.exr").string() + " --png " + (dir / "bad.jpg").string(), "name the file *.png"},
+           {"", "pathtrace: --out image.exr is required"}}) {
+    SCOPED_TRACE(arguments);
+    const test::CommandResult bad = test::run_command(exe + " pathtrace builtin:cornell " + arguments);
+    EXPECT_EQ(bad.exit_code, 1) << bad.output;
+    EXPECT_NE(bad.output.find(expected), std::string::npos) << bad.output;
+  }
+  EXPECT_FALSE(fs::exists(dir / "bad.exr"));
 }
 
 }  // namespace

@@ -26,5 +26,6 @@ std::function<int()> add_render_command(CLI::App& app);
 std::function<int()> add_view_command(CLI::App& app);
 std::function<int()> add_radiosity_command(CLI::App& app);
 std::function<int()> add_compare_command(CLI::App& app);
+std::function<int()> add_pathtrace_command(CLI::App& app);
 
 }  // namespace irvol::cli

@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   std::function<int()> view = irvol::cli::add_view_command(app);
   std::function<int()> radiosity = irvol::cli::add_radiosity_command(app);
   std::function<int()> compare = irvol::cli::add_compare_command(app);
+  std::function<int()> pathtrace = irvol::cli::add_pathtrace_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -42,6 +43,7 @@ int main(int argc, char** argv) {
     if (app.got_subcommand("view")) return view();
     if (app.got_subcommand("radiosity")) return radiosity();
     if (app.got_subcommand("compare")) return compare();
+    if (app.got_subcommand("pathtrace")) return pathtrace();
   } catch (const irvol::Error& e) {
     std::cerr << "irvol: error: " << e.what() << "\n";
     return 1;
