@@ -28,6 +28,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
+/// The renderer's radiance of a Lambertian surface is its albedo over pi times its irradiance.
+constexpr float kInvPi = 0.318309886f;
+
 /// Why no headless OpenGL context can be made here ("" when one can).
 const std::string& no_gl_reason() {
   static const std::string reason = [] {
@@ -205,8 +208,9 @@ TEST(Render, SceneWithoutLightIsBlackButAmbient) {
   };
   std::vector<glm::vec3> expected = {glm::vec3(0.0f)};
   for (const Material& m : scene.materials) {
-    expected.push_back({display(settings.ambient * m.base_color.x), display(settings.ambient * m.base_color.y),
-                        display(settings.ambient * m.base_color.z)});
+    // Radiance: albedo over pi times the irradiance.
+    const glm::vec3 radiance = settings.ambient * m.base_color * kInvPi;
+    expected.push_back({display(radiance.x), display(radiance.y), display(radiance.z)});
   }
   std::size_t lit = 0, unexplained = 0;
   for (std::size_t p = 0; p < image.rgb.size() / 3; ++p) {
@@ -351,10 +355,11 @@ TEST(Render, GlslLookupEqualsTheReferenceLookup) {
     LookupOptions options;
     options.normal_aware = normal_aware;
     options.normal_offset_cells = settings.normal_offset_cells;
-    const std::vector<glm::vec3> expected =
+    std::vector<glm::vec3> expected =
         reference_lookup(grid.dims, flags, light_cells, grid_points, grid_normals, options);
+    for (glm::vec3& e : expected) e *= kInvPi;  // a white surface's radiance
     double worst = 0.0;
-    const std::size_t off = pixels_off(hdr, pixels, expected, 4e-3 * largest, worst);
+    const std::size_t off = pixels_off(hdr, pixels, expected, 4e-3 * kInvPi * largest, worst);
     EXPECT_LE(off, pixels.size() / 200) << (normal_aware ? "normal-aware" : "plain") << ": " << off << " of "
                                         << pixels.size() << " pixels differ, by up to " << worst;
     if (!normal_aware) {
@@ -411,12 +416,12 @@ TEST(Render, GlslDirectionalLookupEqualsTheReference) {
   const std::vector<glm::vec3>& points = q.points;
   const std::vector<glm::vec3>& normals = q.normals;
   const std::vector<std::size_t>& pixels = q.pixels;
-  const std::vector<glm::vec3> expected =
-      reference_gather_lookup(grid, solid, field, points, normals, kGatherLookupOffset);
+  std::vector<glm::vec3> expected = reference_gather_lookup(grid, solid, field, points, normals, kGatherLookupOffset);
+  for (glm::vec3& e : expected) e *= kInvPi;  // a white surface's radiance
   std::size_t positive = 0;
   for (const glm::vec3& e : expected) positive += e.x > 0.0f ? 1 : 0;
   double worst = 0.0;
-  const std::size_t off = pixels_off(hdr, pixels, expected, 4e-3 * largest, worst);
+  const std::size_t off = pixels_off(hdr, pixels, expected, 4e-3 * kInvPi * largest, worst);
   EXPECT_GT(positive, pixels.size() / 2);
   EXPECT_LE(off, pixels.size() / 200) << off << " of " << pixels.size() << " pixels differ, by up to " << worst;
 }
@@ -519,7 +524,7 @@ TEST(Render, DirectLightFollowsTheDefinitionOfIncidentLight) {
       for (int x = 0; x < size; ++x) {
         const glm::vec3 p = pixel_on_plane(camera, x, y, size, 0.0f);
         if (std::fabs(p.x) > 0.97f || std::fabs(p.z) > 0.97f) continue;
-        const glm::vec3 expected = 0.8f * direct_irradiance({light}, p, {0.0f, 1.0f, 0.0f});
+        const glm::vec3 expected = 0.8f * kInvPi * direct_irradiance({light}, p, {0.0f, 1.0f, 0.0f});
         const glm::vec3 actual = hdr_pixel(hdr, x, y);
         peak = std::max({peak, expected.x, expected.y, expected.z});
         const float d = std::max(
@@ -537,7 +542,7 @@ TEST(Render, DirectLightFollowsTheDefinitionOfIncidentLight) {
       }
     }
     EXPECT_GT(compared, std::size_t(size * size / 2)) << light.name;
-    EXPECT_GT(peak, 0.5f) << light.name;
+    EXPECT_GT(peak, 0.5f * kInvPi) << light.name;
     // A pixel's centre and the rasterizer's sample differ by rounding only; where the spot's falloff is steep
     // that is a little light: a thin ring of pixels may differ.
     EXPECT_LE(off, compared / 200) << light.name << ": " << off << " of " << compared << " pixels differ, by up to "
@@ -561,7 +566,7 @@ TEST(Render, DirectionalLightCastsAShadow) {
   sun.type = LightType::Directional;
   sun.direction = glm::normalize(glm::vec3(0.6f, -1.0f, 0.0f));
   sun.color = glm::vec3(1.5f);
-  const float lit_value = 0.8f * 1.5f * -sun.direction.y;
+  const float lit_value = 0.8f * kInvPi * 1.5f * -sun.direction.y;
 
   viewer::HeadlessContext context;
   viewer::Renderer renderer;
@@ -680,11 +685,11 @@ TEST(Render, EmissivePanelShowsItsEmissionAndLightsTheFloor) {
         if (std::max(std::fabs(on_panel.x), std::fabs(on_panel.z)) < r + 0.02f) continue;
         const glm::vec3 p = pixel_on_plane(camera, x, y, size, 0.0f);
         if (std::max(std::fabs(p.x), std::fabs(p.z)) > 0.6f) continue;
-        const glm::vec3 expected = 0.8f * direct_irradiance(proxies, p, {0.0f, 1.0f, 0.0f});
+        const glm::vec3 expected = 0.8f * kInvPi * direct_irradiance(proxies, p, {0.0f, 1.0f, 0.0f});
         const glm::vec3 actual = hdr_pixel(hdr, x, y);
         ++compared;
         off += glm::length(actual - expected) > 3e-3f * glm::length(expected) ? 1 : 0;
-        const glm::vec3 truth = 0.8f * direct_irradiance(exact, p, {0.0f, 1.0f, 0.0f});
+        const glm::vec3 truth = 0.8f * kInvPi * direct_irradiance(exact, p, {0.0f, 1.0f, 0.0f});
         EXPECT_NEAR(actual.x, truth.x, 0.1f * truth.x) << what << " at " << p.x << "," << p.z;
       }
     }

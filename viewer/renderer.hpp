@@ -39,7 +39,8 @@ struct RenderSettings {
   /// normal_offset_cells) instead of the light texture's; the field comes from upload_gather_field().
   bool gather = false;
   ToneMap tone_map = ToneMap::Filmic;
-  float exposure = 1.5f;
+  /// Multiplies the radiance before the tone map: 1.5 pi shows a surface of irradiance E and albedo rho as 1.5 rho E.
+  float exposure = 4.712389f;
   float ambient = 0.02f;  ///< irradiance added everywhere (times the base colour)
   /// Cube-face side of point, spot and emitter lights' shadow maps; directional lights' maps are twice as wide.
   int shadow_map_size = 512;

@@ -93,7 +93,10 @@ void RenderOptions::add_to(CLI::App& app) {
       ->capture_default_str();
   add_enum(app, "--tone-map", s.tone_map, "filmic, reinhard or clamp",
            names_of({viewer::ToneMap::Filmic, viewer::ToneMap::Reinhard, viewer::ToneMap::Clamp}), "tone map");
-  add_float(app, "--exposure", s.exposure, "multiplies the radiance before tone mapping", positive, "a positive number")
+  add_float(app, "--exposure", s.exposure,
+            "multiplies the radiance before tone mapping (1.5 pi: a surface of albedo rho and irradiance E shows as "
+            "1.5 rho E)",
+            positive, "a positive number")
       ->capture_default_str();
   add_float(
       app, "--ambient", s.ambient, "irradiance added everywhere, times the base colour",

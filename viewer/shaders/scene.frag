@@ -1,5 +1,6 @@
-// Linear HDR radiance of a diffuse surface: its emission plus base colour times (indirect light from the volume
-// + shadowed direct light of the lights + an ambient term).
+// Linear HDR radiance of a diffuse surface: its emission plus base colour over pi times its irradiance (indirect light
+// from the volume + shadowed direct light of the lights + an ambient term): a Lambertian surface's radiance, in the
+// same units as its emission.
 #version 330 core
 in vec3 v_world;
 in vec3 v_normal;
@@ -56,6 +57,8 @@ uniform samplerCube u_shadow6;
 uniform samplerCube u_shadow7;
 
 layout(location = 0) out vec4 o_radiance;
+
+const float INV_PI = 0.31830988618379067;
 
 // The lookup of kernels/lookup.cl (and reference_lookup), term for term: trilinear interpolation of cell
 // centres, corner indices clamped to the grid; normal-aware: offset along the normal, solid or unlit corners
@@ -241,5 +244,5 @@ void main() {
       irradiance += e * (cosine * visible);
     }
   }
-  o_radiance = vec4(emission + v_base_color * irradiance, 1.0);
+  o_radiance = vec4(emission + v_base_color * irradiance * INV_PI, 1.0);
 }
