@@ -817,5 +817,63 @@ TEST(PathTrace, PointLightOverAPlateIsItsInverseSquare) {
   EXPECT_THROW(path_trace(scene, view_projection, options), UsageError);
 }
 
+// The other punctual lights over the same plate, each against incident_light's definition at points of the plate
+// seen by a one-pixel camera of a hundredth of a degree: a sun at 60 degrees (E cos), a spot inside its inner cone,
+// in its falloff and outside it, a point light with a range inside and beyond it; and a second plate above the first,
+// which the sun cannot reach under it (its shadow).
+TEST(PathTrace, EveryPunctualLightFollowsTheDefinitionOfIncidentLight) {
+  const float rho = 0.6f;
+  Light sun{"sun", glm::vec3(0.0f), glm::vec3(2.0f), LightType::Directional,
+            glm::normalize(glm::vec3(0.0f, -std::sin(glm::radians(60.0f)), -std::cos(glm::radians(60.0f))))};
+  Light spot{"spot", {0.5f, 3.0f, 0.0f}, glm::vec3(20.0f), LightType::Spot, {0.0f, -1.0f, 0.0f}};
+  spot.inner_cone = 0.3f;
+  spot.outer_cone = 0.6f;
+  Light ranged{"ranged", {-1.0f, 1.5f, 0.5f}, glm::vec3(5.0f)};
+  ranged.range = 3.0f;
+  const std::vector<std::pair<Light, std::vector<glm::vec3>>> cases = {
+      {sun, {{0.0f, 0.0f, 0.0f}, {3.0f, 0.0f, -2.0f}}},
+      {spot, {{0.5f, 0.0f, 0.0f}, {1.9f, 0.0f, 0.0f}, {0.5f, 0.0f, 1.6f}, {3.5f, 0.0f, 0.0f}}},
+      {ranged, {{-1.0f, 0.0f, 0.5f}, {1.5f, 0.0f, 0.5f}, {2.5f, 0.0f, 0.5f}}}};
+  std::size_t lit = 0, dark = 0;
+  for (const auto& [light, points] : cases) {
+    SCOPED_TRACE(light.name);
+    Scene scene = with_material(glm::vec3(rho));
+    add_quad(scene, {-20.0f, 0.0f, -20.0f}, {-20.0f, 0.0f, 20.0f}, {20.0f, 0.0f, 20.0f}, {20.0f, 0.0f, -20.0f});
+    scene.lights.push_back(light);
+    PathTraceOptions options;
+    options.width = 1;
+    options.height = 1;
+    options.samples = 1;
+    for (const glm::vec3& q : points) {
+      const glm::mat4 view_projection = glm::perspective(glm::radians(0.01f), 1.0f, 0.1f, 100.0f) *
+                                        glm::lookAt(q + glm::vec3(0.0f, 5.0f, 0.0f), q, glm::vec3(0.0f, 0.0f, -1.0f));
+      const IncidentLight in = incident_light(light, q);
+      const double expected = rho / kPi * in.irradiance.x * std::max(0.0f, in.to_light.y);
+      const float got = path_trace(scene, view_projection, options).direct.at(0).x;
+      // The pixel is 1e-3 units wide there: the spot's falloff and the range's window change by a little within it.
+      EXPECT_NEAR(got, expected, 5e-3 * expected + 1e-7) << q.x << ", " << q.z;
+      (expected > 0.0 ? lit : dark) += 1;
+    }
+  }
+  EXPECT_EQ(lit, 7u) << "the points in the light";
+  EXPECT_EQ(dark, 2u) << "outside the spot's cone and beyond the range";
+  // A plate a unit above the floor shadows an overhead sun: seen from the side, low, the floor under it is dark and
+  // beside it lit.
+  Scene scene = with_material(glm::vec3(rho));
+  add_quad(scene, {-20.0f, 0.0f, -20.0f}, {-20.0f, 0.0f, 20.0f}, {20.0f, 0.0f, 20.0f}, {20.0f, 0.0f, -20.0f});
+  add_quad(scene, {-0.5f, 1.0f, -0.5f}, {-0.5f, 1.0f, 0.5f}, {0.5f, 1.0f, 0.5f}, {0.5f, 1.0f, -0.5f});
+  scene.lights.push_back(Light{"sun", glm::vec3(0.0f), glm::vec3(2.0f), LightType::Directional, {0.0f, -1.0f, 0.0f}});
+  PathTraceOptions options;
+  options.width = 1;
+  options.height = 1;
+  options.samples = 1;
+  for (const auto& [q, expected] :
+       std::vector<std::pair<glm::vec3, double>>{{{0.0f, 0.0f, 0.0f}, 0.0}, {{2.0f, 0.0f, 0.0f}, rho / kPi * 2.0}}) {
+    const glm::mat4 side = glm::perspective(glm::radians(0.01f), 1.0f, 0.1f, 100.0f) *
+                           glm::lookAt(q + glm::vec3(3.0f, 0.2f, 0.0f), q, glm::vec3(0.0f, 1.0f, 0.0f));
+    EXPECT_NEAR(path_trace(scene, side, options).direct.at(0).x, expected, 1e-6) << q.x;
+  }
+}
+
 }  // namespace
 }  // namespace irvol
