@@ -1,6 +1,5 @@
 // irvol pathtrace: the path-traced reference image (docs/method.md section 15), from the same camera options as
 // render, written as OpenEXR: the whole image, and its direct and indirect parts beside it.
-#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -34,13 +33,6 @@ struct PathTraceCommandOptions {
   std::string png;
   float exposure = 1.0f;
 };
-
-/// The sRGB encoding of linear x in [0, 1], as 8 bits.
-std::uint8_t srgb_byte(float x) {
-  const float c = std::min(std::max(x, 0.0f), 1.0f);
-  const float e = c <= 0.0031308f ? 12.92f * c : 1.055f * std::pow(c, 1.0f / 2.4f) - 0.055f;
-  return static_cast<std::uint8_t>(std::lround(255.0f * e));
-}
 
 /// `out` with `part` before its extension: out.exr -> out-direct.exr.
 std::string part_path(const std::string& out, const std::string& part) {

@@ -26,6 +26,9 @@ struct Image {
 /// PNG encoding of an image (stb_image_write).
 std::string png_bytes(const Image& image);
 
+/// The 8-bit sRGB encoding of a linear value, clamped to [0, 1] first.
+std::uint8_t srgb_byte(float linear);
+
 /// Creates `dir` (and parents) and checks that files can be created in it; throws IoError otherwise.
 void ensure_writable_directory(const std::filesystem::path& dir);
 

@@ -136,17 +136,18 @@ struct GatherVolume::State {
   // Slots: the device arrays hold each surface cell and probe in a slot that keeps its place while the geometry
   // changes, so that a ray the change cannot reach keeps its table entry untouched.
   std::size_t surface_capacity = 0, probe_capacity = 0;
-  std::vector<std::int32_t> surface_slot;  // canonical surface cell -> slot
-  std::vector<std::int32_t> slot_surface;  // slot -> canonical surface cell, -1 when free
-  std::vector<std::int32_t> probe_slot;    // canonical probe -> slot
-  std::vector<std::int32_t> slot_cell;     // probe slot -> its cell, -1 when free
-  std::vector<cl_float4> frames;           // 4 per surface slot (kernels/gather.cl's frames)
-  std::vector<cl_float4> albedo4;          // per surface slot
-  std::vector<cl_uchar> active;            // per surface slot
-  std::vector<cl_int> slot_at;             // the slot table as uploaded (surface_at)
-  std::vector<cl_int> slot_probe_at;       // per cell its probe's slot, -1 for none, as uploaded (probe_of)
-  std::vector<cl_float4> slot_normals;     // per surface slot, as uploaded
-  SurfaceCells surface_cells;              // canonical, for the lights' field's occluders (made when first needed)
+  std::vector<std::int32_t> surface_slot;   // canonical surface cell -> slot
+  std::vector<std::int32_t> slot_surface;   // slot -> canonical surface cell, -1 when free
+  std::vector<std::int32_t> probe_slot;     // canonical probe -> slot
+  std::vector<std::int32_t> slot_cell;      // probe slot -> its cell, -1 when free
+  std::vector<cl_float4> frames;            // 4 per surface slot (kernels/gather.cl's frames)
+  std::vector<cl_float4> albedo4;           // per surface slot
+  std::vector<cl_uchar> active;             // per surface slot
+  std::vector<cl_int> slot_at;              // the slot table as uploaded (surface_at)
+  std::vector<cl_int> slot_probe_at;        // per cell its probe's slot, -1 for none, as uploaded (probe_of)
+  std::vector<std::uint8_t> entry_changed;  // update_slot_table's per-cell flags, kept to spare a grid-sized allocation
+  std::vector<cl_float4> slot_normals;      // per surface slot, as uploaded
+  SurfaceCells surface_cells;               // canonical, for the lights' field's occluders (made when first needed)
 
   DeviceBuffer<cl_int> occluders;
   ClearanceField clearance;         // empty-space skipping: the solid mask's clearance field (a byte per cell)
@@ -678,7 +679,7 @@ struct GatherVolume::State {
       const cl_float4& b = slot_normals[k];
       return a.s[0] != b.s[0] || a.s[1] != b.s[1] || a.s[2] != b.s[2];
     };
-    std::vector<std::uint8_t> entry_changed(cells, 0);  // set only in the boxes
+    entry_changed.resize(cells);  // every entry read below is written first, in the same boxes
     for (const CellBox& b : boxes) {
       // The own surface cells (first canonical index, count) of the box grown by a cell.
       const CellBox h = grown_and_merged({b}, 1, d).front();

@@ -1,3 +1,6 @@
+#include <algorithm>
+#include <cmath>
+
 #include <stb/stb_image_write.h>
 
 #include "irvol/error.hpp"
@@ -11,6 +14,12 @@ void append_bytes(void* context, void* data, int size) {
   out->append(static_cast<const char*>(data), static_cast<std::size_t>(size));
 }
 }  // namespace
+
+std::uint8_t srgb_byte(float linear) {
+  const float c = std::clamp(linear, 0.0f, 1.0f);
+  const float s = c <= 0.0031308f ? 12.92f * c : 1.055f * std::pow(c, 1.0f / 2.4f) - 0.055f;
+  return static_cast<std::uint8_t>(std::lround(s * 255.0f));
+}
 
 std::string png_bytes(const Image& image) {
   if (image.width <= 0 || image.height <= 0 ||

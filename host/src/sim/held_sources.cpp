@@ -195,6 +195,7 @@ struct SurfaceSources::State {
   Device device;
   GridSpec grid;
   std::vector<std::uint8_t> solid;
+  std::vector<std::uint8_t> occluder_changed;  // update_geometry's per-cell flags, all 0 between calls
   SurfaceCells cells;
   // The diffusion's held cells, made when first asked for (the gather does not use them).
   HeldCells held;
@@ -342,13 +343,21 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
   // (its plane) that is new, gone or moved; all of them lie in the region. Each changed cell is taken as a box per
   // brick of 8 around those of the brick, grown by a cell (the segments are tested in double to where the march
   // ends, DirectLight's ray ends; the march's rounding is far below a cell).
-  std::vector<std::uint8_t> occluder_changed(s.grid.cell_count(), 0);
+  // Per cell, kept between updates (a grid-sized allocation each frame costs more than the work): cleared again
+  // below where it was set.
+  std::vector<std::uint8_t>& occluder_changed = s.occluder_changed;
+  occluder_changed.resize(s.grid.cell_count(), 0);
+  std::vector<std::size_t> marked;
+  const auto mark = [&](std::size_t c) {
+    if (occluder_changed[c] == 0) marked.push_back(c);
+    occluder_changed[c] = 1;
+  };
   for (const CellBox& b : region) {
     for (int k = b.lo.z; k <= b.hi.z; ++k) {
       for (int j = b.lo.y; j <= b.hi.y; ++j) {
         for (int i = b.lo.x; i <= b.hi.x; ++i) {
           const std::size_t c = s.grid.index(i, j, k);
-          if (solid[c] != s.solid[c]) occluder_changed[c] = 1;
+          if (solid[c] != s.solid[c]) mark(c);
         }
       }
     }
@@ -359,24 +368,24 @@ void SurfaceSources::update_geometry(const std::vector<std::uint8_t>& solid, Sur
       const std::int32_t p = update.previous[c];
       const auto cell = static_cast<std::size_t>(update.cells.cells[c]);
       if (p < 0 || static_cast<std::size_t>(p) >= s.cells.size()) {
-        occluder_changed[cell] = 1;
+        mark(cell);
         continue;
       }
       const auto q = static_cast<std::size_t>(p);
       kept[q] = 1;
       if (s.cells.cells[q] != update.cells.cells[c] || s.cells.position[q] != update.cells.position[c] ||
           s.cells.normal[q] != update.cells.normal[c]) {
-        occluder_changed[cell] = 1;
-        occluder_changed[static_cast<std::size_t>(s.cells.cells[q])] = 1;
+        mark(cell);
+        mark(static_cast<std::size_t>(s.cells.cells[q]));
       }
     }
     for (std::size_t q = 0; q < s.cells.size(); ++q) {
-      if (kept[q] == 0) occluder_changed[static_cast<std::size_t>(s.cells.cells[q])] = 1;
+      if (kept[q] == 0) mark(static_cast<std::size_t>(s.cells.cells[q]));
     }
   }
   const std::vector<CellBox> near = grown_and_merged(
-      changed_boxes(s.grid.dims, 8, region, [&](std::size_t c) { return occluder_changed[c] != 0; }), 1,
-      s.grid.dims);
+      changed_boxes(s.grid.dims, 8, region, [&](std::size_t c) { return occluder_changed[c] != 0; }), 1, s.grid.dims);
+  for (const std::size_t c : marked) occluder_changed[c] = 0;
   const double far = 2.0 * static_cast<double>(s.grid.dims.x + s.grid.dims.y + s.grid.dims.z);
   std::vector<glm::dvec3> ends;
   for (const Light& l : lights) {
