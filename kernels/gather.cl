@@ -67,80 +67,97 @@ static float3 probe_ray_start(int c, int nx, int ny) {
 }
 
 // first_hit, or with empty-space skipping where the host asks for it (CLEARANCE_MAX, clearance the field of the
-// solid mask): the same cell either way.
-static long march_first_hit(__global const uchar* solid, __global const uchar* clearance, int nx, int ny, int nz,
-                            float3 s, float3 d) {
+// solid mask): the same cell either way. occluders: march.clh's occluder map on slots (OPEN_CELL, a solid cell
+// without a surface, or the slot of the cell's surface cell whose plane blocks); planes: 2 float4 per surface slot.
+static long2 march_first_hit(__global const uchar* solid, __global const uchar* clearance,
+                             __global const int* occluders, __global const float4* planes, int nx, int ny, int nz,
+                             float3 s, float3 d) {
 #ifdef CLEARANCE_MAX
   (void)solid;
-  return first_hit_clear(clearance, nx, ny, nz, s, d);
+  return first_hit_clear(clearance, occluders, planes, nx, ny, nz, s, d);
 #else
   (void)clearance;
-  return first_hit(solid, nx, ny, nz, s, d);
+  return first_hit(solid, occluders, planes, nx, ny, nz, s, d);
 #endif
 }
 
-// The ray tables hold the cell each ray meets first (first_hit: the march depends on the solid mask alone), and
-// the surface cell it takes from there (surface_taken), which depends on the surface cells too: after a change of
-// geometry a ray may keep its hit cell, but its surface cell is taken again.
+// gather_impl.hpp's surface_taken_at_hit: the hit cell's surface cell, or where it has none the passed cell's.
+static int surface_taken_at_hit(__global const int2* surface_at, __global const float4* normals, long hit, long passed,
+                                float3 d) {
+  // Both read at valid cells and then chosen: branches around the reads were seen to give garbage on llvmpipe.
+  const int at_hit = surface_taken(surface_at, normals, hit < 0 ? 0 : hit, d);
+  const int at_passed = surface_taken(surface_at, normals, passed < 0 ? 0 : passed, d);
+  return hit < 0 ? -1 : (at_hit >= 0 ? at_hit : (passed < 0 ? -1 : at_passed));
+}
+
+// The ray tables hold the cell each ray meets first (first_hit: the march depends on the solid mask and on the
+// planes of the surface cells it passes), and the surface cell it takes from there (surface_taken), which depends on
+// the surface cells too: after a change of geometry a ray may keep its hit cell, but its surface cell is taken again.
 
 // One work-item per (surface cell s, ray r).
 __kernel void trace_surface_rays(__global const float4* frames, __global const uchar* active, uint count,
                                  __global const float4* local_dirs, uint rays, __global const uchar* solid,
-                                 __global const uchar* clearance, int nx, int ny, int nz, __global const int2* surface_at,
+                                 __global const uchar* clearance, __global const int* occluders,
+                                 __global const float4* planes, int nx, int ny, int nz, __global const int2* surface_at,
                                  __global const float4* normals, __global int* hit_cells, __global int* hits) {
   const uint s = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
   if (s >= count || active[s] == 0) return;
   const float3 d = surface_ray_direction(frames, s, local_dirs[r].xyz);
   const size_t ray = (size_t)s * rays + r;
-  const int hit = (int)march_first_hit(solid, clearance, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
-  hit_cells[ray] = hit;
-  hits[ray] = hit < 0 ? -1 : surface_taken(surface_at, normals, hit, d);
+  const long2 hit = march_first_hit(solid, clearance, occluders, planes, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
+  hit_cells[ray] = (int)hit.x;
+  hits[ray] = surface_taken_at_hit(surface_at, normals, hit.x, hit.y, d);
 }
 
 // One work-item per (probe p, ray r), from the probe cell's centre along dirs[r].
 __kernel void trace_probe_rays(__global const int* probe_cells, uint count, __global const float4* dirs, uint rays,
-                               __global const uchar* solid, __global const uchar* clearance, int nx, int ny, int nz, __global const int2* surface_at,
-                               __global const float4* normals, __global int* hit_cells, __global int* hits) {
+                               __global const uchar* solid, __global const uchar* clearance,
+                               __global const int* occluders, __global const float4* planes, int nx, int ny, int nz,
+                               __global const int2* surface_at, __global const float4* normals, __global int* hit_cells,
+                               __global int* hits) {
   const uint p = (uint)get_global_id(0);
   const uint r = (uint)get_global_id(1);
   if (p >= count || probe_cells[p] < 0) return;
   const float3 start = probe_ray_start(probe_cells[p], nx, ny);
   const float3 d = dirs[r].xyz;
   const size_t ray = (size_t)p * rays + r;
-  const int hit = (int)march_first_hit(solid, clearance, nx, ny, nz, start, d);
-  hit_cells[ray] = hit;
-  hits[ray] = hit < 0 ? -1 : surface_taken(surface_at, normals, hit, d);
+  const long2 hit = march_first_hit(solid, clearance, occluders, planes, nx, ny, nz, start, d);
+  hit_cells[ray] = (int)hit.x;
+  hits[ray] = surface_taken_at_hit(surface_at, normals, hit.x, hit.y, d);
 }
 
 // One work-item per listed ray (s * rays + r) of the surface rays: traced again after a change of geometry.
 __kernel void retrace_surface_rays(__global const uint* listed, uint listed_count, __global const float4* frames,
-                                   __global const float4* local_dirs, uint rays, __global const uchar* solid, __global const uchar* clearance, int nx,
-                                   int ny, int nz, __global const int2* surface_at, __global const float4* normals,
+                                   __global const float4* local_dirs, uint rays, __global const uchar* solid,
+                                   __global const uchar* clearance, __global const int* occluders,
+                                   __global const float4* planes, int nx, int ny, int nz,
+                                   __global const int2* surface_at, __global const float4* normals,
                                    __global int* hit_cells, __global int* hits) {
   const uint g = (uint)get_global_id(0);
   if (g >= listed_count) return;
   const uint ray = listed[g];
   const uint s = ray / rays;
   const float3 d = surface_ray_direction(frames, s, local_dirs[ray % rays].xyz);
-  const int hit = (int)march_first_hit(solid, clearance, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
-  hit_cells[ray] = hit;
-  hits[ray] = hit < 0 ? -1 : surface_taken(surface_at, normals, hit, d);
+  const long2 hit = march_first_hit(solid, clearance, occluders, planes, nx, ny, nz, frames[4 * (size_t)s].xyz, d);
+  hit_cells[ray] = (int)hit.x;
+  hits[ray] = surface_taken_at_hit(surface_at, normals, hit.x, hit.y, d);
 }
 
 // The same for listed probe rays (p * rays + r).
 __kernel void retrace_probe_rays(__global const uint* listed, uint listed_count, __global const int* probe_cells,
-                                 __global const float4* dirs, uint rays, __global const uchar* solid, __global const uchar* clearance, int nx, int ny,
-                                 int nz, __global const int2* surface_at, __global const float4* normals,
-                                 __global int* hit_cells, __global int* hits) {
+                                 __global const float4* dirs, uint rays, __global const uchar* solid,
+                                 __global const uchar* clearance, __global const int* occluders,
+                                 __global const float4* planes, int nx, int ny, int nz, __global const int2* surface_at,
+                                 __global const float4* normals, __global int* hit_cells, __global int* hits) {
   const uint g = (uint)get_global_id(0);
   if (g >= listed_count) return;
   const uint ray = listed[g];
   const float3 start = probe_ray_start(probe_cells[ray / rays], nx, ny);
   const float3 d = dirs[ray % rays].xyz;
-  const int hit = (int)march_first_hit(solid, clearance, nx, ny, nz, start, d);
-  hit_cells[ray] = hit;
-  hits[ray] = hit < 0 ? -1 : surface_taken(surface_at, normals, hit, d);
+  const long2 hit = march_first_hit(solid, clearance, occluders, planes, nx, ny, nz, start, d);
+  hit_cells[ray] = (int)hit.x;
+  hits[ray] = surface_taken_at_hit(surface_at, normals, hit.x, hit.y, d);
 }
 
 // Whether the ray from s along d, up to where it leaves cell `hit` (the whole ray for hit -1), meets one of the
@@ -223,8 +240,8 @@ static bool cones_overlap(float4 axis, float sin_axis, float4 cone, float cos_co
 static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays, __global const float4* dirs,
                       __global const float4* frames, uint frame_slot, bool turned, __global const float4* buckets,
                       uint bucket_count, __global const int* order, __global const int* hit_cells,
-                      __global const float4* boxes, uint box_count, float margin, int nx, int ny,
-                      __global uint* listed, uint listed_capacity, __global uint* listed_count) {
+                      __global const float4* boxes, uint box_count, float margin, int nx, int ny, __global uint* listed,
+                      uint listed_capacity, __global uint* listed_count) {
   if (retrace_all) {
     const uint base = atomic_add(listed_count, rays);
     for (uint r = 0; r < rays; ++r) {
@@ -256,8 +273,8 @@ static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays,
   float all_cos;
   slot_cone(boxes[3 * (size_t)count], start, t1, t2, n, &all_cone, &all_cos);
   for (uint k = 0; k < bucket_count; ++k) {
-    const float4 axis = buckets[2 * (size_t)k];          // (unit axis, cos of the bucket's half-angle)
-    const float4 range = buckets[2 * (size_t)k + 1];     // (first, count, sin of the half-angle, 0)
+    const float4 axis = buckets[2 * (size_t)k];       // (unit axis, cos of the bucket's half-angle)
+    const float4 range = buckets[2 * (size_t)k + 1];  // (first, count, sin of the half-angle, 0)
     if (!cones_overlap(axis, range.z, all_cone, all_cos)) continue;
     bool overlaps = false;  // (not `any`: an OpenCL built-in)
     for (uint b = 0; b < count && !overlaps; ++b) overlaps = cones_overlap(axis, range.z, cone[b], cos_cone[b]);
@@ -290,10 +307,10 @@ static void mark_slot(float3 start, bool retrace_all, uint first_ray, uint rays,
 // entry. A work-item loops over its slot's rays (at most 4096, well within llvmpipe's limit).
 __kernel void mark_surface_rays(__global const float4* frames, __global const uchar* active,
                                 __global const uchar* retrace_all, uint count, __global const float4* local_dirs,
-                                uint rays, __global const float4* buckets, uint bucket_count,
-                                __global const int* order, __global const int* hit_cells,
-                                __global const float4* boxes, uint box_count, float margin, int nx, int ny,
-                                __global uint* listed, uint listed_capacity, __global uint* listed_count) {
+                                uint rays, __global const float4* buckets, uint bucket_count, __global const int* order,
+                                __global const int* hit_cells, __global const float4* boxes, uint box_count,
+                                float margin, int nx, int ny, __global uint* listed, uint listed_capacity,
+                                __global uint* listed_count) {
   const uint s = (uint)get_global_id(0);
   if (s >= count || active[s] == 0) return;
   mark_slot(frames[4 * (size_t)s].xyz, retrace_all[s] != 0, s * rays, rays, local_dirs, frames, s, true, buckets,
@@ -302,22 +319,21 @@ __kernel void mark_surface_rays(__global const float4* frames, __global const uc
 
 // The same for the probe slots: retrace_all[p] for a probe new in its cell; its rays go along dirs.
 __kernel void mark_probe_rays(__global const int* probe_cells, __global const uchar* retrace_all, uint count,
-                              __global const float4* dirs, uint rays, __global const float4* buckets,
-                              uint bucket_count, __global const int* order, __global const int* hit_cells,
-                              __global const float4* boxes, uint box_count, float margin, int nx, int ny,
-                              __global uint* listed, uint listed_capacity, __global uint* listed_count) {
+                              __global const float4* dirs, uint rays, __global const float4* buckets, uint bucket_count,
+                              __global const int* order, __global const int* hit_cells, __global const float4* boxes,
+                              uint box_count, float margin, int nx, int ny, __global uint* listed, uint listed_capacity,
+                              __global uint* listed_count) {
   const uint p = (uint)get_global_id(0);
   if (p >= count || probe_cells[p] < 0) return;
-  mark_slot(probe_ray_start(probe_cells[p], nx, ny), retrace_all[p] != 0, p * rays, rays, dirs, dirs, 0, false,
-            buckets, bucket_count, order, hit_cells, boxes, box_count, margin, nx, ny, listed, listed_capacity,
-            listed_count);
+  mark_slot(probe_ray_start(probe_cells[p], nx, ny), retrace_all[p] != 0, p * rays, rays, dirs, dirs, 0, false, buckets,
+            bucket_count, order, hit_cells, boxes, box_count, margin, nx, ny, listed, listed_capacity, listed_count);
 }
 
 // One work-item per surface slot: incident = (sum over rays of the radiosity met, in ray order) x inv_rays;
 // radiosity_out = albedo x (direct + incident).
 __kernel void bounce(__global const int* hits, uint rays, float inv_rays, uint count, __global const uchar* active,
-                     __global const float4* radiosity_in, __global const float4* direct,
-                     __global const float4* albedo, __global float4* incident, __global float4* radiosity_out) {
+                     __global const float4* radiosity_in, __global const float4* direct, __global const float4* albedo,
+                     __global float4* incident, __global float4* radiosity_out) {
   const uint s = (uint)get_global_id(0);
   if (s >= count) return;
   if (active[s] == 0) {  // a free slot: no ray takes it
@@ -375,8 +391,8 @@ static float lattice_fraction(int x, int a0, int a1) { return a1 > a0 ? (float)(
 
 // One work-item per fill cell: the trilinear interpolation of the probes (probe_of >= 0) at its lattice box's
 // corners, in the order z, y, x from low to high, weights renormalised; 0 where no corner is a probe.
-__kernel void fill_cells(__global const int* fill, uint count, __global const int* probe_of, int stride, int nx,
-                         int ny, int nz, uint cell_count, __global field_t* field) {
+__kernel void fill_cells(__global const int* fill, uint count, __global const int* probe_of, int stride, int nx, int ny,
+                         int nz, uint cell_count, __global field_t* field) {
   const uint f = (uint)get_global_id(0);
   if (f >= count) return;
   const int c = fill[f];
@@ -415,8 +431,8 @@ __kernel void fill_cells(__global const int* fill, uint count, __global const in
 
 // Lights model: kernels/direct.cl built with -DLIGHT_FIELD writes the chunks' partial sums (3 float4 per open
 // cell and chunk); this sums them in chunk order into the field.
-__kernel void sum_light_chunks(__global const float4* partial, __global const int* open_cells, uint count,
-                               uint chunks, uint cell_count, __global field_t* field) {
+__kernel void sum_light_chunks(__global const float4* partial, __global const int* open_cells, uint count, uint chunks,
+                               uint cell_count, __global field_t* field) {
   const uint o = (uint)get_global_id(0);
   if (o >= count) return;
   float4 r = partial[3 * (size_t)o];
@@ -527,8 +543,8 @@ __kernel void directional_lookup(__global const field_t* field, uint cell_count,
         ag += vg;
         ab += vb;
         open += w;
-        const float ahead = ((float)cx + 0.5f - p.x) * n.x + ((float)cy + 0.5f - p.y) * n.y +
-                            ((float)cz + 0.5f - p.z) * n.z;
+        const float ahead =
+            ((float)cx + 0.5f - p.x) * n.x + ((float)cy + 0.5f - p.y) * n.y + ((float)cz + 0.5f - p.z) * n.z;
         if (ahead > 0.0f) {
           fr += vr;
           fg += vg;

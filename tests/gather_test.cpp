@@ -20,6 +20,7 @@
 #include "irvol/surfaces.hpp"
 #include "irvol/voxelize.hpp"
 #include "surfaces/clearance.hpp"
+#include "surfaces/ray_frame.hpp"
 #include "test_scenes.hpp"
 #include "test_support.hpp"
 
@@ -617,6 +618,80 @@ TEST_P(GatherVolumeOnDevice, PointLightFallsOffAsTheInverseSquare) {
   const double exponent = (n * sxy - sx * sy) / (n * sxx - sx * sx);
   EXPECT_NEAR(exponent, -2.0, 0.2);
   std::cout << "fitted falloff exponent: " << exponent << "\n";
+}
+
+/// Whether the ray o + t d meets triangle (a, b, c) at t > 1e-3 (Moller-Trumbore).
+bool ray_meets_triangle(const glm::vec3& o, const glm::vec3& d, const glm::vec3& a, const glm::vec3& b,
+                        const glm::vec3& c) {
+  const glm::vec3 e1 = b - a, e2 = c - a, p = glm::cross(d, e2);
+  const float det = glm::dot(e1, p);
+  if (std::fabs(det) < 1e-12f) return false;
+  const float inv = 1.0f / det;
+  const glm::vec3 t = o - a;
+  const float u = glm::dot(t, p) * inv;
+  if (u < 0.0f || u > 1.0f) return false;
+  const glm::vec3 q = glm::cross(t, e1);
+  const float v = glm::dot(d, q) * inv;
+  if (v < 0.0f || u + v > 1.0f) return false;
+  return glm::dot(e2, q) * inv > 1e-3f;
+}
+
+// Openings keep their size: the share of each face's gather rays that leave the Cornell box through its open front
+// is that of the same rays (same starts, same directions) cast against the scene's triangles, within 7 % on every
+// face (the blocks' edges and the walls' front edges still block by whole cells), and the error summed over the faces
+// is under half that of the march in which every solid cell blocks.
+TEST(GatherRays, RaysLeaveThroughOpeningsAsOftenAsAgainstTheTriangles) {
+  const Scene scene = load_scene("builtin:cornell");
+  const GridSpec grid = fit_grid(scene.bounds(), 64);
+  const std::vector<std::uint8_t> solid = voxelize_reference(scene, grid);
+  const SurfaceCells cells = find_surface_cells(scene, grid, solid);
+  GatherOptions options;
+  options.surface_rays = 64;
+  const GatherRays rays = reference_gather_rays(grid, solid, cells, options);
+  const std::vector<std::int32_t> whole_cells(solid.begin(), solid.end());  // nonzero: blocks
+  const std::vector<glm::vec3> local = cosine_ray_directions(options.surface_rays);
+  const auto sr = static_cast<std::size_t>(options.surface_rays);
+  const glm::vec3 faces[] = {{0, 1, 0}, {0, -1, 0}, {0, 0, -1}, {1, 0, 0}, {-1, 0, 0}};
+  double error = 0.0, whole_error = 0.0;
+  for (const glm::vec3& face : faces) {
+    double n = 0.0, left = 0.0, left_triangles = 0.0, left_whole = 0.0;
+    for (std::size_t s = 0; s < cells.size(); ++s) {
+      if (cells.planar[s] == 0 || glm::dot(cells.normal[s], face) < 0.999f) continue;
+      const surfaces::Frame f = surfaces::gather_ray_frame(grid, solid, cells, s);
+      const glm::vec3 o = grid.grid_to_world_point(f.start);
+      for (std::size_t r = 0; r < sr; ++r) {
+        const glm::vec3 d = surfaces::frame_direction(f, local[r]);
+        n += 1.0;
+        left += rays.surface_hits[s * sr + r] < 0 ? 1.0 : 0.0;
+        bool met = false;
+        for (std::size_t t = 0; t < scene.triangle_count() && !met; ++t) {
+          met =
+              ray_meets_triangle(o, d, scene.positions[scene.indices[3 * t]], scene.positions[scene.indices[3 * t + 1]],
+                                 scene.positions[scene.indices[3 * t + 2]]);
+        }
+        left_triangles += met ? 0.0 : 1.0;
+        // Every solid cell blocks (the start cell never does): the march without sub-cell occluders.
+        glm::vec3 p = f.start;
+        const glm::ivec3 start_cell(glm::floor(p));
+        bool blocked = false;
+        for (int k = 0; k < 4 * (grid.dims.x + grid.dims.y + grid.dims.z) && !blocked; ++k) {
+          p += 0.25f * d;
+          const glm::ivec3 c(glm::floor(p));
+          if (!grid.inside(c.x, c.y, c.z)) break;
+          blocked = c != start_cell && whole_cells[grid.index(c.x, c.y, c.z)] != 0;
+        }
+        left_whole += blocked ? 0.0 : 1.0;
+      }
+    }
+    ASSERT_GT(n, 1000.0);
+    SCOPED_TRACE("face facing " + std::to_string(face.x) + "," + std::to_string(face.y) + "," + std::to_string(face.z));
+    std::printf("rays leaving: %.4f, against the triangles %.4f, every solid cell blocking %.4f\n", left / n,
+                left_triangles / n, left_whole / n);
+    EXPECT_NEAR(left / left_triangles, 1.0, 0.07);
+    error += std::fabs(left - left_triangles) / n;
+    whole_error += std::fabs(left_whole - left_triangles) / n;
+  }
+  EXPECT_LT(error, 0.5 * whole_error);
 }
 
 }  // namespace

@@ -173,6 +173,7 @@ void expect_same_surface_cells(const SurfaceCells& a, const SurfaceCells& b) {
   EXPECT_EQ(a.area, b.area);
   EXPECT_EQ(a.double_sided, b.double_sided);
   EXPECT_EQ(a.open_faces, b.open_faces);
+  EXPECT_EQ(a.planar, b.planar);
 }
 
 // A block carried by a turning, moving parent node through the Cornell box, pose after pose: after each update the

@@ -35,6 +35,10 @@ struct SurfaceCells {
   std::vector<std::uint8_t> double_sided;
   /// Bit f set when face neighbour f (docs/method.md section 3's order: -x, +x, -y, +y, -z, +z) is open.
   std::vector<std::uint8_t> open_faces;
+  /// 1 when every piece lies in the cell's plane (through `position`, along `normal`) within 2e-4 cells: the march
+  /// may then let a ray pass the cell where it does not cross that plane. 0 at edges and corners, on curved or
+  /// folded surfaces and where opposite faces share a cell: there the whole cell blocks.
+  std::vector<std::uint8_t> planar;
 
   std::size_t size() const { return cells.size(); }
   /// Appends entry `s` of `from` (every array).

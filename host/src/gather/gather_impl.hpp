@@ -48,4 +48,13 @@ inline std::int32_t surface_taken(const std::int32_t* surface_at, const SurfaceC
   return d1 < d0 ? first + 1 : first;
 }
 
+/// The surface cell a ray takes that first_hit() stopped at `hit` after passing surface cell `passed` (-1: none):
+/// the hit cell's (surface_taken); where that has none (a solid cell without an open face, inside a thick shell or
+/// closed geometry, reached through a surface cell in front of its plane), the passed cell's, the surface it met.
+inline std::int32_t surface_taken_at_hit(const std::int32_t* surface_at, const SurfaceCells& surfaces, std::int64_t hit,
+                                         std::int64_t passed, const glm::vec3& d) {
+  const std::int32_t taken = surface_taken(surface_at, surfaces, hit, d);
+  return taken >= 0 || hit < 0 ? taken : surface_taken(surface_at, surfaces, passed, d);
+}
+
 }  // namespace irvol::gather

@@ -40,8 +40,8 @@ namespace {
 constexpr std::size_t kRoundUp = 64;
 using direct::float4_of;
 
-/// kernels/gather.cl's options: march.clh's defines (every solid cell blocks the rays; the sub-cell planes are
-/// only for the lights' field) and the field's storage as StorageFormat defines it: its kernel variant
+/// kernels/gather.cl's options: march.clh's defines (surface cells block the rays by their planes, as they block
+/// the lights' field's) and the field's storage as StorageFormat defines it: its kernel variant
 /// (StorageFormat::device_defines()) and, for half storage, FIELD_MAX, the largest value it keeps
 /// (StorageFormat::largest_value, as a hexadecimal literal: exactly the host's float).
 std::string build_options(Device::Impl& impl, const StorageFormat& format) {
@@ -151,6 +151,8 @@ struct GatherVolume::State {
   std::vector<cl_int> slot_probe_at;        // per cell its probe's slot, -1 for none, as uploaded (probe_of)
   std::vector<std::uint8_t> entry_changed;  // update_slot_table's per-cell flags, kept to spare a grid-sized allocation
   std::vector<cl_float4> slot_normals;      // per surface slot, as uploaded
+  std::vector<cl_int> slot_occluder_at;     // the march's occluder map on slots, as uploaded (march_occluders)
+  std::vector<cl_float4> slot_planes;       // 2 per surface slot: (unit normal, 0), (grid-space point, 1 for two sides)
   SurfaceCells surface_cells;               // canonical, for the lights' field's occluders (made when first needed)
 
   DeviceBuffer<cl_int> occluders;
@@ -159,6 +161,9 @@ struct GatherVolume::State {
   DeviceBuffer<cl_float4> frame_buffer, normal_buffer, local_dirs;
   DeviceBuffer<cl_uchar> active_buffer;
   DeviceBuffer<cl_float4> planes;
+  // The rays' march: the occluder map with slots for surface cells (per cell), and the planes per surface slot.
+  DeviceBuffer<cl_int> march_occluders;
+  DeviceBuffer<cl_float4> march_planes;
   DeviceBuffer<cl_float4> sphere_dirs;
   DeviceBuffer<cl_int> surface_hit_cells, probe_hit_cells;  // per slot and ray, the cell it meets first (-1: none)
   DeviceBuffer<cl_int> surface_hits, probe_hits;            // per slot and ray, the surface slot it takes (-1: none)
@@ -181,14 +186,14 @@ struct GatherVolume::State {
   double trace_seconds = 0.0;
   double last_seconds = 0.0;
 
-  TypedKernel<cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int,
-              cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
+  TypedKernel<cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer,
+              cl_int, cl_int, cl_int, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
       trace_surface;
-  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int, cl::Buffer,
-              cl::Buffer, cl::Buffer, cl::Buffer>
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer, cl_int, cl_int,
+              cl_int, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
       trace_probe;
-  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_int, cl_int, cl_int,
-              cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
+  TypedKernel<cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer,
+              cl_int, cl_int, cl_int, cl::Buffer, cl::Buffer, cl::Buffer, cl::Buffer>
       retrace_surface, retrace_probe;
   TypedKernel<cl::Buffer, cl::Buffer, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer, cl_uint, cl::Buffer,
               cl::Buffer, cl::Buffer, cl_uint, cl_float, cl_int, cl_int, cl::Buffer, cl_uint, cl::Buffer>
@@ -370,7 +375,8 @@ struct GatherVolume::State {
       for (std::size_t c = first; c < last; ++c) {
         const std::int32_t p = previous ? (*previous)[c] : -1;
         if (p >= 0 && static_cast<std::size_t>(p) < surface_slot.size() && surface_cells.cells[p] == given.cells[c] &&
-            surface_cells.position[p] == given.position[c] && surface_cells.normal[p] == given.normal[c]) {
+            surface_cells.position[p] == given.position[c] && surface_cells.normal[p] == given.normal[c] &&
+            surface_cells.planar[p] == given.planar[c]) {
           const glm::ivec3 at = coords_of(given.cells[c]);
           if (!in_boxes(frame_region, at.x, at.y, at.z)) {
             const auto slot = static_cast<std::size_t>(surface_slot[static_cast<std::size_t>(p)]);
@@ -378,7 +384,7 @@ struct GatherVolume::State {
             continue;
           }
         }
-        const surfaces::Frame f = surfaces::ray_frame(grid, new_solid, given, c);
+        const surfaces::Frame f = surfaces::gather_ray_frame(grid, new_solid, given, c);
         new_frames[4 * c] = float4_of(f.start);
         new_frames[4 * c + 1] = float4_of(f.t1);
         new_frames[4 * c + 2] = float4_of(f.t2);
@@ -434,16 +440,24 @@ struct GatherVolume::State {
     std::vector<cl_float4> normals(surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
     std::vector<cl_float4> slot_albedo(surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
     std::vector<cl_uchar> slot_active(surface_slots, 0);
+    std::vector<cl_float4> new_planes(2 * surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
     for (std::size_t c = 0; c < n; ++c) {
       const auto slot = static_cast<std::size_t>(new_surface_slot[c]);
       for (std::size_t q = 0; q < 4; ++q) slot_frames[4 * slot + q] = new_frames[4 * c + q];
       normals[slot] = float4_of(given.normal[c]);
+      new_planes[2 * slot] = float4_of(given.normal[c]);
+      new_planes[2 * slot + 1] =
+          float4_of(direct::plane_point(grid, given, c), march::cell_has_two_sides(given, c) ? 1.0f : 0.0f);
       slot_albedo[slot] = float4_of(given.albedo[c]);
       slot_active[slot] = 1;
     }
     // The table of slots: (first side's slot, second side's or -1), -1 for none.
     std::vector<CellBox> table_region;
     if (!previous) {
+      slot_occluder_at = direct::occluder_map(grid, new_solid, given, true);
+      for (cl_int& o : slot_occluder_at) {
+        if (o >= 0) o = new_surface_slot[static_cast<std::size_t>(o)];
+      }
       slot_at.assign(surface_table.size(), -1);
       for (std::size_t c = 0; c < cells; ++c) {
         const std::int32_t first = surface_table[2 * c];
@@ -454,14 +468,15 @@ struct GatherVolume::State {
     } else {
       // An entry depends on the cell's own surface cells, its solidity and its neighbours' (an open face; the
       // nearest neighbour with surface cells of its own): it can change only within a cell of a changed box or of a
-      // surface cell that is new, gone, moved to another cell or turned (its normal: of two sides a ray takes the
-      // one facing it).
+      // surface cell that is new, gone, moved or turned (its normal: of two sides a ray takes the one facing it;
+      // its position and normal: the plane that blocks the rays in its cell).
       std::vector<std::int32_t> touched;
       for (std::size_t c = 0; c < n; ++c) {
         const std::int32_t p = (*previous)[c];
         if (p < 0 || static_cast<std::size_t>(p) >= surface_cells.size()) {
           touched.push_back(given.cells[c]);
-        } else if (surface_cells.cells[p] != given.cells[c] || surface_cells.normal[p] != given.normal[c]) {
+        } else if (surface_cells.cells[p] != given.cells[c] || surface_cells.normal[p] != given.normal[c] ||
+                   surface_cells.position[p] != given.position[c] || surface_cells.planar[p] != given.planar[c]) {
           touched.push_back(given.cells[c]);
           touched.push_back(surface_cells.cells[p]);
         }
@@ -471,7 +486,7 @@ struct GatherVolume::State {
         if (before >= 0 && new_slot_surface[slot] < 0) touched.push_back(surface_cells.cells[before]);
       }
       table_region = brick_region(touched, *changed, 1);
-      out.taken_changed = update_slot_table(new_solid, given, new_surface_slot, normals, table_region);
+      out.taken_changed = update_slot_table(new_solid, given, new_surface_slot, normals, new_planes, table_region);
     }
     // Per cell its probe's slot: after a change found again only where the probe layout was (a probe that stays keeps
     // its slot).
@@ -502,20 +517,28 @@ struct GatherVolume::State {
     // Hit cells and surface slots per ray, and the list of rays to trace again.
     const std::uint64_t table_bytes =
         static_cast<std::uint64_t>(surface_slots * sr() + probe_slots * pr()) * 3 * sizeof(cl_int);
-    const std::uint64_t grid_bytes = static_cast<std::uint64_t>(cells) * (4 * sizeof(cl_int) + 2);
-    const std::uint64_t surface_bytes = static_cast<std::uint64_t>(surface_slots) * 16 * 11;
+    const std::uint64_t grid_bytes = static_cast<std::uint64_t>(cells) * (5 * sizeof(cl_int) + 2);
+    const std::uint64_t surface_bytes = static_cast<std::uint64_t>(surface_slots) * 16 * 13;
     const std::uint64_t total = field_bytes + table_bytes + grid_bytes + surface_bytes;
     impl.check_allocation("gather volume: the field", field_bytes, total);
     impl.check_allocation("gather volume: the ray tables", table_bytes, total);
 
     cl::CommandQueue& q = impl.queue;
-    if (!previous || surface_at.size() != slot_at.size()) {
+    if (!previous || surface_at.size() != slot_at.size() || march_occluders.size() != slot_occluder_at.size()) {
       surface_at = DeviceBuffer<cl_int>(impl, slot_at.size(), CL_MEM_READ_ONLY);
       surface_at.write(q, slot_at);
+      march_occluders = DeviceBuffer<cl_int>(impl, slot_occluder_at.size(), CL_MEM_READ_ONLY);
+      march_occluders.write(q, slot_occluder_at);
     } else {
-      for (const CellBox& b : table_region)
-        surface_at.write_box(q, slot_at, grid_extent(), 2, extent_of(b.lo), extent_of(b.hi - b.lo + glm::ivec3(1)));
+      for (const CellBox& b : table_region) {
+        const auto at = extent_of(b.lo);
+        const auto size = extent_of(b.hi - b.lo + glm::ivec3(1));
+        surface_at.write_box(q, slot_at, grid_extent(), 2, at, size);
+        march_occluders.write_box(q, slot_occluder_at, grid_extent(), 1, at, size);
+      }
     }
+    march_planes = DeviceBuffer<cl_float4>(impl, new_planes.size(), CL_MEM_READ_ONLY);
+    march_planes.write(q, new_planes);
     frame_buffer = DeviceBuffer<cl_float4>(impl, slot_frames.size(), CL_MEM_READ_ONLY);
     frame_buffer.write(q, slot_frames);
     normal_buffer = DeviceBuffer<cl_float4>(impl, normals.size(), CL_MEM_READ_ONLY);
@@ -601,6 +624,7 @@ struct GatherVolume::State {
     solid = new_solid;
     layout = std::move(new_layout);
     slot_normals = std::move(normals);
+    slot_planes = std::move(new_planes);
     frames = std::move(slot_frames);
     albedo4 = std::move(slot_albedo);
     active = std::move(slot_active);
@@ -673,12 +697,15 @@ struct GatherVolume::State {
 
   /// Finds the slot table's entries again in `boxes` (gather::surface_at_table's rules, on slots): a cell's own surface
   /// cells' slots (of two, in canonical order), or for a solid cell with an open face and none of its own those of
-  /// its nearest neighbour among the 26 that has some (ties: the lower cell index), else -1. `slot_of`: per canonical
-  /// surface cell its slot. Returns the cells whose entries differ from the last ones' or name a slot whose normal
-  /// differs (the side a ray takes of two can change), as a box per brick of 8 cells around those of the brick.
+  /// its nearest neighbour among the 26 that has some (ties: the lower cell index), else -1; and the occluder map on
+  /// slots (direct::occluder_map's rules with planar_only: of two own surface cells the last in canonical order).
+  /// `slot_of`: per canonical surface cell its slot. Returns the cells whose entries differ from the last ones' or name
+  /// a slot whose normal differs (the side a ray takes of two can change), or whose occluder differs or names a slot
+  /// whose plane differs (where the rays are blocked), as a box per brick of 8 cells around those of the brick.
   std::vector<CellBox> update_slot_table(const std::vector<std::uint8_t>& new_solid, const SurfaceCells& given,
                                          const std::vector<std::int32_t>& slot_of,
-                                         const std::vector<cl_float4>& normals, const std::vector<CellBox>& boxes) {
+                                         const std::vector<cl_float4>& normals,
+                                         const std::vector<cl_float4>& new_planes, const std::vector<CellBox>& boxes) {
     const glm::ivec3 d = grid.dims;
     const auto normal_changed = [&](cl_int slot) {
       if (slot < 0) return false;
@@ -687,6 +714,17 @@ struct GatherVolume::State {
       const cl_float4& a = normals[k];
       const cl_float4& b = slot_normals[k];
       return a.s[0] != b.s[0] || a.s[1] != b.s[1] || a.s[2] != b.s[2];
+    };
+    const auto plane_changed = [&](cl_int slot) {
+      if (slot < 0) return false;
+      const auto k = static_cast<std::size_t>(slot);
+      if (2 * k + 1 >= slot_planes.size()) return true;
+      for (std::size_t q = 0; q < 2; ++q) {
+        const cl_float4& a = new_planes[2 * k + q];
+        const cl_float4& b = slot_planes[2 * k + q];
+        if (a.s[0] != b.s[0] || a.s[1] != b.s[1] || a.s[2] != b.s[2] || a.s[3] != b.s[3]) return true;
+      }
+      return false;
     };
     entry_changed.resize(cells);  // every entry read below is written first, in the same boxes
     for (const CellBox& b : boxes) {
@@ -715,6 +753,14 @@ struct GatherVolume::State {
           for (int i = b.lo.x; i <= b.hi.x; ++i) {
             const std::size_t c = grid.index(i, j, k);
             std::size_t from = local(i, j, k);
+            const cl_int occluder =
+                new_solid[c] == 0
+                    ? direct::kOpenCell
+                    : (count[from] >= 1 && given.planar[static_cast<std::size_t>(first[from] + count[from] - 1)] != 0
+                           ? slot_of[static_cast<std::size_t>(first[from] + count[from] - 1)]
+                           : direct::kSolidCell);
+            const bool occluder_changed = occluder != slot_occluder_at[c] || plane_changed(occluder);
+            slot_occluder_at[c] = occluder;
             if (count[from] == 0 && new_solid[c] != 0) {
               bool open_face = false;
               for (const auto& f : kFace) {
@@ -741,8 +787,10 @@ struct GatherVolume::State {
             }
             const cl_int a = count[from] >= 1 ? slot_of[static_cast<std::size_t>(first[from])] : -1;
             const cl_int e = count[from] >= 2 ? slot_of[static_cast<std::size_t>(first[from]) + 1] : -1;
-            entry_changed[c] =
-                (a != slot_at[2 * c] || e != slot_at[2 * c + 1] || normal_changed(a) || normal_changed(e)) ? 1 : 0;
+            entry_changed[c] = (occluder_changed || a != slot_at[2 * c] || e != slot_at[2 * c + 1] ||
+                                normal_changed(a) || normal_changed(e))
+                                   ? 1
+                                   : 0;
             slot_at[2 * c] = a;
             slot_at[2 * c + 1] = e;
           }
@@ -760,15 +808,16 @@ struct GatherVolume::State {
   void trace_all_surface(Device::Impl& impl) {
     trace_surface.bind(frame_buffer.get(), active_buffer.get(), static_cast<cl_uint>(surface_capacity),
                        local_dirs.get(), static_cast<cl_uint>(sr()), solid_buffer.get(), clearance_buffer(),
-                       grid.dims.x, grid.dims.y, grid.dims.z, surface_at.get(), normal_buffer.get(),
-                       surface_hit_cells.get(), surface_hits.get());
+                       march_occluders.get(), march_planes.get(), grid.dims.x, grid.dims.y, grid.dims.z,
+                       surface_at.get(), normal_buffer.get(), surface_hit_cells.get(), surface_hits.get());
     if (surface_capacity > 0)
       impl.enqueue(trace_surface.get(), cl::NDRange(round_up(surface_capacity, kRoundUp), sr()));
   }
   void trace_all_probe(Device::Impl& impl) {
     trace_probe.bind(probe_cells.get(), static_cast<cl_uint>(probe_capacity), sphere_dirs.get(),
-                     static_cast<cl_uint>(pr()), solid_buffer.get(), clearance_buffer(), grid.dims.x, grid.dims.y,
-                     grid.dims.z, surface_at.get(), normal_buffer.get(), probe_hit_cells.get(), probe_hits.get());
+                     static_cast<cl_uint>(pr()), solid_buffer.get(), clearance_buffer(), march_occluders.get(),
+                     march_planes.get(), grid.dims.x, grid.dims.y, grid.dims.z, surface_at.get(), normal_buffer.get(),
+                     probe_hit_cells.get(), probe_hits.get());
     if (probe_capacity > 0) impl.enqueue(trace_probe.get(), cl::NDRange(round_up(probe_capacity, kRoundUp), pr()));
   }
 
@@ -943,8 +992,9 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       } else if (n > 0) {
         st.retrace_surface.bind(st.listed.get(), n, st.frame_buffer.get(), st.local_dirs.get(),
                                 static_cast<cl_uint>(st.sr()), st.solid_buffer.get(), st.clearance_buffer(),
-                                st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, st.surface_at.get(),
-                                st.normal_buffer.get(), st.surface_hit_cells.get(), st.surface_hits.get());
+                                st.march_occluders.get(), st.march_planes.get(), st.grid.dims.x, st.grid.dims.y,
+                                st.grid.dims.z, st.surface_at.get(), st.normal_buffer.get(), st.surface_hit_cells.get(),
+                                st.surface_hits.get());
         impl.enqueue(st.retrace_surface.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
         report.surface_rays_traced = n;
       }
@@ -970,8 +1020,9 @@ GatherUpdate GatherVolume::update_geometry(const std::vector<std::uint8_t>& soli
       } else if (n > 0) {
         st.retrace_probe.bind(st.listed.get(), n, st.probe_cells.get(), st.sphere_dirs.get(),
                               static_cast<cl_uint>(st.pr()), st.solid_buffer.get(), st.clearance_buffer(),
-                              st.grid.dims.x, st.grid.dims.y, st.grid.dims.z, st.surface_at.get(),
-                              st.normal_buffer.get(), st.probe_hit_cells.get(), st.probe_hits.get());
+                              st.march_occluders.get(), st.march_planes.get(), st.grid.dims.x, st.grid.dims.y,
+                              st.grid.dims.z, st.surface_at.get(), st.normal_buffer.get(), st.probe_hit_cells.get(),
+                              st.probe_hits.get());
         impl.enqueue(st.retrace_probe.get(), cl::NDRange(round_up(n, kRoundUp)), cl::NDRange(kRoundUp));
         report.probe_rays_traced = n;
       }
@@ -1249,13 +1300,13 @@ std::size_t GatherVolume::surface_count() const { return state_->surfaces; }
 
 std::uint64_t GatherVolume::device_bytes() const {
   const State& st = *state_;
-  return st.clearance.bytes() + st.surface_hits.bytes() + st.probe_hits.bytes() + st.surface_hit_cells.bytes() +
-         st.probe_hit_cells.bytes() + st.surface_at.bytes() + st.frame_buffer.bytes() + st.normal_buffer.bytes() +
-         st.occluders.bytes() + st.planes.bytes() + st.probe_cells.bytes() + st.fill_cells.bytes() +
-         st.probe_of.bytes() + st.open_buffer.bytes() + st.open_packed.bytes() + st.solid_buffer.bytes() +
-         st.direct_buffer.bytes() + st.albedo_buffer.bytes() + st.incident_buffer.bytes() + st.radiosity[0].bytes() +
-         st.radiosity[1].bytes() + st.field_float.bytes() + st.field_half.bytes() + st.listed.bytes() +
-         st.listed_count.bytes();
+  return st.clearance.bytes() + st.march_occluders.bytes() + st.march_planes.bytes() + st.surface_hits.bytes() +
+         st.probe_hits.bytes() + st.surface_hit_cells.bytes() + st.probe_hit_cells.bytes() + st.surface_at.bytes() +
+         st.frame_buffer.bytes() + st.normal_buffer.bytes() + st.occluders.bytes() + st.planes.bytes() +
+         st.probe_cells.bytes() + st.fill_cells.bytes() + st.probe_of.bytes() + st.open_buffer.bytes() +
+         st.open_packed.bytes() + st.solid_buffer.bytes() + st.direct_buffer.bytes() + st.albedo_buffer.bytes() +
+         st.incident_buffer.bytes() + st.radiosity[0].bytes() + st.radiosity[1].bytes() + st.field_float.bytes() +
+         st.field_half.bytes() + st.listed.bytes() + st.listed_count.bytes();
 }
 
 std::string GatherVolume::description() const {

@@ -61,7 +61,7 @@ GatherRays reference_gather_rays(const GridSpec& grid, const std::vector<std::ui
   out.surface_rays = options.surface_rays;
   out.probe_rays = options.probe_rays;
   out.lattice_stride = options.lattice_stride;
-  const std::vector<std::int32_t> occluders = direct::occluder_map(grid, solid, surfaces);
+  const march::Occluders occluders(grid, solid, surfaces, true);
   const std::vector<std::int32_t> surface_at = gather::surface_at_table(grid, solid, surfaces);
   const std::vector<glm::vec3> local = cosine_ray_directions(options.surface_rays);
   const std::vector<glm::vec3> sphere = sphere_ray_directions(options.probe_rays);
@@ -70,11 +70,13 @@ GatherRays reference_gather_rays(const GridSpec& grid, const std::vector<std::ui
   out.surface_hits.assign(surfaces.size() * sr, -1);
   march::parallel_ranges(surfaces.size(), [&](std::size_t first, std::size_t last) {
     for (std::size_t s = first; s < last; ++s) {
-      const surfaces::Frame f = surfaces::ray_frame(grid, solid, surfaces, s);
+      const surfaces::Frame f = surfaces::gather_ray_frame(grid, solid, surfaces, s);
       for (std::size_t r = 0; r < sr; ++r) {
         const glm::vec3 d = surfaces::frame_direction(f, local[r]);
-        out.surface_hits[s * sr + r] = gather::surface_taken(
-            surface_at.data(), surfaces, march::first_hit(grid.dims, occluders.data(), f.start, d), d);
+        std::int64_t passed = -1;
+        const std::int64_t hit =
+            march::first_hit(grid.dims, occluders.map.data(), occluders.planes, f.start, d, passed);
+        out.surface_hits[s * sr + r] = gather::surface_taken_at_hit(surface_at.data(), surfaces, hit, passed, d);
       }
     }
   });
@@ -92,8 +94,10 @@ GatherRays reference_gather_rays(const GridSpec& grid, const std::vector<std::ui
     for (std::size_t p = first; p < last; ++p) {
       const glm::vec3 start = cell_centre(grid, out.probe_cells[p]);
       for (std::size_t r = 0; r < pr; ++r) {
-        out.probe_hits[p * pr + r] = gather::surface_taken(
-            surface_at.data(), surfaces, march::first_hit(grid.dims, occluders.data(), start, sphere[r]), sphere[r]);
+        std::int64_t passed = -1;
+        const std::int64_t hit =
+            march::first_hit(grid.dims, occluders.map.data(), occluders.planes, start, sphere[r], passed);
+        out.probe_hits[p * pr + r] = gather::surface_taken_at_hit(surface_at.data(), surfaces, hit, passed, sphere[r]);
       }
     }
   });

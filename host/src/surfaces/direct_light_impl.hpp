@@ -30,17 +30,22 @@ constexpr std::int32_t kSolidCell = -2;
 /// would leak through. The margin fattens surfaces by a negligible 1e-3 cells.
 constexpr float kPlaneMargin = 1e-3f;
 
-/// The march's view of the grid: kOpenCell or kSolidCell per cell, and surface cell s's index at its cell
-/// (only where that cell is solid, as find_surface_cells makes them; other entries are left as the mask says).
+/// The march's view of the grid: kOpenCell or kSolidCell per cell, and surface cell s's index at its cell (only where
+/// that cell is solid, as find_surface_cells makes them; other entries are left as the mask says; of a cell's two
+/// sides the last one's). With `planar_only` (the gather's first_hit) only planar surface cells
+/// (SurfaceCells::planar) are named, others left kSolidCell: the direct light's shadow rays keep the mean plane of
+/// an edge's or corner's cell (whole cells there darken the light near edges), the gather's rays do not (a mean
+/// plane lets them through the walls of a closed box at its edges).
 inline std::vector<std::int32_t> occluder_map(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
-                                              const SurfaceCells& surfaces) {
+                                              const SurfaceCells& surfaces, bool planar_only = false) {
   std::vector<std::int32_t> map(solid.size());
   for (std::size_t c = 0; c < solid.size(); ++c) map[c] = solid[c] != 0 ? kSolidCell : kOpenCell;
   for (std::size_t s = 0; s < surfaces.size(); ++s) {
     const std::int32_t cell = surfaces.cells[s];
     if (cell >= 0 && static_cast<std::size_t>(cell) < grid.cell_count() &&
         static_cast<std::size_t>(cell) < map.size() && solid[static_cast<std::size_t>(cell)] != 0) {
-      map[static_cast<std::size_t>(cell)] = static_cast<std::int32_t>(s);
+      map[static_cast<std::size_t>(cell)] =
+          planar_only && surfaces.planar[s] == 0 ? kSolidCell : static_cast<std::int32_t>(s);
     }
   }
   return map;

@@ -36,6 +36,12 @@ void parallel_ranges(std::size_t count, Body&& body) {
   for (std::thread& th : pool) th.join();
 }
 
+/// Whether surface cell s's cell holds another surface cell (two sides of a sheet; surface cells in cell order).
+inline bool cell_has_two_sides(const SurfaceCells& surfaces, std::size_t s) {
+  return (s > 0 && surfaces.cells[s - 1] == surfaces.cells[s]) ||
+         (s + 1 < surfaces.size() && surfaces.cells[s + 1] == surfaces.cells[s]);
+}
+
 inline void check_solid(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const char* what) {
   if (solid.size() != grid.cell_count()) {
     throw UsageError(std::string(what) + ": the solid mask has " + std::to_string(solid.size()) + " cells, the grid " +
@@ -46,7 +52,7 @@ inline void check_solid(const GridSpec& grid, const std::vector<std::uint8_t>& s
 inline void check_surfaces(const SurfaceCells& s, const char* what) {
   const std::size_t n = s.cells.size();
   if (s.albedo.size() != n || s.emission.size() != n || s.normal.size() != n || s.position.size() != n ||
-      s.area.size() != n || s.double_sided.size() != n || s.open_faces.size() != n) {
+      s.area.size() != n || s.double_sided.size() != n || s.open_faces.size() != n || s.planar.size() != n) {
     throw UsageError(std::string(what) + ": the surface cells' arrays differ in length");
   }
 }
@@ -79,31 +85,61 @@ inline bool axis_step(Axis& a, float s, int n) {
   return a.c >= 0 && a.c < n;
 }
 
-/// The planes of the surface cells, as the march tests them: unit normal and grid-space point per surface cell.
+/// The planes of the surface cells, as the march tests them: unit normal and grid-space point per surface cell, and
+/// (for first_hit) whether its cell holds two sides.
 struct Planes {
   const glm::vec3* normal;
   const glm::vec3* point;
+  const std::uint8_t* two_sides = nullptr;
 };
 
 /// What the march needs of the grid and the surface cells: occluder_map, and each surface cell's plane.
 struct Occluders {
-  Occluders(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces)
-      : map(direct::occluder_map(grid, solid, surfaces)), points(surfaces.size()) {
-    for (std::size_t s = 0; s < surfaces.size(); ++s) points[s] = direct::plane_point(grid, surfaces, s);
-    planes = Planes{surfaces.normal.data(), points.data()};
+  /// `planar_only`: occluder_map's, true for first_hit.
+  Occluders(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
+            bool planar_only = false)
+      : map(direct::occluder_map(grid, solid, surfaces, planar_only)),
+        points(surfaces.size()),
+        two_sides(surfaces.size(), 0) {
+    for (std::size_t s = 0; s < surfaces.size(); ++s) {
+      points[s] = direct::plane_point(grid, surfaces, s);
+      two_sides[s] = cell_has_two_sides(surfaces, s) ? 1 : 0;
+    }
+    planes = Planes{surfaces.normal.data(), points.data(), two_sides.data()};
   }
   Occluders(const Occluders&) = delete;  // `planes` points into `points`
   Occluders& operator=(const Occluders&) = delete;
   std::vector<std::int32_t> map;
   std::vector<glm::vec3> points;
-  Planes planes{nullptr, nullptr};
+  std::vector<std::uint8_t> two_sides;
+  Planes planes{nullptr, nullptr, nullptr};
 };
+
+/// first_hit's test at surface cell o: whether the ray's piece from t_in to t_out does not lie wholly in front of its
+/// plane (beyond kPlaneMargin), or for a cell of two sides wholly on one side. Behind a one-sided cell's plane lies
+/// what it bounds: a ray there crossed the surface where the planes of neighbouring cells of a curved surface do not
+/// meet. NaN blocks.
+inline bool blocks_first_hit(const Planes& planes, std::int32_t o, const glm::vec3& start, const glm::vec3& dir,
+                             float t_in, float t_out) {
+  const glm::vec3& n = planes.normal[o];
+  const glm::vec3& p = planes.point[o];
+  const float ax = start.x + dir.x * t_in - p.x;
+  const float ay = start.y + dir.y * t_in - p.y;
+  const float az = start.z + dir.z * t_in - p.z;
+  const float bx = start.x + dir.x * t_out - p.x;
+  const float by = start.y + dir.y * t_out - p.y;
+  const float bz = start.z + dir.z * t_out - p.z;
+  const float a = n.x * ax + n.y * ay + n.z * az;
+  const float b = n.x * bx + n.y * by + n.z * bz;
+  const float m = direct::kPlaneMargin;
+  return !((a > m && b > m) || (planes.two_sides[o] != 0 && a < -m && b < -m));
+}
 
 /// Whether the ray's piece from t_in to t_out crosses surface cell o's plane (or comes within kPlaneMargin of
 /// it): the signed distances of its two ends, dot(n, start + dir t - p), are not both beyond the margin on one side.
 /// NaN blocks.
-inline bool crosses_plane(const Planes& planes, std::int32_t o, const glm::vec3& start, const glm::vec3& dir, float t_in,
-                   float t_out) {
+inline bool crosses_plane(const Planes& planes, std::int32_t o, const glm::vec3& start, const glm::vec3& dir,
+                          float t_in, float t_out) {
   const glm::vec3& n = planes.normal[o];
   const glm::vec3& p = planes.point[o];
   const float ax = start.x + dir.x * t_in - p.x;
@@ -125,7 +161,7 @@ inline bool crosses_plane(const Planes& planes, std::int32_t o, const glm::vec3&
 /// from the t it enters at to the nearest boundary ahead (or the segment's end), crosses its plane, or, with
 /// `sub_cell` false, always. Mirrored operation for operation in kernels/march.clh's visible().
 inline bool visible(const glm::ivec3& dims, const std::int32_t* occluders, const Planes& planes, bool sub_cell,
-             const glm::vec3& start, const glm::vec3& dir, std::int64_t end_index, float t_end) {
+                    const glm::vec3& start, const glm::vec3& dir, std::int64_t end_index, float t_end) {
   // Outside the grid (or not a number): nothing can block.
   if (!(start.x >= 0.0f && start.x < static_cast<float>(dims.x))) return true;
   if (!(start.y >= 0.0f && start.y < static_cast<float>(dims.y))) return true;
@@ -186,12 +222,18 @@ inline std::int64_t cell_index_of(const glm::ivec3& dims, const glm::vec3& p) {
               static_cast<std::int64_t>(dims.y) * static_cast<std::int64_t>(std::floor(p.z)));
 }
 
-/// The march of visible() from `start` along `dir`, never ending, in which every cell other than kOpenCell blocks
-/// (the start cell never does): the linear index of the first blocking cell, or -1 where the ray leaves the grid
-/// first (or starts outside it). Mirrored in kernels/march.clh's first_hit(), which reads the solid mask instead of
-/// this map (nonzero exactly where the map is not kOpenCell).
-inline std::int64_t first_hit(const glm::ivec3& dims, const std::int32_t* occluders, const glm::vec3& start,
-                              const glm::vec3& dir) {
+/// The march of visible() from `start` along `dir`, never ending, in which cells block as in visible() with sub-cell
+/// occluders (the start cell never does): a solid cell without a surface always, a surface cell where the ray's piece
+/// inside it, from the t it enters at to the nearest boundary ahead, crosses its plane; every solid cell where the ray
+/// starts in one without a planar surface (a start that found no open cell in an edge's or corner's shell may lie
+/// behind another surface's plane). The linear index of the
+/// first blocking cell, or -1 where the ray leaves the grid first (or starts outside it); `passed`: the last surface
+/// cell the ray passed before it (the start cell where that is one; -1: none). Mirrored in kernels/march.clh's
+/// first_hit(), which reads the solid mask before the map (nonzero exactly where the map is not kOpenCell), and
+/// first_hit_clear(), which jumps through open space to the same cell.
+inline std::int64_t first_hit(const glm::ivec3& dims, const std::int32_t* occluders, const Planes& planes,
+                              const glm::vec3& start, const glm::vec3& dir, std::int64_t& passed) {
+  passed = -1;
   if (!(start.x >= 0.0f && start.x < static_cast<float>(dims.x))) return -1;
   if (!(start.y >= 0.0f && start.y < static_cast<float>(dims.y))) return -1;
   if (!(start.z >= 0.0f && start.z < static_cast<float>(dims.z))) return -1;
@@ -201,19 +243,31 @@ inline std::int64_t first_hit(const glm::ivec3& dims, const std::int32_t* occlud
   const std::int64_t stride_y = dims.x;
   const std::int64_t stride_z = static_cast<std::int64_t>(dims.x) * dims.y;
   std::int64_t index = x.c + stride_y * y.c + stride_z * z.c;
+  const bool sub_cell = occluders[index] != direct::kSolidCell;
+  if (occluders[index] >= 0) passed = index;  // a start on a surface has passed it
   const int max_steps = dims.x + dims.y + dims.z;
   for (int n = 0; n < max_steps; ++n) {
+    float t_in;
     if (x.t_max <= y.t_max && x.t_max <= z.t_max) {
+      t_in = x.t_max;
       if (!axis_step(x, start.x, dims.x)) return -1;
       index += x.step;
     } else if (y.t_max <= z.t_max) {
+      t_in = y.t_max;
       if (!axis_step(y, start.y, dims.y)) return -1;
       index += y.step * stride_y;
     } else {
+      t_in = z.t_max;
       if (!axis_step(z, start.z, dims.z)) return -1;
       index += z.step * stride_z;
     }
-    if (occluders[index] != direct::kOpenCell) return index;
+    const std::int32_t o = occluders[index];
+    if (o == direct::kOpenCell) continue;
+    if (o < 0 || !sub_cell) return index;
+    float t_out = x.t_max < y.t_max ? x.t_max : y.t_max;
+    t_out = z.t_max < t_out ? z.t_max : t_out;
+    if (blocks_first_hit(planes, o, start, dir, t_in, t_out)) return index;
+    passed = index;
   }
   return -1;
 }

@@ -59,6 +59,25 @@ Frame ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, co
   return f;
 }
 
+Frame gather_ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
+                       std::size_t s) {
+  Frame f = ray_frame(grid, solid, surfaces, s);
+  if (surfaces.planar[s] == 0) return f;
+  const glm::vec3 g = direct::plane_point(grid, surfaces, s);
+  const glm::vec3& n = surfaces.normal[s];
+  const glm::vec3 start(g.x + n.x * kSurfaceStartOffset, g.y + n.y * kSurfaceStartOffset,
+                        g.z + n.z * kSurfaceStartOffset);
+  const glm::vec3 c(std::floor(start.x), std::floor(start.y), std::floor(start.z));
+  if (c.x >= 0.0f && c.y >= 0.0f && c.z >= 0.0f && c.x < static_cast<float>(grid.dims.x) &&
+      c.y < static_cast<float>(grid.dims.y) && c.z < static_cast<float>(grid.dims.z) &&
+      (grid.index(static_cast<int>(c.x), static_cast<int>(c.y), static_cast<int>(c.z)) ==
+           static_cast<std::size_t>(surfaces.cells[s]) ||
+       solid[grid.index(static_cast<int>(c.x), static_cast<int>(c.y), static_cast<int>(c.z))] == 0)) {
+    f.start = start;
+  }
+  return f;
+}
+
 }  // namespace surfaces
 
 }  // namespace irvol

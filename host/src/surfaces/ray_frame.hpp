@@ -22,6 +22,17 @@ struct Frame {
 Frame ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
                 std::size_t s);
 
+/// A planar surface cell's gather rays start this many cells in front of its plane. Nearer, more of them meet the
+/// whole cells of edges beside their start (taking the light of the edge's other face); farther, a face sees the
+/// room from a point off it (docs/accuracy.md measures both).
+constexpr float kSurfaceStartOffset = 0.75f;
+
+/// The frame of the gather volume's rays, which march with sub-cell occluders: a planar surface cell's rays start
+/// kSurfaceStartOffset in front of its plane where that point lies in its own cell or an open one (its own cells and
+/// those of its plane let them pass); others start as ray_frame's.
+Frame gather_ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
+                       std::size_t s);
+
 /// t1 l.x + t2 l.y + n l.z, component by component in that order (the kernel's).
 inline glm::vec3 frame_direction(const Frame& f, const glm::vec3& l) {
   return glm::vec3(f.t1.x * l.x + f.t2.x * l.y + f.n.x * l.z, f.t1.y * l.x + f.t2.y * l.y + f.n.y * l.z,

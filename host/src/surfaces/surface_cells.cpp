@@ -376,7 +376,11 @@ SurfaceCells surface_cells_of(const Scene& scene, const GridSpec& grid, const st
   struct Side {
     double area = 0.0, double_sided_area = 0.0;
     glm::dvec3 albedo{0.0}, emission{0.0}, normal{0.0}, centroid{0.0};
+    std::vector<const Piece*> pieces;
+    std::vector<glm::dvec3> normals;  // each piece's, as turned
     void add(const Piece& piece, const glm::dvec3& n, const glm::dvec3& base, const glm::dvec3& emit, bool two) {
+      pieces.push_back(&piece);
+      normals.push_back(n);
       area += piece.area;
       if (two) double_sided_area += piece.area;
       albedo += piece.area * base;
@@ -456,6 +460,16 @@ SurfaceCells surface_cells_of(const Scene& scene, const GridSpec& grid, const st
       out.area.push_back(static_cast<float>(sum.area * world_area));
       out.double_sided.push_back(sum.double_sided_area > 0.5 * sum.area ? 1 : 0);
       out.open_faces.push_back(side_open);
+      // Planar: every piece's plane parallel to the cell's (within 4.5e-5 radians: 8e-5 cells across a cell's
+      // diagonal) and its centroid within 1e-4 cells of it, so every point of it lies within 2e-4 cells, well inside
+      // the march's kPlaneMargin (1e-3): no ray passes in front of or behind the plane through a piece.
+      const glm::dvec3 centroid = sum.centroid / sum.area;
+      bool planar = normal_length > 1e-6 * sum.area;
+      for (std::size_t k = 0; k < sum.pieces.size() && planar; ++k) {
+        planar = glm::dot(sum.normals[k], unit_normal) >= 1.0 - 1e-9 &&
+                 std::fabs(glm::dot(unit_normal, sum.pieces[k]->centroid - centroid)) <= 1e-4;
+      }
+      out.planar.push_back(planar ? 1 : 0);
     }
     q0 = q1;
   }
@@ -482,6 +496,7 @@ void SurfaceCells::append(const SurfaceCells& from, std::size_t s) {
   area.push_back(from.area[s]);
   double_sided.push_back(from.double_sided[s]);
   open_faces.push_back(from.open_faces[s]);
+  planar.push_back(from.planar[s]);
 }
 
 namespace {
@@ -489,7 +504,7 @@ namespace {
 bool same_entry(const SurfaceCells& a, std::size_t s, const SurfaceCells& b, std::size_t t) {
   return a.cells[s] == b.cells[t] && a.albedo[s] == b.albedo[t] && a.emission[s] == b.emission[t] &&
          a.normal[s] == b.normal[t] && a.position[s] == b.position[t] && a.area[s] == b.area[t] &&
-         a.double_sided[s] == b.double_sided[t] && a.open_faces[s] == b.open_faces[t];
+         a.double_sided[s] == b.double_sided[t] && a.open_faces[s] == b.open_faces[t] && a.planar[s] == b.planar[t];
 }
 
 }  // namespace
