@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <iostream>
 #include <stdexcept>
 
 #include <tinyexr.h>
@@ -15,7 +16,10 @@
 #include "camera.hpp"
 #include "headless_context.hpp"
 #include "image_compare.hpp"
+#include "irvol/compare.hpp"
 #include "irvol/gather.hpp"
+#include "irvol/io.hpp"
+#include "irvol/radiosity.hpp"
 #include "irvol/reference.hpp"
 #include "irvol/voxelize.hpp"
 #include "renderer.hpp"
@@ -667,7 +671,7 @@ TEST(Render, EmissivePanelShowsItsEmissionAndLightsTheFloor) {
   const float h = 0.8f, r = 0.3f;
   viewer::HeadlessContext context;
   viewer::Renderer renderer;
-  const int size = 96;
+  const int size = 256;
   for (const bool double_sided : {false, true}) {
     Scene scene = floor_scene();
     scene.materials.push_back({"panel", glm::vec3(0.5f), emission, double_sided});
@@ -869,6 +873,76 @@ TEST(Render, PathTraceWritesTheImageItsPartsAndRefusesBadRequests) {
     EXPECT_NE(bad.output.find(expected), std::string::npos) << bad.output;
   }
   EXPECT_FALSE(fs::exists(dir / "bad.exr"));
+}
+
+// The renderer's direct light against the path tracer's (`irvol render --lighting direct` and `irvol pathtrace`'s
+// direct part, the same camera), measured as `irvol compare` measures pictures: 4 x 4 pixel blocks face by face,
+// emitters and faces' outlines left out (a path tracer's pixel there mixes both sides; a rasterizer's does not). The
+// emitter proxies' shadows are filtered to the penumbra of the area they stand for, which hard shadows miss.
+TEST(Render, DirectLightAgreesWithThePathTracersDirectLight) {
+  IRVOL_REQUIRE_GL_AND_CL();
+  const fs::path dir = test::output_dir("direct_light");
+  const std::string exe = IRVOL_EXE;
+  const int size = 128;
+  const std::string frame = " --width " + std::to_string(size) + " --height " + std::to_string(size);
+  const test::CommandResult rendered =
+      test::run_command(exe + " render builtin:cornell --resolution 16 --lighting direct --ambient 0" + frame +
+                        " --out " + (dir / "render.png").string() + " --hdr " + (dir / "render.exr").string());
+  ASSERT_EQ(rendered.exit_code, 0) << rendered.output;
+  const test::CommandResult traced = test::run_command(exe + " pathtrace builtin:cornell --samples 256" + frame +
+                                                       " --out " + (dir / "pt.exr").string());
+  ASSERT_EQ(traced.exit_code, 0) << traced.output;
+  // Both, and side by side as a picture to look at (direct_light/compared.png).
+  Image compared;
+  compared.width = 2 * size;
+  compared.height = size;
+  compared.rgb.assign(static_cast<std::size_t>(3 * compared.width * compared.height), 0);
+  const auto load = [&](const fs::path& path, int column) {
+    float* rgba = nullptr;
+    int width = 0, height = 0;
+    const char* error = nullptr;
+    std::vector<glm::vec3> pixels;
+    EXPECT_EQ(LoadEXR(&rgba, &width, &height, path.c_str(), &error), TINYEXR_SUCCESS) << path << (error ? error : "");
+    if (rgba && width == size && height == size) {
+      for (int p = 0; p < width * height; ++p) {
+        pixels.emplace_back(rgba[4 * p], rgba[4 * p + 1], rgba[4 * p + 2]);
+        for (int c = 0; c < 3; ++c) {
+          compared.rgb[static_cast<std::size_t>(3 * ((p / size) * compared.width + column * size + p % size) + c)] =
+              srgb_byte(1.5f * rgba[4 * p + c]);
+        }
+      }
+    }
+    std::free(rgba);
+    return pixels;
+  };
+  const std::vector<glm::vec3> render = load(dir / "render.exr", 0);
+  const std::vector<glm::vec3> reference = load(dir / "pt-direct.exr", 1);
+  write_file_atomic(dir / "compared.png", png_bytes(compared));
+  ASSERT_EQ(render.size(), static_cast<std::size_t>(size * size));
+  ASSERT_EQ(reference.size(), render.size());
+
+  const Scene scene = load_scene("builtin:cornell");
+  const viewer::Camera view = viewer::default_camera(scene);
+  const std::vector<Patch> patches = make_patches(scene, 0.05f * glm::length(scene.bounds().extent()));
+  const RayCaster caster(scene);
+  const PrimaryHits hits =
+      cast_primary_rays(caster, patches, PictureCamera{view.eye, view.target, view.up, view.fov_y_degrees}, size, size);
+  const PictureRegions regions = picture_regions(scene, patches, hits);
+  const ImageComparison c = compare_images(reference, std::vector<glm::vec3>(reference.size(), glm::vec3(0.0f)), render,
+                                           regions, size, size, 4);
+  std::cout << "direct light against the path tracer's: relative RMSE " << c.whole.relative_rmse << ", correlation "
+            << c.whole.correlation << ", mean ratio " << c.whole.mean_ratio << " over " << c.whole.blocks
+            << " blocks\n";
+  for (std::size_t r = 0; r < regions.names.size(); ++r) {
+    if (c.regions[r].blocks >= 8 && std::isfinite(c.regions[r].relative_rmse)) {
+      std::cout << "  " << regions.names[r] << ": " << c.regions[r].relative_rmse << ", mean " << c.regions[r].mean_ratio
+                << " (" << c.regions[r].blocks << ")\n";
+    }
+  }
+  ASSERT_GT(c.whole.blocks, 500u);
+  // Measured 0.035 (hard shadows: 0.041); the floor's shadows of the blocks 0.029 (0.044).
+  EXPECT_LT(c.whole.relative_rmse, 0.038);
+  EXPECT_NEAR(c.whole.mean_ratio, 1.0, 0.03);
 }
 
 }  // namespace

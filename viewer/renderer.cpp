@@ -218,6 +218,7 @@ std::vector<Light> emitter_proxies(const Scene& scene) {
         l.direction = side * g.normal;
         l.position = centroid + l.direction * (0.002f * diagonal);
         l.color = material.emission * float(area[q]);
+        l.radius = static_cast<float>(std::sqrt(area[q] / 3.14159265358979323846));
         proxies.push_back(l);
       }
     }
@@ -753,6 +754,7 @@ void Renderer::render(const Camera& camera, const RenderSettings& settings, int 
     std::array<GLint, kMax> types{}, layers{};
     std::array<float, 3 * kMax> positions{}, colors{}, directions{};
     std::array<float, kMax> ranges{};
+    std::array<float, kMax> radii{};
     std::array<float, 2 * kMax> cones{};
     for (std::size_t i = 0; i < s.lights.size(); ++i) {
       const Light& light = s.lights[i];
@@ -766,6 +768,7 @@ void Renderer::render(const Camera& camera, const RenderSettings& settings, int 
         directions[3 * i + c] = direction[static_cast<int>(c)];
       }
       ranges[i] = light.range;
+      radii[i] = light.type == LightType::Emitter ? light.radius : 0.0f;
       cones[2 * i] = std::cos(light.outer_cone);
       cones[2 * i + 1] = std::cos(light.inner_cone);
     }
@@ -777,6 +780,7 @@ void Renderer::render(const Camera& camera, const RenderSettings& settings, int 
     glUniform3fv(p.uniform("u_light_color"), kMaxDirectLights, colors.data());
     glUniform3fv(p.uniform("u_light_direction"), kMaxDirectLights, directions.data());
     glUniform1fv(p.uniform("u_light_range"), kMaxDirectLights, ranges.data());
+    glUniform1fv(p.uniform("u_light_radius"), kMaxDirectLights, radii.data());
     glUniform2fv(p.uniform("u_light_cone"), kMaxDirectLights, cones.data());
     glUniformMatrix4fv(p.uniform("u_light_shadow_matrix"), kMaxDirectLights, GL_FALSE,
                        glm::value_ptr(s.ortho_matrices[0]));

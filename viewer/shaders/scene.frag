@@ -39,6 +39,7 @@ uniform vec3 u_light_position[kMaxLights];
 uniform vec3 u_light_color[kMaxLights];
 uniform vec3 u_light_direction[kMaxLights];  // unit: where a spot or directional light shines; an emitter's normal
 uniform float u_light_range[kMaxLights];     // 0: unlimited
+uniform float u_light_radius[kMaxLights];    // emitter: radius of the area it stands for (0: a point, hard shadows)
 uniform vec2 u_light_cone[kMaxLights];       // spot: cos(outer cone), cos(inner cone)
 uniform mat4 u_light_shadow_matrix[kMaxLights];  // directional: world to its orthographic map's clip space
 uniform int u_light_shadow_layer[kMaxLights];    // directional: its layer of u_shadow_ortho
@@ -232,9 +233,67 @@ vec3 incident_light(int i, vec3 p, out vec3 to_light, out float distance) {
   return u_light_color[i] * factor;
 }
 
-// 1 where light i reaches p (normal n) by its shadow map, 0 where something is in between. Normal-offset shadows:
-// the receiver moves along its normal by about two shadow-map texels (a cube texel spans 2 d / size at distance
-// d), which removes acne at grazing angles, plus a small bias.
+// Whether the point at offset `from_light` from light i is lit by its cube map (a small bias against acne).
+float lit_from(int i, vec3 from_light) {
+  return length(from_light) - 0.002 * u_shadow_far > stored_distance(i, from_light) * u_shadow_far ? 0.0 : 1.0;
+}
+
+// Sample k of kShadowSamples on the unit disk (a Vogel spiral: evenly spread, the same for every pixel).
+const int kShadowSamples = 16;
+vec2 disk_sample(int k) {
+  float r = sqrt((float(k) + 0.5) / float(kShadowSamples));
+  float a = 2.39996323 * float(k);
+  return r * vec2(cos(a), sin(a));
+}
+
+// The share of light i, an emitting disk of radius u_light_radius[i] about its position, that reaches the receiver
+// at offset `from_light` (normal n): percentage-closer soft shadows on its cube map. The blockers between the light
+// and the receiver's disk of the light's radius (on its tangent plane) give their mean distance d_b; the penumbra a
+// disk of radius R casts from there spans R (d - d_b) / d_b on either side of the hard shadow's edge at the
+// receiver's distance d, and the share of the tangent disk of that radius lit by the light's centre stands for the
+// share of the light seen. Hard shadows where no blocker is near. Samples behind the emitter's plane are left out of
+// both: the emitter lights nothing there, and what lies there (the ceiling around a lamp) would read as a blocker
+// next to the light, spreading a wide penumbra over the top of every wall.
+float soft_visibility(int i, vec3 from_light, vec3 n) {
+  float radius = u_light_radius[i];
+  vec3 emitter_normal = u_light_direction[i];
+  vec3 t1 = normalize(cross(n, abs(n.x) < 0.9 ? vec3(1.0, 0.0, 0.0) : vec3(0.0, 1.0, 0.0)));
+  vec3 t2 = cross(n, t1);
+  float bias = 0.002 * u_shadow_far;
+  float blocker_sum = 0.0;
+  float blockers = 0.0;
+  float searched = 0.0;
+  for (int k = 0; k < kShadowSamples; ++k) {
+    vec2 o = disk_sample(k) * radius;
+    vec3 q = from_light + o.x * t1 + o.y * t2;
+    if (dot(q, emitter_normal) <= 0.0) continue;
+    searched += 1.0;
+    float stored = stored_distance(i, q) * u_shadow_far;
+    if (length(q) - bias > stored) {
+      blocker_sum += stored;
+      blockers += 1.0;
+    }
+  }
+  if (blockers == 0.0) return 1.0;
+  float d = length(from_light);
+  float d_b = max(blocker_sum / blockers, 1e-6 * u_shadow_far);
+  float spread = min(radius * max(d - d_b, 0.0) / d_b, 4.0 * radius);
+  if (blockers == searched && spread <= radius) return 0.0;  // wholly behind a near blocker
+  float lit = 0.0;
+  float counted = 0.0;
+  for (int k = 0; k < kShadowSamples; ++k) {
+    vec2 o = disk_sample(k) * spread;
+    vec3 q = from_light + o.x * t1 + o.y * t2;
+    if (dot(q, emitter_normal) <= 0.0) continue;
+    lit += lit_from(i, q);
+    counted += 1.0;
+  }
+  return counted > 0.0 ? lit / counted : lit_from(i, from_light);
+}
+
+// 1 where light i reaches p (normal n) by its shadow map, 0 where something is in between, between for an emitter's
+// penumbra. Normal-offset shadows: the receiver moves along its normal by about two shadow-map texels (a cube texel
+// spans 2 d / size at distance d), which removes acne at grazing angles, plus a small bias.
 float visibility(int i, vec3 p, vec3 n, float distance) {
   if (u_light_type[i] == kDirectional) {
     vec4 clip = u_light_shadow_matrix[i] * vec4(p + n * (2.0 * u_ortho_texel), 1.0);
@@ -245,8 +304,8 @@ float visibility(int i, vec3 p, vec3 n, float distance) {
     return map.z - 0.002 > occluder ? 0.0 : 1.0;
   }
   vec3 from_light = p + n * (2.0 * u_shadow_texel * distance) - u_light_position[i];
-  float occluder = stored_distance(i, from_light) * u_shadow_far;
-  return length(from_light) - 0.002 * u_shadow_far > occluder ? 0.0 : 1.0;
+  if (u_light_type[i] == kEmitter && u_light_radius[i] > 0.0) return soft_visibility(i, from_light, n);
+  return lit_from(i, from_light);
 }
 
 void main() {

@@ -53,6 +53,9 @@ struct Light {
   float range = 0.0f;                      ///< glTF range: 0 is unlimited, else the light ends smoothly there
   float inner_cone = 0.0f;                 ///< spot: radians, 0 <= inner < outer <= pi/2
   float outer_cone = 0.7853981633974483f;  ///< spot: radians (glTF's default pi/4)
+  /// Emitter: the radius of a disk of the emitting area it stands for, which the renderer softens its shadows to
+  /// (0: a point, hard shadows). The light's delivery (incident_light) does not depend on it.
+  float radius = 0.0f;
 };
 
 /// What one light delivers at a world point: the unit direction from the point towards the light, the distance
