@@ -637,9 +637,9 @@ bool ray_meets_triangle(const glm::vec3& o, const glm::vec3& d, const glm::vec3&
 }
 
 // Openings keep their size: the share of each face's gather rays that leave the Cornell box through its open front
-// is that of the same rays (same starts, same directions) cast against the scene's triangles, within 7 % on every
-// face (the blocks' edges and the walls' front edges still block by whole cells), and the error summed over the faces
-// is under half that of the march in which every solid cell blocks.
+// is that of the same rays (same starts, same directions) cast against the scene's triangles, within 2 % on every
+// face (measured: 0.4 % at most; with every solid cell blocking, 3 to 9 %), and the error summed over the faces is
+// under a fifth of that of the march in which every solid cell blocks.
 TEST(GatherRays, RaysLeaveThroughOpeningsAsOftenAsAgainstTheTriangles) {
   const Scene scene = load_scene("builtin:cornell");
   const GridSpec grid = fit_grid(scene.bounds(), 64);
@@ -656,7 +656,7 @@ TEST(GatherRays, RaysLeaveThroughOpeningsAsOftenAsAgainstTheTriangles) {
   for (const glm::vec3& face : faces) {
     double n = 0.0, left = 0.0, left_triangles = 0.0, left_whole = 0.0;
     for (std::size_t s = 0; s < cells.size(); ++s) {
-      if (cells.planar[s] == 0 || glm::dot(cells.normal[s], face) < 0.999f) continue;
+      if (cells.occluder_planes[s] != 1 || glm::dot(cells.normal[s], face) < 0.999f) continue;
       const surfaces::Frame f = surfaces::gather_ray_frame(grid, solid, cells, s);
       const glm::vec3 o = grid.grid_to_world_point(f.start);
       for (std::size_t r = 0; r < sr; ++r) {
@@ -687,11 +687,11 @@ TEST(GatherRays, RaysLeaveThroughOpeningsAsOftenAsAgainstTheTriangles) {
     SCOPED_TRACE("face facing " + std::to_string(face.x) + "," + std::to_string(face.y) + "," + std::to_string(face.z));
     std::printf("rays leaving: %.4f, against the triangles %.4f, every solid cell blocking %.4f\n", left / n,
                 left_triangles / n, left_whole / n);
-    EXPECT_NEAR(left / left_triangles, 1.0, 0.07);
+    EXPECT_NEAR(left / left_triangles, 1.0, 0.02);
     error += std::fabs(left - left_triangles) / n;
     whole_error += std::fabs(left_whole - left_triangles) / n;
   }
-  EXPECT_LT(error, 0.5 * whole_error);
+  EXPECT_LT(error, 0.2 * whole_error);
 }
 
 }  // namespace

@@ -173,7 +173,9 @@ void expect_same_surface_cells(const SurfaceCells& a, const SurfaceCells& b) {
   EXPECT_EQ(a.area, b.area);
   EXPECT_EQ(a.double_sided, b.double_sided);
   EXPECT_EQ(a.open_faces, b.open_faces);
-  EXPECT_EQ(a.planar, b.planar);
+  EXPECT_EQ(a.occluder_planes, b.occluder_planes);
+  EXPECT_EQ(a.edge_normal, b.edge_normal);
+  EXPECT_EQ(a.edge_position, b.edge_position);
 }
 
 // A block carried by a turning, moving parent node through the Cornell box, pose after pose: after each update the

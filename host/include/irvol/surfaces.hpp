@@ -35,10 +35,15 @@ struct SurfaceCells {
   std::vector<std::uint8_t> double_sided;
   /// Bit f set when face neighbour f (docs/method.md section 3's order: -x, +x, -y, +y, -z, +z) is open.
   std::vector<std::uint8_t> open_faces;
-  /// 1 when every piece lies in the cell's plane (through `position`, along `normal`) within 2e-4 cells: the march
-  /// may then let a ray pass the cell where it does not cross that plane. 0 at edges and corners, on curved or
-  /// folded surfaces and where opposite faces share a cell: there the whole cell blocks.
-  std::vector<std::uint8_t> planar;
+  /// Which planes hold every piece, within 2e-4 cells, so that the gather's march may let a ray pass the cell in
+  /// front of them: 1, the cell's own plane (through `position`, along `normal`); 2, a concave edge of two planar
+  /// faces (`edge_normal`, `edge_position`: what lies behind either is solid); 3, a convex edge (behind both); 0,
+  /// anything else (corners, curved or folded surfaces, opposite faces sharing a cell): the whole cell blocks.
+  std::vector<std::uint8_t> occluder_planes;
+  /// Per surface cell two entries: an edge's two faces' unit normals and world points (zero unless
+  /// occluder_planes is 2 or 3).
+  std::vector<glm::vec3> edge_normal;
+  std::vector<glm::vec3> edge_position;
 
   std::size_t size() const { return cells.size(); }
   /// Appends entry `s` of `from` (every array).

@@ -38,6 +38,11 @@ namespace {
 /// change of geometry to the next (the rays listed to trace again) take it as their work-group size, so that PoCL,
 /// which compiles a kernel per work-group size, compiles them once.
 constexpr std::size_t kRoundUp = 64;
+
+/// first_hit's planes per surface slot (kernels/march.clh's blocks_first_hit): (plane a's unit normal,
+/// SurfaceCells::occluder_planes), (its grid-space point, 1 where the cell holds two sides), (plane b's unit normal,
+/// 0), (its point, 0); plane a is the cell's own, or an edge's first face's, plane b an edge's second face's.
+constexpr std::size_t kPlanesPerSlot = 4;
 using direct::float4_of;
 
 /// kernels/gather.cl's options: march.clh's defines (surface cells block the rays by their planes, as they block
@@ -47,8 +52,8 @@ using direct::float4_of;
 std::string build_options(Device::Impl& impl, const StorageFormat& format) {
   char margin[64];
   std::snprintf(margin, sizeof margin, "%af", static_cast<double>(direct::kPlaneMargin));
-  std::string options =
-      "-DOPEN_CELL=" + std::to_string(direct::kOpenCell) + " -DPLANE_MARGIN=" + margin + " -DSUB_CELL_OCCLUDERS=1";
+  std::string options = "-DOPEN_CELL=" + std::to_string(direct::kOpenCell) + " -DPLANE_MARGIN=" + margin +
+                        " -DSUB_CELL_OCCLUDERS=1" + " -DHIT_PLANES=" + std::to_string(kPlanesPerSlot);
   char field_weight[64];
   std::snprintf(field_weight, sizeof field_weight, "%af", static_cast<double>(kSurfaceRecordFieldWeight));
   options +=
@@ -124,6 +129,13 @@ constexpr int kFrameReach = 5;
 /// The slot table is found again after a change in boxes of bricks of this many cells.
 constexpr int kTableBrick = 8;
 
+/// Whether surface cells a[s] and b[t] block the gather's rays by the same planes.
+static bool same_occluder_planes(const SurfaceCells& a, std::size_t s, const SurfaceCells& b, std::size_t t) {
+  return a.occluder_planes[s] == b.occluder_planes[t] && a.edge_normal[2 * s] == b.edge_normal[2 * t] &&
+         a.edge_normal[2 * s + 1] == b.edge_normal[2 * t + 1] && a.edge_position[2 * s] == b.edge_position[2 * t] &&
+         a.edge_position[2 * s + 1] == b.edge_position[2 * t + 1];
+}
+
 struct GatherVolume::State {
   Device device;
   GridSpec grid;
@@ -152,7 +164,7 @@ struct GatherVolume::State {
   std::vector<std::uint8_t> entry_changed;  // update_slot_table's per-cell flags, kept to spare a grid-sized allocation
   std::vector<cl_float4> slot_normals;      // per surface slot, as uploaded
   std::vector<cl_int> slot_occluder_at;     // the march's occluder map on slots, as uploaded (march_occluders)
-  std::vector<cl_float4> slot_planes;       // 2 per surface slot: (unit normal, 0), (grid-space point, 1 for two sides)
+  std::vector<cl_float4> slot_planes;       // kPlanesPerSlot per surface slot (kernels/march.clh's blocks_first_hit)
   SurfaceCells surface_cells;               // canonical, for the lights' field's occluders (made when first needed)
 
   DeviceBuffer<cl_int> occluders;
@@ -376,7 +388,7 @@ struct GatherVolume::State {
         const std::int32_t p = previous ? (*previous)[c] : -1;
         if (p >= 0 && static_cast<std::size_t>(p) < surface_slot.size() && surface_cells.cells[p] == given.cells[c] &&
             surface_cells.position[p] == given.position[c] && surface_cells.normal[p] == given.normal[c] &&
-            surface_cells.planar[p] == given.planar[c]) {
+            surface_cells.occluder_planes[p] == given.occluder_planes[c]) {
           const glm::ivec3 at = coords_of(given.cells[c]);
           if (!in_boxes(frame_region, at.x, at.y, at.z)) {
             const auto slot = static_cast<std::size_t>(surface_slot[static_cast<std::size_t>(p)]);
@@ -440,14 +452,21 @@ struct GatherVolume::State {
     std::vector<cl_float4> normals(surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
     std::vector<cl_float4> slot_albedo(surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
     std::vector<cl_uchar> slot_active(surface_slots, 0);
-    std::vector<cl_float4> new_planes(2 * surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
+    std::vector<cl_float4> new_planes(kPlanesPerSlot * surface_slots, cl_float4{{0.0f, 0.0f, 0.0f, 0.0f}});
     for (std::size_t c = 0; c < n; ++c) {
       const auto slot = static_cast<std::size_t>(new_surface_slot[c]);
       for (std::size_t q = 0; q < 4; ++q) slot_frames[4 * slot + q] = new_frames[4 * c + q];
       normals[slot] = float4_of(given.normal[c]);
-      new_planes[2 * slot] = float4_of(given.normal[c]);
-      new_planes[2 * slot + 1] =
-          float4_of(direct::plane_point(grid, given, c), march::cell_has_two_sides(given, c) ? 1.0f : 0.0f);
+      const std::uint8_t kind = given.occluder_planes[c];
+      const bool edge = kind >= 2;
+      cl_float4* q = &new_planes[kPlanesPerSlot * slot];
+      q[0] = float4_of(edge ? given.edge_normal[2 * c] : given.normal[c], static_cast<float>(kind));
+      q[1] = float4_of(edge ? grid.world_to_grid(given.edge_position[2 * c]) : direct::plane_point(grid, given, c),
+                       march::cell_has_two_sides(given, c) ? 1.0f : 0.0f);
+      if (edge) {
+        q[2] = float4_of(given.edge_normal[2 * c + 1]);
+        q[3] = float4_of(grid.world_to_grid(given.edge_position[2 * c + 1]));
+      }
       slot_albedo[slot] = float4_of(given.albedo[c]);
       slot_active[slot] = 1;
     }
@@ -476,7 +495,8 @@ struct GatherVolume::State {
         if (p < 0 || static_cast<std::size_t>(p) >= surface_cells.size()) {
           touched.push_back(given.cells[c]);
         } else if (surface_cells.cells[p] != given.cells[c] || surface_cells.normal[p] != given.normal[c] ||
-                   surface_cells.position[p] != given.position[c] || surface_cells.planar[p] != given.planar[c]) {
+                   surface_cells.position[p] != given.position[c] ||
+                   !same_occluder_planes(surface_cells, p, given, c)) {
           touched.push_back(given.cells[c]);
           touched.push_back(surface_cells.cells[p]);
         }
@@ -518,7 +538,7 @@ struct GatherVolume::State {
     const std::uint64_t table_bytes =
         static_cast<std::uint64_t>(surface_slots * sr() + probe_slots * pr()) * 3 * sizeof(cl_int);
     const std::uint64_t grid_bytes = static_cast<std::uint64_t>(cells) * (5 * sizeof(cl_int) + 2);
-    const std::uint64_t surface_bytes = static_cast<std::uint64_t>(surface_slots) * 16 * 13;
+    const std::uint64_t surface_bytes = static_cast<std::uint64_t>(surface_slots) * 16 * (11 + kPlanesPerSlot);
     const std::uint64_t total = field_bytes + table_bytes + grid_bytes + surface_bytes;
     impl.check_allocation("gather volume: the field", field_bytes, total);
     impl.check_allocation("gather volume: the ray tables", table_bytes, total);
@@ -718,10 +738,10 @@ struct GatherVolume::State {
     const auto plane_changed = [&](cl_int slot) {
       if (slot < 0) return false;
       const auto k = static_cast<std::size_t>(slot);
-      if (2 * k + 1 >= slot_planes.size()) return true;
-      for (std::size_t q = 0; q < 2; ++q) {
-        const cl_float4& a = new_planes[2 * k + q];
-        const cl_float4& b = slot_planes[2 * k + q];
+      if (kPlanesPerSlot * (k + 1) > slot_planes.size()) return true;
+      for (std::size_t q = 0; q < kPlanesPerSlot; ++q) {
+        const cl_float4& a = new_planes[kPlanesPerSlot * k + q];
+        const cl_float4& b = slot_planes[kPlanesPerSlot * k + q];
         if (a.s[0] != b.s[0] || a.s[1] != b.s[1] || a.s[2] != b.s[2] || a.s[3] != b.s[3]) return true;
       }
       return false;
@@ -756,7 +776,8 @@ struct GatherVolume::State {
             const cl_int occluder =
                 new_solid[c] == 0
                     ? direct::kOpenCell
-                    : (count[from] >= 1 && given.planar[static_cast<std::size_t>(first[from] + count[from] - 1)] != 0
+                    : (count[from] >= 1 &&
+                               given.occluder_planes[static_cast<std::size_t>(first[from] + count[from] - 1)] != 0
                            ? slot_of[static_cast<std::size_t>(first[from] + count[from] - 1)]
                            : direct::kSolidCell);
             const bool occluder_changed = occluder != slot_occluder_at[c] || plane_changed(occluder);

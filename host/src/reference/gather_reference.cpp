@@ -75,7 +75,7 @@ GatherRays reference_gather_rays(const GridSpec& grid, const std::vector<std::ui
         const glm::vec3 d = surfaces::frame_direction(f, local[r]);
         std::int64_t passed = -1;
         const std::int64_t hit =
-            march::first_hit(grid.dims, occluders.map.data(), occluders.planes, f.start, d, passed);
+            march::first_hit(grid.dims, occluders.map.data(), occluders.hit_planes, f.start, d, passed);
         out.surface_hits[s * sr + r] = gather::surface_taken_at_hit(surface_at.data(), surfaces, hit, passed, d);
       }
     }
@@ -96,7 +96,7 @@ GatherRays reference_gather_rays(const GridSpec& grid, const std::vector<std::ui
       for (std::size_t r = 0; r < pr; ++r) {
         std::int64_t passed = -1;
         const std::int64_t hit =
-            march::first_hit(grid.dims, occluders.map.data(), occluders.planes, start, sphere[r], passed);
+            march::first_hit(grid.dims, occluders.map.data(), occluders.hit_planes, start, sphere[r], passed);
         out.probe_hits[p * pr + r] = gather::surface_taken_at_hit(surface_at.data(), surfaces, hit, passed, sphere[r]);
       }
     }

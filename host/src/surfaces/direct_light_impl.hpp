@@ -32,10 +32,10 @@ constexpr float kPlaneMargin = 1e-3f;
 
 /// The march's view of the grid: kOpenCell or kSolidCell per cell, and surface cell s's index at its cell (only where
 /// that cell is solid, as find_surface_cells makes them; other entries are left as the mask says; of a cell's two
-/// sides the last one's). With `planar_only` (the gather's first_hit) only planar surface cells
-/// (SurfaceCells::planar) are named, others left kSolidCell: the direct light's shadow rays keep the mean plane of
-/// an edge's or corner's cell (whole cells there darken the light near edges), the gather's rays do not (a mean
-/// plane lets them through the walls of a closed box at its edges).
+/// sides the last one's). With `planar_only` (the gather's first_hit) only surface cells whose pieces lie on one plane
+/// or an edge's two (SurfaceCells::occluder_planes) are named, others left kSolidCell: the direct light's shadow rays
+/// keep the mean plane of an edge's or corner's cell (whole cells there darken the light near edges), the gather's
+/// rays do not (a mean plane lets them through the walls of a closed box at its edges).
 inline std::vector<std::int32_t> occluder_map(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
                                               const SurfaceCells& surfaces, bool planar_only = false) {
   std::vector<std::int32_t> map(solid.size());
@@ -45,7 +45,7 @@ inline std::vector<std::int32_t> occluder_map(const GridSpec& grid, const std::v
     if (cell >= 0 && static_cast<std::size_t>(cell) < grid.cell_count() &&
         static_cast<std::size_t>(cell) < map.size() && solid[static_cast<std::size_t>(cell)] != 0) {
       map[static_cast<std::size_t>(cell)] =
-          planar_only && surfaces.planar[s] == 0 ? kSolidCell : static_cast<std::int32_t>(s);
+          planar_only && surfaces.occluder_planes[s] == 0 ? kSolidCell : static_cast<std::int32_t>(s);
     }
   }
   return map;

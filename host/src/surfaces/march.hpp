@@ -10,6 +10,7 @@
 #include <thread>
 #include <vector>
 
+#include <glm/vec2.hpp>
 #include <glm/vec3.hpp>
 
 #include "irvol/error.hpp"
@@ -52,7 +53,8 @@ inline void check_solid(const GridSpec& grid, const std::vector<std::uint8_t>& s
 inline void check_surfaces(const SurfaceCells& s, const char* what) {
   const std::size_t n = s.cells.size();
   if (s.albedo.size() != n || s.emission.size() != n || s.normal.size() != n || s.position.size() != n ||
-      s.area.size() != n || s.double_sided.size() != n || s.open_faces.size() != n || s.planar.size() != n) {
+      s.area.size() != n || s.double_sided.size() != n || s.open_faces.size() != n || s.occluder_planes.size() != n ||
+      s.edge_normal.size() != 2 * n || s.edge_position.size() != 2 * n) {
     throw UsageError(std::string(what) + ": the surface cells' arrays differ in length");
   }
 }
@@ -85,73 +87,119 @@ inline bool axis_step(Axis& a, float s, int n) {
   return a.c >= 0 && a.c < n;
 }
 
-/// The planes of the surface cells, as the march tests them: unit normal and grid-space point per surface cell, and
-/// (for first_hit) whether its cell holds two sides.
+/// The planes of the surface cells, as visible() tests them: unit normal and grid-space point per surface cell.
 struct Planes {
   const glm::vec3* normal;
   const glm::vec3* point;
-  const std::uint8_t* two_sides = nullptr;
 };
 
-/// What the march needs of the grid and the surface cells: occluder_map, and each surface cell's plane.
+/// What first_hit() tests at a surface cell: its SurfaceCells::occluder_planes, plane a (its own, or an edge's
+/// first face's) and b (an edge's second face's), unit normals and grid-space points, and whether its cell holds two
+/// sides.
+struct HitPlanes {
+  const std::uint8_t* kind;
+  const glm::vec3* normal_a;
+  const glm::vec3* point_a;
+  const glm::vec3* normal_b;
+  const glm::vec3* point_b;
+  const std::uint8_t* two_sides;
+};
+
+/// What the marches need of the grid and the surface cells: occluder_map, each surface cell's plane (visible()), and
+/// first_hit()'s planes.
 struct Occluders {
   /// `planar_only`: occluder_map's, true for first_hit.
   Occluders(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
             bool planar_only = false)
       : map(direct::occluder_map(grid, solid, surfaces, planar_only)),
         points(surfaces.size()),
+        normal_b(surfaces.size(), glm::vec3(0.0f)),
+        point_b(surfaces.size(), glm::vec3(0.0f)),
         two_sides(surfaces.size(), 0) {
+    normal_a = surfaces.normal;
     for (std::size_t s = 0; s < surfaces.size(); ++s) {
       points[s] = direct::plane_point(grid, surfaces, s);
+      point_a.push_back(points[s]);
+      if (surfaces.occluder_planes[s] >= 2) {
+        normal_a[s] = surfaces.edge_normal[2 * s];
+        point_a[s] = grid.world_to_grid(surfaces.edge_position[2 * s]);
+        normal_b[s] = surfaces.edge_normal[2 * s + 1];
+        point_b[s] = grid.world_to_grid(surfaces.edge_position[2 * s + 1]);
+      }
       two_sides[s] = cell_has_two_sides(surfaces, s) ? 1 : 0;
     }
-    planes = Planes{surfaces.normal.data(), points.data(), two_sides.data()};
+    planes = Planes{surfaces.normal.data(), points.data()};
+    hit_planes = HitPlanes{surfaces.occluder_planes.data(),
+                           normal_a.data(),
+                           point_a.data(),
+                           normal_b.data(),
+                           point_b.data(),
+                           two_sides.data()};
   }
-  Occluders(const Occluders&) = delete;  // `planes` points into `points`
+  Occluders(const Occluders&) = delete;  // `planes` and `hit_planes` point into the vectors
   Occluders& operator=(const Occluders&) = delete;
   std::vector<std::int32_t> map;
   std::vector<glm::vec3> points;
+  std::vector<glm::vec3> normal_a, point_a, normal_b, point_b;
   std::vector<std::uint8_t> two_sides;
-  Planes planes{nullptr, nullptr, nullptr};
+  Planes planes{nullptr, nullptr};
+  HitPlanes hit_planes{nullptr, nullptr, nullptr, nullptr, nullptr, nullptr};
 };
 
-/// first_hit's test at surface cell o: whether the ray's piece from t_in to t_out does not lie wholly in front of its
-/// plane (beyond kPlaneMargin), or for a cell of two sides wholly on one side. Behind a one-sided cell's plane lies
-/// what it bounds: a ray there crossed the surface where the planes of neighbouring cells of a curved surface do not
-/// meet. NaN blocks.
-inline bool blocks_first_hit(const Planes& planes, std::int32_t o, const glm::vec3& start, const glm::vec3& dir,
-                             float t_in, float t_out) {
-  const glm::vec3& n = planes.normal[o];
-  const glm::vec3& p = planes.point[o];
+/// The signed distances from the plane through p along unit normal n of the ends of the ray's piece from t_in to
+/// t_out, dot(n, start + dir t - p), as (a, b).
+inline glm::vec2 segment_distances(const glm::vec3& n, const glm::vec3& p, const glm::vec3& start, const glm::vec3& dir,
+                                   float t_in, float t_out) {
   const float ax = start.x + dir.x * t_in - p.x;
   const float ay = start.y + dir.y * t_in - p.y;
   const float az = start.z + dir.z * t_in - p.z;
   const float bx = start.x + dir.x * t_out - p.x;
   const float by = start.y + dir.y * t_out - p.y;
   const float bz = start.z + dir.z * t_out - p.z;
-  const float a = n.x * ax + n.y * ay + n.z * az;
-  const float b = n.x * bx + n.y * by + n.z * bz;
+  return glm::vec2(n.x * ax + n.y * ay + n.z * az, n.x * bx + n.y * by + n.z * bz);
+}
+
+/// Whether some point of the ray's piece lies within `m` of, or behind, both planes whose signed distances at its
+/// ends are e and f: the piece's parameters u in [0, 1] where each is at most m, intersected. NaN: true.
+inline bool behind_both(const glm::vec2& e, const glm::vec2& f, float m) {
+  if (!(e.x == e.x && e.y == e.y && f.x == f.x && f.y == f.y)) return true;
+  float lo = 0.0f, hi = 1.0f;
+  for (const glm::vec2& d : {e, f}) {
+    if (d.x <= m && d.y <= m) continue;
+    if (d.x > m && d.y > m) return false;
+    const float u = (m - d.x) / (d.y - d.x);
+    if (d.x <= m) {
+      hi = u < hi ? u : hi;
+    } else {
+      lo = u > lo ? u : lo;
+    }
+  }
+  return lo <= hi;
+}
+
+/// first_hit's test at surface cell o (kernels/march.clh's blocks_first_hit): whether the ray's piece from t_in to
+/// t_out meets what its planes bound. One plane: unless wholly in front of it (beyond kPlaneMargin), or for a cell of
+/// two sides wholly on one side; behind a one-sided cell's plane lies what it bounds: a ray there crossed the surface
+/// where the planes of neighbouring cells of a curved surface do not meet. A concave edge: unless wholly in front of
+/// both planes. A convex edge: where some point of it lies behind both (within the margin). NaN blocks.
+inline bool blocks_first_hit(const HitPlanes& planes, std::int32_t o, const glm::vec3& start, const glm::vec3& dir,
+                             float t_in, float t_out) {
   const float m = direct::kPlaneMargin;
-  return !((a > m && b > m) || (planes.two_sides[o] != 0 && a < -m && b < -m));
+  const int kind = planes.kind[o];
+  const glm::vec2 e = segment_distances(planes.normal_a[o], planes.point_a[o], start, dir, t_in, t_out);
+  if (kind == 1) return !((e.x > m && e.y > m) || (planes.two_sides[o] != 0 && e.x < -m && e.y < -m));
+  const glm::vec2 f = segment_distances(planes.normal_b[o], planes.point_b[o], start, dir, t_in, t_out);
+  if (kind == 2) return !(e.x > m && e.y > m && f.x > m && f.y > m);
+  return behind_both(e, f, m);
 }
 
 /// Whether the ray's piece from t_in to t_out crosses surface cell o's plane (or comes within kPlaneMargin of
-/// it): the signed distances of its two ends, dot(n, start + dir t - p), are not both beyond the margin on one side.
-/// NaN blocks.
+/// it): the signed distances of its two ends are not both beyond the margin on one side. NaN blocks.
 inline bool crosses_plane(const Planes& planes, std::int32_t o, const glm::vec3& start, const glm::vec3& dir,
                           float t_in, float t_out) {
-  const glm::vec3& n = planes.normal[o];
-  const glm::vec3& p = planes.point[o];
-  const float ax = start.x + dir.x * t_in - p.x;
-  const float ay = start.y + dir.y * t_in - p.y;
-  const float az = start.z + dir.z * t_in - p.z;
-  const float bx = start.x + dir.x * t_out - p.x;
-  const float by = start.y + dir.y * t_out - p.y;
-  const float bz = start.z + dir.z * t_out - p.z;
-  const float a = n.x * ax + n.y * ay + n.z * az;
-  const float b = n.x * bx + n.y * by + n.z * bz;
+  const glm::vec2 d = segment_distances(planes.normal[o], planes.point[o], start, dir, t_in, t_out);
   const float m = direct::kPlaneMargin;
-  return !((a > m && b > m) || (a < -m && b < -m));
+  return !((d.x > m && d.y > m) || (d.x < -m && d.y < -m));
 }
 
 /// Amanatides-Woo march in grid space from `start` along `dir` (end - start for a segment, ending at t = 1;
@@ -222,16 +270,15 @@ inline std::int64_t cell_index_of(const glm::ivec3& dims, const glm::vec3& p) {
               static_cast<std::int64_t>(dims.y) * static_cast<std::int64_t>(std::floor(p.z)));
 }
 
-/// The march of visible() from `start` along `dir`, never ending, in which cells block as in visible() with sub-cell
-/// occluders (the start cell never does): a solid cell without a surface always, a surface cell where the ray's piece
-/// inside it, from the t it enters at to the nearest boundary ahead, crosses its plane; every solid cell where the ray
-/// starts in one without a planar surface (a start that found no open cell in an edge's or corner's shell may lie
-/// behind another surface's plane). The linear index of the
-/// first blocking cell, or -1 where the ray leaves the grid first (or starts outside it); `passed`: the last surface
-/// cell the ray passed before it (the start cell where that is one; -1: none). Mirrored in kernels/march.clh's
-/// first_hit(), which reads the solid mask before the map (nonzero exactly where the map is not kOpenCell), and
-/// first_hit_clear(), which jumps through open space to the same cell.
-inline std::int64_t first_hit(const glm::ivec3& dims, const std::int32_t* occluders, const Planes& planes,
+/// The march of visible() from `start` along `dir`, never ending (the start cell never blocks): a surface cell the
+/// occluder map names blocks where blocks_first_hit() says, with the ray's piece inside it from the t it enters at to
+/// the nearest boundary ahead; every other solid cell always; and every solid cell where the ray starts in one that
+/// is not a one-plane surface cell (a start that found no open cell in an edge's or corner's shell may lie behind
+/// another surface's plane). The linear index of the first blocking cell, or -1 where the ray leaves the grid first (or
+/// starts outside it); `passed`: the last surface cell the ray passed before it (the start cell where that is one; -1:
+/// none). Mirrored in kernels/march.clh's first_hit(), which reads the solid mask before the map (nonzero exactly where
+/// the map is not kOpenCell), and first_hit_clear(), which jumps through open space to the same cell.
+inline std::int64_t first_hit(const glm::ivec3& dims, const std::int32_t* occluders, const HitPlanes& planes,
                               const glm::vec3& start, const glm::vec3& dir, std::int64_t& passed) {
   passed = -1;
   if (!(start.x >= 0.0f && start.x < static_cast<float>(dims.x))) return -1;
@@ -243,7 +290,8 @@ inline std::int64_t first_hit(const glm::ivec3& dims, const std::int32_t* occlud
   const std::int64_t stride_y = dims.x;
   const std::int64_t stride_z = static_cast<std::int64_t>(dims.x) * dims.y;
   std::int64_t index = x.c + stride_y * y.c + stride_z * z.c;
-  const bool sub_cell = occluders[index] != direct::kSolidCell;
+  const bool sub_cell =
+      occluders[index] == direct::kOpenCell || (occluders[index] >= 0 && planes.kind[occluders[index]] == 1);
   if (occluders[index] >= 0) passed = index;  // a start on a surface has passed it
   const int max_steps = dims.x + dims.y + dims.z;
   for (int n = 0; n < max_steps; ++n) {

@@ -62,7 +62,7 @@ Frame ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, co
 Frame gather_ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
                        std::size_t s) {
   Frame f = ray_frame(grid, solid, surfaces, s);
-  if (surfaces.planar[s] == 0) return f;
+  if (surfaces.occluder_planes[s] != 1) return f;
   const glm::vec3 g = direct::plane_point(grid, surfaces, s);
   const glm::vec3& n = surfaces.normal[s];
   const glm::vec3 start(g.x + n.x * kSurfaceStartOffset, g.y + n.y * kSurfaceStartOffset,

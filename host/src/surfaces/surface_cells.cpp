@@ -204,6 +204,76 @@ Piece clip_to_cell(const GridTriangle& t, int i, int j, int k, const std::vector
   return piece;
 }
 
+/// How a surface cell's pieces block the gather's rays (SurfaceCells::occluder_planes) and an edge's two planes, grid
+/// space.
+struct OccluderShape {
+  std::uint8_t planes = 0;
+  glm::dvec3 normal[2]{glm::dvec3(0.0), glm::dvec3(0.0)};
+  glm::dvec3 point[2]{glm::dvec3(0.0), glm::dvec3(0.0)};
+};
+
+/// Pieces (their normals as turned) lie on a plane when every piece's plane is parallel to it (within 4.5e-5 radians:
+/// 8e-5 cells across a cell's diagonal) and its centroid within 1e-4 cells of it: every point of them then lies within
+/// 2e-4 cells, well inside the march's kPlaneMargin (1e-3), so no ray passes in front of or behind the plane through a
+/// piece. One plane: the side's own (its unit normal through its centroid). Else, on a side that is not split, two:
+/// the pieces parallel to the first and the rest, each group on its own plane (through its centroid), the planes not
+/// parallel, and each group's centroid clearly in front of the other's plane (a concave edge) or behind it (convex).
+OccluderShape occluder_shape(const std::vector<const Piece*>& pieces, const std::vector<glm::dvec3>& normals,
+                             const glm::dvec3& unit_normal, const glm::dvec3& centroid, bool normal_valid, bool split) {
+  constexpr double kParallel = 1.0 - 1e-9, kOnPlane = 1e-4;
+  OccluderShape shape;
+  bool planar = normal_valid;
+  for (std::size_t k = 0; k < pieces.size() && planar; ++k) {
+    planar = glm::dot(normals[k], unit_normal) >= kParallel &&
+             std::fabs(glm::dot(unit_normal, pieces[k]->centroid - centroid)) <= kOnPlane;
+  }
+  if (planar) {
+    shape.planes = 1;
+    return shape;
+  }
+  if (split || pieces.empty()) return shape;
+  // The two groups: parallel to the first piece, or to the first piece that is not.
+  glm::dvec3 group_normal[2] = {normals[0], glm::dvec3(0.0)};
+  bool second = false;
+  std::vector<int> group(pieces.size(), 0);
+  double area[2] = {0.0, 0.0};
+  glm::dvec3 moment[2] = {glm::dvec3(0.0), glm::dvec3(0.0)};
+  for (std::size_t k = 0; k < pieces.size(); ++k) {
+    if (glm::dot(normals[k], group_normal[0]) >= kParallel) {
+      group[k] = 0;
+    } else if (!second || glm::dot(normals[k], group_normal[1]) >= kParallel) {
+      if (!second) group_normal[1] = normals[k];
+      second = true;
+      group[k] = 1;
+    } else {
+      return shape;  // a third direction: a corner, a curve
+    }
+    area[group[k]] += pieces[k]->area;
+    moment[group[k]] += pieces[k]->area * pieces[k]->centroid;
+  }
+  if (!second || !(area[0] > 0.0) || !(area[1] > 0.0)) return shape;
+  if (std::fabs(glm::dot(group_normal[0], group_normal[1])) > 0.999) return shape;  // opposite faces: a thin slab
+  const glm::dvec3 point[2] = {moment[0] / area[0], moment[1] / area[1]};
+  for (std::size_t k = 0; k < pieces.size(); ++k) {
+    const int g = group[k];
+    if (std::fabs(glm::dot(group_normal[g], pieces[k]->centroid - point[g])) > kOnPlane) return shape;
+  }
+  const double front_of_0 = glm::dot(group_normal[0], point[1] - point[0]);
+  const double front_of_1 = glm::dot(group_normal[1], point[0] - point[1]);
+  if (front_of_0 > kOnPlane && front_of_1 > kOnPlane) {
+    shape.planes = 2;
+  } else if (front_of_0 < -kOnPlane && front_of_1 < -kOnPlane) {
+    shape.planes = 3;
+  } else {
+    return shape;
+  }
+  for (int g = 0; g < 2; ++g) {
+    shape.normal[g] = group_normal[g];
+    shape.point[g] = point[g];
+  }
+  return shape;
+}
+
 struct Candidate {
   std::int32_t cell;
   std::uint32_t triangle;
@@ -460,16 +530,14 @@ SurfaceCells surface_cells_of(const Scene& scene, const GridSpec& grid, const st
       out.area.push_back(static_cast<float>(sum.area * world_area));
       out.double_sided.push_back(sum.double_sided_area > 0.5 * sum.area ? 1 : 0);
       out.open_faces.push_back(side_open);
-      // Planar: every piece's plane parallel to the cell's (within 4.5e-5 radians: 8e-5 cells across a cell's
-      // diagonal) and its centroid within 1e-4 cells of it, so every point of it lies within 2e-4 cells, well inside
-      // the march's kPlaneMargin (1e-3): no ray passes in front of or behind the plane through a piece.
-      const glm::dvec3 centroid = sum.centroid / sum.area;
-      bool planar = normal_length > 1e-6 * sum.area;
-      for (std::size_t k = 0; k < sum.pieces.size() && planar; ++k) {
-        planar = glm::dot(sum.normals[k], unit_normal) >= 1.0 - 1e-9 &&
-                 std::fabs(glm::dot(unit_normal, sum.pieces[k]->centroid - centroid)) <= 1e-4;
+      const OccluderShape shape = occluder_shape(sum.pieces, sum.normals, unit_normal, sum.centroid / sum.area,
+                                                 normal_length > 1e-6 * sum.area, split);
+      out.occluder_planes.push_back(shape.planes);
+      for (std::size_t k = 0; k < 2; ++k) {
+        out.edge_normal.emplace_back(shape.normal[k]);
+        out.edge_position.push_back(shape.planes >= 2 ? grid.grid_to_world_point(glm::vec3(shape.point[k]))
+                                                      : glm::vec3(0.0f));
       }
-      out.planar.push_back(planar ? 1 : 0);
     }
     q0 = q1;
   }
@@ -496,7 +564,11 @@ void SurfaceCells::append(const SurfaceCells& from, std::size_t s) {
   area.push_back(from.area[s]);
   double_sided.push_back(from.double_sided[s]);
   open_faces.push_back(from.open_faces[s]);
-  planar.push_back(from.planar[s]);
+  occluder_planes.push_back(from.occluder_planes[s]);
+  for (std::size_t k = 0; k < 2; ++k) {
+    edge_normal.push_back(from.edge_normal[2 * s + k]);
+    edge_position.push_back(from.edge_position[2 * s + k]);
+  }
 }
 
 namespace {
@@ -504,7 +576,10 @@ namespace {
 bool same_entry(const SurfaceCells& a, std::size_t s, const SurfaceCells& b, std::size_t t) {
   return a.cells[s] == b.cells[t] && a.albedo[s] == b.albedo[t] && a.emission[s] == b.emission[t] &&
          a.normal[s] == b.normal[t] && a.position[s] == b.position[t] && a.area[s] == b.area[t] &&
-         a.double_sided[s] == b.double_sided[t] && a.open_faces[s] == b.open_faces[t] && a.planar[s] == b.planar[t];
+         a.double_sided[s] == b.double_sided[t] && a.open_faces[s] == b.open_faces[t] &&
+         a.occluder_planes[s] == b.occluder_planes[t] && a.edge_normal[2 * s] == b.edge_normal[2 * t] &&
+         a.edge_normal[2 * s + 1] == b.edge_normal[2 * t + 1] && a.edge_position[2 * s] == b.edge_position[2 * t] &&
+         a.edge_position[2 * s + 1] == b.edge_position[2 * t + 1];
 }
 
 }  // namespace
