@@ -68,7 +68,7 @@ static float3 probe_ray_start(int c, int nx, int ny) {
 
 // first_hit, or with empty-space skipping where the host asks for it (CLEARANCE_MAX, clearance the field of the
 // solid mask): the same cell either way. occluders: march.clh's occluder map on slots (OPEN_CELL, a solid cell
-// without a surface, or the slot of the cell's surface cell whose plane blocks); planes: 2 float4 per surface slot.
+// without a surface, or the slot of the cell's surface cell whose planes block); planes: HIT_PLANES float4 per slot.
 static long2 march_first_hit(__global const uchar* solid, __global const uchar* clearance,
                              __global const int* occluders, __global const float4* planes, int nx, int ny, int nz,
                              float3 s, float3 d) {

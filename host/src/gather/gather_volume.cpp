@@ -457,16 +457,12 @@ struct GatherVolume::State {
       const auto slot = static_cast<std::size_t>(new_surface_slot[c]);
       for (std::size_t q = 0; q < 4; ++q) slot_frames[4 * slot + q] = new_frames[4 * c + q];
       normals[slot] = float4_of(given.normal[c]);
-      const std::uint8_t kind = given.occluder_planes[c];
-      const bool edge = kind >= 2;
+      const march::CellHitPlanes h = march::hit_planes_of(grid, given, c);
       cl_float4* q = &new_planes[kPlanesPerSlot * slot];
-      q[0] = float4_of(edge ? given.edge_normal[2 * c] : given.normal[c], static_cast<float>(kind));
-      q[1] = float4_of(edge ? grid.world_to_grid(given.edge_position[2 * c]) : direct::plane_point(grid, given, c),
-                       march::cell_has_two_sides(given, c) ? 1.0f : 0.0f);
-      if (edge) {
-        q[2] = float4_of(given.edge_normal[2 * c + 1]);
-        q[3] = float4_of(grid.world_to_grid(given.edge_position[2 * c + 1]));
-      }
+      q[0] = float4_of(h.normal_a, static_cast<float>(given.occluder_planes[c]));
+      q[1] = float4_of(h.point_a, march::cell_has_two_sides(given, c) ? 1.0f : 0.0f);
+      q[2] = float4_of(h.normal_b);
+      q[3] = float4_of(h.point_b);
       slot_albedo[slot] = float4_of(given.albedo[c]);
       slot_active[slot] = 1;
     }

@@ -105,6 +105,18 @@ struct HitPlanes {
   const std::uint8_t* two_sides;
 };
 
+/// Surface cell s's planes as first_hit() tests them: a (its own, or an edge's first face's) and b (an edge's second
+/// face's; zero otherwise), unit normals and grid-space points.
+struct CellHitPlanes {
+  glm::vec3 normal_a, point_a;
+  glm::vec3 normal_b{0.0f}, point_b{0.0f};
+};
+inline CellHitPlanes hit_planes_of(const GridSpec& grid, const SurfaceCells& surfaces, std::size_t s) {
+  if (surfaces.occluder_planes[s] < 2) return {surfaces.normal[s], direct::plane_point(grid, surfaces, s)};
+  return {surfaces.edge_normal[2 * s], grid.world_to_grid(surfaces.edge_position[2 * s]),
+          surfaces.edge_normal[2 * s + 1], grid.world_to_grid(surfaces.edge_position[2 * s + 1])};
+}
+
 /// What the marches need of the grid and the surface cells: occluder_map, each surface cell's plane (visible()), and
 /// first_hit()'s planes.
 struct Occluders {
@@ -113,19 +125,18 @@ struct Occluders {
             bool planar_only = false)
       : map(direct::occluder_map(grid, solid, surfaces, planar_only)),
         points(surfaces.size()),
-        normal_b(surfaces.size(), glm::vec3(0.0f)),
-        point_b(surfaces.size(), glm::vec3(0.0f)),
+        normal_a(surfaces.size()),
+        point_a(surfaces.size()),
+        normal_b(surfaces.size()),
+        point_b(surfaces.size()),
         two_sides(surfaces.size(), 0) {
-    normal_a = surfaces.normal;
     for (std::size_t s = 0; s < surfaces.size(); ++s) {
       points[s] = direct::plane_point(grid, surfaces, s);
-      point_a.push_back(points[s]);
-      if (surfaces.occluder_planes[s] >= 2) {
-        normal_a[s] = surfaces.edge_normal[2 * s];
-        point_a[s] = grid.world_to_grid(surfaces.edge_position[2 * s]);
-        normal_b[s] = surfaces.edge_normal[2 * s + 1];
-        point_b[s] = grid.world_to_grid(surfaces.edge_position[2 * s + 1]);
-      }
+      const CellHitPlanes h = hit_planes_of(grid, surfaces, s);
+      normal_a[s] = h.normal_a;
+      point_a[s] = h.point_a;
+      normal_b[s] = h.normal_b;
+      point_b[s] = h.point_b;
       two_sides[s] = cell_has_two_sides(surfaces, s) ? 1 : 0;
     }
     planes = Planes{surfaces.normal.data(), points.data()};
