@@ -610,8 +610,10 @@ TEST(Cli, SurfacesModelWritesItsSurfaceCells) {
       EXPECT_EQ(direct[c] + direct[c + 1] + direct[c + 2], 0.0f) << "cell " << c / 3;
     }
   }
-  EXPECT_EQ(with_albedo, surface_cells);
-  EXPECT_GT(lit, surface_cells / 4);  // the light quad lights the floor, the walls and the blocks' tops
+  // A cell holds one surface cell, or two (an edge's two faces), and the arrays give its first.
+  EXPECT_LE(with_albedo, surface_cells);
+  EXPECT_GE(2 * with_albedo, surface_cells);
+  EXPECT_GT(lit, with_albedo / 4);  // the light quad lights the floor, the walls and the blocks' tops
   fs::remove_all(dir);
 }
 

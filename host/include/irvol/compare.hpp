@@ -56,13 +56,10 @@ struct PrimaryHits {
   std::vector<std::int64_t> patch;  ///< row 0 at the top
   std::vector<glm::vec3> points;
   std::vector<glm::vec3> normals;
-  /// The ray went through the back of a one-sided surface before it stopped: a path tracer's camera sees that
-  /// back (black) instead.
-  std::vector<std::uint8_t> behind_back;  ///< 0 or 1 (bytes: rows are written by threads at once)
 };
 
 /// One ray through each pixel centre, passing through the backs of one-sided surfaces (a double-sided one stops it,
-/// on the patch of the side it meets). Throws UsageError for image
+/// on the patch of the side it meets), as the path tracer's camera rays do. Throws UsageError for image
 /// sizes outside 1..16384.
 PrimaryHits cast_primary_rays(const RayCaster& caster, const std::vector<Patch>& patches, const PictureCamera& camera,
                               int width, int height);

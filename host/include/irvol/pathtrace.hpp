@@ -46,7 +46,8 @@ struct PathTraceImage {
 /// up, depth -1 near to 1 far), as the renderer's. Paths start at each pixel through a point jittered in it; at each
 /// surface they sample every punctual light and one point of the emissive surfaces (by power) with a shadow ray, then
 /// reflect in a cosine-distributed direction; rays that leave the scene see black. The back of a one-sided surface
-/// neither reflects nor emits. Multithreaded; deterministic for a seed.
+/// neither reflects nor emits: a camera ray passes through it (so a camera outside a closed room sees into it, as in
+/// compare's pictures), a reflected ray ends there. Multithreaded; deterministic for a seed.
 PathTraceImage path_trace(const Scene& scene, const glm::mat4& view_projection, const PathTraceOptions& options);
 
 }  // namespace irvol

@@ -136,6 +136,15 @@ static bool same_occluder_planes(const SurfaceCells& a, std::size_t s, const Sur
          a.edge_position[2 * s + 1] == b.edge_position[2 * t + 1];
 }
 
+/// Whether surface cells a[s] and b[t] leave their cells the same way (direct::shadow_plane: at an edge, both faces'
+/// mean normal gives the ray start's direction).
+static bool same_shadow_plane(const GridSpec& grid, const SurfaceCells& a, std::size_t s, const SurfaceCells& b,
+                              std::size_t t) {
+  const direct::ShadowPlane x = direct::shadow_plane(grid, a, s);
+  const direct::ShadowPlane y = direct::shadow_plane(grid, b, t);
+  return x.normal == y.normal && x.point == y.point;
+}
+
 struct GatherVolume::State {
   Device device;
   GridSpec grid;
@@ -388,7 +397,8 @@ struct GatherVolume::State {
         const std::int32_t p = previous ? (*previous)[c] : -1;
         if (p >= 0 && static_cast<std::size_t>(p) < surface_slot.size() && surface_cells.cells[p] == given.cells[c] &&
             surface_cells.position[p] == given.position[c] && surface_cells.normal[p] == given.normal[c] &&
-            surface_cells.occluder_planes[p] == given.occluder_planes[c]) {
+            same_occluder_planes(surface_cells, static_cast<std::size_t>(p), given, c) &&
+            same_shadow_plane(grid, surface_cells, static_cast<std::size_t>(p), given, c)) {
           const glm::ivec3 at = coords_of(given.cells[c]);
           if (!in_boxes(frame_region, at.x, at.y, at.z)) {
             const auto slot = static_cast<std::size_t>(surface_slot[static_cast<std::size_t>(p)]);

@@ -18,6 +18,8 @@ namespace irvol {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
+/// Backs of one-sided surfaces a camera ray passes through before it gives up (as compare's primary rays).
+constexpr int kMaxBacksPassed = 15;
 
 /// SplitMix64's output function: a bijection of 64-bit words that mixes every bit into every other.
 std::uint64_t mix64(std::uint64_t z) {
@@ -178,13 +180,21 @@ PathTraceImage path_trace(const Scene& scene, const glm::mat4& view_projection, 
         glm::dvec3 dir = glm::normalize(glm::dvec3(far) / far.w - origin);
         glm::dvec3 throughput(1.0);
         glm::dvec3 path_direct(0.0), path_indirect(0.0);
+        int backs_passed = 0;
         for (int bounce = 0; bounce <= options.max_bounces; ++bounce) {
           const RayCaster::Hit hit = caster.intersect(glm::vec3(origin), glm::vec3(dir));
           if (hit.triangle < 0) break;
           const Triangle& tri = triangles[static_cast<std::size_t>(hit.triangle)];
           const glm::dvec3 p = origin + static_cast<double>(hit.distance) * dir;
           const bool front = glm::dot(tri.normal, dir) < 0.0;
-          if (!front && !tri.material->double_sided) break;  // the back of a one-sided surface
+          if (!front && !tri.material->double_sided) {
+            // The camera's ray goes on through the back of a one-sided surface (compare's pictures do the same), so a
+            // camera outside a closed room sees into it; a reflected ray that meets one ends (it is inside geometry).
+            if (bounce > 0 || ++backs_passed > kMaxBacksPassed) break;
+            origin = p + dir * (1e-4 * std::max(static_cast<double>(hit.distance), 1e-3));
+            --bounce;
+            continue;
+          }
           const glm::dvec3 n = front ? tri.normal : -tri.normal;
           if (bounce == 0) path_direct += glm::dvec3(tri.material->emission);
           const glm::dvec3 rho(tri.material->base_color);

@@ -45,7 +45,6 @@ PrimaryHits cast_primary_rays(const RayCaster& caster, const std::vector<Patch>&
   hits.patch.assign(pixels, -1);
   hits.points.assign(pixels, glm::vec3(0.0f));
   hits.normals.assign(pixels, glm::vec3(0.0f));
-  hits.behind_back.assign(pixels, 0);
 #pragma omp parallel for schedule(dynamic, 4)
   for (int y = 0; y < height; ++y) {
     for (int x = 0; x < width; ++x) {
@@ -69,7 +68,6 @@ PrimaryHits cast_primary_rays(const RayCaster& caster, const std::vector<Patch>&
           hits.patch[i] = patch;
           hits.points[i] = point;
           hits.normals[i] = patches[static_cast<std::size_t>(patch)].normal;
-          hits.behind_back[i] = layer > 0 ? 1 : 0;
           break;
         }
         origin = point + direction * (1e-4f * std::max(hit.distance, 1e-3f));

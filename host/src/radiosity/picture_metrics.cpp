@@ -57,7 +57,7 @@ PictureRegions picture_regions(const Scene& scene, const std::vector<Patch>& pat
   regions.of_pixel.assign(hits.patch.size(), -1);
   for (std::size_t i = 0; i < hits.patch.size(); ++i) {
     const std::int64_t p = hits.patch[i];
-    if (p < 0 || hits.behind_back[i]) continue;
+    if (p < 0) continue;
     const Patch& patch = patches.at(static_cast<std::size_t>(p));
     if (patch.emitted.x > 0.0f || patch.emitted.y > 0.0f || patch.emitted.z > 0.0f) continue;
     const auto known = region_of_patch.find(p);

@@ -35,14 +35,15 @@ inline std::vector<cl_float4> pack_lights(const GridSpec& grid, const std::vecto
   return packed;
 }
 
-/// 2 float4 per surface cell, as march.clh's sub-cell occluders read them: (unit normal, 0), (grid-space point on
-/// its plane, plane_point, 0).
+/// 2 float4 per surface cell, as march.clh's sub-cell occluders read them: its shadow_plane's (unit normal, 0),
+/// (grid-space point, 0).
 inline std::vector<cl_float4> occluder_planes(const GridSpec& grid, const SurfaceCells& surfaces) {
   std::vector<cl_float4> planes;
   planes.reserve(2 * surfaces.size());
   for (std::size_t s = 0; s < surfaces.size(); ++s) {
-    planes.push_back(float4_of(surfaces.normal[s]));
-    planes.push_back(float4_of(plane_point(grid, surfaces, s)));
+    const ShadowPlane plane = shadow_plane(grid, surfaces, s);
+    planes.push_back(float4_of(plane.normal));
+    planes.push_back(float4_of(plane.point));
   }
   return planes;
 }

@@ -2,6 +2,7 @@
 // (direct_light.cpp, kernels/direct.cl) share: where rays start and end, and how the lights are split into chunks.
 // Both sides take these floats from here, so that they march the same rays.
 #pragma once
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -32,10 +33,10 @@ constexpr float kPlaneMargin = 1e-3f;
 
 /// The march's view of the grid: kOpenCell or kSolidCell per cell, and surface cell s's index at its cell (only where
 /// that cell is solid, as find_surface_cells makes them; other entries are left as the mask says; of a cell's two
-/// sides the last one's). With `planar_only` (the gather's first_hit) only surface cells whose pieces lie on one plane
-/// or an edge's two (SurfaceCells::occluder_planes) are named, others left kSolidCell: the direct light's shadow rays
-/// keep the mean plane of an edge's or corner's cell (whole cells there darken the light near edges), the gather's
-/// rays do not (a mean plane lets them through the walls of a closed box at its edges).
+/// sides or an edge's two faces the last one's). With `planar_only` (the gather's first_hit) only surface cells whose
+/// pieces lie on one plane or an edge's two (SurfaceCells::occluder_planes) are named, others left kSolidCell: the
+/// direct light's shadow rays keep the mean plane of an edge's or corner's cell (whole cells there darken the light
+/// near edges), the gather's rays do not (a mean plane lets them through the walls of a closed box at its edges).
 inline std::vector<std::int32_t> occluder_map(const GridSpec& grid, const std::vector<std::uint8_t>& solid,
                                               const SurfaceCells& surfaces, bool planar_only = false) {
   std::vector<std::int32_t> map(solid.size());
@@ -56,6 +57,40 @@ inline glm::vec3 plane_point(const GridSpec& grid, const SurfaceCells& surfaces,
   return grid.world_to_grid(surfaces.position[s]);
 }
 
+/// The other face of an edge whose cell find_surface_cells split into one surface cell per face (its entry beside s,
+/// in the same cell; SurfaceCells::occluder_planes 2 or 3), or -1.
+inline std::int64_t edge_partner(const SurfaceCells& surfaces, std::size_t s) {
+  if (surfaces.occluder_planes[s] < 2) return -1;
+  if (s + 1 < surfaces.size() && surfaces.cells[s + 1] == surfaces.cells[s]) return static_cast<std::int64_t>(s + 1);
+  if (s > 0 && surfaces.cells[s - 1] == surfaces.cells[s]) return static_cast<std::int64_t>(s - 1);
+  return -1;
+}
+
+/// The plane the direct light's shadow rays test at surface cell s's cell (unit normal, grid-space point): its own,
+/// or at an edge's face the mean of both faces' (their normals and positions weighted by area, the first face's terms
+/// first): one plane per cell, as before edges were split (whole cells at edges darken the light near them). Its
+/// normal is also the direction the cell's rays leave it by (ray_start): a face's own normal at an edge points into the
+/// other face's wall.
+struct ShadowPlane {
+  glm::vec3 normal, point;
+};
+inline ShadowPlane shadow_plane(const GridSpec& grid, const SurfaceCells& surfaces, std::size_t s) {
+  const std::int64_t partner = edge_partner(surfaces, s);
+  if (partner < 0) return {surfaces.normal[s], plane_point(grid, surfaces, s)};
+  const std::size_t a = std::min(s, static_cast<std::size_t>(partner));
+  const std::size_t b = std::max(s, static_cast<std::size_t>(partner));
+  const float wa = surfaces.area[a], wb = surfaces.area[b];
+  const glm::vec3 n(wa * surfaces.normal[a].x + wb * surfaces.normal[b].x,
+                    wa * surfaces.normal[a].y + wb * surfaces.normal[b].y,
+                    wa * surfaces.normal[a].z + wb * surfaces.normal[b].z);
+  const float length = std::sqrt(n.x * n.x + n.y * n.y + n.z * n.z);
+  const glm::vec3 pa = plane_point(grid, surfaces, a), pb = plane_point(grid, surfaces, b);
+  const float w = wa + wb;
+  const glm::vec3 p((wa * pa.x + wb * pb.x) / w, (wa * pa.y + wb * pb.y) / w, (wa * pa.z + wb * pb.z) / w);
+  // Opposite faces would cancel, but an edge's faces are never parallel (occluder_shape).
+  return {length > 0.0f && w > 0.0f ? n / length : surfaces.normal[s], w > 0.0f ? p : plane_point(grid, surfaces, s)};
+}
+
 /// llvmpipe ends a work-item's loops after 65535 iterations in all (docs/devices.md); one light costs at most
 /// nx + ny + nz + 4 of them (its march, the march's set-up over three axes and the light loop; the plane test at a
 /// surface cell adds work to a step, no iterations), so a work-item takes at most this many lights.
@@ -69,14 +104,15 @@ inline int lights_per_chunk(const glm::ivec3& dims) {
   return chunk < 1 ? 1 : static_cast<int>(chunk);
 }
 
-/// Grid-space start of surface cell `s`'s rays: its position moved along its normal (the grid is a uniform scale
-/// and a translation, so a world direction is the same grid direction) by `ray_offset_cells`, or by half a cell
+/// Grid-space start of surface cell `s`'s rays: its position moved along its normal (at an edge's face, the edge's
+/// mean normal: shadow_plane; the grid is a uniform scale and a translation, so a world direction is the same grid
+/// direction) by `ray_offset_cells`, or by half a cell
 /// more at a time, up to two cells more, until the start lies in an open cell of the grid. The cells along an
 /// edge or in a corner hold two or three surfaces, and one cell along their mean normal can still be solid.
 inline glm::vec3 ray_start(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
                            std::size_t s, const DirectLightOptions& options) {
   const glm::vec3 g = plane_point(grid, surfaces, s);
-  const glm::vec3& n = surfaces.normal[s];
+  const glm::vec3 n = shadow_plane(grid, surfaces, s).normal;
   glm::vec3 start(0.0f);
   for (int step = 0; step <= 4; ++step) {
     const float o = options.ray_offset_cells + 0.5f * static_cast<float>(step);

@@ -87,7 +87,8 @@ inline bool axis_step(Axis& a, float s, int n) {
   return a.c >= 0 && a.c < n;
 }
 
-/// The planes of the surface cells, as visible() tests them: unit normal and grid-space point per surface cell.
+/// The planes of the surface cells, as visible() tests them (direct::shadow_plane): unit normal and grid-space point
+/// per surface cell.
 struct Planes {
   const glm::vec3* normal;
   const glm::vec3* point;
@@ -124,6 +125,7 @@ struct Occluders {
   Occluders(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
             bool planar_only = false)
       : map(direct::occluder_map(grid, solid, surfaces, planar_only)),
+        normals(surfaces.size()),
         points(surfaces.size()),
         normal_a(surfaces.size()),
         point_a(surfaces.size()),
@@ -131,7 +133,9 @@ struct Occluders {
         point_b(surfaces.size()),
         two_sides(surfaces.size(), 0) {
     for (std::size_t s = 0; s < surfaces.size(); ++s) {
-      points[s] = direct::plane_point(grid, surfaces, s);
+      const direct::ShadowPlane shadow = direct::shadow_plane(grid, surfaces, s);
+      normals[s] = shadow.normal;
+      points[s] = shadow.point;
       const CellHitPlanes h = hit_planes_of(grid, surfaces, s);
       normal_a[s] = h.normal_a;
       point_a[s] = h.point_a;
@@ -139,7 +143,7 @@ struct Occluders {
       point_b[s] = h.point_b;
       two_sides[s] = cell_has_two_sides(surfaces, s) ? 1 : 0;
     }
-    planes = Planes{surfaces.normal.data(), points.data()};
+    planes = Planes{normals.data(), points.data()};
     hit_planes = HitPlanes{surfaces.occluder_planes.data(),
                            normal_a.data(),
                            point_a.data(),
@@ -150,7 +154,7 @@ struct Occluders {
   Occluders(const Occluders&) = delete;  // `planes` and `hit_planes` point into the vectors
   Occluders& operator=(const Occluders&) = delete;
   std::vector<std::int32_t> map;
-  std::vector<glm::vec3> points;
+  std::vector<glm::vec3> normals, points;  // visible()'s: direct::shadow_plane
   std::vector<glm::vec3> normal_a, point_a, normal_b, point_b;
   std::vector<std::uint8_t> two_sides;
   Planes planes{nullptr, nullptr};
@@ -202,6 +206,28 @@ inline bool blocks_first_hit(const HitPlanes& planes, std::int32_t o, const glm:
   const glm::vec2 f = segment_distances(planes.normal_b[o], planes.point_b[o], start, dir, t_in, t_out);
   if (kind == 2) return !(e.x > m && e.y > m && f.x > m && f.y > m);
   return behind_both(e, f, m);
+}
+
+/// Whether a ray starting at `start` in the cell of a surface cell of SurfaceCells::occluder_planes `kind` and planes
+/// `h` may pass surface cells by their planes: on a one-plane surface cell, or in front of an edge's planes (concave:
+/// both, convex: either, beyond kPlaneMargin: in the open space beside the edge). Elsewhere in a solid cell (a start
+/// that found no open cell in a corner's shell) it may lie behind another surface's plane. NaN: false.
+inline bool starts_in_front_of(int kind, const CellHitPlanes& h, const glm::vec3& start) {
+  if (kind == 1) return true;
+  if (kind != 2 && kind != 3) return false;
+  const float m = direct::kPlaneMargin;
+  const float e = h.normal_a.x * (start.x - h.point_a.x) + h.normal_a.y * (start.y - h.point_a.y) +
+                  h.normal_a.z * (start.z - h.point_a.z);
+  const float f = h.normal_b.x * (start.x - h.point_b.x) + h.normal_b.y * (start.y - h.point_b.y) +
+                  h.normal_b.z * (start.z - h.point_b.z);
+  return kind == 2 ? (e > m && f > m) : (e > m || f > m);
+}
+
+/// starts_in_front_of for the cell of occluder map entry o (false for a solid cell without a surface cell).
+inline bool starts_in_front(const HitPlanes& planes, std::int32_t o, const glm::vec3& start) {
+  if (o < 0) return false;
+  return starts_in_front_of(planes.kind[o],
+                            {planes.normal_a[o], planes.point_a[o], planes.normal_b[o], planes.point_b[o]}, start);
 }
 
 /// Whether the ray's piece from t_in to t_out crosses surface cell o's plane (or comes within kPlaneMargin of
@@ -283,12 +309,13 @@ inline std::int64_t cell_index_of(const glm::ivec3& dims, const glm::vec3& p) {
 
 /// The march of visible() from `start` along `dir`, never ending (the start cell never blocks): a surface cell the
 /// occluder map names blocks where blocks_first_hit() says, with the ray's piece inside it from the t it enters at to
-/// the nearest boundary ahead; every other solid cell always; and every solid cell where the ray starts in one that
-/// is not a one-plane surface cell (a start that found no open cell in an edge's or corner's shell may lie behind
-/// another surface's plane). The linear index of the first blocking cell, or -1 where the ray leaves the grid first (or
-/// starts outside it); `passed`: the last surface cell the ray passed before it (the start cell where that is one; -1:
-/// none). Mirrored in kernels/march.clh's first_hit(), which reads the solid mask before the map (nonzero exactly where
-/// the map is not kOpenCell), and first_hit_clear(), which jumps through open space to the same cell.
+/// the nearest boundary ahead; every other solid cell always; and every solid cell where the ray starts in a solid
+/// cell but not in front of its planes (starts_in_front); a start in an edge's cell ends there where the ray's piece in
+/// that cell meets the edge's planes (the edge's other face). The linear index of the first blocking cell, or -1 where the
+/// ray leaves the grid first (or starts outside it); `passed`: the last surface cell the ray passed before it (the
+/// start cell where that is one; -1: none). Mirrored in kernels/march.clh's first_hit(), which reads the solid mask
+/// before the map (nonzero exactly where the map is not kOpenCell), and first_hit_clear(), which jumps through open
+/// space to the same cell.
 inline std::int64_t first_hit(const glm::ivec3& dims, const std::int32_t* occluders, const HitPlanes& planes,
                               const glm::vec3& start, const glm::vec3& dir, std::int64_t& passed) {
   passed = -1;
@@ -301,9 +328,14 @@ inline std::int64_t first_hit(const glm::ivec3& dims, const std::int32_t* occlud
   const std::int64_t stride_y = dims.x;
   const std::int64_t stride_z = static_cast<std::int64_t>(dims.x) * dims.y;
   std::int64_t index = x.c + stride_y * y.c + stride_z * z.c;
-  const bool sub_cell =
-      occluders[index] == direct::kOpenCell || (occluders[index] >= 0 && planes.kind[occluders[index]] == 1);
+  const bool sub_cell = occluders[index] == direct::kOpenCell || starts_in_front(planes, occluders[index], start);
   if (occluders[index] >= 0) passed = index;  // a start on a surface has passed it
+  // A start beside an edge (in its cell, in front of its planes) may meet the edge's other face in the start cell.
+  if (sub_cell && occluders[index] >= 0 && planes.kind[occluders[index]] >= 2) {
+    float t_out = x.t_max < y.t_max ? x.t_max : y.t_max;
+    t_out = z.t_max < t_out ? z.t_max : t_out;
+    if (blocks_first_hit(planes, occluders[index], start, dir, 0.0f, t_out)) return index;
+  }
   const int max_steps = dims.x + dims.y + dims.z;
   for (int n = 0; n < max_steps; ++n) {
     float t_in;

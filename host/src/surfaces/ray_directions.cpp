@@ -11,6 +11,7 @@
 #include "irvol/error.hpp"
 #include "irvol/surfaces.hpp"
 #include "surfaces/direct_light_impl.hpp"
+#include "surfaces/march.hpp"
 #include "surfaces/ray_frame.hpp"
 
 namespace irvol {
@@ -62,18 +63,24 @@ Frame ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, co
 Frame gather_ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
                        std::size_t s) {
   Frame f = ray_frame(grid, solid, surfaces, s);
-  if (surfaces.occluder_planes[s] != 1) return f;
+  const int kind = surfaces.occluder_planes[s];
+  if (kind < 1 || kind > 3) return f;
   const glm::vec3 g = direct::plane_point(grid, surfaces, s);
   const glm::vec3& n = surfaces.normal[s];
   const glm::vec3 start(g.x + n.x * kSurfaceStartOffset, g.y + n.y * kSurfaceStartOffset,
                         g.z + n.z * kSurfaceStartOffset);
   const glm::vec3 c(std::floor(start.x), std::floor(start.y), std::floor(start.z));
-  if (c.x >= 0.0f && c.y >= 0.0f && c.z >= 0.0f && c.x < static_cast<float>(grid.dims.x) &&
-      c.y < static_cast<float>(grid.dims.y) && c.z < static_cast<float>(grid.dims.z) &&
-      (grid.index(static_cast<int>(c.x), static_cast<int>(c.y), static_cast<int>(c.z)) ==
-           static_cast<std::size_t>(surfaces.cells[s]) ||
-       solid[grid.index(static_cast<int>(c.x), static_cast<int>(c.y), static_cast<int>(c.z))] == 0)) {
+  if (!(c.x >= 0.0f && c.y >= 0.0f && c.z >= 0.0f && c.x < static_cast<float>(grid.dims.x) &&
+        c.y < static_cast<float>(grid.dims.y) && c.z < static_cast<float>(grid.dims.z))) {
+    return f;
+  }
+  const std::size_t cell = grid.index(static_cast<int>(c.x), static_cast<int>(c.y), static_cast<int>(c.z));
+  if (solid[cell] == 0) {
     f.start = start;
+  } else if (cell == static_cast<std::size_t>(surfaces.cells[s])) {
+    // In its own cell: a plane's start lies in front of it; an edge's face's only where the march may pass the edge's
+    // planes from there (march::starts_in_front: in the open space beside the edge).
+    if (march::starts_in_front_of(kind, march::hit_planes_of(grid, surfaces, s), start)) f.start = start;
   }
   return f;
 }

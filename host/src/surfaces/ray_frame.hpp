@@ -22,14 +22,15 @@ struct Frame {
 Frame ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
                 std::size_t s);
 
-/// A planar surface cell's gather rays start this many cells in front of its plane. Nearer, more of them meet the
-/// whole cells of edges beside their start (taking the light of the edge's other face); farther, a face sees the
-/// room from a point off it (docs/accuracy.md measures both).
-constexpr float kSurfaceStartOffset = 0.75f;
+/// A planar surface cell's or an edge's face's gather rays start this many cells in front of its plane: from farther
+/// out a face cannot see the strip of a perpendicular face nearer than that (the strip's cells then take too few
+/// rays, and a closed box comes out too bright; docs/accuracy.md measures it).
+constexpr float kSurfaceStartOffset = 0.1f;
 
-/// The frame of the gather volume's rays, which march with sub-cell occluders: a planar surface cell's rays start
-/// kSurfaceStartOffset in front of its plane where that point lies in its own cell or an open one (its own cells and
-/// those of its plane let them pass); others start as ray_frame's.
+/// The frame of the gather volume's rays, which march with sub-cell occluders: a planar surface cell's or an edge's
+/// face's rays start kSurfaceStartOffset in front of its plane where that point lies in an open cell, in its own cell
+/// of one plane (its own cells and those of its plane let them pass) or in its edge's cell in front of the edge's
+/// planes (march::starts_in_front_of); others start as ray_frame's.
 Frame gather_ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
                        std::size_t s);
 

@@ -210,6 +210,7 @@ struct OccluderShape {
   std::uint8_t planes = 0;
   glm::dvec3 normal[2]{glm::dvec3(0.0), glm::dvec3(0.0)};
   glm::dvec3 point[2]{glm::dvec3(0.0), glm::dvec3(0.0)};
+  std::vector<int> group;  ///< an edge's: each piece's face, 0 or 1
 };
 
 /// Pieces (their normals as turned) lie on a plane when every piece's plane is parallel to it (within 4.5e-5 radians:
@@ -271,6 +272,7 @@ OccluderShape occluder_shape(const std::vector<const Piece*>& pieces, const std:
     shape.normal[g] = group_normal[g];
     shape.point[g] = point[g];
   }
+  shape.group = std::move(group);
   return shape;
 }
 
@@ -446,11 +448,16 @@ SurfaceCells surface_cells_of(const Scene& scene, const GridSpec& grid, const st
   struct Side {
     double area = 0.0, double_sided_area = 0.0;
     glm::dvec3 albedo{0.0}, emission{0.0}, normal{0.0}, centroid{0.0};
+    // Each piece's, its normal as turned.
     std::vector<const Piece*> pieces;
-    std::vector<glm::dvec3> normals;  // each piece's, as turned
+    std::vector<glm::dvec3> normals, bases, emits;
+    std::vector<bool> two_sided;
     void add(const Piece& piece, const glm::dvec3& n, const glm::dvec3& base, const glm::dvec3& emit, bool two) {
       pieces.push_back(&piece);
       normals.push_back(n);
+      bases.push_back(base);
+      emits.push_back(emit);
+      two_sided.push_back(two);
       area += piece.area;
       if (two) double_sided_area += piece.area;
       albedo += piece.area * base;
@@ -522,22 +529,35 @@ SurfaceCells surface_cells_of(const Scene& scene, const GridSpec& grid, const st
         unit_normal =
             o_length > 0.0 ? o / o_length : glm::dvec3(kFaceOffsets[f][0], kFaceOffsets[f][1], kFaceOffsets[f][2]);
       }
-      out.cells.push_back(cell);
-      out.albedo.emplace_back(sum.albedo / sum.area);
-      out.emission.emplace_back(sum.emission / sum.area);
-      out.normal.emplace_back(unit_normal);
-      out.position.push_back(grid.grid_to_world_point(glm::vec3(sum.centroid / sum.area)));
-      out.area.push_back(static_cast<float>(sum.area * world_area));
-      out.double_sided.push_back(sum.double_sided_area > 0.5 * sum.area ? 1 : 0);
-      out.open_faces.push_back(side_open);
       const OccluderShape shape = occluder_shape(sum.pieces, sum.normals, unit_normal, sum.centroid / sum.area,
                                                  normal_length > 1e-6 * sum.area, split);
-      out.occluder_planes.push_back(shape.planes);
-      for (std::size_t k = 0; k < 2; ++k) {
-        out.edge_normal.emplace_back(shape.normal[k]);
-        out.edge_position.push_back(shape.planes >= 2 ? grid.grid_to_world_point(glm::vec3(shape.point[k]))
-                                                      : glm::vec3(0.0f));
+      const auto push = [&](const Side& entry, const glm::dvec3& n) {
+        out.cells.push_back(cell);
+        out.albedo.emplace_back(entry.albedo / entry.area);
+        out.emission.emplace_back(entry.emission / entry.area);
+        out.normal.emplace_back(n);
+        out.position.push_back(grid.grid_to_world_point(glm::vec3(entry.centroid / entry.area)));
+        out.area.push_back(static_cast<float>(entry.area * world_area));
+        out.double_sided.push_back(entry.double_sided_area > 0.5 * entry.area ? 1 : 0);
+        out.open_faces.push_back(side_open);
+        out.occluder_planes.push_back(shape.planes);
+        for (std::size_t k = 0; k < 2; ++k) {
+          out.edge_normal.emplace_back(shape.normal[k]);
+          out.edge_position.push_back(shape.planes >= 2 ? grid.grid_to_world_point(glm::vec3(shape.point[k]))
+                                                        : glm::vec3(0.0f));
+        }
+      };
+      if (shape.planes < 2) {
+        push(sum, unit_normal);
+        continue;
       }
+      // An edge of two planar faces is two surfaces, one per face: each its own light, normal and colour, as radiosity
+      // has them, instead of one mean surface whose halfway normal takes light from both sides.
+      Side faces[2];
+      for (std::size_t k = 0; k < sum.pieces.size(); ++k) {
+        faces[shape.group[k]].add(*sum.pieces[k], sum.normals[k], sum.bases[k], sum.emits[k], sum.two_sided[k]);
+      }
+      for (int g = 0; g < 2; ++g) push(faces[g], shape.normal[g]);
     }
     q0 = q1;
   }
