@@ -488,9 +488,9 @@ TEST_P(GatherVolumeOnDevice, EmptySpaceSkippingMeetsTheSameCells) {
 }
 
 // Energy conservation: in a closed box of uniform albedo rho every reflected ray lands on a wall again, so the mean
-// irradiance with all bounces is E_direct / (1 - rho). The rays meet the grid's open faces, whose area differs from
-// the surfaces' along the box's edges (docs/accuracy.md): measured +0.6 / +1.1 / +1.8 % at 32 cells for rho 0.3 /
-// 0.5 / 0.7, shrinking as 1 / resolution (+0.3 / +0.5 / +0.8 % at 64), hence 2.5 % here.
+// irradiance with all bounces is E_direct / (1 - rho). The cells along the box's edges and corners take fewer rays
+// than their area merits (docs/accuracy.md): measured +0.15 / +0.28 / +0.44 % at 32 cells for rho 0.3 / 0.5 / 0.7
+// (with one mean surface cell per edge and rays from 0.75 cells off the walls +0.9 / +1.5 / +2.2 %), hence 0.8 %.
 TEST_P(GatherVolumeOnDevice, ClosedBoxOfUniformAlbedoConservesEnergy) {
   Device& device = device_under_test();
   const glm::vec3 rho(0.3f, 0.5f, 0.7f);
@@ -510,7 +510,7 @@ TEST_P(GatherVolumeOnDevice, ClosedBoxOfUniformAlbedoConservesEnergy) {
   for (std::size_t s = 0; s < cells.size(); ++s) total[s] = sources.direct()[s] + incident[s];
   for (int c = 0; c < 3; ++c) {
     const double expected = area_mean(sources.direct(), cells.area, c) / (1.0 - rho[c]);
-    EXPECT_NEAR(area_mean(total, cells.area, c) / expected, 1.0, 0.025) << "channel " << c;
+    EXPECT_NEAR(area_mean(total, cells.area, c) / expected, 1.0, 0.008) << "channel " << c;
   }
 }
 

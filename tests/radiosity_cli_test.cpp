@@ -213,6 +213,35 @@ TEST(RadiosityCli, CompareWritesTheReportTableAndPictures) {
   EXPECT_EQ(height, 48u);
 }
 
+// Two rooms joined by a door (tests/scenes/two-rooms.gltf, scripts/make-rooms.py), the light in room A: room B is lit
+// only through the door. The gather's indirect picture against the path tracer's, as compare measures it: the whole
+// within 5 % (the goal for every room) and every face of either room within 10 %. Measured at these settings: the whole
+// 1.009, the faces 0.97 to 1.04 (one mean surface cell per edge and rays from 0.75 cells off the walls: 1.087, and
+// room B's faces 1.13 to 1.22).
+TEST(RadiosityCli, RoomLitOnlyThroughADoorGetsThePathTracersIndirectLight) {
+  if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
+  const test::TempDir root("radiosity-door");
+  const fs::path dir = root.path() / "out";
+  const fs::path scene = fs::path(IRVOL_SOURCE_DIR) / "tests" / "scenes" / "two-rooms.gltf";
+  const test::CommandResult r =
+      run("compare " + scene.string() +
+          " --variants gather --resolution 48 --patch-size 1 --tolerance 0.01 --width 96 --height 96 "
+          "--path-samples 128 --camera 4.1,12,2,4.1,0,2.01 --fov 45 --out " +
+          dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json report = read_json(dir / "report.json");
+  const auto& indirect = report["variants"][0]["againstPathTracer"]["indirect"];
+  ASSERT_TRUE(indirect.is_object()) << report.dump(1);
+  EXPECT_NEAR(indirect["meanRatio"].get<double>(), 1.0, 0.05);
+  int room_b_faces = 0;
+  for (const auto& face : indirect["faces"]) {
+    const std::string name = face["name"].get<std::string>();
+    room_b_faces += name.rfind("room B, ", 0) == 0;
+    EXPECT_NEAR(face["meanRatio"].get<double>(), 1.0, 0.10) << name;
+  }
+  EXPECT_GE(room_b_faces, 3) << indirect["faces"].dump(1);
+}
+
 TEST(RadiosityCli, BadRequestsFailWithAMessage) {
   const test::TempDir root("radiosity-bad");
   const fs::path dir = root.path() / "out";

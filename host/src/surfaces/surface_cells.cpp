@@ -121,6 +121,7 @@ struct Piece {
   double area = 0.0;         ///< grid-space area
   glm::dvec3 centroid{0.0};  ///< grid space
   glm::dvec3 normal{0.0};    ///< unit, already turned towards the open faces where double-sided
+  double radius = 0.0;       ///< the largest distance of its polygon's corners from the centroid (grid units)
 };
 
 /// A triangle in grid space with its unit normal and whether it is one-sided.
@@ -201,6 +202,7 @@ Piece clip_to_cell(const GridTriangle& t, int i, int j, int k, const std::vector
   piece.area = weight * area;
   piece.centroid = moment / area;
   piece.normal = t.normal;
+  for (int v = 0; v < poly.count; ++v) piece.radius = std::max(piece.radius, glm::length(poly.v[v] - piece.centroid));
   return piece;
 }
 
@@ -213,20 +215,25 @@ struct OccluderShape {
   std::vector<int> group;  ///< an edge's: each piece's face, 0 or 1
 };
 
-/// Pieces (their normals as turned) lie on a plane when every piece's plane is parallel to it (within 4.5e-5 radians:
-/// 8e-5 cells across a cell's diagonal) and its centroid within 1e-4 cells of it: every point of them then lies within
-/// 2e-4 cells, well inside the march's kPlaneMargin (1e-3), so no ray passes in front of or behind the plane through a
-/// piece. One plane: the side's own (its unit normal through its centroid). Else, on a side that is not split, two:
+/// Pieces (their normals as turned) lie on a plane when every point of every piece lies within 2e-4 cells of it (its
+/// centroid's distance plus its radius times the sine of its tilt), well inside the march's kPlaneMargin (1e-3), so
+/// no ray passes in front of or behind the plane through a piece. One plane: the side's own (its unit normal through
+/// its centroid). Else, on a side that is not split, two:
 /// the pieces parallel to the first and the rest, each group on its own plane (through its centroid), the planes not
-/// parallel, and each group's centroid clearly in front of the other's plane (a concave edge) or behind it (convex).
+/// opposite, and each group's centroid clearly in front of the other's plane (a concave edge) or behind it (convex):
+/// a nearly flat fold (two triangles of a wall not quite in one plane) is an edge too.
 OccluderShape occluder_shape(const std::vector<const Piece*>& pieces, const std::vector<glm::dvec3>& normals,
                              const glm::dvec3& unit_normal, const glm::dvec3& centroid, bool normal_valid, bool split) {
-  constexpr double kParallel = 1.0 - 1e-9, kOnPlane = 1e-4;
+  constexpr double kParallel = 1.0 - 1e-9, kOnPlane = 1e-4, kPointsOnPlane = 2e-4;
   OccluderShape shape;
   bool planar = normal_valid;
   for (std::size_t k = 0; k < pieces.size() && planar; ++k) {
-    planar = glm::dot(normals[k], unit_normal) >= kParallel &&
-             std::fabs(glm::dot(unit_normal, pieces[k]->centroid - centroid)) <= kOnPlane;
+    // Every point of the piece: its centroid's distance plus its radius times the sine of its tilt.
+    const double cosine = glm::dot(normals[k], unit_normal);
+    const double sine = std::sqrt(std::max(0.0, 1.0 - cosine * cosine));
+    planar =
+        cosine > 0.0 &&
+        std::fabs(glm::dot(unit_normal, pieces[k]->centroid - centroid)) + pieces[k]->radius * sine <= kPointsOnPlane;
   }
   if (planar) {
     shape.planes = 1;
@@ -253,7 +260,7 @@ OccluderShape occluder_shape(const std::vector<const Piece*>& pieces, const std:
     moment[group[k]] += pieces[k]->area * pieces[k]->centroid;
   }
   if (!second || !(area[0] > 0.0) || !(area[1] > 0.0)) return shape;
-  if (std::fabs(glm::dot(group_normal[0], group_normal[1])) > 0.999) return shape;  // opposite faces: a thin slab
+  if (glm::dot(group_normal[0], group_normal[1]) < -0.999) return shape;  // opposite faces: a thin slab
   const glm::dvec3 point[2] = {moment[0] / area[0], moment[1] / area[1]};
   for (std::size_t k = 0; k < pieces.size(); ++k) {
     const int g = group[k];
@@ -275,6 +282,10 @@ OccluderShape occluder_shape(const std::vector<const Piece*>& pieces, const std:
   shape.group = std::move(group);
   return shape;
 }
+
+/// Two planar faces meeting at an angle below 10 degrees are one surface cell: the mean normal's direct light is then
+/// within 0.4 % of the faces' own (1 / cos(5 degrees)), and two nearly parallel sides would share the cell's light.
+constexpr double kFoldCosine = 0.984807753012208;  // cos(10 degrees)
 
 struct Candidate {
   std::int32_t cell;
@@ -547,12 +558,13 @@ SurfaceCells surface_cells_of(const Scene& scene, const GridSpec& grid, const st
                                                         : glm::vec3(0.0f));
         }
       };
-      if (shape.planes < 2) {
+      if (shape.planes < 2 || glm::dot(shape.normal[0], shape.normal[1]) > kFoldCosine) {
         push(sum, unit_normal);
         continue;
       }
       // An edge of two planar faces is two surfaces, one per face: each its own light, normal and colour, as radiosity
-      // has them, instead of one mean surface whose halfway normal takes light from both sides.
+      // has them, instead of one mean surface whose halfway normal takes light from both sides. A fold flatter than
+      // kFoldCosine stays one (two triangles of a wall not quite in one plane).
       Side faces[2];
       for (std::size_t k = 0; k < sum.pieces.size(); ++k) {
         faces[shape.group[k]].add(*sum.pieces[k], sum.normals[k], sum.bases[k], sum.emits[k], sum.two_sided[k]);
