@@ -390,8 +390,30 @@ struct GatherVolume::State {
     std::vector<cl_float4> new_frames(4 * n);
     // A frame depends on its surface cell's position and normal and on the solid cells within kFrameReach of its cell
     // (the ray start moves up to three cells along the normal): one that stays the same there keeps its frame.
-    const std::vector<CellBox> frame_region =
-        previous ? grown_and_merged(*changed, kFrameReach, grid.dims) : std::vector<CellBox>{};
+    // It also depends on whether a surface cell within a cell of it blocks whole (the start's offset,
+    // surfaces::gather_ray_frame): the cells of surface cells that are new, gone or block otherwise now, grown by one.
+    std::vector<CellBox> frame_region;
+    if (previous) {
+      frame_region = grown_and_merged(*changed, kFrameReach, grid.dims);
+      std::vector<std::int32_t> blocking_changed;
+      std::vector<std::uint8_t> kept(surface_cells.size(), 0);
+      for (std::size_t c = 0; c < n; ++c) {
+        const std::int32_t p = (*previous)[c];
+        if (p < 0 || static_cast<std::size_t>(p) >= surface_cells.size()) {
+          blocking_changed.push_back(given.cells[c]);
+          continue;
+        }
+        kept[static_cast<std::size_t>(p)] = 1;
+        if (surface_cells.occluder_planes[static_cast<std::size_t>(p)] != given.occluder_planes[c]) {
+          blocking_changed.push_back(given.cells[c]);
+        }
+      }
+      for (std::size_t p = 0; p < surface_cells.size(); ++p) {
+        if (kept[p] == 0) blocking_changed.push_back(surface_cells.cells[p]);
+      }
+      const std::vector<CellBox> around = brick_region(blocking_changed, {}, 1);
+      frame_region.insert(frame_region.end(), around.begin(), around.end());
+    }
     march::parallel_ranges(n, [&](std::size_t first, std::size_t last) {
       for (std::size_t c = first; c < last; ++c) {
         const std::int32_t p = previous ? (*previous)[c] : -1;

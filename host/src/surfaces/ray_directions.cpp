@@ -60,6 +60,30 @@ Frame ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, co
   return f;
 }
 
+namespace {
+
+/// Whether a surface cell among those of cell (i, j, k) and its 26 neighbours blocks rays by its whole cell
+/// (SurfaceCells::occluder_planes 0: a corner, a sheet's edge, a curved surface). Surface cells are in ascending cell
+/// order, so each cell's are found by binary search.
+bool whole_cell_surface_near(const GridSpec& grid, const SurfaceCells& surfaces, const glm::ivec3& c) {
+  for (int dk = -1; dk <= 1; ++dk) {
+    for (int dj = -1; dj <= 1; ++dj) {
+      for (int di = -1; di <= 1; ++di) {
+        const glm::ivec3 q(c.x + di, c.y + dj, c.z + dk);
+        if (!grid.inside(q.x, q.y, q.z)) continue;
+        const auto cell = static_cast<std::int32_t>(grid.index(q.x, q.y, q.z));
+        auto it = std::lower_bound(surfaces.cells.begin(), surfaces.cells.end(), cell);
+        for (; it != surfaces.cells.end() && *it == cell; ++it) {
+          if (surfaces.occluder_planes[static_cast<std::size_t>(it - surfaces.cells.begin())] == 0) return true;
+        }
+      }
+    }
+  }
+  return false;
+}
+
+}  // namespace
+
 Frame gather_ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
                        std::size_t s) {
   Frame f = ray_frame(grid, solid, surfaces, s);
@@ -67,8 +91,15 @@ Frame gather_ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& so
   if (kind < 1 || kind > 3) return f;
   const glm::vec3 g = direct::plane_point(grid, surfaces, s);
   const glm::vec3& n = surfaces.normal[s];
-  const glm::vec3 start(g.x + n.x * kSurfaceStartOffset, g.y + n.y * kSurfaceStartOffset,
-                        g.z + n.z * kSurfaceStartOffset);
+  const auto own = static_cast<std::size_t>(surfaces.cells[s]);
+  const glm::ivec3 own_cell(
+      static_cast<int>(own % static_cast<std::size_t>(grid.dims.x)),
+      static_cast<int>(own / static_cast<std::size_t>(grid.dims.x) % static_cast<std::size_t>(grid.dims.y)),
+      static_cast<int>(own / (static_cast<std::size_t>(grid.dims.x) * static_cast<std::size_t>(grid.dims.y))));
+  // Beside a cell that blocks whole, a start this near would meet all of that cell at once and take its mixed light.
+  const float offset =
+      whole_cell_surface_near(grid, surfaces, own_cell) ? kSurfaceStartOffsetNearWholeCells : kSurfaceStartOffset;
+  const glm::vec3 start(g.x + n.x * offset, g.y + n.y * offset, g.z + n.z * offset);
   const glm::vec3 c(std::floor(start.x), std::floor(start.y), std::floor(start.z));
   if (!(c.x >= 0.0f && c.y >= 0.0f && c.z >= 0.0f && c.x < static_cast<float>(grid.dims.x) &&
         c.y < static_cast<float>(grid.dims.y) && c.z < static_cast<float>(grid.dims.z))) {

@@ -26,9 +26,13 @@ Frame ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, co
 /// out a face cannot see the strip of a perpendicular face nearer than that (the strip's cells then take too few
 /// rays, and a closed box comes out too bright; docs/accuracy.md measures it).
 constexpr float kSurfaceStartOffset = 0.1f;
+/// The start's offset where a surface cell within a cell blocks by its whole cell (a corner, a sheet's edge, a curved
+/// surface): from nearer, a ray meets that cell at once and takes its light, the mean of its faces.
+constexpr float kSurfaceStartOffsetNearWholeCells = 0.75f;
 
 /// The frame of the gather volume's rays, which march with sub-cell occluders: a planar surface cell's or an edge's
-/// face's rays start kSurfaceStartOffset in front of its plane where that point lies in an open cell, in its own cell
+/// face's rays start kSurfaceStartOffset in front of its plane (kSurfaceStartOffsetNearWholeCells beside a cell that
+/// blocks whole) where that point lies in an open cell, in its own cell
 /// of one plane (its own cells and those of its plane let them pass) or in its edge's cell in front of the edge's
 /// planes (march::starts_in_front_of); others start as ray_frame's.
 Frame gather_ray_frame(const GridSpec& grid, const std::vector<std::uint8_t>& solid, const SurfaceCells& surfaces,
