@@ -17,7 +17,8 @@ namespace irvol {
 /// inside the grid and some exposed triangle area: the pieces inside its box, less the parts buried against an
 /// opposite coplanar face, plus the strips of the same surface from the edge cells beside it that have no open
 /// face (docs/method.md section 10). Arrays of one entry per surface cell, in ascending cell order; a cell holding a
-/// double-sided surface with open space on both sides holds two surface cells, one per side (two entries).
+/// double-sided surface with open space on both sides holds two surface cells, one per side, and a cell holding an
+/// edge of two planar faces (occluder_planes 2 or 3, meeting at 10 degrees or more) one per face (two entries).
 struct SurfaceCells {
   std::vector<std::int32_t> cells;  ///< linear cell index (GridSpec::index)
   /// Area-weighted mean of the linear base colour of the triangle pieces inside the cell (textures not decoded).
