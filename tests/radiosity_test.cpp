@@ -260,9 +260,15 @@ TEST(Radiosity, BoxesInsideAClosedBoxKeepTheBalanceAndBuryWhatTheyCover) {
             << patch.centre.x << ", " << patch.centre.z;
       }
     }
-    if (patch.triangle < first_block && patch.centre.y < 1e-3f &&
-        (patch.centre.x < 0.25f || patch.centre.x > 0.65f || patch.centre.z < 0.25f || patch.centre.z > 0.65f)) {
-      EXPECT_EQ(patch.exposed_area, patch.area) << "open floor counted as buried";
+    float lo_x = 1.0f, hi_x = 0.0f, lo_z = 1.0f, hi_z = 0.0f;
+    for (const glm::vec3& v : patch.vertices) {
+      lo_x = std::min(lo_x, v.x), hi_x = std::max(hi_x, v.x), lo_z = std::min(lo_z, v.z), hi_z = std::max(hi_z, v.z);
+    }
+    const bool clear_of_block =
+        hi_x <= 0.3f + 1e-4f || lo_x >= 0.6f - 1e-4f || hi_z <= 0.3f + 1e-4f || lo_z >= 0.6f - 1e-4f;
+    if (patch.triangle < first_block && patch.centre.y < 1e-3f && clear_of_block) {
+      EXPECT_EQ(patch.exposed_area, patch.area)
+          << "open floor counted as buried " << patch.centre.x << " " << patch.centre.z;
     }
   }
   EXPECT_GT(buried_floor, 0);
@@ -273,6 +279,76 @@ TEST(Radiosity, BoxesInsideAClosedBoxKeepTheBalanceAndBuryWhatTheyCover) {
   // edges and contact lines, over many bounces with rho = 0.8). Asserted: 0.2 % and 1.5 %.
   EXPECT_NEAR(direct / s.emitted_power, 1.0, 0.002);
   EXPECT_NEAR((absorbed + s.unshot_power) / s.emitted_power, 1.0, 0.015);
+}
+
+TEST(Radiosity, SlabsWallsAndTheirContactsKeepTheBalance) {
+  // builtin:corridor is closed boxes that touch: a floor slab, a ceiling slab and walls standing between them, so
+  // that faces lie on faces (a wall's top on the ceiling's underside). The slabs' faces under the walls are buried:
+  // a probe there looking along a wall meets such coincident faces, and taking the ceiling's front for the wall's
+  // back made probes inside the walls surfaces, sinks that took light and gave little back.
+  const Scene scene = load_scene("builtin:corridor");
+  RadiosityOptions options;
+  options.patch_size = 1.0f;
+  const RadiositySolution s = solve_radiosity(scene, options);
+  ASSERT_TRUE(s.converged);
+  EXPECT_TRUE(s.stored_couplings);
+  double absorbed = 0.0, direct = 0.0;
+  for (std::size_t p = 0; p < s.patches.size(); ++p) {
+    const Patch& patch = s.patches[p];
+    const glm::dvec3 e(s.irradiance[p]), d(s.direct[p]);
+    absorbed += patch.exposed_area * glm::dot(glm::dvec3(1.0) - glm::dvec3(patch.albedo), e);
+    direct += patch.exposed_area * (d.x + d.y + d.z);
+  }
+  std::cout << "corridor: direct " << direct / s.emitted_power << ", absorbed + unshot "
+            << (absorbed + s.unshot_power) / s.emitted_power << " of the emitted\n";
+  // Measured at 1 m patches, 3 x 3 samples: direct 1.0010, absorbed + unshot 0.9978 (0.9812 with the nearest face
+  // alone deciding). Asserted: 0.5 % and 1 %.
+  EXPECT_NEAR(direct / s.emitted_power, 1.0, 0.005);
+  EXPECT_NEAR((absorbed + s.unshot_power) / s.emitted_power, 1.0, 0.01);
+}
+
+TEST(Radiosity, StoredCouplingsAndCouplingsEstimatedPerShotGiveTheSameSolution) {
+  const float rho = 0.6f;
+  Scene scene = with_material(glm::vec3(rho));
+  add_closed_box(scene, glm::vec3(0.0f), glm::vec3(1.0f));
+  add_box(scene, {0.3f, 0.0f, 0.3f}, {0.6f, 0.5f, 0.6f}, false);
+  scene.lights.push_back({"light", {0.8f, 0.8f, 0.2f}, glm::vec3(1.0f)});
+  RadiosityOptions options;
+  options.patch_size = 0.25f;
+  const RadiositySolution stored = solve_radiosity(scene, options);
+  options.max_stored_couplings = 100;  // far fewer than the couplings: the estimate gives up, and shots estimate
+  const RadiositySolution fresh = solve_radiosity(scene, options);
+  ASSERT_TRUE(stored.stored_couplings);
+  ASSERT_FALSE(fresh.stored_couplings);
+  EXPECT_EQ(stored.shots, fresh.shots);
+  ASSERT_EQ(stored.irradiance.size(), fresh.irradiance.size());
+  for (std::size_t p = 0; p < stored.irradiance.size(); ++p) {
+    EXPECT_EQ(stored.irradiance[p], fresh.irradiance[p]) << "patch " << p;
+  }
+}
+
+TEST(RayCaster, ReportsFacesLyingOnTheNearestOne) {
+  // Two unit squares in the plane z = 1, facing opposite ways, and one further at z = 2.
+  Scene scene = with_material(glm::vec3(0.5f));
+  add_quad_facing(scene, {0, 0, 1}, {1, 0, 1}, {1, 1, 1}, {0, 1, 1}, {0.5f, 0.5f, 0.0f});
+  add_quad_facing(scene, {0, 0, 1}, {1, 0, 1}, {1, 1, 1}, {0, 1, 1}, {0.5f, 0.5f, 2.0f});
+  add_quad_facing(scene, {0, 0, 2}, {1, 0, 2}, {1, 1, 2}, {0, 1, 2}, {0.5f, 0.5f, 0.0f});
+  const RayCaster caster(scene);
+  const RayCaster::Hits hits = caster.intersect_coincident({0.3f, 0.6f, 0.0f}, {0.0f, 0.0f, 1.0f}, 1e-4f);
+  ASSERT_EQ(hits.count, 2);
+  std::vector<std::int64_t> triangles;
+  for (int k = 0; k < hits.count; ++k) {
+    EXPECT_NEAR(hits.hit[static_cast<std::size_t>(k)].distance, 1.0f, 1e-5f);
+    triangles.push_back(hits.hit[static_cast<std::size_t>(k)].triangle);
+  }
+  std::sort(triangles.begin(), triangles.end());
+  EXPECT_LT(triangles[0], 2);  // one triangle of each square at z = 1, not the far one's
+  EXPECT_GE(triangles[1], 2);
+  EXPECT_LT(triangles[1], 4);
+  const RayCaster::Hits wide = caster.intersect_coincident({0.3f, 0.6f, 0.0f}, {0.0f, 0.0f, 1.0f}, 1.5f);
+  EXPECT_EQ(wide.count, 3);
+  EXPECT_NEAR(wide.hit[2].distance, 2.0f, 1e-5f);
+  EXPECT_EQ(caster.intersect_coincident({3.0f, 3.0f, 0.0f}, {0.0f, 0.0f, 1.0f}, 1e-4f).count, 0);
 }
 
 TEST(Radiosity, RefusesBadOptionsAndScenes) {

@@ -18,12 +18,21 @@ namespace {
 /// One carriage-returned line on a terminal: progress is log(unshot) against log(tolerance), since the
 /// unshot power falls roughly geometrically.
 void draw_progress(const RadiosityProgress& p, double tolerance, bool done) {
+  constexpr int kWidth = 30;
+  if (p.couplings_done < 1.0) {
+    const int filled = static_cast<int>(std::clamp(p.couplings_done, 0.0, 1.0) * kWidth);
+    std::ostringstream line;
+    line << "\rradiosity couplings [" << std::string(static_cast<std::size_t>(filled), '#')
+         << std::string(static_cast<std::size_t>(kWidth - filled), ' ') << "] " << std::fixed << std::setprecision(0)
+         << p.couplings_done * 100.0 << " % of the patches, " << p.seconds << " s   ";
+    std::cerr << line.str() << std::flush;
+    return;
+  }
   const double fraction =
       p.unshot_fraction <= 0.0 ? 1.0 : std::clamp(std::log(p.unshot_fraction) / std::log(tolerance), 0.0, 1.0);
-  constexpr int kWidth = 30;
   const int filled = static_cast<int>(fraction * kWidth);
   std::ostringstream line;
-  line << "\rradiosity [" << std::string(static_cast<std::size_t>(filled), '#')
+  line << "\rradiosity shots      [" << std::string(static_cast<std::size_t>(filled), '#')
        << std::string(static_cast<std::size_t>(kWidth - filled), ' ') << "] unshot " << std::fixed
        << std::setprecision(2) << p.unshot_fraction * 100.0 << " %, " << p.shots << " shots, " << std::setprecision(0)
        << (p.seconds > 0.0 ? p.shots / p.seconds : 0.0) << " shots/s   ";

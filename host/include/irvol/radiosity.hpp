@@ -20,6 +20,8 @@
 // - Form factors F(i -> j): the mean over the shooter's sample points x of the exact point-to-triangle form
 //   factor of j seen from x (Lambert's contour integral over j clipped to the half-space in front of x), times
 //   a visibility ray from x to a sample point of j. Unoccluded, the only error is the quadrature over x.
+// - Couplings G_ij = A_i F_ij, every ordered pair's estimated once and kept (where they fit in
+//   RadiosityOptions::max_stored_couplings): a patch shoots many times, and its shots then only add up stored numbers.
 // - Sample points: the centroids of the k x k sub-triangles of a patch (k = 2: 4 samples), deterministic.
 // - Buried samples: a sample whose rays (along the normal and four tilted ones) mostly meet the backs of
 //   one-sided triangles lies inside closed geometry (the floor under a wall). It is left out: the patch's
@@ -106,6 +108,14 @@ class RayCaster {
     float v = 0.0f;
   };
   Hit intersect(const glm::vec3& origin, const glm::vec3& direction) const;
+  /// The nearest triangles along a ray, nearest first (of the 16 nearest): the first and every other within
+  /// `coincident` (world units) beyond it. Where two closed meshes touch their faces lie on each other, the front
+  /// of one and the back of the other at the same distance, and intersect() may report either.
+  struct Hits {
+    std::array<Hit, 16> hit;
+    int count = 0;
+  };
+  Hits intersect_coincident(const glm::vec3& origin, const glm::vec3& direction, float coincident) const;
   /// Rays cast so far (both kinds), over all threads.
   std::uint64_t rays() const;
   /// The scene's bounds: a segment from inside them longer than their diagonal leaves them.
@@ -152,6 +162,7 @@ double light_power(const Light& light, const Bounds& bounds);
 
 /// How far a solve has got, for progress displays.
 struct RadiosityProgress {
+  double couplings_done = 1.0;  ///< the share of patches whose couplings are estimated (shots follow)
   int shots = 0;
   double unshot_fraction = 1.0;  ///< unshot power / emitted power
   double seconds = 0.0;
@@ -165,8 +176,11 @@ struct RadiosityOptions {
   /// 1 % of the converged answer in the Cornell box (0.01 left it 2.7 % low, against the path tracer).
   double tolerance = 0.001;
   int max_shots = 100000;
-  int samples_per_side = 2;  ///< k: k x k sample points per patch
+  int samples_per_side = 3;  ///< k: k x k sample points per patch
   std::size_t max_patches = 2'000'000;
+  /// The most nonzero couplings kept (8 bytes each).
+  /// Past it the estimate is given up and each shot estimates its shooter's afresh: the same solution, slower.
+  std::size_t max_stored_couplings = 400'000'000;
   /// Called now and then from the solving thread (at most about ten times a second), and once at the end.
   std::function<void(const RadiosityProgress&)> progress;
 };
@@ -182,6 +196,8 @@ struct RadiositySolution {
   int shots = 0;           ///< progressive shots (max_shots counts these)
   int emitter_shots = 0;   ///< the emitting patches' first shots of their emission, part of direct light
   bool converged = false;  ///< unshot fraction below the tolerance
+  bool stored_couplings =
+      false;  ///< every pair's coupling estimated once and kept (RadiosityOptions::max_stored_couplings)
   /// Summed over channels: light_power() of every punctual light plus, over the emitting patches, emitted
   /// exitance times exposed area.
   double emitted_power = 0.0;

@@ -6,6 +6,8 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <limits>
+#include <optional>
 #include <string>
 
 #include <glm/geometric.hpp>
@@ -66,13 +68,34 @@ void for_each_similar_piece(const glm::vec3& a, const glm::vec3& b, const glm::v
   }
 }
 
-/// One of a patch's k x k similar sub-triangles: its corners, its centroid lifted off the surface (the
-/// sample point rays go to and from), and whether that point lies inside closed geometry.
+/// One of a patch's k x k similar sub-triangles: its corners, the sample point rays go to and from (lifted off the
+/// surface), and the share of it outside closed geometry.
 struct SubTriangle {
   std::array<glm::vec3, 3> corners;
-  glm::vec3 sample{0.0f};
-  bool buried = false;
+  glm::vec3 sample{0.0f};  ///< its centroid, or where partly buried the centroid of its exposed probe points
+  float exposed = 1.0f;    ///< the share of its kExposureProbes x kExposureProbes probe points outside closed geometry
+  bool buried = false;     ///< exposed == 0
+  std::uint32_t exposed_pieces = ~0u;  ///< bit i: probe piece i (for_each_similar_piece's order) is outside
 };
+
+/// Per side of a sub-triangle, the probe points of its exposed share: a sub-triangle across the foot of a wall is
+/// only partly a surface, and counting it whole or not at all gains or loses light at every such foot.
+constexpr std::uint32_t kExposureProbes = 3;
+
+/// The sum of `term(a, b, c)` over the exposed probe pieces of a sub-triangle (its whole triangle where whole): the
+/// part outside closed geometry, so that a term clipped by a wall's own plane is not cut down a second time.
+template <typename Term>
+double over_exposed_part(const SubTriangle& sub, Term&& term) {
+  if (sub.exposed == 1.0f) return term(sub.corners[0], sub.corners[1], sub.corners[2]);
+  double sum = 0.0;
+  std::uint32_t piece = 0;
+  for_each_similar_piece(sub.corners[0], sub.corners[1], sub.corners[2], kExposureProbes,
+                         [&](const glm::vec3& a, const glm::vec3& b, const glm::vec3& c) {
+                           if (sub.exposed_pieces & (1u << piece)) sum += term(a, b, c);
+                           ++piece;
+                         });
+  return sum;
+}
 
 /// The k x k similar sub-triangles of a patch, each with its sample point (its centroid).
 std::vector<SubTriangle> sub_triangles(const Patch& patch, int k, float epsilon) {
@@ -99,38 +122,147 @@ double form_factor_from_samples(const Patch& from, const std::vector<SubTriangle
   double whole[kMaxSubs];
   std::size_t count = 0;
   double sum = 0.0;
+  double weight[kMaxSubs];
+  double weights = 0.0;
   for (const SubTriangle& sub : from_subs) {
     if (sub.buried) continue;
     shooters[count] = &sub.sample;
+    weight[count] = static_cast<double>(sub.exposed);
     whole[count] = point_to_triangle_form_factor(sub.sample, from.normal, to.vertices);
-    sum += whole[count];
+    sum += weight[count] * whole[count];
+    weights += weight[count];
     ++count;
   }
   if (count == 0 || sum <= 0.0) return 0.0;
-  if (!caster) return sum / static_cast<double>(count);
+  if (!caster) return sum / weights;
 
   bool visible[kMaxSubs];
   std::size_t seen = 0;
+  bool whole_exposed = true;
   for (std::size_t q = 0; q < to_subs.size(); ++q) {
     visible[q] = !to_subs[q].buried && !caster->occluded(*shooters[q % count], to_subs[q].sample);
     seen += visible[q] ? 1 : 0;
+    whole_exposed = whole_exposed && to_subs[q].exposed == 1.0f;
   }
   if (seen == 0) return 0.0;
-  if (seen == to_subs.size()) return sum / static_cast<double>(count);
+  if (seen == to_subs.size() && whole_exposed) return sum / weights;
   double partial = 0.0;
   for (std::size_t m = 0; m < count; ++m) {
     for (std::size_t q = 0; q < to_subs.size(); ++q) {
-      if (visible[q]) partial += point_to_triangle_form_factor(*shooters[m], from.normal, to_subs[q].corners);
+      if (visible[q]) {
+        partial +=
+            weight[m] * over_exposed_part(to_subs[q], [&](const glm::vec3& a, const glm::vec3& b, const glm::vec3& c) {
+              return point_to_triangle_form_factor(*shooters[m], from.normal, {a, b, c});
+            });
+      }
     }
   }
-  return partial / static_cast<double>(count);
+  return partial / weights;
 }
 
-/// The exposed share of a patch's area: the share of its sub-triangles that are not buried.
+/// The coupling of exposed patch i to j, G_ij = A_i F_ij: the power j receives per unit exitance of i, by
+/// form_factor_from_samples() over i's samples. Each shooter's couplings come from its own samples, whose exact
+/// form factors cover its hemisphere once, so that in a closed scene a shot hands on all of its power.
+double coupling(const std::vector<Patch>& patches, const std::vector<std::vector<SubTriangle>>& samples, std::int64_t i,
+                std::int64_t j, const RayCaster& caster) {
+  const double f = form_factor_from_samples(patches[i], samples[i], patches[j], samples[j], &caster);
+  return f > 0.0 ? static_cast<double>(patches[i].exposed_area) * f : 0.0;
+}
+
+/// A shooter's nonzero couplings, by receiver.
+struct Coupling {
+  std::uint32_t receiver;
+  float value;
+};
+
+/// Every exposed patch's nonzero couplings (rows of patches without exposed area stay empty), estimated in
+/// parallel; gives up (nullopt) as soon as they exceed `limit` in all. `progress(share)` is called now and then
+/// with the share of rows done.
+template <typename Progress>
+std::optional<std::vector<std::vector<Coupling>>> estimate_couplings(
+    const std::vector<Patch>& patches, const std::vector<std::vector<SubTriangle>>& samples,
+    const std::vector<std::int64_t>& exposed, const RayCaster& caster, std::size_t limit, Progress&& progress) {
+  const auto m = static_cast<std::int64_t>(exposed.size());
+  std::vector<std::vector<Coupling>> rows(patches.size());
+  std::size_t rows_done = 0;  // under the critical section
+  std::size_t entries = 0;    // the same
+  bool over_limit = false;    // the same; read atomically to skip work once set
+#pragma omp parallel for schedule(dynamic, 8)
+  for (std::int64_t a = 0; a < m; ++a) {
+    bool give_up = false;
+#pragma omp atomic read
+    give_up = over_limit;
+    if (give_up) continue;
+    const std::int64_t i = exposed[a];
+    std::vector<Coupling>& row = rows[i];
+    for (std::int64_t j : exposed) {
+      if (j == i) continue;
+      const double g = coupling(patches, samples, i, j, caster);
+      if (g > 0.0) row.push_back({static_cast<std::uint32_t>(j), static_cast<float>(g)});
+    }
+    row.shrink_to_fit();
+#pragma omp critical(irvol_radiosity_couplings)
+    {
+      ++rows_done;
+      entries += row.size();
+      if (entries > limit) {
+#pragma omp atomic write
+        over_limit = true;
+      }
+      progress(static_cast<double>(rows_done) / static_cast<double>(m));
+    }
+  }
+  if (over_limit) return std::nullopt;
+  return rows;
+}
+
+/// Per patch a value (its unshot power), and which patch holds the largest: a binary tree of maxima over the
+/// patches, the lowest index winning ties (as a scan in order would).
+class MostUnshot {
+ public:
+  explicit MostUnshot(std::size_t count) {
+    while (leaves_ < count) leaves_ *= 2;
+    value_.assign(2 * leaves_, -1.0);
+    index_.assign(2 * leaves_, 0);
+    for (std::size_t i = 0; i < leaves_; ++i) index_[leaves_ + i] = static_cast<std::int64_t>(i);
+    for (std::size_t n = leaves_ - 1; n >= 1; --n) pull(n);
+  }
+  void set(std::int64_t patch, double v) {
+    std::size_t n = leaves_ + static_cast<std::size_t>(patch);
+    value_[n] = v;
+    for (n /= 2; n >= 1; n /= 2) pull(n);
+  }
+  /// Sets many values: one by one, or all leaves and then every node where that is cheaper (dense rows).
+  template <typename Value>
+  void set_all(const std::vector<std::int64_t>& patches, Value&& value_of) {
+    std::size_t depth = 0;
+    for (std::size_t l = leaves_; l > 1; l /= 2) ++depth;
+    if (patches.size() * depth < leaves_) {
+      for (std::int64_t p : patches) set(p, value_of(p));
+      return;
+    }
+    for (std::int64_t p : patches) value_[leaves_ + static_cast<std::size_t>(p)] = value_of(p);
+    for (std::size_t n = leaves_ - 1; n >= 1; --n) pull(n);
+  }
+  double value(std::int64_t patch) const { return value_[leaves_ + static_cast<std::size_t>(patch)]; }
+  std::int64_t largest() const { return index_[1]; }
+
+ private:
+  void pull(std::size_t n) {
+    const std::size_t from = value_[2 * n] >= value_[2 * n + 1] ? 2 * n : 2 * n + 1;
+    value_[n] = value_[from];
+    index_[n] = index_[from];
+  }
+  std::size_t leaves_ = 1;
+  std::vector<double> value_;
+  std::vector<std::int64_t> index_;
+};
+
+/// The exposed share of a patch's area: the mean of its sub-triangles' (they have equal areas).
 double exposed_share(const std::vector<SubTriangle>& subs) {
-  std::size_t kept = 0;
-  for (const SubTriangle& sub : subs) kept += sub.buried ? 0 : 1;
-  return static_cast<double>(kept) / static_cast<double>(subs.size());
+  double exposed = 0.0;
+  for (const SubTriangle& sub : subs) exposed += static_cast<double>(sub.exposed);
+  return exposed / static_cast<double>(subs.size());
 }
 
 /// A light's cone falloff and range window at a point, without the inverse square: incident_light() of the
@@ -159,19 +291,19 @@ glm::dvec3 direct_from_samples(const Patch& patch, const std::vector<SubTriangle
     const glm::vec3 to_light = -light.direction;
     const double cosine = glm::dot(patch.normal, to_light);
     if (!(cosine > 0.0)) return glm::dvec3(0.0);
-    std::size_t kept = 0;
+    double kept = 0.0, lit = 0.0;
     for (std::size_t q = 0; q < subs.size(); ++q) {
       if (subs[q].buried) continue;
-      ++kept;
+      kept += static_cast<double>(subs[q].exposed);
       if (caster) {
         // Long enough to leave the scene's box from anywhere inside it.
         const Bounds& b = caster->bounds();
         const float length = glm::length(subs[q].sample - (b.lo + b.hi) * 0.5f) + glm::length(b.extent()) + 1.0f;
         if (caster->occluded(subs[q].sample, subs[q].sample + to_light * length, 1e-5f)) continue;
       }
-      ++seen;
+      lit += static_cast<double>(subs[q].exposed);
     }
-    return to_double(light.color) * (cosine * static_cast<double>(seen) / static_cast<double>(kept));
+    return to_double(light.color) * (cosine * lit / kept);
   }
 
   if (glm::dot(patch.normal, light.position - patch.centre) <= 0.0f) return glm::dvec3(0.0);
@@ -184,26 +316,24 @@ glm::dvec3 direct_from_samples(const Patch& patch, const std::vector<SubTriangle
     seen += visible[q] ? 1 : 0;
   }
   if (seen == 0) return glm::dvec3(0.0);
+  bool whole_exposed = true;
+  for (const SubTriangle& sub : subs) whole_exposed = whole_exposed && sub.exposed == 1.0f;
   double omega = 0.0;
-  if (uniform && seen == subs.size()) {
+  if (uniform && seen == subs.size() && whole_exposed) {
     omega = triangle_solid_angle(light.position, patch.vertices[0], patch.vertices[1], patch.vertices[2]);
   } else {
     for (std::size_t q = 0; q < subs.size(); ++q) {
       if (visible[q]) {
-        omega +=
-            shape[q] * triangle_solid_angle(light.position, subs[q].corners[0], subs[q].corners[1], subs[q].corners[2]);
+        omega += static_cast<double>(shape[q]) *
+                 over_exposed_part(subs[q], [&](const glm::vec3& a, const glm::vec3& b, const glm::vec3& c) {
+                   return triangle_solid_angle(light.position, a, b, c);
+                 });
       }
     }
   }
   return to_double(light.color) * (omega / exposed_area);
 }
 
-/// True when most of five rays from `sample` (along `normal`, and tilted 60 degrees from it towards four
-/// sides) first meet the back of a one-sided triangle: the sample lies inside closed geometry (a double-sided
-/// triangle has no back, so it closes nothing). One ray is not enough:
-/// where two closed meshes touch (a wall standing on a floor slab, under a ceiling slab) the ray along the
-/// normal meets two coincident faces at the same distance, the front of one and the back of the other, and
-/// either may be reported.
 /// The five probe directions of buried() and patches_facing_thin_gaps(): `normal`, and tilted 60 degrees from it
 /// towards four sides.
 std::array<glm::vec3, 5> probe_directions(const glm::vec3& normal) {
@@ -214,18 +344,30 @@ std::array<glm::vec3, 5> probe_directions(const glm::vec3& normal) {
   return {normal, normal * c + t1 * s, normal * c - t1 * s, normal * c + t2 * s, normal * c - t2 * s};
 }
 
-bool buried(const Scene& scene, const RayCaster& caster, const glm::vec3& sample, const glm::vec3& normal) {
+/// True when most of five rays from `sample` (along `normal`, and tilted 60 degrees from it towards four
+/// sides) first meet the back of a one-sided triangle: the sample lies inside closed geometry (a double-sided
+/// triangle has no back, so it closes nothing). One ray is not enough: a sample inside a wall looking along it
+/// meets little but its ends. Where two closed meshes touch (a wall standing on a floor slab, under a ceiling slab)
+/// a ray meets two coincident faces at the same distance, the front of one and the back of the other: a back within
+/// `coincident` of the first hit counts, since from outside every solid such a pair cannot be reached but through
+/// the solid whose back it is.
+bool buried(const Scene& scene, const RayCaster& caster, const glm::vec3& sample, const glm::vec3& normal,
+            float coincident) {
   const std::array<glm::vec3, 5> directions = probe_directions(normal);
   int back = 0;
   for (const glm::vec3& d : directions) {
-    const RayCaster::Hit hit = caster.intersect(sample, d);
-    if (hit.triangle < 0) continue;
-    const auto t = static_cast<std::size_t>(hit.triangle);
-    if (scene.materials[scene.triangle_material[t]].double_sided) continue;
-    const glm::vec3 a = scene.positions[scene.indices[3 * t]];
-    const glm::vec3 face =
-        glm::cross(scene.positions[scene.indices[3 * t + 1]] - a, scene.positions[scene.indices[3 * t + 2]] - a);
-    if (glm::dot(face, d) > 0.0f) ++back;
+    const RayCaster::Hits hits = caster.intersect_coincident(sample, d, coincident);
+    for (int k = 0; k < hits.count; ++k) {
+      const auto t = static_cast<std::size_t>(hits.hit[static_cast<std::size_t>(k)].triangle);
+      if (scene.materials[scene.triangle_material[t]].double_sided) continue;
+      const glm::vec3 a = scene.positions[scene.indices[3 * t]];
+      const glm::vec3 face =
+          glm::cross(scene.positions[scene.indices[3 * t + 1]] - a, scene.positions[scene.indices[3 * t + 2]] - a);
+      if (glm::dot(face, d) > 0.0f) {
+        ++back;
+        break;
+      }
+    }
   }
   return back >= 3;
 }
@@ -458,15 +600,30 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
     Patch& patch = mutable_patches[static_cast<std::size_t>(p)];
     samples[p] = sub_triangles(patch, k, epsilon);
     glm::vec3 centre(0.0f);
-    int kept = 0;
+    float kept = 0.0f;
     for (SubTriangle& sub : samples[p]) {
-      sub.buried = buried(scene, caster, sub.sample, patch.normal);
+      glm::vec3 exposed_sum(0.0f);
+      std::uint32_t exposed = 0, probes = 0;
+      for_each_similar_piece(sub.corners[0], sub.corners[1], sub.corners[2], kExposureProbes,
+                             [&](const glm::vec3& a, const glm::vec3& b, const glm::vec3& c) {
+                               const glm::vec3 probe = lift((a + b + c) / 3.0f, patch.normal, epsilon);
+                               const std::uint32_t bit = 1u << probes++;
+                               if (buried(scene, caster, probe, patch.normal, 10.0f * epsilon)) {
+                                 sub.exposed_pieces &= ~bit;
+                                 return;
+                               }
+                               exposed_sum += probe;
+                               ++exposed;
+                             });
+      sub.exposed = static_cast<float>(exposed) / static_cast<float>(probes);
+      sub.buried = exposed == 0;
       if (sub.buried) continue;
-      centre += sub.sample - patch.normal * epsilon;
-      ++kept;
+      if (exposed < probes) sub.sample = exposed_sum / static_cast<float>(exposed);
+      centre += (sub.sample - patch.normal * epsilon) * sub.exposed;
+      kept += sub.exposed;
     }
     patch.exposed_area = static_cast<float>(patch.area * exposed_share(samples[p]));
-    patch.exposed_centre = kept > 0 ? centre / static_cast<float>(kept) : patch.centre;
+    patch.exposed_centre = kept > 0.0f ? centre / kept : patch.centre;
   }
 
   // Punctual lights first.
@@ -488,28 +645,58 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
     solution.emitted_power += unshot_power(to_double(patch.emitted), patch.exposed_area);
   }
 
-  // Shoots exitance `exitance` from patch `shooter` into `received` (irradiance per receiver).
-  std::vector<glm::dvec3> received(patches.size());
-  auto shoot = [&](std::int64_t shooter, const glm::dvec3& exitance) {
-    const Patch& from = patches[shooter];
-    const double shooter_area = from.exposed_area;
-#pragma omp parallel for schedule(dynamic, 64)
-    for (std::int64_t j = 0; j < count; ++j) {
-      received[j] = glm::dvec3(0.0);
-      if (j == shooter || patches[j].exposed_area <= 0.0f) continue;
-      const double f = form_factor_from_samples(from, samples[shooter], patches[j], samples[j], &caster);
-      if (f <= 0.0) continue;
-      // Power leaving the shooter towards j, spread over j's exposed area: Delta E_j = Delta B_i A_i F_ij / A_j
-      // (f reaches buried sub-triangles of j never, so it is towards j's exposed part).
-      received[j] = exitance * (shooter_area * f / static_cast<double>(patches[j].exposed_area));
-    }
-  };
-
+  std::vector<std::int64_t> exposed;
+  for (std::int64_t p = 0; p < count; ++p) {
+    if (patches[p].exposed_area > 0.0f) exposed.push_back(p);
+  }
   auto last_report = std::chrono::steady_clock::now();
   auto report = [&](double fraction) {
     if (options.progress && seconds_since(last_report) > 0.1) {
-      options.progress({solution.shots, fraction, seconds_since(started), false});
+      options.progress({1.0, solution.shots, fraction, seconds_since(started), false});
       last_report = std::chrono::steady_clock::now();
+    }
+  };
+
+  // Every pair's coupling estimated once and kept where they fit; otherwise each shot estimates its shooter's
+  // couplings afresh (the same numbers, at far more cost: a patch shoots several times).
+  std::optional<std::vector<std::vector<Coupling>>> stored =
+      estimate_couplings(patches, samples, exposed, caster, options.max_stored_couplings, [&](double share) {
+        if (options.progress && seconds_since(last_report) > 0.1) {
+          RadiosityProgress p;
+          p.couplings_done = share;
+          p.seconds = seconds_since(started);
+          options.progress(p);
+          last_report = std::chrono::steady_clock::now();
+        }
+      });
+  solution.stored_couplings = stored.has_value();
+
+  // Shoots exitance `exitance` from patch `shooter`: Delta E_j = Delta B_i G_ij / A_j, the power leaving the shooter
+  // towards j spread over j's exposed area (G reaches buried sub-triangles of j never). Adds it to `irradiance` and,
+  // times the albedo, to `unshot` when given, listing the receivers in `received`.
+  std::vector<std::int64_t> received;
+  std::vector<double> fresh(stored ? 0 : patches.size(), 0.0);
+  auto shoot = [&](std::int64_t shooter, const glm::dvec3& exitance, std::vector<glm::dvec3>* unshot) {
+    received.clear();
+    auto add = [&](std::int64_t j, double g) {
+      const glm::dvec3 e = exitance * (g / static_cast<double>(patches[j].exposed_area));
+      irradiance[j] += e;
+      if (unshot) (*unshot)[j] += e * to_double(patches[j].albedo);
+      received.push_back(j);
+    };
+    if (stored) {
+      for (const Coupling& c : (*stored)[shooter]) add(c.receiver, static_cast<double>(c.value));
+      return;
+    }
+#pragma omp parallel for schedule(dynamic, 64)
+    for (std::int64_t j = 0; j < count; ++j) {
+      fresh[j] = 0.0;
+      if (j == shooter || patches[j].exposed_area <= 0.0f) continue;
+      // Rounded as a stored coupling is, so that both ways give the same solution.
+      fresh[j] = static_cast<double>(static_cast<float>(coupling(patches, samples, shooter, j, caster)));
+    }
+    for (std::int64_t j = 0; j < count; ++j) {
+      if (fresh[j] > 0.0) add(j, fresh[j]);
     }
   };
 
@@ -518,8 +705,7 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
   double emission_left = 0.0;
   for (std::int64_t e : emitters) emission_left += unshot_power(to_double(patches[e].emitted), patches[e].exposed_area);
   for (std::int64_t e : emitters) {
-    shoot(e, to_double(patches[e].emitted));
-    for (std::int64_t j = 0; j < count; ++j) irradiance[j] += received[j];
+    shoot(e, to_double(patches[e].emitted), nullptr);
     ++solution.emitter_shots;
     emission_left -= unshot_power(to_double(patches[e].emitted), patches[e].exposed_area);
     if (solution.emitted_power > 0.0) report(std::max(0.0, emission_left) / solution.emitted_power);
@@ -531,31 +717,38 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
     unshot[p] = irradiance[p] * to_double(patches[p].albedo);
   }
 
-  // Progressive refinement: shoot from the patch with the most unshot power until little is left.
+  // Progressive refinement: shoot from the patch with the most unshot power until little is left. The largest is
+  // kept in a tree of maxima (a shot touches only its receivers); the total is summed afresh now and then and
+  // before it is trusted to stop, so that rounding in the running sum never decides.
+  MostUnshot most(patches.size());
+  double total = 0.0;
+  auto sum_unshot = [&] {
+    double sum = 0.0;
+    for (std::int64_t p = 0; p < count; ++p) sum += unshot_power(unshot[p], patches[p].exposed_area);
+    return sum;
+  };
+  for (std::int64_t p = 0; p < count; ++p) most.set(p, unshot_power(unshot[p], patches[p].exposed_area));
+  total = sum_unshot();
   for (;;) {
-    double total = 0.0, best = -1.0;
-    std::int64_t shooter = -1;
-    for (std::int64_t p = 0; p < count; ++p) {
-      const double power = unshot_power(unshot[p], patches[p].exposed_area);
-      total += power;
-      if (power > best) {
-        best = power;
-        shooter = p;
-      }
-    }
+    const double fraction = solution.emitted_power > 0.0 ? total / solution.emitted_power : 0.0;
+    if (fraction < options.tolerance || solution.shots % 1024 == 0) total = sum_unshot();
     solution.unshot_power = total;
     solution.unshot_fraction = solution.emitted_power > 0.0 ? total / solution.emitted_power : 0.0;
     solution.converged = solution.unshot_fraction < options.tolerance;
     report(solution.unshot_fraction);
-    if (solution.converged || solution.shots >= options.max_shots || best <= 0.0) break;
+    const std::int64_t shooter = most.largest();
+    if (solution.converged || solution.shots >= options.max_shots || !(most.value(shooter) > 0.0)) break;
 
     const glm::dvec3 exitance = unshot[shooter];
+    total -= most.value(shooter);
     unshot[shooter] = glm::dvec3(0.0);
-    shoot(shooter, exitance);
-    for (std::int64_t j = 0; j < count; ++j) {
-      irradiance[j] += received[j];
-      unshot[j] += received[j] * to_double(patches[j].albedo);
-    }
+    most.set(shooter, 0.0);
+    shoot(shooter, exitance, &unshot);
+    most.set_all(received, [&](std::int64_t j) {
+      const double power = unshot_power(unshot[j], patches[j].exposed_area);
+      total += power - most.value(j);
+      return power;
+    });
     ++solution.shots;
   }
 
@@ -563,7 +756,7 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
   for (std::size_t p = 0; p < patches.size(); ++p) solution.irradiance[p] = glm::vec3(irradiance[p]);
   solution.seconds = seconds_since(started);
   solution.rays = caster.rays();
-  if (options.progress) options.progress({solution.shots, solution.unshot_fraction, solution.seconds, true});
+  if (options.progress) options.progress({1.0, solution.shots, solution.unshot_fraction, solution.seconds, true});
   return solution;
 }
 

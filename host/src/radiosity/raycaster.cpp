@@ -1,4 +1,5 @@
 // The Embree 3 scene behind RayCaster: one triangle geometry holding every scene triangle.
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <limits>
@@ -30,6 +31,34 @@ namespace {
   throw Error(std::string("Embree: ") + call + " failed (RTCError " + std::to_string(static_cast<int>(code)) + ")");
 }
 
+/// An intersect context that collects the nearest hits along a ray (rejecting each, so that traversal goes on).
+struct CollectingContext {
+  RTCIntersectContext context;  // first: Embree hands the filter a pointer to it
+  RayCaster::Hits* hits = nullptr;
+};
+
+void collect_hit(const RTCFilterFunctionNArguments* args) {
+  const auto* collecting = reinterpret_cast<const CollectingContext*>(args->context);
+  for (unsigned int i = 0; i < args->N; ++i) {
+    if (args->valid[i] == 0) continue;
+    args->valid[i] = 0;
+    RayCaster::Hit hit;
+    hit.triangle = RTCHitN_primID(args->hit, args->N, i);
+    hit.u = RTCHitN_u(args->hit, args->N, i);
+    hit.v = RTCHitN_v(args->hit, args->N, i);
+    hit.distance = RTCRayN_tfar(args->ray, args->N, i);  // in units of the direction's length until scaled
+    // Insertion into the kept nearest ones, by distance.
+    RayCaster::Hits& kept = *collecting->hits;
+    int at = kept.count;
+    while (at > 0 && kept.hit[static_cast<std::size_t>(at - 1)].distance > hit.distance) --at;
+    if (at >= static_cast<int>(kept.hit.size())) continue;
+    const int last = std::min(kept.count, static_cast<int>(kept.hit.size()) - 1);
+    for (int k = last; k > at; --k) kept.hit[static_cast<std::size_t>(k)] = kept.hit[static_cast<std::size_t>(k - 1)];
+    kept.hit[static_cast<std::size_t>(at)] = hit;
+    kept.count = std::min(kept.count + 1, static_cast<int>(kept.hit.size()));
+  }
+}
+
 }  // namespace
 
 RayCaster::RayCaster(const Scene& scene) : impl_(std::make_unique<Impl>()) {
@@ -40,7 +69,9 @@ RayCaster::RayCaster(const Scene& scene) : impl_(std::make_unique<Impl>()) {
   if (!impl_->scene) throw_embree(impl_->device, "rtcNewScene");
   // Watertight: a ray through an edge shared by two triangles hits one of them, so light does not leak
   // through the seams of closed meshes.
-  rtcSetSceneFlags(impl_->scene, RTC_SCENE_FLAG_ROBUST);
+  // The context filter lets intersect_coincident() see every triangle along a ray, not only the nearest.
+  rtcSetSceneFlags(impl_->scene,
+                   static_cast<RTCSceneFlags>(RTC_SCENE_FLAG_ROBUST | RTC_SCENE_FLAG_CONTEXT_FILTER_FUNCTION));
 
   RTCGeometry geometry = rtcNewGeometry(impl_->device, RTC_GEOMETRY_TYPE_TRIANGLE);
   if (!geometry) throw_embree(impl_->device, "rtcNewGeometry");
@@ -115,6 +146,38 @@ RayCaster::Hit RayCaster::intersect(const glm::vec3& origin, const glm::vec3& di
         query.ray.tfar * std::sqrt(direction.x * direction.x + direction.y * direction.y + direction.z * direction.z);
   }
   return hit;
+}
+
+RayCaster::Hits RayCaster::intersect_coincident(const glm::vec3& origin, const glm::vec3& direction,
+                                                float coincident) const {
+  impl_->rays.fetch_add(1, std::memory_order_relaxed);
+  Hits all;
+  CollectingContext collecting;
+  rtcInitIntersectContext(&collecting.context);
+  collecting.context.filter = collect_hit;
+  collecting.hits = &all;
+  RTCRayHit query{};
+  query.ray.org_x = origin.x;
+  query.ray.org_y = origin.y;
+  query.ray.org_z = origin.z;
+  query.ray.dir_x = direction.x;
+  query.ray.dir_y = direction.y;
+  query.ray.dir_z = direction.z;
+  query.ray.tnear = 0.0f;
+  query.ray.tfar = std::numeric_limits<float>::infinity();
+  query.ray.mask = 0xFFFFFFFFu;
+  query.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  query.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(impl_->scene, &collecting.context, &query);
+  const float length = std::sqrt(direction.x * direction.x + direction.y * direction.y + direction.z * direction.z);
+  Hits near;
+  for (int k = 0; k < all.count; ++k) {
+    Hit hit = all.hit[static_cast<std::size_t>(k)];
+    hit.distance *= length;
+    if (k > 0 && hit.distance > near.hit[0].distance + coincident) break;
+    near.hit[static_cast<std::size_t>(near.count++)] = hit;
+  }
+  return near;
 }
 
 std::uint64_t RayCaster::rays() const { return impl_->rays.load(std::memory_order_relaxed); }
