@@ -289,6 +289,7 @@ TEST(Radiosity, SlabsWallsAndTheirContactsKeepTheBalance) {
   const Scene scene = load_scene("builtin:corridor");
   RadiosityOptions options;
   options.patch_size = 1.0f;
+  options.samples_per_side = 2;  // the fault shows at either; 2 x 2 costs less than half
   const RadiositySolution s = solve_radiosity(scene, options);
   ASSERT_TRUE(s.converged);
   EXPECT_TRUE(s.stored_couplings);
@@ -301,10 +302,10 @@ TEST(Radiosity, SlabsWallsAndTheirContactsKeepTheBalance) {
   }
   std::cout << "corridor: direct " << direct / s.emitted_power << ", absorbed + unshot "
             << (absorbed + s.unshot_power) / s.emitted_power << " of the emitted\n";
-  // Measured at 1 m patches, 3 x 3 samples: direct 1.0010, absorbed + unshot 0.9978 (0.9812 with the nearest face
-  // alone deciding). Asserted: 0.5 % and 1 %.
+  // Measured at 1 m patches, 2 x 2 samples: direct 0.9973, absorbed + unshot 0.9838 (0.9683 with the nearest face
+  // alone deciding; 3 x 3 samples: 0.9978, and 0.9812). Asserted: 0.5 % and 2.5 %.
   EXPECT_NEAR(direct / s.emitted_power, 1.0, 0.005);
-  EXPECT_NEAR((absorbed + s.unshot_power) / s.emitted_power, 1.0, 0.01);
+  EXPECT_NEAR((absorbed + s.unshot_power) / s.emitted_power, 1.0, 0.025);
 }
 
 TEST(Radiosity, StoredCouplingsAndCouplingsEstimatedPerShotGiveTheSameSolution) {

@@ -196,8 +196,8 @@ struct RadiositySolution {
   int shots = 0;           ///< progressive shots (max_shots counts these)
   int emitter_shots = 0;   ///< the emitting patches' first shots of their emission, part of direct light
   bool converged = false;  ///< unshot fraction below the tolerance
-  bool stored_couplings =
-      false;  ///< every pair's coupling estimated once and kept (RadiosityOptions::max_stored_couplings)
+  /// Every pair's coupling estimated once and kept (RadiosityOptions::max_stored_couplings; not when max_shots is 0).
+  bool stored_couplings = false;
   /// Summed over channels: light_power() of every punctual light plus, over the emitting patches, emitted
   /// exitance times exposed area.
   double emitted_power = 0.0;

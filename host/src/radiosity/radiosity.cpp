@@ -658,17 +658,20 @@ RadiositySolution solve_radiosity(const Scene& scene, const RadiosityOptions& op
   };
 
   // Every pair's coupling estimated once and kept where they fit; otherwise each shot estimates its shooter's
-  // couplings afresh (the same numbers, at far more cost: a patch shoots several times).
-  std::optional<std::vector<std::vector<Coupling>>> stored =
-      estimate_couplings(patches, samples, exposed, caster, options.max_stored_couplings, [&](double share) {
-        if (options.progress && seconds_since(last_report) > 0.1) {
-          RadiosityProgress p;
-          p.couplings_done = share;
-          p.seconds = seconds_since(started);
-          options.progress(p);
-          last_report = std::chrono::steady_clock::now();
-        }
-      });
+  // couplings afresh (the same numbers, at far more cost: a patch shoots several times). Without progressive shots
+  // only the emitters shoot, once each: their couplings are estimated as they shoot.
+  std::optional<std::vector<std::vector<Coupling>>> stored;
+  if (options.max_shots > 0) {
+    stored = estimate_couplings(patches, samples, exposed, caster, options.max_stored_couplings, [&](double share) {
+      if (options.progress && seconds_since(last_report) > 0.1) {
+        RadiosityProgress p;
+        p.couplings_done = share;
+        p.seconds = seconds_since(started);
+        options.progress(p);
+        last_report = std::chrono::steady_clock::now();
+      }
+    });
+  }
   solution.stored_couplings = stored.has_value();
 
   // Shoots exitance `exitance` from patch `shooter`: Delta E_j = Delta B_i G_ij / A_j, the power leaving the shooter
