@@ -181,7 +181,7 @@ struct RadiosityOptions {
   /// The most nonzero couplings kept (8 bytes each).
   /// Past it the estimate is given up and each shot estimates its shooter's afresh: the same solution, slower.
   std::size_t max_stored_couplings = 400'000'000;
-  /// Called now and then from the solving thread (at most about ten times a second), and once at the end.
+  /// Called now and then, from one thread at a time (at most about ten times a second), and once at the end.
   std::function<void(const RadiosityProgress&)> progress;
 };
 

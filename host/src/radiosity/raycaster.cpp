@@ -59,6 +59,23 @@ void collect_hit(const RTCFilterFunctionNArguments* args) {
   }
 }
 
+/// A ray from `origin` along `direction` without end, and no hit yet.
+RTCRayHit unbounded_query(const glm::vec3& origin, const glm::vec3& direction) {
+  RTCRayHit query{};
+  query.ray.org_x = origin.x;
+  query.ray.org_y = origin.y;
+  query.ray.org_z = origin.z;
+  query.ray.dir_x = direction.x;
+  query.ray.dir_y = direction.y;
+  query.ray.dir_z = direction.z;
+  query.ray.tnear = 0.0f;
+  query.ray.tfar = std::numeric_limits<float>::infinity();
+  query.ray.mask = 0xFFFFFFFFu;
+  query.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  query.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  return query;
+}
+
 }  // namespace
 
 RayCaster::RayCaster(const Scene& scene) : impl_(std::make_unique<Impl>()) {
@@ -124,18 +141,7 @@ RayCaster::Hit RayCaster::intersect(const glm::vec3& origin, const glm::vec3& di
   impl_->rays.fetch_add(1, std::memory_order_relaxed);
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
-  RTCRayHit query{};
-  query.ray.org_x = origin.x;
-  query.ray.org_y = origin.y;
-  query.ray.org_z = origin.z;
-  query.ray.dir_x = direction.x;
-  query.ray.dir_y = direction.y;
-  query.ray.dir_z = direction.z;
-  query.ray.tnear = 0.0f;
-  query.ray.tfar = std::numeric_limits<float>::infinity();
-  query.ray.mask = 0xFFFFFFFFu;
-  query.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  query.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  RTCRayHit query = unbounded_query(origin, direction);
   rtcIntersect1(impl_->scene, &context, &query);
   Hit hit;
   if (query.hit.geomID != RTC_INVALID_GEOMETRY_ID) {
@@ -156,18 +162,7 @@ RayCaster::Hits RayCaster::intersect_coincident(const glm::vec3& origin, const g
   rtcInitIntersectContext(&collecting.context);
   collecting.context.filter = collect_hit;
   collecting.hits = &all;
-  RTCRayHit query{};
-  query.ray.org_x = origin.x;
-  query.ray.org_y = origin.y;
-  query.ray.org_z = origin.z;
-  query.ray.dir_x = direction.x;
-  query.ray.dir_y = direction.y;
-  query.ray.dir_z = direction.z;
-  query.ray.tnear = 0.0f;
-  query.ray.tfar = std::numeric_limits<float>::infinity();
-  query.ray.mask = 0xFFFFFFFFu;
-  query.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  query.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  RTCRayHit query = unbounded_query(origin, direction);
   rtcIntersect1(impl_->scene, &collecting.context, &query);
   const float length = std::sqrt(direction.x * direction.x + direction.y * direction.y + direction.z * direction.z);
   Hits near;
