@@ -1191,7 +1191,10 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help exits 0 as CLI11 prints it; a real parse error is one line and status 1, as irvol's are.
+    if (e.get_exit_code() == 0) return app.exit(e);
+    std::fprintf(stderr, "irvol-bench: error: %s (irvol-bench --help lists its options)\n", e.what());
+    return 1;
   }
   try {
     return irvol::bench::run(o);

@@ -26,6 +26,12 @@ endforeach()
 list(LENGTH expected count)
 message("devices: ${expected}")
 
+# A bad argument: one line in irvol's style, status 1 (not CLI11's own text and code).
+execute_process(COMMAND "${BENCH}" --bogus RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+if(NOT rc EQUAL 1 OR NOT err MATCHES "^irvol-bench: error: [^\n]*--bogus[^\n]*irvol-bench --help")
+  message(FATAL_ERROR "irvol-bench --bogus exited with ${rc} and said: ${err}")
+endif()
+
 get_filename_component(out_dir "${OUT}" DIRECTORY)
 file(MAKE_DIRECTORY "${out_dir}")
 file(REMOVE "${OUT}")
