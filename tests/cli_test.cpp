@@ -14,9 +14,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "animated_scene.hpp"
 #include "irvol/reference.hpp"
 #include "irvol/voxelize.hpp"
-#include "animated_scene.hpp"
 #include "test_support.hpp"
 
 namespace irvol {
@@ -56,6 +56,10 @@ TEST(Cli, DevicesListsEachDeviceWithItsCapabilities) {
   const CommandResult r = run("devices");
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("device 0.0"), std::string::npos) << r.output;
+  // The device a command opens without --platform/--device is marked, once.
+  const std::size_t mark = std::min(r.output.find("(the default)"), r.output.find("(IRVOL_DEVICE's choice)"));
+  ASSERT_NE(mark, std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find(" (the default)", mark + 1), std::string::npos) << r.output;
   for (const char* word : {"compute units", "global memory", "max allocation", "OpenCL C", "cl_khr_gl_sharing",
                            "cl_khr_fp16", "3D image writes"}) {
     EXPECT_NE(r.output.find(word), std::string::npos) << word;
@@ -67,8 +71,9 @@ TEST(Cli, SimulateBothBuiltinScenesWritesFilesNumpyLoads) {
   if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";
   for (const std::string scene : {"cornell", "corridor"}) {
     const fs::path dir = fresh_dir(scene);
-    const CommandResult r = run("simulate builtin:" + scene + " --volume diffusion --sources lights --resolution 24 --updates 40 --out " +
-                                dir.string() + " --png " + (dir / "slices.png").string());
+    const CommandResult r =
+        run("simulate builtin:" + scene + " --volume diffusion --sources lights --resolution 24 --updates 40 --out " +
+            dir.string() + " --png " + (dir / "slices.png").string());
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_NE(r.output.find("cell updates/s"), std::string::npos) << r.output;
     const std::string check = "/usr/bin/python3 -c \"import json, numpy; d='" + dir.string() +
@@ -132,8 +137,12 @@ fs::path write_block_scene(const fs::path& dir, const std::string& name, bool an
         {{"buffer", 0}, {"byteOffset", 168}, {"byteLength", 8}},
         {{"buffer", 0}, {"byteOffset", 176}, {"byteLength", 24}}}},
       {"accessors",
-       {{{"bufferView", 0}, {"componentType", 5126}, {"count", 8}, {"type", "VEC3"},
-         {"min", {-0.5, -0.5, -0.5}}, {"max", {0.5, 0.5, 0.5}}},
+       {{{"bufferView", 0},
+         {"componentType", 5126},
+         {"count", 8},
+         {"type", "VEC3"},
+         {"min", {-0.5, -0.5, -0.5}},
+         {"max", {0.5, 0.5, 0.5}}},
         {{"bufferView", 1}, {"componentType", 5123}, {"count", 36}, {"type", "SCALAR"}},
         {{"bufferView", 2}, {"componentType", 5126}, {"count", 2}, {"type", "SCALAR"}, {"min", {0.0}}, {"max", {2.0}}},
         {{"bufferView", 3}, {"componentType", 5126}, {"count", 2}, {"type", "VEC3"}}}}};
@@ -272,8 +281,10 @@ TEST(Cli, SimulateDirectionalWritesItsCoefficientsAndBasis) {
   if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";
   for (const std::string storage : {"float", "half"}) {
     const fs::path dir = fresh_dir("directional-" + storage);
-    const CommandResult r = run("simulate builtin:cornell --kernel directional --resolution 20 --rays 32 --probe-rays 24 "
-                                "--storage " + storage + " --out " + dir.string());
+    const CommandResult r =
+        run("simulate builtin:cornell --kernel directional --resolution 20 --rays 32 --probe-rays 24 "
+            "--storage " +
+            storage + " --out " + dir.string());
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_NE(r.output.find("directional: 32 rays per surface cell"), std::string::npos) << r.output;
     EXPECT_NE(r.output.find("settled"), std::string::npos) << r.output;
@@ -283,11 +294,14 @@ TEST(Cli, SimulateDirectionalWritesItsCoefficientsAndBasis) {
         "L=numpy.load(d+'/light.npy'); S=numpy.load(d+'/solid.npy'); "
         "assert D.dtype==numpy.float32 and D.shape==(nz,ny,nx,3,4), D.shape; "
         "O=S==0; assert (D[...,0][O]==L[O]).all(); assert (L[S==1]==0).all(); assert L.min()>=0 and L.max()>0; "
-        "R=D.reshape(nz,ny,nx,12)[S==1]; n0=numpy.linalg.norm(R[:,6:9],axis=1); n1=numpy.linalg.norm(R[:,9:12],axis=1); "
+        "R=D.reshape(nz,ny,nx,12)[S==1]; n0=numpy.linalg.norm(R[:,6:9],axis=1); "
+        "n1=numpy.linalg.norm(R[:,9:12],axis=1); "
         "assert ((abs(n0-1)<1e-2)|(n0==0)).all() and ((abs(n1-1)<1e-2)|(n1==0)).all() and (n0>0).sum()>100; "
         "assert (R[:,0:6]>=0).all() and (R[n0==0][:,0:3]==0).all() and (R[n0>0][:,0:3].sum(axis=1)>0).any(); "
         "assert numpy.isfinite(D).all(); "
-        "assert g['kernel']=='directional' and g['storage']=='" + storage + "'; "
+        "assert g['kernel']=='directional' and g['storage']=='" +
+        storage +
+        "'; "
         "x=g['directional']; assert 'max(0, c0 + c1 . n)' in x['basis']; "
         "assert x['surfaceRays']==32 and x['probeRays']==24 and x['bounces']==g['updates']>0\"";
     EXPECT_EQ(std::system(check.c_str()), 0) << "numpy could not load or check the output in " << dir;
@@ -295,8 +309,8 @@ TEST(Cli, SimulateDirectionalWritesItsCoefficientsAndBasis) {
   }
   // The lights model: the field of the lights' direct light, no bounces.
   const fs::path dir = fresh_dir("directional-lights");
-  const CommandResult r = run("simulate builtin:corridor --kernel directional --sources lights --resolution 20 --out " +
-                              dir.string());
+  const CommandResult r =
+      run("simulate builtin:corridor --kernel directional --sources lights --resolution 20 --out " + dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("direct light of 3 lights"), std::string::npos) << r.output;
   fs::remove_all(dir);
@@ -307,7 +321,8 @@ TEST(Cli, SimulateWithVisibilityWritesVisibilityAndNearest) {
   if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 with numpy is not installed (scripts/setup.sh installs it)";
   const fs::path dir = fresh_dir("visibility");
   const CommandResult r =
-      run("simulate builtin:corridor --volume diffusion --sources lights --resolution 24 --updates 60 --visibility --visibility-threshold "
+      run("simulate builtin:corridor --volume diffusion --sources lights --resolution 24 --updates 60 --visibility "
+          "--visibility-threshold "
           "0.7 --out " +
           dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -353,8 +368,9 @@ TEST(Cli, SimulateEqualsTheReferenceForEachKernel) {
   cases.push_back({cases.back().options + " --visibility --visibility-threshold 0.6", visibility});
   for (const Case& c : cases) {
     const fs::path dir = fresh_dir("ref");
-    const CommandResult r = run("simulate builtin:corridor --volume diffusion --resolution 20 --updates 30 --sources lights " + c.options +
-                                " --out " + dir.string());
+    const CommandResult r =
+        run("simulate builtin:corridor --volume diffusion --resolution 20 --updates 30 --sources lights " + c.options +
+            " --out " + dir.string());
     ASSERT_EQ(r.exit_code, 0) << r.output;
     std::string header;
     const auto got = read_npy_float(dir / "light.npy", header);
@@ -406,7 +422,7 @@ TEST(Cli, BadRequestsFailWithAMessageAndTouchNothing) {
       {"simulate --volume diffusion --rays 8" + out, "--rays is for the gather volume, not the diffusion"},
       {"simulate --volume gather --kernel final" + out, "--kernel final is a kernel of the diffusion"},
       {"simulate --out " + (dir / "plainfile").string(), "not a directory"},
-      {"simulate --platform 99" + out, "platform 99"},
+      {"simulate --platform 99" + out, "platform 99 does not exist: the platforms with devices, which `irvol devices`"},
       {"simulate --grid 16384,16384,16384" + out, "MiB"},
   };
   for (const auto& [arguments, expected] : cases) {
@@ -448,8 +464,9 @@ TEST(Cli, DeviceFailuresDuringARunNameTheCall) {
       {"IRVOL_INJECT_FAULT=enqueue:40:-4", "CL_MEM_OBJECT_ALLOCATION_FAILURE"},
   };
   for (const auto& [environment, expected] : cases) {
-    const CommandResult r =
-        run("simulate --volume diffusion --resolution 16 --updates 100 --sources lights --visibility --out " + dir.string(), environment);
+    const CommandResult r = run(
+        "simulate --volume diffusion --resolution 16 --updates 100 --sources lights --visibility --out " + dir.string(),
+        environment);
     EXPECT_EQ(r.exit_code, 1) << environment << "\n" << r.output;
     EXPECT_NE(r.output.find(expected), std::string::npos) << environment << "\n" << r.output;
     EXPECT_FALSE(fs::exists(dir / "light.npy")) << "nothing may be written after a failure";
@@ -518,8 +535,7 @@ TEST(Cli, OptionValuesAreCheckedWhenParsedNamingOptionValueAndExpectation) {
   const std::string out = " --out " + dir.string();
   const std::string png = " --out " + (dir / "image.png").string();
   const std::vector<std::pair<std::string, std::string>> cases = {
-      {"simulate --kernel 0" + out,
-       "--kernel: unknown kernel '0': expected blur, contribution, final or directional"},
+      {"simulate --kernel 0" + out, "--kernel: unknown kernel '0': expected blur, contribution, final or directional"},
       {"simulate --kernel directional --rays 0" + out, "--rays 0: expected 1 to 4096"},
       {"simulate --kernel directional --probe-rays 5000" + out, "--probe-rays 5000: expected 1 to 4096"},
       {"simulate --kernel directional --lattice-stride 1" + out, "--lattice-stride 1: expected 2 to 64"},
@@ -531,8 +547,10 @@ TEST(Cli, OptionValuesAreCheckedWhenParsedNamingOptionValueAndExpectation) {
       {"simulate --updates 99999999999" + out, "--updates 99999999999: expected 0 or more"},
       {"simulate --converge 0" + out, "--converge 0: expected a positive tolerance"},
       {"simulate --converge -1" + out, "--converge -1: expected a positive tolerance"},
-      {"simulate --png " + (dir / "slices.jpg").string(), "--png " + (dir / "slices.jpg").string() + ": irvol writes png there"},
-      {"render --out " + (dir / "image.jpg").string(), "--out " + (dir / "image.jpg").string() + ": irvol writes png there"},
+      {"simulate --png " + (dir / "slices.jpg").string(),
+       "--png " + (dir / "slices.jpg").string() + ": irvol writes png there"},
+      {"render --out " + (dir / "image.jpg").string(),
+       "--out " + (dir / "image.jpg").string() + ": irvol writes png there"},
       {"render --hdr " + (dir / "image.hdr").string() + png, "irvol writes exr there; name the file *.exr"},
       {"frobnicate" + out, "unknown command 'frobnicate': expected one of devices, simulate, render, view"},
       {"simulate --no-such-option" + out, "(irvol simulate --help lists its options)"},
@@ -576,8 +594,10 @@ TEST(Cli, OptionValuesAreCheckedWhenParsedNamingOptionValueAndExpectation) {
 TEST(Cli, SurfacesModelWritesItsSurfaceCells) {
   if (test::all_devices().empty()) GTEST_SKIP() << "no OpenCL device: " << test::no_device_reason();
   const fs::path dir = fresh_dir("surfaces");
-  const CommandResult r = run(
-      "simulate builtin:cornell --volume diffusion --resolution 24 --sources surfaces --bounces 2 --updates 200 --out " + dir.string());
+  const CommandResult r =
+      run("simulate builtin:cornell --volume diffusion --resolution 24 --sources surfaces --bounces 2 --updates 200 "
+          "--out " +
+          dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("sources surfaces"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("2 bounces"), std::string::npos) << r.output;

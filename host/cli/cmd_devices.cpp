@@ -44,13 +44,22 @@ std::function<int()> add_devices_command(CLI::App& app) {
   return [] {
     const DeviceOptions options = env::device_options();  // a bad IRVOL_* value fails before any output
     const std::vector<DeviceInfo> devices = list_devices();
+    // What a command without --platform/--device opens: IRVOL_DEVICE's choice, else the library's default.
+    const DeviceSelection from_environment = env::device_selection();
+    const DeviceSelection chosen =
+        from_environment.platform >= 0
+            ? DeviceSelection{from_environment.platform, std::max(from_environment.device, 0)}
+            : default_device();
+    const char* why = from_environment.platform >= 0 ? " (IRVOL_DEVICE's choice)" : " (the default)";
     int last_platform = -1;
     for (const DeviceInfo& d : devices) {
       if (d.platform_index != last_platform) {
         std::cout << "platform " << d.platform_index << ": " << d.platform_name << " (" << d.platform_version << ")\n";
         last_platform = d.platform_index;
       }
-      std::cout << "  device " << d.platform_index << "." << d.device_index << ": " << d.name << "\n"
+      const bool is_chosen = d.platform_index == chosen.platform && d.device_index == chosen.device;
+      std::cout << "  device " << d.platform_index << "." << d.device_index << ": " << d.name << (is_chosen ? why : "")
+                << "\n"
                 << "    type " << d.type << ", " << d.compute_units << " compute units, global memory "
                 << mib(d.global_mem_bytes) << ", max allocation " << mib(d.max_alloc_bytes) << "\n"
                 << "    " << d.device_version << ", " << d.opencl_c_version << ", driver " << d.driver_version << "\n"

@@ -114,6 +114,10 @@ bool prefers_light_images(const DeviceInfo& info, const DeviceOptions& options);
 /// Every device of every platform. Throws DeviceError when no OpenCL platform is installed.
 std::vector<DeviceInfo> list_devices();
 
+/// The device Device::open() takes when none is chosen: the first GPU of any platform, else the first CPU, else the
+/// first device; {-1, -1} when there is none. Throws DeviceError when no OpenCL platform is installed.
+DeviceSelection default_device();
+
 /// An opened device: context, in-order queue and a program cache keyed by device, driver, options and
 /// source hash. Cheap to copy (shared state).
 class Device {

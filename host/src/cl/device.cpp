@@ -192,7 +192,30 @@ std::vector<cl::Device> core_sub_devices(cl::Device& device, const DeviceInfo& i
   return cores;
 }
 
+/// The default device: the first GPU anywhere, else the first CPU, else the first device of any kind; {-1, -1}
+/// when there is none.
+DeviceSelection default_of(const std::vector<cl::Platform>& platforms) {
+  for (cl_device_type wanted :
+       {cl_device_type(CL_DEVICE_TYPE_GPU), cl_device_type(CL_DEVICE_TYPE_CPU), cl_device_type(CL_DEVICE_TYPE_ALL)}) {
+    for (std::size_t p = 0; p < platforms.size(); ++p) {
+      const auto devices = devices_of(platforms[p]);
+      for (std::size_t d = 0; d < devices.size(); ++d) {
+        if (devices[d].getInfo<CL_DEVICE_TYPE>() & wanted) return {static_cast<int>(p), static_cast<int>(d)};
+      }
+    }
+  }
+  return {};
+}
+
 }  // namespace
+
+DeviceSelection default_device() {
+  try {
+    return default_of(platforms_or_throw());
+  } catch (const cl::Error& e) {
+    rethrow_cl_error(e, "listing OpenCL devices");
+  }
+}
 
 std::vector<DeviceInfo> list_devices() {
   try {
@@ -263,8 +286,15 @@ Device Device::open(const DeviceSelection& selection, const DeviceOptions& optio
     int device_index = -1;
     if (selection.platform >= 0) {
       if (selection.platform >= static_cast<int>(platforms.size())) {
-        throw UsageError("platform " + std::to_string(selection.platform) + " does not exist (there are " +
-                         std::to_string(platforms.size()) + "; see `irvol devices`)");
+        // `irvol devices` shows the platforms that have devices; the loader may hold others without any.
+        std::string listed;
+        for (std::size_t p = 0; p < platforms.size(); ++p) {
+          if (!devices_of(platforms[p]).empty()) listed += (listed.empty() ? "" : ", ") + std::to_string(p);
+        }
+        throw UsageError("platform " + std::to_string(selection.platform) +
+                         " does not exist: the platforms with devices, which `irvol devices` lists, are " +
+                         (listed.empty() ? std::string("none") : listed) + " (the OpenCL loader knows " +
+                         std::to_string(platforms.size()) + " in all)");
       }
       const auto devices = devices_of(platforms[static_cast<std::size_t>(selection.platform)]);
       const int wanted = selection.device < 0 ? 0 : selection.device;
@@ -277,22 +307,10 @@ Device Device::open(const DeviceSelection& selection, const DeviceOptions& optio
     } else if (selection.device >= 0) {
       throw UsageError("--device needs --platform (or IRVOL_DEVICE=P.D)");
     } else {
-      // Default: the first GPU anywhere, else the first CPU, else the first device of any kind.
-      for (cl_device_type wanted : {cl_device_type(CL_DEVICE_TYPE_GPU), cl_device_type(CL_DEVICE_TYPE_CPU),
-                                    cl_device_type(CL_DEVICE_TYPE_ALL)}) {
-        for (std::size_t p = 0; p < platforms.size() && platform_index < 0; ++p) {
-          const auto devices = devices_of(platforms[p]);
-          for (std::size_t d = 0; d < devices.size(); ++d) {
-            if (devices[d].getInfo<CL_DEVICE_TYPE>() & wanted) {
-              platform_index = static_cast<int>(p);
-              device_index = static_cast<int>(d);
-              break;
-            }
-          }
-        }
-        if (platform_index >= 0) break;
-      }
-      if (platform_index < 0) throw DeviceError("the installed OpenCL platforms list no device");
+      const DeviceSelection chosen = default_of(platforms);
+      if (chosen.platform < 0) throw DeviceError("the installed OpenCL platforms list no device");
+      platform_index = chosen.platform;
+      device_index = chosen.device;
     }
 
     auto impl = std::make_shared<Impl>();
